@@ -1,0 +1,58 @@
+"""Image files through OpenImageIO. Arrays are row 0 on top, as every shadowproof file is."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import OpenImageIO as oiio
+
+from scenes.errors import UserError
+
+
+class ImageError(UserError):
+    """An image file that cannot be read, or has the wrong size or channels."""
+
+
+def _write(path: Path, array: np.ndarray, fmt) -> None:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
+    buf = oiio.ImageBuf(np.ascontiguousarray(array))
+    if not buf.write(str(tmp), fmt):
+        raise OSError(f"{path}: cannot write image: {buf.geterror()}")
+    os.replace(tmp, path)
+
+
+def write_exr(path, array: np.ndarray) -> None:
+    """Write a float32 EXR: ``array`` is (H, W) or (H, W, C); NaN is kept."""
+    _write(path, np.asarray(array, np.float32), oiio.FLOAT)
+
+
+def write_png(path, rgb: np.ndarray) -> None:
+    """Write an 8-bit PNG from (H, W, 3) or (H, W) uint8."""
+    _write(path, np.asarray(rgb, np.uint8), oiio.UINT8)
+
+
+def read_image(path) -> np.ndarray:
+    """Read any image OpenImageIO knows as float32, (H, W, C), row 0 on top.
+
+    8- and 16-bit files are scaled to [0, 1].
+
+    Raises
+    ------
+    ImageError
+        When the file is missing or unreadable.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise ImageError(f"{path}: no such image file")
+    buf = oiio.ImageBuf(str(path))
+    if buf.has_error:
+        raise ImageError(f"{path}: cannot read image: {buf.geterror().strip()}")
+    pixels = buf.get_pixels(oiio.FLOAT)
+    if pixels is None or buf.has_error:
+        raise ImageError(f"{path}: cannot read image: {buf.geterror().strip()}")
+    pixels = np.asarray(pixels, np.float32)
+    return pixels.reshape(pixels.shape[0], pixels.shape[1], -1)

@@ -1,0 +1,266 @@
+"""Runs a plan: reference frames first (cached), then every case through an executor.
+
+A *case* is one scene, one light, one technique configuration, one effect. Cases go
+through a ``concurrent.futures.Executor``: in this process for ``--jobs 1``, else in
+spawned worker processes, each with its own GL context; a distributed executor with the
+same interface can take the same tasks.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import platform
+import tempfile
+from concurrent.futures import Executor, Future, ProcessPoolExecutor
+from dataclasses import dataclass
+from datetime import datetime, timezone
+from importlib import metadata
+from pathlib import Path
+
+import multiprocessing
+import numpy as np
+
+import scenes
+from raster import registry
+from raster.context import describe, get_context
+from raster.gpu_scene import GPUScene
+from reference import Reference, ReferenceCache, make_pool
+from scenes.model import HARD_LIGHT_TYPES
+
+from . import images, metrics
+from .results import SCHEMA_VERSION, write_results
+from .suite import Plan, TechniqueConfig
+
+#: Timed repetitions per case; the median is reported.
+DEFAULT_REPETITIONS = 5
+
+
+class InlineExecutor(Executor):
+    """An Executor that runs each task when it is submitted, in this process."""
+
+    def submit(self, fn, /, *args, **kwargs):
+        future = Future()
+        try:
+            future.set_result(fn(*args, **kwargs))
+        except BaseException as exc:  # handed to the caller through the future
+            if isinstance(exc, KeyboardInterrupt):
+                raise
+            future.set_exception(exc)
+        return future
+
+
+@dataclass(frozen=True)
+class CaseTask:
+    """Everything a worker needs to run one case (picklable)."""
+
+    scene_target: str
+    allow_outside: bool
+    light: int
+    technique: TechniqueConfig
+    out_dir: str
+    cache_dir: str
+    repetitions: int
+
+    @property
+    def effect(self) -> str:
+        return "hard_shadows"
+
+
+def params_hash(config: TechniqueConfig) -> str:
+    text = json.dumps([config.name, config.params], sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()[:6]
+
+
+def case_id(scene_name: str, light: int, config: TechniqueConfig) -> str:
+    return f"{scene_name}/light{light}/{config.name}-{params_hash(config)}"
+
+
+def load_target(target: str, allow_outside: bool):
+    return scenes.resolve_scene(target, allow_outside=allow_outside)
+
+
+# Per-process memo: a worker runs many cases of the same scene in a row.
+_memo: dict = {}
+
+
+def _scene_state(task: CaseTask):
+    if _memo.get("target") != (task.scene_target, task.cache_dir):
+        if "gpu_scene" in _memo:
+            _memo["gpu_scene"].release()
+        _memo.clear()
+        scene = load_target(task.scene_target, task.allow_outside)
+        frame = Reference(ReferenceCache(task.cache_dir)).frame(scene)
+        _memo.update(target=(task.scene_target, task.cache_dir), scene=scene, frame=frame,
+                     gpu_scene=GPUScene(get_context(), scene))
+    return _memo["scene"], _memo["frame"], _memo["gpu_scene"]
+
+
+def release_worker_state() -> None:
+    if "gpu_scene" in _memo:
+        _memo["gpu_scene"].release()
+    _memo.clear()
+
+
+def run_case(task: CaseTask) -> dict:
+    """Render, score and write the artifacts of one case; return its results.json record."""
+    scene, frame, gpu_scene = _scene_state(task)
+    ctx = gpu_scene.ctx
+    technique = registry.get(task.technique.name)()
+    result = technique.render(ctx, gpu_scene, task.light, task.technique.params, task.repetitions)
+    cid = case_id(scene.name, task.light, task.technique)
+    lv = frame.lights[task.light]
+    tolerance = np.full(lv.visibility.shape, scene.scoring.edge_tolerance_px, np.float32)
+    if result.texel_footprint_px is not None:
+        # Never below the scene's tolerance: a sub-pixel texel would otherwise make the
+        # camera's own pixel-level sampling of an edge count as acne or peter-panning.
+        tolerance = np.maximum(tolerance, np.nan_to_num(result.texel_footprint_px))
+    values, classes = metrics.score_hard_shadows(metrics.HardShadowInputs(
+        reference_visibility=lv.visibility,
+        technique_visibility=result.visibility,
+        scored=frame.hit & lv.receives,
+        geometry_match=result.primitive_id == frame.primitive_id,
+        occluder_distance=lv.occluder_distance,
+        edge_tolerance_px=tolerance,
+        contact_distance=scene.contact_distance,
+    ))
+    out = Path(task.out_dir)
+    scene_dir = Path("cases") / scene.name
+    light_dir = scene_dir / f"light{task.light}"
+    case_dir = light_dir / f"{task.technique.name}-{params_hash(task.technique)}"
+    artifacts = {
+        "reference_visibility": str(light_dir / "reference_visibility.exr"),
+        "reference_position": str(scene_dir / "reference_position.exr"),
+        "technique_visibility": str(case_dir / "technique_visibility.exr"),
+        "error_classes": str(case_dir / "error_classes.png"),
+    }
+    if not (out / artifacts["reference_position"]).exists():
+        images.write_exr(out / artifacts["reference_position"], frame.position.astype(np.float32))
+    if not (out / artifacts["reference_visibility"]).exists():
+        images.write_exr(out / artifacts["reference_visibility"], lv.visibility)
+    technique_vis = np.where(frame.hit | (result.primitive_id >= 0), result.visibility, np.nan)
+    images.write_exr(out / artifacts["technique_visibility"], technique_vis)
+    images.write_png(out / artifacts["error_classes"], metrics.error_class_image(classes))
+    if result.texel_footprint_px is not None:
+        artifacts["texel_footprint"] = str(case_dir / "texel_footprint.exr")
+        images.write_exr(out / artifacts["texel_footprint"], result.texel_footprint_px)
+    timing = dict(result.timing)
+    timing["reference_ms"] = frame.reference_ms
+    return {
+        "id": cid,
+        "scene": scene.name,
+        "scene_file": str(scene.source_path) if scene.source_path else None,
+        "scene_hash": scene.content_hash()[:16],
+        "light": task.light,
+        "light_type": scene.lights[task.light].type,
+        "effect": task.effect,
+        "technique": task.technique.name,
+        "params": task.technique.params,
+        "metrics": values,
+        "timing": timing,
+        "counters": {"primary_rays": frame.primary_rays, "shadow_rays": lv.shadow_rays,
+                     "reflection_rays": 0, "area_light_samples": 0},
+        "diagnostics": {**result.diagnostics, "reference_cache": frame.cache.get("status")},
+        "artifacts": artifacts,
+    }
+
+
+def environment() -> dict:
+    info = describe(get_context())
+    info.update(embree=f"embreex {metadata.version('embreex')}",
+                python=platform.python_version(), cpu=_cpu_name(),
+                platform=platform.platform())
+    return info
+
+
+def _cpu_name() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return f"{line.split(':', 1)[1].strip()} x{os.cpu_count()}"
+    except OSError:
+        pass
+    return f"{platform.processor() or platform.machine()} x{os.cpu_count()}"
+
+
+def plan_tasks(plan: Plan, loaded: dict, out_dir: Path, cache_dir: Path,
+               allow_outside: bool, repetitions: int) -> list[CaseTask]:
+    tasks = []
+    for target in plan.scene_targets:
+        scene = loaded[target]
+        for k, light in enumerate(scene.lights):
+            if light.type not in HARD_LIGHT_TYPES or "hard_shadows" not in scene.effects:
+                continue
+            for config in plan.techniques[target]:
+                if "hard_shadows" in registry.get(config.name).effects:
+                    tasks.append(CaseTask(target, allow_outside, k, config, str(out_dir),
+                                          str(cache_dir), repetitions))
+    return tasks
+
+
+def _make_executor(jobs: int) -> Executor:
+    if jobs <= 1:
+        return InlineExecutor()
+    return ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn"))
+
+
+def run(plan: Plan, out_dir: Path, *, jobs: int = 1, cache_dir: Path | None = None,
+        use_cache: bool = True, allow_outside: bool = False,
+        repetitions: int = DEFAULT_REPETITIONS, progress=None) -> dict:
+    """Run every case of ``plan`` and write ``out_dir/results.json``.
+
+    Parameters
+    ----------
+    progress : callable or None
+        Called as ``progress(kind, payload)``: ``("plan", n_cases)``, ``("reference",
+        scene_name)`` and ``("case", record)``. Library code prints nothing itself.
+    """
+    out_dir = Path(out_dir)
+    progress = progress or (lambda kind, payload: None)
+    loaded = {t: load_target(t, allow_outside) for t in plan.scene_targets}  # fail early
+    env = environment()
+    with tempfile.TemporaryDirectory(prefix="shadowproof-cache-") as scratch:
+        cache_root = Path(cache_dir) if use_cache and cache_dir else None
+        if use_cache and cache_root is None:
+            cache_root = ReferenceCache().directory.parent
+        if not use_cache:
+            cache_root = Path(scratch)  # this run's frames only; the user's cache untouched
+        cache = ReferenceCache(cache_root)
+        pool = make_pool()
+        try:
+            reference = Reference(cache, pool)
+            statuses = {}
+            for target, scene in loaded.items():
+                progress("reference", scene.name)
+                statuses[scene.name] = reference.frame(scene).cache["status"]
+        finally:
+            if pool is not None:
+                pool.shutdown()
+        tasks = plan_tasks(plan, loaded, out_dir, cache_root, allow_outside, repetitions)
+        progress("plan", len(tasks))
+        cases = []
+        executor = _make_executor(jobs)
+        try:
+            futures = [executor.submit(run_case, task) for task in tasks]
+            for future in futures:
+                record = future.result()
+                record["diagnostics"]["reference_cache"] = statuses[record["scene"]]
+                cases.append(record)
+                progress("case", record)
+        finally:
+            executor.shutdown(cancel_futures=True)
+            release_worker_state()
+    results = {
+        "schema_version": SCHEMA_VERSION,
+        "shadowproof_version": metadata.version("shadowproof"),
+        "created": datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
+        "environment": env,
+        "scenes": {s.name: {"file": str(s.source_path) if s.source_path else None,
+                            "effects": list(s.effects), "description": s.description,
+                            "reference_cache": statuses[s.name]}
+                   for s in loaded.values()},
+        "cases": cases,
+    }
+    write_results(out_dir / "results.json", results)
+    return results

@@ -1,0 +1,141 @@
+"""A scene uploaded to the GPU, and the camera pass's render target.
+
+Geometry is uploaded camera-relative (rebased around the eye in float64, then float32)
+as one unindexed triangle list, so ``gl_PrimitiveID`` of a single draw call is the
+triangle's index in the scene's soup: the same ID the reference reports.
+"""
+
+from __future__ import annotations
+
+import statistics
+import time
+
+import numpy as np
+
+from scenes.model import Scene
+
+from .context import park
+from .programs import load_program
+
+
+class GPUScene:
+    """Vertex buffers and camera matrices of one scene on one context."""
+
+    def __init__(self, ctx, scene: Scene):
+        self.ctx, self.scene = ctx, scene
+        self.soup = soup = scene.camera_relative_soup()
+        normals = np.repeat(soup.normals[:, None, :], 3, axis=1)
+        interleaved = np.concatenate([soup.triangles, normals], axis=2).astype(np.float32)
+        self.all_buffer = ctx.buffer(np.ascontiguousarray(interleaved).tobytes())
+        self.caster_buffer = ctx.buffer(np.ascontiguousarray(soup.caster_triangles).tobytes())
+        self.vertex_count = 3 * len(soup.triangles)
+        self.caster_vertex_count = 3 * len(soup.caster_triangles)
+        tri = soup.triangles.reshape(-1, 3).astype(np.float64)
+        self.bounds = np.stack([tri.min(axis=0), tri.max(axis=0)])  # camera-relative
+        cam = scene.camera
+        self.view_proj = cam.projection_matrix() @ cam.view_matrix()
+        self._vaos = {}
+        self._programs = {}
+        self._targets = {}
+
+    def program(self, name: str):
+        """Shader program ``raster/shaders/<name>.glsl``, compiled once per scene."""
+        if name not in self._programs:
+            self._programs[name] = load_program(self.ctx, name)
+        return self._programs[name]
+
+    def target(self, key, make):
+        """A render target kept for the scene's lifetime (created by ``make()`` once).
+
+        Targets are reused rather than released between renders: releasing the bound
+        framebuffer of a standalone context leaves GL without a valid draw framebuffer.
+        """
+        if key not in self._targets:
+            self._targets[key] = make()
+        return self._targets[key]
+
+    def camera_target(self) -> "CameraTarget":
+        cam = self.scene.camera
+        return self.target("camera", lambda: CameraTarget(self.ctx, cam.width, cam.height))
+
+    def vao(self, program, casters_only: bool = False):
+        """A vertex array binding ``program`` to the scene (cached)."""
+        key = (program.glo, casters_only)
+        if key not in self._vaos:
+            if casters_only:
+                content = [(self.caster_buffer, "3f", "in_position")]
+            elif "in_normal" in program:
+                content = [(self.all_buffer, "3f 3f", "in_position", "in_normal")]
+            else:
+                content = [(self.all_buffer, "3f 12x", "in_position")]
+            self._vaos[key] = self.ctx.vertex_array(program, content)
+        return self._vaos[key]
+
+    def release(self):
+        park(self.ctx)
+        for vao in self._vaos.values():
+            vao.release()
+        for target in self._targets.values():
+            target.release()
+        self.all_buffer.release()
+        self.caster_buffer.release()
+
+
+def gl_matrix(m: np.ndarray) -> bytes:
+    """A row-major float64 matrix as the column-major float32 bytes GLSL expects."""
+    return np.ascontiguousarray(np.asarray(m, np.float64).T, dtype=np.float32).tobytes()
+
+
+class CameraTarget:
+    """The camera pass's framebuffer: primitive ID, visibility and texel footprint."""
+
+    def __init__(self, ctx, width: int, height: int):
+        self.size = (width, height)
+        self.primitive = ctx.texture(self.size, 1, dtype="u4")
+        self.visibility = ctx.texture(self.size, 1, dtype="f4")
+        self.footprint = ctx.texture(self.size, 1, dtype="f4")
+        self.depth = ctx.depth_renderbuffer(self.size)
+        self.fbo = ctx.framebuffer([self.primitive, self.visibility, self.footprint], self.depth)
+
+    def clear(self):
+        self.fbo.use()
+        self.fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+
+    def read(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(primitive_id, visibility, footprint)``, (H, W) each, row 0 on top.
+
+        ``primitive_id`` is -1 where nothing was drawn.
+        """
+        w, h = self.size
+
+        def grab(texture, dtype):
+            return np.frombuffer(texture.read(), dtype=dtype).reshape(h, w)[::-1]
+
+        prim = grab(self.primitive, np.uint32).astype(np.int64) - 1
+        return (prim.astype(np.int32), grab(self.visibility, np.float32).copy(),
+                grab(self.footprint, np.float32).copy())
+
+    def release(self):
+        for obj in (self.fbo, self.primitive, self.visibility, self.footprint, self.depth):
+            obj.release()
+
+
+def timed(ctx, draw, repetitions: int) -> dict:
+    """Run ``draw`` ``repetitions`` times, timing each with a GL timer query and the wall clock.
+
+    Returns medians and spreads in milliseconds. ``draw`` must not read anything back.
+    """
+    gpu, cpu = [], []
+    query = ctx.query(time=True)
+    for _ in range(repetitions):
+        ctx.finish()
+        start = time.perf_counter()
+        with query:
+            draw()
+            ctx.finish()  # software GL renders lazily; make the work happen inside the query
+        cpu.append((time.perf_counter() - start) * 1e3)
+        gpu.append(query.elapsed / 1e6)
+    return {"technique_gpu_ms": statistics.median(gpu), "technique_cpu_ms": statistics.median(cpu),
+            "technique_gpu_ms_min": min(gpu), "technique_gpu_ms_max": max(gpu),
+            "technique_cpu_ms_min": min(cpu), "technique_cpu_ms_max": max(cpu),
+            "repetitions": repetitions}

@@ -1,0 +1,107 @@
+// Camera pass of the shadow_map technique: primitive ID, visibility of one light, and the
+// projected size of a shadow-map texel, per pixel. Positions are camera-relative (the eye
+// is the origin). Depths are compared linearly, in scene units along the light's axis.
+#if defined VERTEX_SHADER
+in vec3 in_position;
+in vec3 in_normal;
+uniform mat4 view_proj;
+out vec3 v_position;
+out vec3 v_normal;
+void main() {
+    v_position = in_position;
+    v_normal = in_normal;
+    gl_Position = view_proj * vec4(in_position, 1.0);
+}
+#elif defined FRAGMENT_SHADER
+const int DIRECTIONAL = 0;
+const int POINT = 1;
+const int SPOT = 2;
+// Steepest receiver slope the slope-scaled bias follows (tan 84.3 deg); beyond it the
+// bias would grow without bound at grazing light.
+const float MAX_SLOPE = 10.0;
+// Largest texel footprint reported, in pixels: texels seen edge-on are unbounded.
+const float MAX_FOOTPRINT_PX = 64.0;
+
+in vec3 v_position;
+in vec3 v_normal;
+
+uniform int light_type;
+uniform vec3 light_vector;      // directional: unit direction towards the light; else position
+uniform vec3 spot_axis;         // unit direction the spot light shines in
+uniform float spot_cos;         // cosine of the cone half angle
+uniform mat4 light_view[6];     // one per face (6 for a point light's cube)
+uniform mat4 light_proj;
+uniform ivec2 tile_origin[6];   // where each face lies in the shadow-map atlas, texels
+uniform int resolution;         // texels per face side
+uniform bool perspective;
+uniform float light_near;
+uniform float light_far;
+uniform float texel_world;      // orthographic: texel size; perspective: at unit depth
+uniform float depth_bias;       // scene units
+uniform float slope_bias;       // multiples of the receiver's depth slope across a texel
+uniform float normal_offset;    // texels
+uniform int pcf;                // odd kernel width in texels
+uniform sampler2D shadow_map;   // window-space depth in [0, 1]; 1 = nothing drawn
+
+layout(location = 0) out uint out_primitive;
+layout(location = 1) out float out_visibility;
+layout(location = 2) out float out_footprint;
+
+int cube_face(vec3 d) {
+    vec3 a = abs(d);
+    if (a.x >= a.y && a.x >= a.z) return d.x >= 0.0 ? 0 : 1;
+    if (a.y >= a.z) return d.y >= 0.0 ? 2 : 3;
+    return d.z >= 0.0 ? 4 : 5;
+}
+
+float linear_depth(float window_depth) {
+    if (!perspective) return light_near + window_depth * (light_far - light_near);
+    float ndc = 2.0 * window_depth - 1.0;
+    return 2.0 * light_near * light_far / (light_far + light_near - ndc * (light_far - light_near));
+}
+
+void main() {
+    vec3 n = normalize(v_normal);
+    if (dot(n, -v_position) < 0.0) n = -n;     // the side the camera sees
+    vec3 to_light = light_type == DIRECTIONAL ? light_vector : normalize(light_vector - v_position);
+    float n_dot_l = dot(n, to_light);
+    int face = light_type == POINT ? cube_face(v_position - light_vector) : 0;
+
+    float receiver_depth = -(light_view[face] * vec4(v_position, 1.0)).z;
+    float texel = perspective ? texel_world * receiver_depth : texel_world;
+    vec3 p = v_position + n * (normal_offset * texel);
+    vec4 lv = light_view[face] * vec4(p, 1.0);
+    vec4 clip = light_proj * lv;
+    vec2 uv = (clip.xy / clip.w) * 0.5 + 0.5;
+    vec2 tc = uv * float(resolution);
+
+    // Screen-space Jacobian of texel coordinates: a texel spans 1 / sigma_min pixels.
+    vec2 jx = dFdx(tc), jy = dFdy(tc);
+    float a = dot(jx, jx), b = dot(jx, jy), c = dot(jy, jy);
+    float sigma_min_sq = 0.5 * (a + c - sqrt(max((a - c) * (a - c) + 4.0 * b * b, 0.0)));
+    float footprint = min(inversesqrt(max(sigma_min_sq, 1e-12)), MAX_FOOTPRINT_PX);
+
+    float cos_t = clamp(n_dot_l, 1e-4, 1.0);
+    float slope = min(sqrt(1.0 - cos_t * cos_t) / cos_t, MAX_SLOPE);
+    float bias = depth_bias + slope_bias * slope * texel;
+    float z_receiver = -lv.z - bias;
+
+    ivec2 centre = ivec2(floor(tc));
+    int r = pcf / 2;
+    float lit = 0.0;
+    for (int dy = -r; dy <= r; ++dy) {
+        for (int dx = -r; dx <= r; ++dx) {
+            ivec2 t = clamp(centre + ivec2(dx, dy), ivec2(0), ivec2(resolution - 1));
+            float d = texelFetch(shadow_map, t + tile_origin[face], 0).r;
+            lit += (d >= 1.0 || z_receiver <= linear_depth(d)) ? 1.0 : 0.0;
+        }
+    }
+    float visibility = lit / float(pcf * pcf);
+
+    bool receives = n_dot_l > 0.0;
+    if (light_type == SPOT) receives = receives && dot(-to_light, spot_axis) >= spot_cos;
+    out_primitive = uint(gl_PrimitiveID) + 1u;
+    out_visibility = receives ? visibility : 0.0;
+    out_footprint = footprint;
+}
+#endif

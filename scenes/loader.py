@@ -1,0 +1,619 @@
+"""Read a scene TOML file (scene-format.md, version 1) into a :class:`~scenes.model.Scene`.
+
+Validation is strict and total: every key at every depth is checked against the tables
+below, and anything the format does not define is a :class:`SceneError` naming the file,
+the key path (``lights[1].cone_half_angle``), the bad value and what would be valid.
+Geometry comes out in world space, float64, with each object's transform applied.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .errors import SceneError
+from .model import EFFECTS, Camera, Light, Material, ReferenceSettings, Scene, SceneObject, Scoring
+from .primitives import ParameterError, build_primitive
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python 3.10
+    import tomli as tomllib
+
+#: Largest accepted image side, in pixels. 16384 is the texture limit of current GPUs,
+#: so a raster technique could not render a larger frame in one pass; it also caps a frame
+#: at 16384 x 16384 pixels (about 2.7e8 rays for the reference).
+MAX_RESOLUTION_SIDE = 16384
+#: Sine of the angle below which two vectors count as parallel (camera up vs. view
+#: direction, rect light edges). 1e-6 rad is far below anything a person means on purpose,
+#: while leaving a cross product whose normalisation keeps ~10 significant digits.
+PARALLEL_SINE = 1e-6
+#: A transform matrix whose 3x3 part has a larger condition number is treated as singular:
+#: beyond 1e12 float64 keeps under four significant digits of the inverse.
+MAX_TRANSFORM_CONDITION = 1e12
+#: A triangle is degenerate (dropped) when its height over its longest edge is at most
+#: this: 1e-12 is a few thousand float64 ULPs, so only triangles that are flat to rounding
+#: error go, never a thin sliver someone modelled.
+DEGENERATE_HEIGHT_SHARE = 1e-12
+
+SCENE_NAME_PATTERN = re.compile(r"[a-z0-9_-]+")
+
+_TOP_KEYS = ("name", "description", "tags", "effects", "camera", "lights", "objects",
+             "scoring", "reference")
+_CAMERA_KEYS = ("position", "target", "up", "fov_y", "resolution", "near", "far")
+_OBJECT_KEYS = ("name", "mesh", "transform", "material", "casts_shadows")
+_MATERIAL_KEYS = ("albedo", "mirror", "reflectance")
+_TRANSFORM_KEYS = ("matrix", "scale", "rotate", "translate")
+_SCORING_KEYS = ("edge_tolerance_px", "contact_distance")
+_REFERENCE_KEYS = ("samples", "seed")
+_LIGHT_COMMON_KEYS = ("type", "intensity", "name")
+#: Keys each light type requires, beyond type / intensity / name (all are required).
+_LIGHT_KEYS = {
+    "directional": ("direction",),
+    "point": ("position",),
+    "spot": ("position", "direction", "cone_half_angle"),
+    "area": ("shape",),
+}
+_AREA_SHAPE_KEYS = {
+    "rect": ("position", "u", "v"),
+    "disk": ("position", "normal", "radius"),
+    "sphere": ("position", "radius"),
+}
+
+
+@dataclass(frozen=True)
+class _Interval:
+    """A range of valid numbers, printed the way the error messages need it."""
+
+    low: float = -math.inf
+    high: float = math.inf
+    low_open: bool = True
+    high_open: bool = True
+
+    def __contains__(self, x) -> bool:
+        above = x > self.low if self.low_open else x >= self.low
+        below = x < self.high if self.high_open else x <= self.high
+        return above and below
+
+    def __str__(self) -> str:
+        if self.high == math.inf:
+            return f"{'>' if self.low_open else '>='} {self.low:g}"
+        return (f"in {'(' if self.low_open else '['}{self.low:g}, "
+                f"{self.high:g}{')' if self.high_open else ']'}")
+
+
+_POSITIVE = _Interval(0.0)
+_NON_NEGATIVE = _Interval(0.0, low_open=False)
+_UNIT = _Interval(0.0, 1.0, low_open=False, high_open=False)
+
+
+@dataclass(frozen=True)
+class _Source:
+    """Where the data came from: the file named in messages and the folder meshes live in."""
+
+    file: str
+    folder: Path
+    allow_outside: bool
+
+    def error(self, key: str, message: str) -> SceneError:
+        return SceneError(self.file, key, message)
+
+
+def load_scene(path, *, allow_outside: bool = False) -> Scene:
+    """Read and validate one scene file.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The scene's TOML file.
+    allow_outside : bool
+        Accept ``mesh.file`` paths that resolve outside the scene file's folder
+        (the CLI's ``--allow-outside-paths``).
+
+    Raises
+    ------
+    SceneError
+        The file cannot be read, is not valid TOML, or breaks scene-format.md.
+    """
+    try:
+        with open(path, "rb") as f:
+            data = tomllib.load(f)
+    except tomllib.TOMLDecodeError as exc:
+        raise SceneError(path, "", f"invalid TOML: {exc}") from None
+    except OSError as exc:
+        raise SceneError(path, "", f"cannot read the scene file: {exc.strerror or exc}") from None
+    return parse_scene(data, path, allow_outside=allow_outside)
+
+
+def parse_scene(data: dict, path, *, allow_outside: bool = False) -> Scene:
+    """Validate already-parsed TOML data and build the scene.
+
+    Parameters
+    ----------
+    data : dict
+        The TOML document, as ``tomllib`` returns it.
+    path : str or os.PathLike or None
+        The scene file: named in every message, and relative ``mesh.file`` paths resolve
+        against its folder (the working directory when ``None``).
+    allow_outside : bool
+        Accept mesh paths that resolve outside that folder.
+
+    Raises
+    ------
+    SceneError
+        Anything that scene-format.md does not allow, naming the key path.
+    """
+    resolved = Path(path).resolve() if path is not None else None
+    src = _Source(file=str(path) if path is not None else "<scene>",
+                  folder=resolved.parent if resolved else Path.cwd().resolve(),
+                  allow_outside=allow_outside)
+    top = _table(src, data, "", _TOP_KEYS, required=("name", "camera", "lights", "objects"))
+    name = _string(src, "name", top["name"])
+    if not SCENE_NAME_PATTERN.fullmatch(name):
+        raise src.error("name", f"got {name!r}; expected an identifier of lower-case "
+                        "letters, digits, '_' and '-' ([a-z0-9_-]+)")
+    camera = _camera(src, top["camera"])
+    lights = tuple(_light(src, key, t)
+                   for key, t in _array_of_tables(src, "lights", top["lights"], "light"))
+    objects = tuple(_object(src, key, t)
+                    for key, t in _array_of_tables(src, "objects", top["objects"], "object"))
+    _check_unique_names(src, objects)
+    return Scene(
+        name=name,
+        camera=camera,
+        lights=lights,
+        objects=objects,
+        description=_string(src, "description", top.get("description", ""), empty_ok=True),
+        tags=tuple(_string_array(src, "tags", top.get("tags", []))),
+        effects=(_effects(src, top["effects"]) if "effects" in top
+                 else _inferred_effects(lights, objects)),
+        scoring=_scoring(src, top.get("scoring", {})),
+        reference=_reference(src, top.get("reference", {})),
+        source_path=resolved,
+    )
+
+
+# --- generic readers -------------------------------------------------------------------
+
+def _key(parent: str, child) -> str:
+    """Key path of ``child`` inside ``parent``: ``a.b`` for a key, ``a[3]`` for an index."""
+    if isinstance(child, int):
+        return f"{parent}[{child}]"
+    return f"{parent}.{child}" if parent else child
+
+
+def _show(value) -> str:
+    """The bad value, short enough for a one-line message."""
+    if isinstance(value, dict):
+        return "a table"
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _table(src, value, key, allowed, required=(), what="") -> dict:
+    """Check that ``value`` is a table holding only ``allowed`` keys and all ``required`` ones."""
+    if not isinstance(value, dict):
+        raise src.error(key or "(top level)", f"got {_show(value)}; expected a table")
+    for k in value:
+        if k not in allowed:
+            close = difflib.get_close_matches(k, allowed, n=1)
+            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            raise src.error(_key(key, k), f"unknown key{hint}; valid keys{what}: "
+                            f"{', '.join(allowed)}")
+    for k in required:
+        if k not in value:
+            raise src.error(_key(key, k), f"missing required key{what}")
+    return value
+
+
+def _array_of_tables(src, key, value, what):
+    """Yield ``(key path, table)`` for each element of a non-empty array of tables."""
+    if not isinstance(value, list):
+        raise src.error(key, f"got {_show(value)}; expected an array of tables "
+                        f"([[{key}]] sections)")
+    if not value:
+        raise src.error(key, f"expected at least one {what}")
+    for i, t in enumerate(value):
+        if not isinstance(t, dict):
+            raise src.error(_key(key, i), f"got {_show(t)}; expected a table")
+        yield _key(key, i), t
+
+
+def _is_number(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def _number(src, key, value, interval: _Interval | None = None) -> float:
+    """A finite number (not a bool), optionally inside ``interval``."""
+    if not _is_number(value) or not math.isfinite(value) or (interval and value not in interval):
+        expected = f"a finite number {interval}" if interval else "a finite number"
+        raise src.error(key, f"got {_show(value)}; expected {expected}")
+    return float(value)
+
+
+def _integer(src, key, value, interval: _Interval) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value not in interval:
+        raise src.error(key, f"got {_show(value)}; expected an integer {interval}")
+    return value
+
+
+def _bool(src, key, value) -> bool:
+    if not isinstance(value, bool):
+        raise src.error(key, f"got {_show(value)}; expected true or false")
+    return value
+
+
+def _string(src, key, value, empty_ok=False) -> str:
+    if not isinstance(value, str) or not (value or empty_ok):
+        raise src.error(key, f"got {_show(value)}; expected a {'' if empty_ok else 'non-empty '}"
+                        "string")
+    return value
+
+
+def _string_array(src, key, value) -> list[str]:
+    if not isinstance(value, list):
+        raise src.error(key, f"got {_show(value)}; expected an array of strings")
+    return [_string(src, _key(key, i), s) for i, s in enumerate(value)]
+
+
+def _numbers(src, key, value, n: int, interval: _Interval | None = None) -> np.ndarray:
+    """An array of ``n`` finite numbers, as float64."""
+    ok = (isinstance(value, list) and len(value) == n
+          and all(_is_number(x) and math.isfinite(x) and (not interval or x in interval)
+                  for x in value))
+    if not ok:
+        each = f" {interval}" if interval else ""
+        raise src.error(key, f"got {_show(value)}; expected an array of {n} finite numbers{each}")
+    return np.array(value, dtype=np.float64)
+
+
+def _vec3(src, key, value) -> np.ndarray:
+    return _numbers(src, key, value, 3)
+
+
+def _colour(src, key, value) -> np.ndarray:
+    return _numbers(src, key, value, 3, _UNIT)
+
+
+def _nonzero_vec3(src, key, value) -> np.ndarray:
+    v = _vec3(src, key, value)
+    if not np.any(v):
+        raise src.error(key, f"got {_show(value)}; expected a non-zero vector")
+    return v
+
+
+def _direction(src, key, value) -> np.ndarray:
+    """A non-zero vec3, normalised to unit length."""
+    v = _nonzero_vec3(src, key, value)
+    return v / np.linalg.norm(v)
+
+
+def _parallel(a: np.ndarray, b: np.ndarray) -> bool:
+    """Whether ``a`` and ``b`` (non-zero) are parallel to within :data:`PARALLEL_SINE`."""
+    sine = np.linalg.norm(np.cross(a, b)) / (np.linalg.norm(a) * np.linalg.norm(b))
+    return bool(sine < PARALLEL_SINE)
+
+
+# --- camera ----------------------------------------------------------------------------
+
+def _camera(src, value) -> Camera:
+    t = _table(src, value, "camera", _CAMERA_KEYS, required=("position", "target", "up"))
+    position = _vec3(src, "camera.position", t["position"])
+    target = _vec3(src, "camera.target", t["target"])
+    up = _nonzero_vec3(src, "camera.up", t["up"])
+    if np.array_equal(position, target):
+        raise src.error("camera.target", f"got {_show(t['target'])}, equal to camera.position; "
+                        "the camera needs a view direction")
+    if _parallel(target - position, up):
+        raise src.error("camera.up", f"got {_show(t['up'])}, parallel to target - position "
+                        f"{(target - position).tolist()}; pick an up vector across the view "
+                        "direction")
+    near = _number(src, "camera.near", t.get("near", 0.05), _POSITIVE)
+    far = _number(src, "camera.far", t.get("far", 1000.0), _POSITIVE)
+    if not near < far:
+        raise src.error("camera.far", f"got {far:g} with near = {near:g}; expected 0 < near < far")
+    return Camera(
+        position=position, target=target, up=up,
+        fov_y=_number(src, "camera.fov_y", t.get("fov_y", 45.0), _Interval(0.0, 180.0)),
+        resolution=_resolution(src, "camera.resolution", t.get("resolution", [640, 480])),
+        near=near, far=far,
+    )
+
+
+def _resolution(src, key, value) -> tuple[int, int]:
+    ok = (isinstance(value, list) and len(value) == 2
+          and all(isinstance(x, int) and not isinstance(x, bool) and x > 0 for x in value))
+    if not ok:
+        raise src.error(key, f"got {_show(value)}; expected [width, height], two integers > 0")
+    if max(value) > MAX_RESOLUTION_SIDE:
+        raise src.error(key, f"got {_show(value)}: too large; each side must be at most "
+                        f"{MAX_RESOLUTION_SIDE} pixels")
+    return int(value[0]), int(value[1])
+
+
+# --- lights ----------------------------------------------------------------------------
+
+#: How each light key is read.
+_LIGHT_READERS = {
+    "position": _vec3,
+    "direction": _direction,
+    "normal": _direction,
+    "u": _nonzero_vec3,
+    "v": _nonzero_vec3,
+    "cone_half_angle": lambda src, key, x: _number(src, key, x, _Interval(0.0, 90.0)),
+    "radius": lambda src, key, x: _number(src, key, x, _POSITIVE),
+}
+
+
+def _light(src, key, t) -> Light:
+    kind = _choice(src, _key(key, "type"), t, "type", _LIGHT_KEYS)
+    specific, what = _LIGHT_KEYS[kind], f" for a {kind} light"
+    if kind == "area":
+        shape = _choice(src, _key(key, "shape"), t, "shape", _AREA_SHAPE_KEYS)
+        specific, what = specific + _AREA_SHAPE_KEYS[shape], f" for a {shape} area light"
+    _table(src, t, key, _LIGHT_COMMON_KEYS + specific, required=specific, what=what)
+    fields = {k: _LIGHT_READERS[k](src, _key(key, k), t[k]) for k in specific if k != "shape"}
+    if kind == "area" and t["shape"] == "rect" and _parallel(fields["u"], fields["v"]):
+        raise src.error(_key(key, "v"), f"got {_show(t['v'])}, parallel to u = {_show(t['u'])}; "
+                        "a rect light needs two independent edge vectors")
+    return Light(
+        type=kind,
+        intensity=_number(src, _key(key, "intensity"), t.get("intensity", 1.0), _NON_NEGATIVE),
+        name=_string(src, _key(key, "name"), t["name"]) if "name" in t else None,
+        shape=t.get("shape"),
+        **fields,
+    )
+
+
+def _choice(src, key, table, name, options) -> str:
+    """The value of ``table[name]``, which must be one of ``options``."""
+    valid = ", ".join(map(repr, options))
+    if name not in table:
+        raise src.error(key, f"missing required key; expected one of {valid}")
+    if not isinstance(table[name], str) or table[name] not in options:
+        raise src.error(key, f"got {_show(table[name])}; expected one of {valid}")
+    return table[name]
+
+
+# --- objects ---------------------------------------------------------------------------
+
+def _object(src, key, t) -> SceneObject:
+    _table(src, t, key, _OBJECT_KEYS, required=("name", "mesh"))
+    name = _string(src, _key(key, "name"), t["name"])
+    vertices, faces, source = _mesh(src, _key(key, "mesh"), t["mesh"])
+    m = _transform(src, _key(key, "transform"), t.get("transform", {}))
+    vertices = vertices @ m[:3, :3].T + m[:3, 3]
+    if np.linalg.det(m[:3, :3]) < 0:  # a mirroring transform turns the winding inside out
+        faces = faces[:, ::-1]
+    return SceneObject(
+        name=name,
+        vertices=np.ascontiguousarray(vertices, np.float64),
+        faces=np.ascontiguousarray(faces, np.int64),
+        material=_material(src, _key(key, "material"), t.get("material", {})),
+        casts_shadows=_bool(src, _key(key, "casts_shadows"), t.get("casts_shadows", True)),
+        source=source,
+    )
+
+
+def _check_unique_names(src, objects) -> None:
+    seen = {}
+    for i, o in enumerate(objects):
+        if o.name in seen:
+            raise src.error(f"objects[{i}].name", f"got {o.name!r}, already the name of "
+                            f"objects[{seen[o.name]}]; object names must be unique")
+        seen[o.name] = i
+
+
+def _material(src, key, value) -> Material:
+    t = _table(src, value, key, _MATERIAL_KEYS)
+    return Material(
+        albedo=_colour(src, _key(key, "albedo"), t.get("albedo", [0.8, 0.8, 0.8])),
+        mirror=_bool(src, _key(key, "mirror"), t.get("mirror", False)),
+        reflectance=_number(src, _key(key, "reflectance"), t.get("reflectance", 1.0), _UNIT),
+    )
+
+
+def _mesh(src, key, value) -> tuple[np.ndarray, np.ndarray, str]:
+    """Local-frame geometry of one ``mesh`` table, and a label for messages."""
+    if not isinstance(value, dict):
+        raise src.error(key, f"got {_show(value)}; expected a table")
+    if ("primitive" in value) == ("file" in value):
+        raise src.error(key, "expected exactly one of 'primitive' or 'file'")
+    if "file" in value:
+        _table(src, value, key, ("file",), what=" for a mesh file")
+        file_key = _key(key, "file")
+        return (*_mesh_file(src, file_key, _string(src, file_key, value["file"])),
+                value["file"])
+    name = value["primitive"]
+    params = {k: v for k, v in value.items() if k != "primitive"}
+    try:
+        vertices, faces = build_primitive(name, params)
+    except ParameterError as exc:
+        raise src.error(_key(key, exc.parameter), str(exc)) from None
+    return vertices, faces, name
+
+
+def _mesh_file(src, key, name: str) -> tuple[np.ndarray, np.ndarray]:
+    path = (src.folder / name).resolve()
+    if not src.allow_outside and not path.is_relative_to(src.folder):
+        raise src.error(key, f"{name!r} resolves to {path}, outside the scene's folder "
+                        f"{src.folder}; move the mesh next to the scene, or allow it "
+                        "explicitly (--allow-outside-paths)")
+    if not path.is_file():
+        raise src.error(key, f"{name!r}: no such file ({path})")
+    try:
+        with open(path, "rb") as f:
+            f.read(1)
+    except OSError as exc:
+        raise src.error(key, f"{name!r}: cannot read {path}: {exc.strerror or exc}") from None
+    import trimesh  # deferred: only scenes that name mesh files pay for the import
+
+    try:
+        mesh = trimesh.load(path, force="mesh", process=False)
+    except Exception as exc:  # noqa: BLE001 -- trimesh's parsers raise any type on bad input
+        raise src.error(key, f"{name!r}: cannot read {path} as a mesh: "
+                        f"{type(exc).__name__}: {exc}") from None
+    faces = getattr(mesh, "faces", None)  # None: trimesh found only points
+    if faces is None or len(faces) == 0:
+        raise src.error(key, f"{name!r} contains no triangles; expected a triangle mesh "
+                        "(OBJ, PLY, STL, OFF, GLB/glTF)")
+    vertices = np.asarray(mesh.vertices, np.float64)
+    return _clean_mesh(src, key, name, vertices, np.asarray(faces, np.int64))
+
+
+def _clean_mesh(src, key, name, vertices, faces) -> tuple[np.ndarray, np.ndarray]:
+    """Validate a loaded mesh, drop degenerate triangles and unused vertices.
+
+    Parameters
+    ----------
+    vertices : (N, 3) float64
+    faces : (M, 3) int64
+
+    Returns
+    -------
+    vertices : (N', 3) float64
+        Only the vertices some kept triangle uses.
+    faces : (M', 3) int64
+        The non-degenerate triangles, re-indexed.
+    """
+    bad = ~np.isfinite(vertices).all(axis=1)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise src.error(key, f"{name!r}: vertex {i} is {vertices[i].tolist()}; every vertex "
+                        f"must be finite ({int(bad.sum())} of {len(vertices)} are not)")
+    if faces.min() < 0 or faces.max() >= len(vertices):
+        raise src.error(key, f"{name!r}: a face indexes vertex {int(faces.max())} of "
+                        f"{len(vertices)}; face indices must be in range")
+    keep = ~_degenerate(vertices[faces])
+    if not keep.any():
+        raise src.error(key, f"{name!r}: all {len(faces)} triangles are degenerate "
+                        "(zero area); expected a mesh with some area")
+    used, faces = np.unique(faces[keep], return_inverse=True)
+    return vertices[used], faces.reshape(-1, 3).astype(np.int64)
+
+
+def _degenerate(triangles: np.ndarray) -> np.ndarray:
+    """Which of ``triangles`` (T, 3, 3) have zero area to rounding error, (T,) bool."""
+    edges = triangles[:, [1, 2, 0]] - triangles  # (T, 3, 3)
+    longest = np.linalg.norm(edges, axis=2).max(axis=1)
+    twice_area = np.linalg.norm(np.cross(edges[:, 0], edges[:, 1]), axis=1)  # longest * height
+    return twice_area <= DEGENERATE_HEIGHT_SHARE * longest**2
+
+
+# --- transforms ------------------------------------------------------------------------
+
+def _transform(src, key, value) -> np.ndarray:
+    """The object's 4x4 float64 matrix: ``matrix``, or ``translate * rotate_n..1 * scale``."""
+    t = _table(src, value, key, _TRANSFORM_KEYS)
+    if "matrix" in t:
+        if len(t) > 1:
+            others = ", ".join(k for k in t if k != "matrix")
+            raise src.error(_key(key, "matrix"), f"given together with {others}; use either "
+                            "matrix alone or any of scale / rotate / translate")
+        return _matrix(src, _key(key, "matrix"), t["matrix"])
+    m = _scale(src, _key(key, "scale"), t.get("scale", 1.0))
+    for rotation in _rotations(src, _key(key, "rotate"), t.get("rotate", [])):
+        m = rotation @ m
+    translate = np.eye(4)
+    translate[:3, 3] = _vec3(src, _key(key, "translate"), t.get("translate", [0.0, 0.0, 0.0]))
+    return translate @ m
+
+
+def _matrix(src, key, value) -> np.ndarray:
+    ok = isinstance(value, list) and len(value) == 4 and all(
+        isinstance(row, list) and len(row) == 4
+        and all(_is_number(x) and math.isfinite(x) for x in row) for row in value)
+    if not ok:
+        raise src.error(key, f"got {_show(value)}; expected 4 rows of 4 finite numbers "
+                        "(row-major)")
+    m = np.array(value, dtype=np.float64)
+    if not np.array_equal(m[3], [0.0, 0.0, 0.0, 1.0]):
+        raise src.error(key, f"last row is {m[3].tolist()}; expected [0, 0, 0, 1] (an affine "
+                        "transform)")
+    if np.linalg.cond(m[:3, :3]) > MAX_TRANSFORM_CONDITION:
+        raise src.error(key, f"got {_show(value)}; the matrix is singular (not invertible)")
+    return m
+
+
+def _scale(src, key, value) -> np.ndarray:
+    if _is_number(value):
+        factors = np.full(3, _number(src, key, value))
+    elif isinstance(value, list):
+        factors = _vec3(src, key, value)
+    else:
+        raise src.error(key, f"got {_show(value)}; expected a number or an array of 3 numbers")
+    if not np.all(factors):
+        raise src.error(key, f"got {_show(value)}; scale factors must be non-zero")
+    return np.diag([*factors, 1.0])
+
+
+def _rotations(src, key, value):
+    """Yield one 4x4 rotation per ``[axis_x, axis_y, axis_z, degrees]`` entry, in order."""
+    if not isinstance(value, list):
+        raise src.error(key, f"got {_show(value)}; expected an array of "
+                        "[axis_x, axis_y, axis_z, degrees] arrays")
+    for i, entry in enumerate(value):
+        k = _key(key, i)
+        axis_angle = _numbers(src, k, entry, 4)
+        axis = axis_angle[:3]
+        if not np.any(axis):
+            raise src.error(k, f"got {_show(entry)}; the rotation axis must be non-zero")
+        yield _axis_angle_matrix(axis / np.linalg.norm(axis), math.radians(axis_angle[3]))
+
+
+def _axis_angle_matrix(axis: np.ndarray, angle: float) -> np.ndarray:
+    """Right-handed rotation by ``angle`` radians about unit ``axis``, as a 4x4 matrix."""
+    x, y, z = axis
+    c, s = math.cos(angle), math.sin(angle)
+    cross = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+    m = np.eye(4)
+    m[:3, :3] = c * np.eye(3) + s * cross + (1.0 - c) * np.outer(axis, axis)
+    return m
+
+
+# --- effects, scoring, reference -------------------------------------------------------
+
+def _effects(src, value) -> tuple[str, ...]:
+    names = _string_array(src, "effects", value)
+    for i, e in enumerate(names):
+        if e not in EFFECTS:
+            raise src.error(f"effects[{i}]", f"got {e!r}; expected one of {', '.join(EFFECTS)}")
+        if e in names[:i]:
+            raise src.error(f"effects[{i}]", f"{e!r} is listed twice")
+    return tuple(e for e in EFFECTS if e in names)
+
+
+def _inferred_effects(lights, objects) -> tuple[str, ...]:
+    """Effects implied by the scene when ``effects`` is omitted (scene-format.md)."""
+    present = {
+        "hard_shadows": any(not light.is_area for light in lights),
+        "soft_shadows": any(light.is_area for light in lights),
+        "planar_reflections": any(o.material.mirror for o in objects),
+    }
+    return tuple(e for e in EFFECTS if present[e])
+
+
+def _scoring(src, value) -> Scoring:
+    t = _table(src, value, "scoring", _SCORING_KEYS)
+    defaults = Scoring()
+    return Scoring(
+        edge_tolerance_px=_number(src, "scoring.edge_tolerance_px",
+                                  t.get("edge_tolerance_px", defaults.edge_tolerance_px),
+                                  _POSITIVE),
+        contact_distance=(_number(src, "scoring.contact_distance", t["contact_distance"],
+                                  _POSITIVE) if "contact_distance" in t else None),
+    )
+
+
+def _reference(src, value) -> ReferenceSettings:
+    t = _table(src, value, "reference", _REFERENCE_KEYS)
+    return ReferenceSettings(
+        samples=(_integer(src, "reference.samples", t["samples"], _POSITIVE)
+                 if "samples" in t else None),
+        seed=_integer(src, "reference.seed", t.get("seed", 0), _NON_NEGATIVE),
+    )

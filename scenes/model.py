@@ -1,0 +1,251 @@
+"""The in-memory scene: what the loader produces and every other package consumes.
+
+All geometry is stored in world space, float64, with the object's transform already
+applied. Consumers that need float32 (Embree, OpenGL) take it through
+:meth:`Scene.camera_relative_soup`, which rebases around the camera in float64 first so
+that scenes far from the origin keep their precision.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+#: Default contact distance ``g`` as a share of the scene's bounding-box diagonal (metrics.md).
+CONTACT_DISTANCE_SHARE = 0.02
+#: Default edge tolerance ``w`` in pixels (metrics.md).
+EDGE_TOLERANCE_PX = 1.5
+
+EFFECTS = ("hard_shadows", "soft_shadows", "planar_reflections")
+HARD_LIGHT_TYPES = ("directional", "point", "spot")
+
+
+def unit(v) -> np.ndarray:
+    """Return ``v`` as a float64 unit vector."""
+    v = np.asarray(v, dtype=np.float64)
+    return v / np.linalg.norm(v)
+
+
+@dataclass(frozen=True, eq=False)
+class Camera:
+    """Pinhole camera with the pixel convention of scene-format.md."""
+
+    position: np.ndarray
+    target: np.ndarray
+    up: np.ndarray
+    fov_y: float = 45.0
+    resolution: tuple[int, int] = (640, 480)  # (width, height)
+    near: float = 0.05
+    far: float = 1000.0
+
+    @property
+    def width(self) -> int:
+        return int(self.resolution[0])
+
+    @property
+    def height(self) -> int:
+        return int(self.resolution[1])
+
+    @property
+    def aspect(self) -> float:
+        return self.width / self.height
+
+    def basis(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Forward, right and true-up unit vectors ``(f, r, u)``, float64."""
+        f = unit(np.asarray(self.target, np.float64) - np.asarray(self.position, np.float64))
+        r = unit(np.cross(f, self.up))
+        u = np.cross(r, f)
+        return f, r, u
+
+    def ray_directions(self) -> np.ndarray:
+        """Primary ray directions.
+
+        Returns
+        -------
+        directions : (H, W, 3) float64
+            Unit direction of the ray through the centre of pixel (column i, row j),
+            row 0 at the top, exactly as scene-format.md defines it.
+        """
+        w, h = self.width, self.height
+        f, r, u = self.basis()
+        t = np.tan(np.radians(self.fov_y) / 2.0)
+        x = 2.0 * (np.arange(w, dtype=np.float64) + 0.5) / w - 1.0
+        y = 1.0 - 2.0 * (np.arange(h, dtype=np.float64) + 0.5) / h
+        d = (f[None, None, :]
+             + (x[None, :, None] * t * self.aspect) * r[None, None, :]
+             + (y[:, None, None] * t) * u[None, None, :])
+        return d / np.linalg.norm(d, axis=-1, keepdims=True)
+
+    def view_matrix(self) -> np.ndarray:
+        """Camera-relative view matrix (rotation only; the eye is the origin), float64 4x4."""
+        f, r, u = self.basis()
+        m = np.eye(4)
+        m[0, :3], m[1, :3], m[2, :3] = r, u, -f
+        return m
+
+    def projection_matrix(self) -> np.ndarray:
+        """The standard OpenGL perspective matrix for ``fov_y``, aspect, near and far."""
+        t = np.tan(np.radians(self.fov_y) / 2.0)
+        n, fa = self.near, self.far
+        m = np.zeros((4, 4))
+        m[0, 0] = 1.0 / (t * self.aspect)
+        m[1, 1] = 1.0 / t
+        m[2, 2] = -(fa + n) / (fa - n)
+        m[2, 3] = -2.0 * fa * n / (fa - n)
+        m[3, 2] = -1.0
+        return m
+
+
+@dataclass(frozen=True, eq=False)
+class Light:
+    """One light. Fields that a type does not use are ``None``."""
+
+    type: str  # "directional" | "point" | "spot" | "area"
+    intensity: float = 1.0
+    name: str | None = None
+    position: np.ndarray | None = None
+    direction: np.ndarray | None = None  # direction the light travels, unit length
+    cone_half_angle: float | None = None  # degrees, spot only
+    shape: str | None = None  # area only: "rect" | "disk" | "sphere"
+    u: np.ndarray | None = None  # rect: full edge vectors
+    v: np.ndarray | None = None
+    normal: np.ndarray | None = None  # disk: emitting side, unit length
+    radius: float | None = None  # disk, sphere
+
+    @property
+    def is_area(self) -> bool:
+        return self.type == "area"
+
+    @property
+    def label(self) -> str:
+        return self.name or self.type
+
+
+@dataclass(frozen=True, eq=False)
+class Material:
+    albedo: np.ndarray = field(default_factory=lambda: np.array([0.8, 0.8, 0.8]))
+    mirror: bool = False
+    reflectance: float = 1.0
+
+
+@dataclass(frozen=True, eq=False)
+class SceneObject:
+    """A triangle mesh placed in the world."""
+
+    name: str
+    vertices: np.ndarray  # (N, 3) float64, world space
+    faces: np.ndarray  # (M, 3) int64
+    material: Material = field(default_factory=Material)
+    casts_shadows: bool = True
+    source: str = ""  # primitive name or mesh file path, for messages
+
+
+@dataclass(frozen=True)
+class Scoring:
+    edge_tolerance_px: float = EDGE_TOLERANCE_PX
+    contact_distance: float | None = None  # None: CONTACT_DISTANCE_SHARE of the diagonal
+
+
+@dataclass(frozen=True)
+class ReferenceSettings:
+    samples: int | None = None  # area lights only
+    seed: int = 0
+
+
+@dataclass(frozen=True, eq=False)
+class TriangleSoup:
+    """All triangles of a scene, camera-relative, in one array.
+
+    The global index of a triangle in ``triangles`` is the primitive ID that both the
+    reference (Embree ``primID``) and the raster passes (``gl_PrimitiveID`` of one draw
+    call) report, so their pictures can be compared pixel by pixel.
+    """
+
+    triangles: np.ndarray  # (T, 3, 3) float32, camera-relative positions
+    normals: np.ndarray  # (T, 3) float32, unit geometric normals (winding order)
+    object_index: np.ndarray  # (T,) int32, index into Scene.objects
+    casts_shadows: np.ndarray  # (T,) bool
+    origin: np.ndarray  # (3,) float64, world position of the soup's origin (the camera)
+
+    @property
+    def caster_triangles(self) -> np.ndarray:
+        return self.triangles[self.casts_shadows]
+
+
+@dataclass(frozen=True, eq=False)
+class Scene:
+    name: str
+    camera: Camera
+    lights: tuple[Light, ...]
+    objects: tuple[SceneObject, ...]
+    description: str = ""
+    tags: tuple[str, ...] = ()
+    effects: tuple[str, ...] = ("hard_shadows",)
+    scoring: Scoring = field(default_factory=Scoring)
+    reference: ReferenceSettings = field(default_factory=ReferenceSettings)
+    source_path: Path | None = None
+
+    def bounds(self) -> np.ndarray:
+        """World-space axis-aligned bounds of all geometry, (2, 3) float64."""
+        v = np.concatenate([o.vertices for o in self.objects])
+        return np.stack([v.min(axis=0), v.max(axis=0)])
+
+    @property
+    def diagonal(self) -> float:
+        lo, hi = self.bounds()
+        return float(np.linalg.norm(hi - lo))
+
+    @property
+    def contact_distance(self) -> float:
+        """The contact distance ``g`` of metrics.md, in scene units."""
+        if self.scoring.contact_distance is not None:
+            return float(self.scoring.contact_distance)
+        return CONTACT_DISTANCE_SHARE * self.diagonal
+
+    @property
+    def triangle_count(self) -> int:
+        return int(sum(len(o.faces) for o in self.objects))
+
+    def camera_relative_soup(self) -> TriangleSoup:
+        """Every triangle, rebased around the camera in float64, then stored as float32."""
+        origin = np.asarray(self.camera.position, dtype=np.float64)
+        tris, obj, casts = [], [], []
+        for k, o in enumerate(self.objects):
+            t = o.vertices[o.faces] - origin  # float64 subtraction before rounding
+            tris.append(t)
+            obj.append(np.full(len(t), k, np.int32))
+            casts.append(np.full(len(t), o.casts_shadows, bool))
+        tri64 = np.concatenate(tris)
+        n = np.cross(tri64[:, 1] - tri64[:, 0], tri64[:, 2] - tri64[:, 0])
+        length = np.linalg.norm(n, axis=1, keepdims=True)
+        n = np.divide(n, length, out=np.zeros_like(n), where=length > 0)
+        return TriangleSoup(
+            triangles=tri64.astype(np.float32),
+            normals=n.astype(np.float32),
+            object_index=np.concatenate(obj),
+            casts_shadows=np.concatenate(casts),
+            origin=origin,
+        )
+
+    def content_hash(self) -> str:
+        """SHA-256 over everything that affects a rendered or traced frame."""
+        h = hashlib.sha256()
+        c = self.camera
+        for a in (c.position, c.target, c.up):
+            h.update(np.asarray(a, np.float64).tobytes())
+        h.update(repr((c.fov_y, tuple(c.resolution), c.near, c.far)).encode())
+        for light in self.lights:
+            for k, val in sorted(vars(light).items()):
+                h.update(k.encode())
+                h.update(np.asarray(val, np.float64).tobytes() if isinstance(val, np.ndarray)
+                         else repr(val).encode())
+        for o in self.objects:
+            h.update(o.name.encode())
+            h.update(np.ascontiguousarray(o.vertices, np.float64).tobytes())
+            h.update(np.ascontiguousarray(o.faces, np.int64).tobytes())
+            h.update(repr((o.casts_shadows, o.material.mirror, o.material.reflectance)).encode())
+        h.update(repr((self.effects, self.scoring, self.reference)).encode())
+        return h.hexdigest()
