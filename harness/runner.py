@@ -103,20 +103,15 @@ def release_worker_state() -> None:
     _memo.clear()
 
 
-def run_case(task: CaseTask) -> dict:
-    """Render, score and write the artifacts of one case; return its results.json record."""
-    scene, frame, gpu_scene = _scene_state(task)
-    ctx = gpu_scene.ctx
-    technique = registry.get(task.technique.name)()
-    result = technique.render(ctx, gpu_scene, task.light, task.technique.params, task.repetitions)
-    cid = case_id(scene.name, task.light, task.technique)
-    lv = frame.lights[task.light]
+def score(scene, frame, light: int, result) -> tuple[dict, np.ndarray]:
+    """Hard-shadow metrics and the error-class map of a technique's result for one light."""
+    lv = frame.lights[light]
     tolerance = np.full(lv.visibility.shape, scene.scoring.edge_tolerance_px, np.float32)
     if result.texel_footprint_px is not None:
         # Never below the scene's tolerance: a sub-pixel texel would otherwise make the
         # camera's own pixel-level sampling of an edge count as acne or peter-panning.
         tolerance = np.maximum(tolerance, np.nan_to_num(result.texel_footprint_px))
-    values, classes = metrics.score_hard_shadows(metrics.HardShadowInputs(
+    return metrics.score_hard_shadows(metrics.HardShadowInputs(
         reference_visibility=lv.visibility,
         technique_visibility=result.visibility,
         scored=frame.hit & lv.receives,
@@ -125,6 +120,17 @@ def run_case(task: CaseTask) -> dict:
         edge_tolerance_px=tolerance,
         contact_distance=scene.contact_distance,
     ))
+
+
+def run_case(task: CaseTask) -> dict:
+    """Render, score and write the artifacts of one case; return its results.json record."""
+    scene, frame, gpu_scene = _scene_state(task)
+    ctx = gpu_scene.ctx
+    technique = registry.get(task.technique.name)()
+    result = technique.render(ctx, gpu_scene, task.light, task.technique.params, task.repetitions)
+    cid = case_id(scene.name, task.light, task.technique)
+    lv = frame.lights[task.light]
+    values, classes = score(scene, frame, task.light, result)
     out = Path(task.out_dir)
     scene_dir = Path("cases") / scene.name
     light_dir = scene_dir / f"light{task.light}"

@@ -26,3 +26,117 @@ def respecify_depth32f(texture) -> None:
 
 def max_texture_size() -> int:
     return int(GL.glGetIntegerv(GL.GL_MAX_TEXTURE_SIZE))
+
+
+# --- Stencil (shadow volumes) -------------------------------------------------------------
+
+#: Stencil operations by name, as the shadow-volume passes ask for them.
+STENCIL_OPS = {"keep": GL.GL_KEEP, "zero": GL.GL_ZERO, "replace": GL.GL_REPLACE,
+               "incr_wrap": GL.GL_INCR_WRAP, "decr_wrap": GL.GL_DECR_WRAP}
+#: Stencil comparison functions by name.
+STENCIL_FUNCS = {"always": GL.GL_ALWAYS, "never": GL.GL_NEVER, "equal": GL.GL_EQUAL,
+                 "notequal": GL.GL_NOTEQUAL, "less": GL.GL_LESS, "greater": GL.GL_GREATER}
+#: All 8 bits of a DEPTH24_STENCIL8 stencil: counts wrap modulo 256.
+STENCIL_ALL_BITS = 0xFF
+
+
+class FramebufferIncompleteError(RuntimeError):
+    """A framebuffer built here is not complete; the message gives GL's status code."""
+
+
+def respecify_depth24_stencil8(texture) -> None:
+    """Give a moderngl depth texture GL_DEPTH24_STENCIL8 storage of the same size.
+
+    The wrapped ``glTexImage2D`` rejects ``GL_UNSIGNED_INT_24_8``; the raw entry point
+    takes it (platform notes).
+    """
+    w, h = texture.size
+    GL.glBindTexture(GL.GL_TEXTURE_2D, texture.glo)
+    _raw.glTexImage2D(GL.GL_TEXTURE_2D, 0, GL.GL_DEPTH24_STENCIL8, w, h, 0,
+                      GL.GL_DEPTH_STENCIL, GL.GL_UNSIGNED_INT_24_8, None)
+    GL.glBindTexture(GL.GL_TEXTURE_2D, 0)
+
+
+def attach_depth_stencil(fbo, texture) -> None:
+    """Attach a DEPTH24_STENCIL8 ``texture`` to moderngl framebuffer ``fbo`` at
+    GL_DEPTH_STENCIL_ATTACHMENT (moderngl attaches depth textures at depth only).
+
+    Raises
+    ------
+    FramebufferIncompleteError
+        When GL reports the framebuffer incomplete afterwards.
+    """
+    previous = int(GL.glGetIntegerv(GL.GL_DRAW_FRAMEBUFFER_BINDING))
+    GL.glBindFramebuffer(GL.GL_FRAMEBUFFER, fbo.glo)
+    try:
+        GL.glFramebufferTexture2D(GL.GL_FRAMEBUFFER, GL.GL_DEPTH_STENCIL_ATTACHMENT,
+                                  GL.GL_TEXTURE_2D, texture.glo, 0)
+        status = int(GL.glCheckFramebufferStatus(GL.GL_FRAMEBUFFER))
+    finally:
+        GL.glBindFramebuffer(GL.GL_FRAMEBUFFER, previous)
+    if status != GL.GL_FRAMEBUFFER_COMPLETE:
+        raise FramebufferIncompleteError(
+            f"depth-stencil framebuffer incomplete (status 0x{status:04x})")
+
+
+def clear_stencil(value: int = 0) -> None:
+    """Clear the stencil of the bound framebuffer to ``value`` (all bits writable)."""
+    GL.glStencilMask(STENCIL_ALL_BITS)
+    GL.glClearStencil(int(value))
+    GL.glClear(GL.GL_STENCIL_BUFFER_BIT)
+
+
+def enable_stencil(func: str = "always", ref: int = 0, write_mask: int = STENCIL_ALL_BITS,
+                   front: tuple[str, str, str] = ("keep", "keep", "keep"),
+                   back: tuple[str, str, str] | None = None) -> None:
+    """Enable the stencil test with two-sided operations.
+
+    Parameters
+    ----------
+    func, ref
+        Comparison (a key of ``STENCIL_FUNCS``) of ``ref`` against the stored value.
+    write_mask : int
+        Stencil bits the operations may change.
+    front, back : (stencil_fail, depth_fail, depth_pass), keys of ``STENCIL_OPS``
+        Operations for front- and back-facing fragments; ``back=None`` uses ``front``.
+    """
+    back = front if back is None else back
+    GL.glEnable(GL.GL_STENCIL_TEST)
+    GL.glStencilFunc(STENCIL_FUNCS[func], int(ref), STENCIL_ALL_BITS)
+    GL.glStencilMask(int(write_mask))
+    GL.glStencilOpSeparate(GL.GL_FRONT, *(STENCIL_OPS[op] for op in front))
+    GL.glStencilOpSeparate(GL.GL_BACK, *(STENCIL_OPS[op] for op in back))
+
+
+def disable_stencil() -> None:
+    """Disable the stencil test and restore GL's default stencil state."""
+    GL.glStencilFunc(GL.GL_ALWAYS, 0, STENCIL_ALL_BITS)
+    GL.glStencilOp(GL.GL_KEEP, GL.GL_KEEP, GL.GL_KEEP)
+    GL.glStencilMask(STENCIL_ALL_BITS)
+    GL.glDisable(GL.GL_STENCIL_TEST)
+
+
+def read_stencil(fbo, size: tuple[int, int]):
+    """The stencil values of ``fbo``.
+
+    Parameters
+    ----------
+    size : (width, height)
+
+    Returns
+    -------
+    stencil : (H, W) uint8
+        Row 0 on top.
+    """
+    import numpy as np
+
+    w, h = size
+    previous = int(GL.glGetIntegerv(GL.GL_READ_FRAMEBUFFER_BINDING))
+    GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, fbo.glo)
+    try:
+        GL.glPixelStorei(GL.GL_PACK_ALIGNMENT, 1)
+        data = GL.glReadPixels(0, 0, w, h, GL.GL_STENCIL_INDEX, GL.GL_UNSIGNED_BYTE)
+    finally:
+        GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, previous)
+    raw = data if isinstance(data, (bytes, bytearray)) else np.asarray(data).tobytes()
+    return np.frombuffer(raw, np.uint8).reshape(h, w)[::-1].copy()

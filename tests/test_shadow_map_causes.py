@@ -1,0 +1,123 @@
+"""One cause at a time: each shadow-map failure shows up as its own error class."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from harness.runner import score
+from scenes.model import Light, unit
+from tests.helpers import agreement, builtin, reference_frame, render
+
+NO_BIAS = dict(depth_bias=0.0, slope_bias=0.0, normal_offset=0.0)
+
+
+def _case(ctx, scene, frame=None, light=0, **params):
+    frame = frame or reference_frame(scene)
+    result = render(ctx, scene, light=light, **params)
+    metrics, classes = score(scene, frame, light, result)
+    return metrics, classes, result
+
+
+def test_lone_plane_without_bias_shows_acne_and_nothing_else(ctx):
+    scene = builtin("grazing_plane", 320, 240)
+    m, _, _ = _case(ctx, scene, **NO_BIAS)
+    assert m["acne_rate"] > 0.05
+    assert m["aliasing_rate"] == 0.0
+    assert m["false_shadow_rate"] == m["acne_rate"]
+    # Nothing can shadow a lone plane: the rates over shadowed pixels have no denominator.
+    assert m["peter_panning_rate"] is None and m["light_leak_rate"] is None
+
+
+def test_lone_plane_with_the_default_bias_has_no_acne(ctx):
+    m, _, _ = _case(ctx, builtin("grazing_plane", 320, 240))
+    assert m["acne_rate"] == 0.0
+
+
+def test_large_depth_bias_detaches_the_shadow_and_the_gap_grows(ctx):
+    """The map holds the cube's back faces (``cull=front``, the usual acne fix), so a
+    ground point next to the cube compares against the face it touches: the bias shows
+    as a gap of about its own size. (With front faces in the map a solid cube only
+    detaches once the bias exceeds its thickness.)"""
+    scene = builtin("contact_box", 320, 240)
+    frame = reference_frame(scene)
+    gaps, rates = [], []
+    biases = (0.05, 0.1, 0.2, 0.4)
+    for bias in biases:
+        m, _, _ = _case(ctx, scene, frame, resolution=2048, depth_bias=bias, slope_bias=0.0,
+                        normal_offset=0.0, cull="front")
+        gaps.append(m["peter_panning_gap"])
+        rates.append(m["peter_panning_rate"])
+        assert m["acne_rate"] == 0.0
+    print("peter_panning_gap", gaps, "rate", rates)
+    assert rates[0] > 0.01
+    assert all(a < b for a, b in zip(gaps, gaps[1:]))
+    assert all(a < b for a, b in zip(rates, rates[1:]))
+    # The gap is the bias itself, seen along the shadow ray (up to a texel).
+    np.testing.assert_allclose(gaps, biases, rtol=0.1)
+
+
+def test_aliasing_shrinks_as_resolution_grows(ctx):
+    scene = builtin("contact_box", 320, 240)
+    frame = reference_frame(scene)
+    rates = []
+    for res in (64, 128, 256, 512, 1024):
+        m, _, _ = _case(ctx, scene, frame, resolution=res)
+        rates.append(m["aliasing_rate"])
+        assert m["acne_rate"] < 0.001 and m["light_leak_rate"] < 0.001
+    print("aliasing_rate by resolution", rates)
+    assert rates[0] > 0.005
+    assert all(a > b for a, b in zip(rates, rates[1:]))
+
+
+def test_a_single_sided_caster_missed_by_the_map_is_a_light_leak(ctx):
+    scene = builtin("fence", 320, 240)
+    frame = reference_frame(scene)
+    missed, _, _ = _case(ctx, scene, frame, cull="front")
+    drawn, _, _ = _case(ctx, scene, frame, cull="none")
+    print("light_leak_rate cull=front", missed["light_leak_rate"], "none", drawn["light_leak_rate"])
+    assert missed["light_leak_rate"] > 0.2
+    assert drawn["light_leak_rate"] < 0.002
+
+
+CONTACT_LIGHTS = {
+    "directional": Light("directional", direction=unit([0.9, 0.35, -0.7])),
+    "spot": Light("spot", position=np.array([-1.5, -1.2, 3.5]), direction=unit([0.5, 0.4, -1.0]),
+                  cone_half_angle=40.0),
+    "point": Light("point", position=np.array([-1.2, -0.9, 2.2])),
+}
+
+#: The tuned configuration: a fine map and the default slope-scaled and normal-offset bias.
+GOOD = dict(resolution=4096, pcf=1)
+
+
+@pytest.mark.parametrize("kind", list(CONTACT_LIGHTS))
+def test_a_good_configuration_agrees_with_the_reference(ctx, kind):
+    scene = dataclasses.replace(builtin("contact_box", 320, 240), lights=(CONTACT_LIGHTS[kind],))
+    frame = reference_frame(scene)
+    lv = frame.lights[0]
+    assert (lv.visibility[lv.receives] == 0).sum() > 1000  # there is a shadow to get right
+    params = dict(GOOD, resolution=2048) if kind == "point" else GOOD
+    result = render(ctx, scene, **params)
+    share = agreement(frame, result)
+    print(f"{kind}: agreement {share:.5f}")
+    assert share >= 0.99
+
+
+def test_depth32f_maps_work_for_every_light_type(ctx):
+    scene = builtin("contact_box", 320, 240)
+    for kind, light in CONTACT_LIGHTS.items():
+        one = dataclasses.replace(scene, lights=(light,))
+        share = agreement(reference_frame(one), render(ctx, one, resolution=2048,
+                                                        depth_format="depth32f"))
+        assert share >= 0.99, kind
+
+
+def test_pcf_reports_fractional_visibility(ctx):
+    scene = builtin("contact_box", 160, 120)
+    result = render(ctx, scene, resolution=256, pcf=5)
+    v = result.visibility
+    assert np.any((v > 0.0) & (v < 1.0))
+    assert v.min() >= 0.0 and v.max() <= 1.0
