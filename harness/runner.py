@@ -239,7 +239,8 @@ def run(plan: Plan, out_dir: Path, *, jobs: int = 1, cache_dir: Path | None = No
             statuses = {}
             for target, scene in loaded.items():
                 progress("reference", scene.name)
-                statuses[scene.name] = reference.frame(scene).cache["status"]
+                status = reference.frame(scene).cache["status"]
+                statuses[scene.name] = status if use_cache else "off"
         finally:
             if pool is not None:
                 pool.shutdown()

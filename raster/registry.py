@@ -154,12 +154,16 @@ def get(name: str) -> type[Technique]:
 
 
 def parse_spec(spec: str) -> tuple[str, dict]:
-    """``"shadow_map:resolution=512,depth_bias=0.05"`` -> ``("shadow_map", {...})`` (raw strings)."""
+    """``"shadow_map:resolution=512,depth_bias=0.05"`` -> ``("shadow_map", {...})`` (raw strings).
+
+    A value ``a|b|c`` is a list, which a sweep expands (as a list does in a suite file).
+    """
     name, _, rest = spec.partition(":")
     params = {}
     for item in filter(None, (s.strip() for s in rest.split(","))):
         key, eq, value = item.partition("=")
         if not eq or not key.strip():
             raise TechniqueError(f"technique {name}: {item!r} is not key=value")
-        params[key.strip()] = value.strip()
+        value = value.strip()
+        params[key.strip()] = [v.strip() for v in value.split("|")] if "|" in value else value
     return name.strip(), params
