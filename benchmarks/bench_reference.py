@@ -50,7 +50,7 @@ import numpy as np
 
 import scenes
 from reference import Reference, make_pool
-from reference import embree
+from reference import embree, parallel
 from reference.frame import offset_origins, receives_light
 
 #: The scene measured: the largest built-in mesh with a single hard light.
@@ -150,11 +150,7 @@ def warm_pool(pool, workers: int) -> None:
     A ``ProcessPoolExecutor`` starts a process per submitted task while none is idle, so
     ``workers`` tasks submitted at once start them all.
     """
-    triangle = np.array([[[0, 0, 1], [1, 0, 1], [0, 1, 1]]], np.float32)
-    ray = np.zeros((1, 3), np.float32)
-    down = np.array([[0, 0, 1]], np.float32)
-    tfar = np.full(1, np.inf, np.float32)
-    futures = [pool.submit(embree._intersect_chunk, "warm-up", triangle, ray, down, tfar)
+    futures = [pool.submit(parallel.casters_for, scenes.resolve_scene("contact_box"))
                for _ in range(workers)]
     for future in futures:
         future.result()
@@ -227,7 +223,8 @@ def main(argv=None) -> None:
           f"{pooled['primary']} primary + {pooled['shadow']} shadow rays; "
           f"best of {args.repeats}")
     print(f"{workers} worker processes (CPU affinity); {os.cpu_count()} CPUs; "
-          f"{platform.processor() or platform.machine()}; chunk {embree.CHUNK_RAYS} rays")
+          f"{platform.processor() or platform.machine()}; "
+          f"{workers * parallel.BANDS_PER_WORKER} row bands")
     if bare["rays"] != pooled["rays"]:
         print(f"warning: the bare loop cast {bare['rays']} rays, the reference {pooled['rays']}")
     print()

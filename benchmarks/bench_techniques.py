@@ -92,7 +92,8 @@ def print_table(scene_target: str, records) -> None:
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--scenes", nargs="+", default=list(DEFAULT_SCENES),
-                        help=f"built-in scenes or scene files (default: {' '.join(DEFAULT_SCENES)})")
+                        help="built-in scenes or scene files "
+                        f"(default: {' '.join(DEFAULT_SCENES)})")
     parser.add_argument("--resolutions", nargs="+", type=int, default=list(DEFAULT_RESOLUTIONS),
                         help="shadow-map resolutions (default: 512 1024 2048 4096)")
     parser.add_argument("--pcf", nargs="+", type=int, default=list(DEFAULT_PCF),

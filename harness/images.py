@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -18,11 +19,19 @@ class ImageError(UserError):
 def _write(path: Path, array: np.ndarray, fmt) -> None:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
-    buf = oiio.ImageBuf(np.ascontiguousarray(array))
-    if not buf.write(str(tmp), fmt):
-        raise OSError(f"{path}: cannot write image: {buf.geterror()}")
-    os.replace(tmp, path)
+    # A unique temporary name beside the target (keeping the extension, which tells
+    # OpenImageIO the format), renamed into place: concurrent writers never collide and a
+    # reader never sees half a file.
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}-", suffix=path.suffix)
+    os.close(fd)
+    try:
+        buf = oiio.ImageBuf(np.ascontiguousarray(array))
+        if not buf.write(tmp, fmt):
+            raise OSError(f"{path}: cannot write image: {buf.geterror()}")
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
 
 
 def write_exr(path, array: np.ndarray) -> None:

@@ -27,7 +27,6 @@ from raster import registry
 from raster.context import describe, get_context
 from raster.gpu_scene import GPUScene
 from reference import Reference, ReferenceCache, make_pool
-from scenes.model import HARD_LIGHT_TYPES
 
 from . import images, metrics
 from .results import SCHEMA_VERSION, write_results
@@ -62,10 +61,7 @@ class CaseTask:
     out_dir: str
     cache_dir: str
     repetitions: int
-
-    @property
-    def effect(self) -> str:
-        return "hard_shadows"
+    effect: str = "hard_shadows"
 
 
 def params_hash(config: TechniqueConfig) -> str:
@@ -122,6 +118,21 @@ def score(scene, frame, light: int, result) -> tuple[dict, np.ndarray]:
     ))
 
 
+def _score_hard_case(scene, frame, light, result):
+    values, classes = score(scene, frame, light, result)
+    return values, metrics.error_class_image(classes)
+
+
+#: Effect -> ``scorer(scene, frame, light, result) -> (metrics, error image (H, W, 3) uint8)``.
+SCORERS = {"hard_shadows": _score_hard_case}
+
+
+def case_effect(scene, light) -> str | None:
+    """The effect a light's cases score, or None when the scene does not simulate it."""
+    effect = "soft_shadows" if light.is_area else "hard_shadows"
+    return effect if effect in scene.effects and effect in SCORERS else None
+
+
 def run_case(task: CaseTask) -> dict:
     """Render, score and write the artifacts of one case; return its results.json record."""
     scene, frame, gpu_scene = _scene_state(task)
@@ -130,7 +141,7 @@ def run_case(task: CaseTask) -> dict:
     result = technique.render(ctx, gpu_scene, task.light, task.technique.params, task.repetitions)
     cid = case_id(scene.name, task.light, task.technique)
     lv = frame.lights[task.light]
-    values, classes = score(scene, frame, task.light, result)
+    values, error_image = SCORERS[task.effect](scene, frame, task.light, result)
     out = Path(task.out_dir)
     scene_dir = Path("cases") / scene.name
     light_dir = scene_dir / f"light{task.light}"
@@ -147,7 +158,7 @@ def run_case(task: CaseTask) -> dict:
         images.write_exr(out / artifacts["reference_visibility"], lv.visibility)
     technique_vis = np.where(frame.hit | (result.primitive_id >= 0), result.visibility, np.nan)
     images.write_exr(out / artifacts["technique_visibility"], technique_vis)
-    images.write_png(out / artifacts["error_classes"], metrics.error_class_image(classes))
+    images.write_png(out / artifacts["error_classes"], error_image)
     if result.texel_footprint_px is not None:
         artifacts["texel_footprint"] = str(case_dir / "texel_footprint.exr")
         images.write_exr(out / artifacts["texel_footprint"], result.texel_footprint_px)
@@ -196,12 +207,13 @@ def plan_tasks(plan: Plan, loaded: dict, out_dir: Path, cache_dir: Path,
     for target in plan.scene_targets:
         scene = loaded[target]
         for k, light in enumerate(scene.lights):
-            if light.type not in HARD_LIGHT_TYPES or "hard_shadows" not in scene.effects:
+            effect = case_effect(scene, light)
+            if effect is None:
                 continue
             for config in plan.techniques[target]:
-                if "hard_shadows" in registry.get(config.name).effects:
+                if effect in registry.get(config.name).effects:
                     tasks.append(CaseTask(target, allow_outside, k, config, str(out_dir),
-                                          str(cache_dir), repetitions))
+                                          str(cache_dir), repetitions, effect))
     return tasks
 
 

@@ -1,8 +1,9 @@
 """Edge-face adjacency of triangle meshes: closedness, winding consistency, silhouettes.
 
-Everything is vectorised numpy over unique sorted edge keys. An undirected edge is the
-vertex pair ``(lo, hi)`` with ``lo < hi``; a face *traverses* its edge ``i`` from vertex
-``i`` to vertex ``(i + 1) % 3``, with sign +1 when that is ``lo -> hi`` and -1 otherwise.
+Everything is vectorised numpy over unique sorted edge keys (``lo * V + hi``, int64). An
+undirected edge is the vertex pair ``(lo, hi)`` with ``lo < hi``; a face *traverses* its
+edge ``i`` from vertex ``i`` to vertex ``(i + 1) % 3``, with sign +1 when that is
+``lo -> hi`` and -1 otherwise.
 
 Silhouettes are found with *net directed multiplicity*: every face given an orientation
 ``o`` (+1 as wound, -1 flipped, 0 left out) adds ``o * sign`` to each of its edges. An edge
@@ -86,9 +87,10 @@ def weld_vertices(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, 
     welded_faces : (F, 3) int64
         ``faces`` renumbered into ``welded_vertices``.
     """
-    vertices = np.asarray(vertices)
-    unique, inverse = np.unique(vertices, axis=0, return_inverse=True)
-    return unique, inverse.reshape(-1)[np.asarray(faces, np.int64)]
+    vertices = np.ascontiguousarray(vertices) + 0.0  # + 0.0 turns -0.0 into 0.0
+    rows = vertices.view(np.dtype((np.void, vertices.dtype.itemsize * vertices.shape[1])))
+    _, first, inverse = np.unique(rows.ravel(), return_index=True, return_inverse=True)
+    return vertices[first], inverse.reshape(-1)[np.asarray(faces, np.int64)]
 
 
 def edge_topology(faces: np.ndarray) -> EdgeTopology:
@@ -104,8 +106,9 @@ def edge_topology(faces: np.ndarray) -> EdgeTopology:
     end = np.roll(faces, -1, axis=1)
     lo, hi = np.minimum(start, end), np.maximum(start, end)
     sign = np.where(start < end, 1, -1).astype(np.int8)
-    keys = np.stack([lo.ravel(), hi.ravel()], axis=1)
-    edges, inverse = np.unique(keys, axis=0, return_inverse=True)
+    stride = int(faces.max()) + 1 if faces.size else 1
+    keys, inverse = np.unique(lo.ravel() * stride + hi.ravel(), return_inverse=True)
+    edges = np.stack([keys // stride, keys % stride], axis=1)
     inverse = inverse.reshape(-1)
     count = np.bincount(inverse, minlength=len(edges)).astype(np.int64)
     net = np.bincount(inverse, weights=sign.ravel(), minlength=len(edges))

@@ -110,6 +110,9 @@ class ShadowMap(Technique):
 
         shadow_time = timed(ctx, shadow_pass, repetitions)
         camera_time = timed(ctx, camera_pass, repetitions)
+        fill_query = ctx.query(samples=True)  # shadow-pass fragments that passed the depth test
+        with fill_query:
+            shadow_pass()
         total = timed(ctx, lambda: (shadow_pass(), camera_pass()), repetitions)
         primitive, visibility, footprint = target.read()
         total.update(shadow_pass_gpu_ms=shadow_time["technique_gpu_ms"],
@@ -118,7 +121,7 @@ class ShadowMap(Technique):
                        ("cube" if proj.faces == 6 else "perspective"),
                        "map_size": list(atlas), "light_near": proj.near, "light_far": proj.far,
                        "texel_world": proj.texel_world,
-                       "fill_fragments_per_frame": None}
+                       "fill_fragments_per_frame": int(fill_query.samples)}
         return TechniqueResult(visibility=visibility, primitive_id=primitive,
                                texel_footprint_px=footprint, timing=total,
                                diagnostics=diagnostics)

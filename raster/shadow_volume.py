@@ -18,6 +18,13 @@ homogeneous points. ``far`` picks how a volume ends: ``infinite`` extrudes to po
 infinity (``w = 0``) with an infinite-far-plane projection, used by the depth pass too so
 depths match; ``clamp`` extrudes a finite distance far past the far plane and enables GL
 depth clamping; ``finite`` extrudes a finite distance with the ordinary projection.
+Infinite volume triangles with an edge at infinity that passes behind the eye are clipped
+to the frustum's sides on the CPU first (:func:`clip_infinite_triangles`: llvmpipe drops
+part of such triangles when it clips them at the near plane itself).
+
+The fill (``stencil_fill_fragments``) counts every fragment the volumes rasterise, from a
+samples-passed query with the depth test off: each one costs a stencil read-modify-write
+whichever way its depth test goes. ``stencil_depth_passed_fragments`` counts those passing.
 
 Open and non-manifold casters
 -----------------------------
@@ -48,11 +55,11 @@ from .registry import Param, Technique, TechniqueError, TechniqueResult, registe
 
 LIGHT_TYPE_CODES = {"directional": 0, "point": 1, "spot": 2}
 
-#: Infinite-far projection: depth of a point at infinity is 1 - epsilon rather than 1, so
-#: float rounding cannot push w = 0 vertices past the far clip plane (Everitt and Kilgard,
-#: "Practical and Robust Stenciled Shadow Volumes", 2002). 2^-22 is a few float32 ULPs of
-#: 1.0, below the 24-bit depth buffer's step of 2^-24 only by the factor that keeps the
-#: far-plane margin representable.
+#: Infinite-far projection: a point at infinity gets NDC depth 1 - epsilon rather than 1,
+#: so float32 rounding of its clip-space z cannot push it past the far clip plane (Everitt
+#: and Kilgard, "Practical and Robust Stenciled Shadow Volumes", 2002). 2^-22 is four
+#: float32 ULPs of 1.0 below it: the smallest margin that survives the matrix product's
+#: rounding with room to spare, and it moves finite depths by no more than that.
 INFINITE_FAR_EPSILON = 2.0 ** -22
 #: far=finite: extrusion length in scene diagonals. Every receiver lies within one
 #: diagonal of every caster vertex, so 2 reaches past all of them with margin for a point
@@ -63,6 +70,11 @@ FINITE_EXTRUSION_DIAGONALS = 2.0
 #: ``far`` from the eye, so extruding by 2 ``far`` puts the dark cap beyond the far plane
 #: wherever it is in view: depth clamping holds it at depth 1 instead of clipping it away.
 CLAMP_EXTRUSION_FAR_MULTIPLE = 2.0
+
+#: Side planes of the CPU clip applied to volume triangles with an edge at infinity
+#: (:func:`clip_infinite_triangles`), as a share outside the viewport: any margin above
+#: float rounding keeps the clipped edges off screen; 1 % is far above it.
+FRUSTUM_CLIP_MARGIN = 0.01
 
 #: Stencil operations (stencil fail, depth fail, depth pass) per method, front and back.
 STENCIL_OPERATIONS = {
@@ -111,6 +123,71 @@ def infinite_projection(camera, epsilon: float = INFINITE_FAR_EPSILON) -> np.nda
     return m
 
 
+def clip_infinite_triangles(triangles: np.ndarray, view_proj: np.ndarray) -> np.ndarray:
+    """Clip volume triangles that have an edge at infinity to the view frustum's sides.
+
+    An edge between two points at infinity (``w = 0``) that passes behind the eye meets
+    GL's near plane at clip-space ``w = 0`` exactly: a point at infinity of the image plane,
+    which the software rasterizer (llvmpipe) mishandles, dropping part of the triangle.
+    Clipping such triangles first against the four side planes of the frustum (widened by
+    ``FRUSTUM_CLIP_MARGIN``) leaves only vertices with clip ``w > 0``, so GL never has to
+    clip them at the near plane. Triangles with at most one point at infinity, which GL
+    clips correctly, and every finite triangle (light caps, which must keep the surface's
+    exact vertices) are left as they are.
+
+    Parameters
+    ----------
+    triangles : (K, 3, 4) float64
+        Homogeneous camera-relative volume triangles.
+    view_proj : (4, 4) float64
+        The infinite-far view-projection they are drawn with.
+
+    Returns
+    -------
+    triangles : (K', 3, 4) float64
+        The same surface inside the widened frustum, winding kept.
+    """
+    clip = triangles @ view_proj.T
+    infinite = np.count_nonzero(triangles[:, :, 3] == 0.0, axis=1) >= 2
+    crossing = infinite & (clip[:, :, 3].min(axis=1) <= 0.0)
+    if not crossing.any():
+        return triangles
+    inverse = np.linalg.inv(view_proj)
+    polygons, counts = clip[crossing], np.full(int(crossing.sum()), 3)
+    widen = 1.0 + FRUSTUM_CLIP_MARGIN
+    for axis in (0, 1):
+        for side in (1.0, -1.0):
+            plane = np.zeros(4)
+            plane[axis], plane[3] = -side, widen  # inside: widen * w - side * x >= 0
+            polygons, counts = _clip_polygons(polygons, counts, plane)
+    fan = np.arange(1, polygons.shape[1] - 1)
+    used = fan[None, :] < (counts[:, None] - 1)
+    rows, cols = np.nonzero(used)
+    pieces = np.stack([polygons[rows, 0], polygons[rows, cols + 1], polygons[rows, cols + 2]],
+                      axis=1)
+    return np.concatenate([triangles[~crossing], pieces @ inverse.T])
+
+
+def _clip_polygons(polygons: np.ndarray, counts: np.ndarray, plane: np.ndarray):
+    """One Sutherland-Hodgman step: convex polygons ``(N, M, 4)`` with ``counts`` (N,)
+    vertices each, clipped to ``plane . v >= 0``; returns ``(N, M + 1, 4)`` and counts."""
+    n, m = polygons.shape[:2]
+    index = np.arange(m)
+    valid = index[None, :] < counts[:, None]
+    following = np.where(index[None, :] + 1 < counts[:, None], index[None, :] + 1, 0)
+    p = polygons
+    q = np.take_along_axis(polygons, following[:, :, None], axis=1)
+    dp, dq = p @ plane, q @ plane
+    keep = valid & (dp >= 0)
+    cross = valid & ((dp >= 0) != (dq >= 0))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(cross, dp / (dp - dq), 0.0)
+    candidates = np.stack([p, p + t[:, :, None] * (q - p)], axis=2).reshape(n, 2 * m, 4)
+    chosen = np.stack([keep, cross], axis=2).reshape(n, 2 * m)
+    order = np.argsort(~chosen, axis=1, kind="stable")[:, :m + 1]
+    return np.take_along_axis(candidates, order[:, :, None], axis=1), chosen.sum(axis=1)
+
+
 def _light_frame(light, origin: np.ndarray):
     """``(direction, position)``, camera-relative float64: one of them is None."""
     if light.type == "directional":
@@ -150,7 +227,7 @@ def extrude(points: np.ndarray, direction, position, distance: float | None) -> 
 
 
 def build_volumes(soup, scene, light, method: str, silhouette: bool,
-                  distance: float | None) -> ShadowVolumes:
+                  distance: float | None, view_proj: np.ndarray | None = None) -> ShadowVolumes:
     """Shadow-volume triangles of every shadow-casting object of ``scene`` for ``light``.
 
     Parameters
@@ -163,6 +240,9 @@ def build_volumes(soup, scene, light, method: str, silhouette: bool,
         True: sides on silhouette edges only; False: three per oriented triangle.
     distance : float or None
         Extrusion length; None extrudes to infinity (w = 0).
+    view_proj : (4, 4) float64 or None
+        With ``distance=None``: the projection the volumes are drawn with, to clip the
+        triangles with an edge at infinity (:func:`clip_infinite_triangles`).
     """
     direction, position = _light_frame(light, soup.origin)
     chunks, objects = [], []
@@ -179,7 +259,10 @@ def build_volumes(soup, scene, light, method: str, silhouette: bool,
         chunks.append(tris)
         quads += info["volume_quads"]
         caps += info["cap_triangles"]
-    vertices = (np.concatenate(chunks) if chunks else np.zeros((0, 3, 4))).astype(np.float32)
+    vertices = np.concatenate(chunks) if chunks else np.zeros((0, 3, 4))
+    if distance is None and view_proj is not None:
+        vertices = clip_infinite_triangles(vertices, view_proj)
+    vertices = vertices.astype(np.float32)
     return ShadowVolumes(vertices=vertices, volume_quads=quads, cap_triangles=caps,
                          objects=objects)
 
@@ -193,7 +276,8 @@ def _object_volume(tri, direction, position, method, silhouette, distance):
     topology = edge_topology(faces)
     corners = points[faces]
     to_light = (-direction if direction is not None else position - corners.mean(axis=1))
-    facing = np.einsum("ij,ij->i", face_normals(corners), np.broadcast_to(to_light, (len(faces), 3)))
+    to_light = np.broadcast_to(to_light, (len(faces), 3))
+    facing = np.einsum("ij,ij->i", face_normals(corners), to_light)  # N . L, winding normal
     if topology.consistently_wound:
         kind = "closed"
         orientation = (facing > 0).astype(np.int64)
@@ -234,6 +318,13 @@ def _object_volume(tri, direction, position, method, silhouette, distance):
             "strategy": strategy, "volume_quads": int(len(edges)), "cap_triangles": cap_count,
             "light_facing_triangles": int(np.count_nonzero(orientation))}
     return np.concatenate(parts), info
+
+
+def stencil_target(ctx, gpu_scene) -> "_StencilTarget":
+    """The camera-sized depth-stencil target of ``gpu_scene`` (made once, kept alive)."""
+    cam = gpu_scene.scene.camera
+    return gpu_scene.target(("shadow_volume", cam.width, cam.height),
+                            lambda: _StencilTarget(ctx, cam.width, cam.height))
 
 
 class _StencilTarget:
@@ -315,11 +406,10 @@ class ShadowVolume(Technique):
 
         start = time.perf_counter()
         volumes = build_volumes(gpu_scene.soup, scene, light, method, params["silhouette"],
-                                distance)
+                                distance, view_proj)
         build_ms = (time.perf_counter() - start) * 1e3
 
-        target = gpu_scene.target(("shadow_volume", cam.width, cam.height),
-                                  lambda: _StencilTarget(ctx, cam.width, cam.height))
+        target = stencil_target(ctx, gpu_scene)
         surface_prog = gpu_scene.program("shadow_volume_surface")
         volume_prog = gpu_scene.program("shadow_volume")
         self._set_uniforms(surface_prog, gpu_scene, light)

@@ -4,13 +4,14 @@ from __future__ import annotations
 
 from concurrent.futures import ProcessPoolExecutor
 
-import numpy as np
+import time
 
 from scenes.model import Scene
 
 from .cache import ReferenceCache, cache_key
-from .embree import RayCaster, make_pool
-from .frame import LightVisibility, ReferenceFrame, trace_frame
+from .embree import make_pool
+from .frame import LightVisibility, ReferenceFrame
+from .parallel import trace_parallel
 
 __all__ = ["LightVisibility", "ReferenceCache", "ReferenceFrame", "Reference", "make_pool"]
 
@@ -29,6 +30,7 @@ class Reference:
     def __init__(self, cache: ReferenceCache | None = None,
                  pool: ProcessPoolExecutor | None = None):
         self.cache, self.pool = cache, pool
+        self.workers = pool._max_workers if pool is not None else 1
 
     def frame(self, scene: Scene) -> ReferenceFrame:
         """The reference frame of ``scene``. ``frame.cache['status']`` is ``hit``,
@@ -40,11 +42,9 @@ class Reference:
             if frame is not None:
                 frame.cache = {"status": status, "key": key}
                 return frame
-        soup = scene.camera_relative_soup()
-        everything = RayCaster(soup.triangles, self.pool)
-        casters = RayCaster(soup.caster_triangles, self.pool,
-                            primitive_ids=np.flatnonzero(soup.casts_shadows))
-        frame = trace_frame(scene, everything, casters, soup)
+        start = time.perf_counter()
+        frame = trace_parallel(scene, key, self.pool, self.workers)
+        frame.reference_ms = (time.perf_counter() - start) * 1e3
         if self.cache is not None:
             self.cache.store(key, frame)
         frame.cache = {"status": status, "key": key}

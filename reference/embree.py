@@ -1,29 +1,20 @@
-"""Embree ray casting over a triangle soup, split across processes.
+"""Embree ray casting over a triangle soup, and the pool of tracing processes.
 
-embreex holds the GIL while it traces, so threads give no speed-up; rays are split into
-chunks that worker processes trace. Each worker builds the Embree scene for a given
-geometry once and keeps it for later chunks of the same geometry.
+embreex holds the GIL while it traces, so threads give no speed-up. The reference splits
+a frame into bands of image rows that worker processes trace end to end (primary rays,
+hit-point reconstruction, shadow rays: see :mod:`reference.parallel`), so the numpy work
+around Embree runs in parallel too, and only results travel back.
 
 Only numpy and embreex are imported here, so that spawned workers start quickly.
 """
 
 from __future__ import annotations
 
-import hashlib
 import multiprocessing
 import os
 from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
-
-#: Rays per task sent to a worker: large enough to amortise pickling, small enough to balance.
-CHUNK_RAYS = 1 << 18
-#: Below this many rays, tracing in-process is cheaper than shipping rays to workers.
-PARALLEL_MIN_RAYS = 1 << 17
-#: Geometries a worker keeps built; a run rarely alternates between more scenes than this.
-WORKER_SCENE_CACHE = 4
-
-_worker_scenes: dict[str, object] = {}
 
 
 def _build(triangles: np.ndarray):
@@ -33,21 +24,6 @@ def _build(triangles: np.ndarray):
     scene = rtcore_scene.EmbreeScene()
     TriangleMesh(scene, np.ascontiguousarray(triangles, dtype=np.float32))
     return scene
-
-
-def _scene_for(key: str, triangles: np.ndarray):
-    scene = _worker_scenes.get(key)
-    if scene is None:
-        if len(_worker_scenes) >= WORKER_SCENE_CACHE:
-            _worker_scenes.pop(next(iter(_worker_scenes)))
-        scene = _worker_scenes[key] = _build(triangles)
-    return scene
-
-
-def _intersect_chunk(key, triangles, origins, directions, tfar):
-    scene = _scene_for(key, triangles)
-    out = scene.run(origins, directions, dists=tfar.copy(), output=1)
-    return out["tfar"], out["primID"], out["u"], out["v"]
 
 
 class Hits:
@@ -72,24 +48,20 @@ class Hits:
 
 
 class RayCaster:
-    """Casts rays against one triangle soup, in worker processes when it pays.
+    """Casts rays against one triangle soup (Embree scene built on first use).
 
     Parameters
     ----------
     triangles : (T, 3, 3) float32
         The geometry; a ray's ``primitive`` indexes this array.
-    pool : ProcessPoolExecutor or None
-        Workers to split large batches across; ``None`` traces in this process.
     primitive_ids : (T,) int array or None
         The ID reported for each triangle (for a subset of a larger soup); default its index.
     """
 
-    def __init__(self, triangles: np.ndarray, pool: ProcessPoolExecutor | None = None,
-                 primitive_ids: np.ndarray | None = None):
+    def __init__(self, triangles: np.ndarray, primitive_ids: np.ndarray | None = None):
         self.triangles = np.ascontiguousarray(triangles, dtype=np.float32)
         self.primitive_ids = primitive_ids
-        self.key = hashlib.sha256(self.triangles.tobytes()).hexdigest()
-        self.pool = pool
+        self._scene = None
         self.rays_cast = 0
 
     def intersect(self, origins, directions, tfar) -> Hits:
@@ -113,15 +85,10 @@ class RayCaster:
         if len(self.triangles) == 0:
             return Hits(t.copy(), np.full(n, -1, np.int32), np.zeros(n, np.float32),
                         np.zeros(n, np.float32))
-        if self.pool is None or n < PARALLEL_MIN_RAYS:
-            parts = [_intersect_chunk(self.key, self.triangles, o, d, t)]
-        else:
-            futures = [self.pool.submit(_intersect_chunk, self.key, self.triangles,
-                                        o[s:s + CHUNK_RAYS], d[s:s + CHUNK_RAYS],
-                                        t[s:s + CHUNK_RAYS])
-                       for s in range(0, n, CHUNK_RAYS)]
-            parts = [f.result() for f in futures]
-        distance, primitive, u, v = (np.concatenate(column) for column in zip(*parts))
+        if self._scene is None:
+            self._scene = _build(self.triangles)
+        out = self._scene.run(o, d, dists=t.copy(), output=1)
+        distance, primitive, u, v = out["tfar"], out["primID"], out["u"], out["v"]
         if self.primitive_ids is not None:
             primitive = np.where(primitive >= 0,
                                  self.primitive_ids[np.maximum(primitive, 0)], -1).astype(np.int32)
@@ -134,7 +101,10 @@ def default_workers() -> int:
 
 
 def make_pool(workers: int | None = None) -> ProcessPoolExecutor | None:
-    """A pool of tracing processes (spawned: safe beside a live GL context), or None for 1."""
+    """A pool of tracing processes (spawned: safe beside a live GL context), or None for 1.
+
+    Defaults to one worker per core this process may run on.
+    """
     workers = default_workers() if workers is None else workers
     if workers <= 1:
         return None

@@ -26,6 +26,7 @@ object space) leaves out.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass, field
 
@@ -142,16 +143,18 @@ def receives_light(light: Light, normals: np.ndarray, to_light: np.ndarray) -> n
 
 
 def trace_frame(scene: Scene, caster_all: RayCaster, caster_shadow: RayCaster,
-                soup: TriangleSoup) -> ReferenceFrame:
+                soup: TriangleSoup, rows: tuple[int, int] | None = None) -> ReferenceFrame:
     """Trace primary rays and hard-light shadow rays for ``scene``'s camera.
 
     ``caster_all`` holds every triangle (primitive IDs index ``soup``); ``caster_shadow``
-    holds the triangles that cast shadows.
+    holds the triangles that cast shadows. ``rows = (start, stop)`` traces only that band
+    of image rows (see :func:`merge_bands`).
     """
     start = time.perf_counter()
     cam = scene.camera
-    h, w = cam.height, cam.width
-    dirs = cam.ray_directions().reshape(-1, 3)
+    r0, r1 = rows or (0, cam.height)
+    h, w = r1 - r0, cam.width
+    dirs = cam.ray_directions(rows=(r0, r1)).reshape(-1, 3)
     f, _, _ = cam.basis()
     cos_axis = dirs @ f
     # The raster passes clip at the near and far planes (view depth), so the reference
@@ -162,13 +165,15 @@ def trace_frame(scene: Scene, caster_all: RayCaster, caster_shadow: RayCaster,
     hit = hits.hit
     prim = np.where(hit, hits.primitive, -1).astype(np.int32)
 
-    tri = soup.triangles[prim[hit]].astype(np.float64)
+    seen = prim[hit]
+    tri = soup.triangles[seen].astype(np.float64)
     u = hits.u[hit].astype(np.float64)[:, None]
     v = hits.v[hit].astype(np.float64)[:, None]
     points = tri[:, 0] + u * (tri[:, 1] - tri[:, 0]) + v * (tri[:, 2] - tri[:, 0])
-    normals = soup.normals[prim[hit]].astype(np.float64)
+    normals = soup.normals[seen].astype(np.float64)
     normals *= np.where(np.einsum("ij,ij->i", normals, dirs[hit]) > 0, -1.0, 1.0)[:, None]
-    magnitude = np.maximum(np.abs(points).max(axis=1), np.abs(tri).max(axis=(1, 2)))
+    triangle_magnitude = np.abs(soup.triangles).max(axis=(1, 2))
+    magnitude = np.maximum(np.abs(points).max(axis=1), triangle_magnitude[seen])
 
     position = np.full((h * w, 3), np.nan)
     position[hit] = points + soup.origin
@@ -189,6 +194,39 @@ def trace_frame(scene: Scene, caster_all: RayCaster, caster_shadow: RayCaster,
         lights=lights,
         primary_rays=h * w,
         reference_ms=(time.perf_counter() - start) * 1e3,
+    )
+
+
+def merge_bands(bands: list) -> ReferenceFrame:
+    """Stack frames traced for consecutive row bands into one frame.
+
+    Array fields are concatenated along the rows, integer counters added; per-light records
+    (any dataclass of arrays and counters) are merged the same way.
+    """
+    def merge(records):
+        if records[0] is None:
+            return None
+        values = {}
+        for f in dataclasses.fields(records[0]):
+            parts = [getattr(r, f.name) for r in records]
+            if isinstance(parts[0], np.ndarray):
+                values[f.name] = np.concatenate(parts, axis=0)
+            elif isinstance(parts[0], (int, np.integer)):
+                values[f.name] = int(sum(parts))
+            elif isinstance(parts[0], float):
+                values[f.name] = max(parts)
+            else:
+                values[f.name] = parts[0]
+        return type(records[0])(**values)
+
+    first = bands[0]
+    lights = [merge([b.lights[k] for b in bands]) for k in range(len(first.lights))]
+    return ReferenceFrame(
+        primitive_id=np.concatenate([b.primitive_id for b in bands]),
+        position=np.concatenate([b.position for b in bands]),
+        normal=np.concatenate([b.normal for b in bands]),
+        lights=lights,
+        primary_rays=int(sum(b.primary_rays for b in bands)),
     )
 
 

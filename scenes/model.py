@@ -60,8 +60,13 @@ class Camera:
         u = np.cross(r, f)
         return f, r, u
 
-    def ray_directions(self) -> np.ndarray:
+    def ray_directions(self, rows: tuple[int, int] | None = None) -> np.ndarray:
         """Primary ray directions.
+
+        Parameters
+        ----------
+        rows : (start, stop), optional
+            Only this band of rows (default: the whole image).
 
         Returns
         -------
@@ -70,10 +75,11 @@ class Camera:
             row 0 at the top, exactly as scene-format.md defines it.
         """
         w, h = self.width, self.height
+        r0, r1 = rows or (0, h)
         f, r, u = self.basis()
         t = np.tan(np.radians(self.fov_y) / 2.0)
         x = 2.0 * (np.arange(w, dtype=np.float64) + 0.5) / w - 1.0
-        y = 1.0 - 2.0 * (np.arange(h, dtype=np.float64) + 0.5) / h
+        y = 1.0 - 2.0 * (np.arange(r0, r1, dtype=np.float64) + 0.5) / h
         d = (f[None, None, :]
              + (x[None, :, None] * t * self.aspect) * r[None, None, :]
              + (y[:, None, None] * t) * u[None, None, :])

@@ -12,13 +12,15 @@ from pathlib import Path
 import moderngl
 import numpy as np
 import pytest
+
+import scenes
 import trimesh
 
 from raster import gl_raw, registry
 from raster.context import get_context, park
 from raster.gpu_scene import GPUScene
 from raster.mesh_topology import edge_topology, silhouette_edges
-from raster.shadow_volume import build_volumes
+from raster.shadow_volume import build_volumes, stencil_target
 from reference import Reference
 from scenes.model import Camera, Light, Scene, SceneObject, unit
 
@@ -27,7 +29,7 @@ RESOLUTION = (160, 120)
 #: Timer repetitions per render: correctness tests need one.
 REPETITIONS = 1
 #: Teapot of the shared assets (open: no bottom, gaps around the lid).
-TEAPOT = Path("/work/shared/assets/meshes/teapot.obj")
+TEAPOT = Path(scenes.__file__).with_name("meshes") / "teapot.obj"  # shipped with the built-ins
 
 
 @pytest.fixture(scope="module")
@@ -71,7 +73,7 @@ def _render(ctx, scene, spec: str, light_index: int = 0):
         _, given = registry.parse_spec("shadow_volume:" + spec)
         result = technique.render(ctx, gpu_scene, light_index, technique.resolve_params(given),
                                   REPETITIONS)
-        stencil = gpu_scene.target(("shadow_volume",) + RESOLUTION, None).read_stencil()
+        stencil = stencil_target(ctx, gpu_scene).read_stencil()
     finally:
         gpu_scene.release()
     return result, stencil
@@ -92,7 +94,9 @@ def _agreement(reference, result, light_index=0) -> tuple[float, int]:
 
 
 def _box_on_ground(light):
-    cam = _camera([4.0, -5.0, 3.0], [0.0, 0.0, 0.4])
+    # Close enough that the ground's volume passes behind the eye: for a point light its
+    # dark cap has an edge at infinity crossing the eye plane (see clip_infinite_triangles).
+    cam = _camera([2.5, -3.5, 2.5], [0.3, 0.3, 0.3])
     return Scene("box_on_ground", cam, (light,),
                  (_ground(), _object("box", trimesh.creation.box(), (0, 0, 0.5))))
 
@@ -193,12 +197,12 @@ def test_open_and_non_manifold_casters_shadow_correctly(ctx, method, silhouette)
     by_name = {o["name"]: o for o in d["objects"]}
     assert by_name["open_box"]["open_edges"] == 4
     assert by_name["ground"]["strategy"].startswith("closed_")
-    assert all(by_name[n]["strategy"].startswith("two_sided_") for n in ("open_box", "sheet", "fin"))
+    for name in ("open_box", "sheet", "fin"):
+        assert by_name[name]["strategy"].startswith("two_sided_")
     assert d["strategy"].startswith("mixed: ")
 
 
 @pytest.mark.slow
-@pytest.mark.skipif(not TEAPOT.exists(), reason=f"shared asset {TEAPOT} is not on this machine")
 def test_open_teapot_shadows_correctly(ctx):
     mesh = trimesh.load(TEAPOT, process=False, force="mesh")
     vertices = np.asarray(mesh.vertices)[:, [0, 2, 1]] * np.array([0.4, -0.4, 0.4])  # y-up to z-up
@@ -230,8 +234,11 @@ def test_tetrahedron_is_closed_and_consistently_wound():
 def test_single_triangle_has_three_open_edges():
     topology = edge_topology([[0, 1, 2]])
     assert topology.open_edges == 3 and not topology.closed
-    assert np.array_equal(silhouette_edges(topology, [1]), [[0, 1], [1, 2], [2, 0]])
-    assert np.array_equal(silhouette_edges(topology, [-1]), [[1, 0], [2, 1], [0, 2]])
+    as_wound = {tuple(e) for e in silhouette_edges(topology, [1]).tolist()}
+    flipped = {tuple(e) for e in silhouette_edges(topology, [-1]).tolist()}
+    assert as_wound == {(0, 1), (1, 2), (2, 0)}
+    assert flipped == {(1, 0), (2, 1), (0, 2)}
+    assert silhouette_edges(topology, [0]).shape == (0, 2)
 
 
 def test_three_triangles_on_one_edge_are_non_manifold():
@@ -286,7 +293,8 @@ def test_stencil_counts_wrap_per_facing(ctx):
     gl_raw.respecify_depth24_stencil8(depth_stencil)
     fbo = ctx.framebuffer(depth_attachment=depth_stencil)
     gl_raw.attach_depth_stencil(fbo, depth_stencil)
-    prog = ctx.program(vertex_shader=QUAD_PROGRAM, fragment_shader="#version 330 core\nvoid main() {}")
+    prog = ctx.program(vertex_shader=QUAD_PROGRAM,
+                       fragment_shader="#version 330 core\nvoid main() {}")
     ccw = np.array([-1, -1, 1, -1, 1, 1, -1, -1, 1, 1, -1, 1], np.float32)
     cw = ccw.reshape(-1, 3, 2)[:, ::-1].ravel()
     buffers = [ctx.buffer(v.tobytes()) for v in (ccw, cw)]
@@ -295,7 +303,8 @@ def test_stencil_counts_wrap_per_facing(ctx):
         fbo.use()
         ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
         gl_raw.clear_stencil(0)
-        gl_raw.enable_stencil(front=("keep", "keep", "incr_wrap"), back=("keep", "keep", "decr_wrap"))
+        gl_raw.enable_stencil(front=("keep", "keep", "incr_wrap"),
+                              back=("keep", "keep", "decr_wrap"))
         for vao in (vaos[0], vaos[0], vaos[1]):
             vao.render(moderngl.TRIANGLES)
         assert np.all(gl_raw.read_stencil(fbo, size) == 1)

@@ -1,0 +1,703 @@
+"""The regression gate: a run against a baseline, metric by metric, with tolerances.
+
+A *baseline* is another run's ``results.json`` (or its run directory), or the compact
+baseline file that ``shadowproof gate ... --update-baseline`` writes from one
+(:func:`baseline_record`). Cases are paired by case id, or with ``match="technique"`` by
+scene, light and technique regardless of parameters (the n-th such case of one run with
+the n-th of the other), so that changing a technique's parameters in the same slot of a
+suite is gated rather than reported as one case gone and another new.
+
+Every tolerance lives in :class:`Tolerances` (defaults documented there and in
+``docs/gating.md``); a TOML file overrides them per metric and per scene
+(:func:`load_tolerances`).
+
+Rules
+-----
+- A metric got **worse** when it moved in its bad direction (:data:`LOWER_IS_BETTER`,
+  :data:`HIGHER_IS_BETTER`) by more than ``max(absolute, relative * |baseline|)``;
+  **better** when it moved the other way by as much. A number that became ``null`` (its
+  denominator is now empty) is worse; ``null`` that became a number is a note.
+- A baseline case missing from the run is a failure; a case new in the run is a note.
+- Timing is gated only when both runs come from the same environment (the
+  :data:`ENVIRONMENT_KEYS` of ``results.json``), each with at least
+  ``timing.min_repetitions`` recorded repetitions, and only when *both* hold: the median
+  grew by more than ``timing.relative`` and the run's fastest repetition is slower than
+  the baseline's slowest (the two ranges do not overlap). One sample never gates.
+
+Nothing here prints: :func:`format_table` and :func:`junit_xml` render a :class:`GateReport`.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+import tomllib
+import xml.etree.ElementTree as ET
+from collections import defaultdict
+from dataclasses import dataclass, field, fields, replace
+from datetime import datetime, timezone
+from pathlib import Path
+
+from scenes.errors import UserError
+
+from .results import SCHEMA_VERSION, ResultsError, read_results
+
+#: ``kind`` of a baseline file, which tells it from a ``results.json``.
+BASELINE_KIND = "shadowproof-baseline"
+#: Version of the baseline file layout (its ``baseline_version``).
+BASELINE_VERSION = 1
+
+#: Environment fields that must be equal for timings to be comparable: the same GL
+#: implementation on the same processor. Python, Embree and the OS do not time the technique.
+ENVIRONMENT_KEYS = ("gl_renderer", "cpu")
+
+#: Metrics where a larger value is worse: error rates, distances, excluded pixels.
+LOWER_IS_BETTER = (
+    "geometry_mismatch", "false_shadow_rate", "false_lit_rate", "acne_rate",
+    "peter_panning_rate", "light_leak_rate", "aliasing_rate", "peter_panning_gap",
+    "boundary_mean_px", "boundary_p95_px", "boundary_hausdorff_px",
+    "visibility_mae", "visibility_rmse", "penumbra_mae", "z_test_fail_rate",
+    "reflected_geometry_mismatch_rate",
+)
+#: Metrics where a smaller value is worse: overlaps and agreement.
+HIGHER_IS_BETTER = ("iou", "agreement", "ssim")
+
+#: Prefix of the planar-reflection variants of the hard-shadow metrics (metrics.md); such a
+#: metric takes the direction and default tolerance of its unprefixed name.
+REFLECTED_PREFIX = "reflected_"
+
+MATCH_MODES = ("id", "technique")
+
+
+class GateError(UserError):
+    """A tolerances or baseline file that is malformed, or a bad gate request."""
+
+
+@dataclass(frozen=True)
+class MetricTolerance:
+    """How far one metric may move before the gate calls it worse (or better).
+
+    The allowed change is ``max(absolute, relative * |baseline value|)``, in the metric's
+    own unit (a share of pixels, pixels, scene units).
+    """
+
+    absolute: float
+    relative: float
+    higher_is_better: bool = False
+    gate: bool = True  # False: reported, never a failure
+
+    def threshold(self, baseline: float) -> float:
+        return max(self.absolute, self.relative * abs(baseline))
+
+
+def _lower(absolute: float, relative: float) -> MetricTolerance:
+    return MetricTolerance(absolute, relative, higher_is_better=False)
+
+
+def _higher(absolute: float, relative: float) -> MetricTolerance:
+    return MetricTolerance(absolute, relative, higher_is_better=True)
+
+
+# Default tolerances. Metrics are deterministic on one GL implementation, so these are not
+# noise margins there; they absorb the rasterisation differences between drivers (a few
+# pixels on a shadow edge) while still catching any real regression, which moves a rate
+# by whole percent. Rates are shares of pixels: 0.001 is one pixel in a thousand.
+_RATE = _lower(1e-3, 0.05)
+DEFAULT_METRIC_TOLERANCES: dict[str, MetricTolerance] = {
+    "false_shadow_rate": _RATE, "false_lit_rate": _RATE, "acne_rate": _RATE,
+    "peter_panning_rate": _RATE, "light_leak_rate": _RATE, "aliasing_rate": _RATE,
+    "z_test_fail_rate": _RATE, "reflected_geometry_mismatch_rate": _RATE,
+    # Pixel counts: a handful of silhouette pixels differ between drivers.
+    "geometry_mismatch": _lower(8.0, 0.05),
+    # Scene units: 1 % of a unit-sized scene; override per scene at other scales.
+    "peter_panning_gap": _lower(0.01, 0.10),
+    # Pixels: a quarter pixel on averages, a pixel on the maximum (one stray pixel moves it).
+    "boundary_mean_px": _lower(0.25, 0.10),
+    "boundary_p95_px": _lower(0.5, 0.10),
+    "boundary_hausdorff_px": _lower(1.0, 0.10),
+    # Visibility in [0, 1].
+    "visibility_mae": _lower(1e-3, 0.05), "visibility_rmse": _lower(1e-3, 0.05),
+    "penumbra_mae": _lower(2e-3, 0.05),
+    # Overlaps near 1: an absolute share.
+    "iou": _higher(2e-3, 0.0), "agreement": _higher(1e-3, 0.0), "ssim": _higher(5e-3, 0.0),
+}
+
+
+@dataclass(frozen=True)
+class TimingTolerance:
+    """The noise-aware timing rule.
+
+    A timing is worse only when the run's median exceeds the baseline's by more than
+    ``relative`` *and* the run's minimum exceeds the baseline's maximum; better in the
+    mirror case. Fewer than ``min_repetitions`` repetitions on either side: not gated.
+    """
+
+    relative: float = 0.10  # 10 %: above the run-to-run drift of a median of 5 on one machine
+    min_repetitions: int = 3  # a median and a range need at least three samples
+    metrics: tuple[str, ...] = ("technique_gpu_ms",)  # names in a case's ``timing``
+    enabled: bool = True
+
+
+@dataclass(frozen=True)
+class Tolerances:
+    """Every tolerance the gate uses (docs/gating.md).
+
+    Attributes
+    ----------
+    metrics : dict of str to MetricTolerance
+        Per metric; a metric not listed (counts such as ``scored_pixels``) is not gated.
+    scenes : dict of str to dict of str to MetricTolerance
+        Per scene name, per metric: replaces ``metrics[name]`` for that scene's cases.
+    timing : TimingTolerance
+    """
+
+    metrics: dict = field(default_factory=lambda: dict(DEFAULT_METRIC_TOLERANCES))
+    scenes: dict = field(default_factory=dict)
+    timing: TimingTolerance = field(default_factory=TimingTolerance)
+
+    def for_metric(self, scene: str, metric: str) -> MetricTolerance | None:
+        """The tolerance of ``metric`` in ``scene``, or None where it is not gated."""
+        for name in (metric, _unprefixed(metric)):
+            if name in self.scenes.get(scene, {}):
+                return self.scenes[scene][name]
+            if name in self.metrics:
+                return self.metrics[name]
+        return None
+
+
+def _unprefixed(metric: str) -> str:
+    return metric[len(REFLECTED_PREFIX):] if metric.startswith(REFLECTED_PREFIX) else metric
+
+
+# --------------------------------------------------------------------------- tolerance file
+
+_METRIC_KEYS = {"absolute", "relative", "direction", "gate"}
+_DIRECTIONS = {"lower_is_better": False, "higher_is_better": True}
+
+
+def _number(file, key, value, *, minimum=0.0) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise GateError(f"{file}: {key}: {value!r} is not a number")
+    if value < minimum:
+        raise GateError(f"{file}: {key}: {value!r} must be >= {minimum:g}")
+    return float(value)
+
+
+def _metric_override(file, key: str, name: str, table, base: MetricTolerance | None):
+    if not isinstance(table, dict):
+        raise GateError(f"{file}: {key}: expected a table with absolute, relative, "
+                        "direction or gate")
+    unknown = sorted(set(table) - _METRIC_KEYS)
+    if unknown:
+        raise GateError(f"{file}: {key}.{unknown[0]}: unknown key; valid: "
+                        f"{', '.join(sorted(_METRIC_KEYS))}")
+    if base is None and not {"absolute", "relative", "direction"} <= set(table):
+        raise GateError(f"{file}: {key}: {name!r} has no default tolerance; give absolute, "
+                        "relative and direction (lower_is_better or higher_is_better)")
+    base = base or MetricTolerance(0.0, 0.0)
+    changes = {}
+    for k in ("absolute", "relative"):
+        if k in table:
+            changes[k] = _number(file, f"{key}.{k}", table[k])
+    if "direction" in table:
+        if table["direction"] not in _DIRECTIONS:
+            raise GateError(f"{file}: {key}.direction: {table['direction']!r} is not one of "
+                            f"{', '.join(_DIRECTIONS)}")
+        changes["higher_is_better"] = _DIRECTIONS[table["direction"]]
+    if "gate" in table:
+        if not isinstance(table["gate"], bool):
+            raise GateError(f"{file}: {key}.gate: {table['gate']!r} is not true or false")
+        changes["gate"] = table["gate"]
+    return replace(base, **changes)
+
+
+def _timing_override(file, table) -> TimingTolerance:
+    if not isinstance(table, dict):
+        raise GateError(f"{file}: timing: expected a table")
+    valid = {f.name for f in fields(TimingTolerance)}
+    unknown = sorted(set(table) - valid)
+    if unknown:
+        raise GateError(f"{file}: timing.{unknown[0]}: unknown key; valid: {', '.join(sorted(valid))}")
+    changes = {}
+    if "relative" in table:
+        changes["relative"] = _number(file, "timing.relative", table["relative"])
+    if "min_repetitions" in table:
+        n = table["min_repetitions"]
+        if isinstance(n, bool) or not isinstance(n, int) or n < 2:
+            raise GateError(f"{file}: timing.min_repetitions: {n!r} must be an integer >= 2 "
+                            "(one sample never gates)")
+        changes["min_repetitions"] = n
+    if "metrics" in table:
+        names = table["metrics"]
+        if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
+            raise GateError(f"{file}: timing.metrics: expected a list of timing names such as "
+                            "[\"technique_gpu_ms\", \"technique_cpu_ms\"]")
+        changes["metrics"] = tuple(names)
+    if "enabled" in table:
+        if not isinstance(table["enabled"], bool):
+            raise GateError(f"{file}: timing.enabled: {table['enabled']!r} is not true or false")
+        changes["enabled"] = table["enabled"]
+    return replace(TimingTolerance(), **changes)
+
+
+def parse_tolerances(data: dict, file="<tolerances>") -> Tolerances:
+    """Overlay the tables of a parsed tolerances TOML on the defaults.
+
+    Layout: ``[metrics.<name>]``, ``[scenes.<scene>.metrics.<name>]`` (each with any of
+    ``absolute``, ``relative``, ``direction``, ``gate``) and ``[timing]``.
+    """
+    unknown = sorted(set(data) - {"metrics", "scenes", "timing"})
+    if unknown:
+        raise GateError(f"{file}: {unknown[0]}: unknown key; valid: metrics, scenes, timing")
+    tol = Tolerances()
+    metrics = dict(tol.metrics)
+    for name, table in _table(file, "metrics", data.get("metrics", {})).items():
+        metrics[name] = _metric_override(file, f"metrics.{name}", name, table, metrics.get(name))
+    scenes = {}
+    for scene, scene_table in _table(file, "scenes", data.get("scenes", {})).items():
+        scene_table = _table(file, f"scenes.{scene}", scene_table)
+        extra = sorted(set(scene_table) - {"metrics"})
+        if extra:
+            raise GateError(f"{file}: scenes.{scene}.{extra[0]}: unknown key; valid: metrics")
+        per = {}
+        for name, table in _table(file, f"scenes.{scene}.metrics",
+                                  scene_table.get("metrics", {})).items():
+            base = metrics.get(name) or metrics.get(_unprefixed(name))
+            per[name] = _metric_override(file, f"scenes.{scene}.metrics.{name}", name, table, base)
+        scenes[scene] = per
+    timing = _timing_override(file, data["timing"]) if "timing" in data else tol.timing
+    return Tolerances(metrics=metrics, scenes=scenes, timing=timing)
+
+
+def _table(file, key, value) -> dict:
+    if not isinstance(value, dict):
+        raise GateError(f"{file}: {key}: expected a table")
+    return value
+
+
+def load_tolerances(path) -> Tolerances:
+    """Read a tolerances TOML file (docs/gating.md); errors name the file and the key."""
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise GateError(f"{path}: no such tolerances file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise GateError(f"{path}: cannot read tolerances: {exc}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise GateError(f"{path}: invalid TOML: {exc}") from None
+    return parse_tolerances(data, path)
+
+
+# --------------------------------------------------------------------------- baseline files
+
+def load_run_or_baseline(path) -> dict:
+    """A run (directory or results.json) or a baseline file, checked; cases validated."""
+    path = Path(path)
+    data = read_results(path)
+    where = path / "results.json" if path.is_dir() else path
+    if data.get("kind") == BASELINE_KIND:
+        version = data.get("baseline_version")
+        if version != BASELINE_VERSION:
+            raise GateError(f"{where}: baseline_version: {version!r} is not supported (this "
+                            f"shadowproof reads {BASELINE_VERSION}); rewrite it with "
+                            "`shadowproof gate RUN_DIR --baseline FILE --update-baseline`")
+    for k, case in enumerate(data["cases"]):
+        if not isinstance(case, dict):
+            raise ResultsError(f"{where}: cases[{k}]: expected a table")
+        for key, kind in (("id", str), ("scene", str), ("light", int), ("technique", str),
+                          ("metrics", dict)):
+            if not isinstance(case.get(key), kind):
+                raise ResultsError(f"{where}: cases[{k}].{key}: missing or not a "
+                                   f"{kind.__name__}")
+    return data
+
+
+def baseline_record(results: dict, source: str) -> dict:
+    """The compact baseline of a run: per case its identity, metrics and timing only."""
+    keep = ("id", "scene", "light", "effect", "technique", "params", "metrics", "timing")
+    return {
+        "kind": BASELINE_KIND,
+        "schema_version": SCHEMA_VERSION,
+        "baseline_version": BASELINE_VERSION,
+        "shadowproof_version": results.get("shadowproof_version"),
+        "created": datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
+        "source": source,
+        "source_created": results.get("created"),
+        "environment": results.get("environment", {}),
+        "cases": [{k: case[k] for k in keep if k in case} for case in results["cases"]],
+    }
+
+
+def write_baseline(path, record: dict) -> None:
+    """Write a baseline file atomically: one line per case, so diffs read case by case."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    head = {k: v for k, v in record.items() if k != "cases"}
+    lines = [json.dumps(head, allow_nan=False, separators=(",", ":"))[:-1] + ',"cases":[']
+    cases = [json.dumps(c, allow_nan=False, separators=(",", ":"), sort_keys=True)
+             for c in record["cases"]]
+    lines.append(",\n".join(cases))
+    lines.append("]}")
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".baseline-", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as fh:
+            fh.write("\n".join(lines) + "\n")
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+# --------------------------------------------------------------------------- comparison
+
+@dataclass(frozen=True)
+class MetricFinding:
+    """One metric of one case pair. ``verdict``: worse, better, same, note."""
+
+    metric: str
+    baseline: float | None
+    run: float | None
+    threshold: float | None
+    verdict: str
+    detail: str = ""
+
+    @property
+    def change(self) -> float | None:
+        if self.baseline is None or self.run is None:
+            return None
+        return self.run - self.baseline
+
+
+@dataclass(frozen=True)
+class TimingFinding:
+    """One timing check. ``verdict``: worse, better, same, skipped (``detail`` says why)."""
+
+    metric: str
+    baseline_median: float | None
+    run_median: float | None
+    verdict: str
+    detail: str
+
+
+@dataclass
+class CaseComparison:
+    """One case of the baseline, the run, or both. ``status``: compared, missing, new."""
+
+    label: str  # the run's case id, else the baseline's
+    scene: str
+    status: str
+    baseline_id: str | None = None
+    run_id: str | None = None
+    metrics: list = field(default_factory=list)
+    timing: list = field(default_factory=list)
+    notes: list = field(default_factory=list)
+
+    @property
+    def worse(self) -> list:
+        return [f for f in self.metrics if f.verdict == "worse"]
+
+    @property
+    def failed(self) -> bool:
+        return self.status == "missing" or bool(self.worse)
+
+
+@dataclass
+class GateReport:
+    """Everything the gate found; ``regression`` decides exit code 1."""
+
+    run_source: str
+    baseline_source: str
+    match: str
+    cases: list
+    timing_gated: bool
+    timing_note: str
+    notes: list = field(default_factory=list)
+
+    @property
+    def regression(self) -> bool:
+        return any(c.failed or any(t.verdict == "worse" for t in c.timing) for c in self.cases)
+
+
+def _pair_key(case: dict, match: str):
+    return case["id"] if match == "id" else (case["scene"], case["light"], case["technique"])
+
+
+def _index(cases: list, match: str) -> dict:
+    """Cases by pairing key; with ``technique`` the n-th case of a key gets index n."""
+    seen = defaultdict(int)
+    out = {}
+    for case in cases:
+        key = _pair_key(case, match)
+        out[(key, seen[key])] = case
+        seen[key] += 1
+    return out
+
+
+def _is_number(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def compare_metric(name: str, old, new, tol: MetricTolerance) -> MetricFinding:
+    """Judge one metric value against its baseline under ``tol``."""
+    if old is None and new is None:
+        return MetricFinding(name, None, None, None, "same")
+    if new is None:
+        verdict = "worse" if tol.gate else "note"
+        return MetricFinding(name, old, None, None, verdict,
+                             "now null: its denominator is empty")
+    if old is None:
+        return MetricFinding(name, None, new, None, "note", "was null: its denominator was empty")
+    threshold = tol.threshold(old)
+    delta = new - old
+    bad = -delta if tol.higher_is_better else delta
+    if bad > threshold:
+        verdict = "worse" if tol.gate else "note"
+    elif -bad > threshold:
+        verdict = "better"
+    else:
+        verdict = "same"
+    return MetricFinding(name, old, new, threshold, verdict)
+
+
+def compare_timing(name: str, old: dict, new: dict, tol: TimingTolerance) -> TimingFinding:
+    """The noise-aware rule of :class:`TimingTolerance` for one timing name."""
+    keys = (name, f"{name}_min", f"{name}_max")
+    if not all(_is_number(t.get(k)) for t in (old, new) for k in keys):
+        return TimingFinding(name, old.get(name), new.get(name), "skipped",
+                             f"no median and range of {name} recorded in both runs")
+    reps = (old.get("repetitions"), new.get("repetitions"))
+    if not all(_is_number(r) and r >= tol.min_repetitions for r in reps):
+        return TimingFinding(name, old[name], new[name], "skipped",
+                             f"repetitions {reps[0]} and {reps[1]}: timing is gated only with "
+                             f">= {tol.min_repetitions} on both sides")
+    o_med, n_med = old[name], new[name]
+    ratio = n_med / o_med if o_med > 0 else math.inf
+    text = (f"median {o_med:.3f} -> {n_med:.3f} ms ({(ratio - 1) * 100:+.1f} %), range "
+            f"[{old[name + '_min']:.3f}, {old[name + '_max']:.3f}] -> "
+            f"[{new[name + '_min']:.3f}, {new[name + '_max']:.3f}] ms, "
+            f"{reps[0]}/{reps[1]} repetitions")
+    if n_med > o_med * (1 + tol.relative) and new[name + "_min"] > old[name + "_max"]:
+        verdict = "worse"
+    elif n_med < o_med * (1 - tol.relative) and new[name + "_max"] < old[name + "_min"]:
+        verdict = "better"
+    else:
+        verdict = "same"
+    return TimingFinding(name, o_med, n_med, verdict, text)
+
+
+def environments_match(baseline: dict, run: dict) -> tuple[bool, str]:
+    a, b = baseline.get("environment") or {}, run.get("environment") or {}
+    differ = [k for k in ENVIRONMENT_KEYS if not a.get(k) or a.get(k) != b.get(k)]
+    if differ:
+        k = differ[0]
+        return False, (f"timing not gated: environments differ ({k} {a.get(k)!r} vs "
+                       f"{b.get(k)!r}); timings compare only on the same machine")
+    return True, "timing gated: same environment (" + ", ".join(
+        f"{k} {a[k]!r}" for k in ENVIRONMENT_KEYS) + ")"
+
+
+def compare(baseline: dict, run: dict, tolerances: Tolerances | None = None, *,
+            match: str = "id", baseline_source: str = "", run_source: str = "") -> GateReport:
+    """Compare a run's cases with a baseline's.
+
+    Parameters
+    ----------
+    baseline, run : dict
+        Loaded by :func:`load_run_or_baseline`.
+    match : ``"id"`` or ``"technique"``
+        Pair cases by case id (parameters included), or by scene, light and technique.
+    """
+    if match not in MATCH_MODES:
+        raise GateError(f"--match: {match!r} is not one of {', '.join(MATCH_MODES)}")
+    tol = tolerances or Tolerances()
+    same_env, env_note = environments_match(baseline, run)
+    timing_gated = same_env and tol.timing.enabled
+    if not tol.timing.enabled:
+        env_note = "timing not gated: disabled by the tolerances file"
+    old_cases, new_cases = _index(baseline["cases"], match), _index(run["cases"], match)
+    report = GateReport(run_source, baseline_source, match, [], timing_gated, env_note)
+    for key, old in old_cases.items():
+        new = new_cases.get(key)
+        if new is None:
+            report.cases.append(CaseComparison(old["id"], old["scene"], "missing",
+                                               baseline_id=old["id"]))
+            continue
+        report.cases.append(_compare_case(old, new, tol, timing_gated))
+    for key, new in new_cases.items():
+        if key not in old_cases:
+            report.cases.append(CaseComparison(new["id"], new["scene"], "new", run_id=new["id"]))
+    return report
+
+
+def _compare_case(old: dict, new: dict, tol: Tolerances, timing_gated: bool) -> CaseComparison:
+    case = CaseComparison(new["id"], new["scene"], "compared", baseline_id=old["id"],
+                          run_id=new["id"])
+    if old["id"] != new["id"]:
+        changed = {k: (old.get("params", {}).get(k), v)
+                   for k, v in (new.get("params") or {}).items()
+                   if (old.get("params") or {}).get(k) != v}
+        case.notes.append("paired with baseline case " + old["id"] + (
+            "; parameters changed: " + ", ".join(f"{k} {a!r} -> {b!r}"
+                                                 for k, (a, b) in changed.items())
+            if changed else ""))
+    for name in sorted(set(old["metrics"]) | set(new["metrics"])):
+        t = tol.for_metric(new["scene"], name)
+        if t is None:
+            continue
+        if name not in new["metrics"]:
+            case.metrics.append(MetricFinding(name, old["metrics"][name], None, None,
+                                              "worse" if t.gate else "note",
+                                              "missing from the run"))
+            continue
+        if name not in old["metrics"]:
+            case.metrics.append(MetricFinding(name, None, new["metrics"][name], None, "note",
+                                              "new metric, no baseline"))
+            continue
+        o, n = old["metrics"][name], new["metrics"][name]
+        if not (o is None or _is_number(o)) or not (n is None or _is_number(n)):
+            case.metrics.append(MetricFinding(name, None, None, None, "note",
+                                              "not a number; not compared"))
+            continue
+        case.metrics.append(compare_metric(name, o, n, t))
+    if timing_gated:
+        for name in tol.timing.metrics:
+            case.timing.append(compare_timing(name, old.get("timing") or {},
+                                              new.get("timing") or {}, tol.timing))
+    return case
+
+
+# --------------------------------------------------------------------------- rendering
+
+def _fmt(value) -> str:
+    if value is None:
+        return "null"
+    if isinstance(value, int) or float(value).is_integer() and abs(value) >= 1:
+        return f"{value:g}" if abs(value) < 1e7 else f"{value:.4g}"
+    return f"{value:.4g}"
+
+
+def _fmt_change(f: MetricFinding) -> str:
+    c = f.change
+    return "" if c is None else f"{c:+.4g}"
+
+
+def format_table(report: GateReport, *, show_same: bool = False) -> str:
+    """A readable fixed-width table: what got worse and better, missing and new cases."""
+    lines = [f"gate: {report.run_source or 'run'} against baseline "
+             f"{report.baseline_source or 'baseline'} (cases matched by {report.match})",
+             report.timing_note, ""]
+    rows = []
+    for c in report.cases:
+        if c.status == "missing":
+            rows.append(("WORSE", c.label, "(case)", "present", "missing", "", ""))
+            continue
+        if c.status == "new":
+            rows.append(("new", c.label, "(case)", "absent", "present", "", ""))
+            continue
+        for f in c.metrics:
+            if f.verdict == "same" and not show_same:
+                continue
+            mark = {"worse": "WORSE", "better": "better", "same": "", "note": "note"}[f.verdict]
+            tol = "" if f.threshold is None else f"{f.threshold:.3g}"
+            rows.append((mark, c.label, f.metric, _fmt(f.baseline), _fmt(f.run),
+                         _fmt_change(f) or f.detail, tol))
+        for t in c.timing:
+            if t.verdict in ("same", "skipped") and not show_same:
+                continue
+            mark = {"worse": "WORSE", "better": "better"}.get(t.verdict, "")
+            rows.append((mark, c.label, f"timing {t.metric}", _fmt(t.baseline_median),
+                         _fmt(t.run_median), t.detail, "rule"))
+    head = ("", "case", "metric", "baseline", "run", "change", "tolerance")
+    if rows:
+        widths = [max(len(r[i]) for r in rows + [head]) for i in range(len(head))]
+        widths[5] = min(widths[5], 12)
+        fmt = lambda r: "  ".join(  # noqa: E731
+            r[i].ljust(widths[i]) if i in (0, 1, 2, 5) else r[i].rjust(widths[i])
+            for i in range(len(head))).rstrip()
+        lines.append(fmt(head))
+        lines.append("-" * len(fmt(head)))
+        lines.extend(fmt(r) for r in rows)
+    else:
+        lines.append("no metric moved beyond its tolerance")
+    for c in report.cases:
+        lines.extend(f"note: {c.label}: {n}" for n in c.notes)
+        lines.extend(f"note: {c.label}: timing {t.metric} not gated: {t.detail}"
+                     for t in c.timing if t.verdict == "skipped")
+    compared = [c for c in report.cases if c.status == "compared"]
+    worse = sum(len(c.worse) for c in compared)
+    better = sum(1 for c in compared for f in c.metrics if f.verdict == "better")
+    slower = sum(1 for c in compared for t in c.timing if t.verdict == "worse")
+    missing = sum(1 for c in report.cases if c.status == "missing")
+    new = sum(1 for c in report.cases if c.status == "new")
+    lines += ["", f"{len(compared)} cases compared: {worse} metrics worse, {better} better, "
+              f"{slower} timings slower; {missing} cases missing, {new} new",
+              "result: REGRESSION" if report.regression else "result: no regression"]
+    return "\n".join(lines)
+
+
+def junit_xml(report: GateReport) -> ET.ElementTree:
+    """JUnit XML: one testcase per case and per timing check, failures naming the metric."""
+    suite = ET.Element("testsuite", name="shadowproof gate")
+    counts = {"tests": 0, "failures": 0, "skipped": 0}
+
+    def testcase(name, classname):
+        counts["tests"] += 1
+        return ET.SubElement(suite, "testcase", name=name, classname=classname)
+
+    for c in report.cases:
+        classname = f"shadowproof.gate.{c.scene}"
+        tc = testcase(c.label, classname)
+        if c.status == "missing":
+            counts["failures"] += 1
+            ET.SubElement(tc, "failure", type="missing_case",
+                          message=f"{c.label}: case is in the baseline but missing from the "
+                                  "run").text = f"baseline case {c.baseline_id} disappeared"
+            continue
+        if c.status == "new":
+            counts["skipped"] += 1
+            ET.SubElement(tc, "skipped", message=f"{c.label}: new case, no baseline to compare")
+            continue
+        worse = c.worse
+        if worse:
+            counts["failures"] += 1
+            text = "\n".join(
+                f"{c.label}: {f.metric}: baseline {_fmt(f.baseline)}, run {_fmt(f.run)}"
+                + (f" (change {_fmt_change(f)}, tolerance {f.threshold:.3g})"
+                   if f.threshold is not None else f" ({f.detail})")
+                for f in worse)
+            ET.SubElement(tc, "failure", type="regression",
+                          message=f"{c.label}: worse: " + ", ".join(
+                              f"{f.metric} {_fmt(f.baseline)} -> {_fmt(f.run)}" for f in worse)
+                          ).text = text
+        notes = c.notes + [f"{f.metric}: {_fmt(f.baseline)} -> {_fmt(f.run)} {f.verdict}"
+                           for f in c.metrics if f.verdict in ("better", "note")]
+        if notes:
+            ET.SubElement(tc, "system-out").text = "\n".join(notes)
+        for t in c.timing:
+            tt = testcase(f"{c.label} [timing {t.metric}]", classname)
+            if t.verdict == "worse":
+                counts["failures"] += 1
+                ET.SubElement(tt, "failure", type="timing_regression",
+                              message=f"{c.label}: {t.metric} slower: {t.detail}").text = t.detail
+            elif t.verdict == "skipped":
+                counts["skipped"] += 1
+                ET.SubElement(tt, "skipped", message=t.detail)
+            else:
+                ET.SubElement(tt, "system-out").text = f"{t.verdict}: {t.detail}"
+    for k, v in counts.items():
+        suite.set(k, str(v))
+    suite.set("errors", "0")
+    root = ET.Element("testsuites", name="shadowproof gate", tests=str(counts["tests"]),
+                      failures=str(counts["failures"]))
+    root.append(suite)
+    ET.indent(root)
+    return ET.ElementTree(root)
+
+
+def write_junit(path, report: GateReport) -> None:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    junit_xml(report).write(path, encoding="utf-8", xml_declaration=True)

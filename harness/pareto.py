@@ -1,0 +1,274 @@
+"""Accuracy against time: Pareto fronts and the cheapest configuration meeting an error bound.
+
+Pure functions over a ``results.json`` dict (:func:`harness.results.read_results`); nothing
+here renders, times or prints.
+
+Every error metric is turned into an *error* where lower is better, so that one front and
+one bound work for all of them:
+
+- metrics where higher is better (``agreement``, ``iou``, ``ssim``, all at most 1) give
+  ``error = 1 - value``: ``--max-error 0.001`` on ``agreement`` asks for agreement of at
+  least 99.9 %;
+- rates and distances (``*_rate``, ``*_px``, ``peter_panning_gap``, ``*_mae``, ``*_rmse``)
+  are errors already: ``error = value``.
+
+Cost is ``timing.technique_gpu_ms``, the median of the case's GL timer-query repetitions.
+
+A front is computed per *group*: one scene, one light, one effect, across every technique
+and parameter setting the run holds for it. A configuration is on the front when no other
+configuration of the group has an error and a cost both at most its own with one of them
+strictly lower. A case whose metric is ``null`` (an empty denominator, e.g. ``light_leak_rate``
+on a scene with no shadow) has no value to compare and is left out of that metric's front.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from scenes.errors import UserError
+
+#: Metrics where a higher value is better; each is at most 1, so ``1 - value`` is its error.
+HIGHER_IS_BETTER = ("agreement", "iou", "ssim")
+
+#: Metrics that are errors as they stand (lower is better), in the order of ``metrics.md``.
+LOWER_IS_BETTER = (
+    "false_shadow_rate", "false_lit_rate", "acne_rate", "peter_panning_rate",
+    "light_leak_rate", "aliasing_rate", "peter_panning_gap", "boundary_mean_px",
+    "boundary_p95_px", "boundary_hausdorff_px",
+    "visibility_mae", "visibility_rmse", "penumbra_mae", "z_test_fail_rate",
+    "reflected_geometry_mismatch_rate",
+)
+
+#: The metric ``shadowproof pareto`` and the report lead with.
+DEFAULT_METRIC = "agreement"
+
+#: Prefix of the planar-reflection variants of the hard-shadow metrics (metrics.md).
+REFLECTED_PREFIX = "reflected_"
+
+
+class ParetoError(UserError):
+    """An unknown metric, or a bound that is not a number an error can meet."""
+
+
+def metric_direction(name: str) -> str | None:
+    """``"higher"`` or ``"lower"`` (which is better) for an error metric, None for a count.
+
+    Counts such as ``scored_pixels`` or ``error_pixels`` say how big a case is, not how
+    wrong it is; they have no direction and no front.
+    """
+    base = name[len(REFLECTED_PREFIX):] if name.startswith(REFLECTED_PREFIX) else name
+    if base in HIGHER_IS_BETTER:
+        return "higher"
+    if base in LOWER_IS_BETTER or name in LOWER_IS_BETTER:
+        return "lower"
+    return None
+
+
+def error_of(metric: str, value: float) -> float:
+    """The error (lower is better) that ``value`` of ``metric`` stands for."""
+    direction = metric_direction(metric)
+    if direction is None:
+        raise ParetoError(f"metric {metric!r} is a count, not an error metric")
+    return 1.0 - value if direction == "higher" else value
+
+
+def error_metrics(results: dict) -> list[str]:
+    """The error metrics any case of ``results`` reports, :data:`DEFAULT_METRIC` first."""
+    present = set()
+    for case in results["cases"]:
+        present.update(name for name in case.get("metrics", {}) if metric_direction(name))
+    known = [DEFAULT_METRIC] + [m for m in HIGHER_IS_BETTER + LOWER_IS_BETTER
+                                if m != DEFAULT_METRIC]
+    ordered = [m for m in known if m in present]
+    return ordered + sorted(present - set(ordered))
+
+
+def check_metric(results: dict, metric: str) -> None:
+    """Raise :class:`ParetoError` unless ``metric`` is an error metric the run reports."""
+    available = error_metrics(results)
+    if metric not in available:
+        raise ParetoError(f"--metric: {metric!r} is not an error metric of this run; "
+                          f"valid: {', '.join(available) or '(the run has no cases)'}")
+
+
+def varying_params(cases: list[dict]) -> dict[str, list[str]]:
+    """Per technique, the parameter names whose value differs between its cases."""
+    values: dict[str, dict[str, set]] = {}
+    for case in cases:
+        per_key = values.setdefault(case["technique"], {})
+        for key, value in case.get("params", {}).items():
+            per_key.setdefault(key, set()).add(repr(value))
+    return {tech: [k for k, seen in per_key.items() if len(seen) > 1]
+            for tech, per_key in values.items()}
+
+
+def config_label(case: dict, varying: dict[str, list[str]]) -> str:
+    """A short name for a case's configuration: the technique and the parameters that vary.
+
+    ``shadow_map resolution=512 pcf=3`` in a sweep of resolution and pcf; just
+    ``shadow_volume`` when every case of that technique has the same parameters.
+    """
+    keys = varying.get(case["technique"], [])
+    params = case.get("params", {})
+    settings = " ".join(f"{k}={params[k]}" for k in keys if k in params)
+    return f"{case['technique']} {settings}".strip()
+
+
+@dataclass(frozen=True)
+class Point:
+    """One case placed in the plane of cost against error."""
+
+    case_id: str
+    label: str
+    technique: str
+    value: float
+    """The metric as results.json has it."""
+    error: float
+    """The same as an error, lower is better (:func:`error_of`)."""
+    gpu_ms: float
+    """Median GPU time of the technique, milliseconds."""
+    gpu_ms_min: float
+    gpu_ms_max: float
+
+    def dominates(self, other: "Point") -> bool:
+        return (self.error <= other.error and self.gpu_ms <= other.gpu_ms
+                and (self.error < other.error or self.gpu_ms < other.gpu_ms))
+
+
+@dataclass(frozen=True)
+class Front:
+    """The Pareto front of one metric in one group (scene, light, effect)."""
+
+    scene: str
+    light: int
+    effect: str
+    metric: str
+    points: tuple[Point, ...]
+    """Every case of the group with a value for the metric, in results order."""
+    front: tuple[Point, ...]
+    """The non-dominated points, cheapest first."""
+    skipped: tuple[str, ...]
+    """Case ids of the group whose metric is null or missing."""
+
+
+def pareto_front(points) -> list[Point]:
+    """The points no other point dominates, cheapest first (ties: lower error first).
+
+    Equal points (same error and same cost) are both kept: neither dominates the other.
+    """
+    points = list(points)
+    front = [p for p in points if not any(q.dominates(p) for q in points)]
+    return sorted(front, key=lambda p: (p.gpu_ms, p.error))
+
+
+def cheapest_meeting(points, max_error: float) -> Point | None:
+    """The cheapest point with ``error <= max_error`` (ties: the lower error), or None."""
+    meeting = [p for p in points if p.error <= max_error]
+    return min(meeting, key=lambda p: (p.gpu_ms, p.error)) if meeting else None
+
+
+def _point(case: dict, metric: str, varying) -> Point | None:
+    value = case.get("metrics", {}).get(metric)
+    if value is None:
+        return None
+    timing = case["timing"]
+    median = float(timing["technique_gpu_ms"])
+    return Point(case_id=case["id"], label=config_label(case, varying),
+                 technique=case["technique"], value=float(value),
+                 error=error_of(metric, float(value)), gpu_ms=median,
+                 gpu_ms_min=float(timing.get("technique_gpu_ms_min", median)),
+                 gpu_ms_max=float(timing.get("technique_gpu_ms_max", median)))
+
+
+def pareto_fronts(results: dict, metric: str = DEFAULT_METRIC) -> list[Front]:
+    """The front of ``metric`` for every (scene, light, effect) of a run, in results order.
+
+    Raises
+    ------
+    ParetoError
+        If ``metric`` is not an error metric the run reports.
+    """
+    check_metric(results, metric)
+    cases = results["cases"]
+    varying = varying_params(cases)
+    groups: dict[tuple, list[dict]] = {}
+    for case in cases:
+        key = (case["scene"], case["light"], case.get("effect", "hard_shadows"))
+        groups.setdefault(key, []).append(case)
+    fronts = []
+    for (scene, light, effect), members in groups.items():
+        points, skipped = [], []
+        for case in members:
+            point = _point(case, metric, varying)
+            if point is None:
+                skipped.append(case["id"])
+            else:
+                points.append(point)
+        fronts.append(Front(scene=scene, light=light, effect=effect, metric=metric,
+                            points=tuple(points), front=tuple(pareto_front(points)),
+                            skipped=tuple(skipped)))
+    return fronts
+
+
+def check_bound(max_error) -> float:
+    """``max_error`` as a float, or :class:`ParetoError` when no error could meet it."""
+    try:
+        bound = float(max_error)
+    except (TypeError, ValueError):
+        raise ParetoError(f"--max-error: {max_error!r} is not a number") from None
+    if not bound >= 0.0:  # also rejects NaN
+        raise ParetoError(f"--max-error: {max_error!r} must be a number >= 0 "
+                          "(errors are never negative)")
+    return bound
+
+
+def _fmt(value: float) -> str:
+    return f"{value:.4g}"
+
+
+def format_fronts(fronts: list[Front], max_error: float | None = None) -> str:
+    """A fixed-width table of each front, and per group the cheapest point meeting the bound."""
+    if not fronts:
+        return "(no cases)"
+    metric = fronts[0].metric
+    direction = metric_direction(metric)
+    error_head = f"1-{metric}" if direction == "higher" else "error"
+    rows = [(f"{f.scene}/light{f.light}", p.label, _fmt(p.value), _fmt(p.error),
+             f"{p.gpu_ms:.2f}", f"{p.gpu_ms_min:.2f}-{p.gpu_ms_max:.2f}")
+            for f in fronts for p in f.front]
+    head = ("scene", "configuration", metric, error_head, "gpu ms", "min-max")
+    widths = [max(len(r[i]) for r in rows + [head]) for i in range(len(head))]
+
+    def line(cells):
+        left = [f"{c:{w}s}" for c, w in zip(cells[:2], widths[:2])]
+        right = [f"{c:>{w}s}" for c, w in zip(cells[2:], widths[2:])]
+        return " ".join(left + right)
+
+    out = [f"Pareto fronts of {metric} ({direction} is better) against technique GPU time "
+           "(median of the timed repetitions)", line(head), "-" * len(line(head))]
+    previous = None
+    for row in rows:
+        cells = row if row[0] != previous else ("",) + row[1:]
+        previous = row[0]
+        out.append(line(cells))
+    for f in fronts:
+        if f.skipped:
+            out.append(f"({f.scene}/light{f.light}: {len(f.skipped)} case(s) with no "
+                       f"{metric} left out)")
+    if max_error is not None:
+        bound = (f"{metric} >= {_fmt(1.0 - max_error)}" if direction == "higher"
+                 else f"{metric} <= {_fmt(max_error)}")
+        out.append("")
+        out.append(f"cheapest configuration with error <= {_fmt(max_error)} ({bound}):")
+        width = max(len(f"{f.scene}/light{f.light}") for f in fronts)
+        for f in fronts:
+            best = cheapest_meeting(f.points, max_error)
+            name = f"{f.scene}/light{f.light}"
+            if best is None:
+                lowest = min((p.error for p in f.points), default=None)
+                why = f"the lowest error is {_fmt(lowest)}" if lowest is not None else "no values"
+                out.append(f"{name:{width}s}  none meets it ({why})")
+            else:
+                out.append(f"{name:{width}s}  {best.label}: {metric} {_fmt(best.value)}, "
+                           f"{best.gpu_ms:.2f} ms  [{best.case_id}]")
+    return "\n".join(out)
