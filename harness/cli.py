@@ -122,7 +122,179 @@ class Run(Command):
         return EXIT_OK
 
 
-COMMANDS = (Run, Scenes, Techniques)
+class Gate(Command):
+    name = "gate"
+    help = "compare a run with a baseline metric by metric; exit 1 on a regression"
+
+    @staticmethod
+    def add_arguments(parser):
+        from harness.gate import MATCH_MODES
+
+        parser.add_argument("run_dir", type=Path, metavar="RUN_DIR",
+                            help="the run to gate (a directory or its results.json)")
+        parser.add_argument("--baseline", type=Path, required=True,
+                            metavar="RUN_DIR_OR_BASELINE",
+                            help="a baseline run directory, results.json or baseline file")
+        parser.add_argument("--tolerances", type=Path, default=None, metavar="FILE",
+                            help="tolerances TOML (default: the built-in tolerances of "
+                                 "docs/gating.md)")
+        parser.add_argument("--junit", type=Path, default=None, metavar="FILE",
+                            help="also write JUnit XML: one testcase per case and timing check")
+        parser.add_argument("--match", choices=MATCH_MODES, default="id",
+                            help="pair cases by case id (parameters included), or by scene, "
+                                 "light and technique ignoring parameters")
+        parser.add_argument("--update-baseline", action="store_true",
+                            help="write RUN_DIR as the baseline file named by --baseline "
+                                 "(after printing how it differs from the old one) and exit 0")
+        parser.add_argument("--all", action="store_true", dest="show_same",
+                            help="list unchanged metrics and timings too")
+
+    def run(self, args) -> int:
+        from harness import gate
+
+        tolerances = gate.load_tolerances(args.tolerances) if args.tolerances else gate.Tolerances()
+        run = gate.load_run_or_baseline(args.run_dir)
+        if args.update_baseline:
+            if args.baseline.is_dir():
+                raise UsageError(f"--baseline: {args.baseline} is a run directory; "
+                                 "--update-baseline writes a baseline file (e.g. baseline.json)")
+            if args.baseline.exists():
+                old = gate.load_run_or_baseline(args.baseline)
+                print(gate.format_table(gate.compare(
+                    old, run, tolerances, match=args.match, baseline_source=str(args.baseline),
+                    run_source=str(args.run_dir))))
+            gate.write_baseline(args.baseline, gate.baseline_record(run, str(args.run_dir)))
+            print(f"\nwrote baseline {args.baseline} ({len(run['cases'])} cases)")
+            return EXIT_OK
+        baseline = gate.load_run_or_baseline(args.baseline)
+        report = gate.compare(baseline, run, tolerances, match=args.match,
+                              baseline_source=str(args.baseline), run_source=str(args.run_dir))
+        print(gate.format_table(report, show_same=args.show_same))
+        if args.junit:
+            gate.write_junit(args.junit, report)
+            print(f"wrote {args.junit}")
+        return EXIT_REGRESSION if report.regression else EXIT_OK
+
+
+class Score(Command):
+    name = "score"
+    help = "score a visibility image rendered elsewhere; writes OUT/results.json"
+
+    @staticmethod
+    def add_arguments(parser):
+        parser.add_argument("--scene", required=True, metavar="SCENE",
+                            help="built-in scene name or scene .toml")
+        parser.add_argument("--visibility", type=Path, required=True, metavar="IMAGE",
+                            help="the light's visibility at camera resolution, row 0 on top, "
+                                 "first channel (EXR or PNG; see docs/external_renderers.md)")
+        parser.add_argument("--light", type=int, default=0, metavar="K",
+                            help="index of the light the image shows")
+        parser.add_argument("-o", "--out", type=Path, default=None,
+                            help="output directory (default: ./shadowproof-out/<timestamp>)")
+        parser.add_argument("--cache-dir", type=Path, default=None,
+                            help="reference cache (default: $SHADOWPROOF_CACHE or "
+                                 "~/.cache/shadowproof)")
+        parser.add_argument("--allow-outside-paths", action="store_true",
+                            help="let scene files name meshes outside their own folder")
+
+    def run(self, args) -> int:
+        import scenes
+        from harness import external
+        from reference import Reference, ReferenceCache
+
+        scene = scenes.resolve_scene(args.scene, allow_outside=args.allow_outside_paths)
+        external.check_light(scene, args.light)
+        external.load_visibility(args.visibility, scene.camera.width, scene.camera.height)
+        frame = Reference(ReferenceCache(args.cache_dir) if args.cache_dir
+                          else ReferenceCache()).frame(scene)
+        out = args.out or Path("shadowproof-out") / datetime.now().strftime("%Y%m%d-%H%M%S")
+        results = external.score_external(scene, frame, args.light, args.visibility, out)
+        (case,) = results["cases"]
+        print(f"{case['id']}  ({args.visibility})")
+        for name, value in case["metrics"].items():
+            print(f"    {name:24s} {'null' if value is None else format(value, '.6g')}")
+        print(f"\nwrote {out / 'results.json'}")
+        return EXIT_OK
+
+
+class Export(Command):
+    name = "export"
+    help = "write a scene as glTF 2.0 (KHR_lights_punctual) plus camera.json"
+
+    @staticmethod
+    def add_arguments(parser):
+        parser.add_argument("--scene", required=True, metavar="SCENE",
+                            help="built-in scene name or scene .toml")
+        parser.add_argument("-o", "--out", type=Path, required=True, metavar="DIR",
+                            help="output directory")
+        parser.add_argument("--allow-outside-paths", action="store_true",
+                            help="let scene files name meshes outside their own folder")
+
+    def run(self, args) -> int:
+        import scenes
+        from harness.export import export_scene
+
+        scene = scenes.resolve_scene(args.scene, allow_outside=args.allow_outside_paths)
+        paths = export_scene(scene, args.out)
+        for path in paths.values():
+            print(f"wrote {path}")
+        return EXIT_OK
+
+
+class Report(Command):
+    name = "report"
+    help = "write a self-contained HTML report of a run (opens from disk, no network)"
+
+    @staticmethod
+    def add_arguments(parser):
+        parser.add_argument("run_dir", type=Path, metavar="RUN_DIR",
+                            help="a run directory (or its results.json)")
+        parser.add_argument("-o", "--out", type=Path, default=None, metavar="PATH",
+                            help="the index .html file, or a folder for index.html "
+                                 "(default: RUN_DIR/report/index.html)")
+        parser.add_argument("--baseline", type=Path, default=None,
+                            metavar="RUN_DIR_OR_BASELINE",
+                            help="another run (directory or results.json) to show "
+                                 "differences against, case by case")
+
+    def run(self, args) -> int:
+        from reports.html import build_report
+
+        summary = build_report(args.run_dir, args.out, baseline=args.baseline)
+        print(f"wrote {summary.index} ({summary.pages} pages, {summary.images} images, "
+              f"{summary.bytes / 1e6:.1f} MB) in {summary.seconds:.1f} s")
+        return EXIT_OK
+
+
+class Pareto(Command):
+    name = "pareto"
+    help = ("print the Pareto front of error against GPU time per scene light, and the "
+            "cheapest configuration meeting an error bound")
+
+    @staticmethod
+    def add_arguments(parser):
+        from harness.pareto import DEFAULT_METRIC
+
+        parser.add_argument("run_dir", type=Path, metavar="RUN_DIR",
+                            help="a run directory (or its results.json)")
+        parser.add_argument("--metric", default=DEFAULT_METRIC, metavar="NAME",
+                            help="error metric of metrics.md; agreement, iou and ssim "
+                                 "count as error 1 - value")
+        parser.add_argument("--max-error", default=None, metavar="X",
+                            help="error bound: also print, per scene light, the cheapest "
+                                 "configuration whose error is at most X (default: none)")
+
+    def run(self, args) -> int:
+        from harness import pareto
+        from harness.results import read_results
+
+        results = read_results(args.run_dir)
+        bound = pareto.check_bound(args.max_error) if args.max_error is not None else None
+        print(pareto.format_fronts(pareto.pareto_fronts(results, args.metric), bound))
+        return EXIT_OK
+
+
+COMMANDS = (Run, Scenes, Techniques, Gate, Score, Export, Report, Pareto)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -233,7 +233,7 @@ def format_fronts(fronts: list[Front], max_error: float | None = None) -> str:
     metric = fronts[0].metric
     direction = metric_direction(metric)
     error_head = f"1-{metric}" if direction == "higher" else "error"
-    rows = [(f"{f.scene}/light{f.light}", p.label, _fmt(p.value), _fmt(p.error),
+    rows = [(f"{f.scene}/light{f.light}", p.label, f"{p.value:.6g}", _fmt(p.error),
              f"{p.gpu_ms:.2f}", f"{p.gpu_ms_min:.2f}-{p.gpu_ms_max:.2f}")
             for f in fronts for p in f.front]
     head = ("scene", "configuration", metric, error_head, "gpu ms", "min-max")
@@ -269,6 +269,6 @@ def format_fronts(fronts: list[Front], max_error: float | None = None) -> str:
                 why = f"the lowest error is {_fmt(lowest)}" if lowest is not None else "no values"
                 out.append(f"{name:{width}s}  none meets it ({why})")
             else:
-                out.append(f"{name:{width}s}  {best.label}: {metric} {_fmt(best.value)}, "
+                out.append(f"{name:{width}s}  {best.label}: {metric} {best.value:.6g}, "
                            f"{best.gpu_ms:.2f} ms  [{best.case_id}]")
     return "\n".join(out)

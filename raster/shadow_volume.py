@@ -423,16 +423,25 @@ class ShadowVolume(Technique):
             volume_vao = ctx.vertex_array(volume_prog, [(volume_buffer, "4f", "in_position")])
         ops = STENCIL_OPERATIONS[method]
 
-        def draw_volumes():
-            if volume_vao is None:
-                return
-            if far_mode == "clamp":
-                ctx.depth_clamp_range = (0.0, 1.0)
+        def depth_clamped(draw):
+            """Run ``draw`` with GL_DEPTH_CLAMP on for far=clamp. Every pass that draws
+            surfaces or caps must clip alike: with clamping only around the volumes, a
+            near-clipped surface and its unclipped light cap rasterise to depths that
+            differ in the last bits, and the z-fail count flickers (streaks)."""
+            if far_mode != "clamp":
+                return draw()
+            ctx.depth_clamp_range = (0.0, 1.0)
             try:
-                volume_vao.render(moderngl.TRIANGLES, vertices=volume_count)
+                return draw()
             finally:
-                if far_mode == "clamp":
-                    ctx.depth_clamp_range = None
+                ctx.depth_clamp_range = None
+
+        def draw_volumes():
+            if volume_vao is not None:
+                depth_clamped(lambda: volume_vao.render(moderngl.TRIANGLES, vertices=volume_count))
+
+        def draw_surfaces():
+            depth_clamped(lambda: surface_vao.render(moderngl.TRIANGLES))
 
         def depth_pass():
             target.depth_fbo.use()
@@ -440,7 +449,7 @@ class ShadowVolume(Technique):
             ctx.enable(moderngl.DEPTH_TEST)
             ctx.disable(moderngl.CULL_FACE)
             surface_prog["lighting"].value = False
-            surface_vao.render(moderngl.TRIANGLES)
+            draw_surfaces()
 
         def stencil_pass():
             target.volume_fbo.use()
@@ -460,7 +469,7 @@ class ShadowVolume(Technique):
             gl_raw.enable_stencil("equal", 0, write_mask=0)
             try:
                 surface_prog["lighting"].value = True
-                surface_vao.render(moderngl.TRIANGLES)
+                draw_surfaces()
             finally:
                 gl_raw.disable_stencil()
                 ctx.depth_func = "<"

@@ -19,12 +19,15 @@ import numpy as np
 
 from scenes.model import Scene
 
+from .area import SoftLightVisibility, SoftSettings
 from .frame import LightVisibility, ReferenceFrame
 
 #: Bump when the reference's output changes for the same scene (new offsets, new fields).
-REFERENCE_VERSION = 1
+#: 2: area lights traced (soft records), soft settings in the key.
+REFERENCE_VERSION = 2
 
 _LIGHT_FIELDS = ("visibility", "receives", "occluder_distance", "occluder_primitive")
+_SOFT_FIELDS = ("visibility", "stderr", "samples", "receives")
 
 
 def default_cache_dir() -> Path:
@@ -34,9 +37,12 @@ def default_cache_dir() -> Path:
     return Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "shadowproof"
 
 
-def cache_key(scene: Scene) -> str:
+def cache_key(scene: Scene, soft: SoftSettings | None = None) -> str:
+    """The key of ``scene``'s frame; ``soft`` overrides its area-light sampling settings."""
     h = hashlib.sha256(f"reference-v{REFERENCE_VERSION}".encode())
     h.update(scene.content_hash().encode())
+    if soft is not None:
+        h.update(json.dumps(soft.as_dict(), sort_keys=True).encode())
     return h.hexdigest()
 
 
@@ -75,14 +81,18 @@ class ReferenceCache:
     def store(self, key: str, frame: ReferenceFrame) -> None:
         arrays = {"primitive_id": frame.primitive_id, "position": frame.position,
                   "normal": frame.normal}
-        kinds = []
+        kinds, soft = [], {}
         for k, lv in enumerate(frame.lights):
-            kinds.append(lv is not None)
+            soft_record = isinstance(lv, SoftLightVisibility)
+            kinds.append(None if lv is None else "soft" if soft_record else "hard")
             if lv is not None:
-                for name in _LIGHT_FIELDS:
+                for name in _SOFT_FIELDS if soft_record else _LIGHT_FIELDS:
                     arrays[f"light{k}_{name}"] = getattr(lv, name)
+            if soft_record:
+                soft[str(k)] = {"area_light_samples": lv.area_light_samples,
+                                "settings": lv.settings}
         meta = {"digest": _digest(arrays), "primary_rays": frame.primary_rays,
-                "reference_ms": frame.reference_ms, "lights": kinds,
+                "reference_ms": frame.reference_ms, "lights": kinds, "soft": soft,
                 "shadow_rays": [lv.shadow_rays if lv else 0 for lv in frame.lights]}
         self.directory.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(dir=self.directory, suffix=".tmp")
@@ -97,12 +107,19 @@ class ReferenceCache:
 
 def _frame_from_arrays(arrays: dict, meta: dict) -> ReferenceFrame:
     lights = []
-    for k, present in enumerate(meta["lights"]):
-        if not present:
+    for k, kind in enumerate(meta["lights"]):
+        if kind is None:
             lights.append(None)
-            continue
-        fields = {name: arrays[f"light{k}_{name}"] for name in _LIGHT_FIELDS}
-        lights.append(LightVisibility(shadow_rays=int(meta["shadow_rays"][k]), **fields))
+        elif kind == "soft":
+            fields = {name: arrays[f"light{k}_{name}"] for name in _SOFT_FIELDS}
+            extra = meta["soft"][str(k)]
+            lights.append(SoftLightVisibility(
+                shadow_rays=int(meta["shadow_rays"][k]),
+                area_light_samples=int(extra["area_light_samples"]),
+                settings=dict(extra["settings"]), **fields))
+        else:
+            fields = {name: arrays[f"light{k}_{name}"] for name in _LIGHT_FIELDS}
+            lights.append(LightVisibility(shadow_rays=int(meta["shadow_rays"][k]), **fields))
     return ReferenceFrame(primitive_id=arrays["primitive_id"], position=arrays["position"],
                           normal=arrays["normal"], lights=lights,
                           primary_rays=int(meta["primary_rays"]),

@@ -94,6 +94,29 @@ class RayCaster:
                                  self.primitive_ids[np.maximum(primitive, 0)], -1).astype(np.int32)
         return Hits(distance, primitive, u, v)
 
+    def occluded(self, origins, directions, tfar) -> np.ndarray:
+        """Whether anything lies on each ray ``origins + t directions``, ``0 <= t <= tfar``.
+
+        An any-hit query: cheaper than :meth:`intersect` when only the answer is needed
+        (area-light shadow rays). Arguments as for :meth:`intersect`.
+
+        Returns
+        -------
+        occluded : (N,) bool
+        """
+        o = np.ascontiguousarray(origins, dtype=np.float32).reshape(-1, 3)
+        d = np.ascontiguousarray(directions, dtype=np.float32).reshape(-1, 3)
+        t = np.ascontiguousarray(np.broadcast_to(tfar, len(o)), dtype=np.float32)
+        n = len(o)
+        self.rays_cast += n
+        if n == 0 or len(self.triangles) == 0:
+            return np.zeros(n, bool)
+        if self._scene is None:
+            self._scene = _build(self.triangles)
+        # embreex's OCCLUDED query returns the blocking geometry's ID (0: the one mesh)
+        # where any hit lies within tfar, -1 where none.
+        return self._scene.run(o, d, dists=t.copy(), query="OCCLUDED") >= 0
+
 
 def default_workers() -> int:
     return max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity")

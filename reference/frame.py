@@ -34,6 +34,7 @@ import numpy as np
 
 from scenes.model import Light, Scene, TriangleSoup
 
+from .area import SoftLightVisibility, SoftSettings, soft_settings, trace_area_light
 from .embree import RayCaster
 
 #: Normal offset of shadow-ray origins, in float32 ULPs of the largest coordinate involved.
@@ -76,7 +77,9 @@ class ReferenceFrame:
         World-space hit point; NaN where the ray missed.
     normal : (H, W, 3) float32
         Unit geometric normal, turned to face the camera; NaN where missed.
-    lights : list of LightVisibility, one per scene light (None for area lights).
+    lights : list, one per scene light
+        LightVisibility for hard lights, SoftLightVisibility for area lights (None for an
+        area light when the scene does not simulate ``soft_shadows``).
     primary_rays : int
     reference_ms : float
         Wall time it took to trace this frame.
@@ -97,6 +100,11 @@ class ReferenceFrame:
     @property
     def shadow_rays(self) -> int:
         return int(sum(lv.shadow_rays for lv in self.lights if lv is not None))
+
+    @property
+    def area_light_samples(self) -> int:
+        return int(sum(lv.area_light_samples for lv in self.lights
+                       if isinstance(lv, SoftLightVisibility)))
 
 
 def offset_origins(points: np.ndarray, normals: np.ndarray, magnitude: np.ndarray) -> np.ndarray:
@@ -143,12 +151,14 @@ def receives_light(light: Light, normals: np.ndarray, to_light: np.ndarray) -> n
 
 
 def trace_frame(scene: Scene, caster_all: RayCaster, caster_shadow: RayCaster,
-                soup: TriangleSoup, rows: tuple[int, int] | None = None) -> ReferenceFrame:
-    """Trace primary rays and hard-light shadow rays for ``scene``'s camera.
+                soup: TriangleSoup, rows: tuple[int, int] | None = None,
+                soft: SoftSettings | None = None) -> ReferenceFrame:
+    """Trace primary rays and shadow rays of every light for ``scene``'s camera.
 
     ``caster_all`` holds every triangle (primitive IDs index ``soup``); ``caster_shadow``
     holds the triangles that cast shadows. ``rows = (start, stop)`` traces only that band
-    of image rows (see :func:`merge_bands`).
+    of image rows (see :func:`merge_bands`). ``soft`` says how area lights are sampled
+    (default: from ``scene.reference``; see :mod:`reference.area`).
     """
     start = time.perf_counter()
     cam = scene.camera
@@ -181,9 +191,13 @@ def trace_frame(scene: Scene, caster_all: RayCaster, caster_shadow: RayCaster,
     normal[hit] = normals
 
     lights = []
-    for light in scene.lights:
+    soft = soft or soft_settings(scene.reference)
+    for k, light in enumerate(scene.lights):
         if light.is_area:
-            lights.append(None)  # area lights: soft-shadow reference (not a hard light)
+            lights.append(trace_area_light(light, k, points, normals, magnitude, hit,
+                                           caster_shadow, soup.origin, (h, w), soft,
+                                           offset_origins, first_pixel=r0 * w)
+                          if "soft_shadows" in scene.effects else None)
             continue
         lights.append(_trace_hard_light(light, points, normals, magnitude, hit,
                                         caster_shadow, soup.origin, (h, w)))

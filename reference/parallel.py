@@ -28,21 +28,24 @@ def casters_for(scene: Scene):
         soup.caster_triangles, primitive_ids=np.flatnonzero(soup.casts_shadows))
 
 
-def _trace_band(scene: Scene, key: str, rows: tuple[int, int]) -> ReferenceFrame:
+def _trace_band(scene: Scene, key: str, rows: tuple[int, int], soft=None) -> ReferenceFrame:
     if _worker_state.get("key") != key:
         _worker_state.clear()
         _worker_state.update(key=key, casters=casters_for(scene))
     soup, everything, shadow = _worker_state["casters"]
-    return trace_frame(scene, everything, shadow, soup, rows=rows)
+    return trace_frame(scene, everything, shadow, soup, rows=rows, soft=soft)
 
 
-def trace_parallel(scene: Scene, key: str, pool, workers: int) -> ReferenceFrame:
-    """Trace ``scene`` in row bands on ``pool`` (``workers`` processes) and merge them."""
+def trace_parallel(scene: Scene, key: str, pool, workers: int, soft=None) -> ReferenceFrame:
+    """Trace ``scene`` in row bands on ``pool`` (``workers`` processes) and merge them.
+
+    ``soft``: area-light sampling settings (``reference.area.SoftSettings``; default from
+    the scene)."""
     h = scene.camera.height
     if pool is None or workers <= 1 or scene.camera.width * h < PARALLEL_MIN_PIXELS:
         soup, everything, shadow = casters_for(scene)
-        return trace_frame(scene, everything, shadow, soup)
+        return trace_frame(scene, everything, shadow, soup, soft=soft)
     edges = np.linspace(0, h, workers * BANDS_PER_WORKER + 1).round().astype(int)
-    futures = [pool.submit(_trace_band, scene, key, (int(a), int(b)))
+    futures = [pool.submit(_trace_band, scene, key, (int(a), int(b)), soft)
                for a, b in zip(edges[:-1], edges[1:]) if b > a]
     return merge_bands([f.result() for f in futures])

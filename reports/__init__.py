@@ -1,0 +1,1 @@
+"""HTML reports of a run, rendered only from its results.json and artifacts (reports.html)."""

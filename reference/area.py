@@ -1,0 +1,499 @@
+"""The soft-shadow reference: fractional visibility of area lights, with a standard error.
+
+What is estimated (metrics.md)
+------------------------------
+For a surface point ``p`` with normal ``n`` and an area light, the visibility is the
+unoccluded share of the irradiance the light would deliver,
+
+    V(p) = integral of vis(p, x) G(p, x) dA(x) / integral of G(p, x) dA(x),
+    G = cos(theta_point) cos(theta_light) / r^2,
+
+where one-sided emitters (rect, disk) count only their front (``cos(theta_light) > 0``).
+
+How it is sampled
+-----------------
+- **rect and disk: by area.** Points are spread uniformly over the emitter (the disk
+  through Shirley and Chiu's concentric map, which keeps strata compact); each sample's
+  weight is its ``G`` (the constant area pdf cancels). Area sampling covers exactly the
+  emitter, is exact for any emitter-receiver geometry and keeps the strata of the light's
+  own parametrisation, which is what a penumbra edge sweeps across.
+- **sphere: by solid angle.** Directions are uniform in the cone the sphere subtends
+  (Shirley and Wang's cone sampling), and the ray ends at the near side of the sphere.
+  For a uniformly emitting sphere ``G dA = cos(theta_point) d(omega)`` over the visible
+  cap, so the weight is ``cos(theta_point)``. Area sampling would waste half the samples
+  on the far side of the sphere and give ``1 / r^2`` weights that vary far more.
+
+The estimator is the ratio ``V = sum(w vis) / sum(w)`` over the same samples, so an
+unoccluded light gives exactly 1 and an entirely hidden one exactly 0, whatever the
+weights; its bias is O(1/n) and far below the standard error. The standard error is the
+delta-method one for a ratio,
+
+    s^2 = n / (n - 1) * sum(w^2 (vis - V)^2) / sum(w)^2,
+
+the iid formula. Samples are stratified (each block of 16 is a jittered 4x4 grid over the
+light's parameter square), which only lowers the true error, so ``s`` is conservative.
+
+Adaptive rule
+-------------
+Every receiving pixel first gets ``initial_samples`` (16). A pixel then gets more when its
+samples disagree (some blocked, some not) and it has fewer than ``2 * initial_samples``,
+or when ``s > target_stderr``; never more than ``max_samples``. Each further round gives a
+pixel the samples its current ``s`` predicts it needs (``n (s / target)^2 - n``), at least
+one block and at most doubling its count (a young estimate of ``s`` is noisy). A pixel
+whose samples all agree has ``s = 0`` and stops: a penumbra sliver narrower than a sixteenth
+of the light's extent can be missed, as any Monte Carlo estimate can.
+
+Determinism: sample ``j`` of pixel ``i`` for light ``k`` comes from a counter-based hash of
+``(reference.seed, k, i, j)`` (SplitMix64), so the result does not depend on how rays are
+batched or split across processes, and a uniform reference shares its first samples with
+an adaptive one of the same seed.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from scenes.model import Light, ReferenceSettings
+
+#: Default target for every pixel's standard error ``s(p)``: one hundredth of the
+#: visibility range, below the 8-bit step a display can show (1/255 ~ 0.004 is tighter than
+#: any real-time soft shadow is judged by; 0.01 keeps the reference several times more
+#: exact than the errors it is meant to measure).
+DEFAULT_TARGET_STDERR = 0.01
+#: Samples every receiving pixel starts with: one 4x4 jittered grid over the light.
+DEFAULT_INITIAL_SAMPLES = 16
+#: Default cap per pixel. A half-lit pixel needs about 0.25 / target^2 = 2500 samples to
+#: reach s = 0.01, so the cap sits above that (a power of two, a whole number of blocks).
+DEFAULT_MAX_SAMPLES = 4096
+#: Side of the jittered grid of one block of samples; a block holds its square.
+STRATA_SIDE = 4
+BLOCK_SAMPLES = STRATA_SIDE * STRATA_SIDE
+#: A further round at most multiplies a pixel's sample count by (1 + this).
+MAX_GROWTH = 1.0
+#: Samples handled at once (memory: about 200 bytes each in flight).
+SAMPLE_CHUNK = 1 << 20
+#: Shadow rays stop this share short of the light point, so geometry flush with the
+#: emitter (a ceiling around a ceiling light) does not hide it through rounding.
+LIGHT_END_SHARE = 1e-5
+
+_GOLDEN = np.uint64(0x9E3779B97F4A7C15)
+_MIX1 = np.uint64(0xBF58476D1CE4E5B9)
+_MIX2 = np.uint64(0x94D049BB133111EB)
+
+
+class ReferenceSettingsError(ValueError):
+    """Invalid soft-reference settings (a bad ``--reference-*`` flag value)."""
+
+
+@dataclass(frozen=True)
+class SoftSettings:
+    """How area-light visibility is sampled (see the module docstring).
+
+    Attributes
+    ----------
+    target_stderr : float
+        Per-pixel standard error at which a pixel stops getting samples; 0 sends every
+        pixel whose samples disagree to the cap.
+    initial_samples : int
+        Samples every receiving pixel starts with (a multiple of 16).
+    max_samples : int
+        Cap per pixel (a multiple of 16). ``initial_samples == max_samples`` is uniform
+        sampling: every receiving pixel gets exactly that many.
+    seed : int
+        ``reference.seed``.
+    """
+
+    target_stderr: float = DEFAULT_TARGET_STDERR
+    initial_samples: int = DEFAULT_INITIAL_SAMPLES
+    max_samples: int = DEFAULT_MAX_SAMPLES
+    seed: int = 0
+
+    @property
+    def uniform(self) -> bool:
+        return self.initial_samples >= self.max_samples
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def _whole_blocks(samples: int) -> int:
+    return BLOCK_SAMPLES * max(1, math.ceil(samples / BLOCK_SAMPLES))
+
+
+def soft_settings(reference: ReferenceSettings, samples: int | None = None,
+                  target_stderr: float | None = None, uniform: bool = False) -> SoftSettings:
+    """The soft-reference settings of a scene, with command-line overrides.
+
+    Parameters
+    ----------
+    reference : ReferenceSettings
+        The scene's ``[reference]`` table: ``samples`` is the cap per pixel, ``seed`` the seed.
+    samples : int or None
+        Overrides ``reference.samples`` (``--reference-samples``).
+    target_stderr : float or None
+        Overrides the default target (``--reference-stderr``).
+    uniform : bool
+        Every receiving pixel gets exactly the cap: the brute-force reference.
+
+    Counts are rounded up to whole blocks of 16 samples.
+    """
+    cap = samples if samples is not None else reference.samples
+    if cap is not None and cap < 1:
+        raise ReferenceSettingsError(f"reference samples: {cap} is not a positive count")
+    if target_stderr is not None and not (0.0 <= target_stderr < 1.0):
+        raise ReferenceSettingsError(f"reference target standard error: {target_stderr} is "
+                                     "not in [0, 1)")
+    cap = _whole_blocks(cap) if cap is not None else DEFAULT_MAX_SAMPLES
+    initial = cap if uniform else min(DEFAULT_INITIAL_SAMPLES, cap)
+    return SoftSettings(
+        target_stderr=DEFAULT_TARGET_STDERR if target_stderr is None else float(target_stderr),
+        initial_samples=initial, max_samples=cap, seed=int(reference.seed))
+
+
+@dataclass(eq=False)
+class SoftLightVisibility:
+    """Visibility of one area light, per pixel, estimated by shadow rays.
+
+    Attributes
+    ----------
+    visibility : (H, W) float32
+        ``V`` in [0, 1]; 0 where the surface receives nothing; NaN where the primary ray
+        missed.
+    stderr : (H, W) float32
+        Standard error ``s`` of ``visibility``; 0 where every sample agreed or nothing is
+        received; NaN where missed.
+    samples : (H, W) int32
+        Light samples drawn per pixel (0 where nothing is received).
+    receives : (H, W) bool
+        Some of the light's emitting side lies above the surface's horizon.
+    shadow_rays : int
+        Rays traced (samples with a zero weight, below the horizon, trace none).
+    area_light_samples : int
+        Light samples drawn, all pixels together.
+    settings : dict
+        The :class:`SoftSettings` used.
+    """
+
+    visibility: np.ndarray
+    stderr: np.ndarray
+    samples: np.ndarray
+    receives: np.ndarray
+    shadow_rays: int
+    area_light_samples: int
+    settings: dict
+
+    @property
+    def max_stderr(self) -> float:
+        s = self.stderr[self.receives]
+        return float(s.max()) if s.size else 0.0
+
+
+# --- randomness -------------------------------------------------------------------------
+
+def _splitmix(x: np.ndarray) -> np.ndarray:
+    """SplitMix64's finaliser on a uint64 array (wrapping arithmetic, no warnings)."""
+    x = x ^ (x >> np.uint64(30))
+    x = x * _MIX1
+    x = x ^ (x >> np.uint64(27))
+    x = x * _MIX2
+    return x ^ (x >> np.uint64(31))
+
+
+def pixel_keys(seed: int, light_index: int, pixels: np.ndarray) -> np.ndarray:
+    """A 64-bit random key per pixel index, from the seed and the light, (N,) uint64."""
+    base = _splitmix(np.array([seed], np.uint64) + _GOLDEN)
+    base = _splitmix(base ^ np.array([light_index], np.uint64))
+    return _splitmix(base ^ (np.asarray(pixels, np.uint64) * _GOLDEN))
+
+
+def stratified_unit_square(keys: np.ndarray, sample_index: np.ndarray):
+    """Sample ``sample_index`` of the pixels with ``keys``: jittered 4x4 blocks over [0, 1)^2.
+
+    Returns
+    -------
+    u1, u2 : (N,) float64
+    """
+    h = _splitmix(keys ^ (np.asarray(sample_index, np.uint64) * _GOLDEN))
+    j1 = (h >> np.uint64(32)).astype(np.float64) * 2.0**-32
+    j2 = (h & np.uint64(0xFFFFFFFF)).astype(np.float64) * 2.0**-32
+    stratum = np.asarray(sample_index, np.int64) % BLOCK_SAMPLES
+    return ((stratum % STRATA_SIDE + j1) / STRATA_SIDE,
+            (stratum // STRATA_SIDE + j2) / STRATA_SIDE)
+
+
+# --- light geometry ---------------------------------------------------------------------
+
+def _orthonormal_basis(n: np.ndarray):
+    """Two unit vectors completing unit ``n`` (N, 3) to a frame (Duff et al. 2017)."""
+    sign = np.where(n[:, 2] >= 0.0, 1.0, -1.0)
+    a = -1.0 / (sign + n[:, 2])
+    b = n[:, 0] * n[:, 1] * a
+    e1 = np.stack([1.0 + sign * n[:, 0] ** 2 * a, sign * b, -sign * n[:, 0]], axis=1)
+    e2 = np.stack([b, sign + n[:, 1] ** 2 * a, -n[:, 1]], axis=1)
+    return e1, e2
+
+
+def _concentric_disk(u1, u2):
+    """Shirley and Chiu's map of the unit square onto the unit disk (keeps strata compact)."""
+    a, b = 2.0 * u1 - 1.0, 2.0 * u2 - 1.0
+    first = np.abs(a) > np.abs(b)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = np.where(first, a, b)
+        phi = np.where(first, (np.pi / 4.0) * (b / a), np.pi / 2.0 - (np.pi / 4.0) * (a / b))
+    phi = np.where((a == 0.0) & (b == 0.0), 0.0, phi)
+    return r * np.cos(phi), r * np.sin(phi)
+
+
+def emitter_normal(light: Light) -> np.ndarray | None:
+    """Unit normal of a one-sided emitter's front (rect: ``cross(u, v)``); None for spheres."""
+    if light.shape == "rect":
+        n = np.cross(light.u, light.v)
+        return n / np.linalg.norm(n)
+    if light.shape == "disk":
+        n = np.asarray(light.normal, np.float64)
+        return n / np.linalg.norm(n)
+    return None
+
+
+def receives_area_light(light: Light, points: np.ndarray, normals: np.ndarray,
+                        origin: np.ndarray) -> np.ndarray:
+    """Which points have part of the light's emitting side above their horizon.
+
+    Parameters
+    ----------
+    points, normals : (N, 3) float64
+        Camera-relative surface points and their camera-facing unit normals.
+    origin : (3,) float64
+        World position of the camera-relative frame's origin.
+
+    Returns
+    -------
+    receives : (N,) bool
+        For rect and disk, the point lies strictly in front of the emitter's plane and some
+        of the emitter lies strictly above its tangent plane; for a sphere, outside the
+        sphere with some of it above the tangent plane.
+    """
+    centre = np.asarray(light.position, np.float64) - origin
+    delta = centre - points
+    if light.shape == "sphere":
+        dist = np.linalg.norm(delta, axis=1)
+        return (dist > light.radius) & (np.einsum("ij,ij->i", normals, delta) > -light.radius)
+    n_light = emitter_normal(light)
+    in_front = (points - centre) @ n_light > 0.0
+    height = np.einsum("ij,ij->i", normals, delta)  # of the centre above the tangent plane
+    if light.shape == "rect":
+        u, v = np.asarray(light.u, np.float64), np.asarray(light.v, np.float64)
+        reach = 0.5 * (np.abs(normals @ u) + np.abs(normals @ v))  # highest corner
+    else:  # disk: the rim point farthest along the normal
+        along = normals @ n_light
+        reach = light.radius * np.sqrt(np.maximum(0.0, 1.0 - along * along))
+    return in_front & (height + reach > 0.0)
+
+
+def sample_light(light: Light, points: np.ndarray, normals: np.ndarray, origin: np.ndarray,
+                 u1: np.ndarray, u2: np.ndarray):
+    """Shadow rays from ``points`` towards light samples ``(u1, u2)``, and their weights.
+
+    Parameters
+    ----------
+    points, normals : (N, 3) float64
+        Camera-relative ray origins (already offset off their surface) and unit normals.
+    u1, u2 : (N,) float64
+        Sample positions in the light's parameter square [0, 1)^2.
+
+    Returns
+    -------
+    directions : (N, 3) float64
+        Unit directions of the shadow rays.
+    distances : (N,) float64
+        Distance to the light sample.
+    weights : (N,) float64
+        The estimator's weight: ``G`` for rect and disk (area sampling),
+        ``cos(theta_point)`` for a sphere (solid-angle sampling); 0 where the sample is
+        below the horizon or behind a one-sided emitter.
+    """
+    centre = np.asarray(light.position, np.float64) - origin
+    if light.shape == "sphere":
+        to_centre = centre - points
+        dist_c = np.linalg.norm(to_centre, axis=1)
+        w_axis = to_centre / dist_c[:, None]
+        sin2_max = np.minimum((light.radius / dist_c) ** 2, 1.0)
+        cos_max = np.sqrt(1.0 - sin2_max)
+        one_minus_cos = u1 * sin2_max / (1.0 + cos_max)  # 1 - cos(theta), stable for small lights
+        cos_t = 1.0 - one_minus_cos
+        sin_t = np.sqrt(np.maximum(0.0, one_minus_cos * (2.0 - one_minus_cos)))
+        phi = 2.0 * np.pi * u2
+        e1, e2 = _orthonormal_basis(w_axis)
+        d = (e1 * (sin_t * np.cos(phi))[:, None] + e2 * (sin_t * np.sin(phi))[:, None]
+             + w_axis * cos_t[:, None])
+        along = dist_c * cos_t
+        chord = np.sqrt(np.maximum(0.0, light.radius**2 - (dist_c * sin_t) ** 2))
+        distance = along - chord
+        weight = np.maximum(0.0, np.einsum("ij,ij->i", normals, d))
+        return d, distance, weight
+    n_light = emitter_normal(light)
+    if light.shape == "rect":
+        u, v = np.asarray(light.u, np.float64), np.asarray(light.v, np.float64)
+        x = centre + (u1 - 0.5)[:, None] * u + (u2 - 0.5)[:, None] * v
+    else:
+        e1, e2 = _orthonormal_basis(n_light[None])
+        a, b = _concentric_disk(u1, u2)
+        x = centre + light.radius * (a[:, None] * e1 + b[:, None] * e2)
+    delta = x - points
+    dist2 = np.einsum("ij,ij->i", delta, delta)
+    distance = np.sqrt(dist2)
+    d = delta / distance[:, None]
+    cos_point = np.maximum(0.0, np.einsum("ij,ij->i", normals, d))
+    cos_light = np.maximum(0.0, -(d @ n_light))
+    return d, distance, cos_point * cos_light / dist2
+
+
+# --- the adaptive estimator -------------------------------------------------------------
+
+class _Sums:
+    """Running sums per pixel of the ratio estimator: n, sum w, sum w vis, w^2, w^2 vis."""
+
+    def __init__(self, n: int):
+        self.count = np.zeros(n, np.int64)
+        self.lit = np.zeros(n, np.int64)      # samples with w > 0 that reached the light
+        self.weighted = np.zeros(n, np.int64)  # samples with w > 0
+        self.w = np.zeros(n)
+        self.wv = np.zeros(n)
+        self.w2 = np.zeros(n)
+        self.w2v = np.zeros(n)
+
+    def add(self, pixel, weight, visible, minlength):
+        self.count += np.bincount(pixel, minlength=minlength)
+        live = weight > 0.0
+        self.weighted += np.bincount(pixel[live], minlength=minlength)
+        self.lit += np.bincount(pixel[live & visible], minlength=minlength)
+        wv = np.where(visible, weight, 0.0)
+        self.w += np.bincount(pixel, weights=weight, minlength=minlength)
+        self.wv += np.bincount(pixel, weights=wv, minlength=minlength)
+        self.w2 += np.bincount(pixel, weights=weight * weight, minlength=minlength)
+        self.w2v += np.bincount(pixel, weights=wv * weight, minlength=minlength)
+
+    def estimate(self):
+        """``(V, s, disagree)`` per pixel; V and s are NaN where no sample had weight."""
+        with np.errstate(divide="ignore", invalid="ignore"):
+            vis = self.wv / self.w
+            # sum w^2 (vis - V)^2 with vis in {0, 1}: sum w^2 vis (1 - 2V) + V^2 sum w^2.
+            spread = np.maximum(0.0, self.w2v * (1.0 - 2.0 * vis) + vis * vis * self.w2)
+            n = self.count.astype(np.float64)
+            stderr = np.sqrt(n / np.maximum(n - 1.0, 1.0) * spread) / self.w
+        disagree = (self.lit > 0) & (self.lit < self.weighted)
+        agree = (self.weighted > 0) & ~disagree
+        vis = np.where(agree, np.where(self.lit > 0, 1.0, 0.0), vis)  # exact, no rounding
+        stderr = np.where(agree, 0.0, stderr)
+        return vis, stderr, disagree
+
+
+def trace_area_light(light: Light, light_index: int, points: np.ndarray, normals: np.ndarray,
+                     magnitude: np.ndarray, hit: np.ndarray, caster, origin: np.ndarray,
+                     shape: tuple[int, int], settings: SoftSettings,
+                     offset_origins, first_pixel: int = 0) -> SoftLightVisibility:
+    """Estimate one area light's visibility at every seen point (see the module docstring).
+
+    Parameters
+    ----------
+    points, normals : (N, 3) float64
+        Camera-relative hit points and camera-facing unit normals, for the ``N`` pixels
+        that ``hit`` marks.
+    magnitude : (N,) float64
+        Largest coordinate magnitude per point, for the shadow-ray offset.
+    hit : (H * W,) bool
+        Which pixels' primary rays hit.
+    caster : RayCaster
+        The shadow-casting triangles.
+    shape : (H, W)
+    offset_origins : callable
+        ``offset_origins(points, normals, magnitude)`` of ``reference.frame``.
+    first_pixel : int
+        Image index of the first pixel of ``hit`` (a band of rows starts mid-image): the
+        samples of a pixel depend on its index in the whole image only.
+    """
+    receives = receives_area_light(light, points, normals, origin)
+    rec_points = np.flatnonzero(receives)
+    pixel_index = np.flatnonzero(hit)[rec_points]
+    o = offset_origins(points[rec_points], normals[rec_points], magnitude[rec_points])
+    nrm = normals[rec_points]
+    keys = pixel_keys(settings.seed, light_index, pixel_index + first_pixel)
+    m = len(rec_points)
+    sums = _Sums(m)
+    active = np.arange(m)
+    extra = np.full(m, settings.initial_samples, np.int64)
+    shadow_rays = 0
+    while len(active):
+        shadow_rays += _sample_round(light, sums, active, extra, o, nrm, keys, caster, origin)
+        vis, stderr, disagree = sums.estimate()
+        n = sums.count[active]
+        s = stderr[active]
+        unweighted = ~np.isfinite(s)  # no sample above the horizon yet
+        wants = unweighted | (s > settings.target_stderr) | (
+            disagree[active] & (n < 2 * settings.initial_samples))
+        wants &= n < settings.max_samples
+        active = active[wants]
+        n, s = n[wants], s[wants]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            need = np.where(np.isfinite(s) & (settings.target_stderr > 0),
+                            n * (s / settings.target_stderr) ** 2 - n, np.inf)
+        need = np.minimum(need, MAX_GROWTH * n)
+        need = BLOCK_SAMPLES * np.ceil(np.maximum(need, 1.0) / BLOCK_SAMPLES)
+        extra = np.minimum(need.astype(np.int64), settings.max_samples - n)
+    vis, stderr, _ = sums.estimate()
+    # Receiving by geometry, yet no sample ever landed above the horizon: the light lies
+    # almost entirely below it and delivers (to the estimate's resolution) nothing.
+    unweighted = sums.weighted == 0
+    vis = np.where(unweighted, 0.0, vis)
+    stderr = np.where(unweighted, 0.0, stderr)
+    receiving = rec_points[~unweighted]
+
+    size = hit.size
+    out_vis = np.full(size, np.nan, np.float32)
+    out_vis[hit] = 0.0
+    out_err = np.full(size, np.nan, np.float32)
+    out_err[hit] = 0.0
+    out_n = np.zeros(size, np.int32)
+    out_rec = np.zeros(size, bool)
+    hit_index = np.flatnonzero(hit)
+    out_vis[pixel_index] = vis
+    out_err[pixel_index] = stderr
+    out_n[pixel_index] = sums.count
+    out_rec[hit_index[receiving]] = True
+    return SoftLightVisibility(
+        visibility=out_vis.reshape(shape), stderr=out_err.reshape(shape),
+        samples=out_n.reshape(shape), receives=out_rec.reshape(shape),
+        shadow_rays=int(shadow_rays), area_light_samples=int(sums.count.sum()),
+        settings=settings.as_dict())
+
+
+def _sample_round(light, sums, active, extra, origins, normals, keys, caster, origin) -> int:
+    """Draw ``extra[i]`` more samples for each pixel ``active[i]``; returns rays traced."""
+    rays = 0
+    bounds = np.concatenate([[0], np.cumsum(extra)])
+    start = 0
+    m = len(sums.count)
+    while start < len(active):
+        # As many whole pixels as fit in one chunk of samples (at least one).
+        stop = max(start + 1, int(np.searchsorted(bounds, bounds[start] + SAMPLE_CHUNK,
+                                                  side="right")) - 1)
+        stop = min(stop, len(active))
+        pix = active[start:stop]
+        counts = extra[start:stop]
+        pixel = np.repeat(pix, counts)
+        first = np.repeat(np.cumsum(counts) - counts, counts)
+        j = sums.count[pixel] + (np.arange(len(pixel)) - first)
+        u1, u2 = stratified_unit_square(keys[pixel], j)
+        d, dist, w = sample_light(light, origins[pixel], normals[pixel], origin, u1, u2)
+        live = w > 0.0
+        visible = np.zeros(len(pixel), bool)
+        blocked = caster.occluded(origins[pixel][live], d[live],
+                                  dist[live] * (1.0 - LIGHT_END_SHARE))
+        visible[live] = ~blocked
+        rays += int(live.sum())
+        sums.add(pixel, w, visible, m)
+        start = stop
+    return rays

@@ -1,0 +1,487 @@
+"""The HTML report of a run: a self-contained folder that opens from disk with no network.
+
+Rendered only from a run directory's files (``results.json`` and the artifacts it names),
+never from live objects::
+
+    <out>/index.html          overview (scenes by configurations, coloured by error),
+                              accuracy against time with the Pareto fronts, baseline
+    <out>/cases/<n>.html      one page a case: the comparison viewer, metrics, timing
+    <out>/img/...             PNG images: visibility, error classes, plots
+    <out>/static/...          the stylesheet and the viewer's script (plain JS)
+
+Every text that comes from a scene file or a results file goes through Jinja2 with
+autoescaping on; file names in the folder are made from case numbers, never from names.
+"""
+
+from __future__ import annotations
+
+import math
+import shutil
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from harness import pareto
+from harness.images import read_image, write_png
+from harness.metrics import ERROR_CLASS_COLOURS
+from harness.results import read_results
+from scenes.errors import UserError
+
+TEMPLATE_DIR = Path(__file__).with_name("templates")
+STATIC_DIR = Path(__file__).with_name("static")
+
+#: Written into every report folder; a folder holding it may be cleared and rebuilt.
+MARKER = ".shadowproof-report"
+
+#: Grey levels of visibility 0 and 1 in the visibility PNGs: the error-class image's
+#: correct-shadow and correct-lit greys, so that toggling between a visibility image and
+#: the error classes changes only the wrong pixels. Missed primary rays (NaN) are black,
+#: the error-class image's "not scored".
+SHADOW_GREY = ERROR_CLASS_COLOURS["correct_shadow"][0]
+LIT_GREY = ERROR_CLASS_COLOURS["correct_lit"][0]
+MISSED_GREY = 0
+
+#: Upper edges of the overview's colour classes for the error of the default metric
+#: (1 - agreement): the default suite's cases spread over 1e-4 .. 1e-2, so half-decade
+#: steps tell them apart; class e0 is exactly 0 (every scored pixel right).
+ERROR_BUCKET_EDGES = (0.0, 1e-4, 3e-4, 1e-3, 3e-3, 1e-2)
+
+#: Plot size in inches and resolution: 600 x 390 pixels, legible at half a page width.
+PLOT_SIZE_IN = (6.25, 4.0625)
+PLOT_DPI = 96
+
+#: Metrics shown as percentages in tables (shares of pixels).
+PERCENT_SUFFIXES = ("_rate",)
+PERCENT_NAMES = ("agreement", "iou")
+
+
+class ReportError(UserError):
+    """A report that cannot be built: a bad output path, or missing artifacts."""
+
+
+def _import_jinja():
+    try:
+        import jinja2
+    except ImportError:  # pragma: no cover - a dependency of the package
+        raise ReportError("the report needs Jinja2: pip install jinja2") from None
+    return jinja2
+
+
+@dataclass(frozen=True)
+class ReportSummary:
+    """What :func:`build_report` wrote."""
+
+    index: Path
+    pages: int
+    images: int
+    bytes: int
+    seconds: float
+
+
+def resolve_output(run_dir: Path, output: Path | None) -> Path:
+    """The index file a report goes to: ``output`` if it ends in .html, else ``output/index.html``."""
+    if output is None:
+        return Path(run_dir) / "report" / "index.html"
+    output = Path(output)
+    return output if output.suffix.lower() in (".html", ".htm") else output / "index.html"
+
+
+# --- formatting ---------------------------------------------------------------------------
+
+def format_metric(name: str, value) -> str:
+    """A metric value for a table: shares in percent, distances and times with 2-4 digits."""
+    if value is None:
+        return "–"
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return str(value)
+    if name in PERCENT_NAMES or name.endswith(PERCENT_SUFFIXES):
+        return f"{100.0 * value:.3f} %"
+    if isinstance(value, int):
+        return f"{value:d}"
+    return f"{value:.4g}"
+
+
+def format_delta(name: str, delta) -> str:
+    if delta is None:
+        return ""
+    if name in PERCENT_NAMES or name.endswith(PERCENT_SUFFIXES):
+        return f"{100.0 * delta:+.3f} pp"
+    if isinstance(delta, int):
+        return f"{delta:+d}"
+    return f"{delta:+.4g}"
+
+
+def error_bucket(error) -> str:
+    """CSS class of the overview cell for an error (lower is better); ``na`` for none."""
+    if error is None or not math.isfinite(error):
+        return "na"
+    for k, edge in enumerate(ERROR_BUCKET_EDGES):
+        if error <= edge:
+            return f"e{k}"
+    return f"e{len(ERROR_BUCKET_EDGES)}"
+
+
+def _judge(metric: str, delta) -> str:
+    """``better``, ``worse`` or ``same`` for a change of a metric (counts: ``""``)."""
+    direction = pareto.metric_direction(metric)
+    if delta is None or direction is None:
+        return ""
+    if delta == 0:
+        return "same"
+    return "better" if (delta > 0) == (direction == "higher") else "worse"
+
+
+def _number(value):
+    return value if isinstance(value, (int, float)) and not isinstance(value, bool) else None
+
+
+# --- images -------------------------------------------------------------------------------
+
+def visibility_png(exr: Path, png: Path) -> tuple[int, int]:
+    """Write a greyscale PNG of a single-channel visibility EXR; return its (width, height).
+
+    Visibility 0 .. 1 maps linearly to :data:`SHADOW_GREY` .. :data:`LIT_GREY`; NaN (the
+    primary ray missed) to :data:`MISSED_GREY`.
+    """
+    pixels = read_image(exr)[..., 0]
+    missed = ~np.isfinite(pixels)
+    v = np.clip(np.nan_to_num(pixels, nan=0.0), 0.0, 1.0)
+    grey = np.rint(SHADOW_GREY + v * (LIT_GREY - SHADOW_GREY)).astype(np.uint8)
+    grey[missed] = MISSED_GREY
+    write_png(png, grey)
+    return grey.shape[1], grey.shape[0]
+
+
+class _Images:
+    """Converts and copies a run's artifacts into ``img/``, each source once."""
+
+    def __init__(self, run_dir: Path, out_dir: Path):
+        self.run_dir, self.out_dir = run_dir, out_dir
+        self.done: dict[Path, tuple[str, tuple[int, int]]] = {}
+        self.count = 0
+
+    def _source(self, relative: str) -> Path:
+        source = (self.run_dir / relative)
+        if not source.is_file():
+            raise ReportError(f"{source}: no such artifact (named in {self.run_dir / 'results.json'});"
+                              " the run directory is incomplete: re-run `shadowproof run`")
+        return source
+
+    def visibility(self, relative: str, name: str) -> tuple[str, tuple[int, int]]:
+        source = self._source(relative)
+        if source not in self.done:
+            target = f"img/{name}.png"
+            size = visibility_png(source, self.out_dir / target)
+            self.done[source] = (target, size)
+            self.count += 1
+        return self.done[source]
+
+    def copy(self, relative: str, name: str) -> str:
+        source = self._source(relative)
+        if source not in self.done:
+            target = f"img/{name}.png"
+            (self.out_dir / target).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(source, self.out_dir / target)
+            self.done[source] = (target, (0, 0))
+            self.count += 1
+        return self.done[source][0]
+
+
+# --- plots --------------------------------------------------------------------------------
+
+def _axis_label(metric: str) -> str:
+    if pareto.metric_direction(metric) == "higher":
+        return f"error: 1 - {metric}"
+    return f"error: {metric}"
+
+
+def plot_front(front: pareto.Front, path: Path, colours: dict[str, str],
+               highlight: str | None = None) -> None:
+    """Plot error against GPU time for one group, the front drawn as a staircase.
+
+    Horizontal bars span the fastest to the slowest timed repetition; the median is the
+    marker. ``highlight`` (a case id) is ringed.
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    import matplotlib
+
+    with matplotlib.rc_context({"text.parse_math": False, "font.size": 8,
+                                "svg.hashsalt": "shadowproof"}):
+        fig = Figure(figsize=PLOT_SIZE_IN, dpi=PLOT_DPI)
+        FigureCanvasAgg(fig)
+        ax = fig.add_subplot()
+        for technique in dict.fromkeys(p.technique for p in front.points):
+            pts = [p for p in front.points if p.technique == technique]
+            x = np.array([p.gpu_ms for p in pts])
+            y = np.array([p.error for p in pts])
+            xerr = np.array([[p.gpu_ms - p.gpu_ms_min for p in pts],
+                             [p.gpu_ms_max - p.gpu_ms for p in pts]])
+            ax.errorbar(x, y, xerr=np.clip(xerr, 0, None), fmt="o", ms=5, capsize=2,
+                        color=colours.get(technique, "#444444"), label=technique, lw=0.8)
+        if front.front:
+            fx = [p.gpu_ms for p in front.front]
+            fy = [p.error for p in front.front]
+            ax.step(fx, fy, where="post", color="#222222", lw=1.0, ls="--",
+                    label="Pareto front", zorder=1)
+            ax.plot(fx, fy, "o", ms=9, mfc="none", mec="#222222", mew=1.2, zorder=3)
+            for p in front.front:
+                ax.annotate(p.label, (p.gpu_ms, p.error), textcoords="offset points",
+                            xytext=(5, 5), fontsize=7, color="#222222")
+        if highlight is not None:
+            for p in front.points:
+                if p.case_id == highlight:
+                    ax.plot([p.gpu_ms], [p.error], "o", ms=15, mfc="none", mec="#d62728",
+                            mew=2.0, zorder=4, label="this case")
+        ax.set_xlabel("technique GPU time, ms (median; bar: min to max)")
+        ax.set_ylabel(_axis_label(front.metric))
+        ax.set_ylim(bottom=0)
+        ax.set_xlim(left=0)
+        ax.grid(True, lw=0.3, alpha=0.6)
+        ax.set_title(f"{front.scene} / light {front.light}: {front.metric}")
+        ax.legend(loc="best", fontsize=7)
+        fig.subplots_adjust(left=0.13, right=0.97, bottom=0.12, top=0.92)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(path, format="png")
+
+
+def _varies(front: pareto.Front) -> bool:
+    return len({p.error for p in front.points}) > 1
+
+
+# --- the report ---------------------------------------------------------------------------
+
+def _technique_colours(cases) -> dict[str, str]:
+    palette = ("#1f77b4", "#ff7f0e", "#2ca02c", "#9467bd", "#8c564b", "#e377c2",
+               "#7f7f7f", "#bcbd22", "#17becf")
+    techniques = dict.fromkeys(c["technique"] for c in cases)
+    return {t: palette[k % len(palette)] for k, t in enumerate(techniques)}
+
+
+def _metric_rows(case: dict, base_case: dict | None) -> list[dict]:
+    rows = []
+    base_metrics = base_case["metrics"] if base_case else {}
+    for name, value in case["metrics"].items():
+        base = base_metrics.get(name)
+        delta = None
+        if _number(value) is not None and _number(base) is not None:
+            delta = value - base
+        direction = pareto.metric_direction(name)
+        rows.append({"name": name, "value": format_metric(name, value),
+                     "direction": {"higher": "higher is better",
+                                   "lower": "lower is better"}.get(direction, "count"),
+                     "baseline": format_metric(name, base) if base_case else None,
+                     "delta": format_delta(name, delta), "judge": _judge(name, delta)})
+    return rows
+
+
+def _timing_rows(case: dict, base_case: dict | None) -> list[dict]:
+    base = base_case["timing"] if base_case else {}
+    rows = []
+    for name, value in case.get("timing", {}).items():
+        shown = f"{value:.3f}" if isinstance(value, float) else str(value)
+        base_value = base.get(name)
+        delta = ""
+        if _number(value) is not None and _number(base_value) is not None and name != "repetitions":
+            delta = f"{value - base_value:+.3f}"
+        rows.append({"name": name, "value": shown,
+                     "baseline": (f"{base_value:.3f}" if isinstance(base_value, float)
+                                  else ("–" if base_value is None else str(base_value)))
+                     if base_case else None,
+                     "delta": delta})
+    return rows
+
+
+def _clear(out_dir: Path) -> None:
+    """Remove what an earlier report left in ``out_dir`` (only a folder we marked)."""
+    if not (out_dir / MARKER).is_file():
+        return
+    for sub in ("cases", "img", "static"):
+        shutil.rmtree(out_dir / sub, ignore_errors=True)
+
+
+def build_report(run_dir, output=None, baseline=None) -> ReportSummary:
+    """Write the HTML report of the run in ``run_dir``.
+
+    Parameters
+    ----------
+    run_dir : path
+        A run directory (or its results.json).
+    output : path or None
+        The index file (``.html``) or the folder to write; default ``run_dir/report/``.
+    baseline : path or None
+        Another run (directory or results.json) to compare with, case by case (same id).
+
+    Raises
+    ------
+    ResultsError, ReportError
+        A missing or unreadable results file or artifact, or an output that would
+        overwrite the run itself.
+    """
+    started = time.perf_counter()
+    jinja2 = _import_jinja()
+    run_path = Path(run_dir)
+    results = read_results(run_path)
+    run_dir = run_path.parent if run_path.is_file() else run_path
+    base_results = read_results(baseline) if baseline is not None else None
+    index = resolve_output(run_dir, output)
+    out_dir = index.parent
+    if out_dir.resolve() == run_dir.resolve():
+        raise ReportError(f"-o: {index}: the report must go into its own folder, not the run "
+                          f"directory itself; try -o {run_dir / 'report'}")
+    if out_dir.exists() and not out_dir.is_dir():
+        raise ReportError(f"-o: {out_dir}: exists and is not a folder")
+    _clear(out_dir)
+    for sub in ("cases", "img/plots", "static"):
+        (out_dir / sub).mkdir(parents=True, exist_ok=True)
+    (out_dir / MARKER).write_text("written by `shadowproof report`; safe to delete\n")
+    for asset in STATIC_DIR.iterdir():
+        if asset.is_file():
+            shutil.copyfile(asset, out_dir / "static" / asset.name)
+
+    env = jinja2.Environment(loader=jinja2.FileSystemLoader(TEMPLATE_DIR),
+                             autoescape=jinja2.select_autoescape(["html", "j2"],
+                                                                 default_for_string=True,
+                                                                 default=True),
+                             undefined=jinja2.StrictUndefined, trim_blocks=True,
+                             lstrip_blocks=True)
+
+    cases = results["cases"]
+    varying = pareto.varying_params(cases)
+    colours = _technique_colours(cases)
+    base_by_id = {c["id"]: c for c in base_results["cases"]} if base_results else {}
+    scenes_info = results.get("scenes", {})
+    images = _Images(run_dir, out_dir)
+    metrics = pareto.error_metrics(results)
+    default_metric = pareto.DEFAULT_METRIC if pareto.DEFAULT_METRIC in metrics else (
+        metrics[0] if metrics else None)
+
+    # Fronts for every error metric, plotted where the metric tells configurations apart.
+    groups: dict[tuple, dict] = {}
+    plots = 0
+    for m_index, metric in enumerate(metrics):
+        for g_index, front in enumerate(pareto.pareto_fronts(results, metric)):
+            key = (front.scene, front.light, front.effect)
+            group = groups.setdefault(key, {"scene": front.scene, "light": front.light,
+                                            "effect": front.effect, "index": len(groups),
+                                            "by_metric": {}})
+            entry = {"metric": metric, "front": front, "plot": None,
+                     "constant": None if _varies(front) else (
+                         front.points[0].value if front.points else None),
+                     "axis": _axis_label(metric)}
+            if _varies(front):
+                target = f"img/plots/g{group['index']}-m{m_index}.png"
+                plot_front(front, out_dir / target, colours)
+                entry["plot"] = target
+                plots += 1
+            group["by_metric"][metric] = entry
+
+    # Case records for the templates.
+    records = []
+    for n, case in enumerate(cases):
+        arts = case["artifacts"]
+        key = (case["scene"], case["light"], case.get("effect", "hard_shadows"))
+        ref_png, size = images.visibility(arts["reference_visibility"],
+                                          f"s{groups[key]['index']}-reference")
+        tech_png, _ = images.visibility(arts["technique_visibility"], f"c{n}-technique")
+        err_png = images.copy(arts["error_classes"], f"c{n}-errors")
+        base_case = base_by_id.get(case["id"])
+        base_png = None
+        if base_case is not None and base_results is not None:
+            base_dir = Path(baseline)
+            base_dir = base_dir.parent if base_dir.is_file() else base_dir
+            source = base_dir / base_case["artifacts"].get("technique_visibility", "")
+            if source.is_file():
+                base_png = f"img/c{n}-baseline.png"
+                visibility_png(source, out_dir / base_png)
+                images.count += 1
+        value = case["metrics"].get(default_metric) if default_metric else None
+        error = pareto.error_of(default_metric, value) if value is not None else None
+        records.append({
+            "n": n, "id": case["id"], "scene": case["scene"], "light": case["light"],
+            "effect": case.get("effect", "hard_shadows"), "technique": case["technique"],
+            "label": pareto.config_label(case, varying), "params": case.get("params", {}),
+            "light_type": case.get("light_type", ""),
+            "href": f"cases/{n}.html", "key": key,
+            "value": format_metric(default_metric, value) if default_metric else "–",
+            "error": error, "bucket": error_bucket(error),
+            "gpu_ms": case["timing"]["technique_gpu_ms"],
+            "images": {"reference": ref_png, "technique": tech_png, "errors": err_png,
+                       "baseline": base_png},
+            "size": size,
+            "metric_rows": _metric_rows(case, base_case),
+            "timing_rows": _timing_rows(case, base_case),
+            "diagnostics": case.get("diagnostics", {}),
+            "counters": case.get("counters", {}),
+            "has_baseline": base_case is not None,
+            "description": scenes_info.get(case["scene"], {}).get("description", ""),
+        })
+
+    # Overview: rows are groups, columns configurations in first-seen order.
+    columns = list(dict.fromkeys(r["label"] for r in records))
+    overview = []
+    for key, group in groups.items():
+        cells = {r["label"]: r for r in records if r["key"] == key}
+        overview.append({"scene": group["scene"], "light": group["light"],
+                         "description": scenes_info.get(group["scene"], {}).get("description", ""),
+                         "cells": [cells.get(col) for col in columns]})
+
+    # Baseline: matched cases with the change of the default metric and of the time.
+    baseline_view = None
+    if base_results is not None:
+        matched, only_run = [], []
+        for r, case in zip(records, cases):
+            base_case = base_by_id.get(case["id"])
+            if base_case is None:
+                only_run.append(r)
+                continue
+            now = case["metrics"].get(default_metric)
+            then = base_case["metrics"].get(default_metric)
+            delta = now - then if _number(now) is not None and _number(then) is not None else None
+            t_now, t_then = case["timing"]["technique_gpu_ms"], base_case["timing"]["technique_gpu_ms"]
+            matched.append({"record": r, "now": format_metric(default_metric, now),
+                            "then": format_metric(default_metric, then),
+                            "delta": format_delta(default_metric, delta),
+                            "judge": _judge(default_metric, delta),
+                            "ms_now": t_now, "ms_then": t_then,
+                            "ms_ratio": (t_now / t_then) if t_then else None})
+        ids = {c["id"] for c in cases}
+        only_baseline = [c["id"] for c in base_results["cases"] if c["id"] not in ids]
+        baseline_view = {"path": str(baseline), "created": base_results.get("created", ""),
+                         "matched": matched, "only_run": only_run,
+                         "only_baseline": only_baseline,
+                         "environment": base_results.get("environment", {})}
+
+    common = {"metric": default_metric, "results": results, "run_dir": str(run_dir),
+              "class_colours": ERROR_CLASS_COLOURS, "baseline": baseline_view,
+              "buckets": [(f"e{k}", edge) for k, edge in enumerate(ERROR_BUCKET_EDGES)],
+              "bucket_top": f"e{len(ERROR_BUCKET_EDGES)}", "index_name": index.name}
+    pages = 0
+    index_html = env.get_template("index.html.j2").render(
+        root="", columns=columns, overview=overview, groups=list(groups.values()),
+        metrics=metrics, records=records, colours=colours, **common)
+    index.write_text(index_html, encoding="utf-8")
+    pages += 1
+
+    case_template = env.get_template("case.html.j2")
+    for r in records:
+        group = groups[r["key"]]
+        plot = None
+        entry = group["by_metric"].get(default_metric) if default_metric else None
+        if entry is not None and entry["plot"] is not None:
+            plot = f"img/plots/c{r['n']}.png"
+            plot_front(entry["front"], out_dir / plot, colours, highlight=r["id"])
+            plots += 1
+        html = case_template.render(
+            root="../", case=r, plot=plot, entry=entry,
+            previous=records[r["n"] - 1] if r["n"] > 0 else None,
+            next=records[r["n"] + 1] if r["n"] + 1 < len(records) else None,
+            **common)
+        (out_dir / r["href"]).write_text(html, encoding="utf-8")
+        pages += 1
+
+    total = sum(p.stat().st_size for p in out_dir.rglob("*") if p.is_file())
+    return ReportSummary(index=index, pages=pages, images=images.count + plots, bytes=total,
+                         seconds=time.perf_counter() - started)

@@ -1,0 +1,165 @@
+"""``shadowproof export``: glTF 2.0 geometry, lights and camera another engine can render from."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+import trimesh
+
+import scenes
+from harness import cli
+from harness.export import SPOT_HARD_EDGE_RAD, export_scene, world_view_matrix
+
+SCENE = """
+name = "export_box"
+description = "far from the origin, every light type"
+[camera]
+position = [1003.2, -3.6, 2.4]
+target = [1000.7, 0.2, 0.2]
+up = [0.0, 0.0, 1.0]
+resolution = [160, 90]
+fov_y = 50
+near = 0.1
+far = 100
+[[lights]]
+type = "directional"
+direction = [0.9, 0.35, -0.7]
+[[lights]]
+type = "point"
+position = [998.8, -0.9, 2.2]
+[[lights]]
+type = "spot"
+position = [998.5, -1.0, 3.0]
+direction = [0.4, 0.3, -1.0]
+cone_half_angle = 35
+[[lights]]
+type = "area"
+shape = "rect"
+position = [1000.0, 0.0, 3.0]
+u = [0.5, 0.0, 0.0]
+v = [0.0, 0.5, 0.0]
+[[objects]]
+name = "ground"
+mesh = { primitive = "box", extents = [6.0, 6.0, 0.2] }
+transform = { translate = [1000.0, 0.0, -0.1] }
+[[objects]]
+name = "cube"
+mesh = { primitive = "box" }
+transform = { translate = [1000.0, 0.0, 0.5] }
+casts_shadows = false
+"""
+
+
+@pytest.fixture(scope="module")
+def exported(tmp_path_factory):
+    root = tmp_path_factory.mktemp("export")
+    path = root / "export_box.toml"
+    path.write_text(SCENE)
+    scene = scenes.resolve_scene(str(path))
+    paths = export_scene(scene, root / "out")
+    doc = json.loads(paths["gltf"].read_text())
+    return scene, paths, doc, json.loads(paths["camera"].read_text())
+
+
+def _accessor(doc, blob, index):
+    acc = doc["accessors"][index]
+    view = doc["bufferViews"][acc["bufferView"]]
+    data = np.frombuffer(blob, "<f4", count=acc["count"] * 3, offset=view["byteOffset"])
+    return data.reshape(-1, 3).astype(np.float64)
+
+
+def _node_matrix(node):
+    if "matrix" in node:
+        return np.array(node["matrix"]).reshape(4, 4).T  # column-major in glTF
+    m = np.eye(4)
+    m[:3, 3] = node.get("translation", [0, 0, 0])
+    return m
+
+
+def test_geometry_round_trips_in_soup_order(exported):
+    scene, paths, doc, _ = exported
+    blob = paths["bin"].read_bytes()
+    assert doc["asset"]["version"] == "2.0" and doc["buffers"][0]["byteLength"] == len(blob)
+    soup = scene.camera_relative_soup()
+    mesh_nodes = [n for n in doc["nodes"] if "mesh" in n]
+    assert [n["name"] for n in mesh_nodes] == [o.name for o in scene.objects]
+    for obj, node in zip(scene.objects, mesh_nodes):
+        prim = doc["meshes"][node["mesh"]]["primitives"][0]
+        positions = _accessor(doc, blob, prim["attributes"]["POSITION"])
+        world = positions + np.array(node["translation"])
+        np.testing.assert_allclose(world.reshape(-1, 3, 3), obj.vertices[obj.faces], atol=1e-5)
+        first = node["extras"]["shadowproof_first_primitive"]
+        span = slice(first, first + len(obj.faces))
+        np.testing.assert_allclose(world.reshape(-1, 3, 3) - soup.origin, soup.triangles[span],
+                                   atol=1e-4)
+        normals = _accessor(doc, blob, prim["attributes"]["NORMAL"])
+        np.testing.assert_allclose(normals[::3], soup.normals[span], atol=1e-6)
+        assert node["extras"]["casts_shadows"] == obj.casts_shadows
+    assert doc["materials"][0]["doubleSided"] is True
+
+
+def test_an_independent_reader_loads_it(exported):
+    scene, paths, _, _ = exported
+    loaded = trimesh.load(paths["gltf"], force="scene")
+    faces = sum(len(g.faces) for g in loaded.dump())
+    assert faces == scene.triangle_count
+
+
+def test_lights_are_khr_lights_punctual(exported):
+    scene, _, doc, camera = exported
+    assert "KHR_lights_punctual" in doc["extensionsUsed"]
+    lights = doc["extensions"]["KHR_lights_punctual"]["lights"]
+    assert [l["type"] for l in lights] == ["directional", "point", "spot", "point"]
+    nodes = {n["extensions"]["KHR_lights_punctual"]["light"]: n for n in doc["nodes"]
+             if "extensions" in n}
+    for k in (0, 2):  # glTF lights shine along their node's -Z
+        m = _node_matrix(nodes[k])
+        np.testing.assert_allclose(-m[:3, 2], scene.lights[k].direction, atol=1e-12)
+        np.testing.assert_allclose(m[:3, :3].T @ m[:3, :3], np.eye(3), atol=1e-12)
+    np.testing.assert_allclose(_node_matrix(nodes[1])[:3, 3], scene.lights[1].position)
+    np.testing.assert_allclose(_node_matrix(nodes[2])[:3, 3], scene.lights[2].position)
+    spot = lights[2]["spot"]
+    assert spot["outerConeAngle"] == pytest.approx(math.radians(35))
+    assert spot["outerConeAngle"] - spot["innerConeAngle"] == pytest.approx(SPOT_HARD_EDGE_RAD)
+    assert lights[3]["extras"]["shadowproof_area_light"]["shape"] == "rect"
+    assert [l["gltf_node"] for l in camera["lights"]] == [nodes[k]["name"] for k in range(4)]
+
+
+def test_camera_matrices_sample_the_pixel_convention(exported):
+    """Points along each pixel's primary ray (scene-format.md) project to that pixel's centre."""
+    scene, _, doc, camera = exported
+    cam = scene.camera
+    view, proj = np.array(camera["view_matrix"]), np.array(camera["projection_matrix"])
+    assert camera["resolution"] == [160, 90] and camera["fov_y"] == 50
+    w, h = camera["resolution"]
+    for depth in (0.5, 7.0, 60.0):
+        points = cam.position + depth * cam.ray_directions()
+        hom = np.concatenate([points, np.ones(points.shape[:2] + (1,))], axis=-1)
+        clip = hom @ (proj @ view).T
+        ndc = clip[..., :3] / clip[..., 3:]
+        column = (ndc[..., 0] + 1) / 2 * w - 0.5
+        row = (1 - ndc[..., 1]) / 2 * h - 0.5
+        jj, ii = np.mgrid[0:h, 0:w]
+        np.testing.assert_allclose(column, ii, atol=1e-6)
+        np.testing.assert_allclose(row, jj, atol=1e-6)
+        assert np.all(np.abs(ndc[..., 2]) < 1)  # inside near and far
+    node = next(n for n in doc["nodes"] if "camera" in n)
+    np.testing.assert_allclose(_node_matrix(node), np.linalg.inv(world_view_matrix(cam)),
+                               atol=1e-12)
+    perspective = doc["cameras"][0]["perspective"]
+    assert perspective == {"yfov": math.radians(50), "aspectRatio": 160 / 90,
+                           "znear": 0.1, "zfar": 100.0}
+    assert "row 0 at the top" in camera["pixel_convention"]
+
+
+def test_export_command(capsys, exported, tmp_path):
+    scene, _, _, _ = exported
+    assert cli.main(["export", "--scene", "contact_box", "-o", str(tmp_path / "x")]) == 0
+    assert "camera.json" in capsys.readouterr().out
+    assert {p.name for p in (tmp_path / "x").iterdir()} == {"contact_box.gltf",
+                                                            "contact_box.bin", "camera.json"}
+    assert cli.main(["export", "--scene", "no_such", "-o", str(tmp_path / "y")]) == 2
+    assert "no_such" in capsys.readouterr().err
