@@ -584,6 +584,10 @@ def _fmt_change(f: MetricFinding) -> str:
     return "" if c is None else f"{c:+.4g}"
 
 
+def _count(n: int, noun: str) -> str:
+    return f"{n} {noun}" + ("" if n == 1 else "s")
+
+
 def format_table(report: GateReport, *, show_same: bool = False) -> str:
     """A readable fixed-width table: what got worse and better, missing and new cases."""
     lines = [f"gate: {report.run_source or 'run'} against baseline "
@@ -632,8 +636,9 @@ def format_table(report: GateReport, *, show_same: bool = False) -> str:
     slower = sum(1 for c in compared for t in c.timing if t.verdict == "worse")
     missing = sum(1 for c in report.cases if c.status == "missing")
     new = sum(1 for c in report.cases if c.status == "new")
-    lines += ["", f"{len(compared)} cases compared: {worse} metrics worse, {better} better, "
-              f"{slower} timings slower; {missing} cases missing, {new} new",
+    lines += ["", f"{_count(len(compared), 'case')} compared: {_count(worse, 'metric')} worse, "
+              f"{better} better, {_count(slower, 'timing')} slower; "
+              f"{_count(missing, 'case')} missing, {new} new",
               "result: REGRESSION" if report.regression else "result: no regression"]
     return "\n".join(lines)
 

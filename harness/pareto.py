@@ -46,6 +46,12 @@ DEFAULT_METRIC = "agreement"
 REFLECTED_PREFIX = "reflected_"
 
 
+#: Slack when testing ``error <= bound``: ``1 - value`` rounds (1 - 0.99 is 0.0100000000000000009),
+#: and a bound typed as a decimal must admit a value that meets it exactly. One pixel of a
+#: megapixel image is 1e-6, far above it.
+BOUND_SLACK = 1e-9
+
+
 class ParetoError(UserError):
     """An unknown metric, or a bound that is not a number an error can meet."""
 
@@ -163,7 +169,7 @@ def pareto_front(points) -> list[Point]:
 
 def cheapest_meeting(points, max_error: float) -> Point | None:
     """The cheapest point with ``error <= max_error`` (ties: the lower error), or None."""
-    meeting = [p for p in points if p.error <= max_error]
+    meeting = [p for p in points if p.error <= max_error + BOUND_SLACK]
     return min(meeting, key=lambda p: (p.gpu_ms, p.error)) if meeting else None
 
 

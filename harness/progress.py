@@ -46,16 +46,35 @@ class RunProgress:
             self.bar.close()
 
 
+def varying_params(cases: list[dict]) -> dict[str, list[str]]:
+    """Per technique, the parameters whose values differ between its cases in this run."""
+    values: dict[str, dict[str, set]] = {}
+    for c in cases:
+        for k, v in c["params"].items():
+            values.setdefault(c["technique"], {}).setdefault(k, set()).add(repr(v))
+    return {t: [k for k, seen in params.items() if len(seen) > 1] for t, params in values.items()}
+
+
+def case_label(case: dict, varying: dict[str, list[str]]) -> str:
+    """``id`` plus the parameters that tell this case from its siblings."""
+    keys = varying.get(case["technique"], [])
+    if not keys:
+        return case["id"]
+    return f"{case['id']} " + ",".join(f"{k}={case['params'][k]}" for k in keys)
+
+
 def summary_table(cases: list[dict]) -> str:
     """A fixed-width table: one row a case, rates in percent, GPU time in ms."""
-    width = max([len(c["id"]) for c in cases] + [4])
+    varying = varying_params(cases)
+    labels = [case_label(c, varying) for c in cases]
+    width = max([len(label) for label in labels] + [4])
     head = f"{'case':{width}s} {'scored':>8s} " + " ".join(f"{h:>6s}" for _, h in SUMMARY_METRICS)
     head += f" {'gpu ms':>8s}"
     rows = [head, "-" * len(head)]
-    for c in cases:
+    for c, label in zip(cases, labels):
         m = c["metrics"]
         cells = " ".join(_pct(m.get(k)) for k, _ in SUMMARY_METRICS)
-        rows.append(f"{c['id']:{width}s} {m['scored_pixels']:8d} {cells} "
+        rows.append(f"{label:{width}s} {m.get('scored_pixels', 0):8d} {cells} "
                     f"{c['timing']['technique_gpu_ms']:8.2f}")
     rows.append("(rates in %; agree = share of scored pixels where technique and reference agree)")
     return "\n".join(rows)

@@ -140,3 +140,12 @@ def read_stencil(fbo, size: tuple[int, int]):
         GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, previous)
     raw = data if isinstance(data, (bytes, bytearray)) else np.asarray(data).tobytes()
     return np.frombuffer(raw, np.uint8).reshape(h, w)[::-1].copy()
+
+
+def set_zero_to_one_depth(enabled: bool) -> None:
+    """glClipControl: clip-space depth in [0, 1] (for reversed-Z) or GL's default [-1, 1].
+
+    With [0, 1], a reversed projection maps near to 1 and far to 0, and float32 depth keeps
+    its precision where the projection crowds distant depths (reversed-Z).
+    """
+    GL.glClipControl(GL.GL_LOWER_LEFT, GL.GL_ZERO_TO_ONE if enabled else GL.GL_NEGATIVE_ONE_TO_ONE)

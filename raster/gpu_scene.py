@@ -10,10 +10,12 @@ from __future__ import annotations
 import statistics
 import time
 
+import moderngl
 import numpy as np
 
 from scenes.model import Scene
 
+from . import gl_raw
 from .context import park
 from .programs import load_program
 
@@ -54,9 +56,17 @@ class GPUScene:
             self._targets[key] = make()
         return self._targets[key]
 
-    def camera_target(self) -> "CameraTarget":
+    def camera_target(self, depth: str = "depth24") -> "CameraTarget":
+        """The camera pass's target; ``depth`` is ``depth24`` or ``reversed_z``."""
         cam = self.scene.camera
-        return self.target("camera", lambda: CameraTarget(self.ctx, cam.width, cam.height))
+        return self.target(("camera", depth),
+                           lambda: CameraTarget(self.ctx, cam.width, cam.height, depth))
+
+    def camera_view_proj(self, depth: str = "depth24") -> np.ndarray:
+        """Camera-relative view-projection for the camera pass's depth mode."""
+        if depth == "reversed_z":
+            return reversed_z_projection(self.scene.camera) @ self.scene.camera.view_matrix()
+        return self.view_proj
 
     def vao(self, program, casters_only: bool = False):
         """A vertex array binding ``program`` to the scene (cached)."""
@@ -86,20 +96,54 @@ def gl_matrix(m: np.ndarray) -> bytes:
     return np.ascontiguousarray(np.asarray(m, np.float64).T, dtype=np.float32).tobytes()
 
 
-class CameraTarget:
-    """The camera pass's framebuffer: primitive ID, visibility and texel footprint."""
+def reversed_z_projection(cam) -> np.ndarray:
+    """The camera's perspective with depth reversed into [0, 1]: near -> 1, far -> 0.
 
-    def __init__(self, ctx, width: int, height: int):
-        self.size = (width, height)
+    Used with glClipControl(ZERO_TO_ONE), a float32 depth buffer and the GREATER test;
+    x and y are those of the standard projection, so the same pixel centres are sampled.
+    """
+    m = cam.projection_matrix()
+    n, f = cam.near, cam.far
+    m[2, 2] = n / (f - n)
+    m[2, 3] = f * n / (f - n)
+    return m
+
+
+class CameraTarget:
+    """The camera pass's framebuffer: primitive ID, visibility and texel footprint.
+
+    ``depth="depth24"`` gives a 24-bit depth buffer with the standard projection;
+    ``"reversed_z"`` a float32 depth texture for reversed-Z (see :meth:`begin`).
+    """
+
+    def __init__(self, ctx, width: int, height: int, depth: str = "depth24"):
+        self.ctx, self.size, self.mode = ctx, (width, height), depth
         self.primitive = ctx.texture(self.size, 1, dtype="u4")
         self.visibility = ctx.texture(self.size, 1, dtype="f4")
         self.footprint = ctx.texture(self.size, 1, dtype="f4")
-        self.depth = ctx.depth_renderbuffer(self.size)
+        if depth == "reversed_z":
+            self.depth = ctx.depth_texture(self.size)
+            gl_raw.respecify_depth32f(self.depth)
+        else:
+            self.depth = ctx.depth_renderbuffer(self.size)
         self.fbo = ctx.framebuffer([self.primitive, self.visibility, self.footprint], self.depth)
 
     def clear(self):
         self.fbo.use()
-        self.fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+        self.fbo.clear(0.0, 0.0, 0.0, 0.0, depth=0.0 if self.mode == "reversed_z" else 1.0)
+
+    def begin(self):
+        """Clear and set the depth state of this target's mode (undo with :meth:`end`)."""
+        self.clear()
+        self.ctx.enable(moderngl.DEPTH_TEST)
+        if self.mode == "reversed_z":
+            gl_raw.set_zero_to_one_depth(True)
+            self.ctx.depth_func = ">"
+
+    def end(self):
+        if self.mode == "reversed_z":
+            gl_raw.set_zero_to_one_depth(False)
+            self.ctx.depth_func = "<"
 
     def read(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(primitive_id, visibility, footprint)``, (H, W) each, row 0 on top.

@@ -133,6 +133,7 @@ def register(cls: type[Technique]) -> type[Technique]:
 def _load_builtin_and_plugins() -> None:
     global _entry_points_loaded
     from . import shadow_map  # noqa: F401  (registers itself)
+    from . import pcss  # noqa: F401  (registers itself)
     from . import shadow_volume  # noqa: F401  (registers itself)
     if not _entry_points_loaded:
         _entry_points_loaded = True

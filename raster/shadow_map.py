@@ -12,9 +12,15 @@ light's axis, so the same numbers mean the same thing for every light type):
 ``cull`` selects which faces are drawn into the map: ``none``; ``front`` culls front faces
 (the "back faces only" acne fix, which misses single-sided casters facing the light);
 ``back`` culls back faces.
+
+Area lights (soft shadows) are projected from their centre, as a point light (cube map);
+``pcf`` is then the only softening. Pixels behind a one-sided emitter's plane receive
+nothing.
 """
 
 from __future__ import annotations
+
+import dataclasses
 
 import moderngl
 import numpy as np
@@ -24,6 +30,24 @@ from .gpu_scene import gl_matrix, timed
 from .registry import Param, Technique, TechniqueError, TechniqueResult, register
 
 LIGHT_TYPE_CODES = {"directional": 0, "point": 1, "spot": 2}
+
+
+def point_proxy(light):
+    """The light a shadow map projects from: an area light's centre as a point light."""
+    return dataclasses.replace(light, type="point") if light.is_area else light
+
+
+def emitter_plane(light, origin) -> tuple[float, float, float, float]:
+    """A one-sided emitter's plane ``(n, -n . centre)`` camera-relative; zeros for none.
+
+    Points ``p`` with ``n . p + w > 0`` lie in front of it (rect: ``n = cross(u, v)``).
+    """
+    if not light.is_area or light.shape == "sphere":
+        return (0.0, 0.0, 0.0, 0.0)
+    n = np.cross(light.u, light.v) if light.shape == "rect" else np.asarray(light.normal)
+    n = np.asarray(n, np.float64) / np.linalg.norm(n)
+    centre = np.asarray(light.position, np.float64) - origin
+    return (*map(float, n), float(-n @ centre))
 
 
 class _DepthTarget:
@@ -45,9 +69,10 @@ class _DepthTarget:
 @register
 class ShadowMap(Technique):
     name = "shadow_map"
-    effects = ("hard_shadows",)
+    effects = ("hard_shadows", "soft_shadows")
     summary = ("Shadow mapping: orthographic map for directional lights, perspective for "
-               "spot lights, a cube map (3x2 atlas) for point lights")
+               "spot lights, a cube map (3x2 atlas) for point lights and for area lights "
+               "(from their centre)")
     params = (
         Param("resolution", int, 2048, "texels per side (per cube face)", minimum=16),
         Param("depth_bias", float, 0.0, "constant bias, scene units", minimum=0.0),
@@ -59,12 +84,14 @@ class ShadowMap(Technique):
               choices=("depth24", "depth32f")),
         Param("cull", str, "none", "faces culled when drawing the map",
               choices=("none", "front", "back")),
+        Param("camera_depth", str, "depth24", "camera pass depth buffer: 24-bit, or float32 "
+              "reversed-Z for huge near/far ratios", choices=("depth24", "reversed_z")),
     )
 
     def render(self, ctx, gpu_scene, light_index: int, params: dict,
                repetitions: int) -> TechniqueResult:
         scene = gpu_scene.scene
-        light = scene.lights[light_index]
+        light = point_proxy(scene.lights[light_index])
         if light.type not in LIGHT_TYPE_CODES:
             raise TechniqueError(f"technique shadow_map: light {light_index} is an {light.type} "
                                  "light; shadow maps need directional, spot or point lights")
@@ -82,9 +109,11 @@ class ShadowMap(Technique):
         depth, map_fbo = shadow_target.texture, shadow_target.fbo
         depth_prog = gpu_scene.program("depth_only")
         camera_prog = gpu_scene.program("shadow_map")
-        target = gpu_scene.camera_target()
+        target = gpu_scene.camera_target(params["camera_depth"])
         face_vp = [proj.projection @ v for v in proj.views]
         self._set_uniforms(camera_prog, gpu_scene, light, proj, params)
+        camera_prog["emitter_plane"].value = emitter_plane(scene.lights[light_index],
+                                                           gpu_scene.soup.origin)
 
         def shadow_pass():
             map_fbo.use()
@@ -103,10 +132,10 @@ class ShadowMap(Technique):
             ctx.disable(moderngl.CULL_FACE)
 
         def camera_pass():
-            target.clear()
-            ctx.enable(moderngl.DEPTH_TEST)
+            target.begin()
             depth.use(location=0)
             gpu_scene.vao(camera_prog).render(moderngl.TRIANGLES)
+            target.end()
 
         shadow_time = timed(ctx, shadow_pass, repetitions)
         camera_time = timed(ctx, camera_pass, repetitions)
@@ -129,7 +158,7 @@ class ShadowMap(Technique):
     @staticmethod
     def _set_uniforms(prog, gpu_scene, light, proj, params):
         origin = gpu_scene.soup.origin
-        prog["view_proj"].write(gl_matrix(gpu_scene.view_proj))
+        prog["view_proj"].write(gl_matrix(gpu_scene.camera_view_proj(params["camera_depth"])))
         prog["light_type"].value = LIGHT_TYPE_CODES[light.type]
         if light.type == "directional":
             prog["light_vector"].value = tuple(-np.asarray(light.direction, np.float64))

@@ -378,17 +378,27 @@ class _Sums:
 
     def estimate(self):
         """``(V, s, disagree)`` per pixel; V and s are NaN where no sample had weight."""
-        with np.errstate(divide="ignore", invalid="ignore"):
-            vis = self.wv / self.w
-            # sum w^2 (vis - V)^2 with vis in {0, 1}: sum w^2 vis (1 - 2V) + V^2 sum w^2.
-            spread = np.maximum(0.0, self.w2v * (1.0 - 2.0 * vis) + vis * vis * self.w2)
-            n = self.count.astype(np.float64)
-            stderr = np.sqrt(n / np.maximum(n - 1.0, 1.0) * spread) / self.w
-        disagree = (self.lit > 0) & (self.lit < self.weighted)
-        agree = (self.weighted > 0) & ~disagree
-        vis = np.where(agree, np.where(self.lit > 0, 1.0, 0.0), vis)  # exact, no rounding
-        stderr = np.where(agree, 0.0, stderr)
-        return vis, stderr, disagree
+        return _ratio_estimate(self.count, self.lit, self.weighted, self.w, self.wv, self.w2,
+                               self.w2v)
+
+
+def _ratio_estimate(count, lit, weighted, w, wv, w2, w2v):
+    """The ratio estimate, its standard error and whether samples disagree, from running sums.
+
+    All arguments are arrays of one shape: sample count, lit and weighted sample counts,
+    and the sums of w, w vis, w^2 and w^2 vis. V and s are NaN where no sample had weight.
+    """
+    with np.errstate(divide="ignore", invalid="ignore"):
+        vis = wv / w
+        # sum w^2 (vis - V)^2 with vis in {0, 1}: sum w^2 vis (1 - 2V) + V^2 sum w^2.
+        spread = np.maximum(0.0, w2v * (1.0 - 2.0 * vis) + vis * vis * w2)
+        n = count.astype(np.float64)
+        stderr = np.sqrt(n / np.maximum(n - 1.0, 1.0) * spread) / w
+    disagree = (lit > 0) & (lit < weighted)
+    agree = (weighted > 0) & ~disagree
+    vis = np.where(agree, np.where(lit > 0, 1.0, 0.0), vis)  # exact, no rounding
+    stderr = np.where(agree, 0.0, stderr)
+    return vis, stderr, disagree
 
 
 def trace_area_light(light: Light, light_index: int, points: np.ndarray, normals: np.ndarray,
@@ -497,3 +507,125 @@ def _sample_round(light, sums, active, extra, origins, normals, keys, caster, or
         sums.add(pixel, w, visible, m)
         start = stop
     return rays
+
+
+# --- uniform sampling, for comparison ---------------------------------------------------
+
+@dataclass(eq=False)
+class UniformErrorCurve:
+    """What uniform sampling achieves at every whole-block sample count up to a cap.
+
+    Sample ``j`` of a pixel is the same whether the pixel is sampled uniformly or
+    adaptively (counter-based randomness), so one pass over ``max_samples`` samples gives
+    the uniform reference at every smaller count too.
+
+    Attributes
+    ----------
+    samples_per_pixel : (K,) int64
+        16, 32, ..., ``max_samples``.
+    max_stderr : (K,) float64
+        Largest ``s(p)`` over receiving pixels with that many samples each.
+    shadow_rays : (K,) int64
+        Rays uniform sampling traces at that count (samples below the horizon trace none).
+    area_light_samples : (K,) int64
+    visibility, stderr : (H, W) float32
+        The uniform reference at ``max_samples`` (NaN where the primary ray missed).
+    receives : (H, W) bool
+    """
+
+    samples_per_pixel: np.ndarray
+    max_stderr: np.ndarray
+    shadow_rays: np.ndarray
+    area_light_samples: np.ndarray
+    visibility: np.ndarray
+    stderr: np.ndarray
+    receives: np.ndarray
+
+    def needed(self, target_stderr: float) -> int | None:
+        """Index of the smallest count whose max standard error is at most the target."""
+        ok = np.flatnonzero(self.max_stderr <= target_stderr)
+        return int(ok[0]) if len(ok) else None
+
+
+def uniform_error_curve(scene, frame, light_index: int, max_samples: int,
+                        seed: int | None = None) -> UniformErrorCurve:
+    """Trace uniform sampling of one area light up to ``max_samples`` per pixel.
+
+    Parameters
+    ----------
+    scene : Scene
+    frame : ReferenceFrame
+        The scene's frame (its primary hits are reused).
+    light_index : int
+    max_samples : int
+        Rounded up to whole blocks of 16.
+    seed : int or None
+        Default ``scene.reference.seed``.
+    """
+    from .embree import RayCaster
+    from .frame import offset_origins
+
+    light = scene.lights[light_index]
+    soup = scene.camera_relative_soup()
+    caster = RayCaster(soup.caster_triangles, primitive_ids=np.flatnonzero(soup.casts_shadows))
+    hit = frame.hit.reshape(-1)
+    prim = frame.primitive_id.reshape(-1)[hit]
+    points = frame.position.reshape(-1, 3)[hit] - soup.origin
+    normals = frame.normal.reshape(-1, 3)[hit].astype(np.float64)
+    tri = soup.triangles[prim]
+    magnitude = np.maximum(np.abs(points).max(axis=1), np.abs(tri).max(axis=(1, 2)))
+    receives = receives_area_light(light, points, normals, soup.origin)
+    rec = np.flatnonzero(receives)
+    pixel_index = np.flatnonzero(hit)[rec]
+    o = offset_origins(points[rec], normals[rec], magnitude[rec])
+    nrm = normals[rec]
+    keys = pixel_keys(scene.reference.seed if seed is None else seed, light_index, pixel_index)
+    n_max = _whole_blocks(max_samples)
+    blocks = n_max // BLOCK_SAMPLES
+    counts = BLOCK_SAMPLES * np.arange(1, blocks + 1)
+    max_err = np.zeros(blocks)
+    rays = np.zeros(blocks, np.int64)
+    final_vis = np.zeros(len(rec))
+    final_err = np.zeros(len(rec))
+    final_weighted = np.zeros(len(rec), np.int64)
+    per_chunk = max(1, SAMPLE_CHUNK // n_max)
+    j_all = np.arange(n_max)
+    for start in range(0, len(rec), per_chunk):
+        pix = np.arange(start, min(start + per_chunk, len(rec)))
+        pixel = np.repeat(pix, n_max)
+        j = np.tile(j_all, len(pix))
+        u1, u2 = stratified_unit_square(keys[pixel], j)
+        d, dist, w = sample_light(light, o[pixel], nrm[pixel], soup.origin, u1, u2)
+        live = w > 0.0
+        visible = np.zeros(len(pixel), bool)
+        visible[live] = ~caster.occluded(o[pixel][live], d[live],
+                                         dist[live] * (1.0 - LIGHT_END_SHARE))
+        wv = np.where(visible, w, 0.0)
+
+        def cumulative(x):  # (pixels, blocks): running sums at the end of every block
+            return np.cumsum(x.reshape(len(pix), blocks, BLOCK_SAMPLES).sum(axis=2), axis=1)
+
+        live_n = cumulative(live.astype(np.int64))
+        vis, err, _ = _ratio_estimate(
+            np.broadcast_to(counts, live_n.shape), cumulative((live & visible).astype(np.int64)),
+            live_n, cumulative(w), cumulative(wv), cumulative(w * w), cumulative(wv * w))
+        err = np.where(live_n > 0, err, 0.0)  # unweighted: receives nothing (as adaptive)
+        max_err = np.maximum(max_err, err.max(axis=0))
+        rays += live_n.sum(axis=0)
+        final_vis[pix] = np.where(live_n[:, -1] > 0, vis[:, -1], 0.0)
+        final_err[pix] = err[:, -1]
+        final_weighted[pix] = live_n[:, -1]
+    size = hit.size
+    out_vis = np.full(size, np.nan, np.float32)
+    out_vis[hit] = 0.0
+    out_err = np.full(size, np.nan, np.float32)
+    out_err[hit] = 0.0
+    out_vis[pixel_index] = final_vis
+    out_err[pixel_index] = final_err
+    out_rec = np.zeros(size, bool)
+    out_rec[pixel_index[final_weighted > 0]] = True
+    shape = frame.primitive_id.shape
+    return UniformErrorCurve(samples_per_pixel=counts, max_stderr=max_err, shadow_rays=rays,
+                             area_light_samples=counts * len(rec),
+                             visibility=out_vis.reshape(shape), stderr=out_err.reshape(shape),
+                             receives=out_rec.reshape(shape))

@@ -51,6 +51,8 @@ ERROR_BUCKET_EDGES = (0.0, 1e-4, 3e-4, 1e-3, 3e-3, 1e-2)
 #: Plot size in inches and resolution: 600 x 390 pixels, legible at half a page width.
 PLOT_SIZE_IN = (6.25, 4.0625)
 PLOT_DPI = 96
+#: Share of the error range left empty below zero and above the largest error.
+PLOT_MARGIN = 0.05
 
 #: Metrics shown as percentages in tables (shares of pixels).
 PERCENT_SUFFIXES = ("_rate",)
@@ -197,12 +199,17 @@ def _axis_label(metric: str) -> str:
     return f"error: {metric}"
 
 
-def plot_front(front: pareto.Front, path: Path, colours: dict[str, str],
-               highlight: str | None = None) -> None:
+def plot_front(front: pareto.Front, path: Path, colours: dict[str, str]) -> dict[str, tuple]:
     """Plot error against GPU time for one group, the front drawn as a staircase.
 
     Horizontal bars span the fastest to the slowest timed repetition; the median is the
-    marker. ``highlight`` (a case id) is ringed.
+    marker.
+
+    Returns
+    -------
+    positions : dict[str, (float, float)]
+        Per case id, where its marker lies in the image, as percentages of the image's
+        width and height from the top left (a case page rings its own case there).
     """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
@@ -230,14 +237,12 @@ def plot_front(front: pareto.Front, path: Path, colours: dict[str, str],
             for p in front.front:
                 ax.annotate(p.label, (p.gpu_ms, p.error), textcoords="offset points",
                             xytext=(5, 5), fontsize=7, color="#222222")
-        if highlight is not None:
-            for p in front.points:
-                if p.case_id == highlight:
-                    ax.plot([p.gpu_ms], [p.error], "o", ms=15, mfc="none", mec="#d62728",
-                            mew=2.0, zorder=4, label="this case")
         ax.set_xlabel("technique GPU time, ms (median; bar: min to max)")
         ax.set_ylabel(_axis_label(front.metric))
-        ax.set_ylim(bottom=0)
+        # Zero error is the best a configuration can do: keep it in view, with room for
+        # the markers that sit on it.
+        top = max((p.error for p in front.points), default=1.0) or 1.0
+        ax.set_ylim(-PLOT_MARGIN * top, (1.0 + 2 * PLOT_MARGIN) * top)
         ax.set_xlim(left=0)
         ax.grid(True, lw=0.3, alpha=0.6)
         ax.set_title(f"{front.scene} / light {front.light}: {front.metric}")
@@ -245,6 +250,15 @@ def plot_front(front: pareto.Front, path: Path, colours: dict[str, str],
         fig.subplots_adjust(left=0.13, right=0.97, bottom=0.12, top=0.92)
         path.parent.mkdir(parents=True, exist_ok=True)
         fig.savefig(path, format="png")
+        # After drawing, the data transform is final: marker centres in display pixels
+        # (origin bottom left) become percentages from the top left.
+        width, height = fig.canvas.get_width_height()
+        positions = {}
+        for p in front.points:
+            x, y = ax.transData.transform((p.gpu_ms, p.error))
+            positions[p.case_id] = (round(100.0 * x / width, 2),
+                                    round(100.0 * (1.0 - y / height), 2))
+        return positions
 
 
 def _varies(front: pareto.Front) -> bool:
@@ -367,13 +381,13 @@ def build_report(run_dir, output=None, baseline=None) -> ReportSummary:
             group = groups.setdefault(key, {"scene": front.scene, "light": front.light,
                                             "effect": front.effect, "index": len(groups),
                                             "by_metric": {}})
-            entry = {"metric": metric, "front": front, "plot": None,
+            entry = {"metric": metric, "front": front, "plot": None, "positions": {},
                      "constant": None if _varies(front) else (
                          front.points[0].value if front.points else None),
                      "axis": _axis_label(metric)}
             if _varies(front):
                 target = f"img/plots/g{group['index']}-m{m_index}.png"
-                plot_front(front, out_dir / target, colours)
+                entry["positions"] = plot_front(front, out_dir / target, colours)
                 entry["plot"] = target
                 plots += 1
             group["by_metric"][metric] = entry
@@ -468,14 +482,11 @@ def build_report(run_dir, output=None, baseline=None) -> ReportSummary:
     case_template = env.get_template("case.html.j2")
     for r in records:
         group = groups[r["key"]]
-        plot = None
         entry = group["by_metric"].get(default_metric) if default_metric else None
-        if entry is not None and entry["plot"] is not None:
-            plot = f"img/plots/c{r['n']}.png"
-            plot_front(entry["front"], out_dir / plot, colours, highlight=r["id"])
-            plots += 1
+        plot = entry["plot"] if entry is not None else None
+        ring = entry["positions"].get(r["id"]) if plot is not None else None
         html = case_template.render(
-            root="../", case=r, plot=plot, entry=entry,
+            root="../", case=r, plot=plot, ring=ring, entry=entry,
             previous=records[r["n"] - 1] if r["n"] > 0 else None,
             next=records[r["n"] + 1] if r["n"] + 1 < len(records) else None,
             **common)

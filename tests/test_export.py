@@ -2,8 +2,13 @@
 
 from __future__ import annotations
 
+import importlib
 import json
 import math
+import re
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -12,6 +17,7 @@ import trimesh
 import scenes
 from harness import cli
 from harness.export import SPOT_HARD_EDGE_RAD, export_scene, world_view_matrix
+from raster import registry
 
 SCENE = """
 name = "export_box"
@@ -163,3 +169,99 @@ def test_export_command(capsys, exported, tmp_path):
                                                             "contact_box.bin", "camera.json"}
     assert cli.main(["export", "--scene", "no_such", "-o", str(tmp_path / "y")]) == 2
     assert "no_such" in capsys.readouterr().err
+
+
+# ------------------------------------------------ the outside renderer of external_renderers.md
+
+DOC = Path(__file__).parents[1] / "docs" / "external_renderers.md"
+
+ROUND_TRIP_SCENE = """
+name = "outside_box"
+description = "a cube on a slab; lit by a directional and a spot light"
+[camera]
+position = [3.2, -3.6, 2.4]
+target = [0.7, 0.2, 0.2]
+up = [0.0, 0.0, 1.0]
+resolution = [128, 96]
+[[lights]]
+type = "directional"
+direction = [0.9, 0.35, -0.7]
+[[lights]]
+type = "spot"
+position = [-1.5, -1.0, 3.0]
+direction = [0.4, 0.3, -1.0]
+cone_half_angle = 35
+[[objects]]
+name = "ground"
+mesh = { primitive = "box", extents = [6.0, 6.0, 0.2] }
+transform = { translate = [0.0, 0.0, -0.1] }
+[[objects]]
+name = "cube"
+mesh = { primitive = "box" }
+transform = { translate = [0.0, 0.0, 0.5] }
+"""
+
+#: The documented ray caster agrees with the reference on every pixel of this scene (it
+#: uses Embree too); the margin allows a pixel or two of a grazing edge elsewhere.
+OUTSIDE_AGREEMENT = 0.999
+
+
+def _doc_block(first_line: str) -> str:
+    """The fenced code block of external_renderers.md whose first line is ``first_line``."""
+    blocks = re.findall(r"```(?:python|toml|sh)\n(.*?)```", DOC.read_text(), re.S)
+    (block,) = [b for b in blocks if b.startswith(first_line)]
+    return block
+
+
+@pytest.fixture
+def round_trip(tmp_path):
+    scene_file = tmp_path / "outside_box.toml"
+    scene_file.write_text(ROUND_TRIP_SCENE)
+    renderer = tmp_path / "outside_render.py"
+    renderer.write_text(_doc_block("# outside_render.py"))
+    return scene_file, renderer
+
+
+@pytest.mark.parametrize("light", [0, 1])
+def test_documented_outside_renderer_scores_through_the_score_route(capsys, tmp_path,
+                                                                    round_trip, light):
+    """Only the exported files reach the outside renderer; the view and shadows must match."""
+    scene_file, renderer = round_trip
+    assert cli.main(["export", "--scene", str(scene_file), "-o", str(tmp_path / "exp")]) == 0
+    vis = tmp_path / "visibility.exr"
+    subprocess.run([sys.executable, str(renderer), str(tmp_path / "exp" / "outside_box.gltf"),
+                    str(tmp_path / "exp" / "camera.json"), str(light), str(vis)], check=True)
+    out = tmp_path / "scored"
+    assert cli.main(["score", "--scene", str(scene_file), "--visibility", str(vis),
+                     "--light", str(light), "-o", str(out)]) == 0
+    capsys.readouterr()
+    (case,) = json.loads((out / "results.json").read_text())["cases"]
+    assert case["metrics"]["agreement"] >= OUTSIDE_AGREEMENT
+    assert case["metrics"]["geometry_mismatch"] <= 0.001 * case["metrics"]["scored_pixels"]
+
+
+def test_documented_plugin_runs_as_a_technique(capsys, tmp_path, round_trip, monkeypatch):
+    """The plugin of the docs, registered as its entry point would register it."""
+    scene_file, renderer = round_trip
+    package = tmp_path / "outside_raycaster"
+    package.mkdir()
+    (package / "__init__.py").write_text(_doc_block("# outside_raycaster/__init__.py"))
+    (package / "outside_render.py").write_text(renderer.read_text())
+    assert 'outside_raycaster = "outside_raycaster:OutsideRayCaster"' in _doc_block(
+        "# pyproject.toml")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    plugin = importlib.import_module("outside_raycaster")
+    registry.techniques()  # built-ins and installed plugins first
+    monkeypatch.setitem(registry._REGISTRY, "outside_raycaster", plugin.OutsideRayCaster)
+    monkeypatch.delitem(sys.modules, "outside_raycaster")
+    out = tmp_path / "run"
+    assert cli.main(["run", str(scene_file), "-t", "outside_raycaster", "--repetitions", "2",
+                     "-o", str(out)]) == 0
+    capsys.readouterr()
+    cases = json.loads((out / "results.json").read_text())["cases"]
+    assert len(cases) == 2
+    for case in cases:
+        assert case["technique"] == "outside_raycaster"
+        assert case["metrics"]["agreement"] >= OUTSIDE_AGREEMENT
+        assert case["metrics"]["geometry_mismatch"] <= 0.001 * case["metrics"]["scored_pixels"]
+        assert case["timing"]["repetitions"] == 2

@@ -89,7 +89,7 @@ def test_zero_bias_is_a_regression_naming_case_and_metric(capsys, runs, tmp_path
 def test_by_id_the_changed_parameters_are_a_missing_and_a_new_case(capsys, runs):
     code, out, _ = _gate(capsys, runs / "nobias", "--baseline", runs / "base")
     assert code == cli.EXIT_REGRESSION
-    assert "1 cases missing, 1 new" in out
+    assert "1 case missing, 1 new" in out
 
 
 def test_a_disappeared_case_fails(capsys, runs, tmp_path):

@@ -29,6 +29,7 @@ uniform int light_type;
 uniform vec3 light_vector;      // directional: unit direction towards the light; else position
 uniform vec3 spot_axis;         // unit direction the spot light shines in
 uniform float spot_cos;         // cosine of the cone half angle
+uniform vec4 emitter_plane;     // one-sided area light: receivers need dot(xyz, p) + w > 0
 uniform mat4 light_view[6];     // one per face (6 for a point light's cube)
 uniform mat4 light_proj;
 uniform ivec2 tile_origin[6];   // where each face lies in the shadow-map atlas, texels
@@ -100,6 +101,8 @@ void main() {
 
     bool receives = n_dot_l > 0.0;
     if (light_type == SPOT) receives = receives && dot(-to_light, spot_axis) >= spot_cos;
+    if (emitter_plane.xyz != vec3(0.0))
+        receives = receives && dot(emitter_plane.xyz, v_position) + emitter_plane.w > 0.0;
     out_primitive = uint(gl_PrimitiveID) + 1u;
     out_visibility = receives ? visibility : 0.0;
     out_footprint = footprint;

@@ -3,6 +3,9 @@
 (function () {
   "use strict";
 
+  /* The slack of harness/pareto.py BOUND_SLACK: 1 - value rounds. */
+  var BOUND_SLACK = 1e-9;
+
   function fmt(x) {
     return Number(x).toPrecision(4).replace(/\.?0+(e|$)/, "$1");
   }
@@ -24,7 +27,7 @@
         table.querySelectorAll("tbody tr").forEach(function (row) {
           row.classList.remove("meets");
           var err = Number(row.dataset.error), ms = Number(row.dataset.ms);
-          if (!isNaN(limit) && err <= limit) {
+          if (!isNaN(limit) && err <= limit + BOUND_SLACK) {
             if (best === null || ms < best.ms || (ms === best.ms && err < best.err)) {
               best = {row: row, ms: ms, err: err};
             }
@@ -94,6 +97,7 @@
       base.style.width = (width * state.zoom) + "px";
       base.style.height = (height * state.zoom) + "px";
       if (zoomValue) zoomValue.textContent = state.zoom + "\u00d7";
+      if (slider) slider.style.width = viewport.clientWidth + "px";
     }
 
     function setZoom(z) {
@@ -152,6 +156,13 @@
     });
     render();
   }
+
+  /* case page: ring this case's marker on the scene's plot (positions from the plot) */
+  document.querySelectorAll("[data-ring]").forEach(function (ring) {
+    ring.style.left = ring.dataset.x + "%";
+    ring.style.top = ring.dataset.y + "%";
+    ring.classList.add("placed");
+  });
 
   setupPareto();
   document.querySelectorAll("[data-compare]").forEach(setupCompare);

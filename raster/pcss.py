@@ -1,0 +1,171 @@
+"""The ``pcss`` technique: percentage-closer soft shadows (Fernando, NVIDIA 2005).
+
+A cube shadow map is rendered from the area light's centre (as ``shadow_map`` does for a
+point light). Per pixel, the camera pass then
+
+1. **searches for blockers**: ``blocker_samples`` taps over the region of the map where a
+   caster between the light's near plane and the receiver could cover part of the light
+   (radius ``light_radius * (z_receiver / near - 1)`` in the receiver's face plane, capped
+   at ``max_search_texels``), averaging the depth ratio ``z_blocker / z_receiver`` of the
+   taps that are closer to the light than the receiver;
+2. **estimates the penumbra** by similar triangles, ``w = light_radius * (z_receiver -
+   z_blocker) / z_blocker``, in scene units at the receiver;
+3. **filters**: a percentage-closer filter of ``filter_samples`` taps over a disk of
+   radius ``w``, clamped to ``[min_filter_texels, max_filter_texels]`` texels.
+
+No blocker found: fully lit. The light's size comes from the scene, as the radius of the
+disk with the emitter's area (rect: ``sqrt(|u x v| / pi)``; disk and sphere: their
+radius), times ``light_size``. PCSS assumes a planar light parallel to the map; a cube
+face that sees a rect or disk light edge-on still uses its equivalent disk. Kernels are
+Vogel disks whose taps are moved onto the receiver's tangent plane along their light rays
+(see ``shaders/pcss.glsl``), so ``depth_bias`` and ``slope_bias`` only have to cover the
+map's own discretisation, as for ``shadow_map``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import moderngl
+import numpy as np
+
+from . import gl_raw, light_space
+from .gpu_scene import gl_matrix, timed
+from .registry import Param, Technique, TechniqueError, TechniqueResult, register
+from .shadow_map import _DepthTarget, emitter_plane, point_proxy
+
+
+def equivalent_radius(light) -> float:
+    """Radius of the disk with the emitter's area (rect), or the light's own radius."""
+    if light.shape == "rect":
+        return math.sqrt(float(np.linalg.norm(np.cross(light.u, light.v))) / math.pi)
+    return float(light.radius)
+
+
+@register
+class PCSS(Technique):
+    """Percentage-closer soft shadows from a cube map at the area light's centre.
+
+    Parameters (``-t pcss:key=value``)
+    ----------------------------------
+    resolution : int, default 1024
+        Texels per cube-face side (the atlas is 3 x 2 faces).
+    light_size : float, default 1.0
+        Scale of the light's equivalent disk radius used for the search and penumbra.
+    blocker_samples : int, default 32
+        Taps of the blocker search.
+    filter_samples : int, default 48
+        Taps of the variable PCF.
+    max_search_texels : float, default 256
+        Cap of the blocker-search radius, in texels at the receiver's depth.
+    min_filter_texels, max_filter_texels : float, defaults 1 and 192
+        Bounds of the PCF radius, in texels at the receiver's depth.
+    rotate : bool, default false
+        Turn the kernels by a per-pixel angle: banding becomes noise.
+    depth_bias, slope_bias : float, defaults 0.0 and 1.5
+        As for ``shadow_map``.
+    depth_format : str, default depth24
+    """
+
+    name = "pcss"
+    effects = ("soft_shadows",)
+    summary = ("Percentage-closer soft shadows: blocker search, penumbra estimate and "
+               "variable PCF over a cube map from the area light's centre")
+    params = (
+        Param("resolution", int, 1024, "texels per cube-face side", minimum=16),
+        Param("light_size", float, 1.0, "scale of the light's equivalent disk radius",
+              minimum=0.0),
+        Param("blocker_samples", int, 32, "taps of the blocker search", minimum=1),
+        Param("filter_samples", int, 48, "taps of the variable PCF", minimum=1),
+        Param("max_search_texels", float, 256.0, "cap of the blocker-search radius, texels",
+              minimum=0.0),
+        Param("min_filter_texels", float, 1.0, "smallest PCF radius, texels", minimum=0.0),
+        Param("max_filter_texels", float, 192.0, "largest PCF radius, texels", minimum=0.0),
+        Param("rotate", bool, False, "per-pixel kernel rotation (banding becomes noise)"),
+        Param("depth_bias", float, 0.0, "constant bias, scene units", minimum=0.0),
+        Param("slope_bias", float, 1.5, "scale of the receiver's depth slope across a texel",
+              minimum=0.0),
+        Param("depth_format", str, "depth24", "shadow-map depth format",
+              choices=("depth24", "depth32f")),
+    )
+
+    def render(self, ctx, gpu_scene, light_index: int, params: dict,
+               repetitions: int) -> TechniqueResult:
+        scene = gpu_scene.scene
+        area = scene.lights[light_index]
+        if not area.is_area:
+            raise TechniqueError(f"technique pcss: light {light_index} is a {area.type} light; "
+                                 "pcss needs an area light (use shadow_map for hard lights)")
+        res = params["resolution"]
+        proj = light_space.fit(point_proxy(area), gpu_scene.soup.caster_triangles,
+                               gpu_scene.bounds, gpu_scene.soup.origin, res)
+        atlas = proj.atlas_size(res)
+        if max(atlas) > gl_raw.max_texture_size():
+            raise TechniqueError(f"technique pcss: parameter resolution: {res} needs a "
+                                 f"{atlas[0]}x{atlas[1]} texture; this GL allows resolution "
+                                 f"<= {gl_raw.max_texture_size() // 3}")
+        shadow_target = gpu_scene.target(("shadow_map", atlas, params["depth_format"]),
+                                         lambda: _DepthTarget(ctx, atlas, params["depth_format"]))
+        depth, map_fbo = shadow_target.texture, shadow_target.fbo
+        depth_prog = gpu_scene.program("depth_only")
+        camera_prog = gpu_scene.program("pcss")
+        target = gpu_scene.camera_target()
+        face_vp = [proj.projection @ v for v in proj.views]
+        radius = equivalent_radius(area) * params["light_size"]
+        self._set_uniforms(camera_prog, gpu_scene, area, proj, params, radius)
+
+        def shadow_pass():
+            map_fbo.use()
+            map_fbo.clear(depth=1.0)
+            ctx.enable(moderngl.DEPTH_TEST)
+            ctx.disable(moderngl.CULL_FACE)
+            vao = gpu_scene.vao(depth_prog, casters_only=True)
+            for (col, row), vp in zip(proj.tiles, face_vp):
+                map_fbo.viewport = (col * res, row * res, res, res)
+                depth_prog["light_view_proj"].write(gl_matrix(vp))
+                vao.render(moderngl.TRIANGLES, vertices=gpu_scene.caster_vertex_count)
+
+        def camera_pass():
+            target.clear()
+            ctx.enable(moderngl.DEPTH_TEST)
+            depth.use(location=0)
+            gpu_scene.vao(camera_prog).render(moderngl.TRIANGLES)
+
+        shadow_time = timed(ctx, shadow_pass, repetitions)
+        camera_time = timed(ctx, camera_pass, repetitions)
+        total = timed(ctx, lambda: (shadow_pass(), camera_pass()), repetitions)
+        primitive, visibility, footprint = target.read()
+        total.update(shadow_pass_gpu_ms=shadow_time["technique_gpu_ms"],
+                     camera_pass_gpu_ms=camera_time["technique_gpu_ms"])
+        diagnostics = {"light_space": "cube", "map_size": list(atlas),
+                       "light_near": proj.near, "light_far": proj.far,
+                       "texel_world": proj.texel_world, "light_radius": radius}
+        return TechniqueResult(visibility=visibility, primitive_id=primitive,
+                               texel_footprint_px=footprint, timing=total,
+                               diagnostics=diagnostics)
+
+    @staticmethod
+    def _set_uniforms(prog, gpu_scene, light, proj, params, radius):
+        origin = gpu_scene.soup.origin
+        prog["view_proj"].write(gl_matrix(gpu_scene.view_proj))
+        prog["light_centre"].value = tuple(np.asarray(light.position, np.float64) - origin)
+        prog["emitter_plane"].value = emitter_plane(light, origin)
+        prog["light_radius"].value = radius
+        prog["light_view"].write(b"".join(gl_matrix(v) for v in proj.views))
+        prog["light_proj"].write(gl_matrix(proj.projection))
+        res = params["resolution"]
+        prog["tile_origin"].write(np.array([(c * res, r * res) for c, r in proj.tiles],
+                                           np.int32).tobytes())
+        prog["resolution"].value = res
+        prog["light_near"].value = proj.near
+        prog["light_far"].value = proj.far
+        prog["texel_world"].value = proj.texel_world
+        prog["depth_bias"].value = params["depth_bias"]
+        prog["slope_bias"].value = params["slope_bias"]
+        prog["blocker_samples"].value = params["blocker_samples"]
+        prog["filter_samples"].value = params["filter_samples"]
+        prog["max_search_texels"].value = params["max_search_texels"]
+        prog["min_filter_texels"].value = params["min_filter_texels"]
+        prog["max_filter_texels"].value = params["max_filter_texels"]
+        prog["rotate_kernel"].value = params["rotate"]
+        prog["shadow_map"].value = 0

@@ -1,0 +1,211 @@
+"""The HTML report of a real (tiny) run: escaping, a self-contained folder, and a real browser.
+
+The browser test drives Debian's Chromium (``/usr/bin/chromium``) through Playwright; CI
+installs it (``.ci/run``). Without it the test fails, saying how to install it: a report
+nobody has opened in a browser is not tested.
+"""
+
+from __future__ import annotations
+
+import re
+from contextlib import contextmanager
+from pathlib import Path
+
+import pytest
+
+from harness import cli
+
+CHROMIUM = Path("/usr/bin/chromium")
+CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu",
+                  "--disable-background-networking", "--disable-component-update",
+                  "--disable-sync", "--no-first-run"]
+
+HOSTILE = "<script>alert('pwned')</script> & \\\"quoted\\\" <b>bold</b>"
+
+SCENE = f"""
+name = "tiny_box"
+description = "{HOSTILE}"
+[camera]
+position = [3.2, -3.6, 2.4]
+target = [0.7, 0.2, 0.2]
+up = [0.0, 0.0, 1.0]
+resolution = [96, 72]
+[[lights]]
+type = "directional"
+direction = [0.9, 0.35, -0.7]
+[[objects]]
+name = "ground <img src=x onerror=alert(1)>"
+mesh = {{ primitive = "box", extents = [20.0, 20.0, 0.2] }}
+transform = {{ translate = [0.0, 0.0, -0.1] }}
+[[objects]]
+name = "cube"
+mesh = {{ primitive = "box" }}
+transform = {{ translate = [0.0, 0.0, 0.5] }}
+"""
+
+
+def _run(*argv) -> int:
+    return cli.main([str(a) for a in argv])
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    """Two real runs of the tiny scene: a baseline, and a run with one more configuration."""
+    root = tmp_path_factory.mktemp("report")
+    scene = root / "tiny_box.toml"
+    scene.write_text(SCENE)
+    common = ["--repetitions", "2", "--cache-dir", root / "cache"]
+    assert _run("run", scene, "-t", "shadow_map:resolution=64", "-t", "shadow_volume",
+                "-o", root / "base", *common) == 0
+    assert _run("run", scene, "-t", "shadow_map:resolution=64|256", "-t", "shadow_volume",
+                "-o", root / "run", *common) == 0
+    return root
+
+
+@pytest.fixture(scope="module")
+def report(runs):
+    """The report of the second run against the first: RUN/report/index.html."""
+    assert _run("report", runs / "run", "--baseline", runs / "base") == 0
+    return runs / "run" / "report"
+
+
+def _pages(folder: Path) -> list[Path]:
+    return sorted(folder.rglob("*.html"))
+
+
+def test_report_command_writes_a_folder_and_says_where(runs, capsys):
+    out = runs / "elsewhere" / "my_report.html"
+    assert _run("report", runs / "base", "-o", out) == 0
+    stdout = capsys.readouterr().out
+    assert f"wrote {out}" in stdout and " s" in stdout
+    assert out.is_file() and (out.parent / "cases" / "0.html").is_file()
+    assert (out.parent / "static" / "report.js").is_file()
+    assert 'href="../my_report.html"' in (out.parent / "cases" / "0.html").read_text()
+
+
+def test_scene_text_is_escaped(report):
+    pages = _pages(report)
+    assert len(pages) == 1 + 3  # index and one page a case
+    for page in pages:
+        html = page.read_text()
+        assert "<script>alert" not in html and "<b>bold</b>" not in html, page
+    index = (report / "index.html").read_text()
+    assert "&lt;script&gt;alert(&#39;pwned&#39;)&lt;/script&gt; &amp;" in index
+    assert "&lt;script&gt;" in (report / "cases" / "0.html").read_text()
+
+
+def test_folder_is_self_contained(report):
+    for path in report.rglob("*"):
+        if path.suffix in (".html", ".css", ".js"):
+            text = path.read_text()
+            assert not re.search(r"https?://", text), path
+            assert "//" not in re.findall(r'(?:src|href)="([^"]*)"', text), path
+    # Every local reference resolves to a file inside the folder.
+    for page in _pages(report):
+        for ref in re.findall(r'(?:src|href)="([^"#]+)"', page.read_text()):
+            target = (page.parent / ref).resolve()
+            assert target.is_file(), (page, ref)
+            assert report.resolve() in target.parents, (page, ref)
+
+
+def test_baseline_differences_are_shown(report):
+    index = (report / "index.html").read_text()
+    assert "Against the baseline" in index
+    assert "Only in this run" in index and "shadow_map-" in index
+    case = (report / "cases" / "0.html").read_text()
+    assert "<th>baseline</th>" in case and "Baseline <kbd>4</kbd>" in case
+
+
+def test_bad_input_is_one_line_and_exit_2(runs, capsys, tmp_path):
+    assert _run("report", tmp_path / "nothing") == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "no such results file" in err[0]
+    assert _run("report", runs / "base", "-o", runs / "base" / "index.html") == 2
+    assert "its own folder" in capsys.readouterr().err
+
+
+@contextmanager
+def _chromium():
+    if not CHROMIUM.is_file():
+        pytest.fail(f"{CHROMIUM} is missing: the report's browser test needs Debian's "
+                    "Chromium (apt-get install -y chromium; .ci/run installs it)")
+    try:
+        from playwright.sync_api import sync_playwright
+    except ImportError:
+        pytest.fail("the report's browser test needs Playwright: pip install '.[test]' "
+                    "(never `playwright install`: it drives /usr/bin/chromium)")
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_FLAGS)
+        try:
+            yield browser
+        finally:
+            browser.close()
+
+
+def _open(browser, url):
+    page = browser.new_page(viewport={"width": 1280, "height": 900})
+    problems = []
+    page.on("console", lambda m: problems.append(f"console {m.type}: {m.text}")
+            if m.type in ("error", "warning") else None)
+    page.on("pageerror", lambda e: problems.append(f"page error: {e}"))
+    page.on("requestfailed", lambda r: problems.append(f"request failed: {r.url}"))
+    page.goto(url, wait_until="load")
+    return page, problems
+
+
+def _broken_images(page):
+    return page.evaluate("Array.from(document.images)"
+                         ".filter(i => !(i.complete && i.naturalWidth > 0)).map(i => i.src)")
+
+
+def _visible_layers(page):
+    return page.evaluate("Array.from(document.querySelectorAll('[data-layer]'))"
+                         ".filter(i => getComputedStyle(i).visibility === 'visible')"
+                         ".map(i => i.dataset.layer)")
+
+
+@pytest.mark.slow
+def test_report_in_a_real_browser(report):
+    with _chromium() as browser:
+        page, problems = _open(browser, (report / "index.html").as_uri())
+        assert page.evaluate("document.images.length") > 0
+        assert _broken_images(page) == []
+        # The metric switch shows one block at a time; a bound marks the cheapest row.
+        visible = "Array.from(document.querySelectorAll('.metric-block')).filter(b => !b.hidden).length"
+        assert page.evaluate(visible) == 1
+        page.fill("#error-bound", "1")
+        assert "Cheapest with error" in page.inner_text("[data-metric=m0] [data-cheapest]")
+        page.click("table.overview td.cell a")
+        page.wait_for_load_state("load")
+        assert "/cases/" in page.url
+        assert problems == []
+
+        page, problems = _open(browser, (report / "cases" / "1.html").as_uri())
+        assert _broken_images(page) == []
+        assert _visible_layers(page) == ["reference"]
+        page.click("[data-show=technique]")
+        assert _visible_layers(page) == ["technique"]
+        page.keyboard.press("3")
+        assert _visible_layers(page) == ["errors"]
+        # The slider: the technique over the reference, clipped at the slider.
+        page.click("[data-show=split]")
+        assert _visible_layers(page) == ["reference", "technique"]
+        clip = "getComputedStyle(document.querySelector('[data-layer=technique]')).clipPath"
+        before = page.evaluate(clip)
+        page.focus("[data-slider]")
+        for _ in range(10):
+            page.keyboard.press("ArrowLeft")
+        after = page.evaluate(clip)
+        assert before != after and "inset" in after
+        stage = page.locator("[data-stage]").bounding_box()
+        page.mouse.click(stage["x"] + 0.8 * stage["width"], stage["y"] + stage["height"] / 2)
+        assert page.evaluate(clip) != after
+        # Zoom to pixels.
+        width = "document.querySelector('[data-layer=reference]').getBoundingClientRect().width"
+        assert page.evaluate(width) == pytest.approx(96)
+        page.focus("[data-zoom]")
+        page.keyboard.press("ArrowRight")
+        assert page.evaluate(width) == pytest.approx(192)
+        assert page.evaluate("getComputedStyle(document.querySelector('[data-layer=errors]'))"
+                             ".imageRendering") == "pixelated"
+        assert problems == []
