@@ -7,6 +7,7 @@ exit code 3; library code never prints or exits.
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from datetime import datetime
 from pathlib import Path
@@ -19,6 +20,17 @@ EXIT_OK, EXIT_REGRESSION, EXIT_USAGE, EXIT_ENVIRONMENT = 0, 1, 2, 3
 
 class UsageError(UserError):
     """A bad flag or flag combination."""
+
+
+def _vec3(text: str) -> tuple[float, float, float]:
+    """argparse type: ``X,Y,Z`` -> three finite floats."""
+    try:
+        values = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        values = ()
+    if len(values) != 3 or not all(math.isfinite(v) for v in values):
+        raise argparse.ArgumentTypeError(f"{text!r} is not X,Y,Z (three finite numbers)")
+    return values
 
 
 class Command:
@@ -98,6 +110,17 @@ class Run(Command):
                             help=f"timed repetitions per case (default: {DEFAULT_REPETITIONS})")
         parser.add_argument("--allow-outside-paths", action="store_true",
                             help="let scene files name meshes outside their own folder")
+        parser.add_argument("--translate", type=_vec3, default=(0.0, 0.0, 0.0),
+                            metavar="X,Y,Z", help="move every scene (camera and lights too) "
+                            "by this offset: a stability test (default: 0,0,0)")
+        parser.add_argument("--scale", type=float, default=1.0,
+                            help="scale every scene uniformly about the origin (default: 1)")
+        parser.add_argument("--reference-samples", type=int, default=None, metavar="N",
+                            help="area lights: cap of reference samples per pixel (default: "
+                                 "the scene's reference.samples, else 4096)")
+        parser.add_argument("--reference-stderr", type=float, default=None, metavar="E",
+                            help="area lights: target standard error per pixel of the "
+                                 "adaptive reference (default: 0.01)")
 
     def run(self, args) -> int:
         from harness import progress, runner
@@ -107,6 +130,13 @@ class Run(Command):
             raise UsageError(f"--jobs: {args.jobs} is not a positive number of processes")
         if args.repetitions < 1:
             raise UsageError(f"--repetitions: {args.repetitions} must be at least 1")
+        if not (args.scale > 0 and math.isfinite(args.scale)):
+            raise UsageError(f"--scale: {args.scale} is not a finite positive number")
+        if args.reference_samples is not None and args.reference_samples < 1:
+            raise UsageError(f"--reference-samples: {args.reference_samples} is not a "
+                             "positive number of samples")
+        if args.reference_stderr is not None and not 0.0 <= args.reference_stderr < 1.0:
+            raise UsageError(f"--reference-stderr: {args.reference_stderr} is not in [0, 1)")
         plan = make_plan(args.targets, args.technique)
         out = args.out or Path("shadowproof-out") / datetime.now().strftime("%Y%m%d-%H%M%S")
         reporter = progress.RunProgress(sys.stderr)
@@ -114,7 +144,10 @@ class Run(Command):
             results = runner.run(plan, out, jobs=args.jobs, cache_dir=args.cache_dir,
                                  use_cache=not args.no_cache,
                                  allow_outside=args.allow_outside_paths,
-                                 repetitions=args.repetitions, progress=reporter)
+                                 repetitions=args.repetitions, offset=args.translate,
+                                 scale=args.scale, progress=reporter,
+                                 reference_samples=args.reference_samples,
+                                 reference_stderr=args.reference_stderr)
         finally:
             reporter.close()
         print(progress.summary_table(results["cases"]))
@@ -136,8 +169,8 @@ class Gate(Command):
                             metavar="RUN_DIR_OR_BASELINE",
                             help="a baseline run directory, results.json or baseline file")
         parser.add_argument("--tolerances", type=Path, default=None, metavar="FILE",
-                            help="tolerances TOML (default: the built-in tolerances of "
-                                 "docs/gating.md)")
+                            help="tolerances TOML; None: the built-in tolerances of "
+                                 "docs/gating.md")
         parser.add_argument("--junit", type=Path, default=None, metavar="FILE",
                             help="also write JUnit XML: one testcase per case and timing check")
         parser.add_argument("--match", choices=MATCH_MODES, default="id",
@@ -196,6 +229,11 @@ class Score(Command):
                                  "~/.cache/shadowproof)")
         parser.add_argument("--allow-outside-paths", action="store_true",
                             help="let scene files name meshes outside their own folder")
+        parser.add_argument("--translate", type=_vec3, default=(0.0, 0.0, 0.0),
+                            metavar="X,Y,Z", help="move every scene (camera and lights too) "
+                            "by this offset: a stability test (default: 0,0,0)")
+        parser.add_argument("--scale", type=float, default=1.0,
+                            help="scale every scene uniformly about the origin (default: 1)")
 
     def run(self, args) -> int:
         import scenes
@@ -229,6 +267,11 @@ class Export(Command):
                             help="output directory")
         parser.add_argument("--allow-outside-paths", action="store_true",
                             help="let scene files name meshes outside their own folder")
+        parser.add_argument("--translate", type=_vec3, default=(0.0, 0.0, 0.0),
+                            metavar="X,Y,Z", help="move every scene (camera and lights too) "
+                            "by this offset: a stability test (default: 0,0,0)")
+        parser.add_argument("--scale", type=float, default=1.0,
+                            help="scale every scene uniformly about the origin (default: 1)")
 
     def run(self, args) -> int:
         import scenes
@@ -297,11 +340,21 @@ class Pareto(Command):
 COMMANDS = (Run, Scenes, Techniques, Gate, Score, Export, Report, Pareto)
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line usage errors: ``shadowproof: error: <what>`` and exit 2."""
+
+    def error(self, message):
+        verb = self.prog.split()[-1] if " " in self.prog else ""
+        where = f"{verb}: " if verb else ""
+        self.exit(EXIT_USAGE, f"shadowproof: error: {where}{message} (see `{self.prog} --help`)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="shadowproof",
         description="Score real-time shadow techniques per pixel against Embree ray-traced truth.")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True,
+                                parser_class=_Parser)
     for command in COMMANDS:
         p = sub.add_parser(command.name, help=command.help, description=command.help,
                            formatter_class=argparse.ArgumentDefaultsHelpFormatter)

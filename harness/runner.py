@@ -8,6 +8,7 @@ same interface can take the same tasks.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import os
@@ -26,9 +27,10 @@ import scenes
 from raster import registry
 from raster.context import describe, get_context
 from raster.gpu_scene import GPUScene
+from scenes.transform import transformed
 from reference import Reference, ReferenceCache, make_pool
 
-from . import images, metrics
+from . import images, metrics, soft
 from .results import SCHEMA_VERSION, write_results
 from .suite import Plan, TechniqueConfig
 
@@ -62,6 +64,10 @@ class CaseTask:
     cache_dir: str
     repetitions: int
     effect: str = "hard_shadows"
+    offset: tuple = (0.0, 0.0, 0.0)
+    scale: float = 1.0
+    reference_samples: int | None = None  # area-light overrides (see reference.area)
+    reference_stderr: float | None = None
 
 
 def params_hash(config: TechniqueConfig) -> str:
@@ -73,8 +79,12 @@ def case_id(scene_name: str, light: int, config: TechniqueConfig) -> str:
     return f"{scene_name}/light{light}/{config.name}-{params_hash(config)}"
 
 
-def load_target(target: str, allow_outside: bool):
-    return scenes.resolve_scene(target, allow_outside=allow_outside)
+def load_target(target: str, allow_outside: bool, offset=(0.0, 0.0, 0.0), scale: float = 1.0):
+    """Load a scene target, moved by ``offset`` and scaled by ``scale`` (see --translate)."""
+    scene = scenes.resolve_scene(target, allow_outside=allow_outside)
+    if tuple(offset) == (0.0, 0.0, 0.0) and scale == 1.0:
+        return scene
+    return transformed(scene, offset, scale)
 
 
 # Per-process memo: a worker runs many cases of the same scene in a row.
@@ -86,8 +96,9 @@ def _scene_state(task: CaseTask):
         if "gpu_scene" in _memo:
             _memo["gpu_scene"].release()
         _memo.clear()
-        scene = load_target(task.scene_target, task.allow_outside)
-        frame = Reference(ReferenceCache(task.cache_dir)).frame(scene)
+        scene = load_target(task.scene_target, task.allow_outside, task.offset, task.scale)
+        frame = Reference(ReferenceCache(task.cache_dir), samples=task.reference_samples,
+                          target_stderr=task.reference_stderr).frame(scene)
         _memo.update(target=(task.scene_target, task.cache_dir), scene=scene, frame=frame,
                      gpu_scene=GPUScene(get_context(), scene))
     return _memo["scene"], _memo["frame"], _memo["gpu_scene"]
@@ -124,7 +135,7 @@ def _score_hard_case(scene, frame, light, result):
 
 
 #: Effect -> ``scorer(scene, frame, light, result) -> (metrics, error image (H, W, 3) uint8)``.
-SCORERS = {"hard_shadows": _score_hard_case}
+SCORERS = {"hard_shadows": _score_hard_case, "soft_shadows": soft.score_case}
 
 
 def case_effect(scene, light) -> str | None:
@@ -177,7 +188,8 @@ def run_case(task: CaseTask) -> dict:
         "metrics": values,
         "timing": timing,
         "counters": {"primary_rays": frame.primary_rays, "shadow_rays": lv.shadow_rays,
-                     "reflection_rays": 0, "area_light_samples": 0},
+                     "reflection_rays": 0,
+                     "area_light_samples": getattr(lv, "area_light_samples", 0)},
         "diagnostics": {**result.diagnostics, "reference_cache": frame.cache.get("status")},
         "artifacts": artifacts,
     }
@@ -202,7 +214,8 @@ def _cpu_name() -> str:
 
 
 def plan_tasks(plan: Plan, loaded: dict, out_dir: Path, cache_dir: Path,
-               allow_outside: bool, repetitions: int) -> list[CaseTask]:
+               allow_outside: bool, repetitions: int, offset=(0.0, 0.0, 0.0),
+               scale: float = 1.0) -> list[CaseTask]:
     tasks = []
     for target in plan.scene_targets:
         scene = loaded[target]
@@ -213,7 +226,8 @@ def plan_tasks(plan: Plan, loaded: dict, out_dir: Path, cache_dir: Path,
             for config in plan.techniques[target]:
                 if effect in registry.get(config.name).effects:
                     tasks.append(CaseTask(target, allow_outside, k, config, str(out_dir),
-                                          str(cache_dir), repetitions, effect))
+                                          str(cache_dir), repetitions, effect,
+                                          tuple(offset), float(scale)))
     return tasks
 
 
@@ -225,18 +239,24 @@ def _make_executor(jobs: int) -> Executor:
 
 def run(plan: Plan, out_dir: Path, *, jobs: int = 1, cache_dir: Path | None = None,
         use_cache: bool = True, allow_outside: bool = False,
-        repetitions: int = DEFAULT_REPETITIONS, progress=None) -> dict:
+        repetitions: int = DEFAULT_REPETITIONS, offset=(0.0, 0.0, 0.0), scale: float = 1.0,
+        progress=None, reference_samples: int | None = None,
+        reference_stderr: float | None = None) -> dict:
     """Run every case of ``plan`` and write ``out_dir/results.json``.
 
     Parameters
     ----------
+    reference_samples, reference_stderr : int, float or None
+        Area-light reference overrides: cap of samples per pixel and target standard
+        error (``--reference-samples``, ``--reference-stderr``; see ``reference.area``).
     progress : callable or None
         Called as ``progress(kind, payload)``: ``("plan", n_cases)``, ``("reference",
         scene_name)`` and ``("case", record)``. Library code prints nothing itself.
     """
     out_dir = Path(out_dir)
     progress = progress or (lambda kind, payload: None)
-    loaded = {t: load_target(t, allow_outside) for t in plan.scene_targets}  # fail early
+    loaded = {t: load_target(t, allow_outside, offset, scale)  # fail early, before any work
+              for t in plan.scene_targets}
     env = environment()
     with tempfile.TemporaryDirectory(prefix="shadowproof-cache-") as scratch:
         cache_root = Path(cache_dir) if use_cache and cache_dir else None
@@ -247,7 +267,8 @@ def run(plan: Plan, out_dir: Path, *, jobs: int = 1, cache_dir: Path | None = No
         cache = ReferenceCache(cache_root)
         pool = make_pool()
         try:
-            reference = Reference(cache, pool)
+            reference = Reference(cache, pool, samples=reference_samples,
+                                  target_stderr=reference_stderr)
             statuses = {}
             for target, scene in loaded.items():
                 progress("reference", scene.name)
@@ -256,7 +277,10 @@ def run(plan: Plan, out_dir: Path, *, jobs: int = 1, cache_dir: Path | None = No
         finally:
             if pool is not None:
                 pool.shutdown()
-        tasks = plan_tasks(plan, loaded, out_dir, cache_root, allow_outside, repetitions)
+        tasks = plan_tasks(plan, loaded, out_dir, cache_root, allow_outside, repetitions,
+                           offset, scale)
+        tasks = [dataclasses.replace(t, reference_samples=reference_samples,
+                                     reference_stderr=reference_stderr) for t in tasks]
         progress("plan", len(tasks))
         cases = []
         executor = _make_executor(jobs)
