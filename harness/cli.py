@@ -297,8 +297,8 @@ class Report(Command):
                                  "(default: RUN_DIR/report/index.html)")
         parser.add_argument("--baseline", type=Path, default=None,
                             metavar="RUN_DIR_OR_BASELINE",
-                            help="another run (directory or results.json) to show "
-                                 "differences against, case by case")
+                            help="another run (directory or results.json) or a baseline "
+                                 "file to show differences against, case by case")
 
     def run(self, args) -> int:
         from reports.html import build_report
@@ -325,7 +325,8 @@ class Pareto(Command):
                                  "count as error 1 - value")
         parser.add_argument("--max-error", default=None, metavar="X",
                             help="error bound: also print, per scene light, the cheapest "
-                                 "configuration whose error is at most X (default: none)")
+                                 "configuration whose error is at most X (for agreement, "
+                                 "0.001 asks for at least 99.9 %%)")
 
     def run(self, args) -> int:
         from harness import pareto

@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from harness import pareto
+from harness.gate import load_run_or_baseline
 from harness.images import read_image, write_png
 from harness.metrics import ERROR_CLASS_COLOURS
 from harness.results import read_results
@@ -276,7 +277,7 @@ def _technique_colours(cases) -> dict[str, str]:
 
 def _metric_rows(case: dict, base_case: dict | None) -> list[dict]:
     rows = []
-    base_metrics = base_case["metrics"] if base_case else {}
+    base_metrics = base_case.get("metrics", {}) if base_case else {}
     for name, value in case["metrics"].items():
         base = base_metrics.get(name)
         delta = None
@@ -292,7 +293,7 @@ def _metric_rows(case: dict, base_case: dict | None) -> list[dict]:
 
 
 def _timing_rows(case: dict, base_case: dict | None) -> list[dict]:
-    base = base_case["timing"] if base_case else {}
+    base = base_case.get("timing", {}) if base_case else {}
     rows = []
     for name, value in case.get("timing", {}).items():
         shown = f"{value:.3f}" if isinstance(value, float) else str(value)
@@ -326,7 +327,8 @@ def build_report(run_dir, output=None, baseline=None) -> ReportSummary:
     output : path or None
         The index file (``.html``) or the folder to write; default ``run_dir/report/``.
     baseline : path or None
-        Another run (directory or results.json) to compare with, case by case (same id).
+        Another run (directory or results.json) or a baseline file (``shadowproof gate
+        --update-baseline``) to compare with, case by case (same id).
 
     Raises
     ------
@@ -339,7 +341,7 @@ def build_report(run_dir, output=None, baseline=None) -> ReportSummary:
     run_path = Path(run_dir)
     results = read_results(run_path)
     run_dir = run_path.parent if run_path.is_file() else run_path
-    base_results = read_results(baseline) if baseline is not None else None
+    base_results = load_run_or_baseline(baseline) if baseline is not None else None
     index = resolve_output(run_dir, output)
     out_dir = index.parent
     if out_dir.resolve() == run_dir.resolve():
@@ -406,8 +408,10 @@ def build_report(run_dir, output=None, baseline=None) -> ReportSummary:
         if base_case is not None and base_results is not None:
             base_dir = Path(baseline)
             base_dir = base_dir.parent if base_dir.is_file() else base_dir
-            source = base_dir / base_case["artifacts"].get("technique_visibility", "")
-            if source.is_file():
+            # A baseline file (``gate --update-baseline``) keeps no artifacts; a run does.
+            relative = base_case.get("artifacts", {}).get("technique_visibility")
+            source = base_dir / relative if relative else None
+            if source is not None and source.is_file():
                 base_png = f"img/c{n}-baseline.png"
                 visibility_png(source, out_dir / base_png)
                 images.count += 1
@@ -454,13 +458,14 @@ def build_report(run_dir, output=None, baseline=None) -> ReportSummary:
             now = case["metrics"].get(default_metric)
             then = base_case["metrics"].get(default_metric)
             delta = now - then if _number(now) is not None and _number(then) is not None else None
-            t_now, t_then = case["timing"]["technique_gpu_ms"], base_case["timing"]["technique_gpu_ms"]
+            t_now = case["timing"]["technique_gpu_ms"]
+            t_then = base_case.get("timing", {}).get("technique_gpu_ms")
             matched.append({"record": r, "now": format_metric(default_metric, now),
                             "then": format_metric(default_metric, then),
                             "delta": format_delta(default_metric, delta),
                             "judge": _judge(default_metric, delta),
                             "ms_now": t_now, "ms_then": t_then,
-                            "ms_ratio": (t_now / t_then) if t_then else None})
+                            "ms_ratio": (t_now / t_then) if _number(t_then) else None})
         ids = {c["id"] for c in cases}
         only_baseline = [c["id"] for c in base_results["cases"] if c["id"] not in ids]
         baseline_view = {"path": str(baseline), "created": base_results.get("created", ""),

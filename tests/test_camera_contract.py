@@ -40,12 +40,19 @@ def test_projection_maps_a_pixel_ray_to_that_pixel_centre():
         np.testing.assert_allclose([col, cam.height - 1 - row_from_bottom], [i, j], atol=1e-9)
 
 
+@pytest.mark.parametrize("camera_depth", ["depth24", "reversed_z"])
 @pytest.mark.parametrize("name", scenes.builtin_scene_names())
-def test_raster_and_reference_see_the_same_primitive(ctx, name):
+def test_raster_and_reference_see_the_same_primitive(ctx, name, camera_depth):
+    """Every built-in scene, both camera depth modes. Scenes tagged ``depth-range`` exist
+    to show a 24-bit depth buffer failing (z-fighting): there it must fail, visibly."""
     scene = builtin(name, 320, 240)
     frame = reference_frame(scene)
-    result = render(ctx, scene, resolution=512)
+    result = render(ctx, scene, resolution=512, camera_depth=camera_depth)
     covered = frame.hit | (result.primitive_id >= 0)
     share = np.mean(result.primitive_id[covered] == frame.primitive_id[covered])
-    print(f"{name}: primitive agreement {share:.5f} over {covered.sum()} covered pixels")
-    assert share >= MIN_PRIMITIVE_AGREEMENT
+    print(f"{name} {camera_depth}: primitive agreement {share:.5f} over {covered.sum()} "
+          "covered pixels")
+    if camera_depth == "depth24" and "depth-range" in scene.tags:
+        assert share < MIN_PRIMITIVE_AGREEMENT
+    else:
+        assert share >= MIN_PRIMITIVE_AGREEMENT

@@ -116,6 +116,19 @@ def test_baseline_differences_are_shown(report):
     assert "<th>baseline</th>" in case and "Baseline <kbd>4</kbd>" in case
 
 
+def test_baseline_file_without_artifacts_is_accepted(runs):
+    from harness.gate import baseline_record, write_baseline
+    from harness.results import read_results
+
+    baseline = runs / "baseline.json"
+    write_baseline(baseline, baseline_record(read_results(runs / "base"), "base"))
+    out = runs / "against_file"
+    assert _run("report", runs / "run", "-o", out, "--baseline", baseline) == 0
+    index = (out / "index.html").read_text()
+    assert "Against the baseline" in index and "baseline.json" in index
+    assert "Baseline <kbd>4</kbd>" not in (out / "cases" / "0.html").read_text()
+
+
 def test_bad_input_is_one_line_and_exit_2(runs, capsys, tmp_path):
     assert _run("report", tmp_path / "nothing") == 2
     err = capsys.readouterr().err.strip().splitlines()
