@@ -33,6 +33,33 @@ def _vec3(text: str) -> tuple[float, float, float]:
     return values
 
 
+def _add_out_argument(parser) -> None:
+    parser.add_argument("-o", "--out", type=Path, default=None,
+                        help="output directory (default: ./shadowproof-out/<timestamp>)")
+
+
+def _default_out(out: Path | None) -> Path:
+    return out or Path("shadowproof-out") / datetime.now().strftime("%Y%m%d-%H%M%S")
+
+
+def _add_cache_argument(parser) -> None:
+    parser.add_argument("--cache-dir", type=Path, default=None,
+                        help="reference cache (default: $SHADOWPROOF_CACHE or "
+                             "~/.cache/shadowproof)")
+
+
+def _add_scene_arguments(parser, transforms: bool = False) -> None:
+    """Flags about reading scenes; ``transforms`` adds --translate and --scale."""
+    parser.add_argument("--allow-outside-paths", action="store_true",
+                        help="let scene files name meshes outside their own folder")
+    if transforms:
+        parser.add_argument("--translate", type=_vec3, default=(0.0, 0.0, 0.0),
+                            metavar="X,Y,Z", help="move every scene (camera and lights too) "
+                            "by this offset: a stability test (default: 0,0,0)")
+        parser.add_argument("--scale", type=float, default=1.0,
+                            help="scale every scene uniformly about the origin (default: 1)")
+
+
 class Command:
     """One CLI verb: ``name``, ``help``, ``add_arguments`` and ``run`` (returns the exit code)."""
 
@@ -97,24 +124,15 @@ class Run(Command):
                             help="technique and parameters; repeatable; a value list "
                                  "a|b sweeps (default: the suite's, else every technique "
                                  "for the scene's effects with default parameters)")
-        parser.add_argument("-o", "--out", type=Path, default=None,
-                            help="output directory (default: ./shadowproof-out/<timestamp>)")
+        _add_out_argument(parser)
         parser.add_argument("--jobs", type=int, default=1,
                             help="cases run in parallel processes (default: 1)")
         parser.add_argument("--no-cache", action="store_true",
                             help="trace references afresh; neither read nor write the cache")
-        parser.add_argument("--cache-dir", type=Path, default=None,
-                            help="reference cache (default: $SHADOWPROOF_CACHE or "
-                                 "~/.cache/shadowproof)")
+        _add_cache_argument(parser)
         parser.add_argument("--repetitions", type=int, default=DEFAULT_REPETITIONS,
                             help=f"timed repetitions per case (default: {DEFAULT_REPETITIONS})")
-        parser.add_argument("--allow-outside-paths", action="store_true",
-                            help="let scene files name meshes outside their own folder")
-        parser.add_argument("--translate", type=_vec3, default=(0.0, 0.0, 0.0),
-                            metavar="X,Y,Z", help="move every scene (camera and lights too) "
-                            "by this offset: a stability test (default: 0,0,0)")
-        parser.add_argument("--scale", type=float, default=1.0,
-                            help="scale every scene uniformly about the origin (default: 1)")
+        _add_scene_arguments(parser, transforms=True)
         parser.add_argument("--reference-samples", type=int, default=None, metavar="N",
                             help="area lights: cap of reference samples per pixel (default: "
                                  "the scene's reference.samples, else 4096)")
@@ -138,7 +156,7 @@ class Run(Command):
         if args.reference_stderr is not None and not 0.0 <= args.reference_stderr < 1.0:
             raise UsageError(f"--reference-stderr: {args.reference_stderr} is not in [0, 1)")
         plan = make_plan(args.targets, args.technique)
-        out = args.out or Path("shadowproof-out") / datetime.now().strftime("%Y%m%d-%H%M%S")
+        out = _default_out(args.out)
         reporter = progress.RunProgress(sys.stderr)
         try:
             results = runner.run(plan, out, jobs=args.jobs, cache_dir=args.cache_dir,
@@ -222,18 +240,9 @@ class Score(Command):
                                  "first channel (EXR or PNG; see docs/external_renderers.md)")
         parser.add_argument("--light", type=int, default=0, metavar="K",
                             help="index of the light the image shows")
-        parser.add_argument("-o", "--out", type=Path, default=None,
-                            help="output directory (default: ./shadowproof-out/<timestamp>)")
-        parser.add_argument("--cache-dir", type=Path, default=None,
-                            help="reference cache (default: $SHADOWPROOF_CACHE or "
-                                 "~/.cache/shadowproof)")
-        parser.add_argument("--allow-outside-paths", action="store_true",
-                            help="let scene files name meshes outside their own folder")
-        parser.add_argument("--translate", type=_vec3, default=(0.0, 0.0, 0.0),
-                            metavar="X,Y,Z", help="move every scene (camera and lights too) "
-                            "by this offset: a stability test (default: 0,0,0)")
-        parser.add_argument("--scale", type=float, default=1.0,
-                            help="scale every scene uniformly about the origin (default: 1)")
+        _add_out_argument(parser)
+        _add_cache_argument(parser)
+        _add_scene_arguments(parser)
 
     def run(self, args) -> int:
         import scenes
@@ -245,7 +254,7 @@ class Score(Command):
         external.load_visibility(args.visibility, scene.camera.width, scene.camera.height)
         frame = Reference(ReferenceCache(args.cache_dir) if args.cache_dir
                           else ReferenceCache()).frame(scene)
-        out = args.out or Path("shadowproof-out") / datetime.now().strftime("%Y%m%d-%H%M%S")
+        out = _default_out(args.out)
         results = external.score_external(scene, frame, args.light, args.visibility, out)
         (case,) = results["cases"]
         print(f"{case['id']}  ({args.visibility})")
@@ -265,13 +274,7 @@ class Export(Command):
                             help="built-in scene name or scene .toml")
         parser.add_argument("-o", "--out", type=Path, required=True, metavar="DIR",
                             help="output directory")
-        parser.add_argument("--allow-outside-paths", action="store_true",
-                            help="let scene files name meshes outside their own folder")
-        parser.add_argument("--translate", type=_vec3, default=(0.0, 0.0, 0.0),
-                            metavar="X,Y,Z", help="move every scene (camera and lights too) "
-                            "by this offset: a stability test (default: 0,0,0)")
-        parser.add_argument("--scale", type=float, default=1.0,
-                            help="scale every scene uniformly about the origin (default: 1)")
+        _add_scene_arguments(parser)
 
     def run(self, args) -> int:
         import scenes
@@ -341,6 +344,17 @@ class Pareto(Command):
 COMMANDS = (Run, Scenes, Techniques, Gate, Score, Export, Report, Pareto)
 
 
+class _HelpFormatter(argparse.HelpFormatter):
+    """States each option's default in --help, unless its help text already does."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        if ("default" in text or any(action.default is v for v in (None, False, argparse.SUPPRESS))
+                or action.option_strings == [] and action.nargs in ("*", "?")):
+            return text
+        return f"{text} (default: %(default)s)"
+
+
 class _Parser(argparse.ArgumentParser):
     """argparse with one-line usage errors: ``shadowproof: error: <what>`` and exit 2."""
 
@@ -358,7 +372,7 @@ def build_parser() -> argparse.ArgumentParser:
                                 parser_class=_Parser)
     for command in COMMANDS:
         p = sub.add_parser(command.name, help=command.help, description=command.help,
-                           formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+                           formatter_class=_HelpFormatter)
         command.add_arguments(p)
         p.set_defaults(command_class=command)
     return parser

@@ -183,3 +183,21 @@ def timed(ctx, draw, repetitions: int) -> dict:
             "technique_gpu_ms_min": min(gpu), "technique_gpu_ms_max": max(gpu),
             "technique_cpu_ms_min": min(cpu), "technique_cpu_ms_max": max(cpu),
             "repetitions": repetitions}
+
+
+#: Light type codes the shaders' ``light_type`` uniform uses.
+LIGHT_TYPE_CODES = {"directional": 0, "point": 1, "spot": 2}
+
+
+def set_light_uniforms(prog, gpu_scene: GPUScene, light) -> None:
+    """``light_type``, ``light_vector`` (directional: unit direction towards the light;
+    else the camera-relative position) and, for spots, ``spot_axis`` and ``spot_cos``."""
+    prog["light_type"].value = LIGHT_TYPE_CODES[light.type]
+    if light.type == "directional":
+        prog["light_vector"].value = tuple(-np.asarray(light.direction, np.float64))
+    else:
+        prog["light_vector"].value = tuple(np.asarray(light.position, np.float64)
+                                           - gpu_scene.soup.origin)
+    if light.type == "spot":
+        prog["spot_axis"].value = tuple(light.direction)
+        prog["spot_cos"].value = float(np.cos(np.radians(light.cone_half_angle)))

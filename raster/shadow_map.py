@@ -26,10 +26,9 @@ import moderngl
 import numpy as np
 
 from . import gl_raw, light_space
-from .gpu_scene import gl_matrix, timed
+from .gpu_scene import LIGHT_TYPE_CODES, gl_matrix, set_light_uniforms, timed
 from .registry import Param, Technique, TechniqueError, TechniqueResult, register
 
-LIGHT_TYPE_CODES = {"directional": 0, "point": 1, "spot": 2}
 
 
 def point_proxy(light):
@@ -157,16 +156,8 @@ class ShadowMap(Technique):
 
     @staticmethod
     def _set_uniforms(prog, gpu_scene, light, proj, params):
-        origin = gpu_scene.soup.origin
         prog["view_proj"].write(gl_matrix(gpu_scene.camera_view_proj(params["camera_depth"])))
-        prog["light_type"].value = LIGHT_TYPE_CODES[light.type]
-        if light.type == "directional":
-            prog["light_vector"].value = tuple(-np.asarray(light.direction, np.float64))
-        else:
-            prog["light_vector"].value = tuple(np.asarray(light.position, np.float64) - origin)
-        if light.type == "spot":
-            prog["spot_axis"].value = tuple(light.direction)
-            prog["spot_cos"].value = float(np.cos(np.radians(light.cone_half_angle)))
+        set_light_uniforms(prog, gpu_scene, light)
         views = np.zeros((6, 4, 4))
         views[:proj.faces] = proj.views
         prog["light_view"].write(b"".join(gl_matrix(v) for v in views))

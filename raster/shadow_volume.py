@@ -49,11 +49,10 @@ import moderngl
 import numpy as np
 
 from . import gl_raw
-from .gpu_scene import gl_matrix, timed
+from .gpu_scene import LIGHT_TYPE_CODES, gl_matrix, set_light_uniforms, timed
 from .mesh_topology import edge_topology, face_normals, silhouette_edges, weld_vertices
 from .registry import Param, Technique, TechniqueError, TechniqueResult, register
 
-LIGHT_TYPE_CODES = {"directional": 0, "point": 1, "spot": 2}
 
 #: Infinite-far projection: a point at infinity gets NDC depth 1 - epsilon rather than 1,
 #: so float32 rounding of its clip-space z cannot push it past the far clip plane (Everitt
@@ -412,7 +411,7 @@ class ShadowVolume(Technique):
         target = stencil_target(ctx, gpu_scene)
         surface_prog = gpu_scene.program("shadow_volume_surface")
         volume_prog = gpu_scene.program("shadow_volume")
-        self._set_uniforms(surface_prog, gpu_scene, light)
+        set_light_uniforms(surface_prog, gpu_scene, light)
         surface_prog["view_proj"].write(gl_matrix(view_proj))
         volume_prog["view_proj"].write(gl_matrix(view_proj))
         surface_vao = gpu_scene.vao(surface_prog)
@@ -530,15 +529,3 @@ class ShadowVolume(Technique):
         with query:
             stencil_pass()
         return fill, int(query.samples)
-
-    @staticmethod
-    def _set_uniforms(prog, gpu_scene, light):
-        origin = gpu_scene.soup.origin
-        prog["light_type"].value = LIGHT_TYPE_CODES[light.type]
-        if light.type == "directional":
-            prog["light_vector"].value = tuple(-np.asarray(light.direction, np.float64))
-        else:
-            prog["light_vector"].value = tuple(np.asarray(light.position, np.float64) - origin)
-        if light.type == "spot":
-            prog["spot_axis"].value = tuple(light.direction)
-            prog["spot_cos"].value = float(np.cos(np.radians(light.cone_half_angle)))

@@ -40,8 +40,13 @@ samples disagree (some blocked, some not) and it has fewer than ``2 * initial_sa
 or when ``s > target_stderr``; never more than ``max_samples``. Each further round gives a
 pixel the samples its current ``s`` predicts it needs (``n (s / target)^2 - n``), at least
 one block and at most doubling its count (a young estimate of ``s`` is noisy). A pixel
-whose samples all agree has ``s = 0`` and stops: a penumbra sliver narrower than a sixteenth
-of the light's extent can be missed, as any Monte Carlo estimate can.
+whose samples all agree has ``s = 0`` and stops, unless a pixel beside it in its image row
+disagrees: then it is confirmed with ``FRINGE_SAMPLES`` (256), since a pixel that sees 5 %
+of the light agrees on all of 16 samples 44 % of the time. A confirmed pixel that now
+disagrees joins the penumbra and its neighbours are checked in turn, so the penumbra grows
+along rows until its fringe is confirmed. (Rows only: a band of rows traced in another
+process never needs its neighbours'.) An isolated sliver narrower than a sixteenth of the
+light's extent, with no disagreeing pixel in its row, can still be missed.
 
 Determinism: sample ``j`` of pixel ``i`` for light ``k`` comes from a counter-based hash of
 ``(reference.seed, k, i, j)`` (SplitMix64), so the result does not depend on how rays are
@@ -73,6 +78,9 @@ STRATA_SIDE = 4
 BLOCK_SAMPLES = STRATA_SIDE * STRATA_SIDE
 #: A further round at most multiplies a pixel's sample count by (1 + this).
 MAX_GROWTH = 1.0
+#: Samples that confirm a unanimous pixel beside the penumbra: a pixel seeing 2 % of the
+#: light still agrees on all of them with probability 0.98^256 < 0.6 %.
+FRINGE_SAMPLES = 256
 #: Samples handled at once (memory: about 200 bytes each in flight).
 SAMPLE_CHUNK = 1 << 20
 #: Shadow rays stop this share short of the light point, so geometry flush with the
@@ -433,6 +441,15 @@ def trace_area_light(light: Light, light_index: int, points: np.ndarray, normals
     keys = pixel_keys(settings.seed, light_index, pixel_index + first_pixel)
     m = len(rec_points)
     sums = _Sums(m)
+    # Each receiving point's neighbours to the left and right in its image row (-1: none).
+    # Rows only: a band of rows traced by another process never needs its neighbours'.
+    width = shape[1]
+    index_image = np.full(hit.size, -1, np.int64)
+    index_image[pixel_index] = np.arange(m)
+    column = pixel_index % width
+    left = np.where(column > 0, index_image[np.maximum(pixel_index - 1, 0)], -1)
+    right = np.where(column < width - 1, index_image[np.minimum(pixel_index + 1, hit.size - 1)],
+                     -1)
     active = np.arange(m)
     extra = np.full(m, settings.initial_samples, np.int64)
     shadow_rays = 0
@@ -453,6 +470,20 @@ def trace_area_light(light: Light, light_index: int, points: np.ndarray, normals
         need = np.minimum(need, MAX_GROWTH * n)
         need = BLOCK_SAMPLES * np.ceil(np.maximum(need, 1.0) / BLOCK_SAMPLES)
         extra = np.minimum(need.astype(np.int64), settings.max_samples - n)
+        # Penumbra fringe: unanimous pixels beside a penumbra pixel are confirmed with
+        # FRINGE_SAMPLES, since a pixel seeing 5 % of the light agrees on all 16 samples
+        # 44 % of the time; a confirmed pixel that now disagrees joins the penumbra, and
+        # its own neighbours are checked in the next round.
+        padded = np.append(disagree, False)
+        fringe = ((padded[left] | padded[right]) & ~disagree
+                  & (sums.count < min(FRINGE_SAMPLES, settings.max_samples)))
+        fringe[active] = False
+        fringe = np.flatnonzero(fringe)
+        active = np.concatenate([active, fringe])
+        extra = np.concatenate([extra, np.minimum(FRINGE_SAMPLES, settings.max_samples)
+                                - sums.count[fringe]])
+        order = np.argsort(active, kind="stable")
+        active, extra = active[order], extra[order]
     vis, stderr, _ = sums.estimate()
     # Receiving by geometry, yet no sample ever landed above the horizon: the light lies
     # almost entirely below it and delivers (to the estimate's resolution) nothing.

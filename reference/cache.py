@@ -21,10 +21,12 @@ from scenes.model import Scene
 
 from .area import SoftLightVisibility, SoftSettings
 from .frame import LightVisibility, ReferenceFrame
+from .mirror import MirrorReflection
 
 #: Bump when the reference's output changes for the same scene (new offsets, new fields).
 #: 2: area lights traced (soft records), soft settings in the key.
-REFERENCE_VERSION = 2
+#: 3: mirror rays (planar reflections) stored with the frame.
+REFERENCE_VERSION = 3
 
 _LIGHT_FIELDS = ("visibility", "receives", "occluder_distance", "occluder_primitive")
 _SOFT_FIELDS = ("visibility", "stderr", "samples", "receives")
@@ -91,7 +93,13 @@ class ReferenceCache:
             if soft_record:
                 soft[str(k)] = {"area_light_samples": lv.area_light_samples,
                                 "settings": lv.settings}
-        meta = {"digest": _digest(arrays), "primary_rays": frame.primary_rays,
+        mirror = frame.mirror
+        if mirror is not None:
+            for name in MirrorReflection.ARRAY_FIELDS:
+                arrays[f"mirror_{name}"] = getattr(mirror, name)
+        meta = {"mirror": None if mirror is None else
+                {"reflection_rays": mirror.reflection_rays, "shadow_rays": mirror.shadow_rays},
+                "digest": _digest(arrays), "primary_rays": frame.primary_rays,
                 "reference_ms": frame.reference_ms, "lights": kinds, "soft": soft,
                 "shadow_rays": [lv.shadow_rays if lv else 0 for lv in frame.lights]}
         self.directory.mkdir(parents=True, exist_ok=True)
@@ -120,7 +128,13 @@ def _frame_from_arrays(arrays: dict, meta: dict) -> ReferenceFrame:
         else:
             fields = {name: arrays[f"light{k}_{name}"] for name in _LIGHT_FIELDS}
             lights.append(LightVisibility(shadow_rays=int(meta["shadow_rays"][k]), **fields))
+    mirror = None
+    if meta.get("mirror") is not None:
+        mirror = MirrorReflection(
+            **{name: arrays[f"mirror_{name}"] for name in MirrorReflection.ARRAY_FIELDS},
+            reflection_rays=int(meta["mirror"]["reflection_rays"]),
+            shadow_rays=int(meta["mirror"]["shadow_rays"]))
     return ReferenceFrame(primitive_id=arrays["primitive_id"], position=arrays["position"],
                           normal=arrays["normal"], lights=lights,
                           primary_rays=int(meta["primary_rays"]),
-                          reference_ms=float(meta["reference_ms"]))
+                          reference_ms=float(meta["reference_ms"]), mirror=mirror)

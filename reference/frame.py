@@ -83,6 +83,9 @@ class ReferenceFrame:
     primary_rays : int
     reference_ms : float
         Wall time it took to trace this frame.
+    mirror : MirrorReflection or None
+        What mirror pixels reflect (:mod:`reference.mirror`); None when the scene does not
+        simulate ``planar_reflections``.
     """
 
     primitive_id: np.ndarray
@@ -92,6 +95,11 @@ class ReferenceFrame:
     primary_rays: int
     reference_ms: float = 0.0
     cache: dict = field(default_factory=dict)
+    mirror: object = None
+
+    @property
+    def reflection_rays(self) -> int:
+        return int(self.mirror.reflection_rays) if self.mirror is not None else 0
 
     @property
     def hit(self) -> np.ndarray:
@@ -201,6 +209,11 @@ def trace_frame(scene: Scene, caster_all: RayCaster, caster_shadow: RayCaster,
             continue
         lights.append(_trace_hard_light(light, points, normals, magnitude, hit,
                                         caster_shadow, soup.origin, (h, w)))
+    mirror = None
+    if "planar_reflections" in scene.effects:  # only what the scene calls for
+        from .mirror import trace_mirrors  # imports this module: import when needed
+        mirror = trace_mirrors(scene, caster_all, caster_shadow, soup, prim, points, normals,
+                               dirs[hit], magnitude, (h, w))
     return ReferenceFrame(
         primitive_id=prim.reshape(h, w),
         position=position.reshape(h, w, 3),
@@ -208,6 +221,7 @@ def trace_frame(scene: Scene, caster_all: RayCaster, caster_shadow: RayCaster,
         lights=lights,
         primary_rays=h * w,
         reference_ms=(time.perf_counter() - start) * 1e3,
+        mirror=mirror,
     )
 
 
@@ -241,6 +255,7 @@ def merge_bands(bands: list) -> ReferenceFrame:
         normal=np.concatenate([b.normal for b in bands]),
         lights=lights,
         primary_rays=int(sum(b.primary_rays for b in bands)),
+        mirror=merge([b.mirror for b in bands]),
     )
 
 

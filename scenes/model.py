@@ -159,6 +159,7 @@ class Scoring:
 class ReferenceSettings:
     samples: int | None = None  # area lights only
     seed: int = 0
+    mirror_bounces: int = 1  # mirror rays traced per mirror pixel (planar reflections)
 
 
 @dataclass(frozen=True, eq=False)

@@ -44,3 +44,32 @@ def agreement(frame, result, light=0):
     lv = frame.lights[light]
     scored = frame.hit & lv.receives & (result.primitive_id == frame.primitive_id)
     return float(np.mean((result.visibility[scored] >= 0.5) == (lv.visibility[scored] == 1.0)))
+
+
+LIGHT_DIRECTIONAL = 'type = "directional"\ndirection = [0.9, 0.35, -0.7]'
+LIGHT_POINT = 'type = "point"\nposition = [-1.2, -0.9, 2.2]'
+LIGHT_SPOT = ('type = "spot"\nposition = [-1.5, -1.0, 3.0]\ndirection = [0.4, 0.3, -1.0]\n'
+              'cone_half_angle = 35')
+
+
+def cube_scene_toml(name: str, *, description: str = "a cube on a ground slab",
+                    resolution=(96, 72), lights=(LIGHT_DIRECTIONAL,), ground_size: float = 20.0,
+                    ground_name: str = "ground") -> str:
+    """A small scene file's text: a unit cube resting on a ground slab (the contact box)."""
+    light_tables = "".join(f"[[lights]]\n{light}\n" for light in lights)
+    return f'''name = "{name}"
+description = "{description}"
+[camera]
+position = [3.2, -3.6, 2.4]
+target = [0.7, 0.2, 0.2]
+up = [0.0, 0.0, 1.0]
+resolution = [{resolution[0]}, {resolution[1]}]
+{light_tables}[[objects]]
+name = "{ground_name}"
+mesh = {{ primitive = "box", extents = [{ground_size}, {ground_size}, 0.2] }}
+transform = {{ translate = [0.0, 0.0, -0.1] }}
+[[objects]]
+name = "cube"
+mesh = {{ primitive = "box" }}
+transform = {{ translate = [0.0, 0.0, 0.5] }}
+'''

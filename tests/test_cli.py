@@ -13,30 +13,9 @@ import pytest
 from harness import cli
 from harness.images import read_image
 from harness.metrics import ERROR_CLASS_COLOURS, HARD_SHADOW_METRIC_NAMES
+from tests.helpers import LIGHT_DIRECTIONAL, LIGHT_POINT, cube_scene_toml
 
-SMALL_SCENE = """
-name = "small_box"
-description = "test"
-[camera]
-position = [3.2, -3.6, 2.4]
-target = [0.7, 0.2, 0.2]
-up = [0.0, 0.0, 1.0]
-resolution = [96, 72]
-[[lights]]
-type = "directional"
-direction = [0.9, 0.35, -0.7]
-[[lights]]
-type = "point"
-position = [-1.2, -0.9, 2.2]
-[[objects]]
-name = "ground"
-mesh = { primitive = "box", extents = [20.0, 20.0, 0.2] }
-transform = { translate = [0.0, 0.0, -0.1] }
-[[objects]]
-name = "cube"
-mesh = { primitive = "box" }
-transform = { translate = [0.0, 0.0, 0.5] }
-"""
+SMALL_SCENE = cube_scene_toml("small_box", description="test", lights=(LIGHT_DIRECTIONAL, LIGHT_POINT))
 
 
 @pytest.fixture

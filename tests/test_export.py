@@ -18,6 +18,7 @@ import scenes
 from harness import cli
 from harness.export import SPOT_HARD_EDGE_RAD, export_scene, world_view_matrix
 from raster import registry
+from tests.test_external import SCENE as SCENE_OF_EXTERNAL_TESTS
 
 SCENE = """
 name = "export_box"
@@ -175,31 +176,7 @@ def test_export_command(capsys, exported, tmp_path):
 
 DOC = Path(__file__).parents[1] / "docs" / "external_renderers.md"
 
-ROUND_TRIP_SCENE = """
-name = "outside_box"
-description = "a cube on a slab; lit by a directional and a spot light"
-[camera]
-position = [3.2, -3.6, 2.4]
-target = [0.7, 0.2, 0.2]
-up = [0.0, 0.0, 1.0]
-resolution = [128, 96]
-[[lights]]
-type = "directional"
-direction = [0.9, 0.35, -0.7]
-[[lights]]
-type = "spot"
-position = [-1.5, -1.0, 3.0]
-direction = [0.4, 0.3, -1.0]
-cone_half_angle = 35
-[[objects]]
-name = "ground"
-mesh = { primitive = "box", extents = [6.0, 6.0, 0.2] }
-transform = { translate = [0.0, 0.0, -0.1] }
-[[objects]]
-name = "cube"
-mesh = { primitive = "box" }
-transform = { translate = [0.0, 0.0, 0.5] }
-"""
+ROUND_TRIP_SCENE = SCENE_OF_EXTERNAL_TESTS  # the same two-light cube scene
 
 #: The documented ray caster agrees with the reference on every pixel of this scene (it
 #: uses Embree too); the margin allows a pixel or two of a grazing edge elsewhere.

@@ -14,32 +14,10 @@ from harness.images import write_exr, write_png
 from harness.metrics import ErrorClass
 from harness.results import read_results
 from reference import Reference
+from tests.helpers import LIGHT_DIRECTIONAL, LIGHT_SPOT, cube_scene_toml
 
-SCENE = """
-name = "outside_box"
-description = "a cube on a slab; lit by a directional and a spot light"
-[camera]
-position = [3.2, -3.6, 2.4]
-target = [0.7, 0.2, 0.2]
-up = [0.0, 0.0, 1.0]
-resolution = [128, 96]
-[[lights]]
-type = "directional"
-direction = [0.9, 0.35, -0.7]
-[[lights]]
-type = "spot"
-position = [-1.5, -1.0, 3.0]
-direction = [0.4, 0.3, -1.0]
-cone_half_angle = 35
-[[objects]]
-name = "ground"
-mesh = { primitive = "box", extents = [6.0, 6.0, 0.2] }
-transform = { translate = [0.0, 0.0, -0.1] }
-[[objects]]
-name = "cube"
-mesh = { primitive = "box" }
-transform = { translate = [0.0, 0.0, 0.5] }
-"""
+SCENE = cube_scene_toml("outside_box", description="a cube on a slab; lit by a directional and a spot light",
+                        resolution=(128, 96), lights=(LIGHT_DIRECTIONAL, LIGHT_SPOT), ground_size=6.0)
 
 #: The "1.5 px of a shadow edge or an outline" of the issue: scene-format's default edge
 #: tolerance, the distance a one-pixel shift may move any edge (1 px) with slack.

@@ -8,27 +8,9 @@ import xml.etree.ElementTree as ET
 import pytest
 
 from harness import cli, gate
+from tests.helpers import cube_scene_toml
 
-SMALL_SCENE = """
-name = "gate_box"
-description = "a cube on a ground slab under a directional light"
-[camera]
-position = [3.2, -3.6, 2.4]
-target = [0.7, 0.2, 0.2]
-up = [0.0, 0.0, 1.0]
-resolution = [128, 96]
-[[lights]]
-type = "directional"
-direction = [0.9, 0.35, -0.7]
-[[objects]]
-name = "ground"
-mesh = { primitive = "box", extents = [20.0, 20.0, 0.2] }
-transform = { translate = [0.0, 0.0, -0.1] }
-[[objects]]
-name = "cube"
-mesh = { primitive = "box" }
-transform = { translate = [0.0, 0.0, 0.5] }
-"""
+SMALL_SCENE = cube_scene_toml("gate_box", resolution=(128, 96))
 
 NO_BIAS = "shadow_map:slope_bias=0,normal_offset=0,depth_bias=0"
 
@@ -68,10 +50,20 @@ def test_run_against_itself_passes(capsys, runs, tmp_path):
     assert not ET.parse(junit).getroot().findall(".//failure")
 
 
+def _no_timing(tmp_path):
+    """Tolerances that leave timing out: these runs are timed on a shared, noisy machine,
+    and a test of metric gating must not fail on a slow moment (timing rules have their
+    own tests on recorded numbers)."""
+    path = tmp_path / "no_timing.toml"
+    path.write_text("[timing]\nenabled = false\n")
+    return path
+
+
 def test_zero_bias_is_a_regression_naming_case_and_metric(capsys, runs, tmp_path):
     junit = tmp_path / "bias.xml"
     code, out, _ = _gate(capsys, runs / "nobias", "--baseline", runs / "base",
-                         "--match", "technique", "--junit", junit)
+                         "--match", "technique", "--junit", junit,
+                         "--tolerances", _no_timing(tmp_path))
     assert code == cli.EXIT_REGRESSION
     assert "result: REGRESSION" in out
     acne_row = next(line for line in out.splitlines() if " acne_rate " in line)
@@ -129,7 +121,8 @@ def test_tolerances_file_can_loosen_a_metric_per_scene(capsys, runs, tmp_path):
     tolerances = tmp_path / "tol.toml"
     names = ["acne_rate", "agreement", "aliasing_rate", "boundary_hausdorff_px",
              "boundary_mean_px", "boundary_p95_px", "false_shadow_rate", "iou"]
-    tolerances.write_text("".join(f"[scenes.gate_box.metrics.{n}]\ngate = false\n" for n in names))
+    tolerances.write_text("[timing]\nenabled = false\n" + "".join(
+        f"[scenes.gate_box.metrics.{n}]\ngate = false\n" for n in names))
     code, out, _ = _gate(capsys, runs / "nobias", "--baseline", runs / "base",
                          "--match", "technique", "--tolerances", tolerances)
     assert code == cli.EXIT_OK, out

@@ -14,6 +14,7 @@ from pathlib import Path
 import pytest
 
 from harness import cli
+from tests.helpers import cube_scene_toml
 
 CHROMIUM = Path("/usr/bin/chromium")
 CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu",
@@ -22,26 +23,8 @@ CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu",
 
 HOSTILE = "<script>alert('pwned')</script> & \\\"quoted\\\" <b>bold</b>"
 
-SCENE = f"""
-name = "tiny_box"
-description = "{HOSTILE}"
-[camera]
-position = [3.2, -3.6, 2.4]
-target = [0.7, 0.2, 0.2]
-up = [0.0, 0.0, 1.0]
-resolution = [96, 72]
-[[lights]]
-type = "directional"
-direction = [0.9, 0.35, -0.7]
-[[objects]]
-name = "ground <img src=x onerror=alert(1)>"
-mesh = {{ primitive = "box", extents = [20.0, 20.0, 0.2] }}
-transform = {{ translate = [0.0, 0.0, -0.1] }}
-[[objects]]
-name = "cube"
-mesh = {{ primitive = "box" }}
-transform = {{ translate = [0.0, 0.0, 0.5] }}
-"""
+SCENE = cube_scene_toml("tiny_box", description=HOSTILE,
+                        ground_name="ground <img src=x onerror=alert(1)>")
 
 
 def _run(*argv) -> int:
