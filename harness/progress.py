@@ -4,13 +4,32 @@ from __future__ import annotations
 
 from tqdm import tqdm
 
-SUMMARY_METRICS = (("agreement", "agree"), ("acne_rate", "acne"),
-                   ("peter_panning_rate", "p-pan"), ("light_leak_rate", "leak"),
-                   ("aliasing_rate", "alias"))
+#: Columns of the summary table per effect: (metric, header, shown as a percentage).
+SUMMARY_COLUMNS = {
+    "hard_shadows": (("agreement", "agree", True), ("acne_rate", "acne", True),
+                     ("peter_panning_rate", "p-pan", True), ("light_leak_rate", "leak", True),
+                     ("aliasing_rate", "alias", True)),
+    "soft_shadows": (("visibility_mae", "v-mae", False), ("penumbra_mae", "p-mae", False),
+                     ("ssim", "ssim", False), ("z_test_fail_rate", "z-fail", True),
+                     ("reference_max_stderr", "ref-se", False)),
+    "planar_reflections": (("reflected_geometry_mismatch_rate", "r-miss", True),
+                           ("reflected_agreement", "r-agree", True),
+                           ("reflected_acne_rate", "r-acne", True),
+                           ("reflected_light_leak_rate", "r-leak", True)),
+}
+SUMMARY_NOTES = {
+    "hard_shadows": "rates in %; agree = share of scored pixels where technique and "
+                    "reference agree",
+    "soft_shadows": "v-mae, p-mae: visibility error over scored and penumbra pixels; "
+                    "z-fail in %: pixels beyond the reference's own noise",
+    "planar_reflections": "in %, over the pixels whose primary hit is a mirror",
+}
 
 
-def _pct(value) -> str:
-    return "   -  " if value is None else f"{100.0 * value:6.2f}"
+def _cell(value, percent: bool) -> str:
+    if value is None:
+        return "    -  "
+    return f"{100.0 * value:7.2f}" if percent else f"{value:7.4f}"
 
 
 class RunProgress:
@@ -22,28 +41,38 @@ class RunProgress:
         self.bar = None
 
     def __call__(self, kind: str, payload) -> None:
-        if kind == "reference":
+        if kind == "scenes":
             if self.tty:
-                self.stream.write(f"tracing reference: {payload}\r")
-                self.stream.flush()
+                self.bar = tqdm(total=payload, unit="scene", desc="reference", file=self.stream,
+                                leave=False)
+        elif kind == "reference":
+            if self.bar is not None:  # counts scenes whose tracing has started
+                self.bar.set_postfix_str(payload, refresh=False)
+                self.bar.update(1)
             else:
                 print(f"reference {payload}", file=self.stream, flush=True)
         elif kind == "plan":
+            self.close()
             if self.tty:
-                self.bar = tqdm(total=payload, unit="case", file=self.stream, leave=False)
+                self.bar = tqdm(total=payload, unit="case", desc="cases", file=self.stream,
+                                leave=False)
         elif kind == "case":
             m = payload["metrics"]
             if self.bar is not None:
                 self.bar.set_postfix_str(payload["id"], refresh=False)
                 self.bar.update(1)
             else:
-                print(f"case {payload['id']}  agreement {_pct(m.get('agreement'))} %  "
-                      f"{payload['timing']['technique_gpu_ms']:.2f} ms", file=self.stream,
-                      flush=True)
+                name, header, percent = SUMMARY_COLUMNS.get(
+                    payload["effect"], SUMMARY_COLUMNS["hard_shadows"])[0]
+                unit = " %" if percent else ""
+                print(f"case {payload['id']}  {header} {_cell(m.get(name), percent).strip()}"
+                      f"{unit}  {payload['timing']['technique_gpu_ms']:.2f} ms",
+                      file=self.stream, flush=True)
 
     def close(self) -> None:
         if self.bar is not None:
             self.bar.close()
+            self.bar = None
 
 
 def varying_params(cases: list[dict]) -> dict[str, list[str]]:
@@ -64,17 +93,24 @@ def case_label(case: dict, varying: dict[str, list[str]]) -> str:
 
 
 def summary_table(cases: list[dict]) -> str:
-    """A fixed-width table: one row a case, rates in percent, GPU time in ms."""
+    """Fixed-width tables, one per effect: a row a case, GPU time in ms."""
     varying = varying_params(cases)
     labels = [case_label(c, varying) for c in cases]
     width = max([len(label) for label in labels] + [4])
-    head = f"{'case':{width}s} {'scored':>8s} " + " ".join(f"{h:>6s}" for _, h in SUMMARY_METRICS)
-    head += f" {'gpu ms':>8s}"
-    rows = [head, "-" * len(head)]
-    for c, label in zip(cases, labels):
-        m = c["metrics"]
-        cells = " ".join(_pct(m.get(k)) for k, _ in SUMMARY_METRICS)
-        rows.append(f"{label:{width}s} {m.get('scored_pixels', 0):8d} {cells} "
-                    f"{c['timing']['technique_gpu_ms']:8.2f}")
-    rows.append("(rates in %; agree = share of scored pixels where technique and reference agree)")
-    return "\n".join(rows)
+    blocks = []
+    for effect, columns in SUMMARY_COLUMNS.items():
+        rows_of = [(c, label) for c, label in zip(cases, labels) if c["effect"] == effect]
+        if not rows_of:
+            continue
+        head = (f"{'case':{width}s} {'scored':>8s} " + " ".join(f"{h:>7s}" for _, h, _ in columns)
+                + f" {'gpu ms':>8s}")
+        rows = [head, "-" * len(head)]
+        for c, label in rows_of:
+            m = c["metrics"]
+            cells = " ".join(_cell(m.get(k), pct) for k, _, pct in columns)
+            scored = m.get("scored_pixels", m.get("reflection_pixels", 0))
+            rows.append(f"{label:{width}s} {scored:8d} {cells} "
+                        f"{c['timing']['technique_gpu_ms']:8.2f}")
+        rows.append(f"({effect}: {SUMMARY_NOTES[effect]})")
+        blocks.append("\n".join(rows))
+    return "\n\n".join(blocks)

@@ -30,7 +30,7 @@ from raster.gpu_scene import GPUScene
 from scenes.transform import transformed
 from reference import Reference, ReferenceCache, make_pool
 
-from . import images, metrics, soft
+from . import images, metrics, reflection, soft
 from .results import SCHEMA_VERSION, write_results
 from .suite import Plan, TechniqueConfig
 
@@ -135,13 +135,24 @@ def _score_hard_case(scene, frame, light, result):
 
 
 #: Effect -> ``scorer(scene, frame, light, result) -> (metrics, error image (H, W, 3) uint8)``.
-SCORERS = {"hard_shadows": _score_hard_case, "soft_shadows": soft.score_case}
+SCORERS = {"hard_shadows": _score_hard_case, "soft_shadows": soft.score_case,
+           "planar_reflections": reflection.score_case}
 
 
 def case_effect(scene, light) -> str | None:
     """The effect a light's cases score, or None when the scene does not simulate it."""
     effect = "soft_shadows" if light.is_area else "hard_shadows"
     return effect if effect in scene.effects and effect in SCORERS else None
+
+
+def case_effects(scene, light) -> list[str]:
+    """Every effect a light's cases score: its shadows (:func:`case_effect`) and, in a scene
+    that simulates ``planar_reflections``, the reflections (hard lights: the reference
+    traces no area lights from reflected points)."""
+    effects = [e for e in (case_effect(scene, light),) if e is not None]
+    if "planar_reflections" in scene.effects and not light.is_area:
+        effects.append("planar_reflections")
+    return effects
 
 
 def run_case(task: CaseTask) -> dict:
@@ -173,6 +184,16 @@ def run_case(task: CaseTask) -> dict:
     if result.texel_footprint_px is not None:
         artifacts["texel_footprint"] = str(case_dir / "texel_footprint.exr")
         images.write_exr(out / artifacts["texel_footprint"], result.texel_footprint_px)
+    if task.effect == "planar_reflections":
+        artifacts["reference_reflected_visibility"] = str(
+            light_dir / "reference_reflected_visibility.exr")
+        artifacts["technique_reflected_visibility"] = str(
+            case_dir / "technique_reflected_visibility.exr")
+        if not (out / artifacts["reference_reflected_visibility"]).exists():
+            images.write_exr(out / artifacts["reference_reflected_visibility"],
+                             frame.mirror.light(task.light).visibility)
+        images.write_exr(out / artifacts["technique_reflected_visibility"],
+                         result.reflected_visibility)
     timing = dict(result.timing)
     timing["reference_ms"] = frame.reference_ms
     return {
@@ -188,7 +209,9 @@ def run_case(task: CaseTask) -> dict:
         "metrics": values,
         "timing": timing,
         "counters": {"primary_rays": frame.primary_rays, "shadow_rays": lv.shadow_rays,
-                     "reflection_rays": 0,
+                     "reflection_rays": frame.reflection_rays,
+                     "reflected_shadow_rays": frame.mirror.shadow_rays if frame.mirror else 0,
+                     "reflection_passes": int(result.diagnostics.get("reflection_passes", 0)),
                      "area_light_samples": getattr(lv, "area_light_samples", 0)},
         "diagnostics": {**result.diagnostics, "reference_cache": frame.cache.get("status")},
         "artifacts": artifacts,
@@ -220,14 +243,12 @@ def plan_tasks(plan: Plan, loaded: dict, out_dir: Path, cache_dir: Path,
     for target in plan.scene_targets:
         scene = loaded[target]
         for k, light in enumerate(scene.lights):
-            effect = case_effect(scene, light)
-            if effect is None:
-                continue
-            for config in plan.techniques[target]:
-                if effect in registry.get(config.name).effects:
-                    tasks.append(CaseTask(target, allow_outside, k, config, str(out_dir),
-                                          str(cache_dir), repetitions, effect,
-                                          tuple(offset), float(scale)))
+            for effect in case_effects(scene, light):
+                for config in plan.techniques[target]:
+                    if effect in registry.get(config.name).effects:
+                        tasks.append(CaseTask(target, allow_outside, k, config, str(out_dir),
+                                              str(cache_dir), repetitions, effect,
+                                              tuple(offset), float(scale)))
     return tasks
 
 
@@ -250,8 +271,9 @@ def run(plan: Plan, out_dir: Path, *, jobs: int = 1, cache_dir: Path | None = No
         Area-light reference overrides: cap of samples per pixel and target standard
         error (``--reference-samples``, ``--reference-stderr``; see ``reference.area``).
     progress : callable or None
-        Called as ``progress(kind, payload)``: ``("plan", n_cases)``, ``("reference",
-        scene_name)`` and ``("case", record)``. Library code prints nothing itself.
+        Called as ``progress(kind, payload)``: ``("scenes", n_scenes)``, ``("reference",
+        scene_name)`` before each scene's reference, ``("plan", n_cases)`` and ``("case",
+        record)`` after each case. Library code prints nothing itself.
     """
     out_dir = Path(out_dir)
     progress = progress or (lambda kind, payload: None)
@@ -270,6 +292,7 @@ def run(plan: Plan, out_dir: Path, *, jobs: int = 1, cache_dir: Path | None = No
             reference = Reference(cache, pool, samples=reference_samples,
                                   target_stderr=reference_stderr)
             statuses = {}
+            progress("scenes", len(loaded))
             for target, scene in loaded.items():
                 progress("reference", scene.name)
                 status = reference.frame(scene).cache["status"]

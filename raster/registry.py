@@ -88,6 +88,10 @@ class TechniqueResult:
         ``technique_gpu_ms``, ``technique_cpu_ms`` (medians), their spreads, repetitions.
     diagnostics : dict
         Technique-specific facts worth recording per case.
+    reflected_primitive_id, reflected_visibility, reflected_texel_footprint_px : (H, W) or None
+        Planar reflections: the triangle (-1: none), its visibility of the light and the
+        texel footprint that the technique shows *in the mirror* at each pixel whose visible
+        surface is a mirror; None for techniques that draw no reflections.
     """
 
     visibility: np.ndarray
@@ -95,6 +99,9 @@ class TechniqueResult:
     texel_footprint_px: np.ndarray | None
     timing: dict
     diagnostics: dict = field(default_factory=dict)
+    reflected_primitive_id: np.ndarray | None = None
+    reflected_visibility: np.ndarray | None = None
+    reflected_texel_footprint_px: np.ndarray | None = None
 
 
 class Technique:
@@ -135,6 +142,7 @@ def _load_builtin_and_plugins() -> None:
     from . import shadow_map  # noqa: F401  (registers itself)
     from . import pcss  # noqa: F401  (registers itself)
     from . import shadow_volume  # noqa: F401  (registers itself)
+    from . import planar_reflection  # noqa: F401  (registers itself)
     if not _entry_points_loaded:
         _entry_points_loaded = True
         for ep in metadata.entry_points(group=ENTRY_POINT_GROUP):

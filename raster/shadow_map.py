@@ -65,6 +65,81 @@ class _DepthTarget:
         self.texture.release()
 
 
+@dataclasses.dataclass(eq=False)
+class PreparedShadowMap:
+    """One light's shadow map, ready to draw and to sample (see :func:`prepare_shadow_map`).
+
+    Attributes
+    ----------
+    projection : light_space.LightProjection
+    atlas : (width, height)
+        Size of the depth texture, texels.
+    depth : moderngl.Texture
+        The map; a camera pass samples it at texture unit 0.
+    fbo : moderngl.Framebuffer
+        The map's framebuffer.
+    draw : callable
+        ``draw()`` renders the map (the shadow pass).
+    """
+
+    projection: light_space.LightProjection
+    atlas: tuple
+    depth: object
+    fbo: object
+    draw: object
+
+
+def prepare_shadow_map(ctx, gpu_scene, light_index: int, params: dict, camera_prog,
+                       technique: str = "shadow_map") -> PreparedShadowMap:
+    """Fit light ``light_index``'s map, make its target, and set the light-space uniforms
+    of ``camera_prog`` (a program of ``shadow_map.glsl``) from ``params`` (this technique's
+    parameters); ``technique`` names the technique in error messages.
+
+    Raises
+    ------
+    TechniqueError
+        When the map does not fit this GL's largest texture.
+    """
+    scene = gpu_scene.scene
+    light = point_proxy(scene.lights[light_index])
+    res = params["resolution"]
+    proj = light_space.fit(light, gpu_scene.soup.caster_triangles, gpu_scene.bounds,
+                           gpu_scene.soup.origin, res)
+    atlas = proj.atlas_size(res)
+    if max(atlas) > gl_raw.max_texture_size():
+        limit = gl_raw.max_texture_size() // (3 if proj.faces == 6 else 1)
+        raise TechniqueError(f"technique {technique}: parameter resolution: {res} needs a "
+                             f"{atlas[0]}x{atlas[1]} texture; this GL allows resolution "
+                             f"<= {limit} for a {light.type} light")
+    shadow_target = gpu_scene.target(("shadow_map", atlas, params["depth_format"]),
+                                     lambda: _DepthTarget(ctx, atlas, params["depth_format"]))
+    map_fbo = shadow_target.fbo
+    depth_prog = gpu_scene.program("depth_only")
+    face_vp = [proj.projection @ v for v in proj.views]
+    ShadowMap._set_uniforms(camera_prog, gpu_scene, light, proj, params)
+    camera_prog["emitter_plane"].value = emitter_plane(scene.lights[light_index],
+                                                       gpu_scene.soup.origin)
+
+    def shadow_pass():
+        map_fbo.use()
+        map_fbo.clear(depth=1.0)
+        ctx.enable(moderngl.DEPTH_TEST)
+        if params["cull"] == "none":
+            ctx.disable(moderngl.CULL_FACE)
+        else:
+            ctx.enable(moderngl.CULL_FACE)
+            ctx.cull_face = params["cull"]
+        vao = gpu_scene.vao(depth_prog, casters_only=True)
+        for (col, row), vp in zip(proj.tiles, face_vp):
+            map_fbo.viewport = (col * res, row * res, res, res)
+            depth_prog["light_view_proj"].write(gl_matrix(vp))
+            vao.render(moderngl.TRIANGLES, vertices=gpu_scene.caster_vertex_count)
+        ctx.disable(moderngl.CULL_FACE)
+
+    return PreparedShadowMap(projection=proj, atlas=atlas, depth=shadow_target.texture,
+                             fbo=map_fbo, draw=shadow_pass)
+
+
 @register
 class ShadowMap(Technique):
     name = "shadow_map"
@@ -79,6 +154,8 @@ class ShadowMap(Technique):
               minimum=0.0),
         Param("normal_offset", float, 0.5, "lookup offset along the normal, texels", minimum=0.0),
         Param("pcf", int, 1, "odd PCF kernel width in texels; 1 = none", minimum=1, odd=True),
+        Param("pcf_receiver_plane", bool, True, "PCF taps compare at the receiver's plane "
+              "(receiver-plane depth bias): wide kernels do not shadow tilted receivers"),
         Param("depth_format", str, "depth24", "shadow-map depth format",
               choices=("depth24", "depth32f")),
         Param("cull", str, "none", "faces culled when drawing the map",
@@ -94,41 +171,11 @@ class ShadowMap(Technique):
         if light.type not in LIGHT_TYPE_CODES:
             raise TechniqueError(f"technique shadow_map: light {light_index} is an {light.type} "
                                  "light; shadow maps need directional, spot or point lights")
-        res = params["resolution"]
-        proj = light_space.fit(light, gpu_scene.soup.caster_triangles, gpu_scene.bounds,
-                               gpu_scene.soup.origin, res)
-        atlas = proj.atlas_size(res)
-        if max(atlas) > gl_raw.max_texture_size():
-            limit = gl_raw.max_texture_size() // (3 if proj.faces == 6 else 1)
-            raise TechniqueError(f"technique shadow_map: parameter resolution: {res} needs a "
-                                 f"{atlas[0]}x{atlas[1]} texture; this GL allows resolution "
-                                 f"<= {limit} for a {light.type} light")
-        shadow_target = gpu_scene.target(("shadow_map", atlas, params["depth_format"]),
-                                         lambda: _DepthTarget(ctx, atlas, params["depth_format"]))
-        depth, map_fbo = shadow_target.texture, shadow_target.fbo
-        depth_prog = gpu_scene.program("depth_only")
         camera_prog = gpu_scene.program("shadow_map")
         target = gpu_scene.camera_target(params["camera_depth"])
-        face_vp = [proj.projection @ v for v in proj.views]
-        self._set_uniforms(camera_prog, gpu_scene, light, proj, params)
-        camera_prog["emitter_plane"].value = emitter_plane(scene.lights[light_index],
-                                                           gpu_scene.soup.origin)
-
-        def shadow_pass():
-            map_fbo.use()
-            map_fbo.clear(depth=1.0)
-            ctx.enable(moderngl.DEPTH_TEST)
-            if params["cull"] == "none":
-                ctx.disable(moderngl.CULL_FACE)
-            else:
-                ctx.enable(moderngl.CULL_FACE)
-                ctx.cull_face = params["cull"]
-            vao = gpu_scene.vao(depth_prog, casters_only=True)
-            for (col, row), vp in zip(proj.tiles, face_vp):
-                map_fbo.viewport = (col * res, row * res, res, res)
-                depth_prog["light_view_proj"].write(gl_matrix(vp))
-                vao.render(moderngl.TRIANGLES, vertices=gpu_scene.caster_vertex_count)
-            ctx.disable(moderngl.CULL_FACE)
+        prepared = prepare_shadow_map(ctx, gpu_scene, light_index, params, camera_prog)
+        proj, atlas, depth, shadow_pass = (prepared.projection, prepared.atlas, prepared.depth,
+                                           prepared.draw)
 
         def camera_pass():
             target.begin()
@@ -174,4 +221,5 @@ class ShadowMap(Technique):
         prog["slope_bias"].value = params["slope_bias"]
         prog["normal_offset"].value = params["normal_offset"]
         prog["pcf"].value = params["pcf"]
+        prog["pcf_receiver_plane"].value = params["pcf_receiver_plane"]
         prog["shadow_map"].value = 0

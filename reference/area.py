@@ -142,13 +142,16 @@ def soft_settings(reference: ReferenceSettings, samples: int | None = None,
     samples : int or None
         Overrides ``reference.samples`` (``--reference-samples``).
     target_stderr : float or None
-        Overrides the default target (``--reference-stderr``).
+        Overrides ``reference.target_stderr``, itself defaulting to
+        ``DEFAULT_TARGET_STDERR`` (``--reference-stderr``).
     uniform : bool
         Every receiving pixel gets exactly the cap: the brute-force reference.
 
     Counts are rounded up to whole blocks of 16 samples.
     """
     cap = samples if samples is not None else reference.samples
+    if target_stderr is None:
+        target_stderr = reference.target_stderr
     if cap is not None and cap < 1:
         raise ReferenceSettingsError(f"reference samples: {cap} is not a positive count")
     if target_stderr is not None and not (0.0 <= target_stderr < 1.0):

@@ -50,7 +50,7 @@ _OBJECT_KEYS = ("name", "mesh", "transform", "material", "casts_shadows")
 _MATERIAL_KEYS = ("albedo", "mirror", "reflectance")
 _TRANSFORM_KEYS = ("matrix", "scale", "rotate", "translate")
 _SCORING_KEYS = ("edge_tolerance_px", "contact_distance")
-_REFERENCE_KEYS = ("samples", "seed", "mirror_bounces")
+_REFERENCE_KEYS = ("samples", "seed", "target_stderr", "mirror_bounces")
 _LIGHT_COMMON_KEYS = ("type", "intensity", "name")
 #: Keys each light type requires, beyond type / intensity / name (all are required).
 _LIGHT_KEYS = {
@@ -616,6 +616,8 @@ def _reference(src, value) -> ReferenceSettings:
         samples=(_integer(src, "reference.samples", t["samples"], _POSITIVE)
                  if "samples" in t else None),
         seed=_integer(src, "reference.seed", t.get("seed", 0), _NON_NEGATIVE),
+        target_stderr=(_number(src, "reference.target_stderr", t["target_stderr"],
+                               _Interval(0.0, 1.0)) if "target_stderr" in t else None),
         mirror_bounces=_integer(src, "reference.mirror_bounces", t.get("mirror_bounces", 1),
                                 _POSITIVE),
     )

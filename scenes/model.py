@@ -159,6 +159,7 @@ class Scoring:
 class ReferenceSettings:
     samples: int | None = None  # area lights only
     seed: int = 0
+    target_stderr: float | None = None  # area lights: adaptive target; None: the default
     mirror_bounces: int = 1  # mirror rays traced per mirror pixel (planar reflections)
 
 

@@ -411,10 +411,11 @@ def test_listed_effects_are_kept_in_canonical_order(tmp_path, listed, effects):
 def test_scoring_and_reference_tables(tmp_path):
     scene = load_text(tmp_path, scene_text(objects=OBJECT + (
         "\n[scoring]\nedge_tolerance_px = 2\ncontact_distance = 0.1\n"
-        "\n[reference]\nsamples = 64\nseed = 7\n")))
+        "\n[reference]\nsamples = 64\nseed = 7\ntarget_stderr = 0.02\n")))
     assert scene.scoring.edge_tolerance_px == 2.0 and scene.scoring.contact_distance == 0.1
     assert scene.contact_distance == 0.1
     assert (scene.reference.samples, scene.reference.seed) == (64, 7)
+    assert scene.reference.target_stderr == 0.02
 
 
 def test_resolution_at_the_limit_is_accepted(tmp_path):
@@ -665,6 +666,9 @@ MALFORMED = [
                  "reference.samples", "expected an integer > 0", id="samples-float"),
     pytest.param(scene_text(objects=OBJECT + "[reference]\nseed = -1\n"), "reference.seed",
                  "expected an integer >= 0", id="seed-negative"),
+    pytest.param(scene_text(objects=OBJECT + "[reference]\ntarget_stderr = 0\n"),
+                 "reference.target_stderr", "expected a finite number in (0, 1)",
+                 id="target-stderr-zero"),
     # mesh files
     pytest.param(obj_scene("nan.obj"), "objects[0].mesh.file",
                  "'nan.obj': vertex 2 is [nan, 1.0, 0.0]; every vertex must be finite",

@@ -1,15 +1,20 @@
 // Camera pass of the shadow_map technique: primitive ID, visibility of one light, and the
 // projected size of a shadow-map texel, per pixel. Positions are camera-relative (the eye
 // is the origin). Depths are compared linearly, in scene units along the light's axis.
+// planar_reflection draws the mirrored view with this program too: it sets eye (the
+// mirrored eye), clip_plane (with GL_CLIP_DISTANCE0 on) and primitive_base (first triangle
+// of a partial draw); all are zero, hence inert, for the plain shadow_map technique.
 #if defined VERTEX_SHADER
 in vec3 in_position;
 in vec3 in_normal;
 uniform mat4 view_proj;
+uniform vec4 clip_plane;        // points with dot(clip_plane, p) < 0 are clipped (if enabled)
 out vec3 v_position;
 out vec3 v_normal;
 void main() {
     v_position = in_position;
     v_normal = in_normal;
+    gl_ClipDistance[0] = dot(clip_plane, vec4(in_position, 1.0));
     gl_Position = view_proj * vec4(in_position, 1.0);
 }
 #elif defined FRAGMENT_SHADER
@@ -25,6 +30,8 @@ const float MAX_FOOTPRINT_PX = 64.0;
 in vec3 v_position;
 in vec3 v_normal;
 
+uniform vec3 eye;               // camera-relative eye that sees the surface (the origin)
+uniform int primitive_base;     // soup index of the draw call's first triangle
 uniform int light_type;
 uniform vec3 light_vector;      // directional: unit direction towards the light; else position
 uniform vec3 spot_axis;         // unit direction the spot light shines in
@@ -42,6 +49,7 @@ uniform float depth_bias;       // scene units
 uniform float slope_bias;       // multiples of the receiver's depth slope across a texel
 uniform float normal_offset;    // texels
 uniform int pcf;                // odd kernel width in texels
+uniform bool pcf_receiver_plane;  // PCF taps compare at the receiver's plane (Isidoro 2006)
 uniform sampler2D shadow_map;   // window-space depth in [0, 1]; 1 = nothing drawn
 
 layout(location = 0) out uint out_primitive;
@@ -63,7 +71,7 @@ float linear_depth(float window_depth) {
 
 void main() {
     vec3 n = normalize(v_normal);
-    if (dot(n, -v_position) < 0.0) n = -n;     // the side the camera sees
+    if (dot(n, eye - v_position) < 0.0) n = -n;  // the side the camera sees
     vec3 to_light = light_type == DIRECTIONAL ? light_vector : normalize(light_vector - v_position);
     float n_dot_l = dot(n, to_light);
     int face = light_type == POINT ? cube_face(v_position - light_vector) : 0;
@@ -87,6 +95,17 @@ void main() {
     float bias = depth_bias + slope_bias * slope * texel;
     float z_receiver = -lv.z - bias;
 
+    // Receiver-plane depth: the receiver's light depth per texel step, from the screen
+    // derivatives of texel coordinates and depth (solve [jx jy]^T g = [dz/dx dz/dy]).
+    // A PCF tap dx, dy texels away then compares at z_receiver + g . (dx, dy): a planar
+    // receiver is not shadowed by its own depth across a wide kernel.
+    vec2 jz = vec2(dFdx(-lv.z), dFdy(-lv.z));
+    float det = jx.x * jy.y - jx.y * jy.x;
+    vec2 plane = abs(det) > 1e-12
+        ? vec2(jy.y * jz.x - jx.y * jz.y, jx.x * jz.y - jy.x * jz.x) / det : vec2(0.0);
+    plane = clamp(plane, vec2(-MAX_SLOPE * texel), vec2(MAX_SLOPE * texel));
+    if (!pcf_receiver_plane) plane = vec2(0.0);
+
     ivec2 centre = ivec2(floor(tc));
     int r = pcf / 2;
     float lit = 0.0;
@@ -94,7 +113,8 @@ void main() {
         for (int dx = -r; dx <= r; ++dx) {
             ivec2 t = clamp(centre + ivec2(dx, dy), ivec2(0), ivec2(resolution - 1));
             float d = texelFetch(shadow_map, t + tile_origin[face], 0).r;
-            lit += (d >= 1.0 || z_receiver <= linear_depth(d)) ? 1.0 : 0.0;
+            float z_tap = z_receiver + dot(plane, vec2(dx, dy));
+            lit += (d >= 1.0 || z_tap <= linear_depth(d)) ? 1.0 : 0.0;
         }
     }
     float visibility = lit / float(pcf * pcf);
@@ -103,7 +123,7 @@ void main() {
     if (light_type == SPOT) receives = receives && dot(-to_light, spot_axis) >= spot_cos;
     if (emitter_plane.xyz != vec3(0.0))
         receives = receives && dot(emitter_plane.xyz, v_position) + emitter_plane.w > 0.0;
-    out_primitive = uint(gl_PrimitiveID) + 1u;
+    out_primitive = uint(gl_PrimitiveID + primitive_base) + 1u;
     out_visibility = receives ? visibility : 0.0;
     out_footprint = footprint;
 }
