@@ -29,10 +29,9 @@ import math
 import moderngl
 import numpy as np
 
-from . import gl_raw, light_space
-from .gpu_scene import gl_matrix, timed
+from .gpu_scene import gl_matrix
+from .light_depth import LightDepthMap, emitter_plane, time_passes
 from .registry import Param, Technique, TechniqueError, TechniqueResult, register
-from .shadow_map import _DepthTarget, emitter_plane, point_proxy
 
 
 def equivalent_radius(light) -> float:
@@ -96,76 +95,35 @@ class PCSS(Technique):
         if not area.is_area:
             raise TechniqueError(f"technique pcss: light {light_index} is a {area.type} light; "
                                  "pcss needs an area light (use shadow_map for hard lights)")
-        res = params["resolution"]
-        proj = light_space.fit(point_proxy(area), gpu_scene.soup.caster_triangles,
-                               gpu_scene.bounds, gpu_scene.soup.origin, res)
-        atlas = proj.atlas_size(res)
-        if max(atlas) > gl_raw.max_texture_size():
-            raise TechniqueError(f"technique pcss: parameter resolution: {res} needs a "
-                                 f"{atlas[0]}x{atlas[1]} texture; this GL allows resolution "
-                                 f"<= {gl_raw.max_texture_size() // 3}")
-        shadow_target = gpu_scene.target(("shadow_map", atlas, params["depth_format"]),
-                                         lambda: _DepthTarget(ctx, atlas, params["depth_format"]))
-        depth, map_fbo = shadow_target.texture, shadow_target.fbo
-        depth_prog = gpu_scene.program("depth_only")
+        depth_map = LightDepthMap(gpu_scene, area, self.name, params["resolution"],
+                                  params["depth_format"])
         camera_prog = gpu_scene.program("pcss")
         target = gpu_scene.camera_target()
-        face_vp = [proj.projection @ v for v in proj.views]
         radius = equivalent_radius(area) * params["light_size"]
-        self._set_uniforms(camera_prog, gpu_scene, area, proj, params, radius)
-
-        def shadow_pass():
-            map_fbo.use()
-            map_fbo.clear(depth=1.0)
-            ctx.enable(moderngl.DEPTH_TEST)
-            ctx.disable(moderngl.CULL_FACE)
-            vao = gpu_scene.vao(depth_prog, casters_only=True)
-            for (col, row), vp in zip(proj.tiles, face_vp):
-                map_fbo.viewport = (col * res, row * res, res, res)
-                depth_prog["light_view_proj"].write(gl_matrix(vp))
-                vao.render(moderngl.TRIANGLES, vertices=gpu_scene.caster_vertex_count)
+        self._set_uniforms(camera_prog, gpu_scene, area, depth_map, params, radius)
 
         def camera_pass():
-            target.clear()
-            ctx.enable(moderngl.DEPTH_TEST)
-            depth.use(location=0)
+            target.begin()
+            depth_map.use(location=0)
             gpu_scene.vao(camera_prog).render(moderngl.TRIANGLES)
+            target.end()
 
-        shadow_time = timed(ctx, shadow_pass, repetitions)
-        camera_time = timed(ctx, camera_pass, repetitions)
-        total = timed(ctx, lambda: (shadow_pass(), camera_pass()), repetitions)
+        total = time_passes(ctx, depth_map.render, camera_pass, repetitions)
         primitive, visibility, footprint = target.read()
-        total.update(shadow_pass_gpu_ms=shadow_time["technique_gpu_ms"],
-                     camera_pass_gpu_ms=camera_time["technique_gpu_ms"])
-        diagnostics = {"light_space": "cube", "map_size": list(atlas),
-                       "light_near": proj.near, "light_far": proj.far,
-                       "texel_world": proj.texel_world, "light_radius": radius}
+        diagnostics = {**depth_map.diagnostics(), "light_radius": radius}
         return TechniqueResult(visibility=visibility, primitive_id=primitive,
                                texel_footprint_px=footprint, timing=total,
                                diagnostics=diagnostics)
 
     @staticmethod
-    def _set_uniforms(prog, gpu_scene, light, proj, params, radius):
+    def _set_uniforms(prog, gpu_scene, light, depth_map, params, radius):
         origin = gpu_scene.soup.origin
         prog["view_proj"].write(gl_matrix(gpu_scene.view_proj))
         prog["light_centre"].value = tuple(np.asarray(light.position, np.float64) - origin)
         prog["emitter_plane"].value = emitter_plane(light, origin)
         prog["light_radius"].value = radius
-        prog["light_view"].write(b"".join(gl_matrix(v) for v in proj.views))
-        prog["light_proj"].write(gl_matrix(proj.projection))
-        res = params["resolution"]
-        prog["tile_origin"].write(np.array([(c * res, r * res) for c, r in proj.tiles],
-                                           np.int32).tobytes())
-        prog["resolution"].value = res
-        prog["light_near"].value = proj.near
-        prog["light_far"].value = proj.far
-        prog["texel_world"].value = proj.texel_world
-        prog["depth_bias"].value = params["depth_bias"]
-        prog["slope_bias"].value = params["slope_bias"]
-        prog["blocker_samples"].value = params["blocker_samples"]
-        prog["filter_samples"].value = params["filter_samples"]
-        prog["max_search_texels"].value = params["max_search_texels"]
-        prog["min_filter_texels"].value = params["min_filter_texels"]
-        prog["max_filter_texels"].value = params["max_filter_texels"]
+        depth_map.write_uniforms(prog)
+        for name in ("depth_bias", "slope_bias", "blocker_samples", "filter_samples",
+                     "max_search_texels", "min_filter_texels", "max_filter_texels"):
+            prog[name].value = params[name]
         prog["rotate_kernel"].value = params["rotate"]
-        prog["shadow_map"].value = 0

@@ -276,7 +276,7 @@ class PlanarReflection(Technique):
         prog = gpu_scene.target(("planar_reflection", "shadow_map_program"),
                                 lambda: load_program(ctx, "shadow_map"))
         map_params = ShadowMap.resolve_params({"resolution": params["shadow_resolution"]})
-        prepared = prepare_shadow_map(ctx, gpu_scene, light_index, map_params, prog,
+        prepared = prepare_shadow_map(gpu_scene, light_index, map_params, prog,
                                       technique=self.name)
         target = gpu_scene.target(("planar_reflection", size),
                                   lambda: _ReflectionTarget(ctx, *size))
@@ -319,7 +319,7 @@ class PlanarReflection(Technique):
                 prepared.fbo.use()
                 prepared.fbo.clear(depth=1.0)  # an empty map: everything facing the light is lit
             else:
-                prepared.draw()
+                prepared.render()
 
         depth_prog = gpu_scene.program("depth_only")
         mask_vao = gpu_scene.vao(depth_prog)
@@ -330,7 +330,7 @@ class PlanarReflection(Technique):
             target.reflect_fbo.use()
             target.reflect_fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
             gl_raw.clear_stencil(0)
-            prepared.depth.use(location=0)
+            prepared.use(location=0)
             ctx.disable(moderngl.CULL_FACE)
             depth_prog["light_view_proj"].write(gl_matrix(view_proj))
             for k, m in enumerate(mirrors):
@@ -354,7 +354,7 @@ class PlanarReflection(Technique):
         def stencil_scene():
             target.main_fbo.use()  # 4: the unmirrored scene
             ctx.enable(moderngl.DEPTH_TEST)
-            prepared.depth.use(location=0)
+            prepared.use(location=0)
             view()
             draw(everything)
 
@@ -364,7 +364,7 @@ class PlanarReflection(Technique):
         project_prog = gpu_scene.program("planar_reflection") if method == "texture" else None
 
         def texture_mirrors():
-            prepared.depth.use(location=0)
+            prepared.use(location=0)
             ctx.disable(moderngl.CULL_FACE)
             ctx.enable(moderngl.DEPTH_TEST)
             for k, (m, texture) in enumerate(zip(mirrors, textures)):
@@ -380,7 +380,7 @@ class PlanarReflection(Technique):
             target.main_fbo.use()
             target.main_fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
             ctx.enable(moderngl.DEPTH_TEST)
-            prepared.depth.use(location=0)
+            prepared.use(location=0)
             view()
             draw(everything)
 
@@ -451,7 +451,7 @@ class PlanarReflection(Technique):
             "mirrors": [{"name": m.name, "normal": [float(v) for v in m.plane[:3]],
                          "offset": float(m.plane[3] - m.plane[:3] @ origin),
                          "planarity": m.planarity} for m in mirrors],
-            "map_size": list(prepared.atlas),
+            "map_size": list(prepared.size),
         }
         return TechniqueResult(visibility=visibility, primitive_id=primitive,
                                texel_footprint_px=footprint, timing=total,

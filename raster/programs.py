@@ -1,8 +1,10 @@
 """Loads the shader programs in ``raster/shaders/``: one file a program.
 
 Each file holds every stage, selected by ``#if defined VERTEX_SHADER`` / ``GEOMETRY_SHADER``
-/ ``FRAGMENT_SHADER`` (the layout moderngl-window uses). A compile or link error names
-the file.
+/ ``FRAGMENT_SHADER`` (the layout moderngl-window uses). A line ``#include "lib/x.glsl"``
+is replaced by that file (relative to ``raster/shaders/``, one level, no nesting), with
+``#line`` directives so the compiler's line numbers still point into the including file.
+A compile or link error names the file.
 """
 
 from __future__ import annotations
@@ -18,6 +20,23 @@ class ShaderError(RuntimeError):
     """A shader failed to compile or link; the message names the file."""
 
 
+_INCLUDE = re.compile(r'^\s*#include\s+"([^"]+)"\s*$')
+
+
+def _expand_includes(path: Path) -> str:
+    lines = []
+    for number, line in enumerate(path.read_text().splitlines(), start=1):
+        match = _INCLUDE.match(line)
+        if match is None:
+            lines.append(line)
+            continue
+        included = SHADER_DIR / match.group(1)
+        if not included.is_file():
+            raise ShaderError(f"{path}:{number}: no such include file {match.group(1)!r}")
+        lines += ["#line 1", included.read_text(), f"#line {number + 1}"]
+    return "\n".join(lines) + "\n"
+
+
 def load_program(ctx, name: str, defines: dict | None = None, **kwargs):
     """Compile ``raster/shaders/<name>.glsl`` into a moderngl Program.
 
@@ -29,7 +48,7 @@ def load_program(ctx, name: str, defines: dict | None = None, **kwargs):
         Passed to ``ctx.program`` (e.g. ``varyings``).
     """
     path = SHADER_DIR / f"{name}.glsl"
-    source = path.read_text()
+    source = _expand_includes(path)
     header = [GLSL_VERSION] + [f"#define {k} {v}" for k, v in (defines or {}).items()]
 
     def stage(macro):

@@ -121,3 +121,18 @@ def test_pcf_reports_fractional_visibility(ctx):
     v = result.visibility
     assert np.any((v > 0.0) & (v < 1.0))
     assert v.min() >= 0.0 and v.max() <= 1.0
+
+
+def test_wide_pcf_does_not_shadow_its_own_tilted_receiver(ctx):
+    """Receiver-plane depth: each PCF tap compares at the receiver's own plane, so a lone
+    plane lit at 8 degrees stays fully lit under a 9x9 kernel; comparing every tap at the
+    pixel's own depth darkens it (the PCF acne the option exists to remove)."""
+    scene = builtin("grazing_plane", 160, 120)
+    frame = reference_frame(scene)
+    lit = frame.lights[0].receives
+    plane = render(ctx, scene, pcf=9, pcf_receiver_plane=True).visibility[lit]
+    flat = render(ctx, scene, pcf=9, pcf_receiver_plane=False).visibility[lit]
+    print(f"mean visibility of a lone plane under 9x9 PCF: receiver plane {plane.mean():.4f}, "
+          f"pixel depth {flat.mean():.4f}")
+    assert plane.mean() > 0.999
+    assert flat.mean() < 0.98

@@ -20,12 +20,9 @@ void main() {
     gl_Position = view_proj * vec4(in_position, 1.0);
 }
 #elif defined FRAGMENT_SHADER
-// Steepest receiver slope the slope-scaled bias follows (as in shadow_map.glsl).
-const float MAX_SLOPE = 10.0;
+#include "lib/light_space.glsl"
 // The golden angle, radians: consecutive Vogel-disk samples turn by it.
 const float GOLDEN_ANGLE = 2.39996323;
-// Largest texel footprint reported, in pixels.
-const float MAX_FOOTPRINT_PX = 64.0;
 
 in vec3 v_position;
 in vec3 v_normal;
@@ -54,18 +51,6 @@ layout(location = 0) out uint out_primitive;
 layout(location = 1) out float out_visibility;
 layout(location = 2) out float out_footprint;
 
-int cube_face(vec3 d) {
-    vec3 a = abs(d);
-    if (a.x >= a.y && a.x >= a.z) return d.x >= 0.0 ? 0 : 1;
-    if (a.y >= a.z) return d.y >= 0.0 ? 2 : 3;
-    return d.z >= 0.0 ? 4 : 5;
-}
-
-float linear_depth(float window_depth) {
-    float ndc = 2.0 * window_depth - 1.0;
-    return 2.0 * light_near * light_far / (light_far + light_near - ndc * (light_far - light_near));
-}
-
 // Depth of the nearest caster towards point q (x), and q's own depth (y), along q's face axis.
 vec2 depths_at(vec3 q) {
     int face = cube_face(q - light_centre);
@@ -74,7 +59,7 @@ vec2 depths_at(vec3 q) {
     vec2 tc = ((clip.xy / clip.w) * 0.5 + 0.5) * float(resolution);
     ivec2 t = clamp(ivec2(floor(tc)), ivec2(0), ivec2(resolution - 1));
     float d = texelFetch(shadow_map, t + tile_origin[face], 0).r;
-    return vec2(d >= 1.0 ? 1e30 : linear_depth(d), -lv.z);
+    return vec2(d >= 1.0 ? 1e30 : linear_depth(d, true, light_near, light_far), -lv.z);
 }
 
 // Point i of an n-point Vogel disk of the given radius (scene units) around p, in the
@@ -105,14 +90,8 @@ void main() {
 
     vec4 clip = light_proj * (view * vec4(v_position, 1.0));
     vec2 tc = ((clip.xy / clip.w) * 0.5 + 0.5) * float(resolution);
-    vec2 jx = dFdx(tc), jy = dFdy(tc);
-    float ja = dot(jx, jx), jb = dot(jx, jy), jc = dot(jy, jy);
-    float sigma_min_sq = 0.5 * (ja + jc - sqrt(max((ja - jc) * (ja - jc) + 4.0 * jb * jb, 0.0)));
-    float footprint = min(inversesqrt(max(sigma_min_sq, 1e-12)), MAX_FOOTPRINT_PX);
-
-    float cos_t = clamp(n_dot_l, 1e-4, 1.0);
-    float slope = min(sqrt(1.0 - cos_t * cos_t) / cos_t, MAX_SLOPE);
-    float bias = depth_bias + slope_bias * slope * texel;
+    float footprint = texel_footprint_px(tc);
+    float bias = depth_bias + slope_bias * receiver_slope(n_dot_l) * texel;
     // Interleaved gradient noise (Jimenez 2014): a per-pixel kernel rotation.
     float spin = rotate_kernel
         ? 6.28318531 * fract(52.9829189 * fract(dot(gl_FragCoord.xy, vec2(0.06711056, 0.00583715))))

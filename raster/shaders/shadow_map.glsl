@@ -21,11 +21,7 @@ void main() {
 const int DIRECTIONAL = 0;
 const int POINT = 1;
 const int SPOT = 2;
-// Steepest receiver slope the slope-scaled bias follows (tan 84.3 deg); beyond it the
-// bias would grow without bound at grazing light.
-const float MAX_SLOPE = 10.0;
-// Largest texel footprint reported, in pixels: texels seen edge-on are unbounded.
-const float MAX_FOOTPRINT_PX = 64.0;
+#include "lib/light_space.glsl"
 
 in vec3 v_position;
 in vec3 v_normal;
@@ -56,19 +52,6 @@ layout(location = 0) out uint out_primitive;
 layout(location = 1) out float out_visibility;
 layout(location = 2) out float out_footprint;
 
-int cube_face(vec3 d) {
-    vec3 a = abs(d);
-    if (a.x >= a.y && a.x >= a.z) return d.x >= 0.0 ? 0 : 1;
-    if (a.y >= a.z) return d.y >= 0.0 ? 2 : 3;
-    return d.z >= 0.0 ? 4 : 5;
-}
-
-float linear_depth(float window_depth) {
-    if (!perspective) return light_near + window_depth * (light_far - light_near);
-    float ndc = 2.0 * window_depth - 1.0;
-    return 2.0 * light_near * light_far / (light_far + light_near - ndc * (light_far - light_near));
-}
-
 void main() {
     vec3 n = normalize(v_normal);
     if (dot(n, eye - v_position) < 0.0) n = -n;  // the side the camera sees
@@ -84,22 +67,15 @@ void main() {
     vec2 uv = (clip.xy / clip.w) * 0.5 + 0.5;
     vec2 tc = uv * float(resolution);
 
-    // Screen-space Jacobian of texel coordinates: a texel spans 1 / sigma_min pixels.
-    vec2 jx = dFdx(tc), jy = dFdy(tc);
-    float a = dot(jx, jx), b = dot(jx, jy), c = dot(jy, jy);
-    float sigma_min_sq = 0.5 * (a + c - sqrt(max((a - c) * (a - c) + 4.0 * b * b, 0.0)));
-    float footprint = min(inversesqrt(max(sigma_min_sq, 1e-12)), MAX_FOOTPRINT_PX);
-
-    float cos_t = clamp(n_dot_l, 1e-4, 1.0);
-    float slope = min(sqrt(1.0 - cos_t * cos_t) / cos_t, MAX_SLOPE);
-    float bias = depth_bias + slope_bias * slope * texel;
+    float footprint = texel_footprint_px(tc);
+    float bias = depth_bias + slope_bias * receiver_slope(n_dot_l) * texel;
     float z_receiver = -lv.z - bias;
 
     // Receiver-plane depth: the receiver's light depth per texel step, from the screen
     // derivatives of texel coordinates and depth (solve [jx jy]^T g = [dz/dx dz/dy]).
     // A PCF tap dx, dy texels away then compares at z_receiver + g . (dx, dy): a planar
     // receiver is not shadowed by its own depth across a wide kernel.
-    vec2 jz = vec2(dFdx(-lv.z), dFdy(-lv.z));
+    vec2 jx = dFdx(tc), jy = dFdy(tc), jz = vec2(dFdx(-lv.z), dFdy(-lv.z));
     float det = jx.x * jy.y - jx.y * jy.x;
     vec2 plane = abs(det) > 1e-12
         ? vec2(jy.y * jz.x - jx.y * jz.y, jx.x * jz.y - jy.x * jz.x) / det : vec2(0.0);
@@ -114,7 +90,8 @@ void main() {
             ivec2 t = clamp(centre + ivec2(dx, dy), ivec2(0), ivec2(resolution - 1));
             float d = texelFetch(shadow_map, t + tile_origin[face], 0).r;
             float z_tap = z_receiver + dot(plane, vec2(dx, dy));
-            lit += (d >= 1.0 || z_tap <= linear_depth(d)) ? 1.0 : 0.0;
+            lit += (d >= 1.0 || z_tap <= linear_depth(d, perspective, light_near, light_far))
+                ? 1.0 : 0.0;
         }
     }
     float visibility = lit / float(pcf * pcf);
