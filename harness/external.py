@@ -26,10 +26,7 @@ nothing), which counts as ``geometry_mismatch`` and is not scored.
 
 from __future__ import annotations
 
-import platform
 from dataclasses import dataclass
-from datetime import datetime, timezone
-from importlib import metadata
 from pathlib import Path
 
 import numpy as np
@@ -37,7 +34,7 @@ import numpy as np
 from scenes.errors import UserError
 
 from . import images, metrics
-from .results import SCHEMA_VERSION, write_results
+from .results import write_results
 
 #: The technique name of externally rendered cases in results.json.
 EXTERNAL_TECHNIQUE = "external"
@@ -150,61 +147,25 @@ def score_external(scene, frame, light: int, image_path, out_dir) -> dict:
     image's visibility as ``technique_visibility.exr`` (NaN where the reference misses or
     the renderer saw nothing) and the error-class picture.
     """
-    from .runner import _cpu_name, case_id, params_hash
+    from .runner import (case_artifacts, case_record, environment, results_document,
+                         scene_summary, write_case_images)
     from .suite import TechniqueConfig
 
     values, classes, result = score_image(scene, frame, light, image_path)
     config = TechniqueConfig(EXTERNAL_TECHNIQUE, {})
     out = Path(out_dir)
-    scene_dir = Path("cases") / scene.name
-    light_dir = scene_dir / f"light{light}"
-    case_dir = light_dir / f"{EXTERNAL_TECHNIQUE}-{params_hash(config)}"
-    artifacts = {
-        "reference_visibility": str(light_dir / "reference_visibility.exr"),
-        "reference_position": str(scene_dir / "reference_position.exr"),
-        "technique_visibility": str(case_dir / "technique_visibility.exr"),
-        "error_classes": str(case_dir / "error_classes.png"),
-    }
-    lv = frame.lights[light]
-    images.write_exr(out / artifacts["reference_position"], frame.position.astype(np.float32))
-    images.write_exr(out / artifacts["reference_visibility"], lv.visibility)
+    artifacts = case_artifacts(scene.name, light, config)
     seen = result.primitive_id >= 0
-    images.write_exr(out / artifacts["technique_visibility"],
-                     np.where(seen, result.visibility, np.nan))
-    images.write_png(out / artifacts["error_classes"], metrics.error_class_image(classes))
-    case = {
-        "id": case_id(scene.name, light, config),
-        "scene": scene.name,
-        "scene_file": str(scene.source_path) if scene.source_path else None,
-        "scene_hash": scene.content_hash()[:16],
-        "light": light,
-        "light_type": scene.lights[light].type,
-        "effect": "hard_shadows",
-        "technique": EXTERNAL_TECHNIQUE,
-        "params": {},
-        "metrics": values,
-        "timing": {"reference_ms": frame.reference_ms},
-        "counters": {"primary_rays": frame.primary_rays, "shadow_rays": lv.shadow_rays,
-                     "reflection_rays": 0, "area_light_samples": 0},
-        "diagnostics": {"visibility_image": str(Path(image_path).resolve()),
-                        "geometry_match": "reference hit mask, less pixels the image leaves "
-                                          "NaN (no primitive IDs from an outside renderer)",
-                        "reference_cache": frame.cache.get("status")},
-        "artifacts": artifacts,
-    }
-    results = {
-        "schema_version": SCHEMA_VERSION,
-        "shadowproof_version": metadata.version("shadowproof"),
-        "created": datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
-        "environment": {"gl_renderer": "external renderer", "gl_version": "external renderer",
-                        "embree": f"embreex {metadata.version('embreex')}",
-                        "python": platform.python_version(), "cpu": _cpu_name(),
-                        "platform": platform.platform()},
-        "scenes": {scene.name: {"file": str(scene.source_path) if scene.source_path else None,
-                                "effects": list(scene.effects),
-                                "description": scene.description,
-                                "reference_cache": frame.cache.get("status")}},
-        "cases": [case],
-    }
+    write_case_images(out, frame, light, artifacts, np.where(seen, result.visibility, np.nan),
+                      metrics.error_class_image(classes))
+    diagnostics = {"visibility_image": str(Path(image_path).resolve()),
+                   "geometry_match": "reference hit mask, less pixels the image leaves NaN "
+                                     "(no primitive IDs from an outside renderer)"}
+    case = case_record(scene, frame, light, config, "hard_shadows", values, {}, diagnostics,
+                       artifacts)
+    external_gl = {"gl_renderer": "external renderer", "gl_version": "external renderer"}
+    results = results_document(environment(external_gl),
+                               {scene.name: scene_summary(scene, frame.cache.get("status"))},
+                               [case])
     write_results(out / "results.json", results)
     return results

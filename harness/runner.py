@@ -155,32 +155,70 @@ def case_effects(scene, light) -> list[str]:
     return effects
 
 
-def run_case(task: CaseTask) -> dict:
-    """Render, score and write the artifacts of one case; return its results.json record."""
-    scene, frame, gpu_scene = _scene_state(task)
-    ctx = gpu_scene.ctx
-    technique = registry.get(task.technique.name)()
-    result = technique.render(ctx, gpu_scene, task.light, task.technique.params, task.repetitions)
-    cid = case_id(scene.name, task.light, task.technique)
-    lv = frame.lights[task.light]
-    values, error_image = SCORERS[task.effect](scene, frame, task.light, result)
-    out = Path(task.out_dir)
-    scene_dir = Path("cases") / scene.name
-    light_dir = scene_dir / f"light{task.light}"
-    case_dir = light_dir / f"{task.technique.name}-{params_hash(task.technique)}"
-    artifacts = {
+def case_artifacts(scene_name: str, light: int, config: TechniqueConfig) -> dict:
+    """Paths (relative to OUT) of a case's images: reference ones shared per scene and light."""
+    scene_dir = Path("cases") / scene_name
+    light_dir = scene_dir / f"light{light}"
+    case_dir = light_dir / f"{config.name}-{params_hash(config)}"
+    return {
         "reference_visibility": str(light_dir / "reference_visibility.exr"),
         "reference_position": str(scene_dir / "reference_position.exr"),
         "technique_visibility": str(case_dir / "technique_visibility.exr"),
         "error_classes": str(case_dir / "error_classes.png"),
     }
-    if not (out / artifacts["reference_position"]).exists():
-        images.write_exr(out / artifacts["reference_position"], frame.position.astype(np.float32))
-    if not (out / artifacts["reference_visibility"]).exists():
-        images.write_exr(out / artifacts["reference_visibility"], lv.visibility)
-    technique_vis = np.where(frame.hit | (result.primitive_id >= 0), result.visibility, np.nan)
-    images.write_exr(out / artifacts["technique_visibility"], technique_vis)
+
+
+def write_case_images(out: Path, frame, light: int, artifacts: dict,
+                      technique_visibility: np.ndarray, error_image: np.ndarray) -> None:
+    """Write a case's images; reference images only once per run (they are shared)."""
+    shared = {"reference_position": frame.position.astype(np.float32),
+              "reference_visibility": frame.lights[light].visibility}
+    for key, image in shared.items():
+        if not (out / artifacts[key]).exists():
+            images.write_exr(out / artifacts[key], image)
+    images.write_exr(out / artifacts["technique_visibility"], technique_visibility)
     images.write_png(out / artifacts["error_classes"], error_image)
+
+
+def case_record(scene, frame, light: int, config: TechniqueConfig, effect: str, values: dict,
+                timing: dict, diagnostics: dict, artifacts: dict) -> dict:
+    """A case as results.json stores it (cli.md)."""
+    lv = frame.lights[light]
+    return {
+        "id": case_id(scene.name, light, config),
+        "scene": scene.name,
+        "scene_file": str(scene.source_path) if scene.source_path else None,
+        "scene_hash": scene.content_hash()[:16],
+        "light": light,
+        "light_type": scene.lights[light].type,
+        "effect": effect,
+        "technique": config.name,
+        "params": config.params,
+        "metrics": values,
+        "timing": {**timing, "reference_ms": frame.reference_ms},
+        "counters": {"primary_rays": frame.primary_rays, "shadow_rays": lv.shadow_rays,
+                     "reflection_rays": frame.reflection_rays,
+                     "reflected_shadow_rays": frame.mirror.shadow_rays if frame.mirror else 0,
+                     "reflection_passes": int(diagnostics.get("reflection_passes", 0)),
+                     "area_light_samples": getattr(lv, "area_light_samples", 0)},
+        "diagnostics": {**diagnostics, "reference_cache": frame.cache.get("status")},
+        "artifacts": artifacts,
+    }
+
+
+def run_case(task: CaseTask) -> dict:
+    """Render, score and write the artifacts of one case; return its results.json record."""
+    scene, frame, gpu_scene = _scene_state(task)
+    technique = registry.get(task.technique.name)()
+    result = technique.render(gpu_scene.ctx, gpu_scene, task.light, task.technique.params,
+                              task.repetitions)
+    values, error_image = SCORERS[task.effect](scene, frame, task.light, result)
+    out = Path(task.out_dir)
+    artifacts = case_artifacts(scene.name, task.light, task.technique)
+    case_dir = Path(artifacts["technique_visibility"]).parent
+    light_dir = Path(artifacts["reference_visibility"]).parent
+    technique_vis = np.where(frame.hit | (result.primitive_id >= 0), result.visibility, np.nan)
+    write_case_images(out, frame, task.light, artifacts, technique_vis, error_image)
     if result.texel_footprint_px is not None:
         artifacts["texel_footprint"] = str(case_dir / "texel_footprint.exr")
         images.write_exr(out / artifacts["texel_footprint"], result.texel_footprint_px)
@@ -194,32 +232,32 @@ def run_case(task: CaseTask) -> dict:
                              frame.mirror.light(task.light).visibility)
         images.write_exr(out / artifacts["technique_reflected_visibility"],
                          result.reflected_visibility)
-    timing = dict(result.timing)
-    timing["reference_ms"] = frame.reference_ms
+    return case_record(scene, frame, task.light, task.technique, task.effect, values,
+                       result.timing, result.diagnostics, artifacts)
+
+
+def scene_summary(scene, cache_status) -> dict:
+    """A scene's entry in results.json's ``scenes``: what was simulated, from where."""
+    return {"file": str(scene.source_path) if scene.source_path else None,
+            "effects": list(scene.effects), "description": scene.description,
+            "reference_cache": cache_status}
+
+
+def results_document(environment_info: dict, scenes_info: dict, cases: list) -> dict:
+    """The whole results.json (schema 1)."""
     return {
-        "id": cid,
-        "scene": scene.name,
-        "scene_file": str(scene.source_path) if scene.source_path else None,
-        "scene_hash": scene.content_hash()[:16],
-        "light": task.light,
-        "light_type": scene.lights[task.light].type,
-        "effect": task.effect,
-        "technique": task.technique.name,
-        "params": task.technique.params,
-        "metrics": values,
-        "timing": timing,
-        "counters": {"primary_rays": frame.primary_rays, "shadow_rays": lv.shadow_rays,
-                     "reflection_rays": frame.reflection_rays,
-                     "reflected_shadow_rays": frame.mirror.shadow_rays if frame.mirror else 0,
-                     "reflection_passes": int(result.diagnostics.get("reflection_passes", 0)),
-                     "area_light_samples": getattr(lv, "area_light_samples", 0)},
-        "diagnostics": {**result.diagnostics, "reference_cache": frame.cache.get("status")},
-        "artifacts": artifacts,
+        "schema_version": SCHEMA_VERSION,
+        "shadowproof_version": metadata.version("shadowproof"),
+        "created": datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
+        "environment": environment_info,
+        "scenes": scenes_info,
+        "cases": cases,
     }
 
 
-def environment() -> dict:
-    info = describe(get_context())
+def environment(gl_info: dict | None = None) -> dict:
+    """results.json's ``environment``; ``gl_info`` defaults to this process's GL context."""
+    info = dict(gl_info) if gl_info is not None else describe(get_context())
     info.update(embree=f"embreex {metadata.version('embreex')}",
                 python=platform.python_version(), cpu=_cpu_name(),
                 platform=platform.platform())
@@ -317,16 +355,7 @@ def run(plan: Plan, out_dir: Path, *, jobs: int = 1, cache_dir: Path | None = No
         finally:
             executor.shutdown(cancel_futures=True)
             release_worker_state()
-    results = {
-        "schema_version": SCHEMA_VERSION,
-        "shadowproof_version": metadata.version("shadowproof"),
-        "created": datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
-        "environment": env,
-        "scenes": {s.name: {"file": str(s.source_path) if s.source_path else None,
-                            "effects": list(s.effects), "description": s.description,
-                            "reference_cache": statuses[s.name]}
-                   for s in loaded.values()},
-        "cases": cases,
-    }
+    results = results_document(
+        env, {s.name: scene_summary(s, statuses[s.name]) for s in loaded.values()}, cases)
     write_results(out_dir / "results.json", results)
     return results

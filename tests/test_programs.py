@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import moderngl
 import numpy as np
 import pytest
 
@@ -32,6 +33,8 @@ def test_include_is_expanded_and_the_program_draws(ctx, shader_dir):
     prog = load_program(ctx, "flat")
     fbo = ctx.simple_framebuffer((4, 4))
     fbo.use()
+    fbo.clear(0.0, 0.0, 0.0, 0.0)
+    ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE | moderngl.BLEND)
     vbo = ctx.buffer(np.array([[-1, -1, 0], [3, -1, 0], [-1, 3, 0]], np.float32).tobytes())
     ctx.vertex_array(prog, [(vbo, "3f", "in_position")]).render()
     assert fbo.read(components=4)[0] == 64  # 0.25 * 255, rounded
