@@ -26,6 +26,7 @@ It prints its figures; it asserts nothing about them.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import time
 
 import numpy as np
@@ -37,7 +38,6 @@ from raster.context import describe, get_context
 from raster.gpu_scene import GPUScene
 from reference import Reference
 from reference.area import DEFAULT_TARGET_STDERR, uniform_error_curve
-from tests.helpers import with_resolution
 
 SOFT_SCENES = ("soft_wide_penumbra", "soft_contact", "soft_sphere_light")
 TECHNIQUES = (("shadow_map (hard)", "shadow_map", {"resolution": 1024}),
@@ -51,7 +51,9 @@ def reference_rays(names, size, uniform_cap):
           f"{'uniform spp':>11s} {'uniform rays':>13s} {'ratio':>6s} {'MAD':>8s} "
           f"{'t adapt':>8s} {'t unif':>7s}")
     for name in names:
-        scene = with_resolution(scenes.load_builtin(name), *size)
+        scene = scenes.load_builtin(name)
+        scene = dataclasses.replace(scene, camera=dataclasses.replace(scene.camera,
+                                                                      resolution=tuple(size)))
         start = time.perf_counter()
         frame = Reference().frame(scene)
         t_adaptive = time.perf_counter() - start
