@@ -88,21 +88,25 @@ def clear_stencil(value: int = 0) -> None:
 
 def enable_stencil(func: str = "always", ref: int = 0, write_mask: int = STENCIL_ALL_BITS,
                    front: tuple[str, str, str] = ("keep", "keep", "keep"),
-                   back: tuple[str, str, str] | None = None) -> None:
+                   back: tuple[str, str, str] | None = None,
+                   read_mask: int = STENCIL_ALL_BITS) -> None:
     """Enable the stencil test with two-sided operations.
 
     Parameters
     ----------
     func, ref
-        Comparison (a key of ``STENCIL_FUNCS``) of ``ref`` against the stored value.
+        Comparison (a key of ``STENCIL_FUNCS``) of ``ref & read_mask`` against the stored
+        value ``& read_mask``.
     write_mask : int
         Stencil bits the operations may change.
     front, back : (stencil_fail, depth_fail, depth_pass), keys of ``STENCIL_OPS``
         Operations for front- and back-facing fragments; ``back=None`` uses ``front``.
+    read_mask : int
+        Stencil bits the comparison sees (the others are ignored on both sides).
     """
     back = front if back is None else back
     GL.glEnable(GL.GL_STENCIL_TEST)
-    GL.glStencilFunc(STENCIL_FUNCS[func], int(ref), STENCIL_ALL_BITS)
+    GL.glStencilFunc(STENCIL_FUNCS[func], int(ref), int(read_mask))
     GL.glStencilMask(int(write_mask))
     GL.glStencilOpSeparate(GL.GL_FRONT, *(STENCIL_OPS[op] for op in front))
     GL.glStencilOpSeparate(GL.GL_BACK, *(STENCIL_OPS[op] for op in back))

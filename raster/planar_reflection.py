@@ -39,7 +39,38 @@ The texture method has a depth buffer of its own, so the oblique near plane cost
 there, needs no shader support at all, and is how engines without clip distances do it.
 
 Shadows in the reflection come from the shadow map (``shadows = shadow_map``: the same map
-the scene uses, sampled by the mirrored passes) or not at all (``shadows = none``).
+the scene uses, sampled by the mirrored passes), from stencil shadow volumes
+(``shadows = shadow_volume``) or not at all (``shadows = none``).
+
+``shadows = shadow_volume`` counts the volumes in the mirrored view itself, so each reflected
+point is shadowed exactly as the unmirrored scene's points are (:mod:`raster.shadow_volume`:
+z-fail, silhouette volumes, extruded to infinity). The volumes are built from the real light,
+camera-relative, and drawn mirrored like all geometry, with the same view-projection as the
+mirrored surfaces (``P_inf V M``, the infinite-far projection, in both methods); ``M`` turns
+their winding inside out too, which ``front_face = cw`` undoes, so the two-sided z-fail
+operations are the shadow_volume technique's own. Per view: a depth pass (surfaces, visibility
+0), the volumes into the stencil, a lighting pass where the count is 0 (depth test ``<=``);
+all surfaces with the shadow_volume technique's surface program (invariant positions, so the
+light caps fall exactly on their surfaces). The two methods differ in where they count:
+
+- ``method = stencil``: in the camera's own depth-stencil buffer. The stencil's top bit is the
+  mirror mask (``MIRROR_STENCIL_BIT``); the mirrored volumes count in the low seven bits
+  (write mask ``VOLUME_COUNT_BITS``, wrapping modulo 128) where the mask is set (read mask);
+  the mirrored lighting pass needs the mask set and a zero count (read mask all bits). The
+  mirror-surface pass zeroes the mirror's stencil (each mirror's mask pass sets it again, so
+  the farthest-first order and the overlaps behave as with distinct reference values). After
+  the mirrors the stencil is cleared and the unmirrored scene runs the same three passes.
+- ``method = texture``: in the mirrored camera's own target, which gets a depth-stencil
+  attachment. Its clip is a **user clip plane** there, not the oblique near plane: an oblique
+  projection replaces the projection's depth row, so its far plane is no longer at infinity
+  and the volumes' points at infinity would be clipped away.
+
+With ``clip``, the mirrored volumes are clipped at the mirror's plane like the mirrored
+surfaces, so each light cap is clipped exactly as the surface it lies on (else the two
+rasterise to slightly different depths and the cap shadows its own surface); what that removes
+lies in front of every reflected point, where z-fail counts nothing.
+
+Shadow volumes have no texels: with ``shadows = shadow_volume`` the texel footprints are None.
 """
 
 from __future__ import annotations
@@ -50,13 +81,25 @@ import moderngl
 import numpy as np
 
 from . import gl_raw
-from .gpu_scene import LIGHT_TYPE_CODES, gl_matrix, timed
+from .gpu_scene import LIGHT_TYPE_CODES, gl_matrix, set_light_uniforms, timed
 from .programs import load_program
 from .registry import Param, Technique, TechniqueError, TechniqueResult, register
 from .shadow_map import ShadowMap, prepare_shadow_map
+from .shadow_volume import STENCIL_OPERATIONS, build_volumes, infinite_projection
+
+#: shadows = shadow_volume: the shadow_volume technique's defaults (z-fail, silhouette edges,
+#: extruded to infinity), the robust combination.
+VOLUME_METHOD = "zfail"
+VOLUME_SILHOUETTE = True
 
 #: GL_CLIP_DISTANCE0: moderngl has no name for it (``ctx.enable_direct`` takes the enum).
 GL_CLIP_DISTANCE0 = 0x3000
+
+#: shadows = shadow_volume, method = stencil: the stencil bit that marks the mirror being
+#: drawn; the seven bits below count its reflection's shadow volumes (modulo 128: a point
+#: inside exactly 128 volumes would read as lit, far beyond any scene's nesting).
+MIRROR_STENCIL_BIT = 0x80
+VOLUME_COUNT_BITS = 0x7F
 
 #: A mirror's vertices may lie this share of its extent off their best-fit plane: far above
 #: float64 rounding of transformed vertices (1e-15), far below any bend that would show.
@@ -186,6 +229,9 @@ class _ReflectionTarget:
     what the mirrors show (the same three, reflected), one DEPTH24_STENCIL8 for all.
 
     ``main_fbo`` and ``reflect_fbo`` write depth; ``mask_fbo`` (no colour) writes neither.
+    ``shadows = shadow_volume`` draws with the shadow_volume surface program, which writes
+    primitive ID and visibility only: ``main_depth_fbo`` and ``reflect_depth_fbo`` hold those
+    two and write depth, ``main_light_fbo`` and ``reflect_light_fbo`` the same without depth.
     """
 
     def __init__(self, ctx, width: int, height: int):
@@ -199,9 +245,16 @@ class _ReflectionTarget:
         self.main_fbo = ctx.framebuffer(self.visible, self.depth_stencil)
         self.reflect_fbo = ctx.framebuffer(self.reflected, self.depth_stencil)
         self.mask_fbo = ctx.framebuffer(depth_attachment=self.depth_stencil)
-        for fbo in (self.main_fbo, self.reflect_fbo, self.mask_fbo):
+        self.main_depth_fbo = ctx.framebuffer(self.visible[:2], self.depth_stencil)
+        self.main_light_fbo = ctx.framebuffer(self.visible[:2], self.depth_stencil)
+        self.reflect_depth_fbo = ctx.framebuffer(self.reflected[:2], self.depth_stencil)
+        self.reflect_light_fbo = ctx.framebuffer(self.reflected[:2], self.depth_stencil)
+        self._fbos = (self.main_fbo, self.reflect_fbo, self.mask_fbo, self.main_depth_fbo,
+                      self.main_light_fbo, self.reflect_depth_fbo, self.reflect_light_fbo)
+        for fbo in self._fbos:
             gl_raw.attach_depth_stencil(fbo, self.depth_stencil)
-        self.mask_fbo.depth_mask = False
+        for fbo in (self.mask_fbo, self.main_light_fbo, self.reflect_light_fbo):
+            fbo.depth_mask = False
 
     def read(self):
         """``(visible, reflected)``: each ``(primitive_id, visibility, footprint)``, row 0 on
@@ -216,23 +269,42 @@ class _ReflectionTarget:
         return gl_raw.read_stencil(self.mask_fbo, self.size)
 
     def release(self):
-        for obj in (self.main_fbo, self.reflect_fbo, self.mask_fbo, *self.visible,
-                    *self.reflected, self.depth_stencil):
+        for obj in (*self._fbos, *self.visible, *self.reflected, self.depth_stencil):
             obj.release()
 
 
 class _MirrorTexture:
-    """method=texture: one mirror's reflection, rendered from the mirrored camera."""
+    """method=texture: one mirror's reflection, rendered from the mirrored camera.
 
-    def __init__(self, ctx, width: int, height: int):
+    With ``stencil`` (shadows = shadow_volume) its depth is a DEPTH24_STENCIL8 texture, with
+    the shadow-volume passes' framebuffers over it: ``depth_fbo`` (primitive ID and
+    visibility, writes depth), ``volume_fbo`` (no colour, no depth writes), ``light_fbo``
+    (primitive ID and visibility, no depth writes).
+    """
+
+    def __init__(self, ctx, width: int, height: int, stencil: bool = False):
         size = (width, height)
         self.textures = [_texture(ctx, size, "u4"), _texture(ctx, size, "f4"),
                          _texture(ctx, size, "f4")]
-        self.depth = ctx.depth_renderbuffer(size)
-        self.fbo = ctx.framebuffer(self.textures, self.depth)
+        self.extra = []
+        if stencil:
+            self.depth = ctx.depth_texture(size)
+            gl_raw.respecify_depth24_stencil8(self.depth)
+            self.fbo = ctx.framebuffer(self.textures, self.depth)
+            self.depth_fbo = ctx.framebuffer(self.textures[:2], self.depth)
+            self.volume_fbo = ctx.framebuffer(depth_attachment=self.depth)
+            self.light_fbo = ctx.framebuffer(self.textures[:2], self.depth)
+            self.extra = [self.depth_fbo, self.volume_fbo, self.light_fbo]
+            for fbo in (self.fbo, *self.extra):
+                gl_raw.attach_depth_stencil(fbo, self.depth)
+            self.volume_fbo.depth_mask = False
+            self.light_fbo.depth_mask = False
+        else:
+            self.depth = ctx.depth_renderbuffer(size)
+            self.fbo = ctx.framebuffer(self.textures, self.depth)
 
     def release(self):
-        for obj in (self.fbo, *self.textures, self.depth):
+        for obj in (self.fbo, *self.extra, *self.textures, self.depth):
             obj.release()
 
 
@@ -242,15 +314,19 @@ class PlanarReflection(Technique):
     effects = ("planar_reflections",)
     summary = ("Planar mirrors: the scene mirrored about each mirror's plane, masked by the "
                "stencil (user clip plane) or rendered from the mirrored camera into a texture "
-               "projected onto the mirror (oblique near plane); shadows from the shadow map")
+               "projected onto the mirror (oblique near plane); shadows from the shadow map or "
+               "from stencil shadow volumes counted in the mirrored view")
     params = (
         Param("method", str, "stencil", "stencil: mirrored scene masked by the stencil; "
               "texture: mirrored camera rendered to a texture projected onto the mirror",
               choices=("stencil", "texture")),
         Param("clip", bool, True, "clip away what lies behind the mirror (stencil: user clip "
               "plane; texture: oblique near plane); false shows what that prevents"),
-        Param("shadows", str, "shadow_map", "shadows in the scene and its reflection",
-              choices=("shadow_map", "none")),
+        Param("shadows", str, "shadow_map", "shadows in the scene and its reflection: "
+              "shadow_map (the shadow map, sampled by the mirrored passes), shadow_volume "
+              "(z-fail stencil shadow volumes, counted in the mirrored view too; method = "
+              "texture then clips with a user clip plane), none",
+              choices=("shadow_map", "shadow_volume", "none")),
         Param("shadow_resolution", int, 2048, "shadow-map texels per side (shadows = "
               "shadow_map; the shadow_map technique's other defaults)", minimum=16),
     )
@@ -271,32 +347,42 @@ class PlanarReflection(Technique):
         cam = scene.camera
         size = (cam.width, cam.height)
         method, clip = params["method"], params["clip"]
-        view_proj = gpu_scene.view_proj
+        volumes_mode = params["shadows"] == "shadow_volume"
+        # Shadow volumes extrude to infinity: every pass of the frame uses the infinite-far
+        # projection then, so the depths the volumes are tested against match.
+        projection = infinite_projection(cam) if volumes_mode else cam.projection_matrix()
+        view_proj = projection @ cam.view_matrix() if volumes_mode else gpu_scene.view_proj
         # A program of its own: the mirrored passes change uniforms that shadow_map leaves at 0.
         prog = gpu_scene.target(("planar_reflection", "shadow_map_program"),
                                 lambda: load_program(ctx, "shadow_map"))
-        map_params = ShadowMap.resolve_params({"resolution": params["shadow_resolution"]})
-        prepared = prepare_shadow_map(gpu_scene, light_index, map_params, prog,
-                                      technique=self.name)
+        prepared = None
+        if not volumes_mode:
+            map_params = ShadowMap.resolve_params({"resolution": params["shadow_resolution"]})
+            prepared = prepare_shadow_map(gpu_scene, light_index, map_params, prog,
+                                          technique=self.name)
         target = gpu_scene.target(("planar_reflection", size),
                                   lambda: _ReflectionTarget(ctx, *size))
         vao = gpu_scene.vao(prog)
         triangles = len(soup.triangles)
         everything = [(0, triangles)]
 
-        def draw(ranges):
+        def draw(ranges, program=prog, vertex_array=vao):
             for first, count in ranges:
                 if count:
-                    prog["primitive_base"].value = first
-                    vao.render(moderngl.TRIANGLES, vertices=3 * count, first=3 * first)
-            prog["primitive_base"].value = 0
+                    program["primitive_base"].value = first
+                    vertex_array.render(moderngl.TRIANGLES, vertices=3 * count, first=3 * first)
+            program["primitive_base"].value = 0
 
         def all_but(m):
             end = m.first + m.count
             return [(0, m.first), (end, triangles - end)]
 
+        # The texture method clips with the oblique near plane, except with shadow volumes
+        # (an oblique projection's far plane is not at infinity): a user clip plane there.
+        user_clip_method = method == "stencil" or volumes_mode
+
         def mirrored_view_proj(m):
-            if method == "texture" and clip:
+            if not user_clip_method and clip:
                 view = cam.view_matrix() @ m.reflection
                 plane_eye = np.linalg.inv(view).T @ m.plane
                 return oblique_projection(cam.projection_matrix(), plane_eye) @ view
@@ -304,17 +390,17 @@ class PlanarReflection(Technique):
 
         mirrored_vp = [mirrored_view_proj(m) for m in mirrors]
 
-        def view(m=None, k=None):
-            """Set the program for the camera (``m`` None) or for mirror ``m``'s reflection."""
+        def view(m=None, k=None, program=prog):
+            """Set ``program`` for the camera (``m`` None) or for mirror ``m``'s reflection."""
             mirrored = m is not None
-            prog["view_proj"].write(gl_matrix(mirrored_vp[k] if mirrored else view_proj))
-            prog["eye"].value = tuple(m.mirrored_eye) if mirrored else (0.0, 0.0, 0.0)
-            user_clip = mirrored and clip and method == "stencil"
-            prog["clip_plane"].value = tuple(m.plane) if user_clip else (0.0, 0.0, 0.0, 0.0)
+            program["view_proj"].write(gl_matrix(mirrored_vp[k] if mirrored else view_proj))
+            program["eye"].value = tuple(m.mirrored_eye) if mirrored else (0.0, 0.0, 0.0)
+            user_clip = mirrored and clip and user_clip_method
+            program["clip_plane"].value = tuple(m.plane) if user_clip else (0.0, 0.0, 0.0, 0.0)
             (ctx.enable_direct if user_clip else ctx.disable_direct)(GL_CLIP_DISTANCE0)
             ctx.front_face = "cw" if mirrored else "ccw"  # M turns the winding inside out
 
-        def shadow_pass():
+        def map_shadow_pass():
             if params["shadows"] == "none":
                 prepared.fbo.use()
                 prepared.fbo.clear(depth=1.0)  # an empty map: everything facing the light is lit
@@ -358,8 +444,8 @@ class PlanarReflection(Technique):
             view()
             draw(everything)
 
-        textures = [gpu_scene.target(("planar_reflection", "texture", k, size),
-                                     lambda: _MirrorTexture(ctx, *size))
+        textures = [gpu_scene.target(("planar_reflection", "texture", k, size, volumes_mode),
+                                     lambda: _MirrorTexture(ctx, *size, stencil=volumes_mode))
                     for k in range(len(mirrors))] if method == "texture" else []
         project_prog = gpu_scene.program("planar_reflection") if method == "texture" else None
 
@@ -401,7 +487,177 @@ class PlanarReflection(Technique):
                 project_vao.render(moderngl.TRIANGLES, vertices=3 * m.count, first=3 * m.first)
             ctx.enable(moderngl.DEPTH_TEST)
 
-        if method == "stencil":
+        # --- shadows = shadow_volume -------------------------------------------------------
+        volume_sets, volume_vaos = [], []
+        if volumes_mode:
+            sv_prog = gpu_scene.target(("planar_reflection", "shadow_volume_surface_program"),
+                                       lambda: load_program(ctx, "shadow_volume_surface"))
+            set_light_uniforms(sv_prog, gpu_scene, light)
+            sv_vao = gpu_scene.vao(sv_prog)
+            # Its own instance: the mirrored passes set a clip plane the technique leaves at 0.
+            volume_prog = gpu_scene.target(("planar_reflection", "shadow_volume_program"),
+                                           lambda: load_program(ctx, "shadow_volume"))
+            ops = STENCIL_OPERATIONS[VOLUME_METHOD]
+            # One set per view: the CPU clip of infinite triangles is the view's own.
+            views = [view_proj, *mirrored_vp]
+            volume_sets = [build_volumes(soup, scene, light, VOLUME_METHOD, VOLUME_SILHOUETTE,
+                                         None, vp) for vp in views]
+            for volumes in volume_sets:
+                if len(volumes.vertices):
+                    buffer = ctx.buffer(np.ascontiguousarray(volumes.vertices).tobytes())
+                    volume_vaos.append((buffer, ctx.vertex_array(
+                        volume_prog, [(buffer, "4f", "in_position")])))
+                else:
+                    volume_vaos.append((None, None))
+
+        def count_volumes(m, k, masked):
+            """The volumes of the camera's view (``m`` None) or of mirror ``m`` (index ``k``)
+            into the bound framebuffer's stencil, z-fail; ``masked``: only where the mirror
+            bit is set, in the count bits.
+
+            Mirrored volumes are clipped at the mirror's plane like the mirrored surfaces
+            (with ``clip``): a light cap must be clipped as the surface it lies on, or the
+            two rasterise to depths a bit apart and the cap shadows its own surface. What
+            this removes lies in front of the mirror, hence of every reflected point, where
+            z-fail counts nothing.
+            """
+            mirrored = m is not None
+            volume_prog["view_proj"].write(gl_matrix(views[k + 1 if mirrored else 0]))
+            user_clip = mirrored and clip
+            volume_prog["clip_plane"].value = (tuple(m.plane) if user_clip
+                                               else (0.0, 0.0, 0.0, 0.0))
+            (ctx.enable_direct if user_clip else ctx.disable_direct)(GL_CLIP_DISTANCE0)
+            ctx.front_face = "cw" if mirrored else "ccw"
+            ctx.enable(moderngl.DEPTH_TEST)
+            ctx.disable(moderngl.CULL_FACE)  # both faces count, with opposite signs
+            if masked:
+                gl_raw.enable_stencil("equal", MIRROR_STENCIL_BIT, write_mask=VOLUME_COUNT_BITS,
+                                      front=ops["front"], back=ops["back"],
+                                      read_mask=MIRROR_STENCIL_BIT)
+            else:
+                gl_raw.enable_stencil("always", 0, front=ops["front"], back=ops["back"])
+            try:
+                index = k + 1 if mirrored else 0
+                volume_vao = volume_vaos[index][1]
+                if volume_vao is not None:
+                    volume_vao.render(moderngl.TRIANGLES,
+                                      vertices=3 * len(volume_sets[index].vertices))
+            finally:
+                gl_raw.disable_stencil()
+
+        def shaded(fbo, ranges, stencil_ref, read_mask):
+            """The lighting pass: ``ranges`` again where the stencil (``& read_mask``) equals
+            ``stencil_ref``, depth test ``<=``, visibility from the light's direction alone."""
+            fbo.use()
+            ctx.depth_func = "<="
+            gl_raw.enable_stencil("equal", stencil_ref, write_mask=0, read_mask=read_mask)
+            try:
+                sv_prog["lighting"].value = True
+                draw(ranges, sv_prog, sv_vao)
+            finally:
+                gl_raw.disable_stencil()
+                sv_prog["lighting"].value = False
+                ctx.depth_func = "<"
+
+        def volume_mirrors_stencil():
+            target.main_fbo.use()
+            target.main_fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+            target.reflect_fbo.use()
+            target.reflect_fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+            gl_raw.clear_stencil(0)
+            ctx.disable(moderngl.CULL_FACE)
+            depth_prog["light_view_proj"].write(gl_matrix(view_proj))
+            sv_prog["lighting"].value = False
+            for k, m in enumerate(mirrors):
+                target.mask_fbo.use()  # 1: mask (the count bits zeroed with it)
+                ctx.disable(moderngl.DEPTH_TEST)
+                gl_raw.enable_stencil("always", MIRROR_STENCIL_BIT,
+                                      front=("keep", "keep", "replace"))
+                mask_vao.render(moderngl.TRIANGLES, vertices=3 * m.count, first=3 * m.first)
+                gl_raw.disable_stencil()
+                target.reflect_depth_fbo.use()  # 2a: the mirrored scene's depths
+                ctx.enable(moderngl.DEPTH_TEST)
+                view(m, k, sv_prog)
+                gl_raw.enable_stencil("equal", MIRROR_STENCIL_BIT, write_mask=0,
+                                      read_mask=MIRROR_STENCIL_BIT)
+                draw(all_but(m), sv_prog, sv_vao)
+                gl_raw.disable_stencil()
+                target.mask_fbo.use()  # 2b: the mirrored volumes, counted inside the mask
+                count_volumes(m, k, masked=True)
+                view(m, k, sv_prog)  # 2c: lit where the mask is set and the count is 0
+                shaded(target.reflect_light_fbo, all_but(m), MIRROR_STENCIL_BIT,
+                       gl_raw.STENCIL_ALL_BITS)
+                view(program=sv_prog)
+                target.main_depth_fbo.use()  # 3: the mirror at its own depth; mask cleared
+                ctx.depth_func = "1"
+                gl_raw.enable_stencil("equal", MIRROR_STENCIL_BIT, front=("keep", "zero", "zero"),
+                                      read_mask=MIRROR_STENCIL_BIT)
+                draw([(m.first, m.count)], sv_prog, sv_vao)
+                gl_raw.disable_stencil()
+                ctx.depth_func = "<"
+
+        def volume_scene():
+            """4: the unmirrored scene's depth, stencil and lighting passes."""
+            view(program=sv_prog)
+            target.main_depth_fbo.use()
+            ctx.enable(moderngl.DEPTH_TEST)
+            ctx.disable(moderngl.CULL_FACE)
+            sv_prog["lighting"].value = False
+            draw(everything, sv_prog, sv_vao)
+            target.mask_fbo.use()
+            gl_raw.clear_stencil(0)
+            count_volumes(None, None, masked=False)
+            view(program=sv_prog)
+            shaded(target.main_light_fbo, everything, 0, gl_raw.STENCIL_ALL_BITS)
+
+        def volume_mirrors_texture():
+            ctx.disable(moderngl.CULL_FACE)
+            ctx.enable(moderngl.DEPTH_TEST)
+            sv_prog["lighting"].value = False
+            for k, (m, texture) in enumerate(zip(mirrors, textures)):
+                texture.fbo.use()
+                texture.fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+                view(m, k, sv_prog)
+                texture.depth_fbo.use()
+                draw(all_but(m), sv_prog, sv_vao)
+                texture.volume_fbo.use()
+                gl_raw.clear_stencil(0)
+                count_volumes(m, k, masked=False)
+                view(m, k, sv_prog)
+                shaded(texture.light_fbo, all_but(m), 0, gl_raw.STENCIL_ALL_BITS)
+            view(program=sv_prog)
+            target.reflect_fbo.use()
+            target.reflect_fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+
+        def volume_scene_texture():
+            target.main_fbo.use()
+            target.main_fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+            volume_scene()
+
+        def volume_shadow_pass():
+            """The camera's volumes alone (what a shadow pass costs with shadow volumes)."""
+            target.mask_fbo.use()
+            gl_raw.clear_stencil(0)
+            count_volumes(None, None, masked=False)
+
+        shadow_pass = volume_shadow_pass if volumes_mode else map_shadow_pass
+        if volumes_mode and method == "stencil":
+            def reflections():
+                volume_mirrors_stencil()
+
+            def frame():
+                volume_mirrors_stencil()
+                volume_scene()
+        elif volumes_mode:
+            def reflections():
+                volume_mirrors_texture()
+                texture_project()
+
+            def frame():
+                volume_mirrors_texture()
+                volume_scene_texture()
+                texture_project()
+        elif method == "stencil":
             def reflections():
                 stencil_mirrors()
 
@@ -430,6 +686,10 @@ class PlanarReflection(Technique):
             view()
             ctx.disable_direct(GL_CLIP_DISTANCE0)
             ctx.front_face = "ccw"
+            for buffer, volume_vao in volume_vaos:
+                if volume_vao is not None:
+                    volume_vao.release()
+                    buffer.release()
         reflected_primitive, reflected_visibility, reflected_footprint = reflected
         is_mirror_triangle = np.zeros(triangles + 1, bool)
         for m in mirrors:
@@ -438,24 +698,33 @@ class PlanarReflection(Technique):
         reflected_primitive = np.where(shows_mirror, reflected_primitive, -1).astype(np.int32)
         reflected_visibility = np.where(shows_mirror, reflected_visibility, np.nan)
         reflected_footprint = np.where(shows_mirror, reflected_footprint, np.nan)
+        if volumes_mode:  # shadow volumes have no texels
+            footprint = reflected_footprint = None
         total.update(shadow_pass_gpu_ms=shadow_time["technique_gpu_ms"],
                      reflection_passes_gpu_ms=reflection_time["technique_gpu_ms"])
         origin = soup.origin
         diagnostics = {
             "method": method, "clip": clip,
             "clip_method": ("none" if not clip else
-                            "user_clip_plane" if method == "stencil" else "oblique_near_plane"),
+                            "user_clip_plane" if user_clip_method else "oblique_near_plane"),
             "shadows": params["shadows"],
             "reflection_passes": len(mirrors),
             "mirror_pixels": int(np.count_nonzero(shows_mirror)),
             "mirrors": [{"name": m.name, "normal": [float(v) for v in m.plane[:3]],
                          "offset": float(m.plane[3] - m.plane[:3] @ origin),
                          "planarity": m.planarity} for m in mirrors],
-            "map_size": list(prepared.size),
+            "map_size": list(prepared.size) if prepared is not None else None,
         }
+        if volumes_mode:
+            diagnostics.update(
+                volume_method=VOLUME_METHOD, volume_silhouette=VOLUME_SILHOUETTE,
+                projection="infinite_far",
+                volume_triangles=[len(v.vertices) for v in volume_sets])
         return TechniqueResult(visibility=visibility, primitive_id=primitive,
                                texel_footprint_px=footprint, timing=total,
                                diagnostics=diagnostics,
                                reflected_primitive_id=reflected_primitive,
                                reflected_visibility=reflected_visibility.astype(np.float32),
-                               reflected_texel_footprint_px=reflected_footprint.astype(np.float32))
+                               reflected_texel_footprint_px=(
+                                   None if reflected_footprint is None
+                                   else reflected_footprint.astype(np.float32)))

@@ -1,6 +1,8 @@
 """Issue 5's proof: planar reflections by stencil and by texture match the mirror rays of the
 reference in every built-in mirror scene, clipping at the mirror plane is what keeps what
-lies behind it out, shadows show in the mirror, and scenes without mirrors simulate none."""
+lies behind it out, shadows show in the mirror, and scenes without mirrors simulate none.
+Issue 9: shadows from either shadow technique (shadow map or stencil shadow volumes) appear
+in the reflection."""
 
 from __future__ import annotations
 
@@ -22,10 +24,12 @@ from reference.frame import merge_bands, trace_frame
 from reference.parallel import casters_for
 from scenes.errors import SceneError
 from scenes.model import Material
-from tests.helpers import builtin, reference_frame, render
+from tests.helpers import agreement, builtin, reference_frame, render
 
 #: Issue 5: each method's reflected_geometry_mismatch_rate in every built-in mirror scene.
 MAX_MISMATCH = 0.01
+#: Issue 9: the unmirrored scene's visibility agreement with shadows = shadow_volume.
+MIN_SCENE_AGREEMENT = 0.998
 #: Test size of the camera (issue 5: small resolutions suffice).
 SIZE = (160, 120)
 
@@ -106,6 +110,40 @@ def test_each_method_shows_what_the_mirror_rays_hit(ctx, name, method):
     assert result.diagnostics["reflection_passes"] == 1
 
 
+@pytest.mark.parametrize("method", ["stencil", "texture"])
+@pytest.mark.parametrize("name", MIRROR_SCENES)
+def test_shadow_volumes_shadow_the_reflection_at_least_as_well_as_the_map(ctx, name, method):
+    """Issue 9: with shadows = shadow_volume the volumes are counted in the mirrored view, so
+    the reflected shadows agree with the mirror rays' shadow rays at least as well as the
+    shadow map's, the reflected surfaces are those of the other shadow modes, and the scene's
+    own shadows are the shadow_volume technique's."""
+    scene = builtin(name, *SIZE)
+    frame = reference_frame(scene)
+    scored = {}
+    for shadows in ("shadow_map", "shadow_volume"):
+        result = render(ctx, scene, "planar_reflection", method=method, shadows=shadows)
+        values, _, _ = score_reflections(scene, frame, 0, result)
+        scored[shadows] = values, result
+        print(f"{name} {method} {shadows}: reflected agreement "
+              f"{values['reflected_agreement']:.5f}, mismatch "
+              f"{values['reflected_geometry_mismatch_rate']:.4%}, scene agreement "
+              f"{agreement(frame, result):.5f}")
+    values, result = scored["shadow_volume"]
+    assert values["reflected_geometry_mismatch_rate"] <= MAX_MISMATCH
+    assert values["reflected_agreement"] >= scored["shadow_map"][0]["reflected_agreement"]
+    assert agreement(frame, result) >= MIN_SCENE_AGREEMENT
+    lv = frame.mirror.light(0)
+    in_shadow = (frame.mirror.is_mirror & lv.receives & (lv.visibility == 0)
+                 & (result.reflected_primitive_id == frame.mirror.primitive_id))
+    assert in_shadow.sum() > 20  # there are reflected shadows to agree on
+    assert np.mean(result.reflected_visibility[in_shadow] < 0.5) >= 0.95
+    assert result.diagnostics["shadows"] == "shadow_volume"
+    assert result.diagnostics["clip_method"] == "user_clip_plane"
+    assert result.texel_footprint_px is None and result.reflected_texel_footprint_px is None
+    np.testing.assert_array_equal(result.reflected_primitive_id,
+                                  scored["shadow_map"][1].reflected_primitive_id)
+
+
 def test_the_harness_reports_the_leak_without_clipping(tmp_path):
     """Through the runner: clip = true stays within 1 %, clip = false shows the box under the
     floor and the crossing box's lower half in the mirror (more than 1 %)."""
@@ -164,6 +202,12 @@ def test_a_shadow_seen_only_in_the_mirror_is_scored_there(ctx):
     drawn = shadowed & (result.reflected_primitive_id == m.primitive_id)
     # The stripe is a few pixels wide at this size: its edge pixels (aliasing) are many.
     assert np.mean(result.reflected_visibility[drawn] < 0.5) >= 0.8
+
+    for method in ("stencil", "texture"):
+        counted = render(ctx, scene, "planar_reflection", method=method, shadows="shadow_volume")
+        drawn = shadowed & (counted.reflected_primitive_id == m.primitive_id)
+        assert drawn.sum() > 20
+        assert np.mean(counted.reflected_visibility[drawn] < 0.5) >= 0.95
 
     unshadowed = render(ctx, scene, "planar_reflection", method="stencil", shadows="none")
     values_none, _, _ = score_reflections(scene, frame, 0, unshadowed)
@@ -251,11 +295,13 @@ def test_mirror_bounces_are_configurable_and_two_mirrors_reflect_each_other(ctx,
 
     scene = scenes.load_scene(tmp_path / "two_mirrors_1.toml")
     for method in ("stencil", "texture"):
-        result = render(ctx, scene, "planar_reflection", method=method)
-        values, _, _ = score_reflections(scene, frames[1], 0, result)
-        print(method, values["reflected_geometry_mismatch_rate"])
-        assert result.diagnostics["reflection_passes"] == 2
-        assert values["reflected_geometry_mismatch_rate"] <= MAX_MISMATCH
+        for shadows in ("shadow_map", "shadow_volume"):
+            result = render(ctx, scene, "planar_reflection", method=method, shadows=shadows)
+            values, _, _ = score_reflections(scene, frames[1], 0, result)
+            print(method, shadows, values["reflected_geometry_mismatch_rate"],
+                  values["reflected_agreement"])
+            assert result.diagnostics["reflection_passes"] == 2
+            assert values["reflected_geometry_mismatch_rate"] <= MAX_MISMATCH
 
 
 def test_mirror_bounces_must_be_positive(tmp_path):
