@@ -309,6 +309,47 @@ def _timing_rows(case: dict, base_case: dict | None) -> list[dict]:
     return rows
 
 
+#: Ray counters summed per scene in "what was simulated" (per light, counted once).
+SIMULATED_COUNTERS = ("primary_rays", "shadow_rays", "area_light_samples", "reflection_rays",
+                      "reflected_shadow_rays")
+
+
+def simulated(results: dict) -> list[dict]:
+    """Per scene: the effects it simulated and the rays traced for them.
+
+    Primary and reflection rays are per frame (the largest count a case reports); shadow
+    rays and area-light samples are per light (each light counted once).
+    """
+    rows = {}
+    for name, info in results.get("scenes", {}).items():
+        rows[name] = {"scene": name, "effects": info.get("effects", []),
+                      "cache": info.get("reference_cache"), "cases": 0,
+                      "per_light": {}, "per_frame": {}}
+    for case in results["cases"]:
+        row = rows.setdefault(case["scene"], {"scene": case["scene"], "effects": [],
+                                              "cache": None, "cases": 0, "per_light": {},
+                                              "per_frame": {}})
+        row["cases"] += 1
+        counters = case.get("counters", {})
+        for key in SIMULATED_COUNTERS:
+            value = counters.get(key) or 0
+            if key in ("primary_rays", "reflection_rays"):
+                row["per_frame"][key] = max(row["per_frame"].get(key, 0), value)
+            else:
+                slot = row["per_light"].setdefault(case["light"], {})
+                slot[key] = max(slot.get(key, 0), value)
+    out = []
+    for row in rows.values():
+        totals = dict(row["per_frame"])
+        for slot in row["per_light"].values():
+            for key, value in slot.items():
+                totals[key] = totals.get(key, 0) + value
+        out.append({"scene": row["scene"], "effects": row["effects"], "cache": row["cache"],
+                    "cases": row["cases"],
+                    "counters": {k: totals.get(k, 0) for k in SIMULATED_COUNTERS}})
+    return out
+
+
 def _clear(out_dir: Path) -> None:
     """Remove what an earlier report left in ``out_dir`` (only a folder we marked)."""
     if not (out_dir / MARKER).is_file():
@@ -476,11 +517,13 @@ def build_report(run_dir, output=None, baseline=None) -> ReportSummary:
     common = {"metric": default_metric, "results": results, "run_dir": str(run_dir),
               "class_colours": ERROR_CLASS_COLOURS, "baseline": baseline_view,
               "buckets": [(f"e{k}", edge) for k, edge in enumerate(ERROR_BUCKET_EDGES)],
-              "bucket_top": f"e{len(ERROR_BUCKET_EDGES)}", "index_name": index.name}
+              "bucket_top": f"e{len(ERROR_BUCKET_EDGES)}", "index_name": index.name,
+              "scene_effects": {n: i.get("effects", []) for n, i in scenes_info.items()}}
     pages = 0
     index_html = env.get_template("index.html.j2").render(
         root="", columns=columns, overview=overview, groups=list(groups.values()),
-        metrics=metrics, records=records, colours=colours, **common)
+        metrics=metrics, records=records, colours=colours, simulated=simulated(results),
+        counter_names=SIMULATED_COUNTERS, **common)
     index.write_text(index_html, encoding="utf-8")
     pages += 1
 

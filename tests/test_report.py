@@ -7,6 +7,7 @@ nobody has opened in a browser is not tested.
 
 from __future__ import annotations
 
+import json
 import re
 from contextlib import contextmanager
 from pathlib import Path
@@ -14,6 +15,7 @@ from pathlib import Path
 import pytest
 
 from harness import cli
+from reports.html import simulated
 from tests.helpers import cube_scene_toml
 
 CHROMIUM = Path("/usr/bin/chromium")
@@ -89,6 +91,18 @@ def test_folder_is_self_contained(report):
             target = (page.parent / ref).resolve()
             assert target.is_file(), (page, ref)
             assert report.resolve() in target.parents, (page, ref)
+
+
+def test_the_report_lists_what_was_simulated(report, runs):
+    """Issue 5: the report says which effects each scene simulated and what it traced."""
+    results = json.loads((runs / "run" / "results.json").read_text())
+    (row,) = simulated(results)
+    assert row["effects"] == ["hard_shadows"] and row["cases"] == 3
+    assert row["counters"]["primary_rays"] == 96 * 72
+    assert row["counters"]["reflection_rays"] == 0 and row["counters"]["area_light_samples"] == 0
+    index = (report / "index.html").read_text()
+    assert "What was simulated" in index and "<td>hard_shadows</td>" in index
+    assert "Effects this scene simulates: hard_shadows." in (report / "cases" / "0.html").read_text()
 
 
 def test_baseline_differences_are_shown(report):
