@@ -40,11 +40,13 @@ class GPUScene:
         self._programs = {}
         self._targets = {}
 
-    def program(self, name: str):
-        """Shader program ``raster/shaders/<name>.glsl``, compiled once per scene."""
-        if name not in self._programs:
-            self._programs[name] = load_program(self.ctx, name)
-        return self._programs[name]
+    def program(self, name: str, defines: dict | None = None):
+        """Shader program ``raster/shaders/<name>.glsl`` with ``defines``, compiled once
+        per scene."""
+        key = (name, tuple(sorted((defines or {}).items())))
+        if key not in self._programs:
+            self._programs[key] = load_program(self.ctx, name, defines)
+        return self._programs[key]
 
     def target(self, key, make):
         """A render target kept for the scene's lifetime (created by ``make()`` once).

@@ -131,7 +131,8 @@ class LightDepthMap:
             "tile_origin": np.array([(c * res, r * res) for c, r in tiles], np.int32).tobytes(),
         }
         for name, data in values.items():
-            prog[name].write(data)
+            if name in prog:
+                prog[name].write(data)
         scalars = {"resolution": res, "perspective": proj.perspective,
                    "light_near": proj.near, "light_far": proj.far,
                    "texel_world": proj.texel_world, "shadow_map": location}

@@ -143,6 +143,7 @@ def _load_builtin_and_plugins() -> None:
     from . import pcss  # noqa: F401  (registers itself)
     from . import shadow_volume  # noqa: F401  (registers itself)
     from . import planar_reflection  # noqa: F401  (registers itself)
+    from . import vsm  # noqa: F401  (registers itself)
     if not _entry_points_loaded:
         _entry_points_loaded = True
         for ep in metadata.entry_points(group=ENTRY_POINT_GROUP):

@@ -46,7 +46,8 @@ def prepare_shadow_map(gpu_scene, light_index: int, params: dict, camera_prog,
     depth_map.write_uniforms(prog)
     prog["emitter_plane"].value = emitter_plane(light, gpu_scene.soup.origin)
     for name in ("depth_bias", "slope_bias", "normal_offset", "pcf", "pcf_receiver_plane"):
-        prog[name].value = params[name]
+        if name in prog:  # a variant of the shader (vsm) may not read every one
+            prog[name].value = params[name]
     return depth_map
 
 

@@ -47,6 +47,11 @@ uniform float normal_offset;    // texels
 uniform int pcf;                // odd kernel width in texels
 uniform bool pcf_receiver_plane;  // PCF taps compare at the receiver's plane (Isidoro 2006)
 uniform sampler2D shadow_map;   // window-space depth in [0, 1]; 1 = nothing drawn
+#if defined VARIANCE_SHADOW_MAP
+uniform sampler2D moments;      // (E[z], E[z^2]) of the occluders' linear depth, filtered
+uniform float min_variance;     // variance floor, in squared texels at the receiver
+uniform float bleed_reduction;  // light-bleeding reduction threshold in [0, 1)
+#endif
 
 layout(location = 0) out uint out_primitive;
 layout(location = 1) out float out_visibility;
@@ -82,6 +87,21 @@ void main() {
     plane = clamp(plane, vec2(-MAX_SLOPE * texel), vec2(MAX_SLOPE * texel));
     if (!pcf_receiver_plane) plane = vec2(0.0);
 
+#if defined VARIANCE_SHADOW_MAP
+    // Variance shadow map (Donnelly and Lauritzen 2006): the filtered moments (E[z], E[z^2])
+    // of the occluders' linear depth bound the lit share by Chebyshev's inequality.
+    vec2 tile = vec2(tile_origin[face]);
+    vec2 texel_uv = clamp(tc, vec2(0.5), vec2(float(resolution) - 0.5)) + tile;
+    vec2 m = texture(moments, texel_uv / vec2(textureSize(moments, 0))).rg;
+    float visibility = 1.0;
+    if (z_receiver > m.x) {
+        float variance = max(m.y - m.x * m.x, min_variance * texel * texel);
+        float d = z_receiver - m.x;
+        float p_max = variance / (variance + d * d);
+        // Light-bleeding reduction: shares below the threshold count as shadow.
+        visibility = clamp((p_max - bleed_reduction) / (1.0 - bleed_reduction), 0.0, 1.0);
+    }
+#else
     ivec2 centre = ivec2(floor(tc));
     int r = pcf / 2;
     float lit = 0.0;
@@ -95,6 +115,7 @@ void main() {
         }
     }
     float visibility = lit / float(pcf * pcf);
+#endif
 
     bool receives = n_dot_l > 0.0;
     if (light_type == SPOT) receives = receives && dot(-to_light, spot_axis) >= spot_cos;

@@ -1,0 +1,156 @@
+"""The ``vsm`` technique: variance shadow maps (Donnelly and Lauritzen 2006).
+
+The light's map stores the first two moments of the occluders' linear depth,
+``(z, z^2)``, in an RG32F atlas (the same projections and tiles as ``shadow_map``:
+orthographic, perspective or a cube map). A separable box filter of ``blur`` texels then
+averages them inside each tile, so the map can be filtered like a colour texture. Per
+pixel, Chebyshev's one-sided inequality bounds the share of the filter that is lit:
+
+    p_max = var / (var + (z_receiver - mean)^2),  var = max(E[z^2] - E[z]^2, floor)
+
+for receivers behind the mean occluder (1 otherwise). ``bleed_reduction`` maps shares below
+it to shadow and rescales the rest, against VSM's light bleeding where two occluders
+overlap at very different depths. The receiver's depth has the same ``depth_bias``,
+``slope_bias`` and ``normal_offset`` as ``shadow_map``; the camera pass is
+``shadow_map.glsl`` compiled with ``VARIANCE_SHADOW_MAP``.
+
+Area lights are projected from their centre (like ``shadow_map``), so on soft scenes the
+blur is the only softening: a fixed width in texels, not a penumbra estimate.
+"""
+
+from __future__ import annotations
+
+import moderngl
+import numpy as np
+
+from .gpu_scene import LIGHT_TYPE_CODES, gl_matrix
+from .light_depth import point_proxy, time_passes
+from .registry import Param, Technique, TechniqueError, TechniqueResult, register
+from .shadow_map import ShadowMap, prepare_shadow_map
+
+#: Texture units: the (unused) depth map of the shared setup, and the moments.
+MOMENTS_UNIT = 1
+#: Moments of an empty texel: an occluder this many far distances away, so nothing is behind it.
+EMPTY_DEPTH_FARS = 2.0
+
+
+class _MomentTargets:
+    """Two RG32F atlases (moments and blur scratch), with a depth buffer for the first."""
+
+    def __init__(self, ctx, size):
+        self.moments = ctx.texture(size, 2, dtype="f4")
+        self.scratch = ctx.texture(size, 2, dtype="f4")
+        for texture in (self.moments, self.scratch):
+            texture.filter = (moderngl.LINEAR, moderngl.LINEAR)
+            texture.repeat_x = texture.repeat_y = False
+        self.depth = ctx.depth_renderbuffer(size)
+        self.fbo = ctx.framebuffer([self.moments], self.depth)
+        self.scratch_fbo = ctx.framebuffer([self.scratch])
+        self.moments_fbo = ctx.framebuffer([self.moments])
+
+    def release(self):
+        for obj in (self.fbo, self.scratch_fbo, self.moments_fbo, self.moments, self.scratch,
+                    self.depth):
+            obj.release()
+
+
+@register
+class VarianceShadowMap(Technique):
+    name = "vsm"
+    effects = ("hard_shadows", "soft_shadows")
+    summary = ("Variance shadow maps: filtered depth moments and Chebyshev's bound "
+               "(orthographic, perspective or cube map, like shadow_map)")
+    params = (
+        Param("resolution", int, 1024, "texels per side (per cube face)", minimum=16),
+        Param("blur", int, 5, "odd box-filter width in texels over the moments", minimum=1,
+              odd=True),
+        Param("min_variance", float, 0.01, "variance floor, in squared texels at the receiver",
+              minimum=0.0),
+        Param("bleed_reduction", float, 0.2, "light-bleeding reduction threshold in [0, 1)",
+              minimum=0.0),
+        Param("depth_bias", float, 0.0, "constant bias, scene units", minimum=0.0),
+        Param("slope_bias", float, 0.5, "scale of the receiver's depth slope across a texel",
+              minimum=0.0),
+        Param("normal_offset", float, 0.5, "lookup offset along the normal, texels", minimum=0.0),
+        Param("camera_depth", str, "depth24", "camera pass depth buffer",
+              choices=("depth24", "reversed_z")),
+    )
+
+    def render(self, ctx, gpu_scene, light_index: int, params: dict,
+               repetitions: int) -> TechniqueResult:
+        light = point_proxy(gpu_scene.scene.lights[light_index])
+        if light.type not in LIGHT_TYPE_CODES:
+            raise TechniqueError(f"technique vsm: light {light_index} is an {light.type} light")
+        if params["bleed_reduction"] >= 1.0:
+            raise TechniqueError(f"technique vsm: parameter bleed_reduction: "
+                                 f"{params['bleed_reduction']} must be below 1")
+        camera_prog = gpu_scene.program("shadow_map", {"VARIANCE_SHADOW_MAP": 1})
+        map_params = ShadowMap.resolve_params({
+            k: params[k] for k in ("resolution", "depth_bias", "slope_bias", "normal_offset",
+                                   "camera_depth")})
+        depth_map = prepare_shadow_map(gpu_scene, light_index, map_params, camera_prog,
+                                       technique=self.name)
+        camera_prog["moments"].value = MOMENTS_UNIT
+        camera_prog["min_variance"].value = params["min_variance"]
+        camera_prog["bleed_reduction"].value = params["bleed_reduction"]
+        targets = gpu_scene.target(("vsm", depth_map.size),
+                                   lambda: _MomentTargets(ctx, depth_map.size))
+        moments_prog = gpu_scene.program("vsm_moments")
+        blur_prog = gpu_scene.program("vsm_blur")
+        corners = gpu_scene.target(("vsm", "triangle"), lambda: _FullScreenTriangle(ctx, blur_prog))
+        target = gpu_scene.camera_target(params["camera_depth"])
+        proj, res = depth_map.projection, params["resolution"]
+        empty = EMPTY_DEPTH_FARS * proj.far
+
+        def shadow_pass():
+            targets.fbo.use()
+            targets.fbo.clear(empty, empty * empty, 0.0, 0.0, depth=1.0)
+            ctx.enable(moderngl.DEPTH_TEST)
+            ctx.disable(moderngl.CULL_FACE)
+            vao = gpu_scene.vao(moments_prog, casters_only=True)
+            moments_prog["light_proj"].write(gl_matrix(proj.projection))
+            for (col, row), view in zip(proj.tiles, proj.views):
+                targets.fbo.viewport = (col * res, row * res, res, res)
+                moments_prog["light_view"].write(gl_matrix(view))
+                vao.render(moderngl.TRIANGLES, vertices=gpu_scene.caster_vertex_count)
+            if params["blur"] > 1:
+                ctx.disable(moderngl.DEPTH_TEST)
+                blur_prog["radius"].value = params["blur"] // 2
+                blur_prog["resolution"].value = res
+                blur_prog["source"].value = 0
+                for source, fbo, step in ((targets.moments, targets.scratch_fbo, (1, 0)),
+                                          (targets.scratch, targets.moments_fbo, (0, 1))):
+                    fbo.use()
+                    fbo.viewport = (0, 0, *depth_map.size)
+                    source.use(location=0)
+                    blur_prog["step_dir"].value = step
+                    corners.render()
+
+        def camera_pass():
+            target.begin()
+            targets.moments.use(location=MOMENTS_UNIT)
+            gpu_scene.vao(camera_prog).render(moderngl.TRIANGLES)
+            target.end()
+
+        total = time_passes(ctx, shadow_pass, camera_pass, repetitions)
+        primitive, visibility, footprint = target.read()
+        diagnostics = {**depth_map.diagnostics(), "moments_format": "rg32f",
+                       "blur_texels": params["blur"]}
+        return TechniqueResult(visibility=visibility, primitive_id=primitive,
+                               texel_footprint_px=footprint, timing=total,
+                               diagnostics=diagnostics)
+
+
+class _FullScreenTriangle:
+    """One triangle covering the viewport, for the blur passes."""
+
+    def __init__(self, ctx, program):
+        self.buffer = ctx.buffer(np.array([[-1, -1], [3, -1], [-1, 3]], np.float32).tobytes())
+        self.vao = ctx.vertex_array(program, [(self.buffer, "2f", "in_corner")])
+
+    def render(self):
+        self.vao.render(moderngl.TRIANGLES)
+
+    def release(self):
+        self.vao.release()
+        self.buffer.release()
