@@ -13,6 +13,7 @@ from datetime import datetime
 from pathlib import Path
 
 from raster.context import GLUnavailableError
+from reference.embree import EmbreeUnavailableError
 from scenes.errors import UserError
 
 EXIT_OK, EXIT_REGRESSION, EXIT_USAGE, EXIT_ENVIRONMENT = 0, 1, 2, 3
@@ -40,6 +41,15 @@ def _add_out_argument(parser) -> None:
 
 def _default_out(out: Path | None) -> Path:
     return out or Path("shadowproof-out") / datetime.now().strftime("%Y%m%d-%H%M%S")
+
+
+def _check_writable_dir(flag: str, path: Path) -> None:
+    """Fail before any work if ``path`` cannot become a directory (nothing is created)."""
+    for parent in [path, *path.parents]:
+        if parent.exists():
+            if not parent.is_dir():
+                raise UsageError(f"{flag}: {path}: {parent} is a file, not a directory")
+            return
 
 
 def _add_cache_argument(parser) -> None:
@@ -157,6 +167,7 @@ class Run(Command):
             raise UsageError(f"--reference-stderr: {args.reference_stderr} is not in [0, 1)")
         plan = make_plan(args.targets, args.technique)
         out = _default_out(args.out)
+        _check_writable_dir("-o/--out", out)
         reporter = progress.RunProgress(sys.stderr)
         try:
             results = runner.run(plan, out, jobs=args.jobs, cache_dir=args.cache_dir,
@@ -211,6 +222,9 @@ class Gate(Command):
                                  "--update-baseline writes a baseline file (e.g. baseline.json)")
             if args.baseline.exists():
                 old = gate.load_run_or_baseline(args.baseline)
+                if old.get("kind") != gate.BASELINE_KIND:
+                    raise UsageError(f"--baseline: {args.baseline} is a run's results, not a "
+                                     "baseline file; --update-baseline will not overwrite it")
                 print(gate.format_table(gate.compare(
                     old, run, tolerances, match=args.match, baseline_source=str(args.baseline),
                     run_source=str(args.run_dir))))
@@ -386,9 +400,15 @@ def main(argv=None) -> int:
     except UserError as exc:
         print(f"shadowproof: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
-    except GLUnavailableError as exc:
+    except (GLUnavailableError, EmbreeUnavailableError) as exc:
         print(f"shadowproof: error: {exc}", file=sys.stderr)
         return EXIT_ENVIRONMENT
+    except OSError as exc:
+        # A path the user named cannot be written or read (never exit 1: that is the
+        # gate's "regression").
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"shadowproof: error: {where}{exc.strerror or exc}", file=sys.stderr)
+        return EXIT_USAGE
     except KeyboardInterrupt:
         print("shadowproof: interrupted; nothing half-written was left (results.json is "
               "written only when a run completes; traced references stay cached)",

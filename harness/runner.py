@@ -27,8 +27,10 @@ import scenes
 from raster import registry
 from raster.context import describe, get_context
 from raster.gpu_scene import GPUScene
+from scenes.errors import UserError
 from scenes.transform import transformed
 from reference import Reference, ReferenceCache, make_pool
+from reference.embree import require_embree
 
 from . import images, metrics, reflection, soft
 from .results import SCHEMA_VERSION, write_results
@@ -171,8 +173,11 @@ def case_artifacts(scene_name: str, light: int, config: TechniqueConfig) -> dict
 def write_case_images(out: Path, frame, light: int, artifacts: dict,
                       technique_visibility: np.ndarray, error_image: np.ndarray) -> None:
     """Write a case's images; reference images only once per run (they are shared)."""
-    shared = {"reference_position": frame.position.astype(np.float32),
-              "reference_visibility": frame.lights[light].visibility}
+    shared = {"reference_position": frame.position.astype(np.float32)}
+    if frame.lights[light] is not None:
+        shared["reference_visibility"] = frame.lights[light].visibility
+    else:  # the scene does not simulate this light's shadows (reflection cases only)
+        artifacts.pop("reference_visibility")
     for key, image in shared.items():
         if not (out / artifacts[key]).exists():
             images.write_exr(out / artifacts[key], image)
@@ -196,11 +201,12 @@ def case_record(scene, frame, light: int, config: TechniqueConfig, effect: str, 
         "params": config.params,
         "metrics": values,
         "timing": {**timing, "reference_ms": frame.reference_ms},
-        "counters": {"primary_rays": frame.primary_rays, "shadow_rays": lv.shadow_rays,
+        "counters": {"primary_rays": frame.primary_rays,
+                     "shadow_rays": lv.shadow_rays if lv is not None else 0,
                      "reflection_rays": frame.reflection_rays,
                      "reflected_shadow_rays": frame.mirror.shadow_rays if frame.mirror else 0,
                      "reflection_passes": int(diagnostics.get("reflection_passes", 0)),
-                     "area_light_samples": getattr(lv, "area_light_samples", 0)},
+                     "area_light_samples": getattr(lv, "area_light_samples", 0) or 0},
         "diagnostics": {**diagnostics, "reference_cache": frame.cache.get("status")},
         "artifacts": artifacts,
     }
@@ -317,6 +323,14 @@ def run(plan: Plan, out_dir: Path, *, jobs: int = 1, cache_dir: Path | None = No
     progress = progress or (lambda kind, payload: None)
     loaded = {t: load_target(t, allow_outside, offset, scale)  # fail early, before any work
               for t in plan.scene_targets}
+    seen = {}
+    for target, scene in loaded.items():
+        if scene.name in seen:
+            raise UserError(f"{target}: name: {scene.name!r} is also the name of "
+                            f"{seen[scene.name]}; scenes in one run need distinct names "
+                            "(case ids and artifact folders are named after them)")
+        seen[scene.name] = target
+    require_embree()
     env = environment()
     with tempfile.TemporaryDirectory(prefix="shadowproof-cache-") as scratch:
         cache_root = Path(cache_dir) if use_cache and cache_dir else None
@@ -346,7 +360,12 @@ def run(plan: Plan, out_dir: Path, *, jobs: int = 1, cache_dir: Path | None = No
         cases = []
         executor = _make_executor(jobs)
         try:
-            futures = [executor.submit(run_case, task) for task in tasks]
+            if isinstance(executor, InlineExecutor):
+                # One case at a time, so each reports as it finishes and a failure stops
+                # the run at once.
+                futures = (executor.submit(run_case, task) for task in tasks)
+            else:
+                futures = [executor.submit(run_case, task) for task in tasks]
             for future in futures:
                 record = future.result()
                 record["diagnostics"]["reference_cache"] = statuses[record["scene"]]

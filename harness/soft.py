@@ -96,8 +96,10 @@ def _validated(inp: SoftShadowInputs):
 def _masked_ssim(v, r, s_mask) -> float | None:
     """Mean SSIM of ``r`` against ``v`` over ``s_mask`` (7x7 windows, data range 1).
 
-    Pixels outside ``S`` carry the reference's value in both images, so a window that
-    straddles the edge of ``S`` compares only its scored part.
+    The SSIM map is averaged over ``S`` only. Pixels outside ``S`` carry the reference's
+    value in both images, so where a window straddles the edge of ``S`` they count as
+    agreeing: the closer ``S`` hugs thin features, the more a window leans on them (a
+    narrow strip of ``S`` scores higher than the same errors over a wide area).
     """
     if not s_mask.any() or min(v.shape) < 7:
         return None

@@ -166,13 +166,24 @@ class CameraTarget:
             obj.release()
 
 
+_timer_queries: dict = {}
+
+
+def _timer_query(ctx):
+    """One timer query per context, reused: moderngl cannot release queries."""
+    key = id(ctx)
+    if key not in _timer_queries:
+        _timer_queries[key] = ctx.query(time=True)
+    return _timer_queries[key]
+
+
 def timed(ctx, draw, repetitions: int) -> dict:
     """Run ``draw`` ``repetitions`` times, timing each with a GL timer query and the wall clock.
 
     Returns medians and spreads in milliseconds. ``draw`` must not read anything back.
     """
     gpu, cpu = [], []
-    query = ctx.query(time=True)
+    query = _timer_query(ctx)
     for _ in range(repetitions):
         ctx.finish()
         start = time.perf_counter()

@@ -26,7 +26,7 @@ from .mirror import MirrorReflection
 #: Bump when the reference's output changes for the same scene (new offsets, new fields).
 #: 2: area lights traced (soft records), soft settings in the key.
 #: 3: mirror rays (planar reflections) stored with the frame.
-REFERENCE_VERSION = 3
+REFERENCE_VERSION = 4
 
 _LIGHT_FIELDS = ("visibility", "receives", "occluder_distance", "occluder_primitive")
 _SOFT_FIELDS = ("visibility", "stderr", "samples", "receives")

@@ -17,9 +17,24 @@ from concurrent.futures import ProcessPoolExecutor
 import numpy as np
 
 
+class EmbreeUnavailableError(RuntimeError):
+    """embreex cannot be imported: the CLI reports this with exit code 3."""
+
+
+def require_embree():
+    """Import embreex, or raise :class:`EmbreeUnavailableError` saying what to install."""
+    try:
+        from embreex import rtcore_scene
+        from embreex.mesh_construction import TriangleMesh
+    except ImportError as exc:
+        raise EmbreeUnavailableError(
+            f"Embree is unavailable ({exc}); install it with `pip install embreex` "
+            "(wheels for Linux, macOS and Windows on x86-64)") from None
+    return rtcore_scene, TriangleMesh
+
+
 def _build(triangles: np.ndarray):
-    from embreex import rtcore_scene
-    from embreex.mesh_construction import TriangleMesh
+    rtcore_scene, TriangleMesh = require_embree()
 
     scene = rtcore_scene.EmbreeScene()
     TriangleMesh(scene, np.ascontiguousarray(triangles, dtype=np.float32))

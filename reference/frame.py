@@ -208,7 +208,8 @@ def trace_frame(scene: Scene, caster_all: RayCaster, caster_shadow: RayCaster,
                           if "soft_shadows" in scene.effects else None)
             continue
         lights.append(_trace_hard_light(light, points, normals, magnitude, hit,
-                                        caster_shadow, soup.origin, (h, w)))
+                                        caster_shadow, soup.origin, (h, w))
+                      if "hard_shadows" in scene.effects else None)  # only what is called for
     mirror = None
     if "planar_reflections" in scene.effects:  # only what the scene calls for
         from .mirror import trace_mirrors  # imports this module: import when needed

@@ -440,9 +440,12 @@ def build_report(run_dir, output=None, baseline=None) -> ReportSummary:
     for n, case in enumerate(cases):
         arts = case["artifacts"]
         key = (case["scene"], case["light"], case.get("effect", "hard_shadows"))
-        ref_png, size = images.visibility(arts["reference_visibility"],
+        # Reflection cases compare what the mirrors show: the reflected visibility.
+        shown = ("reflected_visibility" if "reference_reflected_visibility" in arts
+                 else "visibility")
+        ref_png, size = images.visibility(arts[f"reference_{shown}"],
                                           f"s{groups[key]['index']}-reference")
-        tech_png, _ = images.visibility(arts["technique_visibility"], f"c{n}-technique")
+        tech_png, _ = images.visibility(arts[f"technique_{shown}"], f"c{n}-technique")
         err_png = images.copy(arts["error_classes"], f"c{n}-errors")
         base_case = base_by_id.get(case["id"])
         base_png = None

@@ -89,6 +89,8 @@ class _Interval:
 
 _POSITIVE = _Interval(0.0)
 _NON_NEGATIVE = _Interval(0.0, low_open=False)
+#: Largest seed: seeds are hashed as 64-bit integers (and TOML integers are signed 64-bit).
+MAX_SEED = 2 ** 63 - 1
 _UNIT = _Interval(0.0, 1.0, low_open=False, high_open=False)
 
 
@@ -240,6 +242,14 @@ def _integer(src, key, value, interval: _Interval) -> int:
     if isinstance(value, bool) or not isinstance(value, int) or value not in interval:
         raise src.error(key, f"got {_show(value)}; expected an integer {interval}")
     return value
+
+
+def _seed(src, value) -> int:
+    seed = _integer(src, "reference.seed", value, _NON_NEGATIVE)
+    if seed > MAX_SEED:
+        raise src.error("reference.seed", f"got {seed}; expected an integer >= 0 and "
+                        "<= 2^63 - 1")
+    return seed
 
 
 def _bool(src, key, value) -> bool:
@@ -615,7 +625,7 @@ def _reference(src, value) -> ReferenceSettings:
     return ReferenceSettings(
         samples=(_integer(src, "reference.samples", t["samples"], _POSITIVE)
                  if "samples" in t else None),
-        seed=_integer(src, "reference.seed", t.get("seed", 0), _NON_NEGATIVE),
+        seed=_seed(src, t.get("seed", 0)),
         target_stderr=(_number(src, "reference.target_stderr", t["target_stderr"],
                                _Interval(0.0, 1.0)) if "target_stderr" in t else None),
         mirror_bounces=_integer(src, "reference.mirror_bounces", t.get("mirror_bounces", 1),

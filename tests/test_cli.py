@@ -153,3 +153,58 @@ def test_console_script_runs_without_traceback(tmp_path):
                           capture_output=True, text=True, cwd=Path(__file__).parents[1])
     assert proc.returncode == 2
     assert proc.stderr.startswith("shadowproof: error: ") and "Traceback" not in proc.stderr
+
+
+def test_two_scenes_with_one_name_are_refused(capsys, tmp_path, scene_file):
+    other = tmp_path / "copy" / "small_box.toml"
+    other.parent.mkdir()
+    other.write_text(SMALL_SCENE.replace("[3.2, -3.6, 2.4]", "[3.0, -3.0, 2.0]"))
+    code, _, err = _run(capsys, "run", scene_file, other, "-o", tmp_path / "o")
+    assert code == 2 and "'small_box' is also the name of" in err and str(other) in err
+    assert not (tmp_path / "o").exists()
+
+
+def test_an_output_path_under_a_file_is_refused_before_any_work(capsys, tmp_path, scene_file):
+    blocker = tmp_path / "a_file"
+    blocker.write_text("")
+    code, _, err = _run(capsys, "run", scene_file, "-o", blocker / "out")
+    assert code == 2 and "is a file, not a directory" in err and "Traceback" not in err
+
+
+def test_missing_embree_exits_3_with_what_to_install(capsys, tmp_path, scene_file, monkeypatch):
+    import sys as _sys
+
+    monkeypatch.setitem(_sys.modules, "embreex", None)  # import embreex now fails
+    code, _, err = _run(capsys, "run", scene_file, "-o", tmp_path / "o")
+    assert code == 3 and "pip install embreex" in err and "Traceback" not in err
+
+
+def test_each_case_reports_as_it_finishes(tmp_path, scene_file, monkeypatch):
+    """--jobs 1 runs one case at a time: each progress line comes before the next case."""
+    from harness import runner
+    from harness.suite import make_plan
+
+    events, real = [], runner.run_case
+
+    def traced(task):
+        events.append("start")
+        return real(task)
+
+    monkeypatch.setattr(runner, "run_case", traced)
+    plan = make_plan([str(scene_file)], ["shadow_map:resolution=64"])
+    runner.run(plan, tmp_path / "o", repetitions=1,
+               progress=lambda kind, payload: events.append(kind) if kind == "case" else None)
+    assert events == ["start", "case", "start", "case"]
+
+
+def test_effects_decide_what_is_traced(capsys, tmp_path):
+    """A scene that lists no hard_shadows traces no shadow rays for its hard lights."""
+    path = tmp_path / "listed.toml"
+    path.write_text(SMALL_SCENE.replace('description = "test"',
+                                        'description = "test"\neffects = []'))
+    from reference import Reference
+    import scenes
+
+    frame = Reference(cache=None).frame(scenes.load_scene(path))
+    assert frame.shadow_rays == 0 and all(lv is None for lv in frame.lights)
+    assert frame.reflection_rays == 0

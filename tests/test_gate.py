@@ -234,3 +234,11 @@ def test_reflected_metrics_inherit_direction_and_scene_overrides_apply():
     assert tol.for_metric("s", "scored_pixels") is None
     assert not gate.compare(_results({}, {}), _results({}, {}, acne=0.3), tol).regression
     assert gate.compare(_results({}, {}), _results({}, {}, acne=0.3)).regression
+
+
+def test_update_baseline_will_not_overwrite_a_runs_results(capsys, runs):
+    results = runs / "base" / "results.json"
+    before = results.read_text()
+    code, _, err = _gate(capsys, runs / "nobias", "--baseline", results, "--update-baseline")
+    assert code == cli.EXIT_USAGE and "not a baseline file" in err
+    assert results.read_text() == before
