@@ -147,6 +147,12 @@ class CameraTarget:
             gl_raw.set_zero_to_one_depth(False)
             self.ctx.depth_func = "<"
 
+    def draw(self, vao) -> None:
+        """A camera pass into this target: :meth:`begin`, render ``vao``, :meth:`end`."""
+        self.begin()
+        vao.render(moderngl.TRIANGLES)
+        self.end()
+
     def read(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(primitive_id, visibility, footprint)``, (H, W) each, row 0 on top.
 

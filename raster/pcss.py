@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import math
 
-import moderngl
 import numpy as np
 
 from .gpu_scene import gl_matrix
@@ -103,10 +102,8 @@ class PCSS(Technique):
         self._set_uniforms(camera_prog, gpu_scene, area, depth_map, params, radius)
 
         def camera_pass():
-            target.begin()
             depth_map.use(location=0)
-            gpu_scene.vao(camera_prog).render(moderngl.TRIANGLES)
-            target.end()
+            target.draw(gpu_scene.vao(camera_prog))
 
         total = time_passes(ctx, depth_map.render, camera_pass, repetitions)
         primitive, visibility, footprint = target.read()

@@ -256,6 +256,14 @@ class _ReflectionTarget:
         for fbo in (self.mask_fbo, self.main_light_fbo, self.reflect_light_fbo):
             fbo.depth_mask = False
 
+    def clear(self):
+        """Clear both sets of attachments, the shared depth and the stencil; leaves
+        ``reflect_fbo`` bound."""
+        for fbo in (self.main_fbo, self.reflect_fbo):
+            fbo.use()
+            fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+        gl_raw.clear_stencil(0)
+
     def read(self):
         """``(visible, reflected)``: each ``(primitive_id, visibility, footprint)``, row 0 on
         top, primitive ID -1 where nothing was drawn."""
@@ -411,11 +419,7 @@ class PlanarReflection(Technique):
         mask_vao = gpu_scene.vao(depth_prog)
 
         def stencil_mirrors():
-            target.main_fbo.use()
-            target.main_fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
-            target.reflect_fbo.use()
-            target.reflect_fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
-            gl_raw.clear_stencil(0)
+            target.clear()
             prepared.use(location=0)
             ctx.disable(moderngl.CULL_FACE)
             depth_prog["light_view_proj"].write(gl_matrix(view_proj))
@@ -560,11 +564,7 @@ class PlanarReflection(Technique):
                 ctx.depth_func = "<"
 
         def volume_mirrors_stencil():
-            target.main_fbo.use()
-            target.main_fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
-            target.reflect_fbo.use()
-            target.reflect_fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
-            gl_raw.clear_stencil(0)
+            target.clear()
             ctx.disable(moderngl.CULL_FACE)
             depth_prog["light_view_proj"].write(gl_matrix(view_proj))
             sv_prog["lighting"].value = False

@@ -20,8 +20,6 @@ nothing.
 
 from __future__ import annotations
 
-import moderngl
-
 from .gpu_scene import LIGHT_TYPE_CODES, gl_matrix, set_light_uniforms
 from .light_depth import LightDepthMap, emitter_plane, point_proxy, time_passes
 from .registry import Param, Technique, TechniqueError, TechniqueResult, register
@@ -87,10 +85,8 @@ class ShadowMap(Technique):
         depth_map = prepare_shadow_map(gpu_scene, light_index, params, camera_prog)
 
         def camera_pass():
-            target.begin()
             depth_map.use(location=0)
-            gpu_scene.vao(camera_prog).render(moderngl.TRIANGLES)
-            target.end()
+            target.draw(gpu_scene.vao(camera_prog))
 
         total = time_passes(ctx, depth_map.render, camera_pass, repetitions)
         fill = depth_map.fill_fragments()  # shadow-pass fragments that passed the depth test

@@ -127,10 +127,8 @@ class VarianceShadowMap(Technique):
                     corners.render()
 
         def camera_pass():
-            target.begin()
             targets.moments.use(location=MOMENTS_UNIT)
-            gpu_scene.vao(camera_prog).render(moderngl.TRIANGLES)
-            target.end()
+            target.draw(gpu_scene.vao(camera_prog))
 
         total = time_passes(ctx, shadow_pass, camera_pass, repetitions)
         primitive, visibility, footprint = target.read()
