@@ -48,10 +48,10 @@ import time
 
 import numpy as np
 
-import scenes
-from reference import Reference, make_pool
-from reference import embree, parallel
-from reference.frame import offset_origins, receives_light
+from shadowproof import scenes
+from shadowproof.reference import Reference, make_pool
+from shadowproof.reference import embree, parallel
+from shadowproof.reference.frame import offset_origins, receives_light
 
 #: The scene measured: the largest built-in mesh with a single hard light.
 SCENE = "mesh_on_plane"

@@ -36,8 +36,8 @@ from pathlib import Path
 
 import numpy as np
 
-from harness import images, runner
-from harness.suite import make_plan
+from shadowproof.harness import images, runner
+from shadowproof.harness.suite import make_plan
 
 ROOT = Path(__file__).resolve().parent.parent
 SUITE = ROOT / "scenes" / "suites" / "reflections.toml"

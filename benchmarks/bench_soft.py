@@ -31,13 +31,13 @@ import time
 
 import numpy as np
 
-import scenes
-from harness import soft
-from raster import registry
-from raster.context import describe, get_context
-from raster.gpu_scene import GPUScene
-from reference import Reference
-from reference.area import DEFAULT_TARGET_STDERR, uniform_error_curve
+from shadowproof import scenes
+from shadowproof.harness import soft
+from shadowproof.raster import registry
+from shadowproof.raster.context import describe, get_context
+from shadowproof.raster.gpu_scene import GPUScene
+from shadowproof.reference import Reference
+from shadowproof.reference.area import DEFAULT_TARGET_STDERR, uniform_error_curve
 
 SOFT_SCENES = ("soft_wide_penumbra", "soft_contact", "soft_sphere_light")
 TECHNIQUES = (("shadow_map (hard)", "shadow_map", {"resolution": 1024}),

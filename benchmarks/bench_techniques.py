@@ -37,11 +37,11 @@ from __future__ import annotations
 import argparse
 import tempfile
 
-from harness import runner
-from harness.suite import TechniqueConfig, expand_sweep
-from raster.context import describe, get_context
-from raster.registry import TechniqueError
-from reference import ReferenceCache
+from shadowproof.harness import runner
+from shadowproof.harness.suite import TechniqueConfig, expand_sweep
+from shadowproof.raster.context import describe, get_context
+from shadowproof.raster.technique import TechniqueError
+from shadowproof.reference import ReferenceCache
 
 #: The configuration every ratio is taken against: the technique's default resolution, no PCF.
 BASELINE = {"resolution": 2048, "pcf": 1}

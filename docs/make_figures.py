@@ -25,8 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
-from harness import images, runner
-from harness.suite import make_plan
+from shadowproof.harness import images, runner
+from shadowproof.harness.suite import make_plan
 
 IMAGES_DIR = Path(__file__).resolve().parent / "images"
 

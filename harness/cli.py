@@ -12,9 +12,9 @@ import sys
 from datetime import datetime
 from pathlib import Path
 
-from raster.context import GLUnavailableError
-from reference.embree import EmbreeUnavailableError
-from scenes.errors import UserError
+from shadowproof.raster.context import GLUnavailableError
+from shadowproof.reference.embree import EmbreeUnavailableError
+from shadowproof.scenes.errors import UserError
 
 EXIT_OK, EXIT_REGRESSION, EXIT_USAGE, EXIT_ENVIRONMENT = 0, 1, 2, 3
 
@@ -89,8 +89,8 @@ class Scenes(Command):
     help = "list the built-in scenes and suites"
 
     def run(self, args) -> int:
-        import scenes
-        from harness.suite import builtin_suite_names
+        from shadowproof import scenes
+        from shadowproof.harness.suite import builtin_suite_names
 
         for name in scenes.builtin_scene_names():
             scene = scenes.load_builtin(name)
@@ -105,7 +105,7 @@ class Techniques(Command):
     help = "list the techniques, their effects, parameters and defaults"
 
     def run(self, args) -> int:
-        from raster import registry
+        from shadowproof.raster import registry
 
         for name, cls in registry.techniques().items():
             print(f"{name}  (effects: {', '.join(cls.effects)})")
@@ -124,7 +124,7 @@ class Run(Command):
 
     @staticmethod
     def add_arguments(parser):
-        from harness.runner import DEFAULT_REPETITIONS
+        from shadowproof.harness.runner import DEFAULT_REPETITIONS
 
         parser.add_argument("targets", nargs="*", metavar="TARGET",
                             help="built-in scene or suite name, scene .toml or suite .toml "
@@ -151,8 +151,8 @@ class Run(Command):
                                  "adaptive reference (default: 0.01)")
 
     def run(self, args) -> int:
-        from harness import progress, runner
-        from harness.suite import make_plan
+        from shadowproof.harness import progress, runner
+        from shadowproof.harness.suite import make_plan
 
         if args.jobs < 1:
             raise UsageError(f"--jobs: {args.jobs} is not a positive number of processes")
@@ -190,7 +190,7 @@ class Gate(Command):
 
     @staticmethod
     def add_arguments(parser):
-        from harness.gate import MATCH_MODES
+        from shadowproof.harness.gate import MATCH_MODES
 
         parser.add_argument("run_dir", type=Path, metavar="RUN_DIR",
                             help="the run to gate (a directory or its results.json)")
@@ -212,7 +212,7 @@ class Gate(Command):
                             help="list unchanged metrics and timings too")
 
     def run(self, args) -> int:
-        from harness import gate
+        from shadowproof.harness import gate
 
         tolerances = gate.load_tolerances(args.tolerances) if args.tolerances else gate.Tolerances()
         run = gate.load_run_or_baseline(args.run_dir)
@@ -259,9 +259,9 @@ class Score(Command):
         _add_scene_arguments(parser)
 
     def run(self, args) -> int:
-        import scenes
-        from harness import external
-        from reference import Reference, ReferenceCache
+        from shadowproof import scenes
+        from shadowproof.harness import external
+        from shadowproof.reference import Reference, ReferenceCache
 
         scene = scenes.resolve_scene(args.scene, allow_outside=args.allow_outside_paths)
         external.check_light(scene, args.light)
@@ -291,8 +291,8 @@ class Export(Command):
         _add_scene_arguments(parser)
 
     def run(self, args) -> int:
-        import scenes
-        from harness.export import export_scene
+        from shadowproof import scenes
+        from shadowproof.harness.export import export_scene
 
         scene = scenes.resolve_scene(args.scene, allow_outside=args.allow_outside_paths)
         paths = export_scene(scene, args.out)
@@ -318,7 +318,7 @@ class Report(Command):
                                  "file to show differences against, case by case")
 
     def run(self, args) -> int:
-        from reports.html import build_report
+        from shadowproof.reports.html import build_report
 
         summary = build_report(args.run_dir, args.out, baseline=args.baseline)
         print(f"wrote {summary.index} ({summary.pages} pages, {summary.images} images, "
@@ -333,7 +333,7 @@ class Pareto(Command):
 
     @staticmethod
     def add_arguments(parser):
-        from harness.pareto import DEFAULT_METRIC
+        from shadowproof.harness.pareto import DEFAULT_METRIC
 
         parser.add_argument("run_dir", type=Path, metavar="RUN_DIR",
                             help="a run directory (or its results.json)")
@@ -346,8 +346,8 @@ class Pareto(Command):
                                  "0.001 asks for at least 99.9 %%)")
 
     def run(self, args) -> int:
-        from harness import pareto
-        from harness.results import read_results
+        from shadowproof.harness import pareto
+        from shadowproof.harness.results import read_results
 
         results = read_results(args.run_dir)
         bound = pareto.check_bound(args.max_error) if args.max_error is not None else None

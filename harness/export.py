@@ -35,7 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
-from scenes.model import Scene, unit
+from shadowproof.scenes.model import Scene, unit
 
 #: glTF spot lights fade from ``innerConeAngle`` to ``outerConeAngle``; shadowproof's cone
 #: has a hard edge, so the fade spans this many radians just inside the cone (glTF requires

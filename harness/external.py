@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from scenes.errors import UserError
+from shadowproof.scenes.errors import UserError
 
 from . import images, metrics
 from .results import write_results

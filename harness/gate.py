@@ -40,7 +40,7 @@ from dataclasses import dataclass, field, fields, replace
 from datetime import datetime, timezone
 from pathlib import Path
 
-from scenes.errors import UserError
+from shadowproof.scenes.errors import UserError
 
 from .results import SCHEMA_VERSION, ResultsError, read_results
 

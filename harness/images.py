@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import OpenImageIO as oiio
 
-from scenes.errors import UserError
+from shadowproof.scenes.errors import UserError
 
 
 class ImageError(UserError):

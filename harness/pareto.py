@@ -25,7 +25,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from scenes.errors import UserError
+from shadowproof.scenes.errors import UserError
 
 #: Metrics where a higher value is better; each is at most 1, so ``1 - value`` is its error.
 HIGHER_IS_BETTER = ("agreement", "iou", "ssim")

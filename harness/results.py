@@ -7,7 +7,7 @@ import os
 import tempfile
 from pathlib import Path
 
-from scenes.errors import UserError
+from shadowproof.scenes.errors import UserError
 
 SCHEMA_VERSION = 1
 

@@ -23,14 +23,14 @@ from pathlib import Path
 import multiprocessing
 import numpy as np
 
-import scenes
-from raster import registry
-from raster.context import describe, get_context
-from raster.gpu_scene import GPUScene
-from scenes.errors import UserError
-from scenes.transform import transformed
-from reference import Reference, ReferenceCache, make_pool
-from reference.embree import require_embree
+from shadowproof import scenes
+from shadowproof.raster import registry
+from shadowproof.raster.context import describe, get_context
+from shadowproof.raster.gpu_scene import GPUScene
+from shadowproof.scenes.errors import UserError
+from shadowproof.scenes.transform import transformed
+from shadowproof.reference import Reference, ReferenceCache, make_pool
+from shadowproof.reference.embree import require_embree
 
 from . import images, metrics, reflection, soft
 from .results import SCHEMA_VERSION, write_results

@@ -11,9 +11,9 @@ try:
 except ModuleNotFoundError:  # Python < 3.11
     import tomli as tomllib
 
-import scenes
-from raster import registry
-from scenes.errors import UserError
+from shadowproof import scenes
+from shadowproof.raster import registry
+from shadowproof.scenes.errors import UserError
 
 SUITE_DIR = Path(scenes.__file__).with_name("suites")
 DEFAULT_SUITE = "default"

@@ -13,7 +13,7 @@ import time
 import moderngl
 import numpy as np
 
-from scenes.model import Scene
+from shadowproof.scenes.model import Scene
 
 from . import gl_raw
 from .context import park

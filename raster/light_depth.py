@@ -16,7 +16,7 @@ import numpy as np
 
 from . import gl_raw, light_space
 from .gpu_scene import gl_matrix, timed
-from .registry import TechniqueError
+from .technique import TechniqueError
 
 #: Faces a light-view uniform array holds (a cube map's six).
 MAX_FACES = 6

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 import trimesh
 
-from scenes.model import Light, unit
+from shadowproof.scenes.model import Light, unit
 
 #: Extra border around the fitted orthographic box, as a share of its size: keeps casters
 #: on the bounding box from landing exactly on the map's edge.

@@ -30,7 +30,7 @@ import numpy as np
 
 from .gpu_scene import gl_matrix
 from .light_depth import LightDepthMap, emitter_plane, time_passes
-from .registry import Param, Technique, TechniqueError, TechniqueResult, register
+from .technique import Param, Technique, TechniqueError, TechniqueResult
 
 
 def equivalent_radius(light) -> float:
@@ -40,7 +40,6 @@ def equivalent_radius(light) -> float:
     return float(light.radius)
 
 
-@register
 class PCSS(Technique):
     """Percentage-closer soft shadows from a cube map at the area light's centre.
 

@@ -83,7 +83,7 @@ import numpy as np
 from . import gl_raw
 from .gpu_scene import LIGHT_TYPE_CODES, gl_matrix, set_light_uniforms, timed
 from .programs import load_program
-from .registry import Param, Technique, TechniqueError, TechniqueResult, register
+from .technique import Param, Technique, TechniqueError, TechniqueResult
 from .shadow_map import ShadowMap, prepare_shadow_map
 from .shadow_volume import STENCIL_OPERATIONS, build_volumes, infinite_projection
 
@@ -316,7 +316,6 @@ class _MirrorTexture:
             obj.release()
 
 
-@register
 class PlanarReflection(Technique):
     name = "planar_reflection"
     effects = ("planar_reflections",)

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 from .gpu_scene import LIGHT_TYPE_CODES, gl_matrix, set_light_uniforms
 from .light_depth import LightDepthMap, emitter_plane, point_proxy, time_passes
-from .registry import Param, Technique, TechniqueError, TechniqueResult, register
+from .technique import Param, Technique, TechniqueError, TechniqueResult
 
 
 def prepare_shadow_map(gpu_scene, light_index: int, params: dict, camera_prog,
@@ -49,7 +49,6 @@ def prepare_shadow_map(gpu_scene, light_index: int, params: dict, camera_prog,
     return depth_map
 
 
-@register
 class ShadowMap(Technique):
     name = "shadow_map"
     effects = ("hard_shadows", "soft_shadows")

@@ -51,7 +51,7 @@ import numpy as np
 from . import gl_raw
 from .gpu_scene import LIGHT_TYPE_CODES, gl_matrix, set_light_uniforms, timed
 from .mesh_topology import edge_topology, face_normals, silhouette_edges, weld_vertices
-from .registry import Param, Technique, TechniqueError, TechniqueResult, register
+from .technique import Param, Technique, TechniqueError, TechniqueResult
 
 
 #: Infinite-far projection: a point at infinity gets NDC depth 1 - epsilon rather than 1,
@@ -369,7 +369,6 @@ class _StencilTarget:
             obj.release()
 
 
-@register
 class ShadowVolume(Technique):
     name = "shadow_volume"
     effects = ("hard_shadows",)

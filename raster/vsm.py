@@ -25,7 +25,7 @@ import numpy as np
 
 from .gpu_scene import LIGHT_TYPE_CODES, gl_matrix
 from .light_depth import point_proxy, time_passes
-from .registry import Param, Technique, TechniqueError, TechniqueResult, register
+from .technique import Param, Technique, TechniqueError, TechniqueResult
 from .shadow_map import ShadowMap, prepare_shadow_map
 
 #: Texture units: the (unused) depth map of the shared setup, and the moments.
@@ -54,7 +54,6 @@ class _MomentTargets:
             obj.release()
 
 
-@register
 class VarianceShadowMap(Technique):
     name = "vsm"
     effects = ("hard_shadows", "soft_shadows")

@@ -6,7 +6,7 @@ from concurrent.futures import ProcessPoolExecutor
 
 import time
 
-from scenes.model import Scene
+from shadowproof.scenes.model import Scene
 
 from .area import SoftLightVisibility, SoftSettings, soft_settings
 from .cache import ReferenceCache, cache_key

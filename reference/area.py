@@ -61,7 +61,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from scenes.model import Light, ReferenceSettings
+from shadowproof.scenes.model import Light, ReferenceSettings
 
 #: Default target for every pixel's standard error ``s(p)``: one hundredth of the
 #: visibility range, below the 8-bit step a display can show (1/255 ~ 0.004 is tighter than

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from scenes.model import Scene
+from shadowproof.scenes.model import Scene
 
 from .area import SoftLightVisibility, SoftSettings
 from .frame import LightVisibility, ReferenceFrame

@@ -32,7 +32,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from scenes.model import Light, Scene, TriangleSoup
+from shadowproof.scenes.model import Light, Scene, TriangleSoup
 
 from .area import SoftLightVisibility, SoftSettings, soft_settings, trace_area_light
 from .embree import RayCaster

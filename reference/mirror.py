@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from scenes.model import Scene, TriangleSoup
+from shadowproof.scenes.model import Scene, TriangleSoup
 
 from .embree import RayCaster
 from .frame import LightVisibility, _trace_hard_light, offset_origins

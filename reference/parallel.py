@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from scenes.model import Scene
+from shadowproof.scenes.model import Scene
 
 from .embree import RayCaster
 from .frame import ReferenceFrame, merge_bands, trace_frame

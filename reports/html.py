@@ -23,12 +23,12 @@ from pathlib import Path
 
 import numpy as np
 
-from harness import pareto
-from harness.gate import load_run_or_baseline
-from harness.images import read_image, write_png
-from harness.metrics import ERROR_CLASS_COLOURS
-from harness.results import read_results
-from scenes.errors import UserError
+from shadowproof.harness import pareto
+from shadowproof.harness.gate import load_run_or_baseline
+from shadowproof.harness.images import read_image, write_png
+from shadowproof.harness.metrics import ERROR_CLASS_COLOURS
+from shadowproof.harness.results import read_results
+from shadowproof.scenes.errors import UserError
 
 TEMPLATE_DIR = Path(__file__).with_name("templates")
 STATIC_DIR = Path(__file__).with_name("static")

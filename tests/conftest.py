@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from raster.context import get_context
+from shadowproof.raster.context import get_context
 
 
 @pytest.fixture(scope="session")

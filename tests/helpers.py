@@ -6,10 +6,11 @@ import dataclasses
 
 import numpy as np
 
-import scenes
-from raster import registry
-from raster.gpu_scene import GPUScene
-from reference import Reference
+from shadowproof import scenes
+from shadowproof.raster import registry
+from shadowproof.raster.gpu_scene import GPUScene
+from shadowproof.reference import Reference
+from shadowproof.scenes.model import Light, unit
 
 
 def with_resolution(scene, width, height):
@@ -73,3 +74,19 @@ name = "cube"
 mesh = {{ primitive = "box" }}
 transform = {{ translate = [0.0, 0.0, 0.5] }}
 '''
+
+
+#: The two-light cube scene of the CLI tests.
+SMALL_SCENE = cube_scene_toml("small_box", description="test", lights=(LIGHT_DIRECTIONAL, LIGHT_POINT))
+
+#: A cube on a slab lit by a directional and a spot light (the outside-renderer tests).
+OUTSIDE_SCENE = cube_scene_toml("outside_box", description="a cube on a slab; lit by a directional and a spot light",
+                        resolution=(128, 96), lights=(LIGHT_DIRECTIONAL, LIGHT_SPOT), ground_size=6.0)
+
+#: The contact cube's lights, one of each hard kind.
+CONTACT_LIGHTS = {
+    "directional": Light("directional", direction=unit([0.9, 0.35, -0.7])),
+    "spot": Light("spot", position=np.array([-1.5, -1.2, 3.5]), direction=unit([0.5, 0.4, -1.0]),
+                  cone_half_angle=40.0),
+    "point": Light("point", position=np.array([-1.2, -0.9, 2.2])),
+}

@@ -8,10 +8,10 @@ import re
 import numpy as np
 import pytest
 
-from harness import cli
-from harness.images import write_exr
-from tests.test_cli import SMALL_SCENE
-from tests.test_scene_loader import MALFORMED, MESH_FILES, TRIANGLE_OBJ, write
+from shadowproof.harness import cli
+from shadowproof.harness.images import write_exr
+from helpers import SMALL_SCENE
+from scene_texts import MALFORMED, MESH_FILES, TRIANGLE_OBJ, write
 
 
 def _one_line_error(capsys, argv):

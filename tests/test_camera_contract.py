@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-import scenes
-from tests.helpers import builtin, reference_frame, render
+from shadowproof import scenes
+from helpers import builtin, reference_frame, render
 
 #: Share of covered pixels where raster and reference must see the same triangle; only
 #: silhouette pixels may differ (issue 2).

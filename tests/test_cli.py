@@ -10,12 +10,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from harness import cli
-from harness.images import read_image
-from harness.metrics import ERROR_CLASS_COLOURS, HARD_SHADOW_METRIC_NAMES
-from tests.helpers import LIGHT_DIRECTIONAL, LIGHT_POINT, cube_scene_toml
+from shadowproof.harness import cli
+from shadowproof.harness.images import read_image
+from shadowproof.harness.metrics import ERROR_CLASS_COLOURS, HARD_SHADOW_METRIC_NAMES
+from helpers import SMALL_SCENE
 
-SMALL_SCENE = cube_scene_toml("small_box", description="test", lights=(LIGHT_DIRECTIONAL, LIGHT_POINT))
 
 
 @pytest.fixture
@@ -129,13 +128,13 @@ def test_bad_scene_file_names_file_and_key(capsys, tmp_path):
 
 
 def test_no_gl_context_exits_3_with_what_to_install(capsys, tmp_path, scene_file, monkeypatch):
-    from raster.context import GLUnavailableError
+    from shadowproof.raster.context import GLUnavailableError
 
     def no_gl():
         raise GLUnavailableError("cannot create a headless OpenGL 3.3 context through EGL; "
                                  "install an EGL driver")
 
-    monkeypatch.setattr("harness.runner.get_context", no_gl)
+    monkeypatch.setattr("shadowproof.harness.runner.get_context", no_gl)
     code, _, err = _run(capsys, "run", scene_file, "-o", tmp_path / "o")
     assert code == 3 and "install" in err
 
@@ -149,7 +148,7 @@ def test_scenes_and_techniques_list_what_exists(capsys):
 
 def test_console_script_runs_without_traceback(tmp_path):
     """The installed entry point itself, in a fresh process, on bad input."""
-    proc = subprocess.run([sys.executable, "-m", "harness.cli", "run", str(tmp_path / "x.toml")],
+    proc = subprocess.run([sys.executable, "-m", "shadowproof.harness.cli", "run", str(tmp_path / "x.toml")],
                           capture_output=True, text=True, cwd=Path(__file__).parents[1])
     assert proc.returncode == 2
     assert proc.stderr.startswith("shadowproof: error: ") and "Traceback" not in proc.stderr
@@ -181,8 +180,8 @@ def test_missing_embree_exits_3_with_what_to_install(capsys, tmp_path, scene_fil
 
 def test_each_case_reports_as_it_finishes(tmp_path, scene_file, monkeypatch):
     """--jobs 1 runs one case at a time: each progress line comes before the next case."""
-    from harness import runner
-    from harness.suite import make_plan
+    from shadowproof.harness import runner
+    from shadowproof.harness.suite import make_plan
 
     events, real = [], runner.run_case
 
@@ -202,9 +201,8 @@ def test_effects_decide_what_is_traced(capsys, tmp_path):
     path = tmp_path / "listed.toml"
     path.write_text(SMALL_SCENE.replace('description = "test"',
                                         'description = "test"\neffects = []'))
-    from reference import Reference
-    import scenes
-
+    from shadowproof.reference import Reference
+    from shadowproof import scenes
     frame = Reference(cache=None).frame(scenes.load_scene(path))
     assert frame.shadow_rays == 0 and all(lv is None for lv in frame.lights)
     assert frame.reflection_rays == 0

@@ -14,11 +14,11 @@ import numpy as np
 import pytest
 import trimesh
 
-import scenes
-from harness import cli
-from harness.export import SPOT_HARD_EDGE_RAD, export_scene, world_view_matrix
-from raster import registry
-from tests.test_external import SCENE as SCENE_OF_EXTERNAL_TESTS
+from shadowproof import scenes
+from shadowproof.harness import cli
+from shadowproof.harness.export import SPOT_HARD_EDGE_RAD, export_scene, world_view_matrix
+from shadowproof.raster import registry
+from helpers import OUTSIDE_SCENE
 
 SCENE = """
 name = "export_box"
@@ -176,7 +176,7 @@ def test_export_command(capsys, exported, tmp_path):
 
 DOC = Path(__file__).parents[1] / "docs" / "external_renderers.md"
 
-ROUND_TRIP_SCENE = SCENE_OF_EXTERNAL_TESTS  # the same two-light cube scene
+ROUND_TRIP_SCENE = OUTSIDE_SCENE  # the same two-light cube scene
 
 #: The documented ray caster agrees with the reference on every pixel of this scene (it
 #: uses Embree too); the margin allows a pixel or two of a grazing edge elsewhere.

@@ -8,16 +8,14 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
-import scenes
-from harness import cli, external
-from harness.images import write_exr, write_png
-from harness.metrics import ErrorClass
-from harness.results import read_results
-from reference import Reference
-from tests.helpers import LIGHT_DIRECTIONAL, LIGHT_SPOT, cube_scene_toml
+from shadowproof import scenes
+from shadowproof.harness import cli, external
+from shadowproof.harness.images import write_exr, write_png
+from shadowproof.harness.metrics import ErrorClass
+from shadowproof.harness.results import read_results
+from shadowproof.reference import Reference
+from helpers import OUTSIDE_SCENE as SCENE
 
-SCENE = cube_scene_toml("outside_box", description="a cube on a slab; lit by a directional and a spot light",
-                        resolution=(128, 96), lights=(LIGHT_DIRECTIONAL, LIGHT_SPOT), ground_size=6.0)
 
 #: The "1.5 px of a shadow edge or an outline" of the issue: scene-format's default edge
 #: tolerance, the distance a one-pixel shift may move any edge (1 px) with slack.

@@ -7,8 +7,8 @@ import xml.etree.ElementTree as ET
 
 import pytest
 
-from harness import cli, gate
-from tests.helpers import cube_scene_toml
+from shadowproof.harness import cli, gate
+from helpers import cube_scene_toml
 
 SMALL_SCENE = cube_scene_toml("gate_box", resolution=(128, 96))
 

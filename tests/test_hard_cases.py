@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
-from harness.runner import score
-from harness.suite import load_suite, SUITE_DIR
-from reference import Reference, make_pool
-from scenes.transform import transformed
-from tests.helpers import builtin, reference_frame, render
+from shadowproof.harness.runner import score
+from shadowproof.harness.suite import load_suite, SUITE_DIR
+from shadowproof.reference import Reference, make_pool
+from shadowproof.scenes.transform import transformed
+from helpers import builtin, reference_frame, render
 
 HARD_SCENES, _ = load_suite(SUITE_DIR / "hard.toml")
 #: Share of pixels whose reference visibility must be bit-identical after a move or a

@@ -6,9 +6,9 @@ import json
 
 import pytest
 
-from harness import cli, runner
-from harness.results import ResultsError, read_results, write_results
-from tests.test_cli import SMALL_SCENE
+from shadowproof.harness import cli, runner
+from shadowproof.harness.results import ResultsError, read_results, write_results
+from helpers import SMALL_SCENE
 
 
 @pytest.fixture

@@ -6,8 +6,8 @@ import moderngl
 import numpy as np
 import pytest
 
-from raster import programs
-from raster.programs import ShaderError, load_program
+from shadowproof.raster import programs
+from shadowproof.raster.programs import ShaderError, load_program
 
 SOURCE = """#if defined VERTEX_SHADER
 in vec3 in_position;

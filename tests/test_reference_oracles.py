@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 from scipy.spatial import ConvexHull
 
-from scenes import parse_scene
-from scenes.model import Light, unit
-from tests.helpers import builtin, reference_frame
+from shadowproof.scenes import parse_scene
+from shadowproof.scenes.model import Light, unit
+from helpers import builtin, reference_frame
 
 #: Pixels this close (in pixels) to the projected hull's outline may go either way.
 OUTLINE_MARGIN_PX = 1.0

@@ -13,18 +13,18 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import scenes
-from harness import runner
-from harness.reflection import score_reflections
-from harness.suite import make_plan
-from raster.planar_reflection import mirror_planes, oblique_projection, reflection_matrix
-from raster.registry import TechniqueError
-from reference import Reference, ReferenceCache
-from reference.frame import merge_bands, trace_frame
-from reference.parallel import casters_for
-from scenes.errors import SceneError
-from scenes.model import Material
-from tests.helpers import agreement, builtin, reference_frame, render
+from shadowproof import scenes
+from shadowproof.harness import runner
+from shadowproof.harness.reflection import score_reflections
+from shadowproof.harness.suite import make_plan
+from shadowproof.raster.planar_reflection import mirror_planes, oblique_projection, reflection_matrix
+from shadowproof.raster.technique import TechniqueError
+from shadowproof.reference import Reference, ReferenceCache
+from shadowproof.reference.frame import merge_bands, trace_frame
+from shadowproof.reference.parallel import casters_for
+from shadowproof.scenes.errors import SceneError
+from shadowproof.scenes.model import Material
+from helpers import agreement, builtin, reference_frame, render
 
 #: Issue 5: each method's reflected_geometry_mismatch_rate in every built-in mirror scene.
 MAX_MISMATCH = 0.01

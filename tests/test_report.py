@@ -14,9 +14,9 @@ from pathlib import Path
 
 import pytest
 
-from harness import cli
-from reports.html import simulated
-from tests.helpers import cube_scene_toml
+from shadowproof.harness import cli
+from shadowproof.reports.html import simulated
+from helpers import cube_scene_toml
 
 CHROMIUM = Path("/usr/bin/chromium")
 CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu",
@@ -114,8 +114,8 @@ def test_baseline_differences_are_shown(report):
 
 
 def test_baseline_file_without_artifacts_is_accepted(runs):
-    from harness.gate import baseline_record, write_baseline
-    from harness.results import read_results
+    from shadowproof.harness.gate import baseline_record, write_baseline
+    from shadowproof.harness.results import read_results
 
     baseline = runs / "baseline.json"
     write_baseline(baseline, baseline_record(read_results(runs / "base"), "base"))

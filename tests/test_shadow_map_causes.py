@@ -7,9 +7,8 @@ import dataclasses
 import numpy as np
 import pytest
 
-from harness.runner import score
-from scenes.model import Light, unit
-from tests.helpers import agreement, builtin, reference_frame, render
+from shadowproof.harness.runner import score
+from helpers import CONTACT_LIGHTS, agreement, builtin, reference_frame, render
 
 NO_BIAS = dict(depth_bias=0.0, slope_bias=0.0, normal_offset=0.0)
 
@@ -82,12 +81,6 @@ def test_a_single_sided_caster_missed_by_the_map_is_a_light_leak(ctx):
     assert drawn["light_leak_rate"] < 0.002
 
 
-CONTACT_LIGHTS = {
-    "directional": Light("directional", direction=unit([0.9, 0.35, -0.7])),
-    "spot": Light("spot", position=np.array([-1.5, -1.2, 3.5]), direction=unit([0.5, 0.4, -1.0]),
-                  cone_half_angle=40.0),
-    "point": Light("point", position=np.array([-1.2, -0.9, 2.2])),
-}
 
 #: The tuned configuration: a fine map and the default slope-scaled and normal-offset bias.
 GOOD = dict(resolution=4096, pcf=1)

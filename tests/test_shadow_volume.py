@@ -13,16 +13,16 @@ import moderngl
 import numpy as np
 import pytest
 
-import scenes
+from shadowproof import scenes
 import trimesh
 
-from raster import gl_raw, registry
-from raster.context import get_context, park
-from raster.gpu_scene import GPUScene
-from raster.mesh_topology import edge_topology, silhouette_edges
-from raster.shadow_volume import build_volumes, stencil_target
-from reference import Reference
-from scenes.model import Camera, Light, Scene, SceneObject, unit
+from shadowproof.raster import gl_raw, registry
+from shadowproof.raster.context import get_context, park
+from shadowproof.raster.gpu_scene import GPUScene
+from shadowproof.raster.mesh_topology import edge_topology, silhouette_edges
+from shadowproof.raster.shadow_volume import build_volumes, stencil_target
+from shadowproof.reference import Reference
+from shadowproof.scenes.model import Camera, Light, Scene, SceneObject, unit
 
 #: Small camera: the suite runs on 2 CPU cores; 160x120 still gives ~10k scored pixels.
 RESOLUTION = (160, 120)

@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import pytest
 
-import scenes
-from harness.runner import score
-from tests.helpers import agreement, builtin, reference_frame, render
+from shadowproof import scenes
+from shadowproof.harness.runner import score
+from helpers import agreement, builtin, reference_frame, render
 
 #: Agreement z-fail must reach on scenes whose casters are all closed (issue 3).
 ZFAIL_CLOSED_AGREEMENT = 0.998

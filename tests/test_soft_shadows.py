@@ -11,17 +11,17 @@ import numpy as np
 import pytest
 import trimesh
 
-from harness import cli, runner, soft
-from harness.suite import make_plan
-from reference import Reference, ReferenceCache, soft_settings
-from reference.area import (SoftSettings, receives_area_light, trace_area_light,
+from shadowproof.harness import cli, runner, soft
+from shadowproof.harness.suite import make_plan
+from shadowproof.reference import Reference, ReferenceCache, soft_settings
+from shadowproof.reference.area import (SoftSettings, receives_area_light, trace_area_light,
                             uniform_error_curve)
-from reference.embree import RayCaster
-from reference.frame import merge_bands, offset_origins, trace_frame
-from reference.parallel import casters_for
-from scenes import parse_scene
-from scenes.model import Light, ReferenceSettings
-from tests.helpers import builtin, reference_frame, render
+from shadowproof.reference.embree import RayCaster
+from shadowproof.reference.frame import merge_bands, offset_origins, trace_frame
+from shadowproof.reference.parallel import casters_for
+from shadowproof.scenes import parse_scene
+from shadowproof.scenes.model import Light, ReferenceSettings
+from helpers import builtin, reference_frame, render
 
 #: Small frames keep the suite fast on two cores.
 SIZE = (96, 72)

@@ -7,10 +7,9 @@ import dataclasses
 import numpy as np
 import pytest
 
-from harness.runner import score
-from raster.registry import TechniqueError
-from tests.helpers import agreement, builtin, reference_frame, render
-from tests.test_shadow_map_causes import CONTACT_LIGHTS
+from shadowproof.harness.runner import score
+from shadowproof.raster.technique import TechniqueError
+from helpers import CONTACT_LIGHTS, agreement, builtin, reference_frame, render
 
 
 @pytest.mark.parametrize("kind", list(CONTACT_LIGHTS))

@@ -1,0 +1,133 @@
+"""The technique API: what a raster technique declares and returns.
+
+Built-in techniques and plugins alike subclass :class:`Technique` and name the class in
+the entry-point group ``shadowproof.techniques``::
+
+    from shadowproof.raster.technique import Param, Technique, TechniqueResult
+
+:mod:`shadowproof.raster.registry` finds them there.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from shadowproof.scenes.errors import UserError
+
+__all__ = ["Param", "Technique", "TechniqueError", "TechniqueResult"]
+
+
+class TechniqueError(UserError):
+    """An unknown technique or a bad technique parameter."""
+
+
+@dataclass(frozen=True)
+class Param:
+    """One technique parameter: its type, default, allowed values and meaning."""
+
+    name: str
+    type: type  # int, float, bool or str
+    default: object
+    doc: str
+    choices: tuple = ()
+    minimum: float | None = None
+    maximum: float | None = None
+    odd: bool = False
+
+    def coerce(self, technique: str, value):
+        """``value`` (a CLI string or a TOML value) as this parameter's type, validated."""
+        where = f"technique {technique}: parameter {self.name}"
+        if isinstance(value, str) and self.type is not str:
+            value = _parse_scalar(value, self.type, where)
+        if self.type is bool:
+            if not isinstance(value, (bool, np.bool_)):
+                raise TechniqueError(f"{where}: {value!r} is not true or false")
+            value = bool(value)
+        elif self.type is int:
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+                raise TechniqueError(f"{where}: {value!r} is not an integer")
+            value = int(value)
+        elif self.type is float:
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.number)):
+                raise TechniqueError(f"{where}: {value!r} is not a number")
+            value = float(value)
+            if not np.isfinite(value):
+                raise TechniqueError(f"{where}: {value!r} is not finite")
+        elif not isinstance(value, str):
+            raise TechniqueError(f"{where}: {value!r} is not a string")
+        if self.choices and value not in self.choices:
+            raise TechniqueError(f"{where}: {value!r} is not one of {', '.join(map(str, self.choices))}")
+        if self.minimum is not None and value < self.minimum:
+            raise TechniqueError(f"{where}: {value!r} is below the minimum {self.minimum}")
+        if self.maximum is not None and value > self.maximum:
+            raise TechniqueError(f"{where}: {value!r} is above the maximum {self.maximum}")
+        if self.odd and value % 2 != 1:
+            raise TechniqueError(f"{where}: {value!r} must be an odd number (1, 3, 5, ...)")
+        return value
+
+
+def _parse_scalar(text: str, kind: type, where: str):
+    try:
+        if kind is bool:
+            return {"true": True, "false": False, "1": True, "0": False}[text.strip().lower()]
+        return kind(text)
+    except (ValueError, KeyError):
+        raise TechniqueError(f"{where}: {text!r} is not a valid {kind.__name__}") from None
+
+
+@dataclass(eq=False)
+class TechniqueResult:
+    """What a technique rendered for one light, read back to numpy (row 0 on top).
+
+    Attributes
+    ----------
+    visibility : (H, W) float32
+        The technique's visibility of the light in [0, 1]; 0 where the surface faces
+        away or lies outside the light's domain.
+    primitive_id : (H, W) int32
+        Triangle seen per pixel, indexing the scene's soup; -1 where nothing was drawn.
+    texel_footprint_px : (H, W) float32 or None
+        Projected size, in pixels, of the technique's texel at each pixel.
+    timing : dict
+        ``technique_gpu_ms``, ``technique_cpu_ms`` (medians), their spreads, repetitions.
+    diagnostics : dict
+        Technique-specific facts worth recording per case.
+    reflected_primitive_id, reflected_visibility, reflected_texel_footprint_px : (H, W) or None
+        Planar reflections: the triangle (-1: none), its visibility of the light and the
+        texel footprint that the technique shows *in the mirror* at each pixel whose visible
+        surface is a mirror; None for techniques that draw no reflections.
+    """
+
+    visibility: np.ndarray
+    primitive_id: np.ndarray
+    texel_footprint_px: np.ndarray | None
+    timing: dict
+    diagnostics: dict = field(default_factory=dict)
+    reflected_primitive_id: np.ndarray | None = None
+    reflected_visibility: np.ndarray | None = None
+    reflected_texel_footprint_px: np.ndarray | None = None
+
+
+class Technique:
+    """Base class: subclasses set ``name``, ``effects``, ``params`` and ``render``."""
+
+    name: str = ""
+    effects: tuple[str, ...] = ()
+    params: tuple[Param, ...] = ()
+    summary: str = ""
+
+    @classmethod
+    def resolve_params(cls, given: dict) -> dict:
+        """Defaults overlaid with ``given``, each validated; unknown names are errors."""
+        known = {p.name: p for p in cls.params}
+        for key in given:
+            if key not in known:
+                raise TechniqueError(f"technique {cls.name}: unknown parameter {key!r}; "
+                                     f"valid: {', '.join(known) or '(none)'}")
+        return {p.name: p.coerce(cls.name, given.get(p.name, p.default)) for p in cls.params}
+
+    def render(self, ctx, gpu_scene, light_index: int, params: dict,
+               repetitions: int) -> TechniqueResult:
+        raise NotImplementedError
