@@ -57,6 +57,7 @@ def plot_record(record: dict, path: Path) -> None:
             ax.set_xlabel(f"{kind} ({entry['unit']})")
             ax.set_ylabel("rate")
             ax.set_yscale("symlog", linthresh=1e-4)
+            ax.set_ylim(0.0, 1.0)
             ax.set_title(kind)
             ax.grid(True, alpha=0.3)
         axes[0].legend(fontsize=7)
