@@ -105,7 +105,8 @@ def test_geometry_round_trips_in_soup_order(exported):
         normals = _accessor(doc, blob, prim["attributes"]["NORMAL"])
         np.testing.assert_allclose(normals[::3], soup.normals[span], atol=1e-6)
         assert node["extras"]["casts_shadows"] == obj.casts_shadows
-    assert doc["materials"][0]["doubleSided"] is True
+    # Two boxes seen from outside: closed, so single-sided (back faces are never seen).
+    assert [m["doubleSided"] for m in doc["materials"]] == [False, False]
 
 
 def test_an_independent_reader_loads_it(exported):
@@ -122,10 +123,17 @@ def test_lights_are_khr_lights_punctual(exported):
     assert [l["type"] for l in lights] == ["directional", "point", "spot", "point"]
     nodes = {n["extensions"]["KHR_lights_punctual"]["light"]: n for n in doc["nodes"]
              if "extensions" in n}
-    for k in (0, 2):  # glTF lights shine along their node's -Z
+    for k in (0, 2):  # glTF lights shine along their node's -Z (node matrices: scene axes)
         m = _node_matrix(nodes[k])
         np.testing.assert_allclose(-m[:3, 2], scene.lights[k].direction, atol=1e-12)
         np.testing.assert_allclose(m[:3, :3].T @ m[:3, :3], np.eye(3), atol=1e-12)
+    # The directional light's node: the centre (1000, 0, 0.4) of the bounds (ground from
+    # z = -0.2, cube up to z = 1), backed off against the light's direction by the radius,
+    # half the bounds' diagonal sqrt(6**2 + 6**2 + 1.2**2) / 2.
+    radius = math.sqrt(3.0**2 + 3.0**2 + 0.6**2)
+    np.testing.assert_allclose(_node_matrix(nodes[0])[:3, 3],
+                               np.array([1000.0, 0.0, 0.4]) - radius * scene.lights[0].direction,
+                               atol=1e-9)
     np.testing.assert_allclose(_node_matrix(nodes[1])[:3, 3], scene.lights[1].position)
     np.testing.assert_allclose(_node_matrix(nodes[2])[:3, 3], scene.lights[2].position)
     spot = lights[2]["spot"]
@@ -133,6 +141,7 @@ def test_lights_are_khr_lights_punctual(exported):
     assert spot["outerConeAngle"] - spot["innerConeAngle"] == pytest.approx(SPOT_HARD_EDGE_RAD)
     assert lights[3]["extras"]["shadowproof_area_light"]["shape"] == "rect"
     assert [l["gltf_node"] for l in camera["lights"]] == [nodes[k]["name"] for k in range(4)]
+    assert [l["gltf_node"] for l in camera["lights"]] == ["light0", "light1", "light2", "light3"]
 
 
 def test_camera_matrices_sample_the_pixel_convention(exported):
