@@ -288,6 +288,10 @@ class Export(Command):
                             help="built-in scene name or scene .toml")
         parser.add_argument("-o", "--out", type=Path, required=True, metavar="DIR",
                             help="output directory")
+        parser.add_argument("--camera-relative", action="store_true",
+                            help="subtract the camera position from every coordinate (for "
+                                 "float32 engines far from the origin); camera.json's "
+                                 "origin records it")
         _add_scene_arguments(parser)
 
     def run(self, args) -> int:
@@ -295,7 +299,7 @@ class Export(Command):
         from shadowproof.harness.export import export_scene
 
         scene = scenes.resolve_scene(args.scene, allow_outside=args.allow_outside_paths)
-        paths = export_scene(scene, args.out)
+        paths = export_scene(scene, args.out, camera_relative=args.camera_relative)
         for path in paths.values():
             print(f"wrote {path}")
         return EXIT_OK

@@ -33,7 +33,8 @@ Written by hand with numpy (no exporter in between decides anything). Format ver
 - **Names** of nodes use ``[A-Za-z0-9_]`` only, so engines that sanitise names (three.js's
   GLTFLoader turns ``"light0 sun"`` into ``"light0_sun"``) keep them, and are unique.
 - **Camera**: a glTF perspective camera on a node under the root whose matrix is the
-  inverse of the world-to-view matrix.
+  inverse of the world-to-view matrix, built from the camera's basis and position (so its
+  translation is the camera position bit for bit).
 - ``camera.json``: the scene's name and content hash, the format version, the frame
   (world or camera-relative, with its origin), the view (position, target, up, ``fov_y``
   in degrees, resolution, near, far, world-to-view and OpenGL projection matrices), the
@@ -374,8 +375,9 @@ def scene_to_gltf(scene: Scene, bin_name: str, camera_relative: bool = False
         nodes.append(node)
 
     cam = scene.camera
-    nodes.append({"name": CAMERA_NODE, "camera": 0,
-                  "matrix": _column_major(np.linalg.inv(world_view_matrix(cam, origin)))})
+    f, r, u = cam.basis()  # view to world: columns r, u, -f; the eye, subtracted in float64
+    nodes.append({"name": CAMERA_NODE, "camera": 0, "matrix": _node_matrix(
+        np.stack([r, u, -f], axis=1), np.asarray(cam.position, np.float64) - origin)})
     nodes.append({"name": ROOT_NODE, "matrix": _column_major(GLTF_FROM_SCENE),
                   "children": list(range(len(nodes)))})
     doc = {
