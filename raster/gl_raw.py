@@ -3,20 +3,30 @@
 moderngl's depth attachments are always DEPTH_COMPONENT24 and it has no stencil API; the
 functions here re-specify a moderngl texture's storage and drive the stencil state on the
 context moderngl made current.
+
+PyOpenGL is imported on the first call, not with this module: it picks its platform from
+``PYOPENGL_PLATFORM`` when imported, which :func:`raster.context.get_context` sets (EGL)
+when it makes the context.
 """
 
 from __future__ import annotations
 
-import os
+import functools
 
-os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
+import numpy as np
 
-from OpenGL import GL  # noqa: E402  (PYOPENGL_PLATFORM must be set first)
-from OpenGL.raw.GL.VERSION import GL_1_0 as _raw  # noqa: E402
+
+@functools.lru_cache(maxsize=1)
+def _gl():
+    """``(OpenGL.GL, the raw GL 1.0 entry points)``, imported on first use."""
+    from OpenGL import GL
+    from OpenGL.raw.GL.VERSION import GL_1_0 as raw
+    return GL, raw
 
 
 def respecify_depth32f(texture) -> None:
     """Give a moderngl depth texture GL_DEPTH_COMPONENT32F storage of the same size."""
+    GL, _raw = _gl()
     w, h = texture.size
     GL.glBindTexture(GL.GL_TEXTURE_2D, texture.glo)
     _raw.glTexImage2D(GL.GL_TEXTURE_2D, 0, GL.GL_DEPTH_COMPONENT32F, w, h, 0,
@@ -25,17 +35,18 @@ def respecify_depth32f(texture) -> None:
 
 
 def max_texture_size() -> int:
+    GL = _gl()[0]
     return int(GL.glGetIntegerv(GL.GL_MAX_TEXTURE_SIZE))
 
 
 # --- Stencil (shadow volumes) -------------------------------------------------------------
 
-#: Stencil operations by name, as the shadow-volume passes ask for them.
-STENCIL_OPS = {"keep": GL.GL_KEEP, "zero": GL.GL_ZERO, "replace": GL.GL_REPLACE,
-               "incr_wrap": GL.GL_INCR_WRAP, "decr_wrap": GL.GL_DECR_WRAP}
-#: Stencil comparison functions by name.
-STENCIL_FUNCS = {"always": GL.GL_ALWAYS, "never": GL.GL_NEVER, "equal": GL.GL_EQUAL,
-                 "notequal": GL.GL_NOTEQUAL, "less": GL.GL_LESS, "greater": GL.GL_GREATER}
+#: Stencil operations by name, as the shadow-volume passes ask for them (GL enum names).
+STENCIL_OPS = {"keep": "GL_KEEP", "zero": "GL_ZERO", "replace": "GL_REPLACE",
+               "incr_wrap": "GL_INCR_WRAP", "decr_wrap": "GL_DECR_WRAP"}
+#: Stencil comparison functions by name (GL enum names).
+STENCIL_FUNCS = {"always": "GL_ALWAYS", "never": "GL_NEVER", "equal": "GL_EQUAL",
+                 "notequal": "GL_NOTEQUAL", "less": "GL_LESS", "greater": "GL_GREATER"}
 #: All 8 bits of a DEPTH24_STENCIL8 stencil: counts wrap modulo 256.
 STENCIL_ALL_BITS = 0xFF
 
@@ -50,6 +61,7 @@ def respecify_depth24_stencil8(texture) -> None:
     The wrapped ``glTexImage2D`` rejects ``GL_UNSIGNED_INT_24_8``; the raw entry point
     takes it (platform notes).
     """
+    GL, _raw = _gl()
     w, h = texture.size
     GL.glBindTexture(GL.GL_TEXTURE_2D, texture.glo)
     _raw.glTexImage2D(GL.GL_TEXTURE_2D, 0, GL.GL_DEPTH24_STENCIL8, w, h, 0,
@@ -66,6 +78,7 @@ def attach_depth_stencil(fbo, texture) -> None:
     FramebufferIncompleteError
         When GL reports the framebuffer incomplete afterwards.
     """
+    GL = _gl()[0]
     previous = int(GL.glGetIntegerv(GL.GL_DRAW_FRAMEBUFFER_BINDING))
     GL.glBindFramebuffer(GL.GL_FRAMEBUFFER, fbo.glo)
     try:
@@ -81,6 +94,7 @@ def attach_depth_stencil(fbo, texture) -> None:
 
 def clear_stencil(value: int = 0) -> None:
     """Clear the stencil of the bound framebuffer to ``value`` (all bits writable)."""
+    GL = _gl()[0]
     GL.glStencilMask(STENCIL_ALL_BITS)
     GL.glClearStencil(int(value))
     GL.glClear(GL.GL_STENCIL_BUFFER_BIT)
@@ -104,16 +118,18 @@ def enable_stencil(func: str = "always", ref: int = 0, write_mask: int = STENCIL
     read_mask : int
         Stencil bits the comparison sees (the others are ignored on both sides).
     """
+    GL = _gl()[0]
     back = front if back is None else back
     GL.glEnable(GL.GL_STENCIL_TEST)
-    GL.glStencilFunc(STENCIL_FUNCS[func], int(ref), int(read_mask))
+    GL.glStencilFunc(getattr(GL, STENCIL_FUNCS[func]), int(ref), int(read_mask))
     GL.glStencilMask(int(write_mask))
-    GL.glStencilOpSeparate(GL.GL_FRONT, *(STENCIL_OPS[op] for op in front))
-    GL.glStencilOpSeparate(GL.GL_BACK, *(STENCIL_OPS[op] for op in back))
+    GL.glStencilOpSeparate(GL.GL_FRONT, *(getattr(GL, STENCIL_OPS[op]) for op in front))
+    GL.glStencilOpSeparate(GL.GL_BACK, *(getattr(GL, STENCIL_OPS[op]) for op in back))
 
 
 def disable_stencil() -> None:
     """Disable the stencil test and restore GL's default stencil state."""
+    GL = _gl()[0]
     GL.glStencilFunc(GL.GL_ALWAYS, 0, STENCIL_ALL_BITS)
     GL.glStencilOp(GL.GL_KEEP, GL.GL_KEEP, GL.GL_KEEP)
     GL.glStencilMask(STENCIL_ALL_BITS)
@@ -132,8 +148,7 @@ def read_stencil(fbo, size: tuple[int, int]):
     stencil : (H, W) uint8
         Row 0 on top.
     """
-    import numpy as np
-
+    GL = _gl()[0]
     w, h = size
     previous = int(GL.glGetIntegerv(GL.GL_READ_FRAMEBUFFER_BINDING))
     GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, fbo.glo)

@@ -16,7 +16,7 @@ import numpy as np
 from shadowproof.scenes.model import Scene
 
 from . import gl_raw
-from .context import park
+from .context import park, per_context
 from .programs import load_program
 
 
@@ -84,11 +84,13 @@ class GPUScene:
         return self._vaos[key]
 
     def release(self):
+        """Release every GL object made for this scene: vertex arrays, targets, programs,
+        buffers (the context's parking framebuffer is bound first, never released)."""
         park(self.ctx)
-        for vao in self._vaos.values():
-            vao.release()
-        for target in self._targets.values():
-            target.release()
+        for objects in (self._vaos, self._targets, self._programs):
+            for obj in objects.values():
+                obj.release()
+            objects.clear()
         self.all_buffer.release()
         self.caster_buffer.release()
 
@@ -172,15 +174,17 @@ class CameraTarget:
             obj.release()
 
 
-_timer_queries: dict = {}
-
-
 def _timer_query(ctx):
     """One timer query per context, reused: moderngl cannot release queries."""
-    key = id(ctx)
-    if key not in _timer_queries:
-        _timer_queries[key] = ctx.query(time=True)
-    return _timer_queries[key]
+    return per_context(ctx, "timer_query", lambda: ctx.query(time=True))
+
+
+def samples_query(ctx):
+    """One samples-passed query per context, reused (moderngl cannot release queries).
+
+    Not re-entrant: a pass counted with it must not count another inside.
+    """
+    return per_context(ctx, "samples_query", lambda: ctx.query(samples=True))
 
 
 def timed(ctx, draw, repetitions: int) -> dict:

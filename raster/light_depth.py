@@ -15,7 +15,7 @@ import moderngl
 import numpy as np
 
 from . import gl_raw, light_space
-from .gpu_scene import gl_matrix, timed
+from .gpu_scene import gl_matrix, samples_query, timed
 from .technique import TechniqueError
 
 #: Faces a light-view uniform array holds (a cube map's six).
@@ -111,7 +111,7 @@ class LightDepthMap:
 
     def fill_fragments(self) -> int:
         """Fragments of one depth pass that pass the depth test (a samples-passed query)."""
-        query = self.ctx.query(samples=True)
+        query = samples_query(self.ctx)
         with query:
             self.render()
         return int(query.samples)

@@ -85,7 +85,7 @@ from .gpu_scene import LIGHT_TYPE_CODES, gl_matrix, set_light_uniforms, timed
 from .programs import load_program
 from .technique import Param, Technique, TechniqueError, TechniqueResult
 from .shadow_map import ShadowMap, prepare_shadow_map
-from .shadow_volume import STENCIL_OPERATIONS, build_volumes, infinite_projection
+from .stencil_volumes import STENCIL_OPERATIONS, build_volumes, infinite_projection
 
 #: shadows = shadow_volume: the shadow_volume technique's defaults (z-fail, silhouette edges,
 #: extruded to infinity), the robust combination.
