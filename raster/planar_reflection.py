@@ -76,6 +76,7 @@ Shadow volumes have no texels: with ``shadows = shadow_volume`` the texel footpr
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import moderngl
 import numpy as np
@@ -85,7 +86,8 @@ from .gpu_scene import LIGHT_TYPE_CODES, gl_matrix, set_light_uniforms, timed
 from .programs import load_program
 from .technique import Param, Technique, TechniqueError, TechniqueResult
 from .shadow_map import ShadowMap, prepare_shadow_map
-from .stencil_volumes import STENCIL_OPERATIONS, build_volumes, infinite_projection
+from .stencil_volumes import (VolumeMesh, build_volumes, count_volumes, infinite_projection,
+                              light_unshadowed)
 
 #: shadows = shadow_volume: the shadow_volume technique's defaults (z-fail, silhouette edges,
 #: extruded to infinity), the robust combination.
@@ -316,6 +318,382 @@ class _MirrorTexture:
             obj.release()
 
 
+class _PassFramebuffers(NamedTuple):
+    """Where one view's shadow-volume passes draw: depth pass, volume count, lighting."""
+
+    depth_fbo: object
+    volume_fbo: object
+    light_fbo: object
+
+
+class _Views:
+    """The camera's view and each mirror's reflected view of one render, and drawing the
+    scene's triangles by ranges in either.
+
+    ``mirrored_vp[k]`` is mirror ``k``'s view-projection: ``VP M``, or with the texture
+    method's oblique near plane ``P_oblique V M``.
+    """
+
+    def __init__(self, ctx, cam, mirrors, view_proj, clip: bool, user_clip_method: bool,
+                 triangles: int):
+        self.ctx, self.mirrors, self.view_proj = ctx, mirrors, view_proj
+        self.clip, self.user_clip_method = clip, user_clip_method
+        self.triangles = triangles
+        self.everything = [(0, triangles)]
+        self.mirrored_vp = [self._mirrored_view_proj(cam, m) for m in mirrors]
+
+    def _mirrored_view_proj(self, cam, m):
+        if not self.user_clip_method and self.clip:
+            view = cam.view_matrix() @ m.reflection
+            plane_eye = np.linalg.inv(view).T @ m.plane
+            return oblique_projection(cam.projection_matrix(), plane_eye) @ view
+        return self.view_proj @ m.reflection
+
+    def all_but(self, m):
+        end = m.first + m.count
+        return [(0, m.first), (end, self.triangles - end)]
+
+    def set(self, program, m=None, k=None) -> None:
+        """``program`` and the GL state for the camera (``m`` None) or mirror ``m``'s
+        reflection (index ``k``): view-projection, eye, user clip plane, front face."""
+        mirrored = m is not None
+        program["view_proj"].write(gl_matrix(self.mirrored_vp[k] if mirrored else self.view_proj))
+        if "eye" in program:
+            program["eye"].value = tuple(m.mirrored_eye) if mirrored else (0.0, 0.0, 0.0)
+        user_clip = mirrored and self.clip and self.user_clip_method
+        program["clip_plane"].value = tuple(m.plane) if user_clip else (0.0, 0.0, 0.0, 0.0)
+        (self.ctx.enable_direct if user_clip else self.ctx.disable_direct)(GL_CLIP_DISTANCE0)
+        self.ctx.front_face = "cw" if mirrored else "ccw"  # M turns the winding inside out
+
+    @staticmethod
+    def draw(program, vertex_array, ranges) -> None:
+        for first, count in ranges:
+            if count:
+                program["primitive_base"].value = first
+                vertex_array.render(moderngl.TRIANGLES, vertices=3 * count, first=3 * first)
+        program["primitive_base"].value = 0
+
+    def surfaces(self, program, vertex_array, ranges, m=None, k=None) -> None:
+        """``ranges`` drawn in one view; the camera's view is set again afterwards."""
+        self.set(program, m, k)
+        try:
+            self.draw(program, vertex_array, ranges)
+        finally:
+            self.set(program)
+
+
+class _MapShading:
+    """shadows = shadow_map or none: every view shaded by the ``shadow_map`` program with
+    the light's depth map (an empty map for none)."""
+
+    def __init__(self, technique, ctx, gpu_scene, light_index, params, views, target):
+        self.ctx, self.views, self.target, self.shadows = ctx, views, target, params["shadows"]
+        # A program of its own: the mirrored passes change uniforms that shadow_map leaves at 0.
+        self.program = gpu_scene.target(("planar_reflection", "shadow_map_program"),
+                                        lambda: load_program(ctx, "shadow_map"))
+        map_params = ShadowMap.resolve_params({"resolution": params["shadow_resolution"]})
+        self.prepared = prepare_shadow_map(gpu_scene, light_index, map_params, self.program,
+                                           technique=technique)
+        self.vao = gpu_scene.vao(self.program)
+        self.views.set(self.program)
+
+    def release(self) -> None:
+        pass
+
+    def shadow_pass(self) -> None:
+        if self.shadows == "none":
+            self.prepared.fbo.use()
+            self.prepared.fbo.clear(depth=1.0)  # an empty map: everything facing the light is lit
+        else:
+            self.prepared.render()
+
+    frame_shadow_pass = shadow_pass
+
+    def begin(self) -> None:
+        """State every view of a frame shares: the map on unit 0, no culling."""
+        self.prepared.use(location=0)
+        self.ctx.disable(moderngl.CULL_FACE)
+
+    def mask_ref(self, k: int) -> int:
+        return k + 1  # one reference value per mirror
+
+    def reflection_in_mask(self, m, k) -> None:
+        """Mirror ``m``'s reflection where the stencil holds its mask."""
+        self.target.reflect_fbo.use()
+        self.ctx.enable(moderngl.DEPTH_TEST)
+        gl_raw.enable_stencil("equal", self.mask_ref(k), write_mask=0)
+        try:
+            self.views.surfaces(self.program, self.vao, self.views.all_but(m), m, k)
+        finally:
+            gl_raw.disable_stencil()
+
+    def mirror_surface(self, m, k) -> None:
+        """The mirror over its reflection, at its own depth, inside its mask."""
+        self.target.main_fbo.use()
+        gl_raw.enable_stencil("equal", self.mask_ref(k), write_mask=0)
+        self.ctx.depth_func = "1"
+        try:
+            self.views.draw(self.program, self.vao, [(m.first, m.count)])
+        finally:
+            self.ctx.depth_func = "<"
+            gl_raw.disable_stencil()
+
+    def camera_view(self) -> None:
+        """The unmirrored scene into the visible surface's attachments."""
+        self.target.main_fbo.use()
+        self.ctx.enable(moderngl.DEPTH_TEST)
+        self.prepared.use(location=0)
+        self.views.surfaces(self.program, self.vao, self.views.everything)
+
+    def mirror_texture(self, m, k, texture) -> None:
+        """Mirror ``m``'s reflection into its cleared texture (method = texture)."""
+        texture.fbo.use()
+        texture.fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+        self.ctx.enable(moderngl.DEPTH_TEST)
+        self.views.surfaces(self.program, self.vao, self.views.all_but(m), m, k)
+
+    def diagnostics(self) -> dict:
+        return {"map_size": list(self.prepared.size)}
+
+
+class _VolumeShading:
+    """shadows = shadow_volume: each view counts its own z-fail volumes into a stencil and
+    is lit where the count is zero (:mod:`raster.stencil_volumes`), all surfaces with the
+    shadow_volume technique's surface program and the infinite-far projection."""
+
+    def __init__(self, ctx, gpu_scene, light, views, target):
+        self.ctx, self.views, self.target = ctx, views, target
+        self.program = gpu_scene.target(("planar_reflection", "shadow_volume_surface_program"),
+                                        lambda: load_program(ctx, "shadow_volume_surface"))
+        set_light_uniforms(self.program, gpu_scene, light)
+        self.vao = gpu_scene.vao(self.program)
+        # Its own instance: the mirrored passes set a clip plane the technique leaves at 0.
+        self.volume_prog = gpu_scene.target(("planar_reflection", "shadow_volume_program"),
+                                            lambda: load_program(ctx, "shadow_volume"))
+        # One set per view: the CPU clip of infinite triangles is the view's own.
+        view_projs = [views.view_proj, *views.mirrored_vp]
+        self.meshes = []
+        try:
+            for vp in view_projs:
+                volumes = build_volumes(gpu_scene.soup, gpu_scene.scene, light, VOLUME_METHOD,
+                                        VOLUME_SILHOUETTE, None, vp)
+                self.meshes.append(VolumeMesh(ctx, self.volume_prog, volumes))
+        except BaseException:
+            self.release()
+            raise
+        self.main = _PassFramebuffers(target.main_depth_fbo, target.mask_fbo,
+                                      target.main_light_fbo)
+        self.reflected = _PassFramebuffers(target.reflect_depth_fbo, target.mask_fbo,
+                                           target.reflect_light_fbo)
+        self.program["lighting"].value = False
+        self.views.set(self.program)
+
+    def release(self) -> None:
+        for mesh in self.meshes:
+            mesh.release()
+
+    def count(self, m=None, k=None, masked: bool = False) -> None:
+        """The volumes of the camera's view (``m`` None) or of mirror ``m`` into the bound
+        framebuffer's stencil; ``masked``: only where the mirror bit is set, in the count
+        bits.
+
+        Mirrored volumes are clipped at the mirror's plane like the mirrored surfaces
+        (with ``clip``): a light cap must be clipped as the surface it lies on, or the two
+        rasterise to depths a bit apart and the cap shadows its own surface. What this
+        removes lies in front of the mirror, hence of every reflected point, where z-fail
+        counts nothing.
+        """
+        self.views.set(self.volume_prog, m, k)
+        mesh = self.meshes[0 if m is None else k + 1]
+        try:
+            if masked:
+                count_volumes(self.ctx, mesh.draw, VOLUME_METHOD, mask_bit=MIRROR_STENCIL_BIT,
+                              count_bits=VOLUME_COUNT_BITS)
+            else:
+                count_volumes(self.ctx, mesh.draw, VOLUME_METHOD)
+        finally:
+            self.views.set(self.volume_prog)
+
+    def lit(self, fbo, ranges, m=None, k=None, stencil_ref: int = 0) -> None:
+        """The lighting pass of one view into ``fbo`` where the stencil equals ``stencil_ref``."""
+        fbo.use()
+        self.views.set(self.program, m, k)
+        try:
+            light_unshadowed(self.ctx, self.program,
+                             lambda: self.views.draw(self.program, self.vao, ranges),
+                             stencil_ref=stencil_ref)
+        finally:
+            self.views.set(self.program)
+
+    def depth(self, fbo, ranges, m=None, k=None, in_mask: bool = False) -> None:
+        """The depth pass of one view (visibility 0); ``in_mask``: inside the mirror mask."""
+        fbo.use()
+        self.ctx.enable(moderngl.DEPTH_TEST)
+        self.ctx.disable(moderngl.CULL_FACE)
+        self.program["lighting"].value = False
+        if in_mask:
+            gl_raw.enable_stencil("equal", MIRROR_STENCIL_BIT, write_mask=0,
+                                  read_mask=MIRROR_STENCIL_BIT)
+        try:
+            self.views.surfaces(self.program, self.vao, ranges, m, k)
+        finally:
+            if in_mask:
+                gl_raw.disable_stencil()
+
+    def unmasked_view(self, fbos: _PassFramebuffers, ranges, m=None, k=None) -> None:
+        """Depth, a cleared stencil's volume count and lighting of one whole view."""
+        self.depth(fbos.depth_fbo, ranges, m, k)
+        fbos.volume_fbo.use()
+        gl_raw.clear_stencil(0)
+        self.count(m, k)
+        self.lit(fbos.light_fbo, ranges, m, k)
+
+    def shadow_pass(self) -> None:
+        """The camera's volumes alone (what a shadow pass costs with shadow volumes)."""
+        self.target.mask_fbo.use()
+        gl_raw.clear_stencil(0)
+        self.count()
+
+    def frame_shadow_pass(self) -> None:
+        """Nothing: each view counts its own volumes."""
+
+    def begin(self) -> None:
+        self.ctx.disable(moderngl.CULL_FACE)
+
+    def mask_ref(self, k: int) -> int:
+        return MIRROR_STENCIL_BIT  # the count bits are zeroed with the mask
+
+    def reflection_in_mask(self, m, k) -> None:
+        """Depth, masked volume count and lighting of mirror ``m``'s reflection."""
+        ranges = self.views.all_but(m)
+        self.depth(self.reflected.depth_fbo, ranges, m, k, in_mask=True)
+        self.reflected.volume_fbo.use()
+        self.count(m, k, masked=True)
+        self.lit(self.reflected.light_fbo, ranges, m, k, stencil_ref=MIRROR_STENCIL_BIT)
+
+    def mirror_surface(self, m, k) -> None:
+        """The mirror at its own depth inside its mask; the mask is cleared with it."""
+        self.main.depth_fbo.use()
+        self.ctx.depth_func = "1"
+        gl_raw.enable_stencil("equal", MIRROR_STENCIL_BIT, front=("keep", "zero", "zero"),
+                              read_mask=MIRROR_STENCIL_BIT)
+        try:
+            self.views.draw(self.program, self.vao, [(m.first, m.count)])
+        finally:
+            gl_raw.disable_stencil()
+            self.ctx.depth_func = "<"
+
+    def camera_view(self) -> None:
+        self.unmasked_view(self.main, self.views.everything)
+
+    def mirror_texture(self, m, k, texture) -> None:
+        texture.fbo.use()
+        texture.fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+        self.unmasked_view(_PassFramebuffers(texture.depth_fbo, texture.volume_fbo,
+                                             texture.light_fbo), self.views.all_but(m), m, k)
+
+    def diagnostics(self) -> dict:
+        return {"map_size": None, "volume_method": VOLUME_METHOD,
+                "volume_silhouette": VOLUME_SILHOUETTE, "projection": "infinite_far",
+                "volume_triangles": [len(mesh.volumes.vertices) for mesh in self.meshes]}
+
+
+def _mask_pass(ctx, gpu_scene, target, views, m, ref: int) -> None:
+    """Mirror ``m``'s triangles into the stencil as ``ref``: no colour, no depth writes,
+    depth test off."""
+    depth_prog = gpu_scene.program("depth_only")
+    depth_prog["light_view_proj"].write(gl_matrix(views.view_proj))
+    target.mask_fbo.use()
+    ctx.disable(moderngl.DEPTH_TEST)
+    gl_raw.enable_stencil("always", ref, front=("keep", "keep", "replace"))
+    try:
+        gpu_scene.vao(depth_prog).render(moderngl.TRIANGLES, vertices=3 * m.count,
+                                         first=3 * m.first)
+    finally:
+        gl_raw.disable_stencil()
+
+
+class _StencilMethod:
+    """method = stencil, per mirror farthest first: mask, reflection inside the mask, the
+    mirror's surface over it; then the unmirrored scene."""
+
+    def __init__(self, ctx, gpu_scene, views, target, shading):
+        self.ctx, self.gpu_scene, self.views = ctx, gpu_scene, views
+        self.target, self.shading = target, shading
+
+    def reflections(self) -> None:
+        self.target.clear()
+        self.shading.begin()
+        for k, m in enumerate(self.views.mirrors):
+            _mask_pass(self.ctx, self.gpu_scene, self.target, self.views, m,
+                       self.shading.mask_ref(k))
+            self.shading.reflection_in_mask(m, k)
+            self.shading.mirror_surface(m, k)
+
+    def frame(self) -> None:
+        self.shading.frame_shadow_pass()
+        self.reflections()
+        self.shading.camera_view()
+
+    def release(self) -> None:
+        pass
+
+
+class _TextureMethod:
+    """method = texture: each mirror's reflection from the mirrored camera into a texture,
+    the unmirrored scene, then the textures projected onto the mirrors' pixels."""
+
+    def __init__(self, ctx, gpu_scene, views, target, shading, stencil: bool):
+        self.ctx, self.views, self.target, self.shading = ctx, views, target, shading
+        size = target.size
+        self.textures = [gpu_scene.target(("planar_reflection", "texture", k, size, stencil),
+                                          lambda: _MirrorTexture(ctx, *size, stencil=stencil))
+                         for k in range(len(views.mirrors))]
+        self.project_prog = gpu_scene.program("planar_reflection")
+        self.project_vao = gpu_scene.vao(self.project_prog)
+
+    def mirror_textures(self) -> None:
+        self.shading.begin()
+        self.ctx.enable(moderngl.DEPTH_TEST)
+        for k, (m, texture) in enumerate(zip(self.views.mirrors, self.textures)):
+            self.shading.mirror_texture(m, k, texture)
+        self.target.reflect_fbo.use()
+        self.target.reflect_fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+
+    def scene(self) -> None:
+        self.target.main_fbo.use()
+        self.target.main_fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+        self.shading.camera_view()
+
+    def project(self) -> None:
+        """Each mirror's texture onto its own pixels (projective texture coordinates)."""
+        ctx, prog, target = self.ctx, self.project_prog, self.target
+        target.reflect_fbo.use()
+        ctx.disable(moderngl.DEPTH_TEST)
+        prog["view_proj"].write(gl_matrix(self.views.view_proj))
+        target.visible[0].use(location=1)
+        for unit, name in enumerate(("visible_primitive", "reflected_primitive",
+                                     "reflected_visibility", "reflected_footprint"), 1):
+            prog[name].value = unit
+        for k, (m, texture) in enumerate(zip(self.views.mirrors, self.textures)):
+            for unit, tex in enumerate(texture.textures, 2):
+                tex.use(location=unit)
+            prog["texture_view_proj"].write(gl_matrix(self.views.mirrored_vp[k]))
+            prog["primitive_base"].value = m.first
+            self.project_vao.render(moderngl.TRIANGLES, vertices=3 * m.count, first=3 * m.first)
+        ctx.enable(moderngl.DEPTH_TEST)
+
+    def reflections(self) -> None:
+        self.mirror_textures()
+        self.project()
+
+    def frame(self) -> None:
+        self.shading.frame_shadow_pass()
+        self.mirror_textures()
+        self.scene()
+        self.project()
+
+
 class PlanarReflection(Technique):
     name = "planar_reflection"
     effects = ("planar_reflections",)
@@ -357,338 +735,29 @@ class PlanarReflection(Technique):
         volumes_mode = params["shadows"] == "shadow_volume"
         # Shadow volumes extrude to infinity: every pass of the frame uses the infinite-far
         # projection then, so the depths the volumes are tested against match.
-        projection = infinite_projection(cam) if volumes_mode else cam.projection_matrix()
-        view_proj = projection @ cam.view_matrix() if volumes_mode else gpu_scene.view_proj
-        # A program of its own: the mirrored passes change uniforms that shadow_map leaves at 0.
-        prog = gpu_scene.target(("planar_reflection", "shadow_map_program"),
-                                lambda: load_program(ctx, "shadow_map"))
-        prepared = None
-        if not volumes_mode:
-            map_params = ShadowMap.resolve_params({"resolution": params["shadow_resolution"]})
-            prepared = prepare_shadow_map(gpu_scene, light_index, map_params, prog,
-                                          technique=self.name)
-        target = gpu_scene.target(("planar_reflection", size),
-                                  lambda: _ReflectionTarget(ctx, *size))
-        vao = gpu_scene.vao(prog)
-        triangles = len(soup.triangles)
-        everything = [(0, triangles)]
-
-        def draw(ranges, program=prog, vertex_array=vao):
-            for first, count in ranges:
-                if count:
-                    program["primitive_base"].value = first
-                    vertex_array.render(moderngl.TRIANGLES, vertices=3 * count, first=3 * first)
-            program["primitive_base"].value = 0
-
-        def all_but(m):
-            end = m.first + m.count
-            return [(0, m.first), (end, triangles - end)]
-
+        view_proj = (infinite_projection(cam) @ cam.view_matrix() if volumes_mode
+                     else gpu_scene.view_proj)
         # The texture method clips with the oblique near plane, except with shadow volumes
         # (an oblique projection's far plane is not at infinity): a user clip plane there.
         user_clip_method = method == "stencil" or volumes_mode
-
-        def mirrored_view_proj(m):
-            if not user_clip_method and clip:
-                view = cam.view_matrix() @ m.reflection
-                plane_eye = np.linalg.inv(view).T @ m.plane
-                return oblique_projection(cam.projection_matrix(), plane_eye) @ view
-            return view_proj @ m.reflection
-
-        mirrored_vp = [mirrored_view_proj(m) for m in mirrors]
-
-        def view(m=None, k=None, program=prog):
-            """Set ``program`` for the camera (``m`` None) or for mirror ``m``'s reflection."""
-            mirrored = m is not None
-            program["view_proj"].write(gl_matrix(mirrored_vp[k] if mirrored else view_proj))
-            program["eye"].value = tuple(m.mirrored_eye) if mirrored else (0.0, 0.0, 0.0)
-            user_clip = mirrored and clip and user_clip_method
-            program["clip_plane"].value = tuple(m.plane) if user_clip else (0.0, 0.0, 0.0, 0.0)
-            (ctx.enable_direct if user_clip else ctx.disable_direct)(GL_CLIP_DISTANCE0)
-            ctx.front_face = "cw" if mirrored else "ccw"  # M turns the winding inside out
-
-        def map_shadow_pass():
-            if params["shadows"] == "none":
-                prepared.fbo.use()
-                prepared.fbo.clear(depth=1.0)  # an empty map: everything facing the light is lit
-            else:
-                prepared.render()
-
-        depth_prog = gpu_scene.program("depth_only")
-        mask_vao = gpu_scene.vao(depth_prog)
-
-        def stencil_mirrors():
-            target.clear()
-            prepared.use(location=0)
-            ctx.disable(moderngl.CULL_FACE)
-            depth_prog["light_view_proj"].write(gl_matrix(view_proj))
-            for k, m in enumerate(mirrors):
-                ref = k + 1
-                target.mask_fbo.use()  # 1: mask
-                ctx.disable(moderngl.DEPTH_TEST)
-                gl_raw.enable_stencil("always", ref, front=("keep", "keep", "replace"))
-                mask_vao.render(moderngl.TRIANGLES, vertices=3 * m.count, first=3 * m.first)
-                target.reflect_fbo.use()  # 2: the mirrored scene
-                ctx.enable(moderngl.DEPTH_TEST)
-                gl_raw.enable_stencil("equal", ref, write_mask=0)
-                view(m, k)
-                draw(all_but(m))
-                view()
-                target.main_fbo.use()  # 3: the mirror over its reflection, at its own depth
-                ctx.depth_func = "1"
-                draw([(m.first, m.count)])
-                ctx.depth_func = "<"
-                gl_raw.disable_stencil()
-
-        def stencil_scene():
-            target.main_fbo.use()  # 4: the unmirrored scene
-            ctx.enable(moderngl.DEPTH_TEST)
-            prepared.use(location=0)
-            view()
-            draw(everything)
-
-        textures = [gpu_scene.target(("planar_reflection", "texture", k, size, volumes_mode),
-                                     lambda: _MirrorTexture(ctx, *size, stencil=volumes_mode))
-                    for k in range(len(mirrors))] if method == "texture" else []
-        project_prog = gpu_scene.program("planar_reflection") if method == "texture" else None
-
-        def texture_mirrors():
-            prepared.use(location=0)
-            ctx.disable(moderngl.CULL_FACE)
-            ctx.enable(moderngl.DEPTH_TEST)
-            for k, (m, texture) in enumerate(zip(mirrors, textures)):
-                texture.fbo.use()
-                texture.fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
-                view(m, k)
-                draw(all_but(m))
-            view()
-            target.reflect_fbo.use()
-            target.reflect_fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
-
-        def texture_scene():
-            target.main_fbo.use()
-            target.main_fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
-            ctx.enable(moderngl.DEPTH_TEST)
-            prepared.use(location=0)
-            view()
-            draw(everything)
-
-        def texture_project():
-            target.reflect_fbo.use()
-            ctx.disable(moderngl.DEPTH_TEST)
-            project_vao = gpu_scene.vao(project_prog)
-            project_prog["view_proj"].write(gl_matrix(view_proj))
-            target.visible[0].use(location=1)
-            for unit, name in enumerate(("visible_primitive", "reflected_primitive",
-                                         "reflected_visibility", "reflected_footprint"), 1):
-                project_prog[name].value = unit
-            for k, (m, texture) in enumerate(zip(mirrors, textures)):
-                for unit, tex in enumerate(texture.textures, 2):
-                    tex.use(location=unit)
-                project_prog["texture_view_proj"].write(gl_matrix(mirrored_vp[k]))
-                project_prog["primitive_base"].value = m.first
-                project_vao.render(moderngl.TRIANGLES, vertices=3 * m.count, first=3 * m.first)
-            ctx.enable(moderngl.DEPTH_TEST)
-
-        # --- shadows = shadow_volume -------------------------------------------------------
-        volume_sets, volume_vaos = [], []
-        if volumes_mode:
-            sv_prog = gpu_scene.target(("planar_reflection", "shadow_volume_surface_program"),
-                                       lambda: load_program(ctx, "shadow_volume_surface"))
-            set_light_uniforms(sv_prog, gpu_scene, light)
-            sv_vao = gpu_scene.vao(sv_prog)
-            # Its own instance: the mirrored passes set a clip plane the technique leaves at 0.
-            volume_prog = gpu_scene.target(("planar_reflection", "shadow_volume_program"),
-                                           lambda: load_program(ctx, "shadow_volume"))
-            ops = STENCIL_OPERATIONS[VOLUME_METHOD]
-            # One set per view: the CPU clip of infinite triangles is the view's own.
-            views = [view_proj, *mirrored_vp]
-            volume_sets = [build_volumes(soup, scene, light, VOLUME_METHOD, VOLUME_SILHOUETTE,
-                                         None, vp) for vp in views]
-            for volumes in volume_sets:
-                if len(volumes.vertices):
-                    buffer = ctx.buffer(np.ascontiguousarray(volumes.vertices).tobytes())
-                    volume_vaos.append((buffer, ctx.vertex_array(
-                        volume_prog, [(buffer, "4f", "in_position")])))
-                else:
-                    volume_vaos.append((None, None))
-
-        def count_volumes(m, k, masked):
-            """The volumes of the camera's view (``m`` None) or of mirror ``m`` (index ``k``)
-            into the bound framebuffer's stencil, z-fail; ``masked``: only where the mirror
-            bit is set, in the count bits.
-
-            Mirrored volumes are clipped at the mirror's plane like the mirrored surfaces
-            (with ``clip``): a light cap must be clipped as the surface it lies on, or the
-            two rasterise to depths a bit apart and the cap shadows its own surface. What
-            this removes lies in front of the mirror, hence of every reflected point, where
-            z-fail counts nothing.
-            """
-            mirrored = m is not None
-            volume_prog["view_proj"].write(gl_matrix(views[k + 1 if mirrored else 0]))
-            user_clip = mirrored and clip
-            volume_prog["clip_plane"].value = (tuple(m.plane) if user_clip
-                                               else (0.0, 0.0, 0.0, 0.0))
-            (ctx.enable_direct if user_clip else ctx.disable_direct)(GL_CLIP_DISTANCE0)
-            ctx.front_face = "cw" if mirrored else "ccw"
-            ctx.enable(moderngl.DEPTH_TEST)
-            ctx.disable(moderngl.CULL_FACE)  # both faces count, with opposite signs
-            if masked:
-                gl_raw.enable_stencil("equal", MIRROR_STENCIL_BIT, write_mask=VOLUME_COUNT_BITS,
-                                      front=ops["front"], back=ops["back"],
-                                      read_mask=MIRROR_STENCIL_BIT)
-            else:
-                gl_raw.enable_stencil("always", 0, front=ops["front"], back=ops["back"])
-            try:
-                index = k + 1 if mirrored else 0
-                volume_vao = volume_vaos[index][1]
-                if volume_vao is not None:
-                    volume_vao.render(moderngl.TRIANGLES,
-                                      vertices=3 * len(volume_sets[index].vertices))
-            finally:
-                gl_raw.disable_stencil()
-
-        def shaded(fbo, ranges, stencil_ref, read_mask):
-            """The lighting pass: ``ranges`` again where the stencil (``& read_mask``) equals
-            ``stencil_ref``, depth test ``<=``, visibility from the light's direction alone."""
-            fbo.use()
-            ctx.depth_func = "<="
-            gl_raw.enable_stencil("equal", stencil_ref, write_mask=0, read_mask=read_mask)
-            try:
-                sv_prog["lighting"].value = True
-                draw(ranges, sv_prog, sv_vao)
-            finally:
-                gl_raw.disable_stencil()
-                sv_prog["lighting"].value = False
-                ctx.depth_func = "<"
-
-        def volume_mirrors_stencil():
-            target.clear()
-            ctx.disable(moderngl.CULL_FACE)
-            depth_prog["light_view_proj"].write(gl_matrix(view_proj))
-            sv_prog["lighting"].value = False
-            for k, m in enumerate(mirrors):
-                target.mask_fbo.use()  # 1: mask (the count bits zeroed with it)
-                ctx.disable(moderngl.DEPTH_TEST)
-                gl_raw.enable_stencil("always", MIRROR_STENCIL_BIT,
-                                      front=("keep", "keep", "replace"))
-                mask_vao.render(moderngl.TRIANGLES, vertices=3 * m.count, first=3 * m.first)
-                gl_raw.disable_stencil()
-                target.reflect_depth_fbo.use()  # 2a: the mirrored scene's depths
-                ctx.enable(moderngl.DEPTH_TEST)
-                view(m, k, sv_prog)
-                gl_raw.enable_stencil("equal", MIRROR_STENCIL_BIT, write_mask=0,
-                                      read_mask=MIRROR_STENCIL_BIT)
-                draw(all_but(m), sv_prog, sv_vao)
-                gl_raw.disable_stencil()
-                target.mask_fbo.use()  # 2b: the mirrored volumes, counted inside the mask
-                count_volumes(m, k, masked=True)
-                view(m, k, sv_prog)  # 2c: lit where the mask is set and the count is 0
-                shaded(target.reflect_light_fbo, all_but(m), MIRROR_STENCIL_BIT,
-                       gl_raw.STENCIL_ALL_BITS)
-                view(program=sv_prog)
-                target.main_depth_fbo.use()  # 3: the mirror at its own depth; mask cleared
-                ctx.depth_func = "1"
-                gl_raw.enable_stencil("equal", MIRROR_STENCIL_BIT, front=("keep", "zero", "zero"),
-                                      read_mask=MIRROR_STENCIL_BIT)
-                draw([(m.first, m.count)], sv_prog, sv_vao)
-                gl_raw.disable_stencil()
-                ctx.depth_func = "<"
-
-        def volume_scene():
-            """4: the unmirrored scene's depth, stencil and lighting passes."""
-            view(program=sv_prog)
-            target.main_depth_fbo.use()
-            ctx.enable(moderngl.DEPTH_TEST)
-            ctx.disable(moderngl.CULL_FACE)
-            sv_prog["lighting"].value = False
-            draw(everything, sv_prog, sv_vao)
-            target.mask_fbo.use()
-            gl_raw.clear_stencil(0)
-            count_volumes(None, None, masked=False)
-            view(program=sv_prog)
-            shaded(target.main_light_fbo, everything, 0, gl_raw.STENCIL_ALL_BITS)
-
-        def volume_mirrors_texture():
-            ctx.disable(moderngl.CULL_FACE)
-            ctx.enable(moderngl.DEPTH_TEST)
-            sv_prog["lighting"].value = False
-            for k, (m, texture) in enumerate(zip(mirrors, textures)):
-                texture.fbo.use()
-                texture.fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
-                view(m, k, sv_prog)
-                texture.depth_fbo.use()
-                draw(all_but(m), sv_prog, sv_vao)
-                texture.volume_fbo.use()
-                gl_raw.clear_stencil(0)
-                count_volumes(m, k, masked=False)
-                view(m, k, sv_prog)
-                shaded(texture.light_fbo, all_but(m), 0, gl_raw.STENCIL_ALL_BITS)
-            view(program=sv_prog)
-            target.reflect_fbo.use()
-            target.reflect_fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
-
-        def volume_scene_texture():
-            target.main_fbo.use()
-            target.main_fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
-            volume_scene()
-
-        def volume_shadow_pass():
-            """The camera's volumes alone (what a shadow pass costs with shadow volumes)."""
-            target.mask_fbo.use()
-            gl_raw.clear_stencil(0)
-            count_volumes(None, None, masked=False)
-
-        shadow_pass = volume_shadow_pass if volumes_mode else map_shadow_pass
-        if volumes_mode and method == "stencil":
-            def reflections():
-                volume_mirrors_stencil()
-
-            def frame():
-                volume_mirrors_stencil()
-                volume_scene()
-        elif volumes_mode:
-            def reflections():
-                volume_mirrors_texture()
-                texture_project()
-
-            def frame():
-                volume_mirrors_texture()
-                volume_scene_texture()
-                texture_project()
-        elif method == "stencil":
-            def reflections():
-                stencil_mirrors()
-
-            def frame():
-                shadow_pass()
-                stencil_mirrors()
-                stencil_scene()
-        else:
-            def reflections():
-                texture_mirrors()
-                texture_project()
-
-            def frame():
-                shadow_pass()
-                texture_mirrors()
-                texture_scene()
-                texture_project()
-
+        triangles = len(soup.triangles)
+        views = _Views(ctx, cam, mirrors, view_proj, clip, user_clip_method, triangles)
+        target = gpu_scene.target(("planar_reflection", size),
+                                  lambda: _ReflectionTarget(ctx, *size))
+        shading = (_VolumeShading(ctx, gpu_scene, light, views, target) if volumes_mode else
+                   _MapShading(self.name, ctx, gpu_scene, light_index, params, views, target))
         try:
-            shadow_time = timed(ctx, shadow_pass, repetitions)
-            frame()  # every target holds this frame's content before the passes are timed alone
-            reflection_time = timed(ctx, reflections, repetitions)
-            total = timed(ctx, frame, repetitions)
+            passes = (_StencilMethod(ctx, gpu_scene, views, target, shading) if method == "stencil"
+                      else _TextureMethod(ctx, gpu_scene, views, target, shading, volumes_mode))
+            shadow_time = timed(ctx, shading.shadow_pass, repetitions)
+            passes.frame()  # every target holds this frame's content before the passes are timed alone
+            reflection_time = timed(ctx, passes.reflections, repetitions)
+            total = timed(ctx, passes.frame, repetitions)
             (primitive, visibility, footprint), reflected = target.read()
         finally:
-            view()
             ctx.disable_direct(GL_CLIP_DISTANCE0)
             ctx.front_face = "ccw"
-            for buffer, volume_vao in volume_vaos:
-                if volume_vao is not None:
-                    volume_vao.release()
-                    buffer.release()
+            shading.release()
         reflected_primitive, reflected_visibility, reflected_footprint = reflected
         is_mirror_triangle = np.zeros(triangles + 1, bool)
         for m in mirrors:
@@ -712,13 +781,8 @@ class PlanarReflection(Technique):
             "mirrors": [{"name": m.name, "normal": [float(v) for v in m.plane[:3]],
                          "offset": float(m.plane[3] - m.plane[:3] @ origin),
                          "planarity": m.planarity} for m in mirrors],
-            "map_size": list(prepared.size) if prepared is not None else None,
+            **shading.diagnostics(),
         }
-        if volumes_mode:
-            diagnostics.update(
-                volume_method=VOLUME_METHOD, volume_silhouette=VOLUME_SILHOUETTE,
-                projection="infinite_far",
-                volume_triangles=[len(v.vertices) for v in volume_sets])
         return TechniqueResult(visibility=visibility, primitive_id=primitive,
                                texel_footprint_px=footprint, timing=total,
                                diagnostics=diagnostics,
