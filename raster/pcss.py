@@ -29,7 +29,8 @@ import math
 import numpy as np
 
 from .gpu_scene import gl_matrix
-from .light_depth import LightDepthMap, emitter_plane, time_passes
+from .light_depth import (MAX_FLOAT32, MAX_KERNEL_SAMPLES, MAX_MAP_RESOLUTION, MAX_TEXELS,
+                          LightDepthMap, emitter_plane, time_passes)
 from .technique import Param, Technique, TechniqueError, TechniqueResult
 
 
@@ -69,19 +70,25 @@ class PCSS(Technique):
     summary = ("Percentage-closer soft shadows: blocker search, penumbra estimate and "
                "variable PCF over a cube map from the area light's centre")
     params = (
-        Param("resolution", int, 1024, "texels per cube-face side", minimum=16),
+        Param("resolution", int, 1024, "texels per cube-face side", minimum=16,
+              maximum=MAX_MAP_RESOLUTION),
         Param("light_size", float, 1.0, "scale of the light's equivalent disk radius",
-              minimum=0.0),
-        Param("blocker_samples", int, 32, "taps of the blocker search", minimum=1),
-        Param("filter_samples", int, 48, "taps of the variable PCF", minimum=1),
+              minimum=0.0, maximum=MAX_FLOAT32),
+        Param("blocker_samples", int, 32, "taps of the blocker search", minimum=1,
+              maximum=MAX_KERNEL_SAMPLES),
+        Param("filter_samples", int, 48, "taps of the variable PCF", minimum=1,
+              maximum=MAX_KERNEL_SAMPLES),
         Param("max_search_texels", float, 256.0, "cap of the blocker-search radius, texels",
-              minimum=0.0),
-        Param("min_filter_texels", float, 1.0, "smallest PCF radius, texels", minimum=0.0),
-        Param("max_filter_texels", float, 192.0, "largest PCF radius, texels", minimum=0.0),
+              minimum=0.0, maximum=MAX_TEXELS),
+        Param("min_filter_texels", float, 1.0, "smallest PCF radius, texels", minimum=0.0,
+              maximum=MAX_TEXELS),
+        Param("max_filter_texels", float, 192.0, "largest PCF radius, texels", minimum=0.0,
+              maximum=MAX_TEXELS),
         Param("rotate", bool, False, "per-pixel kernel rotation (banding becomes noise)"),
-        Param("depth_bias", float, 0.0, "constant bias, scene units", minimum=0.0),
+        Param("depth_bias", float, 0.0, "constant bias, scene units", minimum=0.0,
+              maximum=MAX_FLOAT32),
         Param("slope_bias", float, 1.5, "scale of the receiver's depth slope across a texel",
-              minimum=0.0),
+              minimum=0.0, maximum=MAX_TEXELS),
         Param("depth_format", str, "depth24", "shadow-map depth format",
               choices=("depth24", "depth32f")),
     )

@@ -82,6 +82,7 @@ import moderngl
 import numpy as np
 
 from . import gl_raw
+from .light_depth import MAX_MAP_RESOLUTION
 from .gpu_scene import LIGHT_TYPE_CODES, gl_matrix, set_light_uniforms, timed
 from .programs import load_program
 from .technique import Param, Technique, TechniqueError, TechniqueResult
@@ -713,7 +714,8 @@ class PlanarReflection(Technique):
               "texture then clips with a user clip plane), none",
               choices=("shadow_map", "shadow_volume", "none")),
         Param("shadow_resolution", int, 2048, "shadow-map texels per side (shadows = "
-              "shadow_map; the shadow_map technique's other defaults)", minimum=16),
+              "shadow_map; the shadow_map technique's other defaults)", minimum=16,
+              maximum=MAX_MAP_RESOLUTION),
     )
 
     def render(self, ctx, gpu_scene, light_index: int, params: dict,

@@ -21,7 +21,8 @@ nothing.
 from __future__ import annotations
 
 from .gpu_scene import LIGHT_TYPE_CODES, gl_matrix, set_light_uniforms
-from .light_depth import LightDepthMap, emitter_plane, point_proxy, time_passes
+from .light_depth import (MAX_FLOAT32, MAX_MAP_RESOLUTION, MAX_PCF_WIDTH, MAX_TEXELS,
+                          LightDepthMap, emitter_plane, point_proxy, time_passes)
 from .technique import Param, Technique, TechniqueError, TechniqueResult
 
 
@@ -56,12 +57,16 @@ class ShadowMap(Technique):
                "spot lights, a cube map (3x2 atlas) for point lights and for area lights "
                "(from their centre)")
     params = (
-        Param("resolution", int, 2048, "texels per side (per cube face)", minimum=16),
-        Param("depth_bias", float, 0.0, "constant bias, scene units", minimum=0.0),
+        Param("resolution", int, 2048, "texels per side (per cube face)", minimum=16,
+              maximum=MAX_MAP_RESOLUTION),
+        Param("depth_bias", float, 0.0, "constant bias, scene units", minimum=0.0,
+              maximum=MAX_FLOAT32),
         Param("slope_bias", float, 1.5, "scale of the receiver's depth slope across a texel",
-              minimum=0.0),
-        Param("normal_offset", float, 0.5, "lookup offset along the normal, texels", minimum=0.0),
-        Param("pcf", int, 1, "odd PCF kernel width in texels; 1 = none", minimum=1, odd=True),
+              minimum=0.0, maximum=MAX_TEXELS),
+        Param("normal_offset", float, 0.5, "lookup offset along the normal, texels", minimum=0.0,
+              maximum=MAX_TEXELS),
+        Param("pcf", int, 1, "odd PCF kernel width in texels; 1 = none", minimum=1, odd=True,
+              maximum=MAX_PCF_WIDTH),
         Param("pcf_receiver_plane", bool, True, "PCF taps compare at the receiver's plane "
               "(receiver-plane depth bias): wide kernels do not shadow tilted receivers"),
         Param("depth_format", str, "depth24", "shadow-map depth format",
