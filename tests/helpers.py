@@ -90,3 +90,43 @@ CONTACT_LIGHTS = {
                   cone_half_angle=40.0),
     "point": Light("point", position=np.array([-1.2, -0.9, 2.2])),
 }
+
+
+def assert_agreement(frame, result, minimum: float, out_dir, label: str, light: int = 0) -> float:
+    """``agreement(frame, result, light) >= minimum``, else write the reference, technique
+    and error images into ``out_dir`` (pytest's ``tmp_path``) and fail naming their paths.
+
+    The error image is white where the binarised visibilities agree on a scored pixel, red
+    where the technique is lit and the reference shadowed, blue the other way round, black
+    where the pixel is not scored (Mitsuba 3's render tests write theirs the same way).
+    Returns the agreement.
+    """
+    from pathlib import Path
+
+    import OpenImageIO as oiio
+
+    share = agreement(frame, result, light)
+    if share >= minimum:
+        return share
+    lv = frame.lights[light]
+    scored = frame.hit & lv.receives & (result.primitive_id == frame.primitive_id)
+    technique_lit = np.nan_to_num(result.visibility) >= 0.5
+    reference_lit = lv.visibility == 1.0
+    error = np.zeros(scored.shape + (3,), np.float32)
+    error[scored & (technique_lit == reference_lit)] = (1.0, 1.0, 1.0)
+    error[scored & technique_lit & ~reference_lit] = (1.0, 0.0, 0.0)
+    error[scored & ~technique_lit & reference_lit] = (0.0, 0.0, 1.0)
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    images = {"reference": np.nan_to_num(lv.visibility).astype(np.float32),
+              "technique": np.clip(np.nan_to_num(result.visibility), 0, 1).astype(np.float32),
+              "error": error}
+    paths = []
+    for kind, image in images.items():
+        path = out_dir / f"{label}-{kind}.png"
+        if not oiio.ImageBuf(np.ascontiguousarray(image)).write(str(path), oiio.UINT8):
+            raise OSError(f"cannot write {path}")
+        paths.append(str(path))
+    print("failing image test wrote:", *paths, sep="\n  ")
+    raise AssertionError(f"{label}: agreement {share:.5f} below {minimum}; images: "
+                         + ", ".join(paths))

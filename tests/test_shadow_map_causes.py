@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from shadowproof.harness.runner import score
-from helpers import CONTACT_LIGHTS, agreement, builtin, reference_frame, render
+from helpers import CONTACT_LIGHTS, agreement, assert_agreement, builtin, reference_frame, render
 
 NO_BIAS = dict(depth_bias=0.0, slope_bias=0.0, normal_offset=0.0)
 
@@ -87,16 +87,15 @@ GOOD = dict(resolution=4096, pcf=1)
 
 
 @pytest.mark.parametrize("kind", list(CONTACT_LIGHTS))
-def test_a_good_configuration_agrees_with_the_reference(ctx, kind):
+def test_a_good_configuration_agrees_with_the_reference(ctx, kind, tmp_path):
     scene = dataclasses.replace(builtin("contact_box", 320, 240), lights=(CONTACT_LIGHTS[kind],))
     frame = reference_frame(scene)
     lv = frame.lights[0]
     assert (lv.visibility[lv.receives] == 0).sum() > 1000  # there is a shadow to get right
     params = dict(GOOD, resolution=2048) if kind == "point" else GOOD
     result = render(ctx, scene, **params)
-    share = agreement(frame, result)
+    share = assert_agreement(frame, result, 0.99, tmp_path, f"shadow_map-{kind}")
     print(f"{kind}: agreement {share:.5f}")
-    assert share >= 0.99
 
 
 def test_depth32f_maps_work_for_every_light_type(ctx):

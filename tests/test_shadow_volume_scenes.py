@@ -7,7 +7,7 @@ import pytest
 
 from shadowproof import scenes
 from shadowproof.harness.runner import score
-from helpers import agreement, builtin, reference_frame, render
+from helpers import agreement, assert_agreement, builtin, reference_frame, render
 
 #: Agreement z-fail must reach on scenes whose casters are all closed (issue 3).
 ZFAIL_CLOSED_AGREEMENT = 0.998
@@ -16,7 +16,7 @@ OPEN_MESH_MAX_ERROR = 0.01
 
 
 @pytest.mark.parametrize("name", scenes.builtin_scene_names())
-def test_zfail_matches_the_reference_on_every_builtin_scene(ctx, name):
+def test_zfail_matches_the_reference_on_every_builtin_scene(ctx, name, tmp_path):
     scene = builtin(name, 200, 150)
     frame = reference_frame(scene)
     for light in range(len(scene.lights)):
@@ -27,11 +27,10 @@ def test_zfail_matches_the_reference_on_every_builtin_scene(ctx, name):
         d = result.diagnostics
         print(f"{name} light{light}: zfail agreement {share:.5f} closed={d['closed']} "
               f"strategy={d['strategy']}")
-        if d["closed"]:
-            assert share >= ZFAIL_CLOSED_AGREEMENT
-        else:
+        if not d["closed"]:
             assert d["open_edges"] + d["non_manifold_edges"] > 0
-            assert share >= 1.0 - OPEN_MESH_MAX_ERROR
+        minimum = ZFAIL_CLOSED_AGREEMENT if d["closed"] else 1.0 - OPEN_MESH_MAX_ERROR
+        assert_agreement(frame, result, minimum, tmp_path, f"{name}-light{light}", light)
 
 
 def test_eye_inside_a_volume_breaks_zpass_and_not_zfail(ctx):

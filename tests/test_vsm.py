@@ -9,16 +9,16 @@ import pytest
 
 from shadowproof.harness.runner import score
 from shadowproof.raster.technique import TechniqueError
-from helpers import CONTACT_LIGHTS, agreement, builtin, reference_frame, render
+from helpers import CONTACT_LIGHTS, assert_agreement, builtin, reference_frame, render
 
 
 @pytest.mark.parametrize("kind", list(CONTACT_LIGHTS))
-def test_vsm_agrees_with_the_reference_for_every_light_type(ctx, kind):
+def test_vsm_agrees_with_the_reference_for_every_light_type(ctx, kind, tmp_path):
     scene = dataclasses.replace(builtin("contact_box", 240, 180), lights=(CONTACT_LIGHTS[kind],))
     frame = reference_frame(scene)
-    share = agreement(frame, render(ctx, scene, "vsm", resolution=1024))
+    share = assert_agreement(frame, render(ctx, scene, "vsm", resolution=1024), 0.99,
+                             tmp_path, f"vsm-{kind}")
     print(f"vsm {kind}: agreement {share:.5f}")
-    assert share >= 0.99
 
 
 def test_the_blur_filters_shadow_edges_into_fractions(ctx):
