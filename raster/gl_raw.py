@@ -167,4 +167,5 @@ def set_zero_to_one_depth(enabled: bool) -> None:
     With [0, 1], a reversed projection maps near to 1 and far to 0, and float32 depth keeps
     its precision where the projection crowds distant depths (reversed-Z).
     """
+    GL = _gl()[0]
     GL.glClipControl(GL.GL_LOWER_LEFT, GL.GL_ZERO_TO_ONE if enabled else GL.GL_NEGATIVE_ONE_TO_ONE)
