@@ -16,9 +16,11 @@ from pathlib import Path
 
 import numpy as np
 
+from . import limits
 from .errors import SceneError
+from .limits import MAX_COORDINATE, MIN_LENGTH
 from .model import EFFECTS, Camera, Light, Material, ReferenceSettings, Scene, SceneObject, Scoring
-from .primitives import ParameterError, build_primitive
+from .primitives import ParameterError, build_primitive, primitive_triangle_count
 
 try:
     import tomllib
@@ -124,9 +126,19 @@ def load_scene(path, *, allow_outside: bool = False) -> Scene:
     """
     try:
         with open(path, "rb") as f:
-            data = tomllib.load(f)
+            raw = f.read(limits.MAX_SCENE_FILE_BYTES + 1)
+        if len(raw) > limits.MAX_SCENE_FILE_BYTES:
+            raise SceneError(path, "", f"the file is larger than {limits.MAX_SCENE_FILE_BYTES} "
+                             "bytes (16 MiB), the most a scene file may hold")
+        data = tomllib.loads(raw.decode("utf-8"))
+    except UnicodeDecodeError as exc:
+        raise SceneError(path, "", f"not a text file: byte {exc.start} is not valid UTF-8 "
+                         "(a scene file is UTF-8 TOML)") from None
     except tomllib.TOMLDecodeError as exc:
         raise SceneError(path, "", f"invalid TOML: {exc}") from None
+    except RecursionError:
+        raise SceneError(path, "", "arrays or tables are nested too deeply to parse; scene "
+                         "files nest at most a few levels (e.g. transform.matrix)") from None
     except OSError as exc:
         raise SceneError(path, "", f"cannot read the scene file: {exc.strerror or exc}") from None
     return parse_scene(data, path, allow_outside=allow_outside)
@@ -160,10 +172,14 @@ def parse_scene(data: dict, path, *, allow_outside: bool = False) -> Scene:
         raise src.error("name", f"got {name!r}; expected an identifier of lower-case "
                         "letters, digits, '_' and '-' ([a-z0-9_-]+)")
     camera = _camera(src, top["camera"])
-    lights = tuple(_light(src, key, t)
-                   for key, t in _array_of_tables(src, "lights", top["lights"], "light"))
-    objects = tuple(_object(src, key, t)
-                    for key, t in _array_of_tables(src, "objects", top["objects"], "object"))
+    lights = tuple(_light(src, key, t) for key, t in _array_of_tables(
+        src, "lights", top["lights"], "light", limits.MAX_LIGHTS))
+    objects, triangles = [], 0
+    for key, t in _array_of_tables(src, "objects", top["objects"], "object",
+                                   limits.MAX_OBJECTS):
+        objects.append(_object(src, key, t, camera, triangles))
+        triangles += len(objects[-1].faces)
+    objects = tuple(objects)
     _check_unique_names(src, objects)
     return Scene(
         name=name,
@@ -213,13 +229,15 @@ def _table(src, value, key, allowed, required=(), what="") -> dict:
     return value
 
 
-def _array_of_tables(src, key, value, what):
-    """Yield ``(key path, table)`` for each element of a non-empty array of tables."""
+def _array_of_tables(src, key, value, what, most: int):
+    """Yield ``(key path, table)`` for each element of an array of 1 to ``most`` tables."""
     if not isinstance(value, list):
         raise src.error(key, f"got {_show(value)}; expected an array of tables "
                         f"([[{key}]] sections)")
     if not value:
         raise src.error(key, f"expected at least one {what}")
+    if len(value) > most:
+        raise src.error(key, f"got {len(value)} {what}s; a scene may have at most {most}")
     for i, t in enumerate(value):
         if not isinstance(t, dict):
             raise src.error(_key(key, i), f"got {_show(t)}; expected a table")
@@ -230,9 +248,17 @@ def _is_number(value) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool)
 
 
+def _is_finite(value) -> bool:
+    """A number that is finite as a float64 (a TOML integer may be too large for one)."""
+    try:
+        return _is_number(value) and math.isfinite(value)
+    except OverflowError:
+        return False
+
+
 def _number(src, key, value, interval: _Interval | None = None) -> float:
     """A finite number (not a bool), optionally inside ``interval``."""
-    if not _is_number(value) or not math.isfinite(value) or (interval and value not in interval):
+    if not _is_finite(value) or (interval and value not in interval):
         expected = f"a finite number {interval}" if interval else "a finite number"
         raise src.error(key, f"got {_show(value)}; expected {expected}")
     return float(value)
@@ -274,8 +300,7 @@ def _string_array(src, key, value) -> list[str]:
 def _numbers(src, key, value, n: int, interval: _Interval | None = None) -> np.ndarray:
     """An array of ``n`` finite numbers, as float64."""
     ok = (isinstance(value, list) and len(value) == n
-          and all(_is_number(x) and math.isfinite(x) and (not interval or x in interval)
-                  for x in value))
+          and all(_is_finite(x) and (not interval or x in interval) for x in value))
     if not ok:
         each = f" {interval}" if interval else ""
         raise src.error(key, f"got {_show(value)}; expected an array of {n} finite numbers{each}")
@@ -283,7 +308,23 @@ def _numbers(src, key, value, n: int, interval: _Interval | None = None) -> np.n
 
 
 def _vec3(src, key, value) -> np.ndarray:
-    return _numbers(src, key, value, 3)
+    """Three finite numbers, each within +-MAX_COORDINATE (positions, offsets, vectors)."""
+    v = _numbers(src, key, value, 3)
+    if np.max(np.abs(v)) > MAX_COORDINATE:
+        raise src.error(key, f"got {_show(value)}; each component must be in "
+                        f"[-{MAX_COORDINATE:g}, {MAX_COORDINATE:g}] (float32 products of "
+                        "larger coordinates overflow)")
+    return v
+
+
+def _length(src, key, value) -> float:
+    """A finite number > 0 within [MIN_LENGTH, MAX_COORDINATE] scene units."""
+    x = _number(src, key, value, _POSITIVE)
+    if not MIN_LENGTH <= x <= MAX_COORDINATE:
+        raise src.error(key, f"got {_show(value)}; expected a length in "
+                        f"[{MIN_LENGTH:g}, {MAX_COORDINATE:g}] scene units (beyond, float32 "
+                        "squares of it underflow or overflow)")
+    return x
 
 
 def _colour(src, key, value) -> np.ndarray:
@@ -294,6 +335,9 @@ def _nonzero_vec3(src, key, value) -> np.ndarray:
     v = _vec3(src, key, value)
     if not np.any(v):
         raise src.error(key, f"got {_show(value)}; expected a non-zero vector")
+    if limits.robust_norm(v) < MIN_LENGTH:
+        raise src.error(key, f"got {_show(value)}; expected a vector of length at least "
+                        f"{MIN_LENGTH:g} (shorter ones normalise to NaN in float arithmetic)")
     return v
 
 
@@ -323,13 +367,21 @@ def _camera(src, value) -> Camera:
         raise src.error("camera.up", f"got {_show(t['up'])}, parallel to target - position "
                         f"{(target - position).tolist()}; pick an up vector across the view "
                         "direction")
-    near = _number(src, "camera.near", t.get("near", 0.05), _POSITIVE)
+    if limits.robust_norm(target - position) < MIN_LENGTH:
+        raise src.error("camera.target", f"got {_show(t['target'])}, within {MIN_LENGTH:g} of "
+                        "camera.position; the view direction would normalise to NaN")
+    near = _length(src, "camera.near", t.get("near", 0.05))
     far = _number(src, "camera.far", t.get("far", 1000.0), _POSITIVE)
     if not near < far:
         raise src.error("camera.far", f"got {far:g} with near = {near:g}; expected 0 < near < far")
+    far = _length(src, "camera.far", far)
+    fov_y = _number(src, "camera.fov_y", t.get("fov_y", 45.0), _Interval(0.0, 180.0))
+    if not limits.MIN_FOV_Y <= fov_y <= limits.MAX_FOV_Y:
+        raise src.error("camera.fov_y", f"got {fov_y:g}; expected degrees in "
+                        f"[{limits.MIN_FOV_Y:g}, {limits.MAX_FOV_Y:g}] (narrower, neighbouring "
+                        "pixels' rays are equal in float32; wider, tan(fov_y / 2) overflows)")
     return Camera(
-        position=position, target=target, up=up,
-        fov_y=_number(src, "camera.fov_y", t.get("fov_y", 45.0), _Interval(0.0, 180.0)),
+        position=position, target=target, up=up, fov_y=fov_y,
         resolution=_resolution(src, "camera.resolution", t.get("resolution", [640, 480])),
         near=near, far=far,
     )
@@ -343,6 +395,10 @@ def _resolution(src, key, value) -> tuple[int, int]:
     if max(value) > MAX_RESOLUTION_SIDE:
         raise src.error(key, f"got {_show(value)}: too large; each side must be at most "
                         f"{MAX_RESOLUTION_SIDE} pixels")
+    if value[0] * value[1] > limits.MAX_PIXELS:
+        raise src.error(key, f"got {_show(value)}: {value[0] * value[1]} pixels; a frame may "
+                        f"have at most {limits.MAX_PIXELS} (4096 x 4096), what a run can "
+                        "hold in memory")
     return int(value[0]), int(value[1])
 
 
@@ -356,7 +412,7 @@ _LIGHT_READERS = {
     "u": _nonzero_vec3,
     "v": _nonzero_vec3,
     "cone_half_angle": lambda src, key, x: _number(src, key, x, _Interval(0.0, 90.0)),
-    "radius": lambda src, key, x: _number(src, key, x, _POSITIVE),
+    "radius": _length,
 }
 
 
@@ -373,11 +429,19 @@ def _light(src, key, t) -> Light:
                         "a rect light needs two independent edge vectors")
     return Light(
         type=kind,
-        intensity=_number(src, _key(key, "intensity"), t.get("intensity", 1.0), _NON_NEGATIVE),
+        intensity=_intensity(src, _key(key, "intensity"), t.get("intensity", 1.0)),
         name=_string(src, _key(key, "name"), t["name"]) if "name" in t else None,
         shape=t.get("shape"),
         **fields,
     )
+
+
+def _intensity(src, key, value) -> float:
+    x = _number(src, key, value, _NON_NEGATIVE)
+    if x > MAX_COORDINATE:
+        raise src.error(key, f"got {_show(value)}; expected an intensity in [0, "
+                        f"{MAX_COORDINATE:g}]")
+    return x
 
 
 def _choice(src, key, table, name, options) -> str:
@@ -392,12 +456,19 @@ def _choice(src, key, table, name, options) -> str:
 
 # --- objects ---------------------------------------------------------------------------
 
-def _object(src, key, t) -> SceneObject:
+def _object(src, key, t, camera: Camera, triangles_before: int) -> SceneObject:
+    """One object in world space; ``triangles_before`` is what earlier objects hold."""
     _table(src, t, key, _OBJECT_KEYS, required=("name", "mesh"))
     name = _string(src, _key(key, "name"), t["name"])
-    vertices, faces, source = _mesh(src, _key(key, "mesh"), t["mesh"])
+    vertices, faces, source = _mesh(src, _key(key, "mesh"), t["mesh"],
+                                    limits.MAX_TRIANGLES - triangles_before)
     m = _transform(src, _key(key, "transform"), t.get("transform", {}))
-    vertices = vertices @ m[:3, :3].T + m[:3, 3]
+    with np.errstate(over="ignore", invalid="ignore"):
+        vertices = vertices @ m[:3, :3].T + m[:3, 3]
+    problem = limits.placed_object_problem(vertices, camera.position)
+    if problem:
+        where = _key(key, "transform") if "transform" in t else _key(key, "mesh")
+        raise src.error(where, f"the object's geometry {problem}")
     if np.linalg.det(m[:3, :3]) < 0:  # a mirroring transform turns the winding inside out
         faces = faces[:, ::-1]
     return SceneObject(
@@ -428,8 +499,12 @@ def _material(src, key, value) -> Material:
     )
 
 
-def _mesh(src, key, value) -> tuple[np.ndarray, np.ndarray, str]:
-    """Local-frame geometry of one ``mesh`` table, and a label for messages."""
+def _mesh(src, key, value, budget: int) -> tuple[np.ndarray, np.ndarray, str]:
+    """Local-frame geometry of one ``mesh`` table, and a label for messages.
+
+    ``budget`` is how many triangles the scene may still add (of MAX_TRIANGLES); a mesh
+    over it is refused before it is built or read.
+    """
     if not isinstance(value, dict):
         raise src.error(key, f"got {_show(value)}; expected a table")
     if ("primitive" in value) == ("file" in value):
@@ -437,30 +512,66 @@ def _mesh(src, key, value) -> tuple[np.ndarray, np.ndarray, str]:
     if "file" in value:
         _table(src, value, key, ("file",), what=" for a mesh file")
         file_key = _key(key, "file")
-        return (*_mesh_file(src, file_key, _string(src, file_key, value["file"])),
+        return (*_mesh_file(src, file_key, _string(src, file_key, value["file"]), budget),
                 value["file"])
     name = value["primitive"]
     params = {k: v for k, v in value.items() if k != "primitive"}
     try:
+        count = primitive_triangle_count(name, params)
+        if count > budget:
+            raise src.error(key, f"{name} with {_show_params(params)} has {count} triangles; "
+                            f"{_over_budget(budget)}")
         vertices, faces = build_primitive(name, params)
     except ParameterError as exc:
         raise src.error(_key(key, exc.parameter), str(exc)) from None
     return vertices, faces, name
 
 
-def _mesh_file(src, key, name: str) -> tuple[np.ndarray, np.ndarray]:
-    path = (src.folder / name).resolve()
+def _show_params(params: dict) -> str:
+    return ", ".join(f"{k} = {_show(v)}" for k, v in params.items()) or "its defaults"
+
+
+def _over_budget(budget: int) -> str:
+    used = limits.MAX_TRIANGLES - budget
+    return (f"a scene may hold at most {limits.MAX_TRIANGLES} triangles (MAX_TRIANGLES, what "
+            f"a run can hold in memory) and the objects before it hold {used}")
+
+
+def _inside_path(src, key, name: str, base: Path, label: str = "") -> Path:
+    """``name`` resolved against ``base``; refused outside the scene's folder (unless allowed).
+
+    ``label`` starts every message (``"'a.obj': mtllib "`` for a material library).
+    """
+    if "\0" in name:
+        raise src.error(key, f"{label}{_show(name)} contains a NUL byte; expected a file path")
+    try:
+        path = (base / name).resolve()
+    except (OSError, RuntimeError) as exc:  # RuntimeError: a symlink loop (Python < 3.13)
+        raise src.error(key, f"{label}{_show(name)}: cannot resolve the path: "
+                        f"{getattr(exc, 'strerror', None) or exc}") from None
     if not src.allow_outside and not path.is_relative_to(src.folder):
-        raise src.error(key, f"{name!r} resolves to {path}, outside the scene's folder "
+        raise src.error(key, f"{label}{name!r} resolves to {path}, outside the scene's folder "
                         f"{src.folder}; move the mesh next to the scene, or allow it "
                         "explicitly (--allow-outside-paths)")
-    if not path.is_file():
-        raise src.error(key, f"{name!r}: no such file ({path})")
+    return path
+
+
+def _mesh_file(src, key, name: str, budget: int) -> tuple[np.ndarray, np.ndarray]:
+    path = _inside_path(src, key, name, src.folder)
     try:
+        if not path.is_file():
+            raise src.error(key, f"{name!r}: no such file ({path})")
+        size = path.stat().st_size
         with open(path, "rb") as f:
-            f.read(1)
+            head = f.read(limits.MAX_MESH_FILE_BYTES + 1 if path.suffix.lower() == ".obj" else 1)
     except OSError as exc:
         raise src.error(key, f"{name!r}: cannot read {path}: {exc.strerror or exc}") from None
+    if size > limits.MAX_MESH_FILE_BYTES:
+        raise src.error(key, f"{name!r} is {size} bytes; a mesh file may be at most "
+                        f"{limits.MAX_MESH_FILE_BYTES} bytes (128 MiB, about MAX_TRIANGLES "
+                        "triangles of OBJ text)")
+    if path.suffix.lower() == ".obj":
+        _check_material_libraries(src, key, name, path, head)
     import trimesh  # deferred: only scenes that name mesh files pay for the import
 
     try:
@@ -472,8 +583,28 @@ def _mesh_file(src, key, name: str) -> tuple[np.ndarray, np.ndarray]:
     if faces is None or len(faces) == 0:
         raise src.error(key, f"{name!r} contains no triangles; expected a triangle mesh "
                         "(OBJ, PLY, STL, OFF, GLB/glTF)")
+    if len(faces) > budget:
+        raise src.error(key, f"{name!r} has {len(faces)} triangles; {_over_budget(budget)}")
+    if len(mesh.vertices) > 3 * limits.MAX_TRIANGLES:
+        raise src.error(key, f"{name!r} has {len(mesh.vertices)} vertices; a mesh may have at "
+                        f"most {3 * limits.MAX_TRIANGLES} (3 per triangle of MAX_TRIANGLES)")
     vertices = np.asarray(mesh.vertices, np.float64)
     return _clean_mesh(src, key, name, vertices, np.asarray(faces, np.int64))
+
+
+#: An OBJ statement naming a material library: ``mtllib a.mtl b.mtl``.
+_MTLLIB = re.compile(rb"^[ \t]*mtllib[ \t]+(.+?)[ \t]*$", re.MULTILINE)
+
+
+def _check_material_libraries(src, key, name, path: Path, text: bytes) -> None:
+    """Refuse an OBJ whose ``mtllib`` names a file outside the scene's folder.
+
+    The mesh reader would open it (relative to the OBJ's own folder), so it is an outside
+    path like any other.
+    """
+    for match in _MTLLIB.finditer(text):
+        library = match.group(1).decode("utf-8", "replace")
+        _inside_path(src, key, library, path.parent, label=f"{name!r}: mtllib ")
 
 
 def _clean_mesh(src, key, name, vertices, faces) -> tuple[np.ndarray, np.ndarray]:
@@ -496,6 +627,12 @@ def _clean_mesh(src, key, name, vertices, faces) -> tuple[np.ndarray, np.ndarray
         i = int(np.flatnonzero(bad)[0])
         raise src.error(key, f"{name!r}: vertex {i} is {vertices[i].tolist()}; every vertex "
                         f"must be finite ({int(bad.sum())} of {len(vertices)} are not)")
+    big = (np.abs(vertices) > MAX_COORDINATE).any(axis=1)
+    if big.any():
+        i = int(np.flatnonzero(big)[0])
+        raise src.error(key, f"{name!r}: vertex {i} is {vertices[i].tolist()}; every "
+                        f"coordinate must be in [-{MAX_COORDINATE:g}, {MAX_COORDINATE:g}] "
+                        f"({int(big.sum())} of {len(vertices)} vertices are not)")
     if faces.min() < 0 or faces.max() >= len(vertices):
         raise src.error(key, f"{name!r}: a face indexes vertex {int(faces.max())} of "
                         f"{len(vertices)}; face indices must be in range")
@@ -537,11 +674,14 @@ def _transform(src, key, value) -> np.ndarray:
 def _matrix(src, key, value) -> np.ndarray:
     ok = isinstance(value, list) and len(value) == 4 and all(
         isinstance(row, list) and len(row) == 4
-        and all(_is_number(x) and math.isfinite(x) for x in row) for row in value)
+        and all(_is_finite(x) for x in row) for row in value)
     if not ok:
         raise src.error(key, f"got {_show(value)}; expected 4 rows of 4 finite numbers "
                         "(row-major)")
     m = np.array(value, dtype=np.float64)
+    if np.max(np.abs(m)) > MAX_COORDINATE:
+        raise src.error(key, f"got {_show(value)}; every entry must be in "
+                        f"[-{MAX_COORDINATE:g}, {MAX_COORDINATE:g}]")
     if not np.array_equal(m[3], [0.0, 0.0, 0.0, 1.0]):
         raise src.error(key, f"last row is {m[3].tolist()}; expected [0, 0, 0, 1] (an affine "
                         "transform)")
@@ -559,6 +699,10 @@ def _scale(src, key, value) -> np.ndarray:
         raise src.error(key, f"got {_show(value)}; expected a number or an array of 3 numbers")
     if not np.all(factors):
         raise src.error(key, f"got {_show(value)}; scale factors must be non-zero")
+    size = np.abs(factors)
+    if size.min() < limits.MIN_SCALE_FACTOR or size.max() > limits.MAX_SCALE_FACTOR:
+        raise src.error(key, f"got {_show(value)}; each scale factor's magnitude must be in "
+                        f"[{limits.MIN_SCALE_FACTOR:g}, {limits.MAX_SCALE_FACTOR:g}]")
     return np.diag([*factors, 1.0])
 
 
@@ -573,6 +717,9 @@ def _rotations(src, key, value):
         axis = axis_angle[:3]
         if not np.any(axis):
             raise src.error(k, f"got {_show(entry)}; the rotation axis must be non-zero")
+        if limits.robust_norm(axis) < MIN_LENGTH or np.max(np.abs(axis)) > MAX_COORDINATE:
+            raise src.error(k, f"got {_show(entry)}; the rotation axis must have a length in "
+                            f"[{MIN_LENGTH:g}, {MAX_COORDINATE:g}]")
         yield _axis_angle_matrix(axis / np.linalg.norm(axis), math.radians(axis_angle[3]))
 
 
@@ -612,22 +759,40 @@ def _scoring(src, value) -> Scoring:
     t = _table(src, value, "scoring", _SCORING_KEYS)
     defaults = Scoring()
     return Scoring(
-        edge_tolerance_px=_number(src, "scoring.edge_tolerance_px",
-                                  t.get("edge_tolerance_px", defaults.edge_tolerance_px),
-                                  _POSITIVE),
-        contact_distance=(_number(src, "scoring.contact_distance", t["contact_distance"],
-                                  _POSITIVE) if "contact_distance" in t else None),
+        edge_tolerance_px=_edge_tolerance(
+            src, t.get("edge_tolerance_px", defaults.edge_tolerance_px)),
+        contact_distance=(_length(src, "scoring.contact_distance", t["contact_distance"])
+                          if "contact_distance" in t else None),
     )
+
+
+def _edge_tolerance(src, value) -> float:
+    x = _number(src, "scoring.edge_tolerance_px", value, _POSITIVE)
+    if x > limits.MAX_EDGE_TOLERANCE_PX:
+        raise src.error("scoring.edge_tolerance_px", f"got {_show(value)}; expected pixels in "
+                        f"(0, {limits.MAX_EDGE_TOLERANCE_PX:g}] (twice the longest image side; "
+                        "a wider tolerance covers every pixel anyway)")
+    return x
+
+
+def _at_most(src, key, value: int, most: int) -> int:
+    if value > most:
+        raise src.error(key, f"got {value}; expected an integer > 0 and <= {most}, what a "
+                        "run can trace")
+    return value
 
 
 def _reference(src, value) -> ReferenceSettings:
     t = _table(src, value, "reference", _REFERENCE_KEYS)
     return ReferenceSettings(
-        samples=(_integer(src, "reference.samples", t["samples"], _POSITIVE)
-                 if "samples" in t else None),
+        samples=(_at_most(src, "reference.samples",
+                          _integer(src, "reference.samples", t["samples"], _POSITIVE),
+                          limits.MAX_REFERENCE_SAMPLES) if "samples" in t else None),
         seed=_seed(src, t.get("seed", 0)),
         target_stderr=(_number(src, "reference.target_stderr", t["target_stderr"],
                                _Interval(0.0, 1.0)) if "target_stderr" in t else None),
-        mirror_bounces=_integer(src, "reference.mirror_bounces", t.get("mirror_bounces", 1),
-                                _POSITIVE),
+        mirror_bounces=_at_most(src, "reference.mirror_bounces",
+                                _integer(src, "reference.mirror_bounces",
+                                         t.get("mirror_bounces", 1), _POSITIVE),
+                                limits.MAX_MIRROR_BOUNCES),
     )

@@ -18,6 +18,8 @@ from dataclasses import dataclass
 import numpy as np
 import trimesh
 
+from .limits import MAX_COORDINATE, MIN_LENGTH
+
 #: Upper bound on icosphere subdivisions: each step multiplies the 20 base triangles by 4,
 #: so 7 gives 327,680 triangles; beyond that a "sphere" is a memory accident, not a test.
 MAX_SUBDIVISIONS = 7
@@ -67,6 +69,15 @@ class Parameter:
 
     def check(self, value):
         """``value`` in canonical form (float, int or tuple of floats), else ValueError."""
+        value = self._check_type(value)
+        if self.kind != "count":
+            lengths = value if isinstance(value, tuple) else (value,)
+            if not all(MIN_LENGTH <= x <= MAX_COORDINATE for x in lengths):
+                raise ValueError(f"got {value!r}; expected {len(lengths)} length(s) in "
+                                 f"[{MIN_LENGTH:g}, {MAX_COORDINATE:g}] scene units")
+        return value
+
+    def _check_type(self, value):
         if self.kind == "length" and _is_length(value):
             return float(value)
         if self.kind == "count" and _is_int(value) and self.minimum <= value <= self.maximum:
@@ -82,8 +93,11 @@ def _is_int(value) -> bool:
 
 
 def _is_length(value) -> bool:
-    return (isinstance(value, (int, float)) and not isinstance(value, bool)
-            and math.isfinite(value) and value > 0)
+    try:
+        return (isinstance(value, (int, float)) and not isinstance(value, bool)
+                and math.isfinite(value) and value > 0)
+    except OverflowError:  # an integer too large for a float64
+        return False
 
 
 _LENGTH_1 = Parameter(1.0, "length")
@@ -130,6 +144,31 @@ def build_primitive(name: str, params: dict) -> tuple[np.ndarray, np.ndarray]:
     values = resolve_parameters(name, params)
     vertices, faces = _BUILDERS[name](**values)
     return np.ascontiguousarray(vertices, np.float64), np.ascontiguousarray(faces, np.int64)
+
+
+def primitive_triangle_count(name: str, params: dict) -> int:
+    """How many triangles :func:`build_primitive` would make, without building them.
+
+    The loader checks this against the scene's triangle budget first, so a primitive that
+    would not fit in memory is refused before any of it is allocated.
+
+    Raises
+    ------
+    ParameterError
+        As :func:`resolve_parameters`.
+    """
+    v = resolve_parameters(name, params)
+    counts = {
+        "box": lambda: 12,
+        "sphere": lambda: 20 * 4 ** v["subdivisions"],
+        "uv_sphere": lambda: 2 * v["segments"] * (v["rings"] - 1),
+        "cylinder": lambda: 4 * v["sections"],  # side quads and two fans of caps
+        "cone": lambda: 2 * v["sections"],  # side fan and base fan
+        "capsule": lambda: 2 * CAPSULE_COUNT[0] * CAPSULE_COUNT[1],
+        "torus": lambda: 2 * TORUS_MAJOR_SECTIONS * TORUS_MINOR_SECTIONS,
+        "plane": lambda: 2,
+    }
+    return counts[name]()
 
 
 def resolve_parameters(name: str, params: dict) -> dict:
