@@ -8,12 +8,14 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 from datetime import datetime
 from pathlib import Path
 
 from shadowproof.raster.context import GLUnavailableError
 from shadowproof.reference.embree import EmbreeUnavailableError
+from shadowproof.scenes import limits
 from shadowproof.scenes.errors import UserError
 
 EXIT_OK, EXIT_REGRESSION, EXIT_USAGE, EXIT_ENVIRONMENT = 0, 1, 2, 3
@@ -31,7 +33,46 @@ def _vec3(text: str) -> tuple[float, float, float]:
         values = ()
     if len(values) != 3 or not all(math.isfinite(v) for v in values):
         raise argparse.ArgumentTypeError(f"{text!r} is not X,Y,Z (three finite numbers)")
+    if max(map(abs, values)) > limits.MAX_COORDINATE:
+        raise argparse.ArgumentTypeError(f"{text!r}: each of X,Y,Z must be within "
+                                         f"[-{limits.MAX_COORDINATE:g}, "
+                                         f"{limits.MAX_COORDINATE:g}] scene units")
     return values
+
+
+#: Most processes --jobs starts: one per CPU. Each holds its own GL context and a copy of
+#: the scene and reference frame, so more processes than CPUs only cost memory.
+MAX_JOBS = os.cpu_count() or 1
+#: Most timed repetitions per case: the median of 1000 GPU timer readings is stable far
+#: below the timer's resolution, and a larger count only multiplies the run time.
+MAX_REPETITIONS = 1000
+
+
+def _int_at_most(most: int, why: str):
+    """argparse type: an integer no larger than ``most`` (lower bounds are checked later)."""
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+        if value > most:
+            raise argparse.ArgumentTypeError(f"{value} is more than {most}, {why}")
+        return value
+    return parse
+
+
+def _scale_factor(text: str) -> float:
+    """argparse type: --scale, a factor within [MIN_SCALE_FACTOR, MAX_SCALE_FACTOR]."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if math.isfinite(value) and value > 0 and not (
+            limits.MIN_SCALE_FACTOR <= value <= limits.MAX_SCALE_FACTOR):
+        raise argparse.ArgumentTypeError(f"{text}: the scale must be within "
+                                         f"[{limits.MIN_SCALE_FACTOR:g}, "
+                                         f"{limits.MAX_SCALE_FACTOR:g}]")
+    return value
 
 
 def _add_out_argument(parser) -> None:
@@ -66,7 +107,7 @@ def _add_scene_arguments(parser, transforms: bool = False) -> None:
         parser.add_argument("--translate", type=_vec3, default=(0.0, 0.0, 0.0),
                             metavar="X,Y,Z", help="move every scene (camera and lights too) "
                             "by this offset: a stability test (default: 0,0,0)")
-        parser.add_argument("--scale", type=float, default=1.0,
+        parser.add_argument("--scale", type=_scale_factor, default=1.0,
                             help="scale every scene uniformly about the origin (default: 1)")
 
 
@@ -135,17 +176,23 @@ class Run(Command):
                                  "a|b sweeps (default: the suite's, else every technique "
                                  "for the scene's effects with default parameters)")
         _add_out_argument(parser)
-        parser.add_argument("--jobs", type=int, default=1,
-                            help="cases run in parallel processes (default: 1)")
+        parser.add_argument("--jobs", type=_int_at_most(MAX_JOBS, "the CPUs of this machine"),
+                            default=1, help=f"cases run in parallel processes, at most the "
+                            f"{MAX_JOBS} CPUs of this machine (default: 1)")
         parser.add_argument("--no-cache", action="store_true",
                             help="trace references afresh; neither read nor write the cache")
         _add_cache_argument(parser)
-        parser.add_argument("--repetitions", type=int, default=DEFAULT_REPETITIONS,
-                            help=f"timed repetitions per case (default: {DEFAULT_REPETITIONS})")
+        parser.add_argument("--repetitions", default=DEFAULT_REPETITIONS,
+                            type=_int_at_most(MAX_REPETITIONS, "the most a run times a case"),
+                            help=f"timed repetitions per case, at most {MAX_REPETITIONS} "
+                                 f"(default: {DEFAULT_REPETITIONS})")
         _add_scene_arguments(parser, transforms=True)
-        parser.add_argument("--reference-samples", type=int, default=None, metavar="N",
-                            help="area lights: cap of reference samples per pixel (default: "
-                                 "the scene's reference.samples, else 4096)")
+        parser.add_argument("--reference-samples", default=None, metavar="N",
+                            type=_int_at_most(limits.MAX_REFERENCE_SAMPLES,
+                                              "the most samples per pixel a run traces"),
+                            help="area lights: cap of reference samples per pixel, at most "
+                                 f"{limits.MAX_REFERENCE_SAMPLES} (default: the scene's "
+                                 "reference.samples, else 4096)")
         parser.add_argument("--reference-stderr", type=float, default=None, metavar="E",
                             help="area lights: target standard error per pixel of the "
                                  "adaptive reference (default: 0.01)")

@@ -28,6 +28,7 @@ from shadowproof.raster import registry
 from shadowproof.raster.context import describe, get_context
 from shadowproof.raster.gpu_scene import GPUScene
 from shadowproof.scenes.errors import UserError
+from shadowproof.scenes.limits import require_scored_pixels
 from shadowproof.scenes.transform import transformed
 from shadowproof.reference import Reference, ReferenceCache, make_pool
 from shadowproof.reference.embree import require_embree
@@ -347,7 +348,10 @@ def run(plan: Plan, out_dir: Path, *, jobs: int = 1, cache_dir: Path | None = No
             progress("scenes", len(loaded))
             for target, scene in loaded.items():
                 progress("reference", scene.name)
-                status = reference.frame(scene).cache["status"]
+                frame = reference.frame(scene)
+                require_scored_pixels(scene, frame.hit,
+                                      [lv and lv.receives for lv in frame.lights])
+                status = frame.cache["status"]
                 statuses[scene.name] = status if use_cache else "off"
         finally:
             if pool is not None:

@@ -109,8 +109,8 @@ def is_suite_file(path: Path) -> bool:
     """A suite file has a ``scenes`` array and no ``camera`` table."""
     try:
         data = tomllib.loads(Path(path).read_text())
-    except (OSError, tomllib.TOMLDecodeError):
-        return False
+    except (OSError, UnicodeDecodeError, RecursionError, tomllib.TOMLDecodeError):
+        return False  # not a readable suite: the scene loader then says what is wrong
     return "scenes" in data and "camera" not in data
 
 

@@ -15,6 +15,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .errors import SceneError
+
 #: Largest magnitude of any coordinate, vector component or length, in scene units.
 #: Camera-relative positions then stay below ~2e12 and their squared sums below ~1.2e25,
 #: thirteen orders of magnitude inside float32's 3.4e38, while float64 world coordinates
@@ -64,6 +66,9 @@ MAX_EDGE_TOLERANCE_PX = 2.0 * 16384
 MAX_REFERENCE_SAMPLES = 2 ** 16
 #: Most mirror rays per mirror pixel (reference.mirror_bounces).
 MAX_MIRROR_BOUNCES = 64
+#: Longest scene name: it names the folders of a run's case artefacts (cases/<name>/...),
+#: and 100 characters leave room for the rest of a path under the 255-byte name limit.
+MAX_NAME_LENGTH = 100
 
 
 def robust_norm(v: np.ndarray) -> float:
@@ -96,3 +101,34 @@ def placed_object_problem(vertices: np.ndarray, eye: np.ndarray) -> str | None:
                 f"camera; it must span at least {MIN_LENGTH:g} units and 2^-20 of its "
                 "camera distance, else its float32 triangles collapse")
     return None
+
+
+def require_scored_pixels(scene, hit: np.ndarray, receives: list) -> None:
+    """Refuse a scene in which no pixel can be scored: a result of it would be all NaN.
+
+    Called once a scene's reference frame is traced, before any technique runs.
+
+    Parameters
+    ----------
+    scene : Scene
+    hit : (H, W) bool
+        Pixels whose primary ray hits the geometry.
+    receives : list of (H, W) bool or None
+        Per light, the pixels it reaches (None: the scene does not simulate that light's
+        shadows, so it adds no scored pixel).
+
+    Raises
+    ------
+    SceneError
+        Every primary ray misses, or no light reaches any pixel the camera sees.
+    """
+    where = scene.source_path or scene.name
+    if not np.any(hit):
+        raise SceneError(where, "camera", f"every one of the {hit.size} primary rays misses "
+                         "the geometry, so no pixel can be scored; point camera.target at the "
+                         "objects (and check camera.far and any --translate / --scale)")
+    reached = [r for r in receives if r is not None]
+    if reached and not any(np.any(hit & r) for r in reached):
+        raise SceneError(where, "lights", f"no light reaches any of the {int(hit.sum())} "
+                         "pixels the camera sees, so no pixel can be scored; aim the lights "
+                         "at what the camera sees")

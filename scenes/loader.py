@@ -169,8 +169,11 @@ def parse_scene(data: dict, path, *, allow_outside: bool = False) -> Scene:
     top = _table(src, data, "", _TOP_KEYS, required=("name", "camera", "lights", "objects"))
     name = _string(src, "name", top["name"])
     if not SCENE_NAME_PATTERN.fullmatch(name):
-        raise src.error("name", f"got {name!r}; expected an identifier of lower-case "
+        raise src.error("name", f"got {_show(name)}; expected an identifier of lower-case "
                         "letters, digits, '_' and '-' ([a-z0-9_-]+)")
+    if len(name) > limits.MAX_NAME_LENGTH:
+        raise src.error("name", f"got {_show(name)} ({len(name)} characters); expected at most "
+                        f"{limits.MAX_NAME_LENGTH} (the name is a folder of the run's output)")
     camera = _camera(src, top["camera"])
     lights = tuple(_light(src, key, t) for key, t in _array_of_tables(
         src, "lights", top["lights"], "light", limits.MAX_LIGHTS))
