@@ -366,13 +366,13 @@ def _camera(src, value) -> Camera:
     if np.array_equal(position, target):
         raise src.error("camera.target", f"got {_show(t['target'])}, equal to camera.position; "
                         "the camera needs a view direction")
+    if limits.robust_norm(target - position) < MIN_LENGTH:
+        raise src.error("camera.target", f"got {_show(t['target'])}, within {MIN_LENGTH:g} of "
+                        "camera.position; the view direction would normalise to NaN")
     if _parallel(target - position, up):
         raise src.error("camera.up", f"got {_show(t['up'])}, parallel to target - position "
                         f"{(target - position).tolist()}; pick an up vector across the view "
                         "direction")
-    if limits.robust_norm(target - position) < MIN_LENGTH:
-        raise src.error("camera.target", f"got {_show(t['target'])}, within {MIN_LENGTH:g} of "
-                        "camera.position; the view direction would normalise to NaN")
     near = _length(src, "camera.near", t.get("near", 0.05))
     far = _number(src, "camera.far", t.get("far", 1000.0), _POSITIVE)
     if not near < far:
