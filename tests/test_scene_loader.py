@@ -11,7 +11,10 @@ from shadowproof import scenes
 from shadowproof.scenes import SceneError, UserError, load_scene, parse_scene
 from shadowproof.scenes.loader import MAX_RESOLUTION_SIDE
 from shadowproof.scenes.model import EFFECTS
-from shadowproof.scenes.primitives import PRIMITIVES, ParameterError, build_primitive
+from shadowproof.scenes import limits
+from shadowproof.scenes.primitives import (PRIMITIVES, ParameterError, build_primitive,
+                                           primitive_triangle_count)
+from shadowproof.scenes.transform import transformed
 
 from scene_texts import (AREA_LIGHT, CAMERA, LIGHT, MALFORMED, MESH_FILES, OBJECT, SPEC_EXAMPLE,
                          TRIANGLE_OBJ, obj_scene, scene_text, write)
@@ -472,3 +475,83 @@ def test_resolve_scene_passes_allow_outside(tmp_path):
     with pytest.raises(SceneError, match="outside the scene's folder"):
         scenes.resolve_scene(str(path))
     assert scenes.resolve_scene(str(path), allow_outside=True).objects[0].name == "m"
+
+
+# --- limits: what a run can hold (issue 12, items 6-8) ---------------------------------
+
+@pytest.mark.parametrize("name, params", [
+    (name, params) for name in PRIMITIVES
+    for params in ({}, {"sections": 5}, {"segments": 7, "rings": 3}, {"subdivisions": 2})
+    if all(k in PRIMITIVES[name] for k in params)])
+def test_predicted_triangle_count_is_the_built_count(name, params):
+    """The loader refuses oversized primitives from this count, before building them."""
+    _, faces = build_primitive(name, params)
+    assert primitive_triangle_count(name, params) == len(faces)
+
+
+def test_triangle_budget_spans_every_object(tmp_path, monkeypatch):
+    monkeypatch.setattr(limits, "MAX_TRIANGLES", 24)  # two boxes of 12
+    box = '[[objects]]\nname = "b{}"\nmesh = {{ primitive = "box" }}\n'
+    scene = load_text(tmp_path, scene_text(objects=box.format(0) + box.format(1)))
+    assert scene.triangle_count == 24
+    three = box.format(0) + box.format(1) + box.format(2)
+    with pytest.raises(SceneError, match=r"objects\[2\]\.mesh: box with its defaults has 12 "
+                                         r"triangles; a scene may hold at most 24 triangles "
+                                         r".* the objects before it hold 24"):
+        load_text(tmp_path, scene_text(objects=three))
+
+
+def test_mesh_file_triangles_count_against_the_budget(tmp_path, monkeypatch):
+    monkeypatch.setattr(limits, "MAX_TRIANGLES", 3)
+    write(tmp_path / "quads.obj", "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf 1 2 3 4\nf 1 3 4\n")
+    text = scene_text(objects=OBJECT + '[[objects]]\nname = "q"\nmesh = { file = "quads.obj" }\n')
+    with pytest.raises(SceneError, match=r"objects\[1\]\.mesh\.file: 'quads\.obj' has 3 "
+                                         r"triangles; .* the objects before it hold 2"):
+        load_text(tmp_path, text)
+
+
+def test_mtllib_outside_is_accepted_only_when_allowed(tmp_path):
+    write(tmp_path / "lib" / "grey.mtl", "newmtl grey\nKd 0.5 0.5 0.5\n")
+    write(tmp_path / "scene" / "m.obj", "mtllib ../lib/grey.mtl\n" + TRIANGLE_OBJ)
+    path = write(tmp_path / "scene" / "scene.toml", obj_scene("m.obj"))
+    with pytest.raises(SceneError, match=r"'m\.obj': mtllib '\.\./lib/grey\.mtl' resolves to "
+                                         r".*, outside the scene's folder"):
+        load_scene(path)
+    assert len(load_scene(path, allow_outside=True).objects[0].faces) == 1
+
+
+def test_unit_vectors_keep_their_precision_at_the_smallest_length(tmp_path):
+    """A direction of length MIN_LENGTH normalises exactly; one below it is refused."""
+    small = limits.MIN_LENGTH
+    lights = LIGHT.replace("[0, 0, -1]", f"[0, 0, {-small!r}]")
+    (light,) = load_text(tmp_path, scene_text(lights=lights)).lights
+    np.testing.assert_array_equal(light.direction, [0.0, 0.0, -1.0])
+    with pytest.raises(SceneError, match=r"lights\[0\]\.direction: .*length at least 1e-09"):
+        load_text(tmp_path, scene_text(lights=LIGHT.replace("[0, 0, -1]", "[0, 0, -5e-10]")))
+
+
+def test_transformed_refuses_a_scene_moved_beyond_float32(tmp_path):
+    scene = load_text(tmp_path, scene_text())
+    moved = transformed(scene, (1e6, 0.0, 0.0), 1e3)
+    np.testing.assert_allclose(moved.camera.position, [1e6, -5e3, 1e3])
+    with pytest.raises(SceneError, match=r"scene\.toml: objects\[0\]: with --translate "
+                                         r"1e\+12,0,0 and --scale 1, the object's geometry "
+                                         r"places a vertex at magnitude 1e\+12"):
+        transformed(scene, (1e12, 0.0, 0.0), 1.0)
+    with pytest.raises(SceneError, match=r"camera\.near: with --translate 0,0,0 and --scale "
+                                         r"1e-09, a length becomes 5e-11"):
+        transformed(scene, (0.0, 0.0, 0.0), 1e-9)
+
+
+def test_require_scored_pixels(tmp_path):
+    scene = load_text(tmp_path, scene_text())
+    hit = np.zeros((3, 4), bool)
+    with pytest.raises(SceneError, match=r"scene\.toml: camera: every one of the 12 primary "
+                                         r"rays misses"):
+        limits.require_scored_pixels(scene, hit, [np.ones((3, 4), bool)])
+    hit[1, 2] = True
+    with pytest.raises(SceneError, match=r"scene\.toml: lights: no light reaches any of the "
+                                         r"1 pixels"):
+        limits.require_scored_pixels(scene, hit, [~hit, None])
+    limits.require_scored_pixels(scene, hit, [~hit, hit])  # one scored pixel is enough
+    limits.require_scored_pixels(scene, hit, [None])  # reflections only: nothing to check
