@@ -166,6 +166,8 @@ def hostile_scenes() -> list[tuple[str, str | bytes, str, str, str]]:
         ("nul-byte-in-toml", scene_text() + "\x00\n", err, "", "invalid TOML"),
         ("byte-order-mark", "\ufeff" + scene_text(), err, "", "invalid TOML"),
         ("empty-file", "", err, "name", "missing required key"),
+        ("duplicate-key", scene_text() + 'name = "again"\n', err, "",
+         "invalid TOML: Cannot overwrite a value"),
         # item 8: finite but absurd values
         ("far-1e308", scene_text(camera=_camera(far="1e308")), err, "camera.far",
          "expected a length in [1e-09, 1e+12]"),
