@@ -145,6 +145,10 @@ def fit(light: Light, casters: np.ndarray, bounds: np.ndarray, origin: np.ndarra
         c = (view[:3, :3] @ _corners(bounds).T).T + view[:3, 3]
         half = max(np.abs(c[:, 0]).max(), np.abs(c[:, 1]).max()) * (1.0 + ORTHO_MARGIN)
         depth_pad = ORTHO_MARGIN * (c[:, 2].max() - c[:, 2].min())
+        if depth_pad == 0.0:
+            # Flat along the light (a lone plane lit head-on): give the depth range the
+            # margin's share of the map's width, so near < far.
+            depth_pad = ORTHO_MARGIN * half
         near, far = -c[:, 2].max() - depth_pad, -c[:, 2].min() + depth_pad
         return LightProjection(views=view[None], projection=orthographic(half, near, far),
                                near=near, far=far, perspective=False,

@@ -128,3 +128,18 @@ def test_wide_pcf_does_not_shadow_its_own_tilted_receiver(ctx):
           f"pixel depth {flat.mean():.4f}")
     assert plane.mean() > 0.999
     assert flat.mean() < 0.98
+
+
+def test_a_plane_lit_head_on_is_lit_everywhere(ctx, tmp_path):
+    """A scene with no depth along a directional light (a lone plane lit straight down)
+    used to divide by zero in the orthographic fit (near == far)."""
+    from shadowproof.scenes import load_scene
+
+    path = tmp_path / "flat.toml"
+    path.write_text('name = "flat"\n[camera]\nposition = [0.0, -6.0, 4.0]\n'
+                    'target = [0.0, 0.0, 0.0]\nup = [0.0, 0.0, 1.0]\nresolution = [128, 96]\n'
+                    '[[lights]]\n'
+                    'type = "directional"\ndirection = [0.0, 0.0, -1.0]\n[[objects]]\n'
+                    'name = "plane"\nmesh = { primitive = "plane", size = [4.0, 4.0] }\n')
+    metrics, _, _ = _case(ctx, load_scene(path), **NO_BIAS)
+    assert metrics["agreement"] == 1.0 and metrics["scored_pixels"] > 2000
