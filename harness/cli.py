@@ -124,7 +124,7 @@ class Run(Command):
 
     @staticmethod
     def add_arguments(parser):
-        from shadowproof.harness.runner import DEFAULT_REPETITIONS
+        from shadowproof.harness.suite import DEFAULT_REPETITIONS
 
         parser.add_argument("targets", nargs="*", metavar="TARGET",
                             help="built-in scene or suite name, scene .toml or suite .toml "
@@ -212,26 +212,26 @@ class Gate(Command):
                             help="list unchanged metrics and timings too")
 
     def run(self, args) -> int:
-        from shadowproof.harness import gate
+        from shadowproof.harness import gate, results
 
         tolerances = gate.load_tolerances(args.tolerances) if args.tolerances else gate.Tolerances()
-        run = gate.load_run_or_baseline(args.run_dir)
+        run = results.load_run_or_baseline(args.run_dir)
         if args.update_baseline:
             if args.baseline.is_dir():
                 raise UsageError(f"--baseline: {args.baseline} is a run directory; "
                                  "--update-baseline writes a baseline file (e.g. baseline.json)")
             if args.baseline.exists():
-                old = gate.load_run_or_baseline(args.baseline)
-                if old.get("kind") != gate.BASELINE_KIND:
+                old = results.load_run_or_baseline(args.baseline)
+                if old.get("kind") != results.BASELINE_KIND:
                     raise UsageError(f"--baseline: {args.baseline} is a run's results, not a "
                                      "baseline file; --update-baseline will not overwrite it")
                 print(gate.format_table(gate.compare(
                     old, run, tolerances, match=args.match, baseline_source=str(args.baseline),
                     run_source=str(args.run_dir))))
-            gate.write_baseline(args.baseline, gate.baseline_record(run, str(args.run_dir)))
+            results.write_baseline(args.baseline, results.baseline_record(run, str(args.run_dir)))
             print(f"\nwrote baseline {args.baseline} ({len(run['cases'])} cases)")
             return EXIT_OK
-        baseline = gate.load_run_or_baseline(args.baseline)
+        baseline = results.load_run_or_baseline(args.baseline)
         report = gate.compare(baseline, run, tolerances, match=args.match,
                               baseline_source=str(args.baseline), run_source=str(args.run_dir))
         print(gate.format_table(report, show_same=args.show_same))

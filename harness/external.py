@@ -34,7 +34,9 @@ import numpy as np
 from shadowproof.scenes.errors import UserError
 
 from . import images, metrics
-from .results import write_results
+from .results import (TechniqueConfig, case_artifacts, case_record, environment,
+                      results_document, scene_summary, write_case_images, write_results)
+from .scoring import score_hard
 
 #: The technique name of externally rendered cases in results.json.
 EXTERNAL_TECHNIQUE = "external"
@@ -50,7 +52,7 @@ class ExternalImageError(UserError):
 
 @dataclass(eq=False)
 class ExternalResult:
-    """The TechniqueResult-like record of an outside render, for :func:`harness.runner.score`.
+    """The TechniqueResult-like record of an outside render, for :func:`harness.scoring.score_hard`.
 
     Attributes
     ----------
@@ -121,12 +123,10 @@ def score_image(scene, frame, light: int, path) -> tuple[dict, np.ndarray, Exter
         :class:`harness.metrics.ErrorClass` per pixel.
     result : ExternalResult
     """
-    from .runner import score
-
     check_light(scene, light)
     visibility = load_visibility(path, scene.camera.width, scene.camera.height)
     result = external_result(path, visibility, frame)
-    values, classes = score(scene, frame, light, result)
+    values, classes = score_hard(scene, frame, light, result)
     return values, classes, result
 
 
@@ -147,10 +147,6 @@ def score_external(scene, frame, light: int, image_path, out_dir) -> dict:
     image's visibility as ``technique_visibility.exr`` (NaN where the reference misses or
     the renderer saw nothing) and the error-class picture.
     """
-    from .runner import (case_artifacts, case_record, environment, results_document,
-                         scene_summary, write_case_images)
-    from .suite import TechniqueConfig
-
     values, classes, result = score_image(scene, frame, light, image_path)
     config = TechniqueConfig(EXTERNAL_TECHNIQUE, {})
     out = Path(out_dir)

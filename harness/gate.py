@@ -2,7 +2,7 @@
 
 A *baseline* is another run's ``results.json`` (or its run directory), or the compact
 baseline file that ``shadowproof gate ... --update-baseline`` writes from one
-(:func:`baseline_record`). Cases are paired by case id, or with ``match="technique"`` by
+(:func:`harness.results.baseline_record`). Cases are paired by case id, or with ``match="technique"`` by
 scene, light and technique regardless of parameters (the n-th such case of one run with
 the n-th of the other), so that changing a technique's parameters in the same slot of a
 suite is gated rather than reported as one case gone and another new.
@@ -29,25 +29,15 @@ Nothing here prints: :func:`format_table` and :func:`junit_xml` render a :class:
 
 from __future__ import annotations
 
-import json
 import math
-import os
-import tempfile
 import tomllib
 import xml.etree.ElementTree as ET
 from collections import defaultdict
 from dataclasses import dataclass, field, fields, replace
-from datetime import datetime, timezone
 from pathlib import Path
 
 from shadowproof.scenes.errors import UserError
 
-from .results import SCHEMA_VERSION, ResultsError, read_results
-
-#: ``kind`` of a baseline file, which tells it from a ``results.json``.
-BASELINE_KIND = "shadowproof-baseline"
-#: Version of the baseline file layout (its ``baseline_version``).
-BASELINE_VERSION = 1
 
 #: Environment fields that must be equal for timings to be comparable: the same GL
 #: implementation on the same processor. Python, Embree and the OS do not time the technique.
@@ -291,66 +281,6 @@ def load_tolerances(path) -> Tolerances:
     return parse_tolerances(data, path)
 
 
-# --------------------------------------------------------------------------- baseline files
-
-def load_run_or_baseline(path) -> dict:
-    """A run (directory or results.json) or a baseline file, checked; cases validated."""
-    path = Path(path)
-    data = read_results(path)
-    where = path / "results.json" if path.is_dir() else path
-    if data.get("kind") == BASELINE_KIND:
-        version = data.get("baseline_version")
-        if version != BASELINE_VERSION:
-            raise GateError(f"{where}: baseline_version: {version!r} is not supported (this "
-                            f"shadowproof reads {BASELINE_VERSION}); rewrite it with "
-                            "`shadowproof gate RUN_DIR --baseline FILE --update-baseline`")
-    for k, case in enumerate(data["cases"]):
-        if not isinstance(case, dict):
-            raise ResultsError(f"{where}: cases[{k}]: expected a table")
-        for key, kind in (("id", str), ("scene", str), ("light", int), ("technique", str),
-                          ("metrics", dict)):
-            if not isinstance(case.get(key), kind):
-                raise ResultsError(f"{where}: cases[{k}].{key}: missing or not a "
-                                   f"{kind.__name__}")
-    return data
-
-
-def baseline_record(results: dict, source: str) -> dict:
-    """The compact baseline of a run: per case its identity, metrics and timing only."""
-    keep = ("id", "scene", "light", "effect", "technique", "params", "metrics", "timing")
-    return {
-        "kind": BASELINE_KIND,
-        "schema_version": SCHEMA_VERSION,
-        "baseline_version": BASELINE_VERSION,
-        "shadowproof_version": results.get("shadowproof_version"),
-        "created": datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
-        "source": source,
-        "source_created": results.get("created"),
-        "environment": results.get("environment", {}),
-        "cases": [{k: case[k] for k in keep if k in case} for case in results["cases"]],
-    }
-
-
-def write_baseline(path, record: dict) -> None:
-    """Write a baseline file atomically: one line per case, so diffs read case by case."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    head = {k: v for k, v in record.items() if k != "cases"}
-    lines = [json.dumps(head, allow_nan=False, separators=(",", ":"))[:-1] + ',"cases":[']
-    cases = [json.dumps(c, allow_nan=False, separators=(",", ":"), sort_keys=True)
-             for c in record["cases"]]
-    lines.append(",\n".join(cases))
-    lines.append("]}")
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".baseline-", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write("\n".join(lines) + "\n")
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 # --------------------------------------------------------------------------- comparison
 
 @dataclass(frozen=True)
@@ -506,7 +436,7 @@ def compare(baseline: dict, run: dict, tolerances: Tolerances | None = None, *,
     Parameters
     ----------
     baseline, run : dict
-        Loaded by :func:`load_run_or_baseline`.
+        Loaded by :func:`harness.results.load_run_or_baseline`.
     match : ``"id"`` or ``"technique"``
         Pair cases by case id (parameters included), or by scene, light and technique.
     """

@@ -9,15 +9,9 @@ same interface can take the same tasks.
 from __future__ import annotations
 
 import dataclasses
-import hashlib
-import json
-import os
-import platform
 import tempfile
 from concurrent.futures import Executor, Future, ProcessPoolExecutor
 from dataclasses import dataclass
-from datetime import datetime, timezone
-from importlib import metadata
 from pathlib import Path
 
 import multiprocessing
@@ -32,13 +26,15 @@ from shadowproof.scenes.transform import transformed
 from shadowproof.reference import Reference, ReferenceCache, make_pool
 from shadowproof.reference.embree import require_embree
 
-from . import images, metrics, reflection, soft
-from .results import SCHEMA_VERSION, write_results
-from .suite import Plan, TechniqueConfig
-
-#: Timed repetitions per case; the median is reported.
-DEFAULT_REPETITIONS = 5
-
+from . import images
+from .results import (case_artifacts, case_record, results_document, scene_summary,
+                      write_case_images, write_results)
+from .results import environment as results_environment
+from .scoring import SCORERS, case_effects
+# Re-exported for callers that know them from here (tests, benchmarks, docs/make_figures.py).
+from .results import TechniqueConfig, case_id, params_hash  # noqa: F401
+from .scoring import case_effect, score_hard as score  # noqa: F401
+from .suite import DEFAULT_REPETITIONS, Plan
 
 class InlineExecutor(Executor):
     """An Executor that runs each task when it is submitted, in this process."""
@@ -72,15 +68,6 @@ class CaseTask:
     reference_stderr: float | None = None
 
 
-def params_hash(config: TechniqueConfig) -> str:
-    text = json.dumps([config.name, config.params], sort_keys=True)
-    return hashlib.sha256(text.encode()).hexdigest()[:6]
-
-
-def case_id(scene_name: str, light: int, config: TechniqueConfig) -> str:
-    return f"{scene_name}/light{light}/{config.name}-{params_hash(config)}"
-
-
 def load_target(target: str, allow_outside: bool, offset=(0.0, 0.0, 0.0), scale: float = 1.0):
     """Load a scene target, moved by ``offset`` and scaled by ``scale`` (see --translate)."""
     scene = scenes.resolve_scene(target, allow_outside=allow_outside)
@@ -110,106 +97,6 @@ def release_worker_state() -> None:
     if "gpu_scene" in _memo:
         _memo["gpu_scene"].release()
     _memo.clear()
-
-
-def score(scene, frame, light: int, result) -> tuple[dict, np.ndarray]:
-    """Hard-shadow metrics and the error-class map of a technique's result for one light."""
-    lv = frame.lights[light]
-    tolerance = np.full(lv.visibility.shape, scene.scoring.edge_tolerance_px, np.float32)
-    if result.texel_footprint_px is not None:
-        # Never below the scene's tolerance: a sub-pixel texel would otherwise make the
-        # camera's own pixel-level sampling of an edge count as acne or peter-panning.
-        tolerance = np.maximum(tolerance, np.nan_to_num(result.texel_footprint_px))
-    return metrics.score_hard_shadows(metrics.HardShadowInputs(
-        reference_visibility=lv.visibility,
-        technique_visibility=result.visibility,
-        scored=frame.hit & lv.receives,
-        geometry_match=result.primitive_id == frame.primitive_id,
-        occluder_distance=lv.occluder_distance,
-        edge_tolerance_px=tolerance,
-        contact_distance=scene.contact_distance,
-    ))
-
-
-def _score_hard_case(scene, frame, light, result):
-    values, classes = score(scene, frame, light, result)
-    return values, metrics.error_class_image(classes)
-
-
-#: Effect -> ``scorer(scene, frame, light, result) -> (metrics, error image (H, W, 3) uint8)``.
-SCORERS = {"hard_shadows": _score_hard_case, "soft_shadows": soft.score_case,
-           "planar_reflections": reflection.score_case}
-
-
-def case_effect(scene, light) -> str | None:
-    """The effect a light's cases score, or None when the scene does not simulate it."""
-    effect = "soft_shadows" if light.is_area else "hard_shadows"
-    return effect if effect in scene.effects and effect in SCORERS else None
-
-
-def case_effects(scene, light) -> list[str]:
-    """Every effect a light's cases score: its shadows (:func:`case_effect`) and, in a scene
-    that simulates ``planar_reflections``, the reflections (hard lights: the reference
-    traces no area lights from reflected points)."""
-    effects = [e for e in (case_effect(scene, light),) if e is not None]
-    if "planar_reflections" in scene.effects and not light.is_area:
-        effects.append("planar_reflections")
-    return effects
-
-
-def case_artifacts(scene_name: str, light: int, config: TechniqueConfig) -> dict:
-    """Paths (relative to OUT) of a case's images: reference ones shared per scene and light."""
-    scene_dir = Path("cases") / scene_name
-    light_dir = scene_dir / f"light{light}"
-    case_dir = light_dir / f"{config.name}-{params_hash(config)}"
-    return {
-        "reference_visibility": str(light_dir / "reference_visibility.exr"),
-        "reference_position": str(scene_dir / "reference_position.exr"),
-        "technique_visibility": str(case_dir / "technique_visibility.exr"),
-        "error_classes": str(case_dir / "error_classes.png"),
-    }
-
-
-def write_case_images(out: Path, frame, light: int, artifacts: dict,
-                      technique_visibility: np.ndarray, error_image: np.ndarray) -> None:
-    """Write a case's images; reference images only once per run (they are shared)."""
-    shared = {"reference_position": frame.position.astype(np.float32)}
-    if frame.lights[light] is not None:
-        shared["reference_visibility"] = frame.lights[light].visibility
-    else:  # the scene does not simulate this light's shadows (reflection cases only)
-        artifacts.pop("reference_visibility")
-    for key, image in shared.items():
-        if not (out / artifacts[key]).exists():
-            images.write_exr(out / artifacts[key], image)
-    images.write_exr(out / artifacts["technique_visibility"], technique_visibility)
-    images.write_png(out / artifacts["error_classes"], error_image)
-
-
-def case_record(scene, frame, light: int, config: TechniqueConfig, effect: str, values: dict,
-                timing: dict, diagnostics: dict, artifacts: dict) -> dict:
-    """A case as results.json stores it (cli.md)."""
-    lv = frame.lights[light]
-    return {
-        "id": case_id(scene.name, light, config),
-        "scene": scene.name,
-        "scene_file": str(scene.source_path) if scene.source_path else None,
-        "scene_hash": scene.content_hash()[:16],
-        "light": light,
-        "light_type": scene.lights[light].type,
-        "effect": effect,
-        "technique": config.name,
-        "params": config.params,
-        "metrics": values,
-        "timing": {**timing, "reference_ms": frame.reference_ms},
-        "counters": {"primary_rays": frame.primary_rays,
-                     "shadow_rays": lv.shadow_rays if lv is not None else 0,
-                     "reflection_rays": frame.reflection_rays,
-                     "reflected_shadow_rays": frame.mirror.shadow_rays if frame.mirror else 0,
-                     "reflection_passes": int(diagnostics.get("reflection_passes", 0)),
-                     "area_light_samples": getattr(lv, "area_light_samples", 0) or 0},
-        "diagnostics": {**diagnostics, "reference_cache": frame.cache.get("status")},
-        "artifacts": artifacts,
-    }
 
 
 def run_case(task: CaseTask) -> dict:
@@ -242,42 +129,9 @@ def run_case(task: CaseTask) -> dict:
                        result.timing, result.diagnostics, artifacts)
 
 
-def scene_summary(scene, cache_status) -> dict:
-    """A scene's entry in results.json's ``scenes``: what was simulated, from where."""
-    return {"file": str(scene.source_path) if scene.source_path else None,
-            "effects": list(scene.effects), "description": scene.description,
-            "reference_cache": cache_status}
-
-
-def results_document(environment_info: dict, scenes_info: dict, cases: list) -> dict:
-    """The whole results.json (schema 1)."""
-    return {
-        "schema_version": SCHEMA_VERSION,
-        "shadowproof_version": metadata.version("shadowproof"),
-        "created": datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
-        "environment": environment_info,
-        "scenes": scenes_info,
-        "cases": cases,
-    }
-
-
-def environment(gl_info: dict | None = None) -> dict:
-    """results.json's ``environment``; ``gl_info`` defaults to this process's GL context."""
-    info = dict(gl_info) if gl_info is not None else describe(get_context())
-    info.update(embree=f"embreex {metadata.version('embreex')}",
-                python=platform.python_version(), cpu=_cpu_name(),
-                platform=platform.platform())
-    return info
-
-
-def _cpu_name() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return f"{line.split(':', 1)[1].strip()} x{os.cpu_count()}"
-    except OSError:
-        pass
-    return f"{platform.processor() or platform.machine()} x{os.cpu_count()}"
+def environment() -> dict:
+    """results.json's ``environment`` of a run in this process (its GL context)."""
+    return results_environment(describe(get_context()))
 
 
 def plan_tasks(plan: Plan, loaded: dict, out_dir: Path, cache_dir: Path,

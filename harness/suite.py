@@ -15,24 +15,16 @@ from shadowproof import scenes
 from shadowproof.raster import registry
 from shadowproof.scenes.errors import UserError
 
+from .results import TechniqueConfig
+
 SUITE_DIR = Path(scenes.__file__).with_name("suites")
 DEFAULT_SUITE = "default"
+#: Timed repetitions per case; the median is reported.
+DEFAULT_REPETITIONS = 5
 
 
 class SuiteError(UserError):
     """A malformed suite file."""
-
-
-@dataclass(frozen=True)
-class TechniqueConfig:
-    """One technique with fully resolved parameters."""
-
-    name: str
-    params: dict
-
-    @property
-    def label(self) -> str:
-        return f"{self.name}({', '.join(f'{k}={v}' for k, v in self.params.items())})"
 
 
 @dataclass

@@ -24,10 +24,9 @@ from pathlib import Path
 import numpy as np
 
 from shadowproof.harness import pareto
-from shadowproof.harness.gate import load_run_or_baseline
+from shadowproof.harness.results import load_run_or_baseline, read_results
 from shadowproof.harness.images import read_image, write_png
 from shadowproof.harness.metrics import ERROR_CLASS_COLOURS
-from shadowproof.harness.results import read_results
 from shadowproof.scenes.errors import UserError
 
 TEMPLATE_DIR = Path(__file__).with_name("templates")

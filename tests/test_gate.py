@@ -7,7 +7,7 @@ import xml.etree.ElementTree as ET
 
 import pytest
 
-from shadowproof.harness import cli, gate
+from shadowproof.harness import cli, gate, results
 from helpers import cube_scene_toml
 
 SMALL_SCENE = cube_scene_toml("gate_box", resolution=(128, 96))
@@ -106,7 +106,7 @@ def test_baseline_file_round_trip(capsys, runs, tmp_path):
     code, out, _ = _gate(capsys, runs / "base", "--baseline", baseline, "--update-baseline")
     assert code == cli.EXIT_OK and "wrote baseline" in out
     data = json.loads(baseline.read_text())
-    assert data["kind"] == gate.BASELINE_KIND and data["schema_version"] == 1
+    assert data["kind"] == results.BASELINE_KIND and data["schema_version"] == 1
     assert set(data["cases"][0]) <= {"id", "scene", "light", "effect", "technique", "params",
                                      "metrics", "timing"}
     assert _gate(capsys, runs / "base", "--baseline", baseline)[0] == cli.EXIT_OK

@@ -1,0 +1,67 @@
+"""The three scorers, one per effect, and the table the runner picks them from.
+
+A scorer takes a scene, its reference frame, a light index and a technique's result and
+returns ``(metrics, error image (H, W, 3) uint8)``; every key of ``metrics`` has an entry
+in :mod:`harness.catalogue`. CPU only: ``shadowproof score`` scores an outside render
+through :func:`score_hard` without importing OpenGL.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from . import metrics, reflection, soft
+
+
+def score_hard(scene, frame, light: int, result) -> tuple[dict, np.ndarray]:
+    """Hard-shadow metrics and the error-class map of a technique's result for one light.
+
+    Returns
+    -------
+    metrics : dict
+        The hard-shadow metrics of metrics.md.
+    classes : (H, W) uint8
+        :class:`harness.metrics.ErrorClass` per pixel.
+    """
+    lv = frame.lights[light]
+    tolerance = np.full(lv.visibility.shape, scene.scoring.edge_tolerance_px, np.float32)
+    if result.texel_footprint_px is not None:
+        # Never below the scene's tolerance: a sub-pixel texel would otherwise make the
+        # camera's own pixel-level sampling of an edge count as acne or peter-panning.
+        tolerance = np.maximum(tolerance, np.nan_to_num(result.texel_footprint_px))
+    return metrics.score_hard_shadows(metrics.HardShadowInputs(
+        reference_visibility=lv.visibility,
+        technique_visibility=result.visibility,
+        scored=frame.hit & lv.receives,
+        geometry_match=result.primitive_id == frame.primitive_id,
+        occluder_distance=lv.occluder_distance,
+        edge_tolerance_px=tolerance,
+        contact_distance=scene.contact_distance,
+    ))
+
+
+def score_hard_case(scene, frame, light: int, result) -> tuple[dict, np.ndarray]:
+    """Runner scorer of ``hard_shadows``: :func:`score_hard` with the error classes coloured."""
+    values, classes = score_hard(scene, frame, light, result)
+    return values, metrics.error_class_image(classes)
+
+
+#: Effect -> ``scorer(scene, frame, light, result) -> (metrics, error image (H, W, 3) uint8)``.
+SCORERS = {"hard_shadows": score_hard_case, "soft_shadows": soft.score_case,
+           "planar_reflections": reflection.score_case}
+
+
+def case_effect(scene, light) -> str | None:
+    """The effect a light's cases score, or None when the scene does not simulate it."""
+    effect = "soft_shadows" if light.is_area else "hard_shadows"
+    return effect if effect in scene.effects and effect in SCORERS else None
+
+
+def case_effects(scene, light) -> list[str]:
+    """Every effect a light's cases score: its shadows (:func:`case_effect`) and, in a scene
+    that simulates ``planar_reflections``, the reflections (hard lights: the reference
+    traces no area lights from reflected points)."""
+    effects = [e for e in (case_effect(scene, light),) if e is not None]
+    if "planar_reflections" in scene.effects and not light.is_area:
+        effects.append("planar_reflections")
+    return effects

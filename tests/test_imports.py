@@ -1,0 +1,72 @@
+"""CPU-only commands never load OpenGL: ``score --help``, a real ``score`` and a ``gate``.
+
+Each command runs in a fresh interpreter (this test process has GL loaded by other
+tests), calls ``cli.main`` and then reports which GL modules ``sys.modules`` holds.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from shadowproof.harness.images import write_exr
+from helpers import SMALL_SCENE
+
+#: Modules a CPU-only command must not import.
+GL_MODULES = ("OpenGL", "moderngl")
+
+PROBE = """
+import json, sys
+from shadowproof.harness import cli
+try:
+    code = cli.main(json.loads(sys.argv[1]))
+except SystemExit as exc:  # --help
+    code = exc.code
+loaded = sorted(m for m in sys.modules if m.split(".")[0] in {gl_modules!r})
+print(json.dumps({{"code": code, "gl_modules": loaded}}))
+""".format(gl_modules=set(GL_MODULES))
+
+
+def _probe(argv, tmp_path) -> dict:
+    done = subprocess.run([sys.executable, "-c", PROBE, json.dumps([str(a) for a in argv])],
+                          capture_output=True, text=True, cwd=tmp_path, timeout=600)
+    assert done.returncode == 0, done.stderr
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+@pytest.fixture(scope="module")
+def scored_run(tmp_path_factory):
+    """A real ``shadowproof score`` of an all-lit image of the small scene, in a subprocess."""
+    root = tmp_path_factory.mktemp("imports")
+    scene = root / "small_box.toml"
+    scene.write_text(SMALL_SCENE)
+    image = root / "all_lit.exr"
+    write_exr(image, np.ones((72, 96), np.float32))  # SMALL_SCENE's camera is 96 x 72
+    probe = _probe(["score", "--scene", scene, "--visibility", image, "--cache-dir",
+                    root / "cache", "-o", root / "scored"], root)
+    return root, probe
+
+
+def test_score_help_loads_no_gl(tmp_path):
+    probe = _probe(["score", "--help"], tmp_path)
+    assert probe == {"code": 0, "gl_modules": []}
+
+
+def test_score_run_loads_no_gl(scored_run):
+    root, probe = scored_run
+    assert probe == {"code": 0, "gl_modules": []}
+    (case,) = json.loads((root / "scored" / "results.json").read_text())["cases"]
+    # All lit: every reference-shadowed scored pixel is an error, none of the lit ones.
+    assert case["metrics"]["false_shadow_rate"] == 0.0
+    assert case["metrics"]["false_lit_rate"] == 1.0
+    assert case["metrics"]["error_pixels"] == case["metrics"]["reference_shadow_pixels"] > 0
+
+
+def test_gate_loads_no_gl(scored_run):
+    root, _ = scored_run
+    probe = _probe(["gate", root / "scored", "--baseline", root / "scored"], root)
+    assert probe == {"code": 0, "gl_modules": []}
