@@ -13,8 +13,8 @@ Every tolerance lives in :class:`Tolerances` (defaults documented there and in
 
 Rules
 -----
-- A metric got **worse** when it moved in its bad direction (:data:`LOWER_IS_BETTER`,
-  :data:`HIGHER_IS_BETTER`) by more than ``max(absolute, relative * |baseline|)``;
+- A metric got **worse** when it moved in its bad direction (the catalogue's,
+  :mod:`harness.catalogue`) by more than ``max(absolute, relative * |baseline|)``;
   **better** when it moved the other way by as much. A number that became ``null`` (its
   denominator is now empty) is worse; ``null`` that became a number is a note.
 - A baseline case missing from the run is a failure; a case new in the run is a note.
@@ -38,25 +38,12 @@ from pathlib import Path
 
 from shadowproof.scenes.errors import UserError
 
+from . import catalogue
+
 
 #: Environment fields that must be equal for timings to be comparable: the same GL
 #: implementation on the same processor. Python, Embree and the OS do not time the technique.
 ENVIRONMENT_KEYS = ("gl_renderer", "cpu")
-
-#: Metrics where a larger value is worse: error rates, distances, excluded pixels.
-LOWER_IS_BETTER = (
-    "geometry_mismatch", "false_shadow_rate", "false_lit_rate", "acne_rate",
-    "peter_panning_rate", "light_leak_rate", "aliasing_rate", "peter_panning_gap",
-    "boundary_mean_px", "boundary_p95_px", "boundary_hausdorff_px",
-    "visibility_mae", "visibility_rmse", "penumbra_mae", "z_test_fail_rate",
-    "reflected_geometry_mismatch_rate",
-)
-#: Metrics where a smaller value is worse: overlaps and agreement.
-HIGHER_IS_BETTER = ("iou", "agreement", "ssim")
-
-#: Prefix of the planar-reflection variants of the hard-shadow metrics (metrics.md); such a
-#: metric takes the direction and default tolerance of its unprefixed name.
-REFLECTED_PREFIX = "reflected_"
 
 MATCH_MODES = ("id", "technique")
 
@@ -82,37 +69,16 @@ class MetricTolerance:
         return max(self.absolute, self.relative * abs(baseline))
 
 
-def _lower(absolute: float, relative: float) -> MetricTolerance:
-    return MetricTolerance(absolute, relative, higher_is_better=False)
+def _default_tolerance(metric: catalogue.Metric) -> MetricTolerance:
+    return MetricTolerance(metric.tolerance.absolute, metric.tolerance.relative,
+                           higher_is_better=metric.direction == catalogue.HIGHER)
 
 
-def _higher(absolute: float, relative: float) -> MetricTolerance:
-    return MetricTolerance(absolute, relative, higher_is_better=True)
-
-
-# Default tolerances. Metrics are deterministic on one GL implementation, so these are not
-# noise margins there; they absorb the rasterisation differences between drivers (a few
-# pixels on a shadow edge) while still catching any real regression, which moves a rate
-# by whole percent. Rates are shares of pixels: 0.001 is one pixel in a thousand.
-_RATE = _lower(1e-3, 0.05)
+#: Default tolerances: the catalogue's, one per metric that has a direction (its
+#: ``reflected_`` variants take their base's, see :meth:`Tolerances.for_metric`).
 DEFAULT_METRIC_TOLERANCES: dict[str, MetricTolerance] = {
-    "false_shadow_rate": _RATE, "false_lit_rate": _RATE, "acne_rate": _RATE,
-    "peter_panning_rate": _RATE, "light_leak_rate": _RATE, "aliasing_rate": _RATE,
-    "z_test_fail_rate": _RATE, "reflected_geometry_mismatch_rate": _RATE,
-    # Pixel counts: a handful of silhouette pixels differ between drivers.
-    "geometry_mismatch": _lower(8.0, 0.05),
-    # Scene units: 1 % of a unit-sized scene; override per scene at other scales.
-    "peter_panning_gap": _lower(0.01, 0.10),
-    # Pixels: a quarter pixel on averages, a pixel on the maximum (one stray pixel moves it).
-    "boundary_mean_px": _lower(0.25, 0.10),
-    "boundary_p95_px": _lower(0.5, 0.10),
-    "boundary_hausdorff_px": _lower(1.0, 0.10),
-    # Visibility in [0, 1].
-    "visibility_mae": _lower(1e-3, 0.05), "visibility_rmse": _lower(1e-3, 0.05),
-    "penumbra_mae": _lower(2e-3, 0.05),
-    # Overlaps near 1: an absolute share.
-    "iou": _higher(2e-3, 0.0), "agreement": _higher(1e-3, 0.0), "ssim": _higher(5e-3, 0.0),
-}
+    m.name: _default_tolerance(m) for m in catalogue.METRICS.values()
+    if m.tolerance is not None and m.base is None}
 
 
 @dataclass(frozen=True)
@@ -158,7 +124,8 @@ class Tolerances:
 
 
 def _unprefixed(metric: str) -> str:
-    return metric[len(REFLECTED_PREFIX):] if metric.startswith(REFLECTED_PREFIX) else metric
+    prefix = catalogue.REFLECTED_PREFIX
+    return metric[len(prefix):] if metric.startswith(prefix) else metric
 
 
 # --------------------------------------------------------------------------- tolerance file

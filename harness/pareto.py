@@ -3,14 +3,14 @@
 Pure functions over a ``results.json`` dict (:func:`harness.results.read_results`); nothing
 here renders, times or prints.
 
-Every error metric is turned into an *error* where lower is better, so that one front and
-one bound work for all of them:
+Every error metric (a metric with a direction in :mod:`harness.catalogue`) is turned into
+an *error* where lower is better, so that one front and one bound work for all of them:
 
 - metrics where higher is better (``agreement``, ``iou``, ``ssim``, all at most 1) give
   ``error = 1 - value``: ``--max-error 0.001`` on ``agreement`` asks for agreement of at
   least 99.9 %;
-- rates and distances (``*_rate``, ``*_px``, ``peter_panning_gap``, ``*_mae``, ``*_rmse``)
-  are errors already: ``error = value``.
+- rates, distances and the ``geometry_mismatch`` pixel count (``*_rate``, ``*_px``,
+  ``peter_panning_gap``, ``*_mae``, ``*_rmse``) are errors already: ``error = value``.
 
 Cost is ``timing.technique_gpu_ms``, the median of the case's GL timer-query repetitions.
 
@@ -27,23 +27,10 @@ from dataclasses import dataclass
 
 from shadowproof.scenes.errors import UserError
 
-#: Metrics where a higher value is better; each is at most 1, so ``1 - value`` is its error.
-HIGHER_IS_BETTER = ("agreement", "iou", "ssim")
+from . import catalogue
 
-#: Metrics that are errors as they stand (lower is better), in the order of ``metrics.md``.
-LOWER_IS_BETTER = (
-    "false_shadow_rate", "false_lit_rate", "acne_rate", "peter_panning_rate",
-    "light_leak_rate", "aliasing_rate", "peter_panning_gap", "boundary_mean_px",
-    "boundary_p95_px", "boundary_hausdorff_px",
-    "visibility_mae", "visibility_rmse", "penumbra_mae", "z_test_fail_rate",
-    "reflected_geometry_mismatch_rate",
-)
-
-#: The metric ``shadowproof pareto`` and the report lead with.
-DEFAULT_METRIC = "agreement"
-
-#: Prefix of the planar-reflection variants of the hard-shadow metrics (metrics.md).
-REFLECTED_PREFIX = "reflected_"
+#: The metric ``shadowproof pareto`` and the report lead with: the hard-shadow primary metric.
+DEFAULT_METRIC = catalogue.EFFECTS[catalogue.HARD].primary_metric
 
 
 #: Slack when testing ``error <= bound``: ``1 - value`` rounds (1 - 0.99 is 0.0100000000000000009),
@@ -59,15 +46,11 @@ class ParetoError(UserError):
 def metric_direction(name: str) -> str | None:
     """``"higher"`` or ``"lower"`` (which is better) for an error metric, None for a count.
 
-    Counts such as ``scored_pixels`` or ``error_pixels`` say how big a case is, not how
-    wrong it is; they have no direction and no front.
+    The catalogue's direction (:mod:`harness.catalogue`). Counts such as ``scored_pixels``
+    or ``error_pixels`` say how big a case is, not how wrong it is; they have no direction
+    and no front.
     """
-    base = name[len(REFLECTED_PREFIX):] if name.startswith(REFLECTED_PREFIX) else name
-    if base in HIGHER_IS_BETTER:
-        return "higher"
-    if base in LOWER_IS_BETTER or name in LOWER_IS_BETTER:
-        return "lower"
-    return None
+    return catalogue.direction(name)
 
 
 def error_of(metric: str, value: float) -> float:
@@ -83,10 +66,8 @@ def error_metrics(results: dict) -> list[str]:
     present = set()
     for case in results["cases"]:
         present.update(name for name in case.get("metrics", {}) if metric_direction(name))
-    known = [DEFAULT_METRIC] + [m for m in HIGHER_IS_BETTER + LOWER_IS_BETTER
-                                if m != DEFAULT_METRIC]
-    ordered = [m for m in known if m in present]
-    return ordered + sorted(present - set(ordered))
+    known = [DEFAULT_METRIC] + [m for m in catalogue.error_metrics() if m != DEFAULT_METRIC]
+    return [m for m in known if m in present]
 
 
 def check_metric(results: dict, metric: str) -> None:

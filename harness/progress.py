@@ -4,26 +4,15 @@ from __future__ import annotations
 
 from tqdm import tqdm
 
-#: Columns of the summary table per effect: (metric, header, shown as a percentage).
+from . import catalogue
+
+#: Columns of the summary table per effect, from the catalogue: (metric, header, shown as
+#: a percentage).
 SUMMARY_COLUMNS = {
-    "hard_shadows": (("agreement", "agree", True), ("acne_rate", "acne", True),
-                     ("peter_panning_rate", "p-pan", True), ("light_leak_rate", "leak", True),
-                     ("aliasing_rate", "alias", True)),
-    "soft_shadows": (("visibility_mae", "v-mae", False), ("penumbra_mae", "p-mae", False),
-                     ("ssim", "ssim", False), ("z_test_fail_rate", "z-fail", True),
-                     ("reference_max_stderr", "ref-se", False)),
-    "planar_reflections": (("reflected_geometry_mismatch_rate", "r-miss", True),
-                           ("reflected_agreement", "r-agree", True),
-                           ("reflected_acne_rate", "r-acne", True),
-                           ("reflected_light_leak_rate", "r-leak", True)),
-}
-SUMMARY_NOTES = {
-    "hard_shadows": "rates in %; agree = share of scored pixels where technique and "
-                    "reference agree",
-    "soft_shadows": "v-mae, p-mae: visibility error over scored and penumbra pixels; "
-                    "z-fail in %: pixels beyond the reference's own noise",
-    "planar_reflections": "in %, over the pixels whose primary hit is a mirror",
-}
+    effect.name: tuple((name, catalogue.METRICS[name].column, catalogue.METRICS[name].percent)
+                       for name in effect.summary_columns)
+    for effect in catalogue.EFFECTS.values()}
+SUMMARY_NOTES = {effect.name: effect.summary_note for effect in catalogue.EFFECTS.values()}
 
 
 def _cell(value, percent: bool) -> str:

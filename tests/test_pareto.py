@@ -64,9 +64,10 @@ def test_metric_directions():
     assert pareto.metric_direction("ssim") == "higher"
     assert pareto.metric_direction("reflected_iou") == "higher"
     for name in ("acne_rate", "light_leak_rate", "boundary_hausdorff_px", "peter_panning_gap",
-                 "visibility_rmse", "reflected_aliasing_rate", "reflected_geometry_mismatch_rate"):
+                 "visibility_rmse", "reflected_aliasing_rate", "reflected_geometry_mismatch_rate",
+                 "geometry_mismatch"):  # pixels lost to a wrong primitive: fewer is better
         assert pareto.metric_direction(name) == "lower", name
-    for count in ("scored_pixels", "error_pixels", "geometry_mismatch", "reference_max_stderr"):
+    for count in ("scored_pixels", "error_pixels", "reference_max_stderr"):
         assert pareto.metric_direction(count) is None, count
     assert pareto.error_of("iou", 0.75) == 0.25 and pareto.error_of("acne_rate", 0.25) == 0.25
 
