@@ -23,10 +23,10 @@ from pathlib import Path
 
 import numpy as np
 
-from shadowproof.harness import pareto
-from shadowproof.harness.results import load_run_or_baseline, read_results
+from shadowproof.harness import catalogue, pareto
 from shadowproof.harness.images import read_image, write_png
 from shadowproof.harness.metrics import ERROR_CLASS_COLOURS
+from shadowproof.harness.results import load_run_or_baseline, read_results
 from shadowproof.scenes.errors import UserError
 
 TEMPLATE_DIR = Path(__file__).with_name("templates")
@@ -53,11 +53,6 @@ PLOT_SIZE_IN = (6.25, 4.0625)
 PLOT_DPI = 96
 #: Share of the error range left empty below zero and above the largest error.
 PLOT_MARGIN = 0.05
-
-#: Metrics shown as percentages in tables (shares of pixels).
-PERCENT_SUFFIXES = ("_rate",)
-PERCENT_NAMES = ("agreement", "iou")
-
 
 class ReportError(UserError):
     """A report that cannot be built: a bad output path, or missing artifacts."""
@@ -93,12 +88,13 @@ def resolve_output(run_dir: Path, output: Path | None) -> Path:
 # --- formatting ---------------------------------------------------------------------------
 
 def format_metric(name: str, value) -> str:
-    """A metric value for a table: shares in percent, distances and times with 2-4 digits."""
+    """A metric value for a table: shares of pixels (the catalogue's ``percent``) in percent,
+    distances and times with 2-4 digits."""
     if value is None:
         return "–"
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         return str(value)
-    if name in PERCENT_NAMES or name.endswith(PERCENT_SUFFIXES):
+    if catalogue.is_percent(name):
         return f"{100.0 * value:.3f} %"
     if isinstance(value, int):
         return f"{value:d}"
@@ -108,7 +104,7 @@ def format_metric(name: str, value) -> str:
 def format_delta(name: str, delta) -> str:
     if delta is None:
         return ""
-    if name in PERCENT_NAMES or name.endswith(PERCENT_SUFFIXES):
+    if catalogue.is_percent(name):
         return f"{100.0 * delta:+.3f} pp"
     if isinstance(delta, int):
         return f"{delta:+d}"
@@ -127,7 +123,7 @@ def error_bucket(error) -> str:
 
 def _judge(metric: str, delta) -> str:
     """``better``, ``worse`` or ``same`` for a change of a metric (counts: ``""``)."""
-    direction = pareto.metric_direction(metric)
+    direction = catalogue.direction(metric)
     if delta is None or direction is None:
         return ""
     if delta == 0:
@@ -194,7 +190,7 @@ class _Images:
 # --- plots --------------------------------------------------------------------------------
 
 def _axis_label(metric: str) -> str:
-    if pareto.metric_direction(metric) == "higher":
+    if catalogue.direction(metric) == catalogue.HIGHER:
         return f"error: 1 - {metric}"
     return f"error: {metric}"
 
@@ -282,7 +278,7 @@ def _metric_rows(case: dict, base_case: dict | None) -> list[dict]:
         delta = None
         if _number(value) is not None and _number(base) is not None:
             delta = value - base
-        direction = pareto.metric_direction(name)
+        direction = catalogue.direction(name)
         rows.append({"name": name, "value": format_metric(name, value),
                      "direction": {"higher": "higher is better",
                                    "lower": "lower is better"}.get(direction, "count"),
@@ -357,6 +353,196 @@ def _clear(out_dir: Path) -> None:
         shutil.rmtree(out_dir / sub, ignore_errors=True)
 
 
+def prepare_output(run_dir: Path, index: Path) -> Path:
+    """Check where the report goes, clear an earlier report there and lay out the folder.
+
+    Returns the report folder (``index``'s parent), holding ``cases/``, ``img/plots/``,
+    ``static/`` (the stylesheet and the viewer's script) and the :data:`MARKER`.
+
+    Raises
+    ------
+    ReportError
+        When the folder is the run directory itself, or exists and is not a folder.
+    """
+    out_dir = index.parent
+    if out_dir.resolve() == run_dir.resolve():
+        raise ReportError(f"-o: {index}: the report must go into its own folder, not the run "
+                          f"directory itself; try -o {run_dir / 'report'}")
+    if out_dir.exists() and not out_dir.is_dir():
+        raise ReportError(f"-o: {out_dir}: exists and is not a folder")
+    _clear(out_dir)
+    for sub in ("cases", "img/plots", "static"):
+        (out_dir / sub).mkdir(parents=True, exist_ok=True)
+    (out_dir / MARKER).write_text("written by `shadowproof report`; safe to delete\n")
+    for asset in STATIC_DIR.iterdir():
+        if asset.is_file():
+            shutil.copyfile(asset, out_dir / "static" / asset.name)
+    return out_dir
+
+
+def template_environment():
+    """The Jinja2 environment of the templates: autoescaping on, undefined names an error."""
+    jinja2 = _import_jinja()
+    return jinja2.Environment(loader=jinja2.FileSystemLoader(TEMPLATE_DIR),
+                              autoescape=jinja2.select_autoescape(["html", "j2"],
+                                                                  default_for_string=True,
+                                                                  default=True),
+                              undefined=jinja2.StrictUndefined, trim_blocks=True,
+                              lstrip_blocks=True)
+
+
+def lead_metric(metrics: list[str]) -> str | None:
+    """The metric the overview and the case pages lead with: :data:`pareto.DEFAULT_METRIC`
+    when the run reports it, else the run's first error metric (None: none at all)."""
+    if pareto.DEFAULT_METRIC in metrics:
+        return pareto.DEFAULT_METRIC
+    return metrics[0] if metrics else None
+
+
+def front_groups(results: dict, metrics: list[str], out_dir: Path,
+                 colours: dict[str, str]) -> tuple[dict, int]:
+    """The fronts of every error metric per (scene, light, effect), plotted where the
+    metric tells configurations apart.
+
+    Returns
+    -------
+    groups : dict
+        Per (scene, light, effect): its ``index`` (in first-seen order) and, per metric,
+        the front, its plot (relative to ``out_dir``; None when every point has the same
+        error), the marker positions and the constant value when there is no plot.
+    plots : int
+        The number of plots written.
+    """
+    groups: dict[tuple, dict] = {}
+    plots = 0
+    for m_index, metric in enumerate(metrics):
+        for front in pareto.pareto_fronts(results, metric):
+            key = (front.scene, front.light, front.effect)
+            group = groups.setdefault(key, {"scene": front.scene, "light": front.light,
+                                            "effect": front.effect, "index": len(groups),
+                                            "by_metric": {}})
+            entry = {"metric": metric, "front": front, "plot": None, "positions": {},
+                     "constant": None if _varies(front) else (
+                         front.points[0].value if front.points else None),
+                     "axis": _axis_label(metric)}
+            if _varies(front):
+                target = f"img/plots/g{group['index']}-m{m_index}.png"
+                entry["positions"] = plot_front(front, out_dir / target, colours)
+                entry["plot"] = target
+                plots += 1
+            group["by_metric"][metric] = entry
+    return groups, plots
+
+
+def baseline_image(base_case: dict, baseline: Path, target: Path) -> bool:
+    """Write the baseline run's technique visibility of a case as a PNG at ``target``.
+
+    A baseline file (``gate --update-baseline``) keeps no artifacts, a run does; returns
+    whether there was an image to write.
+    """
+    base_dir = Path(baseline)
+    base_dir = base_dir.parent if base_dir.is_file() else base_dir
+    relative = base_case.get("artifacts", {}).get("technique_visibility")
+    source = base_dir / relative if relative else None
+    if source is None or not source.is_file():
+        return False
+    visibility_png(source, target)
+    return True
+
+
+def case_view(n: int, case: dict, *, group_index: int, images: "_Images", metric: str | None,
+                varying: dict, base_case: dict | None, base_png: str | None,
+                description: str) -> dict:
+    """What the templates show of case number ``n``; its images converted into ``img/``."""
+    arts = case["artifacts"]
+    key = (case["scene"], case["light"], case.get("effect", "hard_shadows"))
+    # Reflection cases compare what the mirrors show: the reflected visibility.
+    shown = "reflected_visibility" if "reference_reflected_visibility" in arts else "visibility"
+    ref_png, size = images.visibility(arts[f"reference_{shown}"], f"s{group_index}-reference")
+    tech_png, _ = images.visibility(arts[f"technique_{shown}"], f"c{n}-technique")
+    err_png = images.copy(arts["error_classes"], f"c{n}-errors")
+    value = case["metrics"].get(metric) if metric else None
+    error = pareto.error_of(metric, value) if value is not None else None
+    return {
+        "n": n, "id": case["id"], "scene": case["scene"], "light": case["light"],
+        "effect": key[2], "technique": case["technique"],
+        "label": pareto.config_label(case, varying), "params": case.get("params", {}),
+        "light_type": case.get("light_type", ""),
+        "href": f"cases/{n}.html", "key": key,
+        "value": format_metric(metric, value) if metric else "–",
+        "error": error, "bucket": error_bucket(error),
+        "gpu_ms": case["timing"]["technique_gpu_ms"],
+        "images": {"reference": ref_png, "technique": tech_png, "errors": err_png,
+                   "baseline": base_png},
+        "size": size,
+        "metric_rows": _metric_rows(case, base_case),
+        "timing_rows": _timing_rows(case, base_case),
+        "diagnostics": case.get("diagnostics", {}),
+        "counters": case.get("counters", {}),
+        "has_baseline": base_case is not None,
+        "description": description,
+    }
+
+
+def overview_rows(records: list[dict], groups: dict, scenes_info: dict) -> tuple[list, list]:
+    """The overview grid: rows are groups, columns configurations in first-seen order.
+
+    Returns ``(columns, rows)``; each row's ``cells`` has a record or None per column.
+    """
+    columns = list(dict.fromkeys(r["label"] for r in records))
+    rows = []
+    for key, group in groups.items():
+        cells = {r["label"]: r for r in records if r["key"] == key}
+        rows.append({"scene": group["scene"], "light": group["light"],
+                     "description": scenes_info.get(group["scene"], {}).get("description", ""),
+                     "cells": [cells.get(col) for col in columns]})
+    return columns, rows
+
+
+def baseline_view(records: list[dict], cases: list[dict], base_results: dict, baseline,
+                  metric: str | None) -> dict:
+    """Matched cases with the change of ``metric`` and of the GPU time; cases only in one."""
+    base_by_id = {c["id"]: c for c in base_results["cases"]}
+    matched, only_run = [], []
+    for r, case in zip(records, cases):
+        base_case = base_by_id.get(case["id"])
+        if base_case is None:
+            only_run.append(r)
+            continue
+        now = case["metrics"].get(metric)
+        then = base_case["metrics"].get(metric)
+        delta = now - then if _number(now) is not None and _number(then) is not None else None
+        t_now = case["timing"]["technique_gpu_ms"]
+        t_then = base_case.get("timing", {}).get("technique_gpu_ms")
+        matched.append({"record": r, "now": format_metric(metric, now),
+                        "then": format_metric(metric, then),
+                        "delta": format_delta(metric, delta), "judge": _judge(metric, delta),
+                        "ms_now": t_now, "ms_then": t_then,
+                        "ms_ratio": (t_now / t_then) if _number(t_then) else None})
+    ids = {c["id"] for c in cases}
+    return {"path": str(baseline), "created": base_results.get("created", ""),
+            "matched": matched, "only_run": only_run,
+            "only_baseline": [c["id"] for c in base_results["cases"] if c["id"] not in ids],
+            "environment": base_results.get("environment", {})}
+
+
+def write_case_pages(env, out_dir: Path, records: list[dict], groups: dict,
+                     metric: str | None, common: dict) -> int:
+    """One page a case, its plot ringed at the case's marker; returns the pages written."""
+    case_template = env.get_template("case.html.j2")
+    for r in records:
+        entry = groups[r["key"]]["by_metric"].get(metric) if metric else None
+        plot = entry["plot"] if entry is not None else None
+        ring = entry["positions"].get(r["id"]) if plot is not None else None
+        html = case_template.render(
+            root="../", case=r, plot=plot, ring=ring, entry=entry,
+            previous=records[r["n"] - 1] if r["n"] > 0 else None,
+            next=records[r["n"] + 1] if r["n"] + 1 < len(records) else None,
+            **common)
+        (out_dir / r["href"]).write_text(html, encoding="utf-8")
+    return len(records)
+
+
 def build_report(run_dir, output=None, baseline=None) -> ReportSummary:
     """Write the HTML report of the run in ``run_dir``.
 
@@ -377,32 +563,13 @@ def build_report(run_dir, output=None, baseline=None) -> ReportSummary:
         overwrite the run itself.
     """
     started = time.perf_counter()
-    jinja2 = _import_jinja()
+    env = template_environment()
     run_path = Path(run_dir)
     results = read_results(run_path)
     run_dir = run_path.parent if run_path.is_file() else run_path
     base_results = load_run_or_baseline(baseline) if baseline is not None else None
     index = resolve_output(run_dir, output)
-    out_dir = index.parent
-    if out_dir.resolve() == run_dir.resolve():
-        raise ReportError(f"-o: {index}: the report must go into its own folder, not the run "
-                          f"directory itself; try -o {run_dir / 'report'}")
-    if out_dir.exists() and not out_dir.is_dir():
-        raise ReportError(f"-o: {out_dir}: exists and is not a folder")
-    _clear(out_dir)
-    for sub in ("cases", "img/plots", "static"):
-        (out_dir / sub).mkdir(parents=True, exist_ok=True)
-    (out_dir / MARKER).write_text("written by `shadowproof report`; safe to delete\n")
-    for asset in STATIC_DIR.iterdir():
-        if asset.is_file():
-            shutil.copyfile(asset, out_dir / "static" / asset.name)
-
-    env = jinja2.Environment(loader=jinja2.FileSystemLoader(TEMPLATE_DIR),
-                             autoescape=jinja2.select_autoescape(["html", "j2"],
-                                                                 default_for_string=True,
-                                                                 default=True),
-                             undefined=jinja2.StrictUndefined, trim_blocks=True,
-                             lstrip_blocks=True)
+    out_dir = prepare_output(run_dir, index)
 
     cases = results["cases"]
     varying = pareto.varying_params(cases)
@@ -411,137 +578,36 @@ def build_report(run_dir, output=None, baseline=None) -> ReportSummary:
     scenes_info = results.get("scenes", {})
     images = _Images(run_dir, out_dir)
     metrics = pareto.error_metrics(results)
-    default_metric = pareto.DEFAULT_METRIC if pareto.DEFAULT_METRIC in metrics else (
-        metrics[0] if metrics else None)
+    metric = lead_metric(metrics)
+    groups, plots = front_groups(results, metrics, out_dir, colours)
 
-    # Fronts for every error metric, plotted where the metric tells configurations apart.
-    groups: dict[tuple, dict] = {}
-    plots = 0
-    for m_index, metric in enumerate(metrics):
-        for g_index, front in enumerate(pareto.pareto_fronts(results, metric)):
-            key = (front.scene, front.light, front.effect)
-            group = groups.setdefault(key, {"scene": front.scene, "light": front.light,
-                                            "effect": front.effect, "index": len(groups),
-                                            "by_metric": {}})
-            entry = {"metric": metric, "front": front, "plot": None, "positions": {},
-                     "constant": None if _varies(front) else (
-                         front.points[0].value if front.points else None),
-                     "axis": _axis_label(metric)}
-            if _varies(front):
-                target = f"img/plots/g{group['index']}-m{m_index}.png"
-                entry["positions"] = plot_front(front, out_dir / target, colours)
-                entry["plot"] = target
-                plots += 1
-            group["by_metric"][metric] = entry
-
-    # Case records for the templates.
     records = []
     for n, case in enumerate(cases):
-        arts = case["artifacts"]
-        key = (case["scene"], case["light"], case.get("effect", "hard_shadows"))
-        # Reflection cases compare what the mirrors show: the reflected visibility.
-        shown = ("reflected_visibility" if "reference_reflected_visibility" in arts
-                 else "visibility")
-        ref_png, size = images.visibility(arts[f"reference_{shown}"],
-                                          f"s{groups[key]['index']}-reference")
-        tech_png, _ = images.visibility(arts[f"technique_{shown}"], f"c{n}-technique")
-        err_png = images.copy(arts["error_classes"], f"c{n}-errors")
         base_case = base_by_id.get(case["id"])
         base_png = None
-        if base_case is not None and base_results is not None:
-            base_dir = Path(baseline)
-            base_dir = base_dir.parent if base_dir.is_file() else base_dir
-            # A baseline file (``gate --update-baseline``) keeps no artifacts; a run does.
-            relative = base_case.get("artifacts", {}).get("technique_visibility")
-            source = base_dir / relative if relative else None
-            if source is not None and source.is_file():
-                base_png = f"img/c{n}-baseline.png"
-                visibility_png(source, out_dir / base_png)
-                images.count += 1
-        value = case["metrics"].get(default_metric) if default_metric else None
-        error = pareto.error_of(default_metric, value) if value is not None else None
-        records.append({
-            "n": n, "id": case["id"], "scene": case["scene"], "light": case["light"],
-            "effect": case.get("effect", "hard_shadows"), "technique": case["technique"],
-            "label": pareto.config_label(case, varying), "params": case.get("params", {}),
-            "light_type": case.get("light_type", ""),
-            "href": f"cases/{n}.html", "key": key,
-            "value": format_metric(default_metric, value) if default_metric else "–",
-            "error": error, "bucket": error_bucket(error),
-            "gpu_ms": case["timing"]["technique_gpu_ms"],
-            "images": {"reference": ref_png, "technique": tech_png, "errors": err_png,
-                       "baseline": base_png},
-            "size": size,
-            "metric_rows": _metric_rows(case, base_case),
-            "timing_rows": _timing_rows(case, base_case),
-            "diagnostics": case.get("diagnostics", {}),
-            "counters": case.get("counters", {}),
-            "has_baseline": base_case is not None,
-            "description": scenes_info.get(case["scene"], {}).get("description", ""),
-        })
+        if base_case is not None and baseline_image(base_case, baseline,
+                                                    out_dir / f"img/c{n}-baseline.png"):
+            base_png = f"img/c{n}-baseline.png"
+            images.count += 1
+        key = (case["scene"], case["light"], case.get("effect", "hard_shadows"))
+        records.append(case_view(
+            n, case, group_index=groups[key]["index"], images=images, metric=metric,
+            varying=varying, base_case=base_case, base_png=base_png,
+            description=scenes_info.get(case["scene"], {}).get("description", "")))
+    columns, overview = overview_rows(records, groups, scenes_info)
 
-    # Overview: rows are groups, columns configurations in first-seen order.
-    columns = list(dict.fromkeys(r["label"] for r in records))
-    overview = []
-    for key, group in groups.items():
-        cells = {r["label"]: r for r in records if r["key"] == key}
-        overview.append({"scene": group["scene"], "light": group["light"],
-                         "description": scenes_info.get(group["scene"], {}).get("description", ""),
-                         "cells": [cells.get(col) for col in columns]})
-
-    # Baseline: matched cases with the change of the default metric and of the time.
-    baseline_view = None
-    if base_results is not None:
-        matched, only_run = [], []
-        for r, case in zip(records, cases):
-            base_case = base_by_id.get(case["id"])
-            if base_case is None:
-                only_run.append(r)
-                continue
-            now = case["metrics"].get(default_metric)
-            then = base_case["metrics"].get(default_metric)
-            delta = now - then if _number(now) is not None and _number(then) is not None else None
-            t_now = case["timing"]["technique_gpu_ms"]
-            t_then = base_case.get("timing", {}).get("technique_gpu_ms")
-            matched.append({"record": r, "now": format_metric(default_metric, now),
-                            "then": format_metric(default_metric, then),
-                            "delta": format_delta(default_metric, delta),
-                            "judge": _judge(default_metric, delta),
-                            "ms_now": t_now, "ms_then": t_then,
-                            "ms_ratio": (t_now / t_then) if _number(t_then) else None})
-        ids = {c["id"] for c in cases}
-        only_baseline = [c["id"] for c in base_results["cases"] if c["id"] not in ids]
-        baseline_view = {"path": str(baseline), "created": base_results.get("created", ""),
-                         "matched": matched, "only_run": only_run,
-                         "only_baseline": only_baseline,
-                         "environment": base_results.get("environment", {})}
-
-    common = {"metric": default_metric, "results": results, "run_dir": str(run_dir),
-              "class_colours": ERROR_CLASS_COLOURS, "baseline": baseline_view,
+    common = {"metric": metric, "results": results, "run_dir": str(run_dir),
+              "class_colours": ERROR_CLASS_COLOURS,
+              "baseline": (baseline_view(records, cases, base_results, baseline, metric)
+                           if base_results is not None else None),
               "buckets": [(f"e{k}", edge) for k, edge in enumerate(ERROR_BUCKET_EDGES)],
               "bucket_top": f"e{len(ERROR_BUCKET_EDGES)}", "index_name": index.name,
               "scene_effects": {n: i.get("effects", []) for n, i in scenes_info.items()}}
-    pages = 0
-    index_html = env.get_template("index.html.j2").render(
+    index.write_text(env.get_template("index.html.j2").render(
         root="", columns=columns, overview=overview, groups=list(groups.values()),
         metrics=metrics, records=records, colours=colours, simulated=simulated(results),
-        counter_names=SIMULATED_COUNTERS, **common)
-    index.write_text(index_html, encoding="utf-8")
-    pages += 1
-
-    case_template = env.get_template("case.html.j2")
-    for r in records:
-        group = groups[r["key"]]
-        entry = group["by_metric"].get(default_metric) if default_metric else None
-        plot = entry["plot"] if entry is not None else None
-        ring = entry["positions"].get(r["id"]) if plot is not None else None
-        html = case_template.render(
-            root="../", case=r, plot=plot, ring=ring, entry=entry,
-            previous=records[r["n"] - 1] if r["n"] > 0 else None,
-            next=records[r["n"] + 1] if r["n"] + 1 < len(records) else None,
-            **common)
-        (out_dir / r["href"]).write_text(html, encoding="utf-8")
-        pages += 1
+        counter_names=SIMULATED_COUNTERS, **common), encoding="utf-8")
+    pages = 1 + write_case_pages(env, out_dir, records, groups, metric, common)
 
     total = sum(p.stat().st_size for p in out_dir.rglob("*") if p.is_file())
     return ReportSummary(index=index, pages=pages, images=images.count + plots, bytes=total,

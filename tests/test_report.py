@@ -15,6 +15,7 @@ from pathlib import Path
 import pytest
 
 from shadowproof.harness import cli
+from shadowproof.reports import html
 from shadowproof.reports.html import simulated
 from helpers import cube_scene_toml
 
@@ -114,8 +115,7 @@ def test_baseline_differences_are_shown(report):
 
 
 def test_baseline_file_without_artifacts_is_accepted(runs):
-    from shadowproof.harness.gate import baseline_record, write_baseline
-    from shadowproof.harness.results import read_results
+    from shadowproof.harness.results import baseline_record, read_results, write_baseline
 
     baseline = runs / "baseline.json"
     write_baseline(baseline, baseline_record(read_results(runs / "base"), "base"))
@@ -132,6 +132,86 @@ def test_bad_input_is_one_line_and_exit_2(runs, capsys, tmp_path):
     assert len(err) == 1 and "no such results file" in err[0]
     assert _run("report", runs / "base", "-o", runs / "base" / "index.html") == 2
     assert "its own folder" in capsys.readouterr().err
+
+
+# ------------------------------------------------ the report's parts, each on its own data
+
+def _case(n, technique, agreement, gpu_ms, scene="s"):
+    return {"id": f"{scene}/light0/{technique}-{n}", "scene": scene, "light": 0,
+            "effect": "hard_shadows", "technique": technique, "params": {"n": n},
+            "metrics": {"agreement": agreement, "scored_pixels": 100},
+            "timing": {"technique_gpu_ms": gpu_ms}}
+
+
+def test_lead_metric_is_agreement_else_the_first_error_metric():
+    assert html.lead_metric(["iou", "agreement"]) == "agreement"
+    assert html.lead_metric(["visibility_mae", "ssim"]) == "visibility_mae"
+    assert html.lead_metric([]) is None
+
+
+def test_overview_rows_put_each_configuration_in_its_column():
+    records = [{"label": "a", "key": ("s", 0, "h"), "n": 0},
+               {"label": "b", "key": ("s", 0, "h"), "n": 1},
+               {"label": "b", "key": ("t", 0, "h"), "n": 2}]
+    groups = {("s", 0, "h"): {"scene": "s", "light": 0}, ("t", 0, "h"): {"scene": "t", "light": 0}}
+    columns, rows = html.overview_rows(records, groups, {"t": {"description": "tee"}})
+    assert columns == ["a", "b"]
+    assert [[c and c["n"] for c in row["cells"]] for row in rows] == [[0, 1], [None, 2]]
+    assert [row["description"] for row in rows] == ["", "tee"]
+
+
+def test_baseline_view_pairs_cases_by_id_and_judges_the_change():
+    run = [_case(0, "shadow_map", 0.99, 2.0), _case(1, "shadow_map", 0.98, 3.0)]
+    base = {"created": "then", "cases": [_case(0, "shadow_map", 0.995, 4.0),
+                                         _case(2, "shadow_volume", 1.0, 1.0)]}
+    records = [{"n": 0}, {"n": 1}]
+    view = html.baseline_view(records, run, base, "base.json", "agreement")
+    (matched,) = view["matched"]
+    assert matched["now"] == "99.000 %" and matched["then"] == "99.500 %"
+    assert matched["delta"] == "-0.500 pp" and matched["judge"] == "worse"
+    assert matched["ms_ratio"] == 0.5
+    assert view["only_run"] == [{"n": 1}]
+    assert view["only_baseline"] == ["s/light0/shadow_volume-2"]
+
+
+def test_front_groups_plot_only_metrics_that_vary(tmp_path):
+    results = {"cases": [_case(0, "shadow_map", 0.9, 1.0), _case(1, "shadow_volume", 1.0, 2.0),
+                         _case(2, "shadow_map", 0.9, 1.0, scene="flat"),
+                         _case(3, "shadow_volume", 0.9, 2.0, scene="flat")]}
+    groups, plots = html.front_groups(results, ["agreement"], tmp_path, {})
+    assert plots == 1
+    varied, flat = groups[("s", 0, "hard_shadows")], groups[("flat", 0, "hard_shadows")]
+    assert varied["by_metric"]["agreement"]["plot"] == "img/plots/g0-m0.png"
+    assert (tmp_path / "img/plots/g0-m0.png").is_file()
+    assert set(varied["by_metric"]["agreement"]["positions"]) == {"s/light0/shadow_map-0",
+                                                                  "s/light0/shadow_volume-1"}
+    assert flat["by_metric"]["agreement"]["plot"] is None
+    assert flat["by_metric"]["agreement"]["constant"] == 0.9
+
+
+def test_prepare_output_refuses_the_run_folder_and_a_file(tmp_path):
+    with pytest.raises(html.ReportError, match="must go into its own folder"):
+        html.prepare_output(tmp_path, tmp_path / "index.html")
+    (tmp_path / "taken").write_text("")
+    with pytest.raises(html.ReportError, match="exists and is not a folder"):
+        html.prepare_output(tmp_path, tmp_path / "taken" / "index.html")
+    out = html.prepare_output(tmp_path, tmp_path / "report" / "index.html")
+    assert sorted(p.name for p in out.iterdir()) == sorted(
+        [html.MARKER, "cases", "img", "static"])
+    assert {p.name for p in (out / "static").iterdir()} == {"report.css", "report.js"}
+
+
+def test_baseline_image_only_from_a_run_with_artifacts(tmp_path):
+    from shadowproof.harness.images import write_exr
+    import numpy as np
+
+    write_exr(tmp_path / "v.exr", np.array([[0.0, 1.0]], np.float32))
+    case = {"artifacts": {"technique_visibility": "v.exr"}}
+    assert html.baseline_image(case, tmp_path, tmp_path / "out.png")
+    grey = np.rint(html.read_image(tmp_path / "out.png")[0, :, 0] * 255).astype(int)
+    assert grey.tolist() == [html.SHADOW_GREY, html.LIT_GREY]
+    assert not html.baseline_image({"metrics": {}}, tmp_path, tmp_path / "none.png")
+    assert not (tmp_path / "none.png").exists()
 
 
 @contextmanager
