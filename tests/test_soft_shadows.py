@@ -6,6 +6,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import re
 
 import numpy as np
 import pytest
@@ -305,14 +306,26 @@ def test_runner_counters_for_soft_and_hard_cases(tmp_path):
     assert "acne_rate" in hard_case["metrics"]
 
 
-@pytest.mark.parametrize("flag,value,message", [
-    ("--reference-samples", "0", "--reference-samples: 0"),
-    ("--reference-stderr", "1.5", "--reference-stderr: 1.5"),
+@pytest.mark.parametrize("flag,value", [
+    ("--reference-samples", "0"),
+    ("--reference-samples", "-16"),
+    ("--reference-stderr", "1.5"),
+    ("--reference-stderr", "-0.01"),
 ])
-def test_bad_reference_flags_exit_2(capsys, tmp_path, flag, value, message):
-    code = cli.main(["run", "soft_contact", "-o", str(tmp_path / "o"), flag, value])
-    _, err = capsys.readouterr()
-    assert code == 2 and message in err
+def test_bad_reference_flags_exit_2(capsys, tmp_path, flag, value):
+    """Bad reference settings are a user error: exit 2, one line naming the flag and the
+    value, before any work (nothing is written). argparse bounds on the flag (exit through
+    SystemExit) and the command's own check (return code) must both read so."""
+    out = tmp_path / "o"
+    try:
+        code = cli.main(["run", "soft_contact", "-o", str(out), flag, value])
+    except SystemExit as exc:
+        code = exc.code
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2
+    assert len(err) == 1 and re.search(f"{flag}.*{re.escape(value)}", err[0]), err
+    assert err[0].startswith("shadowproof: error: ")
+    assert not out.exists()
 
 
 # --- the proof: adaptive against uniform --------------------------------------------------
