@@ -54,7 +54,7 @@ def test_ctrl_c_leaves_the_old_results_intact_and_the_next_run_resumes(
 def test_write_results_is_atomic_when_serialising_fails(tmp_path):
     path = tmp_path / "results.json"
     write_results(path, {"schema_version": 1, "cases": []})
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="not JSON compliant"):
         write_results(path, {"schema_version": 1, "cases": [float("nan")]})
     assert read_results(path) == {"schema_version": 1, "cases": []}
     assert [p.name for p in tmp_path.iterdir()] == ["results.json"]
