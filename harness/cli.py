@@ -10,17 +10,15 @@ import argparse
 import math
 import sys
 from datetime import datetime
+from importlib import metadata
 from pathlib import Path
 
 from shadowproof.raster.context import GLUnavailableError
 from shadowproof.reference.embree import EmbreeUnavailableError
 from shadowproof.scenes.errors import UserError
 
-EXIT_OK, EXIT_REGRESSION, EXIT_USAGE, EXIT_ENVIRONMENT = 0, 1, 2, 3
-
-
-class UsageError(UserError):
-    """A bad flag or flag combination."""
+from .command import (ENTRY_POINT_GROUP, EXIT_ENVIRONMENT, EXIT_OK, EXIT_REGRESSION,  # noqa: F401
+                      EXIT_USAGE, Command, UsageError)
 
 
 def _vec3(text: str) -> tuple[float, float, float]:
@@ -68,20 +66,6 @@ def _add_scene_arguments(parser, transforms: bool = False) -> None:
                             "by this offset: a stability test (default: 0,0,0)")
         parser.add_argument("--scale", type=float, default=1.0,
                             help="scale every scene uniformly about the origin (default: 1)")
-
-
-class Command:
-    """One CLI verb: ``name``, ``help``, ``add_arguments`` and ``run`` (returns the exit code)."""
-
-    name = ""
-    help = ""
-
-    @staticmethod
-    def add_arguments(parser: argparse.ArgumentParser) -> None:
-        pass
-
-    def run(self, args) -> int:
-        raise NotImplementedError
 
 
 class Scenes(Command):
@@ -301,31 +285,6 @@ class Export(Command):
         return EXIT_OK
 
 
-class Report(Command):
-    name = "report"
-    help = "write a self-contained HTML report of a run (opens from disk, no network)"
-
-    @staticmethod
-    def add_arguments(parser):
-        parser.add_argument("run_dir", type=Path, metavar="RUN_DIR",
-                            help="a run directory (or its results.json)")
-        parser.add_argument("-o", "--out", type=Path, default=None, metavar="PATH",
-                            help="the index .html file, or a folder for index.html "
-                                 "(default: RUN_DIR/report/index.html)")
-        parser.add_argument("--baseline", type=Path, default=None,
-                            metavar="RUN_DIR_OR_BASELINE",
-                            help="another run (directory or results.json) or a baseline "
-                                 "file to show differences against, case by case")
-
-    def run(self, args) -> int:
-        from shadowproof.reports.html import build_report
-
-        summary = build_report(args.run_dir, args.out, baseline=args.baseline)
-        print(f"wrote {summary.index} ({summary.pages} pages, {summary.images} images, "
-              f"{summary.bytes / 1e6:.1f} MB) in {summary.seconds:.1f} s")
-        return EXIT_OK
-
-
 class Pareto(Command):
     name = "pareto"
     help = ("print the Pareto front of error against GPU time per scene light, and the "
@@ -355,7 +314,25 @@ class Pareto(Command):
         return EXIT_OK
 
 
-COMMANDS = (Run, Scenes, Techniques, Gate, Score, Export, Report, Pareto)
+#: The verbs defined here; :func:`commands` adds those of the entry-point group.
+COMMANDS = (Run, Scenes, Techniques, Gate, Score, Export, Pareto)
+
+
+class CommandConflictError(RuntimeError):
+    """Two commands claim one verb (an installation problem, not a user's input)."""
+
+
+def commands() -> list[type[Command]]:
+    """The built-in verbs, then those of the ``shadowproof.commands`` entry points (the
+    report's, ``shadowproof.reports.command:Report``), by name order of the entry points."""
+    found = {c.name: c for c in COMMANDS}
+    for ep in sorted(metadata.entry_points(group=ENTRY_POINT_GROUP), key=lambda e: e.name):
+        command = ep.load()
+        if command.name in found and found[command.name] is not command:
+            raise CommandConflictError(f"command {command.name!r} is defined twice: by "
+                                       f"{found[command.name].__module__} and by {ep.value}")
+        found[command.name] = command
+    return list(found.values())
 
 
 class _HelpFormatter(argparse.HelpFormatter):
@@ -384,7 +361,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Score real-time shadow techniques per pixel against Embree ray-traced truth.")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True,
                                 parser_class=_Parser)
-    for command in COMMANDS:
+    for command in commands():
         p = sub.add_parser(command.name, help=command.help, description=command.help,
                            formatter_class=_HelpFormatter)
         command.add_arguments(p)

@@ -6,6 +6,7 @@ import json
 import subprocess
 import sys
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -206,3 +207,25 @@ def test_effects_decide_what_is_traced(capsys, tmp_path):
     frame = Reference(cache=None).frame(scenes.load_scene(path))
     assert frame.shadow_rays == 0 and all(lv is None for lv in frame.lights)
     assert frame.reflection_rays == 0
+
+
+def test_the_report_verb_comes_through_its_entry_point():
+    """The CLI never imports reports: ``report`` is found in ``shadowproof.commands``."""
+    from shadowproof.reports.command import Report
+
+    names = [c.name for c in cli.commands()]
+    assert names == ["run", "scenes", "techniques", "gate", "score", "export", "pareto",
+                     "report"]
+    assert cli.commands()[-1] is Report
+
+
+def test_a_verb_claimed_twice_is_an_error_naming_both(monkeypatch):
+    class OtherGate(cli.Command):
+        name = "gate"
+
+    fake = SimpleNamespace(name="gate", value="elsewhere:OtherGate", load=lambda: OtherGate)
+    monkeypatch.setattr(cli.metadata, "entry_points", lambda group: [fake])
+    with pytest.raises(cli.CommandConflictError,
+                       match="'gate' is defined twice: by shadowproof.harness.cli and by "
+                             "elsewhere:OtherGate"):
+        cli.commands()

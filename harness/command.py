@@ -1,0 +1,41 @@
+"""The CLI's verbs: the :class:`Command` base, exit codes and :class:`UsageError`.
+
+``harness.cli`` holds the built-in verbs. A package above the harness in the layers (the
+HTML report) adds its verb through the entry-point group :data:`ENTRY_POINT_GROUP`, as a
+technique registers itself, so that the CLI never imports it and ``harness`` and
+``reports`` do not import each other both ways.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from shadowproof.scenes.errors import UserError
+
+EXIT_OK, EXIT_REGRESSION, EXIT_USAGE, EXIT_ENVIRONMENT = 0, 1, 2, 3
+
+#: Entry points naming a :class:`Command` subclass each (``pyproject.toml``).
+ENTRY_POINT_GROUP = "shadowproof.commands"
+
+
+class UsageError(UserError):
+    """A bad flag or flag combination."""
+
+
+class Command:
+    """One CLI verb: ``name``, ``help``, ``add_arguments`` and ``run`` (returns the exit code).
+
+    ``add_arguments`` runs for every verb whenever the parser is built: it imports nothing
+    heavy (GL, Embree), so that ``shadowproof score`` never loads OpenGL; ``run`` imports
+    what the verb needs.
+    """
+
+    name = ""
+    help = ""
+
+    @staticmethod
+    def add_arguments(parser: argparse.ArgumentParser) -> None:
+        pass
+
+    def run(self, args) -> int:
+        raise NotImplementedError
