@@ -13,12 +13,22 @@ from datetime import datetime
 from importlib import metadata
 from pathlib import Path
 
-from shadowproof.raster.context import GLUnavailableError
-from shadowproof.reference.embree import EmbreeUnavailableError
 from shadowproof.scenes.errors import UserError
 
 from .command import (ENTRY_POINT_GROUP, EXIT_ENVIRONMENT, EXIT_OK, EXIT_REGRESSION,  # noqa: F401
                       EXIT_USAGE, Command, UsageError)
+
+
+#: The errors that mean this machine cannot run a command (exit 3), by defining module. A
+#: command that never imported a module cannot raise its error, so :func:`main` looks them
+#: up among the loaded modules only, and the CLI imports neither GL nor Embree itself.
+ENVIRONMENT_ERRORS = (("shadowproof.raster.context", "GLUnavailableError"),
+                      ("shadowproof.reference.embree", "EmbreeUnavailableError"))
+
+
+def _environment_errors() -> tuple[type[Exception], ...]:
+    return tuple(getattr(sys.modules[module], name) for module, name in ENVIRONMENT_ERRORS
+                 if module in sys.modules)
 
 
 def _vec3(text: str) -> tuple[float, float, float]:
@@ -108,7 +118,7 @@ class Run(Command):
 
     @staticmethod
     def add_arguments(parser):
-        from shadowproof.harness.suite import DEFAULT_REPETITIONS
+        from shadowproof.harness.results import DEFAULT_REPETITIONS
 
         parser.add_argument("targets", nargs="*", metavar="TARGET",
                             help="built-in scene or suite name, scene .toml or suite .toml "
@@ -377,7 +387,7 @@ def main(argv=None) -> int:
     except UserError as exc:
         print(f"shadowproof: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
-    except (GLUnavailableError, EmbreeUnavailableError) as exc:
+    except _environment_errors() as exc:  # evaluated when an exception gets here
         print(f"shadowproof: error: {exc}", file=sys.stderr)
         return EXIT_ENVIRONMENT
     except OSError as exc:

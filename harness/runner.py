@@ -27,14 +27,14 @@ from shadowproof.reference import Reference, ReferenceCache, make_pool
 from shadowproof.reference.embree import require_embree
 
 from . import images
-from .results import (case_artifacts, case_record, results_document, scene_summary,
-                      write_case_images, write_results)
+from .results import (DEFAULT_REPETITIONS, case_artifacts, case_record, results_document,
+                      scene_summary, write_case_images, write_results)
 from .results import environment as results_environment
 from .scoring import SCORERS, case_effects
 # Re-exported for callers that know them from here (tests, benchmarks, docs/make_figures.py).
 from .results import TechniqueConfig, case_id, params_hash  # noqa: F401
 from .scoring import case_effect, score_hard as score  # noqa: F401
-from .suite import DEFAULT_REPETITIONS, Plan
+from .suite import Plan
 
 class InlineExecutor(Executor):
     """An Executor that runs each task when it is submitted, in this process."""

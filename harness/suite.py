@@ -19,8 +19,6 @@ from .results import TechniqueConfig
 
 SUITE_DIR = Path(scenes.__file__).with_name("suites")
 DEFAULT_SUITE = "default"
-#: Timed repetitions per case; the median is reported.
-DEFAULT_REPETITIONS = 5
 
 
 class SuiteError(UserError):

@@ -18,6 +18,9 @@ from helpers import SMALL_SCENE
 
 #: Modules a CPU-only command must not import.
 GL_MODULES = ("OpenGL", "moderngl")
+#: The project's layers below the harness, and the runner: imported by a command only when
+#: it needs them (``score`` needs the reference, nothing else here needs any).
+LAYERS = ("shadowproof.raster", "shadowproof.reference", "shadowproof.harness.runner")
 
 PROBE = """
 import json, sys
@@ -26,9 +29,10 @@ try:
     code = cli.main(json.loads(sys.argv[1]))
 except SystemExit as exc:  # --help
     code = exc.code
-loaded = sorted(m for m in sys.modules if m.split(".")[0] in {gl_modules!r})
-print(json.dumps({{"code": code, "gl_modules": loaded}}))
-""".format(gl_modules=set(GL_MODULES))
+gl = sorted(m for m in sys.modules if m.split(".")[0] in {gl_modules!r})
+layers = [m for m in {layers!r} if m in sys.modules]
+print(json.dumps({{"code": code, "gl_modules": gl, "layers": layers}}))
+""".format(gl_modules=set(GL_MODULES), layers=LAYERS)
 
 
 def _probe(argv, tmp_path) -> dict:
@@ -53,12 +57,12 @@ def scored_run(tmp_path_factory):
 
 def test_score_help_loads_no_gl(tmp_path):
     probe = _probe(["score", "--help"], tmp_path)
-    assert probe == {"code": 0, "gl_modules": []}
+    assert probe == {"code": 0, "gl_modules": [], "layers": []}
 
 
 def test_score_run_loads_no_gl(scored_run):
     root, probe = scored_run
-    assert probe == {"code": 0, "gl_modules": []}
+    assert probe == {"code": 0, "gl_modules": [], "layers": ["shadowproof.reference"]}
     (case,) = json.loads((root / "scored" / "results.json").read_text())["cases"]
     # All lit: every reference-shadowed scored pixel is an error, none of the lit ones.
     assert case["metrics"]["false_shadow_rate"] == 0.0
@@ -69,4 +73,10 @@ def test_score_run_loads_no_gl(scored_run):
 def test_gate_loads_no_gl(scored_run):
     root, _ = scored_run
     probe = _probe(["gate", root / "scored", "--baseline", root / "scored"], root)
-    assert probe == {"code": 0, "gl_modules": []}
+    assert probe == {"code": 0, "gl_modules": [], "layers": []}
+
+
+def test_a_run_loads_gl_and_says_so_in_the_probe(tmp_path):
+    """The probe sees GL when a command does load it (``techniques`` lists the registry)."""
+    probe = _probe(["techniques"], tmp_path)
+    assert probe["code"] == 0 and "moderngl" in probe["gl_modules"]
