@@ -11,18 +11,26 @@ import math
 import os
 import sys
 from datetime import datetime
+from importlib import metadata
 from pathlib import Path
 
-from shadowproof.raster.context import GLUnavailableError
-from shadowproof.reference.embree import EmbreeUnavailableError
 from shadowproof.scenes import limits
 from shadowproof.scenes.errors import UserError
 
-EXIT_OK, EXIT_REGRESSION, EXIT_USAGE, EXIT_ENVIRONMENT = 0, 1, 2, 3
+from .command import (ENTRY_POINT_GROUP, EXIT_ENVIRONMENT, EXIT_OK, EXIT_REGRESSION,  # noqa: F401
+                      EXIT_USAGE, Command, UsageError)
 
 
-class UsageError(UserError):
-    """A bad flag or flag combination."""
+#: The errors that mean this machine cannot run a command (exit 3), by defining module. A
+#: command that never imported a module cannot raise its error, so :func:`main` looks them
+#: up among the loaded modules only, and the CLI imports neither GL nor Embree itself.
+ENVIRONMENT_ERRORS = (("shadowproof.raster.context", "GLUnavailableError"),
+                      ("shadowproof.reference.embree", "EmbreeUnavailableError"))
+
+
+def _environment_errors() -> tuple[type[Exception], ...]:
+    return tuple(getattr(sys.modules[module], name) for module, name in ENVIRONMENT_ERRORS
+                 if module in sys.modules)
 
 
 def _vec3(text: str) -> tuple[float, float, float]:
@@ -111,20 +119,6 @@ def _add_scene_arguments(parser, transforms: bool = False) -> None:
                             help="scale every scene uniformly about the origin (default: 1)")
 
 
-class Command:
-    """One CLI verb: ``name``, ``help``, ``add_arguments`` and ``run`` (returns the exit code)."""
-
-    name = ""
-    help = ""
-
-    @staticmethod
-    def add_arguments(parser: argparse.ArgumentParser) -> None:
-        pass
-
-    def run(self, args) -> int:
-        raise NotImplementedError
-
-
 class Scenes(Command):
     name = "scenes"
     help = "list the built-in scenes and suites"
@@ -165,7 +159,7 @@ class Run(Command):
 
     @staticmethod
     def add_arguments(parser):
-        from shadowproof.harness.runner import DEFAULT_REPETITIONS
+        from shadowproof.harness.results import DEFAULT_REPETITIONS
 
         parser.add_argument("targets", nargs="*", metavar="TARGET",
                             help="built-in scene or suite name, scene .toml or suite .toml "
@@ -259,26 +253,26 @@ class Gate(Command):
                             help="list unchanged metrics and timings too")
 
     def run(self, args) -> int:
-        from shadowproof.harness import gate
+        from shadowproof.harness import gate, results
 
         tolerances = gate.load_tolerances(args.tolerances) if args.tolerances else gate.Tolerances()
-        run = gate.load_run_or_baseline(args.run_dir)
+        run = results.load_run_or_baseline(args.run_dir)
         if args.update_baseline:
             if args.baseline.is_dir():
                 raise UsageError(f"--baseline: {args.baseline} is a run directory; "
                                  "--update-baseline writes a baseline file (e.g. baseline.json)")
             if args.baseline.exists():
-                old = gate.load_run_or_baseline(args.baseline)
-                if old.get("kind") != gate.BASELINE_KIND:
+                old = results.load_run_or_baseline(args.baseline)
+                if old.get("kind") != results.BASELINE_KIND:
                     raise UsageError(f"--baseline: {args.baseline} is a run's results, not a "
                                      "baseline file; --update-baseline will not overwrite it")
                 print(gate.format_table(gate.compare(
                     old, run, tolerances, match=args.match, baseline_source=str(args.baseline),
                     run_source=str(args.run_dir))))
-            gate.write_baseline(args.baseline, gate.baseline_record(run, str(args.run_dir)))
+            results.write_baseline(args.baseline, results.baseline_record(run, str(args.run_dir)))
             print(f"\nwrote baseline {args.baseline} ({len(run['cases'])} cases)")
             return EXIT_OK
-        baseline = gate.load_run_or_baseline(args.baseline)
+        baseline = results.load_run_or_baseline(args.baseline)
         report = gate.compare(baseline, run, tolerances, match=args.match,
                               baseline_source=str(args.baseline), run_source=str(args.run_dir))
         print(gate.format_table(report, show_same=args.show_same))
@@ -352,31 +346,6 @@ class Export(Command):
         return EXIT_OK
 
 
-class Report(Command):
-    name = "report"
-    help = "write a self-contained HTML report of a run (opens from disk, no network)"
-
-    @staticmethod
-    def add_arguments(parser):
-        parser.add_argument("run_dir", type=Path, metavar="RUN_DIR",
-                            help="a run directory (or its results.json)")
-        parser.add_argument("-o", "--out", type=Path, default=None, metavar="PATH",
-                            help="the index .html file, or a folder for index.html "
-                                 "(default: RUN_DIR/report/index.html)")
-        parser.add_argument("--baseline", type=Path, default=None,
-                            metavar="RUN_DIR_OR_BASELINE",
-                            help="another run (directory or results.json) or a baseline "
-                                 "file to show differences against, case by case")
-
-    def run(self, args) -> int:
-        from shadowproof.reports.html import build_report
-
-        summary = build_report(args.run_dir, args.out, baseline=args.baseline)
-        print(f"wrote {summary.index} ({summary.pages} pages, {summary.images} images, "
-              f"{summary.bytes / 1e6:.1f} MB) in {summary.seconds:.1f} s")
-        return EXIT_OK
-
-
 class Pareto(Command):
     name = "pareto"
     help = ("print the Pareto front of error against GPU time per scene light, and the "
@@ -406,7 +375,25 @@ class Pareto(Command):
         return EXIT_OK
 
 
-COMMANDS = (Run, Scenes, Techniques, Gate, Score, Export, Report, Pareto)
+#: The verbs defined here; :func:`commands` adds those of the entry-point group.
+COMMANDS = (Run, Scenes, Techniques, Gate, Score, Export, Pareto)
+
+
+class CommandConflictError(RuntimeError):
+    """Two commands claim one verb (an installation problem, not a user's input)."""
+
+
+def commands() -> list[type[Command]]:
+    """The built-in verbs, then those of the ``shadowproof.commands`` entry points (the
+    report's, ``shadowproof.reports.command:Report``), by name order of the entry points."""
+    found = {c.name: c for c in COMMANDS}
+    for ep in sorted(metadata.entry_points(group=ENTRY_POINT_GROUP), key=lambda e: e.name):
+        command = ep.load()
+        if command.name in found and found[command.name] is not command:
+            raise CommandConflictError(f"command {command.name!r} is defined twice: by "
+                                       f"{found[command.name].__module__} and by {ep.value}")
+        found[command.name] = command
+    return list(found.values())
 
 
 class _HelpFormatter(argparse.HelpFormatter):
@@ -435,7 +422,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Score real-time shadow techniques per pixel against Embree ray-traced truth.")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True,
                                 parser_class=_Parser)
-    for command in COMMANDS:
+    for command in commands():
         p = sub.add_parser(command.name, help=command.help, description=command.help,
                            formatter_class=_HelpFormatter)
         command.add_arguments(p)
@@ -451,7 +438,7 @@ def main(argv=None) -> int:
     except UserError as exc:
         print(f"shadowproof: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
-    except (GLUnavailableError, EmbreeUnavailableError) as exc:
+    except _environment_errors() as exc:  # evaluated when an exception gets here
         print(f"shadowproof: error: {exc}", file=sys.stderr)
         return EXIT_ENVIRONMENT
     except OSError as exc:
