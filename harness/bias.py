@@ -33,7 +33,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from shadowproof.raster import light_space
-from shadowproof.raster.light_depth import point_proxy
 from shadowproof.reference.embree import RayCaster
 from shadowproof.scenes.errors import UserError
 
@@ -169,7 +168,7 @@ class LightSpace:
         if light.is_area or light.type not in ("directional", "spot", "point"):
             raise BiasAnalysisError(f"bias: light {light_index} of {scene.name} is an "
                                     f"{light.type} light; the window is for hard lights")
-        self.light = light = point_proxy(light)
+        self.light = light
         self.resolution, self.cull = resolution, cull
         lv = frame.lights[light_index]
         soup = scene.camera_relative_soup()

@@ -8,19 +8,32 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
-from datetime import datetime
+from importlib import metadata
 from pathlib import Path
 
-from shadowproof.raster.context import GLUnavailableError
-from shadowproof.reference.embree import EmbreeUnavailableError
+from shadowproof.scenes import limits
 from shadowproof.scenes.errors import UserError
 
-EXIT_OK, EXIT_REGRESSION, EXIT_USAGE, EXIT_ENVIRONMENT = 0, 1, 2, 3
+from .command import (ENTRY_POINT_GROUP, EXIT_ENVIRONMENT, EXIT_OK, EXIT_REGRESSION,  # noqa: F401
+                      EXIT_USAGE, Command, UsageError)
+from .command import add_cache_argument as _add_cache_argument
+from .command import add_out_argument as _add_out_argument
+from .command import check_writable_dir as _check_writable_dir
+from .command import default_out as _default_out
 
 
-class UsageError(UserError):
-    """A bad flag or flag combination."""
+#: The errors that mean this machine cannot run a command (exit 3), by defining module. A
+#: command that never imported a module cannot raise its error, so :func:`main` looks them
+#: up among the loaded modules only, and the CLI imports neither GL nor Embree itself.
+ENVIRONMENT_ERRORS = (("shadowproof.raster.context", "GLUnavailableError"),
+                      ("shadowproof.reference.embree", "EmbreeUnavailableError"))
+
+
+def _environment_errors() -> tuple[type[Exception], ...]:
+    return tuple(getattr(sys.modules[module], name) for module, name in ENVIRONMENT_ERRORS
+                 if module in sys.modules)
 
 
 def _vec3(text: str) -> tuple[float, float, float]:
@@ -31,31 +44,46 @@ def _vec3(text: str) -> tuple[float, float, float]:
         values = ()
     if len(values) != 3 or not all(math.isfinite(v) for v in values):
         raise argparse.ArgumentTypeError(f"{text!r} is not X,Y,Z (three finite numbers)")
+    if max(map(abs, values)) > limits.MAX_COORDINATE:
+        raise argparse.ArgumentTypeError(f"{text!r}: each of X,Y,Z must be within "
+                                         f"[-{limits.MAX_COORDINATE:g}, "
+                                         f"{limits.MAX_COORDINATE:g}] scene units")
     return values
 
 
-def _add_out_argument(parser) -> None:
-    parser.add_argument("-o", "--out", type=Path, default=None,
-                        help="output directory (default: ./shadowproof-out/<timestamp>)")
+#: Most processes --jobs starts: one per CPU. Each holds its own GL context and a copy of
+#: the scene and reference frame, so more processes than CPUs only cost memory.
+MAX_JOBS = os.cpu_count() or 1
+#: Most timed repetitions per case: the median of 1000 GPU timer readings is stable far
+#: below the timer's resolution, and a larger count only multiplies the run time.
+MAX_REPETITIONS = 1000
 
 
-def _default_out(out: Path | None) -> Path:
-    return out or Path("shadowproof-out") / datetime.now().strftime("%Y%m%d-%H%M%S")
+def _int_at_most(most: int, why: str):
+    """argparse type: an integer no larger than ``most`` (lower bounds are checked later)."""
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+        if value > most:
+            raise argparse.ArgumentTypeError(f"{value} is more than {most}, {why}")
+        return value
+    return parse
 
 
-def _check_writable_dir(flag: str, path: Path) -> None:
-    """Fail before any work if ``path`` cannot become a directory (nothing is created)."""
-    for parent in [path, *path.parents]:
-        if parent.exists():
-            if not parent.is_dir():
-                raise UsageError(f"{flag}: {path}: {parent} is a file, not a directory")
-            return
-
-
-def _add_cache_argument(parser) -> None:
-    parser.add_argument("--cache-dir", type=Path, default=None,
-                        help="reference cache (default: $SHADOWPROOF_CACHE or "
-                             "~/.cache/shadowproof)")
+def _scale_factor(text: str) -> float:
+    """argparse type: --scale, a factor within [MIN_SCALE_FACTOR, MAX_SCALE_FACTOR]."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if math.isfinite(value) and value > 0 and not (
+            limits.MIN_SCALE_FACTOR <= value <= limits.MAX_SCALE_FACTOR):
+        raise argparse.ArgumentTypeError(f"{text}: the scale must be within "
+                                         f"[{limits.MIN_SCALE_FACTOR:g}, "
+                                         f"{limits.MAX_SCALE_FACTOR:g}]")
+    return value
 
 
 def _add_scene_arguments(parser, transforms: bool = False) -> None:
@@ -66,22 +94,8 @@ def _add_scene_arguments(parser, transforms: bool = False) -> None:
         parser.add_argument("--translate", type=_vec3, default=(0.0, 0.0, 0.0),
                             metavar="X,Y,Z", help="move every scene (camera and lights too) "
                             "by this offset: a stability test (default: 0,0,0)")
-        parser.add_argument("--scale", type=float, default=1.0,
+        parser.add_argument("--scale", type=_scale_factor, default=1.0,
                             help="scale every scene uniformly about the origin (default: 1)")
-
-
-class Command:
-    """One CLI verb: ``name``, ``help``, ``add_arguments`` and ``run`` (returns the exit code)."""
-
-    name = ""
-    help = ""
-
-    @staticmethod
-    def add_arguments(parser: argparse.ArgumentParser) -> None:
-        pass
-
-    def run(self, args) -> int:
-        raise NotImplementedError
 
 
 class Scenes(Command):
@@ -124,7 +138,7 @@ class Run(Command):
 
     @staticmethod
     def add_arguments(parser):
-        from shadowproof.harness.runner import DEFAULT_REPETITIONS
+        from shadowproof.harness.results import DEFAULT_REPETITIONS
 
         parser.add_argument("targets", nargs="*", metavar="TARGET",
                             help="built-in scene or suite name, scene .toml or suite .toml "
@@ -135,17 +149,23 @@ class Run(Command):
                                  "a|b sweeps (default: the suite's, else every technique "
                                  "for the scene's effects with default parameters)")
         _add_out_argument(parser)
-        parser.add_argument("--jobs", type=int, default=1,
-                            help="cases run in parallel processes (default: 1)")
+        parser.add_argument("--jobs", type=_int_at_most(MAX_JOBS, "the CPUs of this machine"),
+                            default=1, help=f"cases run in parallel processes, at most the "
+                            f"{MAX_JOBS} CPUs of this machine (default: 1)")
         parser.add_argument("--no-cache", action="store_true",
                             help="trace references afresh; neither read nor write the cache")
         _add_cache_argument(parser)
-        parser.add_argument("--repetitions", type=int, default=DEFAULT_REPETITIONS,
-                            help=f"timed repetitions per case (default: {DEFAULT_REPETITIONS})")
+        parser.add_argument("--repetitions", default=DEFAULT_REPETITIONS,
+                            type=_int_at_most(MAX_REPETITIONS, "the most a run times a case"),
+                            help=f"timed repetitions per case, at most {MAX_REPETITIONS} "
+                                 f"(default: {DEFAULT_REPETITIONS})")
         _add_scene_arguments(parser, transforms=True)
-        parser.add_argument("--reference-samples", type=int, default=None, metavar="N",
-                            help="area lights: cap of reference samples per pixel (default: "
-                                 "the scene's reference.samples, else 4096)")
+        parser.add_argument("--reference-samples", default=None, metavar="N",
+                            type=_int_at_most(limits.MAX_REFERENCE_SAMPLES,
+                                              "the most samples per pixel a run traces"),
+                            help="area lights: cap of reference samples per pixel, at most "
+                                 f"{limits.MAX_REFERENCE_SAMPLES} (default: the scene's "
+                                 "reference.samples, else 4096)")
         parser.add_argument("--reference-stderr", type=float, default=None, metavar="E",
                             help="area lights: target standard error per pixel of the "
                                  "adaptive reference (default: 0.01)")
@@ -212,26 +232,26 @@ class Gate(Command):
                             help="list unchanged metrics and timings too")
 
     def run(self, args) -> int:
-        from shadowproof.harness import gate
+        from shadowproof.harness import gate, results
 
         tolerances = gate.load_tolerances(args.tolerances) if args.tolerances else gate.Tolerances()
-        run = gate.load_run_or_baseline(args.run_dir)
+        run = results.load_run_or_baseline(args.run_dir)
         if args.update_baseline:
             if args.baseline.is_dir():
                 raise UsageError(f"--baseline: {args.baseline} is a run directory; "
                                  "--update-baseline writes a baseline file (e.g. baseline.json)")
             if args.baseline.exists():
-                old = gate.load_run_or_baseline(args.baseline)
-                if old.get("kind") != gate.BASELINE_KIND:
+                old = results.load_run_or_baseline(args.baseline)
+                if old.get("kind") != results.BASELINE_KIND:
                     raise UsageError(f"--baseline: {args.baseline} is a run's results, not a "
                                      "baseline file; --update-baseline will not overwrite it")
                 print(gate.format_table(gate.compare(
                     old, run, tolerances, match=args.match, baseline_source=str(args.baseline),
                     run_source=str(args.run_dir))))
-            gate.write_baseline(args.baseline, gate.baseline_record(run, str(args.run_dir)))
+            results.write_baseline(args.baseline, results.baseline_record(run, str(args.run_dir)))
             print(f"\nwrote baseline {args.baseline} ({len(run['cases'])} cases)")
             return EXIT_OK
-        baseline = gate.load_run_or_baseline(args.baseline)
+        baseline = results.load_run_or_baseline(args.baseline)
         report = gate.compare(baseline, run, tolerances, match=args.match,
                               baseline_source=str(args.baseline), run_source=str(args.run_dir))
         print(gate.format_table(report, show_same=args.show_same))
@@ -288,6 +308,10 @@ class Export(Command):
                             help="built-in scene name or scene .toml")
         parser.add_argument("-o", "--out", type=Path, required=True, metavar="DIR",
                             help="output directory")
+        parser.add_argument("--camera-relative", action="store_true",
+                            help="subtract the camera position from every coordinate (for "
+                                 "float32 engines far from the origin); camera.json's "
+                                 "origin records it")
         _add_scene_arguments(parser)
 
     def run(self, args) -> int:
@@ -295,34 +319,9 @@ class Export(Command):
         from shadowproof.harness.export import export_scene
 
         scene = scenes.resolve_scene(args.scene, allow_outside=args.allow_outside_paths)
-        paths = export_scene(scene, args.out)
+        paths = export_scene(scene, args.out, camera_relative=args.camera_relative)
         for path in paths.values():
             print(f"wrote {path}")
-        return EXIT_OK
-
-
-class Report(Command):
-    name = "report"
-    help = "write a self-contained HTML report of a run (opens from disk, no network)"
-
-    @staticmethod
-    def add_arguments(parser):
-        parser.add_argument("run_dir", type=Path, metavar="RUN_DIR",
-                            help="a run directory (or its results.json)")
-        parser.add_argument("-o", "--out", type=Path, default=None, metavar="PATH",
-                            help="the index .html file, or a folder for index.html "
-                                 "(default: RUN_DIR/report/index.html)")
-        parser.add_argument("--baseline", type=Path, default=None,
-                            metavar="RUN_DIR_OR_BASELINE",
-                            help="another run (directory or results.json) or a baseline "
-                                 "file to show differences against, case by case")
-
-    def run(self, args) -> int:
-        from shadowproof.reports.html import build_report
-
-        summary = build_report(args.run_dir, args.out, baseline=args.baseline)
-        print(f"wrote {summary.index} ({summary.pages} pages, {summary.images} images, "
-              f"{summary.bytes / 1e6:.1f} MB) in {summary.seconds:.1f} s")
         return EXIT_OK
 
 
@@ -355,192 +354,25 @@ class Pareto(Command):
         return EXIT_OK
 
 
-class Scale(Command):
-    name = "scale"
-    help = ("how cost grows with the work: time and work counters of the reference and the "
-            "techniques over families of scenes that vary one thing, with fitted exponents")
-
-    @staticmethod
-    def add_arguments(parser):
-        from shadowproof.harness.scaling import DEFAULT_REPETITIONS, FAMILIES
-
-        parser.add_argument("--family", action="append", choices=sorted(FAMILIES),
-                            help="a family to measure (repeatable; default: all)")
-        parser.add_argument("--large", action="store_true",
-                            help="add the largest sizes (about 1M triangles, 3840x2160, 8192 "
-                                 "texels): minutes more")
-        parser.add_argument("--repetitions", type=int, default=DEFAULT_REPETITIONS,
-                            help="timed samples per point; the exponent's interval comes from "
-                                 "them")
-        _add_out_argument(parser)
-
-    def run(self, args) -> int:
-        import platform
-
-        from shadowproof.harness import scaling
-        from shadowproof.harness.results import write_results
-        from shadowproof.raster.context import describe, get_context
-        from shadowproof.reports.scaling import write_scaling_report
-
-        if not 2 <= args.repetitions <= 100:
-            raise UsageError(f"--repetitions: {args.repetitions}: expected 2 to 100 (an "
-                             "interval needs at least two samples a point)")
-        out = _default_out(args.out)
-        _check_writable_dir("-o", out)
-        ctx = get_context()
-        environment = {**describe(ctx), "cpu": platform.processor() or platform.machine()}
-        environment["software_rasteriser"] = "llvmpipe" in environment["gl_renderer"].lower()
-        names = args.family or list(scaling.FAMILIES)
-        measured = {}
-        for name in names:
-            measured[name] = scaling.measure_family(
-                scaling.FAMILIES[name], large=args.large, repetitions=args.repetitions, ctx=ctx,
-                progress=lambda what: print(f"scale: {what}", file=sys.stderr, flush=True))
-        document = scaling.document(measured, repetitions=args.repetitions, large=args.large,
-                                    environment=environment)
-        out.mkdir(parents=True, exist_ok=True)
-        write_results(out / "scaling.json", document)
-        page = write_scaling_report(document, out)
-        print(f"{'family':8s} {'measured':28s} {'cost':16s} {'exponent':>8s}  "
-              f"{'95 % interval':16s} {'largest 3':>9s}  95 % interval")
-        for row in document["exponents"]:
-            g, tail = row["growth"], row["tail"]
-            print(f"{row['family']:8s} {row['measured']:28s} {row['cost']:16s} "
-                  f"{g['exponent']:8.3f}  {g['interval']:16s} {tail['exponent']:9.3f}  "
-                  f"{tail['interval']}")
-        print("\nclaims:")
-        for v in document["verdicts"]:
-            print(f"  {v['claim']}: exponent {v['growth']['exponent']:.3f} "
-                  f"({v['growth']['interval']}), expected {v['expected']}: "
-                  f"{'holds' if v['holds'] else 'does not hold'}")
-        if environment["software_rasteriser"]:
-            print(f"\nnote: GPU times come from a software rasteriser "
-                  f"({environment['gl_renderer']}); they rank growth on this CPU, not on "
-                  "graphics hardware. Work counters do not depend on the machine.")
-        print(f"wrote {out / 'scaling.json'} and {page}")
-        return EXIT_OK
+#: The verbs defined here; :func:`commands` adds those of the entry-point group.
+COMMANDS = (Run, Scenes, Techniques, Gate, Score, Export, Pareto)
 
 
-class Bias(Command):
-    name = "bias"
-    help = ("the feasible depth-bias window per scene light, predicted from the reference's "
-            "geometry for the shadow map `-t shadow_map:...` would fit; --verify measures it")
-
-    @staticmethod
-    def add_arguments(parser):
-        from shadowproof.harness.bias import DEFAULT_MAX_RATE
-
-        parser.add_argument("targets", nargs="*", metavar="TARGET",
-                            help="built-in scene or suite name, scene .toml or suite .toml "
-                                 "(default: the default suite)")
-        parser.add_argument("-t", "--technique", default="shadow_map",
-                            help="the shadow map analysed: its resolution and cull mode fix "
-                                 "the projection (default: shadow_map's defaults)")
-        parser.add_argument("--max-rate", type=float, default=DEFAULT_MAX_RATE,
-                            help="largest acceptable acne and lost-shadow rate")
-        parser.add_argument("--steps", type=int, default=16,
-                            help="values in each predicted curve (and in the --verify sweep)")
-        parser.add_argument("--verify", action="store_true",
-                            help="run the real shadow_map at each value and overlay the "
-                                 "measured rates on the predicted curves")
-        _add_out_argument(parser)
-        _add_cache_argument(parser)
-        parser.add_argument("--no-cache", action="store_true", help="trace references afresh")
-        _add_scene_arguments(parser)
-
-    def run(self, args) -> int:
-        from shadowproof.harness import bias
-        from shadowproof.harness.results import write_results
-        from shadowproof.harness.suite import make_plan
-        from shadowproof.raster import registry
-        from shadowproof.reference import Reference, ReferenceCache
-        from shadowproof.reports.bias import write_bias_report
-        from shadowproof import scenes
-
-        if not (0.0 <= args.max_rate < 1.0):
-            raise UsageError(f"--max-rate: {args.max_rate}: expected a share in [0, 1)")
-        if not 2 <= args.steps <= 200:
-            raise UsageError(f"--steps: {args.steps}: expected 2 to 200")
-        name, given = registry.parse_spec(args.technique)
-        if name != "shadow_map":
-            raise UsageError(f"-t: {args.technique!r}: the bias window is computed for "
-                             "shadow_map (e.g. -t shadow_map:resolution=1024,cull=back)")
-        if any(isinstance(v, list) for v in given.values()):
-            raise UsageError(f"-t: {args.technique!r}: give one configuration, not a sweep")
-        params = registry.get("shadow_map").resolve_params(given)
-        out = _default_out(args.out)
-        _check_writable_dir("-o", out)
-        plan = make_plan(args.targets, [])
-        loaded = [scenes.resolve_scene(t, allow_outside=args.allow_outside_paths)
-                  for t in plan.scene_targets]
-        cache = None if args.no_cache else ReferenceCache(args.cache_dir)
-        reference = Reference(cache=cache)
-        records = []
-        ctx = None
-        for scene in loaded:
-            hard = [k for k, light in enumerate(scene.lights) if not light.is_area]
-            if not hard or "hard_shadows" not in scene.effects:
-                continue
-            frame = reference.frame(scene)
-            gpu_scene = None
-            for k in hard:
-                record = bias.analyse(scene, frame, k, params, max_rate=args.max_rate,
-                                      steps=args.steps)
-                if args.verify:
-                    from shadowproof.harness.runner import score
-                    from shadowproof.raster.context import get_context
-                    from shadowproof.raster.gpu_scene import GPUScene
-
-                    ctx = ctx or get_context()
-                    gpu_scene = gpu_scene or GPUScene(ctx, scene)
-                    bias.verify(ctx, gpu_scene, frame, k, params, record, score)
-                records.append(record)
-                _print_bias_record(record)
-            if gpu_scene is not None:
-                gpu_scene.release()
-        if not records:
-            raise UsageError("bias: no scene light with hard shadows among the targets")
-        document = {"schema_version": 1, "kind": "bias", "technique": args.technique,
-                    "params": params, "verified": args.verify, "lights": records}
-        out.mkdir(parents=True, exist_ok=True)
-        write_results(out / "bias.json", document)
-        page = write_bias_report(document, out)
-        print(f"wrote {out / 'bias.json'} and {page}")
-        return EXIT_OK
+class CommandConflictError(RuntimeError):
+    """Two commands claim one verb (an installation problem, not a user's input)."""
 
 
-def _window_text(entry: dict) -> str:
-    if entry["window"] is None:
-        return (f"empty: no value keeps both rates down; at best {entry['unsatisfiable_pixels']} "
-                f"pixels stay wrong (at {entry['best']:.4g})")
-    low, high = entry["window"]
-    return f"{low:.4g} .. {'unbounded' if high is None else f'{high:.4g}'} {entry['unit']}"
-
-
-def _print_bias_record(record: dict) -> None:
-    print(f"{record['scene']} light {record['light']} ({record['light_type']}, map "
-          f"{record['resolution']}, cull {record['cull']}): {record['analysed_pixels']} pixels "
-          f"analysed, {record['edge_pixels']} at shadow edges left out as aliasing")
-    for kind, entry in record["kinds"].items():
-        line = f"  {kind:14s} {_window_text(entry)}"
-        check = entry.get("check")
-        if check:
-            if entry["window"] is None:
-                line += ("; measured: empty too" if check.get("measured_window_empty")
-                         else "; measured: a value works")
-            else:
-                parts = []
-                if check.get("measured_acne_low") is not None:
-                    parts.append(f"acne under the rate from {check['measured_acne_low']:.4g}")
-                if check.get("measured_lost_high") is not None and record["shadow_pixels"]:
-                    parts.append(f"shadow kept up to {check['measured_lost_high']:.4g}")
-                ok = [check[k] for k in ("acne_within_one_step", "lost_within_one_step") if k in check]
-                verdict = "within one step" if ok and all(ok) else "NOT within one step"
-                line += f"; measured: {', '.join(parts)} (step {check['step']:.3g}): {verdict}"
-        print(line)
-
-
-COMMANDS = (Run, Scenes, Techniques, Gate, Score, Export, Report, Pareto, Scale, Bias)
+def commands() -> list[type[Command]]:
+    """The built-in verbs, then those of the ``shadowproof.commands`` entry points (the
+    report's, ``shadowproof.reports.command:Report``), by name order of the entry points."""
+    found = {c.name: c for c in COMMANDS}
+    for ep in sorted(metadata.entry_points(group=ENTRY_POINT_GROUP), key=lambda e: e.name):
+        command = ep.load()
+        if command.name in found and found[command.name] is not command:
+            raise CommandConflictError(f"command {command.name!r} is defined twice: by "
+                                       f"{found[command.name].__module__} and by {ep.value}")
+        found[command.name] = command
+    return list(found.values())
 
 
 class _HelpFormatter(argparse.HelpFormatter):
@@ -569,7 +401,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Score real-time shadow techniques per pixel against Embree ray-traced truth.")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True,
                                 parser_class=_Parser)
-    for command in COMMANDS:
+    for command in commands():
         p = sub.add_parser(command.name, help=command.help, description=command.help,
                            formatter_class=_HelpFormatter)
         command.add_arguments(p)
@@ -585,7 +417,7 @@ def main(argv=None) -> int:
     except UserError as exc:
         print(f"shadowproof: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
-    except (GLUnavailableError, EmbreeUnavailableError) as exc:
+    except _environment_errors() as exc:  # evaluated when an exception gets here
         print(f"shadowproof: error: {exc}", file=sys.stderr)
         return EXIT_ENVIRONMENT
     except OSError as exc:

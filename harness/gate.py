@@ -2,7 +2,7 @@
 
 A *baseline* is another run's ``results.json`` (or its run directory), or the compact
 baseline file that ``shadowproof gate ... --update-baseline`` writes from one
-(:func:`baseline_record`). Cases are paired by case id, or with ``match="technique"`` by
+(:func:`harness.results.baseline_record`). Cases are paired by case id, or with ``match="technique"`` by
 scene, light and technique regardless of parameters (the n-th such case of one run with
 the n-th of the other), so that changing a technique's parameters in the same slot of a
 suite is gated rather than reported as one case gone and another new.
@@ -13,8 +13,8 @@ Every tolerance lives in :class:`Tolerances` (defaults documented there and in
 
 Rules
 -----
-- A metric got **worse** when it moved in its bad direction (:data:`LOWER_IS_BETTER`,
-  :data:`HIGHER_IS_BETTER`) by more than ``max(absolute, relative * |baseline|)``;
+- A metric got **worse** when it moved in its bad direction (the catalogue's,
+  :mod:`harness.catalogue`) by more than ``max(absolute, relative * |baseline|)``;
   **better** when it moved the other way by as much. A number that became ``null`` (its
   denominator is now empty) is worse; ``null`` that became a number is a note.
 - A baseline case missing from the run is a failure; a case new in the run is a note.
@@ -29,44 +29,21 @@ Nothing here prints: :func:`format_table` and :func:`junit_xml` render a :class:
 
 from __future__ import annotations
 
-import json
 import math
-import os
-import tempfile
 import tomllib
 import xml.etree.ElementTree as ET
 from collections import defaultdict
 from dataclasses import dataclass, field, fields, replace
-from datetime import datetime, timezone
 from pathlib import Path
 
 from shadowproof.scenes.errors import UserError
 
-from .results import SCHEMA_VERSION, ResultsError, read_results
+from . import catalogue
 
-#: ``kind`` of a baseline file, which tells it from a ``results.json``.
-BASELINE_KIND = "shadowproof-baseline"
-#: Version of the baseline file layout (its ``baseline_version``).
-BASELINE_VERSION = 1
 
 #: Environment fields that must be equal for timings to be comparable: the same GL
 #: implementation on the same processor. Python, Embree and the OS do not time the technique.
 ENVIRONMENT_KEYS = ("gl_renderer", "cpu")
-
-#: Metrics where a larger value is worse: error rates, distances, excluded pixels.
-LOWER_IS_BETTER = (
-    "geometry_mismatch", "false_shadow_rate", "false_lit_rate", "acne_rate",
-    "peter_panning_rate", "light_leak_rate", "aliasing_rate", "peter_panning_gap",
-    "boundary_mean_px", "boundary_p95_px", "boundary_hausdorff_px",
-    "visibility_mae", "visibility_rmse", "penumbra_mae", "z_test_fail_rate",
-    "reflected_geometry_mismatch_rate",
-)
-#: Metrics where a smaller value is worse: overlaps and agreement.
-HIGHER_IS_BETTER = ("iou", "agreement", "ssim")
-
-#: Prefix of the planar-reflection variants of the hard-shadow metrics (metrics.md); such a
-#: metric takes the direction and default tolerance of its unprefixed name.
-REFLECTED_PREFIX = "reflected_"
 
 MATCH_MODES = ("id", "technique")
 
@@ -92,37 +69,16 @@ class MetricTolerance:
         return max(self.absolute, self.relative * abs(baseline))
 
 
-def _lower(absolute: float, relative: float) -> MetricTolerance:
-    return MetricTolerance(absolute, relative, higher_is_better=False)
+def _default_tolerance(metric: catalogue.Metric) -> MetricTolerance:
+    return MetricTolerance(metric.tolerance.absolute, metric.tolerance.relative,
+                           higher_is_better=metric.direction == catalogue.HIGHER)
 
 
-def _higher(absolute: float, relative: float) -> MetricTolerance:
-    return MetricTolerance(absolute, relative, higher_is_better=True)
-
-
-# Default tolerances. Metrics are deterministic on one GL implementation, so these are not
-# noise margins there; they absorb the rasterisation differences between drivers (a few
-# pixels on a shadow edge) while still catching any real regression, which moves a rate
-# by whole percent. Rates are shares of pixels: 0.001 is one pixel in a thousand.
-_RATE = _lower(1e-3, 0.05)
+#: Default tolerances: the catalogue's, one per metric that has a direction (its
+#: ``reflected_`` variants take their base's, see :meth:`Tolerances.for_metric`).
 DEFAULT_METRIC_TOLERANCES: dict[str, MetricTolerance] = {
-    "false_shadow_rate": _RATE, "false_lit_rate": _RATE, "acne_rate": _RATE,
-    "peter_panning_rate": _RATE, "light_leak_rate": _RATE, "aliasing_rate": _RATE,
-    "z_test_fail_rate": _RATE, "reflected_geometry_mismatch_rate": _RATE,
-    # Pixel counts: a handful of silhouette pixels differ between drivers.
-    "geometry_mismatch": _lower(8.0, 0.05),
-    # Scene units: 1 % of a unit-sized scene; override per scene at other scales.
-    "peter_panning_gap": _lower(0.01, 0.10),
-    # Pixels: a quarter pixel on averages, a pixel on the maximum (one stray pixel moves it).
-    "boundary_mean_px": _lower(0.25, 0.10),
-    "boundary_p95_px": _lower(0.5, 0.10),
-    "boundary_hausdorff_px": _lower(1.0, 0.10),
-    # Visibility in [0, 1].
-    "visibility_mae": _lower(1e-3, 0.05), "visibility_rmse": _lower(1e-3, 0.05),
-    "penumbra_mae": _lower(2e-3, 0.05),
-    # Overlaps near 1: an absolute share.
-    "iou": _higher(2e-3, 0.0), "agreement": _higher(1e-3, 0.0), "ssim": _higher(5e-3, 0.0),
-}
+    m.name: _default_tolerance(m) for m in catalogue.METRICS.values()
+    if m.tolerance is not None and m.base is None}
 
 
 @dataclass(frozen=True)
@@ -168,7 +124,8 @@ class Tolerances:
 
 
 def _unprefixed(metric: str) -> str:
-    return metric[len(REFLECTED_PREFIX):] if metric.startswith(REFLECTED_PREFIX) else metric
+    prefix = catalogue.REFLECTED_PREFIX
+    return metric[len(prefix):] if metric.startswith(prefix) else metric
 
 
 # --------------------------------------------------------------------------- tolerance file
@@ -289,66 +246,6 @@ def load_tolerances(path) -> Tolerances:
     except tomllib.TOMLDecodeError as exc:
         raise GateError(f"{path}: invalid TOML: {exc}") from None
     return parse_tolerances(data, path)
-
-
-# --------------------------------------------------------------------------- baseline files
-
-def load_run_or_baseline(path) -> dict:
-    """A run (directory or results.json) or a baseline file, checked; cases validated."""
-    path = Path(path)
-    data = read_results(path)
-    where = path / "results.json" if path.is_dir() else path
-    if data.get("kind") == BASELINE_KIND:
-        version = data.get("baseline_version")
-        if version != BASELINE_VERSION:
-            raise GateError(f"{where}: baseline_version: {version!r} is not supported (this "
-                            f"shadowproof reads {BASELINE_VERSION}); rewrite it with "
-                            "`shadowproof gate RUN_DIR --baseline FILE --update-baseline`")
-    for k, case in enumerate(data["cases"]):
-        if not isinstance(case, dict):
-            raise ResultsError(f"{where}: cases[{k}]: expected a table")
-        for key, kind in (("id", str), ("scene", str), ("light", int), ("technique", str),
-                          ("metrics", dict)):
-            if not isinstance(case.get(key), kind):
-                raise ResultsError(f"{where}: cases[{k}].{key}: missing or not a "
-                                   f"{kind.__name__}")
-    return data
-
-
-def baseline_record(results: dict, source: str) -> dict:
-    """The compact baseline of a run: per case its identity, metrics and timing only."""
-    keep = ("id", "scene", "light", "effect", "technique", "params", "metrics", "timing")
-    return {
-        "kind": BASELINE_KIND,
-        "schema_version": SCHEMA_VERSION,
-        "baseline_version": BASELINE_VERSION,
-        "shadowproof_version": results.get("shadowproof_version"),
-        "created": datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
-        "source": source,
-        "source_created": results.get("created"),
-        "environment": results.get("environment", {}),
-        "cases": [{k: case[k] for k in keep if k in case} for case in results["cases"]],
-    }
-
-
-def write_baseline(path, record: dict) -> None:
-    """Write a baseline file atomically: one line per case, so diffs read case by case."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    head = {k: v for k, v in record.items() if k != "cases"}
-    lines = [json.dumps(head, allow_nan=False, separators=(",", ":"))[:-1] + ',"cases":[']
-    cases = [json.dumps(c, allow_nan=False, separators=(",", ":"), sort_keys=True)
-             for c in record["cases"]]
-    lines.append(",\n".join(cases))
-    lines.append("]}")
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".baseline-", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write("\n".join(lines) + "\n")
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 # --------------------------------------------------------------------------- comparison
@@ -506,7 +403,7 @@ def compare(baseline: dict, run: dict, tolerances: Tolerances | None = None, *,
     Parameters
     ----------
     baseline, run : dict
-        Loaded by :func:`load_run_or_baseline`.
+        Loaded by :func:`harness.results.load_run_or_baseline`.
     match : ``"id"`` or ``"technique"``
         Pair cases by case id (parameters included), or by scene, light and technique.
     """

@@ -15,24 +15,14 @@ from shadowproof import scenes
 from shadowproof.raster import registry
 from shadowproof.scenes.errors import UserError
 
+from .results import TechniqueConfig
+
 SUITE_DIR = Path(scenes.__file__).with_name("suites")
 DEFAULT_SUITE = "default"
 
 
 class SuiteError(UserError):
     """A malformed suite file."""
-
-
-@dataclass(frozen=True)
-class TechniqueConfig:
-    """One technique with fully resolved parameters."""
-
-    name: str
-    params: dict
-
-    @property
-    def label(self) -> str:
-        return f"{self.name}({', '.join(f'{k}={v}' for k, v in self.params.items())})"
 
 
 @dataclass
@@ -109,8 +99,8 @@ def is_suite_file(path: Path) -> bool:
     """A suite file has a ``scenes`` array and no ``camera`` table."""
     try:
         data = tomllib.loads(Path(path).read_text())
-    except (OSError, tomllib.TOMLDecodeError):
-        return False
+    except (OSError, UnicodeDecodeError, RecursionError, tomllib.TOMLDecodeError):
+        return False  # not a readable suite: the scene loader then says what is wrong
     return "scenes" in data and "camera" not in data
 
 

@@ -10,7 +10,7 @@ import pytest
 
 from helpers import builtin, reference_frame
 from shadowproof.harness import bias, cli
-from shadowproof.harness.runner import score
+from shadowproof.harness.scoring import score_hard as score
 from shadowproof.raster import light_space
 from shadowproof.raster.gpu_scene import GPUScene
 from shadowproof.raster.shadow_map import ShadowMap
