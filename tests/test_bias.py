@@ -133,3 +133,7 @@ def test_bias_refuses_what_it_cannot_analyse(tmp_path, capsys, argv, match):
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and match in err
     assert not (tmp_path / "o").exists()
+
+
+def test_the_bias_verb_default_rate_is_the_analysis_default():
+    assert cli.Bias.DEFAULT_MAX_RATE == bias.DEFAULT_MAX_RATE

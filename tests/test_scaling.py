@@ -124,3 +124,8 @@ def test_scale_refuses_a_single_repetition(capsys):
     assert cli.main(["scale", "--repetitions", "1"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "--repetitions: 1: expected 2 to 100" in err
+
+
+def test_the_scale_verb_lists_every_family_and_the_default_repetitions():
+    assert cli.Scale.FAMILIES == tuple(sorted(scaling.FAMILIES))
+    assert cli.Scale.DEFAULT_REPETITIONS == scaling.DEFAULT_REPETITIONS
