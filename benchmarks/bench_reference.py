@@ -18,9 +18,9 @@ light) at ``--width`` x ``--height`` (default 1920x1080), three ways:
     One ``rtcore_scene.EmbreeScene`` per geometry (all triangles; shadow casters), built
     directly from ``scene.camera_relative_soup()``, and two ``EmbreeScene.run(...,
     output=1)`` calls over exactly the rays the reference casts: the primary rays with the
-    origins, directions and ``tfar`` that ``reference.frame.trace_frame`` builds, then the
-    shadow rays derived from those hits the same way (``receives_light`` and
-    ``offset_origins``). Only the two ``run`` calls are timed, so this is Embree's own
+    origins, directions and ``tfar`` of ``reference.rays.primary_rays``, then the shadow
+    rays derived from those hits by the reference's own functions
+    (``reference.rays.surface_points`` and ``hard_shadow_rays``). Only the two ``run`` calls are timed, so this is Embree's own
     single-process cost, with none of the reference's numpy bookkeeping, pickling or
     process hand-offs.
 
@@ -50,8 +50,7 @@ import numpy as np
 
 from shadowproof import scenes
 from shadowproof.reference import Reference, make_pool
-from shadowproof.reference import embree, parallel
-from shadowproof.reference.frame import offset_origins, receives_light
+from shadowproof.reference import embree, parallel, rays
 
 #: The scene measured: the largest built-in mesh with a single hard light.
 SCENE = "mesh_on_plane"
@@ -75,8 +74,8 @@ def best_of(repeats: int, fn):
     return best, result
 
 
-def primary_rays(scene):
-    """Origins, directions and ``tfar`` of the primary rays, as ``trace_frame`` builds them.
+def bare_primary_rays(scene):
+    """The reference's primary rays (``reference.rays.primary_rays``), as float32 for Embree.
 
     Returns
     -------
@@ -85,62 +84,33 @@ def primary_rays(scene):
     tfar : (N,) float32
         Searched distance: the near-to-far slab of view depth.
     """
-    cam = scene.camera
-    dirs = cam.ray_directions().reshape(-1, 3)
-    forward, _, _ = cam.basis()
-    cos_axis = dirs @ forward
-    t_near = cam.near / cos_axis
-    t_far = cam.far / cos_axis - t_near
-    return (np.ascontiguousarray(dirs * t_near[:, None], np.float32),
-            np.ascontiguousarray(dirs, np.float32),
-            np.ascontiguousarray(t_far, np.float32))
+    return tuple(np.ascontiguousarray(a, np.float32) for a in rays.primary_rays(scene.camera))
 
 
-def shadow_rays(scene, soup, directions, primitive, u, v):
-    """Shadow rays from the primary hits, derived exactly as ``trace_frame`` derives them.
+def bare_shadow_rays(scene, soup, directions, first):
+    """Shadow rays from the primary hits, derived by the reference's own code.
 
     Parameters
     ----------
-    directions : (N, 3) float32
-        Primary ray directions.
-    primitive : (N,) int32
-        Embree ``primID`` of each primary ray; -1 where it missed.
-    u, v : (N,) float32
-        Barycentrics of the primary hits.
+    directions : (N, 3) float64
+        Primary ray directions (``reference.rays.primary_rays``).
+    first : dict
+        The output of ``EmbreeScene.run(..., output=1)`` for the primary rays.
 
     Returns
     -------
     list of (origins (M, 3) float32, directions (M, 3) float32, tfar (M,) float32)
         One entry per hard light.
     """
-    hit = primitive >= 0
-    tri = soup.triangles[primitive[hit]].astype(np.float64)
-    uu = u[hit].astype(np.float64)[:, None]
-    vv = v[hit].astype(np.float64)[:, None]
-    points = tri[:, 0] + uu * (tri[:, 1] - tri[:, 0]) + vv * (tri[:, 2] - tri[:, 0])
-    normals = soup.normals[primitive[hit]].astype(np.float64)
-    normals *= np.where(np.einsum("ij,ij->i", normals, directions[hit]) > 0, -1.0, 1.0)[:, None]
-    magnitude = np.maximum(np.abs(points).max(axis=1), np.abs(tri).max(axis=(1, 2)))
+    hits = embree.Hits(first["tfar"], first["primID"], first["u"], first["v"])
+    seen = rays.surface_points(soup, hits, hits.hit, directions[hits.hit])
     batches = []
     for light in scene.lights:
         if light.is_area:
             continue
-        if light.type == "directional":
-            to_light = np.broadcast_to(-np.asarray(light.direction, np.float64), points.shape)
-        else:
-            delta = (np.asarray(light.position, np.float64) - soup.origin) - points
-            to_light = delta / np.linalg.norm(delta, axis=1)[:, None]
-        receives = receives_light(light, normals, to_light)
-        origins = offset_origins(points[receives], normals[receives], magnitude[receives])
-        if light.type == "directional":
-            d, tmax = to_light[receives], np.full(len(origins), np.inf)
-        else:
-            delta = (np.asarray(light.position, np.float64) - soup.origin) - origins
-            tmax = np.linalg.norm(delta, axis=1)
-            d = delta / tmax[:, None]
-        batches.append((np.ascontiguousarray(origins, np.float32),
-                        np.ascontiguousarray(d, np.float32),
-                        np.ascontiguousarray(tmax, np.float32)))
+        _, origins, d, tmax = rays.hard_shadow_rays(light, seen.points, seen.normals,
+                                                    seen.magnitude, soup.origin)
+        batches.append(tuple(np.ascontiguousarray(a, np.float32) for a in (origins, d, tmax)))
     return batches
 
 
@@ -176,9 +146,9 @@ def bare_embree(scene, repeats: int) -> dict:
               dists=np.ones(1, np.float32), output=1)
     build_s = time.perf_counter() - start
 
-    origins, directions, tfar = primary_rays(scene)
+    origins, directions, tfar = bare_primary_rays(scene)
     first = everything.run(origins, directions, dists=tfar.copy(), output=1)
-    batches = shadow_rays(scene, soup, directions, first["primID"], first["u"], first["v"])
+    batches = bare_shadow_rays(scene, soup, rays.primary_rays(scene.camera)[1], first)
 
     def trace():
         everything.run(origins, directions, dists=tfar.copy(), output=1)
@@ -186,8 +156,8 @@ def bare_embree(scene, repeats: int) -> dict:
             casters.run(o, d, dists=t.copy(), output=1)
 
     seconds, _ = best_of(repeats, trace)
-    rays = len(origins) + sum(len(o) for o, _, _ in batches)
-    return {"seconds": seconds, "rays": rays, "build_s": build_s}
+    count = len(origins) + sum(len(o) for o, _, _ in batches)
+    return {"seconds": seconds, "rays": count, "build_s": build_s}
 
 
 def time_reference(scene, pool, repeats: int) -> dict:

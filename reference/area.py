@@ -61,7 +61,11 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from shadowproof.scenes.errors import UserError
 from shadowproof.scenes.model import Light, ReferenceSettings
+
+from .embree import RayCaster
+from .rays import offset_origins
 
 #: Default target for every pixel's standard error ``s(p)``: one hundredth of the
 #: visibility range, below the 8-bit step a display can show (1/255 ~ 0.004 is tighter than
@@ -92,8 +96,9 @@ _MIX1 = np.uint64(0xBF58476D1CE4E5B9)
 _MIX2 = np.uint64(0x94D049BB133111EB)
 
 
-class ReferenceSettingsError(ValueError):
-    """Invalid soft-reference settings (a bad ``--reference-*`` flag value)."""
+class ReferenceSettingsError(UserError):
+    """Invalid soft-reference settings (a bad ``--reference-*`` value): the CLI prints the
+    message as one line and exits with code 2."""
 
 
 @dataclass(frozen=True)
@@ -153,10 +158,11 @@ def soft_settings(reference: ReferenceSettings, samples: int | None = None,
     if target_stderr is None:
         target_stderr = reference.target_stderr
     if cap is not None and cap < 1:
-        raise ReferenceSettingsError(f"reference samples: {cap} is not a positive count")
+        raise ReferenceSettingsError(f"reference.samples (--reference-samples): {cap} is not "
+                                     "a positive count; expected an integer >= 1")
     if target_stderr is not None and not (0.0 <= target_stderr < 1.0):
-        raise ReferenceSettingsError(f"reference target standard error: {target_stderr} is "
-                                     "not in [0, 1)")
+        raise ReferenceSettingsError(f"reference.target_stderr (--reference-stderr): "
+                                     f"{target_stderr} is not in [0, 1)")
     cap = _whole_blocks(cap) if cap is not None else DEFAULT_MAX_SAMPLES
     initial = cap if uniform else min(DEFAULT_INITIAL_SAMPLES, cap)
     return SoftSettings(
@@ -415,7 +421,7 @@ def _ratio_estimate(count, lit, weighted, w, wv, w2, w2v):
 def trace_area_light(light: Light, light_index: int, points: np.ndarray, normals: np.ndarray,
                      magnitude: np.ndarray, hit: np.ndarray, caster, origin: np.ndarray,
                      shape: tuple[int, int], settings: SoftSettings,
-                     offset_origins, first_pixel: int = 0) -> SoftLightVisibility:
+                     first_pixel: int = 0) -> SoftLightVisibility:
     """Estimate one area light's visibility at every seen point (see the module docstring).
 
     Parameters
@@ -424,14 +430,13 @@ def trace_area_light(light: Light, light_index: int, points: np.ndarray, normals
         Camera-relative hit points and camera-facing unit normals, for the ``N`` pixels
         that ``hit`` marks.
     magnitude : (N,) float64
-        Largest coordinate magnitude per point, for the shadow-ray offset.
+        Largest coordinate magnitude per point, for the shadow-ray offset
+        (:func:`reference.rays.offset_origins`).
     hit : (H * W,) bool
         Which pixels' primary rays hit.
     caster : RayCaster
         The shadow-casting triangles.
     shape : (H, W)
-    offset_origins : callable
-        ``offset_origins(points, normals, magnitude)`` of ``reference.frame``.
     first_pixel : int
         Image index of the first pixel of ``hit`` (a band of rows starts mid-image): the
         samples of a pixel depend on its index in the whole image only.
@@ -596,9 +601,6 @@ def uniform_error_curve(scene, frame, light_index: int, max_samples: int,
     seed : int or None
         Default ``scene.reference.seed``.
     """
-    from .embree import RayCaster
-    from .frame import offset_origins
-
     light = scene.lights[light_index]
     soup = scene.camera_relative_soup()
     caster = RayCaster(soup.caster_triangles, primitive_ids=np.flatnonzero(soup.casts_shadows))

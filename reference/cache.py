@@ -20,7 +20,8 @@ import numpy as np
 from shadowproof.scenes.model import Scene
 
 from .area import SoftLightVisibility, SoftSettings
-from .frame import LightVisibility, ReferenceFrame
+from .frame import ReferenceFrame
+from .hard import LightVisibility
 from .mirror import MirrorReflection
 
 #: Bump when the reference's output changes for the same scene (new offsets, new fields).

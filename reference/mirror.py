@@ -4,7 +4,7 @@ A pixel's primary hit is a *mirror* when its triangle belongs to an object whose
 has ``mirror = true``. From each such hit a mirror ray is traced: the primary direction
 ``d`` reflected about the mirror's geometric normal ``n`` (turned to face the camera),
 ``r = d - 2 (d . n) n``, a perfect specular bounce. Its origin is stepped off the mirror
-with the same ULP-scaled normal offset as shadow rays (:func:`reference.frame.offset_origins`),
+with the same ULP-scaled normal offset as shadow rays (:func:`reference.rays.offset_origins`),
 so the ray cannot hit the mirror it leaves.
 
 The reflected surface is the first triangle that ray hits (every triangle: casters or not,
@@ -12,7 +12,7 @@ as for primary rays). When that triangle is itself a mirror and the scene allows
 bounces (``[reference] mirror_bounces``, default 1), the ray is reflected again; the record
 keeps the surface the last traced ray hit, so with one bounce a mirror seen in a mirror is
 recorded as that mirror. From each reflected point, shadow rays go to every hard light,
-exactly as from primary hits (:func:`reference.frame._trace_hard_light`): the reflected
+exactly as from primary hits (:func:`reference.hard.trace_hard_light`): the reflected
 surface's visibility, whether it receives the light, and the occluder distance ``t_occ``
 are what the ``reflected_`` hard-shadow metrics score.
 
@@ -31,7 +31,8 @@ import numpy as np
 from shadowproof.scenes.model import Scene, TriangleSoup
 
 from .embree import RayCaster
-from .frame import LightVisibility, _trace_hard_light, offset_origins
+from .hard import LightVisibility, trace_hard_light
+from .rays import offset_origins, surface_points
 
 
 @dataclass(eq=False)
@@ -97,17 +98,6 @@ def mirror_triangles(scene: Scene, soup: TriangleSoup) -> np.ndarray:
     return is_mirror_object[soup.object_index]
 
 
-def _surface_points(soup: TriangleSoup, hits, mask):
-    """Camera-relative float64 hit points from barycentrics, and their triangles' magnitude."""
-    prim = hits.primitive[mask]
-    tri = soup.triangles[prim].astype(np.float64)
-    u = hits.u[mask].astype(np.float64)[:, None]
-    v = hits.v[mask].astype(np.float64)[:, None]
-    points = tri[:, 0] + u * (tri[:, 1] - tri[:, 0]) + v * (tri[:, 2] - tri[:, 0])
-    magnitude = np.maximum(np.abs(points).max(axis=1), np.abs(tri).max(axis=(1, 2)))
-    return prim, points, magnitude
-
-
 def trace_mirrors(scene: Scene, caster_all: RayCaster, caster_shadow: RayCaster,
                   soup: TriangleSoup, primitive: np.ndarray, points: np.ndarray,
                   normals: np.ndarray, directions: np.ndarray, magnitude: np.ndarray,
@@ -156,9 +146,8 @@ def trace_mirrors(scene: Scene, caster_all: RayCaster, caster_shadow: RayCaster,
         refl_prim[pixel] = -1
         refl_pos[pixel] = np.nan
         refl_normal[pixel] = np.nan
-        prim, hp, hmag = _surface_points(soup, hits, got)
-        hn = soup.normals[prim].astype(np.float64)
-        hn *= np.where(np.einsum("ij,ij->i", hn, r[got]) > 0, -1.0, 1.0)[:, None]
+        landing = surface_points(soup, hits, got, r[got])
+        prim, hp, hn, hmag = landing.primitive, landing.points, landing.normals, landing.magnitude
         landed = pixel[got]
         refl_prim[landed] = prim
         refl_pos[landed] = hp
@@ -176,9 +165,9 @@ def trace_mirrors(scene: Scene, caster_all: RayCaster, caster_shadow: RayCaster,
     for k, light in enumerate(scene.lights):
         if light.is_area:
             continue  # soft shadows in mirrors: not simulated (module docstring)
-        lv = _trace_hard_light(light, refl_pos[reflected], refl_normal[reflected],
-                               magnitude_out[reflected], reflected, caster_shadow,
-                               soup.origin, (n_pixels,))
+        lv = trace_hard_light(light, refl_pos[reflected], refl_normal[reflected],
+                              magnitude_out[reflected], reflected, caster_shadow,
+                              soup.origin, (n_pixels,))
         visibility[:, k], receives[:, k], t_occ[:, k] = (lv.visibility, lv.receives,
                                                           lv.occluder_distance)
         shadow_rays += lv.shadow_rays

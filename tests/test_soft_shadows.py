@@ -17,7 +17,7 @@ from shadowproof.reference import Reference, ReferenceCache, soft_settings
 from shadowproof.reference.area import (SoftSettings, receives_area_light, trace_area_light,
                             uniform_error_curve)
 from shadowproof.reference.embree import RayCaster
-from shadowproof.reference.frame import merge_bands, offset_origins, trace_frame
+from shadowproof.reference.frame import merge_bands, trace_frame
 from shadowproof.reference.parallel import casters_for
 from shadowproof.scenes import parse_scene
 from shadowproof.scenes.model import Light, ReferenceSettings
@@ -116,8 +116,7 @@ def test_disk_light_over_coaxial_disk_occluder_matches_the_form_factor():
         tri = (disk.triangles + [0.0, 0.0, -h_light[k] + h_occ[k]]).astype(np.float32)
         lv = trace_area_light(light, 0, points[k:k + 1], normals[k:k + 1], np.ones(1),
                               np.ones(1, bool), RayCaster(tri), np.zeros(3), (1, 1),
-                              SoftSettings(target_stderr=0.002, max_samples=65536),
-                              offset_origins)
+                              SoftSettings(target_stderr=0.002, max_samples=65536))
         vis.append((float(lv.visibility[0, 0]), float(lv.stderr[0, 0])))
     for (v, s), e in zip(vis, expected):
         # The 512-gon's area is 1 - 2.5e-5 of the disk's: far below the sampling error.
