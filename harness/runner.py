@@ -99,7 +99,10 @@ def _scene_state(task: CaseTask):
             _memo["gpu_scene"].release()
         _memo.clear()
         scene = load_target(task.scene_target, task.allow_outside, task.offset, task.scale)
-        frame = Reference(ReferenceCache(task.cache_dir), samples=task.reference_samples,
+        # Read only: the reference pass of `run` stored every frame; a frame it could not
+        # store (a full disk) is traced again here, not written again by every worker.
+        frame = Reference(ReferenceCache(task.cache_dir, read_only=True),
+                          samples=task.reference_samples,
                           target_stderr=task.reference_stderr).frame(scene)
         _memo.update(target=(task.scene_target, task.cache_dir), scene=scene, frame=frame,
                      gpu_scene=GPUScene(get_context(), scene))

@@ -48,7 +48,7 @@ class Reference:
         key = cache_key(scene, soft)
         status = "off"
         if self.cache is not None:
-            frame, status = self.cache.load(key)
+            frame, status = self.cache.load(key, (scene.camera.width, scene.camera.height))
             if frame is not None:
                 frame.cache = {"status": status, "key": key}
                 return frame

@@ -1,16 +1,28 @@
 """On-disk cache of reference frames, keyed by everything that affects them.
 
-An entry is one ``.npz`` file named by the key. It carries a SHA-256 of its own arrays, so
-a truncated or corrupted entry is detected on load; it is then recomputed and rewritten.
-Entries are written to a temporary file and renamed into place, so an interrupted run
-never leaves a half-written entry behind.
+An entry is one ``.npz`` file named by the key. Its ``meta`` carries the key it was stored
+under, the name, dtype and shape of every array it holds, and a SHA-256 of those arrays.
+An entry is used only when all of that holds: it is a regular file (not a FIFO, folder or
+symlink, which are never opened for reading), its meta is a JSON object, its key is the
+key asked for (another scene's entry copied under this name is refused), its arrays have
+exactly the promised names, dtypes and shapes, those shapes are the layout of a frame at
+the scene's resolution, and the digest matches. Anything else is ``corrupt``: the frame is
+traced again and the entry rewritten.
+
+Entries are written to a temporary file (``shadowproof-cache-*.tmp``, removed on any
+failure) and renamed into place, so an interrupted run never leaves a half-written entry
+behind. The cache is an optimisation: when an entry cannot be written (a full disk, a
+read-only folder) the cache logs one warning per folder, naming the folder and the file,
+and the run goes on with the traced frame.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
+import logging
 import os
+import stat
 import tempfile
 import zipfile
 from pathlib import Path
@@ -27,10 +39,33 @@ from .mirror import MirrorReflection
 #: Bump when the reference's output changes for the same scene (new offsets, new fields).
 #: 2: area lights traced (soft records), soft settings in the key.
 #: 3: mirror rays (planar reflections) stored with the frame.
-REFERENCE_VERSION = 4
+#: 5: an entry carries its key and the dtype and shape of each array.
+REFERENCE_VERSION = 5
+#: Prefix of the temporary file an entry is written to before it is renamed into place.
+TEMPORARY_PREFIX = "shadowproof-cache-"
 
 _LIGHT_FIELDS = ("visibility", "receives", "occluder_distance", "occluder_primitive")
 _SOFT_FIELDS = ("visibility", "stderr", "samples", "receives")
+#: dtype and trailing shape (after (H, W)) of every array a frame is stored as; "L" stands
+#: for the number of scene lights.
+_FRAME_LAYOUT = {"primitive_id": ("int32", ()), "position": ("float64", (3,)),
+                 "normal": ("float32", (3,))}
+_LIGHT_LAYOUT = {"visibility": ("float32", ()), "receives": ("bool", ()),
+                 "occluder_distance": ("float32", ()), "occluder_primitive": ("int32", ())}
+_SOFT_LAYOUT = {"visibility": ("float32", ()), "stderr": ("float32", ()),
+                "samples": ("int32", ()), "receives": ("bool", ())}
+_MIRROR_LAYOUT = {"is_mirror": ("bool", ()), "primitive_id": ("int32", ()),
+                  "position": ("float64", (3,)), "normal": ("float32", (3,)),
+                  "bounces": ("int8", ()), "visibility": ("float32", ("L",)),
+                  "receives": ("bool", ("L",)), "occluder_distance": ("float32", ("L",))}
+
+log = logging.getLogger(__name__)
+#: Cache folders a write failure has already been reported for (once per folder and process).
+_warned_folders: set = set()
+
+
+class CorruptEntry(ValueError):
+    """A cache entry that cannot be used (see the module docstring)."""
 
 
 def default_cache_dir() -> Path:
@@ -58,84 +93,196 @@ def _digest(arrays: dict) -> str:
 
 
 class ReferenceCache:
-    """Reference frames stored under ``directory/reference/<key>.npz``."""
+    """Reference frames stored under ``directory/reference/<key>.npz``.
 
-    def __init__(self, directory: Path | None = None):
+    Parameters
+    ----------
+    directory : Path or None
+        The cache root (default :func:`default_cache_dir`).
+    read_only : bool
+        Never write entries (case workers read what the reference pass stored).
+    """
+
+    def __init__(self, directory: Path | None = None, *, read_only: bool = False):
         self.directory = Path(directory or default_cache_dir()) / "reference"
+        self.read_only = read_only
 
     def path(self, key: str) -> Path:
         return self.directory / f"{key}.npz"
 
-    def load(self, key: str) -> tuple[ReferenceFrame | None, str]:
-        """The cached frame and ``"hit"``; or ``None`` and ``"miss"`` / ``"corrupt"``."""
+    def load(self, key: str, resolution: tuple[int, int] | None = None
+             ) -> tuple[ReferenceFrame | None, str]:
+        """The cached frame and ``"hit"``; or ``None`` and ``"miss"`` / ``"corrupt"``.
+
+        Parameters
+        ----------
+        resolution : (width, height) or None
+            The scene camera's resolution; an entry of another size is corrupt.
+        """
         path = self.path(key)
-        if not path.exists():
-            return None, "miss"
         try:
-            with np.load(path, allow_pickle=False) as data:
-                arrays = {k: data[k] for k in data.files if k != "meta"}
-                meta = json.loads(str(data["meta"]))
-            if meta.get("digest") != _digest(arrays):
-                return None, "corrupt"
-            return _frame_from_arrays(arrays, meta), "hit"
-        except (OSError, ValueError, KeyError, zipfile.BadZipFile, EOFError):
+            mode = os.lstat(path).st_mode
+        except (FileNotFoundError, NotADirectoryError):  # no entry (or no folder) there
+            return None, "miss"
+        except OSError:
+            return None, "corrupt"
+        if not stat.S_ISREG(mode):  # a FIFO would block the reader; never open one
+            return None, "corrupt"
+        try:
+            arrays, meta = _read_entry(path)
+            return _frame_from_entry(arrays, meta, key, resolution), "hit"
+        except (CorruptEntry, OSError, ValueError, KeyError, TypeError, IndexError,
+                zipfile.BadZipFile, EOFError):
             return None, "corrupt"
 
     def store(self, key: str, frame: ReferenceFrame) -> None:
-        arrays = {"primitive_id": frame.primitive_id, "position": frame.position,
-                  "normal": frame.normal}
-        kinds, soft = [], {}
-        for k, lv in enumerate(frame.lights):
-            soft_record = isinstance(lv, SoftLightVisibility)
-            kinds.append(None if lv is None else "soft" if soft_record else "hard")
-            if lv is not None:
-                for name in _SOFT_FIELDS if soft_record else _LIGHT_FIELDS:
-                    arrays[f"light{k}_{name}"] = getattr(lv, name)
-            if soft_record:
-                soft[str(k)] = {"area_light_samples": lv.area_light_samples,
-                                "settings": lv.settings}
-        mirror = frame.mirror
-        if mirror is not None:
-            for name in MirrorReflection.ARRAY_FIELDS:
-                arrays[f"mirror_{name}"] = getattr(mirror, name)
-        meta = {"mirror": None if mirror is None else
-                {"reflection_rays": mirror.reflection_rays, "shadow_rays": mirror.shadow_rays},
-                "digest": _digest(arrays), "primary_rays": frame.primary_rays,
-                "reference_ms": frame.reference_ms, "lights": kinds, "soft": soft,
-                "shadow_rays": [lv.shadow_rays if lv else 0 for lv in frame.lights]}
-        self.directory.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=self.directory, suffix=".tmp")
+        """Write ``frame`` under ``key``; on a write error, warn (once per folder) and go on."""
+        if self.read_only:
+            return
+        arrays, meta = _entry_of(key, frame)
+        path = self.path(key)
+        tmp = None
         try:
+            self.directory.mkdir(parents=True, exist_ok=True)
+            fd, tmp = tempfile.mkstemp(dir=self.directory, prefix=TEMPORARY_PREFIX,
+                                       suffix=".tmp")
             with os.fdopen(fd, "wb") as fh:
-                np.savez(fh, meta=np.array(json.dumps(meta)), **arrays)
-            os.replace(tmp, self.path(key))
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+                _write_npz(fh, meta, arrays)
+            os.replace(tmp, path)
+            tmp = None
+        except OSError as exc:
+            self._warn_write_failed(path, exc)
+        finally:
+            if tmp is not None:
+                Path(tmp).unlink(missing_ok=True)
+
+    def _warn_write_failed(self, path: Path, exc: OSError) -> None:
+        folder = str(self.directory)
+        if folder in _warned_folders:
+            return
+        _warned_folders.add(folder)
+        reason = exc.strerror or str(exc)
+        log.warning("warning: reference cache %s: could not write %s (%s); the run goes on, "
+                    "traced frames are not cached", folder, path, reason)
 
 
-def _frame_from_arrays(arrays: dict, meta: dict) -> ReferenceFrame:
+def _write_npz(fh, meta: dict, arrays: dict) -> None:
+    """Write one entry's arrays and meta to the open binary file ``fh``."""
+    np.savez(fh, meta=np.array(json.dumps(meta)), **arrays)
+
+
+def _read_entry(path: Path) -> tuple[dict, dict]:
+    """The arrays and meta of the regular file at ``path`` (read without following links
+    and without blocking, so nothing but a regular file is ever read)."""
+    fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK)
+    with os.fdopen(fd, "rb") as fh:
+        if not stat.S_ISREG(os.fstat(fh.fileno()).st_mode):
+            raise CorruptEntry(f"{path}: not a regular file")
+        with np.load(fh, allow_pickle=False) as data:
+            arrays = {k: data[k] for k in data.files if k != "meta"}
+            meta = json.loads(str(data["meta"]))
+    if not isinstance(meta, dict):
+        raise CorruptEntry(f"{path}: meta is a JSON {type(meta).__name__}, not an object")
+    return arrays, meta
+
+
+def _shapes(arrays: dict) -> dict:
+    return {name: [str(a.dtype), list(a.shape)] for name, a in sorted(arrays.items())}
+
+
+def _entry_of(key: str, frame: ReferenceFrame) -> tuple[dict, dict]:
+    """The arrays and meta that store ``frame`` under ``key``."""
+    arrays = {"primitive_id": frame.primitive_id, "position": frame.position,
+              "normal": frame.normal}
+    kinds, soft = [], {}
+    for k, lv in enumerate(frame.lights):
+        soft_record = isinstance(lv, SoftLightVisibility)
+        kinds.append(None if lv is None else "soft" if soft_record else "hard")
+        if lv is not None:
+            for name in _SOFT_FIELDS if soft_record else _LIGHT_FIELDS:
+                arrays[f"light{k}_{name}"] = getattr(lv, name)
+        if soft_record:
+            soft[str(k)] = {"area_light_samples": lv.area_light_samples,
+                            "settings": lv.settings}
+    mirror = frame.mirror
+    if mirror is not None:
+        for name in MirrorReflection.ARRAY_FIELDS:
+            arrays[f"mirror_{name}"] = getattr(mirror, name)
+    meta = {"key": key, "shapes": _shapes(arrays),
+            "mirror": None if mirror is None else
+            {"reflection_rays": mirror.reflection_rays, "shadow_rays": mirror.shadow_rays},
+            "digest": _digest(arrays), "primary_rays": frame.primary_rays,
+            "reference_ms": frame.reference_ms, "lights": kinds, "soft": soft,
+            "shadow_rays": [lv.shadow_rays if lv else 0 for lv in frame.lights]}
+    return arrays, meta
+
+
+def _layout(meta: dict, height: int, width: int) -> dict:
+    """The dtype and shape of every array a frame with ``meta``'s lights and mirror holds."""
+    kinds = meta["lights"]
+    if not isinstance(kinds, list) or any(k not in (None, "hard", "soft") for k in kinds):
+        raise CorruptEntry(f"lights: {kinds!r} is not a list of null, 'hard' or 'soft'")
+
+    def shaped(table, prefix=""):
+        return {prefix + name: [dtype, [height, width] + [len(kinds) if d == "L" else d
+                                                         for d in tail]]
+                for name, (dtype, tail) in table.items()}
+
+    layout = shaped(_FRAME_LAYOUT)
+    for k, kind in enumerate(kinds):
+        if kind is not None:
+            layout.update(shaped(_SOFT_LAYOUT if kind == "soft" else _LIGHT_LAYOUT,
+                                 f"light{k}_"))
+    if meta["mirror"] is not None:
+        layout.update(shaped(_MIRROR_LAYOUT, "mirror_"))
+    return dict(sorted(layout.items()))
+
+
+def _frame_from_entry(arrays: dict, meta: dict, key: str,
+                      resolution: tuple[int, int] | None) -> ReferenceFrame:
+    """The frame an entry holds, after checking it is the entry of ``key`` (see the module
+    docstring); raises :class:`CorruptEntry` (or a ValueError, KeyError, TypeError) if not."""
+    if meta.get("key") != key:
+        raise CorruptEntry(f"stored under key {meta.get('key')!r}, not {key!r}")
+    shapes = _shapes(arrays)
+    if meta.get("shapes") != shapes:
+        raise CorruptEntry("arrays differ from the names, dtypes and shapes the entry promises")
+    if "primitive_id" not in arrays or arrays["primitive_id"].ndim != 2:
+        raise CorruptEntry("no (H, W) primitive_id")
+    height, width = arrays["primitive_id"].shape
+    if resolution is not None and (width, height) != tuple(resolution):
+        raise CorruptEntry(f"{width}x{height} frame for a {resolution[0]}x{resolution[1]} camera")
+    if shapes != _layout(meta, height, width):
+        raise CorruptEntry("arrays are not the layout of a frame")
+    if meta.get("digest") != _digest(arrays):
+        raise CorruptEntry("digest mismatch")
+    primary_rays = int(meta["primary_rays"])
+    if primary_rays != height * width:
+        raise CorruptEntry(f"primary_rays {primary_rays} for {width}x{height} pixels")
+    kinds = meta["lights"]
+    if not isinstance(meta["shadow_rays"], list) or len(meta["shadow_rays"]) != len(kinds):
+        raise CorruptEntry("shadow_rays: one count per light expected")
+    shadow_rays = [int(n) for n in meta["shadow_rays"]]
     lights = []
-    for k, kind in enumerate(meta["lights"]):
+    for k, kind in enumerate(kinds):
         if kind is None:
             lights.append(None)
         elif kind == "soft":
             fields = {name: arrays[f"light{k}_{name}"] for name in _SOFT_FIELDS}
             extra = meta["soft"][str(k)]
             lights.append(SoftLightVisibility(
-                shadow_rays=int(meta["shadow_rays"][k]),
+                shadow_rays=shadow_rays[k],
                 area_light_samples=int(extra["area_light_samples"]),
                 settings=dict(extra["settings"]), **fields))
         else:
             fields = {name: arrays[f"light{k}_{name}"] for name in _LIGHT_FIELDS}
-            lights.append(LightVisibility(shadow_rays=int(meta["shadow_rays"][k]), **fields))
+            lights.append(LightVisibility(shadow_rays=shadow_rays[k], **fields))
     mirror = None
-    if meta.get("mirror") is not None:
+    if meta["mirror"] is not None:
         mirror = MirrorReflection(
             **{name: arrays[f"mirror_{name}"] for name in MirrorReflection.ARRAY_FIELDS},
             reflection_rays=int(meta["mirror"]["reflection_rays"]),
             shadow_rays=int(meta["mirror"]["shadow_rays"]))
     return ReferenceFrame(primitive_id=arrays["primitive_id"], position=arrays["position"],
-                          normal=arrays["normal"], lights=lights,
-                          primary_rays=int(meta["primary_rays"]),
+                          normal=arrays["normal"], lights=lights, primary_rays=primary_rays,
                           reference_ms=float(meta["reference_ms"]), mirror=mirror)

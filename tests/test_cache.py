@@ -1,0 +1,291 @@
+"""The reference cache: an entry is used only for its own key and layout, anything else at an
+entry's path is ``corrupt`` (traced again, rewritten), and a cache that cannot be written
+warns once and lets the run go on (issue 12, items 2 and 11)."""
+
+from __future__ import annotations
+
+import errno
+import json
+import logging
+import os
+import shutil
+import stat
+import subprocess
+import sys
+import threading
+
+import numpy as np
+import pytest
+
+from shadowproof.harness import cli
+from shadowproof.reference import Reference, ReferenceCache, cache
+from helpers import SMALL_SCENE, builtin
+
+SIZE = (48, 36)
+#: Seconds a load may take before it counts as hung (a traced 48x36 frame takes far less).
+HANG_TIMEOUT_S = 120.0
+
+
+def _assert_same_frame(a, b):
+    np.testing.assert_array_equal(a.primitive_id, b.primitive_id)
+    np.testing.assert_array_equal(a.position, b.position)
+    for la, lb in zip(a.lights, b.lights):
+        np.testing.assert_array_equal(la.visibility, lb.visibility)
+        np.testing.assert_array_equal(la.receives, lb.receives)
+
+
+def _entry(path):
+    with np.load(path, allow_pickle=False) as data:
+        arrays = {k: data[k] for k in data.files if k != "meta"}
+        meta = json.loads(str(data["meta"]))
+    return arrays, meta
+
+
+def _write_entry(path, arrays, meta):
+    with open(path, "wb") as fh:
+        np.savez(fh, meta=np.array(json.dumps(meta)), **arrays)
+
+
+def _leftovers(folder):
+    return sorted(p.name for p in folder.rglob(f"{cache.TEMPORARY_PREFIX}*"))
+
+
+@pytest.fixture
+def stored(tmp_path):
+    """contact_box traced and stored; returns (scene, traced frame, cache, entry path)."""
+    scene = builtin("contact_box", *SIZE)
+    store = ReferenceCache(tmp_path)
+    frame = Reference(store).frame(scene)
+    assert frame.cache["status"] == "miss"
+    return scene, frame, store, store.path(frame.cache["key"])
+
+
+def test_an_entry_round_trips_and_carries_its_key_and_shapes(stored):
+    scene, frame, store, path = stored
+    arrays, meta = _entry(path)
+    assert meta["key"] == frame.cache["key"]
+    assert meta["shapes"]["primitive_id"] == ["int32", [SIZE[1], SIZE[0]]]
+    assert meta["shapes"]["light0_visibility"] == ["float32", [SIZE[1], SIZE[0]]]
+    again = Reference(store).frame(scene)
+    assert again.cache["status"] == "hit"
+    _assert_same_frame(frame, again)
+
+
+def test_another_scenes_entry_under_this_key_is_corrupt(tmp_path):
+    """Swapping two scenes' valid entries must not score one against the other's truth."""
+    store = ReferenceCache(tmp_path)
+    a_scene, b_scene = builtin("contact_box", *SIZE), builtin("fence", *SIZE)
+    a, b = Reference(store).frame(a_scene), Reference(store).frame(b_scene)
+    a_path, b_path = store.path(a.cache["key"]), store.path(b.cache["key"])
+    a_bytes, b_bytes = a_path.read_bytes(), b_path.read_bytes()
+    a_path.write_bytes(b_bytes)
+    b_path.write_bytes(a_bytes)
+    for scene, traced in ((a_scene, a), (b_scene, b)):
+        again = Reference(store).frame(scene)
+        assert again.cache["status"] == "corrupt"
+        _assert_same_frame(traced, again)
+        assert _entry(store.path(traced.cache["key"]))[1]["key"] == traced.cache["key"]
+        assert Reference(store).frame(scene).cache["status"] == "hit"  # rewritten
+
+
+def test_an_entry_of_another_resolution_is_corrupt(stored):
+    scene, frame, store, path = stored
+    arrays, meta = _entry(path)
+    half = {k: v[::2] for k, v in arrays.items()}  # a consistent, smaller frame
+    meta.update(shapes=cache._shapes(half), digest=cache._digest(half),
+                primary_rays=half["primitive_id"].size)
+    _write_entry(path, half, meta)
+    assert Reference(store).frame(scene).cache["status"] == "corrupt"
+
+
+@pytest.mark.parametrize("promise", ["kept", "updated"])
+def test_wrong_shapes_with_a_recomputed_digest_are_corrupt(stored, promise):
+    """One array cut short, the digest recomputed; with the stored shapes kept (they no
+    longer match) or updated to match (they no longer make a frame)."""
+    scene, frame, store, path = stored
+    arrays, meta = _entry(path)
+    arrays["light0_visibility"] = arrays["light0_visibility"][:-1]
+    meta["digest"] = cache._digest(arrays)
+    if promise == "updated":
+        meta["shapes"] = cache._shapes(arrays)
+    _write_entry(path, arrays, meta)
+    again = Reference(store).frame(scene)
+    assert again.cache["status"] == "corrupt"
+    _assert_same_frame(frame, again)
+    assert Reference(store).frame(scene).cache["status"] == "hit"
+
+
+@pytest.mark.parametrize("meta", [[1, 2, 3], "a string", 42, None])
+def test_meta_that_is_not_a_json_object_is_corrupt(stored, meta):
+    scene, frame, store, path = stored
+    arrays, _ = _entry(path)
+    _write_entry(path, arrays, meta)
+    again = Reference(store).frame(scene)
+    assert again.cache["status"] == "corrupt"
+    _assert_same_frame(frame, again)
+
+
+@pytest.mark.parametrize("field, value", [("lights", "hard"), ("lights", [None, "bogus"]),
+                                          ("shadow_rays", {"0": 1}), ("primary_rays", 7),
+                                          ("mirror", 5)])
+def test_meta_with_wrong_types_is_corrupt(stored, field, value):
+    scene, frame, store, path = stored
+    arrays, meta = _entry(path)
+    meta[field] = value
+    _write_entry(path, arrays, meta)
+    assert Reference(store).frame(scene).cache["status"] == "corrupt"
+
+
+def _frame_within(reference, scene, timeout_s):
+    """``reference.frame(scene)`` in a thread; fails the test if it does not return in time."""
+    result = {}
+    worker = threading.Thread(target=lambda: result.update(frame=reference.frame(scene)),
+                              daemon=True)
+    worker.start()
+    worker.join(timeout_s)
+    assert not worker.is_alive(), f"the reference did not return within {timeout_s} s"
+    return result["frame"]
+
+
+def test_a_fifo_at_the_entry_path_is_corrupt_and_does_not_hang(tmp_path):
+    scene = builtin("contact_box", *SIZE)
+    store = ReferenceCache(tmp_path)
+    path = store.path(Reference(store).frame(scene).cache["key"])
+    path.unlink()
+    os.mkfifo(path)
+    frame = _frame_within(Reference(store), scene, HANG_TIMEOUT_S)
+    assert frame.cache["status"] == "corrupt"
+    assert stat.S_ISREG(os.lstat(path).st_mode)  # replaced by a real entry
+    assert Reference(store).frame(scene).cache["status"] == "hit"
+
+
+def test_a_symlink_at_the_entry_path_is_corrupt_even_to_a_valid_entry(stored, tmp_path):
+    scene, frame, store, path = stored
+    elsewhere = tmp_path / "elsewhere.npz"
+    shutil.move(path, elsewhere)
+    path.symlink_to(elsewhere)
+    assert Reference(store).frame(scene).cache["status"] == "corrupt"
+    assert not path.is_symlink() and path.is_file()
+    assert elsewhere.is_file()  # the link was replaced, its target left alone
+    assert Reference(store).frame(scene).cache["status"] == "hit"
+
+
+def test_a_folder_at_the_entry_path_is_corrupt_and_the_run_goes_on(stored, caplog):
+    scene, frame, store, path = stored
+    path.unlink()
+    path.mkdir()
+    with caplog.at_level(logging.WARNING, logger=cache.__name__):
+        again = Reference(store).frame(scene)
+    assert again.cache["status"] == "corrupt"
+    _assert_same_frame(frame, again)
+    (record,) = caplog.records
+    assert str(store.directory) in record.getMessage() and str(path) in record.getMessage()
+    assert path.is_dir() and _leftovers(store.directory) == []
+
+
+def _no_space(fh, meta, arrays):
+    """A write that runs out of disk half-way: some bytes land, then ENOSPC."""
+    fh.write(b"PK\x03\x04 half an entry")
+    raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+
+def test_a_full_disk_warns_once_naming_the_folder_and_the_run_goes_on(tmp_path, monkeypatch,
+                                                                      caplog):
+    monkeypatch.setattr(cache, "_write_npz", _no_space)
+    store = ReferenceCache(tmp_path)
+    scenes = [builtin("contact_box", *SIZE), builtin("fence", *SIZE)]
+    with caplog.at_level(logging.WARNING, logger=cache.__name__):
+        frames = [Reference(store).frame(s) for s in scenes]
+        frames.append(Reference(ReferenceCache(tmp_path)).frame(scenes[0]))  # same folder
+    for scene, frame in zip(scenes + scenes[:1], frames):
+        assert frame.cache["status"] == "miss"
+        _assert_same_frame(frame, Reference(cache=None).frame(scene))
+    (record,) = caplog.records  # once per folder, not once per entry
+    message = record.getMessage()
+    assert record.levelno == logging.WARNING
+    assert str(store.directory) in message
+    assert str(store.path(frames[0].cache["key"])) in message  # the file it could not write
+    assert "No space left on device" in message
+    assert _leftovers(tmp_path) == []
+    assert list(store.directory.glob("*.npz")) == []
+
+
+def test_a_cache_folder_that_cannot_be_created_warns_and_the_run_goes_on(tmp_path, caplog):
+    blocker = tmp_path / "not_a_folder"
+    blocker.write_text("a file where the cache folder would be")
+    store = ReferenceCache(blocker)
+    scene = builtin("contact_box", *SIZE)
+    with caplog.at_level(logging.WARNING, logger=cache.__name__):
+        frame = Reference(store).frame(scene)
+    assert frame.cache["status"] == "miss" and frame.lights[0].visibility.shape == SIZE[::-1]
+    (record,) = caplog.records
+    assert str(store.directory) in record.getMessage()
+    assert blocker.read_text() == "a file where the cache folder would be"
+
+
+def test_an_interrupted_store_leaves_no_temporary_file(stored, monkeypatch):
+    scene, frame, store, path = stored
+    path.unlink()
+
+    def interrupted(fh, meta, arrays):
+        fh.write(b"partial")
+        raise KeyboardInterrupt("interrupted while writing")
+
+    monkeypatch.setattr(cache, "_write_npz", interrupted)
+    with pytest.raises(KeyboardInterrupt, match="interrupted while writing"):
+        store.store(frame.cache["key"], frame)
+    assert _leftovers(store.directory) == [] and not path.exists()
+
+
+def test_a_read_only_cache_never_writes(tmp_path):
+    store = ReferenceCache(tmp_path, read_only=True)
+    frame = Reference(store).frame(builtin("contact_box", *SIZE))
+    assert frame.cache["status"] == "miss"
+    assert not store.directory.exists()
+
+
+#: What the user runs, with the entry write failing as on a full disk.
+FULL_DISK_RUN = """
+import errno, os, sys
+from shadowproof.harness import cli
+from shadowproof.reference import cache
+def no_space(fh, meta, arrays):
+    fh.write(b"half")
+    raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+cache._write_npz = no_space
+sys.exit(cli.main(sys.argv[1:]))
+"""
+
+
+@pytest.mark.slow
+def test_the_cli_shows_a_full_disk_as_one_warning_line_and_exits_0(tmp_path):
+    scene = tmp_path / "small_box.toml"
+    scene.write_text(SMALL_SCENE)
+    folder = tmp_path / "cache"
+    out = tmp_path / "out"
+    done = subprocess.run([sys.executable, "-c", FULL_DISK_RUN, "run", str(scene), "-o",
+                           str(out), "--cache-dir", str(folder), "-t", "shadow_map",
+                           "--repetitions", "1"],
+                          capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    warnings = [line for line in done.stderr.splitlines() if "could not write" in line]
+    assert len(warnings) == 1, done.stderr
+    assert warnings[0].startswith(f"warning: reference cache {folder / 'reference'}: ")
+    assert "No space left on device" in warnings[0] and "Traceback" not in done.stderr
+    results = json.loads((out / "results.json").read_text())
+    assert results["cases"] and results["cases"][0]["metrics"]["scored_pixels"] > 0
+    assert _leftovers(folder) == []
+
+
+def test_the_cli_runs_with_a_cache_that_cannot_be_written(capsys, tmp_path, monkeypatch):
+    """In-process: the run completes and scores the same as with a working cache."""
+    scene = tmp_path / "small_box.toml"
+    scene.write_text(SMALL_SCENE)
+    args = ["run", str(scene), "-t", "shadow_map", "--repetitions", "1"]
+    assert cli.main(args + ["-o", str(tmp_path / "a"), "--cache-dir", str(tmp_path / "c1")]) == 0
+    monkeypatch.setattr(cache, "_write_npz", _no_space)
+    assert cli.main(args + ["-o", str(tmp_path / "b"), "--cache-dir", str(tmp_path / "c2")]) == 0
+    capsys.readouterr()
+    a, b = (json.loads((tmp_path / r / "results.json").read_text()) for r in "ab")
+    assert a["cases"][0]["metrics"] == b["cases"][0]["metrics"]
+    assert _leftovers(tmp_path) == []
