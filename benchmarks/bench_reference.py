@@ -1,39 +1,45 @@
-"""Throughput of the Embree reference, next to a bare embreex loop over the same rays.
+"""Throughput of the Embree reference, next to a bare embreex loop and Mitsuba 3 on the same rays.
 
 What is measured
 ----------------
-One frame of the built-in ``mesh_on_plane`` scene (5,858 triangles, one directional
-light) at ``--width`` x ``--height`` (default 1920x1080), three ways:
+One frame at ``--width`` x ``--height`` (default 1920x1080) of ``--scene``:
 
-``reference (pool)``
+``bunny`` (default)
+    The Stanford bunny (69,451 triangles, ``../shared/assets/meshes/stanford-bunny.obj``
+    or ``--bunny PATH``) on a ground slab under one point light: the frame of issue 13.
+``mesh_on_plane``
+    The built-in scene (Spot the cow, 5,858 triangles, one directional light).
+
+Rows:
+
+``reference (N threads)``
     ``Reference(cache=None, pool=make_pool()).frame(scene)``: what ``shadowproof run``
     does for a reference frame that is not cached. Primary rays, then one shadow ray per
-    pixel that faces the light, split into chunks that spawned worker processes trace.
-    The pool's process start-up is excluded: every worker is started (and has imported
-    embreex) before the clock runs, and one small frame is traced first.
-``reference (in-process)``
-    The same with ``pool=None``: everything traced in this process. The ratio of the two
-    is the multi-process gain.
-``bare embreex``
-    One ``rtcore_scene.EmbreeScene`` per geometry (all triangles; shadow casters), built
-    directly from ``scene.camera_relative_soup()``, and two ``EmbreeScene.run(...,
-    output=1)`` calls over exactly the rays the reference casts: the primary rays with the
-    origins, directions and ``tfar`` of ``reference.rays.primary_rays``, then the shadow
-    rays derived from those hits by the reference's own functions
-    (``reference.rays.surface_points`` and ``hard_shadow_rays``). Only the two ``run`` calls are timed, so this is Embree's own
-    single-process cost, with none of the reference's numpy bookkeeping, pickling or
-    process hand-offs.
+    pixel that faces the light (an any-hit query; the closest hit only for blocked rays),
+    in row bands traced by threads. The Embree BVHs are built inside the timing (every
+    frame builds its own), as in the issue's measurement.
+``reference (1 thread)``
+    The same with ``pool=None``. The ratio of the two is the gain of the threads.
+``bare embreex (1 thread)``
+    One ``rtcore_scene.EmbreeScene`` per geometry (all triangles; shadow casters), and
+    ``EmbreeScene.run(..., output=1)`` over exactly the rays the reference casts: the
+    primary rays of ``reference.rays.primary_rays``, then the shadow rays derived from
+    those hits by the reference's own functions (``reference.rays.surface_points`` and
+    ``hard_shadow_rays``), closest-hit for all of them. Only the ``run`` calls are timed
+    (no BVH build, no bookkeeping); the build time is printed separately.
+``Mitsuba 3 llvm_ad_rgb`` (when ``mitsuba`` is installed: ``pip install -e '.[bench]'``)
+    The same two triangle soups as ``mi.Mesh`` shapes, the same ray arrays
+    (``ray_intersect_preliminary`` for the primary rays, ``ray_test`` for the shadow rays,
+    ``ray.maxt`` set explicitly: the third positional argument of ``mi.Ray3f`` is time),
+    with the scene (BVH) build inside the timing, as for the reference.
 
 Rays counted are ``frame.primary_rays + frame.shadow_rays``; rays/s divides that by the
-best-of-``--repeats`` wall time. Embree acceleration structures are built once per
-geometry and process and then reused (the reference's workers keep them between chunks),
-so the best of several repeats excludes building them in every row; the bare loop's
-build time is printed separately.
+best-of-``--repeats`` wall time.
 
 Run it from the repository root with the project's environment active::
 
     python benchmarks/bench_reference.py
-    python benchmarks/bench_reference.py --width 640 --height 480 --repeats 5
+    python benchmarks/bench_reference.py --scene mesh_on_plane --width 640 --height 480
 
 It prints its figures; it asserts nothing about them.
 """
@@ -45,17 +51,37 @@ import dataclasses
 import os
 import platform
 import time
+from pathlib import Path
 
 import numpy as np
 
 from shadowproof import scenes
-from shadowproof.reference import Reference, make_pool
-from shadowproof.reference import embree, parallel, rays
+from shadowproof.reference import Reference, embree, make_pool, parallel, rays
+from shadowproof.scenes import parse_scene
 
-#: The scene measured: the largest built-in mesh with a single hard light.
-SCENE = "mesh_on_plane"
 #: Resolution of the warm-up frame: small, just enough to run every code path once.
 WARMUP_RESOLUTION = (160, 90)
+#: The shared test meshes, beside the repository (../shared/assets/meshes).
+DEFAULT_BUNNY = Path(__file__).resolve().parents[1].parent / "shared/assets/meshes/stanford-bunny.obj"
+
+
+def bunny_scene(mesh: Path, width: int, height: int):
+    """The Stanford bunny (Y-up, turned Z-up, resting on z = 0) on a 2 x 2 x 0.02 slab,
+    one point light above and beside it, the camera framing the bunny."""
+    data = {
+        "name": "bench_bunny_on_slab",
+        "camera": {"position": [0.25, -0.3, 0.2], "target": [-0.02, 0.0, 0.08],
+                   "up": [0.0, 0.0, 1.0], "resolution": [width, height], "fov_y": 40},
+        "lights": [{"type": "point", "position": [0.3, -0.1, 0.5]}],
+        "objects": [
+            {"name": "ground", "mesh": {"primitive": "box", "extents": [2.0, 2.0, 0.02]},
+             "transform": {"translate": [0.0, 0.0, -0.01]}},
+            # The mesh's lowest point is y = 0.033 before turning it Z-up.
+            {"name": "bunny", "mesh": {"file": str(mesh)},
+             "transform": {"rotate": [[1.0, 0.0, 0.0, 90.0]], "translate": [0.0, 0.0, -0.033]}},
+        ],
+    }
+    return parse_scene(data, None, allow_outside=True)
 
 
 def with_resolution(scene, width: int, height: int):
@@ -74,64 +100,33 @@ def best_of(repeats: int, fn):
     return best, result
 
 
-def bare_primary_rays(scene):
-    """The reference's primary rays (``reference.rays.primary_rays``), as float32 for Embree.
+def reference_rays(scene, soup):
+    """The rays the reference casts, as float32 arrays: the primary rays, and per hard light
+    the shadow rays from the primary hits (derived by the reference's own functions).
 
     Returns
     -------
-    origins, directions : (N, 3) float32
-        Camera-relative; one ray per pixel, row-major, row 0 on top.
-    tfar : (N,) float32
-        Searched distance: the near-to-far slab of view depth.
+    primary : (origins (N, 3), directions (N, 3), tfar (N,)) float32
+    shadow : list of (origins (M, 3), directions (M, 3), tfar (M,)) float32, one per light
     """
-    return tuple(np.ascontiguousarray(a, np.float32) for a in rays.primary_rays(scene.camera))
-
-
-def bare_shadow_rays(scene, soup, directions, first):
-    """Shadow rays from the primary hits, derived by the reference's own code.
-
-    Parameters
-    ----------
-    directions : (N, 3) float64
-        Primary ray directions (``reference.rays.primary_rays``).
-    first : dict
-        The output of ``EmbreeScene.run(..., output=1)`` for the primary rays.
-
-    Returns
-    -------
-    list of (origins (M, 3) float32, directions (M, 3) float32, tfar (M,) float32)
-        One entry per hard light.
-    """
-    hits = embree.Hits(first["tfar"], first["primID"], first["u"], first["v"])
-    seen = rays.surface_points(soup, hits, hits.hit, directions[hits.hit])
-    batches = []
+    origins, directions, tfar = rays.primary_rays(scene.camera)
+    hits = embree.RayCaster(soup.triangles).intersect(origins, directions, tfar)
+    seen = rays.surface_points(rays.triangle_table(soup), hits, hits.hit, directions[hits.hit])
+    shadow = []
     for light in scene.lights:
         if light.is_area:
             continue
-        _, origins, d, tmax = rays.hard_shadow_rays(light, seen.points, seen.normals,
-                                                    seen.magnitude, soup.origin)
-        batches.append(tuple(np.ascontiguousarray(a, np.float32) for a in (origins, d, tmax)))
-    return batches
+        _, o, d, t = rays.hard_shadow_rays(light, seen.points, seen.normals, seen.magnitude,
+                                           soup.origin)
+        shadow.append(tuple(np.ascontiguousarray(a, np.float32) for a in (o, d, t)))
+    primary = tuple(np.ascontiguousarray(a, np.float32) for a in (origins, directions, tfar))
+    return primary, shadow
 
 
-def warm_pool(pool, workers: int) -> None:
-    """Start every worker process and have each import embreex, before any timing.
-
-    A ``ProcessPoolExecutor`` starts a process per submitted task while none is idle, so
-    ``workers`` tasks submitted at once start them all.
-    """
-    futures = [pool.submit(parallel.casters_for, scenes.resolve_scene("contact_box"))
-               for _ in range(workers)]
-    for future in futures:
-        future.result()
-
-
-def bare_embree(scene, repeats: int) -> dict:
-    """Time a bare, single-process embreex loop over the reference's rays."""
+def bare_embree(soup, primary, shadow, repeats: int) -> dict:
+    """Time a bare, single-thread embreex loop over the reference's rays."""
     from embreex import rtcore_scene
     from embreex.mesh_construction import TriangleMesh
-
-    soup = scene.camera_relative_soup()
 
     def build(triangles):
         embree_scene = rtcore_scene.EmbreeScene()
@@ -145,73 +140,136 @@ def bare_embree(scene, repeats: int) -> dict:
         s.run(np.zeros((1, 3), np.float32), np.array([[0, 0, 1]], np.float32),
               dists=np.ones(1, np.float32), output=1)
     build_s = time.perf_counter() - start
-
-    origins, directions, tfar = bare_primary_rays(scene)
-    first = everything.run(origins, directions, dists=tfar.copy(), output=1)
-    batches = bare_shadow_rays(scene, soup, rays.primary_rays(scene.camera)[1], first)
+    origins, directions, tfar = primary
 
     def trace():
         everything.run(origins, directions, dists=tfar.copy(), output=1)
-        for o, d, t in batches:
+        for o, d, t in shadow:
             casters.run(o, d, dists=t.copy(), output=1)
 
     seconds, _ = best_of(repeats, trace)
-    count = len(origins) + sum(len(o) for o, _, _ in batches)
+    count = len(origins) + sum(len(o) for o, _, _ in shadow)
     return {"seconds": seconds, "rays": count, "build_s": build_s}
+
+
+def mitsuba_contender(soup, primary, shadow, repeats: int) -> dict | None:
+    """Time Mitsuba 3 (``llvm_ad_rgb``) on the same rays, scene build included; None if
+    mitsuba is not installed."""
+    try:
+        import drjit as dr
+        import mitsuba as mi
+    except ImportError:
+        return None
+    mi.set_variant("llvm_ad_rgb")
+
+    def mesh(name, triangles):
+        shape = mi.Mesh(name, 3 * len(triangles), len(triangles))
+        params = mi.traverse(shape)
+        params["vertex_positions"] = mi.Float(np.ascontiguousarray(triangles, np.float32).ravel())
+        params["faces"] = mi.UInt32(np.arange(3 * len(triangles), dtype=np.uint32))
+        params.update()
+        return shape
+
+    def ray(o, d, t):
+        r = mi.Ray3f(mi.Point3f(*(mi.Float(o[:, k]) for k in range(3))),
+                     mi.Vector3f(*(mi.Float(d[:, k]) for k in range(3))))
+        r.maxt = mi.Float(np.minimum(t, np.finfo(np.float32).max))  # maxt, not time
+        return r
+
+    rays_in = [ray(*primary)] + [ray(*batch) for batch in shadow]
+
+    def trace():
+        everything = mi.load_dict({"type": "scene", "all": mesh("all", soup.triangles)})
+        casters = mi.load_dict({"type": "scene", "casters": mesh("casters",
+                                                                 soup.caster_triangles)})
+        first = everything.ray_intersect_preliminary(rays_in[0])
+        blocked = [casters.ray_test(r) for r in rays_in[1:]]
+        dr.eval(first.t, first.prim_index, *blocked)
+        dr.sync_thread()
+        return first, blocked
+
+    seconds, (first, blocked) = best_of(repeats, trace)
+    count = len(primary[0]) + sum(len(o) for o, _, _ in shadow)
+    return {"seconds": seconds, "rays": count, "threads": dr.thread_count(),
+            "primary_hits": int(np.count_nonzero(np.isfinite(np.asarray(first.t)))),
+            "blocked": [int(np.count_nonzero(np.asarray(b))) for b in blocked]}
 
 
 def time_reference(scene, pool, repeats: int) -> dict:
     reference = Reference(cache=None, pool=pool)
     reference.frame(with_resolution(scene, *WARMUP_RESOLUTION))  # warm the code paths
     seconds, frame = best_of(repeats, lambda: reference.frame(scene))
+    blocked = [int(np.count_nonzero((lv.visibility == 0.0) & lv.receives))
+               for lv in frame.lights if lv is not None]
     return {"seconds": seconds, "rays": frame.primary_rays + frame.shadow_rays,
-            "primary": frame.primary_rays, "shadow": frame.shadow_rays}
+            "primary": frame.primary_rays, "shadow": frame.shadow_rays,
+            "primary_hits": int(frame.hit.sum()), "blocked": blocked}
 
 
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--scene", choices=["bunny", "mesh_on_plane"], default="bunny",
+                        help="the frame traced (default bunny)")
+    parser.add_argument("--bunny", type=Path, default=DEFAULT_BUNNY,
+                        help=f"the Stanford bunny mesh (default {DEFAULT_BUNNY})")
     parser.add_argument("--width", type=int, default=1920, help="frame width (default 1920)")
     parser.add_argument("--height", type=int, default=1080, help="frame height (default 1080)")
     parser.add_argument("--repeats", type=int, default=3,
                         help="timed repeats per row; the best is reported (default 3)")
     args = parser.parse_args(argv)
 
-    scene = with_resolution(scenes.resolve_scene(SCENE), args.width, args.height)
+    if args.scene == "bunny":
+        scene = bunny_scene(args.bunny, args.width, args.height)
+    else:
+        scene = with_resolution(scenes.resolve_scene(args.scene), args.width, args.height)
     workers = embree.default_workers()
     pool = make_pool()
     try:
-        if pool is not None:
-            warm_pool(pool, workers)
-        pooled = time_reference(scene, pool, args.repeats)
+        threaded = time_reference(scene, pool, args.repeats)
     finally:
         if pool is not None:
             pool.shutdown()
-    inprocess = time_reference(scene, None, args.repeats)
-    bare = bare_embree(scene, args.repeats)
+    single = time_reference(scene, None, args.repeats)
+    soup = scene.camera_relative_soup()
+    primary, shadow = reference_rays(scene, soup)
+    bare = bare_embree(soup, primary, shadow, args.repeats)
+    mitsuba = mitsuba_contender(soup, primary, shadow, args.repeats)
 
-    print(f"scene {SCENE}: {scene.triangle_count} triangles, {args.width}x{args.height}, "
-          f"{pooled['primary']} primary + {pooled['shadow']} shadow rays; "
+    print(f"scene {scene.name}: {scene.triangle_count} triangles, {args.width}x{args.height}, "
+          f"{threaded['primary']} primary + {threaded['shadow']} shadow rays; "
           f"best of {args.repeats}")
-    print(f"{workers} worker processes (CPU affinity); {os.cpu_count()} CPUs; "
+    print(f"{workers} tracing threads (CPU affinity); {os.cpu_count()} CPUs; "
           f"{platform.processor() or platform.machine()}; "
-          f"{workers * parallel.BANDS_PER_WORKER} row bands")
-    if bare["rays"] != pooled["rays"]:
-        print(f"warning: the bare loop cast {bare['rays']} rays, the reference {pooled['rays']}")
+          f"{workers * parallel.BANDS_PER_WORKER} row bands; load average "
+          f"{os.getloadavg()[0]:.1f}")
+    if bare["rays"] != threaded["rays"]:
+        print(f"warning: the bare loop cast {bare['rays']} rays, the reference {threaded['rays']}")
     print()
-    header = f"{'':24s} {'rays':>10s} {'ms':>9s} {'Mrays/s':>9s} {'vs bare':>8s}"
+    header = f"{'':28s} {'rays':>10s} {'ms':>9s} {'Mrays/s':>9s} {'vs bare':>8s}"
     print(header)
     print("-" * len(header))
-    for label, row in (("reference (pool)", pooled), ("reference (in-process)", inprocess),
-                       ("bare embreex (1 proc)", bare)):
+    rows = [(f"reference ({workers} threads)", threaded), ("reference (1 thread)", single),
+            ("bare embreex (1 thread)", bare)]
+    if mitsuba is not None:
+        rows.append((f"Mitsuba 3 llvm_ad_rgb ({mitsuba['threads']} thr)", mitsuba))
+    bare_rate = bare["rays"] / bare["seconds"]
+    for label, row in rows:
         rate = row["rays"] / row["seconds"]
-        bare_rate = bare["rays"] / bare["seconds"]
-        print(f"{label:24s} {row['rays']:>10d} {row['seconds'] * 1e3:>9.1f} "
+        print(f"{label:28s} {row['rays']:>10d} {row['seconds'] * 1e3:>9.1f} "
               f"{rate / 1e6:>9.2f} {rate / bare_rate:>7.2f}x")
     print()
-    print(f"multi-process gain (pool / in-process): "
-          f"{inprocess['seconds'] / pooled['seconds']:.2f}x")
-    print(f"bare embreex BVH build (both geometries, not in the times above): "
+    print(f"thread gain (1 thread / {workers} threads): "
+          f"{single['seconds'] / threaded['seconds']:.2f}x")
+    print(f"bare embreex BVH build (both geometries, not in its row): "
           f"{bare['build_s'] * 1e3:.1f} ms")
+    if mitsuba is None:
+        print("Mitsuba 3: not installed (pip install -e '.[bench]')")
+        return
+    print(f"reference / Mitsuba 3 ray rate: {mitsuba['seconds'] / threaded['seconds']:.3f} "
+          f"({workers} threads), {mitsuba['seconds'] / single['seconds']:.3f} (1 thread)")
+    print(f"same answers: primary hits {threaded['primary_hits']} (reference) vs "
+          f"{mitsuba['primary_hits']} (Mitsuba); blocked shadow rays {threaded['blocked']} vs "
+          f"{mitsuba['blocked']}")
 
 
 if __name__ == "__main__":

@@ -2,9 +2,8 @@
 
 from __future__ import annotations
 
-from concurrent.futures import ProcessPoolExecutor
-
 import time
+from concurrent.futures import Executor
 
 from shadowproof.scenes.model import Scene
 
@@ -25,8 +24,8 @@ class Reference:
     ----------
     cache : ReferenceCache or None
         ``None`` disables caching.
-    pool : ProcessPoolExecutor or None
-        Tracing processes; ``None`` traces in this process.
+    pool : concurrent.futures.Executor or None
+        Tracing threads (:func:`make_pool`); ``None`` traces in the calling thread.
     samples, target_stderr : int, float or None
         Area-light sampling overrides (``--reference-samples``, ``--reference-stderr``):
         the cap of samples per pixel, and the target standard error (``reference.area``).
@@ -35,7 +34,7 @@ class Reference:
     """
 
     def __init__(self, cache: ReferenceCache | None = None,
-                 pool: ProcessPoolExecutor | None = None, *, samples: int | None = None,
+                 pool: Executor | None = None, *, samples: int | None = None,
                  target_stderr: float | None = None, uniform: bool = False):
         self.cache, self.pool = cache, pool
         self.samples, self.target_stderr, self.uniform = samples, target_stderr, uniform
@@ -53,7 +52,7 @@ class Reference:
                 frame.cache = {"status": status, "key": key}
                 return frame
         start = time.perf_counter()
-        frame = trace_parallel(scene, key, self.pool, self.workers, soft)
+        frame = trace_parallel(scene, self.pool, self.workers, soft)
         frame.reference_ms = (time.perf_counter() - start) * 1e3
         if self.cache is not None:
             self.cache.store(key, frame)

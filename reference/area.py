@@ -45,12 +45,12 @@ disagrees: then it is confirmed with ``FRINGE_SAMPLES`` (256), since a pixel tha
 of the light agrees on all of 16 samples 44 % of the time. A confirmed pixel that now
 disagrees joins the penumbra and its neighbours are checked in turn, so the penumbra grows
 along rows until its fringe is confirmed. (Rows only: a band of rows traced in another
-process never needs its neighbours'.) An isolated sliver narrower than a sixteenth of the
+thread never needs its neighbours'.) An isolated sliver narrower than a sixteenth of the
 light's extent, with no disagreeing pixel in its row, can still be missed.
 
 Determinism: sample ``j`` of pixel ``i`` for light ``k`` comes from a counter-based hash of
 ``(reference.seed, k, i, j)`` (SplitMix64), so the result does not depend on how rays are
-batched or split across processes, and a uniform reference shares its first samples with
+batched or split across threads, and a uniform reference shares its first samples with
 an adaptive one of the same seed.
 """
 
@@ -450,7 +450,7 @@ def trace_area_light(light: Light, light_index: int, points: np.ndarray, normals
     m = len(rec_points)
     sums = _Sums(m)
     # Each receiving point's neighbours to the left and right in its image row (-1: none).
-    # Rows only: a band of rows traced by another process never needs its neighbours'.
+    # Rows only: a band of rows traced by another thread never needs its neighbours'.
     width = shape[1]
     index_image = np.full(hit.size, -1, np.int64)
     index_image[pixel_index] = np.arange(m)

@@ -1,18 +1,18 @@
-"""Embree ray casting over a triangle soup, and the pool of tracing processes.
+"""Embree ray casting over a triangle soup, and the pool of tracing threads.
 
-embreex holds the GIL while it traces, so threads give no speed-up. The reference splits
-a frame into bands of image rows that worker processes trace end to end (primary rays,
-hit-point reconstruction, shadow rays: see :mod:`reference.parallel`), so the numpy work
-around Embree runs in parallel too, and only results travel back.
-
-Only numpy and embreex are imported here, so that spawned workers start quickly.
+embreex 4.4 releases the GIL while it traces (platform-notes.md: two threads over the two
+halves of 2 M rays take half the time of one), and numpy releases it in most operations
+on large arrays. The reference therefore splits a frame into bands of image rows that
+threads trace end to end over the same Embree scenes and shared arrays (primary rays,
+hit-point reconstruction, shadow rays: see :mod:`reference.parallel`): no process start,
+no pickling of scenes or bands.
 """
 
 from __future__ import annotations
 
-import multiprocessing
 import os
-from concurrent.futures import ProcessPoolExecutor
+import threading
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
@@ -77,7 +77,14 @@ class RayCaster:
         self.triangles = np.ascontiguousarray(triangles, dtype=np.float32)
         self.primitive_ids = primitive_ids
         self._scene = None
-        self.rays_cast = 0
+        self._build_lock = threading.Lock()
+
+    def _embree_scene(self):
+        """The Embree scene, built once even when several threads ask at the same time."""
+        with self._build_lock:
+            if self._scene is None:
+                self._scene = _build(self.triangles)
+            return self._scene
 
     def intersect(self, origins, directions, tfar) -> Hits:
         """Closest hits of rays ``origins + t directions`` for ``0 <= t <= tfar``.
@@ -93,16 +100,13 @@ class RayCaster:
         d = np.ascontiguousarray(directions, dtype=np.float32).reshape(-1, 3)
         t = np.ascontiguousarray(np.broadcast_to(tfar, len(o)), dtype=np.float32)
         n = len(o)
-        self.rays_cast += n
         if n == 0:
             empty = np.zeros(0, np.float32)
             return Hits(empty, np.zeros(0, np.int32), empty, empty)
         if len(self.triangles) == 0:
             return Hits(t.copy(), np.full(n, -1, np.int32), np.zeros(n, np.float32),
                         np.zeros(n, np.float32))
-        if self._scene is None:
-            self._scene = _build(self.triangles)
-        out = self._scene.run(o, d, dists=t.copy(), output=1)
+        out = self._embree_scene().run(o, d, dists=t.copy(), output=1)
         distance, primitive, u, v = out["tfar"], out["primID"], out["u"], out["v"]
         if self.primitive_ids is not None:
             primitive = np.where(primitive >= 0,
@@ -123,14 +127,11 @@ class RayCaster:
         d = np.ascontiguousarray(directions, dtype=np.float32).reshape(-1, 3)
         t = np.ascontiguousarray(np.broadcast_to(tfar, len(o)), dtype=np.float32)
         n = len(o)
-        self.rays_cast += n
         if n == 0 or len(self.triangles) == 0:
             return np.zeros(n, bool)
-        if self._scene is None:
-            self._scene = _build(self.triangles)
         # embreex's OCCLUDED query returns the blocking geometry's ID (0: the one mesh)
         # where any hit lies within tfar, -1 where none.
-        return self._scene.run(o, d, dists=t.copy(), query="OCCLUDED") >= 0
+        return self._embree_scene().run(o, d, dists=t.copy(), query="OCCLUDED") >= 0
 
 
 def default_workers() -> int:
@@ -138,13 +139,13 @@ def default_workers() -> int:
                else (os.cpu_count() or 1))
 
 
-def make_pool(workers: int | None = None) -> ProcessPoolExecutor | None:
-    """A pool of tracing processes (spawned: safe beside a live GL context), or None for 1.
+def make_pool(workers: int | None = None) -> ThreadPoolExecutor | None:
+    """A pool of tracing threads, or None for one worker (trace in the calling thread).
 
-    Defaults to one worker per core this process may run on.
+    Defaults to one thread per core this process may run on. Threads share the Embree
+    scenes and the frame's arrays; nothing is pickled.
     """
     workers = default_workers() if workers is None else workers
     if workers <= 1:
         return None
-    return ProcessPoolExecutor(max_workers=workers,
-                               mp_context=multiprocessing.get_context("spawn"))
+    return ThreadPoolExecutor(max_workers=workers, thread_name_prefix="shadowproof-trace")

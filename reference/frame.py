@@ -20,7 +20,7 @@ from .area import SoftLightVisibility, SoftSettings, soft_settings, trace_area_l
 from .embree import RayCaster
 from .hard import LightVisibility, trace_hard_light
 from .mirror import trace_mirrors
-from .rays import offset_origins, primary_rays, surface_points
+from .rays import offset_origins, primary_rays, surface_points, triangle_table
 
 __all__ = ["LightVisibility", "ReferenceFrame", "merge_bands", "offset_origins", "trace_frame"]
 
@@ -93,7 +93,8 @@ def trace_frame(scene: Scene, caster_all: RayCaster, caster_shadow: RayCaster,
     hits = caster_all.intersect(origins, dirs, tfar)
     hit = hits.hit
     prim = np.where(hit, hits.primitive, -1).astype(np.int32)
-    seen = surface_points(soup, hits, hit, dirs[hit])
+    table = triangle_table(soup)
+    seen = surface_points(table, hits, hit, dirs[hit])
     points, normals, magnitude = seen.points, seen.normals, seen.magnitude
 
     position = np.full((h * w, 3), np.nan)
@@ -115,8 +116,8 @@ def trace_frame(scene: Scene, caster_all: RayCaster, caster_shadow: RayCaster,
                       if "hard_shadows" in scene.effects else None)  # only what is called for
     mirror = None
     if "planar_reflections" in scene.effects:  # only what the scene calls for
-        mirror = trace_mirrors(scene, caster_all, caster_shadow, soup, prim, points, normals,
-                               dirs[hit], magnitude, (h, w))
+        mirror = trace_mirrors(scene, caster_all, caster_shadow, soup, table, prim, points,
+                               normals, dirs[hit], magnitude, (h, w))
     return ReferenceFrame(
         primitive_id=prim.reshape(h, w),
         position=position.reshape(h, w, 3),

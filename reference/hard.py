@@ -58,17 +58,22 @@ def trace_hard_light(light: Light, points: np.ndarray, normals: np.ndarray,
         Shape of the per-pixel output arrays (``P`` elements).
     """
     receives, o, d, tfar = hard_shadow_rays(light, points, normals, magnitude, origin)
-    shadow = caster.intersect(o, d, tfar)
+    # Any-hit queries for every ray; the closest hit (t_occ, the occluder) only for the
+    # blocked ones, the few the peter-panning classes need it for.
+    blocked = np.flatnonzero(caster.occluded(o, d, tfar))
+    first = caster.intersect(o[blocked], d[blocked], tfar[blocked])
     n = hit.size
     vis = np.full(n, np.nan, np.float32)
     vis[hit] = 0.0
     rec = np.zeros(n, bool)
     rec_idx = np.flatnonzero(hit)[receives]
     rec[rec_idx] = True
-    vis[rec_idx] = np.where(shadow.hit, 0.0, 1.0)
+    vis[rec_idx] = 1.0
+    blocked_idx = rec_idx[blocked]
+    vis[blocked_idx] = np.where(first.hit, 0.0, 1.0)
     t_occ = np.full(n, np.nan, np.float32)
-    t_occ[rec_idx] = np.where(shadow.hit, shadow.distance, np.nan)
+    t_occ[blocked_idx] = np.where(first.hit, first.distance, np.nan)
     occ_prim = np.full(n, -1, np.int32)
-    occ_prim[rec_idx] = shadow.primitive
+    occ_prim[blocked_idx] = first.primitive
     return LightVisibility(vis.reshape(shape), rec.reshape(shape), t_occ.reshape(shape),
                            occ_prim.reshape(shape), int(len(o)))

@@ -32,7 +32,7 @@ from shadowproof.scenes.model import Scene, TriangleSoup
 
 from .embree import RayCaster
 from .hard import LightVisibility, trace_hard_light
-from .rays import offset_origins, surface_points
+from .rays import TriangleTable, offset_origins, surface_points
 
 
 @dataclass(eq=False)
@@ -99,13 +99,16 @@ def mirror_triangles(scene: Scene, soup: TriangleSoup) -> np.ndarray:
 
 
 def trace_mirrors(scene: Scene, caster_all: RayCaster, caster_shadow: RayCaster,
-                  soup: TriangleSoup, primitive: np.ndarray, points: np.ndarray,
+                  soup: TriangleSoup, table: TriangleTable, primitive: np.ndarray,
+                  points: np.ndarray,
                   normals: np.ndarray, directions: np.ndarray, magnitude: np.ndarray,
                   shape: tuple[int, int]) -> MirrorReflection:
     """Trace mirror rays (and shadow rays from where they land) for one band of pixels.
 
     Parameters
     ----------
+    table : TriangleTable
+        ``reference.rays.triangle_table(soup)``.
     primitive : (H * W,) int32
         Primary hit triangle per pixel; -1 where the primary ray missed.
     points, normals : (N, 3) float64
@@ -146,7 +149,7 @@ def trace_mirrors(scene: Scene, caster_all: RayCaster, caster_shadow: RayCaster,
         refl_prim[pixel] = -1
         refl_pos[pixel] = np.nan
         refl_normal[pixel] = np.nan
-        landing = surface_points(soup, hits, got, r[got])
+        landing = surface_points(table, hits, got, r[got])
         prim, hp, hn, hmag = landing.primitive, landing.points, landing.normals, landing.magnitude
         landed = pixel[got]
         refl_prim[landed] = prim

@@ -71,6 +71,39 @@ def primary_rays(camera: Camera, rows: tuple[int, int] | None = None):
 
 
 @dataclass(eq=False)
+class TriangleTable:
+    """Per-triangle terms of the hit-point reconstruction, computed once per soup.
+
+    Attributes
+    ----------
+    corner : (T, 3) float64
+        First vertex ``v0`` (camera-relative).
+    edge1, edge2 : (T, 3) float64
+        ``v1 - v0`` and ``v2 - v0``, subtracted in float64 (exact as a float64 difference of
+        float32 values, so gathering them per hit equals subtracting per hit).
+    normals : (T, 3) float64
+        Unit geometric normals (winding order).
+    magnitude : (T,) float64
+        Largest absolute vertex coordinate of the triangle.
+    """
+
+    corner: np.ndarray
+    edge1: np.ndarray
+    edge2: np.ndarray
+    normals: np.ndarray
+    magnitude: np.ndarray
+
+
+def triangle_table(soup: TriangleSoup) -> TriangleTable:
+    """The :class:`TriangleTable` of ``soup``'s triangles."""
+    tri = soup.triangles.astype(np.float64)
+    return TriangleTable(corner=np.ascontiguousarray(tri[:, 0]),
+                         edge1=tri[:, 1] - tri[:, 0], edge2=tri[:, 2] - tri[:, 0],
+                         normals=soup.normals.astype(np.float64),
+                         magnitude=np.abs(tri).max(axis=(1, 2)))
+
+
+@dataclass(eq=False)
 class SurfacePoints:
     """Where a batch of rays landed, reconstructed in float64.
 
@@ -93,12 +126,21 @@ class SurfacePoints:
     magnitude: np.ndarray
 
 
-def surface_points(soup: TriangleSoup, hits, mask: np.ndarray,
+def _column_max_abs(a: np.ndarray) -> np.ndarray:
+    """``np.abs(a).max(axis=1)`` of an (N, 3) array, column by column (the same values)."""
+    return np.maximum(np.maximum(np.abs(a[:, 0]), np.abs(a[:, 1])), np.abs(a[:, 2]))
+
+
+def surface_points(table: TriangleTable, hits, mask: np.ndarray,
                    directions: np.ndarray) -> SurfacePoints:
     """Reconstruct the hits ``mask`` selects (see the module docstring).
 
+    ``p = v0 + u (v1 - v0) + v (v2 - v0)`` in float64, summed in that order.
+
     Parameters
     ----------
+    table : TriangleTable
+        Of the soup the rays were cast against (:func:`triangle_table`).
     hits : reference.embree.Hits
         Closest hits of a batch of rays.
     mask : (M,) bool
@@ -107,13 +149,17 @@ def surface_points(soup: TriangleSoup, hits, mask: np.ndarray,
         The directions of the selected rays (``N = mask.sum()``), to turn normals to them.
     """
     primitive = hits.primitive[mask]
-    tri = soup.triangles[primitive].astype(np.float64)
     u = hits.u[mask].astype(np.float64)[:, None]
     v = hits.v[mask].astype(np.float64)[:, None]
-    points = tri[:, 0] + u * (tri[:, 1] - tri[:, 0]) + v * (tri[:, 2] - tri[:, 0])
-    normals = soup.normals[primitive].astype(np.float64)
+    points = table.edge1[primitive]
+    points *= u
+    points += table.corner[primitive]
+    along2 = table.edge2[primitive]
+    along2 *= v
+    points += along2
+    normals = table.normals[primitive]
     normals *= np.where(np.einsum("ij,ij->i", normals, directions) > 0, -1.0, 1.0)[:, None]
-    magnitude = np.maximum(np.abs(points).max(axis=1), np.abs(tri).max(axis=(1, 2)))
+    magnitude = np.maximum(_column_max_abs(points), table.magnitude[primitive])
     return SurfacePoints(primitive, points, normals, magnitude)
 
 
