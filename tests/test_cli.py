@@ -215,7 +215,7 @@ def test_the_report_verb_comes_through_its_entry_point():
 
     names = [c.name for c in cli.commands()]
     assert names == ["run", "scenes", "techniques", "gate", "score", "export", "pareto",
-                     "report"]
+                     "scale", "bias", "report"]
     assert cli.commands()[-1] is Report
 
 
