@@ -28,7 +28,8 @@ from .command import default_out as _default_out
 #: command that never imported a module cannot raise its error, so :func:`main` looks them
 #: up among the loaded modules only, and the CLI imports neither GL nor Embree itself.
 ENVIRONMENT_ERRORS = (("shadowproof.raster.context", "GLUnavailableError"),
-                      ("shadowproof.reference.embree", "EmbreeUnavailableError"))
+                      ("shadowproof.reference.embree", "EmbreeUnavailableError"),
+                      ("shadowproof.harness.distributed", "SchedulerUnavailableError"))
 
 
 def _environment_errors() -> tuple[type[Exception], ...]:
@@ -169,6 +170,11 @@ class Run(Command):
         parser.add_argument("--reference-stderr", type=float, default=None, metavar="E",
                             help="area lights: target standard error per pixel of the "
                                  "adaptive reference (default: 0.01)")
+        parser.add_argument("--scheduler", default=None, metavar="ADDRESS|local:N",
+                            help="run on a Dask cluster: a scheduler's address "
+                                 "(tcp://HOST:PORT), or local:N to start N local worker "
+                                 "processes (default: $SHADOWPROOF_SCHEDULER, else this "
+                                 "machine; needs `pip install 'shadowproof[dask]'`)")
 
     def run(self, args) -> int:
         from shadowproof.harness import progress, runner
@@ -185,18 +191,28 @@ class Run(Command):
                              "positive number of samples")
         if args.reference_stderr is not None and not 0.0 <= args.reference_stderr < 1.0:
             raise UsageError(f"--reference-stderr: {args.reference_stderr} is not in [0, 1)")
+        scheduler = args.scheduler or os.environ.get("SHADOWPROOF_SCHEDULER") or None
+        if scheduler is not None:
+            from shadowproof.harness import distributed
+
+            distributed.parse_scheduler(scheduler)  # a bad value fails before any work
+            if args.jobs != 1:
+                raise UsageError(f"--jobs {args.jobs} with --scheduler {scheduler}: the "
+                                 "cluster's workers run the cases; give one or the other")
         plan = make_plan(args.targets, args.technique)
         out = _default_out(args.out)
         _check_writable_dir("-o/--out", out)
         reporter = progress.RunProgress(sys.stderr)
+        options = dict(cache_dir=args.cache_dir, use_cache=not args.no_cache,
+                       allow_outside=args.allow_outside_paths, repetitions=args.repetitions,
+                       offset=args.translate, scale=args.scale, progress=reporter,
+                       reference_samples=args.reference_samples,
+                       reference_stderr=args.reference_stderr)
         try:
-            results = runner.run(plan, out, jobs=args.jobs, cache_dir=args.cache_dir,
-                                 use_cache=not args.no_cache,
-                                 allow_outside=args.allow_outside_paths,
-                                 repetitions=args.repetitions, offset=args.translate,
-                                 scale=args.scale, progress=reporter,
-                                 reference_samples=args.reference_samples,
-                                 reference_stderr=args.reference_stderr)
+            if scheduler is not None:
+                results = distributed.run(plan, out, scheduler=scheduler, **options)
+            else:
+                results = runner.run(plan, out, jobs=args.jobs, **options)
         finally:
             reporter.close()
         print(progress.summary_table(results["cases"]))

@@ -30,7 +30,9 @@ class RunProgress:
         self.bar = None
 
     def __call__(self, kind: str, payload) -> None:
-        if kind == "scenes":
+        if kind == "dashboard":
+            print(f"dask dashboard: {payload}", file=self.stream, flush=True)
+        elif kind == "scenes":
             if self.tty:
                 self.bar = tqdm(total=payload, unit="scene", desc="reference", file=self.stream,
                                 leave=False)

@@ -15,7 +15,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import multiprocessing
-import numpy as np
 
 from shadowproof import scenes
 from shadowproof.raster import registry
@@ -27,11 +26,10 @@ from shadowproof.scenes.transform import transformed
 from shadowproof.reference import Reference, ReferenceCache, make_pool
 from shadowproof.reference.embree import require_embree
 
-from . import images
-from .results import (DEFAULT_REPETITIONS, case_artifacts, case_record, results_document,
-                      scene_summary, write_case_images, write_results)
+from .case import render_case, write_case
+from .results import DEFAULT_REPETITIONS, results_document, scene_summary, write_results
 from .results import environment as results_environment
-from .scoring import SCORERS, case_effects
+from .scoring import case_effects
 # Re-exported for callers that know them from here (tests, benchmarks, docs/make_figures.py).
 from .results import TechniqueConfig, case_id, params_hash  # noqa: F401
 from .scoring import case_effect, score_hard as score  # noqa: F401
@@ -106,31 +104,10 @@ def release_worker_state() -> None:
 def run_case(task: CaseTask) -> dict:
     """Render, score and write the artifacts of one case; return its results.json record."""
     scene, frame, gpu_scene = _scene_state(task)
-    technique = registry.get(task.technique.name)()
-    result = technique.render(gpu_scene.ctx, gpu_scene, task.light, task.technique.params,
-                              task.repetitions)
-    values, error_image = SCORERS[task.effect](scene, frame, task.light, result)
-    out = Path(task.out_dir)
-    artifacts = case_artifacts(scene.name, task.light, task.technique)
-    case_dir = Path(artifacts["technique_visibility"]).parent
-    light_dir = Path(artifacts["reference_visibility"]).parent
-    technique_vis = np.where(frame.hit | (result.primitive_id >= 0), result.visibility, np.nan)
-    write_case_images(out, frame, task.light, artifacts, technique_vis, error_image)
-    if result.texel_footprint_px is not None:
-        artifacts["texel_footprint"] = str(case_dir / "texel_footprint.exr")
-        images.write_exr(out / artifacts["texel_footprint"], result.texel_footprint_px)
-    if task.effect == "planar_reflections":
-        artifacts["reference_reflected_visibility"] = str(
-            light_dir / "reference_reflected_visibility.exr")
-        artifacts["technique_reflected_visibility"] = str(
-            case_dir / "technique_reflected_visibility.exr")
-        if not (out / artifacts["reference_reflected_visibility"]).exists():
-            images.write_exr(out / artifacts["reference_reflected_visibility"],
-                             frame.mirror.light(task.light).visibility)
-        images.write_exr(out / artifacts["technique_reflected_visibility"],
-                         result.reflected_visibility)
-    return case_record(scene, frame, task.light, task.technique, task.effect, values,
-                       result.timing, result.diagnostics, artifacts)
+    rendered = render_case(scene, frame, gpu_scene, task.light, task.technique, task.effect,
+                           task.repetitions)
+    return write_case(Path(task.out_dir), scene, frame, task.light, task.technique,
+                      task.effect, rendered)
 
 
 def environment() -> dict:
@@ -160,6 +137,21 @@ def _make_executor(jobs: int) -> Executor:
     return ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn"))
 
 
+def load_plan(plan: Plan, allow_outside: bool, offset=(0.0, 0.0, 0.0),
+              scale: float = 1.0) -> dict:
+    """Every scene target of ``plan`` loaded (moved and scaled), before any work: a bad
+    scene, or two scenes of one name, fails the run here."""
+    loaded = {t: load_target(t, allow_outside, offset, scale) for t in plan.scene_targets}
+    seen = {}
+    for target, scene in loaded.items():
+        if scene.name in seen:
+            raise UserError(f"{target}: name: {scene.name!r} is also the name of "
+                            f"{seen[scene.name]}; scenes in one run need distinct names "
+                            "(case ids and artifact folders are named after them)")
+        seen[scene.name] = target
+    return loaded
+
+
 def run(plan: Plan, out_dir: Path, *, jobs: int = 1, cache_dir: Path | None = None,
         use_cache: bool = True, allow_outside: bool = False,
         repetitions: int = DEFAULT_REPETITIONS, offset=(0.0, 0.0, 0.0), scale: float = 1.0,
@@ -179,15 +171,7 @@ def run(plan: Plan, out_dir: Path, *, jobs: int = 1, cache_dir: Path | None = No
     """
     out_dir = Path(out_dir)
     progress = progress or (lambda kind, payload: None)
-    loaded = {t: load_target(t, allow_outside, offset, scale)  # fail early, before any work
-              for t in plan.scene_targets}
-    seen = {}
-    for target, scene in loaded.items():
-        if scene.name in seen:
-            raise UserError(f"{target}: name: {scene.name!r} is also the name of "
-                            f"{seen[scene.name]}; scenes in one run need distinct names "
-                            "(case ids and artifact folders are named after them)")
-        seen[scene.name] = target
+    loaded = load_plan(plan, allow_outside, offset, scale)
     require_embree()
     env = environment()
     with tempfile.TemporaryDirectory(prefix="shadowproof-cache-") as scratch:

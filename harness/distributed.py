@@ -1,0 +1,315 @@
+"""Runs a plan on a Dask cluster: reference bands and cases are tasks, the client writes.
+
+``shadowproof run --scheduler ADDRESS`` (or ``$SHADOWPROOF_SCHEDULER``) sends the work to an
+existing Dask scheduler; ``--scheduler local:N`` starts a ``LocalCluster`` of N worker
+processes. The task graph, per scene:
+
+- each band of image rows of the reference frame is one task (an area-light reference's
+  expensive bands spread over the cluster); a merge task stacks them. A frame the client's
+  cache already holds is not traced: it is scattered to the cluster instead;
+- each case is one task that depends on its scene's frame only, so it starts as soon as
+  that frame is merged (no barrier between tracing and rendering);
+- a worker process makes its headless GL context once and its GPU scene once per scene
+  (:func:`_worker_gpu_scene`); it builds each scene's Embree BVHs once (the bands of one
+  scene on one worker share them).
+
+Nothing on a worker touches a disk: frames and rendered images travel to the client, which
+stores frames in its reference cache and writes every artifact and results.json into
+``-o``, atomically, as a local run does. The scene itself travels with the tasks, so a
+scene file need not exist on the workers. Results are bit-identical to ``--jobs 1``: the
+same code scores the same pixels, and a frame traced in bands is bit-identical to one
+traced whole. A worker that dies has its tasks rerun elsewhere by the scheduler.
+
+Only this module imports ``distributed`` (the optional extra ``shadowproof[dask]``).
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+from shadowproof.scenes.errors import UserError
+
+#: Environment variable naming the scheduler when ``--scheduler`` is not given.
+SCHEDULER_ENV = "SHADOWPROOF_SCHEDULER"
+#: Seconds to wait for a scheduler before calling it unreachable.
+CONNECT_TIMEOUT_S = 10
+#: Bands of rows a reference frame is cut into, per worker: more than one, so that cheap
+#: bands (sky) do not leave a worker idle while another traces the expensive ones.
+BANDS_PER_WORKER = 4
+#: Task retries after an exception (a worker that dies is handled by the scheduler itself,
+#: which reruns its tasks elsewhere).
+TASK_RETRIES = 1
+#: Most worker processes ``local:N`` starts.
+MAX_LOCAL_WORKERS = 64
+
+INSTALL_HINT = "install it with `pip install 'shadowproof[dask]'`"
+
+
+class SchedulerUnavailableError(RuntimeError):
+    """The scheduler cannot be reached, or Dask is not installed (exit 3)."""
+
+
+class SchedulerAddressError(UserError):
+    """A ``--scheduler`` value that is not an address or ``local:N`` (exit 2)."""
+
+
+def parse_scheduler(text: str) -> tuple[str, int | str]:
+    """``"local:N"`` -> ``("local", N)``; anything else is an address -> ``("address", text)``."""
+    text = text.strip()
+    if text.startswith("local:") or text == "local":
+        count = text.partition(":")[2] or "2"
+        if not count.isdigit() or not 1 <= int(count) <= MAX_LOCAL_WORKERS:
+            raise SchedulerAddressError(f"--scheduler: {text!r}: expected local:N with N from 1 "
+                                        f"to {MAX_LOCAL_WORKERS}")
+        return "local", int(count)
+    if not text or any(c.isspace() for c in text):
+        raise SchedulerAddressError(f"--scheduler: {text!r}: expected a scheduler address "
+                                    "(tcp://HOST:PORT) or local:N")
+    return "address", text
+
+
+def connect(scheduler: str):
+    """A Dask client for ``scheduler`` (and the local cluster it started, or None).
+
+    Raises
+    ------
+    SchedulerUnavailableError
+        Dask is not installed, or nothing answers at the address.
+    """
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError as exc:
+        raise SchedulerUnavailableError(f"--scheduler needs Dask's distributed ({exc}); "
+                                        f"{INSTALL_HINT}") from None
+    kind, value = parse_scheduler(scheduler)
+    if kind == "local":
+        # One thread a worker: a GL context belongs to one thread, and Embree's threads
+        # come from the band tasks themselves.
+        cluster = LocalCluster(n_workers=value, threads_per_worker=1, processes=True,
+                               dashboard_address=":0" if _has_bokeh() else None,
+                               silence_logs=50)
+        return Client(cluster), cluster
+    try:
+        return Client(value, timeout=CONNECT_TIMEOUT_S), None
+    except (OSError, TimeoutError) as exc:
+        raise SchedulerUnavailableError(f"--scheduler: cannot reach the Dask scheduler at "
+                                        f"{value} ({type(exc).__name__}: {exc})") from None
+
+
+def _has_bokeh() -> bool:
+    import importlib.util
+
+    return importlib.util.find_spec("bokeh") is not None
+
+
+# --- what runs on a worker --------------------------------------------------------------
+
+_worker_state: dict = {}
+
+
+def _worker_casters(scene):
+    """The scene's soup and ray casters, built once per scene in this worker process."""
+    from shadowproof.reference.parallel import casters_for
+
+    key = ("casters", scene.content_hash())
+    if key not in _worker_state:
+        _worker_state.pop(next((k for k in _worker_state if k[0] == "casters"), None), None)
+        _worker_state[key] = casters_for(scene)
+    return _worker_state[key]
+
+
+def trace_band(scene, rows: tuple[int, int], soft):
+    """One band of rows of ``scene``'s reference frame."""
+    from shadowproof.reference.frame import trace_frame
+
+    soup, everything, shadow = _worker_casters(scene)
+    return trace_frame(scene, everything, shadow, soup, rows, soft)
+
+
+def merge_frame(bands: list):
+    from shadowproof.reference.frame import merge_bands
+
+    return merge_bands(bands)
+
+
+def _worker_gpu_scene(scene):
+    """This worker's GL context (made once) and the GPU scene of ``scene`` (once a scene)."""
+    from shadowproof.raster.context import get_context
+    from shadowproof.raster.gpu_scene import GPUScene
+
+    if "ctx" not in _worker_state:
+        _worker_state["ctx"] = get_context()
+    key = ("gpu_scene", scene.content_hash())
+    if key not in _worker_state:
+        for old in [k for k in _worker_state if k[0] == "gpu_scene"]:
+            _worker_state.pop(old).release()
+        _worker_state[key] = GPUScene(_worker_state["ctx"], scene)
+    return _worker_state[key]
+
+
+def render_remote(scene, frame, light: int, config, effect: str, repetitions: int):
+    """A case's render and score on a worker; the client writes it (:func:`write_case`)."""
+    from .case import render_case
+
+    return render_case(scene, frame, _worker_gpu_scene(scene), light, config, effect,
+                       repetitions)
+
+
+def worker_environment() -> dict:
+    """The GL renderer and machine of a worker (results.json's ``environment``)."""
+    from shadowproof.raster.context import describe
+
+    from .results import environment
+
+    if "ctx" not in _worker_state:
+        from shadowproof.raster.context import get_context
+
+        _worker_state["ctx"] = get_context()
+    return environment(describe(_worker_state["ctx"]))
+
+
+# --- the client -------------------------------------------------------------------------
+
+def _bands(height: int, workers: int) -> list[tuple[int, int]]:
+    edges = np.linspace(0, height, max(1, workers) * BANDS_PER_WORKER + 1).round().astype(int)
+    return [(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:]) if b > a]
+
+
+def run_on_cluster(client, loaded: dict, tasks: list, out_dir: Path, cache, *,
+                   reference_samples=None, reference_stderr=None, progress=None):
+    """Trace every scene's reference and run every case on ``client``'s cluster.
+
+    Parameters
+    ----------
+    loaded : dict
+        Scene target -> loaded Scene (the client's).
+    tasks : list of CaseTask
+        The cases, in the order results.json lists them.
+    cache : ReferenceCache or None
+        The client's cache: frames it holds are not traced; traced frames are stored in it.
+
+    Returns
+    -------
+    environment : dict
+    statuses : dict
+        Scene name -> reference cache status (``hit``, ``miss``, ``corrupt``, ``off``).
+    cases : list of dict
+        The records, in ``tasks`` order.
+    """
+    from distributed import as_completed
+
+    from shadowproof.reference.area import soft_settings
+    from shadowproof.reference.cache import cache_key
+    from shadowproof.scenes.limits import require_scored_pixels
+
+    from .case import write_case
+
+    progress = progress or (lambda kind, payload: None)
+    if client.dashboard_link and _has_bokeh():
+        progress("dashboard", client.dashboard_link)
+    workers = max(1, len(client.scheduler_info().get("workers", {})))
+    env_future = client.submit(worker_environment, pure=False)
+    scene_futures, frame_futures, statuses, keys = {}, {}, {}, {}
+    progress("scenes", len(loaded))
+    for target, scene in loaded.items():
+        soft = soft_settings(scene.reference, reference_samples, reference_stderr)
+        key = keys[target] = cache_key(scene, soft)
+        scene_futures[target] = client.scatter(scene, broadcast=False)
+        cached, status = (None, "off") if cache is None else cache.load(
+            key, (scene.camera.width, scene.camera.height))
+        statuses[scene.name] = status
+        progress("reference", scene.name)
+        if cached is not None:
+            cached.cache = {"status": status, "key": key}
+            frame_futures[target] = client.scatter(cached)
+            continue
+        bands = [client.submit(trace_band, scene_futures[target], rows, soft,
+                               key=f"reference-{key[:16]}-rows-{rows[0]}-{rows[1]}",
+                               retries=TASK_RETRIES)
+                 for rows in _bands(scene.camera.height, workers)]
+        frame_futures[target] = client.submit(merge_frame, bands, key=f"reference-{key[:16]}",
+                                              retries=TASK_RETRIES)
+    case_futures = {}
+    for index, task in enumerate(tasks):
+        future = client.submit(render_remote, scene_futures[task.scene_target],
+                               frame_futures[task.scene_target], task.light, task.technique,
+                               task.effect, task.repetitions, pure=False, retries=TASK_RETRIES)
+        case_futures[future] = index
+    progress("plan", len(tasks))
+
+    frames = {}
+
+    def local_frame(target):
+        """The client's copy of a frame: stored in the cache and checked once."""
+        if target not in frames:
+            frame = frame_futures[target].result()
+            scene = loaded[target]
+            if not getattr(frame, "cache", None):
+                frame.cache = {"status": statuses[scene.name], "key": keys[target]}
+                if cache is not None:
+                    cache.store(keys[target], frame)
+            require_scored_pixels(scene, frame.hit, [lv and lv.receives for lv in frame.lights])
+            frames[target] = frame
+        return frames[target]
+
+    records: list = [None] * len(tasks)
+    try:
+        for future in as_completed(list(case_futures)):
+            index = case_futures[future]
+            task = tasks[index]
+            rendered = future.result()
+            scene = loaded[task.scene_target]
+            frame = local_frame(task.scene_target)
+            record = write_case(out_dir, scene, frame, task.light, task.technique,
+                                task.effect, rendered)
+            record["diagnostics"]["reference_cache"] = statuses[scene.name]
+            records[index] = record
+            progress("case", record)
+        for target in loaded:  # scenes without cases still have their frames stored
+            local_frame(target)
+    except BaseException:
+        client.cancel(list(case_futures) + list(frame_futures.values()))
+        raise
+    return env_future.result(), statuses, records
+
+
+def run(plan, out_dir: Path, *, scheduler: str, cache_dir: Path | None = None,
+        use_cache: bool = True, allow_outside: bool = False, repetitions: int = 5,
+        offset=(0.0, 0.0, 0.0), scale: float = 1.0, progress=None,
+        reference_samples: int | None = None, reference_stderr: float | None = None) -> dict:
+    """:func:`harness.runner.run` on a Dask cluster: same arguments (``jobs`` aside), same
+    results.json."""
+    from shadowproof.reference import ReferenceCache
+
+    from . import runner
+    from .results import results_document, scene_summary, write_results
+
+    out_dir = Path(out_dir)
+    loaded = runner.load_plan(plan, allow_outside, offset, scale)
+    cache = None
+    if use_cache:
+        cache = ReferenceCache(Path(cache_dir)) if cache_dir else ReferenceCache()
+    # Workers never read a cache: the cache folder in each task is never opened there.
+    tasks = runner.plan_tasks(plan, loaded, out_dir, Path(os.devnull), allow_outside,
+                              repetitions, offset, scale)
+    client, cluster = connect(scheduler)
+    try:
+        env, statuses, cases = run_on_cluster(
+            client, loaded, tasks, out_dir, cache, reference_samples=reference_samples,
+            reference_stderr=reference_stderr, progress=progress)
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+    results = results_document(
+        env, {s.name: scene_summary(s, statuses[s.name]) for s in loaded.values()}, cases)
+    write_results(out_dir / "results.json", results)
+    return results
+
+
+def scheduler_from(flag: str | None) -> str | None:
+    """``--scheduler``, else ``$SHADOWPROOF_SCHEDULER``, else None (a local run)."""
+    return flag or os.environ.get(SCHEDULER_ENV) or None
