@@ -10,11 +10,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import jinja2
-
 from shadowproof.harness.metrics import ERROR_CLASS_COLOURS
 
-from .html import PLOT_DPI, STATIC_DIR, TEMPLATE_DIR
+from .html import PLOT_DPI
+from .pages import write_page
 
 #: One figure a scene light: the three bias kinds side by side (inches).
 FIGURE_SIZE_IN = (13.0, 3.8)
@@ -75,13 +74,4 @@ def write_bias_report(document: dict, out: Path) -> Path:
     images.mkdir(parents=True, exist_ok=True)
     for n, record in enumerate(document["lights"]):
         plot_record(record, images / f"{n}.png")
-    static = out / "static"
-    static.mkdir(exist_ok=True)
-    (static / "report.css").write_bytes((STATIC_DIR / "report.css").read_bytes())
-    env = jinja2.Environment(loader=jinja2.FileSystemLoader(TEMPLATE_DIR), autoescape=True,
-                             undefined=jinja2.StrictUndefined)
-    page = out / "bias.html"
-    tmp = page.with_suffix(".html.tmp")
-    tmp.write_text(env.get_template("bias.html.j2").render(doc=document), encoding="utf-8")
-    tmp.replace(page)
-    return page
+    return write_page(out, "bias.html.j2", "bias.html", doc=document)

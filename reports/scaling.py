@@ -7,12 +7,10 @@ lecture's claims with their verdicts, rendered only from ``scaling.json``::
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
-import jinja2
-
-from .html import PLOT_DPI, STATIC_DIR, TEMPLATE_DIR
+from .html import PLOT_DPI
+from .pages import write_page
 
 #: One figure a family: time on the left, work counters on the right (inches).
 FIGURE_SIZE_IN = (11.0, 4.2)
@@ -68,19 +66,4 @@ def write_scaling_report(document: dict, out: Path) -> Path:
     images.mkdir(parents=True, exist_ok=True)
     for family in document["families"]:
         plot_family(family, images / f"{family['name']}.png")
-    static = out / "static"
-    static.mkdir(exist_ok=True)
-    for name in ("report.css",):
-        (static / name).write_bytes((STATIC_DIR / name).read_bytes())
-    env = jinja2.Environment(loader=jinja2.FileSystemLoader(TEMPLATE_DIR), autoescape=True,
-                             undefined=jinja2.StrictUndefined)
-    page = out / "scaling.html"
-    html = env.get_template("scaling.html.j2").render(doc=document)
-    tmp = page.with_suffix(".html.tmp")
-    tmp.write_text(html, encoding="utf-8")
-    tmp.replace(page)
-    return page
-
-
-def read_scaling(path: Path) -> dict:
-    return json.loads(Path(path).read_text(encoding="utf-8"))
+    return write_page(out, "scaling.html.j2", "scaling.html", doc=document)
