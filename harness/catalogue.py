@@ -78,23 +78,61 @@ class Metric:
 
 
 @dataclass(frozen=True)
+class ColourScale:
+    """How the report's overview colours a case of one effect.
+
+    The colour is the largest *error* of ``metrics`` (lower is better: ``1 - value`` where
+    higher is better, as :mod:`harness.pareto` counts it), put into classes by ``edges``:
+    class ``e0`` holds errors up to ``edges[0]``, ``e{k}`` up to ``edges[k]``, and
+    ``e{len(edges)}`` everything above the last edge.
+
+    Attributes
+    ----------
+    metrics : tuple of str
+        The metrics whose worst error colours the cell.
+    edges : tuple of float
+        Upper edges of the colour classes, increasing, in the error's unit.
+    label : str
+        What the legend says the colour is.
+    """
+
+    metrics: tuple[str, ...]
+    edges: tuple[float, ...]
+    label: str
+
+
+@dataclass(frozen=True)
 class Effect:
     """What the catalogue says about one effect's cases as a whole.
 
     Attributes
     ----------
     primary_metric : str
-        The one number that says how well a case did (the report leads with it).
+        The one number that says how well a case did (the report leads with it; the
+        default of ``shadowproof pareto``).
     summary_columns : tuple of str
         The metrics of the summary table, in order.
     summary_note : str
         The line under the effect's summary table.
+    colour_scale : ColourScale or None
+        How the report's overview colours the effect's cases.
+    cell_metrics : tuple of str
+        Shown in the second line of an overview cell, under the primary metric.
+    plot_metric : str or None
+        The metric of a case page's accuracy-against-time plot (None: the primary).
     """
 
     name: str
     primary_metric: str
     summary_columns: tuple[str, ...]
     summary_note: str
+    colour_scale: ColourScale | None = None
+    cell_metrics: tuple[str, ...] = ()
+    plot_metric: str | None = None
+
+    @property
+    def plotted_metric(self) -> str:
+        return self.plot_metric or self.primary_metric
 
 
 # Rates are shares of pixels: 0.001 is one pixel in a thousand.
@@ -208,20 +246,36 @@ METRICS: dict[str, Metric] = {m.name: m for m in (
     *_HARD_SHADOW_METRICS, *_SOFT_SHADOW_METRICS, *_REFLECTION_METRICS,
     *(_reflected(m) for m in _HARD_SHADOW_METRICS))}
 
+#: Colour classes of a share of pixels gone wrong: the default suite's cases spread over
+#: 1e-4 .. 1e-2, so half-decade steps tell them apart; class e0 is exactly 0 (every
+#: pixel right).
+_SHARE_EDGES = (0.0, 1e-4, 3e-4, 1e-3, 3e-3, 1e-2)
+#: Colour classes of a mean visibility error: 1/4, 1/2, 1, 2 and 4 times the reference's
+#: default target standard error (0.01, ``reference.area.DEFAULT_TARGET_STDERR``), so that
+#: the greens are errors the truth's own noise is of the size of; e0 is exactly 0.
+_VISIBILITY_EDGES = (0.0, 0.0025, 0.005, 0.01, 0.02, 0.04)
+
 #: The effects, in the order of the summary tables.
 EFFECTS: dict[str, Effect] = {e.name: e for e in (
     Effect(HARD, "agreement",
            ("agreement", "acne_rate", "peter_panning_rate", "light_leak_rate", "aliasing_rate"),
-           "rates in %; agree = share of scored pixels where technique and reference agree"),
+           "rates in %; agree = share of scored pixels where technique and reference agree",
+           ColourScale(("agreement",), _SHARE_EDGES, "1 − agreement")),
     Effect(SOFT, "visibility_mae",
            ("visibility_mae", "penumbra_mae", "ssim", "z_test_fail_rate",
             "reference_max_stderr"),
            "v-mae, p-mae: visibility error over scored and penumbra pixels; z-fail in %: "
-           "pixels beyond the reference's own noise"),
+           "pixels beyond the reference's own noise",
+           ColourScale(("visibility_mae",), _VISIBILITY_EDGES, "visibility_mae"),
+           cell_metrics=("penumbra_mae", "ssim"), plot_metric="penumbra_mae"),
     Effect(REFLECTIONS, "reflected_geometry_mismatch_rate",
            ("reflected_geometry_mismatch_rate", "reflected_agreement", "reflected_acne_rate",
             "reflected_light_leak_rate"),
-           "in %, over the pixels whose primary hit is a mirror"),
+           "in %, over the pixels whose primary hit is a mirror",
+           # A reflection is right when it shows the right surface and the right shadow on it.
+           ColourScale(("reflected_geometry_mismatch_rate", "reflected_agreement"), _SHARE_EDGES,
+                       "the larger of reflected_geometry_mismatch_rate and 1 − reflected_agreement"),
+           cell_metrics=("reflected_agreement",)),
 )}
 
 

@@ -190,6 +190,9 @@ class Run(Command):
         parser.add_argument("--reference-stderr", type=float, default=None, metavar="E",
                             help="area lights: target standard error per pixel of the "
                                  "adaptive reference (default: 0.01)")
+        parser.add_argument("--report", action="store_true",
+                            help="also write the HTML report, as `shadowproof report OUT` "
+                                 "does, into OUT/report/")
 
     def run(self, args) -> int:
         from shadowproof.harness import progress, runner
@@ -220,8 +223,12 @@ class Run(Command):
                                  reference_stderr=args.reference_stderr)
         finally:
             reporter.close()
-        print(progress.summary_table(results["cases"]))
-        print(f"\nwrote {out / 'results.json'} ({len(results['cases'])} cases)")
+        print(progress.summary_table(results["cases"]) + "\n")
+        print("\n".join(progress.closing_lines(results, out)))
+        if args.report:  # the report's verb, from the entry points (the CLI never imports it)
+            report = next(c for c in commands() if c.name == "report")
+            report().run(argparse.Namespace(run_dir=out, out=None, baseline=None))
+        print(progress.report_line(out, written=args.report, terminal=sys.stdout.isatty()))
         return EXIT_OK
 
 
@@ -357,9 +364,11 @@ class Pareto(Command):
 
         parser.add_argument("run_dir", type=Path, metavar="RUN_DIR",
                             help="a run directory (or its results.json)")
-        parser.add_argument("--metric", default=DEFAULT_METRIC, metavar="NAME",
-                            help="error metric of metrics.md; agreement, iou and ssim "
-                                 "count as error 1 - value")
+        parser.add_argument("--metric", default=None, metavar="NAME",
+                            help="error metric of metrics.md, for every case; agreement, "
+                                 "iou and ssim count as error 1 - value (default: each "
+                                 "effect's primary metric over its own cases, one set of "
+                                 f"fronts an effect: {DEFAULT_METRIC} for hard shadows)")
         parser.add_argument("--max-error", default=None, metavar="X",
                             help="error bound: also print, per scene light, the cheapest "
                                  "configuration whose error is at most X (for agreement, "
@@ -371,7 +380,10 @@ class Pareto(Command):
 
         results = read_results(args.run_dir)
         bound = pareto.check_bound(args.max_error) if args.max_error is not None else None
-        print(pareto.format_fronts(pareto.pareto_fronts(results, args.metric), bound))
+        if args.metric is None:
+            print(pareto.format_effect_fronts(pareto.effect_fronts(results), bound))
+        else:
+            print(pareto.format_fronts(pareto.pareto_fronts(results, args.metric), bound))
         return EXIT_OK
 
 

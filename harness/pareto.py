@@ -12,6 +12,12 @@ an *error* where lower is better, so that one front and one bound work for all o
 - rates, distances and the ``geometry_mismatch`` pixel count (``*_rate``, ``*_px``,
   ``peter_panning_gap``, ``*_mae``, ``*_rmse``) are errors already: ``error = value``.
 
+Each effect judges its cases by its own primary metric (:data:`harness.catalogue.EFFECTS`):
+``agreement`` for hard shadows, ``visibility_mae`` for soft shadows,
+``reflected_geometry_mismatch_rate`` for planar reflections. :func:`effect_fronts` gives the
+fronts of each effect's primary metric over that effect's cases, what ``shadowproof pareto``
+prints unless ``--metric`` names one metric for every case.
+
 Cost is ``timing.technique_gpu_ms``, the median of the case's GL timer-query repetitions.
 
 A front is computed per *group*: one scene, one light, one effect, across every technique
@@ -29,7 +35,7 @@ from shadowproof.scenes.errors import UserError
 
 from . import catalogue
 
-#: The metric ``shadowproof pareto`` and the report lead with: the hard-shadow primary metric.
+#: The first of the error metrics: the hard-shadow primary metric.
 DEFAULT_METRIC = catalogue.EFFECTS[catalogue.HARD].primary_metric
 
 
@@ -167,8 +173,22 @@ def _point(case: dict, metric: str, varying) -> Point | None:
                  gpu_ms_max=float(timing.get("technique_gpu_ms_max", median)))
 
 
-def pareto_fronts(results: dict, metric: str = DEFAULT_METRIC) -> list[Front]:
-    """The front of ``metric`` for every (scene, light, effect) of a run, in results order.
+def case_effect(case: dict) -> str:
+    """The effect a results.json case scores (records older than the field: hard shadows)."""
+    return case.get("effect", catalogue.HARD)
+
+
+def primary_metric(effect: str) -> str:
+    """The metric an effect's cases are judged by first (the catalogue's), ``agreement`` for
+    an effect the catalogue does not know."""
+    known = catalogue.EFFECTS.get(effect)
+    return known.primary_metric if known is not None else DEFAULT_METRIC
+
+
+def pareto_fronts(results: dict, metric: str = DEFAULT_METRIC,
+                  effect: str | None = None) -> list[Front]:
+    """The front of ``metric`` for every (scene, light, effect) of a run, in results order;
+    only the groups of ``effect`` when it is given.
 
     Raises
     ------
@@ -180,7 +200,9 @@ def pareto_fronts(results: dict, metric: str = DEFAULT_METRIC) -> list[Front]:
     varying = varying_params(cases)
     groups: dict[tuple, list[dict]] = {}
     for case in cases:
-        key = (case["scene"], case["light"], case.get("effect", "hard_shadows"))
+        if effect is not None and case_effect(case) != effect:
+            continue
+        key = (case["scene"], case["light"], case_effect(case))
         groups.setdefault(key, []).append(case)
     fronts = []
     for (scene, light, effect), members in groups.items():
@@ -195,6 +217,16 @@ def pareto_fronts(results: dict, metric: str = DEFAULT_METRIC) -> list[Front]:
                             points=tuple(points), front=tuple(pareto_front(points)),
                             skipped=tuple(skipped)))
     return fronts
+
+
+def effect_fronts(results: dict) -> dict[str, list[Front]]:
+    """Per effect of the run (catalogue order, then any other), the fronts of its primary
+    metric over its own cases: one set of fronts an effect."""
+    effects = dict.fromkeys(case_effect(c) for c in results["cases"])
+    ordered = [e for e in catalogue.EFFECTS if e in effects] + [
+        e for e in effects if e not in catalogue.EFFECTS]
+    return {effect: pareto_fronts(results, primary_metric(effect), effect)
+            for effect in ordered}
 
 
 def check_bound(max_error) -> float:
@@ -259,3 +291,13 @@ def format_fronts(fronts: list[Front], max_error: float | None = None) -> str:
                 out.append(f"{name:{width}s}  {best.label}: {metric} {best.value:.6g}, "
                            f"{best.gpu_ms:.2f} ms  [{best.case_id}]")
     return "\n".join(out)
+
+
+def format_effect_fronts(by_effect: dict[str, list[Front]],
+                         max_error: float | None = None) -> str:
+    """:func:`format_fronts` of each effect (:func:`effect_fronts`) under the effect's name;
+    a bound applies to each effect's own error."""
+    if not by_effect:
+        return "(no cases)"
+    return "\n\n".join(f"== {effect} ==\n{format_fronts(fronts, max_error)}"
+                       for effect, fronts in by_effect.items())

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 from tqdm import tqdm
 
 from . import catalogue
@@ -13,6 +15,14 @@ SUMMARY_COLUMNS = {
                        for name in effect.summary_columns)
     for effect in catalogue.EFFECTS.values()}
 SUMMARY_NOTES = {effect.name: effect.summary_note for effect in catalogue.EFFECTS.values()}
+
+
+#: Where ``shadowproof report RUN_DIR`` writes the index, under RUN_DIR (the default of
+#: ``reports.html.resolve_output``; the harness does not import the report).
+REPORT_INDEX = Path("report") / "index.html"
+
+#: Substrings of ``GL_RENDERER`` naming a rasteriser that runs on the CPU (Mesa's).
+SOFTWARE_RENDERERS = ("llvmpipe", "softpipe", "swrast")
 
 
 def _cell(value, percent: bool) -> str:
@@ -103,3 +113,32 @@ def summary_table(cases: list[dict]) -> str:
         rows.append(f"({effect}: {SUMMARY_NOTES[effect]})")
         blocks.append("\n".join(rows))
     return "\n\n".join(blocks)
+
+
+def software_renderer_note(environment: dict) -> str | None:
+    """The summary's line saying that timings come from a software rasteriser, when the
+    run's ``gl_renderer`` is one (:data:`SOFTWARE_RENDERERS`); None on a GPU."""
+    renderer = str(environment.get("gl_renderer", ""))
+    if not any(name in renderer.lower() for name in SOFTWARE_RENDERERS):
+        return None
+    return (f"timings: GL ran on a software rasteriser ({renderer}) on the CPU, not on a GPU; "
+            "they rank techniques on this machine only, not as a GPU would")
+
+
+def closing_lines(results: dict, out: Path) -> list[str]:
+    """The lines ``shadowproof run`` ends with after the summary table: the
+    software-rasteriser note (when it applies) and where results.json went."""
+    out = Path(out)
+    lines = [note] if (note := software_renderer_note(results.get("environment", {}))) else []
+    lines.append(f"wrote {out / 'results.json'} ({len(results['cases'])} cases)")
+    return lines
+
+
+def report_line(out: Path, *, written: bool, terminal: bool = False) -> str:
+    """The run's last line: where the report is when ``--report`` wrote it (a ``file://``
+    address on a terminal, which opens on a click there), else the command that writes it
+    and where it will be."""
+    index = Path(out) / REPORT_INDEX
+    if written:
+        return f"report: {index.resolve().as_uri() if terminal else index}"
+    return f"report: `shadowproof report {out}` writes {index} (or run with --report)"

@@ -87,6 +87,10 @@ def write_case_images(out: Path, frame, light: int, artifacts: dict,
     shared = {"reference_position": frame.position.astype(np.float32)}
     if frame.lights[light] is not None:
         shared["reference_visibility"] = frame.lights[light].visibility
+        if getattr(frame.lights[light], "stderr", None) is not None:  # area lights: how exact
+            artifacts["reference_stderr"] = str(  # the truth is, beside the error image
+                Path(artifacts["reference_visibility"]).with_name("reference_stderr.exr"))
+            shared["reference_stderr"] = frame.lights[light].stderr
     else:  # the scene does not simulate this light's shadows (reflection cases only)
         artifacts.pop("reference_visibility")
     for key, image in shared.items():

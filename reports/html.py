@@ -3,10 +3,13 @@
 Rendered only from a run directory's files (``results.json`` and the artifacts it names),
 never from live objects::
 
-    <out>/index.html          overview (scenes by configurations, coloured by error),
-                              accuracy against time with the Pareto fronts, baseline
-    <out>/cases/<n>.html      one page a case: the comparison viewer, metrics, timing
-    <out>/img/...             PNG images: visibility, error classes, plots
+    <out>/index.html          overview (scenes by configurations, each case coloured on
+                              its effect's scale), accuracy against time with the Pareto
+                              fronts, baseline
+    <out>/cases/<n>.html      one page a case: the comparison viewer, its effect's legend,
+                              metrics, timing
+    <out>/img/...             PNG images: visibility, error images, plots (soft shadows:
+                              the error's histogram, the reference's standard error)
     <out>/static/...          the stylesheet and the viewer's script (plain JS)
 
 Every text that comes from a scene file or a results file goes through Jinja2 with
@@ -26,6 +29,8 @@ import numpy as np
 from shadowproof.harness import catalogue, pareto
 from shadowproof.harness.images import read_image, write_png
 from shadowproof.harness.metrics import ERROR_CLASS_COLOURS
+from shadowproof.harness.reflection import REFLECTED_GEOMETRY_MISMATCH_COLOUR
+from shadowproof.harness.soft import ERROR_IMAGE_FULL_SCALE
 from shadowproof.harness.results import load_run_or_baseline, read_results
 from shadowproof.scenes.errors import UserError
 
@@ -43,10 +48,17 @@ SHADOW_GREY = ERROR_CLASS_COLOURS["correct_shadow"][0]
 LIT_GREY = ERROR_CLASS_COLOURS["correct_lit"][0]
 MISSED_GREY = 0
 
-#: Upper edges of the overview's colour classes for the error of the default metric
-#: (1 - agreement): the default suite's cases spread over 1e-4 .. 1e-2, so half-decade
-#: steps tell them apart; class e0 is exactly 0 (every scored pixel right).
-ERROR_BUCKET_EDGES = (0.0, 1e-4, 3e-4, 1e-3, 3e-3, 1e-2)
+#: Each case's overview colour is its effect's colour scale (``catalogue.EFFECTS``); an
+#: effect the catalogue does not know is coloured like hard shadows.
+FALLBACK_EFFECT = catalogue.HARD
+
+#: The soft-shadow error image (``harness.soft.signed_difference_image``) draws every scored
+#: pixel with one channel at full intensity (white, or red or blue towards a saturated
+#: end); unscored surfaces are mid grey and missed pixels black. The report finds the scored
+#: pixels of a run's error image by this channel.
+SCORED_CHANNEL = 255
+#: Bins of the signed soft-shadow error's histogram over [-full scale, +full scale].
+HISTOGRAM_BINS = 51
 
 #: Plot size in inches and resolution: 600 x 390 pixels, legible at half a page width.
 PLOT_SIZE_IN = (6.25, 4.0625)
@@ -111,14 +123,43 @@ def format_delta(name: str, delta) -> str:
     return f"{delta:+.4g}"
 
 
-def error_bucket(error) -> str:
-    """CSS class of the overview cell for an error (lower is better); ``na`` for none."""
+def effect_of(name: str | None) -> catalogue.Effect:
+    """The catalogue's :class:`~harness.catalogue.Effect` of a case's ``effect``."""
+    return catalogue.EFFECTS.get(name or FALLBACK_EFFECT, catalogue.EFFECTS[FALLBACK_EFFECT])
+
+
+def error_bucket(error, edges: tuple[float, ...]) -> str:
+    """CSS class of the overview cell for an error (lower is better) on a colour scale's
+    ``edges``; ``na`` for none."""
     if error is None or not math.isfinite(error):
         return "na"
-    for k, edge in enumerate(ERROR_BUCKET_EDGES):
+    for k, edge in enumerate(edges):
         if error <= edge:
             return f"e{k}"
-    return f"e{len(ERROR_BUCKET_EDGES)}"
+    return f"e{len(edges)}"
+
+
+def cell_error(metrics: dict, effect: catalogue.Effect) -> float | None:
+    """The error that colours a case's cell: the largest error of its effect's colour-scale
+    metrics (``1 - value`` where higher is better); None when it has none of them."""
+    errors = [pareto.error_of(name, metrics[name]) for name in effect.colour_scale.metrics
+              if _number(metrics.get(name)) is not None]
+    return max(errors) if errors else None
+
+
+def colour_legends(effects) -> list[dict]:
+    """Per effect (catalogue order), the overview legend: what the colour is and the text of
+    each colour class."""
+    legends = []
+    for effect in catalogue.EFFECTS.values():
+        if effect.name not in effects:
+            continue
+        edges = effect.colour_scale.edges
+        classes = [(f"e{k}", "0" if edge == 0 else f"≤ {edge:g}") for k, edge in enumerate(edges)]
+        classes.append((f"e{len(edges)}", f"> {edges[-1]:g}"))
+        legends.append({"effect": effect.name, "label": effect.colour_scale.label,
+                        "classes": classes})
+    return legends
 
 
 def _judge(metric: str, delta) -> str:
@@ -137,14 +178,17 @@ def _number(value):
 
 # --- images -------------------------------------------------------------------------------
 
-def visibility_png(exr: Path, png: Path) -> tuple[int, int]:
+def visibility_png(exr: Path, png: Path, shown_where: Path | None = None) -> tuple[int, int]:
     """Write a greyscale PNG of a single-channel visibility EXR; return its (width, height).
 
     Visibility 0 .. 1 maps linearly to :data:`SHADOW_GREY` .. :data:`LIT_GREY`; NaN (the
-    primary ray missed) to :data:`MISSED_GREY`.
+    primary ray missed) to :data:`MISSED_GREY`, and so do the pixels where the EXR
+    ``shown_where`` is NaN, when it is given.
     """
     pixels = read_image(exr)[..., 0]
     missed = ~np.isfinite(pixels)
+    if shown_where is not None:
+        missed |= ~np.isfinite(read_image(shown_where)[..., 0])
     v = np.clip(np.nan_to_num(pixels, nan=0.0), 0.0, 1.0)
     grey = np.rint(SHADOW_GREY + v * (LIT_GREY - SHADOW_GREY)).astype(np.uint8)
     grey[missed] = MISSED_GREY
@@ -167,14 +211,26 @@ class _Images:
                               " the run directory is incomplete: re-run `shadowproof run`")
         return source
 
-    def visibility(self, relative: str, name: str) -> tuple[str, tuple[int, int]]:
+    def visibility(self, relative: str, name: str,
+                   shown_where: str | None = None) -> tuple[str, tuple[int, int]]:
         source = self._source(relative)
         if source not in self.done:
             target = f"img/{name}.png"
-            size = visibility_png(source, self.out_dir / target)
+            size = visibility_png(source, self.out_dir / target,
+                                  self._source(shown_where) if shown_where else None)
             self.done[source] = (target, size)
             self.count += 1
         return self.done[source]
+
+    def derived(self, sources: tuple[str, ...], name: str, make) -> str:
+        """``img/<name>.png`` made by ``make(source paths, target path)``, once per sources."""
+        paths = tuple(self._source(relative) for relative in sources)
+        if paths not in self.done:
+            target = f"img/{name}.png"
+            make(*paths, self.out_dir / target)
+            self.done[paths] = (target, (0, 0))
+            self.count += 1
+        return self.done[paths][0]
 
     def copy(self, relative: str, name: str) -> str:
         source = self._source(relative)
@@ -255,6 +311,89 @@ def plot_front(front: pareto.Front, path: Path, colours: dict[str, str]) -> dict
             positions[p.case_id] = (round(100.0 * x / width, 2),
                                     round(100.0 * (1.0 - y / height), 2))
         return positions
+
+
+def scored_by_error_image(error_png: Path) -> np.ndarray:
+    """(H, W) bool: the scored pixels of a soft-shadow error image (:data:`SCORED_CHANNEL`)."""
+    rgb = np.rint(read_image(error_png)[..., :3] * 255.0).astype(np.int32)
+    return (rgb == SCORED_CHANNEL).any(axis=-1)
+
+
+def signed_error(reference_exr: Path, technique_exr: Path, error_png: Path) -> np.ndarray:
+    """(N,) float64: ``R - V`` (technique minus reference visibility) over the scored pixels."""
+    v = read_image(reference_exr)[..., 0].astype(np.float64)
+    r = read_image(technique_exr)[..., 0].astype(np.float64)
+    scored = scored_by_error_image(error_png) & np.isfinite(v) & np.isfinite(r)
+    return (r - v)[scored]
+
+
+def _figure(size=PLOT_SIZE_IN):
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=size, dpi=PLOT_DPI)
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _plot_style():
+    import matplotlib
+
+    return matplotlib.rc_context({"text.parse_math": False, "font.size": 8,
+                                  "svg.hashsalt": "shadowproof"})
+
+
+def plot_error_histogram(reference_exr: Path, technique_exr: Path, error_png: Path,
+                         path: Path) -> None:
+    """Histogram of the signed soft-shadow error ``R - V`` over the scored pixels, bars in
+    the error image's colours (blue too dark, red too bright), errors beyond the full scale
+    in the end bins, pixel counts on a log axis."""
+    from matplotlib.colors import LinearSegmentedColormap
+    from matplotlib.ticker import FuncFormatter
+
+    diff = signed_error(reference_exr, technique_exr, error_png)
+    edges = np.linspace(-ERROR_IMAGE_FULL_SCALE, ERROR_IMAGE_FULL_SCALE, HISTOGRAM_BINS + 1)
+    counts, _ = np.histogram(np.clip(diff, edges[0], edges[-1]), bins=edges)
+    centres = 0.5 * (edges[:-1] + edges[1:])
+    signed = LinearSegmentedColormap.from_list("signed", ["#0000ff", "#ffffff", "#ff0000"])
+    with _plot_style():
+        fig = _figure()
+        ax = fig.add_subplot()
+        ax.bar(centres, counts, width=edges[1] - edges[0], edgecolor="#555555", linewidth=0.4,
+               color=signed(0.5 + centres / (2 * ERROR_IMAGE_FULL_SCALE)))
+        ax.set_yscale("log")
+        ax.yaxis.set_major_formatter(FuncFormatter(lambda count, _: f"{count:g}"))
+        ax.set_xlim(edges[0], edges[-1])
+        ax.set_xlabel(f"technique − reference visibility (end bins: beyond ±{ERROR_IMAGE_FULL_SCALE:g})")
+        ax.set_ylabel("scored pixels")
+        mae = float(np.abs(diff).mean()) if diff.size else float("nan")
+        ax.set_title(f"signed visibility error over {diff.size} scored pixels: mean |R − V| "
+                     f"{mae:.4g}")
+        ax.grid(True, lw=0.3, alpha=0.6)
+        fig.subplots_adjust(left=0.11, right=0.97, bottom=0.12, top=0.92)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(path, format="png")
+
+
+def plot_standard_error(stderr_exr: Path, visibility_exr: Path, path: Path) -> None:
+    """The reference's standard error ``s`` per pixel with its colour bar; black where the
+    camera ray missed."""
+    s = read_image(stderr_exr)[..., 0].astype(np.float64)
+    missed = ~np.isfinite(read_image(visibility_exr)[..., 0])
+    shown = np.ma.masked_where(missed | ~np.isfinite(s), s)
+    top = float(shown.max()) if shown.count() else 0.0
+    with _plot_style():
+        fig = _figure()
+        ax = fig.add_subplot()
+        ax.set_facecolor("black")
+        image = ax.imshow(shown, cmap="viridis", vmin=0.0, vmax=top or 1.0,
+                          interpolation="nearest")
+        ax.set_xticks([])
+        ax.set_yticks([])
+        fig.colorbar(image, ax=ax, label="standard error of the reference visibility")
+        ax.set_title(f"reference standard error per pixel (largest {top:.3g}; black: missed)")
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(path, format="png")
 
 
 def _varies(front: pareto.Front) -> bool:
@@ -392,8 +531,9 @@ def template_environment():
 
 
 def lead_metric(metrics: list[str]) -> str | None:
-    """The metric the overview and the case pages lead with: :data:`pareto.DEFAULT_METRIC`
-    when the run reports it, else the run's first error metric (None: none at all)."""
+    """The first metric of the accuracy-against-time selector after each effect's own:
+    :data:`pareto.DEFAULT_METRIC` when the run reports it, else the run's first error metric
+    (None: none at all). Cells and case pages lead with their effect's primary metric."""
     if pareto.DEFAULT_METRIC in metrics:
         return pareto.DEFAULT_METRIC
     return metrics[0] if metrics else None
@@ -450,30 +590,71 @@ def baseline_image(base_case: dict, baseline: Path, target: Path) -> bool:
     return True
 
 
-def case_view(n: int, case: dict, *, group_index: int, images: "_Images", metric: str | None,
-                varying: dict, base_case: dict | None, base_png: str | None,
-                description: str) -> dict:
-    """What the templates show of case number ``n``; its images converted into ``img/``."""
+#: The error image of a case, per effect: what its pixels mean, named in the page's legend.
+ERROR_IMAGE_TYPES = {catalogue.HARD: "error-classes", catalogue.SOFT: "signed-difference",
+                     catalogue.REFLECTIONS: "reflection-classes"}
+
+
+#: The error image's button and caption, per type.
+ERROR_IMAGE_NAMES = {"error-classes": "Error classes", "signed-difference": "Signed error",
+                     "reflection-classes": "Reflection errors"}
+
+
+def _short(metric: str) -> str:
+    """A metric's name in an overview cell: its summary-table header, else its name."""
+    entry = catalogue.get(metric)
+    return entry.column if entry is not None and entry.column else metric
+
+
+def case_view(n: int, case: dict, *, group_index: int, images: "_Images", varying: dict,
+              base_case: dict | None, base_png: str | None, description: str) -> dict:
+    """What the templates show of case number ``n``; its images converted into ``img/``.
+
+    The case leads with its effect's primary metric, is coloured on its effect's scale and
+    shows its effect's error image and legend; a soft-shadow case adds the histogram of its
+    signed error and the reference's standard-error image.
+    """
     arts = case["artifacts"]
-    key = (case["scene"], case["light"], case.get("effect", "hard_shadows"))
+    effect = effect_of(case.get("effect"))
+    key = (case["scene"], case["light"], case.get("effect", FALLBACK_EFFECT))
     # Reflection cases compare what the mirrors show: the reflected visibility.
     shown = "reflected_visibility" if "reference_reflected_visibility" in arts else "visibility"
-    ref_png, size = images.visibility(arts[f"reference_{shown}"], f"s{group_index}-reference")
-    tech_png, _ = images.visibility(arts[f"technique_{shown}"], f"c{n}-technique")
+    prefix = f"s{group_index}-reflected" if shown != "visibility" else f"s{group_index}"
+    ref_png, size = images.visibility(arts[f"reference_{shown}"], f"{prefix}-reference")
+    # A technique writes a reflected visibility wherever it draws, also where the mirror ray
+    # escapes (nothing to reflect): shown only where the reference's mirror ray hits, like
+    # the reference's layer. A wrong reflected surface is the error image's orange.
+    tech_png, _ = images.visibility(
+        arts[f"technique_{shown}"], f"c{n}-technique",
+        arts[f"reference_{shown}"] if shown != "visibility" else None)
     err_png = images.copy(arts["error_classes"], f"c{n}-errors")
-    value = case["metrics"].get(metric) if metric else None
-    error = pareto.error_of(metric, value) if value is not None else None
+    extra = {}
+    if effect.name == catalogue.SOFT:
+        extra["histogram"] = images.derived(
+            (arts["reference_visibility"], arts["technique_visibility"], arts["error_classes"]),
+            f"c{n}-histogram", plot_error_histogram)
+        if "reference_stderr" in arts:  # runs before the artifact existed have none
+            extra["stderr"] = images.derived(
+                (arts["reference_stderr"], arts["reference_visibility"]),
+                f"s{group_index}-stderr", plot_standard_error)
+    metrics = case["metrics"]
+    primary = effect.primary_metric
+    error = cell_error(metrics, effect)
     return {
         "n": n, "id": case["id"], "scene": case["scene"], "light": case["light"],
         "effect": key[2], "technique": case["technique"],
         "label": pareto.config_label(case, varying), "params": case.get("params", {}),
         "light_type": case.get("light_type", ""),
         "href": f"cases/{n}.html", "key": key,
-        "value": format_metric(metric, value) if metric else "–",
-        "error": error, "bucket": error_bucket(error),
+        "primary": primary, "value": format_metric(primary, metrics.get(primary)),
+        "second": [(m, _short(m), format_metric(m, metrics.get(m))) for m in effect.cell_metrics],
+        "plot_metric": effect.plotted_metric,
+        "error": error, "bucket": error_bucket(error, effect.colour_scale.edges),
+        "error_image": ERROR_IMAGE_TYPES.get(effect.name, "error-classes"),
+        "layers": "reflected visibility" if shown != "visibility" else "visibility",
         "gpu_ms": case["timing"]["technique_gpu_ms"],
         "images": {"reference": ref_png, "technique": tech_png, "errors": err_png,
-                   "baseline": base_png},
+                   "baseline": base_png, **extra},
         "size": size,
         "metric_rows": _metric_rows(case, base_case),
         "timing_rows": _timing_rows(case, base_case),
@@ -500,8 +681,9 @@ def overview_rows(records: list[dict], groups: dict, scenes_info: dict) -> tuple
 
 
 def baseline_view(records: list[dict], cases: list[dict], base_results: dict, baseline,
-                  metric: str | None) -> dict:
-    """Matched cases with the change of ``metric`` and of the GPU time; cases only in one."""
+                  metric: str | None = None) -> dict:
+    """Matched cases with the change of ``metric`` (default: each case's primary metric) and
+    of the GPU time; cases only in one."""
     base_by_id = {c["id"]: c for c in base_results["cases"]}
     matched, only_run = [], []
     for r, case in zip(records, cases):
@@ -509,14 +691,17 @@ def baseline_view(records: list[dict], cases: list[dict], base_results: dict, ba
         if base_case is None:
             only_run.append(r)
             continue
-        now = case["metrics"].get(metric)
-        then = base_case["metrics"].get(metric)
+        metric_of_case = metric or effect_of(case.get("effect")).primary_metric
+        now = case["metrics"].get(metric_of_case)
+        then = base_case["metrics"].get(metric_of_case)
         delta = now - then if _number(now) is not None and _number(then) is not None else None
         t_now = case["timing"]["technique_gpu_ms"]
         t_then = base_case.get("timing", {}).get("technique_gpu_ms")
-        matched.append({"record": r, "now": format_metric(metric, now),
-                        "then": format_metric(metric, then),
-                        "delta": format_delta(metric, delta), "judge": _judge(metric, delta),
+        matched.append({"record": r, "metric": metric_of_case,
+                        "now": format_metric(metric_of_case, now),
+                        "then": format_metric(metric_of_case, then),
+                        "delta": format_delta(metric_of_case, delta),
+                        "judge": _judge(metric_of_case, delta),
                         "ms_now": t_now, "ms_then": t_then,
                         "ms_ratio": (t_now / t_then) if _number(t_then) else None})
     ids = {c["id"] for c in cases}
@@ -527,11 +712,12 @@ def baseline_view(records: list[dict], cases: list[dict], base_results: dict, ba
 
 
 def write_case_pages(env, out_dir: Path, records: list[dict], groups: dict,
-                     metric: str | None, common: dict) -> int:
-    """One page a case, its plot ringed at the case's marker; returns the pages written."""
+                     common: dict) -> int:
+    """One page a case, its effect's plot (``plot_metric``) ringed at the case's marker;
+    returns the pages written."""
     case_template = env.get_template("case.html.j2")
     for r in records:
-        entry = groups[r["key"]]["by_metric"].get(metric) if metric else None
+        entry = groups[r["key"]]["by_metric"].get(r["plot_metric"])
         plot = entry["plot"] if entry is not None else None
         ring = entry["positions"].get(r["id"]) if plot is not None else None
         html = case_template.render(
@@ -580,6 +766,7 @@ def build_report(run_dir, output=None, baseline=None) -> ReportSummary:
     metrics = pareto.error_metrics(results)
     metric = lead_metric(metrics)
     groups, plots = front_groups(results, metrics, out_dir, colours)
+    effects = dict.fromkeys(pareto.case_effect(c) for c in cases)
 
     records = []
     for n, case in enumerate(cases):
@@ -591,23 +778,25 @@ def build_report(run_dir, output=None, baseline=None) -> ReportSummary:
             images.count += 1
         key = (case["scene"], case["light"], case.get("effect", "hard_shadows"))
         records.append(case_view(
-            n, case, group_index=groups[key]["index"], images=images, metric=metric,
-            varying=varying, base_case=base_case, base_png=base_png,
+            n, case, group_index=groups[key]["index"], images=images, varying=varying, base_case=base_case, base_png=base_png,
             description=scenes_info.get(case["scene"], {}).get("description", "")))
     columns, overview = overview_rows(records, groups, scenes_info)
 
     common = {"metric": metric, "results": results, "run_dir": str(run_dir),
               "class_colours": ERROR_CLASS_COLOURS,
-              "baseline": (baseline_view(records, cases, base_results, baseline, metric)
+              "baseline": (baseline_view(records, cases, base_results, baseline)
                            if base_results is not None else None),
-              "buckets": [(f"e{k}", edge) for k, edge in enumerate(ERROR_BUCKET_EDGES)],
-              "bucket_top": f"e{len(ERROR_BUCKET_EDGES)}", "index_name": index.name,
+              "legends": colour_legends(effects), "index_name": index.name,
+              "mismatch_colour": REFLECTED_GEOMETRY_MISMATCH_COLOUR,
+              "error_names": ERROR_IMAGE_NAMES,
+              "full_scale": ERROR_IMAGE_FULL_SCALE,
               "scene_effects": {n: i.get("effects", []) for n, i in scenes_info.items()}}
     index.write_text(env.get_template("index.html.j2").render(
         root="", columns=columns, overview=overview, groups=list(groups.values()),
+        own_metrics={e: effect_of(e).plotted_metric for e in effects},
         metrics=metrics, records=records, colours=colours, simulated=simulated(results),
         counter_names=SIMULATED_COUNTERS, **common), encoding="utf-8")
-    pages = 1 + write_case_pages(env, out_dir, records, groups, metric, common)
+    pages = 1 + write_case_pages(env, out_dir, records, groups, common)
 
     total = sum(p.stat().st_size for p in out_dir.rglob("*") if p.is_file())
     return ReportSummary(index=index, pages=pages, images=images.count + plots, bytes=total,

@@ -7,16 +7,23 @@ nobody has opened in a browser is not tested.
 
 from __future__ import annotations
 
+import io
 import json
 import re
-from contextlib import contextmanager
+from collections import Counter
+from contextlib import contextmanager, redirect_stdout
 from pathlib import Path
+
+import numpy as np
 
 import pytest
 
-from shadowproof.harness import cli
+from shadowproof.harness import catalogue, cli, progress
+from shadowproof.harness.images import write_exr
+from shadowproof.harness.soft import signed_difference_image
 from shadowproof.reports import html
 from shadowproof.reports.html import simulated
+from shadowproof.scenes import BUILTIN_DIR
 from helpers import cube_scene_toml
 
 CHROMIUM = Path("/usr/bin/chromium")
@@ -264,7 +271,7 @@ def test_report_in_a_real_browser(report):
         visible = "Array.from(document.querySelectorAll('.metric-block')).filter(b => !b.hidden).length"
         assert page.evaluate(visible) == 1
         page.fill("#error-bound", "1")
-        assert "Cheapest with error" in page.inner_text("[data-metric=m0] [data-cheapest]")
+        assert "Cheapest with error" in page.inner_text("[data-metric=own] [data-cheapest]")
         page.click("table.overview td.cell a")
         page.wait_for_load_state("load")
         assert "/cases/" in page.url
@@ -299,3 +306,171 @@ def test_report_in_a_real_browser(report):
         assert page.evaluate("getComputedStyle(document.querySelector('[data-layer=errors]'))"
                              ".imageRendering") == "pixelated"
         assert problems == []
+
+
+# --- every effect speaks (issue 17) ---------------------------------------------------------
+
+#: Small copies of a built-in soft-shadow scene and mirror scene (same geometry and lights).
+EFFECT_SCENES = {"soft_contact": (64, 48), "mirror_floor": (80, 60)}
+
+
+def _small_builtin(name: str, size, folder: Path) -> Path:
+    text = (BUILTIN_DIR / f"{name}.toml").read_text()
+    text, replaced = re.subn(r"resolution = \[\d+, \d+\]", f"resolution = [{size[0]}, {size[1]}]",
+                             text)
+    assert replaced == 1
+    path = folder / f"{name}.toml"
+    path.write_text(text)
+    return path
+
+
+@pytest.fixture(scope="module")
+def effects(tmp_path_factory):
+    """A real run of a soft-shadow and a mirror scene with every technique for their effects,
+    its report written by ``run --report``; and what the run printed."""
+    root = tmp_path_factory.mktemp("effects")
+    scenes = [_small_builtin(name, size, root) for name, size in EFFECT_SCENES.items()]
+    printed = io.StringIO()
+    with redirect_stdout(printed):
+        assert _run("run", *scenes, "--repetitions", "2", "--reference-samples", "256",
+                    "--cache-dir", root / "cache", "-o", root / "run", "--report") == 0
+    results = json.loads((root / "run" / "results.json").read_text())
+    return {"run": root / "run", "report": root / "run" / "report", "results": results,
+            "printed": printed.getvalue()}
+
+
+def _case_number(results, effect, technique=None) -> int:
+    return next(n for n, c in enumerate(results["cases"]) if c["effect"] == effect
+                and technique in (None, c["technique"]))
+
+
+def test_run_with_report_says_where_the_report_is(effects):
+    lines = effects["printed"].strip().splitlines()
+    index = effects["run"] / "report" / "index.html"
+    assert index.is_file()
+    assert lines[-1] == f"report: {index}"  # not a terminal: the path, not a file:// address
+    assert lines[-2].startswith(f"wrote {index} (") and "pages" in lines[-2]
+    assert lines[-3] == f"wrote {effects['run'] / 'results.json'} (7 cases)"
+    assert lines[-4].startswith("timings: GL ran on a software rasteriser (llvmpipe")
+
+
+def test_run_lines_name_the_report_command_and_the_software_rasteriser(tmp_path):
+    out = tmp_path / "run"
+    assert progress.report_line(out, written=False) == (
+        f"report: `shadowproof report {out}` writes {out / 'report' / 'index.html'} "
+        "(or run with --report)")
+    assert progress.report_line(out, written=True, terminal=True) == (
+        f"report: {(out / 'report' / 'index.html').resolve().as_uri()}")
+    # The harness names the report's default index without importing the report.
+    assert html.resolve_output(out, None) == out / progress.REPORT_INDEX
+    gpu = {"environment": {"gl_renderer": "NVIDIA H100 80GB HBM3/PCIe/SSE2"}, "cases": [{}]}
+    assert progress.closing_lines(gpu, out) == [f"wrote {out / 'results.json'} (1 cases)"]
+    cpu = {"environment": {"gl_renderer": "llvmpipe (LLVM 15.0.6, 256 bits)"}, "cases": []}
+    (note, wrote) = progress.closing_lines(cpu, out)
+    assert "software rasteriser (llvmpipe (LLVM 15.0.6, 256 bits))" in note
+    assert wrote == f"wrote {out / 'results.json'} (0 cases)"
+
+
+def test_overview_colours_every_case_on_its_effects_scale(effects):
+    page = (effects["report"] / "index.html").read_text()
+    cells = re.findall(r'<td class="cell (\w+)" data-effect="(\w+)"', page)
+    per_effect = Counter(c["effect"] for c in effects["results"]["cases"])
+    assert per_effect == {"soft_shadows": 3, "hard_shadows": 3, "planar_reflections": 1}
+    assert Counter(effect for bucket, effect in cells if bucket != "na") == per_effect
+    # One legend per effect of the run, each with its scale's classes.
+    legends = re.findall(r'data-legend-effect="(\w+)"', page)
+    assert legends == ["hard_shadows", "soft_shadows", "planar_reflections"]
+    assert "≤ 0.0025" in page and "soft_shadows: visibility_mae" in page
+    # A soft cell leads with visibility_mae, then penumbra_mae and SSIM.
+    soft = effects["results"]["cases"][_case_number(effects["results"], "soft_shadows")]
+    assert f"p-mae {soft['metrics']['penumbra_mae']:.4g} &middot; ssim" in page
+
+
+def test_colour_scales_judge_by_the_effects_own_errors():
+    soft = catalogue.EFFECTS["soft_shadows"]
+    assert html.cell_error({"visibility_mae": 0.036, "agreement": 0.5}, soft) == 0.036
+    assert html.error_bucket(0.036, soft.colour_scale.edges) == "e5"   # <= 0.04
+    assert html.error_bucket(0.18, soft.colour_scale.edges) == "e6"
+    reflections = catalogue.EFFECTS["planar_reflections"]
+    # The worse of a wrong reflected surface and a wrong shadow in the mirror colours it.
+    error = html.cell_error({"reflected_geometry_mismatch_rate": 1e-5,
+                             "reflected_agreement": 0.995}, reflections)
+    assert error == pytest.approx(0.005)
+    assert html.error_bucket(error, reflections.colour_scale.edges) == "e5"
+    assert html.cell_error({"reflected_geometry_mismatch_rate": 0.0,
+                            "reflected_agreement": None}, reflections) == 0.0
+    assert html.cell_error({}, reflections) is None
+    assert html.error_bucket(None, reflections.colour_scale.edges) == "na"
+
+
+def test_scored_pixels_and_signed_error_read_back_from_the_error_image(tmp_path):
+    """The histogram's pixels are those the soft error image draws as scored, by construction."""
+    v = np.array([[0.0, 0.5, 1.0, np.nan], [0.2, 0.2, 0.9, 0.4]], np.float32)
+    r = np.array([[0.0, 0.9, 0.5, 0.0], [0.2, 0.0, 0.9, 0.6]], np.float32)
+    scored = np.array([[True, True, True, False], [True, True, True, False]])
+    image = signed_difference_image(v, r, scored, np.zeros_like(scored))
+    html.write_png(tmp_path / "errors.png", image)
+    write_exr(tmp_path / "v.exr", v)
+    write_exr(tmp_path / "r.exr", r)
+    np.testing.assert_array_equal(html.scored_by_error_image(tmp_path / "errors.png"),
+                                  scored & np.isfinite(v))
+    diff = html.signed_error(tmp_path / "v.exr", tmp_path / "r.exr", tmp_path / "errors.png")
+    np.testing.assert_allclose(sorted(diff), sorted([0.0, 0.4, -0.5, 0.0, -0.2, 0.0]), atol=1e-6)
+
+
+def _page(effects, n) -> str:
+    return (effects["report"] / "cases" / f"{n}.html").read_text()
+
+
+def test_soft_case_page_has_its_legend_histogram_stderr_and_penumbra_plot(effects):
+    results = effects["results"]
+    n = _case_number(results, "soft_shadows", "pcss")
+    assert "reference_stderr" in results["cases"][n]["artifacts"]
+    page = _page(effects, n)
+    assert 'data-legend="signed-difference"' in page and 'data-legend="error-classes"' not in page
+    assert page.count('data-image-type="signed-difference"') == 2  # the viewer and side by side
+    plots = re.findall(r'data-plot="(\w+)"', page)
+    assert plots == ["histogram", "stderr", "accuracy"]
+    assert "penumbra_mae against GPU time" in page
+    assert "acne" not in page.split('id="metrics"')[0]  # no hard-shadow legend above
+
+
+def test_reflection_case_page_shows_the_reflected_layers_and_their_legend(effects):
+    n = _case_number(effects["results"], "planar_reflections")
+    page = _page(effects, n)
+    assert 'data-legend="reflection-classes"' in page and "reflected geometry mismatch" in page
+    assert 'alt="reference reflected visibility"' in page
+    assert 'data-image-type="reflection-classes"' in page
+    # One configuration draws reflections here: the page says why there is no plot.
+    assert "This is the only configuration of mirror_floor / light 0" in page
+    hard = _page(effects, _case_number(effects["results"], "hard_shadows"))
+    assert 'data-legend="error-classes"' in hard and "reflected geometry mismatch" not in hard
+
+
+@pytest.mark.slow
+def test_soft_and_reflection_pages_in_a_real_browser(effects):
+    results = effects["results"]
+    expected = {"soft_shadows": ("signed-difference", 3), "planar_reflections":
+                ("reflection-classes", 0), "hard_shadows": ("error-classes", None)}
+    with _chromium() as browser:
+        page, problems = _open(browser, (effects["report"] / "index.html").as_uri())
+        assert _broken_images(page) == []
+        coloured = page.evaluate("Array.from(document.querySelectorAll('td.cell[data-effect]'))"
+                                 ".filter(c => !c.classList.contains('na')).length")
+        assert coloured == len(results["cases"])
+        assert problems == []
+        for effect, (image_type, plots) in expected.items():
+            n = _case_number(results, effect)
+            page, problems = _open(browser, (effects["report"] / "cases" / f"{n}.html").as_uri())
+            assert page.evaluate("document.images.length") >= 4
+            assert _broken_images(page) == []
+            legends = page.evaluate("Array.from(document.querySelectorAll('[data-legend]'))"
+                                    ".map(e => e.dataset.legend)")
+            types = page.evaluate("Array.from(new Set(Array.from(document.querySelectorAll("
+                                  "'[data-image-type]')).map(e => e.dataset.imageType)))")
+            assert legends == [image_type] and types == [image_type]
+            if plots is not None:
+                assert page.evaluate("document.querySelectorAll('img[data-plot]').length") == plots
+            page.keyboard.press("3")
+            assert _visible_layers(page) == ["errors"]
+            assert problems == []
