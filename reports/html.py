@@ -674,7 +674,7 @@ def overview_rows(records: list[dict], groups: dict, scenes_info: dict) -> tuple
     rows = []
     for key, group in groups.items():
         cells = {r["label"]: r for r in records if r["key"] == key}
-        rows.append({"scene": group["scene"], "light": group["light"],
+        rows.append({"scene": group["scene"], "light": group["light"], "effect": key[2],
                      "description": scenes_info.get(group["scene"], {}).get("description", ""),
                      "cells": [cells.get(col) for col in columns]})
     return columns, rows

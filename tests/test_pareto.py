@@ -158,3 +158,55 @@ def test_pareto_command(tmp_path, capsys):
     assert cli.main(["pareto", str(tmp_path), "--metric", "nope"]) == 2
     err = capsys.readouterr().err
     assert err.startswith("shadowproof: error: --metric: 'nope'") and "aliasing_rate" in err
+
+
+def _effect_case(scene, technique, effect, gpu_ms, **metrics):
+    case = _case(scene, technique, {}, gpu_ms, **metrics)
+    case["effect"] = effect
+    return case
+
+
+#: One scene light per effect, two configurations each; the hard light also reports a
+#: soft-shadow metric name it never has (null), to show fronts stay per effect.
+MIXED = _results(
+    _case("h", "shadow_map", {}, 2.0, agreement=0.99),
+    _case("h", "shadow_volume", {}, 1.0, agreement=1.0),
+    _effect_case("s", "shadow_map", "soft_shadows", 1.0, visibility_mae=0.026, penumbra_mae=0.18),
+    _effect_case("s", "pcss", "soft_shadows", 3.0, visibility_mae=0.006, penumbra_mae=0.036),
+    _effect_case("m", "planar_reflection", "planar_reflections", 2.0,
+                 reflected_geometry_mismatch_rate=2e-5, reflected_agreement=0.9998),
+)
+
+
+def test_each_effect_gets_the_front_of_its_primary_metric():
+    fronts = pareto.effect_fronts(MIXED)
+    assert list(fronts) == ["hard_shadows", "soft_shadows", "planar_reflections"]
+    assert [[(f.scene, f.metric) for f in fs] for fs in fronts.values()] == [
+        [("h", "agreement")], [("s", "visibility_mae")],
+        [("m", "reflected_geometry_mismatch_rate")]]
+    (hard,) = fronts["hard_shadows"]
+    assert _ids(hard.front) == ["shadow_volume"] and hard.skipped == ()
+    (soft,) = fronts["soft_shadows"]
+    assert _ids(soft.front) == ["shadow_map", "pcss"]  # cheaper / more accurate
+    assert [p.error for p in soft.front] == [0.026, 0.006]
+    (mirror,) = fronts["planar_reflections"]
+    assert [p.error for p in mirror.front] == [2e-5]
+
+
+def test_pareto_command_prints_one_front_per_effect(tmp_path, capsys):
+    import json
+
+    (tmp_path / "results.json").write_text(json.dumps(MIXED))
+    assert cli.main(["pareto", str(tmp_path), "--max-error", "0.01"]) == 0
+    out = capsys.readouterr().out
+    blocks = out.split("\n\n== ")
+    assert [b.splitlines()[0].strip("= ") for b in blocks] == [
+        "hard_shadows", "soft_shadows", "planar_reflections"]
+    assert "Pareto fronts of visibility_mae (lower is better)" in blocks[1]
+    assert "pcss: visibility_mae 0.006, 3.00 ms" in blocks[1]  # the cheapest with error <= 0.01
+    assert "Pareto fronts of reflected_geometry_mismatch_rate" in blocks[2]
+    assert "left out" not in out  # no effect's cases are dropped for lack of another's metric
+    # One metric for every case, as before: the other effects' groups say they lack it.
+    assert cli.main(["pareto", str(tmp_path), "--metric", "agreement"]) == 0
+    out = capsys.readouterr().out
+    assert "(s/light0: 2 case(s) with no agreement left out)" in out
