@@ -175,6 +175,9 @@ class Run(Command):
                                  "(tcp://HOST:PORT), or local:N to start N local worker "
                                  "processes (default: $SHADOWPROOF_SCHEDULER, else this "
                                  "machine; needs `pip install 'shadowproof[dask]'`)")
+        parser.add_argument("--report", action="store_true",
+                            help="also write the HTML report, as `shadowproof report OUT` "
+                                 "does, into OUT/report/")
 
     def run(self, args) -> int:
         from shadowproof.harness import progress, runner
@@ -215,8 +218,11 @@ class Run(Command):
                 results = runner.run(plan, out, jobs=args.jobs, **options)
         finally:
             reporter.close()
-        print(progress.summary_table(results["cases"]))
-        print(f"\nwrote {out / 'results.json'} ({len(results['cases'])} cases)")
+        print(progress.summary_table(results["cases"]) + "\n")
+        print("\n".join(progress.closing_lines(results, out)))
+        if args.report:
+            _run_report_verb(out)
+        print(progress.report_line(out, written=args.report, terminal=sys.stdout.isatty()))
         return EXIT_OK
 
 
@@ -352,9 +358,11 @@ class Pareto(Command):
 
         parser.add_argument("run_dir", type=Path, metavar="RUN_DIR",
                             help="a run directory (or its results.json)")
-        parser.add_argument("--metric", default=DEFAULT_METRIC, metavar="NAME",
-                            help="error metric of metrics.md; agreement, iou and ssim "
-                                 "count as error 1 - value")
+        parser.add_argument("--metric", default=None, metavar="NAME",
+                            help="error metric of metrics.md, for every case; agreement, "
+                                 "iou and ssim count as error 1 - value (default: each "
+                                 "effect's primary metric over its own cases, one set of "
+                                 f"fronts an effect: {DEFAULT_METRIC} for hard shadows)")
         parser.add_argument("--max-error", default=None, metavar="X",
                             help="error bound: also print, per scene light, the cheapest "
                                  "configuration whose error is at most X (for agreement, "
@@ -366,7 +374,10 @@ class Pareto(Command):
 
         results = read_results(args.run_dir)
         bound = pareto.check_bound(args.max_error) if args.max_error is not None else None
-        print(pareto.format_fronts(pareto.pareto_fronts(results, args.metric), bound))
+        if args.metric is None:
+            print(pareto.format_effect_fronts(pareto.effect_fronts(results), bound))
+        else:
+            print(pareto.format_fronts(pareto.pareto_fronts(results, args.metric), bound))
         return EXIT_OK
 
 
@@ -435,7 +446,7 @@ class Scale(Command):
                   f"({environment['gl_renderer']}); they rank growth on this CPU, not on "
                   "graphics hardware. Work counters do not depend on the machine.")
         print(f"wrote {out / 'scaling.json'}")
-        _write_page(out)
+        _run_report_verb(out)
         return EXIT_OK
 
 
@@ -525,7 +536,7 @@ class Bias(Command):
         out.mkdir(parents=True, exist_ok=True)
         write_results(out / "bias.json", document)
         print(f"wrote {out / 'bias.json'}")
-        _write_page(out)
+        _run_report_verb(out)
         return EXIT_OK
 
 
@@ -562,10 +573,10 @@ def _print_bias_record(record: dict) -> None:
 COMMANDS = (Run, Scenes, Techniques, Gate, Score, Export, Pareto, Scale, Bias)
 
 
-def _write_page(folder: Path) -> None:
-    """Write the page of a ``scale`` or ``bias`` folder with the ``report`` verb, found
-    through its entry point as the CLI finds it (the harness never imports reports); it
-    prints the page's path."""
+def _run_report_verb(folder: Path) -> None:
+    """Write the report of a run folder (or the page of a ``scale`` or ``bias`` folder)
+    with the ``report`` verb, found through its entry point as the CLI finds it (the
+    harness never imports reports); it prints what it wrote."""
     verbs = {command.name: command for command in commands()}
     if "report" in verbs:
         verbs["report"]().run(argparse.Namespace(run_dir=folder, out=None, baseline=None))
