@@ -1,24 +1,33 @@
 """The ``shadowproof`` console script: one Command per verb.
 
 ``main`` turns a UserError into one line and exit code 2, an unusable GL or Embree into
-exit code 3; library code never prints or exits.
+exit code 3, any other failure into one line and exit code 4 (never 1, the gate's
+"regression"), Ctrl-C into exit code 130 and SIGTERM into 143, each without a traceback;
+library code never prints or exits.
 """
 
 from __future__ import annotations
 
-import argparse
-import math
-import os
+import contextlib
+import signal
 import sys
-from datetime import datetime
-from importlib import metadata
-from pathlib import Path
 
-from shadowproof.scenes import limits
-from shadowproof.scenes.errors import UserError
+try:  # a Ctrl-C while the console script starts up, before main() runs, exits quietly
+    import argparse
+    import math
+    import os
+    from datetime import datetime
+    from importlib import metadata
+    from pathlib import Path
 
-from .command import (ENTRY_POINT_GROUP, EXIT_ENVIRONMENT, EXIT_OK, EXIT_REGRESSION,  # noqa: F401
-                      EXIT_USAGE, Command, UsageError)
+    from shadowproof.scenes import limits
+    from shadowproof.scenes.errors import UserError
+
+    from .command import (ENTRY_POINT_GROUP, EXIT_ENVIRONMENT, EXIT_INTERNAL,  # noqa: F401
+                          EXIT_INTERRUPTED, EXIT_OK, EXIT_REGRESSION, EXIT_TERMINATED,
+                          EXIT_USAGE, Command, UsageError)
+except KeyboardInterrupt:
+    raise SystemExit(130) from None  # EXIT_INTERRUPTED, which may not be imported yet
 
 
 #: The errors that mean this machine cannot run a command (exit 3), by defining module. A
@@ -367,9 +376,9 @@ class Pareto(Command):
 
     def run(self, args) -> int:
         from shadowproof.harness import pareto
-        from shadowproof.harness.results import read_results
+        from shadowproof.harness.results import load_run_or_baseline
 
-        results = read_results(args.run_dir)
+        results = load_run_or_baseline(args.run_dir)
         bound = pareto.check_bound(args.max_error) if args.max_error is not None else None
         print(pareto.format_fronts(pareto.pareto_fronts(results, args.metric), bound))
         return EXIT_OK
@@ -430,28 +439,70 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, turned into an exception so that a run stops as on Ctrl-C."""
+
+
+def _terminate(signum, frame):
+    raise Terminated
+
+
+@contextlib.contextmanager
+def _sigterm_as_interrupt():
+    """Handle SIGTERM like SIGINT for the duration (main thread only, as signals are)."""
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = signal.signal(signal.SIGTERM, _terminate)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, old)
+
+
+def _fail(message: str) -> None:
+    print(f"shadowproof: error: {message}", file=sys.stderr)
+
+
 def main(argv=None) -> int:
+    try:
+        with _sigterm_as_interrupt():
+            return _main(argv)
+    except KeyboardInterrupt as exc:
+        # Also reached by a Ctrl-C in an error handler below or while SIGTERM is restored.
+        terminated = isinstance(exc, Terminated)
+        print(f"shadowproof: {'terminated' if terminated else 'interrupted'}; nothing "
+              "half-written was left (results.json is written only when a run completes; "
+              "traced references stay cached)", file=sys.stderr)
+        return EXIT_TERMINATED if terminated else EXIT_INTERRUPTED
+
+
+def _main(argv) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
         return args.command_class().run(args)
     except UserError as exc:
-        print(f"shadowproof: error: {exc}", file=sys.stderr)
+        _fail(str(exc))
         return EXIT_USAGE
     except _environment_errors() as exc:  # evaluated when an exception gets here
-        print(f"shadowproof: error: {exc}", file=sys.stderr)
+        _fail(str(exc))
         return EXIT_ENVIRONMENT
     except OSError as exc:
         # A path the user named cannot be written or read (never exit 1: that is the
         # gate's "regression").
         where = f"{exc.filename}: " if exc.filename else ""
-        print(f"shadowproof: error: {where}{exc.strerror or exc}", file=sys.stderr)
+        _fail(f"{where}{exc.strerror or exc}")
         return EXIT_USAGE
-    except KeyboardInterrupt:
-        print("shadowproof: interrupted; nothing half-written was left (results.json is "
-              "written only when a run completes; traced references stay cached)",
-              file=sys.stderr)
-        return 130
+    except Exception as exc:
+        # Not the input's fault and not the gate's verdict: an internal failure (a worker
+        # that died twice, a bug). One line, never a traceback, never exit 1.
+        what = str(exc).splitlines()[0] if str(exc) else ""
+        _fail(f"internal failure ({type(exc).__name__}{': ' + what if what else ''}); "
+              "please report it with the command line")
+        return EXIT_INTERNAL
 
 
 if __name__ == "__main__":

@@ -12,7 +12,9 @@ import argparse
 
 from shadowproof.scenes.errors import UserError
 
-EXIT_OK, EXIT_REGRESSION, EXIT_USAGE, EXIT_ENVIRONMENT = 0, 1, 2, 3
+EXIT_OK, EXIT_REGRESSION, EXIT_USAGE, EXIT_ENVIRONMENT, EXIT_INTERNAL = 0, 1, 2, 3, 4
+#: Exit codes of a run stopped by Ctrl-C (SIGINT) or SIGTERM: 128 + the signal's number.
+EXIT_INTERRUPTED, EXIT_TERMINATED = 130, 143
 
 #: Entry points naming a :class:`Command` subclass each (``pyproject.toml``).
 ENTRY_POINT_GROUP = "shadowproof.commands"

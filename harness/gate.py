@@ -337,6 +337,10 @@ def _is_number(value) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool)
 
 
+def _is_finite(value) -> bool:
+    return _is_number(value) and math.isfinite(value)
+
+
 def compare_metric(name: str, old, new, tol: MetricTolerance) -> MetricFinding:
     """Judge one metric value against its baseline under ``tol``."""
     if old is None and new is None:
@@ -454,9 +458,12 @@ def _compare_case(old: dict, new: dict, tol: Tolerances, timing_gated: bool) -> 
                                               "new metric, no baseline"))
             continue
         o, n = old["metrics"][name], new["metrics"][name]
-        if not (o is None or _is_number(o)) or not (n is None or _is_number(n)):
-            case.metrics.append(MetricFinding(name, None, None, None, "note",
-                                              "not a number; not compared"))
+        if not (o is None or _is_finite(o)) or not (n is None or _is_finite(n)):
+            # Loaded files never get here (harness.results checks every metric); a dict
+            # built in code might: what cannot be compared fails, it never passes.
+            case.metrics.append(MetricFinding(name, None, None, None, "worse",
+                                              f"not a finite number ({o!r} -> {n!r}); "
+                                              "cannot be compared"))
             continue
         case.metrics.append(compare_metric(name, o, n, t))
     if timing_gated:

@@ -16,6 +16,28 @@ class ImageError(UserError):
     """An image file that cannot be read, or has the wrong size or channels."""
 
 
+def _umask() -> int:
+    """This process's umask, read without changing it where Linux says it (/proc)."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("Umask:"):
+                return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    mask = os.umask(0o022)  # elsewhere: set and restore (not thread-safe, hence the above)
+    os.umask(mask)
+    return mask
+
+
+def new_file_mode() -> int:
+    """The permissions a new file gets from ``open``: 0666 less the umask.
+
+    Files are written to a ``mkstemp`` file (mode 0600) renamed into place; they are given
+    this mode first, as any other tool's output would have.
+    """
+    return 0o666 & ~_umask()
+
+
 def _write(path: Path, array: np.ndarray, fmt) -> None:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -28,6 +50,7 @@ def _write(path: Path, array: np.ndarray, fmt) -> None:
         buf = oiio.ImageBuf(np.ascontiguousarray(array))
         if not buf.write(tmp, fmt):
             raise OSError(f"{path}: cannot write image: {buf.geterror()}")
+        os.chmod(tmp, new_file_mode())
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)

@@ -10,8 +10,10 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import os
 import platform
+import stat
 import tempfile
 from dataclasses import dataclass
 from datetime import datetime, timezone
@@ -21,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from shadowproof.scenes.errors import UserError
+from shadowproof.scenes.limits import MAX_PIXELS
 
 from . import images
 
@@ -39,8 +42,26 @@ BASELINE_CASE_KEYS = ("id", "scene", "light", "effect", "technique", "params", "
                       "timing")
 
 
+#: Largest results.json or baseline file read: about 100,000 cases of some 2.5 kB each,
+#: far more than any suite holds; a bigger file is refused before it is read.
+MAX_RESULTS_BYTES = 256 * 2 ** 20
+#: Largest artifact a reader opens: the biggest image a run writes (MAX_PIXELS pixels of
+#: four float32 channels, uncompressed) plus room for the file's header. A run folder
+#: naming a bigger file names something a run never wrote.
+MAX_ARTIFACT_BYTES = MAX_PIXELS * 4 * 4 + 2 ** 20
+#: Longest artifact path accepted (Linux's PATH_MAX).
+MAX_ARTIFACT_PATH = 4096
+#: Artifacts every case of a run names (a reflection-only case names the reflected
+#: reference instead of ``reference_visibility``).
+REQUIRED_ARTIFACTS = ("technique_visibility", "error_classes")
+
+
 class ResultsError(UserError):
     """A results.json or baseline file that is missing, corrupted or of an unknown schema."""
+
+
+class OutputPathError(UserError):
+    """A path under an output folder that is a symlink or escapes the folder."""
 
 
 # --------------------------------------------------------------------------- case identity
@@ -81,19 +102,42 @@ def case_artifacts(scene_name: str, light: int, config: TechniqueConfig) -> dict
     }
 
 
-def write_case_images(out: Path, frame, light: int, artifacts: dict,
-                      technique_visibility: np.ndarray, error_image: np.ndarray) -> None:
-    """Write a case's images; reference images only once per run (they are shared)."""
+def reference_images(frame, light: int, artifacts: dict) -> dict:
+    """The reference images a case shows, by artifact key: shared by every case of its
+    scene (position) or of its scene light (visibility).
+
+    A light whose shadows the scene does not simulate (reflection cases only) has no
+    reference visibility: its key is dropped from ``artifacts``.
+    """
     shared = {"reference_position": frame.position.astype(np.float32)}
     if frame.lights[light] is not None:
         shared["reference_visibility"] = frame.lights[light].visibility
-    else:  # the scene does not simulate this light's shadows (reflection cases only)
-        artifacts.pop("reference_visibility")
-    for key, image in shared.items():
-        if not (out / artifacts[key]).exists():
-            images.write_exr(out / artifacts[key], image)
-    images.write_exr(out / artifacts["technique_visibility"], technique_visibility)
-    images.write_png(out / artifacts["error_classes"], error_image)
+    else:
+        artifacts.pop("reference_visibility", None)
+    return shared
+
+
+def write_reference_images(out: Path, frame, light: int, artifacts: dict) -> None:
+    """Write (or rewrite) the shared reference images of a case.
+
+    Always written, never skipped because a file is there: a scene edited under the same
+    name and run into the same folder must not keep the old scene's reference images.
+    """
+    for key, image in reference_images(frame, light, artifacts).items():
+        images.write_exr(output_path(out, artifacts[key]), image)
+
+
+def write_case_images(out: Path, frame, light: int, artifacts: dict,
+                      technique_visibility: np.ndarray, error_image: np.ndarray, *,
+                      reference: bool = True) -> None:
+    """Write a case's images; ``reference=False`` leaves out the shared reference images
+    (a run writes them once per scene light, :func:`write_reference_images`)."""
+    if reference:
+        write_reference_images(out, frame, light, artifacts)
+    elif frame.lights[light] is None:  # no reference visibility (reflection cases only)
+        artifacts.pop("reference_visibility", None)
+    images.write_exr(output_path(out, artifacts["technique_visibility"]), technique_visibility)
+    images.write_png(output_path(out, artifacts["error_classes"]), error_image)
 
 
 def case_record(scene, frame, light: int, config: TechniqueConfig, effect: str, values: dict,
@@ -168,12 +212,16 @@ def _now() -> str:
 # --------------------------------------------------------------------------- results.json
 
 def _write_atomically(path: Path, text: str, prefix: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file renamed into place."""
+    """Write ``text`` to ``path`` through a temporary file renamed into place.
+
+    The file gets the permissions of any new file (0666 less the umask), not mkstemp's 0600.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=prefix, suffix=".tmp")
     try:
         with os.fdopen(fd, "w") as fh:
+            os.fchmod(fh.fileno(), images.new_file_mode())
             fh.write(text)
         os.replace(tmp, path)
     except BaseException:
@@ -186,52 +234,318 @@ def write_results(path: Path, results: dict) -> None:
     _write_atomically(path, json.dumps(results, indent=1, allow_nan=False) + "\n", ".results-")
 
 
-def read_results(path: Path) -> dict:
-    """Load a run's results (a run directory or its results.json), checking its schema."""
+def _refuse_constant(name: str):
+    raise ValueError(f"{name} is not a JSON number (results hold finite numbers or null)")
+
+
+def _object_without_duplicates(pairs):
+    table = {}
+    for key, value in pairs:
+        if key in table:
+            raise ValueError(f"key {key!r} appears twice in one object")
+        table[key] = value
+    return table
+
+
+def read_document(path) -> tuple[Path, dict]:
+    """Read the JSON object of a results or baseline file: a run folder or the file itself.
+
+    Only a regular file of at most :data:`MAX_RESULTS_BYTES` is opened (a FIFO or a device
+    is refused from its ``stat``, never read); NaN and Infinity literals, duplicate keys and
+    nesting deeper than Python's recursion limit are refused. Returns the file read and its
+    top-level object (whose schema is not checked yet).
+
+    Raises
+    ------
+    ResultsError
+        With the file and what is wrong.
+    """
     path = Path(path)
     if path.is_dir():
         path = path / "results.json"
     try:
-        data = json.loads(path.read_text())
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | os.O_CLOEXEC)
     except FileNotFoundError:
         raise ResultsError(f"{path}: no such results file (run `shadowproof run` first)") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ResultsError(f"{path}: cannot read results: {exc}") from None
+    except OSError as exc:
+        raise ResultsError(f"{path}: cannot read results: {exc.strerror or exc}") from None
+    try:
+        info = os.fstat(fd)
+        if not stat.S_ISREG(info.st_mode):
+            raise ResultsError(f"{path}: not a regular file ({_file_kind(info.st_mode)}); "
+                               "a results file is a plain file written by `shadowproof run`")
+        if info.st_size > MAX_RESULTS_BYTES:
+            raise ResultsError(f"{path}: {info.st_size} bytes, more than the "
+                               f"{MAX_RESULTS_BYTES} bytes a results file may hold")
+        with os.fdopen(os.dup(fd), "rb") as fh:
+            raw = fh.read(MAX_RESULTS_BYTES + 1)
+    except OSError as exc:
+        raise ResultsError(f"{path}: cannot read results: {exc.strerror or exc}") from None
+    finally:
+        os.close(fd)
+    if len(raw) > MAX_RESULTS_BYTES:
+        raise ResultsError(f"{path}: more than the {MAX_RESULTS_BYTES} bytes a results file "
+                           "may hold")
+    try:
+        data = json.loads(raw.decode("utf-8"), parse_constant=_refuse_constant,
+                          object_pairs_hook=_object_without_duplicates)
+    except UnicodeDecodeError as exc:
+        raise ResultsError(f"{path}: corrupted results (not UTF-8 at byte {exc.start}); "
+                           "re-run `shadowproof run`") from None
     except json.JSONDecodeError as exc:
         raise ResultsError(f"{path}: corrupted results (invalid JSON at line {exc.lineno}, "
                            f"column {exc.colno}); re-run `shadowproof run`") from None
-    if not isinstance(data, dict) or "schema_version" not in data:
-        raise ResultsError(f"{path}: schema_version: missing; this is not a shadowproof results file")
+    except RecursionError:
+        raise ResultsError(f"{path}: corrupted results (nested too deeply to parse)") from None
+    except ValueError as exc:
+        raise ResultsError(f"{path}: corrupted results ({exc})") from None
+    if not isinstance(data, dict):
+        raise ResultsError(f"{path}: expected a JSON object, found {_json_type(data)}; this is "
+                           "not a shadowproof results file")
+    return path, data
+
+
+def _file_kind(mode: int) -> str:
+    for test, name in ((stat.S_ISDIR, "a folder"), (stat.S_ISFIFO, "a FIFO"),
+                       (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"),
+                       (stat.S_ISSOCK, "a socket"), (stat.S_ISLNK, "a symlink")):
+        if test(mode):
+            return name
+    return "a special file"
+
+
+def _json_type(value) -> str:
+    if value is None:
+        return "null"
+    return {bool: "a boolean", int: "a number", float: "a number", str: "a string",
+            list: "a list", dict: "an object"}.get(type(value), type(value).__name__)
+
+
+def _is_number(value) -> bool:
+    return (isinstance(value, (int, float)) and not isinstance(value, bool)
+            and math.isfinite(value))
+
+
+def check_artifact_name(where: str, key: str, relative) -> None:
+    """Refuse an artifact path that is not a plain relative path inside its run folder."""
+    if not isinstance(relative, str) or not relative:
+        raise ResultsError(f"{where}: {key}: {relative!r} is not a path (a non-empty string "
+                           "relative to the run folder)")
+    if len(relative) > MAX_ARTIFACT_PATH or "\0" in relative:
+        raise ResultsError(f"{where}: {key}: not a usable path (too long or a NUL byte)")
+    parts = Path(relative).parts
+    if Path(relative).is_absolute() or ".." in parts:
+        raise ResultsError(f"{where}: {key}: {relative!r} points outside the run folder; "
+                           "artifact paths are relative to it, without '..'")
+
+
+def _check_case(where: str, k: int, case, *, artifacts_required: bool) -> None:
+    at = f"cases[{k}]"
+    if not isinstance(case, dict):
+        raise ResultsError(f"{where}: {at}: expected an object, found {_json_type(case)}")
+    for key, kind, name in (("id", str, "a string"), ("scene", str, "a string"),
+                            ("technique", str, "a string"), ("metrics", dict, "an object")):
+        if not isinstance(case.get(key), kind) or (kind is str and not case[key]):
+            found = "missing" if key not in case else f"{_json_type(case[key])}"
+            raise ResultsError(f"{where}: {at}.{key}: {found}; expected {name}")
+    light = case.get("light")
+    if isinstance(light, bool) or not isinstance(light, int) or light < 0:
+        raise ResultsError(f"{where}: {at}.light: {light!r}; expected a light index (an "
+                           "integer, 0 or more)")
+    for key in ("effect", "light_type"):
+        if key in case and not isinstance(case[key], str):
+            raise ResultsError(f"{where}: {at}.{key}: {case[key]!r}; expected a string")
+    for key in ("params", "counters", "diagnostics"):
+        if key in case and not isinstance(case[key], dict):
+            raise ResultsError(f"{where}: {at}.{key}: {_json_type(case[key])}; expected an "
+                               "object")
+    for name, value in case["metrics"].items():
+        if value is not None and not _is_number(value):
+            raise ResultsError(f"{where}: {at}.metrics.{name}: {value!r} is not a number; a "
+                               "metric is a finite number, or null when it has no pixels")
+    if "timing" not in case:
+        raise ResultsError(f"{where}: {at}.timing: missing; expected an object of timings")
+    timing = case.get("timing", {})
+    if not isinstance(timing, dict):
+        raise ResultsError(f"{where}: {at}.timing: {_json_type(timing)}; expected an object")
+    for name, value in timing.items():
+        if value is not None and not _is_number(value):
+            raise ResultsError(f"{where}: {at}.timing.{name}: {value!r} is not a number of "
+                               "milliseconds (or repetitions)")
+    if case["technique"] != "external" and not _is_number(timing.get("technique_gpu_ms")):
+        raise ResultsError(f"{where}: {at}.timing.technique_gpu_ms: missing; every rendered "
+                           "case records its GPU time")
+    if "artifacts" not in case and not artifacts_required:
+        return  # a baseline file's case, or a reader that opens no image
+    artifacts = case.get("artifacts")
+    if not isinstance(artifacts, dict):
+        found = "missing" if "artifacts" not in case else _json_type(artifacts)
+        raise ResultsError(f"{where}: {at}.artifacts: {found}; expected an object of image "
+                           "paths (a baseline file keeps no artifacts: give the report a run "
+                           "folder)")
+    shown = ("reflected_visibility" if "reference_reflected_visibility" in artifacts
+             else "visibility")
+    for key in (*REQUIRED_ARTIFACTS, f"reference_{shown}", f"technique_{shown}"):
+        if key not in artifacts:
+            raise ResultsError(f"{where}: {at}.artifacts.{key}: missing; expected the path of "
+                               "the case's image")
+    for key, relative in artifacts.items():
+        check_artifact_name(where, f"{at}.artifacts.{key}", relative)
+
+
+def check_document(where, data: dict, *, artifacts: bool) -> None:
+    """Check a results or baseline document against its schema (cli.md).
+
+    ``artifacts``: every case must name its images (a reader that shows them); else a
+    case's artifacts, where present, are still checked to be paths inside the run folder.
+
+    Raises
+    ------
+    ResultsError
+        Naming ``where``, the key and the bad value.
+    """
+    if "schema_version" not in data:
+        raise ResultsError(f"{where}: schema_version: missing; this is not a shadowproof "
+                           "results file")
     version = data["schema_version"]
-    if version != SCHEMA_VERSION:
-        raise ResultsError(f"{path}: schema_version: {version!r} is not supported (this shadowproof "
-                           f"reads version {SCHEMA_VERSION}); re-run `shadowproof run` to regenerate it")
-    if not isinstance(data.get("cases"), list):
-        raise ResultsError(f"{path}: cases: expected a list of cases")
+    if type(version) is not int or version != SCHEMA_VERSION:
+        raise ResultsError(f"{where}: schema_version: {version!r} is not supported (this "
+                           f"shadowproof reads version {SCHEMA_VERSION}, an integer); re-run "
+                           "`shadowproof run` to regenerate it")
+    for key in ("created", "shadowproof_version", "source", "source_created"):
+        if data.get(key) is not None and not isinstance(data[key], str):
+            raise ResultsError(f"{where}: {key}: {data[key]!r}; expected a string")
+    for key in ("environment", "scenes"):
+        if key in data and not isinstance(data[key], dict):
+            raise ResultsError(f"{where}: {key}: {_json_type(data[key])}; expected an object")
+    for name, info in data.get("scenes", {}).items():
+        if not isinstance(info, dict):
+            raise ResultsError(f"{where}: scenes.{name}: {_json_type(info)}; expected an object")
+        if "description" in info and not isinstance(info["description"], str):
+            raise ResultsError(f"{where}: scenes.{name}.description: expected a string")
+        effects = info.get("effects", [])
+        if not isinstance(effects, list) or not all(isinstance(e, str) for e in effects):
+            raise ResultsError(f"{where}: scenes.{name}.effects: expected a list of names")
+    cases = data.get("cases")
+    if not isinstance(cases, list):
+        found = "missing" if "cases" not in data else _json_type(cases)
+        raise ResultsError(f"{where}: cases: expected a list of cases, found {found}")
+    seen = {}
+    for k, case in enumerate(cases):
+        _check_case(where, k, case, artifacts_required=artifacts)
+        if case["id"] in seen:
+            raise ResultsError(f"{where}: cases[{k}].id: {case['id']!r} is also the id of "
+                               f"cases[{seen[case['id']]}]; every case id is unique")
+        seen[case["id"]] = k
+
+
+def read_results(path) -> dict:
+    """Load a run's results (a run folder or its results.json), checked against the schema.
+
+    A baseline file is refused: it keeps no artifacts (use :func:`load_run_or_baseline`).
+    """
+    where, data = read_document(path)
+    if data.get("kind") == BASELINE_KIND:
+        raise ResultsError(f"{where}: kind: {BASELINE_KIND!r}: a baseline file, which keeps "
+                           "no images; give a run folder (its results.json) instead")
+    check_document(where, data, artifacts=True)
     return data
+
+
+def read_run_folder(path) -> tuple[Path, dict]:
+    """A run folder and its checked results: ``(folder, results)``.
+
+    ``path`` is the folder or its results.json. Artifacts of the results are opened through
+    :func:`artifact_path` with the folder returned here.
+    """
+    path = Path(path)
+    folder = path if path.is_dir() else path.parent
+    return folder, read_results(path)
+
+
+def artifact_path(run_dir, relative, *, max_bytes: int = MAX_ARTIFACT_BYTES) -> Path:
+    """The file an artifact path of a run names, checked: inside ``run_dir``, no symlink on
+    the way, a regular file of at most ``max_bytes``.
+
+    Every reader of a run folder (report, gate, pareto, score) opens artifacts through this.
+
+    Raises
+    ------
+    ResultsError
+        An absolute path, ``..``, a symlink (the file or a folder on the way), a missing
+        file, a FIFO, device or folder, or a file larger than ``max_bytes``.
+    """
+    run_dir = Path(run_dir)
+    where = run_dir / "results.json"
+    check_artifact_name(str(where), "artifact", relative)
+    current = run_dir
+    parts = Path(relative).parts
+    for n, part in enumerate(parts):
+        current = current / part
+        try:
+            info = os.lstat(current)
+        except FileNotFoundError:
+            raise ResultsError(f"{current}: no such artifact (named in {where}); the run "
+                               "folder is incomplete: re-run `shadowproof run`") from None
+        except OSError as exc:
+            raise ResultsError(f"{current}: cannot read artifact: {exc.strerror}") from None
+        if stat.S_ISLNK(info.st_mode):
+            raise ResultsError(f"{current}: a symlink (named in {where}); a run's artifacts are "
+                               "plain files inside its folder, and symlinks are not followed")
+        last = n == len(parts) - 1
+        if not last and not stat.S_ISDIR(info.st_mode):
+            raise ResultsError(f"{current}: not a folder (on the path of artifact {relative!r} "
+                               f"named in {where})")
+    if not stat.S_ISREG(info.st_mode):
+        raise ResultsError(f"{current}: {_file_kind(info.st_mode)}, not an image file (named "
+                           f"in {where})")
+    if info.st_size > max_bytes:
+        raise ResultsError(f"{current}: {info.st_size} bytes, more than the {max_bytes} bytes "
+                           f"of the largest image a run writes (named in {where})")
+    return current
+
+
+def output_path(out_dir, relative) -> Path:
+    """``out_dir / relative`` for writing, after refusing symlinks already under ``out_dir``.
+
+    A symlink at any folder or file on the way (``cases/<scene>`` pointing elsewhere) would
+    send the write outside the output folder; ``out_dir`` itself may be a symlink (the user
+    named it).
+
+    Raises
+    ------
+    OutputPathError
+        Naming the symlink.
+    """
+    out_dir = Path(out_dir)
+    parts = Path(relative).parts
+    if Path(relative).is_absolute() or ".." in parts:
+        raise OutputPathError(f"{out_dir}: {relative}: not a path inside the output folder")
+    current = out_dir
+    for part in parts:
+        current = current / part
+        if current.is_symlink():
+            raise OutputPathError(f"{current}: a symlink inside the output folder {out_dir}; "
+                                  "shadowproof writes only into plain folders there (remove "
+                                  "the link or choose another -o)")
+    return current
 
 
 # --------------------------------------------------------------------------- baseline files
 
 def load_run_or_baseline(path) -> dict:
-    """A run (directory or results.json) or a baseline file, checked; cases validated."""
-    path = Path(path)
-    data = read_results(path)
-    where = path / "results.json" if path.is_dir() else path
+    """A run (directory or results.json) or a baseline file, checked against its schema."""
+    where, data = read_document(path)
+    if data.get("kind") is not None and data.get("kind") != BASELINE_KIND:
+        raise ResultsError(f"{where}: kind: {data['kind']!r} is not {BASELINE_KIND!r}; this "
+                           "is not a shadowproof results or baseline file")
     if data.get("kind") == BASELINE_KIND:
         version = data.get("baseline_version")
-        if version != BASELINE_VERSION:
+        if type(version) is not int or version != BASELINE_VERSION:
             raise ResultsError(f"{where}: baseline_version: {version!r} is not supported (this "
                                f"shadowproof reads {BASELINE_VERSION}); rewrite it with "
                                "`shadowproof gate RUN_DIR --baseline FILE --update-baseline`")
-    for k, case in enumerate(data["cases"]):
-        if not isinstance(case, dict):
-            raise ResultsError(f"{where}: cases[{k}]: expected a table")
-        for key, kind in (("id", str), ("scene", str), ("light", int), ("technique", str),
-                          ("metrics", dict)):
-            if not isinstance(case.get(key), kind):
-                raise ResultsError(f"{where}: cases[{k}].{key}: missing or not a "
-                                   f"{kind.__name__}")
+    check_document(where, data, artifacts=False)
     return data
 
 

@@ -1,16 +1,34 @@
 """Runs a plan: reference frames first (cached), then every case through an executor.
 
 A *case* is one scene, one light, one technique configuration, one effect. Cases go
-through a ``concurrent.futures.Executor``: in this process for ``--jobs 1``, else in
-spawned worker processes, each with its own GL context; a distributed executor with the
-same interface can take the same tasks.
+through a ``concurrent.futures.Executor``: in this process for ``--jobs 1`` (each scene's
+traced reference frame handed over, not read back from the cache), else in spawned worker
+processes, each with its own GL context; a distributed executor with the same interface
+can take the same tasks.
+
+Faults (docs/reliability.md): a case worker that dies (``kill -9``, a crash in a driver)
+breaks its pool; the cases it was running are run again, each alone in a fresh process,
+and a case whose worker dies twice raises :class:`WorkerDiedError` (exit code 4). Workers
+ignore Ctrl-C (the run stops them), and die with the run: on Linux through the parent
+death signal, elsewhere through a thread that watches the parent. The reference's tracing
+threads live in this process and end with it. A ``--no-cache`` run's scratch folder is
+removed by a small reaper process when the run ends in any way, ``kill -9`` included.
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import os
+import shutil
+import signal
+import subprocess
+import sys
 import tempfile
+import threading
+import time
 from concurrent.futures import Executor, Future, ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -28,14 +46,19 @@ from shadowproof.reference import Reference, ReferenceCache, make_pool
 from shadowproof.reference.embree import require_embree
 
 from . import images
-from .results import (DEFAULT_REPETITIONS, case_artifacts, case_record, results_document,
-                      scene_summary, write_case_images, write_results)
+from .results import (DEFAULT_REPETITIONS, case_artifacts, case_record, output_path,
+                      results_document, scene_summary, write_case_images,
+                      write_reference_images, write_results)
 from .results import environment as results_environment
 from .scoring import SCORERS, case_effects
 # Re-exported for callers that know them from here (tests, benchmarks, docs/make_figures.py).
 from .results import TechniqueConfig, case_id, params_hash  # noqa: F401
 from .scoring import case_effect, score_hard as score  # noqa: F401
 from .suite import Plan
+
+class WorkerDiedError(RuntimeError):
+    """A case's worker process died twice (exit code 4: an internal failure, not bad input)."""
+
 
 class InlineExecutor(Executor):
     """An Executor that runs each task when it is submitted, in this process."""
@@ -79,6 +102,9 @@ def load_target(target: str, allow_outside: bool, offset=(0.0, 0.0, 0.0), scale:
 
 # Per-process memo: a worker runs many cases of the same scene in a row.
 _memo: dict = {}
+#: Frames the reference pass of an in-process run (``--jobs 1``) hands to its cases, by
+#: (scene target, cache folder): traced once, not read back from the cache.
+_handed_over: dict = {}
 
 
 def _scene_state(task: CaseTask):
@@ -87,11 +113,14 @@ def _scene_state(task: CaseTask):
             _memo["gpu_scene"].release()
         _memo.clear()
         scene = load_target(task.scene_target, task.allow_outside, task.offset, task.scale)
-        # Read only: the reference pass of `run` stored every frame; a frame it could not
-        # store (a full disk) is traced again here, not written again by every worker.
-        frame = Reference(ReferenceCache(task.cache_dir, read_only=True),
-                          samples=task.reference_samples,
-                          target_stderr=task.reference_stderr).frame(scene)
+        frame = _handed_over.pop((task.scene_target, task.cache_dir), None)
+        if frame is None:
+            # Read only: the reference pass of `run` stored every frame; a frame it could
+            # not store (a full disk) is traced again here, not written again by every
+            # worker.
+            frame = Reference(ReferenceCache(task.cache_dir, read_only=True),
+                              samples=task.reference_samples,
+                              target_stderr=task.reference_stderr).frame(scene)
         _memo.update(target=(task.scene_target, task.cache_dir), scene=scene, frame=frame,
                      gpu_scene=GPUScene(get_context(), scene))
     return _memo["scene"], _memo["frame"], _memo["gpu_scene"]
@@ -101,6 +130,7 @@ def release_worker_state() -> None:
     if "gpu_scene" in _memo:
         _memo["gpu_scene"].release()
     _memo.clear()
+    _handed_over.clear()
 
 
 def run_case(task: CaseTask) -> dict:
@@ -115,19 +145,19 @@ def run_case(task: CaseTask) -> dict:
     case_dir = Path(artifacts["technique_visibility"]).parent
     light_dir = Path(artifacts["reference_visibility"]).parent
     technique_vis = np.where(frame.hit | (result.primitive_id >= 0), result.visibility, np.nan)
-    write_case_images(out, frame, task.light, artifacts, technique_vis, error_image)
+    # The reference images were written by the run before any case (write_references).
+    write_case_images(out, frame, task.light, artifacts, technique_vis, error_image,
+                      reference=False)
     if result.texel_footprint_px is not None:
         artifacts["texel_footprint"] = str(case_dir / "texel_footprint.exr")
-        images.write_exr(out / artifacts["texel_footprint"], result.texel_footprint_px)
+        images.write_exr(output_path(out, artifacts["texel_footprint"]),
+                         result.texel_footprint_px)
     if task.effect == "planar_reflections":
         artifacts["reference_reflected_visibility"] = str(
             light_dir / "reference_reflected_visibility.exr")
         artifacts["technique_reflected_visibility"] = str(
             case_dir / "technique_reflected_visibility.exr")
-        if not (out / artifacts["reference_reflected_visibility"]).exists():
-            images.write_exr(out / artifacts["reference_reflected_visibility"],
-                             frame.mirror.light(task.light).visibility)
-        images.write_exr(out / artifacts["technique_reflected_visibility"],
+        images.write_exr(output_path(out, artifacts["technique_reflected_visibility"]),
                          result.reflected_visibility)
     return case_record(scene, frame, task.light, task.technique, task.effect, values,
                        result.timing, result.diagnostics, artifacts)
@@ -154,11 +184,217 @@ def plan_tasks(plan: Plan, loaded: dict, out_dir: Path, cache_dir: Path,
     return tasks
 
 
-def _make_executor(jobs: int) -> Executor:
-    if jobs <= 1:
-        return InlineExecutor()
-    return ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn"))
+def write_references(out_dir: Path, scene, frame, tasks: list[CaseTask]) -> None:
+    """Write (or rewrite) the reference images the cases of ``scene`` show.
 
+    Written once per run, before its cases, and never skipped because a file is there: a
+    scene edited under the same name keeps no stale reference images in the same ``-o``.
+    """
+    done = set()
+    for task in tasks:
+        if (task.light, task.effect) in done:
+            continue
+        done.add((task.light, task.effect))
+        artifacts = case_artifacts(scene.name, task.light, task.technique)
+        write_reference_images(out_dir, frame, task.light, artifacts)
+        if task.effect == "planar_reflections":
+            light_dir = Path(artifacts["technique_visibility"]).parent.parent
+            images.write_exr(output_path(out_dir, light_dir / "reference_reflected_visibility.exr"),
+                             frame.mirror.light(task.light).visibility)
+
+
+# --------------------------------------------------------------------------- case workers
+
+#: Seconds between two looks at the parent process, where no parent death signal exists.
+PARENT_POLL_S = 1.0
+#: Linux prctl option: the signal a process gets when its parent dies.
+_PR_SET_PDEATHSIG = 1
+
+_started_queue = None
+
+
+def _die_with_parent(parent: int) -> None:
+    """Make this worker end when the run's process does (SIGKILL of the run included)."""
+    if sys.platform.startswith("linux"):
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        if libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0) == 0:
+            if os.getppid() != parent:  # the parent died before the signal was armed
+                os._exit(1)
+            return
+
+    def watch():
+        while os.getppid() == parent:
+            time.sleep(PARENT_POLL_S)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="parent-watchdog", daemon=True).start()
+
+
+def _init_worker(parent: int, started) -> None:
+    """Case worker start-up: ignore Ctrl-C (the run stops its workers), die with the run."""
+    global _started_queue
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+    _die_with_parent(parent)
+    _started_queue = started
+
+
+def _run_case_in_worker(index: int, task: CaseTask) -> dict:
+    """:func:`run_case` in a worker, saying first which case it starts (for a death)."""
+    _started_queue.put(index)
+    return run_case(task)
+
+
+@contextlib.contextmanager
+def _sigint_blocked():
+    """Block SIGINT while workers are spawned: they inherit the mask, so a Ctrl-C typed
+    while they start never interrupts (and never prints a traceback from) one of them; a
+    Ctrl-C meanwhile reaches this process when the block ends."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
+def _stop(executor: ProcessPoolExecutor) -> None:
+    """Stop a pool now: cancel what has not started and end its workers."""
+    processes = list((executor._processes or {}).values())  # no public handle on them
+    executor.shutdown(wait=False, cancel_futures=True)
+    for process in processes:
+        if process.is_alive():
+            process.terminate()
+    for process in processes:
+        process.join(timeout=5)
+        if process.is_alive():
+            process.kill()
+            process.join(timeout=5)
+
+
+def _run_batch(context, tasks, batch, workers, records, on_record) -> list[int] | None:
+    """Run the cases ``batch`` (indices of ``tasks``) on a fresh pool of ``workers``.
+
+    Fills ``records``; returns None when the pool survived, else the cases its dead worker
+    may have been running (started, not finished).
+    """
+    started = context.SimpleQueue()
+    executor = ProcessPoolExecutor(max_workers=workers, mp_context=context,
+                                   initializer=_init_worker, initargs=(os.getpid(), started))
+    broken = finished = False
+    try:
+        with _sigint_blocked():
+            futures = [(i, executor.submit(_run_case_in_worker, i, tasks[i])) for i in batch]
+        for i, future in futures:
+            try:
+                record = future.result()
+            except BrokenProcessPool:
+                broken = True
+                break
+            records[i] = record
+            on_record(record)
+        finished = not broken
+    finally:
+        if finished:
+            executor.shutdown(wait=True)
+        else:  # a dead worker, a failing case, Ctrl-C or SIGTERM: stop the rest now
+            _stop(executor)
+    if not broken:
+        started.close()
+        return None
+    for i, future in futures:  # finished before the break, after the one waited on
+        if i not in records and future.done() and future.exception() is None:
+            records[i] = future.result()
+            on_record(records[i])
+    began = set()
+    while not started.empty():
+        began.add(started.get())
+    started.close()
+    return [i for i in batch if i in began and i not in records]
+
+
+def run_in_processes(tasks: list[CaseTask], jobs: int, on_record) -> list[dict]:
+    """Run ``tasks`` in ``jobs`` spawned worker processes; records in task order.
+
+    When a worker dies, the cases it may have been running run again, each alone in a fresh
+    process, then the rest on a fresh pool; a case whose worker dies twice raises.
+
+    Raises
+    ------
+    WorkerDiedError
+        A case's worker died again on its retry, or workers died twice before any case.
+    """
+    context = multiprocessing.get_context("spawn")
+    records: dict[int, dict] = {}
+    deaths: dict[int, int] = {}
+    unexplained = 0
+    while len(records) < len(tasks):
+        todo = [i for i in range(len(tasks)) if i not in records]
+        retried = [i for i in todo if deaths.get(i)]
+        rest = [i for i in todo if not deaths.get(i)]
+        batches = [([i], 1) for i in retried] + ([(rest, jobs)] if rest else [])
+        for batch, workers in batches:
+            suspects = _run_batch(context, tasks, batch, workers, records, on_record)
+            if suspects is None:
+                continue
+            if not suspects:
+                unexplained += 1
+                if unexplained >= 2:
+                    raise WorkerDiedError("a case worker process died twice before it "
+                                          "started a case")
+            for i in suspects:
+                deaths[i] = deaths.get(i, 0) + 1
+                if deaths[i] >= 2:
+                    raise WorkerDiedError(f"case {_task_label(tasks[i])}: its worker process "
+                                          "died, and died again when the case was retried "
+                                          "in a fresh process")
+            break  # plan again: retried cases alone first
+    return [records[i] for i in range(len(tasks))]
+
+
+def _task_label(task: CaseTask) -> str:
+    return (f"{task.scene_target} light {task.light} {task.technique.label} "
+            f"({task.effect})")
+
+
+# --------------------------------------------------------------------------- scratch folder
+
+#: The reaper: waits until the run closes its end of a pipe (which the kernel also does when
+#: the run is killed) and removes the scratch folder. Its own session, so a Ctrl-C typed at
+#: the terminal does not reach it.
+_REAPER = ("import shutil, sys\n"
+           "sys.stdin.buffer.read()\n"
+           "shutil.rmtree(sys.argv[1], ignore_errors=True)\n")
+
+
+@contextlib.contextmanager
+def scratch_folder():
+    """A temporary folder that does not outlive the run, however the run ends."""
+    path = tempfile.mkdtemp(prefix="shadowproof-cache-")
+    try:
+        reaper = subprocess.Popen([sys.executable, "-c", _REAPER, path], stdin=subprocess.PIPE,
+                                  stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                                  start_new_session=True, close_fds=True)
+    except BaseException:
+        shutil.rmtree(path, ignore_errors=True)
+        raise
+    try:
+        yield Path(path)
+    finally:
+        shutil.rmtree(path, ignore_errors=True)
+        reaper.stdin.close()
+        try:
+            reaper.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            reaper.kill()
+            reaper.wait()
+
+
+# --------------------------------------------------------------------------- the run
 
 def run(plan: Plan, out_dir: Path, *, jobs: int = 1, cache_dir: Path | None = None,
         use_cache: bool = True, allow_outside: bool = False,
@@ -176,6 +412,11 @@ def run(plan: Plan, out_dir: Path, *, jobs: int = 1, cache_dir: Path | None = No
         Called as ``progress(kind, payload)``: ``("scenes", n_scenes)``, ``("reference",
         scene_name)`` before each scene's reference, ``("plan", n_cases)`` and ``("case",
         record)`` after each case. Library code prints nothing itself.
+
+    Raises
+    ------
+    WorkerDiedError
+        A case worker died twice (``jobs > 1``).
     """
     out_dir = Path(out_dir)
     progress = progress or (lambda kind, payload: None)
@@ -190,13 +431,19 @@ def run(plan: Plan, out_dir: Path, *, jobs: int = 1, cache_dir: Path | None = No
         seen[scene.name] = target
     require_embree()
     env = environment()
-    with tempfile.TemporaryDirectory(prefix="shadowproof-cache-") as scratch:
-        cache_root = Path(cache_dir) if use_cache and cache_dir else None
-        if use_cache and cache_root is None:
-            cache_root = ReferenceCache().directory.parent
+    with contextlib.ExitStack() as stack:
         if not use_cache:
-            cache_root = Path(scratch)  # this run's frames only; the user's cache untouched
+            cache_root = stack.enter_context(scratch_folder())  # this run's frames only
+        elif cache_dir:
+            cache_root = Path(cache_dir)
+        else:
+            cache_root = ReferenceCache().directory.parent
+        stack.callback(release_worker_state)
         cache = ReferenceCache(cache_root)
+        tasks = plan_tasks(plan, loaded, out_dir, cache_root, allow_outside, repetitions,
+                           offset, scale)
+        tasks = [dataclasses.replace(t, reference_samples=reference_samples,
+                                     reference_stderr=reference_stderr) for t in tasks]
         pool = make_pool()
         try:
             reference = Reference(cache, pool, samples=reference_samples,
@@ -210,32 +457,30 @@ def run(plan: Plan, out_dir: Path, *, jobs: int = 1, cache_dir: Path | None = No
                                       [lv and lv.receives for lv in frame.lights])
                 status = frame.cache["status"]
                 statuses[scene.name] = status if use_cache else "off"
+                write_references(out_dir, scene, frame,
+                                 [t for t in tasks if t.scene_target == target])
+                if jobs <= 1:
+                    _handed_over[(target, str(cache_root))] = frame
         finally:
             if pool is not None:
                 pool.shutdown()
-        tasks = plan_tasks(plan, loaded, out_dir, cache_root, allow_outside, repetitions,
-                           offset, scale)
-        tasks = [dataclasses.replace(t, reference_samples=reference_samples,
-                                     reference_stderr=reference_stderr) for t in tasks]
         progress("plan", len(tasks))
         cases = []
-        executor = _make_executor(jobs)
-        try:
-            if isinstance(executor, InlineExecutor):
-                # One case at a time, so each reports as it finishes and a failure stops
-                # the run at once.
-                futures = (executor.submit(run_case, task) for task in tasks)
-            else:
-                futures = [executor.submit(run_case, task) for task in tasks]
-            for future in futures:
-                record = future.result()
-                record["diagnostics"]["reference_cache"] = statuses[record["scene"]]
-                cases.append(record)
-                progress("case", record)
-        finally:
-            executor.shutdown(cancel_futures=True)
-            release_worker_state()
+
+        def take(record):
+            record["diagnostics"]["reference_cache"] = statuses[record["scene"]]
+            cases.append(record)
+            progress("case", record)
+
+        if jobs <= 1:
+            # One case at a time, so each reports as it finishes and a failure stops the
+            # run at once.
+            executor = InlineExecutor()
+            for task in tasks:
+                take(executor.submit(run_case, task).result())
+        else:
+            cases[:] = run_in_processes(tasks, jobs, take)  # in task order
     results = results_document(
         env, {s.name: scene_summary(s, statuses[s.name]) for s in loaded.values()}, cases)
-    write_results(out_dir / "results.json", results)
+    write_results(output_path(out_dir, "results.json"), results)
     return results

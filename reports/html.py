@@ -26,7 +26,8 @@ import numpy as np
 from shadowproof.harness import catalogue, pareto
 from shadowproof.harness.images import read_image, write_png
 from shadowproof.harness.metrics import ERROR_CLASS_COLOURS
-from shadowproof.harness.results import load_run_or_baseline, read_results
+from shadowproof.harness.results import (artifact_path, load_run_or_baseline, output_path,
+                                        read_results)
 from shadowproof.scenes.errors import UserError
 
 TEMPLATE_DIR = Path(__file__).with_name("templates")
@@ -161,17 +162,14 @@ class _Images:
         self.count = 0
 
     def _source(self, relative: str) -> Path:
-        source = (self.run_dir / relative)
-        if not source.is_file():
-            raise ReportError(f"{source}: no such artifact (named in {self.run_dir / 'results.json'});"
-                              " the run directory is incomplete: re-run `shadowproof run`")
-        return source
+        # Inside the run folder, no symlink, a regular file of bounded size (or ResultsError).
+        return artifact_path(self.run_dir, relative)
 
     def visibility(self, relative: str, name: str) -> tuple[str, tuple[int, int]]:
         source = self._source(relative)
         if source not in self.done:
             target = f"img/{name}.png"
-            size = visibility_png(source, self.out_dir / target)
+            size = visibility_png(source, output_path(self.out_dir, target))
             self.done[source] = (target, size)
             self.count += 1
         return self.done[source]
@@ -180,8 +178,9 @@ class _Images:
         source = self._source(relative)
         if source not in self.done:
             target = f"img/{name}.png"
-            (self.out_dir / target).parent.mkdir(parents=True, exist_ok=True)
-            shutil.copyfile(source, self.out_dir / target)
+            destination = output_path(self.out_dir, target)
+            destination.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(source, destination)
             self.done[source] = (target, (0, 0))
             self.count += 1
         return self.done[source][0]
@@ -370,6 +369,8 @@ def prepare_output(run_dir: Path, index: Path) -> Path:
                           f"directory itself; try -o {run_dir / 'report'}")
     if out_dir.exists() and not out_dir.is_dir():
         raise ReportError(f"-o: {out_dir}: exists and is not a folder")
+    for sub in ("cases", "img", "img/plots", "static", MARKER):
+        output_path(out_dir, sub)  # a symlink there would send the report elsewhere
     _clear(out_dir)
     for sub in ("cases", "img/plots", "static"):
         (out_dir / sub).mkdir(parents=True, exist_ok=True)
@@ -443,10 +444,9 @@ def baseline_image(base_case: dict, baseline: Path, target: Path) -> bool:
     base_dir = Path(baseline)
     base_dir = base_dir.parent if base_dir.is_file() else base_dir
     relative = base_case.get("artifacts", {}).get("technique_visibility")
-    source = base_dir / relative if relative else None
-    if source is None or not source.is_file():
+    if not relative or not (base_dir / relative).exists():
         return False
-    visibility_png(source, target)
+    visibility_png(artifact_path(base_dir, relative), target)
     return True
 
 
