@@ -346,11 +346,13 @@ def _check_case(where: str, k: int, case, *, artifacts_required: bool) -> None:
     for key, kind, name in (("id", str, "a string"), ("scene", str, "a string"),
                             ("technique", str, "a string"), ("metrics", dict, "an object")):
         if not isinstance(case.get(key), kind) or (kind is str and not case[key]):
-            found = "missing" if key not in case else f"{_json_type(case[key])}"
+            found = ("missing" if key not in case else "an empty string" if case[key] == ""
+                     else _json_type(case[key]))
             raise ResultsError(f"{where}: {at}.{key}: {found}; expected {name}")
     light = case.get("light")
     if isinstance(light, bool) or not isinstance(light, int) or light < 0:
-        raise ResultsError(f"{where}: {at}.light: {light!r}; expected a light index (an "
+        found = "missing" if "light" not in case else repr(light)
+        raise ResultsError(f"{where}: {at}.light: {found}; expected a light index (an "
                            "integer, 0 or more)")
     for key in ("effect", "light_type"):
         if key in case and not isinstance(case[key], str):
@@ -386,7 +388,7 @@ def _check_case(where: str, k: int, case, *, artifacts_required: bool) -> None:
     shown = ("reflected_visibility" if "reference_reflected_visibility" in artifacts
              else "visibility")
     for key in (*REQUIRED_ARTIFACTS, f"reference_{shown}", f"technique_{shown}"):
-        if key not in artifacts:
+        if key not in artifacts and artifacts_required:
             raise ResultsError(f"{where}: {at}.artifacts.{key}: missing; expected the path of "
                                "the case's image")
     for key, relative in artifacts.items():
@@ -412,6 +414,9 @@ def check_document(where, data: dict, *, artifacts: bool) -> None:
         raise ResultsError(f"{where}: schema_version: {version!r} is not supported (this "
                            f"shadowproof reads version {SCHEMA_VERSION}, an integer); re-run "
                            "`shadowproof run` to regenerate it")
+    if "kind" in data and data["kind"] != BASELINE_KIND:
+        raise ResultsError(f"{where}: kind: {data['kind']!r} is not {BASELINE_KIND!r}; this "
+                           "is not a shadowproof results or baseline file")
     for key in ("created", "shadowproof_version", "source", "source_created"):
         if data.get(key) is not None and not isinstance(data[key], str):
             raise ResultsError(f"{where}: {key}: {data[key]!r}; expected a string")
@@ -449,6 +454,7 @@ def read_results(path) -> dict:
         raise ResultsError(f"{where}: kind: {BASELINE_KIND!r}: a baseline file, which keeps "
                            "no images; give a run folder (its results.json) instead")
     check_document(where, data, artifacts=True)
+    check_artifact_files(where.parent, data)
     return data
 
 
@@ -463,11 +469,14 @@ def read_run_folder(path) -> tuple[Path, dict]:
     return folder, read_results(path)
 
 
-def artifact_path(run_dir, relative, *, max_bytes: int = MAX_ARTIFACT_BYTES) -> Path:
+def artifact_path(run_dir, relative, *, max_bytes: int = MAX_ARTIFACT_BYTES,
+                  missing_ok: bool = False) -> Path | None:
     """The file an artifact path of a run names, checked: inside ``run_dir``, no symlink on
     the way, a regular file of at most ``max_bytes``.
 
-    Every reader of a run folder (report, gate, pareto, score) opens artifacts through this.
+    Every reader of a run folder (report, gate, pareto, score) goes through this; with
+    ``missing_ok`` a missing file gives None (a reader that does not open it: the gate and
+    pareto read a results.json kept without its images), anything else there is checked.
 
     Raises
     ------
@@ -484,7 +493,9 @@ def artifact_path(run_dir, relative, *, max_bytes: int = MAX_ARTIFACT_BYTES) -> 
         current = current / part
         try:
             info = os.lstat(current)
-        except FileNotFoundError:
+        except (FileNotFoundError, NotADirectoryError):
+            if missing_ok:
+                return None
             raise ResultsError(f"{current}: no such artifact (named in {where}); the run "
                                "folder is incomplete: re-run `shadowproof run`") from None
         except OSError as exc:
@@ -503,6 +514,14 @@ def artifact_path(run_dir, relative, *, max_bytes: int = MAX_ARTIFACT_BYTES) -> 
         raise ResultsError(f"{current}: {info.st_size} bytes, more than the {max_bytes} bytes "
                            f"of the largest image a run writes (named in {where})")
     return current
+
+
+def check_artifact_files(run_dir, data: dict) -> None:
+    """Refuse a run folder whose artifacts include a symlink, a special file or an oversized
+    file (missing ones are allowed: see :func:`artifact_path`)."""
+    for case in data["cases"]:
+        for relative in (case.get("artifacts") or {}).values():
+            artifact_path(run_dir, relative, missing_ok=True)
 
 
 def output_path(out_dir, relative) -> Path:
@@ -536,9 +555,6 @@ def output_path(out_dir, relative) -> Path:
 def load_run_or_baseline(path) -> dict:
     """A run (directory or results.json) or a baseline file, checked against its schema."""
     where, data = read_document(path)
-    if data.get("kind") is not None and data.get("kind") != BASELINE_KIND:
-        raise ResultsError(f"{where}: kind: {data['kind']!r} is not {BASELINE_KIND!r}; this "
-                           "is not a shadowproof results or baseline file")
     if data.get("kind") == BASELINE_KIND:
         version = data.get("baseline_version")
         if type(version) is not int or version != BASELINE_VERSION:
@@ -546,6 +562,7 @@ def load_run_or_baseline(path) -> dict:
                                f"shadowproof reads {BASELINE_VERSION}); rewrite it with "
                                "`shadowproof gate RUN_DIR --baseline FILE --update-baseline`")
     check_document(where, data, artifacts=False)
+    check_artifact_files(where.parent, data)
     return data
 
 
