@@ -205,7 +205,7 @@ def run_on_cluster(client, loaded: dict, tasks: list, out_dir: Path, cache, *,
     from shadowproof.reference.cache import cache_key
     from shadowproof.scenes.limits import require_scored_pixels
 
-    from .case import write_case
+    from .case import write_case, write_references
 
     progress = progress or (lambda kind, payload: None)
     if client.dashboard_link and _has_bokeh():
@@ -252,6 +252,8 @@ def run_on_cluster(client, loaded: dict, tasks: list, out_dir: Path, cache, *,
                 if cache is not None:
                     cache.store(keys[target], frame)
             require_scored_pixels(scene, frame.hit, [lv and lv.receives for lv in frame.lights])
+            write_references(out_dir, scene, frame,
+                             [t for t in tasks if t.scene_target == target])
             frames[target] = frame
         return frames[target]
 
@@ -285,7 +287,7 @@ def run(plan, out_dir: Path, *, scheduler: str, cache_dir: Path | None = None,
     from shadowproof.reference import ReferenceCache
 
     from . import runner
-    from .results import results_document, scene_summary, write_results
+    from .results import output_path, results_document, scene_summary, write_results
 
     out_dir = Path(out_dir)
     loaded = runner.load_plan(plan, allow_outside, offset, scale)
@@ -306,7 +308,7 @@ def run(plan, out_dir: Path, *, scheduler: str, cache_dir: Path | None = None,
             cluster.close()
     results = results_document(
         env, {s.name: scene_summary(s, statuses[s.name]) for s in loaded.values()}, cases)
-    write_results(out_dir / "results.json", results)
+    write_results(output_path(out_dir, "results.json"), results)
     return results
 
 
