@@ -359,23 +359,29 @@ def differences(expected: Path, actual: Path) -> list[str]:
     return sorted(out)
 
 
-def main(argv: list[str]) -> int:
+def generator_main(argv: list[str], folder: Path, write_all, script: str, describe) -> int:
+    """A data generator's command line: ``--check`` exits 1 when ``folder`` is not what
+    ``write_all`` writes (naming the first differences), else rewrite it and print
+    ``describe(index)``."""
     if argv == ["--check"]:
         with tempfile.TemporaryDirectory() as tmp:
             write_all(Path(tmp))
-            stale = differences(FOLDER, Path(tmp))
+            stale = differences(folder, Path(tmp))
         if stale:
-            print(f"{FOLDER} is out of date ({', '.join(stale[:5])}); run "
-                  "python tests/make_bad_inputs.py")
+            print(f"{folder} is out of date ({', '.join(stale[:5])}); run python {script}")
             return 1
         return 0
-    if FOLDER.exists():
+    if folder.exists():
         import shutil
-        shutil.rmtree(FOLDER)
-    index = write_all(FOLDER)
-    print(f"wrote {len(index['scenes'])} scenes and {len(index['flags'])} flag cases "
-          f"to {FOLDER}")
+        shutil.rmtree(folder)
+    print(f"wrote {describe(write_all(folder))} to {folder}")
     return 0
+
+
+def main(argv: list[str]) -> int:
+    return generator_main(argv, FOLDER, write_all, "tests/make_bad_inputs.py",
+                          lambda index: f"{len(index['scenes'])} scenes and "
+                                        f"{len(index['flags'])} flag cases")
 
 
 if __name__ == "__main__":

@@ -18,10 +18,9 @@ from __future__ import annotations
 import copy
 import json
 import sys
-import tempfile
 from pathlib import Path
 
-from make_bad_inputs import differences
+from make_bad_inputs import generator_main
 
 FOLDER = Path(__file__).resolve().parent / "data" / "bad_results"
 #: The readers of a run folder, as tests/test_run_folders.py calls them. ``score`` reads
@@ -360,21 +359,8 @@ def write_all(folder: Path) -> list[dict]:
 
 
 def main(argv: list[str]) -> int:
-    if argv == ["--check"]:
-        with tempfile.TemporaryDirectory() as tmp:
-            write_all(Path(tmp))
-            stale = differences(FOLDER, Path(tmp))
-        if stale:
-            print(f"{FOLDER} is out of date ({', '.join(stale[:5])}); run "
-                  "python tests/make_bad_results.py")
-            return 1
-        return 0
-    if FOLDER.exists():
-        import shutil
-        shutil.rmtree(FOLDER)
-    index = write_all(FOLDER)
-    print(f"wrote {len(index)} run folders to {FOLDER}")
-    return 0
+    return generator_main(argv, FOLDER, write_all, "tests/make_bad_results.py",
+                          lambda index: f"{len(index)} run folders")
 
 
 if __name__ == "__main__":
