@@ -10,6 +10,8 @@ the uniforms every camera-pass shader of the family reads (``light_view``, ``lig
 from __future__ import annotations
 
 import dataclasses
+import statistics
+import time
 
 import moderngl
 import numpy as np
@@ -168,14 +170,30 @@ class LightDepthMap:
 
 
 def time_passes(ctx, shadow_pass, camera_pass, repetitions: int) -> dict:
-    """Timings of a depth pass, a camera pass and both together (``timed`` each).
+    """Timings of a frame's two passes: a depth (shadow) pass, then a camera pass.
 
-    The technique's timing is that of both passes; the passes' own GPU medians are added
-    as ``shadow_pass_gpu_ms`` and ``camera_pass_gpu_ms``.
+    Each of ``repetitions`` frames runs the shadow pass and then the camera pass, each
+    inside its own GL timer query (``timed`` with one repetition, which finishes the GL
+    before and after). A frame's GPU time is the sum of its two queries, its CPU time the
+    wall clock from the start of its shadow pass to the end of its camera pass. The
+    technique's timing is the median and spread of those frames; the passes' own GPU
+    medians are added as ``shadow_pass_gpu_ms`` and ``camera_pass_gpu_ms``. Every pass
+    that runs is timed: the passes are not run again on their own.
     """
-    shadow = timed(ctx, shadow_pass, repetitions)
-    camera = timed(ctx, camera_pass, repetitions)
-    total = timed(ctx, lambda: (shadow_pass(), camera_pass()), repetitions)
-    total.update(shadow_pass_gpu_ms=shadow["technique_gpu_ms"],
-                 camera_pass_gpu_ms=camera["technique_gpu_ms"])
-    return total
+    shadow_gpu, camera_gpu, frame_gpu, frame_cpu = [], [], [], []
+    for _ in range(repetitions):
+        ctx.finish()
+        start = time.perf_counter()
+        shadow = timed(ctx, shadow_pass, 1)["technique_gpu_ms"]
+        camera = timed(ctx, camera_pass, 1)["technique_gpu_ms"]
+        frame_cpu.append((time.perf_counter() - start) * 1e3)
+        shadow_gpu.append(shadow)
+        camera_gpu.append(camera)
+        frame_gpu.append(shadow + camera)
+    return {"technique_gpu_ms": statistics.median(frame_gpu),
+            "technique_cpu_ms": statistics.median(frame_cpu),
+            "technique_gpu_ms_min": min(frame_gpu), "technique_gpu_ms_max": max(frame_gpu),
+            "technique_cpu_ms_min": min(frame_cpu), "technique_cpu_ms_max": max(frame_cpu),
+            "repetitions": repetitions,
+            "shadow_pass_gpu_ms": statistics.median(shadow_gpu),
+            "camera_pass_gpu_ms": statistics.median(camera_gpu)}
