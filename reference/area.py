@@ -85,8 +85,11 @@ MAX_GROWTH = 1.0
 #: Samples that confirm a unanimous pixel beside the penumbra: a pixel seeing 2 % of the
 #: light still agrees on all of them with probability 0.98^256 < 0.6 %.
 FRINGE_SAMPLES = 256
-#: Samples handled at once (memory: about 200 bytes each in flight).
-SAMPLE_CHUNK = 1 << 20
+#: Samples handled at once (memory: about 200 bytes each in flight). 2^16 keeps a chunk's
+#: temporaries (about 13 MB) near the 4 MB L2 caches of the 2-core machine; 2^20 spilled
+#: them to memory and spent 1.6 times the CPU time on soft_contact. Results do not depend
+#: on it: a chunk holds whole pixels, and every sum is per pixel.
+SAMPLE_CHUNK = 1 << 16
 #: Shadow rays stop this share short of the light point, so geometry flush with the
 #: emitter (a ceiling around a ceiling light) does not hide it through rounding.
 LIGHT_END_SHARE = 1e-5
@@ -536,10 +539,11 @@ def _sample_round(light, sums, active, extra, origins, normals, keys, caster, or
         first = np.repeat(np.cumsum(counts) - counts, counts)
         j = sums.count[pixel] + (np.arange(len(pixel)) - first)
         u1, u2 = stratified_unit_square(keys[pixel], j)
-        d, dist, w = sample_light(light, origins[pixel], normals[pixel], origin, u1, u2)
+        ray_origins = origins[pixel]
+        d, dist, w = sample_light(light, ray_origins, normals[pixel], origin, u1, u2)
         live = w > 0.0
         visible = np.zeros(len(pixel), bool)
-        blocked = caster.occluded(origins[pixel][live], d[live],
+        blocked = caster.occluded(ray_origins[live], d[live],
                                   dist[live] * (1.0 - LIGHT_END_SHARE))
         visible[live] = ~blocked
         rays += int(live.sum())
