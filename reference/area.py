@@ -385,11 +385,16 @@ class _Sums:
         self.w2 = np.zeros(n)
         self.w2v = np.zeros(n)
 
-    def add(self, pixel, weight, visible, minlength):
+    def add(self, pixel, weight, visible, minlength, live=None):
+        """Add samples (``pixel`` sorted); ``live`` (``weight > 0``) if already known,
+        None when every sample is live."""
         self.count += np.bincount(pixel, minlength=minlength)
-        live = weight > 0.0
-        self.weighted += np.bincount(pixel[live], minlength=minlength)
-        self.lit += np.bincount(pixel[live & visible], minlength=minlength)
+        if live is None:
+            self.weighted += np.bincount(pixel, minlength=minlength)
+            self.lit += np.bincount(pixel[visible], minlength=minlength)
+        else:
+            self.weighted += np.bincount(pixel[live], minlength=minlength)
+            self.lit += np.bincount(pixel[live & visible], minlength=minlength)
         wv = np.where(visible, weight, 0.0)
         self.w += np.bincount(pixel, weights=weight, minlength=minlength)
         self.wv += np.bincount(pixel, weights=wv, minlength=minlength)
@@ -536,18 +541,23 @@ def _sample_round(light, sums, active, extra, origins, normals, keys, caster, or
         pix = active[start:stop]
         counts = extra[start:stop]
         pixel = np.repeat(pix, counts)
-        first = np.repeat(np.cumsum(counts) - counts, counts)
-        j = sums.count[pixel] + (np.arange(len(pixel)) - first)
+        # Sample index: the pixel's samples so far plus the position in its run of pixel.
+        j = np.arange(len(pixel)) - np.repeat(np.cumsum(counts) - counts - sums.count[pix],
+                                              counts)
         u1, u2 = stratified_unit_square(keys[pixel], j)
         ray_origins = origins[pixel]
         d, dist, w = sample_light(light, ray_origins, normals[pixel], origin, u1, u2)
         live = w > 0.0
-        visible = np.zeros(len(pixel), bool)
-        blocked = caster.occluded(ray_origins[live], d[live],
-                                  dist[live] * (1.0 - LIGHT_END_SHARE))
-        visible[live] = ~blocked
-        rays += int(live.sum())
-        sums.add(pixel, w, visible, m)
+        tfar = dist * (1.0 - LIGHT_END_SHARE)
+        if live.all():  # the usual case: no copies of the live rays
+            visible = ~caster.occluded(ray_origins, d, tfar)
+            rays += len(pixel)
+            sums.add(pixel, w, visible, m)
+        else:
+            visible = np.zeros(len(pixel), bool)
+            visible[live] = ~caster.occluded(ray_origins[live], d[live], tfar[live])
+            rays += int(live.sum())
+            sums.add(pixel, w, visible, m, live)
         start = stop
     return rays
 
