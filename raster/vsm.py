@@ -3,7 +3,8 @@
 The light's map stores the first two moments of the occluders' linear depth,
 ``(z, z^2)``, in an RG32F atlas (the same projections and tiles as ``shadow_map``:
 orthographic, perspective or a cube map). A separable box filter of ``blur`` texels then
-averages them inside each tile, so the map can be filtered like a colour texture. Per
+averages them inside each tile (one blur program per width, the width a compile-time
+constant), so the map can be filtered like a colour texture. Per
 pixel, Chebyshev's one-sided inequality bounds the share of the filter that is lit:
 
     p_max = var / (var + (z_receiver - mean)^2),  var = max(E[z^2] - E[z]^2, floor)
@@ -101,8 +102,9 @@ class VarianceShadowMap(Technique):
         targets = gpu_scene.target(("vsm", depth_map.size),
                                    lambda: _MomentTargets(ctx, depth_map.size))
         moments_prog = gpu_scene.program("vsm_moments")
-        blur_prog = gpu_scene.program("vsm_blur")
-        corners = gpu_scene.target(("vsm", "triangle"), lambda: _FullScreenTriangle(ctx, blur_prog))
+        blur_prog = gpu_scene.program("vsm_blur", {"BLUR_RADIUS": params["blur"] // 2})
+        corners = gpu_scene.target(("vsm", "triangle", params["blur"]),
+                                   lambda: _FullScreenTriangle(ctx, blur_prog))
         target = gpu_scene.camera_target(params["camera_depth"])
         proj, res = depth_map.projection, params["resolution"]
         empty = EMPTY_DEPTH_FARS * proj.far
@@ -120,7 +122,6 @@ class VarianceShadowMap(Technique):
                 vao.render(moderngl.TRIANGLES, vertices=gpu_scene.caster_vertex_count)
             if params["blur"] > 1:
                 ctx.disable(moderngl.DEPTH_TEST)
-                blur_prog["radius"].value = params["blur"] // 2
                 blur_prog["resolution"].value = res
                 blur_prog["source"].value = 0
                 for source, fbo, step in ((targets.moments, targets.scratch_fbo, (1, 0)),

@@ -8,7 +8,10 @@ void main() {
 #elif defined FRAGMENT_SHADER
 uniform sampler2D source;
 uniform ivec2 step_dir;         // (1, 0) or (0, 1)
-uniform int radius;             // taps on each side
+// Taps on each side: a compile-time constant (one program per blur width), so the loop
+// unrolls; llvmpipe ran the uniform-bound loop about 1.5 times slower, with the same sums
+// in the same order (bit-identical moments).
+const int radius = BLUR_RADIUS;
 uniform int resolution;         // texels per tile side
 out vec2 out_moments;
 void main() {
