@@ -2,6 +2,13 @@
 
 What is measured
 ----------------
+0. **Against Mitsuba 3 at equal error** (issue 13; skipped with ``--skip-equal-error``,
+   alone with ``--equal-error-only``). ``soft_contact`` at ``--equal-error-size``
+   (default 640x480): the adaptive reference (target s = 0.01, a thread per core, primary
+   rays and BVH builds timed) against Mitsuba 3 ``llvm_ad_rgb`` rendering the same
+   visibility with uniform light sampling (:func:`mitsuba_uniform`) at the first block
+   count whose maximum standard error is at most the adaptive run's; Mitsuba renders that
+   count again without the per-block checks, and that render is the one compared.
 1. **Reference rays at equal error.** For each soft scene (at ``--size``, default 160x120)
    the adaptive reference is traced with its defaults (16 initial samples, target
    s = 0.01, cap 4096); then uniform sampling of the same light, with another seed, is
@@ -19,6 +26,7 @@ Run it from the repository root with the project's environment active::
 
     python benchmarks/bench_soft.py
     python benchmarks/bench_soft.py --scenes soft_contact --size 96 72
+    python benchmarks/bench_soft.py --equal-error-only
 
 It prints its figures; it asserts nothing about them.
 """
