@@ -85,8 +85,11 @@ MAX_GROWTH = 1.0
 #: Samples that confirm a unanimous pixel beside the penumbra: a pixel seeing 2 % of the
 #: light still agrees on all of them with probability 0.98^256 < 0.6 %.
 FRINGE_SAMPLES = 256
-#: Samples handled at once (memory: about 200 bytes each in flight).
-SAMPLE_CHUNK = 1 << 20
+#: Samples handled at once (memory: about 200 bytes each in flight). 2^16 keeps a chunk's
+#: temporaries (about 13 MB) near the 4 MB L2 caches of the 2-core machine; 2^20 spilled
+#: them to memory and spent 1.6 times the CPU time on soft_contact. Results do not depend
+#: on it: a chunk holds whole pixels, and every sum is per pixel.
+SAMPLE_CHUNK = 1 << 16
 #: Shadow rays stop this share short of the light point, so geometry flush with the
 #: emitter (a ceiling around a ceiling light) does not hide it through rounding.
 LIGHT_END_SHARE = 1e-5
@@ -382,11 +385,16 @@ class _Sums:
         self.w2 = np.zeros(n)
         self.w2v = np.zeros(n)
 
-    def add(self, pixel, weight, visible, minlength):
+    def add(self, pixel, weight, visible, minlength, live=None):
+        """Add samples (``pixel`` sorted); ``live`` (``weight > 0``) if already known,
+        None when every sample is live."""
         self.count += np.bincount(pixel, minlength=minlength)
-        live = weight > 0.0
-        self.weighted += np.bincount(pixel[live], minlength=minlength)
-        self.lit += np.bincount(pixel[live & visible], minlength=minlength)
+        if live is None:
+            self.weighted += np.bincount(pixel, minlength=minlength)
+            self.lit += np.bincount(pixel[visible], minlength=minlength)
+        else:
+            self.weighted += np.bincount(pixel[live], minlength=minlength)
+            self.lit += np.bincount(pixel[live & visible], minlength=minlength)
         wv = np.where(visible, weight, 0.0)
         self.w += np.bincount(pixel, weights=weight, minlength=minlength)
         self.wv += np.bincount(pixel, weights=wv, minlength=minlength)
@@ -533,17 +541,23 @@ def _sample_round(light, sums, active, extra, origins, normals, keys, caster, or
         pix = active[start:stop]
         counts = extra[start:stop]
         pixel = np.repeat(pix, counts)
-        first = np.repeat(np.cumsum(counts) - counts, counts)
-        j = sums.count[pixel] + (np.arange(len(pixel)) - first)
+        # Sample index: the pixel's samples so far plus the position in its run of pixel.
+        j = np.arange(len(pixel)) - np.repeat(np.cumsum(counts) - counts - sums.count[pix],
+                                              counts)
         u1, u2 = stratified_unit_square(keys[pixel], j)
-        d, dist, w = sample_light(light, origins[pixel], normals[pixel], origin, u1, u2)
+        ray_origins = origins[pixel]
+        d, dist, w = sample_light(light, ray_origins, normals[pixel], origin, u1, u2)
         live = w > 0.0
-        visible = np.zeros(len(pixel), bool)
-        blocked = caster.occluded(origins[pixel][live], d[live],
-                                  dist[live] * (1.0 - LIGHT_END_SHARE))
-        visible[live] = ~blocked
-        rays += int(live.sum())
-        sums.add(pixel, w, visible, m)
+        tfar = dist * (1.0 - LIGHT_END_SHARE)
+        if live.all():  # the usual case: no copies of the live rays
+            visible = ~caster.occluded(ray_origins, d, tfar)
+            rays += len(pixel)
+            sums.add(pixel, w, visible, m)
+        else:
+            visible = np.zeros(len(pixel), bool)
+            visible[live] = ~caster.occluded(ray_origins[live], d[live], tfar[live])
+            rays += int(live.sum())
+            sums.add(pixel, w, visible, m, live)
         start = stop
     return rays
 
