@@ -19,7 +19,8 @@ import numpy as np
 from . import limits
 from .errors import SceneError
 from .limits import MAX_COORDINATE, MIN_LENGTH
-from .model import EFFECTS, Camera, Light, Material, ReferenceSettings, Scene, SceneObject, Scoring
+from .model import (EFFECTS, Animation, Camera, Channel, Keyframe, Light, Material,
+                    ReferenceSettings, Scene, SceneObject, Scoring)
 from .primitives import ParameterError, build_primitive, primitive_triangle_count
 
 try:
@@ -46,7 +47,19 @@ DEGENERATE_HEIGHT_SHARE = 1e-12
 SCENE_NAME_PATTERN = re.compile(r"[a-z0-9_-]+")
 
 _TOP_KEYS = ("name", "description", "tags", "effects", "camera", "lights", "objects",
-             "scoring", "reference")
+             "scoring", "reference", "animation")
+_ANIMATION_KEYS = ("frames", "camera", "lights")
+_CAMERA_KEYFRAME_KEYS = ("frame", "position", "target")
+_LIGHT_KEYFRAME_KEYS = ("light", "frame", "position", "direction")
+#: Which keys a light keyframe may animate, per light type (area lights do not animate).
+_ANIMATED_LIGHT_KEYS = {"directional": ("direction",), "point": ("position",),
+                        "spot": ("position", "direction")}
+#: Frames of an animated scene (scene-format.md 1.1): a sequence needs two frames for a
+#: pair; 1000 frames of a 640 x 480 camera are already 3e8 primary rays of reference.
+MIN_FRAMES, MAX_FRAMES = 2, 1000
+#: Two keyframed directions closer to opposite than this (cosine) have no unique great
+#: circle between them, so slerp would be undefined; 1e-9 is ~4.5e-5 rad from antipodal.
+ANTIPODAL_COSINE = -1.0 + 1e-9
 _CAMERA_KEYS = ("position", "target", "up", "fov_y", "resolution", "near", "far")
 _OBJECT_KEYS = ("name", "mesh", "transform", "material", "casts_shadows")
 _MATERIAL_KEYS = ("albedo", "mirror", "reflectance")
@@ -184,6 +197,8 @@ def parse_scene(data: dict, path, *, allow_outside: bool = False) -> Scene:
         triangles += len(objects[-1].faces)
     objects = tuple(objects)
     _check_unique_names(src, objects)
+    animation = (_animation(src, top["animation"], camera, lights)
+                 if "animation" in top else None)
     return Scene(
         name=name,
         camera=camera,
@@ -196,6 +211,7 @@ def parse_scene(data: dict, path, *, allow_outside: bool = False) -> Scene:
         scoring=_scoring(src, top.get("scoring", {})),
         reference=_reference(src, top.get("reference", {})),
         source_path=resolved,
+        animation=animation,
     )
 
 
@@ -403,6 +419,122 @@ def _resolution(src, key, value) -> tuple[int, int]:
                         f"have at most {limits.MAX_PIXELS} (4096 x 4096), what a run can "
                         "hold in memory")
     return int(value[0]), int(value[1])
+
+
+# --- animation (version 1.1) -----------------------------------------------------------
+
+def _animation(src, value, camera: Camera, lights) -> Animation:
+    """The ``[animation]`` table: frame count, camera and light keyframes, every frame's
+    camera checked as ``[camera]`` is (a view direction, not parallel to ``up``)."""
+    t = _table(src, value, "animation", _ANIMATION_KEYS, required=("frames",))
+    frames = _integer(src, "animation.frames", t["frames"], _Interval(0.0))
+    if not MIN_FRAMES <= frames <= MAX_FRAMES:
+        raise src.error("animation.frames", f"got {frames}; expected an integer in "
+                        f"[{MIN_FRAMES}, {MAX_FRAMES}] (a sequence needs two frames; more "
+                        f"than {MAX_FRAMES} is more reference than a run can trace)")
+    if "camera" not in t and "lights" not in t:
+        raise src.error("animation", "expected [[animation.camera]] or [[animation.lights]] "
+                        "keyframes; an animation without keyframes is a still scene")
+    camera_keys = {"position": [], "target": []}
+    if "camera" in t:
+        seen = {}
+        for key, k in _array_of_tables(src, "animation.camera", t["camera"],
+                                       "camera keyframe", frames):
+            _table(src, k, key, _CAMERA_KEYFRAME_KEYS, required=("frame",))
+            frame = _keyframe_frame(src, key, k, frames, seen, "camera keyframe")
+            if "position" not in k and "target" not in k:
+                raise src.error(key, "expected position or target (or both) in a camera "
+                                "keyframe")
+            for name in ("position", "target"):
+                if name in k:
+                    camera_keys[name].append(Keyframe(frame, _vec3(src, _key(key, name),
+                                                                   k[name])))
+        first = min(seen)
+        if first != 0:
+            raise src.error(f"animation.camera[{seen[first]}].frame", f"the first camera "
+                            f"keyframe is at frame {first}; expected one at frame 0")
+    light_keys = {}
+    if "lights" in t:
+        seen = {}
+        for key, k in _array_of_tables(src, "animation.lights", t["lights"],
+                                       "light keyframe", frames * len(lights)):
+            _table(src, k, key, _LIGHT_KEYFRAME_KEYS, required=("light", "frame"))
+            index = k["light"]
+            if (isinstance(index, bool) or not isinstance(index, int)
+                    or not 0 <= index < len(lights)):
+                raise src.error(_key(key, "light"), f"got {_show(index)}; expected the index "
+                                f"of a light in [[lights]], 0 to {len(lights) - 1}")
+            light = lights[index]
+            frame = _keyframe_frame(src, key, k, frames, seen.setdefault(index, {}),
+                                    f"keyframe of light {index}")
+            allowed = _ANIMATED_LIGHT_KEYS.get(light.type, ())
+            for name in ("position", "direction"):
+                if name in k and name not in allowed:
+                    valid = " or ".join(allowed) or "nothing (area lights do not animate)"
+                    raise src.error(_key(key, name), f"light {index} is a {light.type} light; "
+                                    f"its keyframes animate {valid}")
+            if not any(name in k for name in allowed):
+                raise src.error(key, f"expected {' or '.join(allowed)} for light {index} "
+                                f"(a {light.type} light)")
+            for name in allowed:
+                if name in k:
+                    read = _direction if name == "direction" else _vec3
+                    light_keys.setdefault((index, name), []).append(
+                        (key, Keyframe(frame, read(src, _key(key, name), k[name]))))
+    animation = Animation(
+        frames=frames,
+        camera={name: Channel(tuple(sorted(keys, key=lambda kf: kf.frame)))
+                for name, keys in camera_keys.items() if keys},
+        lights={channel: _light_channel(src, keyed, channel[1] == "direction")
+                for channel, keyed in light_keys.items()},
+    )
+    _check_animated_cameras(src, animation, camera)
+    return animation
+
+
+def _keyframe_frame(src, key, k, frames: int, seen: dict, what: str) -> int:
+    """A keyframe's ``frame``: in ``0..frames-1`` and not already keyed (``seen``: frame ->
+    the index of the keyframe that has it)."""
+    frame_key = _key(key, "frame")
+    frame = k["frame"]
+    if isinstance(frame, bool) or not isinstance(frame, int) or not 0 <= frame < frames:
+        raise src.error(frame_key, f"got {_show(frame)}; expected a frame in 0..{frames - 1} "
+                        f"(animation.frames = {frames})")
+    index = int(key.rsplit("[", 1)[1].rstrip("]"))
+    if frame in seen:
+        parent = key.rsplit("[", 1)[0]
+        raise src.error(frame_key, f"got {frame}, the frame of {parent}[{seen[frame]}] too; "
+                        f"a {what} per frame")
+    seen[frame] = index
+    return frame
+
+
+def _light_channel(src, keyed: list, spherical: bool) -> Channel:
+    """A light's keyframes as a channel; consecutive directions must not be opposite."""
+    keyed = sorted(keyed, key=lambda pair: pair[1].frame)
+    if spherical:
+        for (_, a), (key, b) in zip(keyed, keyed[1:]):
+            if float(np.dot(a.value, b.value)) < ANTIPODAL_COSINE:
+                raise src.error(_key(key, "direction"), f"{b.value.tolist()} is opposite the "
+                                f"direction keyed at frame {a.frame}; slerp between opposite "
+                                "directions is undefined: add a keyframe between them")
+    return Channel(tuple(kf for _, kf in keyed), spherical=spherical)
+
+
+def _check_animated_cameras(src, animation: Animation, camera: Camera) -> None:
+    """Every frame's camera needs a view direction across ``camera.up``."""
+    if not animation.camera:
+        return
+    for frame in range(animation.frames):
+        position = (animation.camera["position"].at(frame) if "position" in animation.camera
+                    else camera.position)
+        target = (animation.camera["target"].at(frame) if "target" in animation.camera
+                  else camera.target)
+        view = target - position
+        if limits.robust_norm(view) < MIN_LENGTH or _parallel(view, camera.up):
+            raise src.error("animation.camera", f"at frame {frame} the camera looks from "
+                            f"{position.tolist()} at {target.tolist()}: no view direction, or "
+                            f"one parallel to camera.up {camera.up.tolist()}; move a keyframe")
 
 
 # --- lights ----------------------------------------------------------------------------

@@ -8,6 +8,7 @@ that scenes far from the origin keep their precision.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -163,6 +164,84 @@ class ReferenceSettings:
     mirror_bounces: int = 1  # mirror rays traced per mirror pixel (planar reflections)
 
 
+def slerp(a: np.ndarray, b: np.ndarray, s: float) -> np.ndarray:
+    """Spherical interpolation between unit vectors ``a`` and ``b`` at ``s`` in [0, 1].
+
+    The result is unit length and moves at a constant angular speed; ``s = 0`` gives ``a``
+    and ``s = 1`` gives ``b`` exactly. ``a`` and ``b`` must not be opposite (the loader
+    refuses such keyframes: the great circle between them is not unique).
+    """
+    if s <= 0.0:
+        return np.array(a, np.float64)
+    if s >= 1.0:
+        return np.array(b, np.float64)
+    cos_angle = float(np.clip(np.dot(a, b), -1.0, 1.0))
+    angle = np.arccos(cos_angle)
+    if angle < SLERP_LINEAR_ANGLE:  # sin(angle) ~ 0: the chord is the arc
+        return unit((1.0 - s) * a + s * b)
+    wa, wb = np.sin((1.0 - s) * angle) / np.sin(angle), np.sin(s * angle) / np.sin(angle)
+    return unit(wa * a + wb * b)
+
+
+#: Below this angle (radians) slerp's weights divide by ~0; normalised lerp is then exact
+#: to float64 rounding (the arc and the chord differ by angle^3 / 24, under 1e-25).
+SLERP_LINEAR_ANGLE = 1e-9
+
+
+@dataclass(frozen=True, eq=False)
+class Keyframe:
+    """One keyframed value of an animation channel: ``value`` at frame ``frame``."""
+
+    frame: int
+    value: np.ndarray  # (3,) float64
+
+
+@dataclass(frozen=True, eq=False)
+class Channel:
+    """Keyframes of one animated vector, sorted by frame (scene-format.md 1.1).
+
+    Between keyframes the value interpolates linearly, or spherically (``spherical``: unit
+    directions); before the first and after the last keyframe it holds.
+    """
+
+    keys: tuple[Keyframe, ...]
+    spherical: bool = False
+
+    def at(self, frame: int) -> np.ndarray:
+        """The value at ``frame``, (3,) float64."""
+        keys = self.keys
+        if frame <= keys[0].frame:
+            return np.array(keys[0].value, np.float64)
+        if frame >= keys[-1].frame:
+            return np.array(keys[-1].value, np.float64)
+        for a, b in zip(keys, keys[1:]):
+            if a.frame <= frame <= b.frame:
+                s = (frame - a.frame) / (b.frame - a.frame)
+                if self.spherical:
+                    return slerp(a.value, b.value, s)
+                return (1.0 - s) * a.value + s * b.value
+        raise AssertionError("unreachable: keyframes are sorted and cover the frame")
+
+
+@dataclass(frozen=True, eq=False)
+class Animation:
+    """The ``[animation]`` table: how many frames, and the animated camera and lights.
+
+    Attributes
+    ----------
+    frames : int
+        Frames in the sequence, 2 to 1000.
+    camera : dict
+        ``"position"`` / ``"target"`` -> :class:`Channel`.
+    lights : dict
+        ``(light index, "position" | "direction")`` -> :class:`Channel`.
+    """
+
+    frames: int
+    camera: dict
+    lights: dict
+
+
 @dataclass(frozen=True, eq=False)
 class TriangleSoup:
     """All triangles of a scene, camera-relative, in one array.
@@ -195,6 +274,29 @@ class Scene:
     scoring: Scoring = field(default_factory=Scoring)
     reference: ReferenceSettings = field(default_factory=ReferenceSettings)
     source_path: Path | None = None
+    animation: Animation | None = None
+
+    @property
+    def frame_count(self) -> int:
+        """Frames of the sequence: 1 for a still scene."""
+        return self.animation.frames if self.animation is not None else 1
+
+    def frame(self, k: int) -> "Scene":
+        """Frame ``k`` of an animated scene: the v1 scene with the interpolated camera and
+        lights (``animation`` None). A still scene is its own only frame."""
+        if self.animation is None:
+            if k != 0:
+                raise IndexError(f"scene {self.name} is still: frame {k} of 1")
+            return self
+        if not 0 <= k < self.animation.frames:
+            raise IndexError(f"scene {self.name}: frame {k} of {self.animation.frames}")
+        anim, cam = self.animation, self.camera
+        camera = dataclasses.replace(
+            cam, **{name: channel.at(k) for name, channel in anim.camera.items()})
+        lights = list(self.lights)
+        for (index, name), channel in anim.lights.items():
+            lights[index] = dataclasses.replace(lights[index], **{name: channel.at(k)})
+        return dataclasses.replace(self, camera=camera, lights=tuple(lights), animation=None)
 
     def bounds(self) -> np.ndarray:
         """World-space axis-aligned bounds of all geometry, (2, 3) float64."""
