@@ -159,6 +159,31 @@ _HARD_SHADOW_METRICS = (
     _counted("aliasing_pixels", _HS, "aliasing pixels (behind `aliasing_rate`)"),
 )
 
+# Cascades and temporal stability (metrics.md 1.1): cases of csm and of animated scenes.
+_CASCADE_AND_TEMPORAL_METRICS = (
+    Metric("cascade_seam_error_rate", _HS, LOWER, _SHARE, True, _RATE,
+           "error rate over scored pixels within 2 px of a change of cascade index (csm)"),
+    _counted("cascade_seam_pixels", _HS, "scored pixels within 2 px of a cascade seam"),
+    Metric("cascade_error_rate", _HS, LOWER, _SHARE, True, _RATE,
+           "a list, one per cascade: the error rate of the scored pixels it covers (the gate "
+           "notes lists, it does not compare them)"),
+    Metric("flicker_rate", _HS, LOWER, _SHARE, True, _RATE,
+           "animated: share of paired pixels of consecutive frames whose technique "
+           "classification changes while the reference's does not", column="flick"),
+    Metric("shimmer_rate", _HS, LOWER, _SHARE, True, _RATE,
+           "animated: the same over pairs within `w` of a reference shadow boundary in "
+           "either frame (crawling edges)", column="shim"),
+    Metric("temporal_miss_rate", _HS, LOWER, _SHARE, True, _RATE,
+           "animated: share of pairs where the reference changes and the technique does "
+           "not"),
+    _counted("temporal_pairs", _HS, "animated: pixel pairs of consecutive frames scored in "
+             "both"),
+    _counted("boundary_pairs", _HS, "animated: pairs within `w` of a reference boundary"),
+    _counted("flicker_pairs", _HS, "animated: pairs that flicker (behind `flicker_rate`)"),
+    _counted("shimmer_pairs", _HS, "animated: boundary pairs that flicker"),
+    _counted("temporal_miss_pairs", _HS, "animated: pairs behind `temporal_miss_rate`"),
+)
+
 _SS = (SOFT,)
 _SOFT_SHADOW_METRICS = (
     _counted("penumbra_pixels", _SS, "pixels of `S` with `0 < V < 1`"),
@@ -205,7 +230,8 @@ def _reflected(metric: Metric) -> Metric:
 
 #: Every metric, by name, in the order of docs/metrics.md.
 METRICS: dict[str, Metric] = {m.name: m for m in (
-    *_HARD_SHADOW_METRICS, *_SOFT_SHADOW_METRICS, *_REFLECTION_METRICS,
+    *_HARD_SHADOW_METRICS, *_CASCADE_AND_TEMPORAL_METRICS, *_SOFT_SHADOW_METRICS,
+    *_REFLECTION_METRICS,
     *(_reflected(m) for m in _HARD_SHADOW_METRICS))}
 
 #: The effects, in the order of the summary tables.

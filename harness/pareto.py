@@ -156,7 +156,7 @@ def cheapest_meeting(points, max_error: float) -> Point | None:
 
 def _point(case: dict, metric: str, varying) -> Point | None:
     value = case.get("metrics", {}).get(metric)
-    if value is None:
+    if value is None or isinstance(value, list):  # a list (per cascade) has no one error
         return None
     timing = case["timing"]
     median = float(timing["technique_gpu_ms"])

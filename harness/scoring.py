@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import metrics, reflection, soft
+from . import cascades, metrics, reflection, soft
 
 
 def score_hard(scene, frame, light: int, result) -> tuple[dict, np.ndarray]:
@@ -43,6 +43,10 @@ def score_hard(scene, frame, light: int, result) -> tuple[dict, np.ndarray]:
 def score_hard_case(scene, frame, light: int, result) -> tuple[dict, np.ndarray]:
     """Runner scorer of ``hard_shadows``: :func:`score_hard` with the error classes coloured."""
     values, classes = score_hard(scene, frame, light, result)
+    cascade_index = getattr(result, "cascade_index", None)
+    if cascade_index is not None:  # a technique with cascades (csm): metrics.md 1.1
+        values.update(cascades.cascade_metrics(classes, cascade_index,
+                                               result.diagnostics["cascades"]))
     return values, metrics.error_class_image(classes)
 
 

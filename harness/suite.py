@@ -45,10 +45,11 @@ def expand_sweep(name: str, params: dict) -> list[TechniqueConfig]:
 
 
 def default_techniques(scene) -> list[TechniqueConfig]:
-    """Every registered technique that implements one of the scene's effects, with defaults."""
+    """Every registered technique that implements one of the scene's effects, with defaults
+    (those not marked out of the default suite: ``Technique.default_suite``)."""
     return [TechniqueConfig(name, cls.resolve_params({}))
             for name, cls in registry.techniques().items()
-            if set(cls.effects) & set(scene.effects)]
+            if set(cls.effects) & set(scene.effects) and cls.default_suite]
 
 
 def builtin_suite_names() -> list[str]:

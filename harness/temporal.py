@@ -29,8 +29,10 @@ from scipy import ndimage
 
 from shadowproof.scenes.model import Camera
 
-#: Names of the temporal metrics (catalogue entries in harness/catalogue.py).
-TEMPORAL_METRIC_NAMES = ("flicker_rate", "shimmer_rate", "temporal_miss_rate")
+#: Every key :func:`temporal_metrics` returns (catalogue entries in harness/catalogue.py).
+TEMPORAL_METRIC_NAMES = ("flicker_rate", "shimmer_rate", "temporal_miss_rate",
+                         "temporal_pairs", "boundary_pairs", "flicker_pairs", "shimmer_pairs",
+                         "temporal_miss_pairs")
 #: Summaries of a per-frame metric sequence, suffixed to its name in ``sequence``.
 SEQUENCE_SUMMARIES = ("mean", "max")
 #: Binarisation threshold of visibilities (metrics.md: ``R`` binarised at 0.5).

@@ -87,16 +87,31 @@ class LightDepthMap:
     depth_format : ``"depth24"`` or ``"depth32f"``
     cull : ``"none"``, ``"front"`` or ``"back"``
         Faces left out of the map.
+    fit : ``"scene"`` or ``"view"``
+        Cover the scene's bounds, or (directional lights) the camera's view frustum.
+    stabilize : bool
+        With ``fit="view"``: bounding-sphere fit, origin snapped to whole texels.
     """
 
     def __init__(self, gpu_scene, light, technique: str, resolution: int,
-                 depth_format: str = "depth24", cull: str = "none"):
+                 depth_format: str = "depth24", cull: str = "none", fit: str = "scene",
+                 stabilize: bool = False):
         self.gpu_scene, self.ctx = gpu_scene, gpu_scene.ctx
         self.resolution, self.cull = resolution, cull
         self.light = point_proxy(light)
-        self.projection = proj = light_space.fit(
-            self.light, gpu_scene.soup.caster_triangles, gpu_scene.bounds,
-            gpu_scene.soup.origin, resolution)
+        if fit == "view":
+            if self.light.type != "directional":
+                raise TechniqueError(f"technique {technique}: parameter fit: 'view' needs a "
+                                     f"directional light, not a {light.type} light")
+            camera, bounds = gpu_scene.scene.camera, gpu_scene.bounds
+            corners = light_space.frustum_slice_corners(
+                camera, *light_space.view_depth_range(camera, bounds))
+            self.projection = proj = light_space.fit_view(
+                self.light, corners, bounds, gpu_scene.soup.origin, resolution, stabilize)
+        else:
+            self.projection = proj = light_space.fit(
+                self.light, gpu_scene.soup.caster_triangles, gpu_scene.bounds,
+                gpu_scene.soup.origin, resolution)
         self.size = proj.atlas_size(resolution)
         limit = gl_raw.max_texture_size()
         if max(self.size) > limit:

@@ -168,3 +168,119 @@ def fit(light: Light, casters: np.ndarray, bounds: np.ndarray, origin: np.ndarra
                                near=near, far=far, perspective=True,
                                texel_world=2.0 / resolution, tiles=CUBE_TILES)
     raise ValueError(f"shadow maps need a directional, spot or point light, not {light.type}")
+
+
+# --- view-fitted maps and cascades (directional lights) ---------------------------------
+
+#: Split schemes of cascaded shadow maps.
+SPLIT_SCHEMES = ("uniform", "log", "practical")
+#: A stabilised cascade's bounding-sphere radius is rounded up to a multiple of this share
+#: of itself, so rounding noise in the slice's corners never changes the texel size.
+STABLE_RADIUS_QUANTUM = 1e-6
+
+
+def cascade_splits(near: float, far: float, count: int, scheme: str,
+                   lam: float = 0.5) -> np.ndarray:
+    """View depths bounding ``count`` cascades between ``near`` and ``far``.
+
+    ``uniform``: ``near + (far - near) i / n``; ``log``: ``near (far / near)^(i / n)``;
+    ``practical`` (Zhang et al. 2006, parallel-split shadow maps): ``lam * log + (1 - lam)
+    * uniform``.
+
+    Returns
+    -------
+    (count + 1,) float64
+        ``splits[0] = near``, ``splits[-1] = far``, increasing.
+    """
+    i = np.arange(count + 1) / count
+    uniform = near + (far - near) * i
+    logarithmic = near * (far / near) ** i
+    if scheme == "uniform":
+        splits = uniform
+    elif scheme == "log":
+        splits = logarithmic
+    elif scheme == "practical":
+        splits = lam * logarithmic + (1.0 - lam) * uniform
+    else:
+        raise ValueError(f"split scheme {scheme!r} is not one of {', '.join(SPLIT_SCHEMES)}")
+    splits[0], splits[-1] = near, far
+    return splits
+
+
+def view_depth_range(camera, bounds: np.ndarray) -> tuple[float, float]:
+    """The part of the camera's ``[near, far]`` that the scene's bounds can occupy.
+
+    Parameters
+    ----------
+    bounds : (2, 3) float64
+        Camera-relative bounds of all geometry.
+    """
+    f, _, _ = camera.basis()
+    depths = _corners(bounds) @ f
+    near = max(camera.near, min(depths.min(), camera.far))
+    far = min(camera.far, depths.max())
+    if not far > near:
+        far = near * 2.0
+    return float(near), float(far)
+
+
+def frustum_slice_corners(camera, near: float, far: float) -> np.ndarray:
+    """The eight camera-relative corners of the view frustum between two view depths, (8, 3)."""
+    f, r, u = camera.basis()
+    t = np.tan(np.radians(camera.fov_y) / 2.0)
+    corners = []
+    for depth in (near, far):
+        for sx in (-1.0, 1.0):
+            for sy in (-1.0, 1.0):
+                corners.append(depth * (f + sx * t * camera.aspect * r + sy * t * u))
+    return np.array(corners)
+
+
+def fit_view(light: Light, corners: np.ndarray, bounds: np.ndarray, origin: np.ndarray,
+             resolution: int, stabilize: bool) -> LightProjection:
+    """An orthographic map of a directional light covering ``corners`` (a view-frustum
+    slice), deep enough along the light to hold every caster of the scene.
+
+    Parameters
+    ----------
+    corners : (N, 3) float64
+        Camera-relative points the map must cover (the slice's corners).
+    bounds : (2, 3) float64
+        Camera-relative bounds of all geometry (the depth range along the light).
+    origin : (3,) float64
+        World position of the camera: stabilised maps snap in world-anchored light space.
+    stabilize : bool
+        Fit a bounding sphere (a square of the same size whatever the camera's
+        orientation) and snap the map's centre to whole texels of a grid fixed in the
+        world, so a moving camera does not move texel edges.
+    """
+    if light.type != "directional":
+        raise ValueError(f"view-fitted maps need a directional light, not {light.type}")
+    d = np.asarray(light.direction, np.float64)
+    rotation = look_at(np.zeros(3), d, (0.0, 0.0, 1.0))[:3, :3]  # rows: right, up, -d
+    if stabilize:
+        centre = corners.mean(axis=0)
+        radius = np.linalg.norm(corners - centre, axis=1).max()
+        quantum = STABLE_RADIUS_QUANTUM * radius
+        half = np.ceil(radius / quantum) * quantum
+        texel = 2.0 * half / resolution
+        world_xy = rotation[:2] @ (centre + origin)  # light-space x, y anchored in the world
+        snapped = np.round(world_xy / texel) * texel
+        centre_xy = snapped - rotation[:2] @ origin
+    else:
+        xy = corners @ rotation[:2].T
+        lo, hi = xy.min(axis=0), xy.max(axis=0)
+        centre_xy = 0.5 * (lo + hi)
+        half = 0.5 * (hi - lo).max() * (1.0 + ORTHO_MARGIN)
+        texel = 2.0 * half / resolution
+    # Depth along the light: every scene point, so casters outside the slice still cast.
+    scene_depth = _corners(bounds) @ rotation[2]
+    depth_pad = max(ORTHO_MARGIN * (scene_depth.max() - scene_depth.min()), ORTHO_MARGIN * half)
+    view = np.eye(4)
+    view[:3, :3] = rotation
+    view[:2, 3] = -centre_xy
+    near, far = -scene_depth.max() - depth_pad, -scene_depth.min() + depth_pad
+    view[2, 3] = 0.0
+    return LightProjection(views=view[None], projection=orthographic(half, near, far),
+                           near=near, far=far, perspective=False, texel_world=texel,
+                           tiles=((0, 0),))

@@ -38,7 +38,8 @@ def prepare_shadow_map(gpu_scene, light_index: int, params: dict, camera_prog,
     """
     light = gpu_scene.scene.lights[light_index]
     depth_map = LightDepthMap(gpu_scene, light, technique, params["resolution"],
-                              params["depth_format"], params["cull"])
+                              params["depth_format"], params["cull"],
+                              params.get("fit", "scene"), params.get("stabilize", False))
     prog = camera_prog
     prog["view_proj"].write(gl_matrix(gpu_scene.camera_view_proj(params["camera_depth"])))
     set_light_uniforms(prog, gpu_scene, depth_map.light)
@@ -75,6 +76,10 @@ class ShadowMap(Technique):
               choices=("none", "front", "back")),
         Param("camera_depth", str, "depth24", "camera pass depth buffer: 24-bit, or float32 "
               "reversed-Z for huge near/far ratios", choices=("depth24", "reversed_z")),
+        Param("fit", str, "scene", "directional lights: the map covers the scene (stable "
+              "under camera motion) or the camera's view frustum", choices=("scene", "view")),
+        Param("stabilize", bool, False, "fit=view: bounding-sphere fit, origin snapped to "
+              "whole texels (camera motion does not move texel edges)"),
     )
 
     def render(self, ctx, gpu_scene, light_index: int, params: dict,

@@ -98,6 +98,9 @@ class TechniqueResult:
         Planar reflections: the triangle (-1: none), its visibility of the light and the
         texel footprint that the technique shows *in the mirror* at each pixel whose visible
         surface is a mirror; None for techniques that draw no reflections.
+    cascade_index : (H, W) int8 or None
+        Techniques with several maps over the view (``csm``): the cascade each pixel read,
+        -1 where nothing was drawn; None for others.
     """
 
     visibility: np.ndarray
@@ -108,6 +111,7 @@ class TechniqueResult:
     reflected_primitive_id: np.ndarray | None = None
     reflected_visibility: np.ndarray | None = None
     reflected_texel_footprint_px: np.ndarray | None = None
+    cascade_index: np.ndarray | None = None
 
 
 class Technique:
@@ -117,6 +121,9 @@ class Technique:
     effects: tuple[str, ...] = ()
     params: tuple[Param, ...] = ()
     summary: str = ""
+    #: Whether a run without ``-t`` (a suite naming no techniques) includes it; ``csm``,
+    #: for directional lights only, is opted into by name.
+    default_suite: bool = True
 
     @classmethod
     def resolve_params(cls, given: dict) -> dict:

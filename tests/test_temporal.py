@@ -135,3 +135,12 @@ def test_sequence_summary_is_mean_and_max_skipping_nulls():
     assert summary["iou"] == {"mean": None, "max": None}
     assert summary["cascade_error_rate"]["mean"] == pytest.approx([0.1, 0.3])
     assert summary["cascade_error_rate"]["max"] == pytest.approx([0.2, 0.4])
+
+
+def test_the_returned_keys_are_the_catalogued_names():
+    from shadowproof.harness import catalogue
+    from shadowproof.harness.temporal import TEMPORAL_METRIC_NAMES
+
+    values, _ = temporal_metrics([frame(camera()), frame(camera())])
+    assert tuple(values) == TEMPORAL_METRIC_NAMES
+    assert all(catalogue.get(name) is not None for name in values)

@@ -1,0 +1,212 @@
+"""The ``csm`` technique: cascaded shadow maps for directional lights.
+
+The camera's view depth range (the part of ``[near, far]`` the scene occupies) is split
+into ``cascades`` intervals (``split``: ``uniform``, ``log`` or ``practical`` with
+``lambda``, Zhang et al.'s parallel-split blend). Each cascade gets its own orthographic
+depth map of ``resolution`` texels a side, tile ``c`` of one atlas:
+
+- ``fit = cascade``: the map covers its interval's frustum slice; ``fit = scene``: the
+  slice from the camera's near plane to the interval's end (Microsoft's "fit to scene":
+  cascades overlap, texels are larger, but they change less as the camera turns);
+- ``stabilize``: a bounding-sphere fit (the map's size does not change as the camera
+  turns) with the map's origin snapped to whole texels of a grid fixed in the world (a
+  moving camera does not move texel edges);
+- ``selection = interval`` picks a pixel's cascade by its view depth; ``map`` picks the
+  first cascade whose map holds it;
+- ``blend``: over the last ``blend`` share of each interval, the visibility fades into
+  the next cascade's (0: hard seams).
+
+Biases, PCF and depth formats are those of ``shadow_map``, applied per cascade with that
+cascade's texel size (so a constant ``depth_bias`` is the same number of scene units in
+every cascade, and slope bias and normal offset scale with each cascade's texels).
+
+The result records each cascade's split depths and texel size in world units; the
+cascade-index image (which cascade each pixel read) is rendered by a second camera pass
+and returned as ``cascade_index``.
+"""
+
+from __future__ import annotations
+
+import moderngl
+import numpy as np
+
+from . import gl_raw, light_space
+from .gpu_scene import gl_matrix, samples_query
+from .light_depth import (MAX_FLOAT32, MAX_MAP_RESOLUTION, MAX_PCF_WIDTH, MAX_TEXELS,
+                          time_passes)
+from .technique import Param, Technique, TechniqueError, TechniqueResult
+
+#: Most cascades: the shader's uniform arrays hold eight (engines ship 2 to 4, rarely 8).
+MAX_CASCADES = 8
+
+
+class _CascadeAtlas:
+    """A depth texture of ``count x 1`` cascade tiles and its framebuffer."""
+
+    def __init__(self, ctx, size, depth_format):
+        self.texture = ctx.depth_texture(size)
+        if depth_format == "depth32f":
+            gl_raw.respecify_depth32f(self.texture)
+        self.texture.compare_func = ""  # raw depths: the shader compares them itself
+        self.texture.filter = (moderngl.NEAREST, moderngl.NEAREST)
+        self.fbo = ctx.framebuffer(depth_attachment=self.texture)
+
+    def release(self):
+        self.fbo.release()
+        self.texture.release()
+
+
+def fit_cascades(camera, light, bounds, origin, params: dict):
+    """Split depths and light projections of every cascade.
+
+    Returns
+    -------
+    splits : (n + 1,) float64
+        View depths bounding the cascades' intervals.
+    projections : list of LightProjection
+        One per cascade.
+    """
+    near, far = light_space.view_depth_range(camera, bounds)
+    splits = light_space.cascade_splits(near, far, params["cascades"], params["split"],
+                                        params["lambda"])
+    projections = []
+    for c in range(params["cascades"]):
+        start = splits[0] if params["fit"] == "scene" else splits[c]
+        corners = light_space.frustum_slice_corners(camera, start, splits[c + 1])
+        projections.append(light_space.fit_view(light, corners, bounds, origin,
+                                                params["resolution"], params["stabilize"]))
+    return splits, projections
+
+
+class CascadedShadowMap(Technique):
+    name = "csm"
+    effects = ("hard_shadows",)
+    default_suite = False  # directional lights only: named with -t csm or by a suite
+    summary = ("Cascaded shadow maps for directional lights: the view split into 1-8 "
+               "cascades, each with its own orthographic map (optionally stabilised)")
+    params = (
+        Param("cascades", int, 4, "number of cascades", minimum=1, maximum=MAX_CASCADES),
+        Param("resolution", int, 1024, "texels per side of each cascade's map", minimum=16,
+              maximum=MAX_MAP_RESOLUTION),
+        Param("split", str, "practical", "split scheme of the view depth range",
+              choices=light_space.SPLIT_SCHEMES),
+        Param("lambda", float, 0.75, "practical split: weight of the log scheme",
+              minimum=0.0, maximum=1.0),
+        Param("fit", str, "cascade", "each map covers its interval's slice (cascade) or "
+              "everything from the near plane to the interval's end (scene)",
+              choices=("cascade", "scene")),
+        Param("stabilize", bool, False, "bounding-sphere fit and origin snapped to whole "
+              "texels: camera motion does not move texel edges"),
+        Param("selection", str, "interval", "how a pixel picks its cascade",
+              choices=("interval", "map")),
+        Param("blend", float, 0.0, "blend band, share of each cascade's interval faded "
+              "into the next (0 = hard seams)", minimum=0.0, maximum=1.0),
+        Param("depth_bias", float, 0.0, "constant bias, scene units", minimum=0.0,
+              maximum=MAX_FLOAT32),
+        Param("slope_bias", float, 1.5, "scale of the receiver's depth slope across a "
+              "texel of its cascade", minimum=0.0, maximum=MAX_TEXELS),
+        Param("normal_offset", float, 0.5, "lookup offset along the normal, texels of the "
+              "cascade", minimum=0.0, maximum=MAX_TEXELS),
+        Param("pcf", int, 1, "odd PCF kernel width in texels; 1 = none", minimum=1, odd=True,
+              maximum=MAX_PCF_WIDTH),
+        Param("pcf_receiver_plane", bool, True, "PCF taps compare at the receiver's plane"),
+        Param("depth_format", str, "depth24", "depth format of the cascade maps",
+              choices=("depth24", "depth32f")),
+    )
+
+    def render(self, ctx, gpu_scene, light_index: int, params: dict,
+               repetitions: int) -> TechniqueResult:
+        scene = gpu_scene.scene
+        light = scene.lights[light_index]
+        if light.type != "directional":
+            raise TechniqueError(f"technique csm: light {light_index} is a {light.type} "
+                                 "light; cascaded shadow maps need a directional light")
+        res, count = params["resolution"], params["cascades"]
+        size = (count * res, res)
+        if size[0] > gl_raw.max_texture_size():
+            raise TechniqueError(f"technique csm: parameter resolution: {count} cascades of "
+                                 f"{res} texels need a {size[0]}x{size[1]} texture; this GL "
+                                 f"allows at most {gl_raw.max_texture_size()} texels a side")
+        splits, projections = fit_cascades(scene.camera, light, gpu_scene.bounds,
+                                           gpu_scene.soup.origin, params)
+        atlas = gpu_scene.target(("csm_atlas", size, params["depth_format"]),
+                                 lambda: _CascadeAtlas(ctx, size, params["depth_format"]))
+        depth_prog = gpu_scene.program("depth_only")
+        caster_vao = gpu_scene.vao(depth_prog, casters_only=True)
+        view_projs = [p.projection @ p.views[0] for p in projections]
+
+        def shadow_pass():
+            atlas.fbo.use()
+            atlas.fbo.clear(depth=1.0)
+            ctx.enable(moderngl.DEPTH_TEST)
+            ctx.disable(moderngl.CULL_FACE)
+            for c, vp in enumerate(view_projs):
+                atlas.fbo.viewport = (c * res, 0, res, res)
+                depth_prog["light_view_proj"].write(gl_matrix(vp))
+                caster_vao.render(moderngl.TRIANGLES, vertices=gpu_scene.caster_vertex_count)
+
+        target = gpu_scene.camera_target()
+        programs = [gpu_scene.program("csm"), gpu_scene.program("csm", {"CASCADE_INDEX": 1})]
+        for prog in programs:
+            self._set_uniforms(prog, gpu_scene, light, params, splits, projections)
+
+        def camera_pass(prog=programs[0]):
+            atlas.texture.use(location=0)
+            target.draw(gpu_scene.vao(prog))
+
+        total = time_passes(ctx, shadow_pass, camera_pass, repetitions)
+        query = samples_query(ctx)
+        with query:
+            shadow_pass()
+        fill = int(query.samples)
+        primitive, visibility, footprint = target.read()
+        camera_pass(programs[1])
+        _, cascade_index, _ = target.read()
+        cascade_index = np.where(primitive >= 0, cascade_index, -1).astype(np.int8)
+        diagnostics = {
+            "light_space": "cascades", "map_size": list(size), "cascades": count,
+            "cascade_splits": [float(s) for s in splits],
+            "cascade_texel_world": [float(p.texel_world) for p in projections],
+            "fill_fragments_per_frame": fill,
+        }
+        return TechniqueResult(visibility=visibility, primitive_id=primitive,
+                               texel_footprint_px=footprint, timing=total,
+                               diagnostics=diagnostics, cascade_index=cascade_index)
+
+    @staticmethod
+    def _set_uniforms(prog, gpu_scene, light, params, splits, projections) -> None:
+        count = len(projections)
+        pad = MAX_CASCADES - count
+
+        def floats(values):
+            return np.array(list(values) + [0.0] * pad, np.float32).tobytes()
+
+        arrays = {
+            "view_proj": gl_matrix(gpu_scene.view_proj),
+            "light_view": b"".join(gl_matrix(m) for m in
+                                   [p.views[0] for p in projections] + [np.eye(4)] * pad),
+            "light_proj": b"".join(gl_matrix(m) for m in
+                                   [p.projection for p in projections] + [np.eye(4)] * pad),
+            "light_near": floats(p.near for p in projections),
+            "light_far": floats(p.far for p in projections),
+            "texel_world": floats(p.texel_world for p in projections),
+            "split_near": floats(splits[:-1]),
+            "split_far": floats(splits[1:]),
+        }
+        scalars = {
+            "light_vector": tuple(-np.asarray(light.direction, np.float64)),
+            "camera_forward": tuple(gpu_scene.scene.camera.basis()[0]),
+            "cascade_count": count, "resolution": params["resolution"],
+            "select_by_map": params["selection"] == "map", "shadow_map": 0,
+        }
+        # The cascade-index variant compiles out the uniforms only visibility reads.
+        for name, data in arrays.items():
+            if name in prog:
+                prog[name].write(data)
+        for name, value in scalars.items():
+            if name in prog:
+                prog[name].value = value
+        for name in ("blend", "depth_bias", "slope_bias", "normal_offset", "pcf",
+                     "pcf_receiver_plane"):
+            if name in prog:
+                prog[name].value = params[name]
