@@ -182,6 +182,12 @@ _CASCADE_AND_TEMPORAL_METRICS = (
     _counted("flicker_pairs", _HS, "animated: pairs that flicker (behind `flicker_rate`)"),
     _counted("shimmer_pairs", _HS, "animated: boundary pairs that flicker"),
     _counted("temporal_miss_pairs", _HS, "animated: pairs behind `temporal_miss_rate`"),
+    Metric("near_aliasing_rate", _HS, LOWER, _SHARE, True, _RATE,
+           "animated: `aliasing_rate` over the near half of the view (scored pixels at or "
+           "below the frame's median view depth), mean over the frames"),
+    Metric("near_boundary_mean_px", _HS, LOWER, _PIXELS, False, DefaultTolerance(0.25, 0.10),
+           "animated: `boundary_mean_px` over the near half of the view, mean over the "
+           "frames"),
 )
 
 _SS = (SOFT,)

@@ -27,7 +27,7 @@ from shadowproof.scenes.transform import transformed
 from shadowproof.reference import Reference, ReferenceCache, make_pool
 from shadowproof.reference.embree import require_embree
 
-from . import images
+from . import animation, images
 from .results import (DEFAULT_REPETITIONS, case_artifacts, case_record, results_document,
                       scene_summary, write_case_images, write_results)
 from .results import environment as results_environment
@@ -202,10 +202,13 @@ def run(plan: Plan, out_dir: Path, *, jobs: int = 1, cache_dir: Path | None = No
             progress("scenes", len(loaded))
             for target, scene in loaded.items():
                 progress("reference", scene.name)
-                frame = reference.frame(scene)
-                require_scored_pixels(scene, frame.hit,
-                                      [lv and lv.receives for lv in frame.lights])
-                status = frame.cache["status"]
+                if scene.animation is not None:  # every frame's reference: harness.animation
+                    status = animation.trace_references(reference, scene, offset, scale)
+                else:
+                    frame = reference.frame(scene)
+                    require_scored_pixels(scene, frame.hit,
+                                          [lv and lv.receives for lv in frame.lights])
+                    status = frame.cache["status"]
                 statuses[scene.name] = status if use_cache else "off"
         finally:
             if pool is not None:
@@ -216,14 +219,19 @@ def run(plan: Plan, out_dir: Path, *, jobs: int = 1, cache_dir: Path | None = No
                                      reference_stderr=reference_stderr) for t in tasks]
         progress("plan", len(tasks))
         cases = []
+        animated = {t for t, scene in loaded.items() if scene.animation is not None}
+
+        def case_runner(task):  # an animated scene's cases run every frame
+            return animation.run_case if task.scene_target in animated else run_case
+
         executor = _make_executor(jobs)
         try:
             if isinstance(executor, InlineExecutor):
                 # One case at a time, so each reports as it finishes and a failure stops
                 # the run at once.
-                futures = (executor.submit(run_case, task) for task in tasks)
+                futures = (executor.submit(case_runner(task), task) for task in tasks)
             else:
-                futures = [executor.submit(run_case, task) for task in tasks]
+                futures = [executor.submit(case_runner(task), task) for task in tasks]
             for future in futures:
                 record = future.result()
                 record["diagnostics"]["reference_cache"] = statuses[record["scene"]]

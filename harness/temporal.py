@@ -154,6 +154,55 @@ def _rate(numerator: int, denominator: int) -> float | None:
     return numerator / denominator if denominator else None
 
 
+class TemporalAccumulator:
+    """The temporal metrics of a sequence, one frame at a time (only the previous frame is
+    kept, so a long sequence needs the memory of two frames)."""
+
+    def __init__(self):
+        self._previous = None
+        self._previous_near = None
+        self.flicker_count = None
+        self.pairs = self.boundary_pairs = self.flickers = self.shimmers = self.misses = 0
+
+    def add(self, current: TemporalFrame) -> None:
+        """Pair ``current`` with the frame added before it and count what changed."""
+        near = current.near_boundary
+        if self.flicker_count is None:
+            self.flicker_count = np.zeros(current.scored.shape, np.int32)
+        previous = self._previous
+        if previous is not None:
+            index = pair_pixels(previous, current)
+            flat = np.where(index >= 0, index, 0)
+            both = (index >= 0) & current.scored & previous.scored.reshape(-1)[flat]
+            reference_changes = (current.reference_lit
+                                 != previous.reference_lit.reshape(-1)[flat])
+            technique_changes = (current.technique_lit
+                                 != previous.technique_lit.reshape(-1)[flat])
+            flicker = both & technique_changes & ~reference_changes
+            boundary = both & (near | self._previous_near.reshape(-1)[flat])
+            self.pairs += int(both.sum())
+            self.boundary_pairs += int(boundary.sum())
+            self.flickers += int(flicker.sum())
+            self.shimmers += int((flicker & boundary).sum())
+            self.misses += int((both & reference_changes & ~technique_changes).sum())
+            self.flicker_count += flicker
+        self._previous, self._previous_near = current, near
+
+    def result(self) -> tuple[dict, np.ndarray]:
+        """``(metrics, flicker_count)``, as :func:`temporal_metrics` returns them."""
+        values = {
+            "flicker_rate": _rate(self.flickers, self.pairs),
+            "shimmer_rate": _rate(self.shimmers, self.boundary_pairs),
+            "temporal_miss_rate": _rate(self.misses, self.pairs),
+            "temporal_pairs": self.pairs,
+            "boundary_pairs": self.boundary_pairs,
+            "flicker_pairs": self.flickers,
+            "shimmer_pairs": self.shimmers,
+            "temporal_miss_pairs": self.misses,
+        }
+        return values, self.flicker_count
+
+
 def temporal_metrics(frames: list[TemporalFrame]) -> tuple[dict, np.ndarray]:
     """The temporal metrics of a sequence, and how often each pixel flickered.
 
@@ -173,36 +222,10 @@ def temporal_metrics(frames: list[TemporalFrame]) -> tuple[dict, np.ndarray]:
         Per pixel of the *later* frame of each pair, how many of its pairs flickered
         (a flicker-heat image, accumulated in screen space).
     """
-    shape = frames[0].scored.shape
-    flicker_count = np.zeros(shape, np.int32)
-    pairs = boundary_pairs = flickers = shimmers = misses = 0
-    near = [f.near_boundary for f in frames]
-    for t in range(len(frames) - 1):
-        previous, current = frames[t], frames[t + 1]
-        index = pair_pixels(previous, current)
-        flat = np.where(index >= 0, index, 0)
-        both = (index >= 0) & current.scored & previous.scored.reshape(-1)[flat]
-        reference_changes = current.reference_lit != previous.reference_lit.reshape(-1)[flat]
-        technique_changes = current.technique_lit != previous.technique_lit.reshape(-1)[flat]
-        flicker = both & technique_changes & ~reference_changes
-        boundary = both & (near[t + 1] | near[t].reshape(-1)[flat])
-        pairs += int(both.sum())
-        boundary_pairs += int(boundary.sum())
-        flickers += int(flicker.sum())
-        shimmers += int((flicker & boundary).sum())
-        misses += int((both & reference_changes & ~technique_changes).sum())
-        flicker_count += flicker
-    values = {
-        "flicker_rate": _rate(flickers, pairs),
-        "shimmer_rate": _rate(shimmers, boundary_pairs),
-        "temporal_miss_rate": _rate(misses, pairs),
-        "temporal_pairs": pairs,
-        "boundary_pairs": boundary_pairs,
-        "flicker_pairs": flickers,
-        "shimmer_pairs": shimmers,
-        "temporal_miss_pairs": misses,
-    }
-    return values, flicker_count
+    accumulator = TemporalAccumulator()
+    for frame in frames:
+        accumulator.add(frame)
+    return accumulator.result()
 
 
 def summarise_sequence(per_frame: list[dict]) -> tuple[dict, dict]:

@@ -9,7 +9,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from shadowproof.harness import catalogue, gate, pareto, progress, scoring, temporal
+from shadowproof.harness import animation, catalogue, gate, pareto, progress, scoring, temporal
 from shadowproof.reports import html
 
 DOCS_METRICS = Path(__file__).resolve().parents[1] / "docs" / "metrics.md"
@@ -73,7 +73,7 @@ def test_every_entry_is_returned_by_a_scorer():
     scene, frame, light, result = _case("hard_shadows")
     result.cascade_index, result.diagnostics = np.zeros((H, W), np.int8), {"cascades": 1}
     returned |= set(scoring.SCORERS["hard_shadows"](scene, frame, light, result)[0])
-    returned |= set(temporal.TEMPORAL_METRIC_NAMES)
+    returned |= set(temporal.TEMPORAL_METRIC_NAMES) | set(animation.NEAR_METRIC_NAMES)
     assert sorted(set(catalogue.METRICS) - returned) == []
 
 
