@@ -1,0 +1,145 @@
+"""`shadowproof run` on animated scenes: every frame scored, the sequence recorded, the
+references cached per frame, and the temporal metrics end to end."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from shadowproof.harness import cli
+from shadowproof.harness.results import read_results
+from shadowproof.scenes import load_builtin
+
+from scene_texts import write
+
+SCENE = """\
+name = "tiny_anim"
+[camera]
+position = [4.0, -5.0, 3.0]
+target = [0.0, 0.0, 0.4]
+up = [0.0, 0.0, 1.0]
+resolution = [48, 36]
+near = 0.5
+far = 100.0
+
+[[lights]]
+type = "directional"
+direction = [-0.4, 0.6, -1.0]
+
+[[objects]]
+name = "ground"
+mesh = { primitive = "box", extents = [20.0, 20.0, 0.2] }
+transform = { translate = [0.0, 0.0, -0.1] }
+
+[[objects]]
+name = "cube"
+mesh = { primitive = "box" }
+transform = { translate = [0.0, 0.0, 0.5] }
+
+[animation]
+frames = 3
+"""
+
+MOVING = SCENE + """
+[[animation.camera]]
+frame = 0
+position = [4.0, -5.0, 3.0]
+
+[[animation.camera]]
+frame = 2
+position = [3.0, -5.5, 3.0]
+"""
+
+#: Camera and light keyed but never moving: every frame is the same v1 scene.
+STILL = SCENE + """
+[[animation.camera]]
+frame = 0
+position = [4.0, -5.0, 3.0]
+
+[[animation.lights]]
+light = 0
+frame = 2
+direction = [-0.4, 0.6, -1.0]
+"""
+
+
+def _run(tmp_path, text, *techniques, name="run"):
+    path = write(tmp_path / "tiny_anim.toml", text)
+    out = tmp_path / name
+    argv = ["run", str(path), "-o", str(out), "--repetitions", "1",
+            "--cache-dir", str(tmp_path / "cache")]
+    for t in techniques:
+        argv += ["-t", t]
+    assert cli.main(argv) == 0
+    return out, read_results(out)
+
+
+def test_every_frame_is_scored_and_the_sequence_recorded(tmp_path, capsys):
+    out, results = _run(tmp_path, MOVING, "shadow_map:resolution=512", "csm:resolution=256")
+    cases = {c["technique"]: c for c in results["cases"]}
+    for case in cases.values():
+        seq = case["sequence"]
+        assert seq["frames"] == 3 and case["diagnostics"]["frames"] == 3
+        aliasing = seq["metrics"]["aliasing_rate"]
+        assert len(aliasing) == 3
+        assert case["metrics"]["aliasing_rate"] == pytest.approx(np.mean(aliasing))
+        assert seq["summary"]["aliasing_rate"]["max"] == pytest.approx(max(aliasing))
+        assert isinstance(case["metrics"]["scored_pixels"], int)
+        assert case["metrics"]["temporal_pairs"] > 0
+        assert 0.0 <= case["metrics"]["flicker_rate"] <= 1.0
+        assert len(case["artifacts"]["frames"]["error_classes"]) == 3
+        assert (out / case["artifacts"]["flicker_heat"]).is_file()
+    csm = cases["csm"]
+    assert len(csm["artifacts"]["frames"]["cascade_index"]) == 3
+    assert len(csm["metrics"]["cascade_error_rate"]) == 4
+    assert len(csm["sequence"]["metrics"]["cascade_error_rate"]) == 3
+    assert len(csm["diagnostics"]["cascade_splits"]) == 5
+    json.dumps(results, allow_nan=False)  # nothing NaN in results.json
+
+
+def test_frame_references_are_cached_per_frame(tmp_path, capsys):
+    _run(tmp_path, MOVING, "shadow_map", name="first")
+    _, results = _run(tmp_path, MOVING, "shadow_map", name="second")
+    assert results["scenes"]["tiny_anim"]["reference_cache"] == "hit"
+    # One entry per frame: the camera moves every frame, so three distinct scenes.
+    assert len(list((tmp_path / "cache" / "reference").glob("*.npz"))) == 3
+
+
+def test_a_still_sequence_never_flickers(tmp_path, capsys):
+    _, results = _run(tmp_path, STILL, "shadow_map:resolution=512", "shadow_volume")
+    for case in results["cases"]:
+        m = case["metrics"]
+        assert m["temporal_pairs"] == 2 * m["scored_pixels"]  # every pixel with itself
+        assert m["flicker_rate"] == 0.0 and m["temporal_miss_rate"] == 0.0
+
+
+def test_shadow_volume_does_not_flicker_on_a_moving_camera(tmp_path, capsys):
+    _, results = _run(tmp_path, MOVING, "shadow_volume")
+    (case,) = results["cases"]
+    assert case["metrics"]["agreement"] == 1.0
+    assert case["metrics"]["flicker_rate"] == 0.0
+    assert case["metrics"]["temporal_miss_rate"] == 0.0
+
+
+def test_moving_an_animated_scene_is_refused(tmp_path, capsys):
+    path = write(tmp_path / "tiny_anim.toml", MOVING)
+    code = cli.main(["run", str(path), "-o", str(tmp_path / "out"), "--translate", "1,0,0",
+                     "--cache-dir", str(tmp_path / "cache")])
+    err = capsys.readouterr().err.strip().splitlines()
+    errors = [line for line in err if line.startswith("shadowproof: error: ")]
+    assert code == 2 and len(errors) == 1 and "Traceback" not in "\n".join(err)
+    assert f"{path}: animation: --translate and --scale move still scenes only" in errors[0]
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("name", ["anim_flyover", "anim_sunset", "anim_dolly"])
+def test_builtin_animated_scenes_load(name):
+    scene = load_builtin(name)
+    assert scene.frame_count >= 16 and scene.lights[0].type == "directional"
+    cameras = {tuple(scene.frame(k).camera.position) for k in range(scene.frame_count)}
+    directions = {tuple(scene.frame(k).lights[0].direction) for k in range(scene.frame_count)}
+    # The sunset moves the light only; the fly-over and dolly move the camera only.
+    assert (len(cameras), len(directions) > 1) == (
+        (1, True) if name == "anim_sunset" else (scene.frame_count, False))
