@@ -142,7 +142,7 @@ def test_no_gl_context_exits_3_with_what_to_install(capsys, tmp_path, scene_file
 
 def test_scenes_and_techniques_list_what_exists(capsys):
     code, out, _ = _run(capsys, "scenes")
-    assert code == 0 and "contact_box" in out and "suites: default" in out
+    assert code == 0 and "contact_box" in out and "suites: animated, default" in out
     code, out, _ = _run(capsys, "techniques")
     assert code == 0 and "shadow_map" in out and "depth_format" in out and "depth32f" in out
 
