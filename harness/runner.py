@@ -67,6 +67,7 @@ class CaseTask:
     scale: float = 1.0
     reference_samples: int | None = None  # area-light overrides (see reference.area)
     reference_stderr: float | None = None
+    animated: bool = False  # an animated scene: every frame is a case's (harness.animation)
 
 
 def load_target(target: str, allow_outside: bool, offset=(0.0, 0.0, 0.0), scale: float = 1.0):
@@ -102,6 +103,8 @@ def release_worker_state() -> None:
 
 def run_case(task: CaseTask) -> dict:
     """Render, score and write the artifacts of one case; return its results.json record."""
+    if task.animated:
+        return animation.run_case(task)
     scene, frame, gpu_scene = _scene_state(task)
     technique = registry.get(task.technique.name)()
     result = technique.render(gpu_scene.ctx, gpu_scene, task.light, task.technique.params,
@@ -147,7 +150,8 @@ def plan_tasks(plan: Plan, loaded: dict, out_dir: Path, cache_dir: Path,
                     if effect in registry.get(config.name).effects:
                         tasks.append(CaseTask(target, allow_outside, k, config, str(out_dir),
                                               str(cache_dir), repetitions, effect,
-                                              tuple(offset), float(scale)))
+                                              tuple(offset), float(scale),
+                                              animated=scene.animation is not None))
     return tasks
 
 
@@ -219,19 +223,14 @@ def run(plan: Plan, out_dir: Path, *, jobs: int = 1, cache_dir: Path | None = No
                                      reference_stderr=reference_stderr) for t in tasks]
         progress("plan", len(tasks))
         cases = []
-        animated = {t for t, scene in loaded.items() if scene.animation is not None}
-
-        def case_runner(task):  # an animated scene's cases run every frame
-            return animation.run_case if task.scene_target in animated else run_case
-
         executor = _make_executor(jobs)
         try:
             if isinstance(executor, InlineExecutor):
                 # One case at a time, so each reports as it finishes and a failure stops
                 # the run at once.
-                futures = (executor.submit(case_runner(task), task) for task in tasks)
+                futures = (executor.submit(run_case, task) for task in tasks)
             else:
-                futures = [executor.submit(case_runner(task), task) for task in tasks]
+                futures = [executor.submit(run_case, task) for task in tasks]
             for future in futures:
                 record = future.result()
                 record["diagnostics"]["reference_cache"] = statuses[record["scene"]]

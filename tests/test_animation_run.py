@@ -143,3 +143,14 @@ def test_builtin_animated_scenes_load(name):
     # The sunset moves the light only; the fly-over and dolly move the camera only.
     assert (len(cameras), len(directions) > 1) == (
         (1, True) if name == "anim_sunset" else (scene.frame_count, False))
+
+
+def test_worker_processes_give_the_same_metrics(tmp_path, capsys):
+    _, inline = _run(tmp_path, MOVING, "shadow_map:resolution=512", name="inline")
+    path = tmp_path / "tiny_anim.toml"
+    out = tmp_path / "jobs"
+    assert cli.main(["run", str(path), "-o", str(out), "--repetitions", "1", "--jobs", "2",
+                     "-t", "shadow_map:resolution=512", "--cache-dir",
+                     str(tmp_path / "cache")]) == 0
+    (a,), (b,) = inline["cases"], read_results(out)["cases"]
+    assert a["metrics"] == b["metrics"] and a["sequence"] == b["sequence"]
