@@ -208,20 +208,24 @@ def cascade_splits(near: float, far: float, count: int, scheme: str,
 
 
 def view_depth_range(camera, bounds: np.ndarray) -> tuple[float, float]:
-    """The part of the camera's ``[near, far]`` that the scene's bounds can occupy.
+    """The view depths a view-fitted map or a set of cascades covers: from the camera's
+    near plane to its far plane or the scene's bounding-box diagonal, whichever is nearer.
+
+    Neither end depends on where the camera is (the diagonal of camera-relative bounds is
+    the scene's own), so the split depths, and with them a stabilised map's texel size, stay
+    the same while the camera moves.
 
     Parameters
     ----------
     bounds : (2, 3) float64
         Camera-relative bounds of all geometry.
     """
-    f, _, _ = camera.basis()
-    depths = _corners(bounds) @ f
-    near = max(camera.near, min(depths.min(), camera.far))
-    far = min(camera.far, depths.max())
+    diagonal = float(np.linalg.norm(bounds[1] - bounds[0]))
+    far = min(float(camera.far), diagonal)
+    near = float(camera.near)
     if not far > near:
-        far = near * 2.0
-    return float(near), float(far)
+        far = 2.0 * near
+    return near, far
 
 
 def frustum_slice_corners(camera, near: float, far: float) -> np.ndarray:
