@@ -44,6 +44,7 @@ from shadowproof.scenes.transform import transformed
 from shadowproof.reference import Reference, ReferenceCache, make_pool
 from shadowproof.reference.embree import require_embree
 
+from . import animation
 from .case import render_case, write_case, write_references
 from .results import (DEFAULT_REPETITIONS, output_path, results_document, scene_summary,
                       write_results)
@@ -88,6 +89,7 @@ class CaseTask:
     scale: float = 1.0
     reference_samples: int | None = None  # area-light overrides (see reference.area)
     reference_stderr: float | None = None
+    animated: bool = False  # an animated scene: every frame is a case's (harness.animation)
 
 
 def load_target(target: str, allow_outside: bool, offset=(0.0, 0.0, 0.0), scale: float = 1.0):
@@ -133,6 +135,8 @@ def release_worker_state() -> None:
 
 def run_case(task: CaseTask) -> dict:
     """Render, score and write the artifacts of one case; return its results.json record."""
+    if task.animated:
+        return animation.run_case(task)
     scene, frame, gpu_scene = _scene_state(task)
     rendered = render_case(scene, frame, gpu_scene, task.light, task.technique, task.effect,
                            task.repetitions)
@@ -157,7 +161,8 @@ def plan_tasks(plan: Plan, loaded: dict, out_dir: Path, cache_dir: Path,
                     if effect in registry.get(config.name).effects:
                         tasks.append(CaseTask(target, allow_outside, k, config, str(out_dir),
                                               str(cache_dir), repetitions, effect,
-                                              tuple(offset), float(scale)))
+                                              tuple(offset), float(scale),
+                                              animated=scene.animation is not None))
     return tasks
 
 
@@ -417,15 +422,18 @@ def run(plan: Plan, out_dir: Path, *, jobs: int = 1, cache_dir: Path | None = No
             progress("scenes", len(loaded))
             for target, scene in loaded.items():
                 progress("reference", scene.name)
-                frame = reference.frame(scene)
-                require_scored_pixels(scene, frame.hit,
-                                      [lv and lv.receives for lv in frame.lights])
-                status = frame.cache["status"]
+                if scene.animation is not None:  # every frame's reference: harness.animation
+                    status = animation.trace_references(reference, scene, offset, scale)
+                else:
+                    frame = reference.frame(scene)
+                    require_scored_pixels(scene, frame.hit,
+                                          [lv and lv.receives for lv in frame.lights])
+                    status = frame.cache["status"]
+                    write_references(out_dir, scene, frame,
+                                     [t for t in tasks if t.scene_target == target])
+                    if jobs <= 1:
+                        _handed_over[(target, str(cache_root))] = frame
                 statuses[scene.name] = status if use_cache else "off"
-                write_references(out_dir, scene, frame,
-                                 [t for t in tasks if t.scene_target == target])
-                if jobs <= 1:
-                    _handed_over[(target, str(cache_root))] = frame
         finally:
             if pool is not None:
                 pool.shutdown()
