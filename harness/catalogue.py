@@ -204,7 +204,7 @@ _CASCADE_AND_TEMPORAL_METRICS = (
     _counted("cascade_seam_pixels", _HS, "scored pixels within 2 px of a cascade seam"),
     Metric("cascade_error_rate", _HS, LOWER, _SHARE, True, _RATE,
            "a list, one per cascade: the error rate of the scored pixels it covers (the gate "
-           "notes lists, it does not compare them)"),
+           "judges each cascade)"),
     Metric("flicker_rate", _HS, LOWER, _SHARE, True, _RATE,
            "animated: share of paired pixels of consecutive frames whose technique "
            "classification changes while the reference's does not", column="flick"),

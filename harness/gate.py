@@ -458,6 +458,16 @@ def _compare_case(old: dict, new: dict, tol: Tolerances, timing_gated: bool) -> 
                                               "new metric, no baseline"))
             continue
         o, n = old["metrics"][name], new["metrics"][name]
+        if isinstance(o, list) and isinstance(n, list) and len(o) == len(n):
+            # One value a part (cascade_error_rate: per cascade): each part is judged, and
+            # the case shows the worst part's finding.
+            parts = [compare_metric(f"{name}[{k}]", a, b, t) for k, (a, b) in enumerate(zip(o, n))
+                     if (a is None or _is_finite(a)) and (b is None or _is_finite(b))]
+            if len(parts) == len(o):
+                rank = {"worse": 0, "better": 1, "note": 2, "same": 3}
+                case.metrics.append(min(parts, key=lambda f: rank[f.verdict]) if parts
+                                    else MetricFinding(name, None, None, None, "same"))
+                continue
         if not (o is None or _is_finite(o)) or not (n is None or _is_finite(n)):
             # Loaded files never get here (harness.results checks every metric); a dict
             # built in code might: what cannot be compared fails, it never passes.

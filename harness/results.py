@@ -331,6 +331,18 @@ def _is_number(value) -> bool:
             and math.isfinite(value))
 
 
+def flat_artifacts(artifacts: dict):
+    """``(key, path)`` for every path a case's artifacts name: a value is a path, or (an
+    animated case's ``frames``) an object of lists of paths, one a frame."""
+    for key, value in artifacts.items():
+        if isinstance(value, dict):
+            for name, paths in value.items():
+                for n, relative in enumerate(paths if isinstance(paths, list) else [paths]):
+                    yield f"{key}.{name}[{n}]", relative
+        else:
+            yield key, value
+
+
 def check_artifact_name(where: str, key: str, relative) -> None:
     """Refuse an artifact path that is not a plain relative path inside its run folder."""
     if not isinstance(relative, str) or not relative:
@@ -367,9 +379,12 @@ def _check_case(where: str, k: int, case, *, artifacts_required: bool) -> None:
             raise ResultsError(f"{where}: {at}.{key}: {_json_type(case[key])}; expected an "
                                "object")
     for name, value in case["metrics"].items():
-        if value is not None and not _is_number(value):
+        # A list is one value per part (cascade_error_rate: per cascade, metrics.md 1.1).
+        parts = value if isinstance(value, list) else [value]
+        if not all(v is None or _is_number(v) for v in parts):
             raise ResultsError(f"{where}: {at}.metrics.{name}: {value!r} is not a number; a "
-                               "metric is a finite number, or null when it has no pixels")
+                               "metric is a finite number, or null when it has no pixels (or "
+                               "a list of those, one a part)")
     if "timing" not in case:
         raise ResultsError(f"{where}: {at}.timing: missing; expected an object of timings")
     timing = case.get("timing", {})
@@ -396,7 +411,7 @@ def _check_case(where: str, k: int, case, *, artifacts_required: bool) -> None:
         if key not in artifacts and artifacts_required:
             raise ResultsError(f"{where}: {at}.artifacts.{key}: missing; expected the path of "
                                "the case's image")
-    for key, relative in artifacts.items():
+    for key, relative in flat_artifacts(artifacts):
         check_artifact_name(where, f"{at}.artifacts.{key}", relative)
 
 
@@ -525,7 +540,7 @@ def check_artifact_files(run_dir, data: dict) -> None:
     """Refuse a run folder whose artifacts include a symlink, a special file or an oversized
     file (missing ones are allowed: see :func:`artifact_path`)."""
     for case in data["cases"]:
-        for relative in (case.get("artifacts") or {}).values():
+        for _, relative in flat_artifacts(case.get("artifacts") or {}):
             artifact_path(run_dir, relative, missing_ok=True)
 
 

@@ -77,9 +77,10 @@ class ShadowMap(Technique):
         Param("camera_depth", str, "depth24", "camera pass depth buffer: 24-bit, or float32 "
               "reversed-Z for huge near/far ratios", choices=("depth24", "reversed_z")),
         Param("fit", str, "scene", "directional lights: the map covers the scene (stable "
-              "under camera motion) or the camera's view frustum", choices=("scene", "view")),
+              "under camera motion) or the camera's view frustum", choices=("scene", "view"),
+              omit_default=True),
         Param("stabilize", bool, False, "fit=view: bounding-sphere fit, origin snapped to "
-              "whole texels (camera motion does not move texel edges)"),
+              "whole texels (camera motion does not move texel edges)", omit_default=True),
     )
 
     def render(self, ctx, gpu_scene, light_index: int, params: dict,

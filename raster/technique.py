@@ -35,6 +35,10 @@ class Param:
     minimum: float | None = None
     maximum: float | None = None
     odd: bool = False
+    #: A parameter added after others' results were published: at its default it stays out
+    #: of the resolved parameters, so that the case ids of runs made before it still match
+    #: (a technique reads it as ``params.get(name, default)``).
+    omit_default: bool = False
 
     def coerce(self, technique: str, value):
         """``value`` (a CLI string or a TOML value) as this parameter's type, validated."""
@@ -133,7 +137,9 @@ class Technique:
             if key not in known:
                 raise TechniqueError(f"technique {cls.name}: unknown parameter {key!r}; "
                                      f"valid: {', '.join(known) or '(none)'}")
-        return {p.name: p.coerce(cls.name, given.get(p.name, p.default)) for p in cls.params}
+        resolved = {p.name: p.coerce(cls.name, given.get(p.name, p.default)) for p in cls.params}
+        return {name: value for name, value in resolved.items()
+                if not (known[name].omit_default and value == known[name].default)}
 
     def render(self, ctx, gpu_scene, light_index: int, params: dict,
                repetitions: int) -> TechniqueResult:

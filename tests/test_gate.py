@@ -242,3 +242,17 @@ def test_update_baseline_will_not_overwrite_a_runs_results(capsys, runs):
     code, _, err = _gate(capsys, runs / "nobias", "--baseline", results, "--update-baseline")
     assert code == cli.EXIT_USAGE and "not a baseline file" in err
     assert results.read_text() == before
+
+
+def test_a_list_metric_is_judged_part_by_part():
+    """cascade_error_rate holds one rate a cascade (metrics.md 1.1): a run against itself
+    passes, and one cascade that got worse fails, naming the part."""
+    old = _results({}, {})
+    old["cases"][0]["metrics"]["cascade_error_rate"] = [None, 0.001, 0.002]
+    assert not gate.compare(old, old).regression
+    new = _results({}, {})
+    new["cases"][0]["metrics"]["cascade_error_rate"] = [None, 0.001, 0.2]
+    report = gate.compare(old, new)
+    (case,) = report.cases
+    finding = {f.metric: f for f in case.metrics}["cascade_error_rate[2]"]
+    assert report.regression and finding.verdict == "worse"

@@ -36,3 +36,18 @@ def test_a_huge_parameter_is_one_line_and_exit_2_before_any_tracing(capsys, tmp_
     assert code == 2
     assert err == [f"shadowproof: error: {message}"]
     assert not out.exists()
+
+
+def test_parameters_added_later_keep_the_case_ids_of_earlier_runs():
+    """``fit`` and ``stabilize`` came after shadow_map's first results: at their defaults
+    they stay out of the resolved parameters, so a run's case ids still match its baseline."""
+    from shadowproof.harness.results import TechniqueConfig, params_hash
+    from shadowproof.raster.shadow_map import ShadowMap
+
+    defaults = ShadowMap.resolve_params({})
+    assert "fit" not in defaults and "stabilize" not in defaults
+    # the id of the default shadow_map in the landed default suite's results
+    assert params_hash(TechniqueConfig("shadow_map", defaults)) == "5b3aed"
+    moved = ShadowMap.resolve_params({"fit": "view", "stabilize": "true"})
+    assert moved["fit"] == "view" and moved["stabilize"] is True
+    assert ShadowMap.resolve_params({"fit": "scene"}) == defaults
