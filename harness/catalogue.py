@@ -145,7 +145,7 @@ _HARD_SHADOW_METRICS = (
            "their maximum: the Hausdorff distance of the two boundaries"),
     # Overlaps near 1: an absolute share.
     Metric("iou", _HS, HIGHER, _SHARE, True, DefaultTolerance(2e-3, 0.0),
-           "`|D ∩ Dr| / |D ∪ Dr|`: overlap of the two shadow regions"),
+           "`|D ∩ Dr| / |D ∪ Dr|`: overlap of the two shadow regions", column="iou"),
     Metric("agreement", _HS, HIGHER, _SHARE, True, DefaultTolerance(1e-3, 0.0),
            "share of `S` where binarised technique and reference agree", column="agree"),
     _counted("error_pixels", _HS, "pixels of `S` where binarised technique and reference "
@@ -157,6 +157,25 @@ _HARD_SHADOW_METRICS = (
     _counted("peter_panning_pixels", _HS, "peter-panning pixels (behind `peter_panning_rate`)"),
     _counted("light_leak_pixels", _HS, "light-leak pixels (behind `light_leak_rate`)"),
     _counted("aliasing_pixels", _HS, "aliasing pixels (behind `aliasing_rate`)"),
+    # Version 1.1: the headline beside agreement, and misregistration.
+    Metric("shadow_recall", _HS, HIGHER, _SHARE, True, DefaultTolerance(2e-3, 0.0),
+           "`|D ∩ Dr| / |D|`: share of the reference's shadow the technique draws "
+           "(a missing or cut-off shadow is a low recall at a high agreement)",
+           column="recall"),
+    Metric("misregistration_rate", _HS, LOWER, _SHARE, True, _RATE,
+           "share of `S` wrong only because the whole shadow is displaced: the errors "
+           "moving the reference's shadow by the fitted offset removes", column="misreg"),
+    _counted("misregistration_pixels", _HS, "misregistration pixels (behind "
+             "`misregistration_rate`)"),
+    _counted("shadow_offset_px", _HS, "length of the fitted displacement of the technique's "
+             "shadow against the reference's, whether or not it is misregistration"),
+    _counted("shadow_offset_dx_px", _HS, "its x component (+ right)"),
+    _counted("shadow_offset_dy_px", _HS, "its y component (+ down the image)"),
+    _counted("shadow_offset_texels", _HS, "its length in shadow-map texels (null: no texel "
+             "size known)", "texels"),
+    _counted("shadow_offset_du_texels", _HS, "along the map's u axis (null: no light "
+             "projection known)", "texels"),
+    _counted("shadow_offset_dv_texels", _HS, "along the map's v axis", "texels"),
 )
 
 _SS = (SOFT,)
@@ -211,8 +230,10 @@ METRICS: dict[str, Metric] = {m.name: m for m in (
 #: The effects, in the order of the summary tables.
 EFFECTS: dict[str, Effect] = {e.name: e for e in (
     Effect(HARD, "agreement",
-           ("agreement", "acne_rate", "peter_panning_rate", "light_leak_rate", "aliasing_rate"),
-           "rates in %; agree = share of scored pixels where technique and reference agree"),
+           ("agreement", "iou", "shadow_recall", "acne_rate", "peter_panning_rate",
+            "light_leak_rate", "aliasing_rate", "misregistration_rate"),
+           "rates in %; agree = share of scored pixels where technique and reference agree; "
+           "iou, recall: overlap with and share drawn of the reference's shadow"),
     Effect(SOFT, "visibility_mae",
            ("visibility_mae", "penumbra_mae", "ssim", "z_test_fail_rate",
             "reference_max_stderr"),

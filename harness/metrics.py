@@ -39,7 +39,10 @@ __all__ = [
     "ErrorClass",
     "HardShadowInputs",
     "MetricsInputError",
+    "ShadowOffset",
     "error_class_image",
+    "estimate_shadow_offset",
+    "hard_shadow_warnings",
     "score_hard_shadows",
 ]
 
@@ -79,6 +82,7 @@ class ErrorClass(enum.IntEnum):
     PETER_PANNING = 4
     LIGHT_LEAK = 5
     ALIASING = 6
+    MISREGISTRATION = 7
 
 
 def _hex_rgb(hex_colour: str) -> tuple[int, int, int]:
@@ -97,6 +101,8 @@ ERROR_CLASS_COLOURS: dict[str, tuple[int, int, int]] = {
     "peter_panning": _hex_rgb("#377eb8"),
     "light_leak": _hex_rgb("#ff00ff"),
     "aliasing": _hex_rgb("#ffd92f"),
+    # Version 1.1 (docs/metrics.md): green, the one ColorBrewer Set1 hue the others leave.
+    "misregistration": _hex_rgb("#4daf4a"),
 }
 
 # Lookup table from ErrorClass value to RGB, built once from ERROR_CLASS_COLOURS.
@@ -150,6 +156,14 @@ class HardShadowInputs:
         scored.
     contact_distance : float
         ``g``: contact distance in scene units (``scoring.contact_distance``); finite, >= 0.
+    light_texel_coordinates : (H, W, 2) float64, optional
+        Where each pixel's surface point falls in the technique's shadow map, in texels
+        (``u`` right, ``v`` up the map; a cube map's faces at their atlas tiles); NaN where
+        unknown. With it the shadow's misregistration is also given in texels, along the
+        map's own axes (docs/metrics.md, version 1.1).
+    texel_footprint_px : (H, W) float or float, optional
+        Pixels per shadow-map texel (its largest screen extent). Without texel
+        coordinates it turns the offset's length into texels (no direction).
     """
 
     reference_visibility: np.ndarray
@@ -159,6 +173,8 @@ class HardShadowInputs:
     occluder_distance: np.ndarray
     edge_tolerance_px: np.ndarray | float
     contact_distance: float
+    light_texel_coordinates: np.ndarray | None = None
+    texel_footprint_px: np.ndarray | float | None = None
 
 
 @dataclass(frozen=True)
@@ -390,6 +406,318 @@ def _json_safe(name: str, value: object) -> int | float | None:
     return number
 
 
+# ------------------------------------------------------------------ misregistration (v1.1)
+#
+# A shadow right in shape but displaced (a half-texel or texel-centre bug in the lookup)
+# errs along its whole outline: false light on one side, false shadow on the other. The
+# displacement is estimated from the boundaries alone, then checked by moving the
+# reference's shadow by it: when that removes most of the errors, the errors it removes
+# are misregistration rather than acne, peter-panning, leaks or aliasing.
+
+#: Boundary pixels paired farther apart than this (pixels) are different shadows, not one
+#: shadow displaced: they take no part in the estimate.
+MISREGISTRATION_SEARCH_PX = 8.0
+#: Pairings whose displacement along the boundary's normal misses the fitted offset by
+#: more than this (pixels) are left out of the next fit (a shadow's corners, stray pixels).
+MISREGISTRATION_TRIM_PX = 1.5
+
+#: Smoothing of both shadows for the registration, coarse to fine (pixels): the coarse
+#: pass reaches offsets of a few pixels, the fine one resolves a fraction of one.
+REGISTRATION_SMOOTHING_PX = (4.0, 2.0, 1.0)
+#: Most Gauss-Newton steps per smoothing, and the step (offset units) that ends them early.
+REGISTRATION_STEPS = 8
+REGISTRATION_CONVERGED = 1e-3
+#: Fewest boundary pixels per image for an estimate: below it a few stair steps would
+#: decide the offset.
+MIN_BOUNDARY_PIXELS = 16
+#: Smoothing of the reference's shadow before its gradient gives the boundary normals
+#: (pixels): wide enough to turn pixel stair steps into one direction.
+NORMAL_SMOOTHING_PX = 1.5
+#: Smallest offset (pixels) whose errors are called misregistration: the spec's default
+#: edge tolerance. A shadow displaced by less errs only within it, where version 1 already
+#: forgives the errors as aliasing (and where a binarised image cannot say which pixels a
+#: sub-pixel offset moved); its offset is still measured and reported.
+MIN_MISREGISTRATION_PX = 1.5
+#: The offset must remove at least this share of the errors: a shadow that detached at its
+#: contact (peter-panning) or lost a part is not improved by moving it, a displaced one is
+#: (by 36 % to 47 % for half- and one-texel offsets measured on convex_caster, where the
+#: texels' own stair steps stay; ``tests/test_misregistration.py``).
+MISREGISTRATION_ERROR_REDUCTION = 1.0 / 3.0
+#: Boundary-normal directions whose share of the normal matrix's largest eigenvalue is
+#: below this are unconstrained (a single straight edge says nothing along itself); the
+#: offset has no component along them.
+MIN_NORMAL_SPREAD = 0.05
+
+
+@dataclass(frozen=True)
+class ShadowOffset:
+    """The systematic displacement of a technique's shadow boundaries against the reference.
+
+    Attributes
+    ----------
+    dx_px, dy_px : float
+        Offset in pixels, +x right, +y down the image (row order): where the technique's
+        shadow lies relative to the reference's.
+    du_texels, dv_texels : float or None
+        The same offset in the technique's shadow-map texels along the map's axes, when
+        its texel coordinates are known.
+    texels : float or None
+        Its length in texels: from ``du, dv`` or else from the texel footprint.
+    pairs : int
+        Boundary pixel pairings the fit used.
+    """
+
+    dx_px: float
+    dy_px: float
+    du_texels: float | None
+    dv_texels: float | None
+    texels: float | None
+    pairs: int
+
+    @property
+    def px(self) -> float:
+        return math.hypot(self.dx_px, self.dy_px)
+
+
+def _nearest_filled(values: np.ndarray, known: np.ndarray) -> np.ndarray:
+    """``values`` with every pixel outside ``known`` set to its nearest known pixel's value."""
+    _, (rows, cols) = ndimage.distance_transform_edt(~known, return_indices=True)
+    return values[rows, cols]
+
+
+def _shadow_field(masks: _Masks) -> np.ndarray:
+    """The reference shadow as 1.0 (shadowed) / 0.0 (lit), unscored pixels filled from the
+    nearest scored one, so that neither smoothing nor shifting sees the unscored set as
+    light."""
+    return _nearest_filled(masks.reference_shadowed.astype(np.float64), masks.scored)
+
+
+def _boundary_pairs(from_boundary: np.ndarray, to_boundary: np.ndarray):
+    """Each pixel of ``from_boundary`` and its nearest pixel of ``to_boundary``.
+
+    Returns
+    -------
+    origin, nearest : (N, 2) int
+        (row, column) of the pairs, within :data:`MISREGISTRATION_SEARCH_PX`.
+    """
+    distance, (rows, cols) = ndimage.distance_transform_edt(~to_boundary, return_indices=True)
+    origin = np.argwhere(from_boundary & (distance <= MISREGISTRATION_SEARCH_PX))
+    nearest = np.stack([rows[origin[:, 0], origin[:, 1]], cols[origin[:, 0], origin[:, 1]]], 1)
+    return origin, nearest
+
+
+def _fit_offset(normal: np.ndarray, along: np.ndarray, trim: float):
+    """Least-squares ``t`` of ``normal @ t = along``, refitted without the rows it misses by
+    more than ``trim``; directions the normals leave unconstrained get no component.
+
+    Returns
+    -------
+    offset : (2,) float64 or None
+    used : (N,) bool
+    """
+    used = np.ones(len(along), bool)
+    offset = None
+    for _ in range(1 + MISREGISTRATION_REFITS):
+        if not used.any():
+            return None, used
+        n = normal[used]
+        values, vectors = np.linalg.eigh(n.T @ n)
+        inverse = np.zeros_like(values)
+        constrained = values > MIN_NORMAL_SPREAD * values.max()
+        inverse[constrained] = 1.0 / values[constrained]
+        offset = vectors @ (inverse * (vectors.T @ (n.T @ along[used])))
+        used = np.abs(normal @ offset - along) <= trim
+    return offset, used
+
+
+def _boundary_observations(masks: _Masks, reference_boundary, technique_boundary):
+    """Boundary pixel pairings and what each says about the offset.
+
+    Each boundary pixel is paired with the nearest boundary pixel of the other shadow
+    (within :data:`MISREGISTRATION_SEARCH_PX`); a pairing measures the displacement of the
+    technique's boundary along the reference boundary's normal ``n`` there (the gradient of
+    the smoothed reference shadow), ``s = (technique - reference) . n``, in pixels.
+
+    Returns
+    -------
+    at : (N, 2) int
+        (row, column) of the reference pixel of each pairing.
+    normal : (N, 2) float64
+        Unit ``n`` as (x, y).
+    along : (N,) float64
+        ``s``.
+    """
+    smooth = ndimage.gaussian_filter(_shadow_field(masks), NORMAL_SMOOTHING_PX)
+    g_row, g_col = np.gradient(smooth)
+    length = np.hypot(g_row, g_col)
+    t_origin, t_nearest = _boundary_pairs(technique_boundary, reference_boundary)
+    r_origin, r_nearest = _boundary_pairs(reference_boundary, technique_boundary)
+    technique_at = np.concatenate([t_origin, r_nearest])
+    reference_at = np.concatenate([t_nearest, r_origin])
+    rows, cols = reference_at[:, 0], reference_at[:, 1]
+    keep = length[rows, cols] > 0.0
+    normal = (np.stack([g_col[rows, cols], g_row[rows, cols]], 1)[keep]
+              / length[rows, cols][keep, None])
+    shift = (technique_at - reference_at)[keep][:, ::-1].astype(np.float64)  # (x, y)
+    return reference_at[keep], normal, np.einsum("ij,ij->i", shift, normal)
+
+
+def _texel_jacobian(coordinates) -> np.ndarray:
+    """(H, W, 2, 2): ``J[..., i, j]`` = d(texel coordinate i) / d(pixel axis j), axes
+    (x, y); NaN where unknown (outlines, misses)."""
+    tc = np.asarray(coordinates, np.float64)
+    return np.stack([_smooth_derivative(tc, 1), _smooth_derivative(tc, 0)], axis=-1)
+
+
+#: One-sided differences of texel coordinates that differ by more than this factor are a
+#: jump between surfaces (an outline), not the surface's own slope.
+MAX_DERIVATIVE_RATIO = 1.5
+
+
+def _smooth_derivative(tc: np.ndarray, axis: int) -> np.ndarray:
+    """Derivative of the (H, W, 2) texel coordinates along image ``axis`` (0 rows, 1
+    columns): the mean of the two one-sided differences where they agree, the smaller one
+    where only that side is on the same surface, NaN where neither is."""
+    forward = np.full_like(tc, np.nan)
+    backward = np.full_like(tc, np.nan)
+    ahead = [slice(None)] * 3
+    behind = [slice(None)] * 3
+    ahead[axis], behind[axis] = slice(1, None), slice(None, -1)
+    step = tc[tuple(ahead)] - tc[tuple(behind)]
+    forward[tuple(behind)] = step
+    backward[tuple(ahead)] = step
+    f, b = np.linalg.norm(forward, axis=-1), np.linalg.norm(backward, axis=-1)
+    with np.errstate(invalid="ignore"):
+        agree = (f <= MAX_DERIVATIVE_RATIO * b) & (b <= MAX_DERIVATIVE_RATIO * f)
+        use_forward = ~agree & (np.nan_to_num(f, nan=np.inf) < np.nan_to_num(b, nan=np.inf))
+    return np.where(agree[..., None], 0.5 * (forward + backward),
+                    np.where(use_forward[..., None], forward, backward))
+
+
+#: Largest screen step of one texel (pixels) taken as a surface's own: the shader's
+#: MAX_FOOTPRINT_PX, beyond which a texel is seen edge-on.
+MAX_PIXELS_PER_TEXEL = 64.0
+
+
+def _pixels_per_texel(jacobian: np.ndarray) -> np.ndarray:
+    """``J^-1`` per pixel: (H, W, 2, 2), the screen displacement (x, y) of a unit step along
+    each map axis; NaN where ``J`` is unknown or singular."""
+    finite = np.isfinite(jacobian).all(axis=(-2, -1))
+    safe = np.where(finite[..., None, None], jacobian, np.eye(2))
+    det = np.linalg.det(safe)
+    inverse = np.full_like(jacobian, np.nan)
+    ok = finite & (np.abs(det) > 0.0)
+    inverse[ok] = np.linalg.inv(safe[ok])
+    # Texels seen edge-on move without bound on screen: not the surface's own slope.
+    inverse[np.abs(np.nan_to_num(inverse, nan=np.inf)).max(axis=(-2, -1))
+            > MAX_PIXELS_PER_TEXEL] = np.nan
+    return inverse
+
+
+def _solve(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Least-squares ``x`` of ``a @ x = b`` for (N, 2) ``a``; directions ``a`` leaves
+    unconstrained (a single straight edge says nothing along itself) get no component."""
+    values, vectors = np.linalg.eigh(a.T @ a)
+    inverse = np.zeros_like(values)
+    constrained = values > MIN_NORMAL_SPREAD * max(values.max(), np.finfo(float).tiny)
+    inverse[constrained] = 1.0 / values[constrained]
+    return vectors @ (inverse * (vectors.T @ (a.T @ b)))
+
+
+def estimate_shadow_offset(masks: _Masks, coordinates=None,
+                           footprint=None) -> tuple[ShadowOffset | None, np.ndarray | None]:
+    """The systematic displacement of the technique's shadow against the reference's.
+
+    Image registration (Lucas and Kanade 1981) of the two shadow masks, smoothed, over the
+    scored pixels near either boundary: Gauss-Newton steps on the squared difference of the
+    technique's shadow and the reference's moved by the offset, coarse to fine over
+    :data:`REGISTRATION_SMOOTHING_PX`. With the technique's texel coordinates the offset is
+    one vector ``t`` in the map, seen at each pixel as ``J^-1 t`` (``J`` the Jacobian of the
+    coordinates: a receiver's slope and distance change how far a texel moves on screen);
+    without them it is one vector in pixels, its length turned into texels by the
+    footprint when one is given.
+
+    Returns
+    -------
+    offset : ShadowOffset or None
+        None when either shadow has fewer than :data:`MIN_BOUNDARY_PIXELS` boundary pixels.
+    shift : (H, W, 2) float64 or None
+        The offset per pixel in pixels ``(dx, dy)``.
+    """
+    reference_boundary = _region_boundary(masks.reference_shadowed, masks.scored)
+    technique_boundary = _region_boundary(masks.technique_shadowed, masks.scored)
+    if min(np.count_nonzero(reference_boundary),
+           np.count_nonzero(technique_boundary)) < MIN_BOUNDARY_PIXELS:
+        return None, None
+    shape = masks.scored.shape
+    if coordinates is not None:
+        per_texel = _pixels_per_texel(_texel_jacobian(coordinates))
+        known = np.isfinite(per_texel).all(axis=(-2, -1)) & masks.scored
+        if np.count_nonzero(known & reference_boundary) < MIN_BOUNDARY_PIXELS:
+            return None, None
+        per_texel = _nearest_filled(per_texel, known)
+    else:
+        per_texel = np.broadcast_to(np.eye(2), (*shape, 2, 2))
+
+    band = masks.scored & (_distance_to(reference_boundary | technique_boundary)
+                           <= MISREGISTRATION_SEARCH_PX)
+    rows, cols = np.nonzero(band)
+    k = per_texel[rows, cols]  # (N, 2, 2): pixels (x, y) per unit of the offset
+    reference = _shadow_field(masks)
+    technique = _nearest_filled(masks.technique_shadowed.astype(np.float64), masks.scored)
+    offset = np.zeros(2)
+    for sigma in REGISTRATION_SMOOTHING_PX:
+        r_smooth = ndimage.gaussian_filter(reference, sigma)
+        t_smooth = ndimage.gaussian_filter(technique, sigma)[rows, cols]
+        g_row, g_col = np.gradient(r_smooth)
+        for _ in range(REGISTRATION_STEPS):
+            moved = k @ offset  # (N, 2): (dx, dy)
+            where = [rows - moved[:, 1], cols - moved[:, 0]]
+            warped = ndimage.map_coordinates(r_smooth, where, order=1, mode="nearest")
+            gx = ndimage.map_coordinates(g_col, where, order=1, mode="nearest")
+            gy = ndimage.map_coordinates(g_row, where, order=1, mode="nearest")
+            # d(warped) / d(offset_j) = -(g . k[:, :, j])
+            jac = -(gx[:, None] * k[:, 0, :] + gy[:, None] * k[:, 1, :])
+            step = _solve(jac, t_smooth - warped)
+            offset = offset + step
+            if np.hypot(*step) < REGISTRATION_CONVERGED:
+                break
+    field = np.einsum("hwij,j->hwi", per_texel, offset)
+    if coordinates is not None:
+        du, dv = float(offset[0]), float(offset[1])
+        dx, dy = (float(v) for v in np.median(field[reference_boundary], axis=0))
+        return ShadowOffset(dx, dy, du, dv, math.hypot(du, dv),
+                            int(np.count_nonzero(band))), field
+    dx, dy = float(offset[0]), float(offset[1])
+    texels = None
+    if footprint is not None:
+        footprint_at = np.broadcast_to(np.asarray(footprint, np.float64),
+                                       shape)[reference_boundary]
+        footprint_at = footprint_at[np.isfinite(footprint_at) & (footprint_at > 0.0)]
+        if len(footprint_at):
+            texels = math.hypot(dx, dy) / float(np.median(footprint_at))
+    return ShadowOffset(dx, dy, None, None, texels, int(np.count_nonzero(band))), field
+
+
+def _misregistered(masks: _Masks, error: np.ndarray, offset: ShadowOffset | None,
+                   shift: np.ndarray | None) -> np.ndarray:
+    """Error pixels that the offset explains: the reference's shadow moved by it agrees with
+    the technique there. Empty unless the offset is at least :data:`MIN_MISREGISTRATION_PX`
+    long and removes at least :data:`MISREGISTRATION_ERROR_REDUCTION` of the errors."""
+    none = np.zeros_like(error)
+    if offset is None or offset.px < MIN_MISREGISTRATION_PX:
+        return none
+    rows, cols = np.indices(masks.scored.shape, dtype=np.float64)
+    moved = ndimage.map_coordinates(_shadow_field(masks),
+                                    [rows - shift[..., 1], cols - shift[..., 0]],
+                                    order=1, mode="nearest") >= 0.5
+    agrees = masks.scored & (moved == masks.technique_shadowed)
+    remaining = np.count_nonzero(masks.scored & ~agrees)
+    if remaining > (1.0 - MISREGISTRATION_ERROR_REDUCTION) * np.count_nonzero(error):
+        return none
+    return error & agrees
+
+
 def score_hard_shadows(inp: HardShadowInputs) -> tuple[dict, np.ndarray]:
     """Score one hard-shadow case against the reference (spec: metrics version 1).
 
@@ -434,10 +762,17 @@ def score_hard_shadows(inp: HardShadowInputs) -> tuple[dict, np.ndarray]:
     # NaN/inf t_occ (no occluder recorded) is not a contact: such a pixel is a light leak.
     contact = np.isfinite(occluder) & (occluder <= inp.contact_distance)
 
-    aliasing = error & near_edge
-    acne = false_shadow & ~near_edge
-    peter_panning = false_lit & ~near_edge & contact
-    light_leak = false_lit & ~near_edge & ~contact
+    # Version 1.1: errors a systematic displacement explains are misregistration; the old
+    # classes keep their definitions for the rest.
+    offset, shift = estimate_shadow_offset(masks, inp.light_texel_coordinates,
+                                           inp.texel_footprint_px)
+    misregistration = _misregistered(masks, error, offset, shift)
+    unexplained = error & ~misregistration
+
+    aliasing = unexplained & near_edge
+    acne = false_shadow & unexplained & ~near_edge
+    peter_panning = false_lit & unexplained & ~near_edge & contact
+    light_leak = false_lit & unexplained & ~near_edge & ~contact
 
     classes = np.full(scored.shape, ErrorClass.NOT_SCORED, dtype=np.uint8)
     classes[lit & ~error] = ErrorClass.CORRECT_LIT
@@ -446,6 +781,7 @@ def score_hard_shadows(inp: HardShadowInputs) -> tuple[dict, np.ndarray]:
     classes[peter_panning] = ErrorClass.PETER_PANNING
     classes[light_leak] = ErrorClass.LIGHT_LEAK
     classes[aliasing] = ErrorClass.ALIASING
+    classes[misregistration] = ErrorClass.MISREGISTRATION
 
     n_scored = int(np.count_nonzero(scored))
     n_lit = int(np.count_nonzero(lit))
@@ -486,6 +822,16 @@ def score_hard_shadows(inp: HardShadowInputs) -> tuple[dict, np.ndarray]:
         "peter_panning_pixels": n_peter_panning,
         "light_leak_pixels": int(np.count_nonzero(light_leak)),
         "aliasing_pixels": int(np.count_nonzero(aliasing)),
+        # Version 1.1.
+        "shadow_recall": _rate(intersection, n_shadowed),
+        "misregistration_rate": _rate(int(np.count_nonzero(misregistration)), n_scored),
+        "misregistration_pixels": int(np.count_nonzero(misregistration)),
+        "shadow_offset_px": None if offset is None else offset.px,
+        "shadow_offset_dx_px": None if offset is None else offset.dx_px,
+        "shadow_offset_dy_px": None if offset is None else offset.dy_px,
+        "shadow_offset_texels": None if offset is None else offset.texels,
+        "shadow_offset_du_texels": None if offset is None else offset.du_texels,
+        "shadow_offset_dv_texels": None if offset is None else offset.dv_texels,
     }
     metrics = {name: _json_safe(name, value) for name, value in raw.items()}
     return metrics, classes

@@ -10,11 +10,23 @@ from __future__ import annotations
 
 import numpy as np
 
+from . import light_texels as light_texels_module
 from . import metrics, reflection, soft
 
 
-def score_hard(scene, frame, light: int, result) -> tuple[dict, np.ndarray]:
+def score_hard(scene, frame, light: int, result, *, edge_tolerance_px: float | None = None,
+               light_texels: np.ndarray | None = None) -> tuple[dict, np.ndarray]:
     """Hard-shadow metrics and the error-class map of a technique's result for one light.
+
+    Parameters
+    ----------
+    edge_tolerance_px : float, optional
+        Replaces the scene's ``scoring.edge_tolerance_px`` (``score --edge-tolerance-px``).
+    light_texels : (H, W, 2) float64, optional
+        Each pixel's shadow-map texel coordinates
+        (:func:`harness.light_texels.light_texel_coordinates`). Without them, a result
+        whose diagnostics name a shadow-map family's map (``light_space``, ``map_size``)
+        gets them from the same fit, so its misregistration is also given in texels.
 
     Returns
     -------
@@ -24,7 +36,15 @@ def score_hard(scene, frame, light: int, result) -> tuple[dict, np.ndarray]:
         :class:`harness.metrics.ErrorClass` per pixel.
     """
     lv = frame.lights[light]
-    tolerance = np.full(lv.visibility.shape, scene.scoring.edge_tolerance_px, np.float32)
+    if edge_tolerance_px is None:
+        edge_tolerance_px = scene.scoring.edge_tolerance_px
+    tolerance = np.full(lv.visibility.shape, edge_tolerance_px, np.float32)
+    if light_texels is None:
+        resolution = light_texels_module.technique_map_resolution(
+            getattr(result, "diagnostics", None) or {})
+        if resolution is not None and not scene.lights[light].is_area:
+            light_texels = light_texels_module.light_texel_coordinates(
+                scene, frame, light, resolution)
     if result.texel_footprint_px is not None:
         # Never below the scene's tolerance: a sub-pixel texel would otherwise make the
         # camera's own pixel-level sampling of an edge count as acne or peter-panning.
@@ -37,6 +57,8 @@ def score_hard(scene, frame, light: int, result) -> tuple[dict, np.ndarray]:
         occluder_distance=lv.occluder_distance,
         edge_tolerance_px=tolerance,
         contact_distance=scene.contact_distance,
+        light_texel_coordinates=light_texels,
+        texel_footprint_px=result.texel_footprint_px,
     ))
 
 

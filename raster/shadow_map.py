@@ -8,6 +8,10 @@ light's axis, so the same numbers mean the same thing for every light type):
   ``tan(theta) * texel size`` (theta between normal and light), capped at a slope of 10;
 - ``normal_offset``: the lookup point moves along the surface normal by this many texels.
 
+``texel_offset`` shifts the lookup by that many texels along both map axes: a deliberate
+half-texel or one-texel bug (0, the default, is right) whose shadow scoring must call
+misregistration.
+
 ``pcf`` averages the binary test over a ``pcf x pcf`` block of texels (1 = none).
 ``cull`` selects which faces are drawn into the map: ``none``; ``front`` culls front faces
 (the "back faces only" acne fix, which misses single-sided casters facing the light);
@@ -47,6 +51,8 @@ def prepare_shadow_map(gpu_scene, light_index: int, params: dict, camera_prog,
     for name in ("depth_bias", "slope_bias", "normal_offset", "pcf", "pcf_receiver_plane"):
         if name in prog:  # a variant of the shader (vsm) may not read every one
             prog[name].value = params[name]
+    if "texel_offset" in prog:  # techniques sharing the shader without it look up right
+        prog["texel_offset"].value = params.get("texel_offset", 0.0)
     return depth_map
 
 
@@ -73,9 +79,21 @@ class ShadowMap(Technique):
               choices=("depth24", "depth32f")),
         Param("cull", str, "none", "faces culled when drawing the map",
               choices=("none", "front", "back")),
+        Param("texel_offset", float, 0.0, "texels added to both lookup coordinates: 0 is "
+              "right; 0.5 reproduces the half-texel (texel-centre) bug, to test that "
+              "scoring calls it misregistration", minimum=-MAX_TEXELS, maximum=MAX_TEXELS),
         Param("camera_depth", str, "depth24", "camera pass depth buffer: 24-bit, or float32 "
               "reversed-Z for huge near/far ratios", choices=("depth24", "reversed_z")),
     )
+
+    @classmethod
+    def resolve_params(cls, given: dict) -> dict:
+        """As every technique's, but ``texel_offset`` at its default 0 is left out: a case's
+        id hashes its resolved parameters, so ids stay what they were before it existed."""
+        params = super().resolve_params(given)
+        if params["texel_offset"] == 0.0:
+            del params["texel_offset"]
+        return params
 
     def render(self, ctx, gpu_scene, light_index: int, params: dict,
                repetitions: int) -> TechniqueResult:

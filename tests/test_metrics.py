@@ -361,7 +361,8 @@ def test_fractional_technique_visibility_in_shadow():
 
 
 def test_error_class_image_uses_the_spec_colours():
-    """One pixel of each class; colours written out here from the spec's hex codes."""
+    """One pixel of each class; colours written out here from the spec's hex codes (and
+    docs/metrics.md's for misregistration, version 1.1)."""
     spec_hex = {
         ErrorClass.NOT_SCORED: "000000",
         ErrorClass.CORRECT_LIT: "d9d9d9",
@@ -370,6 +371,7 @@ def test_error_class_image_uses_the_spec_colours():
         ErrorClass.PETER_PANNING: "377eb8",
         ErrorClass.LIGHT_LEAK: "ff00ff",
         ErrorClass.ALIASING: "ffd92f",
+        ErrorClass.MISREGISTRATION: "4daf4a",
     }
     classes = np.array([[int(c) for c in ErrorClass]], dtype=np.uint8)
     image = error_class_image(classes)
@@ -393,7 +395,7 @@ def test_error_class_image_keeps_row_order():
 
 def test_error_class_image_rejects_unknown_class():
     with pytest.raises(MetricsInputError, match="not an ErrorClass value"):
-        error_class_image(np.full((2, 2), 7, dtype=np.uint8))
+        error_class_image(np.full((2, 2), len(ErrorClass), dtype=np.uint8))
 
 
 def _one_false_shadow_four_pixels_from_edge(edge_tolerance_px):

@@ -46,6 +46,7 @@ uniform float slope_bias;       // multiples of the receiver's depth slope acros
 uniform float normal_offset;    // texels
 uniform int pcf;                // odd kernel width in texels
 uniform bool pcf_receiver_plane;  // PCF taps compare at the receiver's plane (Isidoro 2006)
+uniform float texel_offset;     // texels added to both lookup coordinates (a deliberate bug)
 uniform sampler2D shadow_map;   // window-space depth in [0, 1]; 1 = nothing drawn
 #if defined VARIANCE_SHADOW_MAP
 uniform sampler2D moments;      // (E[z], E[z^2]) of the occluders' linear depth, filtered
@@ -102,7 +103,8 @@ void main() {
         visibility = clamp((p_max - bleed_reduction) / (1.0 - bleed_reduction), 0.0, 1.0);
     }
 #else
-    ivec2 centre = ivec2(floor(tc));
+    // texel_offset 0 is the right lookup; 0.5 is the classic half-texel (texel-centre) bug.
+    ivec2 centre = ivec2(floor(tc + vec2(texel_offset)));
     int r = pcf / 2;
     float lit = 0.0;
     for (int dy = -r; dy <= r; ++dy) {
