@@ -178,6 +178,17 @@ _HARD_SHADOW_METRICS = (
     _counted("shadow_offset_dv_texels", _HS, "along the map's v axis", "texels"),
 )
 
+#: Coverage of the primary view (version 1.1), from :func:`harness.scoring.score_hard`: of
+#: the camera's own view only, so with no ``reflected_`` variant.
+_COVERAGE_METRICS = (
+    # Pixel counts, as geometry_mismatch: a handful of outline pixels differ between drivers.
+    Metric("coverage_mismatch", _HS, LOWER, _PIXELS, False, DefaultTolerance(8.0, 0.05),
+           "pixels where one of reference and technique sees a surface and the other none "
+           "(both ways; none of them scored)"),
+    _counted("coverage_missing_pixels", _HS, "surface in the reference, none in the technique"),
+    _counted("coverage_extra_pixels", _HS, "surface in the technique, sky in the reference"),
+)
+
 _SS = (SOFT,)
 _SOFT_SHADOW_METRICS = (
     _counted("penumbra_pixels", _SS, "pixels of `S` with `0 < V < 1`"),
@@ -224,7 +235,7 @@ def _reflected(metric: Metric) -> Metric:
 
 #: Every metric, by name, in the order of docs/metrics.md.
 METRICS: dict[str, Metric] = {m.name: m for m in (
-    *_HARD_SHADOW_METRICS, *_SOFT_SHADOW_METRICS, *_REFLECTION_METRICS,
+    *_HARD_SHADOW_METRICS, *_COVERAGE_METRICS, *_SOFT_SHADOW_METRICS, *_REFLECTION_METRICS,
     *(_reflected(m) for m in _HARD_SHADOW_METRICS))}
 
 #: The effects, in the order of the summary tables.

@@ -42,7 +42,7 @@ __all__ = [
     "ShadowOffset",
     "error_class_image",
     "estimate_shadow_offset",
-    "hard_shadow_warnings",
+    "texel_footprint_px",
     "score_hard_shadows",
 ]
 
@@ -597,6 +597,28 @@ def _smooth_derivative(tc: np.ndarray, axis: int) -> np.ndarray:
 #: Largest screen step of one texel (pixels) taken as a surface's own: the shader's
 #: MAX_FOOTPRINT_PX, beyond which a texel is seen edge-on.
 MAX_PIXELS_PER_TEXEL = 64.0
+
+
+def texel_footprint_px(coordinates: np.ndarray) -> np.ndarray:
+    """Projected size of one texel in pixels, from texel coordinates per pixel: ``1 /
+    sigma_min`` of their Jacobian, as the built-in shadow maps' shaders compute theirs.
+
+    Parameters
+    ----------
+    coordinates : (H, W, 2) float64
+        Texel coordinates (:func:`harness.light_texels.light_texel_coordinates`).
+
+    Returns
+    -------
+    (H, W) float64
+        Capped at :data:`MAX_PIXELS_PER_TEXEL`; NaN where unknown.
+    """
+    j = _texel_jacobian(coordinates)
+    finite = np.isfinite(j).all(axis=(-2, -1))
+    sigma = np.linalg.svd(np.where(finite[..., None, None], j, 0.0), compute_uv=False)
+    with np.errstate(divide="ignore"):
+        footprint = np.minimum(1.0 / sigma[..., -1], MAX_PIXELS_PER_TEXEL)
+    return np.where(finite, footprint, np.nan)
 
 
 def _pixels_per_texel(jacobian: np.ndarray) -> np.ndarray:

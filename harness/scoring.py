@@ -49,7 +49,7 @@ def score_hard(scene, frame, light: int, result, *, edge_tolerance_px: float | N
         # Never below the scene's tolerance: a sub-pixel texel would otherwise make the
         # camera's own pixel-level sampling of an edge count as acne or peter-panning.
         tolerance = np.maximum(tolerance, np.nan_to_num(result.texel_footprint_px))
-    return metrics.score_hard_shadows(metrics.HardShadowInputs(
+    values, classes = metrics.score_hard_shadows(metrics.HardShadowInputs(
         reference_visibility=lv.visibility,
         technique_visibility=result.visibility,
         scored=frame.hit & lv.receives,
@@ -60,6 +60,16 @@ def score_hard(scene, frame, light: int, result, *, edge_tolerance_px: float | N
         light_texel_coordinates=light_texels,
         texel_footprint_px=result.texel_footprint_px,
     ))
+    # Coverage both ways (version 1.1): where one side sees a surface and the other none.
+    # An outside renderer says where it saw one (``covered``); a technique, by its IDs.
+    covered = getattr(result, "covered", None)
+    if covered is None:
+        covered = result.primitive_id >= 0
+    missing = int(np.count_nonzero(frame.hit & ~covered))
+    extra = int(np.count_nonzero(~frame.hit & covered))
+    values.update(coverage_missing_pixels=missing, coverage_extra_pixels=extra,
+                  coverage_mismatch=missing + extra)
+    return values, classes
 
 
 def score_hard_case(scene, frame, light: int, result) -> tuple[dict, np.ndarray]:
