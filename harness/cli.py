@@ -360,6 +360,23 @@ class Score(Command):
         return items
 
     @staticmethod
+    def _fitted_projections(scene, lights, resolution: int) -> dict:
+        """Each light's map projection fitted as the built-in shadow_map fits its own
+        (raster.light_space: NumPy and trimesh, no GL; imported only for --shadow-map)."""
+        import numpy as np
+
+        from shadowproof.harness.light_texels import projection_record
+        from shadowproof.raster.light_space import fit
+
+        soup = scene.camera_relative_soup()
+        corners = soup.triangles.reshape(-1, 3).astype(float)
+        bounds = np.stack([corners.min(axis=0), corners.max(axis=0)])
+        return {item.light: projection_record(fit(scene.lights[item.light],
+                                                  soup.caster_triangles, bounds, soup.origin,
+                                                  resolution), resolution)
+                for item in lights}
+
+    @staticmethod
     def _footprint(args, external):
         for flag, value in (("--edge-tolerance-px", args.edge_tolerance_px),
                             ("--texel-footprint-px", args.texel_footprint_px)):
@@ -380,7 +397,7 @@ class Score(Command):
         if not 1 <= resolution <= 65536:
             raise UsageError(f"--shadow-map: resolution: {fields.get('resolution')!r} is not "
                              "a number of texels in [1, 65536]")
-        return external.Footprint(resolution=resolution)
+        return resolution
 
     def run(self, args) -> int:
         from shadowproof import scenes
@@ -388,7 +405,7 @@ class Score(Command):
         from shadowproof.reference import Reference, ReferenceCache
 
         lights = self._lights(args, external)
-        footprint = self._footprint(args, external)
+        footprint = self._footprint(args, external)  # a Footprint, or --shadow-map's N
         if args.export_dir is not None:
             camera = external.read_export(args.export_dir)
             scene = scenes.resolve_scene(camera["scene"], allow_outside=args.allow_outside_paths)
@@ -401,6 +418,9 @@ class Score(Command):
             external.check_light(scene, item.light)
             external.load_inputs(item.inputs, scene.camera.width, scene.camera.height)
         external.check_cases(out, scene, lights, name, args.replace)
+        if isinstance(footprint, int):
+            footprint = external.Footprint(
+                projections=self._fitted_projections(scene, lights, footprint))
         frame = Reference(ReferenceCache(args.cache_dir) if args.cache_dir
                           else ReferenceCache()).frame(scene)
         _, cases = external.score_external(scene, frame, lights, out, name=name,

@@ -44,6 +44,7 @@ from scipy import ndimage
 from shadowproof.scenes.errors import UserError
 
 from . import images, metrics
+from .light_texels import light_texel_coordinates
 from .results import (ResultsError, TechniqueConfig, case_artifacts, case_record, environment,
                       read_results, results_document, scene_summary, write_case_images,
                       write_results)
@@ -157,12 +158,13 @@ class ScoreInputs:
 @dataclass(frozen=True)
 class Footprint:
     """What ``score`` knows of the renderer's shadow-map texels: nothing, a size in pixels,
-    a footprint image, or its light projection (``resolution`` of a map fitted as the
-    built-in ``shadow_map`` fits its own)."""
+    a footprint image, or its light projection per light index
+    (:func:`harness.light_texels.projection_record`; ``score --shadow-map`` fits them as
+    the built-in ``shadow_map`` fits its own)."""
 
     pixels: float | None = None
     image: Path | None = None
-    resolution: int | None = None
+    projections: dict | None = None
 
 
 @dataclass(eq=False)
@@ -425,12 +427,19 @@ def _footprint_inputs(scene, frame, light: int, footprint: Footprint):
                                      f"footprint {image[row, col]:g} is not a size in pixels "
                                      "(finite, >= 0)")
         return np.nan_to_num(image).astype(np.float32), None
-    if footprint.resolution is not None:
-        from .light_texels import light_texel_coordinates
-
-        coordinates = light_texel_coordinates(scene, frame, light, footprint.resolution)
+    if footprint.projections is not None:
+        coordinates = light_texel_coordinates(scene, frame, light, footprint.projections[light])
         return metrics.texel_footprint_px(coordinates).astype(np.float32), coordinates
     return None, None
+
+
+def _footprint_record(footprint: Footprint) -> dict:
+    if footprint.projections is not None:
+        return {"shadow_map_resolution": next(iter(footprint.projections.values()))["resolution"],
+                "fit": "scene"}
+    if footprint.image is not None:
+        return {"image": str(Path(footprint.image).resolve())}
+    return {} if footprint.pixels is None else {"pixels": footprint.pixels}
 
 
 def score_image(scene, frame, light: int, path=None, *, inputs: ScoreInputs | None = None,
@@ -572,8 +581,7 @@ def score_external(scene, frame, lights: list[LightImages], out_dir, *, name: st
             "coverage": item.inputs.coverage or "NaN pixels",
             "edge_tolerance_px": (edge_tolerance_px if edge_tolerance_px is not None
                                   else scene.scoring.edge_tolerance_px),
-            "texel_footprint": {k: (str(v) if isinstance(v, Path) else v)
-                                for k, v in vars(footprint).items() if v is not None},
+            "texel_footprint": _footprint_record(footprint),
             "geometry_match": "reference hit mask, less pixels the renderer saw nothing at "
                               "(no primitive IDs from an outside renderer)",
             "warnings": list(result.notes),

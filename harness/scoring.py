@@ -25,8 +25,8 @@ def score_hard(scene, frame, light: int, result, *, edge_tolerance_px: float | N
     light_texels : (H, W, 2) float64, optional
         Each pixel's shadow-map texel coordinates
         (:func:`harness.light_texels.light_texel_coordinates`). Without them, a result
-        whose diagnostics name a shadow-map family's map (``light_space``, ``map_size``)
-        gets them from the same fit, so its misregistration is also given in texels.
+        whose diagnostics hold its map's ``light_projection`` (the built-in
+        ``shadow_map``) gets them from it, so its misregistration is also in texels.
 
     Returns
     -------
@@ -40,11 +40,10 @@ def score_hard(scene, frame, light: int, result, *, edge_tolerance_px: float | N
         edge_tolerance_px = scene.scoring.edge_tolerance_px
     tolerance = np.full(lv.visibility.shape, edge_tolerance_px, np.float32)
     if light_texels is None:
-        resolution = light_texels_module.technique_map_resolution(
-            getattr(result, "diagnostics", None) or {})
-        if resolution is not None and not scene.lights[light].is_area:
+        record = (getattr(result, "diagnostics", None) or {}).get("light_projection")
+        if record is not None:
             light_texels = light_texels_module.light_texel_coordinates(
-                scene, frame, light, resolution)
+                scene, frame, light, record)
     if result.texel_footprint_px is not None:
         # Never below the scene's tolerance: a sub-pixel texel would otherwise make the
         # camera's own pixel-level sampling of an edge count as acne or peter-panning.

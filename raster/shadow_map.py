@@ -113,7 +113,14 @@ class ShadowMap(Technique):
         total = time_passes(ctx, depth_map.render, camera_pass, repetitions)
         fill = depth_map.fill_fragments()  # shadow-pass fragments that passed the depth test
         primitive, visibility, footprint = target.read()
-        diagnostics = {**depth_map.diagnostics(), "fill_fragments_per_frame": fill}
+        proj = depth_map.projection
+        # The map's projection, for scoring its shadow's misregistration in texels
+        # (shadowproof.harness.light_texels reads this record).
+        light_projection = {"views": proj.views.tolist(), "projection": proj.projection.tolist(),
+                            "tiles": [list(t) for t in proj.tiles],
+                            "resolution": depth_map.resolution}
+        diagnostics = {**depth_map.diagnostics(), "fill_fragments_per_frame": fill,
+                       "light_projection": light_projection}
         return TechniqueResult(visibility=visibility, primitive_id=primitive,
                                texel_footprint_px=footprint, timing=total,
                                diagnostics=diagnostics)
