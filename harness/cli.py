@@ -288,11 +288,11 @@ class Score(Command):
 
     @staticmethod
     def add_arguments(parser):
-        where = parser.add_mutually_exclusive_group(required=True)
-        where.add_argument("--scene", metavar="SCENE", help="built-in scene name or scene .toml")
-        where.add_argument("--export-dir", type=Path, metavar="DIR",
-                           help="folder `shadowproof export` wrote: the scene comes from its "
-                                "camera.json, whose content hash it must match")
+        parser.add_argument("--scene", metavar="SCENE", help="built-in scene name or scene "
+                            ".toml (default with --export-dir: the export's built-in scene)")
+        parser.add_argument("--export-dir", type=Path, metavar="DIR",
+                            help="folder `shadowproof export` wrote: the scene is its "
+                                 "camera.json's, and must match its content hash")
         parser.add_argument("--visibility", type=Path, action="append", metavar="IMAGE",
                             help="the light's visibility at camera resolution, row 0 on top, "
                                  "first channel (EXR or PNG); once per --light")
@@ -406,12 +406,16 @@ class Score(Command):
 
         lights = self._lights(args, external)
         footprint = self._footprint(args, external)  # a Footprint, or --shadow-map's N
-        if args.export_dir is not None:
-            camera = external.read_export(args.export_dir)
-            scene = scenes.resolve_scene(camera["scene"], allow_outside=args.allow_outside_paths)
+        if args.scene is None and args.export_dir is None:
+            raise UsageError("score: give --scene SCENE or --export-dir DIR")
+        camera = external.read_export(args.export_dir) if args.export_dir else None
+        if args.scene is None and camera["scene"] not in scenes.builtin_scene_names():
+            raise UsageError(f"{args.export_dir / 'camera.json'}: scene: {camera['scene']!r} is "
+                             "not a built-in scene; pass its file with --scene")
+        scene = scenes.resolve_scene(args.scene or camera["scene"],
+                                     allow_outside=args.allow_outside_paths)
+        if camera is not None:
             external.check_export(args.export_dir, camera, scene)
-        else:
-            scene = scenes.resolve_scene(args.scene, allow_outside=args.allow_outside_paths)
         out = _default_out(args.out)
         name = args.name or external.default_name(lights[0].inputs)
         for item in lights:  # every cheap check before the reference is traced
