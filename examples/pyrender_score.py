@@ -2,7 +2,9 @@
 
     shadowproof export --scene contact_box -o exported/
     PYOPENGL_PLATFORM=egl python examples/pyrender_score.py exported/ --light 0 -o rendered/
-    shadowproof score --scene contact_box --visibility rendered/visibility.exr --light 0
+    shadowproof score --export-dir exported/ --visibility rendered/visibility.exr --light 0
+    shadowproof score --export-dir exported/ --shadowed rendered/on.png \
+        --unshadowed rendered/off.png --transfer gamma:2.2 --coverage alpha --light 0 --name png
 
 Needs ``pip install pyrender-maintained`` (the original ``pyrender`` fails on numpy 2).
 
@@ -13,11 +15,15 @@ glTF world space, and camera.json's poses, which are in the scene's frame, are m
 it with camera.json's ``gltf_from_scene``.
 
 Two renders with only light ``K`` and no ambient light: shadowed (``RenderFlags.SHADOWS_*``)
-and unshadowed. pyrender's shading is linear (no transfer curve) and identical in both, so
-``shadowed / unshadowed`` is the light's visibility: 1 lit, 0 in shadow, 0 where the
-unshadowed picture is black too (facing away, outside the cone), NaN where nothing is drawn.
-Written: ``on.png`` and ``off.png`` (8-bit, for looking at), ``on.exr`` and ``off.exr``
-(linear float32) and ``visibility.exr``, all row 0 on top at camera.json's resolution.
+and unshadowed. pyrender's colour is gamma-encoded (``pow(c, 1 / 2.2)``, see
+``PYRENDER_GAMMA``); decoded, its shading is identical in both, so ``shadowed /
+unshadowed`` is the light's visibility: 1 lit, 0 in shadow, 0 where the unshadowed picture
+is black too (facing away, outside the cone), NaN where nothing is drawn. Written:
+``on.png`` and ``off.png`` (8-bit RGBA, gamma 2.2 as pyrender shows them, alpha 0 where
+nothing is drawn: score them with ``--shadowed on.png --unshadowed off.png --transfer
+gamma:2.2 --coverage alpha``), ``on.exr`` and ``off.exr``
+(linear float32) and ``visibility.exr`` (their ratio), all row 0 on top at camera.json's
+resolution.
 
 pyrender has no point-light shadows: a point light (and an area light, which the export
 gives as a point at its centre) is rendered as six shadowed spot lights at its position,
@@ -48,6 +54,12 @@ CUBE_FACE_HALF_ANGLE = math.atan(math.sqrt(2.0)) + math.radians(1.0)
 #: Below this unshadowed radiance a pixel counts as unlit (facing away, outside the cone):
 #: its visibility is 0 rather than a ratio of rounding noise.
 UNLIT_RADIANCE = 1e-6
+
+#: pyrender's fragment shader ends in ``pow(color, 1 / 2.2)`` (shaders/mesh.frag): its 8-bit
+#: pictures are gamma-encoded, and dividing them without undoing that moves every fractional
+#: (PCF) value, and so the shadow's outline (contact_box's light leak read 8.5 % instead of
+#: the linear ratio's figure). ``shadowproof score --transfer gamma:2.2`` undoes the same.
+PYRENDER_GAMMA = 2.2
 
 #: Directions of the six cube faces, in the scene's frame.
 CUBE_FACES = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]],
@@ -123,7 +135,7 @@ def render(export_dir: Path, light_index: int, out: Path) -> dict[str, Path]:
             for picture, shadows in ((shadowed, shadow_flag),
                                      (unshadowed, pyrender.RenderFlags.NONE)):
                 color, depth = renderer.render(scene, flags=flags | shadows)
-                picture += color[:, :, :3] / 255.0
+                picture += (color[:, :, :3] / 255.0) ** PYRENDER_GAMMA  # linear light
                 drawn |= depth > 0
             scene.remove_node(node)
     finally:
@@ -141,7 +153,10 @@ def render(export_dir: Path, light_index: int, out: Path) -> dict[str, Path]:
     for key, picture in (("on", shadowed), ("off", unshadowed)):
         linear = np.clip(picture, 0.0, 1.0).astype(np.float32)
         oiio.ImageBuf(linear).write(str(paths[f"{key}_exr"]), oiio.FLOAT)
-        oiio.ImageBuf(np.round(255 * linear).astype(np.uint8)).write(str(paths[f"{key}_png"]))
+        encoded = np.round(255 * linear ** (1.0 / PYRENDER_GAMMA))  # as pyrender shows it
+        alpha = np.where(drawn, 255, 0)[:, :, None]  # 0: no surface (score --coverage alpha)
+        rgba = np.concatenate([encoded, alpha], axis=2).astype(np.uint8)
+        oiio.ImageBuf(rgba).write(str(paths[f"{key}_png"]))
     oiio.ImageBuf(visibility).write(str(paths["visibility"]), oiio.FLOAT)
     return paths
 

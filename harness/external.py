@@ -180,6 +180,9 @@ class ExternalResult:
         the scorer's ``primitive_id == reference`` test is the hit mask less unseen pixels).
     covered : (H, W) bool
         Where the renderer saw a surface.
+    coverage_known : bool
+        False when the images say nothing about coverage (no NaN, no alpha or mask): then
+        every pixel counts as covered and the coverage counts are null.
     texel_footprint_px : (H, W) float32 or None
     notes : list of str
         Warnings found while reading the images (clipped ratios).
@@ -190,6 +193,7 @@ class ExternalResult:
     covered: np.ndarray
     texel_footprint_px: np.ndarray | None = None
     notes: list = field(default_factory=list)
+    coverage_known: bool = True
 
 
 def _read(path, width: int, height: int) -> np.ndarray:
@@ -299,6 +303,7 @@ def external_result(label, visibility: np.ndarray, frame, notes=()) -> ExternalR
         primitive_id=np.where(seen, frame.primitive_id, -1).astype(np.int32),
         covered=seen,
         notes=list(notes),
+        coverage_known=not seen.all(),
     )
 
 

@@ -61,13 +61,18 @@ def score_hard(scene, frame, light: int, result, *, edge_tolerance_px: float | N
     ))
     # Coverage both ways (version 1.1): where one side sees a surface and the other none.
     # An outside renderer says where it saw one (``covered``); a technique, by its IDs.
+    # Null when the images say nothing about coverage (a PNG without alpha or mask).
     covered = getattr(result, "covered", None)
     if covered is None:
         covered = result.primitive_id >= 0
-    missing = int(np.count_nonzero(frame.hit & ~covered))
-    extra = int(np.count_nonzero(~frame.hit & covered))
-    values.update(coverage_missing_pixels=missing, coverage_extra_pixels=extra,
-                  coverage_mismatch=missing + extra)
+    if getattr(result, "coverage_known", True):
+        missing = int(np.count_nonzero(frame.hit & ~covered))
+        extra = int(np.count_nonzero(~frame.hit & covered))
+        values.update(coverage_missing_pixels=missing, coverage_extra_pixels=extra,
+                      coverage_mismatch=missing + extra)
+    else:
+        values.update(coverage_missing_pixels=None, coverage_extra_pixels=None,
+                      coverage_mismatch=None)
     return values, classes
 
 

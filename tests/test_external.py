@@ -33,7 +33,7 @@ def setup(tmp_path_factory):
 
 
 ERROR_CLASSES = (ErrorClass.ACNE, ErrorClass.PETER_PANNING, ErrorClass.LIGHT_LEAK,
-                 ErrorClass.ALIASING)
+                 ErrorClass.ALIASING, ErrorClass.MISREGISTRATION)
 
 
 @pytest.mark.parametrize("light", [0, 1])
@@ -45,6 +45,8 @@ def test_reference_own_image_scores_zero_error(setup, light):
     assert values["scored_pixels"] > 1000
     assert values["error_pixels"] == 0 and values["agreement"] == 1.0
     assert values["geometry_mismatch"] == 0
+    assert values["misregistration_pixels"] == 0  # a correct renderer is not misregistered
+    assert values["shadow_offset_px"] < 0.05
     for name in ("false_shadow_rate", "false_lit_rate", "acne_rate", "aliasing_rate",
                  "light_leak_rate", "peter_panning_rate"):
         assert values[name] in (0.0, None)
