@@ -285,8 +285,10 @@ def load_inputs(inputs: ScoreInputs, width: int, height: int):
     return visibility, notes
 
 
-def external_result(label, visibility: np.ndarray, frame, notes=()) -> ExternalResult:
-    """Check values where the reference sees geometry and build the scorer's input."""
+def external_result(label, visibility: np.ndarray, frame, notes=(),
+                    coverage_given: bool = False) -> ExternalResult:
+    """Check values where the reference sees geometry and build the scorer's input.
+    ``coverage_given``: an alpha or mask said where the surface is (even if everywhere)."""
     seen = np.isfinite(visibility)
     checked = frame.hit & seen
     values = visibility[checked]
@@ -303,7 +305,7 @@ def external_result(label, visibility: np.ndarray, frame, notes=()) -> ExternalR
         primitive_id=np.where(seen, frame.primitive_id, -1).astype(np.int32),
         covered=seen,
         notes=list(notes),
-        coverage_known=not seen.all(),
+        coverage_known=coverage_given or not seen.all(),
     )
 
 
@@ -481,7 +483,8 @@ def score_image(scene, frame, light: int, path=None, *, inputs: ScoreInputs | No
         notes.append(flipped)
     else:
         wrong_scene_check(inputs.label, visibility, frame, scene.name)
-    result = external_result(inputs.label, visibility, frame, notes)
+    result = external_result(inputs.label, visibility, frame, notes,
+                             coverage_given=inputs.coverage is not None)
     result.texel_footprint_px, coordinates = _footprint_inputs(scene, frame, light, footprint)
     values, classes = score_hard(scene, frame, light, result,
                                  edge_tolerance_px=edge_tolerance_px, light_texels=coordinates)
