@@ -176,6 +176,9 @@ _HARD_SHADOW_METRICS = (
     _counted("shadow_offset_du_texels", _HS, "along the map's u axis (null: no light "
              "projection known)", "texels"),
     _counted("shadow_offset_dv_texels", _HS, "along the map's v axis", "texels"),
+    _counted("cut_off_pixels", _HS, "peter-panning and light-leak pixels in lost regions "
+             "that end at a straight border and touch no occluder contact: a shadow cut off "
+             "by the map's frustum (a diagnosis; their class is kept)"),
 )
 
 #: Coverage of the primary view (version 1.1), from :func:`harness.scoring.score_hard`: of

@@ -390,6 +390,11 @@ def metric_warnings(values: dict) -> list[str]:
                    f"{100.0 * recall:.1f} %, iou {values.get('iou') or 0.0:.3g}, at agreement "
                    f"{values.get('agreement') or 0.0:.4f}): shadows absent or cut off by the "
                    "shadow map's frustum")
+    if values.get("cut_off_pixels"):
+        out.append(f"{values['cut_off_pixels']} false-lit pixels end at a straight border and "
+                   "touch no occluder contact: a shadow cut off by the shadow map's frustum, "
+                   "not peter-panning (widen the light's shadow camera; lowering the bias "
+                   "will not help)")
     if values.get("misregistration_pixels"):
         texels = values.get("shadow_offset_texels")
         in_texels = (f" = {texels:.2f} texels" if texels is not None else "")

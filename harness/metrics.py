@@ -443,6 +443,11 @@ MIN_MISREGISTRATION_PX = 1.5
 #: (by 36 % to 47 % for half- and one-texel offsets measured on convex_caster, where the
 #: texels' own stair steps stay; ``tests/test_misregistration.py``).
 MISREGISTRATION_ERROR_REDUCTION = 1.0 / 3.0
+#: ... and create at most this many new errors per error it explains: moving a shadow that
+#: was cut short (a frustum cut-off) explains the lost part but uncovers as much on the
+#: other side (0.56 for the synthetic cut-off of tests/test_misregistration.py), a displaced
+#: shadow's stair steps far fewer (0.29 to 0.42 on the shifted maps and pyrender's).
+MAX_CREATED_PER_EXPLAINED = 0.5
 #: Boundary-normal directions whose share of the normal matrix's largest eigenvalue is
 #: below this are unconstrained (a single straight edge says nothing along itself); the
 #: offset has no component along them.
@@ -737,7 +742,50 @@ def _misregistered(masks: _Masks, error: np.ndarray, offset: ShadowOffset | None
     remaining = np.count_nonzero(masks.scored & ~agrees)
     if remaining > (1.0 - MISREGISTRATION_ERROR_REDUCTION) * np.count_nonzero(error):
         return none
-    return error & agrees
+    explained = error & agrees
+    created = np.count_nonzero(masks.scored & ~agrees & ~error)
+    if created > MAX_CREATED_PER_EXPLAINED * np.count_nonzero(explained):
+        return none
+    return explained
+
+
+# ------------------------------------------------------------------ shadow cut-off (v1.1)
+
+#: Fewest pixels on the straight border of a lost shadow region for a cut-off.
+MIN_CUT_LINE_PX = 12
+#: Largest RMS distance (pixels) of that border from its principal line: straight.
+STRAIGHT_CUT_RMS_PX = 0.75
+#: A lost region whose nearest occluder lies within this share of the contact distance
+#: touches its caster's contact: that is peter-panning's shape, not a cut-off.
+CONTACT_TOUCH_SHARE = 0.25
+
+
+def _cut_off(masks: _Masks, lost: np.ndarray, contact_distance: float) -> np.ndarray:
+    """False-lit regions (beyond the edge tolerance) that end at a straight border against
+    the technique's drawn shadow and do not touch an occluder's contact: a shadow cut off
+    by the edge of the map's frustum. (H, W) bool; classes are not changed by it."""
+    cut = np.zeros_like(lost)
+    if not lost.any():
+        return cut
+    labels, _ = ndimage.label(lost, structure=np.ones((3, 3), bool))
+    cross = ndimage.generate_binary_structure(2, 1)
+    near_drawn = ndimage.binary_dilation(masks.technique_shadowed, structure=cross)
+    for index, window in enumerate(ndimage.find_objects(labels), start=1):
+        if window is None:
+            continue
+        region = labels[window] == index
+        line = np.argwhere(region & near_drawn[window])
+        if len(line) < MIN_CUT_LINE_PX:
+            continue
+        spread = np.linalg.svd(line - line.mean(axis=0), compute_uv=False)
+        if spread[-1] / math.sqrt(len(line)) > STRAIGHT_CUT_RMS_PX:
+            continue
+        occluder = masks.occluder_distance[window][region]
+        occluder = occluder[np.isfinite(occluder)]
+        if len(occluder) and occluder.min() <= CONTACT_TOUCH_SHARE * contact_distance:
+            continue
+        cut[window] |= region
+    return cut
 
 
 def score_hard_shadows(inp: HardShadowInputs) -> tuple[dict, np.ndarray]:
@@ -795,6 +843,8 @@ def score_hard_shadows(inp: HardShadowInputs) -> tuple[dict, np.ndarray]:
     acne = false_shadow & unexplained & ~near_edge
     peter_panning = false_lit & unexplained & ~near_edge & contact
     light_leak = false_lit & unexplained & ~near_edge & ~contact
+    # Version 1.1: a diagnosis only (those pixels keep their class).
+    cut_off = _cut_off(masks, peter_panning | light_leak, inp.contact_distance)
 
     classes = np.full(scored.shape, ErrorClass.NOT_SCORED, dtype=np.uint8)
     classes[lit & ~error] = ErrorClass.CORRECT_LIT
@@ -854,6 +904,7 @@ def score_hard_shadows(inp: HardShadowInputs) -> tuple[dict, np.ndarray]:
         "shadow_offset_texels": None if offset is None else offset.texels,
         "shadow_offset_du_texels": None if offset is None else offset.du_texels,
         "shadow_offset_dv_texels": None if offset is None else offset.dv_texels,
+        "cut_off_pixels": int(np.count_nonzero(cut_off)),
     }
     metrics = {name: _json_safe(name, value) for name, value in raw.items()}
     return metrics, classes

@@ -127,3 +127,31 @@ def test_shadow_recall_is_the_share_of_the_reference_shadow_drawn():
     assert values["shadow_recall"] == 5 / 20
     assert values["iou"] == 5 / 20
     assert values["agreement"] == (640 - 15 * 16) / 640
+
+
+def test_shadow_cut_at_a_straight_line_is_diagnosed_as_cut_off():
+    """Reference shadow: a 30x24 block far above its occluder contact (t_occ 10 > g); the
+    technique draws only its left 12 columns, as a shadow map whose frustum ends there."""
+    reference = np.ones((40, 60), np.float32)
+    reference[8:32, 10:40] = 0.0
+    technique = np.ones((40, 60), np.float32)
+    technique[8:32, 10:22] = 0.0
+    values, classes = score_hard_shadows(_inputs(reference, technique))
+    lost = (reference == 0.0) & (technique == 1.0)
+    assert values["cut_off_pixels"] == np.count_nonzero(
+        lost & np.isin(classes, [ErrorClass.PETER_PANNING, ErrorClass.LIGHT_LEAK])) > 0
+
+
+def test_detached_contact_band_is_not_cut_off():
+    """A band lost along the occluder's contact (t_occ from 0 there): peter-panning."""
+    reference = np.ones((40, 60), np.float32)
+    reference[8:32, 10:40] = 0.0
+    occluder = np.where(reference == 0.0, 10.0, np.nan).astype(np.float32)
+    occluder[8:32, 10:16] = np.linspace(0.0, 0.4, 6)[None, :]  # the contact, left edge
+    technique = reference.copy()
+    technique[8:32, 10:16] = 1.0
+    inp = _inputs(reference, technique)
+    from dataclasses import replace
+    values, classes = score_hard_shadows(replace(inp, occluder_distance=occluder))
+    assert values["peter_panning_pixels"] > 0
+    assert values["cut_off_pixels"] == 0

@@ -59,12 +59,16 @@ def test_large_depth_bias_detaches_the_shadow_and_the_gap_grows(ctx):
 
 
 def test_aliasing_shrinks_as_resolution_grows(ctx):
+    """Edge errors shrink with the texels. Since metrics v1.1 part of them may be
+    misregistration: the default normal offset (half a texel along the normal) displaces
+    the shadow by 0.5 sin(theta) texel, about 0.34 texel here, which at 128 texels is 6.8 px
+    and is labelled so (0.39 % of the pixels); both classes are texel-sized edge errors."""
     scene = builtin("contact_box", 320, 240)
     frame = reference_frame(scene)
     rates = []
     for res in (64, 128, 256, 512, 1024):
         m, _, _ = _case(ctx, scene, frame, resolution=res)
-        rates.append(m["aliasing_rate"])
+        rates.append(m["aliasing_rate"] + m["misregistration_rate"])
         assert m["acne_rate"] < 0.001 and m["light_leak_rate"] < 0.001
     print("aliasing_rate by resolution", rates)
     assert rates[0] > 0.005
