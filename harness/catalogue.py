@@ -183,7 +183,7 @@ _HARD_SHADOW_METRICS = (
            "their maximum: the Hausdorff distance of the two boundaries"),
     # Overlaps near 1: an absolute share.
     Metric("iou", _HS, HIGHER, _SHARE, True, DefaultTolerance(2e-3, 0.0),
-           "`|D ∩ Dr| / |D ∪ Dr|`: overlap of the two shadow regions"),
+           "`|D ∩ Dr| / |D ∪ Dr|`: overlap of the two shadow regions", column="iou"),
     Metric("agreement", _HS, HIGHER, _SHARE, True, DefaultTolerance(1e-3, 0.0),
            "share of `S` where binarised technique and reference agree", column="agree"),
     _counted("error_pixels", _HS, "pixels of `S` where binarised technique and reference "
@@ -195,6 +195,39 @@ _HARD_SHADOW_METRICS = (
     _counted("peter_panning_pixels", _HS, "peter-panning pixels (behind `peter_panning_rate`)"),
     _counted("light_leak_pixels", _HS, "light-leak pixels (behind `light_leak_rate`)"),
     _counted("aliasing_pixels", _HS, "aliasing pixels (behind `aliasing_rate`)"),
+    # Version 1.1: the headline beside agreement, and misregistration.
+    Metric("shadow_recall", _HS, HIGHER, _SHARE, True, DefaultTolerance(2e-3, 0.0),
+           "`|D ∩ Dr| / |D|`: share of the reference's shadow the technique draws "
+           "(a missing or cut-off shadow is a low recall at a high agreement)",
+           column="recall"),
+    Metric("misregistration_rate", _HS, LOWER, _SHARE, True, _RATE,
+           "share of `S` wrong only because the whole shadow is displaced: the errors "
+           "moving the reference's shadow by the fitted offset removes", column="misreg"),
+    _counted("misregistration_pixels", _HS, "misregistration pixels (behind "
+             "`misregistration_rate`)"),
+    _counted("shadow_offset_px", _HS, "length of the fitted displacement of the technique's "
+             "shadow against the reference's, whether or not it is misregistration"),
+    _counted("shadow_offset_dx_px", _HS, "its x component (+ right)"),
+    _counted("shadow_offset_dy_px", _HS, "its y component (+ down the image)"),
+    _counted("shadow_offset_texels", _HS, "its length in shadow-map texels (null: no texel "
+             "size known)", "texels"),
+    _counted("shadow_offset_du_texels", _HS, "along the map's u axis (null: no light "
+             "projection known)", "texels"),
+    _counted("shadow_offset_dv_texels", _HS, "along the map's v axis", "texels"),
+    _counted("cut_off_pixels", _HS, "peter-panning and light-leak pixels in lost regions "
+             "that end at a straight border and touch no occluder contact: a shadow cut off "
+             "by the map's frustum (a diagnosis; their class is kept)"),
+)
+
+#: Coverage of the primary view (version 1.1), from :func:`harness.scoring.score_hard`: of
+#: the camera's own view only, so with no ``reflected_`` variant.
+_COVERAGE_METRICS = (
+    # Pixel counts, as geometry_mismatch: a handful of outline pixels differ between drivers.
+    Metric("coverage_mismatch", _HS, LOWER, _PIXELS, False, DefaultTolerance(8.0, 0.05),
+           "pixels where one of reference and technique sees a surface and the other none "
+           "(both ways; none of them scored)"),
+    _counted("coverage_missing_pixels", _HS, "surface in the reference, none in the technique"),
+    _counted("coverage_extra_pixels", _HS, "surface in the technique, sky in the reference"),
 )
 
 # Cascades and temporal stability (metrics.md 1.1): cases of csm and of animated scenes.
@@ -274,8 +307,8 @@ def _reflected(metric: Metric) -> Metric:
 
 #: Every metric, by name, in the order of docs/metrics.md.
 METRICS: dict[str, Metric] = {m.name: m for m in (
-    *_HARD_SHADOW_METRICS, *_CASCADE_AND_TEMPORAL_METRICS, *_SOFT_SHADOW_METRICS,
-    *_REFLECTION_METRICS,
+    *_HARD_SHADOW_METRICS, *_COVERAGE_METRICS, *_CASCADE_AND_TEMPORAL_METRICS,
+    *_SOFT_SHADOW_METRICS, *_REFLECTION_METRICS,
     *(_reflected(m) for m in _HARD_SHADOW_METRICS))}
 
 #: Colour classes of a share of pixels gone wrong: the default suite's cases spread over
@@ -290,8 +323,10 @@ _VISIBILITY_EDGES = (0.0, 0.0025, 0.005, 0.01, 0.02, 0.04)
 #: The effects, in the order of the summary tables.
 EFFECTS: dict[str, Effect] = {e.name: e for e in (
     Effect(HARD, "agreement",
-           ("agreement", "acne_rate", "peter_panning_rate", "light_leak_rate", "aliasing_rate"),
-           "rates in %; agree = share of scored pixels where technique and reference agree",
+           ("agreement", "iou", "shadow_recall", "acne_rate", "peter_panning_rate",
+            "light_leak_rate", "aliasing_rate", "misregistration_rate"),
+           "rates in %; agree = share of scored pixels where technique and reference agree; "
+           "iou, recall: overlap with and share drawn of the reference's shadow",
            ColourScale(("agreement",), _SHARE_EDGES, "1 − agreement")),
     Effect(SOFT, "visibility_mae",
            ("visibility_mae", "penumbra_mae", "ssim", "z_test_fail_rate",

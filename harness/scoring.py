@@ -10,11 +10,24 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import cascades, metrics, reflection, soft
+from . import cascades
+from . import light_texels as light_texels_module
+from . import metrics, reflection, soft
 
 
-def score_hard(scene, frame, light: int, result) -> tuple[dict, np.ndarray]:
+def score_hard(scene, frame, light: int, result, *, edge_tolerance_px: float | None = None,
+               light_texels: np.ndarray | None = None) -> tuple[dict, np.ndarray]:
     """Hard-shadow metrics and the error-class map of a technique's result for one light.
+
+    Parameters
+    ----------
+    edge_tolerance_px : float, optional
+        Replaces the scene's ``scoring.edge_tolerance_px`` (``score --edge-tolerance-px``).
+    light_texels : (H, W, 2) float64, optional
+        Each pixel's shadow-map texel coordinates
+        (:func:`harness.light_texels.light_texel_coordinates`). Without them, a result
+        whose diagnostics hold its map's ``light_projection`` (the built-in
+        ``shadow_map``) gets them from it, so its misregistration is also in texels.
 
     Returns
     -------
@@ -24,12 +37,19 @@ def score_hard(scene, frame, light: int, result) -> tuple[dict, np.ndarray]:
         :class:`harness.metrics.ErrorClass` per pixel.
     """
     lv = frame.lights[light]
-    tolerance = np.full(lv.visibility.shape, scene.scoring.edge_tolerance_px, np.float32)
+    if edge_tolerance_px is None:
+        edge_tolerance_px = scene.scoring.edge_tolerance_px
+    tolerance = np.full(lv.visibility.shape, edge_tolerance_px, np.float32)
+    if light_texels is None:
+        record = (getattr(result, "diagnostics", None) or {}).get("light_projection")
+        if record is not None:
+            light_texels = light_texels_module.light_texel_coordinates(
+                scene, frame, light, record)
     if result.texel_footprint_px is not None:
         # Never below the scene's tolerance: a sub-pixel texel would otherwise make the
         # camera's own pixel-level sampling of an edge count as acne or peter-panning.
         tolerance = np.maximum(tolerance, np.nan_to_num(result.texel_footprint_px))
-    return metrics.score_hard_shadows(metrics.HardShadowInputs(
+    values, classes = metrics.score_hard_shadows(metrics.HardShadowInputs(
         reference_visibility=lv.visibility,
         technique_visibility=result.visibility,
         scored=frame.hit & lv.receives,
@@ -37,7 +57,24 @@ def score_hard(scene, frame, light: int, result) -> tuple[dict, np.ndarray]:
         occluder_distance=lv.occluder_distance,
         edge_tolerance_px=tolerance,
         contact_distance=scene.contact_distance,
+        light_texel_coordinates=light_texels,
+        texel_footprint_px=result.texel_footprint_px,
     ))
+    # Coverage both ways (version 1.1): where one side sees a surface and the other none.
+    # An outside renderer says where it saw one (``covered``); a technique, by its IDs.
+    # Null when the images say nothing about coverage (a PNG without alpha or mask).
+    covered = getattr(result, "covered", None)
+    if covered is None:
+        covered = result.primitive_id >= 0
+    if getattr(result, "coverage_known", True):
+        missing = int(np.count_nonzero(frame.hit & ~covered))
+        extra = int(np.count_nonzero(~frame.hit & covered))
+        values.update(coverage_missing_pixels=missing, coverage_extra_pixels=extra,
+                      coverage_mismatch=missing + extra)
+    else:
+        values.update(coverage_missing_pixels=None, coverage_extra_pixels=None,
+                      coverage_mismatch=None)
+    return values, classes
 
 
 def score_hard_case(scene, frame, light: int, result) -> tuple[dict, np.ndarray]:
