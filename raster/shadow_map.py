@@ -82,7 +82,8 @@ class ShadowMap(Technique):
               choices=("none", "front", "back")),
         Param("texel_offset", float, 0.0, "texels added to both lookup coordinates: 0 is "
               "right; 0.5 reproduces the half-texel (texel-centre) bug, to test that "
-              "scoring calls it misregistration", minimum=-MAX_TEXELS, maximum=MAX_TEXELS),
+              "scoring calls it misregistration", minimum=-MAX_TEXELS, maximum=MAX_TEXELS,
+              omit_default=True),
         Param("camera_depth", str, "depth24", "camera pass depth buffer: 24-bit, or float32 "
               "reversed-Z for huge near/far ratios", choices=("depth24", "reversed_z")),
         Param("fit", str, "scene", "directional lights: the map covers the scene (stable "
@@ -91,15 +92,6 @@ class ShadowMap(Technique):
         Param("stabilize", bool, False, "fit=view: bounding-sphere fit, origin snapped to "
               "whole texels (camera motion does not move texel edges)", omit_default=True),
     )
-
-    @classmethod
-    def resolve_params(cls, given: dict) -> dict:
-        """As every technique's, but ``texel_offset`` at its default 0 is left out: a case's
-        id hashes its resolved parameters, so ids stay what they were before it existed."""
-        params = super().resolve_params(given)
-        if params["texel_offset"] == 0.0:
-            del params["texel_offset"]
-        return params
 
     def render(self, ctx, gpu_scene, light_index: int, params: dict,
                repetitions: int) -> TechniqueResult:
