@@ -250,6 +250,45 @@ def _axis_label(metric: str) -> str:
     return f"error: {metric}"
 
 
+#: Per-frame curves an animated case page plots, when its sequence has them.
+SEQUENCE_CURVES = ("agreement", "aliasing_rate", "acne_rate", "light_leak_rate",
+                   "peter_panning_rate", "cascade_seam_error_rate", "misregistration_rate")
+
+
+def plot_sequence(sequence: dict, path: Path) -> None:
+    """Per-frame error rates of an animated case (1 − agreement and each class that is not
+    0 throughout), one line each, against the frame number."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    from matplotlib.ticker import MaxNLocator
+    import matplotlib
+
+    per_frame = sequence.get("metrics", {})
+    with matplotlib.rc_context({"text.parse_math": False, "font.size": 8}):
+        fig = Figure(figsize=PLOT_SIZE_IN, dpi=PLOT_DPI)
+        FigureCanvasAgg(fig)
+        ax = fig.add_subplot()
+        for name in SEQUENCE_CURVES:
+            values = per_frame.get(name)
+            if not isinstance(values, list) or not values:
+                continue
+            ys = [None if v is None else (1.0 - v if name == "agreement" else v) for v in values]
+            if all(y in (None, 0.0) for y in ys):
+                continue
+            label = "1 − agreement" if name == "agreement" else name
+            ax.plot(range(len(ys)), [np.nan if y is None else y for y in ys], marker=".",
+                    lw=1, label=label)
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+        ax.set_xlabel("frame")
+        ax.set_ylabel("share of scored pixels")
+        ax.set_title("per-frame errors")
+        ax.grid(True, alpha=0.3)
+        if ax.lines:
+            ax.legend(fontsize=7)
+        fig.tight_layout()
+        fig.savefig(path)
+
+
 def plot_front(front: pareto.Front, path: Path, colours: dict[str, str]) -> dict[str, tuple]:
     """Plot error against GPU time for one group, the front drawn as a staircase.
 
@@ -637,6 +676,7 @@ def case_view(n: int, case: dict, *, group_index: int, images: "_Images", varyin
             extra["stderr"] = images.derived(
                 (arts["reference_stderr"], arts["reference_visibility"]),
                 f"s{group_index}-stderr", plot_standard_error)
+    animation = animation_view(n, case, images)
     metrics = case["metrics"]
     primary = effect.primary_metric
     error = cell_error(metrics, effect)
@@ -662,7 +702,30 @@ def case_view(n: int, case: dict, *, group_index: int, images: "_Images", varyin
         "counters": case.get("counters", {}),
         "has_baseline": base_case is not None,
         "description": description,
+        "animation": animation,
     }
+
+
+def animation_view(n: int, case: dict, images: "_Images") -> dict | None:
+    """An animated case's frames (error classes, and cascade indices for ``csm``), its
+    flicker-heat image and per-frame curves; None for a still case."""
+    arts = case["artifacts"]
+    frames = arts.get("frames")
+    if not isinstance(frames, dict) or not frames.get("error_classes"):
+        return None
+    errors = [images.copy(p, f"c{n}-frame{k:04d}-errors")
+              for k, p in enumerate(frames["error_classes"])]
+    cascades = [images.copy(p, f"c{n}-frame{k:04d}-cascades")
+                for k, p in enumerate(frames.get("cascade_index") or [])]
+    heat = images.copy(arts["flicker_heat"], f"c{n}-flicker-heat") if "flicker_heat" in arts \
+        else None
+    curves = None
+    if isinstance(case.get("sequence"), dict):
+        curves = f"img/c{n}-frames.png"
+        plot_sequence(case["sequence"], output_path(images.out_dir, curves))
+        images.count += 1
+    return {"count": len(errors), "errors": errors, "cascades": cascades, "heat": heat,
+            "curves": curves}
 
 
 def overview_rows(records: list[dict], groups: dict, scenes_info: dict) -> tuple[list, list]:

@@ -474,3 +474,59 @@ def test_soft_and_reflection_pages_in_a_real_browser(effects):
             page.keyboard.press("3")
             assert _visible_layers(page) == ["errors"]
             assert problems == []
+
+
+ANIMATED_SCENE = '''name = "anim_report"
+[camera]
+position = [3.2, -3.6, 2.4]
+target = [0.7, 0.2, 0.2]
+up = [0.0, 0.0, 1.0]
+resolution = [64, 48]
+[[lights]]
+type = "directional"
+direction = [0.9, 0.35, -0.7]
+[[objects]]
+name = "ground"
+mesh = { primitive = "box", extents = [20.0, 20.0, 0.2] }
+transform = { translate = [0.0, 0.0, -0.1] }
+[[objects]]
+name = "cube"
+mesh = { primitive = "box" }
+transform = { translate = [0.0, 0.0, 0.5] }
+[animation]
+frames = 3
+[[animation.camera]]
+frame = 0
+position = [3.2, -3.6, 2.4]
+[[animation.camera]]
+frame = 2
+position = [3.0, -3.8, 2.4]
+'''
+
+
+@pytest.mark.slow
+def test_animated_case_page_has_a_frame_slider_heat_and_curves(tmp_path):
+    """An animated csm case: every frame's error classes and cascade index, the flicker
+    heat and the per-frame curves; the slider shows another frame, no console error."""
+    scene = tmp_path / "anim_report.toml"
+    scene.write_text(ANIMATED_SCENE)
+    out = tmp_path / "run"
+    assert cli.main(["run", str(scene), "-t", "csm", "--repetitions", "1", "-o", str(out),
+                     "--report"]) == 0
+    page_path = out / "report" / "cases" / "0.html"
+    html = page_path.read_text()
+    assert html.count("-errors.png") >= 1 and 'data-frame-slider' in html
+    img = out / "report" / "img"
+    assert len(list(img.glob("c0-frame*-errors.png"))) == 3
+    assert len(list(img.glob("c0-frame*-cascades.png"))) == 3
+    assert (img / "c0-flicker-heat.png").is_file() and (img / "c0-frames.png").is_file()
+    with _chromium() as browser:
+        page, problems = _open(browser, page_path.as_uri())
+        assert _broken_images(page) == []
+        page.locator("[data-frame-slider]").fill("2")
+        assert page.locator("img[data-frame=errors]").get_attribute("src").endswith(
+            "c0-frame0002-errors.png")
+        assert page.locator("img[data-frame=cascades]").get_attribute("src").endswith(
+            "c0-frame0002-cascades.png")
+        assert page.locator("[data-frame-label]").text_content() == "frame 2 of 3"
+        assert problems == []

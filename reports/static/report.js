@@ -10,6 +10,42 @@
     return Number(x).toPrecision(4).replace(/\.?0+(e|$)/, "$1");
   }
 
+  /* --- animated case: frame slider and play --- */
+  function setupFrames() {
+    document.querySelectorAll("[data-frames]").forEach(function (viewer) {
+      var root = viewer.dataset.root || "";
+      var layers = {errors: JSON.parse(viewer.dataset.frames || "[]"),
+                    cascades: JSON.parse(viewer.dataset.cascades || "[]")};
+      var slider = viewer.querySelector("[data-frame-slider]");
+      var play = viewer.querySelector("[data-frame-play]");
+      var label = viewer.querySelector("[data-frame-label]");
+      var timer = null;
+      function show(k) {
+        slider.value = String(k);
+        viewer.querySelectorAll("img[data-frame]").forEach(function (img) {
+          var list = layers[img.dataset.frame] || [];
+          if (list[k]) img.src = root + list[k];
+        });
+        label.textContent = "frame " + k + " of " + layers.errors.length;
+      }
+      slider.addEventListener("input", function () { show(Number(slider.value)); });
+      play.addEventListener("click", function () {
+        if (timer !== null) {
+          clearInterval(timer);
+          timer = null;
+          play.setAttribute("aria-pressed", "false");
+          play.textContent = "Play";
+          return;
+        }
+        play.setAttribute("aria-pressed", "true");
+        play.textContent = "Pause";
+        timer = setInterval(function () {
+          show((Number(slider.value) + 1) % layers.errors.length);
+        }, 200);
+      });
+    });
+  }
+
   /* --- overview: metric select and cheapest configuration meeting a bound --- */
   function setupPareto() {
     var select = document.getElementById("metric-select");
@@ -165,5 +201,6 @@
   });
 
   setupPareto();
+    setupFrames();
   document.querySelectorAll("[data-compare]").forEach(setupCompare);
 })();
