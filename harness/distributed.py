@@ -140,13 +140,15 @@ def _worker_gpu_scene(scene):
     from shadowproof.raster.context import get_context
     from shadowproof.raster.gpu_scene import GPUScene
 
+    from .oracle import ReferenceOracle
+
     if "ctx" not in _worker_state:
         _worker_state["ctx"] = get_context()
     key = ("gpu_scene", scene.content_hash())
     if key not in _worker_state:
         for old in [k for k in _worker_state if k[0] == "gpu_scene"]:
             _worker_state.pop(old).release()
-        _worker_state[key] = GPUScene(_worker_state["ctx"], scene)
+        _worker_state[key] = GPUScene(_worker_state["ctx"], scene, ReferenceOracle(scene))
     return _worker_state[key]
 
 

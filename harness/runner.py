@@ -45,6 +45,7 @@ from shadowproof.reference import Reference, ReferenceCache, make_pool
 from shadowproof.reference.embree import require_embree
 
 from .case import render_case, write_case, write_references
+from .oracle import ReferenceOracle
 from .results import (DEFAULT_REPETITIONS, output_path, results_document, scene_summary,
                       write_results)
 from .results import environment as results_environment
@@ -120,7 +121,7 @@ def _scene_state(task: CaseTask):
                               samples=task.reference_samples,
                               target_stderr=task.reference_stderr).frame(scene)
         _memo.update(target=(task.scene_target, task.cache_dir), scene=scene, frame=frame,
-                     gpu_scene=GPUScene(get_context(), scene))
+                     gpu_scene=GPUScene(get_context(), scene, oracle=ReferenceOracle(scene)))
     return _memo["scene"], _memo["frame"], _memo["gpu_scene"]
 
 

@@ -21,10 +21,14 @@ from .programs import load_program
 
 
 class GPUScene:
-    """Vertex buffers and camera matrices of one scene on one context."""
+    """Vertex buffers and camera matrices of one scene on one context.
 
-    def __init__(self, ctx, scene: Scene):
-        self.ctx, self.scene = ctx, scene
+    ``oracle`` (a :class:`raster.technique.VisibilityOracle`, optional) answers exact
+    visibility queries for techniques that bake it (``lightmap``'s ``bake=raytrace``).
+    """
+
+    def __init__(self, ctx, scene: Scene, oracle=None):
+        self.ctx, self.scene, self.oracle = ctx, scene, oracle
         self.soup = soup = scene.camera_relative_soup()
         normals = np.repeat(soup.normals[:, None, :], 3, axis=1)
         interleaved = np.concatenate([soup.triangles, normals], axis=2).astype(np.float32)

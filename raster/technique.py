@@ -11,12 +11,13 @@ the entry-point group ``shadowproof.techniques``::
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import numpy as np
 
 from shadowproof.scenes.errors import UserError
 
-__all__ = ["Param", "Technique", "TechniqueError", "TechniqueResult"]
+__all__ = ["Param", "Technique", "TechniqueError", "TechniqueResult", "VisibilityOracle"]
 
 
 class TechniqueError(UserError):
@@ -108,6 +109,35 @@ class TechniqueResult:
     reflected_primitive_id: np.ndarray | None = None
     reflected_visibility: np.ndarray | None = None
     reflected_texel_footprint_px: np.ndarray | None = None
+    chart_id: np.ndarray | None = None
+
+
+class VisibilityOracle(Protocol):
+    """Exact visibility of a scene's lights at arbitrary surface points (a ray tracer).
+
+    Raster techniques that precompute visibility (``lightmap``'s ``bake=raytrace``) ask
+    one; ``raster`` never imports ``reference``, so the harness hands it in as
+    ``GPUScene(..., oracle=...)`` (:class:`shadowproof.harness.oracle.ReferenceOracle`).
+
+    Parameters of both methods
+    --------------------------
+    light_index : int
+        Index into ``scene.lights``.
+    points : (N, 3) float64
+        Camera-relative surface points (the soup's frame).
+    normals : (N, 3) float64
+        Unit normals facing the side whose visibility is wanted.
+    primitive : (N,) int or None
+        The soup triangle each point lies on, so that the ray offset can follow its
+        vertices' magnitude; None: the points' own magnitude.
+    """
+
+    def hard(self, light_index: int, points, normals, primitive=None):
+        """(N,) float32 in {0, 1}: 1 where the point receives the hard light unoccluded."""
+
+    def area(self, light_index: int, points, normals, primitive=None, samples: int = 16):
+        """(N,) float32 in [0, 1]: the area light's unoccluded share (``samples`` light
+        samples per point); 0 where the point receives nothing."""
 
 
 class Technique:

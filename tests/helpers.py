@@ -7,6 +7,7 @@ import dataclasses
 import numpy as np
 
 from shadowproof import scenes
+from shadowproof.harness.oracle import ReferenceOracle
 from shadowproof.raster import registry
 from shadowproof.raster.gpu_scene import GPUScene
 from shadowproof.reference import Reference
@@ -32,7 +33,7 @@ def render(ctx, scene, technique="shadow_map", light=0, repetitions=1, gpu_scene
     """Render one technique for one light; returns the TechniqueResult."""
     cls = registry.get(technique)
     own = gpu_scene is None
-    gpu_scene = gpu_scene or GPUScene(ctx, scene)
+    gpu_scene = gpu_scene or GPUScene(ctx, scene, oracle=ReferenceOracle(scene))
     try:
         return cls().render(ctx, gpu_scene, light, cls.resolve_params(params), repetitions)
     finally:
