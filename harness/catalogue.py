@@ -197,6 +197,16 @@ _HARD_SHADOW_METRICS = (
     _counted("aliasing_pixels", _HS, "aliasing pixels (behind `aliasing_rate`)"),
 )
 
+#: Hard-shadow metrics of techniques that sample a texture atlas (``lightmap``): returned
+#: only when the result carries ``chart_id``; no ``reflected_`` variant.
+_ATLAS_METRICS = (
+    Metric("uv_seam_error_rate", _HS, LOWER, _SHARE, True, _RATE,
+           "share of the scored pixels within 2 px of a UV seam or chart border (4-neighbours "
+           "on different charts) that are errors; atlas techniques only"),
+    _counted("uv_seam_pixels", _HS, "scored pixels within 2 px of a UV seam or chart border "
+             "(behind `uv_seam_error_rate`)"),
+)
+
 _SS = (SOFT,)
 _SOFT_SHADOW_METRICS = (
     _counted("penumbra_pixels", _SS, "pixels of `S` with `0 < V < 1`"),
@@ -243,7 +253,7 @@ def _reflected(metric: Metric) -> Metric:
 
 #: Every metric, by name, in the order of docs/metrics.md.
 METRICS: dict[str, Metric] = {m.name: m for m in (
-    *_HARD_SHADOW_METRICS, *_SOFT_SHADOW_METRICS, *_REFLECTION_METRICS,
+    *_HARD_SHADOW_METRICS, *_ATLAS_METRICS, *_SOFT_SHADOW_METRICS, *_REFLECTION_METRICS,
     *(_reflected(m) for m in _HARD_SHADOW_METRICS))}
 
 #: Colour classes of a share of pixels gone wrong: the default suite's cases spread over

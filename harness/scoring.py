@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import metrics, reflection, soft
+from . import metrics, reflection, seams, soft
 
 
 def score_hard(scene, frame, light: int, result) -> tuple[dict, np.ndarray]:
@@ -29,7 +29,7 @@ def score_hard(scene, frame, light: int, result) -> tuple[dict, np.ndarray]:
         # Never below the scene's tolerance: a sub-pixel texel would otherwise make the
         # camera's own pixel-level sampling of an edge count as acne or peter-panning.
         tolerance = np.maximum(tolerance, np.nan_to_num(result.texel_footprint_px))
-    return metrics.score_hard_shadows(metrics.HardShadowInputs(
+    values, classes = metrics.score_hard_shadows(metrics.HardShadowInputs(
         reference_visibility=lv.visibility,
         technique_visibility=result.visibility,
         scored=frame.hit & lv.receives,
@@ -38,6 +38,9 @@ def score_hard(scene, frame, light: int, result) -> tuple[dict, np.ndarray]:
         edge_tolerance_px=tolerance,
         contact_distance=scene.contact_distance,
     ))
+    if getattr(result, "chart_id", None) is not None:  # an atlas technique (lightmap)
+        values.update(seams.uv_seam_metrics(result.chart_id, classes))
+    return values, classes
 
 
 def score_hard_case(scene, frame, light: int, result) -> tuple[dict, np.ndarray]:

@@ -45,7 +45,8 @@ def _case(effect):
     result = SimpleNamespace(visibility=_technique_visibility(), primitive_id=ids,
                              texel_footprint_px=None, reflected_primitive_id=ids,
                              reflected_visibility=_technique_visibility(),
-                             reflected_texel_footprint_px=None)
+                             reflected_texel_footprint_px=None,
+                             chart_id=np.where(np.arange(W) < 4, 0, 1) + np.zeros((H, 1), int))
     return scene, frame, 0, result
 
 

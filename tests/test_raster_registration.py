@@ -35,7 +35,7 @@ def _technique_classes() -> set[tuple[str, str]]:
 def test_every_technique_module_is_registered():
     defined = _technique_classes()
     registered = {(cls.__module__, cls.__qualname__) for cls in registry.techniques().values()}
-    assert len(defined) == 5  # shadow_map, pcss, shadow_volume, planar_reflection, vsm
+    assert len(defined) == 6  # shadow_map, pcss, shadow_volume, planar_reflection, vsm, lightmap
     missing = defined - registered
     assert not missing, (f"Technique subclasses without an entry point in the "
                          f"{registry.ENTRY_POINT_GROUP!r} group of pyproject.toml: {missing}")
