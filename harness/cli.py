@@ -376,6 +376,10 @@ class Pareto(Command):
                             help="error bound: also print, per scene light, the cheapest "
                                  "configuration whose error is at most X (for agreement, "
                                  "0.001 asks for at least 99.9 %%)")
+        parser.add_argument("--time", default="technique_gpu_ms", metavar="KEY",
+                            help="timing key of results.json used as cost (default "
+                                 "technique_gpu_ms, the per-frame time; bake_ms: a light "
+                                 "map's one-off bake, cases without it are left out)")
 
     def run(self, args) -> int:
         from shadowproof.harness import pareto
@@ -384,9 +388,10 @@ class Pareto(Command):
         results = load_run_or_baseline(args.run_dir)
         bound = pareto.check_bound(args.max_error) if args.max_error is not None else None
         if args.metric is None:
-            print(pareto.format_effect_fronts(pareto.effect_fronts(results), bound))
+            print(pareto.format_effect_fronts(pareto.effect_fronts(results, args.time), bound))
         else:
-            print(pareto.format_fronts(pareto.pareto_fronts(results, args.metric), bound))
+            print(pareto.format_fronts(pareto.pareto_fronts(results, args.metric,
+                                                            time=args.time), bound))
         return EXIT_OK
 
 

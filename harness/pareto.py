@@ -18,7 +18,9 @@ Each effect judges its cases by its own primary metric (:data:`harness.catalogue
 fronts of each effect's primary metric over that effect's cases, what ``shadowproof pareto``
 prints unless ``--metric`` names one metric for every case.
 
-Cost is ``timing.technique_gpu_ms``, the median of the case's GL timer-query repetitions.
+Cost is ``timing.technique_gpu_ms``, the median of the case's GL timer-query repetitions,
+or another timing key that ``time`` names (``--time bake_ms``: a light map's one-off bake;
+cases without that key are left out of the front, listed as skipped).
 
 A front is computed per *group*: one scene, one light, one effect, across every technique
 and parameter setting the run holds for it. A configuration is on the front when no other
@@ -37,6 +39,8 @@ from . import catalogue
 
 #: The first of the error metrics: the hard-shadow primary metric.
 DEFAULT_METRIC = catalogue.EFFECTS[catalogue.HARD].primary_metric
+#: The timing key fronts use as cost unless told another (``--time``).
+DEFAULT_TIME = "technique_gpu_ms"
 
 
 #: Slack when testing ``error <= bound``: ``1 - value`` rounds (1 - 0.99 is 0.0100000000000000009),
@@ -141,7 +145,9 @@ class Front:
     front: tuple[Point, ...]
     """The non-dominated points, cheapest first."""
     skipped: tuple[str, ...]
-    """Case ids of the group whose metric is null or missing."""
+    """Case ids of the group whose metric (or timing key) is null or missing."""
+    time: str = DEFAULT_TIME
+    """The timing key the cost is read from."""
 
 
 def pareto_front(points) -> list[Point]:
@@ -160,17 +166,17 @@ def cheapest_meeting(points, max_error: float) -> Point | None:
     return min(meeting, key=lambda p: (p.gpu_ms, p.error)) if meeting else None
 
 
-def _point(case: dict, metric: str, varying) -> Point | None:
+def _point(case: dict, metric: str, varying, time: str = DEFAULT_TIME) -> Point | None:
     value = case.get("metrics", {}).get(metric)
-    if value is None:
-        return None
     timing = case["timing"]
-    median = float(timing["technique_gpu_ms"])
+    if value is None or timing.get(time) is None:
+        return None
+    median = float(timing[time])
     return Point(case_id=case["id"], label=config_label(case, varying),
                  technique=case["technique"], value=float(value),
                  error=error_of(metric, float(value)), gpu_ms=median,
-                 gpu_ms_min=float(timing.get("technique_gpu_ms_min", median)),
-                 gpu_ms_max=float(timing.get("technique_gpu_ms_max", median)))
+                 gpu_ms_min=float(timing.get(f"{time}_min", median)),
+                 gpu_ms_max=float(timing.get(f"{time}_max", median)))
 
 
 def case_effect(case: dict) -> str:
@@ -186,9 +192,9 @@ def primary_metric(effect: str) -> str:
 
 
 def pareto_fronts(results: dict, metric: str = DEFAULT_METRIC,
-                  effect: str | None = None) -> list[Front]:
-    """The front of ``metric`` for every (scene, light, effect) of a run, in results order;
-    only the groups of ``effect`` when it is given.
+                  effect: str | None = None, time: str = DEFAULT_TIME) -> list[Front]:
+    """The front of ``metric`` against the timing key ``time`` for every (scene, light,
+    effect) of a run, in results order; only the groups of ``effect`` when it is given.
 
     Raises
     ------
@@ -208,24 +214,24 @@ def pareto_fronts(results: dict, metric: str = DEFAULT_METRIC,
     for (scene, light, effect), members in groups.items():
         points, skipped = [], []
         for case in members:
-            point = _point(case, metric, varying)
+            point = _point(case, metric, varying, time)
             if point is None:
                 skipped.append(case["id"])
             else:
                 points.append(point)
         fronts.append(Front(scene=scene, light=light, effect=effect, metric=metric,
                             points=tuple(points), front=tuple(pareto_front(points)),
-                            skipped=tuple(skipped)))
+                            skipped=tuple(skipped), time=time))
     return fronts
 
 
-def effect_fronts(results: dict) -> dict[str, list[Front]]:
+def effect_fronts(results: dict, time: str = DEFAULT_TIME) -> dict[str, list[Front]]:
     """Per effect of the run (catalogue order, then any other), the fronts of its primary
     metric over its own cases: one set of fronts an effect."""
     effects = dict.fromkeys(case_effect(c) for c in results["cases"])
     ordered = [e for e in catalogue.EFFECTS if e in effects] + [
         e for e in effects if e not in catalogue.EFFECTS]
-    return {effect: pareto_fronts(results, primary_metric(effect), effect)
+    return {effect: pareto_fronts(results, primary_metric(effect), effect, time)
             for effect in ordered}
 
 
@@ -255,7 +261,9 @@ def format_fronts(fronts: list[Front], max_error: float | None = None) -> str:
     rows = [(f"{f.scene}/light{f.light}", p.label, f"{p.value:.6g}", _fmt(p.error),
              f"{p.gpu_ms:.2f}", f"{p.gpu_ms_min:.2f}-{p.gpu_ms_max:.2f}")
             for f in fronts for p in f.front]
-    head = ("scene", "configuration", metric, error_head, "gpu ms", "min-max")
+    time = fronts[0].time
+    head = ("scene", "configuration", metric, error_head,
+            "gpu ms" if time == DEFAULT_TIME else time, "min-max")
     widths = [max(len(r[i]) for r in rows + [head]) for i in range(len(head))]
 
     def line(cells):
@@ -263,8 +271,10 @@ def format_fronts(fronts: list[Front], max_error: float | None = None) -> str:
         right = [f"{c:>{w}s}" for c, w in zip(cells[2:], widths[2:])]
         return " ".join(left + right)
 
-    out = [f"Pareto fronts of {metric} ({direction} is better) against technique GPU time "
-           "(median of the timed repetitions)", line(head), "-" * len(line(head))]
+    against = ("technique GPU time (median of the timed repetitions)" if time == DEFAULT_TIME
+               else f"timing.{time}")
+    out = [f"Pareto fronts of {metric} ({direction} is better) against {against}", line(head),
+           "-" * len(line(head))]
     previous = None
     for row in rows:
         cells = row if row[0] != previous else ("",) + row[1:]
@@ -273,7 +283,7 @@ def format_fronts(fronts: list[Front], max_error: float | None = None) -> str:
     for f in fronts:
         if f.skipped:
             out.append(f"({f.scene}/light{f.light}: {len(f.skipped)} case(s) with no "
-                       f"{metric} left out)")
+                       f"{metric}{'' if time == DEFAULT_TIME else ' or ' + time} left out)")
     if max_error is not None:
         bound = (f"{metric} >= {_fmt(1.0 - max_error)}" if direction == "higher"
                  else f"{metric} <= {_fmt(max_error)}")

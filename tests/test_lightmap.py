@@ -263,3 +263,23 @@ def test_only_atlas_techniques_get_the_seam_metric(ctx):
     assert "uv_seam_error_rate" not in values
     values, _ = score_hard(scene, frame, 0, render(ctx, scene, "lightmap", texels_per_unit=8.0))
     assert values["uv_seam_pixels"] > 0 and 0.0 <= values["uv_seam_error_rate"] <= 1.0
+
+
+def test_pareto_can_use_the_bake_time_as_cost():
+    from shadowproof.harness import pareto
+
+    def case(id_, technique, agreement, timing):
+        return {"id": id_, "scene": "s", "light": 0, "effect": "hard_shadows",
+                "technique": technique, "params": {}, "metrics": {"agreement": agreement},
+                "timing": timing}
+
+    results = {"cases": [case("coarse", "lightmap", 0.99, {"technique_gpu_ms": 1.0, "bake_ms": 50.0}),
+                         case("fine", "lightmap", 0.999, {"technique_gpu_ms": 1.0, "bake_ms": 900.0}),
+                         case("map", "shadow_map", 0.998, {"technique_gpu_ms": 30.0})]}
+    per_frame = pareto.pareto_fronts(results)[0]
+    assert [p.case_id for p in per_frame.front] == ["fine"]
+    baked = pareto.pareto_fronts(results, time="bake_ms")[0]
+    assert [p.case_id for p in baked.front] == ["coarse", "fine"]
+    assert [p.gpu_ms for p in baked.front] == [50.0, 900.0]
+    assert baked.skipped == ("map",)
+    assert "against timing.bake_ms" in pareto.format_fronts([baked])
