@@ -46,6 +46,7 @@ from shadowproof.reference.embree import require_embree
 
 from . import animation
 from .case import render_case, write_case, write_references
+from .oracle import ReferenceOracle
 from .results import (DEFAULT_REPETITIONS, output_path, results_document, scene_summary,
                       write_results)
 from .results import environment as results_environment
@@ -122,7 +123,7 @@ def _scene_state(task: CaseTask):
                               samples=task.reference_samples,
                               target_stderr=task.reference_stderr).frame(scene)
         _memo.update(target=(task.scene_target, task.cache_dir), scene=scene, frame=frame,
-                     gpu_scene=GPUScene(get_context(), scene))
+                     gpu_scene=GPUScene(get_context(), scene, oracle=ReferenceOracle(scene)))
     return _memo["scene"], _memo["frame"], _memo["gpu_scene"]
 
 

@@ -12,7 +12,7 @@ import numpy as np
 
 from . import cascades
 from . import light_texels as light_texels_module
-from . import metrics, reflection, soft
+from . import metrics, reflection, seams, soft
 
 
 def score_hard(scene, frame, light: int, result, *, edge_tolerance_px: float | None = None,
@@ -74,6 +74,8 @@ def score_hard(scene, frame, light: int, result, *, edge_tolerance_px: float | N
     else:
         values.update(coverage_missing_pixels=None, coverage_extra_pixels=None,
                       coverage_mismatch=None)
+    if getattr(result, "chart_id", None) is not None:  # an atlas technique (lightmap)
+        values.update(seams.uv_seam_metrics(result.chart_id, classes))
     return values, classes
 
 
