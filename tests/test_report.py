@@ -350,7 +350,7 @@ def test_run_with_report_says_where_the_report_is(effects):
     assert index.is_file()
     assert lines[-1] == f"report: {index}"  # not a terminal: the path, not a file:// address
     assert lines[-2].startswith(f"wrote {index} (") and "pages" in lines[-2]
-    assert lines[-3] == f"wrote {effects['run'] / 'results.json'} (9 cases)"
+    assert lines[-3] == f"wrote {effects['run'] / 'results.json'} (7 cases)"
     assert lines[-4].startswith("timings: GL ran on a software rasteriser (llvmpipe")
 
 
@@ -375,7 +375,7 @@ def test_overview_colours_every_case_on_its_effects_scale(effects):
     page = (effects["report"] / "index.html").read_text()
     cells = re.findall(r'<td class="cell (\w+)" data-effect="(\w+)"', page)
     per_effect = Counter(c["effect"] for c in effects["results"]["cases"])
-    assert per_effect == {"soft_shadows": 4, "hard_shadows": 4, "planar_reflections": 1}
+    assert per_effect == {"soft_shadows": 3, "hard_shadows": 3, "planar_reflections": 1}
     assert Counter(effect for bucket, effect in cells if bucket != "na") == per_effect
     # One legend per effect of the run, each with its scale's classes.
     legends = re.findall(r'data-legend-effect="(\w+)"', page)
