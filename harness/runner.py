@@ -250,10 +250,15 @@ def _run_batch(context, tasks, batch, workers, records, on_record) -> list[int] 
     executor = ProcessPoolExecutor(max_workers=workers, mp_context=context,
                                    initializer=_init_worker, initargs=(os.getpid(), started))
     broken = finished = False
+    futures = []
     try:
-        with _sigint_blocked():
-            futures = [(i, executor.submit(_run_case_in_worker, i, tasks[i])) for i in batch]
-        for i, future in futures:
+        try:
+            with _sigint_blocked():
+                for i in batch:
+                    futures.append((i, executor.submit(_run_case_in_worker, i, tasks[i])))
+        except BrokenProcessPool:  # a worker died while the cases were being handed out
+            broken = True
+        for i, future in futures if not broken else ():
             try:
                 record = future.result()
             except BrokenProcessPool:
