@@ -27,6 +27,7 @@ import sys
 import tempfile
 import threading
 import time
+import concurrent.futures.process
 from concurrent.futures import Executor, Future, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
@@ -224,6 +225,23 @@ def _sigint_blocked():
         yield
     finally:
         signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
+#: A process pool's management thread raises when a worker is killed under it (spawning
+#: its replacement, reading a closed pipe); the pool's futures then fail with
+#: BrokenProcessPool, which the run turns into a retry or exit 4. The thread's own
+#: traceback is therefore never printed.
+_MANAGER_THREAD = getattr(concurrent.futures.process, "_ExecutorManagerThread", ())
+_default_excepthook = threading.excepthook
+
+
+def _quiet_pool_managers(args) -> None:
+    if _MANAGER_THREAD and isinstance(args.thread, _MANAGER_THREAD):
+        return
+    _default_excepthook(args)
+
+
+threading.excepthook = _quiet_pool_managers
 
 
 def _stop(executor: ProcessPoolExecutor) -> None:
