@@ -14,6 +14,8 @@ case's ``sequence`` holds every per-frame value, and each one's mean and max.
 
 from __future__ import annotations
 
+import dataclasses
+
 import hashlib
 import statistics
 from pathlib import Path
@@ -29,6 +31,7 @@ from shadowproof.scenes.errors import UserError
 from shadowproof.scenes.limits import require_scored_pixels
 
 from . import images, metrics
+from .oracle import ReferenceOracle
 from .results import case_artifacts, case_record, output_path, write_case_images
 from .scoring import SCORERS
 from .temporal import LIT_THRESHOLD, TemporalAccumulator, TemporalFrame, summarise_sequence
@@ -157,10 +160,13 @@ def run_case(task) -> dict:
     accumulator = TemporalAccumulator() if hard else None
     per_frame, timings, first = [], [], None
     frame_images = {"error_classes": [], "cascade_index": []}
+    baked_lights = scene.frame(0).lights  # what a precomputed technique baked (frame 0)
     for k in range(scene.frame_count):
         still = scene.frame(k)
         frame = reference.frame(still)
-        gpu_scene = GPUScene(ctx, still)
+        shown = (dataclasses.replace(still, lights=baked_lights) if technique.precomputed
+                 else still)
+        gpu_scene = GPUScene(ctx, shown, oracle=ReferenceOracle(shown))
         try:
             result = technique.render(ctx, gpu_scene, task.light, task.technique.params,
                                       task.repetitions)

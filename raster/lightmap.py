@@ -347,6 +347,7 @@ class Lightmap(Technique):
     # A one-off bake of seconds a scene light: named with -t lightmap or by a suite, not
     # added to every run (the default suite keeps its cases and its time).
     default_suite = False
+    precomputed = True  # baked once: an animated scene keeps frame 0's lights (temporal_miss_rate)
     effects = ("hard_shadows", "soft_shadows")
     summary = ("Light maps: each light's visibility baked per texel of an xatlas atlas "
                "(ray traced or from a shadow map), sampled through UVs per frame")

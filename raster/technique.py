@@ -158,6 +158,10 @@ class Technique:
     #: Whether a run without ``-t`` (a suite naming no techniques) includes it; ``csm``,
     #: for directional lights only, is opted into by name.
     default_suite: bool = True
+    #: Its shadows are precomputed for a static scene (a light map): in an animated scene it
+    #: is handed frame 0's lights on every frame, so that what a bake misses when the
+    #: lights move shows in the temporal metrics.
+    precomputed: bool = False
 
     @classmethod
     def resolve_params(cls, given: dict) -> dict:

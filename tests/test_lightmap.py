@@ -283,3 +283,55 @@ def test_pareto_can_use_the_bake_time_as_cost():
     assert [p.gpu_ms for p in baked.front] == [50.0, 900.0]
     assert baked.skipped == ("map",)
     assert "against timing.bake_ms" in pareto.format_fronts([baked])
+
+
+MOVING_SUN = '''name = "lm_moving_sun"
+[camera]
+position = [3.2, -3.6, 2.4]
+target = [0.7, 0.2, 0.2]
+up = [0.0, 0.0, 1.0]
+resolution = [96, 72]
+[[lights]]
+type = "directional"
+direction = [0.9, 0.35, -0.7]
+[[objects]]
+name = "ground"
+mesh = { primitive = "box", extents = [20.0, 20.0, 0.2] }
+transform = { translate = [0.0, 0.0, -0.1] }
+[[objects]]
+name = "cube"
+mesh = { primitive = "box" }
+transform = { translate = [0.0, 0.0, 0.5] }
+[animation]
+frames = 3
+[[animation.lights]]
+light = 0
+frame = 0
+direction = [0.9, 0.35, -0.7]
+[[animation.lights]]
+light = 0
+frame = 2
+direction = [0.3, 0.9, -0.7]
+'''
+
+
+def test_a_light_map_baked_at_frame_0_misses_the_moving_light(tmp_path):
+    """A precomputed technique keeps frame 0's lights in an animated scene: its shadow
+    does not follow the sun, which the temporal miss rate and the per-frame agreement show;
+    shadow volumes follow it."""
+    import json
+
+    from shadowproof.harness import cli
+
+    scene = tmp_path / "moving.toml"
+    scene.write_text(MOVING_SUN)
+    out = tmp_path / "run"
+    assert cli.main(["run", str(scene), "-t", "lightmap", "-t", "shadow_volume",
+                     "--repetitions", "1", "-o", str(out)]) == 0
+    cases = {c["technique"]: c for c in json.loads((out / "results.json").read_text())["cases"]}
+    baked, volumes = cases["lightmap"], cases["shadow_volume"]
+    agreement = baked["sequence"]["metrics"]["agreement"]
+    assert agreement[0] > 0.99 and agreement[-1] < agreement[0] - 0.02
+    assert baked["metrics"]["flicker_rate"] == 0.0  # a baked shadow never changes
+    assert baked["metrics"]["temporal_miss_rate"] > 10 * volumes["metrics"]["temporal_miss_rate"]
+    assert min(volumes["sequence"]["metrics"]["agreement"]) > 0.999
