@@ -692,7 +692,8 @@ def case_view(n: int, case: dict, *, group_index: int, images: "_Images", varyin
         "error": error, "bucket": error_bucket(error, effect.colour_scale.edges),
         "error_image": ERROR_IMAGE_TYPES.get(effect.name, "error-classes"),
         "layers": "reflected visibility" if shown != "visibility" else "visibility",
-        "gpu_ms": case["timing"]["technique_gpu_ms"],
+        # An outside renderer's case (``shadowproof score``) has no GPU time.
+        "gpu_ms": case["timing"].get("technique_gpu_ms"),
         "images": {"reference": ref_png, "technique": tech_png, "errors": err_png,
                    "baseline": base_png, **extra},
         "size": size,
@@ -758,7 +759,7 @@ def baseline_view(records: list[dict], cases: list[dict], base_results: dict, ba
         now = case["metrics"].get(metric_of_case)
         then = base_case["metrics"].get(metric_of_case)
         delta = now - then if _number(now) is not None and _number(then) is not None else None
-        t_now = case["timing"]["technique_gpu_ms"]
+        t_now = case["timing"].get("technique_gpu_ms")
         t_then = base_case.get("timing", {}).get("technique_gpu_ms")
         matched.append({"record": r, "metric": metric_of_case,
                         "now": format_metric(metric_of_case, now),
@@ -766,7 +767,8 @@ def baseline_view(records: list[dict], cases: list[dict], base_results: dict, ba
                         "delta": format_delta(metric_of_case, delta),
                         "judge": _judge(metric_of_case, delta),
                         "ms_now": t_now, "ms_then": t_then,
-                        "ms_ratio": (t_now / t_then) if _number(t_then) else None})
+                        "ms_ratio": (t_now / t_then) if _number(t_then) and _number(t_now)
+                        else None})
     ids = {c["id"] for c in cases}
     return {"path": str(baseline), "created": base_results.get("created", ""),
             "matched": matched, "only_run": only_run,

@@ -145,3 +145,18 @@ def test_wrong_size_channels_values_and_light_are_clear_errors(capsys, setup, tm
     code, line = _bad(capsys, "--scene", path, "--visibility", tmp_path / "none.exr")
     assert code == 2 and "no such image file" in line
     assert not (tmp_path / "o" / "results.json").exists()
+
+
+def test_a_folder_of_outside_images_gets_its_report_and_front(setup, tmp_path, capsys):
+    """Cases from `score` have no GPU time: the report and pareto still show them."""
+    root, path, scene, frame = setup
+    image = root / "for_report.exr"
+    write_exr(image, frame.lights[0].visibility)
+    out = tmp_path / "scored"
+    assert cli.main(["score", "--scene", str(path), "--visibility", str(image), "--light", "0",
+                     "--name", "mine", "-o", str(out)]) == 0
+    assert cli.main(["report", str(out)]) == 0
+    page = (out / "report" / "cases" / "0.html").read_text()
+    assert "an outside renderer" in page
+    assert cli.main(["pareto", str(out)]) == 0
+    capsys.readouterr()
