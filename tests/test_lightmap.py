@@ -16,7 +16,8 @@ from shadowproof.harness.soft import score_case as score_soft
 from shadowproof.raster import lightmap
 from shadowproof.raster.gpu_scene import GPUScene
 from shadowproof.raster.technique import TechniqueError
-from helpers import CONTACT_LIGHTS, assert_agreement, builtin, reference_frame, render
+from helpers import (CONTACT_LIGHTS, assert_agreement, builtin, cube_scene_toml, reference_frame,
+                     render)
 
 
 def _error(scene, frame, result) -> tuple[float, float | None]:
@@ -285,23 +286,8 @@ def test_pareto_can_use_the_bake_time_as_cost():
     assert "against timing.bake_ms" in pareto.format_fronts([baked])
 
 
-MOVING_SUN = '''name = "lm_moving_sun"
-[camera]
-position = [3.2, -3.6, 2.4]
-target = [0.7, 0.2, 0.2]
-up = [0.0, 0.0, 1.0]
-resolution = [96, 72]
-[[lights]]
-type = "directional"
-direction = [0.9, 0.35, -0.7]
-[[objects]]
-name = "ground"
-mesh = { primitive = "box", extents = [20.0, 20.0, 0.2] }
-transform = { translate = [0.0, 0.0, -0.1] }
-[[objects]]
-name = "cube"
-mesh = { primitive = "box" }
-transform = { translate = [0.0, 0.0, 0.5] }
+#: The contact cube (helpers.cube_scene_toml) under a sun that swings over three frames.
+MOVING_SUN = cube_scene_toml("lm_moving_sun") + """
 [animation]
 frames = 3
 [[animation.lights]]
@@ -312,7 +298,7 @@ direction = [0.9, 0.35, -0.7]
 light = 0
 frame = 2
 direction = [0.3, 0.9, -0.7]
-'''
+"""
 
 
 def test_a_light_map_baked_at_frame_0_misses_the_moving_light(tmp_path):

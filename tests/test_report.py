@@ -476,23 +476,8 @@ def test_soft_and_reflection_pages_in_a_real_browser(effects):
             assert problems == []
 
 
-ANIMATED_SCENE = '''name = "anim_report"
-[camera]
-position = [3.2, -3.6, 2.4]
-target = [0.7, 0.2, 0.2]
-up = [0.0, 0.0, 1.0]
-resolution = [64, 48]
-[[lights]]
-type = "directional"
-direction = [0.9, 0.35, -0.7]
-[[objects]]
-name = "ground"
-mesh = { primitive = "box", extents = [20.0, 20.0, 0.2] }
-transform = { translate = [0.0, 0.0, -0.1] }
-[[objects]]
-name = "cube"
-mesh = { primitive = "box" }
-transform = { translate = [0.0, 0.0, 0.5] }
+#: The contact cube (helpers.cube_scene_toml) with its camera moving over three frames.
+ANIMATED_SCENE = cube_scene_toml("anim_report", resolution=(64, 48)) + """
 [animation]
 frames = 3
 [[animation.camera]]
@@ -501,7 +486,7 @@ position = [3.2, -3.6, 2.4]
 [[animation.camera]]
 frame = 2
 position = [3.0, -3.8, 2.4]
-'''
+"""
 
 
 @pytest.mark.slow
