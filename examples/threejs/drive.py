@@ -144,8 +144,10 @@ def main(argv=None) -> int:
     print(f"three.js r{result['revision']} on {result['renderer']}")
     for which in ("defaults", "used"):
         seen = result[which]["caster_vertices_in_shadow_camera"]
+        inside = ", ".join(f"{name} {count['inside']}/{count['total']}"
+                           for name, count in (seen or {}).items())
         print(f"{which} shadow camera {result[which]['shadow_camera']}"
-              + (f": {seen['inside']} of {seen['total']} caster vertices inside" if seen else ""))
+              + (f"; caster vertices inside: {inside}" if seen else ""))
     print(f"wrote {args.out / 'on.exr'}, {args.out / 'off.exr'}, {args.out / 'render.json'}")
     return 0
 

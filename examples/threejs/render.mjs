@@ -22,26 +22,43 @@ function base64(floats) {
   return btoa(text);
 }
 
-// Share of the shadow casters' vertices inside the light's shadow camera (directional and
-// spot: one camera; point: the cube's six faces are always all around, so null).
+// Per shadow-casting object (by its shadowproof name), how many of its vertices lie inside
+// the light's shadow camera (directional and spot: one camera; a point light's six cube
+// faces see all around, so null). Updates the shadow camera as three.js does per frame.
 function casterVerticesInShadowCamera(scene, light) {
   if (light.isPointLight) return null;
   light.updateMatrixWorld(true);
   light.target.updateMatrixWorld(true);
   light.shadow.updateMatrices(light);
-  const toClip = light.shadow.matrix.clone();  // bias * projection * view: [0, 1] texture space
-  let inside = 0, total = 0;
+  const toTexture = light.shadow.matrix;  // bias * projection * view: inside is [0, 1]^3
+  const counts = {};
   const p = new THREE.Vector3();
   scene.traverse((object) => {
     if (!object.isMesh || !object.castShadow) return;
+    const name = shadowproofName(object);
+    const count = counts[name] ??= { inside: 0, total: 0 };
     const positions = object.geometry.attributes.position;
     for (let i = 0; i < positions.count; i++) {
-      p.fromBufferAttribute(positions, i).applyMatrix4(object.matrixWorld).applyMatrix4(toClip);
-      total += 1;
-      if ([p.x, p.y, p.z].every((c) => c >= -FRUSTUM_SLACK && c <= 1 + FRUSTUM_SLACK)) inside += 1;
+      p.fromBufferAttribute(positions, i).applyMatrix4(object.matrixWorld).applyMatrix4(toTexture);
+      count.total += 1;
+      if ([p.x, p.y, p.z].every((c) => c >= -FRUSTUM_SLACK && c <= 1 + FRUSTUM_SLACK)) {
+        count.inside += 1;
+      }
     }
   });
-  return { inside, total, share: total ? inside / total : 1 };
+  return counts;
+}
+
+// The export's node extras (GLTFLoader's userData) of the node a mesh hangs from.
+function nodeExtras(object) {
+  for (let node = object; node; node = node.parent) {
+    if (node.userData.shadowproof_object !== undefined) return node.userData;
+  }
+  return {};
+}
+
+function shadowproofName(object) {
+  return nodeExtras(object).shadowproof_object ?? object.name;
 }
 
 function shadowCameraParameters(light) {
@@ -78,10 +95,7 @@ export async function renderShadowPair(options) {
 
   scene.traverse((object) => {
     if (!object.isMesh) return;
-    // GLTFLoader puts node extras in userData; casts_shadows false must not cast.
-    let node = object;
-    while (node && node.userData.casts_shadows === undefined) node = node.parent;
-    object.castShadow = node ? node.userData.casts_shadows !== false : true;
+    object.castShadow = nodeExtras(object).casts_shadows !== false;  // extras: userData
     object.receiveShadow = true;
   });
 
@@ -97,16 +111,18 @@ export async function renderShadowPair(options) {
   light.shadow.bias = options.bias;
   light.shadow.normalBias = options.normalBias;
   scene.updateMatrixWorld(true);
+  const defaultsSee = casterVerticesInShadowCamera(scene, light);  // updates the camera first
   const defaults = { shadow_camera: shadowCameraParameters(light),
-                     caster_vertices_in_shadow_camera: casterVerticesInShadowCamera(scene, light) };
+                     caster_vertices_in_shadow_camera: defaultsSee };
   if (light.isDirectionalLight && options.bounds === "export") {
     // The node sits shadow_bounds.radius before the bounds' centre, looking at it.
     const r = spec.shadow_bounds.radius;
     Object.assign(light.shadow.camera, { left: -r, right: r, bottom: -r, top: r, near: 0, far: 2 * r });
     light.shadow.camera.updateProjectionMatrix();
   }
+  const usedSees = casterVerticesInShadowCamera(scene, light);
   const used = { shadow_camera: shadowCameraParameters(light),
-                 caster_vertices_in_shadow_camera: casterVerticesInShadowCamera(scene, light) };
+                 caster_vertices_in_shadow_camera: usedSees };
 
   // Float targets: linear radiance, no tone mapping, no output colour transform.
   const target = new THREE.WebGLRenderTarget(width, height,
