@@ -19,6 +19,7 @@ The camera three.js builds from the glTF matches camera.json's matrices to 2e-15
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -32,12 +33,17 @@ from shadowproof.harness.testing import ShadowTolerances, assert_shadows
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "threejs"
 CHROMIUM = Path("/usr/bin/chromium")
 
+#: CI installs three.js (.ci/run: `npm ci --prefix examples/threejs`) and Chromium, so there
+#: a missing one fails; elsewhere the example is skipped with the command that installs it.
+_MISSING = [what for what, there in (
+    ("three.js (npm ci --prefix examples/threejs)", (EXAMPLE / "node_modules" / "three").is_dir()),
+    (f"Chromium at {CHROMIUM}", CHROMIUM.exists())) if not there]
+if _MISSING and os.environ.get("CI") == "true":
+    raise RuntimeError(f"the three.js example test needs {', '.join(_MISSING)}")
+
 pytestmark = [
     pytest.mark.slow,
-    pytest.mark.skipif(not (EXAMPLE / "node_modules" / "three").is_dir(),
-                       reason="three.js not installed: npm install --prefix examples/threejs "
-                              "three@0.187.0"),
-    pytest.mark.skipif(not CHROMIUM.exists(), reason=f"no Chromium at {CHROMIUM}"),
+    pytest.mark.skipif(bool(_MISSING), reason=f"not installed: {', '.join(_MISSING)}"),
 ]
 
 #: three.js with the export's bounds at bias 0: under 0.1 % of the pixels wrong (0.029 %
