@@ -33,27 +33,11 @@ import numpy as np
 from . import gl_raw, light_space
 from .gpu_scene import gl_matrix, samples_query
 from .light_depth import (MAX_FLOAT32, MAX_MAP_RESOLUTION, MAX_PCF_WIDTH, MAX_TEXELS,
-                          time_passes)
+                          DepthTarget, time_passes)
 from .technique import Param, Technique, TechniqueError, TechniqueResult
 
 #: Most cascades: the shader's uniform arrays hold eight (engines ship 2 to 4, rarely 8).
 MAX_CASCADES = 8
-
-
-class _CascadeAtlas:
-    """A depth texture of ``count x 1`` cascade tiles and its framebuffer."""
-
-    def __init__(self, ctx, size, depth_format):
-        self.texture = ctx.depth_texture(size)
-        if depth_format == "depth32f":
-            gl_raw.respecify_depth32f(self.texture)
-        self.texture.compare_func = ""  # raw depths: the shader compares them itself
-        self.texture.filter = (moderngl.NEAREST, moderngl.NEAREST)
-        self.fbo = ctx.framebuffer(depth_attachment=self.texture)
-
-    def release(self):
-        self.fbo.release()
-        self.texture.release()
 
 
 def fit_cascades(camera, light, bounds, origin, params: dict):
@@ -130,7 +114,7 @@ class CascadedShadowMap(Technique):
         splits, projections = fit_cascades(scene.camera, light, gpu_scene.bounds,
                                            gpu_scene.soup.origin, params)
         atlas = gpu_scene.target(("csm_atlas", size, params["depth_format"]),
-                                 lambda: _CascadeAtlas(ctx, size, params["depth_format"]))
+                                 lambda: DepthTarget(ctx, size, params["depth_format"]))
         depth_prog = gpu_scene.program("depth_only")
         caster_vao = gpu_scene.vao(depth_prog, casters_only=True)
         view_projs = [p.projection @ p.views[0] for p in projections]

@@ -61,8 +61,8 @@ def emitter_plane(light, origin) -> tuple[float, float, float, float]:
     return (*map(float, n), float(-n @ centre))
 
 
-class _DepthTarget:
-    """A depth texture and its framebuffer."""
+class DepthTarget:
+    """A depth texture and its framebuffer (a depth map, or an atlas of them)."""
 
     def __init__(self, ctx, size, depth_format):
         self.texture = ctx.depth_texture(size)
@@ -122,7 +122,7 @@ class LightDepthMap:
                                  f"needs a {self.size[0]}x{self.size[1]} texture; this GL "
                                  f"allows resolution <= {per_side} for a {light.type} light")
         target = gpu_scene.target(("light_depth", self.size, depth_format),
-                                  lambda: _DepthTarget(self.ctx, self.size, depth_format))
+                                  lambda: DepthTarget(self.ctx, self.size, depth_format))
         self.texture, self.fbo = target.texture, target.fbo
         self.program = gpu_scene.program("depth_only")
         self.face_view_proj = [proj.projection @ v for v in proj.views]

@@ -5,16 +5,7 @@
 // origin). With CASCADE_INDEX defined, out_visibility carries the selected cascade's index
 // instead (the cascade-index image).
 #if defined VERTEX_SHADER
-in vec3 in_position;
-in vec3 in_normal;
-uniform mat4 view_proj;
-out vec3 v_position;
-out vec3 v_normal;
-void main() {
-    v_position = in_position;
-    v_normal = in_normal;
-    gl_Position = view_proj * vec4(in_position, 1.0);
-}
+#include "lib/camera_vertex.glsl"
 #elif defined FRAGMENT_SHADER
 #include "lib/light_space.glsl"
 const int MAX_CASCADES = 8;

@@ -9,16 +9,7 @@
 // every tap (no self-shadowing from a wide kernel on a tilted surface), and a sample that
 // leaves its face is looked up in the face it lands on (no seams).
 #if defined VERTEX_SHADER
-in vec3 in_position;
-in vec3 in_normal;
-uniform mat4 view_proj;
-out vec3 v_position;
-out vec3 v_normal;
-void main() {
-    v_position = in_position;
-    v_normal = in_normal;
-    gl_Position = view_proj * vec4(in_position, 1.0);
-}
+#include "lib/camera_vertex.glsl"
 #elif defined FRAGMENT_SHADER
 #include "lib/light_space.glsl"
 // The golden angle, radians: consecutive Vogel-disk samples turn by it.
