@@ -284,8 +284,10 @@ def format_fronts(fronts: list[Front], max_error: float | None = None) -> str:
         out.append(line(cells))
     for f in fronts:
         if f.skipped:
+            # No value of the metric, or no time (an outside renderer's case has no GPU time).
+            timed = "GPU time" if time == DEFAULT_TIME else time
             out.append(f"({f.scene}/light{f.light}: {len(f.skipped)} case(s) with no "
-                       f"{metric}{'' if time == DEFAULT_TIME else ' or ' + time} left out)")
+                       f"{metric} or no {timed} left out)")
     if max_error is not None:
         bound = (f"{metric} >= {_fmt(1.0 - max_error)}" if direction == "higher"
                  else f"{metric} <= {_fmt(max_error)}")
