@@ -55,6 +55,7 @@ from pathlib import Path
 
 import numpy as np
 
+from mitsuba_meshes import soup_mesh
 from shadowproof import scenes
 from shadowproof.reference import Reference, embree, make_pool, parallel, rays
 from shadowproof.scenes import parse_scene
@@ -163,12 +164,7 @@ def mitsuba_contender(soup, primary, shadow, repeats: int) -> dict | None:
     mi.set_variant("llvm_ad_rgb")
 
     def mesh(name, triangles):
-        shape = mi.Mesh(name, 3 * len(triangles), len(triangles))
-        params = mi.traverse(shape)
-        params["vertex_positions"] = mi.Float(np.ascontiguousarray(triangles, np.float32).ravel())
-        params["faces"] = mi.UInt32(np.arange(3 * len(triangles), dtype=np.uint32))
-        params.update()
-        return shape
+        return soup_mesh(mi, name, triangles)
 
     def ray(o, d, t):
         r = mi.Ray3f(mi.Point3f(*(mi.Float(o[:, k]) for k in range(3))),

@@ -40,6 +40,7 @@ import time
 
 import numpy as np
 
+from mitsuba_meshes import soup_mesh
 from shadowproof import scenes
 from shadowproof.harness import soft
 from shadowproof.raster import registry
@@ -127,12 +128,7 @@ def mitsuba_uniform(scene, max_spp: int, target: float | None, seed: int = 1) ->
     npix = width * height
 
     def mesh(name, triangles):
-        shape = mi.Mesh(name, 3 * len(triangles), len(triangles))
-        params = mi.traverse(shape)
-        params["vertex_positions"] = mi.Float(np.ascontiguousarray(triangles, np.float32).ravel())
-        params["faces"] = mi.UInt32(np.arange(3 * len(triangles), dtype=np.uint32))
-        params.update()
-        return shape
+        return soup_mesh(mi, name, triangles)
 
     def vec(a):
         return mi.Vector3f(*(mi.Float(a[:, k]) for k in range(3)))
