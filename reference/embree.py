@@ -1,11 +1,9 @@
 """Embree ray casting over a triangle soup, and the pool of tracing threads.
 
-embreex 4.4 releases the GIL while it traces (platform-notes.md: two threads over the two
-halves of 2 M rays take half the time of one), and numpy releases it in most operations
-on large arrays. The reference therefore splits a frame into bands of image rows that
-threads trace end to end over the same Embree scenes and shared arrays (primary rays,
-hit-point reconstruction, shadow rays: see :mod:`reference.parallel`): no process start,
-no pickling of scenes or bands.
+Queries run in numba kernels that call Embree 4 without the GIL (:mod:`reference.embree4`),
+so the reference splits a frame into bands of image rows that threads trace end to end
+over the same Embree scenes and shared arrays (:mod:`reference.parallel`): no process
+start, no pickling of scenes or bands.
 """
 
 from __future__ import annotations
@@ -16,29 +14,18 @@ from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
-
-class EmbreeUnavailableError(RuntimeError):
-    """embreex cannot be imported: the CLI reports this with exit code 3."""
+from . import embree4
+from .embree4 import EmbreeUnavailableError
 
 
 def require_embree():
-    """Import embreex, or raise :class:`EmbreeUnavailableError` saying what to install."""
+    """Load Embree (embreex's libembree4), or raise :class:`EmbreeUnavailableError` saying
+    what to install (checked on every call: the CLI asks before each run)."""
     try:
-        from embreex import rtcore_scene
-        from embreex.mesh_construction import TriangleMesh
+        import embreex.rtcore  # noqa: F401
     except ImportError as exc:
-        raise EmbreeUnavailableError(
-            f"Embree is unavailable ({exc}); install it with `pip install embreex` "
-            "(wheels for Linux, macOS and Windows on x86-64)") from None
-    return rtcore_scene, TriangleMesh
-
-
-def _build(triangles: np.ndarray):
-    rtcore_scene, TriangleMesh = require_embree()
-
-    scene = rtcore_scene.EmbreeScene()
-    TriangleMesh(scene, np.ascontiguousarray(triangles, dtype=np.float32))
-    return scene
+        raise embree4.unavailable(exc) from None
+    return embree4.embree()
 
 
 class Hits:
@@ -79,12 +66,19 @@ class RayCaster:
         self._scene = None
         self._build_lock = threading.Lock()
 
-    def _embree_scene(self):
+    def embree_scene(self) -> embree4.TriangleScene:
         """The Embree scene, built once even when several threads ask at the same time."""
         with self._build_lock:
             if self._scene is None:
-                self._scene = _build(self.triangles)
+                self._scene = embree4.TriangleScene(self.triangles)
             return self._scene
+
+    def soup_primitive(self, primitive: np.ndarray) -> np.ndarray:
+        """Embree's primitive IDs (-1: missed) as indices into the whole soup."""
+        if self.primitive_ids is None:
+            return primitive
+        return np.where(primitive >= 0, self.primitive_ids[np.maximum(primitive, 0)],
+                        -1).astype(np.int32)
 
     def intersect(self, origins, directions, tfar) -> Hits:
         """Closest hits of rays ``origins + t directions`` for ``0 <= t <= tfar``.
@@ -96,22 +90,19 @@ class RayCaster:
         tfar : (N,) array_like
             Largest hit distance searched; ``inf`` is allowed.
         """
-        o = np.ascontiguousarray(origins, dtype=np.float32).reshape(-1, 3)
-        d = np.ascontiguousarray(directions, dtype=np.float32).reshape(-1, 3)
-        t = np.ascontiguousarray(np.broadcast_to(tfar, len(o)), dtype=np.float32)
+        o, d, t = _ray_arrays(origins, directions, tfar)
         n = len(o)
         if n == 0:
             empty = np.zeros(0, np.float32)
             return Hits(empty, np.zeros(0, np.int32), empty, empty)
-        if len(self.triangles) == 0:
-            return Hits(t.copy(), np.full(n, -1, np.int32), np.zeros(n, np.float32),
-                        np.zeros(n, np.float32))
-        out = self._embree_scene().run(o, d, dists=t.copy(), output=1)
-        distance, primitive, u, v = out["tfar"], out["primID"], out["u"], out["v"]
-        if self.primitive_ids is not None:
-            primitive = np.where(primitive >= 0,
-                                 self.primitive_ids[np.maximum(primitive, 0)], -1).astype(np.int32)
-        return Hits(distance, primitive, u, v)
+        distance = t.astype(np.float32)
+        primitive = np.full(n, -1, np.int32)
+        u, v = np.zeros(n, np.float32), np.zeros(n, np.float32)
+        if len(self.triangles):
+            embree4.intersect_rays(embree4.embree().address["rtcIntersect1"],
+                                   self.embree_scene().pointer, o, d, t, distance,
+                                   primitive, u, v)
+        return Hits(distance, self.soup_primitive(primitive), u, v)
 
     def occluded(self, origins, directions, tfar) -> np.ndarray:
         """Whether anything lies on each ray ``origins + t directions``, ``0 <= t <= tfar``.
@@ -123,15 +114,22 @@ class RayCaster:
         -------
         occluded : (N,) bool
         """
-        o = np.ascontiguousarray(origins, dtype=np.float32).reshape(-1, 3)
-        d = np.ascontiguousarray(directions, dtype=np.float32).reshape(-1, 3)
-        t = np.ascontiguousarray(np.broadcast_to(tfar, len(o)), dtype=np.float32)
-        n = len(o)
-        if n == 0 or len(self.triangles) == 0:
-            return np.zeros(n, bool)
-        # embreex's OCCLUDED query returns the blocking geometry's ID (0: the one mesh)
-        # where any hit lies within tfar, -1 where none.
-        return self._embree_scene().run(o, d, dists=t.copy(), query="OCCLUDED") >= 0
+        o, d, t = _ray_arrays(origins, directions, tfar)
+        occluded = np.zeros(len(o), bool)
+        if len(o) and len(self.triangles):
+            embree4.occluded_rays(embree4.embree().address["rtcOccluded1"],
+                                  self.embree_scene().pointer, o, d, t, occluded)
+        return occluded
+
+
+def _ray_arrays(origins, directions, tfar):
+    """Rays as (N, 3), (N, 3), (N,) arrays of one float type each (float32 or float64: the
+    kernels round to float32 as they read, as ``astype(np.float32)`` would)."""
+    o = np.asarray(origins).reshape(-1, 3)
+    d = np.asarray(directions).reshape(-1, 3)
+    t = np.broadcast_to(np.asarray(tfar), (len(o),))
+    return tuple(a if a.dtype in (np.float32, np.float64) else a.astype(np.float64)
+                 for a in (o, d, t))
 
 
 def default_workers() -> int:
