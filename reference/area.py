@@ -64,6 +64,7 @@ import numpy as np
 from shadowproof.scenes.errors import UserError
 from shadowproof.scenes.model import Light, ReferenceSettings
 
+from . import area_kernels, embree4
 from .embree import RayCaster
 from .rays import offset_origins
 
@@ -429,7 +430,7 @@ def _ratio_estimate(count, lit, weighted, w, wv, w2, w2v):
 def trace_area_light(light: Light, light_index: int, points: np.ndarray, normals: np.ndarray,
                      magnitude: np.ndarray, hit: np.ndarray, caster, origin: np.ndarray,
                      shape: tuple[int, int], settings: SoftSettings,
-                     first_pixel: int = 0) -> SoftLightVisibility:
+                     first_pixel: int = 0, oracle: bool = False) -> SoftLightVisibility:
     """Estimate one area light's visibility at every seen point (see the module docstring).
 
     Parameters
@@ -448,6 +449,11 @@ def trace_area_light(light: Light, light_index: int, points: np.ndarray, normals
     first_pixel : int
         Image index of the first pixel of ``hit`` (a band of rows starts mid-image): the
         samples of a pixel depend on its index in the whole image only.
+    oracle : bool
+        Draw the samples with the numpy functions of this module (:func:`sample_light`
+        and the others; the definition, and the oracle the kernels are tested against)
+        instead of :func:`reference.area_kernels.sample_round`. The same numbers, bit for
+        bit, several times slower.
     """
     receives = receives_area_light(light, points, normals, origin)
     rec_points = np.flatnonzero(receives)
@@ -469,8 +475,15 @@ def trace_area_light(light: Light, light_index: int, points: np.ndarray, normals
     active = np.arange(m)
     extra = np.full(m, settings.initial_samples, np.int64)
     shadow_rays = 0
+    kernel_light = None if oracle else _kernel_light(light, caster, origin)
     while len(active):
-        shadow_rays += _sample_round(light, sums, active, extra, o, nrm, keys, caster, origin)
+        if oracle:
+            shadow_rays += _sample_round(light, sums, active, extra, o, nrm, keys, caster,
+                                         origin)
+        else:
+            shadow_rays += area_kernels.sample_round(
+                *kernel_light, active, extra, keys, o, nrm, sums.count, sums.lit,
+                sums.weighted, sums.w, sums.wv, sums.w2, sums.w2v)
         vis, stderr, disagree = sums.estimate()
         n = sums.count[active]
         s = stderr[active]
@@ -527,8 +540,29 @@ def trace_area_light(light: Light, light_index: int, points: np.ndarray, normals
         settings=settings.as_dict())
 
 
+def _kernel_light(light: Light, caster, origin: np.ndarray) -> tuple:
+    """The leading arguments of :func:`reference.area_kernels.sample_round` for ``light``:
+    the Embree query and scene, then the light's shape and geometry as
+    :func:`sample_light` computes them."""
+    centre = np.asarray(light.position, np.float64) - origin
+    unused = np.zeros(3)
+    axis_u = axis_v = e1 = e2 = n_light = unused
+    radius = float(light.radius or 0.0) if light.shape != "rect" else 0.0
+    if light.shape == "rect":
+        axis_u, axis_v = np.asarray(light.u, np.float64), np.asarray(light.v, np.float64)
+    if light.shape in ("rect", "disk"):
+        n_light = emitter_normal(light)
+    if light.shape == "disk":
+        e1, e2 = (np.ascontiguousarray(e[0]) for e in _orthonormal_basis(n_light[None]))
+    scene = caster.embree_scene().pointer if len(caster.triangles) else 0
+    return (embree4.embree().address["rtcOccluded1"], scene,
+            area_kernels.SHAPE_CODES[light.shape], centre, axis_u, axis_v, n_light, e1, e2,
+            radius, radius**2, 1.0 - LIGHT_END_SHARE)
+
+
 def _sample_round(light, sums, active, extra, origins, normals, keys, caster, origin) -> int:
-    """Draw ``extra[i]`` more samples for each pixel ``active[i]``; returns rays traced."""
+    """Draw ``extra[i]`` more samples for each pixel ``active[i]`` with the numpy
+    functions above (the oracle of the kernels); returns rays traced."""
     rays = 0
     bounds = np.concatenate([[0], np.cumsum(extra)])
     start = 0
