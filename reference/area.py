@@ -57,6 +57,9 @@ an adaptive one of the same seed.
 from __future__ import annotations
 
 import math
+import os
+import threading
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -65,7 +68,7 @@ from shadowproof.scenes.errors import UserError
 from shadowproof.scenes.model import Light, ReferenceSettings
 
 from . import area_kernels, embree4
-from .embree import RayCaster
+from .embree import RayCaster, default_workers
 from .rays import offset_origins
 
 #: Default target for every pixel's standard error ``s(p)``: one hundredth of the
@@ -91,6 +94,13 @@ FRINGE_SAMPLES = 256
 #: them to memory and spent 1.6 times the CPU time on soft_contact. Results do not depend
 #: on it: a chunk holds whole pixels, and every sum is per pixel.
 SAMPLE_CHUNK = 1 << 16
+#: Samples of one piece of a sampling round: the pieces of a round are drawn by the
+#: sampling threads (:func:`_draw_round`). Small enough that a round of the few hundred
+#: penumbra pixels of one row band still splits across the cores (the bands of a frame
+#: carry very different shares of the penumbra: 83 % of soft_contact's samples fall in
+#: one of its 4 bands), large enough that a piece's Python overhead (~20 us) is below 1 %
+#: of its kernel time (~1.5 ms at 2^15 samples).
+ROUND_PIECE_SAMPLES = 1 << 15
 #: Shadow rays stop this share short of the light point, so geometry flush with the
 #: emitter (a ceiling around a ceiling light) does not hide it through rounding.
 LIGHT_END_SHARE = 1e-5
@@ -481,9 +491,7 @@ def trace_area_light(light: Light, light_index: int, points: np.ndarray, normals
             shadow_rays += _sample_round(light, sums, active, extra, o, nrm, keys, caster,
                                          origin)
         else:
-            shadow_rays += area_kernels.sample_round(
-                *kernel_light, active, extra, keys, o, nrm, sums.count, sums.lit,
-                sums.weighted, sums.w, sums.wv, sums.w2, sums.w2v)
+            shadow_rays += _draw_round(kernel_light, sums, active, extra, o, nrm, keys)
         vis, stderr, disagree = sums.estimate()
         n = sums.count[active]
         s = stderr[active]
@@ -558,6 +566,103 @@ def _kernel_light(light: Light, caster, origin: np.ndarray) -> tuple:
     return (embree4.embree().address["rtcOccluded1"], scene,
             area_kernels.SHAPE_CODES[light.shape], centre, axis_u, axis_v, n_light, e1, e2,
             radius, radius**2, 1.0 - LIGHT_END_SHARE)
+
+
+_sampling_pool: ThreadPoolExecutor | None = None
+_sampling_pool_lock = threading.Lock()
+
+
+def _sampling_threads() -> ThreadPoolExecutor | None:
+    """The process's sampling threads (one per core), started on first use; None on one
+    core."""
+    global _sampling_pool
+    with _sampling_pool_lock:
+        if _sampling_pool is None and default_workers() > 1:
+            _sampling_pool = ThreadPoolExecutor(max_workers=default_workers(),
+                                                thread_name_prefix="shadowproof-area")
+        return _sampling_pool
+
+
+def _forget_sampling_threads() -> None:  # a forked child has none of its parent's threads
+    global _sampling_pool
+    _sampling_pool = None
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_forget_sampling_threads)
+
+
+def _draw_round(kernel_light, sums, active, extra, origins, normals, keys) -> int:
+    """Draw ``extra[i]`` more samples for each pixel ``active[i]`` with the kernel; returns
+    rays traced.
+
+    A large round is cut at pixel boundaries into pieces of about
+    ``ROUND_PIECE_SAMPLES`` that the calling thread and the sampling threads take in turn
+    (:class:`_Pieces`). Every pixel's sums depend on its own samples only, and a pixel's
+    samples of a round are drawn in order by one kernel call, so the result does not
+    depend on how a round is cut or which thread draws which piece.
+    """
+    def draw(part: slice) -> int:
+        return area_kernels.sample_round(
+            *kernel_light, active[part], extra[part], keys, origins, normals, sums.count,
+            sums.lit, sums.weighted, sums.w, sums.wv, sums.w2, sums.w2v)
+
+    bounds = np.cumsum(extra)
+    pool = _sampling_threads()
+    if pool is None or bounds[-1] < 2 * ROUND_PIECE_SAMPLES:
+        return draw(slice(None))
+    cuts = np.searchsorted(bounds, np.arange(ROUND_PIECE_SAMPLES, bounds[-1],
+                                             ROUND_PIECE_SAMPLES), side="left") + 1
+    edges = np.unique(np.concatenate([[0], cuts, [len(active)]]))
+    pieces = _Pieces([slice(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:])], draw)
+    for _ in range(default_workers()):
+        pool.submit(pieces.take_all)
+    return pieces.take_all_and_wait()
+
+
+class _Pieces:
+    """Pieces of work that any thread may take, one at a time, until none is left.
+
+    The thread that made them takes pieces too and then waits only for the pieces other
+    threads have taken: it never waits for a thread that has not started (the sampling
+    threads may all be busy with another band's round), so rounds on several threads at
+    once cannot deadlock, and a helper that starts after the last piece is taken returns
+    at once.
+    """
+
+    def __init__(self, pieces: list, work):
+        self.pieces, self.work = pieces, work
+        self.taken = 0
+        self.left = len(pieces)
+        self.result = 0
+        self.error: BaseException | None = None
+        self.lock = threading.Lock()
+        self.finished = threading.Event()
+
+    def take_all(self) -> None:
+        while True:
+            with self.lock:
+                if self.taken == len(self.pieces):
+                    return
+                piece = self.pieces[self.taken]
+                self.taken += 1
+            try:
+                value, error = self.work(piece), None
+            except BaseException as exc:  # handed to the waiting thread
+                value, error = 0, exc
+            with self.lock:
+                self.result += value
+                self.error = self.error or error
+                self.left -= 1
+                if self.left == 0:
+                    self.finished.set()
+
+    def take_all_and_wait(self):
+        self.take_all()
+        self.finished.wait()
+        if self.error is not None:
+            raise self.error
+        return self.result
 
 
 def _sample_round(light, sums, active, extra, origins, normals, keys, caster, origin) -> int:

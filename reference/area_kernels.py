@@ -56,6 +56,9 @@ _TWO_TO_MINUS_32 = 2.0**-32
 _QUARTER_PI = np.pi / 4.0
 _HALF_PI = np.pi / 2.0
 _TWO_PI = 2.0 * np.pi
+#: Samples whose light points are computed before their rays are traced: one block of the
+#: jittered grid (reference.area.BLOCK_SAMPLES).
+BATCH_SAMPLES = 16
 
 
 @intrinsic
@@ -111,17 +114,15 @@ def stratified_sample(key, j):
 
 
 @njit(nogil=True, cache=True, inline="always")
-def concentric_disk(u1, u2):
-    """Shirley and Chiu's map of one point (``area._concentric_disk``)."""
+def concentric_polar(u1, u2):
+    """Shirley and Chiu's map of one point in polar form, ``(r, phi)``: the point on the
+    unit disk is ``(r cos phi, r sin phi)`` (``area._concentric_disk``)."""
     a = 2.0 * u1 - 1.0
     b = 2.0 * u2 - 1.0
-    if abs(a) > abs(b):
-        r = a
-        phi = _QUARTER_PI * (b / a)
-    else:
-        r = b
-        phi = 0.0 if (a == 0.0 and b == 0.0) else _HALF_PI - _QUARTER_PI * (a / b)
-    return r * math.cos(phi), r * math.sin(phi)
+    first = abs(a) > abs(b)
+    r = a if first else b
+    phi = _QUARTER_PI * (b / a) if first else _HALF_PI - _QUARTER_PI * (a / b)
+    return r, 0.0 if (a == 0.0 and b == 0.0) else phi
 
 
 @njit(nogil=True, cache=True, error_model="numpy")
@@ -164,26 +165,42 @@ def sample_round(occluded_fn, scene, shape, centre, axis_u, axis_v, n_light, e1,
         Shadow rays traced (samples of zero weight trace none).
     """
     f, u, address = embree4.ray_buffer()
+    # One block of samples at a time, in stages: the light samples (arithmetic only, in
+    # loops the compiler vectorises, apart from the cosines and sines), then their rays
+    # and the sums, in sample order.
+    c1 = np.empty(BATCH_SAMPLES)
+    c2 = np.empty(BATCH_SAMPLES)
+    c3 = np.empty(BATCH_SAMPLES)
+    cosine = np.empty(BATCH_SAMPLES)
+    sine = np.empty(BATCH_SAMPLES)
+    ray_dir = np.empty((3, BATCH_SAMPLES), np.float32)
+    ray_tfar = np.empty(BATCH_SAMPLES, np.float32)
+    ray_weight = np.empty(BATCH_SAMPLES)
     rays = 0
     cx, cy, cz = centre[0], centre[1], centre[2]
+    ux, uy, uz = axis_u[0], axis_u[1], axis_u[2]
+    vx, vy, vz = axis_v[0], axis_v[1], axis_v[2]
+    e1x, e1y, e1z = e1[0], e1[1], e1[2]
+    e2x, e2y, e2z = e2[0], e2[1], e2[2]
+    lx, ly, lz = n_light[0], n_light[1], n_light[2]
     for t in range(active.shape[0]):
         i = active[t]
         ox, oy, oz = origins[i, 0], origins[i, 1], origins[i, 2]
         nx, ny, nz = normals[i, 0], normals[i, 1], normals[i, 2]
         ox32, oy32, oz32 = np.float32(ox), np.float32(oy), np.float32(oz)
         key = keys[i]
-        if shape == SPHERE:  # the cone the sphere subtends, the same for every sample
-            tx, ty, tz = cx - ox, cy - oy, cz - oz
-            dist_c = math.sqrt((tx * tx + ty * ty) + tz * tz)
-            wx, wy, wz = tx / dist_c, ty / dist_c, tz / dist_c
-            ratio = radius / dist_c
-            sin2_max = min(ratio * ratio, 1.0)
-            cos_max = math.sqrt(1.0 - sin2_max)
-            sign = 1.0 if wz >= 0.0 else -1.0
-            ba = -1.0 / (sign + wz)
-            bb = wx * wy * ba
-            b1x, b1y, b1z = 1.0 + sign * (wx * wx) * ba, sign * bb, -sign * wx
-            b2x, b2y, b2z = bb, sign + (wy * wy) * ba, -wy
+        # The cone a sphere subtends, the same for every sample (unused for rect, disk).
+        tx, ty, tz = cx - ox, cy - oy, cz - oz
+        dist_c = math.sqrt((tx * tx + ty * ty) + tz * tz)
+        wx, wy, wz = tx / dist_c, ty / dist_c, tz / dist_c
+        ratio = radius / dist_c
+        sin2_max = min(ratio * ratio, 1.0)
+        cos_max = math.sqrt(1.0 - sin2_max)
+        sign = 1.0 if wz >= 0.0 else -1.0
+        ba = -1.0 / (sign + wz)
+        bb = wx * wy * ba
+        b1x, b1y, b1z = 1.0 + sign * (wx * wx) * ba, sign * bb, -sign * wx
+        b2x, b2y, b2z = bb, sign + (wy * wy) * ba, -wy
         s_w = 0.0
         s_wv = 0.0
         s_w2 = 0.0
@@ -191,53 +208,91 @@ def sample_round(occluded_fn, scene, shape, centre, axis_u, axis_v, n_light, e1,
         n_lit = 0
         n_weighted = 0
         first = count[i]
-        for j in range(first, first + extra[t]):
-            u1, u2 = stratified_sample(key, j)
-            if shape == SPHERE:
-                one_minus_cos = u1 * sin2_max / (1.0 + cos_max)
-                cos_t = 1.0 - one_minus_cos
-                sin_t = math.sqrt(maximum0(one_minus_cos * (2.0 - one_minus_cos)))
-                phi = _TWO_PI * u2
-                sc = sin_t * math.cos(phi)
-                ss = sin_t * math.sin(phi)
-                dx = (b1x * sc + b2x * ss) + wx * cos_t
-                dy = (b1y * sc + b2y * ss) + wy * cos_t
-                dz = (b1z * sc + b2z * ss) + wz * cos_t
-                along = dist_c * cos_t
-                across = dist_c * sin_t
-                distance = along - math.sqrt(maximum0(radius2 - across * across))
-                weight = maximum0(einsum_dot3(nx, ny, nz, dx, dy, dz))
-            else:
-                if shape == RECT:
+        end = first + extra[t]
+        for block in range(first, end, BATCH_SAMPLES):
+            size = min(BATCH_SAMPLES, end - block)
+            # 1. Points in the light's square; for rect the light point (c1..c3), for disk
+            #    the concentric map's radius and angle (c1, c2), for a sphere the cone's
+            #    cos and sin theta and phi (c1, c2, c3).
+            if shape == RECT:
+                for k in range(size):
+                    u1, u2 = stratified_sample(key, block + k)
                     s1, s2 = u1 - 0.5, u2 - 0.5
-                    px = (cx + s1 * axis_u[0]) + s2 * axis_v[0]
-                    py = (cy + s1 * axis_u[1]) + s2 * axis_v[1]
-                    pz = (cz + s1 * axis_u[2]) + s2 * axis_v[2]
-                else:
-                    a, b = concentric_disk(u1, u2)
-                    px = cx + radius * (a * e1[0] + b * e2[0])
-                    py = cy + radius * (a * e1[1] + b * e2[1])
-                    pz = cz + radius * (a * e1[2] + b * e2[2])
-                qx, qy, qz = px - ox, py - oy, pz - oz
-                dist2 = einsum_dot3(qx, qy, qz, qx, qy, qz)
-                distance = math.sqrt(dist2)
-                dx, dy, dz = qx / distance, qy / distance, qz / distance
-                cos_point = maximum0(einsum_dot3(nx, ny, nz, dx, dy, dz))
-                cos_light = maximum0(-blas_dot3(dx, dy, dz, n_light[0], n_light[1],
-                                                n_light[2]))
-                weight = cos_point * cos_light / dist2
-            wv = 0.0
-            if weight > 0.0:
-                embree4.set_ray(f, u, ox32, oy32, oz32, np.float32(dx), np.float32(dy),
-                                np.float32(dz), np.float32(distance * light_end))
-                n_weighted += 1
-                if scene == 0 or not embree4.any_hit(occluded_fn, scene, f, address):
-                    n_lit += 1
-                    wv = weight
-            s_w += weight
-            s_wv += wv
-            s_w2 += weight * weight
-            s_w2v += wv * weight
+                    c1[k] = (cx + s1 * ux) + s2 * vx
+                    c2[k] = (cy + s1 * uy) + s2 * vy
+                    c3[k] = (cz + s1 * uz) + s2 * vz
+            elif shape == DISK:
+                for k in range(size):
+                    u1, u2 = stratified_sample(key, block + k)
+                    c1[k], c2[k] = concentric_polar(u1, u2)
+            else:
+                for k in range(size):
+                    u1, u2 = stratified_sample(key, block + k)
+                    one_minus_cos = u1 * sin2_max / (1.0 + cos_max)
+                    c1[k] = 1.0 - one_minus_cos
+                    c2[k] = math.sqrt(maximum0(one_minus_cos * (2.0 - one_minus_cos)))
+                    c3[k] = _TWO_PI * u2
+            # 2. The angles' cosines and sines (the C library's, one call each).
+            if shape == DISK:
+                for k in range(size):
+                    cosine[k] = math.cos(c2[k])
+                    sine[k] = math.sin(c2[k])
+            elif shape == SPHERE:
+                for k in range(size):
+                    cosine[k] = math.cos(c3[k])
+                    sine[k] = math.sin(c3[k])
+            # 3. Directions, distances and weights.
+            if shape == SPHERE:
+                for k in range(size):
+                    cos_t, sin_t = c1[k], c2[k]
+                    sc = sin_t * cosine[k]
+                    ss = sin_t * sine[k]
+                    dx = (b1x * sc + b2x * ss) + wx * cos_t
+                    dy = (b1y * sc + b2y * ss) + wy * cos_t
+                    dz = (b1z * sc + b2z * ss) + wz * cos_t
+                    along = dist_c * cos_t
+                    across = dist_c * sin_t
+                    distance = along - math.sqrt(maximum0(radius2 - across * across))
+                    ray_dir[0, k] = dx
+                    ray_dir[1, k] = dy
+                    ray_dir[2, k] = dz
+                    ray_tfar[k] = distance * light_end
+                    ray_weight[k] = maximum0(einsum_dot3(nx, ny, nz, dx, dy, dz))
+            else:
+                for k in range(size):
+                    if shape == RECT:
+                        px, py, pz = c1[k], c2[k], c3[k]
+                    else:
+                        a, b = c1[k] * cosine[k], c1[k] * sine[k]
+                        px = cx + radius * (a * e1x + b * e2x)
+                        py = cy + radius * (a * e1y + b * e2y)
+                        pz = cz + radius * (a * e1z + b * e2z)
+                    qx, qy, qz = px - ox, py - oy, pz - oz
+                    dist2 = einsum_dot3(qx, qy, qz, qx, qy, qz)
+                    distance = math.sqrt(dist2)
+                    dx, dy, dz = qx / distance, qy / distance, qz / distance
+                    cos_point = maximum0(einsum_dot3(nx, ny, nz, dx, dy, dz))
+                    cos_light = maximum0(-blas_dot3(dx, dy, dz, lx, ly, lz))
+                    ray_dir[0, k] = dx
+                    ray_dir[1, k] = dy
+                    ray_dir[2, k] = dz
+                    ray_tfar[k] = distance * light_end
+                    ray_weight[k] = cos_point * cos_light / dist2
+            # 4. The rays, and the sums in sample order.
+            for k in range(size):
+                weight = ray_weight[k]
+                wv = 0.0
+                if weight > 0.0:
+                    embree4.set_ray(f, u, ox32, oy32, oz32, ray_dir[0, k], ray_dir[1, k],
+                                    ray_dir[2, k], ray_tfar[k])
+                    n_weighted += 1
+                    if scene == 0 or not embree4.any_hit(occluded_fn, scene, f, address):
+                        n_lit += 1
+                        wv = weight
+                s_w += weight
+                s_wv += wv
+                s_w2 += weight * weight
+                s_w2v += wv * weight
         rays += n_weighted
         count[i] += extra[t]
         lit[i] += n_lit
