@@ -119,10 +119,11 @@ def concentric_polar(u1, u2):
     unit disk is ``(r cos phi, r sin phi)`` (``area._concentric_disk``)."""
     a = 2.0 * u1 - 1.0
     b = 2.0 * u2 - 1.0
-    first = abs(a) > abs(b)
-    r = a if first else b
-    phi = _QUARTER_PI * (b / a) if first else _HALF_PI - _QUARTER_PI * (a / b)
-    return r, 0.0 if (a == 0.0 and b == 0.0) else phi
+    if abs(a) > abs(b):
+        return a, _QUARTER_PI * (b / a)
+    if b == 0.0:  # and so a == 0: the centre
+        return b, 0.0
+    return b, _HALF_PI - _QUARTER_PI * (a / b)
 
 
 @njit(nogil=True, cache=True, error_model="numpy")
