@@ -94,6 +94,10 @@ FRINGE_SAMPLES = 256
 #: them to memory and spent 1.6 times the CPU time on soft_contact. Results do not depend
 #: on it: a chunk holds whole pixels, and every sum is per pixel.
 SAMPLE_CHUNK = 1 << 16
+#: Samples per chunk of :func:`uniform_error_curve` drawn by the kernels: their per-sample
+#: weights and visibilities (9 bytes a sample) and the numpy block sums over them. Results
+#: do not depend on it (every sum is per pixel).
+UNIFORM_KERNEL_CHUNK = 1 << 20
 #: Samples of one piece of a sampling round: the pieces of a round are drawn by the
 #: sampling threads (:func:`_draw_round`). Small enough that a round of the few hundred
 #: penumbra pixels of one row band still splits across the cores (the bands of a frame
@@ -592,9 +596,11 @@ if hasattr(os, "register_at_fork"):
     os.register_at_fork(after_in_child=_forget_sampling_threads)
 
 
-def _draw_round(kernel_light, sums, active, extra, origins, normals, keys) -> int:
+def _draw_round(kernel_light, sums, active, extra, origins, normals, keys,
+                sample_weight=None, sample_visible=None) -> int:
     """Draw ``extra[i]`` more samples for each pixel ``active[i]`` with the kernel; returns
-    rays traced.
+    rays traced. ``sample_weight`` and ``sample_visible`` (``sum(extra)`` each), when
+    given, receive every sample's weight and visibility in order.
 
     A large round is cut at pixel boundaries into pieces of about
     ``ROUND_PIECE_SAMPLES`` that the calling thread and the sampling threads take in turn
@@ -602,12 +608,21 @@ def _draw_round(kernel_light, sums, active, extra, origins, normals, keys) -> in
     samples of a round are drawn in order by one kernel call, so the result does not
     depend on how a round is cut or which thread draws which piece.
     """
+    bounds = np.cumsum(extra)
+    starts = bounds - extra
+    if sample_weight is None:
+        sample_weight, sample_visible = np.zeros(0), np.zeros(0, bool)
+
     def draw(part: slice) -> int:
+        if len(sample_weight):
+            first, last = starts[part][0], bounds[part][-1]
+            records = sample_weight[first:last], sample_visible[first:last]
+        else:
+            records = sample_weight, sample_visible
         return area_kernels.sample_round(
             *kernel_light, active[part], extra[part], keys, origins, normals, sums.count,
-            sums.lit, sums.weighted, sums.w, sums.wv, sums.w2, sums.w2v)
+            sums.lit, sums.weighted, sums.w, sums.wv, sums.w2, sums.w2v, *records)
 
-    bounds = np.cumsum(extra)
     pool = _sampling_threads()
     if pool is None or bounds[-1] < 2 * ROUND_PIECE_SAMPLES:
         return draw(slice(None))
@@ -740,7 +755,7 @@ class UniformErrorCurve:
 
 
 def uniform_error_curve(scene, frame, light_index: int, max_samples: int,
-                        seed: int | None = None) -> UniformErrorCurve:
+                        seed: int | None = None, oracle: bool = False) -> UniformErrorCurve:
     """Trace uniform sampling of one area light up to ``max_samples`` per pixel.
 
     Parameters
@@ -753,6 +768,8 @@ def uniform_error_curve(scene, frame, light_index: int, max_samples: int,
         Rounded up to whole blocks of 16.
     seed : int or None
         Default ``scene.reference.seed``.
+    oracle : bool
+        Draw the samples with the numpy functions (as :func:`trace_area_light`).
     """
     light = scene.lights[light_index]
     soup = scene.camera_relative_soup()
@@ -777,18 +794,26 @@ def uniform_error_curve(scene, frame, light_index: int, max_samples: int,
     final_vis = np.zeros(len(rec))
     final_err = np.zeros(len(rec))
     final_weighted = np.zeros(len(rec), np.int64)
-    per_chunk = max(1, SAMPLE_CHUNK // n_max)
+    per_chunk = max(1, (SAMPLE_CHUNK if oracle else UNIFORM_KERNEL_CHUNK) // n_max)
     j_all = np.arange(n_max)
+    kernel_light = None if oracle else _kernel_light(light, caster, soup.origin)
+    scratch = None if oracle else _Sums(len(rec))  # each pixel's samples start at j = 0
     for start in range(0, len(rec), per_chunk):
         pix = np.arange(start, min(start + per_chunk, len(rec)))
-        pixel = np.repeat(pix, n_max)
-        j = np.tile(j_all, len(pix))
-        u1, u2 = stratified_unit_square(keys[pixel], j)
-        d, dist, w = sample_light(light, o[pixel], nrm[pixel], soup.origin, u1, u2)
-        live = w > 0.0
-        visible = np.zeros(len(pixel), bool)
-        visible[live] = ~caster.occluded(o[pixel][live], d[live],
-                                         dist[live] * (1.0 - LIGHT_END_SHARE))
+        if oracle:
+            pixel = np.repeat(pix, n_max)
+            j = np.tile(j_all, len(pix))
+            u1, u2 = stratified_unit_square(keys[pixel], j)
+            d, dist, w = sample_light(light, o[pixel], nrm[pixel], soup.origin, u1, u2)
+            live = w > 0.0
+            visible = np.zeros(len(pixel), bool)
+            visible[live] = ~caster.occluded(o[pixel][live], d[live],
+                                             dist[live] * (1.0 - LIGHT_END_SHARE))
+        else:  # the same samples from the kernel, which sums nothing here
+            w, visible = np.empty(len(pix) * n_max), np.empty(len(pix) * n_max, bool)
+            _draw_round(kernel_light, scratch, pix, np.full(len(pix), n_max), o, nrm, keys, w,
+                        visible)
+            live = w > 0.0
         wv = np.where(visible, w, 0.0)
 
         def cumulative(x):  # (pixels, blocks): running sums at the end of every block

@@ -129,7 +129,7 @@ def concentric_polar(u1, u2):
 @njit(nogil=True, cache=True, error_model="numpy")
 def sample_round(occluded_fn, scene, shape, centre, axis_u, axis_v, n_light, e1, e2, radius,
                  radius2, light_end, active, extra, keys, origins, normals, count, lit,
-                 weighted, w_sum, wv_sum, w2_sum, w2v_sum):
+                 weighted, w_sum, wv_sum, w2_sum, w2v_sum, sample_weight, sample_visible):
     """Draw ``extra[t]`` more samples for each pixel ``active[t]`` and add them to its sums.
 
     Parameters
@@ -159,6 +159,11 @@ def sample_round(occluded_fn, scene, shape, centre, axis_u, axis_v, n_light, e1,
         Running sums, updated in place: samples drawn, lit, of positive weight.
     w_sum, wv_sum, w2_sum, w2v_sum : (M,) float64
         Running sums of w, w vis, w^2, w^2 vis, updated in place.
+    sample_weight : (sum(extra),) float64, or empty
+    sample_visible : (sum(extra),) bool, or empty
+        Where not empty, every sample's weight and whether its ray reached the light
+        (False where it traced none), pixel after pixel in ``active`` order
+        (``area.uniform_error_curve`` sums them itself).
 
     Returns
     -------
@@ -178,6 +183,8 @@ def sample_round(occluded_fn, scene, shape, centre, axis_u, axis_v, n_light, e1,
     ray_tfar = np.empty(BATCH_SAMPLES, np.float32)
     ray_weight = np.empty(BATCH_SAMPLES)
     rays = 0
+    recording = sample_weight.shape[0] > 0
+    written = 0
     cx, cy, cz = centre[0], centre[1], centre[2]
     ux, uy, uz = axis_u[0], axis_u[1], axis_u[2]
     vx, vy, vz = axis_v[0], axis_v[1], axis_v[2]
@@ -283,6 +290,7 @@ def sample_round(occluded_fn, scene, shape, centre, axis_u, axis_v, n_light, e1,
             for k in range(size):
                 weight = ray_weight[k]
                 wv = 0.0
+                visible = False
                 if weight > 0.0:
                     embree4.set_ray(f, u, ox32, oy32, oz32, ray_dir[0, k], ray_dir[1, k],
                                     ray_dir[2, k], ray_tfar[k])
@@ -290,6 +298,11 @@ def sample_round(occluded_fn, scene, shape, centre, axis_u, axis_v, n_light, e1,
                     if scene == 0 or not embree4.any_hit(occluded_fn, scene, f, address):
                         n_lit += 1
                         wv = weight
+                        visible = True
+                if recording:
+                    sample_weight[written] = weight
+                    sample_visible[written] = visible
+                    written += 1
                 s_w += weight
                 s_wv += wv
                 s_w2 += weight * weight

@@ -230,3 +230,20 @@ def test_samples_and_the_concentric_map_match_the_numpy_functions():
     ex, ey = area._concentric_disk(cu1.ravel(), cu2.ravel())
     np.testing.assert_array_equal(cx, ex)
     np.testing.assert_array_equal(cy, ey)
+
+
+@pytest.mark.parametrize("name", ["soft_contact", "rect and sphere"])
+def test_uniform_error_curve_from_the_kernels_is_the_oracles(name, monkeypatch):
+    """``uniform_error_curve`` (the benchmark's and the adaptive-vs-uniform test's
+    brute force) from the kernels' per-sample weights and visibilities equals the numpy
+    oracle's: every count, error and image, for every light of the scene."""
+    scene = SCENES[name]
+    frame = _trace(scene, SoftSettings(), False, monkeypatch)
+    for k in range(len(scene.lights)):
+        expected = area.uniform_error_curve(scene, frame, k, 256, seed=4, oracle=True)
+        actual = area.uniform_error_curve(scene, frame, k, 256, seed=4)
+        for field in ("samples_per_pixel", "max_stderr", "shadow_rays", "area_light_samples",
+                      "visibility", "stderr", "receives"):
+            np.testing.assert_array_equal(getattr(actual, field), getattr(expected, field),
+                                          err_msg=field)
+        assert actual.shadow_rays[-1] > 0
