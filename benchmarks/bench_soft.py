@@ -5,10 +5,12 @@ What is measured
 0. **Against Mitsuba 3 at equal error** (issue 13; skipped with ``--skip-equal-error``,
    alone with ``--equal-error-only``). ``soft_contact`` at ``--equal-error-size``
    (default 640x480): the adaptive reference (target s = 0.01, a thread per core, primary
-   rays and BVH builds timed) against Mitsuba 3 ``llvm_ad_rgb`` rendering the same
-   visibility with uniform light sampling (:func:`mitsuba_uniform`) at the first block
-   count whose maximum standard error is at most the adaptive run's; Mitsuba renders that
-   count again without the per-block checks, and that render is the one compared.
+   rays and BVH builds timed; its numba kernels compiled or loaded from numba's cache on a
+   32x24 frame first, as Mitsuba's kernels are cached by its searching render) against
+   Mitsuba 3 ``llvm_ad_rgb`` rendering the same visibility with uniform light sampling
+   (:func:`mitsuba_uniform`) at the first block count whose maximum standard error is at
+   most the adaptive run's; Mitsuba renders that count again without the per-block
+   checks, and that render is the one compared.
 1. **Reference rays at equal error.** For each soft scene (at ``--size``, default 160x120)
    the adaptive reference is traced with its defaults (16 initial samples, target
    s = 0.01, cap 4096); then uniform sampling of the same light, with another seed, is
@@ -54,6 +56,8 @@ from shadowproof.reference.area import (BLOCK_SAMPLES, DEFAULT_MAX_SAMPLES, DEFA
 #: The equal-error comparison of issue 13: soft_contact at 640x480, target s = 0.01.
 EQUAL_ERROR_SCENE = "soft_contact"
 EQUAL_ERROR_SIZE = (640, 480)
+#: The frame traced once before the timed adaptive references (kernels compiled).
+WARM_UP_SIZE = (32, 24)
 #: Light samples per pixel that Mitsuba traces per kernel launch (one block of 16): 4.9 M
 #: shadow rays per launch at 640x480.
 MITSUBA_BATCH_SPP = BLOCK_SAMPLES
@@ -217,6 +221,10 @@ def equal_error(size, uniform_cap, repeats):
     pool = make_pool()
     try:
         reference = Reference(cache=None, pool=pool)
+        # The reference's numba kernels compiled (or loaded from numba's disk cache) before
+        # the timing, as Mitsuba's kernels are in its cache when its timed render runs.
+        reference.frame(dataclasses.replace(scene, camera=dataclasses.replace(
+            scene.camera, resolution=WARM_UP_SIZE)))
         best, frame = float("inf"), None
         for _ in range(repeats):
             start = time.perf_counter()

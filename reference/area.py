@@ -52,6 +52,19 @@ Determinism: sample ``j`` of pixel ``i`` for light ``k`` comes from a counter-ba
 ``(reference.seed, k, i, j)`` (SplitMix64), so the result does not depend on how rays are
 batched or split across threads, and a uniform reference shares its first samples with
 an adaptive one of the same seed.
+
+How it runs
+-----------
+The numpy functions below (:func:`stratified_unit_square`, :func:`sample_light`,
+``_Sums``) define every sample and every sum. A sampling round is drawn by
+:func:`reference.area_kernels.sample_round`, a numba kernel that does a sample's hash,
+light point, weight, shadow ray (an Embree any-hit query) and sums in one loop without
+the GIL, rounding every operation as the numpy functions do: the same numbers, bit for
+bit (``tests/test_soft_kernels.py`` against ``trace_area_light(oracle=True)``). A large
+round is cut at pixel boundaries into pieces that the calling thread and the process's
+sampling threads draw together (:func:`_draw_round`), since the penumbra, and so the work,
+is not spread evenly over a frame's row bands. The adaptive control (which pixels get how
+many more samples, the fringe) stays in numpy, per pixel.
 """
 
 from __future__ import annotations
