@@ -822,7 +822,7 @@ def uniform_error_curve(scene, frame, light_index: int, max_samples: int,
             visible = np.zeros(len(pixel), bool)
             visible[live] = ~caster.occluded(o[pixel][live], d[live],
                                              dist[live] * (1.0 - LIGHT_END_SHARE))
-        else:  # the same samples from the kernel, which sums nothing here
+        else:  # the same samples from the kernel (its sums, in scratch, go unused)
             w, visible = np.empty(len(pix) * n_max), np.empty(len(pix) * n_max, bool)
             _draw_round(kernel_light, scratch, pix, np.full(len(pix), n_max), o, nrm, keys, w,
                         visible)
