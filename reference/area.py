@@ -58,8 +58,8 @@ How it runs
 The numpy functions below (:func:`stratified_unit_square`, :func:`sample_light`,
 ``_Sums``) define every sample and every sum. A sampling round is drawn by
 :func:`reference.area_kernels.sample_round`, a numba kernel that does a sample's hash,
-light point, weight, shadow ray (an Embree any-hit query) and sums in one loop without
-the GIL, rounding every operation as the numpy functions do: the same numbers, bit for
+light point, weight, shadow ray (Embree any-hit queries, 16 rays a packet) and sums in
+one loop without the GIL, rounding every operation as the numpy functions do: the same numbers, bit for
 bit (``tests/test_soft_kernels.py`` against ``trace_area_light(oracle=True)``). A large
 round is cut at pixel boundaries into pieces that the calling thread and the process's
 sampling threads draw together (:func:`_draw_round`), since the penumbra, and so the work,
@@ -69,6 +69,7 @@ many more samples, the fringe) stays in numpy, per pixel.
 
 from __future__ import annotations
 
+import ctypes
 import math
 import os
 import threading
@@ -580,9 +581,14 @@ def _kernel_light(light: Light, caster, origin: np.ndarray) -> tuple:
     if light.shape == "disk":
         e1, e2 = (np.ascontiguousarray(e[0]) for e in _orthonormal_basis(n_light[None]))
     scene = caster.embree_scene().pointer if len(caster.triangles) else 0
-    return (embree4.embree().address["rtcOccluded1"], scene,
+    return (_occluded16_address(), scene,
             area_kernels.SHAPE_CODES[light.shape], centre, axis_u, axis_v, n_light, e1, e2,
             radius, radius**2, 1.0 - LIGHT_END_SHARE)
+
+
+def _occluded16_address() -> int:
+    """The address of Embree's ``rtcOccluded16`` (the packet query the kernels call)."""
+    return ctypes.cast(embree4.embree().lib.rtcOccluded16, ctypes.c_void_p).value
 
 
 _sampling_pool: ThreadPoolExecutor | None = None

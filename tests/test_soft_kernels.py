@@ -21,6 +21,8 @@ from shadowproof.reference import area, area_kernels, frame as frame_module
 from shadowproof.reference.area import SoftLightVisibility, SoftSettings
 from shadowproof.reference.frame import merge_bands, trace_frame
 from shadowproof.reference.parallel import casters_for, trace_parallel
+from shadowproof.reference.rays import (offset_origins, primary_rays, surface_points,
+                                        triangle_table)
 from shadowproof.scenes import parse_scene
 from shadowproof.scenes.transform import transformed
 from helpers import builtin
@@ -247,3 +249,42 @@ def test_uniform_error_curve_from_the_kernels_is_the_oracles(name, monkeypatch):
             np.testing.assert_array_equal(getattr(actual, field), getattr(expected, field),
                                           err_msg=field)
         assert actual.shadow_rays[-1] > 0
+
+
+@pytest.mark.parametrize("name", ["soft_contact", "soft_contact moved by 1e6",
+                                  "rect and sphere"])
+def test_every_samples_packet_query_answers_as_single_ray_queries(name):
+    """The kernels trace a block's 16 shadow rays as one Embree packet (rtcOccluded16);
+    per sample, weight and visibility equal the numpy functions' with one any-hit query
+    per ray (``RayCaster.occluded``, rtcOccluded1), 128 samples at every receiving
+    pixel."""
+    scene = SCENES[name]
+    soup, everything, shadow = casters_for(scene)
+    origins, directions, tfar = primary_rays(scene.camera)
+    hits = everything.intersect(origins, directions, tfar)
+    seen = surface_points(triangle_table(soup), hits, hits.hit, directions[hits.hit])
+    checked = 0
+    for k, light in enumerate(scene.lights):
+        receives = area.receives_area_light(light, seen.points, seen.normals, soup.origin)
+        o = offset_origins(seen.points[receives], seen.normals[receives],
+                           seen.magnitude[receives])
+        normals = np.ascontiguousarray(seen.normals[receives])
+        keys = area.pixel_keys(0, k, np.flatnonzero(hits.hit)[receives])
+        m, n = len(o), 128
+        pixel, j = np.repeat(np.arange(m), n), np.tile(np.arange(n), m)
+        u1, u2 = area.stratified_unit_square(keys[pixel], j)
+        d, distance, weight = area.sample_light(light, o[pixel], normals[pixel], soup.origin,
+                                                u1, u2)
+        live = weight > 0.0
+        visible = np.zeros(len(pixel), bool)
+        visible[live] = ~shadow.occluded(o[pixel][live], d[live],
+                                         distance[live] * (1.0 - area.LIGHT_END_SHARE))
+        kernel_weight, kernel_visible = np.empty(m * n), np.empty(m * n, bool)
+        area._draw_round(area._kernel_light(light, shadow, soup.origin), area._Sums(m),
+                         np.arange(m), np.full(m, n), o, normals, keys, kernel_weight,
+                         kernel_visible)
+        np.testing.assert_array_equal(kernel_weight, weight)
+        np.testing.assert_array_equal(kernel_visible, visible)
+        assert 0 < visible[live].sum() < live.sum()  # some rays blocked, some not
+        checked += int(live.sum())
+    assert checked > 100_000
