@@ -430,10 +430,12 @@ class _Sums:
         self.w2 += np.bincount(pixel, weights=weight * weight, minlength=minlength)
         self.w2v += np.bincount(pixel, weights=wv * weight, minlength=minlength)
 
-    def estimate(self):
-        """``(V, s, disagree)`` per pixel; V and s are NaN where no sample had weight."""
-        return _ratio_estimate(self.count, self.lit, self.weighted, self.w, self.wv, self.w2,
-                               self.w2v)
+    def estimate(self, pixels=slice(None)):
+        """``(V, s, disagree)`` per pixel (of ``pixels``, default all); V and s are NaN
+        where no sample had weight."""
+        return _ratio_estimate(self.count[pixels], self.lit[pixels], self.weighted[pixels],
+                               self.w[pixels], self.wv[pixels], self.w2[pixels],
+                               self.w2v[pixels])
 
 
 def _ratio_estimate(count, lit, weighted, w, wv, w2, w2v):
@@ -504,18 +506,21 @@ def trace_area_light(light: Light, light_index: int, points: np.ndarray, normals
     extra = np.full(m, settings.initial_samples, np.int64)
     shadow_rays = 0
     kernel_light = None if oracle else _kernel_light(light, caster, origin)
+    disagree = np.zeros(m, bool)
     while len(active):
         if oracle:
             shadow_rays += _sample_round(light, sums, active, extra, o, nrm, keys, caster,
                                          origin)
         else:
             shadow_rays += _draw_round(kernel_light, sums, active, extra, o, nrm, keys)
-        vis, stderr, disagree = sums.estimate()
+        # Only the pixels just sampled have new sums (every pixel is sampled in the first
+        # round); the estimate is elementwise, so theirs is what a whole-array one gives.
+        _, s, disagree_now = sums.estimate(active)
+        disagree[active] = disagree_now
         n = sums.count[active]
-        s = stderr[active]
         unweighted = ~np.isfinite(s)  # no sample above the horizon yet
         wants = unweighted | (s > settings.target_stderr) | (
-            disagree[active] & (n < 2 * settings.initial_samples))
+            disagree_now & (n < 2 * settings.initial_samples))
         wants &= n < settings.max_samples
         active = active[wants]
         n, s = n[wants], s[wants]
