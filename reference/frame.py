@@ -1,9 +1,12 @@
 """The ray-traced truth of one camera frame: what each pixel sees and which lights reach it.
 
-:func:`trace_frame` composes the pieces: the primary rays and their surface points
-(:mod:`reference.rays`, where the hit-point reconstruction and the shadow-ray offset are
-written and argued once), hard lights (:mod:`reference.hard`), area lights
-(:mod:`reference.area`) and mirrors (:mod:`reference.mirror`).
+:func:`trace_frame` composes the pieces: the primary rays, their surface points and the
+hard lights' shadow rays in one pass per pixel (:mod:`reference.kernels`, the per-pixel
+form of :mod:`reference.rays` and :mod:`reference.hard`, where the hit-point reconstruction
+and the shadow-ray offset are written and argued once), then area lights
+(:mod:`reference.area`) and mirrors (:mod:`reference.mirror`) from the surface points.
+:func:`trace_rows` fills rows of arrays that may belong to a larger frame
+(:mod:`reference.parallel` has threads fill one frame's arrays band by band).
 """
 
 from __future__ import annotations
@@ -17,12 +20,14 @@ import numpy as np
 from shadowproof.scenes.model import Scene, TriangleSoup
 
 from .area import SoftLightVisibility, SoftSettings, soft_settings, trace_area_light
+from . import kernels
 from .embree import RayCaster
-from .hard import LightVisibility, trace_hard_light
+from .hard import LightVisibility
 from .mirror import trace_mirrors
-from .rays import offset_origins, primary_rays, surface_points, triangle_table
+from .rays import offset_origins, triangle_table
 
-__all__ = ["LightVisibility", "ReferenceFrame", "merge_bands", "offset_origins", "trace_frame"]
+__all__ = ["FrameArrays", "LightVisibility", "ReferenceFrame", "assemble", "merge_bands",
+           "offset_origins", "trace_frame", "trace_rows"]
 
 
 @dataclass(eq=False)
@@ -75,6 +80,107 @@ class ReferenceFrame:
                        if isinstance(lv, SoftLightVisibility)))
 
 
+@dataclass(eq=False)
+class FrameArrays:
+    """The per-pixel arrays :func:`reference.kernels.trace_band` fills, for ``rows`` rows
+    of ``width`` pixels and ``lights`` hard lights (row-major, flat over pixels)."""
+
+    primitive: np.ndarray
+    position: np.ndarray
+    normal: np.ndarray
+    visibility: np.ndarray
+    receives: np.ndarray
+    occluder_distance: np.ndarray
+    occluder_primitive: np.ndarray
+
+    @classmethod
+    def empty(cls, pixels: int, lights: int) -> FrameArrays:
+        return cls(primitive=np.empty(pixels, np.int32),
+                   position=np.empty((pixels, 3)),
+                   normal=np.empty((pixels, 3), np.float32),
+                   visibility=np.empty((lights, pixels), np.float32),
+                   receives=np.empty((lights, pixels), bool),
+                   occluder_distance=np.empty((lights, pixels), np.float32),
+                   occluder_primitive=np.empty((lights, pixels), np.int32))
+
+    def pixels(self, start: int, stop: int) -> FrameArrays:
+        """Views of pixels ``start:stop``."""
+        span = slice(start, stop)
+        return FrameArrays(self.primitive[span], self.position[span], self.normal[span],
+                           self.visibility[:, span], self.receives[:, span],
+                           self.occluder_distance[:, span], self.occluder_primitive[:, span])
+
+
+def hard_lights(scene: Scene) -> list[int]:
+    """Indices of the scene's lights the hard reference traces (none unless the scene
+    simulates ``hard_shadows``)."""
+    if "hard_shadows" not in scene.effects:
+        return []
+    return [k for k, light in enumerate(scene.lights) if not light.is_area]
+
+
+def trace_rows(scene: Scene, caster_all: RayCaster, caster_shadow: RayCaster,
+               soup: TriangleSoup, table, rows: tuple[int, int], out: FrameArrays,
+               soft: SoftSettings) -> tuple[np.ndarray, list, object]:
+    """Trace image rows ``rows`` into ``out`` (arrays of exactly those pixels).
+
+    Returns the shadow rays per hard light (:func:`hard_lights`), and the band's records of
+    the scene's area lights (one per scene light, None for hard ones) and mirrors.
+    """
+    cam = scene.camera
+    r0, r1 = rows
+    h, w = r1 - r0, cam.width
+    hard = hard_lights(scene)
+    area = [k for k, light in enumerate(scene.lights)
+            if light.is_area and "soft_shadows" in scene.effects]
+    mirrors = "planar_reflections" in scene.effects  # only what the scene calls for
+    keep = h * w if (area or mirrors) else 0
+    points, normals, directions = (np.empty((keep, 3)) for _ in range(3))
+    magnitude = np.empty(keep)
+    intersect_fn, occluded_fn = kernels.addresses()
+    shadow_ids = (caster_shadow.primitive_ids if caster_shadow.primitive_ids is not None
+                  else np.zeros(0, np.int64))
+    everything, shadow = caster_all.embree_scene(), caster_shadow.embree_scene()
+    rays = kernels.trace_band(
+        intersect_fn, occluded_fn, everything.pointer, shadow.pointer, shadow_ids,
+        kernels.camera_row(cam), w, cam.height, r0, r1, table.corner, table.edge1,
+        table.edge2, table.normals, table.magnitude, soup.origin,
+        kernels.light_rows([scene.lights[k] for k in hard], soup.origin),
+        out.primitive, out.position, out.normal, out.visibility, out.receives,
+        out.occluder_distance, out.occluder_primitive, points, normals, magnitude, directions)
+    records = [None] * len(scene.lights)
+    mirror = None
+    if keep:
+        hit = out.primitive >= 0
+        points, normals, magnitude = points[hit], normals[hit], magnitude[hit]
+        for k in area:
+            records[k] = trace_area_light(scene.lights[k], k, points, normals, magnitude, hit,
+                                          caster_shadow, soup.origin, (h, w), soft,
+                                          first_pixel=r0 * w)
+        if mirrors:
+            mirror = trace_mirrors(scene, caster_all, caster_shadow, soup, table,
+                                   out.primitive, points, normals, directions[hit], magnitude,
+                                   (h, w))
+    return rays, records, mirror
+
+
+def assemble(scene: Scene, arrays: FrameArrays, shape: tuple[int, int], rays: np.ndarray,
+             records: list, mirror) -> ReferenceFrame:
+    """A :class:`ReferenceFrame` of ``shape`` (H, W) pixels from its traced arrays."""
+    h, w = shape
+    lights = list(records)
+    for row, k in enumerate(hard_lights(scene)):
+        lights[k] = LightVisibility(arrays.visibility[row].reshape(h, w),
+                                    arrays.receives[row].reshape(h, w),
+                                    arrays.occluder_distance[row].reshape(h, w),
+                                    arrays.occluder_primitive[row].reshape(h, w),
+                                    int(rays[row]))
+    return ReferenceFrame(primitive_id=arrays.primitive.reshape(h, w),
+                          position=arrays.position.reshape(h, w, 3),
+                          normal=arrays.normal.reshape(h, w, 3),
+                          lights=lights, primary_rays=h * w, mirror=mirror)
+
+
 def trace_frame(scene: Scene, caster_all: RayCaster, caster_shadow: RayCaster,
                 soup: TriangleSoup, rows: tuple[int, int] | None = None,
                 soft: SoftSettings | None = None) -> ReferenceFrame:
@@ -88,45 +194,33 @@ def trace_frame(scene: Scene, caster_all: RayCaster, caster_shadow: RayCaster,
     start = time.perf_counter()
     cam = scene.camera
     r0, r1 = rows or (0, cam.height)
-    h, w = r1 - r0, cam.width
-    origins, dirs, tfar = primary_rays(cam, rows=(r0, r1))
-    hits = caster_all.intersect(origins, dirs, tfar)
-    hit = hits.hit
-    prim = np.where(hit, hits.primitive, -1).astype(np.int32)
-    table = triangle_table(soup)
-    seen = surface_points(table, hits, hit, dirs[hit])
-    points, normals, magnitude = seen.points, seen.normals, seen.magnitude
+    arrays = FrameArrays.empty((r1 - r0) * cam.width, len(hard_lights(scene)))
+    rays, records, mirror = trace_rows(scene, caster_all, caster_shadow, soup,
+                                       triangle_table(soup), (r0, r1), arrays,
+                                       soft or soft_settings(scene.reference))
+    frame = assemble(scene, arrays, (r1 - r0, cam.width), rays, records, mirror)
+    frame.reference_ms = (time.perf_counter() - start) * 1e3
+    return frame
 
-    position = np.full((h * w, 3), np.nan)
-    position[hit] = points + soup.origin
-    normal = np.full((h * w, 3), np.nan, np.float32)
-    normal[hit] = normals
 
-    lights = []
-    soft = soft or soft_settings(scene.reference)
-    for k, light in enumerate(scene.lights):
-        if light.is_area:
-            lights.append(trace_area_light(light, k, points, normals, magnitude, hit,
-                                           caster_shadow, soup.origin, (h, w), soft,
-                                           first_pixel=r0 * w)
-                          if "soft_shadows" in scene.effects else None)
-            continue
-        lights.append(trace_hard_light(light, points, normals, magnitude, hit,
-                                       caster_shadow, soup.origin, (h, w))
-                      if "hard_shadows" in scene.effects else None)  # only what is called for
-    mirror = None
-    if "planar_reflections" in scene.effects:  # only what the scene calls for
-        mirror = trace_mirrors(scene, caster_all, caster_shadow, soup, table, prim, points,
-                               normals, dirs[hit], magnitude, (h, w))
-    return ReferenceFrame(
-        primitive_id=prim.reshape(h, w),
-        position=position.reshape(h, w, 3),
-        normal=normal.reshape(h, w, 3),
-        lights=lights,
-        primary_rays=h * w,
-        reference_ms=(time.perf_counter() - start) * 1e3,
-        mirror=mirror,
-    )
+def merge_records(records: list):
+    """Stack records of consecutive row bands (any dataclass of arrays and counters: a
+    light's visibility, a mirror record): arrays concatenated along the rows, integer
+    counters added, float ones (times) their maximum; None stays None."""
+    if records[0] is None:
+        return None
+    values = {}
+    for f in dataclasses.fields(records[0]):
+        parts = [getattr(r, f.name) for r in records]
+        if isinstance(parts[0], np.ndarray):
+            values[f.name] = np.concatenate(parts, axis=0)
+        elif isinstance(parts[0], (int, np.integer)):
+            values[f.name] = int(sum(parts))
+        elif isinstance(parts[0], float):
+            values[f.name] = max(parts)
+        else:
+            values[f.name] = parts[0]
+    return type(records[0])(**values)
 
 
 def merge_bands(bands: list) -> ReferenceFrame:
@@ -135,29 +229,13 @@ def merge_bands(bands: list) -> ReferenceFrame:
     Array fields are concatenated along the rows, integer counters added; per-light records
     (any dataclass of arrays and counters) are merged the same way.
     """
-    def merge(records):
-        if records[0] is None:
-            return None
-        values = {}
-        for f in dataclasses.fields(records[0]):
-            parts = [getattr(r, f.name) for r in records]
-            if isinstance(parts[0], np.ndarray):
-                values[f.name] = np.concatenate(parts, axis=0)
-            elif isinstance(parts[0], (int, np.integer)):
-                values[f.name] = int(sum(parts))
-            elif isinstance(parts[0], float):
-                values[f.name] = max(parts)
-            else:
-                values[f.name] = parts[0]
-        return type(records[0])(**values)
-
     first = bands[0]
-    lights = [merge([b.lights[k] for b in bands]) for k in range(len(first.lights))]
+    lights = [merge_records([b.lights[k] for b in bands]) for k in range(len(first.lights))]
     return ReferenceFrame(
         primitive_id=np.concatenate([b.primitive_id for b in bands]),
         position=np.concatenate([b.position for b in bands]),
         normal=np.concatenate([b.normal for b in bands]),
         lights=lights,
         primary_rays=int(sum(b.primary_rays for b in bands)),
-        mirror=merge([b.mirror for b in bands]),
+        mirror=merge_records([b.mirror for b in bands]),
     )

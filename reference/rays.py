@@ -2,7 +2,9 @@
 
 Every function here is the one place its computation is written; :mod:`reference.frame`,
 :mod:`reference.hard`, :mod:`reference.area`, :mod:`reference.mirror` and
-``benchmarks/bench_reference.py`` all call it.
+``benchmarks/bench_reference.py`` all call it. :mod:`reference.kernels` does the same
+per-pixel work in one pass for the hard lights, with the same float64 operations in the same
+order, and is tested to give the same bits (``tests/test_reference_kernels.py``).
 
 Everything is camera-relative (the eye at the origin, geometry rebased in float64 before
 rounding to float32), so a scene far from the world origin traces exactly like the same
@@ -40,6 +42,16 @@ from shadowproof.scenes.model import Camera, Light, TriangleSoup
 SHADOW_RAY_OFFSET_ULPS = 32.0
 
 
+def dot3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Dot products of (N, 3) vectors with (N, 3) or (3,) ones, summed ``(x + y) + z``.
+
+    Written out so that :mod:`reference.kernels` computes exactly the same float64 values:
+    ``a @ b`` goes through BLAS, whose order (and fused multiply-adds) depend on the
+    machine, and ``einsum`` sums in an order of its own.
+    """
+    return (a[:, 0] * b[..., 0] + a[:, 1] * b[..., 1]) + a[:, 2] * b[..., 2]
+
+
 def primary_rays(camera: Camera, rows: tuple[int, int] | None = None):
     """The camera's primary rays, searching exactly the slab the raster passes keep.
 
@@ -64,7 +76,7 @@ def primary_rays(camera: Camera, rows: tuple[int, int] | None = None):
     """
     directions = camera.ray_directions(rows=rows).reshape(-1, 3)
     forward, _, _ = camera.basis()
-    cos_axis = directions @ forward
+    cos_axis = dot3(directions, forward)
     t_near = camera.near / cos_axis
     t_far = camera.far / cos_axis - t_near
     return directions * t_near[:, None], directions, t_far
@@ -158,7 +170,7 @@ def surface_points(table: TriangleTable, hits, mask: np.ndarray,
     along2 *= v
     points += along2
     normals = table.normals[primitive]
-    normals *= np.where(np.einsum("ij,ij->i", normals, directions) > 0, -1.0, 1.0)[:, None]
+    normals *= np.where(dot3(normals, directions) > 0, -1.0, 1.0)[:, None]
     magnitude = np.maximum(_column_max_abs(points), table.magnitude[primitive])
     return SurfacePoints(primitive, points, normals, magnitude)
 
@@ -212,11 +224,11 @@ def receives_light(light: Light, normals: np.ndarray, to_light: np.ndarray) -> n
     normals, to_light : (N, 3) float64
         Camera-facing unit normals and unit directions towards the light.
     """
-    facing = np.einsum("ij,ij->i", normals, to_light) > 0.0
+    facing = dot3(normals, to_light) > 0.0
     if light.type == "spot":
         cos_cone = np.cos(np.radians(light.cone_half_angle))
         axis = np.asarray(light.direction, np.float64)
-        facing &= np.einsum("ij,j->i", -to_light, axis) >= cos_cone
+        facing &= dot3(-to_light, axis) >= cos_cone
     return facing
 
 
