@@ -16,10 +16,17 @@ Rows:
     ``Reference(cache=None, pool=make_pool()).frame(scene)``: what ``shadowproof run``
     does for a reference frame that is not cached. Primary rays, then one shadow ray per
     pixel that faces the light (an any-hit query; the closest hit only for blocked rays),
-    in row bands traced by threads. The Embree BVHs are built inside the timing (every
-    frame builds its own), as in the issue's measurement.
+    in one numba kernel per band of rows (``reference.kernels``), bands traced by threads.
+    The Embree BVHs are built inside the timing (every frame builds its own), as in the
+    issue's measurement.
 ``reference (1 thread)``
     The same with ``pool=None``. The ratio of the two is the gain of the threads.
+``Embree 1-ray queries (1 thr)``
+    The same rays through the reference's own Embree kernels (``reference.embree4``:
+    ``rtcIntersect1`` closest hits for the primary rays, ``rtcOccluded1`` any-hit queries
+    for the shadow rays), one thread, BVH built outside the timing, nothing else: Embree's
+    own cost for these rays one at a time (the reference casts them sixteen to a packet). A line after the table splits one thread's reference frame into its stages
+    (camera-relative soup, triangle table, BVH builds, the one-pass kernel).
 ``bare embreex (1 thread)``
     One ``rtcore_scene.EmbreeScene`` per geometry (all triangles; shadow casters), and
     ``EmbreeScene.run(..., output=1)`` over exactly the rays the reference casts: the
@@ -57,7 +64,9 @@ import numpy as np
 
 from mitsuba_meshes import soup_mesh
 from shadowproof import scenes
-from shadowproof.reference import Reference, embree, make_pool, parallel, rays
+from shadowproof.reference import Reference, embree, embree4, make_pool, parallel, rays
+from shadowproof.reference import frame as frame_module
+from shadowproof.reference.area import soft_settings
 from shadowproof.scenes import parse_scene
 
 #: Resolution of the warm-up frame: small, just enough to run every code path once.
@@ -191,6 +200,56 @@ def mitsuba_contender(soup, primary, shadow, repeats: int) -> dict | None:
             "blocked": [int(np.count_nonzero(np.asarray(b))) for b in blocked]}
 
 
+def embree_floor(soup, primary, shadow, repeats: int) -> dict:
+    """Time Embree alone, through the reference's own C-API kernels (reference.embree4), on
+    one thread over the same rays: closest hits of the primary rays, any-hit queries of the
+    shadow rays; no BVH build, no ray making, no bookkeeping. The floor the reference's one
+    thread stands on."""
+    caster = embree.RayCaster(soup.triangles)
+    casters = embree.RayCaster(soup.caster_triangles)
+    address = embree4.embree().address
+    n = len(primary[0])
+    out = (np.empty(n, np.float32), np.empty(n, np.int32), np.empty(n, np.float32),
+           np.empty(n, np.float32))
+    blocked = [np.empty(len(o), bool) for o, _, _ in shadow]
+
+    def trace():
+        embree4.intersect_rays(address["rtcIntersect1"], caster.embree_scene().pointer,
+                               *primary, *out)
+        for (o, d, t), b in zip(shadow, blocked):
+            embree4.occluded_rays(address["rtcOccluded1"], casters.embree_scene().pointer,
+                                  o, d, t, b)
+
+    trace()  # builds the scenes, outside the timing
+    seconds, _ = best_of(repeats, trace)
+    return {"seconds": seconds, "rays": n + sum(len(o) for o, _, _ in shadow)}
+
+
+def stage_profile(scene, repeats: int) -> dict:
+    """Where one thread's reference frame goes, stage by stage (best of ``repeats`` each):
+    the camera-relative soup, the triangle table, the Embree BVH builds, and the one-pass
+    kernel (camera rays, primary queries, hit points, shadow rays and their queries)."""
+    soft = soft_settings(scene.reference)
+    stages = {}
+
+    def stage(name, fn):
+        seconds, result = best_of(repeats, fn)
+        stages[name] = seconds
+        return result
+
+    soup, everything, shadow = stage("soup", lambda: parallel.casters_for(scene))
+    table = stage("triangle table", lambda: rays.triangle_table(soup))
+
+    geometries = {id(c): c.triangles for c in (everything, shadow)}.values()
+    stage("BVH builds", lambda: [embree4.TriangleScene(t) for t in geometries])
+    n = scene.camera.width * scene.camera.height
+    lights = len(frame_module.hard_lights(scene))
+    stage("trace_band", lambda: frame_module.trace_rows(
+        scene, everything, shadow, soup, table, (0, scene.camera.height),
+        frame_module.FrameArrays.empty(n, lights), soft))
+    return stages
+
+
 def time_reference(scene, pool, repeats: int) -> dict:
     reference = Reference(cache=None, pool=pool)
     reference.frame(with_resolution(scene, *WARMUP_RESOLUTION))  # warm the code paths
@@ -229,6 +288,8 @@ def main(argv=None) -> None:
     soup = scene.camera_relative_soup()
     primary, shadow = reference_rays(scene, soup)
     bare = bare_embree(soup, primary, shadow, args.repeats)
+    floor = embree_floor(soup, primary, shadow, args.repeats)
+    stages = stage_profile(scene, args.repeats)
     mitsuba = mitsuba_contender(soup, primary, shadow, args.repeats)
 
     print(f"scene {scene.name}: {scene.triangle_count} triangles, {args.width}x{args.height}, "
@@ -245,7 +306,7 @@ def main(argv=None) -> None:
     print(header)
     print("-" * len(header))
     rows = [(f"reference ({workers} threads)", threaded), ("reference (1 thread)", single),
-            ("bare embreex (1 thread)", bare)]
+            ("bare embreex (1 thread)", bare), ("Embree 1-ray queries (1 thr)", floor)]
     if mitsuba is not None:
         rows.append((f"Mitsuba 3 llvm_ad_rgb ({mitsuba['threads']} thr)", mitsuba))
     bare_rate = bare["rays"] / bare["seconds"]
@@ -258,6 +319,11 @@ def main(argv=None) -> None:
           f"{single['seconds'] / threaded['seconds']:.2f}x")
     print(f"bare embreex BVH build (both geometries, not in its row): "
           f"{bare['build_s'] * 1e3:.1f} ms")
+    print("where one thread's reference frame goes (best of each stage): " + ", ".join(
+        f"{name} {seconds * 1e3:.1f} ms" for name, seconds in stages.items()))
+    print(f"trace_band / Embree 1-ray queries alone: "
+          f"{stages['trace_band'] / floor['seconds']:.2f}x (trace_band also makes the rays, "
+          f"reconstructs the hits and writes the frame; it casts packets of 16)")
     if mitsuba is None:
         print("Mitsuba 3: not installed (pip install -e '.[bench]')")
         return

@@ -11,11 +11,15 @@ aimed: :mod:`reference.fused`) and nothing in between. So the reference calls th
   most of its build time);
 - queries are made from numba ``@njit(nogil=True)`` code through the functions' addresses
   (:func:`call3`, :func:`call4`), so a kernel runs without the GIL and numba can cache it on
-  disk (an address is an argument, not a constant baked into the compiled code).
+  disk (an address is an argument, not a constant baked into the compiled code); one ray
+  at a time (``rtcIntersect1``, ``rtcOccluded1``) or sixteen (``rtcIntersect16``,
+  ``rtcOccluded16``: the same hits, bit for bit, found faster for rays that run side by
+  side, as a row's camera rays and shadow rays do).
 
 The query structures are Embree 4.4's (``rtcore_ray.h``): ``RTCRayHit`` is 96 bytes, the ray
 in its first 48 (``RAY_*`` word offsets below) and the hit after it (``HIT_*``); the build
 has ``RTC_MAX_INSTANCE_LEVEL_COUNT = 1`` and instance arrays on, as the release archives do.
+``RTCRayHit16`` holds the same fields as arrays of 16.
 The same hits as embreex's, bit for bit (``tests/test_embree4.py``).
 """
 
@@ -38,6 +42,10 @@ RAY_ORG, RAY_TNEAR, RAY_DIR, RAY_TIME, RAY_TFAR, RAY_MASK, RAY_ID, RAY_FLAGS = 0
 HIT_NG, HIT_U, HIT_V, HIT_PRIM, HIT_GEOM, HIT_INST, HIT_INST_PRIM = 12, 15, 16, 17, 18, 19, 20
 #: RTCRayHit in 4-byte words (96 bytes); RTCRay is the first 12.
 RAYHIT_WORDS = 24
+#: RTCRayHit16 is the same fields for 16 rays, each field 16 words (structure of arrays),
+#: in the same order: field ``F`` of lane ``k`` at word ``16 F + k``; 64-byte aligned.
+LANES = 16
+RAYHIT16_WORDS = 21 * LANES
 INVALID_ID = 0xFFFFFFFF
 
 
@@ -75,7 +83,7 @@ _SIGNATURES = {
     "rtcReleaseScene": (None, [_P]),
 }
 #: The queries kernels call, by address.
-QUERIES = ("rtcIntersect1", "rtcOccluded1")
+QUERIES = ("rtcIntersect1", "rtcOccluded1", "rtcIntersect16", "rtcOccluded16")
 
 
 def _library_candidates() -> list[str]:
@@ -186,12 +194,68 @@ def call3(typingctx, fn, a, b, c):
     return sig, codegen
 
 
+@intrinsic
+def call4(typingctx, fn, a, b, c, d):
+    """``call4(fn, a, b, c, d)``: as :func:`call3` with four pointer arguments; e.g.
+    ``rtcOccluded16(valid, scene, rays, NULL)``."""
+    sig = types.void(types.intp, types.intp, types.intp, types.intp, types.intp)
+
+    def codegen(context, builder, signature, values):
+        pointer = ir.IntType(8).as_pointer()
+        fnty = ir.FunctionType(ir.VoidType(), [pointer] * 4)
+        target = builder.inttoptr(values[0], fnty.as_pointer())
+        builder.call(target, [builder.inttoptr(v, pointer) for v in values[1:]])
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+@njit(nogil=True, cache=True)
+def _aligned(words, alignment):
+    raw = np.empty(words + alignment // 4, np.float32)
+    start = ((alignment - raw.ctypes.data % alignment) % alignment) // 4
+    return raw[start:start + words]
+
+
+@njit(nogil=True, cache=True)
+def packet_buffer():
+    """Scratch room for one RTCRayHit16 and its valid mask, 64-byte aligned: (float32
+    words, uint32 view, address, int32 valid mask, its address)."""
+    words = _aligned(RAYHIT16_WORDS, 64)
+    valid = _aligned(LANES, 64).view(np.int32)
+    return words, words.view(np.uint32), words.ctypes.data, valid, valid.ctypes.data
+
+
+@njit(nogil=True, cache=True, inline="always")
+def set_lane(f, u, k, ox, oy, oz, dx, dy, dz, tfar):
+    """Write ray ``k`` of a packet (as :func:`set_ray`) and clear its hit IDs."""
+    f[RAY_ORG * LANES + k] = ox
+    f[(RAY_ORG + 1) * LANES + k] = oy
+    f[(RAY_ORG + 2) * LANES + k] = oz
+    f[RAY_TNEAR * LANES + k] = 0.0
+    f[RAY_DIR * LANES + k] = dx
+    f[(RAY_DIR + 1) * LANES + k] = dy
+    f[(RAY_DIR + 2) * LANES + k] = dz
+    f[RAY_TIME * LANES + k] = 0.0
+    f[RAY_TFAR * LANES + k] = tfar
+    u[RAY_MASK * LANES + k] = INVALID_ID
+    u[RAY_ID * LANES + k] = 0
+    u[RAY_FLAGS * LANES + k] = 0
+    u[HIT_PRIM * LANES + k] = INVALID_ID
+    u[HIT_GEOM * LANES + k] = INVALID_ID
+    u[HIT_INST * LANES + k] = INVALID_ID
+
+
+@njit(nogil=True, cache=True, inline="always")
+def lane_primitive(u, k):
+    """The primitive lane ``k`` of a traced packet hit, or -1."""
+    return -1 if u[HIT_GEOM * LANES + k] == INVALID_ID else np.int32(u[HIT_PRIM * LANES + k])
+
+
 @njit(nogil=True, cache=True)
 def ray_buffer():
     """Scratch room for one RTCRayHit, 16-byte aligned: (float32 words, uint32 view, address)."""
-    raw = np.empty(RAYHIT_WORDS + 4, np.float32)
-    start = ((16 - raw.ctypes.data % 16) % 16) // 4
-    words = raw[start:start + RAYHIT_WORDS]
+    words = _aligned(RAYHIT_WORDS, 16)
     return words, words.view(np.uint32), words.ctypes.data
 
 

@@ -137,12 +137,13 @@ def trace_rows(scene: Scene, caster_all: RayCaster, caster_shadow: RayCaster,
     keep = h * w if (area or mirrors) else 0
     points, normals, directions = (np.empty((keep, 3)) for _ in range(3))
     magnitude = np.empty(keep)
-    intersect_fn, occluded_fn = kernels.addresses()
+    intersect_fn, intersect16_fn, occluded16_fn = kernels.addresses()
     shadow_ids = (caster_shadow.primitive_ids if caster_shadow.primitive_ids is not None
                   else np.zeros(0, np.int64))
     everything, shadow = caster_all.embree_scene(), caster_shadow.embree_scene()
     rays = kernels.trace_band(
-        intersect_fn, occluded_fn, everything.pointer, shadow.pointer, shadow_ids,
+        intersect_fn, intersect16_fn, occluded16_fn, everything.pointer, shadow.pointer,
+        shadow_ids,
         kernels.camera_row(cam), w, cam.height, r0, r1, table.corner, table.edge1,
         table.edge2, table.normals, table.magnitude, soup.origin,
         kernels.light_rows([scene.lights[k] for k in hard], soup.origin),

@@ -3,7 +3,7 @@
 Per pixel :func:`trace_band` makes the camera ray, finds its closest hit, reconstructs the
 point in float64, and for every hard light aims, offsets and casts the shadow ray (an
 any-hit query, the closest hit only where it is blocked), writing straight into the
-frame's arrays. It is :func:`reference.rays.primary_rays`, :func:`~reference.rays.surface_points`
+frame's arrays. It works a row at a time, arithmetic loops apart from query loops. It is :func:`reference.rays.primary_rays`, :func:`~reference.rays.surface_points`
 and :func:`~reference.rays.hard_shadow_rays` (with :func:`reference.hard.trace_hard_light`)
 written per pixel: the same float64 operations in the same order (``dot3``'s
 ``(x + y) + z``, ``np.linalg.norm``'s ``sqrt((x^2 + y^2) + z^2)``), so the same bits, which
@@ -22,7 +22,8 @@ from numba import njit
 from shadowproof.scenes.model import Camera, Light
 
 from . import embree4
-from .embree4 import HIT_U, HIT_V, RAY_TFAR, any_hit, closest_hit, ray_buffer, set_ray
+from .embree4 import (HIT_U, HIT_V, LANES, RAY_TFAR, call4, closest_hit, lane_primitive,
+                      packet_buffer, ray_buffer, set_lane, set_ray)
 from .rays import SHADOW_RAY_OFFSET_ULPS
 
 POINT, SPOT, DIRECTIONAL = 0, 1, 2
@@ -61,8 +62,83 @@ def _norm3(x, y, z):
     return np.sqrt((x * x + y * y) + z * z)
 
 
-@njit(nogil=True, cache=True, error_model="numpy")  # x / 0 gives inf or NaN, as numpy
-def trace_band(intersect_fn, occluded_fn, scene_all, scene_shadow, shadow_ids, cam,
+@njit(nogil=True, cache=True, error_model="numpy")
+def _camera_row(cam, xs, ys, d, t_near, t_far):
+    """Unit directions ``d`` (W, 3), ``t_near`` and ``t_far`` of one image row, as
+    :meth:`Camera.ray_directions` and :func:`reference.rays.primary_rays` compute them.
+    ``xs`` holds ``x tan(fov/2) aspect`` per column, ``ys`` is ``y tan(fov/2)`` of the row.
+    No query here: the loop is pure arithmetic, which the compiler vectorises."""
+    near, far = cam[11], cam[12]
+    for col in range(xs.shape[0]):
+        dx = (cam[0] + xs[col] * cam[3]) + ys * cam[6]
+        dy = (cam[1] + xs[col] * cam[4]) + ys * cam[7]
+        dz = (cam[2] + xs[col] * cam[5]) + ys * cam[8]
+        length = _norm3(dx, dy, dz)
+        dx, dy, dz = dx / length, dy / length, dz / length
+        cos_axis = (dx * cam[0] + dy * cam[1]) + dz * cam[2]
+        t_near[col] = near / cos_axis
+        t_far[col] = far / cos_axis - t_near[col]
+        d[col, 0], d[col, 1], d[col, 2] = dx, dy, dz
+
+
+@njit(nogil=True, cache=True, error_model="numpy")
+def _surface_row(prim, u, v, d, corner, edge1, edge2, tri_normals, tri_magnitude, p, n, mag):
+    """Hit points ``p``, camera-facing normals ``n`` and magnitudes ``mag`` of one row's
+    hits, as :func:`reference.rays.surface_points` computes them (misses untouched)."""
+    for col in range(prim.shape[0]):
+        k = prim[col]
+        if k < 0:
+            continue
+        uu, vv = np.float64(u[col]), np.float64(v[col])
+        px = (edge1[k, 0] * uu + corner[k, 0]) + edge2[k, 0] * vv
+        py = (edge1[k, 1] * uu + corner[k, 1]) + edge2[k, 1] * vv
+        pz = (edge1[k, 2] * uu + corner[k, 2]) + edge2[k, 2] * vv
+        nx, ny, nz = tri_normals[k, 0], tri_normals[k, 1], tri_normals[k, 2]
+        side = -1.0 if (nx * d[col, 0] + ny * d[col, 1]) + nz * d[col, 2] > 0 else 1.0
+        p[col, 0], p[col, 1], p[col, 2] = px, py, pz
+        n[col, 0], n[col, 1], n[col, 2] = nx * side, ny * side, nz * side
+        mag[col] = max(max(max(abs(px), abs(py)), abs(pz)), tri_magnitude[k])
+
+
+@njit(nogil=True, cache=True, error_model="numpy")
+def _shadow_row(light, prim, p, n, mag, receives, o, d, tfar):
+    """One hard light's shadow rays from one row's hits, as
+    :func:`reference.rays.hard_shadow_rays` makes them: ``receives`` (the point faces the
+    light, inside its domain), and for those the offset origin ``o``, unit direction ``d``
+    and distance ``tfar`` (float64, rounded to float32 when cast)."""
+    kind = light[0]
+    for col in range(prim.shape[0]):
+        receives[col] = False
+        if prim[col] < 0:
+            continue
+        px, py, pz = p[col, 0], p[col, 1], p[col, 2]
+        nx, ny, nz = n[col, 0], n[col, 1], n[col, 2]
+        if kind == DIRECTIONAL:
+            lx, ly, lz = -light[4], -light[5], -light[6]
+        else:
+            ex, ey, ez = light[1] - px, light[2] - py, light[3] - pz
+            dist = _norm3(ex, ey, ez)
+            lx, ly, lz = ex / dist, ey / dist, ez / dist
+        facing = (nx * lx + ny * ly) + nz * lz > 0.0
+        if kind == SPOT:
+            facing = facing and ((-lx * light[4] + -ly * light[5]) + -lz * light[6]) >= light[7]
+        if not facing:
+            continue
+        receives[col] = True
+        step = SHADOW_RAY_OFFSET_ULPS * np.float64(np.spacing(np.float32(mag[col])))
+        ox, oy, oz = px + nx * step, py + ny * step, pz + nz * step
+        if kind == DIRECTIONAL:
+            tfar[col] = np.inf
+        else:
+            ex, ey, ez = light[1] - ox, light[2] - oy, light[3] - oz
+            tfar[col] = _norm3(ex, ey, ez)
+            lx, ly, lz = ex / tfar[col], ey / tfar[col], ez / tfar[col]
+        o[col, 0], o[col, 1], o[col, 2] = ox, oy, oz
+        d[col, 0], d[col, 1], d[col, 2] = lx, ly, lz
+
+
+@njit(nogil=True, cache=True, error_model="numpy")
+def trace_band(intersect_fn, intersect16_fn, occluded16_fn, scene_all, scene_shadow, shadow_ids, cam,
                width, height, r0, r1, corner, edge1, edge2, tri_normals, tri_magnitude,
                origin, lights, primitive, position, normal, visibility, receives,
                occluder_distance, occluder_primitive, points, normals, magnitude, directions):
@@ -77,93 +153,97 @@ def trace_band(intersect_fn, occluded_fn, scene_all, scene_shadow, shadow_ids, c
     camera-facing normals, magnitudes and the ray directions (for area lights and mirrors)
     when they have ``n`` rows; pass empty arrays to skip them. ``shadow_ids`` maps the
     shadow scene's primitives to the soup's (empty: the identity).
+
+    A row at a time: its rays are made in one loop and traced in the next, sixteen to a
+    packet (camera rays side by side, then the receiving pixels' shadow rays), so that the
+    arithmetic of many pixels overlaps instead of waiting on each query and Embree
+    traverses its tree once for rays that run together. Packets give the same hits as
+    single rays, bit for bit.
     """
     f, fu, address = ray_buffer()
-    t, aspect, near, far = cam[9], cam[10], cam[11], cam[12]
+    pf, pu, packet, valid, valid_address = packet_buffer()
+    t, aspect = cam[9], cam[10]
     keep = points.shape[0] > 0
+    xs = np.empty(width)
+    for col in range(width):
+        xs[col] = (2.0 * (col + 0.5) / width - 1.0) * t * aspect
+    d, t_near, t_far = np.empty((width, 3)), np.empty(width), np.empty(width)
+    prim, u, v = np.empty(width, np.int32), np.empty(width, np.float32), np.empty(width, np.float32)
+    p, n, mag = np.empty((width, 3)), np.empty((width, 3)), np.empty(width)
+    lit, so, sd, stfar = np.empty(width, np.bool_), np.empty((width, 3)), np.empty((width, 3)), np.empty(width)
+    blocked = np.empty(width, np.bool_)
+    lanes = np.empty(LANES, np.int64)
     rays = np.zeros(lights.shape[0], np.int64)
     for row in range(r0, r1):
-        y = 1.0 - 2.0 * (row + 0.5) / height
+        first = (row - r0) * width
+        _camera_row(cam, xs, (1.0 - 2.0 * (row + 0.5) / height) * t, d, t_near, t_far)
+        for start in range(0, width, LANES):  # the row's camera rays, sixteen at a time
+            for k in range(LANES):
+                col = start + k
+                valid[k] = -1 if col < width else 0
+                if col < width:
+                    tn = t_near[col]
+                    set_lane(pf, pu, k, np.float32(d[col, 0] * tn), np.float32(d[col, 1] * tn),
+                             np.float32(d[col, 2] * tn), np.float32(d[col, 0]),
+                             np.float32(d[col, 1]), np.float32(d[col, 2]),
+                             np.float32(t_far[col]))
+            call4(intersect16_fn, valid_address, scene_all, packet, 0)
+            for k in range(min(LANES, width - start)):
+                prim[start + k] = lane_primitive(pu, k)
+                u[start + k], v[start + k] = pf[HIT_U * LANES + k], pf[HIT_V * LANES + k]
+        _surface_row(prim, u, v, d, corner, edge1, edge2, tri_normals, tri_magnitude, p, n, mag)
         for col in range(width):
-            i = (row - r0) * width + col
-            x = 2.0 * (col + 0.5) / width - 1.0
-            xs, ys = x * t * aspect, y * t
-            dx = (cam[0] + xs * cam[3]) + ys * cam[6]
-            dy = (cam[1] + xs * cam[4]) + ys * cam[7]
-            dz = (cam[2] + xs * cam[5]) + ys * cam[8]
-            length = _norm3(dx, dy, dz)
-            dx, dy, dz = dx / length, dy / length, dz / length
-            cos_axis = (dx * cam[0] + dy * cam[1]) + dz * cam[2]
-            t_near = near / cos_axis
-            t_far = far / cos_axis - t_near
-            set_ray(f, fu, np.float32(dx * t_near), np.float32(dy * t_near),
-                    np.float32(dz * t_near), np.float32(dx), np.float32(dy), np.float32(dz),
-                    np.float32(t_far))
-            prim = closest_hit(intersect_fn, scene_all, f, fu, address)
-            primitive[i] = prim
-            if prim < 0:
+            i = first + col
+            primitive[i] = prim[col]
+            if prim[col] < 0:
                 for c in range(3):
                     position[i, c] = np.nan
                     normal[i, c] = np.nan
-                for k in range(lights.shape[0]):
-                    visibility[k, i] = np.nan
-                    receives[k, i] = False
-                    occluder_distance[k, i] = np.nan
-                    occluder_primitive[k, i] = -1
                 continue
-            u, v = np.float64(f[HIT_U]), np.float64(f[HIT_V])
-            px = (edge1[prim, 0] * u + corner[prim, 0]) + edge2[prim, 0] * v
-            py = (edge1[prim, 1] * u + corner[prim, 1]) + edge2[prim, 1] * v
-            pz = (edge1[prim, 2] * u + corner[prim, 2]) + edge2[prim, 2] * v
-            nx, ny, nz = tri_normals[prim, 0], tri_normals[prim, 1], tri_normals[prim, 2]
-            side = -1.0 if (nx * dx + ny * dy) + nz * dz > 0 else 1.0
-            nx, ny, nz = nx * side, ny * side, nz * side
-            mag = max(max(max(abs(px), abs(py)), abs(pz)), tri_magnitude[prim])
-            position[i, 0], position[i, 1], position[i, 2] = (
-                px + origin[0], py + origin[1], pz + origin[2])
-            normal[i, 0], normal[i, 1], normal[i, 2] = (
-                np.float32(nx), np.float32(ny), np.float32(nz))
+            for c in range(3):
+                position[i, c] = p[col, c] + origin[c]
+                normal[i, c] = np.float32(n[col, c])
             if keep:
-                points[i, 0], points[i, 1], points[i, 2] = px, py, pz
-                normals[i, 0], normals[i, 1], normals[i, 2] = nx, ny, nz
-                magnitude[i] = mag
-                directions[i, 0], directions[i, 1], directions[i, 2] = dx, dy, dz
-            step = SHADOW_RAY_OFFSET_ULPS * np.float64(np.spacing(np.float32(mag)))
-            for k in range(lights.shape[0]):
-                kind = lights[k, 0]
-                if kind == DIRECTIONAL:
-                    lx, ly, lz = -lights[k, 4], -lights[k, 5], -lights[k, 6]
-                else:
-                    ex, ey, ez = lights[k, 1] - px, lights[k, 2] - py, lights[k, 3] - pz
-                    dist = _norm3(ex, ey, ez)
-                    lx, ly, lz = ex / dist, ey / dist, ez / dist
-                facing = (nx * lx + ny * ly) + nz * lz > 0.0
-                if kind == SPOT:
-                    facing = facing and ((-lx * lights[k, 4] + -ly * lights[k, 5])
-                                         + -lz * lights[k, 6]) >= lights[k, 7]
-                receives[k, i] = facing
+                for c in range(3):
+                    points[i, c], normals[i, c], directions[i, c] = p[col, c], n[col, c], d[col, c]
+                magnitude[i] = mag[col]
+        for k in range(lights.shape[0]):
+            _shadow_row(lights[k], prim, p, n, mag, lit, so, sd, stfar)
+            # Any-hit queries sixteen receiving pixels at a time.
+            filled = 0
+            for col in range(width + 1):
+                if col < width and lit[col]:
+                    lanes[filled] = col
+                    set_lane(pf, pu, filled, np.float32(so[col, 0]), np.float32(so[col, 1]),
+                             np.float32(so[col, 2]), np.float32(sd[col, 0]),
+                             np.float32(sd[col, 1]), np.float32(sd[col, 2]),
+                             np.float32(stfar[col]))
+                    filled += 1
+                if filled == LANES or (col == width and filled > 0):
+                    for lane in range(LANES):
+                        valid[lane] = -1 if lane < filled else 0
+                    call4(occluded16_fn, valid_address, scene_shadow, packet, 0)
+                    for lane in range(filled):
+                        blocked[lanes[lane]] = pf[RAY_TFAR * LANES + lane] < 0.0
+                    filled = 0
+            for col in range(width):
+                i = first + col
+                receives[k, i] = lit[col]
                 occluder_distance[k, i] = np.nan
                 occluder_primitive[k, i] = -1
-                if not facing:
-                    visibility[k, i] = 0.0
+                if not lit[col]:
+                    visibility[k, i] = np.nan if prim[col] < 0 else 0.0
                     continue
                 rays[k] += 1
-                ox, oy, oz = px + nx * step, py + ny * step, pz + nz * step
-                if kind == DIRECTIONAL:
-                    tfar = np.inf
-                else:
-                    ex, ey, ez = lights[k, 1] - ox, lights[k, 2] - oy, lights[k, 3] - oz
-                    tfar = _norm3(ex, ey, ez)
-                    lx, ly, lz = ex / tfar, ey / tfar, ez / tfar
-                set_ray(f, fu, np.float32(ox), np.float32(oy), np.float32(oz),
-                        np.float32(lx), np.float32(ly), np.float32(lz), np.float32(tfar))
-                if not any_hit(occluded_fn, scene_shadow, f, address):
-                    visibility[k, i] = 1.0
+                visibility[k, i] = 1.0
+                if not blocked[col]:
                     continue
-                f[RAY_TFAR] = np.float32(tfar)  # the any-hit query overwrote it
+                # The closest hit (t_occ, the occluder) only for the blocked rays.
+                set_ray(f, fu, np.float32(so[col, 0]), np.float32(so[col, 1]),
+                        np.float32(so[col, 2]), np.float32(sd[col, 0]), np.float32(sd[col, 1]),
+                        np.float32(sd[col, 2]), np.float32(stfar[col]))
                 blocker = closest_hit(intersect_fn, scene_shadow, f, fu, address)
                 if blocker < 0:  # Embree's two queries disagree (a grazing ray): lit
-                    visibility[k, i] = 1.0
                     continue
                 visibility[k, i] = 0.0
                 occluder_distance[k, i] = f[RAY_TFAR]
@@ -171,7 +251,8 @@ def trace_band(intersect_fn, occluded_fn, scene_all, scene_shadow, shadow_ids, c
     return rays
 
 
-def addresses() -> tuple[int, int]:
-    """``rtcIntersect1`` and ``rtcOccluded1``, for :func:`trace_band`'s first arguments."""
+def addresses() -> tuple[int, int, int]:
+    """``rtcIntersect1``, ``rtcIntersect16`` and ``rtcOccluded16``, for :func:`trace_band`'s
+    first arguments."""
     address = embree4.embree().address
-    return address["rtcIntersect1"], address["rtcOccluded1"]
+    return address["rtcIntersect1"], address["rtcIntersect16"], address["rtcOccluded16"]
