@@ -38,7 +38,13 @@ Rows:
     The same two triangle soups as ``mi.Mesh`` shapes, the same ray arrays
     (``ray_intersect_preliminary`` for the primary rays, ``ray_test`` for the shadow rays,
     ``ray.maxt`` set explicitly: the third positional argument of ``mi.Ray3f`` is time),
-    with the scene (BVH) build inside the timing, as for the reference.
+    with the scene (BVH) build inside the timing, as for the reference. Mitsuba's Embree
+    scenes are not robust by default; the reference's are (``RTC_SCENE_FLAG_ROBUST``, as
+    embreex's: robust traversal does not lose hits to rounding at edges and vertices, and
+    costs time).
+``Mitsuba 3, robust``
+    The same with the scene's ``embree_use_robust_intersections`` on: Embree's robust
+    mode, as the reference traces.
 
 Rays counted are ``frame.primary_rays + frame.shadow_rays``; rays/s divides that by the
 best-of-``--repeats`` wall time.
@@ -162,9 +168,10 @@ def bare_embree(soup, primary, shadow, repeats: int) -> dict:
     return {"seconds": seconds, "rays": count, "build_s": build_s}
 
 
-def mitsuba_contender(soup, primary, shadow, repeats: int) -> dict | None:
+def mitsuba_contender(soup, primary, shadow, repeats: int, robust: bool = False) -> dict | None:
     """Time Mitsuba 3 (``llvm_ad_rgb``) on the same rays, scene build included; None if
-    mitsuba is not installed."""
+    mitsuba is not installed. ``robust``: Mitsuba's ``embree_use_robust_intersections``
+    (off by default), Embree's robust mode, which the reference always uses."""
     try:
         import drjit as dr
         import mitsuba as mi
@@ -184,9 +191,10 @@ def mitsuba_contender(soup, primary, shadow, repeats: int) -> dict | None:
     rays_in = [ray(*primary)] + [ray(*batch) for batch in shadow]
 
     def trace():
-        everything = mi.load_dict({"type": "scene", "all": mesh("all", soup.triangles)})
-        casters = mi.load_dict({"type": "scene", "casters": mesh("casters",
-                                                                 soup.caster_triangles)})
+        everything = mi.load_dict({"type": "scene", "embree_use_robust_intersections": robust,
+                                   "all": mesh("all", soup.triangles)})
+        casters = mi.load_dict({"type": "scene", "embree_use_robust_intersections": robust,
+                                "casters": mesh("casters", soup.caster_triangles)})
         first = everything.ray_intersect_preliminary(rays_in[0])
         blocked = [casters.ray_test(r) for r in rays_in[1:]]
         dr.eval(first.t, first.prim_index, *blocked)
@@ -291,6 +299,7 @@ def main(argv=None) -> None:
     floor = embree_floor(soup, primary, shadow, args.repeats)
     stages = stage_profile(scene, args.repeats)
     mitsuba = mitsuba_contender(soup, primary, shadow, args.repeats)
+    mitsuba_robust = mitsuba_contender(soup, primary, shadow, args.repeats, robust=True)
 
     print(f"scene {scene.name}: {scene.triangle_count} triangles, {args.width}x{args.height}, "
           f"{threaded['primary']} primary + {threaded['shadow']} shadow rays; "
@@ -309,6 +318,7 @@ def main(argv=None) -> None:
             ("bare embreex (1 thread)", bare), ("Embree 1-ray queries (1 thr)", floor)]
     if mitsuba is not None:
         rows.append((f"Mitsuba 3 llvm_ad_rgb ({mitsuba['threads']} thr)", mitsuba))
+        rows.append((f"Mitsuba 3, robust ({mitsuba['threads']} thr)", mitsuba_robust))
     bare_rate = bare["rays"] / bare["seconds"]
     for label, row in rows:
         rate = row["rays"] / row["seconds"]
@@ -329,6 +339,9 @@ def main(argv=None) -> None:
         return
     print(f"reference / Mitsuba 3 ray rate: {mitsuba['seconds'] / threaded['seconds']:.3f} "
           f"({workers} threads), {mitsuba['seconds'] / single['seconds']:.3f} (1 thread)")
+    print(f"reference / Mitsuba 3 with robust intersections (Embree's robust mode, which the "
+          f"reference uses): {mitsuba_robust['seconds'] / threaded['seconds']:.3f} "
+          f"({workers} threads)")
     print(f"same answers: primary hits {threaded['primary_hits']} (reference) vs "
           f"{mitsuba['primary_hits']} (Mitsuba); blocked shadow rays {threaded['blocked']} vs "
           f"{mitsuba['blocked']}")
