@@ -24,6 +24,7 @@ Notation (from the spec)
 from __future__ import annotations
 
 import enum
+import functools
 import math
 from dataclasses import dataclass
 
@@ -190,6 +191,19 @@ class _Masks:
     edge_tolerance: np.ndarray  # w(p), float64
     occluder_distance: np.ndarray  # t_occ, float64
 
+    # Computed once per case, on first use (a frozen dataclass keeps them in __dict__).
+    @functools.cached_property
+    def nearest_scored(self) -> tuple[np.ndarray, np.ndarray]:
+        """(row, column) of every pixel's nearest pixel of ``S``: one feature transform
+        that both shadow fields and the misregistration check share."""
+        return _nearest_indices(self.scored)
+
+    @functools.cached_property
+    def shadow_field(self) -> np.ndarray:
+        """:func:`_shadow_field`."""
+        rows, cols = self.nearest_scored
+        return self.reference_shadowed.astype(np.float64)[rows, cols]
+
 
 def _validated_masks(inp: HardShadowInputs) -> _Masks:
     """Check the inputs against their contract and derive the spec's pixel sets.
@@ -305,20 +319,75 @@ def _distance_to(targets: np.ndarray) -> np.ndarray:
     return ndimage.distance_transform_edt(~targets)
 
 
-def _edge_distance(masks: _Masks) -> np.ndarray:
-    """``d_edge(p)``: distance from each scored pixel to the other reference class in S.
+def _bounding_window(mask: np.ndarray, margin: int = 0) -> tuple[slice, slice]:
+    """The bounding box of a non-empty (H, W) ``mask``, grown by ``margin`` pixels on each
+    side and clipped to the image: (row slice, column slice)."""
+    rows = np.flatnonzero(mask.any(axis=1))
+    cols = np.flatnonzero(mask.any(axis=0))
+    return (slice(max(int(rows[0]) - margin, 0), min(int(rows[-1]) + margin + 1, mask.shape[0])),
+            slice(max(int(cols[0]) - margin, 0), min(int(cols[-1]) + margin + 1, mask.shape[1])))
+
+
+def _distance_to_within(targets: np.ndarray, window: tuple[slice, slice]) -> np.ndarray:
+    """:func:`_distance_to` on ``window`` only, where it is the same: every pixel of
+    ``targets`` lies inside ``window``, and a distance measures offsets, not positions.
+
+    Returns
+    -------
+    (h, w) float64
+        The distances of the window's pixels.
+    """
+    return _distance_to(targets[window])
+
+
+def _inner_boundary(region: np.ndarray) -> np.ndarray:
+    """Pixels of ``region`` with a 4-neighbour in the image outside ``region``.
+
+    The nearest ``region`` pixel ``q`` of a pixel ``p`` outside it is one of these: the
+    neighbour of ``q`` one step towards ``p`` is nearer to ``p`` than ``q``, so it is not
+    in ``region``, and it lies in the image (between ``p`` and ``q``).
+    """
+    outside = np.pad(~region, 1, constant_values=False)
+    return region & (outside[:-2, 1:-1] | outside[2:, 1:-1] | outside[1:-1, :-2]
+                     | outside[1:-1, 2:])
+
+
+def _nearest_distances(sites: np.ndarray, queries: np.ndarray) -> np.ndarray:
+    """Euclidean pixel distance from each pixel of ``queries`` (row-major order) to the
+    nearest pixel of ``sites`` (both (H, W) bool, ``sites`` non-empty).
+
+    The same numbers as ``distance_transform_edt`` (the square root of the squared
+    integer offset to a nearest site, in float64), from a k-d tree over the sites.
+    """
+    from scipy.spatial import cKDTree
+
+    site_at = np.argwhere(sites)
+    query_at = np.argwhere(queries)
+    if not len(query_at):
+        return np.zeros(0)
+    _, nearest = cKDTree(site_at).query(query_at)
+    offset = (site_at[nearest] - query_at).astype(np.float64)
+    return np.sqrt(offset[:, 0] * offset[:, 0] + offset[:, 1] * offset[:, 1])
+
+
+def _edge_distance(masks: _Masks, at: np.ndarray) -> np.ndarray:
+    """``d_edge(p)`` at the pixels ``at`` of S: distance to the other reference class in S.
+
+    Only the error pixels' distances decide a class, so only those are measured (the
+    nearest pixel of a class to a pixel outside it is on its :func:`_inner_boundary`).
 
     Returns
     -------
     (H, W) float64
-        For ``L`` pixels the distance to the nearest ``D`` pixel and vice versa, ``inf``
-        when the other class is empty; ``inf`` outside ``S`` (never read there).
+        For ``L`` pixels of ``at`` the distance to the nearest ``D`` pixel and vice versa,
+        ``inf`` when the other class is empty; ``inf`` elsewhere (never read there).
     """
-    to_shadowed = _distance_to(masks.reference_shadowed)
-    to_lit = _distance_to(masks.reference_lit)
     edge = np.full(masks.scored.shape, np.inf)
-    edge[masks.reference_lit] = to_shadowed[masks.reference_lit]
-    edge[masks.reference_shadowed] = to_lit[masks.reference_shadowed]
+    for own, other in ((masks.reference_lit, masks.reference_shadowed),
+                       (masks.reference_shadowed, masks.reference_lit)):
+        query = at & own
+        if other.any() and query.any():
+            edge[query] = _nearest_distances(_inner_boundary(other), query)
     return edge
 
 
@@ -365,6 +434,10 @@ def _boundary_distances(masks: _Masks) -> tuple[float | None, float | None, floa
         return 0.0, 0.0, 0.0
     if not (has_reference and has_technique):
         return None, None, None
+    # Both boundaries lie in their bounding window, which therefore holds every distance
+    # (in the same row-major order as on the whole image).
+    window = _bounding_window(reference_boundary | technique_boundary)
+    reference_boundary, technique_boundary = reference_boundary[window], technique_boundary[window]
     distances = np.concatenate(
         [
             _distance_to(technique_boundary)[reference_boundary],
@@ -484,9 +557,17 @@ class ShadowOffset:
         return math.hypot(self.dx_px, self.dy_px)
 
 
+def _nearest_indices(known: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(row, column) of every pixel's nearest ``known`` pixel (its own where known), ties
+    broken as ``distance_transform_edt`` breaks them: always on the whole image."""
+    rows, cols = ndimage.distance_transform_edt(~known, return_distances=False,
+                                                return_indices=True)
+    return rows, cols
+
+
 def _nearest_filled(values: np.ndarray, known: np.ndarray) -> np.ndarray:
     """``values`` with every pixel outside ``known`` set to its nearest known pixel's value."""
-    _, (rows, cols) = ndimage.distance_transform_edt(~known, return_indices=True)
+    rows, cols = _nearest_indices(known)
     return values[rows, cols]
 
 
@@ -494,7 +575,7 @@ def _shadow_field(masks: _Masks) -> np.ndarray:
     """The reference shadow as 1.0 (shadowed) / 0.0 (lit), unscored pixels filled from the
     nearest scored one, so that neither smoothing nor shifting sees the unscored set as
     light."""
-    return _nearest_filled(masks.reference_shadowed.astype(np.float64), masks.scored)
+    return masks.shadow_field
 
 
 def _boundary_pairs(from_boundary: np.ndarray, to_boundary: np.ndarray):
@@ -626,19 +707,81 @@ def texel_footprint_px(coordinates: np.ndarray) -> np.ndarray:
     return np.where(finite, footprint, np.nan)
 
 
-def _pixels_per_texel(jacobian: np.ndarray) -> np.ndarray:
-    """``J^-1`` per pixel: (H, W, 2, 2), the screen displacement (x, y) of a unit step along
-    each map axis; NaN where ``J`` is unknown or singular."""
-    finite = np.isfinite(jacobian).all(axis=(-2, -1))
-    safe = np.where(finite[..., None, None], jacobian, np.eye(2))
-    det = np.linalg.det(safe)
-    inverse = np.full_like(jacobian, np.nan)
-    ok = finite & (np.abs(det) > 0.0)
-    inverse[ok] = np.linalg.inv(safe[ok])
+#: Relative room, per unit of a Jacobian's condition number, that a closed-form 2x2 inverse
+#: must leave to :data:`MAX_PIXELS_PER_TEXEL` for its verdict to stand for LAPACK's: both
+#: are within a few rounding units (1.1e-16) times the condition number of the exact
+#: inverse (backward-stable LU for a 2x2), a million times less than this.
+CLOSED_FORM_INVERSE_ROOM = 1e-9
+
+
+def _known_texels(jacobian: np.ndarray, where: np.ndarray) -> np.ndarray:
+    """Pixels of ``where`` whose :func:`_pixels_per_texel` is finite, without inverting
+    every Jacobian: the closed form ``adj(J) / det(J)`` decides where its largest entry is
+    clear of :data:`MAX_PIXELS_PER_TEXEL` (:data:`CLOSED_FORM_INVERSE_ROOM`); LAPACK's
+    own inverse, as :func:`_pixels_per_texel` computes it, decides the rest.
+
+    Returns
+    -------
+    (H, W) bool
+    """
+    use = np.isfinite(jacobian).all(axis=(-2, -1)) & where
+    j = jacobian[use]
+    a, b, c, d = j[:, 0, 0], j[:, 0, 1], j[:, 1, 0], j[:, 1, 1]
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        det = np.abs(a * d - b * c)
+        largest = np.maximum(np.maximum(np.abs(a), np.abs(b)),
+                             np.maximum(np.abs(c), np.abs(d))) / det
+        condition = (a * a + b * b + c * c + d * d) / det  # >= the 2-norm condition number
+        room = MAX_PIXELS_PER_TEXEL * CLOSED_FORM_INVERSE_ROOM * (1.0 + condition)
+        decided = np.isfinite(condition) & (np.abs(largest - MAX_PIXELS_PER_TEXEL) > room)
+    known = decided & (largest <= MAX_PIXELS_PER_TEXEL)
+    undecided = np.zeros_like(use)
+    undecided[use] = ~decided
+    if undecided.any():
+        known[~decided] = np.isfinite(
+            _pixels_per_texel(jacobian, undecided)[undecided]).all(axis=(-2, -1))
+    out = np.zeros_like(use)
+    out[use] = known
+    return out
+
+
+def _filled_pixels_per_texel(jacobian: np.ndarray, known: np.ndarray, nearest,
+                             at: np.ndarray) -> np.ndarray:
+    """:func:`_pixels_per_texel` filled from each pixel's nearest ``known`` pixel (rows and
+    columns ``nearest``), at the pixels ``at``: (H, W, 2, 2), NaN where not needed.
+
+    Raises
+    ------
+    AssertionError
+        Where LAPACK's inverse of a pixel :func:`_known_texels` called known is not finite
+        (an internal error: their verdicts are the same by construction).
+    """
+    rows, cols = nearest
+    sources = np.zeros_like(known)
+    sources[rows[at], cols[at]] = True
+    per_texel = _pixels_per_texel(jacobian, sources)
+    if not np.isfinite(per_texel[sources]).all():
+        raise AssertionError("a texel called known has no finite inverse Jacobian")
+    return per_texel[rows, cols]
+
+
+def _pixels_per_texel(jacobian: np.ndarray, where: np.ndarray) -> np.ndarray:
+    """``J^-1`` per pixel of ``where`` ((H, W) bool): (H, W, 2, 2), the screen displacement
+    (x, y) of a unit step along each map axis; NaN where ``J`` is unknown or singular, and
+    outside ``where`` (each matrix is inverted on its own, so leaving pixels out changes
+    none of the others)."""
+    use = np.isfinite(jacobian).all(axis=(-2, -1)) & where
+    matrices = jacobian[use]
+    inverse = np.full_like(matrices, np.nan)
+    if len(matrices):
+        ok = np.abs(np.linalg.det(matrices)) > 0.0
+        inverse[ok] = np.linalg.inv(matrices[ok])
     # Texels seen edge-on move without bound on screen: not the surface's own slope.
     inverse[np.abs(np.nan_to_num(inverse, nan=np.inf)).max(axis=(-2, -1))
             > MAX_PIXELS_PER_TEXEL] = np.nan
-    return inverse
+    per_pixel = np.full_like(jacobian, np.nan)
+    per_pixel[use] = inverse
+    return per_pixel
 
 
 def _solve(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -653,6 +796,20 @@ def _solve(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 def estimate_shadow_offset(masks: _Masks, coordinates=None,
                            footprint=None) -> tuple[ShadowOffset | None, np.ndarray | None]:
+    """The systematic displacement of the technique's shadow against the reference's:
+    :func:`_shadow_offset`, with its per-pixel shift computed.
+
+    Returns
+    -------
+    offset : ShadowOffset or None
+    shift : (H, W, 2) float64 or None
+        The offset per pixel in pixels ``(dx, dy)``.
+    """
+    offset, shift = _shadow_offset(masks, coordinates, footprint)
+    return offset, None if shift is None else shift()
+
+
+def _shadow_offset(masks: _Masks, coordinates=None, footprint=None):
     """The systematic displacement of the technique's shadow against the reference's.
 
     Image registration (Lucas and Kanade 1981) of the two shadow masks, smoothed, over the
@@ -668,8 +825,9 @@ def estimate_shadow_offset(masks: _Masks, coordinates=None,
     -------
     offset : ShadowOffset or None
         None when either shadow has fewer than :data:`MIN_BOUNDARY_PIXELS` boundary pixels.
-    shift : (H, W, 2) float64 or None
-        The offset per pixel in pixels ``(dx, dy)``.
+    shift : callable or None
+        ``shift()`` is the offset per pixel in pixels ``(dx, dy)``, (H, W, 2) float64
+        (made on demand: most cases never need it).
     """
     reference_boundary = _region_boundary(masks.reference_shadowed, masks.scored)
     technique_boundary = _region_boundary(masks.technique_shadowed, masks.scored)
@@ -678,28 +836,115 @@ def estimate_shadow_offset(masks: _Masks, coordinates=None,
         return None, None
     shape = masks.scored.shape
     if coordinates is not None:
-        per_texel = _pixels_per_texel(_texel_jacobian(coordinates))
-        known = np.isfinite(per_texel).all(axis=(-2, -1)) & masks.scored
+        jacobian = _texel_jacobian(coordinates)
+        known = _known_texels(jacobian, masks.scored)
         if np.count_nonzero(known & reference_boundary) < MIN_BOUNDARY_PIXELS:
             return None, None
-        per_texel = _nearest_filled(per_texel, known)
+        nearest = _nearest_indices(known)
+
+    # Pixels beyond the boundaries' window grown by the search distance are farther than
+    # it from both boundaries (whole pixels: at least floor(distance) + 1 away).
+    boundaries = reference_boundary | technique_boundary
+    near = _bounding_window(boundaries, int(math.floor(MISREGISTRATION_SEARCH_PX)))
+    band = np.zeros(shape, bool)
+    band[near] = masks.scored[near] & (_distance_to_within(boundaries, near)
+                                       <= MISREGISTRATION_SEARCH_PX)
+    rows, cols = np.nonzero(band)
+    if coordinates is not None:  # J^-1 filled from the nearest known pixel, at the band
+        per_texel = _filled_pixels_per_texel(jacobian, known, nearest, band)
     else:
         per_texel = np.broadcast_to(np.eye(2), (*shape, 2, 2))
-
-    band = masks.scored & (_distance_to(reference_boundary | technique_boundary)
-                           <= MISREGISTRATION_SEARCH_PX)
-    rows, cols = np.nonzero(band)
     k = per_texel[rows, cols]  # (N, 2, 2): pixels (x, y) per unit of the offset
-    reference = _shadow_field(masks)
-    technique = _nearest_filled(masks.technique_shadowed.astype(np.float64), masks.scored)
+    rows_near, cols_near = masks.nearest_scored
+    reference = masks.shadow_field
+    technique = masks.technique_shadowed.astype(np.float64)[rows_near, cols_near]
+    window = _bounding_window(band, REGISTRATION_WINDOW_MARGIN_PX)
+    offset = _register(reference, technique, rows, cols, k, window)
+    if offset is None:  # the offset reached beyond the window: the whole image
+        offset = _register(reference, technique, rows, cols, k, (slice(0, shape[0]),
+                                                                 slice(0, shape[1])))
+
+    def shift() -> np.ndarray:  # every pixel's: only a misregistration check needs it
+        whole = per_texel if coordinates is None else _filled_pixels_per_texel(
+            jacobian, known, nearest, np.ones(shape, bool))
+        return np.einsum("hwij,j->hwi", whole, offset)
+
+    if coordinates is not None:
+        du, dv = float(offset[0]), float(offset[1])
+        # Per pixel, as on the whole image: NaN away from the band (never read).
+        field = np.einsum("hwij,j->hwi", per_texel, offset)
+        dx, dy = (float(v) for v in np.median(field[reference_boundary], axis=0))
+        return ShadowOffset(dx, dy, du, dv, math.hypot(du, dv),
+                            int(np.count_nonzero(band))), shift
+    dx, dy = float(offset[0]), float(offset[1])
+    texels = None
+    if footprint is not None:
+        footprint_at = np.broadcast_to(np.asarray(footprint, np.float64),
+                                       shape)[reference_boundary]
+        footprint_at = footprint_at[np.isfinite(footprint_at) & (footprint_at > 0.0)]
+        if len(footprint_at):
+            texels = math.hypot(dx, dy) / float(np.median(footprint_at))
+    return ShadowOffset(dx, dy, None, None, texels, int(np.count_nonzero(band))), shift
+
+
+#: Gaussian kernels reach this many standard deviations (scipy's default, given explicitly
+#: because the registration window's margin depends on it).
+GAUSSIAN_TRUNCATE = 4.0
+#: Pixels the registration's window reaches beyond the band: the widest Gaussian's radius,
+#: one for the gradient, one for the bilinear sample's second pixel, and room for offsets
+#: of that many more pixels (a larger offset registers on the whole image).
+REGISTRATION_WINDOW_MARGIN_PX = (int(GAUSSIAN_TRUNCATE * max(REGISTRATION_SMOOTHING_PX) + 0.5)
+                                 + 2 + int(MISREGISTRATION_SEARCH_PX))
+
+
+def _exact_span(window: slice, size: int, reach: int) -> tuple[float, float]:
+    """The lowest and highest index along one axis whose smoothed values (and gradient)
+    on ``window`` equal those on the whole image: ``reach`` pixels in from a side of the
+    window that is not the image's own (there the window's reflection would differ)."""
+    low = window.start + reach if window.start > 0 else -np.inf
+    high = window.stop - 1 - reach if window.stop < size else np.inf
+    return low, high
+
+
+def _register(reference: np.ndarray, technique: np.ndarray, rows: np.ndarray,
+              cols: np.ndarray, k: np.ndarray, window: tuple[slice, slice]):
+    """Gauss-Newton registration of the smoothed ``technique`` shadow against the
+    ``reference`` moved by the offset, at the band pixels ``(rows, cols)``, smoothing and
+    sampling only ``window`` of both (H, W) fields.
+
+    Smoothing is separable and the same at every pixel, so values of the window more than
+    a kernel radius (plus one for the gradient) from a side it does not share with the
+    image equal the whole image's, bit for bit; a bilinear sample reads two pixels per
+    axis, at coordinates shifted by the window's whole-pixel origin (an exact subtraction).
+
+    Returns
+    -------
+    (2,) float64 or None
+        The offset; None when a sample would read outside that exact part of the window.
+    """
+    shape = reference.shape
+    r0, c0 = window[0].start, window[1].start
+    reference, technique = reference[window], technique[window]
+    local_rows, local_cols = rows - r0, cols - c0
     offset = np.zeros(2)
     for sigma in REGISTRATION_SMOOTHING_PX:
-        r_smooth = ndimage.gaussian_filter(reference, sigma)
-        t_smooth = ndimage.gaussian_filter(technique, sigma)[rows, cols]
+        reach = int(GAUSSIAN_TRUNCATE * float(sigma) + 0.5)
+        # Band pixels read the smoothed technique; samples read two pixels of the
+        # smoothed reference and of its gradient (one more in).
+        spans = [_exact_span(window[axis], shape[axis], reach + 1) for axis in (0, 1)]
+        if not all(_inside(at, *_exact_span(window[axis], shape[axis], reach))
+                   for axis, at in ((0, rows), (1, cols))):
+            return None
+        r_smooth = ndimage.gaussian_filter(reference, sigma, truncate=GAUSSIAN_TRUNCATE)
+        t_smooth = ndimage.gaussian_filter(technique, sigma,
+                                           truncate=GAUSSIAN_TRUNCATE)[local_rows, local_cols]
         g_row, g_col = np.gradient(r_smooth)
         for _ in range(REGISTRATION_STEPS):
             moved = k @ offset  # (N, 2): (dx, dy)
             where = [rows - moved[:, 1], cols - moved[:, 0]]
+            if not all(_inside_pair(at, *spans[axis]) for axis, at in enumerate(where)):
+                return None
+            where = [where[0] - r0, where[1] - c0]
             warped = ndimage.map_coordinates(r_smooth, where, order=1, mode="nearest")
             gx = ndimage.map_coordinates(g_col, where, order=1, mode="nearest")
             gy = ndimage.map_coordinates(g_row, where, order=1, mode="nearest")
@@ -709,31 +954,33 @@ def estimate_shadow_offset(masks: _Masks, coordinates=None,
             offset = offset + step
             if np.hypot(*step) < REGISTRATION_CONVERGED:
                 break
-    field = np.einsum("hwij,j->hwi", per_texel, offset)
-    if coordinates is not None:
-        du, dv = float(offset[0]), float(offset[1])
-        dx, dy = (float(v) for v in np.median(field[reference_boundary], axis=0))
-        return ShadowOffset(dx, dy, du, dv, math.hypot(du, dv),
-                            int(np.count_nonzero(band))), field
-    dx, dy = float(offset[0]), float(offset[1])
-    texels = None
-    if footprint is not None:
-        footprint_at = np.broadcast_to(np.asarray(footprint, np.float64),
-                                       shape)[reference_boundary]
-        footprint_at = footprint_at[np.isfinite(footprint_at) & (footprint_at > 0.0)]
-        if len(footprint_at):
-            texels = math.hypot(dx, dy) / float(np.median(footprint_at))
-    return ShadowOffset(dx, dy, None, None, texels, int(np.count_nonzero(band))), field
+    return offset
+
+
+def _inside(at: np.ndarray, low: float, high: float) -> bool:
+    """Every index of ``at`` within ``[low, high]``."""
+    return bool(len(at) == 0 or (at.min() >= low and at.max() <= high))
+
+
+def _inside_pair(at: np.ndarray, low: float, high: float) -> bool:
+    """Both pixels a bilinear sample at each coordinate of ``at`` reads (its floor and the
+    next) within ``[low, high]``; False for a NaN coordinate unless the span is
+    unbounded (the whole image: every sample is then the whole image's own)."""
+    if low == -np.inf and high == np.inf:
+        return True
+    base = np.floor(at)
+    return bool(np.all((base >= low) & (base + 1.0 <= high)))
 
 
 def _misregistered(masks: _Masks, error: np.ndarray, offset: ShadowOffset | None,
-                   shift: np.ndarray | None) -> np.ndarray:
+                   shift) -> np.ndarray:
     """Error pixels that the offset explains: the reference's shadow moved by it agrees with
     the technique there. Empty unless the offset is at least :data:`MIN_MISREGISTRATION_PX`
     long and removes at least :data:`MISREGISTRATION_ERROR_REDUCTION` of the errors."""
     none = np.zeros_like(error)
     if offset is None or offset.px < MIN_MISREGISTRATION_PX:
         return none
+    shift = shift()  # (H, W, 2): see _shadow_offset
     rows, cols = np.indices(masks.scored.shape, dtype=np.float64)
     moved = ndimage.map_coordinates(_shadow_field(masks),
                                     [rows - shift[..., 1], cols - shift[..., 0]],
@@ -827,15 +1074,15 @@ def score_hard_shadows(inp: HardShadowInputs) -> tuple[dict, np.ndarray]:
     false_lit = shadowed & masks.technique_lit
     error = false_shadow | false_lit
 
-    near_edge = _edge_distance(masks) <= masks.edge_tolerance
+    near_edge = _edge_distance(masks, error) <= masks.edge_tolerance
     occluder = masks.occluder_distance
     # NaN/inf t_occ (no occluder recorded) is not a contact: such a pixel is a light leak.
     contact = np.isfinite(occluder) & (occluder <= inp.contact_distance)
 
     # Version 1.1: errors a systematic displacement explains are misregistration; the old
     # classes keep their definitions for the rest.
-    offset, shift = estimate_shadow_offset(masks, inp.light_texel_coordinates,
-                                           inp.texel_footprint_px)
+    offset, shift = _shadow_offset(masks, inp.light_texel_coordinates,
+                                   inp.texel_footprint_px)
     misregistration = _misregistered(masks, error, offset, shift)
     unexplained = error & ~misregistration
 
