@@ -102,9 +102,14 @@ class VarianceShadowMap(Technique):
         targets = gpu_scene.target(("vsm", depth_map.size),
                                    lambda: _MomentTargets(ctx, depth_map.size))
         moments_prog = gpu_scene.program("vsm_moments")
-        blur_prog = gpu_scene.program("vsm_blur", {"BLUR_RADIUS": params["blur"] // 2})
-        corners = gpu_scene.target(("vsm", "triangle", params["blur"]),
-                                   lambda: _FullScreenTriangle(ctx, blur_prog))
+        blurs = []  # (program, its full-screen triangle), along x then along y
+        for axis in (0, 1):
+            defines = {"BLUR_RADIUS": params["blur"] // 2, "BLUR_TILE": params["resolution"],
+                       "BLUR_AXIS": axis}
+            prog = gpu_scene.program("vsm_blur", defines)
+            blurs.append((prog, gpu_scene.target(
+                ("vsm", "triangle", tuple(sorted(defines.items()))),
+                lambda prog=prog: _FullScreenTriangle(ctx, prog))))
         target = gpu_scene.camera_target(params["camera_depth"])
         proj, res = depth_map.projection, params["resolution"]
         empty = EMPTY_DEPTH_FARS * proj.far
@@ -122,14 +127,13 @@ class VarianceShadowMap(Technique):
                 vao.render(moderngl.TRIANGLES, vertices=gpu_scene.caster_vertex_count)
             if params["blur"] > 1:
                 ctx.disable(moderngl.DEPTH_TEST)
-                blur_prog["resolution"].value = res
-                blur_prog["source"].value = 0
-                for source, fbo, step in ((targets.moments, targets.scratch_fbo, (1, 0)),
-                                          (targets.scratch, targets.moments_fbo, (0, 1))):
+                for source, fbo, (prog, corners) in zip(
+                        (targets.moments, targets.scratch),
+                        (targets.scratch_fbo, targets.moments_fbo), blurs):
                     fbo.use()
                     fbo.viewport = (0, 0, *depth_map.size)
                     source.use(location=0)
-                    blur_prog["step_dir"].value = step
+                    prog["source"].value = 0
                     corners.render()
 
         def camera_pass():
