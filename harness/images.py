@@ -38,6 +38,12 @@ def new_file_mode() -> int:
     return 0o666 & ~_umask()
 
 
+#: PNG writing: zlib level 1 and no per-row filter. The class maps and masks written as PNG
+#: are a few flat colours, which deflate alone compresses to about the same size; the
+#: default filter search and level 6 took six times longer (lossless either way).
+PNG_ATTRIBUTES = {"png:compressionLevel": 1, "png:filter": 8}  # 8: PNG_FILTER_NONE
+
+
 def _write(path: Path, array: np.ndarray, fmt) -> None:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -47,9 +53,22 @@ def _write(path: Path, array: np.ndarray, fmt) -> None:
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}-", suffix=path.suffix)
     os.close(fd)
     try:
-        buf = oiio.ImageBuf(np.ascontiguousarray(array))
-        if not buf.write(tmp, fmt):
-            raise OSError(f"{path}: cannot write image: {buf.geterror()}")
+        pixels = np.ascontiguousarray(array)
+        if pixels.ndim == 2:  # (H, W) is one channel: said so, as write_image takes a
+            pixels = pixels[..., None]  # 2-D array for rows of interleaved channels
+        height, width, channels = pixels.shape
+        spec = oiio.ImageSpec(width, height, channels, fmt)
+        if path.suffix.lower() == ".png":
+            for name, value in PNG_ATTRIBUTES.items():
+                spec.attribute(name, value)
+        # An ImageOutput straight from the array: an ImageBuf would copy it first.
+        out = oiio.ImageOutput.create(tmp)
+        if out is None or not out.open(tmp, spec):
+            error = oiio.geterror() if out is None else out.geterror()
+            raise OSError(f"{path}: cannot write image: {error}")
+        written = out.write_image(pixels)
+        if not out.close() or not written:
+            raise OSError(f"{path}: cannot write image: {out.geterror()}")
         os.chmod(tmp, new_file_mode())
         os.replace(tmp, path)
     except BaseException:
