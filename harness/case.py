@@ -4,6 +4,7 @@ results.json record (:func:`write_case`, where ``-o`` is)."""
 
 from __future__ import annotations
 
+import concurrent.futures
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -11,7 +12,7 @@ import numpy as np
 
 from . import images
 from .results import (TechniqueConfig, case_artifacts, case_record, output_path,
-                      write_case_images, write_reference_images)
+                      reference_images, write_reference_images)
 from .scoring import SCORERS
 
 
@@ -36,12 +37,36 @@ class RenderedCase:
 def render_case(scene, frame, gpu_scene, light: int, config: TechniqueConfig, effect: str,
                 repetitions: int) -> RenderedCase:
     """Render one technique configuration for one light and score it against ``frame``."""
+    return score_case(scene, frame, light, effect,
+                      render_technique(gpu_scene, light, config, repetitions))
+
+
+def render_technique(gpu_scene, light: int, config: TechniqueConfig, repetitions: int):
+    """The GL half of :func:`render_case`: the technique's timed passes and read-back
+    images (a ``TechniqueResult``)."""
     from shadowproof.raster import registry
 
     technique = registry.get(config.name)()
-    result = technique.render(gpu_scene.ctx, gpu_scene, light, config.params, repetitions)
+    return technique.render(gpu_scene.ctx, gpu_scene, light, config.params, repetitions)
+
+
+def score_case(scene, frame, light: int, effect: str, result) -> RenderedCase:
+    """The CPU half of :func:`render_case`: ``result`` scored against ``frame``."""
     values, error_image = SCORERS[effect](scene, frame, light, result)
     return RenderedCase(values, error_image, result)
+
+
+def score_and_write_case(out: Path, scene, frame, light: int, config: TechniqueConfig,
+                         effect: str, result) -> dict:
+    """:func:`score_case` then :func:`write_case`, with the technique's own images (which
+    do not depend on the score) written on a second thread while it is scored: the same
+    files and record, in less time. Returns the case's results.json record."""
+    with concurrent.futures.ThreadPoolExecutor(1) as writer:
+        written = writer.submit(write_technique_images, out, scene, frame, light, config,
+                                effect, result)
+        rendered = score_case(scene, frame, light, effect, result)
+        artifacts = written.result()
+    return write_scored_case(out, scene, frame, light, config, effect, rendered, artifacts)
 
 
 def write_references(out_dir: Path, scene, frame, cases) -> None:
@@ -68,14 +93,32 @@ def write_case(out: Path, scene, frame, light: int, config: TechniqueConfig, eff
                rendered: RenderedCase) -> dict:
     """Write a rendered case's own images under ``out`` (its scene's reference images are
     :func:`write_references`'); return its results.json record."""
-    out = Path(out)
+    artifacts = write_technique_images(out, scene, frame, light, config, effect,
+                                       rendered.result)
+    return write_scored_case(out, scene, frame, light, config, effect, rendered, artifacts)
+
+
+def write_scored_case(out: Path, scene, frame, light: int, config: TechniqueConfig,
+                      effect: str, rendered: RenderedCase, artifacts: dict) -> dict:
+    """The second half of :func:`write_case`: the error image, then the record."""
+    images.write_png(output_path(Path(out), artifacts["error_classes"]), rendered.error_image)
     result = rendered.result
+    return case_record(scene, frame, light, config, effect, rendered.values, result.timing,
+                       result.diagnostics, artifacts)
+
+
+def write_technique_images(out: Path, scene, frame, light: int, config: TechniqueConfig,
+                           effect: str, result) -> dict:
+    """The first half of :func:`write_case`: the technique's images (visibility, texel
+    footprint, reflected visibility), which the score does not change. Returns the case's
+    artifacts (paths relative to ``out``)."""
+    out = Path(out)
     artifacts = case_artifacts(scene.name, light, config)
     case_dir = Path(artifacts["technique_visibility"]).parent
     light_dir = Path(artifacts["reference_visibility"]).parent
+    reference_images(frame, light, artifacts)  # only the reference keys the case names
     technique_vis = np.where(frame.hit | (result.primitive_id >= 0), result.visibility, np.nan)
-    write_case_images(out, frame, light, artifacts, technique_vis, rendered.error_image,
-                      reference=False)
+    images.write_exr(output_path(out, artifacts["technique_visibility"]), technique_vis)
     if result.texel_footprint_px is not None:
         artifacts["texel_footprint"] = str(case_dir / "texel_footprint.exr")
         images.write_exr(output_path(out, artifacts["texel_footprint"]),
@@ -87,5 +130,4 @@ def write_case(out: Path, scene, frame, light: int, config: TechniqueConfig, eff
             case_dir / "technique_reflected_visibility.exr")
         images.write_exr(output_path(out, artifacts["technique_reflected_visibility"]),
                          result.reflected_visibility)
-    return case_record(scene, frame, light, config, effect, rendered.values, result.timing,
-                       result.diagnostics, artifacts)
+    return artifacts

@@ -23,6 +23,7 @@ Notation (from the spec)
 
 from __future__ import annotations
 
+import concurrent.futures
 import enum
 import functools
 import math
@@ -1069,20 +1070,24 @@ def score_hard_shadows(inp: HardShadowInputs) -> tuple[dict, np.ndarray]:
     scored = masks.scored
     lit, shadowed = masks.reference_lit, masks.reference_shadowed
 
-    # binarise(R) != V, split by which way it is wrong.
-    false_shadow = lit & masks.technique_shadowed
-    false_lit = shadowed & masks.technique_lit
-    error = false_shadow | false_lit
-
-    near_edge = _edge_distance(masks, error) <= masks.edge_tolerance
-    occluder = masks.occluder_distance
-    # NaN/inf t_occ (no occluder recorded) is not a contact: such a pixel is a light leak.
-    contact = np.isfinite(occluder) & (occluder <= inp.contact_distance)
-
     # Version 1.1: errors a systematic displacement explains are misregistration; the old
-    # classes keep their definitions for the rest.
-    offset, shift = _shadow_offset(masks, inp.light_texel_coordinates,
-                                   inp.texel_footprint_px)
+    # classes keep their definitions for the rest. The registration, the largest part of
+    # the work, runs on a second thread meanwhile (NumPy and SciPy release the GIL; each
+    # side reads the masks and writes only its own arrays, so the numbers are the same).
+    with concurrent.futures.ThreadPoolExecutor(1) as helper:
+        registration = helper.submit(_shadow_offset, masks, inp.light_texel_coordinates,
+                                     inp.texel_footprint_px)
+        # binarise(R) != V, split by which way it is wrong.
+        false_shadow = lit & masks.technique_shadowed
+        false_lit = shadowed & masks.technique_lit
+        error = false_shadow | false_lit
+
+        near_edge = _edge_distance(masks, error) <= masks.edge_tolerance
+        occluder = masks.occluder_distance
+        # NaN/inf t_occ (no occluder recorded) is not a contact: such a pixel is a leak.
+        contact = np.isfinite(occluder) & (occluder <= inp.contact_distance)
+        boundary_mean, boundary_p95, boundary_hausdorff = _boundary_distances(masks)
+        offset, shift = registration.result()
     misregistration = _misregistered(masks, error, offset, shift)
     unexplained = error & ~misregistration
 
@@ -1112,8 +1117,6 @@ def score_hard_shadows(inp: HardShadowInputs) -> tuple[dict, np.ndarray]:
         gap = float(np.percentile(occluder[peter_panning], PETER_PANNING_GAP_PERCENTILE))
     else:
         gap = NO_PETER_PANNING_GAP
-
-    boundary_mean, boundary_p95, boundary_hausdorff = _boundary_distances(masks)
 
     intersection = int(np.count_nonzero(shadowed & masks.technique_shadowed))
     union = int(np.count_nonzero(shadowed | masks.technique_shadowed))

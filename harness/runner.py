@@ -46,7 +46,7 @@ from shadowproof.reference import Reference, ReferenceCache, make_pool
 from shadowproof.reference.embree import require_embree
 
 from . import animation
-from .case import render_case, write_case, write_references
+from .case import render_technique, score_and_write_case, write_references
 from .oracle import ReferenceOracle
 from .results import (DEFAULT_REPETITIONS, output_path, results_document, scene_summary,
                       write_results)
@@ -140,10 +140,10 @@ def run_case(task: CaseTask) -> dict:
     if task.animated:
         return animation.run_case(task)
     scene, frame, gpu_scene = _scene_state(task)
-    rendered = render_case(scene, frame, gpu_scene, task.light, task.technique, task.effect,
-                           task.repetitions)
-    return write_case(Path(task.out_dir), scene, frame, task.light, task.technique,
-                      task.effect, rendered)
+    result = render_technique(gpu_scene, task.light, task.technique, task.repetitions)
+    # Timed passes done: its scoring and images may use both CPUs.
+    return score_and_write_case(Path(task.out_dir), scene, frame, task.light, task.technique,
+                                task.effect, result)
 
 
 def environment() -> dict:
