@@ -673,7 +673,12 @@ def _smooth_derivative(tc: np.ndarray, axis: int) -> np.ndarray:
     step = tc[tuple(ahead)] - tc[tuple(behind)]
     forward[tuple(behind)] = step
     backward[tuple(ahead)] = step
-    f, b = np.linalg.norm(forward, axis=-1), np.linalg.norm(backward, axis=-1)
+    # The steps' lengths, each once (numpy.linalg.norm's own sum of the two squares).
+    length = np.sqrt(step[..., 0] * step[..., 0] + step[..., 1] * step[..., 1])
+    f = np.full(tc.shape[:2], np.nan)
+    b = np.full(tc.shape[:2], np.nan)
+    f[tuple(behind[:2])] = length
+    b[tuple(ahead[:2])] = length
     with np.errstate(invalid="ignore"):
         agree = (f <= MAX_DERIVATIVE_RATIO * b) & (b <= MAX_DERIVATIVE_RATIO * f)
         use_forward = ~agree & (np.nan_to_num(f, nan=np.inf) < np.nan_to_num(b, nan=np.inf))
@@ -746,10 +751,10 @@ def _known_texels(jacobian: np.ndarray, where: np.ndarray) -> np.ndarray:
     return out
 
 
-def _filled_pixels_per_texel(jacobian: np.ndarray, known: np.ndarray, nearest,
-                             at: np.ndarray) -> np.ndarray:
-    """:func:`_pixels_per_texel` filled from each pixel's nearest ``known`` pixel (rows and
-    columns ``nearest``), at the pixels ``at``: (H, W, 2, 2), NaN where not needed.
+def _filled_pixels_per_texel(jacobian: np.ndarray, nearest, rows: np.ndarray,
+                             cols: np.ndarray) -> np.ndarray:
+    """:func:`_pixels_per_texel` filled from each pixel's nearest known pixel (rows and
+    columns ``nearest``), at the pixels ``(rows, cols)``: (N, 2, 2).
 
     Raises
     ------
@@ -757,13 +762,14 @@ def _filled_pixels_per_texel(jacobian: np.ndarray, known: np.ndarray, nearest,
         Where LAPACK's inverse of a pixel :func:`_known_texels` called known is not finite
         (an internal error: their verdicts are the same by construction).
     """
-    rows, cols = nearest
-    sources = np.zeros_like(known)
-    sources[rows[at], cols[at]] = True
-    per_texel = _pixels_per_texel(jacobian, sources)
-    if not np.isfinite(per_texel[sources]).all():
+    near_rows, near_cols = nearest
+    width = jacobian.shape[1]
+    sources, which = np.unique(near_rows[rows, cols] * width + near_cols[rows, cols],
+                               return_inverse=True)
+    inverse = _inverse_within_cap(jacobian.reshape(-1, 2, 2)[sources])
+    if not np.isfinite(inverse).all():
         raise AssertionError("a texel called known has no finite inverse Jacobian")
-    return per_texel[rows, cols]
+    return inverse[which.reshape(-1)]
 
 
 def _pixels_per_texel(jacobian: np.ndarray, where: np.ndarray) -> np.ndarray:
@@ -772,7 +778,14 @@ def _pixels_per_texel(jacobian: np.ndarray, where: np.ndarray) -> np.ndarray:
     outside ``where`` (each matrix is inverted on its own, so leaving pixels out changes
     none of the others)."""
     use = np.isfinite(jacobian).all(axis=(-2, -1)) & where
-    matrices = jacobian[use]
+    per_pixel = np.full_like(jacobian, np.nan)
+    per_pixel[use] = _inverse_within_cap(jacobian[use])
+    return per_pixel
+
+
+def _inverse_within_cap(matrices: np.ndarray) -> np.ndarray:
+    """(N, 2, 2) finite matrices inverted one by one (LAPACK, as ``numpy.linalg.inv``);
+    NaN for a singular one and for one whose inverse exceeds :data:`MAX_PIXELS_PER_TEXEL`."""
     inverse = np.full_like(matrices, np.nan)
     if len(matrices):
         ok = np.abs(np.linalg.det(matrices)) > 0.0
@@ -780,9 +793,7 @@ def _pixels_per_texel(jacobian: np.ndarray, where: np.ndarray) -> np.ndarray:
     # Texels seen edge-on move without bound on screen: not the surface's own slope.
     inverse[np.abs(np.nan_to_num(inverse, nan=np.inf)).max(axis=(-2, -1))
             > MAX_PIXELS_PER_TEXEL] = np.nan
-    per_pixel = np.full_like(jacobian, np.nan)
-    per_pixel[use] = inverse
-    return per_pixel
+    return inverse
 
 
 def _solve(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -852,29 +863,31 @@ def _shadow_offset(masks: _Masks, coordinates=None, footprint=None):
                                        <= MISREGISTRATION_SEARCH_PX)
     rows, cols = np.nonzero(band)
     if coordinates is not None:  # J^-1 filled from the nearest known pixel, at the band
-        per_texel = _filled_pixels_per_texel(jacobian, known, nearest, band)
+        k = _filled_pixels_per_texel(jacobian, nearest, rows, cols)
     else:
-        per_texel = np.broadcast_to(np.eye(2), (*shape, 2, 2))
-    k = per_texel[rows, cols]  # (N, 2, 2): pixels (x, y) per unit of the offset
-    rows_near, cols_near = masks.nearest_scored
-    reference = masks.shadow_field
-    technique = masks.technique_shadowed.astype(np.float64)[rows_near, cols_near]
+        k = np.ascontiguousarray(np.broadcast_to(np.eye(2), (len(rows), 2, 2)))
+    # k: (N, 2, 2), pixels (x, y) per unit of the offset (contiguous: its products are
+    # those of a gathered copy)
     window = _bounding_window(band, REGISTRATION_WINDOW_MARGIN_PX)
-    offset = _register(reference, technique, rows, cols, k, window)
+    offset = _register(*_shadow_fields(masks, window), rows, cols, k, window, shape)
     if offset is None:  # the offset reached beyond the window: the whole image
-        offset = _register(reference, technique, rows, cols, k, (slice(0, shape[0]),
-                                                                 slice(0, shape[1])))
+        whole = (slice(0, shape[0]), slice(0, shape[1]))
+        offset = _register(*_shadow_fields(masks, whole), rows, cols, k, whole, shape)
 
     def shift() -> np.ndarray:  # every pixel's: only a misregistration check needs it
-        whole = per_texel if coordinates is None else _filled_pixels_per_texel(
-            jacobian, known, nearest, np.ones(shape, bool))
-        return np.einsum("hwij,j->hwi", whole, offset)
+        if coordinates is None:
+            return np.einsum("hwij,j->hwi", np.broadcast_to(np.eye(2), (*shape, 2, 2)), offset)
+        every_row, every_col = np.indices(shape).reshape(2, -1)
+        return np.einsum("hwij,j->hwi", _filled_pixels_per_texel(
+            jacobian, nearest, every_row, every_col).reshape(*shape, 2, 2), offset)
 
     if coordinates is not None:
         du, dv = float(offset[0]), float(offset[1])
-        # Per pixel, as on the whole image: NaN away from the band (never read).
-        field = np.einsum("hwij,j->hwi", per_texel, offset)
-        dx, dy = (float(v) for v in np.median(field[reference_boundary], axis=0))
+        # The per-pixel offset on the reference boundary, each pixel's as on the whole
+        # image (the same contraction of the same matrices).
+        at = _filled_pixels_per_texel(jacobian, nearest, *np.nonzero(reference_boundary))
+        field = np.einsum("hwij,j->hwi", at[None], offset)[0]
+        dx, dy = (float(v) for v in np.median(field, axis=0))
         return ShadowOffset(dx, dy, du, dv, math.hypot(du, dv),
                             int(np.count_nonzero(band))), shift
     dx, dy = float(offset[0]), float(offset[1])
@@ -907,11 +920,21 @@ def _exact_span(window: slice, size: int, reach: int) -> tuple[float, float]:
     return low, high
 
 
+def _shadow_fields(masks: _Masks, window: tuple[slice, slice]):
+    """The reference's and the technique's shadow (1.0 shadowed, 0.0 lit) on ``window``,
+    each unscored pixel filled from its nearest scored pixel (:func:`_shadow_field`)."""
+    rows, cols = (index[window] for index in masks.nearest_scored)
+    return (masks.reference_shadowed[rows, cols].astype(np.float64),
+            masks.technique_shadowed[rows, cols].astype(np.float64))
+
+
 def _register(reference: np.ndarray, technique: np.ndarray, rows: np.ndarray,
-              cols: np.ndarray, k: np.ndarray, window: tuple[slice, slice]):
+              cols: np.ndarray, k: np.ndarray, window: tuple[slice, slice],
+              shape: tuple[int, int]):
     """Gauss-Newton registration of the smoothed ``technique`` shadow against the
-    ``reference`` moved by the offset, at the band pixels ``(rows, cols)``, smoothing and
-    sampling only ``window`` of both (H, W) fields.
+    ``reference`` moved by the offset, at the band pixels ``(rows, cols)`` of an image of
+    ``shape``, smoothing and sampling only ``window`` of it (``reference`` and
+    ``technique`` are the window's fields).
 
     Smoothing is separable and the same at every pixel, so values of the window more than
     a kernel radius (plus one for the gradient) from a side it does not share with the
@@ -923,9 +946,7 @@ def _register(reference: np.ndarray, technique: np.ndarray, rows: np.ndarray,
     (2,) float64 or None
         The offset; None when a sample would read outside that exact part of the window.
     """
-    shape = reference.shape
     r0, c0 = window[0].start, window[1].start
-    reference, technique = reference[window], technique[window]
     local_rows, local_cols = rows - r0, cols - c0
     offset = np.zeros(2)
     for sigma in REGISTRATION_SMOOTHING_PX:

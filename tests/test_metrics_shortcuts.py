@@ -114,7 +114,7 @@ def _registration_inputs(seed, shift):
     band = masks.scored & (_whole_image_distance(reference_boundary | technique_boundary)
                            <= metrics.MISREGISTRATION_SEARCH_PX)
     rows, cols = np.nonzero(band)
-    k = np.broadcast_to(np.eye(2), (len(rows), 2, 2))
+    k = np.ascontiguousarray(np.broadcast_to(np.eye(2), (len(rows), 2, 2)))
     _, (near_rows, near_cols) = ndimage.distance_transform_edt(~masks.scored,
                                                                return_indices=True)
     reference = masks.reference_shadowed.astype(np.float64)[near_rows, near_cols]
@@ -128,10 +128,11 @@ def test_registration_on_the_bands_window_is_the_whole_images(seed, shift):
     whole = (slice(0, REGISTRATION_SHAPE[0]), slice(0, REGISTRATION_SHAPE[1]))
     window = metrics._bounding_window(band, metrics.REGISTRATION_WINDOW_MARGIN_PX)
     assert window != whole  # the test exercises a true window
-    on_window = metrics._register(reference, technique, rows, cols, k, window)
+    on_window = metrics._register(reference[window], technique[window], rows, cols, k,
+                                  window, REGISTRATION_SHAPE)
     assert on_window is not None
     assert np.array_equal(on_window, metrics._register(reference, technique, rows, cols, k,
-                                                       whole))
+                                                       whole, REGISTRATION_SHAPE))
 
 
 def test_registration_refuses_a_window_its_samples_leave():
@@ -140,7 +141,8 @@ def test_registration_refuses_a_window_its_samples_leave():
     reference, technique, rows, cols, k, band = _registration_inputs(1, (2, -1))
     tight = metrics._bounding_window(band, 3)
     assert tight[0].start > 0 or tight[1].start > 0
-    assert metrics._register(reference, technique, rows, cols, k, tight) is None
+    assert metrics._register(reference[tight], technique[tight], rows, cols, k, tight,
+                             REGISTRATION_SHAPE) is None
 
 
 def _jacobians(rng, n):
@@ -205,3 +207,29 @@ def test_shadow_offset_and_shift_are_the_whole_images(seed, shift):
     reference_boundary = metrics._region_boundary(masks.reference_shadowed, masks.scored)
     dx, dy = np.median(expected_field[reference_boundary], axis=0)
     assert (offset.dx_px, offset.dy_px) == (float(dx), float(dy))
+
+
+def _smooth_derivative_with_norm(tc, axis):
+    """``metrics._smooth_derivative`` as it stood, lengths from ``numpy.linalg.norm``."""
+    forward, backward = np.full_like(tc, np.nan), np.full_like(tc, np.nan)
+    ahead, behind = [slice(None)] * 3, [slice(None)] * 3
+    ahead[axis], behind[axis] = slice(1, None), slice(None, -1)
+    step = tc[tuple(ahead)] - tc[tuple(behind)]
+    forward[tuple(behind)] = step
+    backward[tuple(ahead)] = step
+    f, b = np.linalg.norm(forward, axis=-1), np.linalg.norm(backward, axis=-1)
+    with np.errstate(invalid="ignore"):
+        agree = ((f <= metrics.MAX_DERIVATIVE_RATIO * b)
+                 & (b <= metrics.MAX_DERIVATIVE_RATIO * f))
+        use_forward = ~agree & (np.nan_to_num(f, nan=np.inf) < np.nan_to_num(b, nan=np.inf))
+    return np.where(agree[..., None], 0.5 * (forward + backward),
+                    np.where(use_forward[..., None], forward, backward))
+
+
+@pytest.mark.parametrize("axis", [0, 1])
+def test_smooth_derivative_is_the_one_with_numpys_norm(axis):
+    tc = _texel_coordinates()
+    tc += np.random.default_rng(axis).normal(scale=0.3, size=tc.shape)
+    tc[40:44, 20:30] = np.nan  # a miss
+    assert np.array_equal(metrics._smooth_derivative(tc, axis),
+                          _smooth_derivative_with_norm(tc, axis), equal_nan=True)
