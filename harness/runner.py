@@ -38,7 +38,7 @@ import multiprocessing
 from shadowproof import scenes
 from shadowproof.raster import registry
 from shadowproof.raster.context import describe, get_context
-from shadowproof.raster.gpu_scene import GPUScene
+from shadowproof.raster.gpu_scene import GPUScene, TargetPool
 from shadowproof.scenes.errors import UserError
 from shadowproof.scenes.limits import require_scored_pixels
 from shadowproof.scenes.transform import transformed
@@ -107,6 +107,9 @@ _memo: dict = {}
 #: Frames the reference pass of an in-process run (``--jobs 1``) hands to its cases, by
 #: (scene target, cache folder): traced once, not read back from the cache.
 _handed_over: dict = {}
+#: Render targets the scenes of this process share (camera, depth and moment maps by
+#: size), released with the rest of the worker's state.
+_shared_targets: list = []
 
 
 def _scene_state(task: CaseTask):
@@ -123,8 +126,11 @@ def _scene_state(task: CaseTask):
             frame = Reference(ReferenceCache(task.cache_dir, read_only=True),
                               samples=task.reference_samples,
                               target_stderr=task.reference_stderr).frame(scene)
+        if not _shared_targets:
+            _shared_targets.append(TargetPool(get_context()))
         _memo.update(target=(task.scene_target, task.cache_dir), scene=scene, frame=frame,
-                     gpu_scene=GPUScene(get_context(), scene, oracle=ReferenceOracle(scene)))
+                     gpu_scene=GPUScene(get_context(), scene, oracle=ReferenceOracle(scene),
+                                        shared_targets=_shared_targets[0]))
     return _memo["scene"], _memo["frame"], _memo["gpu_scene"]
 
 
@@ -133,6 +139,8 @@ def release_worker_state() -> None:
         _memo["gpu_scene"].release()
     _memo.clear()
     _handed_over.clear()
+    while _shared_targets:
+        _shared_targets.pop().release()
 
 
 def run_case(task: CaseTask) -> dict:

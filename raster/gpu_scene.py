@@ -20,15 +20,45 @@ from .context import park, per_context
 from .programs import load_program
 
 
+class TargetPool:
+    """Render targets that outlive one scene: textures and framebuffers only (nothing
+    bound to a scene's programs or buffers), keyed by what they are (kind, size, format),
+    made on first use and released together by :meth:`release`.
+
+    A run hands one to each :class:`GPUScene` so that its scenes reuse the camera target
+    and the light depth and moment maps of the same size instead of making them again
+    (allocating a 2048x2048 depth map, or a 6144x4096 cube atlas, each scene).
+    """
+
+    def __init__(self, ctx):
+        self.ctx = ctx
+        self._targets = {}
+
+    def get(self, key, make):
+        if key not in self._targets:
+            self._targets[key] = make()
+        return self._targets[key]
+
+    def release(self) -> None:
+        park(self.ctx)
+        for target in self._targets.values():
+            target.release()
+        self._targets.clear()
+
+
 class GPUScene:
     """Vertex buffers and camera matrices of one scene on one context.
 
     ``oracle`` (a :class:`raster.technique.VisibilityOracle`, optional) answers exact
     visibility queries for techniques that bake it (``lightmap``'s ``bake=raytrace``).
+    ``shared_targets`` (a :class:`TargetPool`, optional) holds the targets that
+    :meth:`shared_target` makes, for the pool's owner to release; without one they are
+    the scene's own, released with it.
     """
 
-    def __init__(self, ctx, scene: Scene, oracle=None):
+    def __init__(self, ctx, scene: Scene, oracle=None, shared_targets: TargetPool | None = None):
         self.ctx, self.scene, self.oracle = ctx, scene, oracle
+        self.shared_targets = shared_targets
         self.soup = soup = scene.camera_relative_soup()
         normals = np.repeat(soup.normals[:, None, :], 3, axis=1)
         interleaved = np.concatenate([soup.triangles, normals], axis=2).astype(np.float32)
@@ -62,11 +92,20 @@ class GPUScene:
             self._targets[key] = make()
         return self._targets[key]
 
+    def shared_target(self, key, make):
+        """:meth:`target` for a target that holds only textures and framebuffers (no
+        program, buffer or vertex array of this scene): kept in ``shared_targets`` when
+        the scene has one, so that later scenes reuse it. Every pass clears what it
+        draws into, so a reused target starts as a new one would."""
+        if self.shared_targets is None:
+            return self.target(key, make)
+        return self.shared_targets.get(key, make)
+
     def camera_target(self, depth: str = "depth24") -> "CameraTarget":
         """The camera pass's target; ``depth`` is ``depth24`` or ``reversed_z``."""
         cam = self.scene.camera
-        return self.target(("camera", depth),
-                           lambda: CameraTarget(self.ctx, cam.width, cam.height, depth))
+        return self.shared_target(("camera", depth, cam.width, cam.height),
+                                  lambda: CameraTarget(self.ctx, cam.width, cam.height, depth))
 
     def camera_view_proj(self, depth: str = "depth24") -> np.ndarray:
         """Camera-relative view-projection for the camera pass's depth mode."""

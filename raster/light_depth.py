@@ -121,8 +121,8 @@ class LightDepthMap:
             raise TechniqueError(f"technique {technique}: parameter resolution: {resolution} "
                                  f"needs a {self.size[0]}x{self.size[1]} texture; this GL "
                                  f"allows resolution <= {per_side} for a {light.type} light")
-        target = gpu_scene.target(("light_depth", self.size, depth_format),
-                                  lambda: DepthTarget(self.ctx, self.size, depth_format))
+        target = gpu_scene.shared_target(("light_depth", self.size, depth_format),
+                                         lambda: DepthTarget(self.ctx, self.size, depth_format))
         self.texture, self.fbo = target.texture, target.fbo
         self.program = gpu_scene.program("depth_only")
         self.face_view_proj = [proj.projection @ v for v in proj.views]

@@ -99,8 +99,8 @@ class VarianceShadowMap(Technique):
         camera_prog["moments"].value = MOMENTS_UNIT
         camera_prog["min_variance"].value = params["min_variance"]
         camera_prog["bleed_reduction"].value = params["bleed_reduction"]
-        targets = gpu_scene.target(("vsm", depth_map.size),
-                                   lambda: _MomentTargets(ctx, depth_map.size))
+        targets = gpu_scene.shared_target(("vsm", depth_map.size),
+                                          lambda: _MomentTargets(ctx, depth_map.size))
         moments_prog = gpu_scene.program("vsm_moments")
         blurs = []  # (program, its full-screen triangle), along x then along y
         for axis in (0, 1):
