@@ -57,13 +57,20 @@ def score_case(scene, frame, light: int, effect: str, result) -> RenderedCase:
 
 
 def score_and_write_case(out: Path, scene, frame, light: int, config: TechniqueConfig,
-                         effect: str, result) -> dict:
+                         effect: str, result, write_first=None) -> dict:
     """:func:`score_case` then :func:`write_case`, with the technique's own images (which
     do not depend on the score) written on a second thread while it is scored: the same
-    files and record, in less time. Returns the case's results.json record."""
+    files and record, in less time. ``write_first`` (a callable, optional) runs on that
+    thread first: a run hands its scene's :func:`write_references` to the scene's first
+    case. Returns the case's results.json record."""
+
+    def write():
+        if write_first is not None:
+            write_first()
+        return write_technique_images(out, scene, frame, light, config, effect, result)
+
     with concurrent.futures.ThreadPoolExecutor(1) as writer:
-        written = writer.submit(write_technique_images, out, scene, frame, light, config,
-                                effect, result)
+        written = writer.submit(write)
         rendered = score_case(scene, frame, light, effect, result)
         artifacts = written.result()
     return write_scored_case(out, scene, frame, light, config, effect, rendered, artifacts)
@@ -73,8 +80,10 @@ def write_references(out_dir: Path, scene, frame, cases) -> None:
     """Write (or rewrite) the reference images the ``cases`` of ``scene`` show (anything
     with ``light``, ``effect`` and ``technique``, such as a runner's CaseTask).
 
-    Written once per run, before its cases, and never skipped because a file is there: a
-    scene edited under the same name keeps no stale reference images in the same ``-o``.
+    Written once per run, before its cases are recorded (an in-process run writes them
+    with the scene's first case, while it is scored; a run with workers before they
+    start), and never skipped because a file is there: a scene edited under the same name
+    keeps no stale reference images in the same ``-o``.
     """
     done = set()
     for case in cases:

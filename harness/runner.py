@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import functools
 import os
 import shutil
 import signal
@@ -107,6 +108,9 @@ _memo: dict = {}
 #: Frames the reference pass of an in-process run (``--jobs 1``) hands to its cases, by
 #: (scene target, cache folder): traced once, not read back from the cache.
 _handed_over: dict = {}
+#: Reference images an in-process run writes with each scene's first case (on the thread
+#: that writes that case's own images while it is scored), by (scene target, cache folder).
+_reference_writes: dict = {}
 #: Render targets the scenes of this process share (camera, depth and moment maps by
 #: size), released with the rest of the worker's state.
 _shared_targets: list = []
@@ -139,6 +143,7 @@ def release_worker_state() -> None:
         _memo["gpu_scene"].release()
     _memo.clear()
     _handed_over.clear()
+    _reference_writes.clear()
     while _shared_targets:
         _shared_targets.pop().release()
 
@@ -149,9 +154,11 @@ def run_case(task: CaseTask) -> dict:
         return animation.run_case(task)
     scene, frame, gpu_scene = _scene_state(task)
     result = render_technique(gpu_scene, task.light, task.technique, task.repetitions)
-    # Timed passes done: its scoring and images may use both CPUs.
+    # Timed passes done: its scoring and images (and, for a scene's first case in this
+    # process, the scene's reference images) may use both CPUs.
     return score_and_write_case(Path(task.out_dir), scene, frame, task.light, task.technique,
-                                task.effect, result)
+                                task.effect, result,
+                                _reference_writes.pop((task.scene_target, task.cache_dir), None))
 
 
 def environment() -> dict:
@@ -461,10 +468,13 @@ def run(plan: Plan, out_dir: Path, *, jobs: int = 1, cache_dir: Path | None = No
                     require_scored_pixels(scene, frame.hit,
                                           [lv and lv.receives for lv in frame.lights])
                     status = frame.cache["status"]
-                    write_references(out_dir, scene, frame,
-                                     [t for t in tasks if t.scene_target == target])
-                    if jobs <= 1:
+                    write = functools.partial(write_references, out_dir, scene, frame,
+                                              [t for t in tasks if t.scene_target == target])
+                    if jobs <= 1:  # with the scene's first case, while it is scored
                         _handed_over[(target, str(cache_root))] = frame
+                        _reference_writes[(target, str(cache_root))] = write
+                    else:  # before any worker starts
+                        write()
                 statuses[scene.name] = status if use_cache else "off"
         finally:
             if pool is not None:
@@ -483,6 +493,8 @@ def run(plan: Plan, out_dir: Path, *, jobs: int = 1, cache_dir: Path | None = No
             executor = InlineExecutor()
             for task in tasks:
                 take(executor.submit(run_case, task).result())
+            for key in list(_reference_writes):  # a scene none of whose cases ran here
+                _reference_writes.pop(key)()
         else:
             cases[:] = run_in_processes(tasks, jobs, take)  # in task order
     results = results_document(
