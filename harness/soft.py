@@ -20,7 +20,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.stats import norm
+from scipy.special import ndtri
 from skimage.metrics import structural_similarity
 
 from .metrics import MetricsInputError, _json_safe
@@ -73,7 +73,9 @@ class SoftShadowInputs:
 def sidak_z(pixels: int, alpha: float = Z_TEST_ALPHA) -> float:
     """Two-sided normal quantile at the Šidák-corrected per-pixel level for ``pixels`` tests."""
     per_pixel = -math.expm1(math.log1p(-alpha) / max(pixels, 1))  # 1 - (1 - alpha)^(1/m)
-    return float(norm.isf(per_pixel / 2.0))
+    # The upper quantile: -ndtri(q) is exactly scipy.stats.norm.isf(q), without importing
+    # scipy.stats (half a second of a run's start).
+    return float(-ndtri(per_pixel / 2.0))
 
 
 def _validated(inp: SoftShadowInputs):
