@@ -60,11 +60,13 @@ def _scenes():
     cases["soft_contact moved by 1e6"] = transformed(contact, offset=(1e6, -2e6, 5e5))
     cases["soft_contact at 1e-3 scale"] = transformed(contact, scale=1e-3)
     cases["rect and sphere"] = _two_lights_scene()
-    cases["nothing casts shadows"] = _two_lights_scene(casts_shadows=False)
     return cases
 
 
 SCENES = _scenes()
+#: Traced through trace_area_light itself (reference.frame.trace_rows builds the shadow
+#: casters' Embree scene even when it has no triangle, and Embree refuses that).
+NO_CASTERS = _two_lights_scene(casts_shadows=False)
 SETTINGS = {
     "adaptive": SoftSettings(),
     "uniform 64": SoftSettings(initial_samples=64, max_samples=64),
@@ -105,23 +107,38 @@ def test_kernels_match_the_numpy_oracle_bit_for_bit(scene, settings, monkeypatch
     lv = kernel.lights[0]
     if settings.uniform:
         assert set(np.unique(lv.samples[lv.receives]).tolist()) == {64}
-    if casters_for(scene)[0].casts_shadows.any():
-        # The comparison covers sampling that branches: penumbra pixels, and (adaptive)
-        # pixels with different sample counts.
-        assert ((lv.visibility > 0) & (lv.visibility < 1)).sum() > 0
-        if not settings.uniform:
-            assert len(np.unique(lv.samples[lv.receives])) >= 2
+    # The comparison covers sampling that branches: penumbra pixels, and (adaptive) pixels
+    # with different sample counts.
+    assert ((lv.visibility > 0) & (lv.visibility < 1)).sum() > 0
+    if not settings.uniform:
+        assert len(np.unique(lv.samples[lv.receives])) >= 2
 
 
-def test_nothing_casting_shadows_leaves_every_light_fully_visible(monkeypatch):
-    """The kernels trace no Embree scene when no triangle casts shadows: V = 1, s = 0 at
-    every receiving pixel, and the rays are still counted as the oracle counts them."""
-    scene = SCENES["nothing casts shadows"]
-    frame = _trace(scene, SoftSettings(), False, monkeypatch)
-    for lv in frame.lights:
+def _surface(scene):
+    """The scene's primary hits, as ``trace_frame`` reconstructs them."""
+    soup, everything, shadow = casters_for(scene)
+    origins, directions, tfar = primary_rays(scene.camera)
+    hits = everything.intersect(origins, directions, tfar)
+    seen = surface_points(triangle_table(soup), hits, hits.hit, directions[hits.hit])
+    return soup, shadow, hits.hit, seen
+
+
+@pytest.mark.parametrize("settings", SETTINGS.values(), ids=SETTINGS.keys())
+def test_nothing_casting_shadows_leaves_every_light_fully_visible(settings):
+    """With no shadow caster the kernels trace no Embree scene: V = 1 and s = 0 at every
+    receiving pixel, and the rays, samples and sums are the oracle's."""
+    soup, shadow, hit, seen = _surface(NO_CASTERS)
+    assert len(shadow.triangles) == 0
+    for k, light in enumerate(NO_CASTERS.lights):
+        records = [area.trace_area_light(light, k, seen.points, seen.normals, seen.magnitude,
+                                         hit, shadow, soup.origin, SIZE[::-1], settings,
+                                         oracle=oracle) for oracle in (True, False)]
+        for name in RECORD_ARRAYS:
+            np.testing.assert_array_equal(getattr(records[1], name), getattr(records[0], name))
+        assert records[1].shadow_rays == records[0].shadow_rays > 0
+        lv = records[1]
         assert np.all(lv.visibility[lv.receives] == 1.0)
         assert np.all(lv.stderr[lv.receives] == 0.0)
-        assert lv.shadow_rays > 0
 
 
 def test_row_bands_give_the_oracles_whole_frame(monkeypatch):
@@ -259,17 +276,14 @@ def test_every_samples_packet_query_answers_as_single_ray_queries(name):
     per ray (``RayCaster.occluded``, rtcOccluded1), 128 samples at every receiving
     pixel."""
     scene = SCENES[name]
-    soup, everything, shadow = casters_for(scene)
-    origins, directions, tfar = primary_rays(scene.camera)
-    hits = everything.intersect(origins, directions, tfar)
-    seen = surface_points(triangle_table(soup), hits, hits.hit, directions[hits.hit])
+    soup, shadow, hit, seen = _surface(scene)
     checked = 0
     for k, light in enumerate(scene.lights):
         receives = area.receives_area_light(light, seen.points, seen.normals, soup.origin)
         o = offset_origins(seen.points[receives], seen.normals[receives],
                            seen.magnitude[receives])
         normals = np.ascontiguousarray(seen.normals[receives])
-        keys = area.pixel_keys(0, k, np.flatnonzero(hits.hit)[receives])
+        keys = area.pixel_keys(0, k, np.flatnonzero(hit)[receives])
         m, n = len(o), 128
         pixel, j = np.repeat(np.arange(m), n), np.tile(np.arange(n), m)
         u1, u2 = area.stratified_unit_square(keys[pixel], j)
