@@ -69,7 +69,6 @@ many more samples, the fringe) stays in numpy, per pixel.
 
 from __future__ import annotations
 
-import ctypes
 import math
 import os
 import threading
@@ -586,14 +585,9 @@ def _kernel_light(light: Light, caster, origin: np.ndarray) -> tuple:
     if light.shape == "disk":
         e1, e2 = (np.ascontiguousarray(e[0]) for e in _orthonormal_basis(n_light[None]))
     scene = caster.embree_scene().pointer if len(caster.triangles) else 0
-    return (_occluded16_address(), scene,
+    return (embree4.embree().address["rtcOccluded16"], scene,
             area_kernels.SHAPE_CODES[light.shape], centre, axis_u, axis_v, n_light, e1, e2,
             radius, radius**2, 1.0 - LIGHT_END_SHARE)
-
-
-def _occluded16_address() -> int:
-    """The address of Embree's ``rtcOccluded16`` (the packet query the kernels call)."""
-    return ctypes.cast(embree4.embree().lib.rtcOccluded16, ctypes.c_void_p).value
 
 
 _sampling_pool: ThreadPoolExecutor | None = None

@@ -49,7 +49,7 @@ from llvmlite import ir
 from numba import njit, types
 from numba.extending import intrinsic
 
-from . import embree4
+from .embree4 import LANES, RAY_TFAR, call4, packet_buffer, set_lane
 
 #: Light shapes as the kernels know them.
 RECT, DISK, SPHERE = 0, 1, 2
@@ -68,15 +68,6 @@ _TWO_PI = 2.0 * np.pi
 #: Samples whose light points are computed before their rays are traced, as one packet:
 #: one block of the jittered grid (reference.area.BLOCK_SAMPLES).
 BATCH_SAMPLES = 16
-#: ``RTCRay16`` (rtcore_ray.h): 12 fields of 16 lanes each, structure of arrays; the word
-#: offset of each field.
-PACKET_LANES = 16
-(PACKET_ORG_X, PACKET_ORG_Y, PACKET_ORG_Z, PACKET_TNEAR, PACKET_DIR_X, PACKET_DIR_Y,
- PACKET_DIR_Z, PACKET_TIME, PACKET_TFAR, PACKET_MASK, PACKET_ID,
- PACKET_FLAGS) = (PACKET_LANES * k for k in range(12))
-PACKET_WORDS = 12 * PACKET_LANES
-
-
 @intrinsic
 def fma(typingctx, x, y, z):
     """``fma(x, y, z)``: ``x y + z`` rounded once (LLVM's ``llvm.fma.f64``)."""
@@ -89,36 +80,6 @@ def fma(typingctx, x, y, z):
         return builder.call(fn, values)
 
     return sig, codegen
-
-
-@intrinsic
-def call4(typingctx, fn, a, b, c, d):
-    """``call4(fn, a, b, c, d)``: call the C function at address ``fn`` with four pointer
-    arguments (all ``intp``), ignoring what it returns; e.g. ``rtcOccluded16(valid, scene,
-    ray16, NULL)``."""
-    sig = types.void(types.intp, types.intp, types.intp, types.intp, types.intp)
-
-    def codegen(context, builder, signature, values):
-        pointer = ir.IntType(8).as_pointer()
-        fnty = ir.FunctionType(ir.VoidType(), [pointer] * 4)
-        target = builder.inttoptr(values[0], fnty.as_pointer())
-        builder.call(target, [builder.inttoptr(v, pointer) for v in values[1:]])
-        return context.get_dummy_value()
-
-    return sig, codegen
-
-
-@njit(nogil=True, cache=True)
-def packet_buffer():
-    """Scratch room for one ``RTCRay16`` and its valid mask, 64-byte aligned, as Embree
-    requires: (float32 words, uint32 view, address, int32 mask, its address)."""
-    raw = np.empty(PACKET_WORDS + 16, np.float32)
-    start = ((64 - raw.ctypes.data % 64) % 64) // 4
-    words = raw[start:start + PACKET_WORDS]
-    raw_valid = np.empty(2 * PACKET_LANES, np.int32)
-    start = ((64 - raw_valid.ctypes.data % 64) % 64) // 4
-    valid = raw_valid[start:start + PACKET_LANES]
-    return words, words.view(np.uint32), words.ctypes.data, valid, valid.ctypes.data
 
 
 @njit(nogil=True, cache=True, inline="always")
@@ -338,18 +299,8 @@ def sample_round(occluded_fn, scene, shape, centre, axis_u, axis_v, n_light, e1,
                 live = k < size and ray_weight[k] > 0.0
                 valid[k] = -1 if live else 0
                 if live:
-                    packet[PACKET_ORG_X + k] = ox32
-                    packet[PACKET_ORG_Y + k] = oy32
-                    packet[PACKET_ORG_Z + k] = oz32
-                    packet[PACKET_TNEAR + k] = 0.0
-                    packet[PACKET_DIR_X + k] = ray_dir[0, k]
-                    packet[PACKET_DIR_Y + k] = ray_dir[1, k]
-                    packet[PACKET_DIR_Z + k] = ray_dir[2, k]
-                    packet[PACKET_TIME + k] = 0.0
-                    packet[PACKET_TFAR + k] = ray_tfar[k]
-                    packet_u[PACKET_MASK + k] = embree4.INVALID_ID
-                    packet_u[PACKET_ID + k] = 0
-                    packet_u[PACKET_FLAGS + k] = 0
+                    set_lane(packet, packet_u, k, ox32, oy32, oz32, ray_dir[0, k],
+                             ray_dir[1, k], ray_dir[2, k], ray_tfar[k])
             if scene != 0:
                 call4(occluded_fn, valid_address, scene, packet_address, 0)
             for k in range(size):
@@ -359,7 +310,7 @@ def sample_round(occluded_fn, scene, shape, centre, axis_u, axis_v, n_light, e1,
                 if weight > 0.0:
                     n_weighted += 1
                     # Embree sets an occluded ray's tfar to -inf.
-                    if scene == 0 or packet[PACKET_TFAR + k] >= 0.0:
+                    if scene == 0 or packet[RAY_TFAR * LANES + k] >= 0.0:
                         n_lit += 1
                         wv = weight
                         visible = True

@@ -152,7 +152,9 @@ def trace_band(intersect_fn, intersect16_fn, occluded16_fn, scene_all, scene_sha
     ``magnitude`` and ``directions`` receive the camera-relative surface points, their
     camera-facing normals, magnitudes and the ray directions (for area lights and mirrors)
     when they have ``n`` rows; pass empty arrays to skip them. ``shadow_ids`` maps the
-    shadow scene's primitives to the soup's (empty: the identity).
+    shadow scene's primitives to the soup's (empty: the identity). A scene pointer of 0
+    stands for no triangles: its rays are not cast (camera rays miss, shadow rays reach
+    the light).
 
     A row at a time: its rays are made in one loop and traced in the next, sixteen to a
     packet (camera rays side by side, then the receiving pixels' shadow rays), so that the
@@ -187,7 +189,8 @@ def trace_band(intersect_fn, intersect16_fn, occluded16_fn, scene_all, scene_sha
                              np.float32(d[col, 2] * tn), np.float32(d[col, 0]),
                              np.float32(d[col, 1]), np.float32(d[col, 2]),
                              np.float32(t_far[col]))
-            call4(intersect16_fn, valid_address, scene_all, packet, 0)
+            if scene_all != 0:  # no triangles: every ray misses (lanes stay invalid)
+                call4(intersect16_fn, valid_address, scene_all, packet, 0)
             for k in range(min(LANES, width - start)):
                 prim[start + k] = lane_primitive(pu, k)
                 u[start + k], v[start + k] = pf[HIT_U * LANES + k], pf[HIT_V * LANES + k]
@@ -222,7 +225,8 @@ def trace_band(intersect_fn, intersect16_fn, occluded16_fn, scene_all, scene_sha
                 if filled == LANES or (col == width and filled > 0):
                     for lane in range(LANES):
                         valid[lane] = -1 if lane < filled else 0
-                    call4(occluded16_fn, valid_address, scene_shadow, packet, 0)
+                    if scene_shadow != 0:  # no casters: nothing blocks (tfar stays)
+                        call4(occluded16_fn, valid_address, scene_shadow, packet, 0)
                     for lane in range(filled):
                         blocked[lanes[lane]] = pf[RAY_TFAR * LANES + lane] < 0.0
                     filled = 0

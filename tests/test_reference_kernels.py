@@ -145,3 +145,24 @@ def test_embree_c_api_hits_equal_embreex_hits():
     occluded = ex.run(o32, d32, dists=tfar.astype(np.float32), query="OCCLUDED") >= 0
     np.testing.assert_array_equal(RayCaster(soup.triangles).occluded(origins, dirs, tfar),
                                   occluded)
+
+
+def test_a_scene_where_nothing_casts_shadows_is_lit_wherever_it_faces_the_light():
+    """No shadow casters: no Embree scene for the shadow rays, and every receiving pixel is
+    lit (the array code's answer), by hard and area lights alike."""
+    scene = _scene([{"type": "point", "position": [-2.0, 1.0, 3.0]},
+                    {"type": "directional", "direction": [0.3, 0.4, -1.0]}])
+    silent = dataclasses.replace(scene, objects=[dataclasses.replace(o, casts_shadows=False)
+                                                 for o in scene.objects])
+    soup, everything, shadow = casters_for(silent)
+    assert len(shadow.triangles) == 0
+    frame = trace_frame(silent, everything, shadow, soup)
+    assert_same_bits(frame, array_frame(silent))
+    for lv in frame.lights:
+        assert lv.receives.sum() > 1000
+        np.testing.assert_array_equal(lv.visibility[lv.receives], 1.0)
+        assert np.isnan(lv.occluder_distance).all() and (lv.occluder_primitive == -1).all()
+    with make_pool(2) as pool:
+        banded = Reference(pool=pool).frame(dataclasses.replace(
+            silent, camera=dataclasses.replace(silent.camera, resolution=(256, 200))))
+    assert all((lv.visibility[lv.receives] == 1.0).all() for lv in banded.lights)
