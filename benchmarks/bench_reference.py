@@ -215,7 +215,7 @@ def embree_floor(soup, primary, shadow, repeats: int) -> dict:
     thread stands on."""
     caster = embree.RayCaster(soup.triangles)
     casters = embree.RayCaster(soup.caster_triangles)
-    address = embree4.embree().address
+    address = embree.embree().address
     n = len(primary[0])
     out = (np.empty(n, np.float32), np.empty(n, np.int32), np.empty(n, np.float32),
            np.empty(n, np.float32))
@@ -249,7 +249,7 @@ def stage_profile(scene, repeats: int) -> dict:
     table = stage("triangle table", lambda: rays.triangle_table(soup))
 
     geometries = {id(c): c.triangles for c in (everything, shadow)}.values()
-    stage("BVH builds", lambda: [embree4.TriangleScene(t) for t in geometries])
+    stage("BVH builds", lambda: [embree.TriangleScene(t) for t in geometries])
     n = scene.camera.width * scene.camera.height
     lights = len(frame_module.hard_lights(scene))
     stage("trace_band", lambda: frame_module.trace_rows(

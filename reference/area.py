@@ -80,8 +80,7 @@ import numpy as np
 from shadowproof.scenes.errors import UserError
 from shadowproof.scenes.model import Light, ReferenceSettings
 
-from . import area_kernels, embree4
-from .embree import RayCaster, default_workers
+from .embree import RayCaster, default_workers, embree
 from .rays import offset_origins
 
 #: Default target for every pixel's standard error ``s(p)``: one hundredth of the
@@ -584,8 +583,10 @@ def _kernel_light(light: Light, caster, origin: np.ndarray) -> tuple:
         n_light = emitter_normal(light)
     if light.shape == "disk":
         e1, e2 = (np.ascontiguousarray(e[0]) for e in _orthonormal_basis(n_light[None]))
+    from . import area_kernels  # numba: imported when samples are first drawn
+
     scene = caster.embree_scene().pointer if len(caster.triangles) else 0
-    return (embree4.embree().address["rtcOccluded16"], scene,
+    return (embree().address["rtcOccluded16"], scene,
             area_kernels.SHAPE_CODES[light.shape], centre, axis_u, axis_v, n_light, e1, e2,
             radius, radius**2, 1.0 - LIGHT_END_SHARE)
 
@@ -630,6 +631,8 @@ def _draw_round(kernel_light, sums, active, extra, origins, normals, keys,
     starts = bounds - extra
     if sample_weight is None:
         sample_weight, sample_visible = np.zeros(0), np.zeros(0, bool)
+
+    from . import area_kernels  # numba: imported when samples are first drawn
 
     def draw(part: slice) -> int:
         if len(sample_weight):

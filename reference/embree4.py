@@ -1,14 +1,14 @@
-"""Embree 4's C API, called from numba kernels: the library embreex ships, without its loop.
+"""Embree 4's ray queries, called from numba kernels: the library embreex ships, without its loop.
 
 embreex wraps one query per ray in a Cython loop and hands back fresh arrays; the reference
 needs more per ray than that (the camera ray made, the hit reconstructed, the shadow ray
-aimed: :mod:`reference.fused`) and nothing in between. So the reference calls the same
-``libembree4`` that embreex's wheel carries, through its C API:
+aimed: :mod:`reference.kernels`, :mod:`reference.area_kernels`) and nothing in between.
+So the reference calls the same ``libembree4`` that embreex's wheel carries, through its C
+API:
 
-- scenes are built here with ctypes, exactly as embreex builds them (one triangle geometry
-  over an unshared vertex buffer of stride 16 bytes, ``RTC_SCENE_FLAG_ROBUST``, the default
-  build quality), on one Embree device per process (embreex makes one per scene, which is
-  most of its build time);
+- scenes are built with ctypes (:class:`reference.embree.TriangleScene`, exactly as
+  embreex builds them), and the library and its one device are loaded by
+  :func:`reference.embree.embree`, which also knows the query functions' addresses;
 - queries are made from numba ``@njit(nogil=True)`` code through the functions' addresses
   (:func:`call3`, :func:`call4`), so a kernel runs without the GIL and numba can cache it on
   disk (an address is an argument, not a constant baked into the compiled code); one ray
@@ -25,11 +25,6 @@ The same hits as embreex's, bit for bit (``tests/test_embree4.py``).
 
 from __future__ import annotations
 
-import ctypes
-import glob
-import os
-import threading
-import weakref
 
 import numpy as np
 from llvmlite import ir
@@ -48,133 +43,6 @@ LANES = 16
 RAYHIT16_WORDS = 21 * LANES
 INVALID_ID = 0xFFFFFFFF
 
-
-
-class EmbreeUnavailableError(RuntimeError):
-    """embreex (and the libembree4 it carries) cannot be loaded: the CLI reports this with
-    exit code 3."""
-
-
-def unavailable(exc: Exception) -> EmbreeUnavailableError:
-    """The error for an embreex that does not import, saying what to install."""
-    return EmbreeUnavailableError(
-        f"Embree is unavailable ({exc}); install it with `pip install embreex` "
-        "(wheels for Linux, macOS and Windows on x86-64)")
-
-
-_RTC_SCENE_FLAG_ROBUST = 4
-_RTC_GEOMETRY_TYPE_TRIANGLE = 0
-_RTC_BUFFER_TYPE_INDEX, _RTC_BUFFER_TYPE_VERTEX = 0, 1
-_RTC_FORMAT_UINT3, _RTC_FORMAT_FLOAT3 = 0x5003, 0x9003
-
-_P = ctypes.c_void_p
-_SIGNATURES = {
-    "rtcNewDevice": (_P, [ctypes.c_char_p]),
-    "rtcGetDeviceError": (ctypes.c_int, [_P]),
-    "rtcNewScene": (_P, [_P]),
-    "rtcSetSceneFlags": (None, [_P, ctypes.c_int]),
-    "rtcNewGeometry": (_P, [_P, ctypes.c_int]),
-    "rtcSetNewGeometryBuffer": (_P, [_P, ctypes.c_int, ctypes.c_uint, ctypes.c_int,
-                                     ctypes.c_size_t, ctypes.c_size_t]),
-    "rtcCommitGeometry": (None, [_P]),
-    "rtcAttachGeometry": (ctypes.c_uint, [_P, _P]),
-    "rtcReleaseGeometry": (None, [_P]),
-    "rtcCommitScene": (None, [_P]),
-    "rtcReleaseScene": (None, [_P]),
-}
-#: The queries kernels call, by address.
-QUERIES = ("rtcIntersect1", "rtcOccluded1", "rtcIntersect16", "rtcOccluded16")
-
-
-def _library_candidates() -> list[str]:
-    """Where embreex's wheels put libembree4: ``embreex.libs/`` beside the package (Linux,
-    Windows, by auditwheel and delvewheel), ``embreex/.dylibs/`` (macOS, by delocate)."""
-    import embreex.rtcore  # noqa: F401  (loads the library into the process)
-
-    package = os.path.dirname(embreex.rtcore.__file__)
-    patterns = [os.path.join(package + ".libs", "*embree4*"),
-                os.path.join(package, ".dylibs", "*embree4*"),
-                os.path.join(package, "*embree4*")]
-    return sorted(path for p in patterns for path in glob.glob(p)
-                  if path.endswith((".so", ".dylib", ".dll")) or ".so." in path)
-
-
-class _Embree:
-    """The loaded library, its one device, and the query addresses kernels call."""
-
-    def __init__(self):
-        try:
-            candidates = _library_candidates()
-        except ImportError as exc:
-            raise unavailable(exc) from None
-        if not candidates:
-            raise EmbreeUnavailableError(
-                "embreex is installed but its libembree4 was not found beside it "
-                "(looked in embreex.libs/ and embreex/.dylibs/); reinstall embreex")
-        self.lib = ctypes.CDLL(candidates[0])
-        for name, (restype, argtypes) in _SIGNATURES.items():
-            fn = getattr(self.lib, name)
-            fn.restype, fn.argtypes = restype, argtypes
-        self.device = self.lib.rtcNewDevice(None)
-        if not self.device:
-            raise EmbreeUnavailableError("Embree could not create a device (rtcNewDevice)")
-        self.address = {name: ctypes.cast(getattr(self.lib, name), _P).value
-                        for name in QUERIES}
-
-
-_embree: _Embree | None = None
-_embree_lock = threading.Lock()
-
-
-def embree() -> _Embree:
-    """The process's Embree library and device, loaded on first use."""
-    global _embree
-    with _embree_lock:
-        if _embree is None:
-            _embree = _Embree()
-        return _embree
-
-
-class TriangleScene:
-    """A committed Embree scene of one triangle soup; ``pointer`` is its ``RTCScene``.
-
-    Parameters
-    ----------
-    triangles : (T, 3, 3) float32
-        A ray's ``primID`` indexes this array. T must be at least 1.
-    """
-
-    def __init__(self, triangles: np.ndarray):
-        e = embree()
-        lib, n = e.lib, len(triangles)
-        scene = lib.rtcNewScene(e.device)
-        lib.rtcSetSceneFlags(scene, _RTC_SCENE_FLAG_ROBUST)
-        geometry = lib.rtcNewGeometry(e.device, _RTC_GEOMETRY_TYPE_TRIANGLE)
-        vertices = lib.rtcSetNewGeometryBuffer(geometry, _RTC_BUFFER_TYPE_VERTEX, 0,
-                                               _RTC_FORMAT_FLOAT3, 16, 3 * n)
-        indices = lib.rtcSetNewGeometryBuffer(geometry, _RTC_BUFFER_TYPE_INDEX, 0,
-                                              _RTC_FORMAT_UINT3, 12, n)
-        if not vertices or not indices:
-            raise MemoryError(f"Embree could not allocate buffers for {n} triangles")
-        _as_array(vertices, np.float32, (3 * n, 4))[:, :3] = triangles.reshape(-1, 3)
-        _as_array(indices, np.uint32, (3 * n,))[:] = np.arange(3 * n, dtype=np.uint32)
-        lib.rtcCommitGeometry(geometry)
-        lib.rtcAttachGeometry(scene, geometry)
-        lib.rtcReleaseGeometry(geometry)
-        lib.rtcCommitScene(scene)
-        error = lib.rtcGetDeviceError(e.device)
-        if error:
-            lib.rtcReleaseScene(scene)
-            raise RuntimeError(f"Embree failed to build a scene of {n} triangles "
-                               f"(RTCError {error})")
-        self.pointer = int(scene)
-        self._release = weakref.finalize(self, lib.rtcReleaseScene, scene)
-
-
-def _as_array(address: int, dtype, shape) -> np.ndarray:
-    count = int(np.prod(shape))
-    buffer = (ctypes.c_byte * (count * np.dtype(dtype).itemsize)).from_address(address)
-    return np.frombuffer(buffer, dtype).reshape(shape)
 
 
 @intrinsic

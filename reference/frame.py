@@ -20,7 +20,6 @@ import numpy as np
 from shadowproof.scenes.model import Scene, TriangleSoup
 
 from .area import SoftLightVisibility, SoftSettings, soft_settings, trace_area_light
-from . import kernels
 from .embree import RayCaster
 from .hard import LightVisibility
 from .mirror import trace_mirrors
@@ -137,6 +136,8 @@ def trace_rows(scene: Scene, caster_all: RayCaster, caster_shadow: RayCaster,
     keep = h * w if (area or mirrors) else 0
     points, normals, directions = (np.empty((keep, 3)) for _ in range(3))
     magnitude = np.empty(keep)
+    from . import kernels  # numba: imported when a frame is first traced
+
     intersect_fn, intersect16_fn, occluded16_fn = kernels.addresses()
     shadow_ids = (caster_shadow.primitive_ids if caster_shadow.primitive_ids is not None
                   else np.zeros(0, np.int64))

@@ -21,7 +21,7 @@ from numba import njit
 
 from shadowproof.scenes.model import Camera, Light
 
-from . import embree4
+from .embree import embree
 from .embree4 import (HIT_U, HIT_V, LANES, RAY_TFAR, call4, closest_hit, lane_primitive,
                       packet_buffer, ray_buffer, set_lane, set_ray)
 from .rays import SHADOW_RAY_OFFSET_ULPS
@@ -258,5 +258,5 @@ def trace_band(intersect_fn, intersect16_fn, occluded16_fn, scene_all, scene_sha
 def addresses() -> tuple[int, int, int]:
     """``rtcIntersect1``, ``rtcIntersect16`` and ``rtcOccluded16``, for :func:`trace_band`'s
     first arguments."""
-    address = embree4.embree().address
+    address = embree().address
     return address["rtcIntersect1"], address["rtcIntersect16"], address["rtcOccluded16"]
