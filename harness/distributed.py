@@ -219,7 +219,9 @@ def run_on_cluster(client, loaded: dict, tasks: list, out_dir: Path, cache, *,
     for target, scene in loaded.items():
         soft = soft_settings(scene.reference, reference_samples, reference_stderr)
         key = keys[target] = cache_key(scene, soft)
-        scene_futures[target] = client.scatter(scene, broadcast=False)
+        # On every worker: a frame's bands are spread by load, not drawn to one worker
+        # by where the scene's data lies (fast bands finish before work stealing moves them).
+        scene_futures[target] = client.scatter(scene, broadcast=True)
         cached, status = (None, "off") if cache is None else cache.load(
             key, (scene.camera.width, scene.camera.height))
         statuses[scene.name] = status

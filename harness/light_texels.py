@@ -56,6 +56,10 @@ def light_texel_coordinates(scene, frame, light_index: int, record: dict) -> np.
         major = np.argmax(np.abs(d), axis=1)
         face = 2 * major + (d[np.arange(len(d)), major] < 0)
     homogeneous = np.concatenate([flat, np.ones((len(flat), 1))], axis=1)
+    if len(views) == 1:  # one face holds every pixel: no selection, no scatter
+        clip = homogeneous @ (projection @ views[0]).T
+        uv = (clip[:, :2] / clip[:, 3:]) * 0.5 + 0.5
+        return ((uv + tiles[0]) * resolution).reshape(h, w, 2)
     coordinates = np.full((len(flat), 2), np.nan)
     for index, view in enumerate(views):
         on_face = face == index
