@@ -45,37 +45,32 @@ INVALID_ID = 0xFFFFFFFF
 
 
 
-@intrinsic
-def call3(typingctx, fn, a, b, c):
-    """``call3(fn, a, b, c)``: call the C function at address ``fn`` with three pointer
-    arguments (all ``intp``), ignoring what it returns; e.g. ``rtcIntersect1(scene, rayhit,
-    NULL)``."""
-    sig = types.void(types.intp, types.intp, types.intp, types.intp)
+def _call_codegen(arity: int):
+    """Code for calling the C function at the address in the first argument with ``arity``
+    pointer arguments (all ``intp``), ignoring what it returns."""
 
     def codegen(context, builder, signature, values):
         pointer = ir.IntType(8).as_pointer()
-        fnty = ir.FunctionType(ir.VoidType(), [pointer] * 3)
+        fnty = ir.FunctionType(ir.VoidType(), [pointer] * arity)
         target = builder.inttoptr(values[0], fnty.as_pointer())
         builder.call(target, [builder.inttoptr(v, pointer) for v in values[1:]])
         return context.get_dummy_value()
 
-    return sig, codegen
+    return codegen
+
+
+@intrinsic
+def call3(typingctx, fn, a, b, c):
+    """``call3(fn, a, b, c)``: call the C function at address ``fn`` with three pointer
+    arguments; e.g. ``rtcIntersect1(scene, rayhit, NULL)``."""
+    return types.void(*[types.intp] * 4), _call_codegen(3)
 
 
 @intrinsic
 def call4(typingctx, fn, a, b, c, d):
     """``call4(fn, a, b, c, d)``: as :func:`call3` with four pointer arguments; e.g.
     ``rtcOccluded16(valid, scene, rays, NULL)``."""
-    sig = types.void(types.intp, types.intp, types.intp, types.intp, types.intp)
-
-    def codegen(context, builder, signature, values):
-        pointer = ir.IntType(8).as_pointer()
-        fnty = ir.FunctionType(ir.VoidType(), [pointer] * 4)
-        target = builder.inttoptr(values[0], fnty.as_pointer())
-        builder.call(target, [builder.inttoptr(v, pointer) for v in values[1:]])
-        return context.get_dummy_value()
-
-    return sig, codegen
+    return types.void(*[types.intp] * 5), _call_codegen(4)
 
 
 @njit(nogil=True, cache=True)
@@ -161,16 +156,22 @@ def any_hit(fn, scene, f, address):
     return f[RAY_TFAR] < 0.0
 
 
+@njit(nogil=True, cache=True, inline="always")
+def set_array_ray(f, u, origins, directions, tfar, i):
+    """Write ray ``i`` of (N, 3), (N, 3), (N,) arrays of any float type into a ray buffer,
+    rounded to float32 as ``astype(np.float32)`` would."""
+    set_ray(f, u, np.float32(origins[i, 0]), np.float32(origins[i, 1]),
+            np.float32(origins[i, 2]), np.float32(directions[i, 0]),
+            np.float32(directions[i, 1]), np.float32(directions[i, 2]), np.float32(tfar[i]))
+
+
 @njit(nogil=True, cache=True)
 def intersect_rays(fn, scene, origins, directions, tfar, distance, primitive, u_out, v_out):
     """Closest hits of rays (N, 3) of any float type, rounded to float32 as they are read;
     writes distance (``tfar`` where missed), primitive (-1 where missed), u and v."""
     f, u, address = ray_buffer()
     for i in range(origins.shape[0]):
-        set_ray(f, u, np.float32(origins[i, 0]), np.float32(origins[i, 1]),
-                np.float32(origins[i, 2]), np.float32(directions[i, 0]),
-                np.float32(directions[i, 1]), np.float32(directions[i, 2]),
-                np.float32(tfar[i]))
+        set_array_ray(f, u, origins, directions, tfar, i)
         primitive[i] = closest_hit(fn, scene, f, u, address)
         distance[i] = f[RAY_TFAR]
         u_out[i] = f[HIT_U]
@@ -182,8 +183,5 @@ def occluded_rays(fn, scene, origins, directions, tfar, occluded):
     """Any-hit queries of rays (N, 3) of any float type; writes ``occluded`` (bool)."""
     f, u, address = ray_buffer()
     for i in range(origins.shape[0]):
-        set_ray(f, u, np.float32(origins[i, 0]), np.float32(origins[i, 1]),
-                np.float32(origins[i, 2]), np.float32(directions[i, 0]),
-                np.float32(directions[i, 1]), np.float32(directions[i, 2]),
-                np.float32(tfar[i]))
+        set_array_ray(f, u, origins, directions, tfar, i)
         occluded[i] = any_hit(fn, scene, f, address)
