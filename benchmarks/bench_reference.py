@@ -258,6 +258,13 @@ def stage_profile(scene, repeats: int) -> dict:
     return stages
 
 
+def faster(a: dict | None, b: dict | None) -> dict | None:
+    """The quicker of two timings of one contender (None: not run)."""
+    if a is None or b is None:
+        return a or b
+    return a if a["seconds"] <= b["seconds"] else b
+
+
 def time_reference(scene, pool, repeats: int) -> dict:
     reference = Reference(cache=None, pool=pool)
     reference.frame(with_resolution(scene, *WARMUP_RESOLUTION))  # warm the code paths
@@ -298,8 +305,13 @@ def main(argv=None) -> None:
     bare = bare_embree(soup, primary, shadow, args.repeats)
     floor = embree_floor(soup, primary, shadow, args.repeats)
     stages = stage_profile(scene, args.repeats)
-    mitsuba = mitsuba_contender(soup, primary, shadow, args.repeats)
-    mitsuba_robust = mitsuba_contender(soup, primary, shadow, args.repeats, robust=True)
+    # Dr.Jit keeps freed memory for later arrays, so a contender run after another finds
+    # its memory ready: each Mitsuba row is run twice, in turn, and its best kept.
+    mitsuba = mitsuba_robust = None
+    for _ in range(2):
+        mitsuba = faster(mitsuba, mitsuba_contender(soup, primary, shadow, args.repeats))
+        mitsuba_robust = faster(mitsuba_robust, mitsuba_contender(soup, primary, shadow,
+                                                                  args.repeats, robust=True))
 
     print(f"scene {scene.name}: {scene.triangle_count} triangles, {args.width}x{args.height}, "
           f"{threaded['primary']} primary + {threaded['shadow']} shadow rays; "
