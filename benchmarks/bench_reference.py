@@ -25,7 +25,8 @@ Rows:
     The same rays through the reference's own Embree kernels (``reference.embree4``:
     ``rtcIntersect1`` closest hits for the primary rays, ``rtcOccluded1`` any-hit queries
     for the shadow rays), one thread, BVH built outside the timing, nothing else: Embree's
-    own cost for these rays one at a time (the reference casts them sixteen to a packet). A line after the table splits one thread's reference frame into its stages
+    own cost for these rays one at a time (the reference casts them sixteen to a packet).
+    A line after the table splits one thread's reference frame into its stages
     (camera-relative soup, triangle table, BVH builds, the one-pass kernel).
 ``bare embreex (1 thread)``
     One ``rtcore_scene.EmbreeScene`` per geometry (all triangles; shadow casters), and

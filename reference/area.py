@@ -585,8 +585,7 @@ def _kernel_light(light: Light, caster, origin: np.ndarray) -> tuple:
         e1, e2 = (np.ascontiguousarray(e[0]) for e in _orthonormal_basis(n_light[None]))
     from . import area_kernels  # numba: imported when samples are first drawn
 
-    scene = caster.embree_scene().pointer if len(caster.triangles) else 0
-    return (embree().address["rtcOccluded16"], scene,
+    return (embree().address["rtcOccluded16"], caster.scene_pointer(),
             area_kernels.SHAPE_CODES[light.shape], centre, axis_u, axis_v, n_light, e1, e2,
             radius, radius**2, 1.0 - LIGHT_END_SHARE)
 

@@ -23,7 +23,6 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 
 
-
 class EmbreeUnavailableError(RuntimeError):
     """embreex (and the libembree4 it carries) cannot be loaded: the CLI reports this with
     exit code 3."""
@@ -206,6 +205,12 @@ class RayCaster:
                 self._scene = TriangleScene(self.triangles)
             return self._scene
 
+    def scene_pointer(self) -> int:
+        """The ``RTCScene`` kernels query (built on first use); 0 for a soup with no
+        triangles, which has no Embree scene: kernels cast no rays at 0 (camera rays miss,
+        shadow rays reach the light)."""
+        return self.embree_scene().pointer if len(self.triangles) else 0
+
     def soup_primitive(self, primitive: np.ndarray) -> np.ndarray:
         """Embree's primitive IDs (-1: missed) as indices into the whole soup."""
         if self.primitive_ids is None:
@@ -231,12 +236,12 @@ class RayCaster:
         distance = t.astype(np.float32)
         primitive = np.full(n, -1, np.int32)
         u, v = np.zeros(n, np.float32), np.zeros(n, np.float32)
-        if len(self.triangles):
+        scene = self.scene_pointer()
+        if scene:
             from . import embree4  # numba: imported when rays are first cast
 
-            embree4.intersect_rays(embree().address["rtcIntersect1"],
-                                   self.embree_scene().pointer, o, d, t, distance,
-                                   primitive, u, v)
+            embree4.intersect_rays(embree().address["rtcIntersect1"], scene, o, d, t,
+                                   distance, primitive, u, v)
         return Hits(distance, self.soup_primitive(primitive), u, v)
 
     def occluded(self, origins, directions, tfar) -> np.ndarray:
@@ -251,11 +256,12 @@ class RayCaster:
         """
         o, d, t = _ray_arrays(origins, directions, tfar)
         occluded = np.zeros(len(o), bool)
-        if len(o) and len(self.triangles):
+        scene = self.scene_pointer() if len(o) else 0
+        if scene:
             from . import embree4  # numba: imported when rays are first cast
 
-            embree4.occluded_rays(embree().address["rtcOccluded1"],
-                                  self.embree_scene().pointer, o, d, t, occluded)
+            embree4.occluded_rays(embree().address["rtcOccluded1"], scene, o, d, t,
+                                  occluded)
         return occluded
 
 

@@ -33,7 +33,8 @@ from numba.extending import intrinsic
 
 
 # Word offsets (4 bytes each) of RTCRayHit's fields.
-RAY_ORG, RAY_TNEAR, RAY_DIR, RAY_TIME, RAY_TFAR, RAY_MASK, RAY_ID, RAY_FLAGS = 0, 3, 4, 7, 8, 9, 10, 11
+(RAY_ORG, RAY_TNEAR, RAY_DIR, RAY_TIME, RAY_TFAR, RAY_MASK, RAY_ID,
+ RAY_FLAGS) = 0, 3, 4, 7, 8, 9, 10, 11
 HIT_NG, HIT_U, HIT_V, HIT_PRIM, HIT_GEOM, HIT_INST, HIT_INST_PRIM = 12, 15, 16, 17, 18, 19, 20
 #: RTCRayHit in 4-byte words (96 bytes); RTCRay is the first 12.
 RAYHIT_WORDS = 24

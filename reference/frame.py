@@ -141,12 +141,9 @@ def trace_rows(scene: Scene, caster_all: RayCaster, caster_shadow: RayCaster,
     intersect_fn, intersect16_fn, occluded16_fn = kernels.addresses()
     shadow_ids = (caster_shadow.primitive_ids if caster_shadow.primitive_ids is not None
                   else np.zeros(0, np.int64))
-    # A soup with no triangles (nothing casts shadows, say) has no Embree scene: pointer 0,
-    # whose rays the kernel does not cast (they miss, or reach the light).
-    scene_all, scene_shadow = (c.embree_scene().pointer if len(c.triangles) else 0
-                               for c in (caster_all, caster_shadow))
     rays = kernels.trace_band(
-        intersect_fn, intersect16_fn, occluded16_fn, scene_all, scene_shadow, shadow_ids,
+        intersect_fn, intersect16_fn, occluded16_fn, caster_all.scene_pointer(),
+        caster_shadow.scene_pointer(), shadow_ids,
         kernels.camera_row(cam), w, cam.height, r0, r1, table.corner, table.edge1,
         table.edge2, table.normals, table.magnitude, soup.origin,
         kernels.light_rows([scene.lights[k] for k in hard], soup.origin),

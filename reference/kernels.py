@@ -3,8 +3,9 @@
 Per pixel :func:`trace_band` makes the camera ray, finds its closest hit, reconstructs the
 point in float64, and for every hard light aims, offsets and casts the shadow ray (an
 any-hit query, the closest hit only where it is blocked), writing straight into the
-frame's arrays. It works a row at a time, arithmetic loops apart from query loops. It is :func:`reference.rays.primary_rays`, :func:`~reference.rays.surface_points`
-and :func:`~reference.rays.hard_shadow_rays` (with :func:`reference.hard.trace_hard_light`)
+frame's arrays. It works a row at a time, arithmetic loops apart from query loops. It is
+:func:`reference.rays.primary_rays`, :func:`~reference.rays.surface_points` and
+:func:`~reference.rays.hard_shadow_rays` (with :func:`reference.hard.trace_hard_light`)
 written per pixel: the same float64 operations in the same order (``dot3``'s
 ``(x + y) + z``, ``np.linalg.norm``'s ``sqrt((x^2 + y^2) + z^2)``), so the same bits, which
 ``tests/test_reference_kernels.py`` checks against the array code on real scenes. No
@@ -63,7 +64,7 @@ def _norm3(x, y, z):
 
 
 @njit(nogil=True, cache=True, error_model="numpy")
-def _camera_row(cam, xs, ys, d, t_near, t_far):
+def _camera_rays(cam, xs, ys, d, t_near, t_far):
     """Unit directions ``d`` (W, 3), ``t_near`` and ``t_far`` of one image row, as
     :meth:`Camera.ray_directions` and :func:`reference.rays.primary_rays` compute them.
     ``xs`` holds ``x tan(fov/2) aspect`` per column, ``ys`` is ``y tan(fov/2)`` of the row.
@@ -138,9 +139,9 @@ def _shadow_row(light, prim, p, n, mag, receives, o, d, tfar):
 
 
 @njit(nogil=True, cache=True, error_model="numpy")
-def trace_band(intersect_fn, intersect16_fn, occluded16_fn, scene_all, scene_shadow, shadow_ids, cam,
-               width, height, r0, r1, corner, edge1, edge2, tri_normals, tri_magnitude,
-               origin, lights, primitive, position, normal, visibility, receives,
+def trace_band(intersect_fn, intersect16_fn, occluded16_fn, scene_all, scene_shadow,
+               shadow_ids, cam, width, height, r0, r1, corner, edge1, edge2, tri_normals,
+               tri_magnitude, origin, lights, primitive, position, normal, visibility, receives,
                occluder_distance, occluder_primitive, points, normals, magnitude, directions):
     """Trace rows ``r0:r1`` of the camera and every hard light; returns shadow rays per light.
 
@@ -170,15 +171,16 @@ def trace_band(intersect_fn, intersect16_fn, occluded16_fn, scene_all, scene_sha
     for col in range(width):
         xs[col] = (2.0 * (col + 0.5) / width - 1.0) * t * aspect
     d, t_near, t_far = np.empty((width, 3)), np.empty(width), np.empty(width)
-    prim, u, v = np.empty(width, np.int32), np.empty(width, np.float32), np.empty(width, np.float32)
+    prim = np.empty(width, np.int32)
+    u, v = np.empty(width, np.float32), np.empty(width, np.float32)
     p, n, mag = np.empty((width, 3)), np.empty((width, 3)), np.empty(width)
-    lit, so, sd, stfar = np.empty(width, np.bool_), np.empty((width, 3)), np.empty((width, 3)), np.empty(width)
-    blocked = np.empty(width, np.bool_)
+    so, sd, stfar = np.empty((width, 3)), np.empty((width, 3)), np.empty(width)
+    lit, blocked = np.empty(width, np.bool_), np.empty(width, np.bool_)
     lanes = np.empty(LANES, np.int64)
     rays = np.zeros(lights.shape[0], np.int64)
     for row in range(r0, r1):
         first = (row - r0) * width
-        _camera_row(cam, xs, (1.0 - 2.0 * (row + 0.5) / height) * t, d, t_near, t_far)
+        _camera_rays(cam, xs, (1.0 - 2.0 * (row + 0.5) / height) * t, d, t_near, t_far)
         for start in range(0, width, LANES):  # the row's camera rays, sixteen at a time
             for k in range(LANES):
                 col = start + k

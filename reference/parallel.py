@@ -57,9 +57,7 @@ def trace_parallel(scene: Scene, pool: Executor | None, workers: int,
         return trace_frame(scene, everything, shadow, soup, soft=soft)
     soft = soft or soft_settings(scene.reference)
     table = triangle_table(soup)
-    for caster in (everything, shadow):  # built once, before the bands
-        if len(caster.triangles):
-            caster.embree_scene()
+    everything.scene_pointer(), shadow.scene_pointer()  # built once, before the bands
     arrays = FrameArrays.empty(h * w, len(hard_lights(scene)))
     edges = np.linspace(0, h, workers * BANDS_PER_WORKER + 1).round().astype(int)
     bands = [(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:]) if b > a]
