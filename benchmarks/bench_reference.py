@@ -21,13 +21,22 @@ Rows:
     issue's measurement.
 ``reference (1 thread)``
     The same with ``pool=None``. The ratio of the two is the gain of the threads.
-``Embree 1-ray queries (1 thr)``
-    The same rays through the reference's own Embree kernels (``reference.embree4``:
-    ``rtcIntersect1`` closest hits for the primary rays, ``rtcOccluded1`` any-hit queries
-    for the shadow rays), one thread, BVH built outside the timing, nothing else: Embree's
-    own cost for these rays one at a time (the reference casts them sixteen to a packet).
-    A line after the table splits one thread's reference frame into its stages
-    (camera-relative soup, triangle table, BVH builds, the one-pass kernel).
+``Embree packets alone (1 thr)``, ``(N thr)``
+    The same rays through the reference's own Embree packet queries (``reference.embree4``:
+    ``rtcIntersect16`` closest hits for the primary rays, ``rtcOccluded16`` any-hit
+    queries for the shadow rays, sixteen consecutive rays to a packet, as the reference
+    casts them), BVH built outside the timing, nothing else: Embree's own cost for these
+    rays, on one thread and with each batch split between the tracing threads. No code
+    around Embree can be faster than the second row; the line after the table compares it
+    with Mitsuba 3 (whose time includes its build).
+``the same, not robust``
+    The same with the scenes built without ``RTC_SCENE_FLAG_ROBUST``: what Embree's fast
+    mode would gain, and (the line after the table) how many answers it changes. The
+    reference stays robust.
+
+A line after the table splits one thread's reference frame into its stages
+(camera-relative soup, triangle table, BVH builds, the one-pass kernel).
+
 ``bare embreex (1 thread)``
     One ``rtcore_scene.EmbreeScene`` per geometry (all triangles; shadow casters), and
     ``EmbreeScene.run(..., output=1)`` over exactly the rays the reference casts: the
@@ -209,29 +218,57 @@ def mitsuba_contender(soup, primary, shadow, repeats: int, robust: bool = False)
             "blocked": [int(np.count_nonzero(np.asarray(b))) for b in blocked]}
 
 
-def embree_floor(soup, primary, shadow, repeats: int) -> dict:
-    """Time Embree alone, through the reference's own C-API kernels (reference.embree4), on
-    one thread over the same rays: closest hits of the primary rays, any-hit queries of the
-    shadow rays; no BVH build, no ray making, no bookkeeping. The floor the reference's one
-    thread stands on."""
-    caster = embree.RayCaster(soup.triangles)
-    casters = embree.RayCaster(soup.caster_triangles)
+def embree_floor(soup, primary, shadow, repeats: int, pool=None, workers: int = 1,
+                robust: bool = True) -> dict:
+    """Time Embree alone on the same rays, through the reference's own packet queries
+    (``reference.embree4``: ``rtcIntersect16`` closest hits of the primary rays,
+    ``rtcOccluded16`` any-hit queries of the shadow rays); no BVH build, no ray making, no
+    bookkeeping. With ``pool``, ``workers`` threads each take an equal share of every batch.
+    The floor the reference stands on: no code around Embree can be faster than this.
+    ``robust=False`` builds the scenes without ``RTC_SCENE_FLAG_ROBUST`` (Embree's faster
+    mode); the answers it changes are counted in ``changed``."""
+    scenes_ = [embree.TriangleScene(soup.triangles, robust=robust),
+               embree.TriangleScene(soup.caster_triangles, robust=robust)]
     address = embree.embree().address
     n = len(primary[0])
     out = (np.empty(n, np.float32), np.empty(n, np.int32), np.empty(n, np.float32),
            np.empty(n, np.float32))
     blocked = [np.empty(len(o), bool) for o, _, _ in shadow]
+    calls = []  # (function, arguments): one per share of each batch
+    for share in np.array_split(np.arange(n), workers):
+        span = slice(share[0], share[-1] + 1)
+        calls.append((embree4.intersect_rays, (
+            address["rtcIntersect16"], scenes_[0].pointer, *(a[span] for a in primary),
+            *(a[span] for a in out))))
+    for (o, d, t), b in zip(shadow, blocked):
+        for share in np.array_split(np.arange(len(o)), workers):
+            span = slice(share[0], share[-1] + 1)
+            calls.append((embree4.occluded_rays, (
+                address["rtcOccluded16"], scenes_[1].pointer, o[span], d[span], t[span],
+                b[span])))
 
     def trace():
-        embree4.intersect_rays(address["rtcIntersect1"], caster.embree_scene().pointer,
-                               *primary, *out)
-        for (o, d, t), b in zip(shadow, blocked):
-            embree4.occluded_rays(address["rtcOccluded1"], casters.embree_scene().pointer,
-                                  o, d, t, b)
+        if pool is None:
+            for fn, args in calls:
+                fn(*args)
+        else:
+            for f in [pool.submit(fn, *args) for fn, args in calls]:
+                f.result()
 
-    trace()  # builds the scenes, outside the timing
+    trace()  # compiles the kernels, outside the timing
     seconds, _ = best_of(repeats, trace)
-    return {"seconds": seconds, "rays": n + sum(len(o) for o, _, _ in shadow)}
+    return {"seconds": seconds, "rays": n + sum(len(o) for o, _, _ in shadow),
+            "answers": (out[1].copy(), out[0].copy(), [b.copy() for b in blocked])}
+
+
+def changed_answers(a: dict, b: dict) -> str:
+    """How many primary hits (their triangle; their distance) and shadow answers differ
+    between two floor runs."""
+    (prim_a, dist_a, blocked_a), (prim_b, dist_b, blocked_b) = a["answers"], b["answers"]
+    shadow = sum(int(np.count_nonzero(x != y)) for x, y in zip(blocked_a, blocked_b))
+    return (f"{np.count_nonzero(prim_a != prim_b)} primary rays hit another triangle, "
+            f"{np.count_nonzero(dist_a != dist_b)} another distance; "
+            f"{shadow} shadow rays answered otherwise")
 
 
 def stage_profile(scene, repeats: int) -> dict:
@@ -305,6 +342,14 @@ def main(argv=None) -> None:
     primary, shadow = reference_rays(scene, soup)
     bare = bare_embree(soup, primary, shadow, args.repeats)
     floor = embree_floor(soup, primary, shadow, args.repeats)
+    pool = make_pool()
+    try:
+        floor_threads = embree_floor(soup, primary, shadow, args.repeats, pool, workers)
+        fast_threads = embree_floor(soup, primary, shadow, args.repeats, pool, workers,
+                                    robust=False)
+    finally:
+        if pool is not None:
+            pool.shutdown()
     stages = stage_profile(scene, args.repeats)
     # Dr.Jit keeps freed memory for later arrays, so a contender run after another finds
     # its memory ready: each Mitsuba row is run twice, in turn, and its best kept.
@@ -328,7 +373,9 @@ def main(argv=None) -> None:
     print(header)
     print("-" * len(header))
     rows = [(f"reference ({workers} threads)", threaded), ("reference (1 thread)", single),
-            ("bare embreex (1 thread)", bare), ("Embree 1-ray queries (1 thr)", floor)]
+            ("bare embreex (1 thread)", bare), ("Embree packets alone (1 thr)", floor),
+            (f"Embree packets alone ({workers} thr)", floor_threads),
+            (f"  the same, not robust ({workers})", fast_threads)]
     if mitsuba is not None:
         rows.append((f"Mitsuba 3 llvm_ad_rgb ({mitsuba['threads']} thr)", mitsuba))
         rows.append((f"Mitsuba 3, robust ({mitsuba['threads']} thr)", mitsuba_robust))
@@ -344,14 +391,21 @@ def main(argv=None) -> None:
           f"{bare['build_s'] * 1e3:.1f} ms")
     print("where one thread's reference frame goes (best of each stage): " + ", ".join(
         f"{name} {seconds * 1e3:.1f} ms" for name, seconds in stages.items()))
-    print(f"trace_band / Embree 1-ray queries alone: "
+    print(f"trace_band / Embree packets alone (1 thread): "
           f"{stages['trace_band'] / floor['seconds']:.2f}x (trace_band also makes the rays, "
-          f"reconstructs the hits and writes the frame; it casts packets of 16)")
+          f"reconstructs the hits and writes the frame)")
+    print(f"Embree packets alone, thread gain: "
+          f"{floor['seconds'] / floor_threads['seconds']:.2f}x; without "
+          f"RTC_SCENE_FLAG_ROBUST {floor_threads['seconds'] / fast_threads['seconds']:.2f}x "
+          f"faster, and {changed_answers(floor_threads, fast_threads)}")
     if mitsuba is None:
         print("Mitsuba 3: not installed (pip install -e '.[bench]')")
         return
     print(f"reference / Mitsuba 3 ray rate: {mitsuba['seconds'] / threaded['seconds']:.3f} "
           f"({workers} threads), {mitsuba['seconds'] / single['seconds']:.3f} (1 thread)")
+    print(f"Embree packets alone ({workers} threads, robust, no build) / Mitsuba 3 ray rate: "
+          f"{mitsuba['seconds'] / floor_threads['seconds']:.3f}: the most any code around "
+          f"embreex's Embree could reach")
     print(f"reference / Mitsuba 3 with robust intersections (Embree's robust mode, which the "
           f"reference uses): {mitsuba_robust['seconds'] / threaded['seconds']:.3f} "
           f"({workers} threads)")

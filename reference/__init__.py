@@ -44,7 +44,8 @@ class Reference:
         """The reference frame of ``scene``. ``frame.cache['status']`` is ``hit``,
         ``miss``, ``corrupt`` (the entry was bad and has been recomputed) or ``off``."""
         soft = soft_settings(scene.reference, self.samples, self.target_stderr, self.uniform)
-        key = cache_key(scene, soft)
+        # The key hashes every vertex (milliseconds for a large mesh): only for a cache.
+        key = cache_key(scene, soft) if self.cache is not None else None
         status = "off"
         if self.cache is not None:
             frame, status = self.cache.load(key, (scene.camera.width, scene.camera.height))

@@ -56,7 +56,7 @@ _SIGNATURES = {
     "rtcReleaseScene": (None, [_P]),
 }
 #: The queries kernels call, by address (reference.embree4).
-QUERIES = ("rtcIntersect1", "rtcOccluded1", "rtcIntersect16", "rtcOccluded16")
+QUERIES = ("rtcIntersect1", "rtcIntersect16", "rtcOccluded16")
 
 
 def _library_candidates() -> list[str]:
@@ -115,13 +115,18 @@ class TriangleScene:
     ----------
     triangles : (T, 3, 3) float32
         A ray's ``primID`` indexes this array. T must be at least 1.
+    robust : bool
+        ``RTC_SCENE_FLAG_ROBUST`` (the reference's, and embreex's): watertight traversal and
+        triangle tests, no hit lost to rounding at a shared edge or vertex. False only for
+        ``benchmarks/bench_reference.py``, which shows what Embree's faster, non-robust
+        mode would gain and which answers it changes.
     """
 
-    def __init__(self, triangles: np.ndarray):
+    def __init__(self, triangles: np.ndarray, robust: bool = True):
         e = embree()
         lib, n = e.lib, len(triangles)
         scene = lib.rtcNewScene(e.device)
-        lib.rtcSetSceneFlags(scene, _RTC_SCENE_FLAG_ROBUST)
+        lib.rtcSetSceneFlags(scene, _RTC_SCENE_FLAG_ROBUST if robust else 0)
         geometry = lib.rtcNewGeometry(e.device, _RTC_GEOMETRY_TYPE_TRIANGLE)
         vertices = lib.rtcSetNewGeometryBuffer(geometry, _RTC_BUFFER_TYPE_VERTEX, 0,
                                                _RTC_FORMAT_FLOAT3, 16, 3 * n)
@@ -240,7 +245,7 @@ class RayCaster:
         if scene:
             from . import embree4  # numba: imported when rays are first cast
 
-            embree4.intersect_rays(embree().address["rtcIntersect1"], scene, o, d, t,
+            embree4.intersect_rays(embree().address["rtcIntersect16"], scene, o, d, t,
                                    distance, primitive, u, v)
         return Hits(distance, self.soup_primitive(primitive), u, v)
 
@@ -260,7 +265,7 @@ class RayCaster:
         if scene:
             from . import embree4  # numba: imported when rays are first cast
 
-            embree4.occluded_rays(embree().address["rtcOccluded1"], scene, o, d, t,
+            embree4.occluded_rays(embree().address["rtcOccluded16"], scene, o, d, t,
                                   occluded)
         return occluded
 

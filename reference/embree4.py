@@ -11,10 +11,11 @@ API:
   :func:`reference.embree.embree`, which also knows the query functions' addresses;
 - queries are made from numba ``@njit(nogil=True)`` code through the functions' addresses
   (:func:`call3`, :func:`call4`), so a kernel runs without the GIL and numba can cache it on
-  disk (an address is an argument, not a constant baked into the compiled code); one ray
-  at a time (``rtcIntersect1``, ``rtcOccluded1``) or sixteen (``rtcIntersect16``,
-  ``rtcOccluded16``: the same hits, bit for bit, found faster for rays that run side by
-  side, as a row's camera rays and shadow rays do).
+  disk (an address is an argument, not a constant baked into the compiled code); sixteen
+  rays at a time (``rtcIntersect16``, ``rtcOccluded16``: the same hits as one at a time,
+  bit for bit, found faster for rays that run side by side, as a row's camera rays and
+  shadow rays do), or one (``rtcIntersect1``, for the few blocked shadow rays whose
+  occluder is wanted).
 
 The query structures are Embree 4.4's (``rtcore_ray.h``): ``RTCRayHit`` is 96 bytes, the ray
 in its first 48 (``RAY_*`` word offsets below) and the hit after it (``HIT_*``); the build
@@ -151,38 +152,45 @@ def closest_hit(fn, scene, f, u, address):
 
 
 @njit(nogil=True, cache=True, inline="always")
-def any_hit(fn, scene, f, address):
-    """Whether anything lies on the ray in the buffer (Embree sets ``tfar`` to -inf)."""
-    call3(fn, scene, address, 0)
-    return f[RAY_TFAR] < 0.0
-
-
-@njit(nogil=True, cache=True, inline="always")
-def set_array_ray(f, u, origins, directions, tfar, i):
-    """Write ray ``i`` of (N, 3), (N, 3), (N,) arrays of any float type into a ray buffer,
-    rounded to float32 as ``astype(np.float32)`` would."""
-    set_ray(f, u, np.float32(origins[i, 0]), np.float32(origins[i, 1]),
-            np.float32(origins[i, 2]), np.float32(directions[i, 0]),
-            np.float32(directions[i, 1]), np.float32(directions[i, 2]), np.float32(tfar[i]))
-
-
-@njit(nogil=True, cache=True)
-def intersect_rays(fn, scene, origins, directions, tfar, distance, primitive, u_out, v_out):
-    """Closest hits of rays (N, 3) of any float type, rounded to float32 as they are read;
-    writes distance (``tfar`` where missed), primitive (-1 where missed), u and v."""
-    f, u, address = ray_buffer()
-    for i in range(origins.shape[0]):
-        set_array_ray(f, u, origins, directions, tfar, i)
-        primitive[i] = closest_hit(fn, scene, f, u, address)
-        distance[i] = f[RAY_TFAR]
-        u_out[i] = f[HIT_U]
-        v_out[i] = f[HIT_V]
+def _fill_packet(f, u, valid, origins, directions, tfar, start):
+    """Lanes of rays ``start:start + 16`` of (N, 3), (N, 3), (N,) arrays of any float type,
+    rounded to float32 as ``astype(np.float32)`` would; lanes past N invalid. Returns how
+    many lanes are valid."""
+    count = min(LANES, origins.shape[0] - start)
+    for k in range(LANES):
+        valid[k] = -1 if k < count else 0
+        if k < count:
+            i = start + k
+            set_lane(f, u, k, np.float32(origins[i, 0]), np.float32(origins[i, 1]),
+                     np.float32(origins[i, 2]), np.float32(directions[i, 0]),
+                     np.float32(directions[i, 1]), np.float32(directions[i, 2]),
+                     np.float32(tfar[i]))
+    return count
 
 
 @njit(nogil=True, cache=True)
-def occluded_rays(fn, scene, origins, directions, tfar, occluded):
-    """Any-hit queries of rays (N, 3) of any float type; writes ``occluded`` (bool)."""
-    f, u, address = ray_buffer()
-    for i in range(origins.shape[0]):
-        set_array_ray(f, u, origins, directions, tfar, i)
-        occluded[i] = any_hit(fn, scene, f, address)
+def intersect_rays(fn16, scene, origins, directions, tfar, distance, primitive, u_out, v_out):
+    """Closest hits of rays (N, 3) of any float type, sixteen to a packet (``fn16`` is
+    ``rtcIntersect16``), rounded to float32 as they are read; writes distance (``tfar``
+    where missed), primitive (-1 where missed), u and v."""
+    f, u, packet, valid, valid_address = packet_buffer()
+    for start in range(0, origins.shape[0], LANES):
+        count = _fill_packet(f, u, valid, origins, directions, tfar, start)
+        call4(fn16, valid_address, scene, packet, 0)
+        for k in range(count):
+            primitive[start + k] = lane_primitive(u, k)
+            distance[start + k] = f[RAY_TFAR * LANES + k]
+            u_out[start + k] = f[HIT_U * LANES + k]
+            v_out[start + k] = f[HIT_V * LANES + k]
+
+
+@njit(nogil=True, cache=True)
+def occluded_rays(fn16, scene, origins, directions, tfar, occluded):
+    """Any-hit queries of rays (N, 3) of any float type, sixteen to a packet (``fn16`` is
+    ``rtcOccluded16``); writes ``occluded`` (bool)."""
+    f, u, packet, valid, valid_address = packet_buffer()
+    for start in range(0, origins.shape[0], LANES):
+        count = _fill_packet(f, u, valid, origins, directions, tfar, start)
+        call4(fn16, valid_address, scene, packet, 0)
+        for k in range(count):
+            occluded[start + k] = f[RAY_TFAR * LANES + k] < 0.0

@@ -56,8 +56,9 @@ def trace_parallel(scene: Scene, pool: Executor | None, workers: int,
     if pool is None or workers <= 1 or w * h < PARALLEL_MIN_PIXELS:
         return trace_frame(scene, everything, shadow, soup, soft=soft)
     soft = soft or soft_settings(scene.reference)
-    table = triangle_table(soup)
+    table = pool.submit(triangle_table, soup)  # beside the BVH builds
     everything.scene_pointer(), shadow.scene_pointer()  # built once, before the bands
+    table = table.result()
     arrays = FrameArrays.empty(h * w, len(hard_lights(scene)))
     edges = np.linspace(0, h, workers * BANDS_PER_WORKER + 1).round().astype(int)
     bands = [(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:]) if b > a]

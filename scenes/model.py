@@ -324,12 +324,14 @@ class Scene:
         origin = np.asarray(self.camera.position, dtype=np.float64)
         tris, obj, casts = [], [], []
         for k, o in enumerate(self.objects):
-            t = o.vertices[o.faces] - origin  # float64 subtraction before rounding
+            # float64 subtraction before rounding, once per vertex (the same values as
+            # per corner: a corner is a copy of its vertex)
+            t = (o.vertices - origin)[o.faces]
             tris.append(t)
             obj.append(np.full(len(t), k, np.int32))
             casts.append(np.full(len(t), o.casts_shadows, bool))
         tri64 = np.concatenate(tris)
-        n = np.cross(tri64[:, 1] - tri64[:, 0], tri64[:, 2] - tri64[:, 0])
+        n = _cross(tri64[:, 1] - tri64[:, 0], tri64[:, 2] - tri64[:, 0])
         length = np.linalg.norm(n, axis=1, keepdims=True)
         n = np.divide(n, length, out=np.zeros_like(n), where=length > 0)
         return TriangleSoup(
@@ -359,3 +361,13 @@ class Scene:
             h.update(repr((o.casts_shadows, o.material.mirror, o.material.reflectance)).encode())
         h.update(repr((self.effects, self.scoring, self.reference)).encode())
         return h.hexdigest()
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``np.cross`` of two (N, 3) float64 arrays, the same bits (the same products and
+    differences, none fused), column by column: a third of its time."""
+    out = np.empty_like(a)
+    out[:, 0] = a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]
+    out[:, 1] = a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]
+    out[:, 2] = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+    return out
