@@ -230,21 +230,49 @@ def samples_query(ctx):
     return per_context(ctx, "samples_query", lambda: ctx.query(samples=True))
 
 
+#: Tries of one repetition whose GPU reading cannot be right before :func:`timed` gives up.
+TIMER_TRIES = 3
+
+
+class TimerQueryError(RuntimeError):
+    """The GL timer query keeps reporting more time than the wall clock around it."""
+
+
+def _plausible(gpu_ms: float, cpu_ms: float) -> bool:
+    """Whether a timer query's reading fits inside the wall-clock interval that contains
+    it (the query begins after and ends before a ``finish``), with room for two clocks."""
+    return gpu_ms <= 1.1 * cpu_ms + 1.0
+
+
 def timed(ctx, draw, repetitions: int) -> dict:
     """Run ``draw`` ``repetitions`` times, timing each with a GL timer query and the wall clock.
 
     Returns medians and spreads in milliseconds. ``draw`` must not read anything back.
+
+    A repetition whose GPU reading is longer than its wall-clock time is run again (up to
+    :data:`TIMER_TRIES` times in all; then :class:`TimerQueryError`): llvmpipe reports
+    2^32 - 1 ns for the first timed draw of a context, which would otherwise become a
+    case's ``technique_gpu_ms_max``.
     """
     gpu, cpu = [], []
     query = _timer_query(ctx)
     for _ in range(repetitions):
-        ctx.finish()
-        start = time.perf_counter()
-        with query:
-            draw()
-            ctx.finish()  # software GL renders lazily; make the work happen inside the query
-        cpu.append((time.perf_counter() - start) * 1e3)
-        gpu.append(query.elapsed / 1e6)
+        for attempt in range(TIMER_TRIES):
+            ctx.finish()
+            start = time.perf_counter()
+            with query:
+                draw()
+                ctx.finish()  # software GL renders lazily; make the work happen inside the query
+            cpu_ms = (time.perf_counter() - start) * 1e3
+            gpu_ms = query.elapsed / 1e6
+            if _plausible(gpu_ms, cpu_ms):
+                break
+        else:
+            raise TimerQueryError(
+                f"the GL timer query ({ctx.info['GL_RENDERER']}) read {gpu_ms:.3f} ms for a "
+                f"pass the wall clock timed at {cpu_ms:.3f} ms, {TIMER_TRIES} times running")
+        cpu.append(cpu_ms)
+        gpu.append(gpu_ms)
     return {"technique_gpu_ms": statistics.median(gpu), "technique_cpu_ms": statistics.median(cpu),
             "technique_gpu_ms_min": min(gpu), "technique_gpu_ms_max": max(gpu),
             "technique_cpu_ms_min": min(cpu), "technique_cpu_ms_max": max(cpu),

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import dataclasses
 import statistics
-import time
 
 import moderngl
 import numpy as np
@@ -189,22 +188,20 @@ def time_passes(ctx, shadow_pass, camera_pass, repetitions: int) -> dict:
 
     Each of ``repetitions`` frames runs the shadow pass and then the camera pass, each
     inside its own GL timer query (``timed`` with one repetition, which finishes the GL
-    before and after). A frame's GPU time is the sum of its two queries, its CPU time the
-    wall clock from the start of its shadow pass to the end of its camera pass. The
+    before and after, and runs a pass again whose GPU reading cannot be right). A frame's
+    GPU time is the sum of its two queries, its CPU time the sum of their wall clocks. The
     technique's timing is the median and spread of those frames; the passes' own GPU
     medians are added as ``shadow_pass_gpu_ms`` and ``camera_pass_gpu_ms``. Every pass
     that runs is timed: the passes are not run again on their own.
     """
     shadow_gpu, camera_gpu, frame_gpu, frame_cpu = [], [], [], []
     for _ in range(repetitions):
-        ctx.finish()
-        start = time.perf_counter()
-        shadow = timed(ctx, shadow_pass, 1)["technique_gpu_ms"]
-        camera = timed(ctx, camera_pass, 1)["technique_gpu_ms"]
-        frame_cpu.append((time.perf_counter() - start) * 1e3)
-        shadow_gpu.append(shadow)
-        camera_gpu.append(camera)
-        frame_gpu.append(shadow + camera)
+        shadow = timed(ctx, shadow_pass, 1)
+        camera = timed(ctx, camera_pass, 1)
+        frame_cpu.append(shadow["technique_cpu_ms"] + camera["technique_cpu_ms"])
+        shadow_gpu.append(shadow["technique_gpu_ms"])
+        camera_gpu.append(camera["technique_gpu_ms"])
+        frame_gpu.append(shadow_gpu[-1] + camera_gpu[-1])
     return {"technique_gpu_ms": statistics.median(frame_gpu),
             "technique_cpu_ms": statistics.median(frame_cpu),
             "technique_gpu_ms_min": min(frame_gpu), "technique_gpu_ms_max": max(frame_gpu),

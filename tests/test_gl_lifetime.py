@@ -66,6 +66,9 @@ def test_a_sweep_of_200_cases_keeps_the_gl_object_count_flat(ctx):
     """Before issue 10's fix this sweep grew from 23 objects after 8 cases to 455 after
     200 (401 programs, 51 queries); now it holds the count of the first round."""
     scenes = {name: builtin(name, 16, 12) for name in {c[0] for c in CASES}}
+    # What earlier tests left alive is not the sweep's (moderngl frees nothing by itself,
+    # and keeps the program of a shader that failed to compile): counted apart.
+    before = gl_object_counts()
     counts = []
     for i in range(SWEEP):
         scene_name, technique, params = CASES[i % len(CASES)]
@@ -80,8 +83,10 @@ def test_a_sweep_of_200_cases_keeps_the_gl_object_count_flat(ctx):
     assert counts[-1] == counts[0], f"after one round {counts[0]}, after {SWEEP}: {counts[-1]}"
     # Beyond the context's own (parking framebuffer and its two renderbuffers, one timer
     # and one samples query, the last program bound) nothing survives a case.
-    assert counts[-1]["buffer"] == counts[-1]["texture"] == counts[-1]["vertex_array"] == 0
-    assert counts[-1]["query"] == 2 and counts[-1]["program"] == 1
+    added = {kind: counts[-1][kind] - before[kind] for kind in before}
+    assert added["buffer"] == added["texture"] == added["vertex_array"] == 0, added
+    assert counts[-1]["query"] == max(before["query"], 2), (before, counts[-1])
+    assert added["program"] <= 1, (before, counts[-1])
 
 
 def test_gpu_scene_release_releases_its_programs(ctx):

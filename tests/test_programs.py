@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from shadowproof.raster import programs
+from shadowproof.raster.context import park
 from shadowproof.raster.programs import ShaderError, load_program
 
 SOURCE = """#if defined VERTEX_SHADER
@@ -32,12 +33,20 @@ def test_include_is_expanded_and_the_program_draws(ctx, shader_dir):
     (shader_dir / "flat.glsl").write_text(SOURCE)
     prog = load_program(ctx, "flat")
     fbo = ctx.simple_framebuffer((4, 4))
-    fbo.use()
-    fbo.clear(0.0, 0.0, 0.0, 0.0)
-    ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE | moderngl.BLEND)
     vbo = ctx.buffer(np.array([[-1, -1, 0], [3, -1, 0], [-1, 3, 0]], np.float32).tobytes())
-    ctx.vertex_array(prog, [(vbo, "3f", "in_position")]).render()
-    assert fbo.read(components=4)[0] == 64  # 0.25 * 255, rounded
+    vao = ctx.vertex_array(prog, [(vbo, "3f", "in_position")])
+    try:
+        fbo.use()
+        fbo.clear(0.0, 0.0, 0.0, 0.0)
+        ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE | moderngl.BLEND)
+        vao.render()
+        assert fbo.read(components=4)[0] == 64  # 0.25 * 255, rounded
+    finally:
+        # moderngl frees nothing by itself: what a test leaves alive, a later test counts
+        # (test_gl_lifetime's sweep expects no buffer beyond the context's own).
+        park(ctx)
+        for obj in (vao, vbo, fbo, prog):
+            obj.release()
 
 
 def test_a_missing_include_names_the_file_and_line(ctx, shader_dir):
