@@ -263,10 +263,17 @@ def embree_floor(soup, primary, shadow, repeats: int, pool=None, workers: int = 
 
 def changed_answers(a: dict, b: dict) -> str:
     """How many primary hits (their triangle; their distance) and shadow answers differ
-    between two floor runs."""
+    between two floor runs; of the changed triangles, those ``b`` found more than 1e-4
+    farther away than ``a`` (a ray that slipped through the crack between two triangles
+    and hit what lies behind them), and those neither run found at all."""
     (prim_a, dist_a, blocked_a), (prim_b, dist_b, blocked_b) = a["answers"], b["answers"]
+    other = prim_a != prim_b
+    behind = other & (prim_a >= 0) & (prim_b >= 0) & (dist_b > dist_a * (1 + 1e-4))
+    lost = other & (prim_a >= 0) & (prim_b < 0)
     shadow = sum(int(np.count_nonzero(x != y)) for x, y in zip(blocked_a, blocked_b))
-    return (f"{np.count_nonzero(prim_a != prim_b)} primary rays hit another triangle, "
+    return (f"{np.count_nonzero(other)} primary rays hit another triangle "
+            f"({np.count_nonzero(behind)} of them one behind a crack, "
+            f"{np.count_nonzero(lost)} nothing at all), "
             f"{np.count_nonzero(dist_a != dist_b)} another distance; "
             f"{shadow} shadow rays answered otherwise")
 

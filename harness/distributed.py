@@ -111,13 +111,16 @@ _worker_state: dict = {}
 
 
 def _worker_casters(scene):
-    """The scene's soup and ray casters, built once per scene in this worker process."""
+    """The scene's soup, ray casters and triangle table, made once per scene in this
+    worker process (a worker traces several bands of a frame)."""
     from shadowproof.reference.parallel import casters_for
+    from shadowproof.reference.rays import triangle_table
 
     key = ("casters", scene.content_hash())
     if key not in _worker_state:
         _worker_state.pop(next((k for k in _worker_state if k[0] == "casters"), None), None)
-        _worker_state[key] = casters_for(scene)
+        soup, everything, shadow = casters_for(scene)
+        _worker_state[key] = soup, everything, shadow, triangle_table(soup)
     return _worker_state[key]
 
 
@@ -125,8 +128,8 @@ def trace_band(scene, rows: tuple[int, int], soft):
     """One band of rows of ``scene``'s reference frame."""
     from shadowproof.reference.frame import trace_frame
 
-    soup, everything, shadow = _worker_casters(scene)
-    return trace_frame(scene, everything, shadow, soup, rows, soft)
+    soup, everything, shadow, table = _worker_casters(scene)
+    return trace_frame(scene, everything, shadow, soup, rows, soft, table=table)
 
 
 def merge_frame(bands: list):

@@ -184,20 +184,23 @@ def assemble(scene: Scene, arrays: FrameArrays, shape: tuple[int, int], rays: np
 
 def trace_frame(scene: Scene, caster_all: RayCaster, caster_shadow: RayCaster,
                 soup: TriangleSoup, rows: tuple[int, int] | None = None,
-                soft: SoftSettings | None = None) -> ReferenceFrame:
+                soft: SoftSettings | None = None, table=None) -> ReferenceFrame:
     """Trace primary rays and shadow rays of every light for ``scene``'s camera.
 
     ``caster_all`` holds every triangle (primitive IDs index ``soup``); ``caster_shadow``
     holds the triangles that cast shadows. ``rows = (start, stop)`` traces only that band
     of image rows (see :func:`merge_bands`). ``soft`` says how area lights are sampled
-    (default: from ``scene.reference``; see :mod:`reference.area`).
+    (default: from ``scene.reference``; see :mod:`reference.area`). ``table`` is the soup's
+    :func:`~reference.rays.triangle_table` when the caller keeps one (one per scene for
+    many bands); default: made here.
     """
     start = time.perf_counter()
     cam = scene.camera
     r0, r1 = rows or (0, cam.height)
     arrays = FrameArrays.empty((r1 - r0) * cam.width, len(hard_lights(scene)))
-    rays, records, mirror = trace_rows(scene, caster_all, caster_shadow, soup,
-                                       triangle_table(soup), (r0, r1), arrays,
+    table = triangle_table(soup) if table is None else table
+    rays, records, mirror = trace_rows(scene, caster_all, caster_shadow, soup, table,
+                                       (r0, r1), arrays,
                                        soft or soft_settings(scene.reference))
     frame = assemble(scene, arrays, (r1 - r0, cam.width), rays, records, mirror)
     frame.reference_ms = (time.perf_counter() - start) * 1e3
