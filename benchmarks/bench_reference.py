@@ -234,15 +234,17 @@ def embree_floor(soup, primary, shadow, repeats: int, pool=None, workers: int = 
     out = (np.empty(n, np.float32), np.empty(n, np.int32), np.empty(n, np.float32),
            np.empty(n, np.float32))
     blocked = [np.empty(len(o), bool) for o, _, _ in shadow]
+    def shares(count: int) -> list[slice]:
+        edges = np.linspace(0, count, workers + 1).round().astype(int)
+        return [slice(int(lo), int(hi)) for lo, hi in zip(edges[:-1], edges[1:]) if hi > lo]
+
     calls = []  # (function, arguments): one per share of each batch
-    for share in np.array_split(np.arange(n), workers):
-        span = slice(share[0], share[-1] + 1)
+    for span in shares(n):
         calls.append((embree4.intersect_rays, (
             address["rtcIntersect16"], scenes_[0].pointer, *(a[span] for a in primary),
             *(a[span] for a in out))))
     for (o, d, t), b in zip(shadow, blocked):
-        for share in np.array_split(np.arange(len(o)), workers):
-            span = slice(share[0], share[-1] + 1)
+        for span in shares(len(o)):
             calls.append((embree4.occluded_rays, (
                 address["rtcOccluded16"], scenes_[1].pointer, o[span], d[span], t[span],
                 b[span])))
@@ -263,17 +265,22 @@ def embree_floor(soup, primary, shadow, repeats: int, pool=None, workers: int = 
 
 def changed_answers(a: dict, b: dict) -> str:
     """How many primary hits (their triangle; their distance) and shadow answers differ
-    between two floor runs; of the changed triangles, those ``b`` found more than 1e-4
-    farther away than ``a`` (a ray that slipped through the crack between two triangles
-    and hit what lies behind them), and those neither run found at all."""
+    between two floor runs. Of the rays that hit another triangle: those at the same
+    distance to 1e-6 (a tie on a shared edge or vertex), those ``b`` found farther away
+    (through the crack between two triangles, to what lies behind them; how much farther
+    is printed), and those ``a`` hit and ``b`` missed."""
     (prim_a, dist_a, blocked_a), (prim_b, dist_b, blocked_b) = a["answers"], b["answers"]
     other = prim_a != prim_b
-    behind = other & (prim_a >= 0) & (prim_b >= 0) & (dist_b > dist_a * (1 + 1e-4))
+    both = other & (prim_a >= 0) & (prim_b >= 0)
+    tie = both & (np.abs(dist_b - dist_a) <= 1e-6 * dist_a)
+    behind = both & (dist_b > dist_a * (1 + 1e-6))
     lost = other & (prim_a >= 0) & (prim_b < 0)
+    farther = ", ".join(f"{x:.2g}" for x in np.sort(dist_b[behind] - dist_a[behind]))
     shadow = sum(int(np.count_nonzero(x != y)) for x, y in zip(blocked_a, blocked_b))
     return (f"{np.count_nonzero(other)} primary rays hit another triangle "
-            f"({np.count_nonzero(behind)} of them one behind a crack, "
-            f"{np.count_nonzero(lost)} nothing at all), "
+            f"({np.count_nonzero(tie)} at the same distance, {np.count_nonzero(behind)} "
+            f"through a crack to one behind it, farther by {farther or '-'}; "
+            f"{np.count_nonzero(lost)} hit nothing), "
             f"{np.count_nonzero(dist_a != dist_b)} another distance; "
             f"{shadow} shadow rays answered otherwise")
 
@@ -411,8 +418,9 @@ def main(argv=None) -> None:
     print(f"reference / Mitsuba 3 ray rate: {mitsuba['seconds'] / threaded['seconds']:.3f} "
           f"({workers} threads), {mitsuba['seconds'] / single['seconds']:.3f} (1 thread)")
     print(f"Embree packets alone ({workers} threads, robust, no build) / Mitsuba 3 ray rate: "
-          f"{mitsuba['seconds'] / floor_threads['seconds']:.3f}: the most any code around "
-          f"embreex's Embree could reach")
+          f"{mitsuba['seconds'] / floor_threads['seconds']:.3f} (Mitsuba's time includes its "
+          f"BVH build, the floor's does not): above what any code around embreex's Embree "
+          f"could reach")
     print(f"reference / Mitsuba 3 with robust intersections (Embree's robust mode, which the "
           f"reference uses): {mitsuba_robust['seconds'] / threaded['seconds']:.3f} "
           f"({workers} threads)")

@@ -37,6 +37,7 @@ except KeyboardInterrupt:
 #: command that never imported a module cannot raise its error, so :func:`main` looks them
 #: up among the loaded modules only, and the CLI imports neither GL nor Embree itself.
 ENVIRONMENT_ERRORS = (("shadowproof.raster.context", "GLUnavailableError"),
+                      ("shadowproof.raster.gpu_scene", "TimerQueryError"),
                       ("shadowproof.reference.embree", "EmbreeUnavailableError"),
                       ("shadowproof.harness.distributed", "SchedulerUnavailableError"))
 

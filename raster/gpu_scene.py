@@ -238,10 +238,16 @@ class TimerQueryError(RuntimeError):
     """The GL timer query keeps reporting more time than the wall clock around it."""
 
 
-def _plausible(gpu_ms: float, cpu_ms: float) -> bool:
+#: What llvmpipe's timer query reads for the first timed draw of a context, in ns.
+LLVMPIPE_FIRST_READING_NS = 2**32 - 1
+
+
+def _plausible(elapsed_ns: int, cpu_ms: float) -> bool:
     """Whether a timer query's reading fits inside the wall-clock interval that contains
-    it (the query begins after and ends before a ``finish``), with room for two clocks."""
-    return gpu_ms <= 1.1 * cpu_ms + 1.0
+    it (the query begins after and ends before a ``finish``), with 10 % and 1 ms of room
+    for two clocks, and is not llvmpipe's first reading (a pass of over 3.9 s would
+    otherwise let it through)."""
+    return elapsed_ns != LLVMPIPE_FIRST_READING_NS and elapsed_ns / 1e6 <= 1.1 * cpu_ms + 1.0
 
 
 def timed(ctx, draw, repetitions: int) -> dict:
@@ -249,8 +255,9 @@ def timed(ctx, draw, repetitions: int) -> dict:
 
     Returns medians and spreads in milliseconds. ``draw`` must not read anything back.
 
-    A repetition whose GPU reading is longer than its wall-clock time is run again (up to
-    :data:`TIMER_TRIES` times in all; then :class:`TimerQueryError`): llvmpipe reports
+    A repetition whose GPU reading cannot be right (longer than its wall-clock time, give
+    or take 10 % and 1 ms, or exactly llvmpipe's first reading) is run again, up to
+    :data:`TIMER_TRIES` times in all, then :class:`TimerQueryError`: llvmpipe reports
     2^32 - 1 ns for the first timed draw of a context, which would otherwise become a
     case's ``technique_gpu_ms_max``.
     """
@@ -264,8 +271,9 @@ def timed(ctx, draw, repetitions: int) -> dict:
                 draw()
                 ctx.finish()  # software GL renders lazily; make the work happen inside the query
             cpu_ms = (time.perf_counter() - start) * 1e3
-            gpu_ms = query.elapsed / 1e6
-            if _plausible(gpu_ms, cpu_ms):
+            elapsed_ns = query.elapsed
+            gpu_ms = elapsed_ns / 1e6
+            if _plausible(elapsed_ns, cpu_ms):
                 break
         else:
             raise TimerQueryError(

@@ -191,8 +191,9 @@ def time_passes(ctx, shadow_pass, camera_pass, repetitions: int) -> dict:
     before and after, and runs a pass again whose GPU reading cannot be right). A frame's
     GPU time is the sum of its two queries, its CPU time the sum of their wall clocks. The
     technique's timing is the median and spread of those frames; the passes' own GPU
-    medians are added as ``shadow_pass_gpu_ms`` and ``camera_pass_gpu_ms``. Every pass
-    that runs is timed: the passes are not run again on their own.
+    medians are added as ``shadow_pass_gpu_ms`` and ``camera_pass_gpu_ms``. The passes are
+    not run again on their own for the timing (a technique may run one more untimed pass
+    after it, to count fragments).
     """
     shadow_gpu, camera_gpu, frame_gpu, frame_cpu = [], [], [], []
     for _ in range(repetitions):

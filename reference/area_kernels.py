@@ -10,10 +10,10 @@ A block of 16 samples of one pixel (one jittered grid over the light: one origin
 directions) goes to Embree as one packet, ``rtcOccluded16`` of the ``libembree4`` that
 :mod:`reference.embree4` loads, with the lanes of zero weight masked off: 20 ns a ray
 against 35 ns for ``rtcOccluded1`` on ``soft_contact``'s rays. Its answers are the
-single-ray queries' (``RayCaster.occluded``) on every ray the tests and the built-in soft
-scenes trace (``tests/test_soft_kernels.py`` compares them ray by ray; the 35 M rays of
-``soft_contact`` at 640x480 give bit-identical sums): Embree runs the same ray-triangle
-test per lane. That is checked, not promised by Embree's documentation.
+single-ray queries' (embreex's own loop of ``rtcOccluded1``) on every ray the tests and
+the built-in soft scenes trace (``tests/test_soft_kernels.py`` compares them ray by ray;
+the 35 M rays of ``soft_contact`` at 640x480 give bit-identical sums): Embree runs the
+same ray-triangle test per lane. That is checked, not promised by Embree's documentation.
 
 Same numbers as the numpy functions of :mod:`reference.area`, bit for bit
 ------------------------------------------------------------------------------

@@ -172,7 +172,8 @@ def _fill_packet(f, u, valid, origins, directions, tfar, start):
 def intersect_rays(fn16, scene, origins, directions, tfar, distance, primitive, u_out, v_out):
     """Closest hits of rays (N, 3) of any float type, sixteen to a packet (``fn16`` is
     ``rtcIntersect16``), rounded to float32 as they are read; writes distance (``tfar``
-    where missed), primitive (-1 where missed), u and v."""
+    where missed) and primitive (-1 where missed) of every ray, u and v of the rays that
+    hit (a missed ray's are left as they were)."""
     f, u, packet, valid, valid_address = packet_buffer()
     for start in range(0, origins.shape[0], LANES):
         count = _fill_packet(f, u, valid, origins, directions, tfar, start)
@@ -180,8 +181,9 @@ def intersect_rays(fn16, scene, origins, directions, tfar, distance, primitive, 
         for k in range(count):
             primitive[start + k] = lane_primitive(u, k)
             distance[start + k] = f[RAY_TFAR * LANES + k]
-            u_out[start + k] = f[HIT_U * LANES + k]
-            v_out[start + k] = f[HIT_V * LANES + k]
+            if primitive[start + k] >= 0:
+                u_out[start + k] = f[HIT_U * LANES + k]
+                v_out[start + k] = f[HIT_V * LANES + k]
 
 
 @njit(nogil=True, cache=True)

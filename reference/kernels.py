@@ -161,7 +161,8 @@ def trace_band(intersect_fn, intersect16_fn, occluded16_fn, scene_all, scene_sha
     packet (camera rays side by side, then the receiving pixels' shadow rays), so that the
     arithmetic of many pixels overlaps instead of waiting on each query and Embree
     traverses its tree once for rays that run together. Packets give the same hits as
-    single rays, bit for bit.
+    single rays, bit for bit (``tests/test_reference_kernels.py`` checks them against
+    embreex's single-ray loop on every built-in scene).
     """
     f, fu, address = ray_buffer()
     pf, pu, packet, valid, valid_address = packet_buffer()

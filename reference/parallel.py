@@ -26,7 +26,7 @@ from .rays import triangle_table
 #: Bands per worker: several, so a band of cheap sky rows does not idle a core.
 BANDS_PER_WORKER = 8
 #: Below this many pixels a frame is traced whole in the calling thread: the bands'
-#: per-band work (a triangle table each) would cost more than the overlap gains.
+#: per-band work (their row buffers, a task each) would cost more than the overlap gains.
 PARALLEL_MIN_PIXELS = 1 << 14
 
 

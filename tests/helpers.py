@@ -24,6 +24,34 @@ def builtin(name, width=None, height=None):
     return with_resolution(scene, width, height) if width else scene
 
 
+class EmbreexCaster:
+    """embreex's own loop over the same triangles: one ``rtcIntersect1`` or
+    ``rtcOccluded1`` per ray (its only queries), the single-ray oracle of the reference's
+    16-ray packets (:class:`shadowproof.reference.embree.RayCaster`)."""
+
+    def __init__(self, triangles):
+        from embreex import rtcore_scene
+        from embreex.mesh_construction import TriangleMesh
+
+        self.scene = rtcore_scene.EmbreeScene()
+        TriangleMesh(self.scene, np.ascontiguousarray(triangles, np.float32))
+
+    @staticmethod
+    def _rays(origins, directions, tfar):
+        return (np.ascontiguousarray(origins, np.float32),
+                np.ascontiguousarray(directions, np.float32),
+                np.ascontiguousarray(np.broadcast_to(tfar, (len(origins),)), np.float32))
+
+    def intersect(self, origins, directions, tfar) -> dict:
+        """``primID`` (-1: missed), ``tfar``, ``u``, ``v`` per ray."""
+        o, d, t = self._rays(origins, directions, tfar)
+        return self.scene.run(o, d, dists=t, output=1)
+
+    def occluded(self, origins, directions, tfar) -> np.ndarray:
+        o, d, t = self._rays(origins, directions, tfar)
+        return self.scene.run(o, d, dists=t, query="OCCLUDED") >= 0
+
+
 def reference_frame(scene):
     """The reference frame traced in this process, no cache."""
     return Reference(cache=None, pool=None).frame(scene)

@@ -140,6 +140,27 @@ def test_no_gl_context_exits_3_with_what_to_install(capsys, tmp_path, scene_file
     assert code == 3 and "install" in err
 
 
+def test_a_gl_timer_that_never_reads_right_exits_3_naming_the_renderer(capsys, tmp_path,
+                                                                         scene_file,
+                                                                         monkeypatch):
+    from shadowproof.raster import gpu_scene
+
+    class Broken:
+        elapsed = gpu_scene.LLVMPIPE_FIRST_READING_NS
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exc):
+            pass
+
+    monkeypatch.setattr(gpu_scene, "_timer_query", lambda ctx: Broken())
+    code, _, err = _run(capsys, "run", scene_file, "-o", tmp_path / "o")
+    assert code == 3 and "Traceback" not in err
+    errors = [line for line in err.splitlines() if line.startswith("shadowproof: error:")]
+    assert len(errors) == 1 and "the GL timer query (" in errors[0], err
+
+
 def test_scenes_and_techniques_list_what_exists(capsys):
     code, out, _ = _run(capsys, "scenes")
     assert code == 0 and "contact_box" in out and "suites: animated, default" in out

@@ -97,3 +97,9 @@ def test_a_timer_that_never_reads_right_is_an_error_naming_the_renderer(monkeypa
     monkeypatch.setattr(gpu_scene, "_timer_query", lambda ctx: query)
     with pytest.raises(gpu_scene.TimerQueryError, match=r"fake.*4294\.967 ms"):
         gpu_scene.timed(_Context(), lambda: None, 1)
+
+
+def test_llvmpipe_first_reading_is_refused_even_under_a_long_wall_clock():
+    assert not gpu_scene._plausible(gpu_scene.LLVMPIPE_FIRST_READING_NS, 5000.0)
+    assert gpu_scene._plausible(4_000_000_000, 5000.0)
+    assert not gpu_scene._plausible(4_000_000, 1.0)  # 4 ms inside 1 ms of wall clock

@@ -16,12 +16,14 @@ import pytest
 
 from shadowproof import scenes
 from shadowproof.reference import Reference, make_pool
-from shadowproof.reference.embree import RayCaster
 from shadowproof.reference.frame import hard_lights, trace_frame
 from shadowproof.reference.hard import trace_hard_light
 from shadowproof.reference.parallel import casters_for
-from shadowproof.reference.rays import primary_rays, surface_points, triangle_table
+from shadowproof.reference.rays import (hard_shadow_rays, primary_rays, surface_points,
+                                         triangle_table)
 from shadowproof.scenes import parse_scene
+
+from helpers import EmbreexCaster
 
 
 def array_frame(scene):
@@ -123,28 +125,47 @@ def test_threaded_bands_equal_the_whole_frame_traced_in_one_call():
                                       getattr(whole.lights[0], f.name))
 
 
-def test_embree_c_api_hits_equal_embreex_hits():
-    """RayCaster (reference.embree4) against embreex's own loop, on one built-in scene."""
-    from embreex import rtcore_scene
-    from embreex.mesh_construction import TriangleMesh
+def assert_hits_equal(hits, expected):
+    hit = expected["primID"] >= 0
+    np.testing.assert_array_equal(hits.primitive, expected["primID"])
+    np.testing.assert_array_equal(hits.distance, expected["tfar"])
+    np.testing.assert_array_equal(hits.u[hit], expected["u"][hit])
+    np.testing.assert_array_equal(hits.v[hit], expected["v"][hit])
+    np.testing.assert_array_equal(hits.u[~hit], 0.0)  # nothing left over from a packet
+    np.testing.assert_array_equal(hits.v[~hit], 0.0)
 
-    scene = scenes.load_builtin("mesh_on_plane")
-    soup = scene.camera_relative_soup()
-    origins, dirs, tfar = primary_rays(scene.camera)
-    hits = RayCaster(soup.triangles).intersect(origins, dirs, tfar)
-    ex = rtcore_scene.EmbreeScene()
-    TriangleMesh(ex, soup.triangles)
-    o32, d32 = origins.astype(np.float32), dirs.astype(np.float32)
-    out = ex.run(o32, d32, dists=tfar.astype(np.float32), output=1)
-    hit = out["primID"] >= 0
-    assert 0.2 < hit.mean() < 1.0
-    np.testing.assert_array_equal(hits.primitive, out["primID"])
-    np.testing.assert_array_equal(hits.distance, out["tfar"])
-    np.testing.assert_array_equal(hits.u[hit], out["u"][hit])
-    np.testing.assert_array_equal(hits.v[hit], out["v"][hit])
-    occluded = ex.run(o32, d32, dists=tfar.astype(np.float32), query="OCCLUDED") >= 0
-    np.testing.assert_array_equal(RayCaster(soup.triangles).occluded(origins, dirs, tfar),
-                                  occluded)
+
+@pytest.mark.parametrize("name", scenes.builtin_scene_names())
+def test_packet_queries_answer_as_embreex_single_ray_loop(name):
+    """RayCaster casts 16-ray packets (reference.embree4); embreex casts one ray at a time
+    (rtcIntersect1, rtcOccluded1). Same closest hits (triangle, distance, barycentrics)
+    and any-hit answers, bit for bit, for every built-in scene's camera rays and every
+    hard light's shadow rays, the last packet of each batch part full (N % 16 != 0)."""
+    scene = scenes.load_builtin(name)
+    soup, everything, shadow = casters_for(scene)
+    origins, dirs, tfar = (a[:-7] for a in primary_rays(scene.camera))
+    assert len(origins) % 16 != 0
+    single_all = EmbreexCaster(soup.triangles)
+    hits = everything.intersect(origins, dirs, tfar)
+    assert_hits_equal(hits, single_all.intersect(origins, dirs, tfar))
+    np.testing.assert_array_equal(everything.occluded(origins, dirs, tfar),
+                                  single_all.occluded(origins, dirs, tfar))
+    hit = hits.hit
+    assert 0.05 < hit.mean() <= 1.0
+    seen = surface_points(triangle_table(soup), hits, hit, dirs[hit])
+    if not len(shadow.triangles):
+        return
+    single_shadow = EmbreexCaster(shadow.triangles)
+    for k in hard_lights(scene):
+        _, o, d, t = hard_shadow_rays(scene.lights[k], seen.points, seen.normals,
+                                      seen.magnitude, soup.origin)
+        blocked = shadow.occluded(o, d, t)
+        np.testing.assert_array_equal(blocked, single_shadow.occluded(o, d, t))
+        found = shadow.intersect(o, d, t)
+        expected = single_shadow.intersect(o, d, t)
+        expected["primID"] = np.where(expected["primID"] >= 0,
+                                      shadow.soup_primitive(expected["primID"]), -1)
+        assert_hits_equal(found, expected)
 
 
 def test_a_scene_where_nothing_casts_shadows_is_lit_wherever_it_faces_the_light():

@@ -25,7 +25,7 @@ from shadowproof.reference.rays import (offset_origins, primary_rays, surface_po
                                         triangle_table)
 from shadowproof.scenes import parse_scene
 from shadowproof.scenes.transform import transformed
-from helpers import builtin
+from helpers import EmbreexCaster, builtin
 
 SIZE = (64, 48)
 SOFT_SCENES = ("soft_contact", "soft_sphere_light", "soft_wide_penumbra")
@@ -273,10 +273,10 @@ def test_uniform_error_curve_from_the_kernels_is_the_oracles(name, monkeypatch):
 def test_every_samples_packet_query_answers_as_single_ray_queries(name):
     """The kernels trace a block's 16 shadow rays as one Embree packet (rtcOccluded16);
     per sample, weight and visibility equal the numpy functions' with one any-hit query
-    per ray (``RayCaster.occluded``, rtcOccluded1), 128 samples at every receiving
-    pixel."""
+    per ray (embreex's own loop, rtcOccluded1), 128 samples at every receiving pixel."""
     scene = SCENES[name]
     soup, shadow, hit, seen = _surface(scene)
+    single_ray = EmbreexCaster(shadow.triangles)
     checked = 0
     for k, light in enumerate(scene.lights):
         receives = area.receives_area_light(light, seen.points, seen.normals, soup.origin)
@@ -291,8 +291,8 @@ def test_every_samples_packet_query_answers_as_single_ray_queries(name):
                                                 u1, u2)
         live = weight > 0.0
         visible = np.zeros(len(pixel), bool)
-        visible[live] = ~shadow.occluded(o[pixel][live], d[live],
-                                         distance[live] * (1.0 - area.LIGHT_END_SHARE))
+        visible[live] = ~single_ray.occluded(o[pixel][live], d[live],
+                                             distance[live] * (1.0 - area.LIGHT_END_SHARE))
         kernel_weight, kernel_visible = np.empty(m * n), np.empty(m * n, bool)
         area._draw_round(area._kernel_light(light, shadow, soup.origin), area._Sums(m),
                          np.arange(m), np.full(m, n), o, normals, keys, kernel_weight,
