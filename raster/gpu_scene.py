@@ -264,7 +264,7 @@ def timed(ctx, draw, repetitions: int) -> dict:
     gpu, cpu = [], []
     query = _timer_query(ctx)
     for _ in range(repetitions):
-        for attempt in range(TIMER_TRIES):
+        for _ in range(TIMER_TRIES):
             ctx.finish()
             start = time.perf_counter()
             with query:

@@ -7,20 +7,8 @@ from __future__ import annotations
 
 import pytest
 
-#: The example of scene-format.md, copied verbatim.
-SPEC_EXAMPLE = """\
-name = "contact_box"
-description = "A unit cube resting on the ground; its shadow must touch its base."
-tags = ["contact", "peter-panning"]
-effects = ["hard_shadows"]
-
-[camera]
-position = [4.0, -5.0, 3.0]
-target = [0.0, 0.0, 0.4]
-up = [0.0, 0.0, 1.0]
-fov_y = 40
-resolution = [640, 480]
-
+#: The light and objects of scene-format.md's example (its contact box).
+CONTACT_BOX_LIGHT_AND_OBJECTS = """
 [[lights]]
 type = "directional"
 direction = [-0.4, 0.6, -1.0]
@@ -35,6 +23,21 @@ name = "cube"
 mesh = { primitive = "box" }
 transform = { translate = [0.0, 0.0, 0.5] }
 """
+
+#: The example of scene-format.md, copied verbatim.
+SPEC_EXAMPLE = """\
+name = "contact_box"
+description = "A unit cube resting on the ground; its shadow must touch its base."
+tags = ["contact", "peter-panning"]
+effects = ["hard_shadows"]
+
+[camera]
+position = [4.0, -5.0, 3.0]
+target = [0.0, 0.0, 0.4]
+up = [0.0, 0.0, 1.0]
+fov_y = 40
+resolution = [640, 480]
+""" + CONTACT_BOX_LIGHT_AND_OBJECTS
 
 CAMERA = """
 [camera]

@@ -12,8 +12,9 @@ from shadowproof.harness import cli
 from shadowproof.harness.results import read_results
 from shadowproof.scenes import load_builtin
 
-from scene_texts import write
+from scene_texts import CONTACT_BOX_LIGHT_AND_OBJECTS, write
 
+#: scene-format.md's contact box, small, animated over three frames.
 SCENE = """\
 name = "tiny_anim"
 [camera]
@@ -23,21 +24,7 @@ up = [0.0, 0.0, 1.0]
 resolution = [48, 36]
 near = 0.5
 far = 100.0
-
-[[lights]]
-type = "directional"
-direction = [-0.4, 0.6, -1.0]
-
-[[objects]]
-name = "ground"
-mesh = { primitive = "box", extents = [20.0, 20.0, 0.2] }
-transform = { translate = [0.0, 0.0, -0.1] }
-
-[[objects]]
-name = "cube"
-mesh = { primitive = "box" }
-transform = { translate = [0.0, 0.0, 0.5] }
-
+""" + CONTACT_BOX_LIGHT_AND_OBJECTS + """
 [animation]
 frames = 3
 """
