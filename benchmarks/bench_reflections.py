@@ -36,8 +36,9 @@ from pathlib import Path
 
 import numpy as np
 
-from shadowproof.harness import images, runner
-from shadowproof.harness.suite import make_plan
+from shadowproof.harness.records import images
+from shadowproof.harness.run import runner
+from shadowproof.harness.run.suite import make_plan
 
 ROOT = Path(__file__).resolve().parent.parent
 SUITE = ROOT / "scenes" / "suites" / "reflections.toml"

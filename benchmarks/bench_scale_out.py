@@ -44,7 +44,7 @@ def _soft_reference(scheduler: str | None, width: int, height: int) -> float:
         start = time.perf_counter()
         Reference(cache=None).frame(scene)
         return time.perf_counter() - start
-    from shadowproof.harness import distributed
+    from shadowproof.harness.run import distributed
 
     client, cluster = distributed.connect(scheduler)
     try:

@@ -44,7 +44,7 @@ import numpy as np
 
 from mitsuba_meshes import soup_mesh
 from shadowproof import scenes
-from shadowproof.harness import soft
+from shadowproof.harness.scoring import soft
 from shadowproof.raster import registry
 from shadowproof.raster.context import describe, get_context
 from shadowproof.raster.gpu_scene import GPUScene

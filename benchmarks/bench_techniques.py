@@ -9,7 +9,7 @@ map) and ``point_room`` (point light: a six-face cube-map atlas) scenes, each at
 camera resolution.
 
 Each case goes through the harness exactly as ``shadowproof run`` runs it
-(``harness.runner.run_case``): the technique renders ``--repetitions`` times and reports
+(``harness.run.runner.run_case``): the technique renders ``--repetitions`` times and reports
 the median GPU time (GL timer query) and median CPU wall time of one shadow pass plus one
 camera pass, excluding read-back and scoring; then the harness scores the read-back
 against the Embree reference. ``agree`` is the metrics' ``agreement``: the share of
@@ -37,8 +37,8 @@ from __future__ import annotations
 import argparse
 import tempfile
 
-from shadowproof.harness import runner
-from shadowproof.harness.suite import TechniqueConfig, expand_sweep
+from shadowproof.harness.run import runner
+from shadowproof.harness.run.suite import TechniqueConfig, expand_sweep
 from shadowproof.raster.context import describe, get_context
 from shadowproof.raster.technique import TechniqueError
 from shadowproof.reference import ReferenceCache

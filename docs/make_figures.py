@@ -1,7 +1,7 @@
 """Regenerate the pictures of ``docs/metrics.md``: one shadowproof case per error class.
 
-Each figure is a real case run through the library (``harness.suite.make_plan`` and
-``harness.runner.run``, exactly what ``shadowproof run SCENE -t SPEC`` does); its
+Each figure is a real case run through the library (``harness.run.suite.make_plan`` and
+``harness.run.runner.run``, exactly what ``shadowproof run SCENE -t SPEC`` does); its
 ``error_classes.png`` is copied, cropped where the class covers a small area, into
 ``docs/images/``. One case also gets its reference and technique visibility EXRs turned
 into greyscale PNGs. The measured rates of every case are printed, for the doc to quote.
@@ -25,8 +25,9 @@ from pathlib import Path
 
 import numpy as np
 
-from shadowproof.harness import images, runner
-from shadowproof.harness.suite import make_plan
+from shadowproof.harness.records import images
+from shadowproof.harness.run import runner
+from shadowproof.harness.run.suite import make_plan
 
 IMAGES_DIR = Path(__file__).resolve().parent / "images"
 

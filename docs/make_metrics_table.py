@@ -1,4 +1,4 @@
-"""Rewrite the generated metrics table of docs/metrics.md from harness/catalogue.py.
+"""Rewrite the generated metrics table of docs/metrics.md from harness/scoring/catalogue.py.
 
     python docs/make_metrics_table.py          # rewrites docs/metrics.md in place
 
@@ -7,7 +7,7 @@
 
 from pathlib import Path
 
-from shadowproof.harness.catalogue import docs_with_table
+from shadowproof.harness.scoring.catalogue import docs_with_table
 
 DOC = Path(__file__).with_name("metrics.md")
 

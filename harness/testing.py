@@ -13,7 +13,7 @@ With pytest, the ``shadowproof_shadows`` fixture (this module is a pytest plugin
 ``pytest11`` entry point) is :func:`assert_shadows` writing into the test's ``tmp_path``.
 
 The images are read and scored exactly as ``shadowproof score`` reads and scores them
-(:mod:`harness.external`). On failure the reference's visibility, the renderer's visibility
+(:mod:`harness.interop.external`). On failure the reference's visibility, the renderer's visibility
 and the error-class picture are written to ``out_dir`` and the AssertionError names every
 bound that broke, the image paths and the diagnostics (flipped image, shaded colour, ...).
 """
@@ -118,7 +118,9 @@ def assert_shadows(scene, *, visibility=None, shadowed=None, unshadowed=None, li
     from shadowproof import scenes
     from shadowproof.reference import Reference, ReferenceCache
 
-    from . import external, images, metrics
+    from shadowproof.harness.interop import external
+    from shadowproof.harness.records import images
+    from shadowproof.harness.scoring import metrics
 
     if not hasattr(scene, "lights"):
         scene = scenes.resolve_scene(str(scene))

@@ -376,7 +376,7 @@ class Lightmap(Technique):
         if params["bake"] == "raytrace" and gpu_scene.oracle is None:
             raise TechniqueError("technique lightmap: parameter bake: raytrace needs a "
                                  "visibility oracle; make the scene with GPUScene(ctx, scene, "
-                                 "oracle=ReferenceOracle(scene)) (shadowproof.harness.oracle), "
+                                 "oracle=ReferenceOracle(scene)) (shadowproof.harness.run.oracle), "
                                  "or use bake=shadow_map")
         atlas = self._atlas(gpu_scene, params)
         w, h = atlas.size

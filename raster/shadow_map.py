@@ -113,7 +113,7 @@ class ShadowMap(Technique):
         primitive, visibility, footprint = target.read()
         proj = depth_map.projection
         # The map's projection, for scoring its shadow's misregistration in texels
-        # (shadowproof.harness.light_texels reads this record).
+        # (shadowproof.harness.scoring.light_texels reads this record).
         light_projection = {"views": proj.views.tolist(), "projection": proj.projection.tolist(),
                             "tiles": [list(t) for t in proj.tiles],
                             "resolution": depth_map.resolution}

@@ -96,7 +96,10 @@ class TechniqueResult:
     texel_footprint_px : (H, W) float32 or None
         Projected size, in pixels, of the technique's texel at each pixel.
     timing : dict
-        ``technique_gpu_ms``, ``technique_cpu_ms`` (medians), their spreads, repetitions.
+        ``technique_gpu_ms``, ``technique_cpu_ms`` (medians), their spreads, repetitions,
+        ``gpu_timing_reliable`` (and ``gpu_timing_note`` when False): see
+        :func:`raster.gpu_scene.timed`. GPU figures are None where no repetition's timer
+        read plausibly, every figure None for an untimed render (``repetitions`` 0).
     diagnostics : dict
         Technique-specific facts worth recording per case.
     reflected_primitive_id, reflected_visibility, reflected_texel_footprint_px : (H, W) or None
@@ -125,7 +128,7 @@ class VisibilityOracle(Protocol):
 
     Raster techniques that precompute visibility (``lightmap``'s ``bake=raytrace``) ask
     one; ``raster`` never imports ``reference``, so the harness hands it in as
-    ``GPUScene(..., oracle=...)`` (:class:`shadowproof.harness.oracle.ReferenceOracle`).
+    ``GPUScene(..., oracle=...)`` (:class:`shadowproof.harness.run.oracle.ReferenceOracle`).
 
     Parameters of both methods
     --------------------------
@@ -177,4 +180,13 @@ class Technique:
 
     def render(self, ctx, gpu_scene, light_index: int, params: dict,
                repetitions: int) -> TechniqueResult:
+        """Render the light's visibility and time the technique's frame.
+
+        ``repetitions`` is how many times the timed passes run, each inside a GL timer
+        query (:func:`raster.gpu_scene.timed`, :func:`raster.light_depth.time_passes`);
+        ``0`` renders untimed: every pass runs once, with no query, and the timing's figures
+        are None. The images do not depend on it (the last frame drawn is read back), so a
+        test that checks only what is rendered passes 0. A timer that reads implausibly
+        never fails a render: the timing records it (``gpu_timing_reliable``).
+        """
         raise NotImplementedError

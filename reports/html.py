@@ -26,12 +26,13 @@ from pathlib import Path
 
 import numpy as np
 
-from shadowproof.harness import catalogue, pareto
-from shadowproof.harness.images import read_image, write_png
-from shadowproof.harness.metrics import ERROR_CLASS_COLOURS
-from shadowproof.harness.reflection import REFLECTED_GEOMETRY_MISMATCH_COLOUR
-from shadowproof.harness.soft import ERROR_IMAGE_FULL_SCALE
-from shadowproof.harness.results import (artifact_path, load_run_or_baseline, output_path,
+from shadowproof.harness.scoring import catalogue
+from shadowproof.harness.compare import pareto
+from shadowproof.harness.records.images import read_image, write_png
+from shadowproof.harness.scoring.metrics import ERROR_CLASS_COLOURS
+from shadowproof.harness.scoring.reflection import REFLECTED_GEOMETRY_MISMATCH_COLOUR
+from shadowproof.harness.scoring.soft import ERROR_IMAGE_FULL_SCALE
+from shadowproof.harness.records.results import (artifact_path, load_run_or_baseline, output_path,
                                         read_results)
 from shadowproof.scenes.errors import UserError
 
@@ -53,7 +54,7 @@ MISSED_GREY = 0
 #: effect the catalogue does not know is coloured like hard shadows.
 FALLBACK_EFFECT = catalogue.HARD
 
-#: The soft-shadow error image (``harness.soft.signed_difference_image``) draws every scored
+#: The soft-shadow error image (``harness.scoring.soft.signed_difference_image``) draws every scored
 #: pixel with one channel at full intensity (white, or red or blue towards a saturated
 #: end); unscored surfaces are mid grey and missed pixels black. The report finds the scored
 #: pixels of a run's error image by this channel.
@@ -125,7 +126,7 @@ def format_delta(name: str, delta) -> str:
 
 
 def effect_of(name: str | None) -> catalogue.Effect:
-    """The catalogue's :class:`~harness.catalogue.Effect` of a case's ``effect``."""
+    """The catalogue's :class:`~harness.scoring.catalogue.Effect` of a case's ``effect``."""
     return catalogue.EFFECTS.get(name or FALLBACK_EFFECT, catalogue.EFFECTS[FALLBACK_EFFECT])
 
 

@@ -7,7 +7,7 @@ import dataclasses
 import numpy as np
 
 from shadowproof import scenes
-from shadowproof.harness.oracle import ReferenceOracle
+from shadowproof.harness.run.oracle import ReferenceOracle
 from shadowproof.raster import registry
 from shadowproof.raster.gpu_scene import GPUScene
 from shadowproof.reference import Reference

@@ -25,9 +25,9 @@ from make_bad_inputs import generator_main
 FOLDER = Path(__file__).resolve().parent / "data" / "bad_results"
 #: The readers of a run folder, as tests/test_run_folders.py calls them. ``score`` reads
 #: no run folder yet (it writes a fresh one); when it does, it goes through the same
-#: ``harness.results.read_run_folder``.
+#: ``harness.records.results.read_run_folder``.
 READERS = ("report", "gate_run", "gate_baseline", "pareto")
-#: Larger than ``harness.results.MAX_ARTIFACT_BYTES`` and ``MAX_RESULTS_BYTES``: a sparse
+#: Larger than ``harness.records.results.MAX_ARTIFACT_BYTES`` and ``MAX_RESULTS_BYTES``: a sparse
 #: file that is never read.
 HUGE_BYTES = 3 * 2 ** 30
 

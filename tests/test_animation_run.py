@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from shadowproof.harness import cli
-from shadowproof.harness.results import read_results
+from shadowproof.harness.records.results import read_results
 from shadowproof.scenes import load_builtin
 
 from scene_texts import CONTACT_BOX_LIGHT_AND_OBJECTS, write

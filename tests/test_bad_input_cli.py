@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from shadowproof.harness import cli
-from shadowproof.harness.images import write_exr
+from shadowproof.harness.records.images import write_exr
 from helpers import SMALL_SCENE
 from scene_texts import MALFORMED, MESH_FILES, TRIANGLE_OBJ, write
 

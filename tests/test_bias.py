@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 
 from helpers import builtin, reference_frame
-from shadowproof.harness import bias, cli
-from shadowproof.harness.scoring import score_hard as score
+from shadowproof.harness.analysis import bias
+from shadowproof.harness import cli
+from shadowproof.harness.scoring.scorers import score_hard as score
 from shadowproof.raster import light_space
 from shadowproof.raster.gpu_scene import GPUScene
 from shadowproof.raster.shadow_map import ShadowMap

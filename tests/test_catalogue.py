@@ -9,7 +9,10 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from shadowproof.harness import animation, catalogue, gate, pareto, progress, scoring, temporal
+from shadowproof.harness.run import animation
+from shadowproof.harness.scoring import catalogue, scorers, temporal
+from shadowproof.harness.compare import gate, pareto
+from shadowproof.harness.cli import progress
 from shadowproof.reports import html
 
 DOCS_METRICS = Path(__file__).resolve().parents[1] / "docs" / "metrics.md"
@@ -50,12 +53,12 @@ def _case(effect):
     return scene, frame, 0, result
 
 
-@pytest.mark.parametrize("effect", sorted(scoring.SCORERS))
+@pytest.mark.parametrize("effect", sorted(scorers.SCORERS))
 def test_every_key_a_scorer_returns_has_an_entry(effect):
-    values, image = scoring.SCORERS[effect](*_case(effect))
+    values, image = scorers.SCORERS[effect](*_case(effect))
     assert image.shape == (H, W, 3) and image.dtype == np.uint8
     missing = sorted(set(values) - set(catalogue.METRICS))
-    assert missing == [], f"add these {effect} metrics to harness/catalogue.py: {missing}"
+    assert missing == [], f"add these {effect} metrics to harness/scoring/catalogue.py: {missing}"
     assert all(effect in catalogue.METRICS[name].effects for name in values)
     # The scorers do compute on the synthetic frame: one column of 6 is false light.
     primary = catalogue.EFFECTS[effect].primary_metric
@@ -68,12 +71,12 @@ def test_every_key_a_scorer_returns_has_an_entry(effect):
 
 def test_every_entry_is_returned_by_a_scorer():
     returned = set()
-    for effect, scorer in scoring.SCORERS.items():
+    for effect, scorer in scorers.SCORERS.items():
         returned |= set(scorer(*_case(effect))[0])
     # A technique with cascades adds the cascade metrics; an animated case the temporal ones.
     scene, frame, light, result = _case("hard_shadows")
     result.cascade_index, result.diagnostics = np.zeros((H, W), np.int8), {"cascades": 1}
-    returned |= set(scoring.SCORERS["hard_shadows"](scene, frame, light, result)[0])
+    returned |= set(scorers.SCORERS["hard_shadows"](scene, frame, light, result)[0])
     returned |= set(temporal.TEMPORAL_METRIC_NAMES) | set(animation.NEAR_METRIC_NAMES)
     assert sorted(set(catalogue.METRICS) - returned) == []
 

@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 from shadowproof.harness import cli
-from shadowproof.harness.images import read_image
-from shadowproof.harness.metrics import ERROR_CLASS_COLOURS, HARD_SHADOW_METRIC_NAMES
+from shadowproof.harness.records.images import read_image
+from shadowproof.harness.scoring.metrics import ERROR_CLASS_COLOURS, HARD_SHADOW_METRIC_NAMES
 from helpers import SMALL_SCENE
 
 
@@ -135,7 +135,7 @@ def test_no_gl_context_exits_3_with_what_to_install(capsys, tmp_path, scene_file
         raise GLUnavailableError("cannot create a headless OpenGL 3.3 context through EGL; "
                                  "install an EGL driver")
 
-    monkeypatch.setattr("shadowproof.harness.runner.get_context", no_gl)
+    monkeypatch.setattr("shadowproof.harness.run.runner.get_context", no_gl)
     code, _, err = _run(capsys, "run", scene_file, "-o", tmp_path / "o")
     assert code == 3 and "install" in err
 
@@ -202,8 +202,8 @@ def test_missing_embree_exits_3_with_what_to_install(capsys, tmp_path, scene_fil
 
 def test_each_case_reports_as_it_finishes(tmp_path, scene_file, monkeypatch):
     """--jobs 1 runs one case at a time: each progress line comes before the next case."""
-    from shadowproof.harness import runner
-    from shadowproof.harness.suite import make_plan
+    from shadowproof.harness.run import runner
+    from shadowproof.harness.run.suite import make_plan
 
     events, real = [], runner.run_case
 

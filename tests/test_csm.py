@@ -7,8 +7,8 @@ import dataclasses
 import numpy as np
 import pytest
 
-from shadowproof.harness.cascades import cascade_metrics, cascade_seams
-from shadowproof.harness.metrics import ErrorClass
+from shadowproof.harness.scoring.cascades import cascade_metrics, cascade_seams
+from shadowproof.harness.scoring.metrics import ErrorClass
 from shadowproof.raster import light_space
 from shadowproof.raster.csm import CascadedShadowMap, fit_cascades
 from shadowproof.raster.technique import TechniqueError
@@ -152,7 +152,7 @@ def test_view_fit_refuses_a_spot_light(ctx):
 
 
 def test_csm_is_not_in_the_default_technique_set():
-    from shadowproof.harness.suite import default_techniques
+    from shadowproof.harness.run.suite import default_techniques
 
     names = {c.name for c in default_techniques(builtin("contact_box"))}
     assert "shadow_map" in names and "csm" not in names

@@ -14,7 +14,8 @@ import time
 import pytest
 
 from helpers import LIGHT_DIRECTIONAL, LIGHT_POINT, cube_scene_toml
-from shadowproof.harness import cli, distributed
+from shadowproof.harness import cli
+from shadowproof.harness.run import distributed
 
 distributed_pkg = pytest.importorskip("distributed") if os.environ.get("CI") != "true" \
     else __import__("distributed")

@@ -16,7 +16,7 @@ import trimesh
 
 from shadowproof import scenes
 from shadowproof.harness import cli
-from shadowproof.harness.export import SPOT_HARD_EDGE_RAD, export_scene, world_view_matrix
+from shadowproof.harness.interop.export import SPOT_HARD_EDGE_RAD, export_scene, world_view_matrix
 from shadowproof.raster import registry
 from helpers import OUTSIDE_SCENE
 

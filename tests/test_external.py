@@ -9,10 +9,11 @@ import pytest
 from scipy import ndimage
 
 from shadowproof import scenes
-from shadowproof.harness import cli, external
-from shadowproof.harness.images import write_exr, write_png
-from shadowproof.harness.metrics import ErrorClass
-from shadowproof.harness.results import read_results
+from shadowproof.harness import cli
+from shadowproof.harness.interop import external
+from shadowproof.harness.records.images import write_exr, write_png
+from shadowproof.harness.scoring.metrics import ErrorClass
+from shadowproof.harness.records.results import read_results
 from shadowproof.reference import Reference
 from helpers import OUTSIDE_SCENE as SCENE
 

@@ -19,7 +19,9 @@ from pathlib import Path
 
 import pytest
 
-from shadowproof.harness import cli, images, runner
+from shadowproof.harness import cli
+from shadowproof.harness.records import images
+from shadowproof.harness.run import runner
 from helpers import SMALL_SCENE, cube_scene_toml
 
 SCRIPT = Path(sys.executable).parent / "shadowproof"

@@ -7,7 +7,9 @@ import xml.etree.ElementTree as ET
 
 import pytest
 
-from shadowproof.harness import cli, gate, results
+from shadowproof.harness import cli
+from shadowproof.harness.compare import gate
+from shadowproof.harness.records import results
 from helpers import cube_scene_toml
 
 SMALL_SCENE = cube_scene_toml("gate_box", resolution=(128, 96))

@@ -13,7 +13,7 @@ import pytest
 
 from shadowproof import scenes
 from shadowproof.harness import cli
-from shadowproof.harness.export import export_scene
+from shadowproof.harness.interop.export import export_scene
 
 #: Blender's glTF importer: glTF (x, y, z) -> Blender (x, -z, y) (io_scene_gltf2's
 #: ``convert_swizzle_location``), written here independently of the exporter's matrices.

@@ -19,7 +19,7 @@ from pathlib import Path
 import pytest
 
 from shadowproof.harness import cli
-from shadowproof.harness.results import read_results
+from shadowproof.harness.records.results import read_results
 from shadowproof.harness.testing import ShadowAssertionError, ShadowTolerances, assert_shadows
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "pyrender_score.py"
@@ -87,7 +87,7 @@ def test_the_fixture_writes_into_tmp_path(shadowproof_shadows, tmp_path):
     """The pytest11 plugin's fixture, on an image that must fail: a blank (all lit) one."""
     import numpy as np
 
-    from shadowproof.harness.images import write_exr
+    from shadowproof.harness.records.images import write_exr
     from helpers import OUTSIDE_SCENE
 
     scene = tmp_path / "outside_box.toml"

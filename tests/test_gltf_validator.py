@@ -19,7 +19,7 @@ from pathlib import Path
 import pytest
 
 from shadowproof import scenes
-from shadowproof.harness.export import export_scene
+from shadowproof.harness.interop.export import export_scene
 
 REPO = Path(__file__).resolve().parents[1]
 SCRIPT = Path(__file__).with_name("gltf_validate.js")

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
-from shadowproof.harness.runner import score
-from shadowproof.harness.suite import load_suite, SUITE_DIR
+from shadowproof.harness.run.runner import score
+from shadowproof.harness.run.suite import load_suite, SUITE_DIR
 from shadowproof.reference import Reference, make_pool
 from shadowproof.scenes.transform import transformed
 from helpers import builtin, reference_frame, render

@@ -13,14 +13,14 @@ import sys
 import numpy as np
 import pytest
 
-from shadowproof.harness.images import write_exr
+from shadowproof.harness.records.images import write_exr
 from helpers import SMALL_SCENE
 
 #: Modules a CPU-only command must not import.
 GL_MODULES = ("OpenGL", "moderngl")
 #: The project's layers below the harness, and the runner: imported by a command only when
 #: it needs them (``score`` needs the reference, nothing else here needs any).
-LAYERS = ("shadowproof.raster", "shadowproof.reference", "shadowproof.harness.runner")
+LAYERS = ("shadowproof.raster", "shadowproof.reference", "shadowproof.harness.run.runner")
 
 PROBE = """
 import json, sys

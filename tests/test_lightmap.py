@@ -8,11 +8,11 @@ import dataclasses
 import numpy as np
 import pytest
 
-from shadowproof.harness.metrics import ErrorClass
-from shadowproof.harness.oracle import ReferenceOracle
-from shadowproof.harness.scoring import score_hard
-from shadowproof.harness.seams import seam_band, seam_pixels, uv_seam_metrics
-from shadowproof.harness.soft import score_case as score_soft
+from shadowproof.harness.scoring.metrics import ErrorClass
+from shadowproof.harness.run.oracle import ReferenceOracle
+from shadowproof.harness.scoring.scorers import score_hard
+from shadowproof.harness.scoring.seams import seam_band, seam_pixels, uv_seam_metrics
+from shadowproof.harness.scoring.soft import score_case as score_soft
 from shadowproof.raster import lightmap
 from shadowproof.raster.gpu_scene import GPUScene
 from shadowproof.raster.technique import TechniqueError
@@ -267,7 +267,7 @@ def test_only_atlas_techniques_get_the_seam_metric(ctx):
 
 
 def test_pareto_can_use_the_bake_time_as_cost():
-    from shadowproof.harness import pareto
+    from shadowproof.harness.compare import pareto
 
     def case(id_, technique, agreement, timing):
         return {"id": id_, "scene": "s", "light": 0, "effect": "hard_shadows",

@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pytest
 
-from shadowproof.harness.metrics import (
+from shadowproof.harness.scoring.metrics import (
     ERROR_CLASS_COLOURS,
     HARD_SHADOW_METRIC_NAMES,
     ErrorClass,

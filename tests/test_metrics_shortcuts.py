@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
-from shadowproof.harness import metrics
-from shadowproof.harness.metrics import HardShadowInputs, MAX_PIXELS_PER_TEXEL
+from shadowproof.harness.scoring import metrics
+from shadowproof.harness.scoring.metrics import HardShadowInputs, MAX_PIXELS_PER_TEXEL
 
 SHAPE = (96, 128)
 

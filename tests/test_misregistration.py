@@ -13,8 +13,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from shadowproof.harness import scoring
-from shadowproof.harness.metrics import ErrorClass, HardShadowInputs, score_hard_shadows
+from shadowproof.harness.scoring import scorers
+from shadowproof.harness.scoring.metrics import ErrorClass, HardShadowInputs, score_hard_shadows
 from helpers import builtin, reference_frame, render
 
 #: "The right offset within 0.1 texel" of the issue.
@@ -34,7 +34,7 @@ def _score(ctx, convex_caster, texel_offset):
     scene, frame = convex_caster
     result = render(ctx, scene, resolution=MAP_RESOLUTION, normal_offset=0.0,
                     texel_offset=texel_offset)
-    return scoring.score_hard(scene, frame, 0, result)
+    return scorers.score_hard(scene, frame, 0, result)
 
 
 @pytest.mark.parametrize("texel_offset", [0.5, 1.0])

@@ -6,8 +6,9 @@ import json
 
 import pytest
 
-from shadowproof.harness import cli, runner
-from shadowproof.harness.results import ResultsError, read_results, write_results
+from shadowproof.harness import cli
+from shadowproof.harness.run import runner
+from shadowproof.harness.records.results import ResultsError, read_results, write_results
 from helpers import SMALL_SCENE
 
 

@@ -8,7 +8,8 @@ from __future__ import annotations
 
 import pytest
 
-from shadowproof.harness import cli, pareto
+from shadowproof.harness import cli
+from shadowproof.harness.compare import pareto
 
 
 def _case(scene, technique, params, gpu_ms, light=0, spread=0.5, **metrics):

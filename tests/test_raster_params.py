@@ -1,5 +1,5 @@
 """Issue 10: every numeric technique parameter has an upper bound, refused when the run is
-planned (harness/suite.py calls resolve_params), before any reference is traced."""
+planned (harness/run/suite.py calls resolve_params), before any reference is traced."""
 
 from __future__ import annotations
 
@@ -41,7 +41,7 @@ def test_a_huge_parameter_is_one_line_and_exit_2_before_any_tracing(capsys, tmp_
 def test_parameters_added_later_keep_the_case_ids_of_earlier_runs():
     """``fit`` and ``stabilize`` came after shadow_map's first results: at their defaults
     they stay out of the resolved parameters, so a run's case ids still match its baseline."""
-    from shadowproof.harness.results import TechniqueConfig, params_hash
+    from shadowproof.harness.records.results import TechniqueConfig, params_hash
     from shadowproof.raster.shadow_map import ShadowMap
 
     defaults = ShadowMap.resolve_params({})

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from shadowproof.harness import cli, runner
+from shadowproof.harness import cli
+from shadowproof.harness.run import runner
 from shadowproof.reference import Reference
 from shadowproof.reference.area import ReferenceSettingsError
 from shadowproof.scenes.errors import UserError

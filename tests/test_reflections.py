@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 
 from shadowproof import scenes
-from shadowproof.harness import runner
-from shadowproof.harness.reflection import score_reflections
-from shadowproof.harness.suite import make_plan
+from shadowproof.harness.run import runner
+from shadowproof.harness.scoring.reflection import score_reflections
+from shadowproof.harness.run.suite import make_plan
 from shadowproof.raster.planar_reflection import mirror_planes, oblique_projection, reflection_matrix
 from shadowproof.raster.technique import TechniqueError
 from shadowproof.reference import Reference, ReferenceCache

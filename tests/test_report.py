@@ -18,9 +18,11 @@ import numpy as np
 
 import pytest
 
-from shadowproof.harness import catalogue, cli, progress
-from shadowproof.harness.images import write_exr
-from shadowproof.harness.soft import signed_difference_image
+from shadowproof.harness.scoring import catalogue
+from shadowproof.harness import cli
+from shadowproof.harness.cli import progress
+from shadowproof.harness.records.images import write_exr
+from shadowproof.harness.scoring.soft import signed_difference_image
 from shadowproof.reports import html
 from shadowproof.reports.html import simulated
 from shadowproof.scenes import BUILTIN_DIR
@@ -122,7 +124,7 @@ def test_baseline_differences_are_shown(report):
 
 
 def test_baseline_file_without_artifacts_is_accepted(runs):
-    from shadowproof.harness.results import baseline_record, read_results, write_baseline
+    from shadowproof.harness.records.results import baseline_record, read_results, write_baseline
 
     baseline = runs / "baseline.json"
     write_baseline(baseline, baseline_record(read_results(runs / "base"), "base"))
@@ -209,7 +211,7 @@ def test_prepare_output_refuses_the_run_folder_and_a_file(tmp_path):
 
 
 def test_baseline_image_only_from_a_run_with_artifacts(tmp_path):
-    from shadowproof.harness.images import write_exr
+    from shadowproof.harness.records.images import write_exr
     import numpy as np
 
     write_exr(tmp_path / "v.exr", np.array([[0.0, 1.0]], np.float32))

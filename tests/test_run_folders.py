@@ -22,7 +22,8 @@ import numpy as np
 import pytest
 
 import make_bad_results
-from shadowproof.harness import cli, images, results
+from shadowproof.harness import cli
+from shadowproof.harness.records import images, results
 
 DATA = make_bad_results.FOLDER
 INDEX = json.loads((DATA / "cases.json").read_text())
@@ -208,7 +209,7 @@ def test_read_run_folder_gives_the_folder_and_its_checked_results(tmp_path, good
 
 def test_gate_fails_a_metric_it_cannot_compare():
     """Issue 12, item 10: a non-numeric metric was 'not compared' and passed."""
-    from shadowproof.harness import gate
+    from shadowproof.harness.compare import gate
 
     base = make_bad_results.VALID
     run = json.loads(json.dumps(base))

@@ -8,7 +8,8 @@ import json
 import numpy as np
 import pytest
 
-from shadowproof.harness import cli, scaling
+from shadowproof.harness import cli
+from shadowproof.harness.analysis import scaling
 from shadowproof.reports.scaling import write_scaling_report
 
 

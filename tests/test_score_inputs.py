@@ -14,9 +14,9 @@ from scipy import ndimage
 
 from shadowproof import scenes
 from shadowproof.harness import cli
-from shadowproof.harness.external import Transfer
-from shadowproof.harness.images import write_exr, write_png
-from shadowproof.harness.results import read_results
+from shadowproof.harness.interop.external import Transfer
+from shadowproof.harness.records.images import write_exr, write_png
+from shadowproof.harness.records.results import read_results
 from shadowproof.reference import Reference
 from helpers import LIGHT_DIRECTIONAL, LIGHT_SPOT, OUTSIDE_SCENE, cube_scene_toml
 
@@ -81,7 +81,7 @@ def test_srgb_pair_gives_the_metrics_of_the_hand_linearised_ratio(capsys, setup,
     _srgb_png(off, shade)
     by_hand = tmp_path / "ratio.exr"
     decode = Transfer("srgb").decode
-    from shadowproof.harness.images import read_image
+    from shadowproof.harness.records.images import read_image
     ratio = decode(read_image(on)[:, :, 0]) / decode(read_image(off)[:, :, 0])
     write_exr(by_hand, np.where(frame.hit, np.clip(ratio, 0, 1), np.nan).astype(np.float32))
     # PNGs without alpha say nothing of coverage; the hand ratio's NaN sky does: give the

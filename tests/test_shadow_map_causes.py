@@ -7,7 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from shadowproof.harness.runner import score
+from shadowproof.harness.run.runner import score
 from helpers import CONTACT_LIGHTS, agreement, assert_agreement, builtin, reference_frame, render
 
 NO_BIAS = dict(depth_bias=0.0, slope_bias=0.0, normal_offset=0.0)

@@ -6,7 +6,7 @@ from __future__ import annotations
 import pytest
 
 from shadowproof import scenes
-from shadowproof.harness.runner import score
+from shadowproof.harness.run.runner import score
 from helpers import agreement, assert_agreement, builtin, reference_frame, render
 
 #: Agreement z-fail must reach on scenes whose casters are all closed (issue 3).

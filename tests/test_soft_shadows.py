@@ -12,8 +12,10 @@ import numpy as np
 import pytest
 import trimesh
 
-from shadowproof.harness import cli, runner, soft
-from shadowproof.harness.suite import make_plan
+from shadowproof.harness import cli
+from shadowproof.harness.run import runner
+from shadowproof.harness.scoring import soft
+from shadowproof.harness.run.suite import make_plan
 from shadowproof.reference import Reference, ReferenceCache, soft_settings
 from shadowproof.reference.area import (SoftSettings, receives_area_light, trace_area_light,
                             uniform_error_curve)

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from shadowproof.harness.temporal import (TemporalFrame, pair_pixels, summarise_sequence,
+from shadowproof.harness.scoring.temporal import (TemporalFrame, pair_pixels, summarise_sequence,
                                           temporal_metrics)
 from shadowproof.scenes.model import Camera
 
@@ -138,8 +138,8 @@ def test_sequence_summary_is_mean_and_max_skipping_nulls():
 
 
 def test_the_returned_keys_are_the_catalogued_names():
-    from shadowproof.harness import catalogue
-    from shadowproof.harness.temporal import TEMPORAL_METRIC_NAMES
+    from shadowproof.harness.scoring import catalogue
+    from shadowproof.harness.scoring.temporal import TEMPORAL_METRIC_NAMES
 
     values, _ = temporal_metrics([frame(camera()), frame(camera())])
     assert tuple(values) == TEMPORAL_METRIC_NAMES

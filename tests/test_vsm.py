@@ -7,7 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from shadowproof.harness.runner import score
+from shadowproof.harness.run.runner import score
 from shadowproof.raster.technique import TechniqueError
 from helpers import CONTACT_LIGHTS, assert_agreement, builtin, reference_frame, render
 

@@ -3,7 +3,7 @@
 (function () {
   "use strict";
 
-  /* The slack of harness/pareto.py BOUND_SLACK: 1 - value rounds. */
+  /* The slack of harness/compare/pareto.py BOUND_SLACK: 1 - value rounds. */
   var BOUND_SLACK = 1e-9;
 
   function fmt(x) {

@@ -25,7 +25,7 @@ import numpy as np
 from shadowproof.scenes.errors import UserError
 from shadowproof.scenes.limits import MAX_PIXELS
 
-from . import images
+from shadowproof.harness.records import images
 
 SCHEMA_VERSION = 1
 

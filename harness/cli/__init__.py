@@ -22,13 +22,22 @@ try:  # a Ctrl-C while the console script starts up, before main() runs, exits q
     from shadowproof.scenes import limits
     from shadowproof.scenes.errors import UserError
 
-    from .command import (ENTRY_POINT_GROUP, EXIT_ENVIRONMENT, EXIT_INTERNAL,  # noqa: F401
-                          EXIT_INTERRUPTED, EXIT_OK, EXIT_REGRESSION, EXIT_TERMINATED,
-                          EXIT_USAGE, Command, UsageError)
-    from .command import add_cache_argument as _add_cache_argument
-    from .command import add_out_argument as _add_out_argument
-    from .command import check_writable_dir as _check_writable_dir
-    from .command import default_out as _default_out
+    from shadowproof.harness.command import (
+        ENTRY_POINT_GROUP,
+        EXIT_ENVIRONMENT,
+        EXIT_INTERNAL,
+        EXIT_INTERRUPTED,
+        EXIT_OK,
+        EXIT_REGRESSION,
+        EXIT_TERMINATED,
+        EXIT_USAGE,
+        Command,
+        UsageError,
+    )
+    from shadowproof.harness.command import add_cache_argument as _add_cache_argument
+    from shadowproof.harness.command import add_out_argument as _add_out_argument
+    from shadowproof.harness.command import check_writable_dir as _check_writable_dir
+    from shadowproof.harness.command import default_out as _default_out
 except KeyboardInterrupt:
     raise SystemExit(130) from None  # EXIT_INTERRUPTED, which may not be imported yet
 
@@ -37,9 +46,8 @@ except KeyboardInterrupt:
 #: command that never imported a module cannot raise its error, so :func:`main` looks them
 #: up among the loaded modules only, and the CLI imports neither GL nor Embree itself.
 ENVIRONMENT_ERRORS = (("shadowproof.raster.context", "GLUnavailableError"),
-                      ("shadowproof.raster.gpu_scene", "TimerQueryError"),
                       ("shadowproof.reference.embree", "EmbreeUnavailableError"),
-                      ("shadowproof.harness.distributed", "SchedulerUnavailableError"))
+                      ("shadowproof.harness.run.distributed", "SchedulerUnavailableError"))
 
 
 def _environment_errors() -> tuple[type[Exception], ...]:
@@ -115,7 +123,7 @@ class Scenes(Command):
 
     def run(self, args) -> int:
         from shadowproof import scenes
-        from shadowproof.harness.suite import builtin_suite_names
+        from shadowproof.harness.run.suite import builtin_suite_names
 
         for name in scenes.builtin_scene_names():
             scene = scenes.load_builtin(name)
@@ -149,7 +157,7 @@ class Run(Command):
 
     @staticmethod
     def add_arguments(parser):
-        from shadowproof.harness.results import DEFAULT_REPETITIONS
+        from shadowproof.harness.records.results import DEFAULT_REPETITIONS
 
         parser.add_argument("targets", nargs="*", metavar="TARGET",
                             help="built-in scene or suite name, scene .toml or suite .toml "
@@ -190,8 +198,9 @@ class Run(Command):
                                  "does, into OUT/report/")
 
     def run(self, args) -> int:
-        from shadowproof.harness import progress, runner
-        from shadowproof.harness.suite import make_plan
+        from shadowproof.harness.cli import progress
+        from shadowproof.harness.run import runner
+        from shadowproof.harness.run.suite import make_plan
 
         if args.jobs < 1:
             raise UsageError(f"--jobs: {args.jobs} is not a positive number of processes")
@@ -206,7 +215,7 @@ class Run(Command):
             raise UsageError(f"--reference-stderr: {args.reference_stderr} is not in [0, 1)")
         scheduler = args.scheduler or os.environ.get("SHADOWPROOF_SCHEDULER") or None
         if scheduler is not None:
-            from shadowproof.harness import distributed
+            from shadowproof.harness.run import distributed
 
             distributed.parse_scheduler(scheduler)  # a bad value fails before any work
             if args.jobs != 1:
@@ -242,7 +251,7 @@ class Gate(Command):
 
     @staticmethod
     def add_arguments(parser):
-        from shadowproof.harness.gate import MATCH_MODES
+        from shadowproof.harness.compare.gate import MATCH_MODES
 
         parser.add_argument("run_dir", type=Path, metavar="RUN_DIR",
                             help="the run to gate (a directory or its results.json)")
@@ -264,7 +273,8 @@ class Gate(Command):
                             help="list unchanged metrics and timings too")
 
     def run(self, args) -> int:
-        from shadowproof.harness import gate, results
+        from shadowproof.harness.compare import gate
+        from shadowproof.harness.records import results
 
         tolerances = gate.load_tolerances(args.tolerances) if args.tolerances else gate.Tolerances()
         run = results.load_run_or_baseline(args.run_dir)
@@ -376,7 +386,7 @@ class Score(Command):
         (raster.light_space: NumPy and trimesh, no GL; imported only for --shadow-map)."""
         import numpy as np
 
-        from shadowproof.harness.light_texels import projection_record
+        from shadowproof.harness.scoring.light_texels import projection_record
         from shadowproof.raster.light_space import fit
 
         soup = scene.camera_relative_soup()
@@ -412,7 +422,7 @@ class Score(Command):
 
     def run(self, args) -> int:
         from shadowproof import scenes
-        from shadowproof.harness import external
+        from shadowproof.harness.interop import external
         from shadowproof.reference import Reference, ReferenceCache
 
         lights = self._lights(args, external)
@@ -474,7 +484,7 @@ class Export(Command):
 
     def run(self, args) -> int:
         from shadowproof import scenes
-        from shadowproof.harness.export import export_scene
+        from shadowproof.harness.interop.export import export_scene
 
         scene = scenes.resolve_scene(args.scene, allow_outside=args.allow_outside_paths)
         paths = export_scene(scene, args.out, camera_relative=args.camera_relative)
@@ -490,7 +500,7 @@ class Pareto(Command):
 
     @staticmethod
     def add_arguments(parser):
-        from shadowproof.harness.pareto import DEFAULT_METRIC
+        from shadowproof.harness.compare.pareto import DEFAULT_METRIC
 
         parser.add_argument("run_dir", type=Path, metavar="RUN_DIR",
                             help="a run directory (or its results.json)")
@@ -509,8 +519,8 @@ class Pareto(Command):
                                  "map's one-off bake, cases without it are left out)")
 
     def run(self, args) -> int:
-        from shadowproof.harness import pareto
-        from shadowproof.harness.results import load_run_or_baseline
+        from shadowproof.harness.compare import pareto
+        from shadowproof.harness.records.results import load_run_or_baseline
 
         results = load_run_or_baseline(args.run_dir)
         bound = pareto.check_bound(args.max_error) if args.max_error is not None else None
@@ -528,7 +538,7 @@ class Scale(Command):
     help = ("how cost grows with the work: time and work counters of the reference and the "
             "techniques over families of scenes that vary one thing, with fitted exponents")
 
-    #: The families of harness.scaling (named here so that building the parser imports
+    #: The families of harness.analysis.scaling (named here so that building the parser imports
     #: nothing heavy; tests/test_scaling.py checks they agree).
     FAMILIES = ("area", "field", "lights", "map", "screen", "sphere")
     DEFAULT_REPETITIONS = 3
@@ -548,8 +558,8 @@ class Scale(Command):
     def run(self, args) -> int:
         import platform
 
-        from shadowproof.harness import scaling
-        from shadowproof.harness.results import write_results
+        from shadowproof.harness.analysis import scaling
+        from shadowproof.harness.records.results import write_results
         from shadowproof.raster.context import describe, get_context
 
         if not 2 <= args.repetitions <= 100:
@@ -596,7 +606,7 @@ class Bias(Command):
     help = ("the feasible depth-bias window per scene light, predicted from the reference's "
             "geometry for the shadow map `-t shadow_map:...` would fit; --verify measures it")
 
-    #: harness.bias.DEFAULT_MAX_RATE (here so that building the parser imports nothing
+    #: harness.analysis.bias.DEFAULT_MAX_RATE (here so that building the parser imports nothing
     #: heavy; tests/test_bias.py checks they agree).
     DEFAULT_MAX_RATE = 1e-3
 
@@ -622,9 +632,9 @@ class Bias(Command):
                             help="let scene files name meshes outside their own folder")
 
     def run(self, args) -> int:
-        from shadowproof.harness import bias
-        from shadowproof.harness.results import write_results
-        from shadowproof.harness.suite import make_plan
+        from shadowproof.harness.analysis import bias
+        from shadowproof.harness.records.results import write_results
+        from shadowproof.harness.run.suite import make_plan
         from shadowproof.raster import registry
         from shadowproof.reference import Reference, ReferenceCache
         from shadowproof import scenes
@@ -659,7 +669,7 @@ class Bias(Command):
                 record = bias.analyse(scene, frame, k, params, max_rate=args.max_rate,
                                       steps=args.steps)
                 if args.verify:
-                    from shadowproof.harness.scoring import score_hard as score
+                    from shadowproof.harness.scoring.scorers import score_hard as score
                     from shadowproof.raster.context import get_context
                     from shadowproof.raster.gpu_scene import GPUScene
 

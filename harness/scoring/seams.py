@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 from scipy import ndimage
 
-from .metrics import ErrorClass
+from shadowproof.harness.scoring.metrics import ErrorClass
 
 #: Width of the band around a seam, in pixels (Euclidean): a bilinear tap reaches one
 #: texel across, and a texel near a seam usually spans a pixel or two on screen.
@@ -68,7 +68,7 @@ def uv_seam_metrics(chart_id: np.ndarray, classes: np.ndarray) -> dict:
     ----------
     chart_id : (H, W) int
     classes : (H, W) uint8
-        :class:`harness.metrics.ErrorClass` per pixel.
+        :class:`harness.scoring.metrics.ErrorClass` per pixel.
     """
     band = seam_band(chart_id)
     scored = band & (classes != ErrorClass.NOT_SCORED)

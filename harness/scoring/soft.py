@@ -1,6 +1,6 @@
 """Soft-shadow metrics (area lights): the contract of ``shared/spec/metrics.md``, version 1.
 
-Notation as in :mod:`harness.metrics`: ``V`` the reference visibility with standard
+Notation as in :mod:`harness.scoring.metrics`: ``V`` the reference visibility with standard
 error ``s``, ``R`` the technique's, ``S`` the scored pixels (primary hit, same primitive
 in both, the surface receives some of the light).
 
@@ -23,7 +23,7 @@ import numpy as np
 from scipy.special import ndtri
 from skimage.metrics import structural_similarity
 
-from .metrics import MetricsInputError, _json_safe
+from shadowproof.harness.scoring.metrics import MetricsInputError, _json_safe
 
 __all__ = ["SOFT_SHADOW_METRIC_NAMES", "SoftShadowInputs", "Z_TEST_ALPHA",
            "score_soft_shadows", "signed_difference_image", "sidak_z"]

@@ -1,7 +1,7 @@
 """What every metric is: the one catalogue the gate, pareto, the summary table, the report
 and ``docs/metrics.md`` read.
 
-A metric a scorer returns (:mod:`harness.scoring`) has exactly one :class:`Metric` here:
+A metric a scorer returns (:mod:`harness.scoring.scorers`) has exactly one :class:`Metric` here:
 its effects, which way is better, its unit, whether it reads as a percentage, the gate's
 default tolerance and a one-line meaning. Adding a metric touches two files: the scorer
 that computes it and this catalogue (``tests/test_catalogue.py`` fails until both agree,
@@ -82,7 +82,7 @@ class ColourScale:
     """How the report's overview colours a case of one effect.
 
     The colour is the largest *error* of ``metrics`` (lower is better: ``1 - value`` where
-    higher is better, as :mod:`harness.pareto` counts it), put into classes by ``edges``:
+    higher is better, as :mod:`harness.compare.pareto` counts it), put into classes by ``edges``:
     class ``e0`` holds errors up to ``edges[0]``, ``e{k}`` up to ``edges[k]``, and
     ``e{len(edges)}`` everything above the last edge.
 
@@ -219,7 +219,7 @@ _HARD_SHADOW_METRICS = (
              "by the map's frustum (a diagnosis; their class is kept)"),
 )
 
-#: Coverage of the primary view (version 1.1), from :func:`harness.scoring.score_hard`: of
+#: Coverage of the primary view (version 1.1), from :func:`harness.scoring.scorers.score_hard`: of
 #: the camera's own view only, so with no ``reflected_`` variant.
 _COVERAGE_METRICS = (
     # Pixel counts, as geometry_mismatch: a handful of outline pixels differ between drivers.

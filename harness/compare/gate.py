@@ -2,7 +2,7 @@
 
 A *baseline* is another run's ``results.json`` (or its run directory), or the compact
 baseline file that ``shadowproof gate ... --update-baseline`` writes from one
-(:func:`harness.results.baseline_record`). Cases are paired by case id, or with ``match="technique"`` by
+(:func:`harness.records.results.baseline_record`). Cases are paired by case id, or with ``match="technique"`` by
 scene, light and technique regardless of parameters (the n-th such case of one run with
 the n-th of the other), so that changing a technique's parameters in the same slot of a
 suite is gated rather than reported as one case gone and another new.
@@ -14,7 +14,7 @@ Every tolerance lives in :class:`Tolerances` (defaults documented there and in
 Rules
 -----
 - A metric got **worse** when it moved in its bad direction (the catalogue's,
-  :mod:`harness.catalogue`) by more than ``max(absolute, relative * |baseline|)``;
+  :mod:`harness.scoring.catalogue`) by more than ``max(absolute, relative * |baseline|)``;
   **better** when it moved the other way by as much. A number that became ``null`` (its
   denominator is now empty) is worse; ``null`` that became a number is a note.
 - A baseline case missing from the run is a failure; a case new in the run is a note.
@@ -38,7 +38,7 @@ from pathlib import Path
 
 from shadowproof.scenes.errors import UserError
 
-from . import catalogue
+from shadowproof.harness.scoring import catalogue
 
 
 #: Environment fields that must be equal for timings to be comparable: the same GL
@@ -407,7 +407,7 @@ def compare(baseline: dict, run: dict, tolerances: Tolerances | None = None, *,
     Parameters
     ----------
     baseline, run : dict
-        Loaded by :func:`harness.results.load_run_or_baseline`.
+        Loaded by :func:`harness.records.results.load_run_or_baseline`.
     match : ``"id"`` or ``"technique"``
         Pair cases by case id (parameters included), or by scene, light and technique.
     """
@@ -469,7 +469,7 @@ def _compare_case(old: dict, new: dict, tol: Tolerances, timing_gated: bool) -> 
                                     else MetricFinding(name, None, None, None, "same"))
                 continue
         if not (o is None or _is_finite(o)) or not (n is None or _is_finite(n)):
-            # Loaded files never get here (harness.results checks every metric); a dict
+            # Loaded files never get here (harness.records.results checks every metric); a dict
             # built in code might: what cannot be compared fails, it never passes.
             case.metrics.append(MetricFinding(name, None, None, None, "worse",
                                               f"not a finite number ({o!r} -> {n!r}); "

@@ -10,10 +10,16 @@ from pathlib import Path
 
 import numpy as np
 
-from . import images
-from .results import (TechniqueConfig, case_artifacts, case_record, output_path,
-                      reference_images, write_reference_images)
-from .scoring import SCORERS
+from shadowproof.harness.records import images
+from shadowproof.harness.records.results import (
+    TechniqueConfig,
+    case_artifacts,
+    case_record,
+    output_path,
+    reference_images,
+    write_reference_images,
+)
+from shadowproof.harness.scoring.scorers import SCORERS
 
 
 @dataclass(eq=False)

@@ -46,17 +46,26 @@ from shadowproof.scenes.transform import transformed
 from shadowproof.reference import Reference, ReferenceCache, make_pool
 from shadowproof.reference.embree import require_embree
 
-from . import animation
-from .case import render_technique, score_and_write_case, write_references
-from .oracle import ReferenceOracle
-from .results import (DEFAULT_REPETITIONS, output_path, results_document, scene_summary,
-                      write_results)
-from .results import environment as results_environment
-from .scoring import case_effects
+from shadowproof.harness.run import animation
+from shadowproof.harness.run.case import (
+    render_technique,
+    score_and_write_case,
+    write_references,
+)
+from shadowproof.harness.run.oracle import ReferenceOracle
+from shadowproof.harness.records.results import (
+    DEFAULT_REPETITIONS,
+    output_path,
+    results_document,
+    scene_summary,
+    write_results,
+)
+from shadowproof.harness.records.results import environment as results_environment
+from shadowproof.harness.scoring.scorers import case_effects
 # Re-exported for callers that know them from here (tests, benchmarks, docs/make_figures.py).
-from .results import TechniqueConfig, case_id, params_hash  # noqa: F401
-from .scoring import case_effect, score_hard as score  # noqa: F401
-from .suite import Plan
+from shadowproof.harness.records.results import TechniqueConfig, case_id, params_hash  # noqa: F401
+from shadowproof.harness.scoring.scorers import case_effect, score_hard as score  # noqa: F401
+from shadowproof.harness.run.suite import Plan
 
 class WorkerDiedError(RuntimeError):
     """A case's worker process died twice (exit code 4: an internal failure, not bad input)."""
@@ -92,7 +101,7 @@ class CaseTask:
     scale: float = 1.0
     reference_samples: int | None = None  # area-light overrides (see reference.area)
     reference_stderr: float | None = None
-    animated: bool = False  # an animated scene: every frame is a case's (harness.animation)
+    animated: bool = False  # an animated scene: every frame is a case's (harness.run.animation)
 
 
 def load_target(target: str, allow_outside: bool, offset=(0.0, 0.0, 0.0), scale: float = 1.0):
@@ -461,7 +470,7 @@ def run(plan: Plan, out_dir: Path, *, jobs: int = 1, cache_dir: Path | None = No
             progress("scenes", len(loaded))
             for target, scene in loaded.items():
                 progress("reference", scene.name)
-                if scene.animation is not None:  # every frame's reference: harness.animation
+                if scene.animation is not None:  # every frame's reference: harness.run.animation
                     status = animation.trace_references(reference, scene, offset, scale)
                 else:
                     frame = reference.frame(scene)

@@ -4,7 +4,7 @@ An animated scene (scene-format.md 1.1) is a sequence of v1 scenes, ``scene.fram
 Its references are traced (and cached) per frame by :func:`trace_references`, before any
 case runs, like a still scene's one frame. :func:`run_case` then renders the technique on
 every frame, scores each frame as a still case would be scored, and pairs consecutive
-frames for the temporal metrics (:mod:`harness.temporal`).
+frames for the temporal metrics (:mod:`harness.scoring.temporal`).
 
 A case's ``metrics`` hold, for every per-frame metric, its mean over the frames (so the
 gate, pareto and the summary read an animated case like any other), the temporal metrics
@@ -30,11 +30,22 @@ from shadowproof.reference import Reference, ReferenceCache
 from shadowproof.scenes.errors import UserError
 from shadowproof.scenes.limits import require_scored_pixels
 
-from . import images, metrics
-from .oracle import ReferenceOracle
-from .results import case_artifacts, case_record, output_path, write_case_images
-from .scoring import SCORERS
-from .temporal import LIT_THRESHOLD, TemporalAccumulator, TemporalFrame, summarise_sequence
+from shadowproof.harness.records import images
+from shadowproof.harness.scoring import metrics
+from shadowproof.harness.run.oracle import ReferenceOracle
+from shadowproof.harness.records.results import (
+    case_artifacts,
+    case_record,
+    output_path,
+    write_case_images,
+)
+from shadowproof.harness.scoring.scorers import SCORERS
+from shadowproof.harness.scoring.temporal import (
+    LIT_THRESHOLD,
+    TemporalAccumulator,
+    TemporalFrame,
+    summarise_sequence,
+)
 
 #: Metrics over the near half of the view: the scored pixels at or below the median view
 #: depth of the frame's scored pixels (where a single map's texels are largest on screen).

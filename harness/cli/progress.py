@@ -6,7 +6,7 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from . import catalogue
+from shadowproof.harness.scoring import catalogue
 
 #: Columns of the summary table per effect, from the catalogue: (metric, header, shown as
 #: a percentage).
@@ -32,7 +32,7 @@ def _cell(value, percent: bool) -> str:
 
 
 class RunProgress:
-    """The ``progress`` callback of :func:`harness.runner.run`."""
+    """The ``progress`` callback of :func:`harness.run.runner.run`."""
 
     def __init__(self, stream):
         self.stream = stream

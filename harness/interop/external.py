@@ -43,12 +43,22 @@ from scipy import ndimage
 
 from shadowproof.scenes.errors import UserError
 
-from . import images, metrics
-from .light_texels import light_texel_coordinates
-from .results import (ResultsError, TechniqueConfig, case_artifacts, case_record, environment,
-                      read_results, results_document, scene_summary, write_case_images,
-                      write_results)
-from .scoring import score_hard
+from shadowproof.harness.records import images
+from shadowproof.harness.scoring import metrics
+from shadowproof.harness.scoring.light_texels import light_texel_coordinates
+from shadowproof.harness.records.results import (
+    ResultsError,
+    TechniqueConfig,
+    case_artifacts,
+    case_record,
+    environment,
+    read_results,
+    results_document,
+    scene_summary,
+    write_case_images,
+    write_results,
+)
+from shadowproof.harness.scoring.scorers import score_hard
 
 #: The technique name of externally rendered cases in results.json.
 EXTERNAL_TECHNIQUE = "external"
@@ -159,7 +169,7 @@ class ScoreInputs:
 class Footprint:
     """What ``score`` knows of the renderer's shadow-map texels: nothing, a size in pixels,
     a footprint image, or its light projection per light index
-    (:func:`harness.light_texels.projection_record`; ``score --shadow-map`` fits them as
+    (:func:`harness.scoring.light_texels.projection_record`; ``score --shadow-map`` fits them as
     the built-in ``shadow_map`` fits its own)."""
 
     pixels: float | None = None
@@ -169,7 +179,7 @@ class Footprint:
 
 @dataclass(eq=False)
 class ExternalResult:
-    """The TechniqueResult-like record of an outside render, for :func:`harness.scoring.score_hard`.
+    """The TechniqueResult-like record of an outside render, for :func:`harness.scoring.scorers.score_hard`.
 
     Attributes
     ----------
@@ -469,7 +479,7 @@ def score_image(scene, frame, light: int, path=None, *, inputs: ScoreInputs | No
     metrics : dict
         The hard-shadow metrics of metrics.md, plus the coverage counts.
     classes : (H, W) uint8
-        :class:`harness.metrics.ErrorClass` per pixel.
+        :class:`harness.scoring.metrics.ErrorClass` per pixel.
     result : ExternalResult
         With ``notes``: every diagnostic line (flip, shaded colour, clipped ratio, missing
         shadow, misregistration).

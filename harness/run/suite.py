@@ -15,7 +15,7 @@ from shadowproof import scenes
 from shadowproof.raster import registry
 from shadowproof.scenes.errors import UserError
 
-from .results import TechniqueConfig
+from shadowproof.harness.records.results import TechniqueConfig
 
 SUITE_DIR = Path(scenes.__file__).with_name("suites")
 DEFAULT_SUITE = "default"

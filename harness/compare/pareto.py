@@ -1,9 +1,9 @@
 """Accuracy against time: Pareto fronts and the cheapest configuration meeting an error bound.
 
-Pure functions over a ``results.json`` dict (:func:`harness.results.read_results`); nothing
+Pure functions over a ``results.json`` dict (:func:`harness.records.results.read_results`); nothing
 here renders, times or prints.
 
-Every error metric (a metric with a direction in :mod:`harness.catalogue`) is turned into
+Every error metric (a metric with a direction in :mod:`harness.scoring.catalogue`) is turned into
 an *error* where lower is better, so that one front and one bound work for all of them:
 
 - metrics where higher is better (``agreement``, ``iou``, ``ssim``, all at most 1) give
@@ -12,7 +12,7 @@ an *error* where lower is better, so that one front and one bound work for all o
 - rates, distances and the ``geometry_mismatch`` pixel count (``*_rate``, ``*_px``,
   ``peter_panning_gap``, ``*_mae``, ``*_rmse``) are errors already: ``error = value``.
 
-Each effect judges its cases by its own primary metric (:data:`harness.catalogue.EFFECTS`):
+Each effect judges its cases by its own primary metric (:data:`harness.scoring.catalogue.EFFECTS`):
 ``agreement`` for hard shadows, ``visibility_mae`` for soft shadows,
 ``reflected_geometry_mismatch_rate`` for planar reflections. :func:`effect_fronts` gives the
 fronts of each effect's primary metric over that effect's cases, what ``shadowproof pareto``
@@ -35,7 +35,7 @@ from dataclasses import dataclass
 
 from shadowproof.scenes.errors import UserError
 
-from . import catalogue
+from shadowproof.harness.scoring import catalogue
 
 #: The first of the error metrics: the hard-shadow primary metric.
 DEFAULT_METRIC = catalogue.EFFECTS[catalogue.HARD].primary_metric
@@ -56,7 +56,7 @@ class ParetoError(UserError):
 def metric_direction(name: str) -> str | None:
     """``"higher"`` or ``"lower"`` (which is better) for an error metric, None for a count.
 
-    The catalogue's direction (:mod:`harness.catalogue`). Counts such as ``scored_pixels``
+    The catalogue's direction (:mod:`harness.scoring.catalogue`). Counts such as ``scored_pixels``
     or ``error_pixels`` say how big a case is, not how wrong it is; they have no direction
     and no front.
     """

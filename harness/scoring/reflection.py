@@ -10,7 +10,7 @@ technique says which surface it shows in the mirror (``TechniqueResult.reflected
   behind the mirror leaking in), nothing where it hits (missing geometry), or not the mirror
   at all (the pixel's visible surface differs). ``reflected_geometry_mismatch_pixels`` is
   the count.
-- every hard-shadow metric of :func:`harness.metrics.score_hard_shadows`, prefixed
+- every hard-shadow metric of :func:`harness.scoring.metrics.score_hard_shadows`, prefixed
   ``reflected_``, scored on the reflected points: pixels with a reflected point that
   receives the light (reference), where the technique shows the same reflected triangle
   (pixels showing another one are counted in ``reflected_geometry_mismatch``), with the
@@ -22,8 +22,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from .metrics import (HardShadowInputs, MetricsInputError, _json_safe, error_class_image,
-                      score_hard_shadows)
+from shadowproof.harness.scoring.metrics import (
+    HardShadowInputs,
+    MetricsInputError,
+    _json_safe,
+    error_class_image,
+    score_hard_shadows,
+)
 
 __all__ = ["REFLECTED_GEOMETRY_MISMATCH_COLOUR", "REFLECTION_METRIC_NAMES",
            "score_case", "score_reflections"]

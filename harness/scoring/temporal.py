@@ -29,7 +29,7 @@ from scipy import ndimage
 
 from shadowproof.scenes.model import Camera
 
-#: Every key :func:`temporal_metrics` returns (catalogue entries in harness/catalogue.py).
+#: Every key :func:`temporal_metrics` returns (catalogue entries in harness/scoring/catalogue.py).
 TEMPORAL_METRIC_NAMES = ("flicker_rate", "shimmer_rate", "temporal_miss_rate",
                          "temporal_pairs", "boundary_pairs", "flicker_pairs", "shimmer_pairs",
                          "temporal_miss_pairs")

@@ -143,7 +143,7 @@ def _worker_gpu_scene(scene):
     from shadowproof.raster.context import get_context
     from shadowproof.raster.gpu_scene import GPUScene
 
-    from .oracle import ReferenceOracle
+    from shadowproof.harness.run.oracle import ReferenceOracle
 
     if "ctx" not in _worker_state:
         _worker_state["ctx"] = get_context()
@@ -157,7 +157,7 @@ def _worker_gpu_scene(scene):
 
 def render_remote(scene, frame, light: int, config, effect: str, repetitions: int):
     """A case's render and score on a worker; the client writes it (:func:`write_case`)."""
-    from .case import render_case
+    from shadowproof.harness.run.case import render_case
 
     return render_case(scene, frame, _worker_gpu_scene(scene), light, config, effect,
                        repetitions)
@@ -167,7 +167,7 @@ def worker_environment() -> dict:
     """The GL renderer and machine of a worker (results.json's ``environment``)."""
     from shadowproof.raster.context import describe
 
-    from .results import environment
+    from shadowproof.harness.records.results import environment
 
     if "ctx" not in _worker_state:
         from shadowproof.raster.context import get_context
@@ -210,7 +210,7 @@ def run_on_cluster(client, loaded: dict, tasks: list, out_dir: Path, cache, *,
     from shadowproof.reference.cache import cache_key
     from shadowproof.scenes.limits import require_scored_pixels
 
-    from .case import write_case, write_references
+    from shadowproof.harness.run.case import write_case, write_references
 
     progress = progress or (lambda kind, payload: None)
     if client.dashboard_link and _has_bokeh():
@@ -289,12 +289,17 @@ def run(plan, out_dir: Path, *, scheduler: str, cache_dir: Path | None = None,
         use_cache: bool = True, allow_outside: bool = False, repetitions: int = 5,
         offset=(0.0, 0.0, 0.0), scale: float = 1.0, progress=None,
         reference_samples: int | None = None, reference_stderr: float | None = None) -> dict:
-    """:func:`harness.runner.run` on a Dask cluster: same arguments (``jobs`` aside), same
+    """:func:`harness.run.runner.run` on a Dask cluster: same arguments (``jobs`` aside), same
     results.json."""
     from shadowproof.reference import ReferenceCache
 
-    from . import runner
-    from .results import output_path, results_document, scene_summary, write_results
+    from shadowproof.harness.run import runner
+    from shadowproof.harness.records.results import (
+        output_path,
+        results_document,
+        scene_summary,
+        write_results,
+    )
 
     out_dir = Path(out_dir)
     loaded = runner.load_plan(plan, allow_outside, offset, scale)

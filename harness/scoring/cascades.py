@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 from scipy import ndimage
 
-from .metrics import ErrorClass
+from shadowproof.harness.scoring.metrics import ErrorClass
 
 #: Distance from a change of cascade index within which a pixel is on a seam (metrics.md).
 SEAM_DISTANCE_PX = 2.0
@@ -61,7 +61,7 @@ def cascade_metrics(classes: np.ndarray, cascade_index: np.ndarray, count: int) 
     Parameters
     ----------
     classes : (H, W) uint8
-        :class:`~harness.metrics.ErrorClass` per pixel.
+        :class:`~harness.scoring.metrics.ErrorClass` per pixel.
     cascade_index : (H, W) integer
         Cascade per pixel, -1 where nothing was drawn.
     count : int

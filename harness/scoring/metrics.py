@@ -628,7 +628,7 @@ def texel_footprint_px(coordinates: np.ndarray) -> np.ndarray:
     Parameters
     ----------
     coordinates : (H, W, 2) float64
-        Texel coordinates (:func:`harness.light_texels.light_texel_coordinates`).
+        Texel coordinates (:func:`harness.scoring.light_texels.light_texel_coordinates`).
 
     Returns
     -------

@@ -2,7 +2,7 @@
 
 A scorer takes a scene, its reference frame, a light index and a technique's result and
 returns ``(metrics, error image (H, W, 3) uint8)``; every key of ``metrics`` has an entry
-in :mod:`harness.catalogue`. CPU only: ``shadowproof score`` scores an outside render
+in :mod:`harness.scoring.catalogue`. CPU only: ``shadowproof score`` scores an outside render
 through :func:`score_hard` without importing OpenGL.
 """
 
@@ -10,9 +10,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import cascades
-from . import light_texels as light_texels_module
-from . import metrics, reflection, seams, soft
+from shadowproof.harness.scoring import cascades
+from shadowproof.harness.scoring import light_texels as light_texels_module
+from shadowproof.harness.scoring import metrics, reflection, seams, soft
 
 
 def score_hard(scene, frame, light: int, result, *, edge_tolerance_px: float | None = None,
@@ -25,7 +25,7 @@ def score_hard(scene, frame, light: int, result, *, edge_tolerance_px: float | N
         Replaces the scene's ``scoring.edge_tolerance_px`` (``score --edge-tolerance-px``).
     light_texels : (H, W, 2) float64, optional
         Each pixel's shadow-map texel coordinates
-        (:func:`harness.light_texels.light_texel_coordinates`). Without them, a result
+        (:func:`harness.scoring.light_texels.light_texel_coordinates`). Without them, a result
         whose diagnostics hold its map's ``light_projection`` (the built-in
         ``shadow_map``) gets them from it, so its misregistration is also in texels.
 
@@ -34,7 +34,7 @@ def score_hard(scene, frame, light: int, result, *, edge_tolerance_px: float | N
     metrics : dict
         The hard-shadow metrics of metrics.md.
     classes : (H, W) uint8
-        :class:`harness.metrics.ErrorClass` per pixel.
+        :class:`harness.scoring.metrics.ErrorClass` per pixel.
     """
     lv = frame.lights[light]
     if edge_tolerance_px is None:
