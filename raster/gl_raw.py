@@ -1,8 +1,9 @@
 """Every raw OpenGL call that moderngl lacks, in one place (PyOpenGL on the current context).
 
-moderngl's depth attachments are always DEPTH_COMPONENT24 and it has no stencil API; the
-functions here re-specify a moderngl texture's storage and drive the stencil state on the
-context moderngl made current.
+moderngl's depth attachments are always DEPTH_COMPONENT24, it has no stencil API, and it
+reads timer queries 32 bits wide; the functions here re-specify a moderngl texture's
+storage, drive the stencil state and read timer queries 64 bits wide on the context
+moderngl made current.
 
 PyOpenGL is imported on the first call, not with this module: it picks its platform from
 ``PYOPENGL_PLATFORM`` when imported, which :func:`raster.context.get_context` sets (EGL)
@@ -169,3 +170,51 @@ def set_zero_to_one_depth(enabled: bool) -> None:
     """
     GL = _gl()[0]
     GL.glClipControl(GL.GL_LOWER_LEFT, GL.GL_ZERO_TO_ONE if enabled else GL.GL_NEGATIVE_ONE_TO_ONE)
+
+
+# --- Timer queries (GL_ARB_timer_query, core since OpenGL 3.3) ------------------------------
+
+class TimerQuery:
+    """A GL_TIME_ELAPSED query whose result is read 64 bits wide; used as moderngl's
+    ``Query`` is::
+
+        with query:
+            draw()
+        nanoseconds = query.elapsed
+
+    moderngl's ``Query.elapsed`` reads its result with ``glGetQueryObjectuiv``, 32 bits
+    wide, and GL clamps a result that does not fit: every pass of more than 2^32 - 1 ns
+    (4.295 s) reads exactly 2^32 - 1 ns there. This one reads ``glGetQueryObjectui64v``.
+
+    The query object belongs to the context current when it is made (kept with it by
+    :func:`raster.context.per_context`, it goes when the context goes); it is begun, ended
+    and read on whichever context is current, like every call in this module.
+    """
+
+    def __init__(self):
+        GL = _gl()[0]
+        self.glo = int(np.asarray(GL.glGenQueries(1)).ravel()[0])
+
+    def __enter__(self):
+        GL = _gl()[0]
+        GL.glBeginQuery(GL.GL_TIME_ELAPSED, self.glo)
+        return self
+
+    def __exit__(self, *exc):
+        GL = _gl()[0]
+        GL.glEndQuery(GL.GL_TIME_ELAPSED)
+
+    @property
+    def elapsed(self) -> int:
+        """Nanoseconds between the query's begin and end, waiting for the GL to finish
+        them (GL_QUERY_RESULT)."""
+        return query_result_u64(self.glo)
+
+
+def query_result_u64(query: int) -> int:
+    """A query object's GL_QUERY_RESULT as an unsigned 64-bit integer
+    (``glGetQueryObjectui64v``), waiting for it to be available."""
+    GL = _gl()[0]
+    result = np.zeros(1, np.uint64)
+    GL.glGetQueryObjectui64v(int(query), GL.GL_QUERY_RESULT, result)
+    return int(result[0])

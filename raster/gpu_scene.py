@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import statistics
 import time
+from dataclasses import dataclass
 
 import moderngl
 import numpy as np
@@ -218,8 +219,9 @@ class CameraTarget:
 
 
 def _timer_query(ctx):
-    """One timer query per context, reused: moderngl cannot release queries."""
-    return per_context(ctx, "timer_query", lambda: ctx.query(time=True))
+    """One timer query per context, reused, read 64 bits wide (:class:`gl_raw.TimerQuery`:
+    moderngl's ``Query.elapsed`` reads 32 bits and clamps a pass over 4.295 s)."""
+    return per_context(ctx, "timer_query_u64", gl_raw.TimerQuery)
 
 
 def samples_query(ctx):
@@ -230,61 +232,154 @@ def samples_query(ctx):
     return per_context(ctx, "samples_query", lambda: ctx.query(samples=True))
 
 
-#: Tries of one repetition whose GPU reading cannot be right before :func:`timed` gives up.
+#: Tries of one repetition whose GPU reading cannot be right; after the last, the repetition
+#: keeps its wall-clock time and no GPU time (see :func:`timed`).
 TIMER_TRIES = 3
-
-
-class TimerQueryError(RuntimeError):
-    """The GL timer query keeps reporting more time than the wall clock around it."""
-
-
-#: What llvmpipe's timer query reads for the first timed draw of a context, in ns.
-LLVMPIPE_FIRST_READING_NS = 2**32 - 1
+#: Room a GPU reading has over the wall clock around it, as a share of the wall clock and
+#: in ms: two clocks, each read a little apart from the other and rounded its own way.
+TIMER_SLACK_SHARE = 0.1
+TIMER_SLACK_MS = 1.0
 
 
 def _plausible(elapsed_ns: int, cpu_ms: float) -> bool:
     """Whether a timer query's reading fits inside the wall-clock interval that contains
-    it (the query begins after and ends before a ``finish``), with 10 % and 1 ms of room
-    for two clocks, and is not llvmpipe's first reading (a pass of over 3.9 s would
-    otherwise let it through)."""
-    return elapsed_ns != LLVMPIPE_FIRST_READING_NS and elapsed_ns / 1e6 <= 1.1 * cpu_ms + 1.0
+    it (the query begins after and ends before a ``finish``), give or take
+    :data:`TIMER_SLACK_SHARE` and :data:`TIMER_SLACK_MS`.
+
+    Read 64 bits wide, llvmpipe's reading for the first timed draw of a context is the
+    clock's time at the query's end (CLOCK_MONOTONIC: the machine's uptime, minutes to
+    days), no special value: it fails this test like any other reading that is too long.
+    """
+    return elapsed_ns / 1e6 <= (1.0 + TIMER_SLACK_SHARE) * cpu_ms + TIMER_SLACK_MS
+
+
+@dataclass(frozen=True)
+class Reading:
+    """One timed repetition of a pass (or the sum of a frame's passes).
+
+    Attributes
+    ----------
+    cpu_ms : float
+        Wall-clock time of the repetition's last try.
+    gpu_ms : float or None
+        The timer query's reading; None when it read implausibly on every try.
+    implausible : (reading_ms, wall_ms) or None
+        With ``gpu_ms`` None: the last try's GPU reading and its wall clock, for the note.
+    """
+
+    cpu_ms: float
+    gpu_ms: float | None
+    implausible: tuple[float, float] | None = None
+
+    def __add__(self, other: "Reading") -> "Reading":
+        """The frame of two passes: wall clocks summed, GPU times summed when both read
+        plausibly (else None, with the first implausible pass's example)."""
+        gpu = None if self.gpu_ms is None or other.gpu_ms is None else self.gpu_ms + other.gpu_ms
+        return Reading(self.cpu_ms + other.cpu_ms, gpu, self.implausible or other.implausible)
+
+
+def time_repetition(ctx, draw) -> Reading:
+    """One repetition of ``draw`` inside a GL timer query and the wall clock, run again (up
+    to :data:`TIMER_TRIES` tries in all) while the GPU reading cannot be right; never
+    raises for a reading."""
+    query = _timer_query(ctx)
+    for _ in range(TIMER_TRIES):
+        ctx.finish()
+        start = time.perf_counter()
+        with query:
+            draw()
+            ctx.finish()  # software GL renders lazily; make the work happen inside the query
+        cpu_ms = (time.perf_counter() - start) * 1e3
+        elapsed_ns = query.elapsed
+        if _plausible(elapsed_ns, cpu_ms):
+            return Reading(cpu_ms, elapsed_ns / 1e6)
+    return Reading(cpu_ms, None, (elapsed_ns / 1e6, cpu_ms))
+
+
+def median_or_none(values):
+    """Median of the values that are not None; None when every value is."""
+    kept = [v for v in values if v is not None]
+    return statistics.median(kept) if kept else None
+
+
+def summarize(readings: list[Reading], renderer: str) -> dict:
+    """A timing dict of ``readings`` (one per repetition): see :func:`timed`."""
+    cpu = [r.cpu_ms for r in readings]
+    gpu = [r.gpu_ms for r in readings if r.gpu_ms is not None]
+    timing = {"technique_gpu_ms": median_or_none(gpu),
+              "technique_cpu_ms": statistics.median(cpu),
+              "technique_gpu_ms_min": min(gpu, default=None),
+              "technique_gpu_ms_max": max(gpu, default=None),
+              "technique_cpu_ms_min": min(cpu), "technique_cpu_ms_max": max(cpu),
+              "repetitions": len(readings), "gpu_timing_reliable": len(gpu) == len(readings)}
+    if not timing["gpu_timing_reliable"]:
+        bad = [r for r in readings if r.gpu_ms is None]
+        reading_ms, wall_ms = bad[0].implausible
+        rest = (f"the GPU figures are over the other {len(gpu)}" if gpu
+                else "there are no GPU figures")
+        timing["gpu_timing_note"] = (
+            f"{len(bad)} of {len(readings)} repetitions: the GL timer query ({renderer}) "
+            f"read more than the wall clock {TIMER_TRIES} tries running (e.g. "
+            f"{reading_ms:.3f} ms for {wall_ms:.3f} ms); their wall clocks are kept, {rest}")
+    return timing
+
+
+def untimed_timing() -> dict:
+    """The timing dict of an untimed render (``repetitions=0``): every figure None."""
+    return {"technique_gpu_ms": None, "technique_cpu_ms": None,
+            "technique_gpu_ms_min": None, "technique_gpu_ms_max": None,
+            "technique_cpu_ms_min": None, "technique_cpu_ms_max": None,
+            "repetitions": 0, "gpu_timing_reliable": True}
+
+
+def renderer(ctx) -> str:
+    """The GL renderer's name, for timing notes."""
+    return ctx.info.get("GL_RENDERER", "?")
 
 
 def timed(ctx, draw, repetitions: int) -> dict:
     """Run ``draw`` ``repetitions`` times, timing each with a GL timer query and the wall clock.
 
-    Returns medians and spreads in milliseconds. ``draw`` must not read anything back.
+    ``draw`` must not read anything back. A repetition whose GPU reading cannot be right
+    (more than its wall-clock time, give or take 10 % and 1 ms) is run again, up to
+    :data:`TIMER_TRIES` tries in all; after the last it keeps its wall-clock time and no
+    GPU time. Nothing here raises for a reading: a render's correctness never depends on
+    its timer.
 
-    A repetition whose GPU reading cannot be right (longer than its wall-clock time, give
-    or take 10 % and 1 ms, or exactly llvmpipe's first reading) is run again, up to
-    :data:`TIMER_TRIES` times in all, then :class:`TimerQueryError`: llvmpipe reports
-    2^32 - 1 ns for the first timed draw of a context, which would otherwise become a
-    case's ``technique_gpu_ms_max``.
+    ``repetitions=0`` is an untimed render: ``draw`` runs once, with no query and no
+    ``finish``, and the timing is :func:`untimed_timing`'s.
+
+    Returns
+    -------
+    timing : dict
+        ``technique_gpu_ms``, ``technique_cpu_ms`` (medians), ``technique_gpu_ms_min``,
+        ``technique_gpu_ms_max``, ``technique_cpu_ms_min``, ``technique_cpu_ms_max`` in
+        ms, ``repetitions``, and ``gpu_timing_reliable``: False when some repetition read
+        implausibly on every try, and then ``gpu_timing_note``, a sentence saying how many
+        of them did with an example reading and its wall clock. The CPU figures are over
+        every repetition; the GPU figures over the repetitions that read plausibly only,
+        and None (JSON null) when none did. Untimed: every figure None, ``repetitions`` 0,
+        ``gpu_timing_reliable`` True (no reading was kept apart).
     """
-    gpu, cpu = [], []
-    query = _timer_query(ctx)
-    for _ in range(repetitions):
-        for _ in range(TIMER_TRIES):
-            ctx.finish()
-            start = time.perf_counter()
-            with query:
-                draw()
-                ctx.finish()  # software GL renders lazily; make the work happen inside the query
-            cpu_ms = (time.perf_counter() - start) * 1e3
-            elapsed_ns = query.elapsed
-            gpu_ms = elapsed_ns / 1e6
-            if _plausible(elapsed_ns, cpu_ms):
-                break
-        else:
-            raise TimerQueryError(
-                f"the GL timer query ({ctx.info['GL_RENDERER']}) read {gpu_ms:.3f} ms for a "
-                f"pass the wall clock timed at {cpu_ms:.3f} ms, {TIMER_TRIES} times running")
-        cpu.append(cpu_ms)
-        gpu.append(gpu_ms)
-    return {"technique_gpu_ms": statistics.median(gpu), "technique_cpu_ms": statistics.median(cpu),
-            "technique_gpu_ms_min": min(gpu), "technique_gpu_ms_max": max(gpu),
-            "technique_cpu_ms_min": min(cpu), "technique_cpu_ms_max": max(cpu),
-            "repetitions": repetitions}
+    if repetitions == 0:
+        draw()
+        return untimed_timing()
+    return summarize([time_repetition(ctx, draw) for _ in range(repetitions)], renderer(ctx))
+
+
+def add_pass_timings(total: dict, **passes: dict) -> dict:
+    """``total`` (a timing dict) given ``<name>_gpu_ms``, the GPU median of each of
+    ``passes`` (timing dicts, by name), and reliable only if every one of them is, their
+    notes added to its own (``name: note``). Changes ``total`` and returns it."""
+    notes = [total["gpu_timing_note"]] if "gpu_timing_note" in total else []
+    for name, timing in passes.items():
+        total[f"{name}_gpu_ms"] = timing["technique_gpu_ms"]
+        if not timing["gpu_timing_reliable"]:
+            notes.append(f"{name.replace('_', ' ')}: {timing['gpu_timing_note']}")
+    if notes:
+        total["gpu_timing_reliable"] = False
+        total["gpu_timing_note"] = "; ".join(notes)
+    return total
 
 
 #: Light type codes the shaders' ``light_type`` uniform uses.

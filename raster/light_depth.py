@@ -10,13 +10,13 @@ the uniforms every camera-pass shader of the family reads (``light_view``, ``lig
 from __future__ import annotations
 
 import dataclasses
-import statistics
 
 import moderngl
 import numpy as np
 
 from . import gl_raw, light_space
-from .gpu_scene import gl_matrix, samples_query, timed
+from .gpu_scene import (gl_matrix, median_or_none, renderer, samples_query, summarize,
+                        time_repetition, untimed_timing)
 from .technique import TechniqueError
 
 #: Faces a light-view uniform array holds (a cube map's six).
@@ -187,26 +187,32 @@ def time_passes(ctx, shadow_pass, camera_pass, repetitions: int) -> dict:
     """Timings of a frame's two passes: a depth (shadow) pass, then a camera pass.
 
     Each of ``repetitions`` frames runs the shadow pass and then the camera pass, each
-    inside its own GL timer query (``timed`` with one repetition, which finishes the GL
-    before and after, and runs a pass again whose GPU reading cannot be right). A frame's
-    GPU time is the sum of its two queries, its CPU time the sum of their wall clocks. The
-    technique's timing is the median and spread of those frames; the passes' own GPU
-    medians are added as ``shadow_pass_gpu_ms`` and ``camera_pass_gpu_ms``. The passes are
-    not run again on their own for the timing (a technique may run one more untimed pass
-    after it, to count fragments).
+    inside its own GL timer query (:func:`raster.gpu_scene.time_repetition`, which finishes
+    the GL before and after, and runs a pass again whose GPU reading cannot be right). A
+    frame's GPU time is the sum of its two queries, its CPU time the sum of their wall
+    clocks. The technique's timing is the median and spread of those frames
+    (:func:`raster.gpu_scene.timed`'s keys); the passes' own GPU medians are added as
+    ``shadow_pass_gpu_ms`` and ``camera_pass_gpu_ms``. The passes are not run again on
+    their own for the timing (a technique may run one more untimed pass after it, to count
+    fragments).
+
+    A frame with a pass that read implausibly on every try keeps its wall clock and has no
+    GPU time: the GPU figures are over the other frames (a pass's median over its plausible
+    readings), None where there are none, and ``gpu_timing_reliable`` is False with a
+    ``gpu_timing_note``; nothing raises for a reading.
+
+    ``repetitions=0`` is an untimed frame: each pass runs once, with no query, and every
+    figure is None (``repetitions`` 0).
     """
-    shadow_gpu, camera_gpu, frame_gpu, frame_cpu = [], [], [], []
+    if repetitions == 0:
+        shadow_pass()
+        camera_pass()
+        return {**untimed_timing(), "shadow_pass_gpu_ms": None, "camera_pass_gpu_ms": None}
+    shadows, cameras = [], []
     for _ in range(repetitions):
-        shadow = timed(ctx, shadow_pass, 1)
-        camera = timed(ctx, camera_pass, 1)
-        frame_cpu.append(shadow["technique_cpu_ms"] + camera["technique_cpu_ms"])
-        shadow_gpu.append(shadow["technique_gpu_ms"])
-        camera_gpu.append(camera["technique_gpu_ms"])
-        frame_gpu.append(shadow_gpu[-1] + camera_gpu[-1])
-    return {"technique_gpu_ms": statistics.median(frame_gpu),
-            "technique_cpu_ms": statistics.median(frame_cpu),
-            "technique_gpu_ms_min": min(frame_gpu), "technique_gpu_ms_max": max(frame_gpu),
-            "technique_cpu_ms_min": min(frame_cpu), "technique_cpu_ms_max": max(frame_cpu),
-            "repetitions": repetitions,
-            "shadow_pass_gpu_ms": statistics.median(shadow_gpu),
-            "camera_pass_gpu_ms": statistics.median(camera_gpu)}
+        shadows.append(time_repetition(ctx, shadow_pass))
+        cameras.append(time_repetition(ctx, camera_pass))
+    timing = summarize([s + c for s, c in zip(shadows, cameras)], renderer(ctx))
+    timing["shadow_pass_gpu_ms"] = median_or_none(r.gpu_ms for r in shadows)
+    timing["camera_pass_gpu_ms"] = median_or_none(r.gpu_ms for r in cameras)
+    return timing

@@ -83,7 +83,8 @@ import numpy as np
 
 from . import gl_raw
 from .light_depth import MAX_MAP_RESOLUTION
-from .gpu_scene import LIGHT_TYPE_CODES, gl_matrix, set_light_uniforms, timed
+from .gpu_scene import (LIGHT_TYPE_CODES, add_pass_timings, gl_matrix, set_light_uniforms,
+                        timed)
 from .programs import load_program
 from .technique import Param, Technique, TechniqueError, TechniqueResult
 from .shadow_map import ShadowMap, prepare_shadow_map
@@ -770,8 +771,8 @@ class PlanarReflection(Technique):
         reflected_footprint = np.where(shows_mirror, reflected_footprint, np.nan)
         if volumes_mode:  # shadow volumes have no texels
             footprint = reflected_footprint = None
-        total.update(shadow_pass_gpu_ms=shadow_time["technique_gpu_ms"],
-                     reflection_passes_gpu_ms=reflection_time["technique_gpu_ms"])
+        add_pass_timings(total, shadow_pass=shadow_time,
+                         reflection_passes=reflection_time)
         origin = soup.origin
         diagnostics = {
             "method": method, "clip": clip,

@@ -36,7 +36,8 @@ import moderngl
 import numpy as np
 
 from . import gl_raw
-from .gpu_scene import LIGHT_TYPE_CODES, gl_matrix, samples_query, set_light_uniforms, timed
+from .gpu_scene import (LIGHT_TYPE_CODES, add_pass_timings, gl_matrix, samples_query,
+                        set_light_uniforms, timed)
 from .stencil_volumes import (VolumeFramebuffers, VolumeMesh, build_volumes, count_volumes,
                               depth_stencil_texture, infinite_projection, light_unshadowed)
 from .technique import Param, Technique, TechniqueError, TechniqueResult
@@ -247,10 +248,9 @@ class ShadowVolume(Technique):
             primitive, visibility = passes.target.read()
         finally:
             passes.release()
-        total.update(depth_pass_gpu_ms=depth_time["technique_gpu_ms"],
-                     stencil_pass_gpu_ms=stencil_time["technique_gpu_ms"],
-                     lighting_pass_gpu_ms=lighting_time["technique_gpu_ms"],
-                     volume_build_cpu_ms=build_ms)
+        add_pass_timings(total, depth_pass=depth_time, stencil_pass=stencil_time,
+                         lighting_pass=lighting_time)
+        total["volume_build_cpu_ms"] = build_ms
         return TechniqueResult(visibility=visibility, primitive_id=primitive,
                                texel_footprint_px=None, timing=total,
                                diagnostics=_diagnostics(params, distance, volumes, fill,

@@ -57,8 +57,10 @@ def reference_frame(scene):
     return Reference(cache=None, pool=None).frame(scene)
 
 
-def render(ctx, scene, technique="shadow_map", light=0, repetitions=1, gpu_scene=None, **params):
-    """Render one technique for one light; returns the TechniqueResult."""
+def render(ctx, scene, technique="shadow_map", light=0, repetitions=0, gpu_scene=None, **params):
+    """Render one technique for one light; returns the TechniqueResult. Untimed unless
+    ``repetitions`` is given (0: every pass once, no timer query), so that what a test
+    checks of a render never depends on a timer reading."""
     cls = registry.get(technique)
     own = gpu_scene is None
     gpu_scene = gpu_scene or GPUScene(ctx, scene, oracle=ReferenceOracle(scene))

@@ -140,13 +140,16 @@ def test_no_gl_context_exits_3_with_what_to_install(capsys, tmp_path, scene_file
     assert code == 3 and "install" in err
 
 
-def test_a_gl_timer_that_never_reads_right_exits_3_naming_the_renderer(capsys, tmp_path,
-                                                                         scene_file,
-                                                                         monkeypatch):
+def test_a_gl_timer_that_never_reads_right_is_kept_apart_and_the_run_completes(
+        capsys, tmp_path, scene_file, monkeypatch):
+    """A GL timer reading longer than the wall clock around it, every try (as llvmpipe's
+    32-bit reading of a long pass was), never ends a run: exit 0, the case's metrics as
+    ever, its GPU time null and marked unreliable with the reason, its wall clock kept, and
+    one warning line for the run."""
     from shadowproof.raster import gpu_scene
 
     class Broken:
-        elapsed = gpu_scene.LLVMPIPE_FIRST_READING_NS
+        elapsed = 2**32 - 1  # ns: 4294.967 ms, more than any of these passes takes
 
         def __enter__(self):
             return self
@@ -155,10 +158,17 @@ def test_a_gl_timer_that_never_reads_right_exits_3_naming_the_renderer(capsys, t
             pass
 
     monkeypatch.setattr(gpu_scene, "_timer_query", lambda ctx: Broken())
-    code, _, err = _run(capsys, "run", scene_file, "-o", tmp_path / "o")
-    assert code == 3 and "Traceback" not in err
-    errors = [line for line in err.splitlines() if line.startswith("shadowproof: error:")]
-    assert len(errors) == 1 and "the GL timer query (" in errors[0], err
+    code, out, err = _run(capsys, "run", scene_file, "-o", tmp_path / "o")
+    assert code == 0 and "Traceback" not in err, err
+    results = json.loads((tmp_path / "o" / "results.json").read_text())
+    for case in results["cases"]:
+        timing = case["timing"]
+        assert timing["gpu_timing_reliable"] is False
+        assert "4294.967 ms" in timing["gpu_timing_note"]
+        assert timing["technique_gpu_ms"] is None and timing["technique_cpu_ms"] > 0.0
+        assert case["metrics"]["agreement"] > 0.9
+    warnings = [line for line in out.splitlines() if "GL timer read implausibly" in line]
+    assert len(warnings) == 1 and f"in {len(results['cases'])} case(s)" in warnings[0]
 
 
 def test_scenes_and_techniques_list_what_exists(capsys):

@@ -258,3 +258,19 @@ def test_a_list_metric_is_judged_part_by_part():
     (case,) = report.cases
     finding = {f.metric: f for f in case.metrics}["cascade_error_rate[2]"]
     assert report.regression and finding.verdict == "worse"
+
+
+@pytest.mark.parametrize("side", ["old", "new"])
+def test_a_gpu_timing_marked_unreliable_is_not_judged_either_way(side):
+    """A case whose GL timer read implausibly (``gpu_timing_reliable: false``) is neither
+    worse nor better: the gate says it could not judge it, and why."""
+    old, new = _timing(1.0, 0.9, 1.1), _timing(9.0, 8.9, 9.1)  # would be "worse"
+    marked = old if side == "old" else new
+    marked.update(gpu_timing_reliable=False, gpu_timing_note="1 of 5 repetitions read 6.7 ms "
+                                                             "for 1.3 ms")
+    finding = gate.compare_timing("technique_gpu_ms", old, new, gate.TimingTolerance())
+    assert finding.verdict == "skipped"
+    assert "not reliable" in finding.detail and "6.7 ms" in finding.detail
+    assert gate.compare_timing("technique_cpu_ms", {**old, "technique_cpu_ms": 1.0},
+                               {**new, "technique_cpu_ms": 1.0},
+                               gate.TimingTolerance()).detail.find("not reliable") == -1

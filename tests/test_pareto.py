@@ -210,4 +210,21 @@ def test_pareto_command_prints_one_front_per_effect(tmp_path, capsys):
     # One metric for every case, as before: the other effects' groups say they lack it.
     assert cli.main(["pareto", str(tmp_path), "--metric", "agreement"]) == 0
     out = capsys.readouterr().out
-    assert "(s/light0: 2 case(s) with no agreement or no GPU time left out)" in out
+    assert "(s/light0: 2 case(s) with no agreement or no reliable GPU time left out)" in out
+
+
+def test_a_case_whose_gpu_timing_is_unreliable_is_left_out_of_the_gpu_front():
+    """Its GPU time cannot be judged: it is listed as skipped, never placed by a misread
+    time; a front over another timing key (the wall clock) keeps it."""
+    unreliable = _case("s", "a", {"k": 1}, 0.1, agreement=0.99)
+    unreliable["timing"].update(gpu_timing_reliable=False, gpu_timing_note="read 6.7 ms for "
+                                                                           "1.3 ms",
+                                technique_cpu_ms=1.3)
+    reliable = _case("s", "a", {"k": 2}, 2.0, agreement=0.90)
+    reliable["timing"]["technique_cpu_ms"] = 2.5
+    (front,) = pareto.pareto_fronts(_results(unreliable, reliable), "agreement")
+    assert _ids(front.front) == ["a k=2"] and front.skipped == ("s/light0/a-1",)
+    (wall,) = pareto.pareto_fronts(_results(unreliable, reliable), "agreement",
+                                   time="technique_cpu_ms")
+    assert not wall.skipped and len(wall.points) == 2
+    assert "no reliable GPU time" in pareto.format_fronts([front])

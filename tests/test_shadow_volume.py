@@ -26,8 +26,9 @@ from shadowproof.scenes.model import Camera, Light, Scene, SceneObject, unit
 
 #: Small camera: the suite runs on 2 CPU cores; 160x120 still gives ~10k scored pixels.
 RESOLUTION = (160, 120)
-#: Timer repetitions per render: correctness tests need one.
-REPETITIONS = 1
+#: Timer repetitions per render: correctness tests render untimed (0: every pass once, no
+#: timer query), so that no timer reading can affect them.
+REPETITIONS = 0
 #: Teapot of the shared assets (open: no bottom, gaps around the lid).
 TEAPOT = Path(scenes.__file__).with_name("meshes") / "teapot.obj"  # shipped with the built-ins
 
@@ -66,13 +67,13 @@ LIGHTS = {  # from the -x side: the shadows fall towards +x, in view of the came
                   cone_half_angle=35.0),
 }
 
-def _render(ctx, scene, spec: str, light_index: int = 0):
+def _render(ctx, scene, spec: str, light_index: int = 0, repetitions: int = REPETITIONS):
     gpu_scene = GPUScene(ctx, scene)
     try:
         technique = registry.get("shadow_volume")()
         _, given = registry.parse_spec("shadow_volume:" + spec)
         result = technique.render(ctx, gpu_scene, light_index, technique.resolve_params(given),
-                                  REPETITIONS)
+                                  repetitions)
         stencil = stencil_target(ctx, gpu_scene).read_stencil()
     finally:
         gpu_scene.release()
@@ -115,13 +116,27 @@ def test_zfail_matches_reference_for_a_closed_box(ctx, light, far):
     assert result.texel_footprint_px is None
     assert result.visibility.shape == result.primitive_id.shape == RESOLUTION[::-1]
     assert np.all(result.primitive_id[~reference.hit] == -1)
-    for key in ("depth_pass_gpu_ms", "stencil_pass_gpu_ms", "lighting_pass_gpu_ms",
-                "technique_gpu_ms"):
-        assert result.timing[key] >= 0.0
+    assert result.timing["repetitions"] == 0  # untimed
     assert result.diagnostics["stencil_fill_fragments"] > 0
     # The lighting pass lit exactly the receiving pixels whose stencil count is 0.
     receiving = _scored(reference, result)
     assert np.array_equal((stencil == 0)[receiving], (result.visibility == 1.0)[receiving])
+
+
+def test_a_timed_render_times_each_pass_and_draws_what_the_untimed_one_draws(ctx):
+    scene = _box_on_ground(LIGHTS["directional"])
+    untimed, _ = _render(ctx, scene, "method=zfail")
+    result, _ = _render(ctx, scene, "method=zfail", repetitions=2)
+    timing = result.timing
+    assert timing["repetitions"] == 2 and isinstance(timing["gpu_timing_reliable"], bool)
+    for key in ("depth_pass_gpu_ms", "stencil_pass_gpu_ms", "lighting_pass_gpu_ms",
+                "technique_gpu_ms"):  # None only where the timer never read plausibly
+        assert (timing[key] is None and not timing["gpu_timing_reliable"]) or timing[key] >= 0.0
+    assert timing["technique_cpu_ms"] >= 0.0 and timing["volume_build_cpu_ms"] >= 0.0
+    assert np.array_equal(result.primitive_id, untimed.primitive_id)
+    assert np.array_equal(result.visibility, untimed.visibility)
+    assert untimed.timing["technique_gpu_ms"] is untimed.timing["depth_pass_gpu_ms"] is None
+    assert untimed.timing["technique_cpu_ms"] is None
 
 
 def test_zpass_fails_with_the_eye_inside_a_shadow_volume_and_zfail_does_not(ctx):

@@ -350,16 +350,19 @@ def _technique_samples(ctx, gpu_scene, what: Measured, params: dict, repetitions
     technique = cls()
     out: dict[str, list] = {"gpu_ms": [], "cpu_ms": []}
     for _ in range(repetitions):
-        totals: dict[str, float] = {"gpu_ms": 0.0, "cpu_ms": 0.0}
+        totals: dict[str, float | None] = {"gpu_ms": 0.0, "cpu_ms": 0.0}
         for light in range(len(gpu_scene.scene.lights)):
             result = technique.render(ctx, gpu_scene, light, resolved, 1)
-            totals["gpu_ms"] += result.timing["technique_gpu_ms"]
+            gpu_ms = result.timing["technique_gpu_ms"]  # None: the GL timer read wrong
+            totals["gpu_ms"] = None if gpu_ms is None or totals["gpu_ms"] is None \
+                else totals["gpu_ms"] + gpu_ms
             totals["cpu_ms"] += result.timing["technique_cpu_ms"]
             for shown, key in COUNTERS.items():
                 if key in result.diagnostics:
                     totals[shown] = totals.get(shown, 0.0) + float(result.diagnostics[key])
         for name, value in totals.items():
-            out.setdefault(name, []).append(value)
+            if value is not None:  # a repetition the GL timer misread has no GPU sample
+                out.setdefault(name, []).append(value)
     return out
 
 
@@ -408,6 +411,12 @@ def _fit_points(points: list, cost: str) -> Growth:
     return fit_growth(xs, ys)
 
 
+def _median_or_none(samples) -> float | None:
+    """The median of a size's samples, None where it has none (every GPU reading of that
+    size was implausible)."""
+    return float(np.median(samples)) if samples else None
+
+
 def growth_table(family: Family, results: dict) -> list[dict]:
     """One row per measured thing and cost: the exponent over every size and over the
     largest :data:`TAIL_SIZES`, with their intervals."""
@@ -423,8 +432,8 @@ def growth_table(family: Family, results: dict) -> list[dict]:
                     if len(points) > TAIL_SIZES else growth)
             rows.append({"family": family.name, "measured": label, "cost": cost,
                          "growth": growth, "tail": tail,
-                         "first": float(np.median(points[0].samples[cost])),
-                         "last": float(np.median(points[-1].samples[cost]))})
+                         "first": _median_or_none(points[0].samples.get(cost)),
+                         "last": _median_or_none(points[-1].samples.get(cost))})
     return rows
 
 

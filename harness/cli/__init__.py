@@ -221,7 +221,8 @@ class Run(Command):
             if args.jobs != 1:
                 raise UsageError(f"--jobs {args.jobs} with --scheduler {scheduler}: the "
                                  "cluster's workers run the cases; give one or the other")
-        plan = make_plan(args.targets, args.technique)
+        plan = make_plan(args.targets, args.technique,
+                         allow_outside=args.allow_outside_paths)
         out = _default_out(args.out)
         _check_writable_dir("-o/--out", out)
         reporter = progress.RunProgress(sys.stderr)
@@ -652,7 +653,7 @@ class Bias(Command):
         params = registry.get("shadow_map").resolve_params(given)
         out = _default_out(args.out)
         _check_writable_dir("-o", out)
-        plan = make_plan(args.targets, [])
+        plan = make_plan(args.targets, [], allow_outside=args.allow_outside_paths)
         loaded = [scenes.resolve_scene(t, allow_outside=args.allow_outside_paths)
                   for t in plan.scene_targets]
         cache = None if args.no_cache else ReferenceCache(args.cache_dir)

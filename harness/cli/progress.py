@@ -67,7 +67,7 @@ class RunProgress:
                     payload["effect"], SUMMARY_COLUMNS["hard_shadows"])[0]
                 unit = " %" if percent else ""
                 print(f"case {payload['id']}  {header} {_cell(m.get(name), percent).strip()}"
-                      f"{unit}  {payload['timing']['technique_gpu_ms']:.2f} ms",
+                      f"{unit}  {_ms(payload['timing'].get('technique_gpu_ms'))} ms",
                       file=self.stream, flush=True)
 
     def close(self) -> None:
@@ -111,10 +111,29 @@ def summary_table(cases: list[dict]) -> str:
             cells = " ".join(_cell(m.get(k), pct) for k, _, pct in columns)
             scored = m.get("scored_pixels", m.get("reflection_pixels", 0))
             rows.append(f"{label:{width}s} {scored:8d} {cells} "
-                        f"{c['timing']['technique_gpu_ms']:8.2f}")
+                        f"{_ms(c['timing'].get('technique_gpu_ms')):>8s}")
         rows.append(f"({effect}: {SUMMARY_NOTES[effect]})")
         blocks.append("\n".join(rows))
     return "\n\n".join(blocks)
+
+
+def _ms(value) -> str:
+    """A GPU time for the summary: ``-`` where none could be read."""
+    return "-" if value is None else f"{value:.2f}"
+
+
+def unreliable_timing_note(cases: list[dict]) -> str | None:
+    """One warning line for every case whose GPU timing could not be judged, or None."""
+    unreliable = [c["id"] for c in cases
+                  if (c.get("timing") or {}).get("gpu_timing_reliable") is False]
+    if not unreliable:
+        return None
+    shown = ", ".join(unreliable[:3]) + (f" and {len(unreliable) - 3} more"
+                                         if len(unreliable) > 3 else "")
+    return (f"warning: the GL timer read implausibly (more than the wall clock) in "
+            f"{len(unreliable)} case(s) ({shown}); their GPU times are left out (the wall "
+            "clock is kept; see each case's timing.gpu_timing_note), and the gate and pareto "
+            "do not judge them")
 
 
 def software_renderer_note(environment: dict) -> str | None:
@@ -129,9 +148,12 @@ def software_renderer_note(environment: dict) -> str | None:
 
 def closing_lines(results: dict, out: Path) -> list[str]:
     """The lines ``shadowproof run`` ends with after the summary table: the
-    software-rasteriser note (when it applies) and where results.json went."""
+    software-rasteriser note and the unreliable-timing warning (when they apply) and where
+    results.json went."""
     out = Path(out)
     lines = [note] if (note := software_renderer_note(results.get("environment", {}))) else []
+    if (note := unreliable_timing_note(results["cases"])) is not None:
+        lines.append(note)
     lines.append(f"wrote {out / 'results.json'} ({len(results['cases'])} cases)")
     return lines
 

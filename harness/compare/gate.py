@@ -366,6 +366,12 @@ def compare_metric(name: str, old, new, tol: MetricTolerance) -> MetricFinding:
 def compare_timing(name: str, old: dict, new: dict, tol: TimingTolerance) -> TimingFinding:
     """The noise-aware rule of :class:`TimingTolerance` for one timing name."""
     keys = (name, f"{name}_min", f"{name}_max")
+    if "gpu" in name:
+        for side, timing in (("baseline", old), ("run", new)):
+            if timing.get("gpu_timing_reliable") is False:
+                return TimingFinding(name, old.get(name), new.get(name), "skipped",
+                                     f"cannot judge {name}: the {side}'s GPU timing is not "
+                                     f"reliable ({timing.get('gpu_timing_note') or 'implausible GL timer readings'})")
     if not all(_is_number(t.get(k)) for t in (old, new) for k in keys):
         return TimingFinding(name, old.get(name), new.get(name), "skipped",
                              f"no median and range of {name} recorded in both runs")

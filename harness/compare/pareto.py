@@ -173,6 +173,8 @@ def _point(case: dict, metric: str, varying, time: str = DEFAULT_TIME) -> Point 
     timing = case["timing"]
     if value is None or timing.get(time) is None:
         return None
+    if "gpu" in time and timing.get("gpu_timing_reliable") is False:
+        return None  # its GPU time cannot be judged: left out, listed as skipped
     median = float(timing[time])
     return Point(case_id=case["id"], label=config_label(case, varying),
                  technique=case["technique"], value=float(value),
@@ -287,7 +289,7 @@ def format_fronts(fronts: list[Front], max_error: float | None = None) -> str:
             # No value of the metric, or no time (an outside renderer's case has no GPU time).
             timed = "GPU time" if time == DEFAULT_TIME else time
             out.append(f"({f.scene}/light{f.light}: {len(f.skipped)} case(s) with no "
-                       f"{metric} or no {timed} left out)")
+                       f"{metric} or no reliable {timed} left out)")
     if max_error is not None:
         bound = (f"{metric} >= {_fmt(1.0 - max_error)}" if direction == "higher"
                  else f"{metric} <= {_fmt(max_error)}")

@@ -57,6 +57,20 @@ MAX_ARTIFACT_PATH = 4096
 REQUIRED_ARTIFACTS = ("technique_visibility", "error_classes")
 
 
+#: Timing entries that are not numbers: whether the GL timer's readings were plausible
+#: (``raster.gpu_scene.timed``) and, when not, why.
+TIMING_FLAGS = {"gpu_timing_reliable": bool, "gpu_timing_note": str}
+TIMING_FLAG_WORDS = {"gpu_timing_reliable": "true or false", "gpu_timing_note": "a string"}
+
+
+def gpu_timing_unreliable(case: dict) -> str | None:
+    """Why a case's GPU timing cannot be judged (its note), or None when it can."""
+    timing = case.get("timing") or {}
+    if timing.get("gpu_timing_reliable") is False:
+        return timing.get("gpu_timing_note") or "the GL timer's readings were implausible"
+    return None
+
+
 class ResultsError(UserError):
     """A results.json or baseline file that is missing, corrupted or of an unknown schema."""
 
@@ -391,12 +405,19 @@ def _check_case(where: str, k: int, case, *, artifacts_required: bool) -> None:
     if not isinstance(timing, dict):
         raise ResultsError(f"{where}: {at}.timing: {_json_type(timing)}; expected an object")
     for name, value in timing.items():
-        if value is not None and not _is_number(value):
+        if name in TIMING_FLAGS:
+            if not isinstance(value, TIMING_FLAGS[name]):
+                raise ResultsError(f"{where}: {at}.timing.{name}: {value!r}; expected "
+                                   f"{TIMING_FLAG_WORDS[name]}")
+        elif value is not None and not _is_number(value):
             raise ResultsError(f"{where}: {at}.timing.{name}: {value!r} is not a number of "
                                "milliseconds (or repetitions)")
-    if case["technique"] != "external" and not _is_number(timing.get("technique_gpu_ms")):
+    if (case["technique"] != "external" and timing.get("gpu_timing_reliable") is not False
+            and timing.get("repetitions") != 0
+            and not _is_number(timing.get("technique_gpu_ms"))):
         raise ResultsError(f"{where}: {at}.timing.technique_gpu_ms: missing; every rendered "
-                           "case records its GPU time")
+                           "case records its GPU time, or says it is not reliable "
+                           "(gpu_timing_reliable: false)")
     if "artifacts" not in case and not artifacts_required:
         return  # a baseline file's case, or a reader that opens no image
     artifacts = case.get("artifacts")

@@ -15,9 +15,9 @@ case's ``sequence`` holds every per-frame value, and each one's mean and max.
 from __future__ import annotations
 
 import dataclasses
-
 import hashlib
 import statistics
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -27,7 +27,6 @@ from shadowproof.raster import registry
 from shadowproof.raster.context import get_context
 from shadowproof.raster.gpu_scene import GPUScene
 from shadowproof.reference import Reference, ReferenceCache
-from shadowproof.scenes.errors import UserError
 from shadowproof.scenes.limits import require_scored_pixels
 
 from shadowproof.harness.records import images
@@ -37,7 +36,6 @@ from shadowproof.harness.records.results import (
     case_artifacts,
     case_record,
     output_path,
-    write_case_images,
 )
 from shadowproof.harness.scoring.scorers import SCORERS
 from shadowproof.harness.scoring.temporal import (
@@ -57,34 +55,35 @@ NEAR_METRIC_NAMES = tuple(NEAR_PREFIX + name for name in NEAR_HALF_METRICS)
 FLICKER_HEAT_FULL = 8
 
 
-def trace_references(reference: Reference, scene, offset=(0.0, 0.0, 0.0),
-                     scale: float = 1.0) -> str:
+def trace_references(reference: Reference, scene) -> tuple[str, object]:
     """Trace (or load from the cache) the reference of every frame of ``scene``.
-
-    ``offset`` and ``scale`` are the run's ``--translate`` / ``--scale``: animated scenes
-    do not move (their keyframes would have to move too), so anything else is refused.
 
     Returns
     -------
-    str
+    status : str
         The cache status: ``hit`` when every frame came from the cache, ``miss`` when
         every frame was traced, else ``partial``.
+    first : ReferenceFrame
+        Frame 0's reference (the case's own reference images are frame 0's).
 
     Raises
     ------
     UserError
-        A frame with no scored pixel (:func:`~scenes.limits.require_scored_pixels`), or
-        the run moves or scales the scene.
+        A frame with no scored pixel (:func:`~scenes.limits.require_scored_pixels`).
     """
-    if tuple(offset) != (0.0, 0.0, 0.0) or scale != 1.0:
-        raise UserError(f"{scene.source_path or scene.name}: animation: --translate and "
-                        "--scale move still scenes only; run the animated scene unmoved")
-    statuses = set()
+    statuses, first = set(), None
     for k in range(scene.frame_count):
         still = scene.frame(k)
         frame = reference.frame(still)
         require_scored_pixels(still, frame.hit, [lv and lv.receives for lv in frame.lights])
         statuses.add(frame.cache["status"])
+        first = frame if first is None else first
+    return sequence_status(statuses), first
+
+
+def sequence_status(statuses: set) -> str:
+    """A sequence's cache status from its frames': theirs when all agree, else
+    ``partial``."""
     return statuses.pop() if len(statuses) == 1 else "partial"
 
 
@@ -131,11 +130,25 @@ def _frame_mean(sequence: list, mean):
 
 
 def _median_timing(timings: list[dict]) -> dict:
-    """Each timing figure's median over the frames (``repetitions`` as it was)."""
+    """Each timing figure's median over the frames that have it (``repetitions`` as it
+    was); the sequence's GPU timing is reliable only when every frame's is, and its note
+    is the first unreliable frame's."""
     out = dict(timings[0])
-    for key, value in timings[0].items():
-        if isinstance(value, float):
-            out[key] = statistics.median(t[key] for t in timings)
+    for key in timings[0]:
+        if key in ("repetitions", "gpu_timing_reliable", "gpu_timing_note"):
+            continue
+        present = [t[key] for t in timings if isinstance(t.get(key), (int, float))
+                   and not isinstance(t.get(key), bool)]
+        out[key] = statistics.median(present) if present else None
+    unreliable = [(k, t) for k, t in enumerate(timings)
+                  if t.get("gpu_timing_reliable") is False]
+    if "gpu_timing_reliable" in out or unreliable:
+        out["gpu_timing_reliable"] = not unreliable
+        out.pop("gpu_timing_note", None)
+        if unreliable:
+            k, first = unreliable[0]
+            out["gpu_timing_note"] = (f"{len(unreliable)} of {len(timings)} frames; frame "
+                                      f"{k}: {first.get('gpu_timing_note', '')}")
     return out
 
 
@@ -156,69 +169,134 @@ def cascade_index_image(index: np.ndarray) -> np.ndarray:
     return palette[np.where(index >= 0, index, len(palette) - 1)]
 
 
-def run_case(task) -> dict:
-    """Render and score every frame of an animated case (a :class:`runner.CaseTask`);
-    write its artifacts and return its results.json record."""
-    scene = scenes.resolve_scene(task.scene_target, allow_outside=task.allow_outside)
-    reference = Reference(ReferenceCache(task.cache_dir), samples=task.reference_samples,
-                          target_stderr=task.reference_stderr)
-    technique = registry.get(task.technique.name)()
-    ctx = get_context()
-    out = Path(task.out_dir)
-    artifacts = case_artifacts(scene.name, task.light, task.technique)
-    case_dir = Path(artifacts["technique_visibility"]).parent
-    hard = task.effect == "hard_shadows"
+@dataclass(eq=False)
+class RenderedSequence:
+    """What :func:`render_sequence` hands to :func:`write_sequence` (picklable: on a
+    cluster the first runs on a worker, the second where ``-o`` is).
+
+    Attributes
+    ----------
+    per_frame : list of dict
+        Each frame's metrics, as a still case of that frame would score them.
+    error_images, cascade_images : list of (H, W, 3) uint8
+        Each frame's error-class image, and its cascade-index image (empty list for a
+        technique without cascades).
+    timings : list of dict
+        Each frame's timing.
+    first : TechniqueResult
+        Frame 0's result: its images are the case's own, as for a still case.
+    temporal : dict or None
+        The temporal metrics (hard shadows only).
+    flicker_count : (H, W) int or None
+    reference_ms : float
+        The whole sequence's reference time (every frame's, traced or read).
+    """
+
+    per_frame: list
+    error_images: list
+    cascade_images: list
+    timings: list
+    first: object
+    temporal: dict | None
+    flicker_count: np.ndarray | None
+    reference_ms: float
+
+
+def render_sequence(ctx, scene, frame_at, light: int, config, effect: str,
+                    repetitions: int) -> RenderedSequence:
+    """Render the technique on every frame of the animated ``scene`` and score each frame.
+
+    ``frame_at(k)`` gives frame ``k``'s reference frame (read from a cache, or handed over
+    by a cluster). The one function every runner calls for an animated case.
+    """
+    technique = registry.get(config.name)()
+    hard = effect == "hard_shadows"
     accumulator = TemporalAccumulator() if hard else None
-    per_frame, timings, first = [], [], None
-    frame_images = {"error_classes": [], "cascade_index": []}
+    per_frame, timings, error_images, cascade_images = [], [], [], []
+    first, reference_ms = None, 0.0
     baked_lights = scene.frame(0).lights  # what a precomputed technique baked (frame 0)
     for k in range(scene.frame_count):
         still = scene.frame(k)
-        frame = reference.frame(still)
+        frame = frame_at(k)
+        reference_ms += frame.reference_ms
         shown = (dataclasses.replace(still, lights=baked_lights) if technique.precomputed
                  else still)
         gpu_scene = GPUScene(ctx, shown, oracle=ReferenceOracle(shown))
         try:
-            result = technique.render(ctx, gpu_scene, task.light, task.technique.params,
-                                      task.repetitions)
+            result = technique.render(ctx, gpu_scene, light, config.params, repetitions)
         finally:
             gpu_scene.release()
-        values, error_image = SCORERS[task.effect](still, frame, task.light, result)
+        values, error_image = SCORERS[effect](still, frame, light, result)
         if hard:
-            values.update(near_half_metrics(still, frame, task.light, result))
-            accumulator.add(temporal_frame(still, frame, task.light, result))
+            values.update(near_half_metrics(still, frame, light, result))
+            accumulator.add(temporal_frame(still, frame, light, result))
         per_frame.append(values)
         timings.append(result.timing)
-        path = case_dir / "frames" / f"error_classes_{k:04d}.png"
-        images.write_png(output_path(out, path), error_image)
-        frame_images["error_classes"].append(str(path))
+        error_images.append(error_image)
         if result.cascade_index is not None:
-            path = case_dir / "frames" / f"cascade_index_{k:04d}.png"
-            images.write_png(output_path(out, path), cascade_index_image(result.cascade_index))
-            frame_images["cascade_index"].append(str(path))
-        if first is None:  # frame 0's images are the case's own, as for a still case
-            first = (still, frame, result)
-            technique_vis = np.where(frame.hit | (result.primitive_id >= 0), result.visibility,
-                                     np.nan)
-            write_case_images(out, frame, task.light, artifacts, technique_vis, error_image)
-    sequences, summary = summarise_sequence(per_frame)
+            cascade_images.append(cascade_index_image(result.cascade_index))
+        if first is None:
+            first = result
+    temporal, heat = accumulator.result() if hard else (None, None)
+    return RenderedSequence(per_frame, error_images, cascade_images, timings, first,
+                            temporal, heat, reference_ms)
+
+
+def write_sequence(out: Path, scene, frame0, light: int, config, effect: str,
+                   rendered: RenderedSequence) -> dict:
+    """Write an animated case's images under ``out`` (frame 0's as the case's own, through
+    the still cases' writer, then each frame's) and return its results.json record.
+    ``frame0`` is frame 0's reference frame; the scene's reference images are
+    :func:`harness.run.case.write_references`'."""
+    from .case import write_technique_images
+
+    out = Path(out)
+    still = scene.frame(0)
+    artifacts = write_technique_images(out, still, frame0, light, config, effect,
+                                       rendered.first)
+    images.write_png(output_path(out, artifacts["error_classes"]), rendered.error_images[0])
+    case_dir = Path(artifacts["technique_visibility"]).parent
+    frame_images = {"error_classes": [], "cascade_index": []}
+    for kind, pictures in (("error_classes", rendered.error_images),
+                           ("cascade_index", rendered.cascade_images)):
+        for k, picture in enumerate(pictures):
+            path = case_dir / "frames" / f"{kind}_{k:04d}.png"
+            images.write_png(output_path(out, path), picture)
+            frame_images[kind].append(str(path))
+    sequences, summary = summarise_sequence(rendered.per_frame)
     values = {name: _frame_mean(sequences[name], s["mean"]) for name, s in summary.items()}
-    if hard:
-        temporal, heat = accumulator.result()
-        values.update(temporal)
+    if rendered.temporal is not None:
+        values.update(rendered.temporal)
+        heat = rendered.flicker_count
         artifacts["flicker_heat"] = str(case_dir / "flicker_heat.png")
         images.write_png(output_path(out, artifacts["flicker_heat"]), flicker_heat_image(heat))
         artifacts["flicker_count"] = str(case_dir / "flicker_count.exr")
         images.write_exr(output_path(out, artifacts["flicker_count"]), heat.astype(np.float32))
     artifacts["frames"] = {k: v for k, v in frame_images.items() if v}
-    still, frame, result = first
-    diagnostics = {**result.diagnostics, "frames": scene.frame_count}
-    record = case_record(still, frame, task.light, task.technique, task.effect, values,
-                         _median_timing(timings), diagnostics, artifacts)
+    diagnostics = {**rendered.first.diagnostics, "frames": scene.frame_count}
+    record = case_record(still, frame0, light, config, effect, values,
+                         _median_timing(rendered.timings), diagnostics, artifacts)
+    record["timing"]["reference_ms"] = rendered.reference_ms  # the whole sequence's
     record["scene_hash"] = _sequence_hash(scene)
     record["sequence"] = {"frames": scene.frame_count, "metrics": sequences,
                           "summary": summary}
     return record
+
+
+def run_case(task) -> dict:
+    """Render, score and write an animated case in this process (a
+    :class:`runner.CaseTask`); its frames' references come from the run's cache."""
+    scene = scenes.resolve_scene(task.scene_target, allow_outside=task.allow_outside)
+    reference = Reference(ReferenceCache(task.cache_dir), samples=task.reference_samples,
+                          target_stderr=task.reference_stderr)
+
+    def frame_at(k):
+        return reference.frame(scene.frame(k))
+
+    rendered = render_sequence(get_context(), scene, frame_at, task.light, task.technique,
+                               task.effect, task.repetitions)
+    return write_sequence(Path(task.out_dir), scene, frame_at(0), task.light, task.technique,
+                          task.effect, rendered)
 
 
 def _sequence_hash(scene) -> str:

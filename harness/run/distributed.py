@@ -32,6 +32,8 @@ import numpy as np
 
 from shadowproof.scenes.errors import UserError
 
+from shadowproof.harness.records.results import DEFAULT_REPETITIONS
+
 #: Environment variable naming the scheduler when ``--scheduler`` is not given.
 SCHEDULER_ENV = "SHADOWPROOF_SCHEDULER"
 #: Seconds to wait for a scheduler before calling it unreachable.
@@ -156,11 +158,26 @@ def _worker_gpu_scene(scene):
 
 
 def render_remote(scene, frame, light: int, config, effect: str, repetitions: int):
-    """A case's render and score on a worker; the client writes it (:func:`write_case`)."""
+    """A still case's render and score on a worker; the client writes it
+    (:func:`harness.run.case.write_case`)."""
     from shadowproof.harness.run.case import render_case
 
     return render_case(scene, frame, _worker_gpu_scene(scene), light, config, effect,
                        repetitions)
+
+
+def render_sequence_remote(scene, frames: list, light: int, config, effect: str,
+                           repetitions: int):
+    """An animated case's every frame rendered and scored on a worker, by the function a
+    local run calls (:func:`harness.run.animation.render_sequence`); the client writes it
+    (:func:`harness.run.animation.write_sequence`)."""
+    from shadowproof.harness.run.animation import render_sequence
+    from shadowproof.raster.context import get_context
+
+    if "ctx" not in _worker_state:
+        _worker_state["ctx"] = get_context()
+    return render_sequence(_worker_state["ctx"], scene, frames.__getitem__, light, config,
+                           effect, repetitions)
 
 
 def worker_environment() -> dict:
@@ -177,6 +194,14 @@ def worker_environment() -> dict:
 
 
 # --- the client -------------------------------------------------------------------------
+
+def _frames_of(scene) -> list:
+    """The still scenes whose references a case of ``scene`` reads: an animated scene's
+    every frame (``scene.frame(k)``), else the scene itself."""
+    if scene.animation is None:
+        return [scene]
+    return [scene.frame(k) for k in range(scene.frame_count)]
+
 
 def _bands(height: int, workers: int) -> list[tuple[int, int]]:
     edges = np.linspace(0, height, max(1, workers) * BANDS_PER_WORKER + 1).round().astype(int)
@@ -210,6 +235,7 @@ def run_on_cluster(client, loaded: dict, tasks: list, out_dir: Path, cache, *,
     from shadowproof.reference.cache import cache_key
     from shadowproof.scenes.limits import require_scored_pixels
 
+    from shadowproof.harness.run.animation import sequence_status, write_sequence
     from shadowproof.harness.run.case import write_case, write_references
 
     progress = progress or (lambda kind, payload: None)
@@ -220,48 +246,64 @@ def run_on_cluster(client, loaded: dict, tasks: list, out_dir: Path, cache, *,
     scene_futures, frame_futures, statuses, keys = {}, {}, {}, {}
     progress("scenes", len(loaded))
     for target, scene in loaded.items():
-        soft = soft_settings(scene.reference, reference_samples, reference_stderr)
-        key = keys[target] = cache_key(scene, soft)
         # On every worker: a frame's bands are spread by load, not drawn to one worker
         # by where the scene's data lies (fast bands finish before work stealing moves them).
         scene_futures[target] = client.scatter(scene, broadcast=True)
-        cached, status = (None, "off") if cache is None else cache.load(
-            key, (scene.camera.width, scene.camera.height))
-        statuses[scene.name] = status
         progress("reference", scene.name)
-        if cached is not None:
-            cached.cache = {"status": status, "key": key}
-            frame_futures[target] = client.scatter(cached)
-            continue
-        bands = [client.submit(trace_band, scene_futures[target], rows, soft,
-                               key=f"reference-{key[:16]}-rows-{rows[0]}-{rows[1]}",
-                               retries=TASK_RETRIES)
-                 for rows in _bands(scene.camera.height, workers)]
-        frame_futures[target] = client.submit(merge_frame, bands, key=f"reference-{key[:16]}",
-                                              retries=TASK_RETRIES)
+        frame_futures[target], keys[target], frame_statuses = [], [], set()
+        for still in _frames_of(scene):  # an animated scene: every frame's reference
+            soft = soft_settings(still.reference, reference_samples, reference_stderr)
+            key = cache_key(still, soft)
+            keys[target].append(key)
+            cached, status = (None, "off") if cache is None else cache.load(
+                key, (still.camera.width, still.camera.height))
+            frame_statuses.add(status)
+            if cached is not None:
+                cached.cache = {"status": status, "key": key}
+                frame_futures[target].append(client.scatter(cached))
+                continue
+            still_future = client.scatter(still) if still is not scene else scene_futures[target]
+            bands = [client.submit(trace_band, still_future, rows, soft,
+                                   key=f"reference-{key[:16]}-rows-{rows[0]}-{rows[1]}",
+                                   retries=TASK_RETRIES)
+                     for rows in _bands(still.camera.height, workers)]
+            frame_futures[target].append(client.submit(
+                merge_frame, bands, key=f"reference-{key[:16]}", retries=TASK_RETRIES))
+        statuses[scene.name] = sequence_status(frame_statuses)
     case_futures = {}
     for index, task in enumerate(tasks):
-        future = client.submit(render_remote, scene_futures[task.scene_target],
-                               frame_futures[task.scene_target], task.light, task.technique,
-                               task.effect, task.repetitions, pure=False, retries=TASK_RETRIES)
+        frames = frame_futures[task.scene_target]
+        if task.animated:
+            future = client.submit(render_sequence_remote, scene_futures[task.scene_target],
+                                   frames, task.light, task.technique, task.effect,
+                                   task.repetitions, pure=False, retries=TASK_RETRIES)
+        else:
+            future = client.submit(render_remote, scene_futures[task.scene_target],
+                                   frames[0], task.light, task.technique, task.effect,
+                                   task.repetitions, pure=False, retries=TASK_RETRIES)
         case_futures[future] = index
     progress("plan", len(tasks))
 
     frames = {}
 
     def local_frame(target):
-        """The client's copy of a frame: stored in the cache and checked once."""
+        """The client's copy of a scene's frame 0, every frame of it stored in the cache
+        and checked once."""
         if target not in frames:
-            frame = frame_futures[target].result()
             scene = loaded[target]
-            if not getattr(frame, "cache", None):
-                frame.cache = {"status": statuses[scene.name], "key": keys[target]}
-                if cache is not None:
-                    cache.store(keys[target], frame)
-            require_scored_pixels(scene, frame.hit, [lv and lv.receives for lv in frame.lights])
-            write_references(out_dir, scene, frame,
-                             [t for t in tasks if t.scene_target == target])
-            frames[target] = frame
+            for k, (still, future) in enumerate(zip(_frames_of(scene),
+                                                    frame_futures[target])):
+                frame = future.result()
+                if not getattr(frame, "cache", None):
+                    frame.cache = {"status": statuses[scene.name], "key": keys[target][k]}
+                    if cache is not None:
+                        cache.store(keys[target][k], frame)
+                require_scored_pixels(still, frame.hit,
+                                      [lv and lv.receives for lv in frame.lights])
+                if k == 0:
+                    write_references(out_dir, still, frame,
+                                     [t for t in tasks if t.scene_target == target])
+                    frames[target] = frame
         return frames[target]
 
     records: list = [None] * len(tasks)
@@ -272,21 +314,24 @@ def run_on_cluster(client, loaded: dict, tasks: list, out_dir: Path, cache, *,
             rendered = future.result()
             scene = loaded[task.scene_target]
             frame = local_frame(task.scene_target)
-            record = write_case(out_dir, scene, frame, task.light, task.technique,
-                                task.effect, rendered)
+            write = write_sequence if task.animated else write_case
+            record = write(out_dir, scene, frame, task.light, task.technique, task.effect,
+                           rendered)
             record["diagnostics"]["reference_cache"] = statuses[scene.name]
             records[index] = record
             progress("case", record)
         for target in loaded:  # scenes without cases still have their frames stored
             local_frame(target)
     except BaseException:
-        client.cancel(list(case_futures) + list(frame_futures.values()))
+        client.cancel(list(case_futures)
+                      + [f for futures in frame_futures.values() for f in futures])
         raise
     return env_future.result(), statuses, records
 
 
 def run(plan, out_dir: Path, *, scheduler: str, cache_dir: Path | None = None,
-        use_cache: bool = True, allow_outside: bool = False, repetitions: int = 5,
+        use_cache: bool = True, allow_outside: bool = False,
+        repetitions: int = DEFAULT_REPETITIONS,
         offset=(0.0, 0.0, 0.0), scale: float = 1.0, progress=None,
         reference_samples: int | None = None, reference_stderr: float | None = None) -> dict:
     """:func:`harness.run.runner.run` on a Dask cluster: same arguments (``jobs`` aside), same

@@ -411,6 +411,7 @@ def load_plan(plan: Plan, allow_outside: bool, offset=(0.0, 0.0, 0.0),
               scale: float = 1.0) -> dict:
     """Every scene target of ``plan`` loaded (moved and scaled), before any work: a bad
     scene, or two scenes of one name, fails the run here."""
+    moved = tuple(offset) != (0.0, 0.0, 0.0) or scale != 1.0
     loaded = {t: load_target(t, allow_outside, offset, scale) for t in plan.scene_targets}
     seen = {}
     for target, scene in loaded.items():
@@ -419,6 +420,9 @@ def load_plan(plan: Plan, allow_outside: bool, offset=(0.0, 0.0, 0.0),
                             f"{seen[scene.name]}; scenes in one run need distinct names "
                             "(case ids and artifact folders are named after them)")
         seen[scene.name] = target
+        if moved and scene.animation is not None:  # its keyframes would have to move too
+            raise UserError(f"{scene.source_path or scene.name}: animation: --translate and "
+                            "--scale move still scenes only; run the animated scene unmoved")
     return loaded
 
 
@@ -470,8 +474,10 @@ def run(plan: Plan, out_dir: Path, *, jobs: int = 1, cache_dir: Path | None = No
             progress("scenes", len(loaded))
             for target, scene in loaded.items():
                 progress("reference", scene.name)
-                if scene.animation is not None:  # every frame's reference: harness.run.animation
-                    status = animation.trace_references(reference, scene, offset, scale)
+                if scene.animation is not None:  # every frame's reference: run.animation
+                    status, first = animation.trace_references(reference, scene)
+                    write_references(out_dir, scene.frame(0), first,
+                                     [t for t in tasks if t.scene_target == target])
                 else:
                     frame = reference.frame(scene)
                     require_scored_pixels(scene, frame.hit,

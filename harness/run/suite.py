@@ -105,12 +105,14 @@ def is_suite_file(path: Path) -> bool:
     return "scenes" in data and "camera" not in data
 
 
-def make_plan(targets: list[str], technique_specs: list[str]) -> Plan:
+def make_plan(targets: list[str], technique_specs: list[str], *,
+              allow_outside: bool = False) -> Plan:
     """Turn the command line's targets and ``-t`` specs into a plan.
 
     A target is a built-in scene name, a built-in suite name, a scene ``.toml`` or a suite
     ``.toml``; none means the built-in default suite. ``-t`` overrides every suite's and
-    scene's own technique list.
+    scene's own technique list. ``allow_outside`` is ``--allow-outside-paths``: a scene
+    whose default techniques are read may name mesh files outside its folder.
     """
     cli_configs = None
     if technique_specs:
@@ -137,7 +139,8 @@ def make_plan(targets: list[str], technique_specs: list[str]) -> Plan:
                 plan.techniques[scene_target] = []
             chosen = cli_configs if cli_configs is not None else configs
             if chosen is None:
-                chosen = default_techniques(scenes.resolve_scene(scene_target))
+                chosen = default_techniques(scenes.resolve_scene(
+                    scene_target, allow_outside=allow_outside))
             for config in chosen:
                 if config not in plan.techniques[scene_target]:
                     plan.techniques[scene_target].append(config)
