@@ -77,8 +77,8 @@ import time
 from pathlib import Path
 
 import numpy as np
-
 from mitsuba_meshes import soup_mesh
+
 from shadowproof import scenes
 from shadowproof.reference import Reference, embree, embree4, make_pool, parallel, rays
 from shadowproof.reference import frame as frame_module
@@ -88,7 +88,9 @@ from shadowproof.scenes import parse_scene
 #: Resolution of the warm-up frame: small, just enough to run every code path once.
 WARMUP_RESOLUTION = (160, 90)
 #: The shared test meshes, beside the repository (../shared/assets/meshes).
-DEFAULT_BUNNY = Path(__file__).resolve().parents[1].parent / "shared/assets/meshes/stanford-bunny.obj"
+DEFAULT_BUNNY = (
+    Path(__file__).resolve().parents[1].parent / "shared/assets/meshes/stanford-bunny.obj"
+)
 
 
 def bunny_scene(mesh: Path, width: int, height: int):
@@ -96,15 +98,26 @@ def bunny_scene(mesh: Path, width: int, height: int):
     one point light above and beside it, the camera framing the bunny."""
     data = {
         "name": "bench_bunny_on_slab",
-        "camera": {"position": [0.25, -0.3, 0.2], "target": [-0.02, 0.0, 0.08],
-                   "up": [0.0, 0.0, 1.0], "resolution": [width, height], "fov_y": 40},
+        "camera": {
+            "position": [0.25, -0.3, 0.2],
+            "target": [-0.02, 0.0, 0.08],
+            "up": [0.0, 0.0, 1.0],
+            "resolution": [width, height],
+            "fov_y": 40,
+        },
         "lights": [{"type": "point", "position": [0.3, -0.1, 0.5]}],
         "objects": [
-            {"name": "ground", "mesh": {"primitive": "box", "extents": [2.0, 2.0, 0.02]},
-             "transform": {"translate": [0.0, 0.0, -0.01]}},
+            {
+                "name": "ground",
+                "mesh": {"primitive": "box", "extents": [2.0, 2.0, 0.02]},
+                "transform": {"translate": [0.0, 0.0, -0.01]},
+            },
             # The mesh's lowest point is y = 0.033 before turning it Z-up.
-            {"name": "bunny", "mesh": {"file": str(mesh)},
-             "transform": {"rotate": [[1.0, 0.0, 0.0, 90.0]], "translate": [0.0, 0.0, -0.033]}},
+            {
+                "name": "bunny",
+                "mesh": {"file": str(mesh)},
+                "transform": {"rotate": [[1.0, 0.0, 0.0, 90.0]], "translate": [0.0, 0.0, -0.033]},
+            },
         ],
     }
     return parse_scene(data, None, allow_outside=True)
@@ -142,8 +155,9 @@ def reference_rays(scene, soup):
     for light in scene.lights:
         if light.is_area:
             continue
-        _, o, d, t = rays.hard_shadow_rays(light, seen.points, seen.normals, seen.magnitude,
-                                           soup.origin)
+        _, o, d, t = rays.hard_shadow_rays(
+            light, seen.points, seen.normals, seen.magnitude, soup.origin
+        )
         shadow.append(tuple(np.ascontiguousarray(a, np.float32) for a in (o, d, t)))
     primary = tuple(np.ascontiguousarray(a, np.float32) for a in (origins, directions, tfar))
     return primary, shadow
@@ -163,8 +177,12 @@ def bare_embree(soup, primary, shadow, repeats: int) -> dict:
     everything, casters = build(soup.triangles), build(soup.caster_triangles)
     # Embree builds lazily on the first query; one ray makes the build happen here.
     for s in (everything, casters):
-        s.run(np.zeros((1, 3), np.float32), np.array([[0, 0, 1]], np.float32),
-              dists=np.ones(1, np.float32), output=1)
+        s.run(
+            np.zeros((1, 3), np.float32),
+            np.array([[0, 0, 1]], np.float32),
+            dists=np.ones(1, np.float32),
+            output=1,
+        )
     build_s = time.perf_counter() - start
     origins, directions, tfar = primary
 
@@ -193,18 +211,30 @@ def mitsuba_contender(soup, primary, shadow, repeats: int, robust: bool = False)
         return soup_mesh(mi, name, triangles)
 
     def ray(o, d, t):
-        r = mi.Ray3f(mi.Point3f(*(mi.Float(o[:, k]) for k in range(3))),
-                     mi.Vector3f(*(mi.Float(d[:, k]) for k in range(3))))
+        r = mi.Ray3f(
+            mi.Point3f(*(mi.Float(o[:, k]) for k in range(3))),
+            mi.Vector3f(*(mi.Float(d[:, k]) for k in range(3))),
+        )
         r.maxt = mi.Float(np.minimum(t, np.finfo(np.float32).max))  # maxt, not time
         return r
 
     rays_in = [ray(*primary)] + [ray(*batch) for batch in shadow]
 
     def trace():
-        everything = mi.load_dict({"type": "scene", "embree_use_robust_intersections": robust,
-                                   "all": mesh("all", soup.triangles)})
-        casters = mi.load_dict({"type": "scene", "embree_use_robust_intersections": robust,
-                                "casters": mesh("casters", soup.caster_triangles)})
+        everything = mi.load_dict(
+            {
+                "type": "scene",
+                "embree_use_robust_intersections": robust,
+                "all": mesh("all", soup.triangles),
+            }
+        )
+        casters = mi.load_dict(
+            {
+                "type": "scene",
+                "embree_use_robust_intersections": robust,
+                "casters": mesh("casters", soup.caster_triangles),
+            }
+        )
         first = everything.ray_intersect_preliminary(rays_in[0])
         blocked = [casters.ray_test(r) for r in rays_in[1:]]
         dr.eval(first.t, first.prim_index, *blocked)
@@ -213,13 +243,18 @@ def mitsuba_contender(soup, primary, shadow, repeats: int, robust: bool = False)
 
     seconds, (first, blocked) = best_of(repeats, trace)
     count = len(primary[0]) + sum(len(o) for o, _, _ in shadow)
-    return {"seconds": seconds, "rays": count, "threads": dr.thread_count(),
-            "primary_hits": int(np.count_nonzero(np.isfinite(np.asarray(first.t)))),
-            "blocked": [int(np.count_nonzero(np.asarray(b))) for b in blocked]}
+    return {
+        "seconds": seconds,
+        "rays": count,
+        "threads": dr.thread_count(),
+        "primary_hits": int(np.count_nonzero(np.isfinite(np.asarray(first.t)))),
+        "blocked": [int(np.count_nonzero(np.asarray(b))) for b in blocked],
+    }
 
 
-def embree_floor(soup, primary, shadow, repeats: int, pool=None, workers: int = 1,
-                robust: bool = True) -> dict:
+def embree_floor(
+    soup, primary, shadow, repeats: int, pool=None, workers: int = 1, robust: bool = True
+) -> dict:
     """Time Embree alone on the same rays, through the reference's own packet queries
     (``reference.embree4``: ``rtcIntersect16`` closest hits of the primary rays,
     ``rtcOccluded16`` any-hit queries of the shadow rays); no BVH build, no ray making, no
@@ -227,27 +262,52 @@ def embree_floor(soup, primary, shadow, repeats: int, pool=None, workers: int = 
     The floor the reference stands on: no code around Embree can be faster than this.
     ``robust=False`` builds the scenes without ``RTC_SCENE_FLAG_ROBUST`` (Embree's faster
     mode); the answers it changes are counted in ``changed``."""
-    scenes_ = [embree.TriangleScene(soup.triangles, robust=robust),
-               embree.TriangleScene(soup.caster_triangles, robust=robust)]
+    scenes_ = [
+        embree.TriangleScene(soup.triangles, robust=robust),
+        embree.TriangleScene(soup.caster_triangles, robust=robust),
+    ]
     address = embree.embree().address
     n = len(primary[0])
-    out = (np.empty(n, np.float32), np.empty(n, np.int32), np.empty(n, np.float32),
-           np.empty(n, np.float32))
+    out = (
+        np.empty(n, np.float32),
+        np.empty(n, np.int32),
+        np.empty(n, np.float32),
+        np.empty(n, np.float32),
+    )
     blocked = [np.empty(len(o), bool) for o, _, _ in shadow]
+
     def shares(count: int) -> list[slice]:
         edges = np.linspace(0, count, workers + 1).round().astype(int)
         return [slice(int(lo), int(hi)) for lo, hi in zip(edges[:-1], edges[1:]) if hi > lo]
 
     calls = []  # (function, arguments): one per share of each batch
     for span in shares(n):
-        calls.append((embree4.intersect_rays, (
-            address["rtcIntersect16"], scenes_[0].pointer, *(a[span] for a in primary),
-            *(a[span] for a in out))))
+        calls.append(
+            (
+                embree4.intersect_rays,
+                (
+                    address["rtcIntersect16"],
+                    scenes_[0].pointer,
+                    *(a[span] for a in primary),
+                    *(a[span] for a in out),
+                ),
+            )
+        )
     for (o, d, t), b in zip(shadow, blocked):
         for span in shares(len(o)):
-            calls.append((embree4.occluded_rays, (
-                address["rtcOccluded16"], scenes_[1].pointer, o[span], d[span], t[span],
-                b[span])))
+            calls.append(
+                (
+                    embree4.occluded_rays,
+                    (
+                        address["rtcOccluded16"],
+                        scenes_[1].pointer,
+                        o[span],
+                        d[span],
+                        t[span],
+                        b[span],
+                    ),
+                )
+            )
 
     def trace():
         if pool is None:
@@ -259,8 +319,11 @@ def embree_floor(soup, primary, shadow, repeats: int, pool=None, workers: int = 
 
     trace()  # compiles the kernels, outside the timing
     seconds, _ = best_of(repeats, trace)
-    return {"seconds": seconds, "rays": n + sum(len(o) for o, _, _ in shadow),
-            "answers": (out[1].copy(), out[0].copy(), [b.copy() for b in blocked])}
+    return {
+        "seconds": seconds,
+        "rays": n + sum(len(o) for o, _, _ in shadow),
+        "answers": (out[1].copy(), out[0].copy(), [b.copy() for b in blocked]),
+    }
 
 
 def changed_answers(a: dict, b: dict) -> str:
@@ -277,12 +340,14 @@ def changed_answers(a: dict, b: dict) -> str:
     lost = other & (prim_a >= 0) & (prim_b < 0)
     farther = ", ".join(f"{x:.2g}" for x in np.sort(dist_b[behind] - dist_a[behind]))
     shadow = sum(int(np.count_nonzero(x != y)) for x, y in zip(blocked_a, blocked_b))
-    return (f"{np.count_nonzero(other)} primary rays hit another triangle "
-            f"({np.count_nonzero(tie)} at the same distance, {np.count_nonzero(behind)} "
-            f"through a crack to one behind it, farther by {farther or '-'}; "
-            f"{np.count_nonzero(lost)} hit nothing), "
-            f"{np.count_nonzero(dist_a != dist_b)} another distance; "
-            f"{shadow} shadow rays answered otherwise")
+    return (
+        f"{np.count_nonzero(other)} primary rays hit another triangle "
+        f"({np.count_nonzero(tie)} at the same distance, {np.count_nonzero(behind)} "
+        f"through a crack to one behind it, farther by {farther or '-'}; "
+        f"{np.count_nonzero(lost)} hit nothing), "
+        f"{np.count_nonzero(dist_a != dist_b)} another distance; "
+        f"{shadow} shadow rays answered otherwise"
+    )
 
 
 def stage_profile(scene, repeats: int) -> dict:
@@ -304,9 +369,19 @@ def stage_profile(scene, repeats: int) -> dict:
     stage("BVH builds", lambda: [embree.TriangleScene(t) for t in geometries])
     n = scene.camera.width * scene.camera.height
     lights = len(frame_module.hard_lights(scene))
-    stage("trace_band", lambda: frame_module.trace_rows(
-        scene, everything, shadow, soup, table, (0, scene.camera.height),
-        frame_module.FrameArrays.empty(n, lights), soft))
+    stage(
+        "trace_band",
+        lambda: frame_module.trace_rows(
+            scene,
+            everything,
+            shadow,
+            soup,
+            table,
+            (0, scene.camera.height),
+            frame_module.FrameArrays.empty(n, lights),
+            soft,
+        ),
+    )
     return stages
 
 
@@ -321,23 +396,43 @@ def time_reference(scene, pool, repeats: int) -> dict:
     reference = Reference(cache=None, pool=pool)
     reference.frame(with_resolution(scene, *WARMUP_RESOLUTION))  # warm the code paths
     seconds, frame = best_of(repeats, lambda: reference.frame(scene))
-    blocked = [int(np.count_nonzero((lv.visibility == 0.0) & lv.receives))
-               for lv in frame.lights if lv is not None]
-    return {"seconds": seconds, "rays": frame.primary_rays + frame.shadow_rays,
-            "primary": frame.primary_rays, "shadow": frame.shadow_rays,
-            "primary_hits": int(frame.hit.sum()), "blocked": blocked}
+    blocked = [
+        int(np.count_nonzero((lv.visibility == 0.0) & lv.receives))
+        for lv in frame.lights
+        if lv is not None
+    ]
+    return {
+        "seconds": seconds,
+        "rays": frame.primary_rays + frame.shadow_rays,
+        "primary": frame.primary_rays,
+        "shadow": frame.shadow_rays,
+        "primary_hits": int(frame.hit.sum()),
+        "blocked": blocked,
+    }
 
 
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--scene", choices=["bunny", "mesh_on_plane"], default="bunny",
-                        help="the frame traced (default bunny)")
-    parser.add_argument("--bunny", type=Path, default=DEFAULT_BUNNY,
-                        help=f"the Stanford bunny mesh (default {DEFAULT_BUNNY})")
+    parser.add_argument(
+        "--scene",
+        choices=["bunny", "mesh_on_plane"],
+        default="bunny",
+        help="the frame traced (default bunny)",
+    )
+    parser.add_argument(
+        "--bunny",
+        type=Path,
+        default=DEFAULT_BUNNY,
+        help=f"the Stanford bunny mesh (default {DEFAULT_BUNNY})",
+    )
     parser.add_argument("--width", type=int, default=1920, help="frame width (default 1920)")
     parser.add_argument("--height", type=int, default=1080, help="frame height (default 1080)")
-    parser.add_argument("--repeats", type=int, default=3,
-                        help="timed repeats per row; the best is reported (default 3)")
+    parser.add_argument(
+        "--repeats",
+        type=int,
+        default=3,
+        help="timed repeats per row; the best is reported (default 3)",
+    )
     args = parser.parse_args(argv)
 
     if args.scene == "bunny":
@@ -359,8 +454,9 @@ def main(argv=None) -> None:
     pool = make_pool()
     try:
         floor_threads = embree_floor(soup, primary, shadow, args.repeats, pool, workers)
-        fast_threads = embree_floor(soup, primary, shadow, args.repeats, pool, workers,
-                                    robust=False)
+        fast_threads = embree_floor(
+            soup, primary, shadow, args.repeats, pool, workers, robust=False
+        )
     finally:
         if pool is not None:
             pool.shutdown()
@@ -370,63 +466,91 @@ def main(argv=None) -> None:
     mitsuba = mitsuba_robust = None
     for _ in range(2):
         mitsuba = faster(mitsuba, mitsuba_contender(soup, primary, shadow, args.repeats))
-        mitsuba_robust = faster(mitsuba_robust, mitsuba_contender(soup, primary, shadow,
-                                                                  args.repeats, robust=True))
+        mitsuba_robust = faster(
+            mitsuba_robust, mitsuba_contender(soup, primary, shadow, args.repeats, robust=True)
+        )
 
-    print(f"scene {scene.name}: {scene.triangle_count} triangles, {args.width}x{args.height}, "
-          f"{threaded['primary']} primary + {threaded['shadow']} shadow rays; "
-          f"best of {args.repeats}")
-    print(f"{workers} tracing threads (CPU affinity); {os.cpu_count()} CPUs; "
-          f"{platform.processor() or platform.machine()}; "
-          f"{workers * parallel.BANDS_PER_WORKER} row bands; load average "
-          f"{os.getloadavg()[0]:.1f}")
+    print(
+        f"scene {scene.name}: {scene.triangle_count} triangles, {args.width}x{args.height}, "
+        f"{threaded['primary']} primary + {threaded['shadow']} shadow rays; "
+        f"best of {args.repeats}"
+    )
+    print(
+        f"{workers} tracing threads (CPU affinity); {os.cpu_count()} CPUs; "
+        f"{platform.processor() or platform.machine()}; "
+        f"{workers * parallel.BANDS_PER_WORKER} row bands; load average "
+        f"{os.getloadavg()[0]:.1f}"
+    )
     if bare["rays"] != threaded["rays"]:
         print(f"warning: the bare loop cast {bare['rays']} rays, the reference {threaded['rays']}")
     print()
     header = f"{'':28s} {'rays':>10s} {'ms':>9s} {'Mrays/s':>9s} {'vs bare':>8s}"
     print(header)
     print("-" * len(header))
-    rows = [(f"reference ({workers} threads)", threaded), ("reference (1 thread)", single),
-            ("bare embreex (1 thread)", bare), ("Embree packets alone (1 thr)", floor),
-            (f"Embree packets alone ({workers} thr)", floor_threads),
-            (f"  the same, not robust ({workers})", fast_threads)]
+    rows = [
+        (f"reference ({workers} threads)", threaded),
+        ("reference (1 thread)", single),
+        ("bare embreex (1 thread)", bare),
+        ("Embree packets alone (1 thr)", floor),
+        (f"Embree packets alone ({workers} thr)", floor_threads),
+        (f"  the same, not robust ({workers})", fast_threads),
+    ]
     if mitsuba is not None:
         rows.append((f"Mitsuba 3 llvm_ad_rgb ({mitsuba['threads']} thr)", mitsuba))
         rows.append((f"Mitsuba 3, robust ({mitsuba['threads']} thr)", mitsuba_robust))
     bare_rate = bare["rays"] / bare["seconds"]
     for label, row in rows:
         rate = row["rays"] / row["seconds"]
-        print(f"{label:28s} {row['rays']:>10d} {row['seconds'] * 1e3:>9.1f} "
-              f"{rate / 1e6:>9.2f} {rate / bare_rate:>7.2f}x")
+        print(
+            f"{label:28s} {row['rays']:>10d} {row['seconds'] * 1e3:>9.1f} "
+            f"{rate / 1e6:>9.2f} {rate / bare_rate:>7.2f}x"
+        )
     print()
-    print(f"thread gain (1 thread / {workers} threads): "
-          f"{single['seconds'] / threaded['seconds']:.2f}x")
-    print(f"bare embreex BVH build (both geometries, not in its row): "
-          f"{bare['build_s'] * 1e3:.1f} ms")
-    print("where one thread's reference frame goes (best of each stage): " + ", ".join(
-        f"{name} {seconds * 1e3:.1f} ms" for name, seconds in stages.items()))
-    print(f"trace_band / Embree packets alone (1 thread): "
-          f"{stages['trace_band'] / floor['seconds']:.2f}x (trace_band also makes the rays, "
-          f"reconstructs the hits and writes the frame)")
-    print(f"Embree packets alone, thread gain: "
-          f"{floor['seconds'] / floor_threads['seconds']:.2f}x; without "
-          f"RTC_SCENE_FLAG_ROBUST {floor_threads['seconds'] / fast_threads['seconds']:.2f}x "
-          f"faster, and {changed_answers(floor_threads, fast_threads)}")
+    print(
+        f"thread gain (1 thread / {workers} threads): "
+        f"{single['seconds'] / threaded['seconds']:.2f}x"
+    )
+    print(
+        f"bare embreex BVH build (both geometries, not in its row): {bare['build_s'] * 1e3:.1f} ms"
+    )
+    print(
+        "where one thread's reference frame goes (best of each stage): "
+        + ", ".join(f"{name} {seconds * 1e3:.1f} ms" for name, seconds in stages.items())
+    )
+    print(
+        f"trace_band / Embree packets alone (1 thread): "
+        f"{stages['trace_band'] / floor['seconds']:.2f}x (trace_band also makes the rays, "
+        f"reconstructs the hits and writes the frame)"
+    )
+    print(
+        f"Embree packets alone, thread gain: "
+        f"{floor['seconds'] / floor_threads['seconds']:.2f}x; without "
+        f"RTC_SCENE_FLAG_ROBUST {floor_threads['seconds'] / fast_threads['seconds']:.2f}x "
+        f"faster, and {changed_answers(floor_threads, fast_threads)}"
+    )
     if mitsuba is None:
         print("Mitsuba 3: not installed (pip install -e '.[bench]')")
         return
-    print(f"reference / Mitsuba 3 ray rate: {mitsuba['seconds'] / threaded['seconds']:.3f} "
-          f"({workers} threads), {mitsuba['seconds'] / single['seconds']:.3f} (1 thread)")
-    print(f"Embree packets alone ({workers} threads, robust, no build) / Mitsuba 3 ray rate: "
-          f"{mitsuba['seconds'] / floor_threads['seconds']:.3f} (Mitsuba's time includes its "
-          f"BVH build, the floor's does not): above what any code around embreex's Embree "
-          f"could reach")
-    print(f"reference / Mitsuba 3 with robust intersections (Embree's robust mode, which the "
-          f"reference uses): {mitsuba_robust['seconds'] / threaded['seconds']:.3f} "
-          f"({workers} threads)")
-    print(f"same answers: primary hits {threaded['primary_hits']} (reference) vs "
-          f"{mitsuba['primary_hits']} (Mitsuba); blocked shadow rays {threaded['blocked']} vs "
-          f"{mitsuba['blocked']}")
+    print(
+        f"reference / Mitsuba 3 ray rate: {mitsuba['seconds'] / threaded['seconds']:.3f} "
+        f"({workers} threads), {mitsuba['seconds'] / single['seconds']:.3f} (1 thread)"
+    )
+    print(
+        f"Embree packets alone ({workers} threads, robust, no build) / Mitsuba 3 ray rate: "
+        f"{mitsuba['seconds'] / floor_threads['seconds']:.3f} (Mitsuba's time includes its "
+        f"BVH build, the floor's does not): above what any code around embreex's Embree "
+        f"could reach"
+    )
+    print(
+        f"reference / Mitsuba 3 with robust intersections (Embree's robust mode, which the "
+        f"reference uses): {mitsuba_robust['seconds'] / threaded['seconds']:.3f} "
+        f"({workers} threads)"
+    )
+    print(
+        f"same answers: primary hits {threaded['primary_hits']} (reference) vs "
+        f"{mitsuba['primary_hits']} (Mitsuba); blocked shadow rays {threaded['blocked']} vs "
+        f"{mitsuba['blocked']}"
+    )
 
 
 if __name__ == "__main__":

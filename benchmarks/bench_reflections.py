@@ -61,32 +61,43 @@ def main(argv=None) -> None:
         out = args.out or Path(scratch) / "run"
         runner.run(make_plan([str(SUITE)], []), out, repetitions=args.repetitions)
         results = json.loads((out / "results.json").read_text())
-        print(f"{'scene':22} {'technique':34} {'mismatch':>9} {'agree':>7} {'false_sh':>8} "
-              f"{'false_lit':>9} {'iou':>7} {'frame ms':>9} {'refl ms':>8} {'rays':>7} passes")
+        print(
+            f"{'scene':22} {'technique':34} {'mismatch':>9} {'agree':>7} {'false_sh':>8} "
+            f"{'false_lit':>9} {'iou':>7} {'frame ms':>9} {'refl ms':>8} {'rays':>7} passes"
+        )
         clip_images = {}
         for case in results["cases"]:
             m, t, k = case["metrics"], case["timing"], case["counters"]
             if case["effect"] == "planar_reflections":
                 p = case["params"]
                 label = f"{p['method']} clip={str(p['clip']).lower()} {p['shadows']}"
-                print(f"{case['scene']:22} {label:34} "
-                      f"{_fmt(m['reflected_geometry_mismatch_rate'], True):>9} "
-                      f"{_fmt(m['reflected_agreement']):>7} "
-                      f"{_fmt(m['reflected_false_shadow_rate']):>8} "
-                      f"{_fmt(m['reflected_false_lit_rate']):>9} {_fmt(m['reflected_iou']):>7} "
-                      f"{t['technique_gpu_ms']:9.2f} {t['reflection_passes_gpu_ms']:8.2f} "
-                      f"{k['reflection_rays']:7d} {k['reflection_passes']}")
-                if (case["scene"] == "mirror_floor" and p["method"] == "stencil"
-                        and p["shadows"] == "shadow_map"):
+                print(
+                    f"{case['scene']:22} {label:34} "
+                    f"{_fmt(m['reflected_geometry_mismatch_rate'], True):>9} "
+                    f"{_fmt(m['reflected_agreement']):>7} "
+                    f"{_fmt(m['reflected_false_shadow_rate']):>8} "
+                    f"{_fmt(m['reflected_false_lit_rate']):>9} {_fmt(m['reflected_iou']):>7} "
+                    f"{t['technique_gpu_ms']:9.2f} {t['reflection_passes_gpu_ms']:8.2f} "
+                    f"{k['reflection_rays']:7d} {k['reflection_passes']}"
+                )
+                if (
+                    case["scene"] == "mirror_floor"
+                    and p["method"] == "stencil"
+                    and p["shadows"] == "shadow_map"
+                ):
                     clip_images[p["clip"]] = out / case["artifacts"]["error_classes"]
             else:
-                print(f"{case['scene']:22} {case['technique'] + ' (' + case['effect'] + ')':34} "
-                      f"{'':>9} {_fmt(m.get('agreement')):>7} {'':>8} {'':>9} {'':>7} "
-                      f"{t['technique_gpu_ms']:9.2f} {'':>8} {k['reflection_rays']:7d} "
-                      f"{k['reflection_passes']}")
+                print(
+                    f"{case['scene']:22} {case['technique'] + ' (' + case['effect'] + ')':34} "
+                    f"{'':>9} {_fmt(m.get('agreement')):>7} {'':>8} {'':>9} {'':>7} "
+                    f"{t['technique_gpu_ms']:9.2f} {'':>8} {k['reflection_rays']:7d} "
+                    f"{k['reflection_passes']}"
+                )
         if args.figure and len(clip_images) == 2:
-            left, right = (np.round(images.read_image(clip_images[c])[..., :3] * 255).astype(np.uint8)
-                           for c in (True, False))
+            left, right = (
+                np.round(images.read_image(clip_images[c])[..., :3] * 255).astype(np.uint8)
+                for c in (True, False)
+            )
             gap = np.full((left.shape[0], 8, 3), 255, np.uint8)
             images.write_png(FIGURE, np.concatenate([left, gap, right], axis=1)[::2, ::2])
             print(f"wrote {FIGURE}")

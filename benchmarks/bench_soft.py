@@ -41,17 +41,23 @@ import os
 import time
 
 import numpy as np
-
 from mitsuba_meshes import soup_mesh
+
 from shadowproof import scenes
 from shadowproof.harness.scoring import soft
 from shadowproof.raster import registry
 from shadowproof.raster.context import describe, get_context
 from shadowproof.raster.gpu_scene import GPUScene
 from shadowproof.reference import Reference, make_pool, rays
-from shadowproof.reference.area import (BLOCK_SAMPLES, DEFAULT_MAX_SAMPLES, DEFAULT_TARGET_STDERR,
-                                        _orthonormal_basis, _ratio_estimate, emitter_normal,
-                                        uniform_error_curve)
+from shadowproof.reference.area import (
+    BLOCK_SAMPLES,
+    DEFAULT_MAX_SAMPLES,
+    DEFAULT_TARGET_STDERR,
+    _orthonormal_basis,
+    _ratio_estimate,
+    emitter_normal,
+    uniform_error_curve,
+)
 
 #: The equal-error comparison of issue 13: soft_contact at 640x480, target s = 0.01.
 EQUAL_ERROR_SCENE = "soft_contact"
@@ -62,20 +68,25 @@ WARM_UP_SIZE = (32, 24)
 #: shadow rays per launch at 640x480.
 MITSUBA_BATCH_SPP = BLOCK_SAMPLES
 SOFT_SCENES = ("soft_wide_penumbra", "soft_contact", "soft_sphere_light")
-TECHNIQUES = (("shadow_map (hard)", "shadow_map", {"resolution": 1024}),
-              ("shadow_map pcf=5", "shadow_map", {"resolution": 1024, "pcf": 5}),
-              ("shadow_map pcf=9", "shadow_map", {"resolution": 1024, "pcf": 9}),
-              ("pcss", "pcss", {"resolution": 1024}))
+TECHNIQUES = (
+    ("shadow_map (hard)", "shadow_map", {"resolution": 1024}),
+    ("shadow_map pcf=5", "shadow_map", {"resolution": 1024, "pcf": 5}),
+    ("shadow_map pcf=9", "shadow_map", {"resolution": 1024, "pcf": 9}),
+    ("pcss", "pcss", {"resolution": 1024}),
+)
 
 
 def reference_rays(names, size, uniform_cap):
-    print(f"{'scene':20s} {'penumbra':>8s} {'adaptive rays':>14s} {'max s':>7s} "
-          f"{'uniform spp':>11s} {'uniform rays':>13s} {'ratio':>6s} {'MAD':>8s} "
-          f"{'t adapt':>8s} {'t unif':>7s}")
+    print(
+        f"{'scene':20s} {'penumbra':>8s} {'adaptive rays':>14s} {'max s':>7s} "
+        f"{'uniform spp':>11s} {'uniform rays':>13s} {'ratio':>6s} {'MAD':>8s} "
+        f"{'t adapt':>8s} {'t unif':>7s}"
+    )
     for name in names:
         scene = scenes.load_builtin(name)
-        scene = dataclasses.replace(scene, camera=dataclasses.replace(scene.camera,
-                                                                      resolution=tuple(size)))
+        scene = dataclasses.replace(
+            scene, camera=dataclasses.replace(scene.camera, resolution=tuple(size))
+        )
         start = time.perf_counter()
         frame = Reference().frame(scene)
         t_adaptive = time.perf_counter() - start
@@ -90,9 +101,11 @@ def reference_rays(names, size, uniform_cap):
         spp = f"{curve.samples_per_pixel[k]}" if k is not None else f">{uniform_cap}"
         rays = curve.shadow_rays[k] if k is not None else curve.shadow_rays[-1]
         ratio = f"{rays / lv.shadow_rays:.1f}" + ("" if k is not None else "+")
-        print(f"{name:20s} {penumbra:8.3f} {lv.shadow_rays:14d} {lv.max_stderr:7.4f} "
-              f"{spp:>11s} {rays:13d} {ratio:>6s} {mad:8.5f} {t_adaptive:7.1f}s "
-              f"{t_uniform:6.1f}s")
+        print(
+            f"{name:20s} {penumbra:8.3f} {lv.shadow_rays:14d} {lv.max_stderr:7.4f} "
+            f"{spp:>11s} {rays:13d} {ratio:>6s} {mad:8.5f} {t_adaptive:7.1f}s "
+            f"{t_uniform:6.1f}s"
+        )
 
 
 def mitsuba_uniform(scene, max_spp: int, target: float | None, seed: int = 1) -> dict | None:
@@ -124,8 +137,9 @@ def mitsuba_uniform(scene, max_spp: int, target: float | None, seed: int = 1) ->
         raise ValueError(f"{scene.name}: the Mitsuba comparison needs a disk light")
     soup = scene.camera_relative_soup()
     width, height = scene.camera.resolution
-    origins, directions, tfar = (np.ascontiguousarray(a, np.float32)
-                                 for a in rays.primary_rays(scene.camera))
+    origins, directions, tfar = (
+        np.ascontiguousarray(a, np.float32) for a in rays.primary_rays(scene.camera)
+    )
     centre = np.asarray(light.position, np.float64) - soup.origin
     n_light = emitter_normal(light)
     e1, e2 = (e[0] for e in _orthonormal_basis(n_light[None]))
@@ -163,7 +177,8 @@ def mitsuba_uniform(scene, max_spp: int, target: float | None, seed: int = 1) ->
     spp, max_err, shadow_rays = 0, float("inf"), 0
     while spp < max_spp:
         disk = mi.warp.square_to_uniform_disk_concentric(
-            mi.Point2f(sampler.next_float32(), sampler.next_float32()))
+            mi.Point2f(sampler.next_float32(), sampler.next_float32())
+        )
         x = c + r * (disk.x * a1 + disk.y * a2)
         delta = x - p
         dist2 = dr.squared_norm(delta)
@@ -171,8 +186,11 @@ def mitsuba_uniform(scene, max_spp: int, target: float | None, seed: int = 1) ->
         d = delta / dist
         # dr.select, not dr.maximum: the LLVM 15 this machine has cannot select fmaximum.
         cos_point, cos_light = dr.dot(n, d), -dr.dot(d, nl)
-        w = (dr.select(cos_point > 0.0, cos_point, 0.0)
-             * dr.select(cos_light > 0.0, cos_light, 0.0) / dist2)
+        w = (
+            dr.select(cos_point > 0.0, cos_point, 0.0)
+            * dr.select(cos_light > 0.0, cos_light, 0.0)
+            / dist2
+        )
         live = valid & (w > 0.0)
         shadow = mi.Ray3f(o, d)
         shadow.maxt = dist * (1.0 - mi.math.ShadowEpsilon)
@@ -196,18 +214,25 @@ def mitsuba_uniform(scene, max_spp: int, target: float | None, seed: int = 1) ->
         max_err = _max_stderr(spp, sums, counts)
     with np.errstate(divide="ignore", invalid="ignore"):  # NaN where nothing is received
         vis = np.asarray(sums["wv"], np.float64) / np.asarray(sums["w"], np.float64)
-    return {"seconds": seconds, "spp": spp, "max_stderr": max_err,
-            "shadow_rays": int(shadow_rays[0]) if hasattr(shadow_rays, "__len__")
-            else int(shadow_rays), "threads": dr.thread_count(),
-            "visibility": vis.reshape(height, width)}
+    return {
+        "seconds": seconds,
+        "spp": spp,
+        "max_stderr": max_err,
+        "shadow_rays": int(shadow_rays[0]) if hasattr(shadow_rays, "__len__") else int(shadow_rays),
+        "threads": dr.thread_count(),
+        "visibility": vis.reshape(height, width),
+    }
 
 
 def _max_stderr(spp, sums, counts) -> float:
     """Largest standard error over receiving pixels, from Mitsuba's running sums."""
     weighted = np.asarray(counts["weighted"], np.int64)
-    _, err, _ = _ratio_estimate(np.full(len(weighted), spp), np.asarray(counts["lit"], np.int64),
-                                weighted, *(np.asarray(sums[k], np.float64)
-                                            for k in ("w", "wv", "w2", "w2v")))
+    _, err, _ = _ratio_estimate(
+        np.full(len(weighted), spp),
+        np.asarray(counts["lit"], np.int64),
+        weighted,
+        *(np.asarray(sums[k], np.float64) for k in ("w", "wv", "w2", "w2v")),
+    )
     err = err[weighted > 0]
     return float(err.max()) if err.size else 0.0
 
@@ -216,15 +241,19 @@ def equal_error(size, uniform_cap, repeats):
     """Issue 13's target: the adaptive reference against Mitsuba 3's uniform light sampling
     at the sample count that reaches the adaptive run's maximum standard error."""
     scene = scenes.load_builtin(EQUAL_ERROR_SCENE)
-    scene = dataclasses.replace(scene, camera=dataclasses.replace(scene.camera,
-                                                                  resolution=tuple(size)))
+    scene = dataclasses.replace(
+        scene, camera=dataclasses.replace(scene.camera, resolution=tuple(size))
+    )
     pool = make_pool()
     try:
         reference = Reference(cache=None, pool=pool)
         # The reference's numba kernels compiled (or loaded from numba's disk cache) before
         # the timing, as Mitsuba's kernels are in its cache when its timed render runs.
-        reference.frame(dataclasses.replace(scene, camera=dataclasses.replace(
-            scene.camera, resolution=WARM_UP_SIZE)))
+        reference.frame(
+            dataclasses.replace(
+                scene, camera=dataclasses.replace(scene.camera, resolution=WARM_UP_SIZE)
+            )
+        )
         best, frame = float("inf"), None
         for _ in range(repeats):
             start = time.perf_counter()
@@ -234,33 +263,45 @@ def equal_error(size, uniform_cap, repeats):
         if pool is not None:
             pool.shutdown()
     lv = frame.lights[0]
-    print(f"equal error: {scene.name} at {size[0]}x{size[1]}, target s = {DEFAULT_TARGET_STDERR}, "
-          f"load average {os.getloadavg()[0]:.1f}")
-    print(f"  adaptive reference: {best:.2f} s (best of {repeats}, primary rays and BVH builds "
-          f"included), {lv.shadow_rays} shadow rays, max s = {lv.max_stderr:.4f}")
+    print(
+        f"equal error: {scene.name} at {size[0]}x{size[1]}, target s = {DEFAULT_TARGET_STDERR}, "
+        f"load average {os.getloadavg()[0]:.1f}"
+    )
+    print(
+        f"  adaptive reference: {best:.2f} s (best of {repeats}, primary rays and BVH builds "
+        f"included), {lv.shadow_rays} shadow rays, max s = {lv.max_stderr:.4f}"
+    )
     search = mitsuba_uniform(scene, uniform_cap, lv.max_stderr)
     if search is None:
         print("  Mitsuba 3: not installed (pip install -e '.[bench]')")
         return
     reached = search["max_stderr"] <= lv.max_stderr
-    print(f"  Mitsuba 3 uniform, searching: max s = {search['max_stderr']:.4f} at "
-          f"{search['spp']} spp{'' if reached else ' (the cap: not reached)'}, "
-          f"{search['seconds']:.2f} s with a check after every block")
+    print(
+        f"  Mitsuba 3 uniform, searching: max s = {search['max_stderr']:.4f} at "
+        f"{search['spp']} spp{'' if reached else ' (the cap: not reached)'}, "
+        f"{search['seconds']:.2f} s with a check after every block"
+    )
     timed_run = mitsuba_uniform(scene, search["spp"], None)
     scored = lv.receives
     mad = float(np.nanmean(np.abs(timed_run["visibility"][scored] - lv.visibility[scored])))
-    print(f"  Mitsuba 3 uniform at {timed_run['spp']} spp: {timed_run['seconds']:.2f} s "
-          f"({timed_run['threads']} threads), {timed_run['shadow_rays']} shadow rays, "
-          f"max s = {timed_run['max_stderr']:.4f}; MAD to the adaptive reference {mad:.5f}")
+    print(
+        f"  Mitsuba 3 uniform at {timed_run['spp']} spp: {timed_run['seconds']:.2f} s "
+        f"({timed_run['threads']} threads), {timed_run['shadow_rays']} shadow rays, "
+        f"max s = {timed_run['max_stderr']:.4f}; MAD to the adaptive reference {mad:.5f}"
+    )
     ratio = best / timed_run["seconds"]
-    print(f"  adaptive / Mitsuba 3 time: {ratio:.3f} (target < 0.333: "
-          f"{'met' if ratio < 1 / 3 and reached else 'NOT met'})")
+    print(
+        f"  adaptive / Mitsuba 3 time: {ratio:.3f} (target < 0.333: "
+        f"{'met' if ratio < 1 / 3 and reached else 'NOT met'})"
+    )
 
 
 def techniques(names, repetitions):
     ctx = get_context()
-    print(f"{'scene':20s} {'technique':18s} {'penumbra_mae':>12s} {'ssim':>7s} "
-          f"{'vis_mae':>8s} {'z_fail':>7s} {'gpu ms':>8s}")
+    print(
+        f"{'scene':20s} {'technique':18s} {'penumbra_mae':>12s} {'ssim':>7s} "
+        f"{'vis_mae':>8s} {'z_fail':>7s} {'gpu ms':>8s}"
+    )
     for name in names:
         scene = scenes.load_builtin(name)
         frame = Reference().frame(scene)
@@ -270,12 +311,21 @@ def techniques(names, repetitions):
             for label, technique, params in TECHNIQUES:
                 cls = registry.get(technique)
                 result = cls().render(ctx, gpu_scene, 0, cls.resolve_params(params), repetitions)
-                values, _ = soft.score_soft_shadows(soft.SoftShadowInputs(
-                    lv.visibility, lv.stderr, lv.samples, result.visibility,
-                    frame.hit & lv.receives, result.primitive_id == frame.primitive_id))
-                print(f"{name:20s} {label:18s} {values['penumbra_mae']:12.4f} "
-                      f"{values['ssim']:7.4f} {values['visibility_mae']:8.4f} "
-                      f"{values['z_test_fail_rate']:7.3f} {result.timing['technique_gpu_ms']:8.2f}")
+                values, _ = soft.score_soft_shadows(
+                    soft.SoftShadowInputs(
+                        lv.visibility,
+                        lv.stderr,
+                        lv.samples,
+                        result.visibility,
+                        frame.hit & lv.receives,
+                        result.primitive_id == frame.primitive_id,
+                    )
+                )
+                print(
+                    f"{name:20s} {label:18s} {values['penumbra_mae']:12.4f} "
+                    f"{values['ssim']:7.4f} {values['visibility_mae']:8.4f} "
+                    f"{values['z_test_fail_rate']:7.3f} {result.timing['technique_gpu_ms']:8.2f}"
+                )
         finally:
             gpu_scene.release()
 
@@ -283,15 +333,31 @@ def techniques(names, repetitions):
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--scenes", nargs="+", default=list(SOFT_SCENES))
-    parser.add_argument("--size", nargs=2, type=int, default=(160, 120), metavar=("W", "H"),
-                        help="camera resolution of the reference comparison")
+    parser.add_argument(
+        "--size",
+        nargs=2,
+        type=int,
+        default=(160, 120),
+        metavar=("W", "H"),
+        help="camera resolution of the reference comparison",
+    )
     parser.add_argument("--uniform-cap", type=int, default=4096)
     parser.add_argument("--repetitions", type=int, default=5)
     parser.add_argument("--skip-rays", action="store_true")
-    parser.add_argument("--equal-error-size", nargs=2, type=int, default=EQUAL_ERROR_SIZE,
-                        metavar=("W", "H"), help="resolution of the Mitsuba comparison")
-    parser.add_argument("--equal-error-repeats", type=int, default=1,
-                        help="timed adaptive references; the best is reported")
+    parser.add_argument(
+        "--equal-error-size",
+        nargs=2,
+        type=int,
+        default=EQUAL_ERROR_SIZE,
+        metavar=("W", "H"),
+        help="resolution of the Mitsuba comparison",
+    )
+    parser.add_argument(
+        "--equal-error-repeats",
+        type=int,
+        default=1,
+        help="timed adaptive references; the best is reported",
+    )
     parser.add_argument("--skip-equal-error", action="store_true")
     parser.add_argument("--equal-error-only", action="store_true")
     args = parser.parse_args(argv)

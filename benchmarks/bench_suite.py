@@ -36,8 +36,20 @@ def timed_run(cache: Path, out: Path, jobs: int) -> tuple[float, float, tuple]:
     load = os.getloadavg()
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     start = time.perf_counter()
-    subprocess.run([*shadowproof_command(), "run", "--cache-dir", str(cache), "-o", str(out),
-                    "--jobs", str(jobs)], check=True, stdout=subprocess.DEVNULL)
+    subprocess.run(
+        [
+            *shadowproof_command(),
+            "run",
+            "--cache-dir",
+            str(cache),
+            "-o",
+            str(out),
+            "--jobs",
+            str(jobs),
+        ],
+        check=True,
+        stdout=subprocess.DEVNULL,
+    )
     wall = time.perf_counter() - start
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
@@ -61,13 +73,18 @@ def main() -> None:
                 cache = warm_cache
             wall, cpu, load = timed_run(cache, scratch / "out", args.jobs)
             rows.append((kind, wall, cpu, load))
-            print(f"{kind}  wall {wall:6.2f} s  cpu {cpu:6.2f} s  "
-                  f"load before {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}", flush=True)
+            print(
+                f"{kind}  wall {wall:6.2f} s  cpu {cpu:6.2f} s  "
+                f"load before {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}",
+                flush=True,
+            )
         for kind in ("cold", "warm"):
             walls = [r[1] for r in rows if r[0] == kind]
             cpus = [r[2] for r in rows if r[0] == kind]
-            print(f"{kind}: best wall {min(walls):.2f} s, best cpu {min(cpus):.2f} s "
-                  f"({len(walls)} runs)")
+            print(
+                f"{kind}: best wall {min(walls):.2f} s, best cpu {min(cpus):.2f} s "
+                f"({len(walls)} runs)"
+            )
     finally:
         shutil.rmtree(scratch, ignore_errors=True)
 

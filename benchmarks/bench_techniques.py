@@ -52,8 +52,13 @@ DEFAULT_PCF = (1, 3, 5)
 DEFAULT_REPETITIONS = 10
 
 
-def run_cases(scene_target: str, configs: list[TechniqueConfig], repetitions: int,
-              out_dir: str, cache_dir: str) -> list[tuple[TechniqueConfig, dict | str]]:
+def run_cases(
+    scene_target: str,
+    configs: list[TechniqueConfig],
+    repetitions: int,
+    out_dir: str,
+    cache_dir: str,
+) -> list[tuple[TechniqueConfig, dict | str]]:
     """Each config's results.json record, or the reason it could not run."""
     records = []
     for config in configs:
@@ -66,10 +71,18 @@ def run_cases(scene_target: str, configs: list[TechniqueConfig], repetitions: in
 
 
 def print_table(scene_target: str, records) -> None:
-    baseline = next((r for c, r in records if isinstance(r, dict)
-                     and all(c.params[k] == v for k, v in BASELINE.items())), None)
-    header = (f"{'scene':14s} {'res':>5s} {'pcf':>3s} {'gpu ms':>8s} {'cpu ms':>8s} "
-              f"{'agree %':>8s} {'gpu x':>6s} {'cpu x':>6s}")
+    baseline = next(
+        (
+            r
+            for c, r in records
+            if isinstance(r, dict) and all(c.params[k] == v for k, v in BASELINE.items())
+        ),
+        None,
+    )
+    header = (
+        f"{'scene':14s} {'res':>5s} {'pcf':>3s} {'gpu ms':>8s} {'cpu ms':>8s} "
+        f"{'agree %':>8s} {'gpu x':>6s} {'cpu x':>6s}"
+    )
     print(header)
     print("-" * len(header))
     for config, record in records:
@@ -80,8 +93,10 @@ def print_table(scene_target: str, records) -> None:
         timing, agreement = record["timing"], record["metrics"]["agreement"]
         gpu, cpu = timing["technique_gpu_ms"], timing["technique_cpu_ms"]
         if baseline is not None:
-            ratios = (f"{gpu / baseline['timing']['technique_gpu_ms']:>6.2f} "
-                      f"{cpu / baseline['timing']['technique_cpu_ms']:>6.2f}")
+            ratios = (
+                f"{gpu / baseline['timing']['technique_gpu_ms']:>6.2f} "
+                f"{cpu / baseline['timing']['technique_cpu_ms']:>6.2f}"
+            )
         else:
             ratios = f"{'-':>6s} {'-':>6s}"
         agree = f"{100 * agreement:>8.2f}" if agreement is not None else f"{'-':>8s}"
@@ -91,29 +106,50 @@ def print_table(scene_target: str, records) -> None:
 
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--scenes", nargs="+", default=list(DEFAULT_SCENES),
-                        help="built-in scenes or scene files "
-                        f"(default: {' '.join(DEFAULT_SCENES)})")
-    parser.add_argument("--resolutions", nargs="+", type=int, default=list(DEFAULT_RESOLUTIONS),
-                        help="shadow-map resolutions (default: 512 1024 2048 4096)")
-    parser.add_argument("--pcf", nargs="+", type=int, default=list(DEFAULT_PCF),
-                        help="PCF kernel widths (default: 1 3 5)")
-    parser.add_argument("--repetitions", type=int, default=DEFAULT_REPETITIONS,
-                        help=f"timed repetitions per case (default {DEFAULT_REPETITIONS})")
+    parser.add_argument(
+        "--scenes",
+        nargs="+",
+        default=list(DEFAULT_SCENES),
+        help=f"built-in scenes or scene files (default: {' '.join(DEFAULT_SCENES)})",
+    )
+    parser.add_argument(
+        "--resolutions",
+        nargs="+",
+        type=int,
+        default=list(DEFAULT_RESOLUTIONS),
+        help="shadow-map resolutions (default: 512 1024 2048 4096)",
+    )
+    parser.add_argument(
+        "--pcf",
+        nargs="+",
+        type=int,
+        default=list(DEFAULT_PCF),
+        help="PCF kernel widths (default: 1 3 5)",
+    )
+    parser.add_argument(
+        "--repetitions",
+        type=int,
+        default=DEFAULT_REPETITIONS,
+        help=f"timed repetitions per case (default {DEFAULT_REPETITIONS})",
+    )
     args = parser.parse_args(argv)
 
     info = describe(get_context())
-    print(f"GL: {info['gl_renderer']} ({info['gl_version']}); "
-          f"median of {args.repetitions} repetitions; ratios to resolution "
-          f"{BASELINE['resolution']}, pcf {BASELINE['pcf']}")
+    print(
+        f"GL: {info['gl_renderer']} ({info['gl_version']}); "
+        f"median of {args.repetitions} repetitions; ratios to resolution "
+        f"{BASELINE['resolution']}, pcf {BASELINE['pcf']}"
+    )
     print()
     configs = expand_sweep("shadow_map", {"resolution": args.resolutions, "pcf": args.pcf})
     cache_dir = str(ReferenceCache().directory.parent)
     with tempfile.TemporaryDirectory(prefix="bench-techniques-") as out_dir:
         try:
             for scene_target in args.scenes:
-                print_table(scene_target,
-                            run_cases(scene_target, configs, args.repetitions, out_dir, cache_dir))
+                print_table(
+                    scene_target,
+                    run_cases(scene_target, configs, args.repetitions, out_dir, cache_dir),
+                )
         finally:
             runner.release_worker_state()
 

@@ -56,8 +56,13 @@ FIGURES = (
     # quantisation shadows the receiver in stripes. Nothing can shadow it, so all is acne.
     Figure("acne", "grazing_plane", "shadow_map:slope_bias=0,normal_offset=0,depth_bias=0"),
     # A constant depth bias of 1 scene unit pushes the cube's shadow away from its base.
-    Figure("peter_panning", "contact_box", "shadow_map:depth_bias=1.0,slope_bias=0,normal_offset=0",
-           crop=(slice(120, 330), slice(200, 500)), upscale=2),
+    Figure(
+        "peter_panning",
+        "contact_box",
+        "shadow_map:depth_bias=1.0,slope_bias=0,normal_offset=0",
+        crop=(slice(120, 330), slice(200, 500)),
+        upscale=2,
+    ),
     # A 128-texel map: every shadow edge is off by up to one large texel.
     Figure("aliasing", "mesh_on_plane", "shadow_map:resolution=128", visibility=True),
     # Culling front faces while drawing the map drops the single-sided awning panel (it
@@ -66,9 +71,21 @@ FIGURES = (
 )
 
 #: Metrics printed for each figure (and quoted in docs/metrics.md).
-QUOTED = ("scored_pixels", "agreement", "acne_rate", "peter_panning_rate", "light_leak_rate",
-          "aliasing_rate", "false_shadow_rate", "false_lit_rate", "peter_panning_gap", "iou",
-          "boundary_mean_px", "boundary_p95_px", "boundary_hausdorff_px")
+QUOTED = (
+    "scored_pixels",
+    "agreement",
+    "acne_rate",
+    "peter_panning_rate",
+    "light_leak_rate",
+    "aliasing_rate",
+    "false_shadow_rate",
+    "false_lit_rate",
+    "peter_panning_gap",
+    "iou",
+    "boundary_mean_px",
+    "boundary_p95_px",
+    "boundary_hausdorff_px",
+)
 
 
 def cut(rgb: np.ndarray, figure: Figure) -> np.ndarray:
@@ -98,8 +115,9 @@ def make_figure(figure: Figure, run_dir: Path) -> dict:
     (record,) = results["cases"]
     art = record["artifacts"]
     written = [IMAGES_DIR / f"{figure.name}.png"]
-    images.write_png(written[0], cut(to_8bit(images.read_image(run_dir / art["error_classes"])),
-                                     figure))
+    images.write_png(
+        written[0], cut(to_8bit(images.read_image(run_dir / art["error_classes"])), figure)
+    )
     if figure.visibility:
         for key in ("reference_visibility", "technique_visibility"):
             path = IMAGES_DIR / f"{figure.name}_{key}.png"
@@ -115,8 +133,12 @@ def make_figure(figure: Figure, run_dir: Path) -> dict:
 
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--keep", type=Path, default=None,
-                        help="directory to keep the run directories in (default: a temporary one)")
+    parser.add_argument(
+        "--keep",
+        type=Path,
+        default=None,
+        help="directory to keep the run directories in (default: a temporary one)",
+    )
     args = parser.parse_args(argv)
     IMAGES_DIR.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="shadowproof-figures-") as scratch:
@@ -126,8 +148,10 @@ def main(argv=None) -> None:
     for figure in FIGURES:
         record = records[figure.name]
         footprint = record["diagnostics"].get("texel_world")
-        print(f"{figure.name}: {figure.scene} -t {figure.technique}  "
-              f"(case {record['id']}, texel {footprint})")
+        print(
+            f"{figure.name}: {figure.scene} -t {figure.technique}  "
+            f"(case {record['id']}, texel {footprint})"
+        )
         print("  " + json.dumps({k: record["metrics"][k] for k in QUOTED}))
 
 

@@ -81,30 +81,48 @@ mesh = { primitive = "plane", size = [12.0, 12.0] }
 PRIMITIVE_TILES = (
     ("box", '{ primitive = "box", extents = [0.8, 0.8, 0.8] }', "{ translate = [0.0, 0.0, 0.4] }"),
     ("sphere", '{ primitive = "sphere", radius = 0.5 }', "{ translate = [0.0, 0.0, 0.5] }"),
-    ("uv_sphere (segments 12, rings 6)",
-     '{ primitive = "uv_sphere", radius = 0.5, segments = 12, rings = 6 }',
-     "{ translate = [0.0, 0.0, 0.5] }"),
-    ("cylinder", '{ primitive = "cylinder", radius = 0.35, height = 0.9 }',
-     "{ translate = [0.0, 0.0, 0.45] }"),
+    (
+        "uv_sphere (segments 12, rings 6)",
+        '{ primitive = "uv_sphere", radius = 0.5, segments = 12, rings = 6 }',
+        "{ translate = [0.0, 0.0, 0.5] }",
+    ),
+    (
+        "cylinder",
+        '{ primitive = "cylinder", radius = 0.35, height = 0.9 }',
+        "{ translate = [0.0, 0.0, 0.45] }",
+    ),
     ("cone (base at z = 0)", '{ primitive = "cone", radius = 0.45, height = 1.0 }', "{}"),
-    ("capsule", '{ primitive = "capsule", radius = 0.3, height = 0.5 }',
-     "{ translate = [0.0, 0.0, 0.55] }"),
-    ("torus (tilted 70°)", '{ primitive = "torus", major_radius = 0.4, minor_radius = 0.12 }',
-     "{ rotate = [[1.0, 0.0, 0.0, 70.0]], translate = [0.0, 0.0, 0.55] }"),
-    ("plane (tilted 60°)", '{ primitive = "plane", size = [0.9, 0.9] }',
-     "{ rotate = [[1.0, 0.0, 0.0, 60.0]], translate = [0.0, 0.0, 0.6] }"),
+    (
+        "capsule",
+        '{ primitive = "capsule", radius = 0.3, height = 0.5 }',
+        "{ translate = [0.0, 0.0, 0.55] }",
+    ),
+    (
+        "torus (tilted 70°)",
+        '{ primitive = "torus", major_radius = 0.4, minor_radius = 0.12 }',
+        "{ rotate = [[1.0, 0.0, 0.0, 70.0]], translate = [0.0, 0.0, 0.55] }",
+    ),
+    (
+        "plane (tilted 60°)",
+        '{ primitive = "plane", size = [0.9, 0.9] }',
+        "{ rotate = [[1.0, 0.0, 0.0, 60.0]], translate = [0.0, 0.0, 0.6] }",
+    ),
 )
 
 #: (title, [[lights]] section) of each light's tile.
 LIGHT_TILES = (
     ("directional", 'type = "directional"\ndirection = [-0.7, -0.25, -1.0]'),
     ("point", 'type = "point"\nposition = [0.6, -0.9, 1.6]'),
-    ("spot (cone_half_angle = 35)",
-     'type = "spot"\nposition = [1.2, -1.2, 3.0]\ndirection = [-1.2, 1.4, -3.0]\n'
-     "cone_half_angle = 35"),
-    ("area, shape = rect (1.5 x 1.5)",
-     'type = "area"\nshape = "rect"\nposition = [0.8, -0.8, 2.2]\nu = [1.5, 0.0, 0.0]\n'
-     "v = [0.0, -1.5, 0.0]"),
+    (
+        "spot (cone_half_angle = 35)",
+        'type = "spot"\nposition = [1.2, -1.2, 3.0]\ndirection = [-1.2, 1.4, -3.0]\n'
+        "cone_half_angle = 35",
+    ),
+    (
+        "area, shape = rect (1.5 x 1.5)",
+        'type = "area"\nshape = "rect"\nposition = [0.8, -0.8, 2.2]\nu = [1.5, 0.0, 0.0]\n'
+        "v = [0.0, -1.5, 0.0]",
+    ),
 )
 LIGHT_OBJECTS = """[[objects]]
 name = "box"
@@ -120,8 +138,9 @@ transform = { translate = [0.8, 0.1, 0.4] }
 
 def example_scene_text() -> str:
     """The first complete example scene of docs/scene-format.md."""
-    match = re.search(re.escape(EXAMPLE_MARK) + r"\s*```toml\n(.*?)```", PAGE.read_text(),
-                      re.DOTALL)
+    match = re.search(
+        re.escape(EXAMPLE_MARK) + r"\s*```toml\n(.*?)```", PAGE.read_text(), re.DOTALL
+    )
     if match is None:
         raise SystemExit(f"{PAGE}: no ```toml block after {EXAMPLE_MARK!r}")
     return match.group(1)
@@ -135,20 +154,32 @@ def scene_files(folder: Path) -> dict[str, list[Path]]:
     figures["example"].append(path)
     for k, (title, mesh, transform) in enumerate(PRIMITIVE_TILES):
         name = f"primitive_{k}"
-        text = (f'name = "{name}"\ndescription = "{title}"\n\n'
-                + CAMERA.format(eye="[2.3, -3.1, 2.0]", target="[0.0, 0.0, 0.42]",
-                                resolution="[200, 150]")
-                + "\n" + SUN + "\n" + FLOOR
-                + f'\n[[objects]]\nname = "shape"\nmesh = {mesh}\ntransform = {transform}\n')
+        text = (
+            f'name = "{name}"\ndescription = "{title}"\n\n'
+            + CAMERA.format(
+                eye="[2.3, -3.1, 2.0]", target="[0.0, 0.0, 0.42]", resolution="[200, 150]"
+            )
+            + "\n"
+            + SUN
+            + "\n"
+            + FLOOR
+            + f'\n[[objects]]\nname = "shape"\nmesh = {mesh}\ntransform = {transform}\n'
+        )
         path = folder / f"{name}.toml"
         path.write_text(text)
         figures["primitives"].append(path)
     for k, (title, light) in enumerate(LIGHT_TILES):
         name = f"light_{k}"
-        text = (f'name = "{name}"\ndescription = "{title}"\n\n'
-                + CAMERA.format(eye="[3.4, -4.6, 3.2]", target="[0.0, 0.0, 0.3]",
-                                resolution="[240, 180]")
-                + f"\n[[lights]]\n{light}\n\n" + FLOOR + "\n" + LIGHT_OBJECTS)
+        text = (
+            f'name = "{name}"\ndescription = "{title}"\n\n'
+            + CAMERA.format(
+                eye="[3.4, -4.6, 3.2]", target="[0.0, 0.0, 0.3]", resolution="[240, 180]"
+            )
+            + f"\n[[lights]]\n{light}\n\n"
+            + FLOOR
+            + "\n"
+            + LIGHT_OBJECTS
+        )
         path = folder / f"{name}.toml"
         path.write_text(text)
         figures["lights"].append(path)
@@ -166,8 +197,19 @@ def shadowproof_command() -> str:
 
 def run(scenes: list[Path], out: Path) -> dict[str, dict]:
     """``shadowproof run`` every scene with the shadow map; scene name -> its light-0 case."""
-    subprocess.run([shadowproof_command(), "run", *map(str, scenes), "-t", "shadow_map",
-                    "--no-cache", "-o", str(out)], check=True)
+    subprocess.run(
+        [
+            shadowproof_command(),
+            "run",
+            *map(str, scenes),
+            "-t",
+            "shadow_map",
+            "--no-cache",
+            "-o",
+            str(out),
+        ],
+        check=True,
+    )
     cases = json.loads((out / "results.json").read_text())["cases"]
     return {c["scene"]: c for c in cases if c["light"] == 0}
 
@@ -185,6 +227,7 @@ def surface_normals(position: np.ndarray, eye: np.ndarray) -> np.ndarray:
     Each derivative is the smaller of the forward and backward difference, so a pixel at
     an object's silhouette takes its neighbour on the same surface.
     """
+
     def derivative(axis: int) -> np.ndarray:
         forward = np.roll(position, -1, axis) - position
         backward = position - np.roll(position, 1, axis)
@@ -210,8 +253,9 @@ def outlines(position: np.ndarray, normals: np.ndarray, footprint: np.ndarray) -
         both = hit[here] & hit[nb]
         with np.errstate(invalid="ignore"):
             turn = np.einsum("hwc,hwc->hw", normals[here], normals[nb]) < OUTLINE_COSINE
-            off_plane = np.abs(np.einsum("hwc,hwc->hw", normals[here],
-                                         position[nb] - position[here]))
+            off_plane = np.abs(
+                np.einsum("hwc,hwc->hw", normals[here], position[nb] - position[here])
+            )
             step = off_plane > OUTLINE_STEP * footprint[here]
         mark = (both & (turn | step)) | (hit[here] != hit[nb])
         edge[here] |= mark & hit[here]
@@ -235,8 +279,12 @@ def picture(scene_file: Path, case: dict, out: Path) -> np.ndarray:
     cosine = np.clip(np.einsum("hwc,hwc->hw", normals, to_light), 0.0, 1.0)
     grey = AMBIENT + (1.0 - AMBIENT) * np.nan_to_num(visibility) * np.nan_to_num(cosine)
     cam = scene.camera
-    footprint = (np.linalg.norm(position - eye, axis=-1)
-                 * 2.0 * np.tan(np.radians(cam.fov_y) / 2.0) / cam.height)
+    footprint = (
+        np.linalg.norm(position - eye, axis=-1)
+        * 2.0
+        * np.tan(np.radians(cam.fov_y) / 2.0)
+        / cam.height
+    )
     grey = np.where(outlines(position, normals, footprint), OUTLINE_LEVEL, grey * 0.95)
     rgb = np.repeat(grey[..., None], 3, axis=-1)
     missed = ~np.isfinite(position).all(axis=-1)
@@ -268,17 +316,27 @@ def save_montage(path: Path, tiles: list[np.ndarray], titles: list[str], columns
         ax = fig.add_axes([left, bottom, width / fig_w, height / fig_h])
         ax.imshow(tile, interpolation="nearest")
         ax.axis("off")
-        fig.text(left + 0.5 * width / fig_w, bottom + (height + 3) / fig_h, title,
-                 ha="center", va="bottom", fontsize=8.5, family="monospace")
+        fig.text(
+            left + 0.5 * width / fig_w,
+            bottom + (height + 3) / fig_h,
+            title,
+            ha="center",
+            va="bottom",
+            fontsize=8.5,
+            family="monospace",
+        )
     fig.savefig(path, dpi=100, pil_kwargs={"optimize": True})
     plt.close(fig)
 
 
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--keep", type=Path, default=None,
-                        help="folder to keep the scene files and the run in "
-                             "(default: a temporary one)")
+    parser.add_argument(
+        "--keep",
+        type=Path,
+        default=None,
+        help="folder to keep the scene files and the run in (default: a temporary one)",
+    )
     args = parser.parse_args(argv)
     IMAGES_DIR.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="shadowproof-scene-figures-") as scratch:
@@ -292,14 +350,24 @@ def main(argv=None) -> None:
         def shaded(path: Path) -> np.ndarray:
             return picture(path, cases[load_scene(path).name], out)
 
-        written = [IMAGES_DIR / "scene_format_example.png",
-                   IMAGES_DIR / "scene_format_primitives.png",
-                   IMAGES_DIR / "scene_format_lights.png"]
+        written = [
+            IMAGES_DIR / "scene_format_example.png",
+            IMAGES_DIR / "scene_format_primitives.png",
+            IMAGES_DIR / "scene_format_lights.png",
+        ]
         save_single(written[0], shaded(figures["example"][0]))
-        save_montage(written[1], [shaded(p) for p in figures["primitives"]],
-                     [t[0] for t in PRIMITIVE_TILES], columns=4)
-        save_montage(written[2], [shaded(p) for p in figures["lights"]],
-                     [t[0] for t in LIGHT_TILES], columns=2)
+        save_montage(
+            written[1],
+            [shaded(p) for p in figures["primitives"]],
+            [t[0] for t in PRIMITIVE_TILES],
+            columns=4,
+        )
+        save_montage(
+            written[2],
+            [shaded(p) for p in figures["lights"]],
+            [t[0] for t in LIGHT_TILES],
+            columns=2,
+        )
     for path in written:
         size = path.stat().st_size
         flag = "  (over the size budget: make it smaller)" if size > MAX_FIGURE_BYTES else ""

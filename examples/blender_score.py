@@ -37,12 +37,13 @@ FILTER_WIDTH_PX = 0.01
 
 
 def arguments() -> argparse.Namespace:
-    argv = sys.argv[sys.argv.index("--") + 1:] if "--" in sys.argv else []
+    argv = sys.argv[sys.argv.index("--") + 1 :] if "--" in sys.argv else []
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("export_dir", type=Path)
     parser.add_argument("--light", type=int, default=0, metavar="K")
-    parser.add_argument("--engine", default="CYCLES",
-                        choices=("CYCLES", "BLENDER_EEVEE", "BLENDER_EEVEE_NEXT"))
+    parser.add_argument(
+        "--engine", default="CYCLES", choices=("CYCLES", "BLENDER_EEVEE", "BLENDER_EEVEE_NEXT")
+    )
     parser.add_argument("-o", "--out", type=Path, required=True)
     return parser.parse_args(argv)
 
@@ -50,8 +51,9 @@ def arguments() -> argparse.Namespace:
 def import_export(export_dir: Path) -> dict:
     camera = json.loads((export_dir / "camera.json").read_text())
     bpy.ops.wm.read_factory_settings(use_empty=True)
-    bpy.ops.import_scene.gltf(filepath=str(export_dir / camera["gltf"]),
-                              export_import_convert_lighting_mode="COMPAT")
+    bpy.ops.import_scene.gltf(
+        filepath=str(export_dir / camera["gltf"]), export_import_convert_lighting_mode="COMPAT"
+    )
     return camera
 
 

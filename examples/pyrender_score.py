@@ -62,8 +62,9 @@ UNLIT_RADIANCE = 1e-6
 PYRENDER_GAMMA = 2.2
 
 #: Directions of the six cube faces, in the scene's frame.
-CUBE_FACES = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]],
-                      np.float64)
+CUBE_FACES = np.array(
+    [[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], np.float64
+)
 
 
 def pose_towards(position, direction) -> np.ndarray:
@@ -97,20 +98,32 @@ def light_passes(light: dict, gltf_from_scene: np.ndarray):
     if light["type"] == "directional":
         pose = pose_towards(light["node_position"], light["direction"])
         return pyrender.RenderFlags.SHADOWS_DIRECTIONAL, [
-            (pyrender.DirectionalLight(color=np.ones(3), intensity=intensity),
-             gltf_from_scene @ pose)]
+            (
+                pyrender.DirectionalLight(color=np.ones(3), intensity=intensity),
+                gltf_from_scene @ pose,
+            )
+        ]
     if light["type"] == "spot":
         outer = math.radians(light["cone_half_angle"])
-        spot = pyrender.SpotLight(color=np.ones(3), intensity=intensity,
-                                  innerConeAngle=outer - 1e-4, outerConeAngle=outer)
+        spot = pyrender.SpotLight(
+            color=np.ones(3), intensity=intensity, innerConeAngle=outer - 1e-4, outerConeAngle=outer
+        )
         return pyrender.RenderFlags.SHADOWS_SPOT, [
-            (spot, gltf_from_scene @ pose_towards(light["position"], light["direction"]))]
+            (spot, gltf_from_scene @ pose_towards(light["position"], light["direction"]))
+        ]
     # point (or area, exported as a point): six spot lights, one pass each
     return pyrender.RenderFlags.SHADOWS_SPOT, [
-        (pyrender.SpotLight(color=np.ones(3), intensity=intensity,
-                            innerConeAngle=CUBE_FACE_HALF_ANGLE - 1e-4,
-                            outerConeAngle=CUBE_FACE_HALF_ANGLE),
-         gltf_from_scene @ pose_towards(light["position"], face)) for face in CUBE_FACES]
+        (
+            pyrender.SpotLight(
+                color=np.ones(3),
+                intensity=intensity,
+                innerConeAngle=CUBE_FACE_HALF_ANGLE - 1e-4,
+                outerConeAngle=CUBE_FACE_HALF_ANGLE,
+            ),
+            gltf_from_scene @ pose_towards(light["position"], face),
+        )
+        for face in CUBE_FACES
+    ]
 
 
 def render(export_dir: Path, light_index: int, out: Path) -> dict[str, Path]:
@@ -119,9 +132,15 @@ def render(export_dir: Path, light_index: int, out: Path) -> dict[str, Path]:
     scene = load_meshes(export_dir / camera["gltf"])
     w, h = camera["resolution"]
     view_to_scene = np.linalg.inv(np.array(camera["view_matrix"]))
-    scene.add(pyrender.PerspectiveCamera(yfov=math.radians(camera["fov_y"]), aspectRatio=w / h,
-                                         znear=camera["near"], zfar=camera["far"]),
-              pose=gltf_from_scene @ view_to_scene)  # pyrender cameras look down -Z too
+    scene.add(
+        pyrender.PerspectiveCamera(
+            yfov=math.radians(camera["fov_y"]),
+            aspectRatio=w / h,
+            znear=camera["near"],
+            zfar=camera["far"],
+        ),
+        pose=gltf_from_scene @ view_to_scene,
+    )  # pyrender cameras look down -Z too
 
     renderer = pyrender.OffscreenRenderer(w, h)
     shadowed = np.zeros((h, w, 3), np.float64)
@@ -132,8 +151,10 @@ def render(export_dir: Path, light_index: int, out: Path) -> dict[str, Path]:
     try:
         for light, pose in passes:
             node = scene.add(light, pose=pose)
-            for picture, shadows in ((shadowed, shadow_flag),
-                                     (unshadowed, pyrender.RenderFlags.NONE)):
+            for picture, shadows in (
+                (shadowed, shadow_flag),
+                (unshadowed, pyrender.RenderFlags.NONE),
+            ):
                 color, depth = renderer.render(scene, flags=flags | shadows)
                 picture += (color[:, :, :3] / 255.0) ** PYRENDER_GAMMA  # linear light
                 drawn |= depth > 0
@@ -147,8 +168,13 @@ def render(export_dir: Path, light_index: int, out: Path) -> dict[str, Path]:
     visibility = np.where(drawn, np.clip(visibility, 0.0, 1.0), np.nan).astype(np.float32)
 
     out.mkdir(parents=True, exist_ok=True)
-    paths = {"on_png": out / "on.png", "off_png": out / "off.png", "on_exr": out / "on.exr",
-             "off_exr": out / "off.exr", "visibility": out / "visibility.exr"}
+    paths = {
+        "on_png": out / "on.png",
+        "off_png": out / "off.png",
+        "on_exr": out / "on.exr",
+        "off_exr": out / "off.exr",
+        "visibility": out / "visibility.exr",
+    }
     # pyrender's images are row 0 on top already (it flips OpenGL's rows on read-back).
     for key, picture in (("on", shadowed), ("off", unshadowed)):
         linear = np.clip(picture, 0.0, 1.0).astype(np.float32)

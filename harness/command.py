@@ -47,9 +47,15 @@ class Command:
 
 # --- flags shared by verbs (here, so that verbs outside harness.cli use them too) ----
 
+
 def add_out_argument(parser) -> None:
-    parser.add_argument("-o", "--out", type=Path, default=None,
-                        help="output directory (default: ./shadowproof-out/<timestamp>)")
+    parser.add_argument(
+        "-o",
+        "--out",
+        type=Path,
+        default=None,
+        help="output directory (default: ./shadowproof-out/<timestamp>)",
+    )
 
 
 def default_out(out: Path | None) -> Path:
@@ -66,6 +72,9 @@ def check_writable_dir(flag: str, path: Path) -> None:
 
 
 def add_cache_argument(parser) -> None:
-    parser.add_argument("--cache-dir", type=Path, default=None,
-                        help="reference cache (default: $SHADOWPROOF_CACHE or "
-                             "~/.cache/shadowproof)")
+    parser.add_argument(
+        "--cache-dir",
+        type=Path,
+        default=None,
+        help="reference cache (default: $SHADOWPROOF_CACHE or ~/.cache/shadowproof)",
+    )

@@ -59,12 +59,15 @@ class ShadowTolerances:
 
     def broken(self, values: dict) -> list[str]:
         """One line per bound ``values`` breaks (a None metric breaks its bound)."""
-        bounds = [("agreement", self.min_agreement, min), ("shadow_recall",
-                  self.min_shadow_recall, min), ("iou", self.min_iou, min),
-                  ("geometry_mismatch", self.max_geometry_mismatch, max),
-                  ("coverage_mismatch", self.max_coverage_mismatch, max),
-                  ("misregistration_rate", self.max_misregistration_rate, max),
-                  *((name, bound, max) for name, bound in self.max_rates.items())]
+        bounds = [
+            ("agreement", self.min_agreement, min),
+            ("shadow_recall", self.min_shadow_recall, min),
+            ("iou", self.min_iou, min),
+            ("geometry_mismatch", self.max_geometry_mismatch, max),
+            ("coverage_mismatch", self.max_coverage_mismatch, max),
+            ("misregistration_rate", self.max_misregistration_rate, max),
+            *((name, bound, max) for name, bound in self.max_rates.items()),
+        ]
         out = []
         for name, bound, kind in bounds:
             if bound is None:
@@ -85,11 +88,21 @@ class ShadowAssertionError(AssertionError):
         self.metrics = metrics
 
 
-def assert_shadows(scene, *, visibility=None, shadowed=None, unshadowed=None, light: int = 0,
-                   transfer: str | None = None, coverage: str | None = None,
-                   tolerances: ShadowTolerances = ShadowTolerances(), out_dir=None,
-                   edge_tolerance_px: float | None = None,
-                   texel_footprint_px: float | None = None, cache_dir=None) -> dict:
+def assert_shadows(
+    scene,
+    *,
+    visibility=None,
+    shadowed=None,
+    unshadowed=None,
+    light: int = 0,
+    transfer: str | None = None,
+    coverage: str | None = None,
+    tolerances: ShadowTolerances = ShadowTolerances(),
+    out_dir=None,
+    edge_tolerance_px: float | None = None,
+    texel_footprint_px: float | None = None,
+    cache_dir=None,
+) -> dict:
     """Score a renderer's images of ``scene``'s light ``light`` and check ``tolerances``.
 
     Parameters
@@ -116,11 +129,10 @@ def assert_shadows(scene, *, visibility=None, shadowed=None, unshadowed=None, li
         When a bound breaks: its message names each one, the diagnostics and the images.
     """
     from shadowproof import scenes
-    from shadowproof.reference import Reference, ReferenceCache
-
     from shadowproof.harness.interop import external
     from shadowproof.harness.records import images
     from shadowproof.harness.scoring import metrics
+    from shadowproof.reference import Reference, ReferenceCache
 
     if not hasattr(scene, "lights"):
         scene = scenes.resolve_scene(str(scene))
@@ -128,13 +140,15 @@ def assert_shadows(scene, *, visibility=None, shadowed=None, unshadowed=None, li
         visibility=Path(visibility) if visibility is not None else None,
         shadowed=Path(shadowed) if shadowed is not None else None,
         unshadowed=Path(unshadowed) if unshadowed is not None else None,
-        transfer=external.parse_transfer(transfer) if transfer else None, coverage=coverage)
+        transfer=external.parse_transfer(transfer) if transfer else None,
+        coverage=coverage,
+    )
     cache = ReferenceCache(cache_dir) if cache_dir is not None else ReferenceCache()
     frame = Reference(cache).frame(scene)
     footprint = external.Footprint(pixels=texel_footprint_px)
-    values, classes, result = external.score_image(scene, frame, light, inputs=inputs,
-                                                   edge_tolerance_px=edge_tolerance_px,
-                                                   footprint=footprint)
+    values, classes, result = external.score_image(
+        scene, frame, light, inputs=inputs, edge_tolerance_px=edge_tolerance_px, footprint=footprint
+    )
     values = {**values, "warnings": list(result.notes)}
     broken = tolerances.broken(values)
     if not broken:
@@ -143,12 +157,13 @@ def assert_shadows(scene, *, visibility=None, shadowed=None, unshadowed=None, li
     lines += [f"  warning: {w}" for w in result.notes]
     if out_dir is not None:
         out = Path(out_dir)
-        written = {"reference": out / "reference_visibility.exr",
-                   "technique": out / "technique_visibility.exr",
-                   "error classes": out / "error_classes.png"}
+        written = {
+            "reference": out / "reference_visibility.exr",
+            "technique": out / "technique_visibility.exr",
+            "error classes": out / "error_classes.png",
+        }
         images.write_exr(written["reference"], frame.lights[light].visibility)
-        images.write_exr(written["technique"],
-                         np.where(result.covered, result.visibility, np.nan))
+        images.write_exr(written["technique"], np.where(result.covered, result.visibility, np.nan))
         images.write_png(written["error classes"], metrics.error_class_image(classes))
         lines += [f"  {what}: {path}" for what, path in written.items()]
     raise ShadowAssertionError("\n".join(lines), values)
@@ -156,9 +171,11 @@ def assert_shadows(scene, *, visibility=None, shadowed=None, unshadowed=None, li
 
 def _shadowproof_shadows(tmp_path):
     """:func:`assert_shadows` with ``out_dir`` defaulting to ``tmp_path / "shadowproof"``."""
+
     def check(scene, **kwargs):
         kwargs.setdefault("out_dir", tmp_path / "shadowproof")
         return assert_shadows(scene, **kwargs)
+
     return check
 
 

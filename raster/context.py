@@ -19,8 +19,10 @@ class GLUnavailableError(RuntimeError):
     """No usable OpenGL context: the CLI reports this with exit code 3."""
 
 
-INSTALL_HINT = ("install an EGL driver with OpenGL 3.3+ (on Debian/Ubuntu: "
-                "apt-get install libegl1 libegl-mesa0 libgl1-mesa-dri) and moderngl")
+INSTALL_HINT = (
+    "install an EGL driver with OpenGL 3.3+ (on Debian/Ubuntu: "
+    "apt-get install libegl1 libegl-mesa0 libgl1-mesa-dri) and moderngl"
+)
 
 
 def select_pyopengl_platform() -> None:
@@ -48,15 +50,18 @@ def get_context():
     except Exception as exc:  # moderngl/glcontext raise bare Exceptions for EGL failures
         raise GLUnavailableError(
             f"cannot create a headless OpenGL {REQUIRED_GL_VERSION // 100}.{REQUIRED_GL_VERSION % 100 // 10}"
-            f" context through EGL ({exc}); {INSTALL_HINT}") from exc
+            f" context through EGL ({exc}); {INSTALL_HINT}"
+        ) from exc
     return ctx
 
 
 def describe(ctx) -> dict:
     """Renderer and version strings for results.json."""
-    return {"gl_renderer": ctx.info.get("GL_RENDERER", "?"),
-            "gl_version": ctx.info.get("GL_VERSION", "?"),
-            "gl_vendor": ctx.info.get("GL_VENDOR", "?")}
+    return {
+        "gl_renderer": ctx.info.get("GL_RENDERER", "?"),
+        "gl_version": ctx.info.get("GL_VERSION", "?"),
+        "gl_vendor": ctx.info.get("GL_VENDOR", "?"),
+    }
 
 
 _per_context: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()

@@ -32,8 +32,14 @@ import numpy as np
 
 from . import gl_raw, light_space
 from .gpu_scene import gl_matrix, samples_query
-from .light_depth import (MAX_FLOAT32, MAX_MAP_RESOLUTION, MAX_PCF_WIDTH, MAX_TEXELS,
-                          DepthTarget, time_passes)
+from .light_depth import (
+    MAX_FLOAT32,
+    MAX_MAP_RESOLUTION,
+    MAX_PCF_WIDTH,
+    MAX_TEXELS,
+    DepthTarget,
+    time_passes,
+)
 from .technique import Param, Technique, TechniqueError, TechniqueResult
 
 #: Most cascades: the shader's uniform arrays hold eight (engines ship 2 to 4, rarely 8).
@@ -51,14 +57,18 @@ def fit_cascades(camera, light, bounds, origin, params: dict):
         One per cascade.
     """
     near, far = light_space.view_depth_range(camera, bounds)
-    splits = light_space.cascade_splits(near, far, params["cascades"], params["split"],
-                                        params["lambda"])
+    splits = light_space.cascade_splits(
+        near, far, params["cascades"], params["split"], params["lambda"]
+    )
     projections = []
     for c in range(params["cascades"]):
         start = splits[0] if params["fit"] == "scene" else splits[c]
         corners = light_space.frustum_slice_corners(camera, start, splits[c + 1])
-        projections.append(light_space.fit_view(light, corners, bounds, origin,
-                                                params["resolution"], params["stabilize"]))
+        projections.append(
+            light_space.fit_view(
+                light, corners, bounds, origin, params["resolution"], params["stabilize"]
+            )
+        )
     return splits, projections
 
 
@@ -66,55 +76,128 @@ class CascadedShadowMap(Technique):
     name = "csm"
     effects = ("hard_shadows",)
     default_suite = False  # directional lights only: named with -t csm or by a suite
-    summary = ("Cascaded shadow maps for directional lights: the view split into 1-8 "
-               "cascades, each with its own orthographic map (optionally stabilised)")
+    summary = (
+        "Cascaded shadow maps for directional lights: the view split into 1-8 "
+        "cascades, each with its own orthographic map (optionally stabilised)"
+    )
     params = (
         Param("cascades", int, 4, "number of cascades", minimum=1, maximum=MAX_CASCADES),
-        Param("resolution", int, 1024, "texels per side of each cascade's map", minimum=16,
-              maximum=MAX_MAP_RESOLUTION),
-        Param("split", str, "practical", "split scheme of the view depth range",
-              choices=light_space.SPLIT_SCHEMES),
-        Param("lambda", float, 0.75, "practical split: weight of the log scheme",
-              minimum=0.0, maximum=1.0),
-        Param("fit", str, "cascade", "each map covers its interval's slice (cascade) or "
-              "everything from the near plane to the interval's end (scene)",
-              choices=("cascade", "scene")),
-        Param("stabilize", bool, False, "bounding-sphere fit and origin snapped to whole "
-              "texels: camera motion does not move texel edges"),
-        Param("selection", str, "interval", "how a pixel picks its cascade",
-              choices=("interval", "map")),
-        Param("blend", float, 0.0, "blend band, share of each cascade's interval faded "
-              "into the next (0 = hard seams)", minimum=0.0, maximum=1.0),
-        Param("depth_bias", float, 0.0, "constant bias, scene units", minimum=0.0,
-              maximum=MAX_FLOAT32),
-        Param("slope_bias", float, 1.5, "scale of the receiver's depth slope across a "
-              "texel of its cascade", minimum=0.0, maximum=MAX_TEXELS),
-        Param("normal_offset", float, 0.5, "lookup offset along the normal, texels of the "
-              "cascade", minimum=0.0, maximum=MAX_TEXELS),
-        Param("pcf", int, 1, "odd PCF kernel width in texels; 1 = none", minimum=1, odd=True,
-              maximum=MAX_PCF_WIDTH),
+        Param(
+            "resolution",
+            int,
+            1024,
+            "texels per side of each cascade's map",
+            minimum=16,
+            maximum=MAX_MAP_RESOLUTION,
+        ),
+        Param(
+            "split",
+            str,
+            "practical",
+            "split scheme of the view depth range",
+            choices=light_space.SPLIT_SCHEMES,
+        ),
+        Param(
+            "lambda",
+            float,
+            0.75,
+            "practical split: weight of the log scheme",
+            minimum=0.0,
+            maximum=1.0,
+        ),
+        Param(
+            "fit",
+            str,
+            "cascade",
+            "each map covers its interval's slice (cascade) or "
+            "everything from the near plane to the interval's end (scene)",
+            choices=("cascade", "scene"),
+        ),
+        Param(
+            "stabilize",
+            bool,
+            False,
+            "bounding-sphere fit and origin snapped to whole "
+            "texels: camera motion does not move texel edges",
+        ),
+        Param(
+            "selection",
+            str,
+            "interval",
+            "how a pixel picks its cascade",
+            choices=("interval", "map"),
+        ),
+        Param(
+            "blend",
+            float,
+            0.0,
+            "blend band, share of each cascade's interval faded into the next (0 = hard seams)",
+            minimum=0.0,
+            maximum=1.0,
+        ),
+        Param(
+            "depth_bias", float, 0.0, "constant bias, scene units", minimum=0.0, maximum=MAX_FLOAT32
+        ),
+        Param(
+            "slope_bias",
+            float,
+            1.5,
+            "scale of the receiver's depth slope across a texel of its cascade",
+            minimum=0.0,
+            maximum=MAX_TEXELS,
+        ),
+        Param(
+            "normal_offset",
+            float,
+            0.5,
+            "lookup offset along the normal, texels of the cascade",
+            minimum=0.0,
+            maximum=MAX_TEXELS,
+        ),
+        Param(
+            "pcf",
+            int,
+            1,
+            "odd PCF kernel width in texels; 1 = none",
+            minimum=1,
+            odd=True,
+            maximum=MAX_PCF_WIDTH,
+        ),
         Param("pcf_receiver_plane", bool, True, "PCF taps compare at the receiver's plane"),
-        Param("depth_format", str, "depth24", "depth format of the cascade maps",
-              choices=("depth24", "depth32f")),
+        Param(
+            "depth_format",
+            str,
+            "depth24",
+            "depth format of the cascade maps",
+            choices=("depth24", "depth32f"),
+        ),
     )
 
-    def render(self, ctx, gpu_scene, light_index: int, params: dict,
-               repetitions: int) -> TechniqueResult:
+    def render(
+        self, ctx, gpu_scene, light_index: int, params: dict, repetitions: int
+    ) -> TechniqueResult:
         scene = gpu_scene.scene
         light = scene.lights[light_index]
         if light.type != "directional":
-            raise TechniqueError(f"technique csm: light {light_index} is a {light.type} "
-                                 "light; cascaded shadow maps need a directional light")
+            raise TechniqueError(
+                f"technique csm: light {light_index} is a {light.type} "
+                "light; cascaded shadow maps need a directional light"
+            )
         res, count = params["resolution"], params["cascades"]
         size = (count * res, res)
         if size[0] > gl_raw.max_texture_size():
-            raise TechniqueError(f"technique csm: parameter resolution: {count} cascades of "
-                                 f"{res} texels need a {size[0]}x{size[1]} texture; this GL "
-                                 f"allows at most {gl_raw.max_texture_size()} texels a side")
-        splits, projections = fit_cascades(scene.camera, light, gpu_scene.bounds,
-                                           gpu_scene.soup.origin, params)
-        atlas = gpu_scene.target(("csm_atlas", size, params["depth_format"]),
-                                 lambda: DepthTarget(ctx, size, params["depth_format"]))
+            raise TechniqueError(
+                f"technique csm: parameter resolution: {count} cascades of "
+                f"{res} texels need a {size[0]}x{size[1]} texture; this GL "
+                f"allows at most {gl_raw.max_texture_size()} texels a side"
+            )
+        splits, projections = fit_cascades(
+            scene.camera, light, gpu_scene.bounds, gpu_scene.soup.origin, params
+        )
+        atlas = gpu_scene.target(
+            ("csm_atlas", size, params["depth_format"]),
+            lambda: DepthTarget(ctx, size, params["depth_format"]),
+        )
         depth_prog = gpu_scene.program("depth_only")
         caster_vao = gpu_scene.vao(depth_prog, casters_only=True)
         view_projs = [p.projection @ p.views[0] for p in projections]
@@ -148,14 +231,21 @@ class CascadedShadowMap(Technique):
         _, cascade_index, _ = target.read()
         cascade_index = np.where(primitive >= 0, cascade_index, -1).astype(np.int8)
         diagnostics = {
-            "light_space": "cascades", "map_size": list(size), "cascades": count,
+            "light_space": "cascades",
+            "map_size": list(size),
+            "cascades": count,
             "cascade_splits": [float(s) for s in splits],
             "cascade_texel_world": [float(p.texel_world) for p in projections],
             "fill_fragments_per_frame": fill,
         }
-        return TechniqueResult(visibility=visibility, primitive_id=primitive,
-                               texel_footprint_px=footprint, timing=total,
-                               diagnostics=diagnostics, cascade_index=cascade_index)
+        return TechniqueResult(
+            visibility=visibility,
+            primitive_id=primitive,
+            texel_footprint_px=footprint,
+            timing=total,
+            diagnostics=diagnostics,
+            cascade_index=cascade_index,
+        )
 
     @staticmethod
     def _set_uniforms(prog, gpu_scene, light, params, splits, projections) -> None:
@@ -167,10 +257,12 @@ class CascadedShadowMap(Technique):
 
         arrays = {
             "view_proj": gl_matrix(gpu_scene.view_proj),
-            "light_view": b"".join(gl_matrix(m) for m in
-                                   [p.views[0] for p in projections] + [np.eye(4)] * pad),
-            "light_proj": b"".join(gl_matrix(m) for m in
-                                   [p.projection for p in projections] + [np.eye(4)] * pad),
+            "light_view": b"".join(
+                gl_matrix(m) for m in [p.views[0] for p in projections] + [np.eye(4)] * pad
+            ),
+            "light_proj": b"".join(
+                gl_matrix(m) for m in [p.projection for p in projections] + [np.eye(4)] * pad
+            ),
             "light_near": floats(p.near for p in projections),
             "light_far": floats(p.far for p in projections),
             "texel_world": floats(p.texel_world for p in projections),
@@ -180,8 +272,10 @@ class CascadedShadowMap(Technique):
         scalars = {
             "light_vector": tuple(-np.asarray(light.direction, np.float64)),
             "camera_forward": tuple(gpu_scene.scene.camera.basis()[0]),
-            "cascade_count": count, "resolution": params["resolution"],
-            "select_by_map": params["selection"] == "map", "shadow_map": 0,
+            "cascade_count": count,
+            "resolution": params["resolution"],
+            "select_by_map": params["selection"] == "map",
+            "shadow_map": 0,
         }
         # The cascade-index variant compiles out the uniforms only visibility reads.
         for name, data in arrays.items():
@@ -190,7 +284,13 @@ class CascadedShadowMap(Technique):
         for name, value in scalars.items():
             if name in prog:
                 prog[name].value = value
-        for name in ("blend", "depth_bias", "slope_bias", "normal_offset", "pcf",
-                     "pcf_receiver_plane"):
+        for name in (
+            "blend",
+            "depth_bias",
+            "slope_bias",
+            "normal_offset",
+            "pcf",
+            "pcf_receiver_plane",
+        ):
             if name in prog:
                 prog[name].value = params[name]

@@ -22,6 +22,7 @@ def _gl():
     """``(OpenGL.GL, the raw GL 1.0 entry points)``, imported on first use."""
     from OpenGL import GL
     from OpenGL.raw.GL.VERSION import GL_1_0 as raw
+
     return GL, raw
 
 
@@ -30,8 +31,17 @@ def respecify_depth32f(texture) -> None:
     GL, _raw = _gl()
     w, h = texture.size
     GL.glBindTexture(GL.GL_TEXTURE_2D, texture.glo)
-    _raw.glTexImage2D(GL.GL_TEXTURE_2D, 0, GL.GL_DEPTH_COMPONENT32F, w, h, 0,
-                      GL.GL_DEPTH_COMPONENT, GL.GL_FLOAT, None)
+    _raw.glTexImage2D(
+        GL.GL_TEXTURE_2D,
+        0,
+        GL.GL_DEPTH_COMPONENT32F,
+        w,
+        h,
+        0,
+        GL.GL_DEPTH_COMPONENT,
+        GL.GL_FLOAT,
+        None,
+    )
     GL.glBindTexture(GL.GL_TEXTURE_2D, 0)
 
 
@@ -43,11 +53,22 @@ def max_texture_size() -> int:
 # --- Stencil (shadow volumes) -------------------------------------------------------------
 
 #: Stencil operations by name, as the shadow-volume passes ask for them (GL enum names).
-STENCIL_OPS = {"keep": "GL_KEEP", "zero": "GL_ZERO", "replace": "GL_REPLACE",
-               "incr_wrap": "GL_INCR_WRAP", "decr_wrap": "GL_DECR_WRAP"}
+STENCIL_OPS = {
+    "keep": "GL_KEEP",
+    "zero": "GL_ZERO",
+    "replace": "GL_REPLACE",
+    "incr_wrap": "GL_INCR_WRAP",
+    "decr_wrap": "GL_DECR_WRAP",
+}
 #: Stencil comparison functions by name (GL enum names).
-STENCIL_FUNCS = {"always": "GL_ALWAYS", "never": "GL_NEVER", "equal": "GL_EQUAL",
-                 "notequal": "GL_NOTEQUAL", "less": "GL_LESS", "greater": "GL_GREATER"}
+STENCIL_FUNCS = {
+    "always": "GL_ALWAYS",
+    "never": "GL_NEVER",
+    "equal": "GL_EQUAL",
+    "notequal": "GL_NOTEQUAL",
+    "less": "GL_LESS",
+    "greater": "GL_GREATER",
+}
 #: All 8 bits of a DEPTH24_STENCIL8 stencil: counts wrap modulo 256.
 STENCIL_ALL_BITS = 0xFF
 
@@ -65,8 +86,17 @@ def respecify_depth24_stencil8(texture) -> None:
     GL, _raw = _gl()
     w, h = texture.size
     GL.glBindTexture(GL.GL_TEXTURE_2D, texture.glo)
-    _raw.glTexImage2D(GL.GL_TEXTURE_2D, 0, GL.GL_DEPTH24_STENCIL8, w, h, 0,
-                      GL.GL_DEPTH_STENCIL, GL.GL_UNSIGNED_INT_24_8, None)
+    _raw.glTexImage2D(
+        GL.GL_TEXTURE_2D,
+        0,
+        GL.GL_DEPTH24_STENCIL8,
+        w,
+        h,
+        0,
+        GL.GL_DEPTH_STENCIL,
+        GL.GL_UNSIGNED_INT_24_8,
+        None,
+    )
     GL.glBindTexture(GL.GL_TEXTURE_2D, 0)
 
 
@@ -83,14 +113,16 @@ def attach_depth_stencil(fbo, texture) -> None:
     previous = int(GL.glGetIntegerv(GL.GL_DRAW_FRAMEBUFFER_BINDING))
     GL.glBindFramebuffer(GL.GL_FRAMEBUFFER, fbo.glo)
     try:
-        GL.glFramebufferTexture2D(GL.GL_FRAMEBUFFER, GL.GL_DEPTH_STENCIL_ATTACHMENT,
-                                  GL.GL_TEXTURE_2D, texture.glo, 0)
+        GL.glFramebufferTexture2D(
+            GL.GL_FRAMEBUFFER, GL.GL_DEPTH_STENCIL_ATTACHMENT, GL.GL_TEXTURE_2D, texture.glo, 0
+        )
         status = int(GL.glCheckFramebufferStatus(GL.GL_FRAMEBUFFER))
     finally:
         GL.glBindFramebuffer(GL.GL_FRAMEBUFFER, previous)
     if status != GL.GL_FRAMEBUFFER_COMPLETE:
         raise FramebufferIncompleteError(
-            f"depth-stencil framebuffer incomplete (status 0x{status:04x})")
+            f"depth-stencil framebuffer incomplete (status 0x{status:04x})"
+        )
 
 
 def clear_stencil(value: int = 0) -> None:
@@ -101,10 +133,14 @@ def clear_stencil(value: int = 0) -> None:
     GL.glClear(GL.GL_STENCIL_BUFFER_BIT)
 
 
-def enable_stencil(func: str = "always", ref: int = 0, write_mask: int = STENCIL_ALL_BITS,
-                   front: tuple[str, str, str] = ("keep", "keep", "keep"),
-                   back: tuple[str, str, str] | None = None,
-                   read_mask: int = STENCIL_ALL_BITS) -> None:
+def enable_stencil(
+    func: str = "always",
+    ref: int = 0,
+    write_mask: int = STENCIL_ALL_BITS,
+    front: tuple[str, str, str] = ("keep", "keep", "keep"),
+    back: tuple[str, str, str] | None = None,
+    read_mask: int = STENCIL_ALL_BITS,
+) -> None:
     """Enable the stencil test with two-sided operations.
 
     Parameters
@@ -173,6 +209,7 @@ def set_zero_to_one_depth(enabled: bool) -> None:
 
 
 # --- Timer queries (GL_ARB_timer_query, core since OpenGL 3.3) ------------------------------
+
 
 class TimerQuery:
     """A GL_TIME_ELAPSED query whose result is read 64 bits wide; used as moderngl's

@@ -105,8 +105,10 @@ class GPUScene:
     def camera_target(self, depth: str = "depth24") -> "CameraTarget":
         """The camera pass's target; ``depth`` is ``depth24`` or ``reversed_z``."""
         cam = self.scene.camera
-        return self.shared_target(("camera", depth, cam.width, cam.height),
-                                  lambda: CameraTarget(self.ctx, cam.width, cam.height, depth))
+        return self.shared_target(
+            ("camera", depth, cam.width, cam.height),
+            lambda: CameraTarget(self.ctx, cam.width, cam.height, depth),
+        )
 
     def camera_view_proj(self, depth: str = "depth24") -> np.ndarray:
         """Camera-relative view-projection for the camera pass's depth mode."""
@@ -210,8 +212,11 @@ class CameraTarget:
             return np.frombuffer(texture.read(), dtype=dtype).reshape(h, w)[::-1]
 
         prim = grab(self.primitive, np.uint32).astype(np.int64) - 1
-        return (prim.astype(np.int32), grab(self.visibility, np.float32).copy(),
-                grab(self.footprint, np.float32).copy())
+        return (
+            prim.astype(np.int32),
+            grab(self.visibility, np.float32).copy(),
+            grab(self.footprint, np.float32).copy(),
+        )
 
     def release(self):
         for obj in (self.fbo, self.primitive, self.visibility, self.footprint, self.depth):
@@ -306,30 +311,42 @@ def summarize(readings: list[Reading], renderer: str) -> dict:
     """A timing dict of ``readings`` (one per repetition): see :func:`timed`."""
     cpu = [r.cpu_ms for r in readings]
     gpu = [r.gpu_ms for r in readings if r.gpu_ms is not None]
-    timing = {"technique_gpu_ms": median_or_none(gpu),
-              "technique_cpu_ms": statistics.median(cpu),
-              "technique_gpu_ms_min": min(gpu, default=None),
-              "technique_gpu_ms_max": max(gpu, default=None),
-              "technique_cpu_ms_min": min(cpu), "technique_cpu_ms_max": max(cpu),
-              "repetitions": len(readings), "gpu_timing_reliable": len(gpu) == len(readings)}
+    timing = {
+        "technique_gpu_ms": median_or_none(gpu),
+        "technique_cpu_ms": statistics.median(cpu),
+        "technique_gpu_ms_min": min(gpu, default=None),
+        "technique_gpu_ms_max": max(gpu, default=None),
+        "technique_cpu_ms_min": min(cpu),
+        "technique_cpu_ms_max": max(cpu),
+        "repetitions": len(readings),
+        "gpu_timing_reliable": len(gpu) == len(readings),
+    }
     if not timing["gpu_timing_reliable"]:
         bad = [r for r in readings if r.gpu_ms is None]
         reading_ms, wall_ms = bad[0].implausible
-        rest = (f"the GPU figures are over the other {len(gpu)}" if gpu
-                else "there are no GPU figures")
+        rest = (
+            f"the GPU figures are over the other {len(gpu)}" if gpu else "there are no GPU figures"
+        )
         timing["gpu_timing_note"] = (
             f"{len(bad)} of {len(readings)} repetitions: the GL timer query ({renderer}) "
             f"read more than the wall clock {TIMER_TRIES} tries running (e.g. "
-            f"{reading_ms:.3f} ms for {wall_ms:.3f} ms); their wall clocks are kept, {rest}")
+            f"{reading_ms:.3f} ms for {wall_ms:.3f} ms); their wall clocks are kept, {rest}"
+        )
     return timing
 
 
 def untimed_timing() -> dict:
     """The timing dict of an untimed render (``repetitions=0``): every figure None."""
-    return {"technique_gpu_ms": None, "technique_cpu_ms": None,
-            "technique_gpu_ms_min": None, "technique_gpu_ms_max": None,
-            "technique_cpu_ms_min": None, "technique_cpu_ms_max": None,
-            "repetitions": 0, "gpu_timing_reliable": True}
+    return {
+        "technique_gpu_ms": None,
+        "technique_cpu_ms": None,
+        "technique_gpu_ms_min": None,
+        "technique_gpu_ms_max": None,
+        "technique_cpu_ms_min": None,
+        "technique_cpu_ms_max": None,
+        "repetitions": 0,
+        "gpu_timing_reliable": True,
+    }
 
 
 def renderer(ctx) -> str:
@@ -393,8 +410,9 @@ def set_light_uniforms(prog, gpu_scene: GPUScene, light) -> None:
     if light.type == "directional":
         prog["light_vector"].value = tuple(-np.asarray(light.direction, np.float64))
     else:
-        prog["light_vector"].value = tuple(np.asarray(light.position, np.float64)
-                                           - gpu_scene.soup.origin)
+        prog["light_vector"].value = tuple(
+            np.asarray(light.position, np.float64) - gpu_scene.soup.origin
+        )
     if light.type == "spot":
         prog["spot_axis"].value = tuple(light.direction)
         prog["spot_cos"].value = float(np.cos(np.radians(light.cone_half_angle)))

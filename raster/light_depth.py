@@ -15,8 +15,15 @@ import moderngl
 import numpy as np
 
 from . import gl_raw, light_space
-from .gpu_scene import (gl_matrix, median_or_none, renderer, samples_query, summarize,
-                        time_repetition, untimed_timing)
+from .gpu_scene import (
+    gl_matrix,
+    median_or_none,
+    renderer,
+    samples_query,
+    summarize,
+    time_repetition,
+    untimed_timing,
+)
 from .technique import TechniqueError
 
 #: Faces a light-view uniform array holds (a cube map's six).
@@ -94,34 +101,54 @@ class LightDepthMap:
         With ``fit="view"``: bounding-sphere fit, origin snapped to whole texels.
     """
 
-    def __init__(self, gpu_scene, light, technique: str, resolution: int,
-                 depth_format: str = "depth24", cull: str = "none", fit: str = "scene",
-                 stabilize: bool = False):
+    def __init__(
+        self,
+        gpu_scene,
+        light,
+        technique: str,
+        resolution: int,
+        depth_format: str = "depth24",
+        cull: str = "none",
+        fit: str = "scene",
+        stabilize: bool = False,
+    ):
         self.gpu_scene, self.ctx = gpu_scene, gpu_scene.ctx
         self.resolution, self.cull = resolution, cull
         self.light = point_proxy(light)
         if fit == "view":
             if self.light.type != "directional":
-                raise TechniqueError(f"technique {technique}: parameter fit: 'view' needs a "
-                                     f"directional light, not a {light.type} light")
+                raise TechniqueError(
+                    f"technique {technique}: parameter fit: 'view' needs a "
+                    f"directional light, not a {light.type} light"
+                )
             camera, bounds = gpu_scene.scene.camera, gpu_scene.bounds
             corners = light_space.frustum_slice_corners(
-                camera, *light_space.view_depth_range(camera, bounds))
+                camera, *light_space.view_depth_range(camera, bounds)
+            )
             self.projection = proj = light_space.fit_view(
-                self.light, corners, bounds, gpu_scene.soup.origin, resolution, stabilize)
+                self.light, corners, bounds, gpu_scene.soup.origin, resolution, stabilize
+            )
         else:
             self.projection = proj = light_space.fit(
-                self.light, gpu_scene.soup.caster_triangles, gpu_scene.bounds,
-                gpu_scene.soup.origin, resolution)
+                self.light,
+                gpu_scene.soup.caster_triangles,
+                gpu_scene.bounds,
+                gpu_scene.soup.origin,
+                resolution,
+            )
         self.size = proj.atlas_size(resolution)
         limit = gl_raw.max_texture_size()
         if max(self.size) > limit:
             per_side = limit // (3 if proj.faces == MAX_FACES else 1)
-            raise TechniqueError(f"technique {technique}: parameter resolution: {resolution} "
-                                 f"needs a {self.size[0]}x{self.size[1]} texture; this GL "
-                                 f"allows resolution <= {per_side} for a {light.type} light")
-        target = gpu_scene.shared_target(("light_depth", self.size, depth_format),
-                                         lambda: DepthTarget(self.ctx, self.size, depth_format))
+            raise TechniqueError(
+                f"technique {technique}: parameter resolution: {resolution} "
+                f"needs a {self.size[0]}x{self.size[1]} texture; this GL "
+                f"allows resolution <= {per_side} for a {light.type} light"
+            )
+        target = gpu_scene.shared_target(
+            ("light_depth", self.size, depth_format),
+            lambda: DepthTarget(self.ctx, self.size, depth_format),
+        )
         self.texture, self.fbo = target.texture, target.fbo
         self.program = gpu_scene.program("depth_only")
         self.face_view_proj = [proj.projection @ v for v in proj.views]
@@ -158,7 +185,7 @@ class LightDepthMap:
         """The family's shared uniforms (those a shader does not declare are skipped)."""
         proj, res = self.projection, self.resolution
         views = np.zeros((MAX_FACES, 4, 4))
-        views[:proj.faces] = proj.views
+        views[: proj.faces] = proj.views
         tiles = list(proj.tiles) + [(0, 0)] * (MAX_FACES - proj.faces)
         values = {
             "light_view": b"".join(gl_matrix(v) for v in views),
@@ -168,19 +195,32 @@ class LightDepthMap:
         for name, data in values.items():
             if name in prog:
                 prog[name].write(data)
-        scalars = {"resolution": res, "perspective": proj.perspective,
-                   "light_near": proj.near, "light_far": proj.far,
-                   "texel_world": proj.texel_world, "shadow_map": location}
+        scalars = {
+            "resolution": res,
+            "perspective": proj.perspective,
+            "light_near": proj.near,
+            "light_far": proj.far,
+            "texel_world": proj.texel_world,
+            "shadow_map": location,
+        }
         for name, value in scalars.items():
             if name in prog:
                 prog[name].value = value
 
     def diagnostics(self) -> dict:
         proj = self.projection
-        kind = "cube" if proj.faces == MAX_FACES else (
-            "perspective" if proj.perspective else "orthographic")
-        return {"light_space": kind, "map_size": list(self.size), "light_near": proj.near,
-                "light_far": proj.far, "texel_world": proj.texel_world}
+        kind = (
+            "cube"
+            if proj.faces == MAX_FACES
+            else ("perspective" if proj.perspective else "orthographic")
+        )
+        return {
+            "light_space": kind,
+            "map_size": list(self.size),
+            "light_near": proj.near,
+            "light_far": proj.far,
+            "texel_world": proj.texel_world,
+        }
 
 
 def time_passes(ctx, shadow_pass, camera_pass, repetitions: int) -> dict:

@@ -32,8 +32,14 @@ FAR_MARGIN = 0.01
 
 #: Cube faces: (forward, up) per face, in the order +X, -X, +Y, -Y, +Z, -Z (matches the
 #: shader's ``cube_face``); any up works since the shader projects with these matrices.
-CUBE_FACES = (((1, 0, 0), (0, 0, 1)), ((-1, 0, 0), (0, 0, 1)), ((0, 1, 0), (0, 0, 1)),
-              ((0, -1, 0), (0, 0, 1)), ((0, 0, 1), (0, 1, 0)), ((0, 0, -1), (0, 1, 0)))
+CUBE_FACES = (
+    ((1, 0, 0), (0, 0, 1)),
+    ((-1, 0, 0), (0, 0, 1)),
+    ((0, 1, 0), (0, 0, 1)),
+    ((0, -1, 0), (0, 0, 1)),
+    ((0, 0, 1), (0, 1, 0)),
+    ((0, 0, -1), (0, 1, 0)),
+)
 #: Where each cube face sits in the atlas, in tiles (3 wide, 2 high).
 CUBE_TILES = ((0, 0), (1, 0), (2, 0), (0, 1), (1, 1), (2, 1))
 
@@ -106,15 +112,17 @@ def orthographic(half: float, near: float, far: float) -> np.ndarray:
 
 def _corners(bounds: np.ndarray) -> np.ndarray:
     lo, hi = bounds
-    return np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])
-                     for z in (lo[2], hi[2])])
+    return np.array(
+        [[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]
+    )
 
 
 def _near_far(position: np.ndarray, casters: np.ndarray, bounds: np.ndarray):
     far = np.linalg.norm(_corners(bounds) - position, axis=1).max() * (1.0 + FAR_MARGIN)
     if len(casters):
         closest = trimesh.triangles.closest_point(
-            casters.astype(np.float64), np.broadcast_to(position, (len(casters), 3)))
+            casters.astype(np.float64), np.broadcast_to(position, (len(casters), 3))
+        )
         nearest = np.linalg.norm(closest - position, axis=1).min()
     else:
         nearest = far
@@ -122,8 +130,9 @@ def _near_far(position: np.ndarray, casters: np.ndarray, bounds: np.ndarray):
     return near, far
 
 
-def fit(light: Light, casters: np.ndarray, bounds: np.ndarray, origin: np.ndarray,
-        resolution: int) -> LightProjection:
+def fit(
+    light: Light, casters: np.ndarray, bounds: np.ndarray, origin: np.ndarray, resolution: int
+) -> LightProjection:
     """Fit a shadow map's projection for ``light``.
 
     Parameters
@@ -150,23 +159,40 @@ def fit(light: Light, casters: np.ndarray, bounds: np.ndarray, origin: np.ndarra
             # margin's share of the map's width, so near < far.
             depth_pad = ORTHO_MARGIN * half
         near, far = -c[:, 2].max() - depth_pad, -c[:, 2].min() + depth_pad
-        return LightProjection(views=view[None], projection=orthographic(half, near, far),
-                               near=near, far=far, perspective=False,
-                               texel_world=2.0 * half / resolution, tiles=((0, 0),))
+        return LightProjection(
+            views=view[None],
+            projection=orthographic(half, near, far),
+            near=near,
+            far=far,
+            perspective=False,
+            texel_world=2.0 * half / resolution,
+            tiles=((0, 0),),
+        )
     position = np.asarray(light.position, np.float64) - origin
     near, far = _near_far(position, casters, bounds)
     if light.type == "spot":
         fov = min(2.0 * light.cone_half_angle + 2.0 * SPOT_FOV_MARGIN_DEG, SPOT_MAX_FOV_DEG)
         view = look_at(position, light.direction, (0.0, 0.0, 1.0))
-        return LightProjection(views=view[None], projection=perspective(fov, 1.0, near, far),
-                               near=near, far=far, perspective=True,
-                               texel_world=2.0 * np.tan(np.radians(fov) / 2.0) / resolution,
-                               tiles=((0, 0),))
+        return LightProjection(
+            views=view[None],
+            projection=perspective(fov, 1.0, near, far),
+            near=near,
+            far=far,
+            perspective=True,
+            texel_world=2.0 * np.tan(np.radians(fov) / 2.0) / resolution,
+            tiles=((0, 0),),
+        )
     if light.type == "point":
         views = np.stack([look_at(position, f, u) for f, u in CUBE_FACES])
-        return LightProjection(views=views, projection=perspective(90.0, 1.0, near, far),
-                               near=near, far=far, perspective=True,
-                               texel_world=2.0 / resolution, tiles=CUBE_TILES)
+        return LightProjection(
+            views=views,
+            projection=perspective(90.0, 1.0, near, far),
+            near=near,
+            far=far,
+            perspective=True,
+            texel_world=2.0 / resolution,
+            tiles=CUBE_TILES,
+        )
     raise ValueError(f"shadow maps need a directional, spot or point light, not {light.type}")
 
 
@@ -179,8 +205,9 @@ SPLIT_SCHEMES = ("uniform", "log", "practical")
 STABLE_RADIUS_QUANTUM = 1e-6
 
 
-def cascade_splits(near: float, far: float, count: int, scheme: str,
-                   lam: float = 0.5) -> np.ndarray:
+def cascade_splits(
+    near: float, far: float, count: int, scheme: str, lam: float = 0.5
+) -> np.ndarray:
     """View depths bounding ``count`` cascades between ``near`` and ``far``.
 
     ``uniform``: ``near + (far - near) i / n``; ``log``: ``near (far / near)^(i / n)``;
@@ -240,8 +267,14 @@ def frustum_slice_corners(camera, near: float, far: float) -> np.ndarray:
     return np.array(corners)
 
 
-def fit_view(light: Light, corners: np.ndarray, bounds: np.ndarray, origin: np.ndarray,
-             resolution: int, stabilize: bool) -> LightProjection:
+def fit_view(
+    light: Light,
+    corners: np.ndarray,
+    bounds: np.ndarray,
+    origin: np.ndarray,
+    resolution: int,
+    stabilize: bool,
+) -> LightProjection:
     """An orthographic map of a directional light covering ``corners`` (a view-frustum
     slice), deep enough along the light to hold every caster of the scene.
 
@@ -285,6 +318,12 @@ def fit_view(light: Light, corners: np.ndarray, bounds: np.ndarray, origin: np.n
     view[:2, 3] = -centre_xy
     near, far = -scene_depth.max() - depth_pad, -scene_depth.min() + depth_pad
     view[2, 3] = 0.0
-    return LightProjection(views=view[None], projection=orthographic(half, near, far),
-                           near=near, far=far, perspective=False, texel_world=texel,
-                           tiles=((0, 0),))
+    return LightProjection(
+        views=view[None],
+        projection=orthographic(half, near, far),
+        near=near,
+        far=far,
+        perspective=False,
+        texel_world=texel,
+        tiles=((0, 0),),
+    )

@@ -119,8 +119,10 @@ def unwrap(soup, texels_per_unit: float, padding: int) -> LightmapAtlas:
     try:
         import xatlas
     except ImportError as exc:
-        raise TechniqueError(f"technique lightmap: xatlas is unavailable ({exc}); install it "
-                             "with `pip install xatlas`") from None
+        raise TechniqueError(
+            f"technique lightmap: xatlas is unavailable ({exc}); install it "
+            "with `pip install xatlas`"
+        ) from None
     start = time.perf_counter()
     atlas = xatlas.Atlas()
     objects = np.unique(soup.object_index)
@@ -136,8 +138,10 @@ def unwrap(soup, texels_per_unit: float, padding: int) -> LightmapAtlas:
     pack.bilinear = False  # the gap between charts is `padding`, nothing more
     atlas.generate(pack_options=pack)
     if atlas.atlas_count != 1:
-        raise TechniqueError(f"technique lightmap: xatlas made {atlas.atlas_count} atlases "
-                             f"at texels_per_unit {texels_per_unit}; expected one")
+        raise TechniqueError(
+            f"technique lightmap: xatlas made {atlas.atlas_count} atlases "
+            f"at texels_per_unit {texels_per_unit}; expected one"
+        )
     uv = np.zeros((len(soup.triangles), 3, 2), np.float32)
     chart = np.full(len(soup.triangles), -1, np.int32)
     first_chart = 0
@@ -145,22 +149,28 @@ def unwrap(soup, texels_per_unit: float, padding: int) -> LightmapAtlas:
         vertex_map, indices, uvs = atlas.get_mesh(mesh)
         indices = indices.reshape(-1, 3)
         if indices.shape != faces.shape or not np.array_equal(vertex_map[indices], faces):
-            raise TechniqueError("technique lightmap: xatlas changed the order of object "
-                                 f"{int(objects[mesh])}'s triangles; cannot map them back")
+            raise TechniqueError(
+                "technique lightmap: xatlas changed the order of object "
+                f"{int(objects[mesh])}'s triangles; cannot map them back"
+            )
         uv[rows] = uvs[indices]
         count = atlas.get_mesh_chart_count(mesh)
         for c in range(count):
             chart[rows[np.asarray(atlas.get_mesh_chart(mesh, c).faces, np.int64)]] = first_chart + c
         first_chart += count
-    return LightmapAtlas(size=(int(atlas.width), int(atlas.height)), uv=uv, chart=chart,
-                         charts=first_chart, unwrap_ms=(time.perf_counter() - start) * 1e3)
+    return LightmapAtlas(
+        size=(int(atlas.width), int(atlas.height)),
+        uv=uv,
+        chart=chart,
+        charts=first_chart,
+        unwrap_ms=(time.perf_counter() - start) * 1e3,
+    )
 
 
 def surface_area(soup) -> float:
     """Total area of the soup's triangles, scene units squared."""
     t = soup.triangles.astype(np.float64)
-    return float(0.5 * np.linalg.norm(np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]),
-                                      axis=1).sum())
+    return float(0.5 * np.linalg.norm(np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]), axis=1).sum())
 
 
 @dataclass(eq=False)
@@ -206,9 +216,16 @@ def texel_points(ctx, gpu_scene, uv_buffer, atlas: LightmapAtlas, supersample: i
     size = (w * supersample, h * supersample)
     target = gpu_scene.target(("lightmap_uv", size), lambda: _UVTarget(ctx, size))
     prog = gpu_scene.program("lightmap_texels")
-    vao = gpu_scene.target(("lightmap_uv_vao", uv_buffer.glo), lambda: ctx.vertex_array(
-        prog, [(gpu_scene.all_buffer, "3f 3f", "in_position", "in_normal"),
-               (uv_buffer, UV_FORMAT, "in_uv")]))
+    vao = gpu_scene.target(
+        ("lightmap_uv_vao", uv_buffer.glo),
+        lambda: ctx.vertex_array(
+            prog,
+            [
+                (gpu_scene.all_buffer, "3f 3f", "in_position", "in_normal"),
+                (uv_buffer, UV_FORMAT, "in_uv"),
+            ],
+        ),
+    )
     target.fbo.use()
     target.fbo.viewport = (0, 0, *size)
     target.fbo.clear(0.0, 0.0, 0.0, 0.0)
@@ -228,8 +245,9 @@ def texel_points(ctx, gpu_scene, uv_buffer, atlas: LightmapAtlas, supersample: i
     return TexelPoints(texel, points, normals, prim[covered].astype(np.int32))
 
 
-def shadow_map_visibility(ctx, gpu_scene, light_index: int, samples: TexelPoints,
-                          resolution: int) -> np.ndarray:
+def shadow_map_visibility(
+    ctx, gpu_scene, light_index: int, samples: TexelPoints, resolution: int
+) -> np.ndarray:
     """Hard visibility at each bake point from a light depth map, compared on the CPU.
 
     The comparison is ``shadow_map.glsl``'s at a single tap: the ``shadow_map``
@@ -263,21 +281,23 @@ def shadow_map_visibility(ctx, gpu_scene, light_index: int, samples: TexelPoints
     receives = n_dot_l > 0.0
     if proxy.type == "spot":
         receives &= -to_light @ np.asarray(proxy.direction, np.float64) >= np.cos(
-            np.radians(proxy.cone_half_angle))
+            np.radians(proxy.cone_half_angle)
+        )
     if light.is_area and light.shape != "sphere":
         from .light_depth import emitter_plane
 
         plane = np.asarray(emitter_plane(light, origin))
         receives &= p @ plane[:3] + plane[3] > 0.0
-    face = (_cube_face(p - position) if proj.faces == 6 else np.zeros(len(p), np.int64))
+    face = _cube_face(p - position) if proj.faces == 6 else np.zeros(len(p), np.int64)
     views = np.asarray(proj.views)[face]  # (M, 4, 4)
 
     def light_view(x):
         return np.einsum("mij,mj->mi", views, np.concatenate([x, np.ones((len(x), 1))], axis=1))
 
     receiver_depth = -light_view(p)[:, 2]
-    texel = proj.texel_world * receiver_depth if proj.perspective else np.full(
-        len(p), proj.texel_world)
+    texel = (
+        proj.texel_world * receiver_depth if proj.perspective else np.full(len(p), proj.texel_world)
+    )
     lv = light_view(p + n * (defaults["normal_offset"] * texel)[:, None])
     clip = lv @ np.asarray(proj.projection).T
     tc = (clip[:, :2] / clip[:, 3:4] * 0.5 + 0.5) * res
@@ -314,8 +334,9 @@ def _linear_depth(window: np.ndarray, proj) -> np.ndarray:
     return 2.0 * near * far / (far + near - ndc * (far - near))
 
 
-def dilate(values: np.ndarray, covered: np.ndarray, iterations: int) -> tuple[np.ndarray,
-                                                                               np.ndarray]:
+def dilate(
+    values: np.ndarray, covered: np.ndarray, iterations: int
+) -> tuple[np.ndarray, np.ndarray]:
     """Fill empty texels from their filled 8-neighbours, one ring per iteration.
 
     Parameters
@@ -349,65 +370,118 @@ class Lightmap(Technique):
     default_suite = False
     precomputed = True  # baked once: an animated scene keeps frame 0's lights (temporal_miss_rate)
     effects = ("hard_shadows", "soft_shadows")
-    summary = ("Light maps: each light's visibility baked per texel of an xatlas atlas "
-               "(ray traced or from a shadow map), sampled through UVs per frame")
+    summary = (
+        "Light maps: each light's visibility baked per texel of an xatlas atlas "
+        "(ray traced or from a shadow map), sampled through UVs per frame"
+    )
     params = (
-        Param("texels_per_unit", float, 16.0, "atlas texels per scene unit (16: a 20 x 20 "
-              "ground bakes in well under a second)", minimum=0.25,
-              maximum=MAX_TEXELS_PER_UNIT),
-        Param("padding", int, 2, "empty texels between charts (2: bilinear taps and one "
-              "dilated ring stay inside a chart's own texels)", minimum=0, maximum=MAX_PADDING),
-        Param("dilate", int, 2, "passes filling empty texels from filled neighbours "
-              "(as many as the padding)", minimum=0, maximum=MAX_DILATE),
-        Param("supersample", int, 2, "bake samples per texel side", minimum=1,
-              maximum=MAX_SUPERSAMPLE),
-        Param("bake", str, "raytrace", "visibility per sample: the reference's rays, or a "
-              "shadow map", choices=("raytrace", "shadow_map")),
+        Param(
+            "texels_per_unit",
+            float,
+            16.0,
+            "atlas texels per scene unit (16: a 20 x 20 ground bakes in well under a second)",
+            minimum=0.25,
+            maximum=MAX_TEXELS_PER_UNIT,
+        ),
+        Param(
+            "padding",
+            int,
+            2,
+            "empty texels between charts (2: bilinear taps and one "
+            "dilated ring stay inside a chart's own texels)",
+            minimum=0,
+            maximum=MAX_PADDING,
+        ),
+        Param(
+            "dilate",
+            int,
+            2,
+            "passes filling empty texels from filled neighbours (as many as the padding)",
+            minimum=0,
+            maximum=MAX_DILATE,
+        ),
+        Param(
+            "supersample", int, 2, "bake samples per texel side", minimum=1, maximum=MAX_SUPERSAMPLE
+        ),
+        Param(
+            "bake",
+            str,
+            "raytrace",
+            "visibility per sample: the reference's rays, or a shadow map",
+            choices=("raytrace", "shadow_map"),
+        ),
         Param("filter", str, "bilinear", "camera-pass lookup", choices=("nearest", "bilinear")),
-        Param("area_samples", int, 16, "light samples per bake point of an area light "
-              "(raytrace; one 4x4 stratified block)", minimum=1, maximum=MAX_AREA_SAMPLES),
-        Param("map_resolution", int, 2048, "depth-map texels per side (bake=shadow_map)",
-              minimum=16, maximum=MAX_MAP_RESOLUTION),
+        Param(
+            "area_samples",
+            int,
+            16,
+            "light samples per bake point of an area light (raytrace; one 4x4 stratified block)",
+            minimum=1,
+            maximum=MAX_AREA_SAMPLES,
+        ),
+        Param(
+            "map_resolution",
+            int,
+            2048,
+            "depth-map texels per side (bake=shadow_map)",
+            minimum=16,
+            maximum=MAX_MAP_RESOLUTION,
+        ),
     )
 
-    def render(self, ctx, gpu_scene, light_index: int, params: dict,
-               repetitions: int) -> TechniqueResult:
+    def render(
+        self, ctx, gpu_scene, light_index: int, params: dict, repetitions: int
+    ) -> TechniqueResult:
         light = gpu_scene.scene.lights[light_index]
         if params["bake"] == "raytrace" and gpu_scene.oracle is None:
-            raise TechniqueError("technique lightmap: parameter bake: raytrace needs a "
-                                 "visibility oracle; make the scene with GPUScene(ctx, scene, "
-                                 "oracle=ReferenceOracle(scene)) (shadowproof.harness.run.oracle), "
-                                 "or use bake=shadow_map")
+            raise TechniqueError(
+                "technique lightmap: parameter bake: raytrace needs a "
+                "visibility oracle; make the scene with GPUScene(ctx, scene, "
+                "oracle=ReferenceOracle(scene)) (shadowproof.harness.run.oracle), "
+                "or use bake=shadow_map"
+            )
         atlas = self._atlas(gpu_scene, params)
         w, h = atlas.size
         ss = params["supersample"]
         limit = gl_raw.max_texture_size()
         if max(w, h) * ss > limit:
-            raise TechniqueError(f"technique lightmap: parameters texels_per_unit="
-                                 f"{params['texels_per_unit']:g}, supersample={ss}: a "
-                                 f"{w * ss}x{h * ss} bake target exceeds this GL's "
-                                 f"{limit} texels per side")
-        uv_buffer = gpu_scene.target(("lightmap_uv_buffer", id(atlas)), lambda: ctx.buffer(
-            np.ascontiguousarray(atlas.uv).tobytes()))
+            raise TechniqueError(
+                f"technique lightmap: parameters texels_per_unit="
+                f"{params['texels_per_unit']:g}, supersample={ss}: a "
+                f"{w * ss}x{h * ss} bake target exceeds this GL's "
+                f"{limit} texels per side"
+            )
+        uv_buffer = gpu_scene.target(
+            ("lightmap_uv_buffer", id(atlas)),
+            lambda: ctx.buffer(np.ascontiguousarray(atlas.uv).tobytes()),
+        )
 
         start = time.perf_counter()
         samples = texel_points(ctx, gpu_scene, uv_buffer, atlas, ss)
         if params["bake"] == "shadow_map":
-            visible = shadow_map_visibility(ctx, gpu_scene, light_index, samples,
-                                            params["map_resolution"])
+            visible = shadow_map_visibility(
+                ctx, gpu_scene, light_index, samples, params["map_resolution"]
+            )
         elif light.is_area:
-            visible = gpu_scene.oracle.area(light_index, samples.points, samples.normals,
-                                            samples.primitive, samples=params["area_samples"])
+            visible = gpu_scene.oracle.area(
+                light_index,
+                samples.points,
+                samples.normals,
+                samples.primitive,
+                samples=params["area_samples"],
+            )
         else:
-            visible = gpu_scene.oracle.hard(light_index, samples.points, samples.normals,
-                                            samples.primitive)
+            visible = gpu_scene.oracle.hard(
+                light_index, samples.points, samples.normals, samples.primitive
+            )
         count = np.bincount(samples.texel, minlength=w * h)
         total = np.bincount(samples.texel, weights=visible.astype(np.float64), minlength=w * h)
         covered = count > 0
         values = np.divide(total, count, out=np.zeros(w * h), where=covered)
         values, filled = dilate(values.reshape(h, w), covered.reshape(h, w), params["dilate"])
-        light_map = gpu_scene.target(("lightmap_texture", atlas.size),
-                                     lambda: ctx.texture(atlas.size, 1, dtype="f4"))
+        light_map = gpu_scene.target(
+            ("lightmap_texture", atlas.size), lambda: ctx.texture(atlas.size, 1, dtype="f4")
+        )
         light_map.write(np.ascontiguousarray(values, np.float32).tobytes())
         gl_filter = moderngl.LINEAR if params["filter"] == "bilinear" else moderngl.NEAREST
         light_map.filter = (gl_filter, gl_filter)
@@ -419,9 +493,13 @@ class Lightmap(Technique):
         prog["view_proj"].write(gl_matrix(gpu_scene.camera_view_proj()))
         prog["atlas_size"].value = (float(w), float(h))
         prog["light_map"].value = 0
-        vao = gpu_scene.target(("lightmap_camera_vao", uv_buffer.glo), lambda: ctx.vertex_array(
-            prog, [(gpu_scene.all_buffer, "3f 12x", "in_position"),
-                   (uv_buffer, UV_FORMAT, "in_uv")]))
+        vao = gpu_scene.target(
+            ("lightmap_camera_vao", uv_buffer.glo),
+            lambda: ctx.vertex_array(
+                prog,
+                [(gpu_scene.all_buffer, "3f 12x", "in_position"), (uv_buffer, UV_FORMAT, "in_uv")],
+            ),
+        )
         target = gpu_scene.camera_target()
 
         def camera_pass():
@@ -432,20 +510,31 @@ class Lightmap(Technique):
         timing.update(bake_ms=bake_ms, unwrap_ms=atlas.unwrap_ms)
         primitive, visibility, footprint = target.read()
         chart_id = np.where(primitive >= 0, atlas.chart[np.maximum(primitive, 0)], -1)
-        diagnostics = {"atlas_size": [w, h], "charts": atlas.charts,
-                       "covered_texels": int(covered.sum()), "filled_texels": int(filled.sum()),
-                       "bake_points": int(len(samples.texel))}
-        return TechniqueResult(visibility=visibility, primitive_id=primitive,
-                               texel_footprint_px=footprint, timing=timing,
-                               diagnostics=diagnostics, chart_id=chart_id.astype(np.int32))
+        diagnostics = {
+            "atlas_size": [w, h],
+            "charts": atlas.charts,
+            "covered_texels": int(covered.sum()),
+            "filled_texels": int(filled.sum()),
+            "bake_points": int(len(samples.texel)),
+        }
+        return TechniqueResult(
+            visibility=visibility,
+            primitive_id=primitive,
+            texel_footprint_px=footprint,
+            timing=timing,
+            diagnostics=diagnostics,
+            chart_id=chart_id.astype(np.int32),
+        )
 
     @staticmethod
     def _atlas(gpu_scene, params) -> LightmapAtlas:
         tpu, ss = params["texels_per_unit"], params["supersample"]
         points = surface_area(gpu_scene.soup) * tpu * tpu * ss * ss
         if points > MAX_BAKE_POINTS:
-            raise TechniqueError(f"technique lightmap: parameters texels_per_unit={tpu:g}, "
-                                 f"supersample={ss}: about {points:.3g} bake points on this "
-                                 f"scene; at most {MAX_BAKE_POINTS} (lower either)")
+            raise TechniqueError(
+                f"technique lightmap: parameters texels_per_unit={tpu:g}, "
+                f"supersample={ss}: about {points:.3g} bake points on this "
+                f"scene; at most {MAX_BAKE_POINTS} (lower either)"
+            )
         key = ("lightmap_atlas", tpu, params["padding"])
         return gpu_scene.target(key, lambda: unwrap(gpu_scene.soup, tpu, params["padding"]))

@@ -112,11 +112,13 @@ def edge_topology(faces: np.ndarray) -> EdgeTopology:
     inverse = inverse.reshape(-1)
     count = np.bincount(inverse, minlength=len(edges)).astype(np.int64)
     net = np.bincount(inverse, weights=sign.ravel(), minlength=len(edges))
-    return EdgeTopology(edges=edges.reshape(-1, 2).astype(np.int64),
-                        face_edges=inverse.reshape(faces.shape),
-                        face_edge_sign=sign,
-                        edge_face_count=count,
-                        edge_net_winding=np.rint(net).astype(np.int64))
+    return EdgeTopology(
+        edges=edges.reshape(-1, 2).astype(np.int64),
+        face_edges=inverse.reshape(faces.shape),
+        face_edge_sign=sign,
+        edge_face_count=count,
+        edge_net_winding=np.rint(net).astype(np.int64),
+    )
 
 
 def silhouette_edges(topology: EdgeTopology, orientation: np.ndarray) -> np.ndarray:
@@ -137,11 +139,13 @@ def silhouette_edges(topology: EdgeTopology, orientation: np.ndarray) -> np.ndar
     """
     orientation = np.asarray(orientation, np.int64)
     weights = (orientation[:, None] * topology.face_edge_sign).ravel()
-    net = np.rint(np.bincount(topology.face_edges.ravel(), weights=weights,
-                              minlength=len(topology.edges))).astype(np.int64)
+    net = np.rint(
+        np.bincount(topology.face_edges.ravel(), weights=weights, minlength=len(topology.edges))
+    ).astype(np.int64)
     chosen = np.flatnonzero(net)
-    directed = np.where((net[chosen] > 0)[:, None], topology.edges[chosen],
-                        topology.edges[chosen][:, ::-1])
+    directed = np.where(
+        (net[chosen] > 0)[:, None], topology.edges[chosen], topology.edges[chosen][:, ::-1]
+    )
     return np.repeat(directed, np.abs(net[chosen]), axis=0)
 
 

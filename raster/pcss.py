@@ -29,8 +29,15 @@ import math
 import numpy as np
 
 from .gpu_scene import gl_matrix
-from .light_depth import (MAX_FLOAT32, MAX_KERNEL_SAMPLES, MAX_MAP_RESOLUTION, MAX_TEXELS,
-                          LightDepthMap, emitter_plane, time_passes)
+from .light_depth import (
+    MAX_FLOAT32,
+    MAX_KERNEL_SAMPLES,
+    MAX_MAP_RESOLUTION,
+    MAX_TEXELS,
+    LightDepthMap,
+    emitter_plane,
+    time_passes,
+)
 from .technique import Param, Technique, TechniqueError, TechniqueResult
 
 
@@ -67,41 +74,101 @@ class PCSS(Technique):
 
     name = "pcss"
     effects = ("soft_shadows",)
-    summary = ("Percentage-closer soft shadows: blocker search, penumbra estimate and "
-               "variable PCF over a cube map from the area light's centre")
+    summary = (
+        "Percentage-closer soft shadows: blocker search, penumbra estimate and "
+        "variable PCF over a cube map from the area light's centre"
+    )
     params = (
-        Param("resolution", int, 1024, "texels per cube-face side", minimum=16,
-              maximum=MAX_MAP_RESOLUTION),
-        Param("light_size", float, 1.0, "scale of the light's equivalent disk radius",
-              minimum=0.0, maximum=MAX_FLOAT32),
-        Param("blocker_samples", int, 32, "taps of the blocker search", minimum=1,
-              maximum=MAX_KERNEL_SAMPLES),
-        Param("filter_samples", int, 48, "taps of the variable PCF", minimum=1,
-              maximum=MAX_KERNEL_SAMPLES),
-        Param("max_search_texels", float, 256.0, "cap of the blocker-search radius, texels",
-              minimum=0.0, maximum=MAX_TEXELS),
-        Param("min_filter_texels", float, 1.0, "smallest PCF radius, texels", minimum=0.0,
-              maximum=MAX_TEXELS),
-        Param("max_filter_texels", float, 192.0, "largest PCF radius, texels", minimum=0.0,
-              maximum=MAX_TEXELS),
+        Param(
+            "resolution",
+            int,
+            1024,
+            "texels per cube-face side",
+            minimum=16,
+            maximum=MAX_MAP_RESOLUTION,
+        ),
+        Param(
+            "light_size",
+            float,
+            1.0,
+            "scale of the light's equivalent disk radius",
+            minimum=0.0,
+            maximum=MAX_FLOAT32,
+        ),
+        Param(
+            "blocker_samples",
+            int,
+            32,
+            "taps of the blocker search",
+            minimum=1,
+            maximum=MAX_KERNEL_SAMPLES,
+        ),
+        Param(
+            "filter_samples",
+            int,
+            48,
+            "taps of the variable PCF",
+            minimum=1,
+            maximum=MAX_KERNEL_SAMPLES,
+        ),
+        Param(
+            "max_search_texels",
+            float,
+            256.0,
+            "cap of the blocker-search radius, texels",
+            minimum=0.0,
+            maximum=MAX_TEXELS,
+        ),
+        Param(
+            "min_filter_texels",
+            float,
+            1.0,
+            "smallest PCF radius, texels",
+            minimum=0.0,
+            maximum=MAX_TEXELS,
+        ),
+        Param(
+            "max_filter_texels",
+            float,
+            192.0,
+            "largest PCF radius, texels",
+            minimum=0.0,
+            maximum=MAX_TEXELS,
+        ),
         Param("rotate", bool, False, "per-pixel kernel rotation (banding becomes noise)"),
-        Param("depth_bias", float, 0.0, "constant bias, scene units", minimum=0.0,
-              maximum=MAX_FLOAT32),
-        Param("slope_bias", float, 1.5, "scale of the receiver's depth slope across a texel",
-              minimum=0.0, maximum=MAX_TEXELS),
-        Param("depth_format", str, "depth24", "shadow-map depth format",
-              choices=("depth24", "depth32f")),
+        Param(
+            "depth_bias", float, 0.0, "constant bias, scene units", minimum=0.0, maximum=MAX_FLOAT32
+        ),
+        Param(
+            "slope_bias",
+            float,
+            1.5,
+            "scale of the receiver's depth slope across a texel",
+            minimum=0.0,
+            maximum=MAX_TEXELS,
+        ),
+        Param(
+            "depth_format",
+            str,
+            "depth24",
+            "shadow-map depth format",
+            choices=("depth24", "depth32f"),
+        ),
     )
 
-    def render(self, ctx, gpu_scene, light_index: int, params: dict,
-               repetitions: int) -> TechniqueResult:
+    def render(
+        self, ctx, gpu_scene, light_index: int, params: dict, repetitions: int
+    ) -> TechniqueResult:
         scene = gpu_scene.scene
         area = scene.lights[light_index]
         if not area.is_area:
-            raise TechniqueError(f"technique pcss: light {light_index} is a {area.type} light; "
-                                 "pcss needs an area light (use shadow_map for hard lights)")
-        depth_map = LightDepthMap(gpu_scene, area, self.name, params["resolution"],
-                                  params["depth_format"])
+            raise TechniqueError(
+                f"technique pcss: light {light_index} is a {area.type} light; "
+                "pcss needs an area light (use shadow_map for hard lights)"
+            )
+        depth_map = LightDepthMap(
+            gpu_scene, area, self.name, params["resolution"], params["depth_format"]
+        )
         camera_prog = gpu_scene.program("pcss")
         target = gpu_scene.camera_target()
         radius = equivalent_radius(area) * params["light_size"]
@@ -114,9 +181,13 @@ class PCSS(Technique):
         total = time_passes(ctx, depth_map.render, camera_pass, repetitions)
         primitive, visibility, footprint = target.read()
         diagnostics = {**depth_map.diagnostics(), "light_radius": radius}
-        return TechniqueResult(visibility=visibility, primitive_id=primitive,
-                               texel_footprint_px=footprint, timing=total,
-                               diagnostics=diagnostics)
+        return TechniqueResult(
+            visibility=visibility,
+            primitive_id=primitive,
+            texel_footprint_px=footprint,
+            timing=total,
+            diagnostics=diagnostics,
+        )
 
     @staticmethod
     def _set_uniforms(prog, gpu_scene, light, depth_map, params, radius):
@@ -126,7 +197,14 @@ class PCSS(Technique):
         prog["emitter_plane"].value = emitter_plane(light, origin)
         prog["light_radius"].value = radius
         depth_map.write_uniforms(prog)
-        for name in ("depth_bias", "slope_bias", "blocker_samples", "filter_samples",
-                     "max_search_texels", "min_filter_texels", "max_filter_texels"):
+        for name in (
+            "depth_bias",
+            "slope_bias",
+            "blocker_samples",
+            "filter_samples",
+            "max_search_texels",
+            "min_filter_texels",
+            "max_filter_texels",
+        ):
             prog[name].value = params[name]
         prog["rotate_kernel"].value = params["rotate"]

@@ -82,14 +82,18 @@ import moderngl
 import numpy as np
 
 from . import gl_raw
+from .gpu_scene import LIGHT_TYPE_CODES, add_pass_timings, gl_matrix, set_light_uniforms, timed
 from .light_depth import MAX_MAP_RESOLUTION
-from .gpu_scene import (LIGHT_TYPE_CODES, add_pass_timings, gl_matrix, set_light_uniforms,
-                        timed)
 from .programs import load_program
-from .technique import Param, Technique, TechniqueError, TechniqueResult
 from .shadow_map import ShadowMap, prepare_shadow_map
-from .stencil_volumes import (VolumeMesh, build_volumes, count_volumes, infinite_projection,
-                              light_unshadowed)
+from .stencil_volumes import (
+    VolumeMesh,
+    build_volumes,
+    count_volumes,
+    infinite_projection,
+    light_unshadowed,
+)
+from .technique import Param, Technique, TechniqueError, TechniqueResult
 
 #: shadows = shadow_volume: the shadow_volume technique's defaults (z-fail, silhouette edges,
 #: extruded to infinity), the robust combination.
@@ -172,8 +176,14 @@ def oblique_projection(projection: np.ndarray, clip_plane: np.ndarray) -> np.nda
     """
     p = np.array(projection, np.float64)
     c = np.asarray(clip_plane, np.float64)
-    corner = np.array([(np.sign(c[0]) + p[0, 2]) / p[0, 0], (np.sign(c[1]) + p[1, 2]) / p[1, 1],
-                       -1.0, (1.0 + p[2, 2]) / p[2, 3]])
+    corner = np.array(
+        [
+            (np.sign(c[0]) + p[0, 2]) / p[0, 0],
+            (np.sign(c[1]) + p[1, 2]) / p[1, 1],
+            -1.0,
+            (1.0 + p[2, 2]) / p[2, 3],
+        ]
+    )
     scaled = c * (2.0 / (c @ corner))
     p[2] = scaled - p[3]
     return p
@@ -206,14 +216,23 @@ def mirror_planes(scene, soup) -> list[MirrorPlane]:
                 f"technique planar_reflection: object {obj.name!r} is a mirror but not planar: "
                 f"its vertices lie up to {off_plane:.3g} scene units off their best-fit plane "
                 f"(tolerance {tolerance:.3g}); planar reflections need a flat mirror (for "
-                "example mesh = { primitive = \"plane\" }), or set material.mirror = false")
+                'example mesh = { primitive = "plane" }), or set material.mirror = false'
+            )
         d = -float(normal @ centroid)
         if d < 0.0:  # the camera (the origin) on the positive side
             normal, d = -normal, -d
         plane = np.array([*normal, d])
-        mirrors.append(MirrorPlane(name=obj.name, first=int(index[0]), count=len(index),
-                                   plane=plane, reflection=reflection_matrix(plane),
-                                   planarity=off_plane, distance=float(np.linalg.norm(centroid))))
+        mirrors.append(
+            MirrorPlane(
+                name=obj.name,
+                first=int(index[0]),
+                count=len(index),
+                plane=plane,
+                reflection=reflection_matrix(plane),
+                planarity=off_plane,
+                distance=float(np.linalg.norm(centroid)),
+            )
+        )
     return sorted(mirrors, key=lambda m: -m.distance)
 
 
@@ -240,10 +259,16 @@ class _ReflectionTarget:
 
     def __init__(self, ctx, width: int, height: int):
         self.size = size = (width, height)
-        self.visible = [_texture(ctx, size, "u4"), _texture(ctx, size, "f4"),
-                        _texture(ctx, size, "f4")]
-        self.reflected = [_texture(ctx, size, "u4"), _texture(ctx, size, "f4"),
-                          _texture(ctx, size, "f4")]
+        self.visible = [
+            _texture(ctx, size, "u4"),
+            _texture(ctx, size, "f4"),
+            _texture(ctx, size, "f4"),
+        ]
+        self.reflected = [
+            _texture(ctx, size, "u4"),
+            _texture(ctx, size, "f4"),
+            _texture(ctx, size, "f4"),
+        ]
         self.depth_stencil = ctx.depth_texture(size)
         gl_raw.respecify_depth24_stencil8(self.depth_stencil)
         self.main_fbo = ctx.framebuffer(self.visible, self.depth_stencil)
@@ -253,8 +278,15 @@ class _ReflectionTarget:
         self.main_light_fbo = ctx.framebuffer(self.visible[:2], self.depth_stencil)
         self.reflect_depth_fbo = ctx.framebuffer(self.reflected[:2], self.depth_stencil)
         self.reflect_light_fbo = ctx.framebuffer(self.reflected[:2], self.depth_stencil)
-        self._fbos = (self.main_fbo, self.reflect_fbo, self.mask_fbo, self.main_depth_fbo,
-                      self.main_light_fbo, self.reflect_depth_fbo, self.reflect_light_fbo)
+        self._fbos = (
+            self.main_fbo,
+            self.reflect_fbo,
+            self.mask_fbo,
+            self.main_depth_fbo,
+            self.main_light_fbo,
+            self.reflect_depth_fbo,
+            self.reflect_light_fbo,
+        )
         for fbo in self._fbos:
             gl_raw.attach_depth_stencil(fbo, self.depth_stencil)
         for fbo in (self.mask_fbo, self.main_light_fbo, self.reflect_light_fbo):
@@ -271,10 +303,15 @@ class _ReflectionTarget:
     def read(self):
         """``(visible, reflected)``: each ``(primitive_id, visibility, footprint)``, row 0 on
         top, primitive ID -1 where nothing was drawn."""
+
         def triple(textures):
             prim = _read(textures[0], self.size, np.uint32).astype(np.int64) - 1
-            return (prim.astype(np.int32), _read(textures[1], self.size, np.float32),
-                    _read(textures[2], self.size, np.float32))
+            return (
+                prim.astype(np.int32),
+                _read(textures[1], self.size, np.float32),
+                _read(textures[2], self.size, np.float32),
+            )
+
         return triple(self.visible), triple(self.reflected)
 
     def read_stencil(self) -> np.ndarray:
@@ -296,8 +333,11 @@ class _MirrorTexture:
 
     def __init__(self, ctx, width: int, height: int, stencil: bool = False):
         size = (width, height)
-        self.textures = [_texture(ctx, size, "u4"), _texture(ctx, size, "f4"),
-                         _texture(ctx, size, "f4")]
+        self.textures = [
+            _texture(ctx, size, "u4"),
+            _texture(ctx, size, "f4"),
+            _texture(ctx, size, "f4"),
+        ]
         self.extra = []
         if stencil:
             self.depth = ctx.depth_texture(size)
@@ -336,8 +376,9 @@ class _Views:
     method's oblique near plane ``P_oblique V M``.
     """
 
-    def __init__(self, ctx, cam, mirrors, view_proj, clip: bool, user_clip_method: bool,
-                 triangles: int):
+    def __init__(
+        self, ctx, cam, mirrors, view_proj, clip: bool, user_clip_method: bool, triangles: int
+    ):
         self.ctx, self.mirrors, self.view_proj = ctx, mirrors, view_proj
         self.clip, self.user_clip_method = clip, user_clip_method
         self.triangles = triangles
@@ -391,11 +432,13 @@ class _MapShading:
     def __init__(self, technique, ctx, gpu_scene, light_index, params, views, target):
         self.ctx, self.views, self.target, self.shadows = ctx, views, target, params["shadows"]
         # A program of its own: the mirrored passes change uniforms that shadow_map leaves at 0.
-        self.program = gpu_scene.target(("planar_reflection", "shadow_map_program"),
-                                        lambda: load_program(ctx, "shadow_map"))
+        self.program = gpu_scene.target(
+            ("planar_reflection", "shadow_map_program"), lambda: load_program(ctx, "shadow_map")
+        )
         map_params = ShadowMap.resolve_params({"resolution": params["shadow_resolution"]})
-        self.prepared = prepare_shadow_map(gpu_scene, light_index, map_params, self.program,
-                                           technique=technique)
+        self.prepared = prepare_shadow_map(
+            gpu_scene, light_index, map_params, self.program, technique=technique
+        )
         self.vao = gpu_scene.vao(self.program)
         self.views.set(self.program)
 
@@ -465,28 +508,39 @@ class _VolumeShading:
 
     def __init__(self, ctx, gpu_scene, light, views, target):
         self.ctx, self.views, self.target = ctx, views, target
-        self.program = gpu_scene.target(("planar_reflection", "shadow_volume_surface_program"),
-                                        lambda: load_program(ctx, "shadow_volume_surface"))
+        self.program = gpu_scene.target(
+            ("planar_reflection", "shadow_volume_surface_program"),
+            lambda: load_program(ctx, "shadow_volume_surface"),
+        )
         set_light_uniforms(self.program, gpu_scene, light)
         self.vao = gpu_scene.vao(self.program)
         # Its own instance: the mirrored passes set a clip plane the technique leaves at 0.
-        self.volume_prog = gpu_scene.target(("planar_reflection", "shadow_volume_program"),
-                                            lambda: load_program(ctx, "shadow_volume"))
+        self.volume_prog = gpu_scene.target(
+            ("planar_reflection", "shadow_volume_program"),
+            lambda: load_program(ctx, "shadow_volume"),
+        )
         # One set per view: the CPU clip of infinite triangles is the view's own.
         view_projs = [views.view_proj, *views.mirrored_vp]
         self.meshes = []
         try:
             for vp in view_projs:
-                volumes = build_volumes(gpu_scene.soup, gpu_scene.scene, light, VOLUME_METHOD,
-                                        VOLUME_SILHOUETTE, None, vp)
+                volumes = build_volumes(
+                    gpu_scene.soup,
+                    gpu_scene.scene,
+                    light,
+                    VOLUME_METHOD,
+                    VOLUME_SILHOUETTE,
+                    None,
+                    vp,
+                )
                 self.meshes.append(VolumeMesh(ctx, self.volume_prog, volumes))
         except BaseException:
             self.release()
             raise
-        self.main = _PassFramebuffers(target.main_depth_fbo, target.mask_fbo,
-                                      target.main_light_fbo)
-        self.reflected = _PassFramebuffers(target.reflect_depth_fbo, target.mask_fbo,
-                                           target.reflect_light_fbo)
+        self.main = _PassFramebuffers(target.main_depth_fbo, target.mask_fbo, target.main_light_fbo)
+        self.reflected = _PassFramebuffers(
+            target.reflect_depth_fbo, target.mask_fbo, target.reflect_light_fbo
+        )
         self.program["lighting"].value = False
         self.views.set(self.program)
 
@@ -509,8 +563,13 @@ class _VolumeShading:
         mesh = self.meshes[0 if m is None else k + 1]
         try:
             if masked:
-                count_volumes(self.ctx, mesh.draw, VOLUME_METHOD, mask_bit=MIRROR_STENCIL_BIT,
-                              count_bits=VOLUME_COUNT_BITS)
+                count_volumes(
+                    self.ctx,
+                    mesh.draw,
+                    VOLUME_METHOD,
+                    mask_bit=MIRROR_STENCIL_BIT,
+                    count_bits=VOLUME_COUNT_BITS,
+                )
             else:
                 count_volumes(self.ctx, mesh.draw, VOLUME_METHOD)
         finally:
@@ -521,9 +580,12 @@ class _VolumeShading:
         fbo.use()
         self.views.set(self.program, m, k)
         try:
-            light_unshadowed(self.ctx, self.program,
-                             lambda: self.views.draw(self.program, self.vao, ranges),
-                             stencil_ref=stencil_ref)
+            light_unshadowed(
+                self.ctx,
+                self.program,
+                lambda: self.views.draw(self.program, self.vao, ranges),
+                stencil_ref=stencil_ref,
+            )
         finally:
             self.views.set(self.program)
 
@@ -534,8 +596,9 @@ class _VolumeShading:
         self.ctx.disable(moderngl.CULL_FACE)
         self.program["lighting"].value = False
         if in_mask:
-            gl_raw.enable_stencil("equal", MIRROR_STENCIL_BIT, write_mask=0,
-                                  read_mask=MIRROR_STENCIL_BIT)
+            gl_raw.enable_stencil(
+                "equal", MIRROR_STENCIL_BIT, write_mask=0, read_mask=MIRROR_STENCIL_BIT
+            )
         try:
             self.views.surfaces(self.program, self.vao, ranges, m, k)
         finally:
@@ -577,8 +640,12 @@ class _VolumeShading:
         """The mirror at its own depth inside its mask; the mask is cleared with it."""
         self.main.depth_fbo.use()
         self.ctx.depth_func = "1"
-        gl_raw.enable_stencil("equal", MIRROR_STENCIL_BIT, front=("keep", "zero", "zero"),
-                              read_mask=MIRROR_STENCIL_BIT)
+        gl_raw.enable_stencil(
+            "equal",
+            MIRROR_STENCIL_BIT,
+            front=("keep", "zero", "zero"),
+            read_mask=MIRROR_STENCIL_BIT,
+        )
         try:
             self.views.draw(self.program, self.vao, [(m.first, m.count)])
         finally:
@@ -591,13 +658,21 @@ class _VolumeShading:
     def mirror_texture(self, m, k, texture) -> None:
         texture.fbo.use()
         texture.fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
-        self.unmasked_view(_PassFramebuffers(texture.depth_fbo, texture.volume_fbo,
-                                             texture.light_fbo), self.views.all_but(m), m, k)
+        self.unmasked_view(
+            _PassFramebuffers(texture.depth_fbo, texture.volume_fbo, texture.light_fbo),
+            self.views.all_but(m),
+            m,
+            k,
+        )
 
     def diagnostics(self) -> dict:
-        return {"map_size": None, "volume_method": VOLUME_METHOD,
-                "volume_silhouette": VOLUME_SILHOUETTE, "projection": "infinite_far",
-                "volume_triangles": [len(mesh.volumes.vertices) for mesh in self.meshes]}
+        return {
+            "map_size": None,
+            "volume_method": VOLUME_METHOD,
+            "volume_silhouette": VOLUME_SILHOUETTE,
+            "projection": "infinite_far",
+            "volume_triangles": [len(mesh.volumes.vertices) for mesh in self.meshes],
+        }
 
 
 def _mask_pass(ctx, gpu_scene, target, views, m, ref: int) -> None:
@@ -609,8 +684,9 @@ def _mask_pass(ctx, gpu_scene, target, views, m, ref: int) -> None:
     ctx.disable(moderngl.DEPTH_TEST)
     gl_raw.enable_stencil("always", ref, front=("keep", "keep", "replace"))
     try:
-        gpu_scene.vao(depth_prog).render(moderngl.TRIANGLES, vertices=3 * m.count,
-                                         first=3 * m.first)
+        gpu_scene.vao(depth_prog).render(
+            moderngl.TRIANGLES, vertices=3 * m.count, first=3 * m.first
+        )
     finally:
         gl_raw.disable_stencil()
 
@@ -627,8 +703,9 @@ class _StencilMethod:
         self.target.clear()
         self.shading.begin()
         for k, m in enumerate(self.views.mirrors):
-            _mask_pass(self.ctx, self.gpu_scene, self.target, self.views, m,
-                       self.shading.mask_ref(k))
+            _mask_pass(
+                self.ctx, self.gpu_scene, self.target, self.views, m, self.shading.mask_ref(k)
+            )
             self.shading.reflection_in_mask(m, k)
             self.shading.mirror_surface(m, k)
 
@@ -648,9 +725,13 @@ class _TextureMethod:
     def __init__(self, ctx, gpu_scene, views, target, shading, stencil: bool):
         self.ctx, self.views, self.target, self.shading = ctx, views, target, shading
         size = target.size
-        self.textures = [gpu_scene.target(("planar_reflection", "texture", k, size, stencil),
-                                          lambda: _MirrorTexture(ctx, *size, stencil=stencil))
-                         for k in range(len(views.mirrors))]
+        self.textures = [
+            gpu_scene.target(
+                ("planar_reflection", "texture", k, size, stencil),
+                lambda: _MirrorTexture(ctx, *size, stencil=stencil),
+            )
+            for k in range(len(views.mirrors))
+        ]
         self.project_prog = gpu_scene.program("planar_reflection")
         self.project_vao = gpu_scene.vao(self.project_prog)
 
@@ -674,8 +755,15 @@ class _TextureMethod:
         ctx.disable(moderngl.DEPTH_TEST)
         prog["view_proj"].write(gl_matrix(self.views.view_proj))
         target.visible[0].use(location=1)
-        for unit, name in enumerate(("visible_primitive", "reflected_primitive",
-                                     "reflected_visibility", "reflected_footprint"), 1):
+        for unit, name in enumerate(
+            (
+                "visible_primitive",
+                "reflected_primitive",
+                "reflected_visibility",
+                "reflected_footprint",
+            ),
+            1,
+        ):
             prog[name].value = unit
         for k, (m, texture) in enumerate(zip(self.views.mirrors, self.textures)):
             for unit, tex in enumerate(texture.textures, 2):
@@ -699,59 +787,95 @@ class _TextureMethod:
 class PlanarReflection(Technique):
     name = "planar_reflection"
     effects = ("planar_reflections",)
-    summary = ("Planar mirrors: the scene mirrored about each mirror's plane, masked by the "
-               "stencil (user clip plane) or rendered from the mirrored camera into a texture "
-               "projected onto the mirror (oblique near plane); shadows from the shadow map or "
-               "from stencil shadow volumes counted in the mirrored view")
+    summary = (
+        "Planar mirrors: the scene mirrored about each mirror's plane, masked by the "
+        "stencil (user clip plane) or rendered from the mirrored camera into a texture "
+        "projected onto the mirror (oblique near plane); shadows from the shadow map or "
+        "from stencil shadow volumes counted in the mirrored view"
+    )
     params = (
-        Param("method", str, "stencil", "stencil: mirrored scene masked by the stencil; "
-              "texture: mirrored camera rendered to a texture projected onto the mirror",
-              choices=("stencil", "texture")),
-        Param("clip", bool, True, "clip away what lies behind the mirror (stencil: user clip "
-              "plane; texture: oblique near plane); false shows what that prevents"),
-        Param("shadows", str, "shadow_map", "shadows in the scene and its reflection: "
-              "shadow_map (the shadow map, sampled by the mirrored passes), shadow_volume "
-              "(z-fail stencil shadow volumes, counted in the mirrored view too; method = "
-              "texture then clips with a user clip plane), none",
-              choices=("shadow_map", "shadow_volume", "none")),
-        Param("shadow_resolution", int, 2048, "shadow-map texels per side (shadows = "
-              "shadow_map; the shadow_map technique's other defaults)", minimum=16,
-              maximum=MAX_MAP_RESOLUTION),
+        Param(
+            "method",
+            str,
+            "stencil",
+            "stencil: mirrored scene masked by the stencil; "
+            "texture: mirrored camera rendered to a texture projected onto the mirror",
+            choices=("stencil", "texture"),
+        ),
+        Param(
+            "clip",
+            bool,
+            True,
+            "clip away what lies behind the mirror (stencil: user clip "
+            "plane; texture: oblique near plane); false shows what that prevents",
+        ),
+        Param(
+            "shadows",
+            str,
+            "shadow_map",
+            "shadows in the scene and its reflection: "
+            "shadow_map (the shadow map, sampled by the mirrored passes), shadow_volume "
+            "(z-fail stencil shadow volumes, counted in the mirrored view too; method = "
+            "texture then clips with a user clip plane), none",
+            choices=("shadow_map", "shadow_volume", "none"),
+        ),
+        Param(
+            "shadow_resolution",
+            int,
+            2048,
+            "shadow-map texels per side (shadows = "
+            "shadow_map; the shadow_map technique's other defaults)",
+            minimum=16,
+            maximum=MAX_MAP_RESOLUTION,
+        ),
     )
 
-    def render(self, ctx, gpu_scene, light_index: int, params: dict,
-               repetitions: int) -> TechniqueResult:
+    def render(
+        self, ctx, gpu_scene, light_index: int, params: dict, repetitions: int
+    ) -> TechniqueResult:
         scene = gpu_scene.scene
         light = scene.lights[light_index]
         if light.type not in LIGHT_TYPE_CODES:
-            raise TechniqueError(f"technique planar_reflection: light {light_index} is an "
-                                 f"{light.type} light; reflections are drawn for directional, "
-                                 "spot and point lights")
+            raise TechniqueError(
+                f"technique planar_reflection: light {light_index} is an "
+                f"{light.type} light; reflections are drawn for directional, "
+                "spot and point lights"
+            )
         soup = gpu_scene.soup
         mirrors = mirror_planes(scene, soup)
         if not mirrors:
-            raise TechniqueError(f"technique planar_reflection: scene {scene.name!r} has no "
-                                 "mirror (an object with material.mirror = true)")
+            raise TechniqueError(
+                f"technique planar_reflection: scene {scene.name!r} has no "
+                "mirror (an object with material.mirror = true)"
+            )
         cam = scene.camera
         size = (cam.width, cam.height)
         method, clip = params["method"], params["clip"]
         volumes_mode = params["shadows"] == "shadow_volume"
         # Shadow volumes extrude to infinity: every pass of the frame uses the infinite-far
         # projection then, so the depths the volumes are tested against match.
-        view_proj = (infinite_projection(cam) @ cam.view_matrix() if volumes_mode
-                     else gpu_scene.view_proj)
+        view_proj = (
+            infinite_projection(cam) @ cam.view_matrix() if volumes_mode else gpu_scene.view_proj
+        )
         # The texture method clips with the oblique near plane, except with shadow volumes
         # (an oblique projection's far plane is not at infinity): a user clip plane there.
         user_clip_method = method == "stencil" or volumes_mode
         triangles = len(soup.triangles)
         views = _Views(ctx, cam, mirrors, view_proj, clip, user_clip_method, triangles)
-        target = gpu_scene.target(("planar_reflection", size),
-                                  lambda: _ReflectionTarget(ctx, *size))
-        shading = (_VolumeShading(ctx, gpu_scene, light, views, target) if volumes_mode else
-                   _MapShading(self.name, ctx, gpu_scene, light_index, params, views, target))
+        target = gpu_scene.target(
+            ("planar_reflection", size), lambda: _ReflectionTarget(ctx, *size)
+        )
+        shading = (
+            _VolumeShading(ctx, gpu_scene, light, views, target)
+            if volumes_mode
+            else _MapShading(self.name, ctx, gpu_scene, light_index, params, views, target)
+        )
         try:
-            passes = (_StencilMethod(ctx, gpu_scene, views, target, shading) if method == "stencil"
-                      else _TextureMethod(ctx, gpu_scene, views, target, shading, volumes_mode))
+            passes = (
+                _StencilMethod(ctx, gpu_scene, views, target, shading)
+                if method == "stencil"
+                else _TextureMethod(ctx, gpu_scene, views, target, shading, volumes_mode)
+            )
             shadow_time = timed(ctx, shading.shadow_pass, repetitions)
             passes.frame()  # every target holds this frame's content before the passes are timed alone
             reflection_time = timed(ctx, passes.reflections, repetitions)
@@ -764,33 +888,48 @@ class PlanarReflection(Technique):
         reflected_primitive, reflected_visibility, reflected_footprint = reflected
         is_mirror_triangle = np.zeros(triangles + 1, bool)
         for m in mirrors:
-            is_mirror_triangle[m.first:m.first + m.count] = True
+            is_mirror_triangle[m.first : m.first + m.count] = True
         shows_mirror = is_mirror_triangle[primitive]  # index -1: the padding entry (False)
         reflected_primitive = np.where(shows_mirror, reflected_primitive, -1).astype(np.int32)
         reflected_visibility = np.where(shows_mirror, reflected_visibility, np.nan)
         reflected_footprint = np.where(shows_mirror, reflected_footprint, np.nan)
         if volumes_mode:  # shadow volumes have no texels
             footprint = reflected_footprint = None
-        add_pass_timings(total, shadow_pass=shadow_time,
-                         reflection_passes=reflection_time)
+        add_pass_timings(total, shadow_pass=shadow_time, reflection_passes=reflection_time)
         origin = soup.origin
         diagnostics = {
-            "method": method, "clip": clip,
-            "clip_method": ("none" if not clip else
-                            "user_clip_plane" if user_clip_method else "oblique_near_plane"),
+            "method": method,
+            "clip": clip,
+            "clip_method": (
+                "none"
+                if not clip
+                else "user_clip_plane"
+                if user_clip_method
+                else "oblique_near_plane"
+            ),
             "shadows": params["shadows"],
             "reflection_passes": len(mirrors),
             "mirror_pixels": int(np.count_nonzero(shows_mirror)),
-            "mirrors": [{"name": m.name, "normal": [float(v) for v in m.plane[:3]],
-                         "offset": float(m.plane[3] - m.plane[:3] @ origin),
-                         "planarity": m.planarity} for m in mirrors],
+            "mirrors": [
+                {
+                    "name": m.name,
+                    "normal": [float(v) for v in m.plane[:3]],
+                    "offset": float(m.plane[3] - m.plane[:3] @ origin),
+                    "planarity": m.planarity,
+                }
+                for m in mirrors
+            ],
             **shading.diagnostics(),
         }
-        return TechniqueResult(visibility=visibility, primitive_id=primitive,
-                               texel_footprint_px=footprint, timing=total,
-                               diagnostics=diagnostics,
-                               reflected_primitive_id=reflected_primitive,
-                               reflected_visibility=reflected_visibility.astype(np.float32),
-                               reflected_texel_footprint_px=(
-                                   None if reflected_footprint is None
-                                   else reflected_footprint.astype(np.float32)))
+        return TechniqueResult(
+            visibility=visibility,
+            primitive_id=primitive,
+            texel_footprint_px=footprint,
+            timing=total,
+            diagnostics=diagnostics,
+            reflected_primitive_id=reflected_primitive,
+            reflected_visibility=reflected_visibility.astype(np.float32),
+            reflected_texel_footprint_px=(
+                None if reflected_footprint is None else reflected_footprint.astype(np.float32)
+            ),
+        )

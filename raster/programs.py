@@ -57,8 +57,11 @@ def load_program(ctx, name: str, defines: dict | None = None, **kwargs):
         return "\n".join(header + [f"#define {macro} 1", "#line 1", source])
 
     try:
-        return ctx.program(vertex_shader=stage("VERTEX_SHADER"),
-                           geometry_shader=stage("GEOMETRY_SHADER"),
-                           fragment_shader=stage("FRAGMENT_SHADER"), **kwargs)
+        return ctx.program(
+            vertex_shader=stage("VERTEX_SHADER"),
+            geometry_shader=stage("GEOMETRY_SHADER"),
+            fragment_shader=stage("FRAGMENT_SHADER"),
+            **kwargs,
+        )
     except Exception as exc:  # moderngl raises a bare Error with the GL info log
         raise ShaderError(f"{path}: {exc}") from exc

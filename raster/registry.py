@@ -29,8 +29,9 @@ def register(cls: type[Technique], source: str | None = None) -> type[Technique]
     """
     source = source or f"{cls.__module__}:{cls.__qualname__}"
     if cls.name in _REGISTRY and _REGISTRY[cls.name] is not cls:
-        raise TechniqueError(f"technique {cls.name!r} is registered twice: by {_SOURCES[cls.name]} "
-                             f"and by {source}")
+        raise TechniqueError(
+            f"technique {cls.name!r} is registered twice: by {_SOURCES[cls.name]} and by {source}"
+        )
     _REGISTRY[cls.name], _SOURCES[cls.name] = cls, source
     return cls
 
@@ -48,11 +49,14 @@ def _load_entry_points() -> None:
     for ep in metadata.entry_points(group=ENTRY_POINT_GROUP):
         cls = ep.load()
         if not (isinstance(cls, type) and issubclass(cls, Technique)):
-            raise TechniqueError(f"entry point {ep.name} = {_entry_point_source(ep)} "
-                                 "is not a Technique subclass")
+            raise TechniqueError(
+                f"entry point {ep.name} = {_entry_point_source(ep)} is not a Technique subclass"
+            )
         if cls.name != ep.name:
-            raise TechniqueError(f"entry point {ep.name} = {_entry_point_source(ep)} names a "
-                                 f"technique called {cls.name!r}")
+            raise TechniqueError(
+                f"entry point {ep.name} = {_entry_point_source(ep)} names a "
+                f"technique called {cls.name!r}"
+            )
         register(cls, _entry_point_source(ep))
 
 

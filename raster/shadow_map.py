@@ -25,13 +25,22 @@ nothing.
 from __future__ import annotations
 
 from .gpu_scene import LIGHT_TYPE_CODES, gl_matrix, set_light_uniforms
-from .light_depth import (MAX_FLOAT32, MAX_MAP_RESOLUTION, MAX_PCF_WIDTH, MAX_TEXELS,
-                          LightDepthMap, emitter_plane, point_proxy, time_passes)
+from .light_depth import (
+    MAX_FLOAT32,
+    MAX_MAP_RESOLUTION,
+    MAX_PCF_WIDTH,
+    MAX_TEXELS,
+    LightDepthMap,
+    emitter_plane,
+    point_proxy,
+    time_passes,
+)
 from .technique import Param, Technique, TechniqueError, TechniqueResult
 
 
-def prepare_shadow_map(gpu_scene, light_index: int, params: dict, camera_prog,
-                       technique: str = "shadow_map") -> LightDepthMap:
+def prepare_shadow_map(
+    gpu_scene, light_index: int, params: dict, camera_prog, technique: str = "shadow_map"
+) -> LightDepthMap:
     """Fit light ``light_index``'s depth map and set every uniform of ``camera_prog`` (a
     program of ``shadow_map.glsl``) from ``params`` (shadow_map's parameters).
 
@@ -41,9 +50,16 @@ def prepare_shadow_map(gpu_scene, light_index: int, params: dict, camera_prog,
         When the map does not fit this GL's largest texture (named after ``technique``).
     """
     light = gpu_scene.scene.lights[light_index]
-    depth_map = LightDepthMap(gpu_scene, light, technique, params["resolution"],
-                              params["depth_format"], params["cull"],
-                              params.get("fit", "scene"), params.get("stabilize", False))
+    depth_map = LightDepthMap(
+        gpu_scene,
+        light,
+        technique,
+        params["resolution"],
+        params["depth_format"],
+        params["cull"],
+        params.get("fit", "scene"),
+        params.get("stabilize", False),
+    )
     prog = camera_prog
     prog["view_proj"].write(gl_matrix(gpu_scene.camera_view_proj(params["camera_depth"])))
     set_light_uniforms(prog, gpu_scene, depth_map.light)
@@ -60,46 +76,116 @@ def prepare_shadow_map(gpu_scene, light_index: int, params: dict, camera_prog,
 class ShadowMap(Technique):
     name = "shadow_map"
     effects = ("hard_shadows", "soft_shadows")
-    summary = ("Shadow mapping: orthographic map for directional lights, perspective for "
-               "spot lights, a cube map (3x2 atlas) for point lights and for area lights "
-               "(from their centre)")
+    summary = (
+        "Shadow mapping: orthographic map for directional lights, perspective for "
+        "spot lights, a cube map (3x2 atlas) for point lights and for area lights "
+        "(from their centre)"
+    )
     params = (
-        Param("resolution", int, 2048, "texels per side (per cube face)", minimum=16,
-              maximum=MAX_MAP_RESOLUTION),
-        Param("depth_bias", float, 0.0, "constant bias, scene units", minimum=0.0,
-              maximum=MAX_FLOAT32),
-        Param("slope_bias", float, 1.5, "scale of the receiver's depth slope across a texel",
-              minimum=0.0, maximum=MAX_TEXELS),
-        Param("normal_offset", float, 0.5, "lookup offset along the normal, texels", minimum=0.0,
-              maximum=MAX_TEXELS),
-        Param("pcf", int, 1, "odd PCF kernel width in texels; 1 = none", minimum=1, odd=True,
-              maximum=MAX_PCF_WIDTH),
-        Param("pcf_receiver_plane", bool, True, "PCF taps compare at the receiver's plane "
-              "(receiver-plane depth bias): wide kernels do not shadow tilted receivers"),
-        Param("depth_format", str, "depth24", "shadow-map depth format",
-              choices=("depth24", "depth32f")),
-        Param("cull", str, "none", "faces culled when drawing the map",
-              choices=("none", "front", "back")),
-        Param("texel_offset", float, 0.0, "texels added to both lookup coordinates: 0 is "
-              "right; 0.5 reproduces the half-texel (texel-centre) bug, to test that "
-              "scoring calls it misregistration", minimum=-MAX_TEXELS, maximum=MAX_TEXELS,
-              omit_default=True),
-        Param("camera_depth", str, "depth24", "camera pass depth buffer: 24-bit, or float32 "
-              "reversed-Z for huge near/far ratios", choices=("depth24", "reversed_z")),
-        Param("fit", str, "scene", "directional lights: the map covers the scene (stable "
-              "under camera motion) or the camera's view frustum", choices=("scene", "view"),
-              omit_default=True),
-        Param("stabilize", bool, False, "fit=view: bounding-sphere fit, origin snapped to "
-              "whole texels (camera motion does not move texel edges)", omit_default=True),
+        Param(
+            "resolution",
+            int,
+            2048,
+            "texels per side (per cube face)",
+            minimum=16,
+            maximum=MAX_MAP_RESOLUTION,
+        ),
+        Param(
+            "depth_bias", float, 0.0, "constant bias, scene units", minimum=0.0, maximum=MAX_FLOAT32
+        ),
+        Param(
+            "slope_bias",
+            float,
+            1.5,
+            "scale of the receiver's depth slope across a texel",
+            minimum=0.0,
+            maximum=MAX_TEXELS,
+        ),
+        Param(
+            "normal_offset",
+            float,
+            0.5,
+            "lookup offset along the normal, texels",
+            minimum=0.0,
+            maximum=MAX_TEXELS,
+        ),
+        Param(
+            "pcf",
+            int,
+            1,
+            "odd PCF kernel width in texels; 1 = none",
+            minimum=1,
+            odd=True,
+            maximum=MAX_PCF_WIDTH,
+        ),
+        Param(
+            "pcf_receiver_plane",
+            bool,
+            True,
+            "PCF taps compare at the receiver's plane "
+            "(receiver-plane depth bias): wide kernels do not shadow tilted receivers",
+        ),
+        Param(
+            "depth_format",
+            str,
+            "depth24",
+            "shadow-map depth format",
+            choices=("depth24", "depth32f"),
+        ),
+        Param(
+            "cull",
+            str,
+            "none",
+            "faces culled when drawing the map",
+            choices=("none", "front", "back"),
+        ),
+        Param(
+            "texel_offset",
+            float,
+            0.0,
+            "texels added to both lookup coordinates: 0 is "
+            "right; 0.5 reproduces the half-texel (texel-centre) bug, to test that "
+            "scoring calls it misregistration",
+            minimum=-MAX_TEXELS,
+            maximum=MAX_TEXELS,
+            omit_default=True,
+        ),
+        Param(
+            "camera_depth",
+            str,
+            "depth24",
+            "camera pass depth buffer: 24-bit, or float32 reversed-Z for huge near/far ratios",
+            choices=("depth24", "reversed_z"),
+        ),
+        Param(
+            "fit",
+            str,
+            "scene",
+            "directional lights: the map covers the scene (stable "
+            "under camera motion) or the camera's view frustum",
+            choices=("scene", "view"),
+            omit_default=True,
+        ),
+        Param(
+            "stabilize",
+            bool,
+            False,
+            "fit=view: bounding-sphere fit, origin snapped to "
+            "whole texels (camera motion does not move texel edges)",
+            omit_default=True,
+        ),
     )
 
-    def render(self, ctx, gpu_scene, light_index: int, params: dict,
-               repetitions: int) -> TechniqueResult:
+    def render(
+        self, ctx, gpu_scene, light_index: int, params: dict, repetitions: int
+    ) -> TechniqueResult:
         scene = gpu_scene.scene
         light = point_proxy(scene.lights[light_index])
         if light.type not in LIGHT_TYPE_CODES:
-            raise TechniqueError(f"technique shadow_map: light {light_index} is an {light.type} "
-                                 "light; shadow maps need directional, spot or point lights")
+            raise TechniqueError(
+                f"technique shadow_map: light {light_index} is an {light.type} "
+                "light; shadow maps need directional, spot or point lights"
+            )
         camera_prog = gpu_scene.program("shadow_map")
         target = gpu_scene.camera_target(params["camera_depth"])
         depth_map = prepare_shadow_map(gpu_scene, light_index, params, camera_prog)
@@ -114,11 +200,21 @@ class ShadowMap(Technique):
         proj = depth_map.projection
         # The map's projection, for scoring its shadow's misregistration in texels
         # (shadowproof.harness.scoring.light_texels reads this record).
-        light_projection = {"views": proj.views.tolist(), "projection": proj.projection.tolist(),
-                            "tiles": [list(t) for t in proj.tiles],
-                            "resolution": depth_map.resolution}
-        diagnostics = {**depth_map.diagnostics(), "fill_fragments_per_frame": fill,
-                       "light_projection": light_projection}
-        return TechniqueResult(visibility=visibility, primitive_id=primitive,
-                               texel_footprint_px=footprint, timing=total,
-                               diagnostics=diagnostics)
+        light_projection = {
+            "views": proj.views.tolist(),
+            "projection": proj.projection.tolist(),
+            "tiles": [list(t) for t in proj.tiles],
+            "resolution": depth_map.resolution,
+        }
+        diagnostics = {
+            **depth_map.diagnostics(),
+            "fill_fragments_per_frame": fill,
+            "light_projection": light_projection,
+        }
+        return TechniqueResult(
+            visibility=visibility,
+            primitive_id=primitive,
+            texel_footprint_px=footprint,
+            timing=total,
+            diagnostics=diagnostics,
+        )

@@ -36,10 +36,23 @@ import moderngl
 import numpy as np
 
 from . import gl_raw
-from .gpu_scene import (LIGHT_TYPE_CODES, add_pass_timings, gl_matrix, samples_query,
-                        set_light_uniforms, timed)
-from .stencil_volumes import (VolumeFramebuffers, VolumeMesh, build_volumes, count_volumes,
-                              depth_stencil_texture, infinite_projection, light_unshadowed)
+from .gpu_scene import (
+    LIGHT_TYPE_CODES,
+    add_pass_timings,
+    gl_matrix,
+    samples_query,
+    set_light_uniforms,
+    timed,
+)
+from .stencil_volumes import (
+    VolumeFramebuffers,
+    VolumeMesh,
+    build_volumes,
+    count_volumes,
+    depth_stencil_texture,
+    infinite_projection,
+    light_unshadowed,
+)
 from .technique import Param, Technique, TechniqueError, TechniqueResult
 
 #: far=finite: extrusion length in scene diagonals. Every receiver lies within one
@@ -56,8 +69,9 @@ CLAMP_EXTRUSION_FAR_MULTIPLE = 2.0
 def stencil_target(ctx, gpu_scene) -> "_StencilTarget":
     """The camera-sized depth-stencil target of ``gpu_scene`` (made once, kept alive)."""
     cam = gpu_scene.scene.camera
-    return gpu_scene.target(("shadow_volume", cam.width, cam.height),
-                            lambda: _StencilTarget(ctx, cam.width, cam.height))
+    return gpu_scene.target(
+        ("shadow_volume", cam.width, cam.height), lambda: _StencilTarget(ctx, cam.width, cam.height)
+    )
 
 
 class _StencilTarget(VolumeFramebuffers):
@@ -110,8 +124,9 @@ class _VolumePasses:
     function and depth clamp it changes are restored when it returns.
     """
 
-    def __init__(self, ctx, gpu_scene, light, method: str, far_mode: str,
-                 view_proj: np.ndarray, volumes):
+    def __init__(
+        self, ctx, gpu_scene, light, method: str, far_mode: str, view_proj: np.ndarray, volumes
+    ):
         self.ctx, self.method, self.far_mode = ctx, method, far_mode
         self.target = stencil_target(ctx, gpu_scene)
         self.surface_prog = gpu_scene.program("shadow_volume_surface")
@@ -190,15 +205,18 @@ def _diagnostics(params: dict, distance, volumes, fill: int, depth_passed: int) 
     strategies = sorted({o["strategy"] for o in objects})
     far_mode = params["far"]
     return {
-        "method": params["method"], "silhouette": params["silhouette"], "far": far_mode,
+        "method": params["method"],
+        "silhouette": params["silhouette"],
+        "far": far_mode,
         "projection": "infinite_far" if far_mode == "infinite" else "standard",
         "extrusion_distance": distance,
         "closed": all(o["closed"] for o in objects),
         "open_edges": sum(o["open_edges"] for o in objects),
         "non_manifold_edges": sum(o["non_manifold_edges"] for o in objects),
         "inconsistent_winding_edges": sum(o["inconsistent_winding_edges"] for o in objects),
-        "strategy": strategies[0] if len(strategies) == 1 else
-                    ("mixed: " + ", ".join(strategies) if strategies else "no casters"),
+        "strategy": strategies[0]
+        if len(strategies) == 1
+        else ("mixed: " + ", ".join(strategies) if strategies else "no casters"),
         "volume_quads": volumes.volume_quads,
         "cap_triangles": volumes.cap_triangles,
         "volume_triangles": len(volumes.vertices),
@@ -211,34 +229,62 @@ def _diagnostics(params: dict, distance, volumes, fill: int, depth_passed: int) 
 class ShadowVolume(Technique):
     name = "shadow_volume"
     effects = ("hard_shadows",)
-    summary = ("Stencil shadow volumes: z-pass or z-fail counting, silhouette or "
-               "per-triangle volumes, extruded to infinity, depth-clamped or finite")
+    summary = (
+        "Stencil shadow volumes: z-pass or z-fail counting, silhouette or "
+        "per-triangle volumes, extruded to infinity, depth-clamped or finite"
+    )
     params = (
-        Param("method", str, "zfail", "stencil counting: zpass (from the eye) or zfail "
-              "(Carmack's reverse, from infinity; capped volumes)", choices=("zpass", "zfail")),
-        Param("silhouette", bool, True, "true: sides on silhouette edges; false: three "
-              "quads per light-facing triangle"),
-        Param("far", str, "infinite", "volume end: infinite (w = 0, infinite far plane), "
-              "clamp (depth clamp, finite extrusion past the far plane), finite",
-              choices=("infinite", "clamp", "finite")),
+        Param(
+            "method",
+            str,
+            "zfail",
+            "stencil counting: zpass (from the eye) or zfail "
+            "(Carmack's reverse, from infinity; capped volumes)",
+            choices=("zpass", "zfail"),
+        ),
+        Param(
+            "silhouette",
+            bool,
+            True,
+            "true: sides on silhouette edges; false: three quads per light-facing triangle",
+        ),
+        Param(
+            "far",
+            str,
+            "infinite",
+            "volume end: infinite (w = 0, infinite far plane), "
+            "clamp (depth clamp, finite extrusion past the far plane), finite",
+            choices=("infinite", "clamp", "finite"),
+        ),
     )
 
-    def render(self, ctx, gpu_scene, light_index: int, params: dict,
-               repetitions: int) -> TechniqueResult:
+    def render(
+        self, ctx, gpu_scene, light_index: int, params: dict, repetitions: int
+    ) -> TechniqueResult:
         scene = gpu_scene.scene
         light = scene.lights[light_index]
         if light.type not in LIGHT_TYPE_CODES:
-            raise TechniqueError(f"technique shadow_volume: light {light_index} is an "
-                                 f"{light.type} light; shadow volumes need directional, spot "
-                                 "or point lights")
+            raise TechniqueError(
+                f"technique shadow_volume: light {light_index} is an "
+                f"{light.type} light; shadow volumes need directional, spot "
+                "or point lights"
+            )
         view_proj, distance = volume_view(scene, params["far"], gpu_scene.view_proj)
         start = time.perf_counter()
-        volumes = build_volumes(gpu_scene.soup, scene, light, params["method"],
-                                params["silhouette"], distance, view_proj)
+        volumes = build_volumes(
+            gpu_scene.soup,
+            scene,
+            light,
+            params["method"],
+            params["silhouette"],
+            distance,
+            view_proj,
+        )
         build_ms = (time.perf_counter() - start) * 1e3
 
-        passes = _VolumePasses(ctx, gpu_scene, light, params["method"], params["far"],
-                               view_proj, volumes)
+        passes = _VolumePasses(
+            ctx, gpu_scene, light, params["method"], params["far"], view_proj, volumes
+        )
         try:
             depth_time = timed(ctx, passes.depth_pass, repetitions)
             stencil_time = timed(ctx, passes.stencil_pass, repetitions)
@@ -248,10 +294,14 @@ class ShadowVolume(Technique):
             primitive, visibility = passes.target.read()
         finally:
             passes.release()
-        add_pass_timings(total, depth_pass=depth_time, stencil_pass=stencil_time,
-                         lighting_pass=lighting_time)
+        add_pass_timings(
+            total, depth_pass=depth_time, stencil_pass=stencil_time, lighting_pass=lighting_time
+        )
         total["volume_build_cpu_ms"] = build_ms
-        return TechniqueResult(visibility=visibility, primitive_id=primitive,
-                               texel_footprint_px=None, timing=total,
-                               diagnostics=_diagnostics(params, distance, volumes, fill,
-                                                        depth_passed))
+        return TechniqueResult(
+            visibility=visibility,
+            primitive_id=primitive,
+            texel_footprint_px=None,
+            timing=total,
+            diagnostics=_diagnostics(params, distance, volumes, fill, depth_passed),
+        )

@@ -40,7 +40,7 @@ from .mesh_topology import edge_topology, face_normals, silhouette_edges, weld_v
 #: and Kilgard, "Practical and Robust Stenciled Shadow Volumes", 2002). 2^-22 is four
 #: float32 ULPs of 1.0 below it: the smallest margin that survives the matrix product's
 #: rounding with room to spare, and it moves finite depths by no more than that.
-INFINITE_FAR_EPSILON = 2.0 ** -22
+INFINITE_FAR_EPSILON = 2.0**-22
 
 #: Side planes of the CPU clip applied to volume triangles with an edge at infinity
 #: (:func:`clip_infinite_triangles`), as a share outside the viewport: any margin above
@@ -134,8 +134,9 @@ def clip_infinite_triangles(triangles: np.ndarray, view_proj: np.ndarray) -> np.
     fan = np.arange(1, polygons.shape[1] - 1)
     used = fan[None, :] < (counts[:, None] - 1)
     rows, cols = np.nonzero(used)
-    pieces = np.stack([polygons[rows, 0], polygons[rows, cols + 1], polygons[rows, cols + 2]],
-                      axis=1)
+    pieces = np.stack(
+        [polygons[rows, 0], polygons[rows, cols + 1], polygons[rows, cols + 2]], axis=1
+    )
     return np.concatenate([triangles[~crossing], pieces @ inverse.T])
 
 
@@ -155,7 +156,7 @@ def _clip_polygons(polygons: np.ndarray, counts: np.ndarray, plane: np.ndarray):
         t = np.where(cross, dp / (dp - dq), 0.0)
     candidates = np.stack([p, p + t[:, :, None] * (q - p)], axis=2).reshape(n, 2 * m, 4)
     chosen = np.stack([keep, cross], axis=2).reshape(n, 2 * m)
-    order = np.argsort(~chosen, axis=1, kind="stable")[:, :m + 1]
+    order = np.argsort(~chosen, axis=1, kind="stable")[:, : m + 1]
     return np.take_along_axis(candidates, order[:, :, None], axis=1), chosen.sum(axis=1)
 
 
@@ -197,8 +198,15 @@ def extrude(points: np.ndarray, direction, position, distance: float | None) -> 
     return np.concatenate([points + distance * unit_away, np.ones((len(points), 1))], axis=1)
 
 
-def build_volumes(soup, scene, light, method: str, silhouette: bool,
-                  distance: float | None, view_proj: np.ndarray | None = None) -> ShadowVolumes:
+def build_volumes(
+    soup,
+    scene,
+    light,
+    method: str,
+    silhouette: bool,
+    distance: float | None,
+    view_proj: np.ndarray | None = None,
+) -> ShadowVolumes:
     """Shadow-volume triangles of every shadow-casting object of ``scene`` for ``light``.
 
     Parameters
@@ -234,19 +242,19 @@ def build_volumes(soup, scene, light, method: str, silhouette: bool,
     if distance is None and view_proj is not None:
         vertices = clip_infinite_triangles(vertices, view_proj)
     vertices = vertices.astype(np.float32)
-    return ShadowVolumes(vertices=vertices, volume_quads=quads, cap_triangles=caps,
-                         objects=objects)
+    return ShadowVolumes(vertices=vertices, volume_quads=quads, cap_triangles=caps, objects=objects)
 
 
 def _object_volume(tri, direction, position, method, silhouette, distance):
     """Volume triangles ``(K, 3, 4)`` float64 and the diagnostics of one caster object."""
     points, faces = weld_vertices(tri.reshape(-1, 3), np.arange(3 * len(tri)).reshape(-1, 3))
-    proper = ((faces[:, 0] != faces[:, 1]) & (faces[:, 1] != faces[:, 2])
-              & (faces[:, 2] != faces[:, 0]))
+    proper = (
+        (faces[:, 0] != faces[:, 1]) & (faces[:, 1] != faces[:, 2]) & (faces[:, 2] != faces[:, 0])
+    )
     faces = faces[proper]  # welding can collapse a sliver; it has no area to shadow with
     topology = edge_topology(faces)
     corners = points[faces]
-    to_light = (-direction if direction is not None else position - corners.mean(axis=1))
+    to_light = -direction if direction is not None else position - corners.mean(axis=1)
     to_light = np.broadcast_to(to_light, (len(faces), 3))
     facing = np.einsum("ij,ij->i", face_normals(corners), to_light)  # N . L, winding normal
     if topology.consistently_wound:
@@ -283,13 +291,17 @@ def _object_volume(tri, direction, position, method, silhouette, distance):
         if not apex_only:  # a directional light's dark cap is one point: no area
             parts.append(far[oriented[:, [0, 2, 1]]])
             cap_count += len(oriented)
-    info = {"closed": topology.closed, "open_edges": topology.open_edges,
-            "non_manifold_edges": topology.non_manifold_edges,
-            "inconsistent_winding_edges": topology.inconsistent_edges,
-            "strategy": strategy, "volume_quads": int(len(edges)), "cap_triangles": cap_count,
-            "light_facing_triangles": int(np.count_nonzero(orientation))}
+    info = {
+        "closed": topology.closed,
+        "open_edges": topology.open_edges,
+        "non_manifold_edges": topology.non_manifold_edges,
+        "inconsistent_winding_edges": topology.inconsistent_edges,
+        "strategy": strategy,
+        "volume_quads": int(len(edges)),
+        "cap_triangles": cap_count,
+        "light_facing_triangles": int(np.count_nonzero(orientation)),
+    }
     return np.concatenate(parts), info
-
 
 
 # --- On the GPU ---------------------------------------------------------------------------
@@ -360,8 +372,9 @@ class VolumeMesh:
             self.buffer = self.vao = None
 
 
-def count_volumes(ctx, draw, method: str, mask_bit: int | None = None,
-                  count_bits: int = gl_raw.STENCIL_ALL_BITS) -> None:
+def count_volumes(
+    ctx, draw, method: str, mask_bit: int | None = None, count_bits: int = gl_raw.STENCIL_ALL_BITS
+) -> None:
     """The stencil pass: ``draw()`` (volume polygons) counted into the bound framebuffer's
     stencil with ``method``'s two-sided operations, depth test on, both faces drawn.
 
@@ -377,19 +390,27 @@ def count_volumes(ctx, draw, method: str, mask_bit: int | None = None,
     ctx.enable(moderngl.DEPTH_TEST)
     ctx.disable(moderngl.CULL_FACE)  # both faces count, with opposite signs
     if mask_bit is None:
-        gl_raw.enable_stencil("always", 0, write_mask=count_bits, front=ops["front"],
-                              back=ops["back"])
+        gl_raw.enable_stencil(
+            "always", 0, write_mask=count_bits, front=ops["front"], back=ops["back"]
+        )
     else:
-        gl_raw.enable_stencil("equal", mask_bit, write_mask=count_bits, front=ops["front"],
-                              back=ops["back"], read_mask=mask_bit)
+        gl_raw.enable_stencil(
+            "equal",
+            mask_bit,
+            write_mask=count_bits,
+            front=ops["front"],
+            back=ops["back"],
+            read_mask=mask_bit,
+        )
     try:
         draw()
     finally:
         gl_raw.disable_stencil()
 
 
-def light_unshadowed(ctx, program, draw, stencil_ref: int = 0,
-                     read_mask: int = gl_raw.STENCIL_ALL_BITS) -> None:
+def light_unshadowed(
+    ctx, program, draw, stencil_ref: int = 0, read_mask: int = gl_raw.STENCIL_ALL_BITS
+) -> None:
     """The lighting pass: ``draw()`` the depth pass's surfaces again with ``program``'s
     ``lighting`` on, depth test ``<=`` (their own fragments), where the stencil
     (``& read_mask``) equals ``stencil_ref``: unshadowed. Restores the depth function,

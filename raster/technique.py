@@ -63,7 +63,9 @@ class Param:
         elif not isinstance(value, str):
             raise TechniqueError(f"{where}: {value!r} is not a string")
         if self.choices and value not in self.choices:
-            raise TechniqueError(f"{where}: {value!r} is not one of {', '.join(map(str, self.choices))}")
+            raise TechniqueError(
+                f"{where}: {value!r} is not one of {', '.join(map(str, self.choices))}"
+            )
         if self.minimum is not None and value < self.minimum:
             raise TechniqueError(f"{where}: {value!r} is below the minimum {self.minimum}")
         if self.maximum is not None and value > self.maximum:
@@ -172,14 +174,20 @@ class Technique:
         known = {p.name: p for p in cls.params}
         for key in given:
             if key not in known:
-                raise TechniqueError(f"technique {cls.name}: unknown parameter {key!r}; "
-                                     f"valid: {', '.join(known) or '(none)'}")
+                raise TechniqueError(
+                    f"technique {cls.name}: unknown parameter {key!r}; "
+                    f"valid: {', '.join(known) or '(none)'}"
+                )
         resolved = {p.name: p.coerce(cls.name, given.get(p.name, p.default)) for p in cls.params}
-        return {name: value for name, value in resolved.items()
-                if not (known[name].omit_default and value == known[name].default)}
+        return {
+            name: value
+            for name, value in resolved.items()
+            if not (known[name].omit_default and value == known[name].default)
+        }
 
-    def render(self, ctx, gpu_scene, light_index: int, params: dict,
-               repetitions: int) -> TechniqueResult:
+    def render(
+        self, ctx, gpu_scene, light_index: int, params: dict, repetitions: int
+    ) -> TechniqueResult:
         """Render the light's visibility and time the technique's frame.
 
         ``repetitions`` is how many times the timed passes run, each inside a GL timer

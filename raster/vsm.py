@@ -25,10 +25,16 @@ import moderngl
 import numpy as np
 
 from .gpu_scene import LIGHT_TYPE_CODES, gl_matrix
-from .light_depth import (MAX_BLUR_WIDTH, MAX_FLOAT32, MAX_MAP_RESOLUTION, MAX_TEXELS,
-                          point_proxy, time_passes)
-from .technique import Param, Technique, TechniqueError, TechniqueResult
+from .light_depth import (
+    MAX_BLUR_WIDTH,
+    MAX_FLOAT32,
+    MAX_MAP_RESOLUTION,
+    MAX_TEXELS,
+    point_proxy,
+    time_passes,
+)
 from .shadow_map import ShadowMap, prepare_shadow_map
+from .technique import Param, Technique, TechniqueError, TechniqueResult
 
 #: Texture units: the (unused) depth map of the shared setup, and the moments.
 MOMENTS_UNIT = 1
@@ -51,65 +57,133 @@ class _MomentTargets:
         self.moments_fbo = ctx.framebuffer([self.moments])
 
     def release(self):
-        for obj in (self.fbo, self.scratch_fbo, self.moments_fbo, self.moments, self.scratch,
-                    self.depth):
+        for obj in (
+            self.fbo,
+            self.scratch_fbo,
+            self.moments_fbo,
+            self.moments,
+            self.scratch,
+            self.depth,
+        ):
             obj.release()
 
 
 class VarianceShadowMap(Technique):
     name = "vsm"
     effects = ("hard_shadows", "soft_shadows")
-    summary = ("Variance shadow maps: filtered depth moments and Chebyshev's bound "
-               "(orthographic, perspective or cube map, like shadow_map)")
+    summary = (
+        "Variance shadow maps: filtered depth moments and Chebyshev's bound "
+        "(orthographic, perspective or cube map, like shadow_map)"
+    )
     params = (
-        Param("resolution", int, 1024, "texels per side (per cube face)", minimum=16,
-              maximum=MAX_MAP_RESOLUTION),
-        Param("blur", int, 5, "odd box-filter width in texels over the moments", minimum=1,
-              odd=True, maximum=MAX_BLUR_WIDTH),
-        Param("min_variance", float, 0.01, "variance floor, in squared texels at the receiver",
-              minimum=0.0, maximum=MAX_FLOAT32),
+        Param(
+            "resolution",
+            int,
+            1024,
+            "texels per side (per cube face)",
+            minimum=16,
+            maximum=MAX_MAP_RESOLUTION,
+        ),
+        Param(
+            "blur",
+            int,
+            5,
+            "odd box-filter width in texels over the moments",
+            minimum=1,
+            odd=True,
+            maximum=MAX_BLUR_WIDTH,
+        ),
+        Param(
+            "min_variance",
+            float,
+            0.01,
+            "variance floor, in squared texels at the receiver",
+            minimum=0.0,
+            maximum=MAX_FLOAT32,
+        ),
         # maximum 1 refuses larger values at plan time; 1 itself is refused when rendering
         # (the bound is exclusive, Param's inclusive).
-        Param("bleed_reduction", float, 0.2, "light-bleeding reduction threshold in [0, 1)",
-              minimum=0.0, maximum=1.0),
-        Param("depth_bias", float, 0.0, "constant bias, scene units", minimum=0.0,
-              maximum=MAX_FLOAT32),
-        Param("slope_bias", float, 0.5, "scale of the receiver's depth slope across a texel",
-              minimum=0.0, maximum=MAX_TEXELS),
-        Param("normal_offset", float, 0.5, "lookup offset along the normal, texels", minimum=0.0,
-              maximum=MAX_TEXELS),
-        Param("camera_depth", str, "depth24", "camera pass depth buffer",
-              choices=("depth24", "reversed_z")),
+        Param(
+            "bleed_reduction",
+            float,
+            0.2,
+            "light-bleeding reduction threshold in [0, 1)",
+            minimum=0.0,
+            maximum=1.0,
+        ),
+        Param(
+            "depth_bias", float, 0.0, "constant bias, scene units", minimum=0.0, maximum=MAX_FLOAT32
+        ),
+        Param(
+            "slope_bias",
+            float,
+            0.5,
+            "scale of the receiver's depth slope across a texel",
+            minimum=0.0,
+            maximum=MAX_TEXELS,
+        ),
+        Param(
+            "normal_offset",
+            float,
+            0.5,
+            "lookup offset along the normal, texels",
+            minimum=0.0,
+            maximum=MAX_TEXELS,
+        ),
+        Param(
+            "camera_depth",
+            str,
+            "depth24",
+            "camera pass depth buffer",
+            choices=("depth24", "reversed_z"),
+        ),
     )
 
-    def render(self, ctx, gpu_scene, light_index: int, params: dict,
-               repetitions: int) -> TechniqueResult:
+    def render(
+        self, ctx, gpu_scene, light_index: int, params: dict, repetitions: int
+    ) -> TechniqueResult:
         light = point_proxy(gpu_scene.scene.lights[light_index])
         if light.type not in LIGHT_TYPE_CODES:
             raise TechniqueError(f"technique vsm: light {light_index} is an {light.type} light")
         if params["bleed_reduction"] >= 1.0:
-            raise TechniqueError(f"technique vsm: parameter bleed_reduction: "
-                                 f"{params['bleed_reduction']} must be below 1")
+            raise TechniqueError(
+                f"technique vsm: parameter bleed_reduction: "
+                f"{params['bleed_reduction']} must be below 1"
+            )
         camera_prog = gpu_scene.program("shadow_map", {"VARIANCE_SHADOW_MAP": 1})
-        map_params = ShadowMap.resolve_params({
-            k: params[k] for k in ("resolution", "depth_bias", "slope_bias", "normal_offset",
-                                   "camera_depth")})
-        depth_map = prepare_shadow_map(gpu_scene, light_index, map_params, camera_prog,
-                                       technique=self.name)
+        map_params = ShadowMap.resolve_params(
+            {
+                k: params[k]
+                for k in ("resolution", "depth_bias", "slope_bias", "normal_offset", "camera_depth")
+            }
+        )
+        depth_map = prepare_shadow_map(
+            gpu_scene, light_index, map_params, camera_prog, technique=self.name
+        )
         camera_prog["moments"].value = MOMENTS_UNIT
         camera_prog["min_variance"].value = params["min_variance"]
         camera_prog["bleed_reduction"].value = params["bleed_reduction"]
-        targets = gpu_scene.shared_target(("vsm", depth_map.size),
-                                          lambda: _MomentTargets(ctx, depth_map.size))
+        targets = gpu_scene.shared_target(
+            ("vsm", depth_map.size), lambda: _MomentTargets(ctx, depth_map.size)
+        )
         moments_prog = gpu_scene.program("vsm_moments")
         blurs = []  # (program, its full-screen triangle), along x then along y
         for axis in (0, 1):
-            defines = {"BLUR_RADIUS": params["blur"] // 2, "BLUR_TILE": params["resolution"],
-                       "BLUR_AXIS": axis}
+            defines = {
+                "BLUR_RADIUS": params["blur"] // 2,
+                "BLUR_TILE": params["resolution"],
+                "BLUR_AXIS": axis,
+            }
             prog = gpu_scene.program("vsm_blur", defines)
-            blurs.append((prog, gpu_scene.target(
-                ("vsm", "triangle", tuple(sorted(defines.items()))),
-                lambda prog=prog: _FullScreenTriangle(ctx, prog))))
+            blurs.append(
+                (
+                    prog,
+                    gpu_scene.target(
+                        ("vsm", "triangle", tuple(sorted(defines.items()))),
+                        lambda prog=prog: _FullScreenTriangle(ctx, prog),
+                    ),
+                )
+            )
         target = gpu_scene.camera_target(params["camera_depth"])
         proj, res = depth_map.projection, params["resolution"]
         empty = EMPTY_DEPTH_FARS * proj.far
@@ -128,8 +202,10 @@ class VarianceShadowMap(Technique):
             if params["blur"] > 1:
                 ctx.disable(moderngl.DEPTH_TEST)
                 for source, fbo, (prog, corners) in zip(
-                        (targets.moments, targets.scratch),
-                        (targets.scratch_fbo, targets.moments_fbo), blurs):
+                    (targets.moments, targets.scratch),
+                    (targets.scratch_fbo, targets.moments_fbo),
+                    blurs,
+                ):
                     fbo.use()
                     fbo.viewport = (0, 0, *depth_map.size)
                     source.use(location=0)
@@ -142,11 +218,18 @@ class VarianceShadowMap(Technique):
 
         total = time_passes(ctx, shadow_pass, camera_pass, repetitions)
         primitive, visibility, footprint = target.read()
-        diagnostics = {**depth_map.diagnostics(), "moments_format": "rg32f",
-                       "blur_texels": params["blur"]}
-        return TechniqueResult(visibility=visibility, primitive_id=primitive,
-                               texel_footprint_px=footprint, timing=total,
-                               diagnostics=diagnostics)
+        diagnostics = {
+            **depth_map.diagnostics(),
+            "moments_format": "rg32f",
+            "blur_texels": params["blur"],
+        }
+        return TechniqueResult(
+            visibility=visibility,
+            primitive_id=primitive,
+            texel_footprint_px=footprint,
+            timing=total,
+            diagnostics=diagnostics,
+        )
 
 
 class _FullScreenTriangle:

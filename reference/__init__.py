@@ -13,8 +13,16 @@ from .embree import make_pool
 from .frame import LightVisibility, ReferenceFrame
 from .parallel import trace_parallel
 
-__all__ = ["LightVisibility", "ReferenceCache", "ReferenceFrame", "Reference",
-           "SoftLightVisibility", "SoftSettings", "make_pool", "soft_settings"]
+__all__ = [
+    "LightVisibility",
+    "ReferenceCache",
+    "ReferenceFrame",
+    "Reference",
+    "SoftLightVisibility",
+    "SoftSettings",
+    "make_pool",
+    "soft_settings",
+]
 
 
 class Reference:
@@ -33,9 +41,15 @@ class Reference:
         Give every receiving pixel exactly the cap (the brute-force reference).
     """
 
-    def __init__(self, cache: ReferenceCache | None = None,
-                 pool: Executor | None = None, *, samples: int | None = None,
-                 target_stderr: float | None = None, uniform: bool = False):
+    def __init__(
+        self,
+        cache: ReferenceCache | None = None,
+        pool: Executor | None = None,
+        *,
+        samples: int | None = None,
+        target_stderr: float | None = None,
+        uniform: bool = False,
+    ):
         self.cache, self.pool = cache, pool
         self.samples, self.target_stderr, self.uniform = samples, target_stderr, uniform
         self.workers = pool._max_workers if pool is not None else 1

@@ -166,8 +166,12 @@ def _whole_blocks(samples: int) -> int:
     return BLOCK_SAMPLES * max(1, math.ceil(samples / BLOCK_SAMPLES))
 
 
-def soft_settings(reference: ReferenceSettings, samples: int | None = None,
-                  target_stderr: float | None = None, uniform: bool = False) -> SoftSettings:
+def soft_settings(
+    reference: ReferenceSettings,
+    samples: int | None = None,
+    target_stderr: float | None = None,
+    uniform: bool = False,
+) -> SoftSettings:
     """The soft-reference settings of a scene, with command-line overrides.
 
     Parameters
@@ -188,16 +192,22 @@ def soft_settings(reference: ReferenceSettings, samples: int | None = None,
     if target_stderr is None:
         target_stderr = reference.target_stderr
     if cap is not None and cap < 1:
-        raise ReferenceSettingsError(f"reference.samples (--reference-samples): {cap} is not "
-                                     "a positive count; expected an integer >= 1")
+        raise ReferenceSettingsError(
+            f"reference.samples (--reference-samples): {cap} is not "
+            "a positive count; expected an integer >= 1"
+        )
     if target_stderr is not None and not (0.0 <= target_stderr < 1.0):
-        raise ReferenceSettingsError(f"reference.target_stderr (--reference-stderr): "
-                                     f"{target_stderr} is not in [0, 1)")
+        raise ReferenceSettingsError(
+            f"reference.target_stderr (--reference-stderr): {target_stderr} is not in [0, 1)"
+        )
     cap = _whole_blocks(cap) if cap is not None else DEFAULT_MAX_SAMPLES
     initial = cap if uniform else min(DEFAULT_INITIAL_SAMPLES, cap)
     return SoftSettings(
         target_stderr=DEFAULT_TARGET_STDERR if target_stderr is None else float(target_stderr),
-        initial_samples=initial, max_samples=cap, seed=int(reference.seed))
+        initial_samples=initial,
+        max_samples=cap,
+        seed=int(reference.seed),
+    )
 
 
 @dataclass(eq=False)
@@ -240,6 +250,7 @@ class SoftLightVisibility:
 
 # --- randomness -------------------------------------------------------------------------
 
+
 def _splitmix(x: np.ndarray) -> np.ndarray:
     """SplitMix64's finaliser on a uint64 array (wrapping arithmetic, no warnings)."""
     x = x ^ (x >> np.uint64(30))
@@ -267,11 +278,11 @@ def stratified_unit_square(keys: np.ndarray, sample_index: np.ndarray):
     j1 = (h >> np.uint64(32)).astype(np.float64) * 2.0**-32
     j2 = (h & np.uint64(0xFFFFFFFF)).astype(np.float64) * 2.0**-32
     stratum = np.asarray(sample_index, np.int64) % BLOCK_SAMPLES
-    return ((stratum % STRATA_SIDE + j1) / STRATA_SIDE,
-            (stratum // STRATA_SIDE + j2) / STRATA_SIDE)
+    return ((stratum % STRATA_SIDE + j1) / STRATA_SIDE, (stratum // STRATA_SIDE + j2) / STRATA_SIDE)
 
 
 # --- light geometry ---------------------------------------------------------------------
+
 
 def _orthonormal_basis(n: np.ndarray):
     """Two unit vectors completing unit ``n`` (N, 3) to a frame (Duff et al. 2017)."""
@@ -305,8 +316,9 @@ def emitter_normal(light: Light) -> np.ndarray | None:
     return None
 
 
-def receives_area_light(light: Light, points: np.ndarray, normals: np.ndarray,
-                        origin: np.ndarray) -> np.ndarray:
+def receives_area_light(
+    light: Light, points: np.ndarray, normals: np.ndarray, origin: np.ndarray
+) -> np.ndarray:
     """Which points have part of the light's emitting side above their horizon.
 
     Parameters
@@ -340,8 +352,14 @@ def receives_area_light(light: Light, points: np.ndarray, normals: np.ndarray,
     return in_front & (height + reach > 0.0)
 
 
-def sample_light(light: Light, points: np.ndarray, normals: np.ndarray, origin: np.ndarray,
-                 u1: np.ndarray, u2: np.ndarray):
+def sample_light(
+    light: Light,
+    points: np.ndarray,
+    normals: np.ndarray,
+    origin: np.ndarray,
+    u1: np.ndarray,
+    u2: np.ndarray,
+):
     """Shadow rays from ``points`` towards light samples ``(u1, u2)``, and their weights.
 
     Parameters
@@ -374,8 +392,11 @@ def sample_light(light: Light, points: np.ndarray, normals: np.ndarray, origin: 
         sin_t = np.sqrt(np.maximum(0.0, one_minus_cos * (2.0 - one_minus_cos)))
         phi = 2.0 * np.pi * u2
         e1, e2 = _orthonormal_basis(w_axis)
-        d = (e1 * (sin_t * np.cos(phi))[:, None] + e2 * (sin_t * np.sin(phi))[:, None]
-             + w_axis * cos_t[:, None])
+        d = (
+            e1 * (sin_t * np.cos(phi))[:, None]
+            + e2 * (sin_t * np.sin(phi))[:, None]
+            + w_axis * cos_t[:, None]
+        )
         along = dist_c * cos_t
         chord = np.sqrt(np.maximum(0.0, light.radius**2 - (dist_c * sin_t) ** 2))
         distance = along - chord
@@ -400,12 +421,13 @@ def sample_light(light: Light, points: np.ndarray, normals: np.ndarray, origin: 
 
 # --- the adaptive estimator -------------------------------------------------------------
 
+
 class _Sums:
     """Running sums per pixel of the ratio estimator: n, sum w, sum w vis, w^2, w^2 vis."""
 
     def __init__(self, n: int):
         self.count = np.zeros(n, np.int64)
-        self.lit = np.zeros(n, np.int64)      # samples with w > 0 that reached the light
+        self.lit = np.zeros(n, np.int64)  # samples with w > 0 that reached the light
         self.weighted = np.zeros(n, np.int64)  # samples with w > 0
         self.w = np.zeros(n)
         self.wv = np.zeros(n)
@@ -431,9 +453,15 @@ class _Sums:
     def estimate(self, pixels=slice(None)):
         """``(V, s, disagree)`` per pixel (of ``pixels``, default all); V and s are NaN
         where no sample had weight."""
-        return _ratio_estimate(self.count[pixels], self.lit[pixels], self.weighted[pixels],
-                               self.w[pixels], self.wv[pixels], self.w2[pixels],
-                               self.w2v[pixels])
+        return _ratio_estimate(
+            self.count[pixels],
+            self.lit[pixels],
+            self.weighted[pixels],
+            self.w[pixels],
+            self.wv[pixels],
+            self.w2[pixels],
+            self.w2v[pixels],
+        )
 
 
 def _ratio_estimate(count, lit, weighted, w, wv, w2, w2v):
@@ -455,10 +483,20 @@ def _ratio_estimate(count, lit, weighted, w, wv, w2, w2v):
     return vis, stderr, disagree
 
 
-def trace_area_light(light: Light, light_index: int, points: np.ndarray, normals: np.ndarray,
-                     magnitude: np.ndarray, hit: np.ndarray, caster, origin: np.ndarray,
-                     shape: tuple[int, int], settings: SoftSettings,
-                     first_pixel: int = 0, oracle: bool = False) -> SoftLightVisibility:
+def trace_area_light(
+    light: Light,
+    light_index: int,
+    points: np.ndarray,
+    normals: np.ndarray,
+    magnitude: np.ndarray,
+    hit: np.ndarray,
+    caster,
+    origin: np.ndarray,
+    shape: tuple[int, int],
+    settings: SoftSettings,
+    first_pixel: int = 0,
+    oracle: bool = False,
+) -> SoftLightVisibility:
     """Estimate one area light's visibility at every seen point (see the module docstring).
 
     Parameters
@@ -498,8 +536,7 @@ def trace_area_light(light: Light, light_index: int, points: np.ndarray, normals
     index_image[pixel_index] = np.arange(m)
     column = pixel_index % width
     left = np.where(column > 0, index_image[np.maximum(pixel_index - 1, 0)], -1)
-    right = np.where(column < width - 1, index_image[np.minimum(pixel_index + 1, hit.size - 1)],
-                     -1)
+    right = np.where(column < width - 1, index_image[np.minimum(pixel_index + 1, hit.size - 1)], -1)
     active = np.arange(m)
     extra = np.full(m, settings.initial_samples, np.int64)
     shadow_rays = 0
@@ -507,8 +544,7 @@ def trace_area_light(light: Light, light_index: int, points: np.ndarray, normals
     disagree = np.zeros(m, bool)
     while len(active):
         if oracle:
-            shadow_rays += _sample_round(light, sums, active, extra, o, nrm, keys, caster,
-                                         origin)
+            shadow_rays += _sample_round(light, sums, active, extra, o, nrm, keys, caster, origin)
         else:
             shadow_rays += _draw_round(kernel_light, sums, active, extra, o, nrm, keys)
         # Only the pixels just sampled have new sums (every pixel is sampled in the first
@@ -517,14 +553,20 @@ def trace_area_light(light: Light, light_index: int, points: np.ndarray, normals
         disagree[active] = disagree_now
         n = sums.count[active]
         unweighted = ~np.isfinite(s)  # no sample above the horizon yet
-        wants = unweighted | (s > settings.target_stderr) | (
-            disagree_now & (n < 2 * settings.initial_samples))
+        wants = (
+            unweighted
+            | (s > settings.target_stderr)
+            | (disagree_now & (n < 2 * settings.initial_samples))
+        )
         wants &= n < settings.max_samples
         active = active[wants]
         n, s = n[wants], s[wants]
         with np.errstate(divide="ignore", invalid="ignore"):
-            need = np.where(np.isfinite(s) & (settings.target_stderr > 0),
-                            n * (s / settings.target_stderr) ** 2 - n, np.inf)
+            need = np.where(
+                np.isfinite(s) & (settings.target_stderr > 0),
+                n * (s / settings.target_stderr) ** 2 - n,
+                np.inf,
+            )
         need = np.minimum(need, MAX_GROWTH * n)
         need = BLOCK_SAMPLES * np.ceil(np.maximum(need, 1.0) / BLOCK_SAMPLES)
         extra = np.minimum(need.astype(np.int64), settings.max_samples - n)
@@ -533,13 +575,17 @@ def trace_area_light(light: Light, light_index: int, points: np.ndarray, normals
         # 44 % of the time; a confirmed pixel that now disagrees joins the penumbra, and
         # its own neighbours are checked in the next round.
         padded = np.append(disagree, False)
-        fringe = ((padded[left] | padded[right]) & ~disagree
-                  & (sums.count < min(FRINGE_SAMPLES, settings.max_samples)))
+        fringe = (
+            (padded[left] | padded[right])
+            & ~disagree
+            & (sums.count < min(FRINGE_SAMPLES, settings.max_samples))
+        )
         fringe[active] = False
         fringe = np.flatnonzero(fringe)
         active = np.concatenate([active, fringe])
-        extra = np.concatenate([extra, np.minimum(FRINGE_SAMPLES, settings.max_samples)
-                                - sums.count[fringe]])
+        extra = np.concatenate(
+            [extra, np.minimum(FRINGE_SAMPLES, settings.max_samples) - sums.count[fringe]]
+        )
         order = np.argsort(active, kind="stable")
         active, extra = active[order], extra[order]
     vis, stderr, _ = sums.estimate()
@@ -563,10 +609,14 @@ def trace_area_light(light: Light, light_index: int, points: np.ndarray, normals
     out_n[pixel_index] = sums.count
     out_rec[hit_index[receiving]] = True
     return SoftLightVisibility(
-        visibility=out_vis.reshape(shape), stderr=out_err.reshape(shape),
-        samples=out_n.reshape(shape), receives=out_rec.reshape(shape),
-        shadow_rays=int(shadow_rays), area_light_samples=int(sums.count.sum()),
-        settings=settings.as_dict())
+        visibility=out_vis.reshape(shape),
+        stderr=out_err.reshape(shape),
+        samples=out_n.reshape(shape),
+        receives=out_rec.reshape(shape),
+        shadow_rays=int(shadow_rays),
+        area_light_samples=int(sums.count.sum()),
+        settings=settings.as_dict(),
+    )
 
 
 def _kernel_light(light: Light, caster, origin: np.ndarray) -> tuple:
@@ -585,9 +635,20 @@ def _kernel_light(light: Light, caster, origin: np.ndarray) -> tuple:
         e1, e2 = (np.ascontiguousarray(e[0]) for e in _orthonormal_basis(n_light[None]))
     from . import area_kernels  # numba: imported when samples are first drawn
 
-    return (embree().address["rtcOccluded16"], caster.scene_pointer(),
-            area_kernels.SHAPE_CODES[light.shape], centre, axis_u, axis_v, n_light, e1, e2,
-            radius, radius**2, 1.0 - LIGHT_END_SHARE)
+    return (
+        embree().address["rtcOccluded16"],
+        caster.scene_pointer(),
+        area_kernels.SHAPE_CODES[light.shape],
+        centre,
+        axis_u,
+        axis_v,
+        n_light,
+        e1,
+        e2,
+        radius,
+        radius**2,
+        1.0 - LIGHT_END_SHARE,
+    )
 
 
 _sampling_pool: ThreadPoolExecutor | None = None
@@ -600,8 +661,9 @@ def _sampling_threads() -> ThreadPoolExecutor | None:
     global _sampling_pool
     with _sampling_pool_lock:
         if _sampling_pool is None and default_workers() > 1:
-            _sampling_pool = ThreadPoolExecutor(max_workers=default_workers(),
-                                                thread_name_prefix="shadowproof-area")
+            _sampling_pool = ThreadPoolExecutor(
+                max_workers=default_workers(), thread_name_prefix="shadowproof-area"
+            )
         return _sampling_pool
 
 
@@ -614,8 +676,17 @@ if hasattr(os, "register_at_fork"):
     os.register_at_fork(after_in_child=_forget_sampling_threads)
 
 
-def _draw_round(kernel_light, sums, active, extra, origins, normals, keys,
-                sample_weight=None, sample_visible=None) -> int:
+def _draw_round(
+    kernel_light,
+    sums,
+    active,
+    extra,
+    origins,
+    normals,
+    keys,
+    sample_weight=None,
+    sample_visible=None,
+) -> int:
     """Draw ``extra[i]`` more samples for each pixel ``active[i]`` with the kernel; returns
     rays traced. ``sample_weight`` and ``sample_visible`` (``sum(extra)`` each), when
     given, receive every sample's weight and visibility in order.
@@ -640,14 +711,31 @@ def _draw_round(kernel_light, sums, active, extra, origins, normals, keys,
         else:
             records = sample_weight, sample_visible
         return area_kernels.sample_round(
-            *kernel_light, active[part], extra[part], keys, origins, normals, sums.count,
-            sums.lit, sums.weighted, sums.w, sums.wv, sums.w2, sums.w2v, *records)
+            *kernel_light,
+            active[part],
+            extra[part],
+            keys,
+            origins,
+            normals,
+            sums.count,
+            sums.lit,
+            sums.weighted,
+            sums.w,
+            sums.wv,
+            sums.w2,
+            sums.w2v,
+            *records,
+        )
 
     pool = _sampling_threads()
     if pool is None or bounds[-1] < 2 * ROUND_PIECE_SAMPLES:
         return draw(slice(None))
-    cuts = np.searchsorted(bounds, np.arange(ROUND_PIECE_SAMPLES, bounds[-1],
-                                             ROUND_PIECE_SAMPLES), side="left") + 1
+    cuts = (
+        np.searchsorted(
+            bounds, np.arange(ROUND_PIECE_SAMPLES, bounds[-1], ROUND_PIECE_SAMPLES), side="left"
+        )
+        + 1
+    )
     edges = np.unique(np.concatenate([[0], cuts, [len(active)]]))
     pieces = _Pieces([slice(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:])], draw)
     for _ in range(default_workers()):
@@ -709,15 +797,15 @@ def _sample_round(light, sums, active, extra, origins, normals, keys, caster, or
     m = len(sums.count)
     while start < len(active):
         # As many whole pixels as fit in one chunk of samples (at least one).
-        stop = max(start + 1, int(np.searchsorted(bounds, bounds[start] + SAMPLE_CHUNK,
-                                                  side="right")) - 1)
+        stop = max(
+            start + 1, int(np.searchsorted(bounds, bounds[start] + SAMPLE_CHUNK, side="right")) - 1
+        )
         stop = min(stop, len(active))
         pix = active[start:stop]
         counts = extra[start:stop]
         pixel = np.repeat(pix, counts)
         # Sample index: the pixel's samples so far plus the position in its run of pixel.
-        j = np.arange(len(pixel)) - np.repeat(np.cumsum(counts) - counts - sums.count[pix],
-                                              counts)
+        j = np.arange(len(pixel)) - np.repeat(np.cumsum(counts) - counts - sums.count[pix], counts)
         u1, u2 = stratified_unit_square(keys[pixel], j)
         ray_origins = origins[pixel]
         d, dist, w = sample_light(light, ray_origins, normals[pixel], origin, u1, u2)
@@ -737,6 +825,7 @@ def _sample_round(light, sums, active, extra, origins, normals, keys, caster, or
 
 
 # --- uniform sampling, for comparison ---------------------------------------------------
+
 
 @dataclass(eq=False)
 class UniformErrorCurve:
@@ -774,8 +863,9 @@ class UniformErrorCurve:
         return int(ok[0]) if len(ok) else None
 
 
-def uniform_error_curve(scene, frame, light_index: int, max_samples: int,
-                        seed: int | None = None, oracle: bool = False) -> UniformErrorCurve:
+def uniform_error_curve(
+    scene, frame, light_index: int, max_samples: int, seed: int | None = None, oracle: bool = False
+) -> UniformErrorCurve:
     """Trace uniform sampling of one area light up to ``max_samples`` per pixel.
 
     Parameters
@@ -827,22 +917,31 @@ def uniform_error_curve(scene, frame, light_index: int, max_samples: int,
             d, dist, w = sample_light(light, o[pixel], nrm[pixel], soup.origin, u1, u2)
             live = w > 0.0
             visible = np.zeros(len(pixel), bool)
-            visible[live] = ~caster.occluded(o[pixel][live], d[live],
-                                             dist[live] * (1.0 - LIGHT_END_SHARE))
+            visible[live] = ~caster.occluded(
+                o[pixel][live], d[live], dist[live] * (1.0 - LIGHT_END_SHARE)
+            )
         else:  # the same samples from the kernel (its sums, in scratch, go unused)
             w, visible = np.empty(len(pix) * n_max), np.empty(len(pix) * n_max, bool)
-            _draw_round(kernel_light, scratch, pix, np.full(len(pix), n_max), o, nrm, keys, w,
-                        visible)
+            _draw_round(
+                kernel_light, scratch, pix, np.full(len(pix), n_max), o, nrm, keys, w, visible
+            )
             live = w > 0.0
         wv = np.where(visible, w, 0.0)
 
         def cumulative(x):  # (pixels, blocks): running sums at the end of every block
-            return np.cumsum(x.reshape(len(pix), blocks, BLOCK_SAMPLES).sum(axis=2), axis=1)
+            # Called in this round only, so the round's pix is the one it must see.
+            return np.cumsum(x.reshape(len(pix), blocks, BLOCK_SAMPLES).sum(axis=2), axis=1)  # noqa: B023
 
         live_n = cumulative(live.astype(np.int64))
         vis, err, _ = _ratio_estimate(
-            np.broadcast_to(counts, live_n.shape), cumulative((live & visible).astype(np.int64)),
-            live_n, cumulative(w), cumulative(wv), cumulative(w * w), cumulative(wv * w))
+            np.broadcast_to(counts, live_n.shape),
+            cumulative((live & visible).astype(np.int64)),
+            live_n,
+            cumulative(w),
+            cumulative(wv),
+            cumulative(w * w),
+            cumulative(wv * w),
+        )
         err = np.where(live_n > 0, err, 0.0)  # unweighted: receives nothing (as adaptive)
         max_err = np.maximum(max_err, err.max(axis=0))
         rays += live_n.sum(axis=0)
@@ -859,7 +958,12 @@ def uniform_error_curve(scene, frame, light_index: int, max_samples: int,
     out_rec = np.zeros(size, bool)
     out_rec[pixel_index[final_weighted > 0]] = True
     shape = frame.primitive_id.shape
-    return UniformErrorCurve(samples_per_pixel=counts, max_stderr=max_err, shadow_rays=rays,
-                             area_light_samples=counts * len(rec),
-                             visibility=out_vis.reshape(shape), stderr=out_err.reshape(shape),
-                             receives=out_rec.reshape(shape))
+    return UniformErrorCurve(
+        samples_per_pixel=counts,
+        max_stderr=max_err,
+        shadow_rays=rays,
+        area_light_samples=counts * len(rec),
+        visibility=out_vis.reshape(shape),
+        stderr=out_err.reshape(shape),
+        receives=out_rec.reshape(shape),
+    )

@@ -68,6 +68,8 @@ _TWO_PI = 2.0 * np.pi
 #: Samples whose light points are computed before their rays are traced, as one packet:
 #: one block of the jittered grid (reference.area.BLOCK_SAMPLES).
 BATCH_SAMPLES = 16
+
+
 @intrinsic
 def fma(typingctx, x, y, z):
     """``fma(x, y, z)``: ``x y + z`` rounded once (LLVM's ``llvm.fma.f64``)."""
@@ -75,8 +77,9 @@ def fma(typingctx, x, y, z):
 
     def codegen(context, builder, signature, values):
         double = ir.DoubleType()
-        fn = builder.module.declare_intrinsic("llvm.fma", [double],
-                                              ir.FunctionType(double, [double] * 3))
+        fn = builder.module.declare_intrinsic(
+            "llvm.fma", [double], ir.FunctionType(double, [double] * 3)
+        )
         return builder.call(fn, values)
 
     return sig, codegen
@@ -134,9 +137,34 @@ def concentric_polar(u1, u2):
 
 
 @njit(nogil=True, cache=True, error_model="numpy")
-def sample_round(occluded_fn, scene, shape, centre, axis_u, axis_v, n_light, e1, e2, radius,
-                 radius2, light_end, active, extra, keys, origins, normals, count, lit,
-                 weighted, w_sum, wv_sum, w2_sum, w2v_sum, sample_weight, sample_visible):
+def sample_round(
+    occluded_fn,
+    scene,
+    shape,
+    centre,
+    axis_u,
+    axis_v,
+    n_light,
+    e1,
+    e2,
+    radius,
+    radius2,
+    light_end,
+    active,
+    extra,
+    keys,
+    origins,
+    normals,
+    count,
+    lit,
+    weighted,
+    w_sum,
+    wv_sum,
+    w2_sum,
+    w2v_sum,
+    sample_weight,
+    sample_visible,
+):
     """Draw ``extra[t]`` more samples for each pixel ``active[t]`` and add them to its sums.
 
     Parameters
@@ -299,8 +327,18 @@ def sample_round(occluded_fn, scene, shape, centre, axis_u, axis_v, n_light, e1,
                 live = k < size and ray_weight[k] > 0.0
                 valid[k] = -1 if live else 0
                 if live:
-                    set_lane(packet, packet_u, k, ox32, oy32, oz32, ray_dir[0, k],
-                             ray_dir[1, k], ray_dir[2, k], ray_tfar[k])
+                    set_lane(
+                        packet,
+                        packet_u,
+                        k,
+                        ox32,
+                        oy32,
+                        oz32,
+                        ray_dir[0, k],
+                        ray_dir[1, k],
+                        ray_dir[2, k],
+                        ray_tfar[k],
+                    )
             if scene != 0:
                 call4(occluded_fn, valid_address, scene, packet_address, 0)
             for k in range(size):

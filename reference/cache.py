@@ -48,16 +48,33 @@ _LIGHT_FIELDS = ("visibility", "receives", "occluder_distance", "occluder_primit
 _SOFT_FIELDS = ("visibility", "stderr", "samples", "receives")
 #: dtype and trailing shape (after (H, W)) of every array a frame is stored as; "L" stands
 #: for the number of scene lights.
-_FRAME_LAYOUT = {"primitive_id": ("int32", ()), "position": ("float64", (3,)),
-                 "normal": ("float32", (3,))}
-_LIGHT_LAYOUT = {"visibility": ("float32", ()), "receives": ("bool", ()),
-                 "occluder_distance": ("float32", ()), "occluder_primitive": ("int32", ())}
-_SOFT_LAYOUT = {"visibility": ("float32", ()), "stderr": ("float32", ()),
-                "samples": ("int32", ()), "receives": ("bool", ())}
-_MIRROR_LAYOUT = {"is_mirror": ("bool", ()), "primitive_id": ("int32", ()),
-                  "position": ("float64", (3,)), "normal": ("float32", (3,)),
-                  "bounces": ("int8", ()), "visibility": ("float32", ("L",)),
-                  "receives": ("bool", ("L",)), "occluder_distance": ("float32", ("L",))}
+_FRAME_LAYOUT = {
+    "primitive_id": ("int32", ()),
+    "position": ("float64", (3,)),
+    "normal": ("float32", (3,)),
+}
+_LIGHT_LAYOUT = {
+    "visibility": ("float32", ()),
+    "receives": ("bool", ()),
+    "occluder_distance": ("float32", ()),
+    "occluder_primitive": ("int32", ()),
+}
+_SOFT_LAYOUT = {
+    "visibility": ("float32", ()),
+    "stderr": ("float32", ()),
+    "samples": ("int32", ()),
+    "receives": ("bool", ()),
+}
+_MIRROR_LAYOUT = {
+    "is_mirror": ("bool", ()),
+    "primitive_id": ("int32", ()),
+    "position": ("float64", (3,)),
+    "normal": ("float32", (3,)),
+    "bounces": ("int8", ()),
+    "visibility": ("float32", ("L",)),
+    "receives": ("bool", ("L",)),
+    "occluder_distance": ("float32", ("L",)),
+}
 
 log = logging.getLogger(__name__)
 #: Cache folders a write failure has already been reported for (once per folder and process).
@@ -110,8 +127,9 @@ class ReferenceCache:
     def path(self, key: str) -> Path:
         return self.directory / f"{key}.npz"
 
-    def load(self, key: str, resolution: tuple[int, int] | None = None
-             ) -> tuple[ReferenceFrame | None, str]:
+    def load(
+        self, key: str, resolution: tuple[int, int] | None = None
+    ) -> tuple[ReferenceFrame | None, str]:
         """The cached frame and ``"hit"``; or ``None`` and ``"miss"`` / ``"corrupt"``.
 
         Parameters
@@ -131,8 +149,16 @@ class ReferenceCache:
         try:
             arrays, meta = _read_entry(path)
             return _frame_from_entry(arrays, meta, key, resolution), "hit"
-        except (CorruptEntry, OSError, ValueError, KeyError, TypeError, IndexError,
-                zipfile.BadZipFile, EOFError):
+        except (
+            CorruptEntry,
+            OSError,
+            ValueError,
+            KeyError,
+            TypeError,
+            IndexError,
+            zipfile.BadZipFile,
+            EOFError,
+        ):
             return None, "corrupt"
 
     def store(self, key: str, frame: ReferenceFrame) -> None:
@@ -144,8 +170,7 @@ class ReferenceCache:
         tmp = None
         try:
             self.directory.mkdir(parents=True, exist_ok=True)
-            fd, tmp = tempfile.mkstemp(dir=self.directory, prefix=TEMPORARY_PREFIX,
-                                       suffix=".tmp")
+            fd, tmp = tempfile.mkstemp(dir=self.directory, prefix=TEMPORARY_PREFIX, suffix=".tmp")
             with os.fdopen(fd, "wb") as fh:
                 _write_npz(fh, meta, arrays)
             os.replace(tmp, path)
@@ -162,8 +187,13 @@ class ReferenceCache:
             return
         _warned_folders.add(folder)
         reason = exc.strerror or str(exc)
-        log.warning("warning: reference cache %s: could not write %s (%s); the run goes on, "
-                    "traced frames are not cached", folder, path, reason)
+        log.warning(
+            "warning: reference cache %s: could not write %s (%s); the run goes on, "
+            "traced frames are not cached",
+            folder,
+            path,
+            reason,
+        )
 
 
 def _write_npz(fh, meta: dict, arrays: dict) -> None:
@@ -192,8 +222,11 @@ def _shapes(arrays: dict) -> dict:
 
 def _entry_of(key: str, frame: ReferenceFrame) -> tuple[dict, dict]:
     """The arrays and meta that store ``frame`` under ``key``."""
-    arrays = {"primitive_id": frame.primitive_id, "position": frame.position,
-              "normal": frame.normal}
+    arrays = {
+        "primitive_id": frame.primitive_id,
+        "position": frame.position,
+        "normal": frame.normal,
+    }
     kinds, soft = [], {}
     for k, lv in enumerate(frame.lights):
         soft_record = isinstance(lv, SoftLightVisibility)
@@ -202,18 +235,24 @@ def _entry_of(key: str, frame: ReferenceFrame) -> tuple[dict, dict]:
             for name in _SOFT_FIELDS if soft_record else _LIGHT_FIELDS:
                 arrays[f"light{k}_{name}"] = getattr(lv, name)
         if soft_record:
-            soft[str(k)] = {"area_light_samples": lv.area_light_samples,
-                            "settings": lv.settings}
+            soft[str(k)] = {"area_light_samples": lv.area_light_samples, "settings": lv.settings}
     mirror = frame.mirror
     if mirror is not None:
         for name in MirrorReflection.ARRAY_FIELDS:
             arrays[f"mirror_{name}"] = getattr(mirror, name)
-    meta = {"key": key, "shapes": _shapes(arrays),
-            "mirror": None if mirror is None else
-            {"reflection_rays": mirror.reflection_rays, "shadow_rays": mirror.shadow_rays},
-            "digest": _digest(arrays), "primary_rays": frame.primary_rays,
-            "reference_ms": frame.reference_ms, "lights": kinds, "soft": soft,
-            "shadow_rays": [lv.shadow_rays if lv else 0 for lv in frame.lights]}
+    meta = {
+        "key": key,
+        "shapes": _shapes(arrays),
+        "mirror": None
+        if mirror is None
+        else {"reflection_rays": mirror.reflection_rays, "shadow_rays": mirror.shadow_rays},
+        "digest": _digest(arrays),
+        "primary_rays": frame.primary_rays,
+        "reference_ms": frame.reference_ms,
+        "lights": kinds,
+        "soft": soft,
+        "shadow_rays": [lv.shadow_rays if lv else 0 for lv in frame.lights],
+    }
     return arrays, meta
 
 
@@ -224,22 +263,23 @@ def _layout(meta: dict, height: int, width: int) -> dict:
         raise CorruptEntry(f"lights: {kinds!r} is not a list of null, 'hard' or 'soft'")
 
     def shaped(table, prefix=""):
-        return {prefix + name: [dtype, [height, width] + [len(kinds) if d == "L" else d
-                                                         for d in tail]]
-                for name, (dtype, tail) in table.items()}
+        return {
+            prefix + name: [dtype, [height, width] + [len(kinds) if d == "L" else d for d in tail]]
+            for name, (dtype, tail) in table.items()
+        }
 
     layout = shaped(_FRAME_LAYOUT)
     for k, kind in enumerate(kinds):
         if kind is not None:
-            layout.update(shaped(_SOFT_LAYOUT if kind == "soft" else _LIGHT_LAYOUT,
-                                 f"light{k}_"))
+            layout.update(shaped(_SOFT_LAYOUT if kind == "soft" else _LIGHT_LAYOUT, f"light{k}_"))
     if meta["mirror"] is not None:
         layout.update(shaped(_MIRROR_LAYOUT, "mirror_"))
     return dict(sorted(layout.items()))
 
 
-def _frame_from_entry(arrays: dict, meta: dict, key: str,
-                      resolution: tuple[int, int] | None) -> ReferenceFrame:
+def _frame_from_entry(
+    arrays: dict, meta: dict, key: str, resolution: tuple[int, int] | None
+) -> ReferenceFrame:
     """The frame an entry holds, after checking it is the entry of ``key`` (see the module
     docstring); raises :class:`CorruptEntry` (or a ValueError, KeyError, TypeError) if not."""
     if meta.get("key") != key:
@@ -270,10 +310,14 @@ def _frame_from_entry(arrays: dict, meta: dict, key: str,
         elif kind == "soft":
             fields = {name: arrays[f"light{k}_{name}"] for name in _SOFT_FIELDS}
             extra = meta["soft"][str(k)]
-            lights.append(SoftLightVisibility(
-                shadow_rays=shadow_rays[k],
-                area_light_samples=int(extra["area_light_samples"]),
-                settings=dict(extra["settings"]), **fields))
+            lights.append(
+                SoftLightVisibility(
+                    shadow_rays=shadow_rays[k],
+                    area_light_samples=int(extra["area_light_samples"]),
+                    settings=dict(extra["settings"]),
+                    **fields,
+                )
+            )
         else:
             fields = {name: arrays[f"light{k}_{name}"] for name in _LIGHT_FIELDS}
             lights.append(LightVisibility(shadow_rays=shadow_rays[k], **fields))
@@ -282,7 +326,14 @@ def _frame_from_entry(arrays: dict, meta: dict, key: str,
         mirror = MirrorReflection(
             **{name: arrays[f"mirror_{name}"] for name in MirrorReflection.ARRAY_FIELDS},
             reflection_rays=int(meta["mirror"]["reflection_rays"]),
-            shadow_rays=int(meta["mirror"]["shadow_rays"]))
-    return ReferenceFrame(primitive_id=arrays["primitive_id"], position=arrays["position"],
-                          normal=arrays["normal"], lights=lights, primary_rays=primary_rays,
-                          reference_ms=float(meta["reference_ms"]), mirror=mirror)
+            shadow_rays=int(meta["mirror"]["shadow_rays"]),
+        )
+    return ReferenceFrame(
+        primitive_id=arrays["primitive_id"],
+        position=arrays["position"],
+        normal=arrays["normal"],
+        lights=lights,
+        primary_rays=primary_rays,
+        reference_ms=float(meta["reference_ms"]),
+        mirror=mirror,
+    )

@@ -32,7 +32,8 @@ def unavailable(exc: Exception) -> EmbreeUnavailableError:
     """The error for an embreex that does not import, saying what to install."""
     return EmbreeUnavailableError(
         f"Embree is unavailable ({exc}); install it with `pip install embreex` "
-        "(wheels for Linux, macOS and Windows on x86-64)")
+        "(wheels for Linux, macOS and Windows on x86-64)"
+    )
 
 
 _RTC_SCENE_FLAG_ROBUST = 4
@@ -47,8 +48,10 @@ _SIGNATURES = {
     "rtcNewScene": (_P, [_P]),
     "rtcSetSceneFlags": (None, [_P, ctypes.c_int]),
     "rtcNewGeometry": (_P, [_P, ctypes.c_int]),
-    "rtcSetNewGeometryBuffer": (_P, [_P, ctypes.c_int, ctypes.c_uint, ctypes.c_int,
-                                     ctypes.c_size_t, ctypes.c_size_t]),
+    "rtcSetNewGeometryBuffer": (
+        _P,
+        [_P, ctypes.c_int, ctypes.c_uint, ctypes.c_int, ctypes.c_size_t, ctypes.c_size_t],
+    ),
     "rtcCommitGeometry": (None, [_P]),
     "rtcAttachGeometry": (ctypes.c_uint, [_P, _P]),
     "rtcReleaseGeometry": (None, [_P]),
@@ -65,11 +68,17 @@ def _library_candidates() -> list[str]:
     import embreex.rtcore  # noqa: F401  (loads the library into the process)
 
     package = os.path.dirname(embreex.rtcore.__file__)
-    patterns = [os.path.join(package + ".libs", "*embree4*"),
-                os.path.join(package, ".dylibs", "*embree4*"),
-                os.path.join(package, "*embree4*")]
-    return sorted(path for p in patterns for path in glob.glob(p)
-                  if path.endswith((".so", ".dylib", ".dll")) or ".so." in path)
+    patterns = [
+        os.path.join(package + ".libs", "*embree4*"),
+        os.path.join(package, ".dylibs", "*embree4*"),
+        os.path.join(package, "*embree4*"),
+    ]
+    return sorted(
+        path
+        for p in patterns
+        for path in glob.glob(p)
+        if path.endswith((".so", ".dylib", ".dll")) or ".so." in path
+    )
 
 
 class _Embree:
@@ -83,7 +92,8 @@ class _Embree:
         if not candidates:
             raise EmbreeUnavailableError(
                 "embreex is installed but its libembree4 was not found beside it "
-                "(looked in embreex.libs/ and embreex/.dylibs/); reinstall embreex")
+                "(looked in embreex.libs/ and embreex/.dylibs/); reinstall embreex"
+            )
         self.lib = ctypes.CDLL(candidates[0])
         for name, (restype, argtypes) in _SIGNATURES.items():
             fn = getattr(self.lib, name)
@@ -91,8 +101,7 @@ class _Embree:
         self.device = self.lib.rtcNewDevice(None)
         if not self.device:
             raise EmbreeUnavailableError("Embree could not create a device (rtcNewDevice)")
-        self.address = {name: ctypes.cast(getattr(self.lib, name), _P).value
-                        for name in QUERIES}
+        self.address = {name: ctypes.cast(getattr(self.lib, name), _P).value for name in QUERIES}
 
 
 _embree: _Embree | None = None
@@ -128,10 +137,12 @@ class TriangleScene:
         scene = lib.rtcNewScene(e.device)
         lib.rtcSetSceneFlags(scene, _RTC_SCENE_FLAG_ROBUST if robust else 0)
         geometry = lib.rtcNewGeometry(e.device, _RTC_GEOMETRY_TYPE_TRIANGLE)
-        vertices = lib.rtcSetNewGeometryBuffer(geometry, _RTC_BUFFER_TYPE_VERTEX, 0,
-                                               _RTC_FORMAT_FLOAT3, 16, 3 * n)
-        indices = lib.rtcSetNewGeometryBuffer(geometry, _RTC_BUFFER_TYPE_INDEX, 0,
-                                              _RTC_FORMAT_UINT3, 12, n)
+        vertices = lib.rtcSetNewGeometryBuffer(
+            geometry, _RTC_BUFFER_TYPE_VERTEX, 0, _RTC_FORMAT_FLOAT3, 16, 3 * n
+        )
+        indices = lib.rtcSetNewGeometryBuffer(
+            geometry, _RTC_BUFFER_TYPE_INDEX, 0, _RTC_FORMAT_UINT3, 12, n
+        )
         if not vertices or not indices:
             raise MemoryError(f"Embree could not allocate buffers for {n} triangles")
         _as_array(vertices, np.float32, (3 * n, 4))[:, :3] = triangles.reshape(-1, 3)
@@ -143,8 +154,9 @@ class TriangleScene:
         error = lib.rtcGetDeviceError(e.device)
         if error:
             lib.rtcReleaseScene(scene)
-            raise RuntimeError(f"Embree failed to build a scene of {n} triangles "
-                               f"(RTCError {error})")
+            raise RuntimeError(
+                f"Embree failed to build a scene of {n} triangles (RTCError {error})"
+            )
         self.pointer = int(scene)
         self._release = weakref.finalize(self, lib.rtcReleaseScene, scene)
 
@@ -220,8 +232,9 @@ class RayCaster:
         """Embree's primitive IDs (-1: missed) as indices into the whole soup."""
         if self.primitive_ids is None:
             return primitive
-        return np.where(primitive >= 0, self.primitive_ids[np.maximum(primitive, 0)],
-                        -1).astype(np.int32)
+        return np.where(primitive >= 0, self.primitive_ids[np.maximum(primitive, 0)], -1).astype(
+            np.int32
+        )
 
     def intersect(self, origins, directions, tfar) -> Hits:
         """Closest hits of rays ``origins + t directions`` for ``0 <= t <= tfar``.
@@ -245,8 +258,9 @@ class RayCaster:
         if scene:
             from . import embree4  # numba: imported when rays are first cast
 
-            embree4.intersect_rays(embree().address["rtcIntersect16"], scene, o, d, t,
-                                   distance, primitive, u, v)
+            embree4.intersect_rays(
+                embree().address["rtcIntersect16"], scene, o, d, t, distance, primitive, u, v
+            )
         return Hits(distance, self.soup_primitive(primitive), u, v)
 
     def occluded(self, origins, directions, tfar) -> np.ndarray:
@@ -265,8 +279,7 @@ class RayCaster:
         if scene:
             from . import embree4  # numba: imported when rays are first cast
 
-            embree4.occluded_rays(embree().address["rtcOccluded16"], scene, o, d, t,
-                                  occluded)
+            embree4.occluded_rays(embree().address["rtcOccluded16"], scene, o, d, t, occluded)
         return occluded
 
 
@@ -276,13 +289,16 @@ def _ray_arrays(origins, directions, tfar):
     o = np.asarray(origins).reshape(-1, 3)
     d = np.asarray(directions).reshape(-1, 3)
     t = np.broadcast_to(np.asarray(tfar), (len(o),))
-    return tuple(a if a.dtype in (np.float32, np.float64) else a.astype(np.float64)
-                 for a in (o, d, t))
+    return tuple(
+        a if a.dtype in (np.float32, np.float64) else a.astype(np.float64) for a in (o, d, t)
+    )
 
 
 def default_workers() -> int:
-    return max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity")
-               else (os.cpu_count() or 1))
+    return max(
+        1,
+        len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1),
+    )
 
 
 def make_pool(workers: int | None = None) -> ThreadPoolExecutor | None:

@@ -26,16 +26,22 @@ The same hits as embreex's, bit for bit (``tests/test_embree4.py``).
 
 from __future__ import annotations
 
-
 import numpy as np
 from llvmlite import ir
 from numba import njit, types
 from numba.extending import intrinsic
 
-
 # Word offsets (4 bytes each) of RTCRayHit's fields.
-(RAY_ORG, RAY_TNEAR, RAY_DIR, RAY_TIME, RAY_TFAR, RAY_MASK, RAY_ID,
- RAY_FLAGS) = 0, 3, 4, 7, 8, 9, 10, 11
+(RAY_ORG, RAY_TNEAR, RAY_DIR, RAY_TIME, RAY_TFAR, RAY_MASK, RAY_ID, RAY_FLAGS) = (
+    0,
+    3,
+    4,
+    7,
+    8,
+    9,
+    10,
+    11,
+)
 HIT_NG, HIT_U, HIT_V, HIT_PRIM, HIT_GEOM, HIT_INST, HIT_INST_PRIM = 12, 15, 16, 17, 18, 19, 20
 #: RTCRayHit in 4-byte words (96 bytes); RTCRay is the first 12.
 RAYHIT_WORDS = 24
@@ -44,7 +50,6 @@ RAYHIT_WORDS = 24
 LANES = 16
 RAYHIT16_WORDS = 21 * LANES
 INVALID_ID = 0xFFFFFFFF
-
 
 
 def _call_codegen(arity: int):
@@ -79,7 +84,7 @@ def call4(typingctx, fn, a, b, c, d):
 def _aligned(words, alignment):
     raw = np.empty(words + alignment // 4, np.float32)
     start = ((alignment - raw.ctypes.data % alignment) % alignment) // 4
-    return raw[start:start + words]
+    return raw[start : start + words]
 
 
 @njit(nogil=True, cache=True)
@@ -161,10 +166,18 @@ def _fill_packet(f, u, valid, origins, directions, tfar, start):
         valid[k] = -1 if k < count else 0
         if k < count:
             i = start + k
-            set_lane(f, u, k, np.float32(origins[i, 0]), np.float32(origins[i, 1]),
-                     np.float32(origins[i, 2]), np.float32(directions[i, 0]),
-                     np.float32(directions[i, 1]), np.float32(directions[i, 2]),
-                     np.float32(tfar[i]))
+            set_lane(
+                f,
+                u,
+                k,
+                np.float32(origins[i, 0]),
+                np.float32(origins[i, 1]),
+                np.float32(origins[i, 2]),
+                np.float32(directions[i, 0]),
+                np.float32(directions[i, 1]),
+                np.float32(directions[i, 2]),
+                np.float32(tfar[i]),
+            )
     return count
 
 

@@ -25,8 +25,16 @@ from .hard import LightVisibility
 from .mirror import trace_mirrors
 from .rays import offset_origins, triangle_table
 
-__all__ = ["FrameArrays", "LightVisibility", "ReferenceFrame", "assemble", "merge_bands",
-           "offset_origins", "trace_frame", "trace_rows"]
+__all__ = [
+    "FrameArrays",
+    "LightVisibility",
+    "ReferenceFrame",
+    "assemble",
+    "merge_bands",
+    "offset_origins",
+    "trace_frame",
+    "trace_rows",
+]
 
 
 @dataclass(eq=False)
@@ -75,8 +83,9 @@ class ReferenceFrame:
 
     @property
     def area_light_samples(self) -> int:
-        return int(sum(lv.area_light_samples for lv in self.lights
-                       if isinstance(lv, SoftLightVisibility)))
+        return int(
+            sum(lv.area_light_samples for lv in self.lights if isinstance(lv, SoftLightVisibility))
+        )
 
 
 @dataclass(eq=False)
@@ -94,20 +103,28 @@ class FrameArrays:
 
     @classmethod
     def empty(cls, pixels: int, lights: int) -> FrameArrays:
-        return cls(primitive=np.empty(pixels, np.int32),
-                   position=np.empty((pixels, 3)),
-                   normal=np.empty((pixels, 3), np.float32),
-                   visibility=np.empty((lights, pixels), np.float32),
-                   receives=np.empty((lights, pixels), bool),
-                   occluder_distance=np.empty((lights, pixels), np.float32),
-                   occluder_primitive=np.empty((lights, pixels), np.int32))
+        return cls(
+            primitive=np.empty(pixels, np.int32),
+            position=np.empty((pixels, 3)),
+            normal=np.empty((pixels, 3), np.float32),
+            visibility=np.empty((lights, pixels), np.float32),
+            receives=np.empty((lights, pixels), bool),
+            occluder_distance=np.empty((lights, pixels), np.float32),
+            occluder_primitive=np.empty((lights, pixels), np.int32),
+        )
 
     def pixels(self, start: int, stop: int) -> FrameArrays:
         """Views of pixels ``start:stop``."""
         span = slice(start, stop)
-        return FrameArrays(self.primitive[span], self.position[span], self.normal[span],
-                           self.visibility[:, span], self.receives[:, span],
-                           self.occluder_distance[:, span], self.occluder_primitive[:, span])
+        return FrameArrays(
+            self.primitive[span],
+            self.position[span],
+            self.normal[span],
+            self.visibility[:, span],
+            self.receives[:, span],
+            self.occluder_distance[:, span],
+            self.occluder_primitive[:, span],
+        )
 
 
 def hard_lights(scene: Scene) -> list[int]:
@@ -118,9 +135,16 @@ def hard_lights(scene: Scene) -> list[int]:
     return [k for k, light in enumerate(scene.lights) if not light.is_area]
 
 
-def trace_rows(scene: Scene, caster_all: RayCaster, caster_shadow: RayCaster,
-               soup: TriangleSoup, table, rows: tuple[int, int], out: FrameArrays,
-               soft: SoftSettings) -> tuple[np.ndarray, list, object]:
+def trace_rows(
+    scene: Scene,
+    caster_all: RayCaster,
+    caster_shadow: RayCaster,
+    soup: TriangleSoup,
+    table,
+    rows: tuple[int, int],
+    out: FrameArrays,
+    soft: SoftSettings,
+) -> tuple[np.ndarray, list, object]:
     """Trace image rows ``rows`` into ``out`` (arrays of exactly those pixels).
 
     Returns the shadow rays per hard light (:func:`hard_lights`), and the band's records of
@@ -130,8 +154,11 @@ def trace_rows(scene: Scene, caster_all: RayCaster, caster_shadow: RayCaster,
     r0, r1 = rows
     h, w = r1 - r0, cam.width
     hard = hard_lights(scene)
-    area = [k for k, light in enumerate(scene.lights)
-            if light.is_area and "soft_shadows" in scene.effects]
+    area = [
+        k
+        for k, light in enumerate(scene.lights)
+        if light.is_area and "soft_shadows" in scene.effects
+    ]
     mirrors = "planar_reflections" in scene.effects  # only what the scene calls for
     keep = h * w if (area or mirrors) else 0
     points, normals, directions = (np.empty((keep, 3)) for _ in range(3))
@@ -139,52 +166,116 @@ def trace_rows(scene: Scene, caster_all: RayCaster, caster_shadow: RayCaster,
     from . import kernels  # numba: imported when a frame is first traced
 
     intersect_fn, intersect16_fn, occluded16_fn = kernels.addresses()
-    shadow_ids = (caster_shadow.primitive_ids if caster_shadow.primitive_ids is not None
-                  else np.zeros(0, np.int64))
+    shadow_ids = (
+        caster_shadow.primitive_ids
+        if caster_shadow.primitive_ids is not None
+        else np.zeros(0, np.int64)
+    )
     rays = kernels.trace_band(
-        intersect_fn, intersect16_fn, occluded16_fn, caster_all.scene_pointer(),
-        caster_shadow.scene_pointer(), shadow_ids,
-        kernels.camera_row(cam), w, cam.height, r0, r1, table.corner, table.edge1,
-        table.edge2, table.normals, table.magnitude, soup.origin,
+        intersect_fn,
+        intersect16_fn,
+        occluded16_fn,
+        caster_all.scene_pointer(),
+        caster_shadow.scene_pointer(),
+        shadow_ids,
+        kernels.camera_row(cam),
+        w,
+        cam.height,
+        r0,
+        r1,
+        table.corner,
+        table.edge1,
+        table.edge2,
+        table.normals,
+        table.magnitude,
+        soup.origin,
         kernels.light_rows([scene.lights[k] for k in hard], soup.origin),
-        out.primitive, out.position, out.normal, out.visibility, out.receives,
-        out.occluder_distance, out.occluder_primitive, points, normals, magnitude, directions)
+        out.primitive,
+        out.position,
+        out.normal,
+        out.visibility,
+        out.receives,
+        out.occluder_distance,
+        out.occluder_primitive,
+        points,
+        normals,
+        magnitude,
+        directions,
+    )
     records = [None] * len(scene.lights)
     mirror = None
     if keep:
         hit = out.primitive >= 0
         points, normals, magnitude = points[hit], normals[hit], magnitude[hit]
         for k in area:
-            records[k] = trace_area_light(scene.lights[k], k, points, normals, magnitude, hit,
-                                          caster_shadow, soup.origin, (h, w), soft,
-                                          first_pixel=r0 * w)
+            records[k] = trace_area_light(
+                scene.lights[k],
+                k,
+                points,
+                normals,
+                magnitude,
+                hit,
+                caster_shadow,
+                soup.origin,
+                (h, w),
+                soft,
+                first_pixel=r0 * w,
+            )
         if mirrors:
-            mirror = trace_mirrors(scene, caster_all, caster_shadow, soup, table,
-                                   out.primitive, points, normals, directions[hit], magnitude,
-                                   (h, w))
+            mirror = trace_mirrors(
+                scene,
+                caster_all,
+                caster_shadow,
+                soup,
+                table,
+                out.primitive,
+                points,
+                normals,
+                directions[hit],
+                magnitude,
+                (h, w),
+            )
     return rays, records, mirror
 
 
-def assemble(scene: Scene, arrays: FrameArrays, shape: tuple[int, int], rays: np.ndarray,
-             records: list, mirror) -> ReferenceFrame:
+def assemble(
+    scene: Scene,
+    arrays: FrameArrays,
+    shape: tuple[int, int],
+    rays: np.ndarray,
+    records: list,
+    mirror,
+) -> ReferenceFrame:
     """A :class:`ReferenceFrame` of ``shape`` (H, W) pixels from its traced arrays."""
     h, w = shape
     lights = list(records)
     for row, k in enumerate(hard_lights(scene)):
-        lights[k] = LightVisibility(arrays.visibility[row].reshape(h, w),
-                                    arrays.receives[row].reshape(h, w),
-                                    arrays.occluder_distance[row].reshape(h, w),
-                                    arrays.occluder_primitive[row].reshape(h, w),
-                                    int(rays[row]))
-    return ReferenceFrame(primitive_id=arrays.primitive.reshape(h, w),
-                          position=arrays.position.reshape(h, w, 3),
-                          normal=arrays.normal.reshape(h, w, 3),
-                          lights=lights, primary_rays=h * w, mirror=mirror)
+        lights[k] = LightVisibility(
+            arrays.visibility[row].reshape(h, w),
+            arrays.receives[row].reshape(h, w),
+            arrays.occluder_distance[row].reshape(h, w),
+            arrays.occluder_primitive[row].reshape(h, w),
+            int(rays[row]),
+        )
+    return ReferenceFrame(
+        primitive_id=arrays.primitive.reshape(h, w),
+        position=arrays.position.reshape(h, w, 3),
+        normal=arrays.normal.reshape(h, w, 3),
+        lights=lights,
+        primary_rays=h * w,
+        mirror=mirror,
+    )
 
 
-def trace_frame(scene: Scene, caster_all: RayCaster, caster_shadow: RayCaster,
-                soup: TriangleSoup, rows: tuple[int, int] | None = None,
-                soft: SoftSettings | None = None, table=None) -> ReferenceFrame:
+def trace_frame(
+    scene: Scene,
+    caster_all: RayCaster,
+    caster_shadow: RayCaster,
+    soup: TriangleSoup,
+    rows: tuple[int, int] | None = None,
+    soft: SoftSettings | None = None,
+    table=None,
+) -> ReferenceFrame:
     """Trace primary rays and shadow rays of every light for ``scene``'s camera.
 
     ``caster_all`` holds every triangle (primitive IDs index ``soup``); ``caster_shadow``
@@ -199,9 +290,16 @@ def trace_frame(scene: Scene, caster_all: RayCaster, caster_shadow: RayCaster,
     r0, r1 = rows or (0, cam.height)
     arrays = FrameArrays.empty((r1 - r0) * cam.width, len(hard_lights(scene)))
     table = triangle_table(soup) if table is None else table
-    rays, records, mirror = trace_rows(scene, caster_all, caster_shadow, soup, table,
-                                       (r0, r1), arrays,
-                                       soft or soft_settings(scene.reference))
+    rays, records, mirror = trace_rows(
+        scene,
+        caster_all,
+        caster_shadow,
+        soup,
+        table,
+        (r0, r1),
+        arrays,
+        soft or soft_settings(scene.reference),
+    )
     frame = assemble(scene, arrays, (r1 - r0, cam.width), rays, records, mirror)
     frame.reference_ms = (time.perf_counter() - start) * 1e3
     return frame

@@ -36,9 +36,16 @@ class LightVisibility:
     shadow_rays: int
 
 
-def trace_hard_light(light: Light, points: np.ndarray, normals: np.ndarray,
-                     magnitude: np.ndarray, hit: np.ndarray, caster: RayCaster,
-                     origin: np.ndarray, shape: tuple) -> LightVisibility:
+def trace_hard_light(
+    light: Light,
+    points: np.ndarray,
+    normals: np.ndarray,
+    magnitude: np.ndarray,
+    hit: np.ndarray,
+    caster: RayCaster,
+    origin: np.ndarray,
+    shape: tuple,
+) -> LightVisibility:
     """Trace one hard light's shadow rays from the surface points of the pixels ``hit`` marks.
 
     Parameters
@@ -75,5 +82,10 @@ def trace_hard_light(light: Light, points: np.ndarray, normals: np.ndarray,
     t_occ[blocked_idx] = np.where(first.hit, first.distance, np.nan)
     occ_prim = np.full(n, -1, np.int32)
     occ_prim[blocked_idx] = first.primitive
-    return LightVisibility(vis.reshape(shape), rec.reshape(shape), t_occ.reshape(shape),
-                           occ_prim.reshape(shape), int(len(o)))
+    return LightVisibility(
+        vis.reshape(shape),
+        rec.reshape(shape),
+        t_occ.reshape(shape),
+        occ_prim.reshape(shape),
+        int(len(o)),
+    )

@@ -23,8 +23,19 @@ from numba import njit
 from shadowproof.scenes.model import Camera, Light
 
 from .embree import embree
-from .embree4 import (HIT_U, HIT_V, LANES, RAY_TFAR, call4, closest_hit, lane_primitive,
-                      packet_buffer, ray_buffer, set_lane, set_ray)
+from .embree4 import (
+    HIT_U,
+    HIT_V,
+    LANES,
+    RAY_TFAR,
+    call4,
+    closest_hit,
+    lane_primitive,
+    packet_buffer,
+    ray_buffer,
+    set_lane,
+    set_ray,
+)
 from .rays import SHADOW_RAY_OFFSET_ULPS
 
 POINT, SPOT, DIRECTIONAL = 0, 1, 2
@@ -139,10 +150,37 @@ def _shadow_row(light, prim, p, n, mag, receives, o, d, tfar):
 
 
 @njit(nogil=True, cache=True, error_model="numpy")
-def trace_band(intersect_fn, intersect16_fn, occluded16_fn, scene_all, scene_shadow,
-               shadow_ids, cam, width, height, r0, r1, corner, edge1, edge2, tri_normals,
-               tri_magnitude, origin, lights, primitive, position, normal, visibility, receives,
-               occluder_distance, occluder_primitive, points, normals, magnitude, directions):
+def trace_band(
+    intersect_fn,
+    intersect16_fn,
+    occluded16_fn,
+    scene_all,
+    scene_shadow,
+    shadow_ids,
+    cam,
+    width,
+    height,
+    r0,
+    r1,
+    corner,
+    edge1,
+    edge2,
+    tri_normals,
+    tri_magnitude,
+    origin,
+    lights,
+    primitive,
+    position,
+    normal,
+    visibility,
+    receives,
+    occluder_distance,
+    occluder_primitive,
+    points,
+    normals,
+    magnitude,
+    directions,
+):
     """Trace rows ``r0:r1`` of the camera and every hard light; returns shadow rays per light.
 
     Outputs are per pixel of the band, row-major: ``primitive`` (n,) int32 (-1: missed),
@@ -188,10 +226,18 @@ def trace_band(intersect_fn, intersect16_fn, occluded16_fn, scene_all, scene_sha
                 valid[k] = -1 if col < width else 0
                 if col < width:
                     tn = t_near[col]
-                    set_lane(pf, pu, k, np.float32(d[col, 0] * tn), np.float32(d[col, 1] * tn),
-                             np.float32(d[col, 2] * tn), np.float32(d[col, 0]),
-                             np.float32(d[col, 1]), np.float32(d[col, 2]),
-                             np.float32(t_far[col]))
+                    set_lane(
+                        pf,
+                        pu,
+                        k,
+                        np.float32(d[col, 0] * tn),
+                        np.float32(d[col, 1] * tn),
+                        np.float32(d[col, 2] * tn),
+                        np.float32(d[col, 0]),
+                        np.float32(d[col, 1]),
+                        np.float32(d[col, 2]),
+                        np.float32(t_far[col]),
+                    )
             if scene_all != 0:  # no triangles: every ray misses (lanes stay invalid)
                 call4(intersect16_fn, valid_address, scene_all, packet, 0)
             for k in range(min(LANES, width - start)):
@@ -220,10 +266,18 @@ def trace_band(intersect_fn, intersect16_fn, occluded16_fn, scene_all, scene_sha
             for col in range(width + 1):
                 if col < width and lit[col]:
                     lanes[filled] = col
-                    set_lane(pf, pu, filled, np.float32(so[col, 0]), np.float32(so[col, 1]),
-                             np.float32(so[col, 2]), np.float32(sd[col, 0]),
-                             np.float32(sd[col, 1]), np.float32(sd[col, 2]),
-                             np.float32(stfar[col]))
+                    set_lane(
+                        pf,
+                        pu,
+                        filled,
+                        np.float32(so[col, 0]),
+                        np.float32(so[col, 1]),
+                        np.float32(so[col, 2]),
+                        np.float32(sd[col, 0]),
+                        np.float32(sd[col, 1]),
+                        np.float32(sd[col, 2]),
+                        np.float32(stfar[col]),
+                    )
                     filled += 1
                 if filled == LANES or (col == width and filled > 0):
                     for lane in range(LANES):
@@ -246,9 +300,17 @@ def trace_band(intersect_fn, intersect16_fn, occluded16_fn, scene_all, scene_sha
                 if not blocked[col]:
                     continue
                 # The closest hit (t_occ, the occluder) only for the blocked rays.
-                set_ray(f, fu, np.float32(so[col, 0]), np.float32(so[col, 1]),
-                        np.float32(so[col, 2]), np.float32(sd[col, 0]), np.float32(sd[col, 1]),
-                        np.float32(sd[col, 2]), np.float32(stfar[col]))
+                set_ray(
+                    f,
+                    fu,
+                    np.float32(so[col, 0]),
+                    np.float32(so[col, 1]),
+                    np.float32(so[col, 2]),
+                    np.float32(sd[col, 0]),
+                    np.float32(sd[col, 1]),
+                    np.float32(sd[col, 2]),
+                    np.float32(stfar[col]),
+                )
                 blocker = closest_hit(intersect_fn, scene_shadow, f, fu, address)
                 if blocker < 0:  # Embree's two queries disagree (a grazing ray): lit
                     continue

@@ -80,16 +80,27 @@ class MirrorReflection:
     shadow_rays: int
 
     #: The array fields, in the order the cache stores them.
-    ARRAY_FIELDS = ("is_mirror", "primitive_id", "position", "normal", "bounces",
-                    "visibility", "receives", "occluder_distance")
+    ARRAY_FIELDS = (
+        "is_mirror",
+        "primitive_id",
+        "position",
+        "normal",
+        "bounces",
+        "visibility",
+        "receives",
+        "occluder_distance",
+    )
 
     def light(self, k: int) -> LightVisibility:
         """Light ``k``'s visibility at the reflected points, as a LightVisibility ((H, W) each;
         ``occluder_primitive`` is not kept for reflections and is -1)."""
-        return LightVisibility(visibility=self.visibility[..., k], receives=self.receives[..., k],
-                               occluder_distance=self.occluder_distance[..., k],
-                               occluder_primitive=np.full(self.is_mirror.shape, -1, np.int32),
-                               shadow_rays=0)
+        return LightVisibility(
+            visibility=self.visibility[..., k],
+            receives=self.receives[..., k],
+            occluder_distance=self.occluder_distance[..., k],
+            occluder_primitive=np.full(self.is_mirror.shape, -1, np.int32),
+            shadow_rays=0,
+        )
 
 
 def mirror_triangles(scene: Scene, soup: TriangleSoup) -> np.ndarray:
@@ -98,11 +109,19 @@ def mirror_triangles(scene: Scene, soup: TriangleSoup) -> np.ndarray:
     return is_mirror_object[soup.object_index]
 
 
-def trace_mirrors(scene: Scene, caster_all: RayCaster, caster_shadow: RayCaster,
-                  soup: TriangleSoup, table: TriangleTable, primitive: np.ndarray,
-                  points: np.ndarray,
-                  normals: np.ndarray, directions: np.ndarray, magnitude: np.ndarray,
-                  shape: tuple[int, int]) -> MirrorReflection:
+def trace_mirrors(
+    scene: Scene,
+    caster_all: RayCaster,
+    caster_shadow: RayCaster,
+    soup: TriangleSoup,
+    table: TriangleTable,
+    primitive: np.ndarray,
+    points: np.ndarray,
+    normals: np.ndarray,
+    directions: np.ndarray,
+    magnitude: np.ndarray,
+    shape: tuple[int, int],
+) -> MirrorReflection:
     """Trace mirror rays (and shadow rays from where they land) for one band of pixels.
 
     Parameters
@@ -134,7 +153,12 @@ def trace_mirrors(scene: Scene, caster_all: RayCaster, caster_shadow: RayCaster,
     magnitude_out = np.zeros(n_pixels)
 
     pixel = np.flatnonzero(is_mirror)
-    p, n, d, mag = points[on_mirror], normals[on_mirror], directions[on_mirror], magnitude[on_mirror]
+    p, n, d, mag = (
+        points[on_mirror],
+        normals[on_mirror],
+        directions[on_mirror],
+        magnitude[on_mirror],
+    )
     rays = 0
     for bounce in range(scene.reference.mirror_bounces):
         if not len(pixel):
@@ -168,11 +192,21 @@ def trace_mirrors(scene: Scene, caster_all: RayCaster, caster_shadow: RayCaster,
     for k, light in enumerate(scene.lights):
         if light.is_area:
             continue  # soft shadows in mirrors: not simulated (module docstring)
-        lv = trace_hard_light(light, refl_pos[reflected], refl_normal[reflected],
-                              magnitude_out[reflected], reflected, caster_shadow,
-                              soup.origin, (n_pixels,))
-        visibility[:, k], receives[:, k], t_occ[:, k] = (lv.visibility, lv.receives,
-                                                          lv.occluder_distance)
+        lv = trace_hard_light(
+            light,
+            refl_pos[reflected],
+            refl_normal[reflected],
+            magnitude_out[reflected],
+            reflected,
+            caster_shadow,
+            soup.origin,
+            (n_pixels,),
+        )
+        visibility[:, k], receives[:, k], t_occ[:, k] = (
+            lv.visibility,
+            lv.receives,
+            lv.occluder_distance,
+        )
         shadow_rays += lv.shadow_rays
 
     h, w = shape

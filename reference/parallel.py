@@ -17,10 +17,17 @@ import numpy as np
 
 from shadowproof.scenes.model import Scene
 
-from .embree import RayCaster
 from .area import soft_settings
-from .frame import (FrameArrays, ReferenceFrame, assemble, hard_lights, merge_records,
-                    trace_frame, trace_rows)
+from .embree import RayCaster
+from .frame import (
+    FrameArrays,
+    ReferenceFrame,
+    assemble,
+    hard_lights,
+    merge_records,
+    trace_frame,
+    trace_rows,
+)
 from .rays import triangle_table
 
 #: Bands per worker: several, so a band of cheap sky rows does not idle a core.
@@ -40,12 +47,14 @@ def casters_for(scene: Scene):
     everything = RayCaster(soup.triangles)
     if soup.casts_shadows.all():
         return soup, everything, everything
-    return soup, everything, RayCaster(soup.caster_triangles,
-                                       primitive_ids=np.flatnonzero(soup.casts_shadows))
+    return (
+        soup,
+        everything,
+        RayCaster(soup.caster_triangles, primitive_ids=np.flatnonzero(soup.casts_shadows)),
+    )
 
 
-def trace_parallel(scene: Scene, pool: Executor | None, workers: int,
-                   soft=None) -> ReferenceFrame:
+def trace_parallel(scene: Scene, pool: Executor | None, workers: int, soft=None) -> ReferenceFrame:
     """Trace ``scene`` in row bands on ``pool`` (``workers`` threads) into one frame.
 
     ``soft``: area-light sampling settings (``reference.area.SoftSettings``; default from
@@ -62,8 +71,20 @@ def trace_parallel(scene: Scene, pool: Executor | None, workers: int,
     arrays = FrameArrays.empty(h * w, len(hard_lights(scene)))
     edges = np.linspace(0, h, workers * BANDS_PER_WORKER + 1).round().astype(int)
     bands = [(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:]) if b > a]
-    futures = [pool.submit(trace_rows, scene, everything, shadow, soup, table, band,
-                           arrays.pixels(band[0] * w, band[1] * w), soft) for band in bands]
+    futures = [
+        pool.submit(
+            trace_rows,
+            scene,
+            everything,
+            shadow,
+            soup,
+            table,
+            band,
+            arrays.pixels(band[0] * w, band[1] * w),
+            soft,
+        )
+        for band in bands
+    ]
     results = [f.result() for f in futures]
     rays = np.sum([r[0] for r in results], axis=0, dtype=np.int64)
     # Area-light and mirror records are per band: stacked as merge_bands stacks them.

@@ -109,10 +109,13 @@ class TriangleTable:
 def triangle_table(soup: TriangleSoup) -> TriangleTable:
     """The :class:`TriangleTable` of ``soup``'s triangles."""
     tri = soup.triangles.astype(np.float64)
-    return TriangleTable(corner=np.ascontiguousarray(tri[:, 0]),
-                         edge1=tri[:, 1] - tri[:, 0], edge2=tri[:, 2] - tri[:, 0],
-                         normals=soup.normals.astype(np.float64),
-                         magnitude=np.abs(tri).max(axis=(1, 2)))
+    return TriangleTable(
+        corner=np.ascontiguousarray(tri[:, 0]),
+        edge1=tri[:, 1] - tri[:, 0],
+        edge2=tri[:, 2] - tri[:, 0],
+        normals=soup.normals.astype(np.float64),
+        magnitude=np.abs(tri).max(axis=(1, 2)),
+    )
 
 
 @dataclass(eq=False)
@@ -143,8 +146,9 @@ def _column_max_abs(a: np.ndarray) -> np.ndarray:
     return np.maximum(np.maximum(np.abs(a[:, 0]), np.abs(a[:, 1])), np.abs(a[:, 2]))
 
 
-def surface_points(table: TriangleTable, hits, mask: np.ndarray,
-                   directions: np.ndarray) -> SurfacePoints:
+def surface_points(
+    table: TriangleTable, hits, mask: np.ndarray, directions: np.ndarray
+) -> SurfacePoints:
     """Reconstruct the hits ``mask`` selects (see the module docstring).
 
     ``p = v0 + u (v1 - v0) + v (v2 - v0)`` in float64, summed in that order.
@@ -232,8 +236,9 @@ def receives_light(light: Light, normals: np.ndarray, to_light: np.ndarray) -> n
     return facing
 
 
-def hard_shadow_rays(light: Light, points: np.ndarray, normals: np.ndarray,
-                     magnitude: np.ndarray, origin: np.ndarray):
+def hard_shadow_rays(
+    light: Light, points: np.ndarray, normals: np.ndarray, magnitude: np.ndarray, origin: np.ndarray
+):
     """The shadow rays towards a hard light from the points that receive it.
 
     Parameters

@@ -36,23 +36,51 @@ def plot_record(record: dict, path: Path) -> None:
         for ax, (kind, entry) in zip(axes, record["kinds"].items()):
             x, pred = entry["values"], entry["predicted"]
             ax.plot(x, pred["acne_rate"], color=_hex("acne"), label="acne (predicted)")
-            ax.plot(x, pred["peter_panning_rate"], color=_hex("peter_panning"),
-                    label="peter-panning (predicted)")
-            ax.plot(x, pred["light_leak_rate"], color=_hex("light_leak"),
-                    label="light leak (predicted)")
+            ax.plot(
+                x,
+                pred["peter_panning_rate"],
+                color=_hex("peter_panning"),
+                label="peter-panning (predicted)",
+            )
+            ax.plot(
+                x, pred["light_leak_rate"], color=_hex("light_leak"), label="light leak (predicted)"
+            )
             measured = entry.get("measured")
             if measured:
-                ax.plot(x, measured["acne_rate"], "o", color=_hex("acne"), mfc="none",
-                        label="acne (measured)")
-                ax.plot(x, measured["peter_panning_rate"], "s", color=_hex("peter_panning"),
-                        mfc="none", label="peter-panning (measured)")
-                ax.plot(x, measured["light_leak_rate"], "^", color=_hex("light_leak"),
-                        mfc="none", label="light leak (measured)")
+                ax.plot(
+                    x,
+                    measured["acne_rate"],
+                    "o",
+                    color=_hex("acne"),
+                    mfc="none",
+                    label="acne (measured)",
+                )
+                ax.plot(
+                    x,
+                    measured["peter_panning_rate"],
+                    "s",
+                    color=_hex("peter_panning"),
+                    mfc="none",
+                    label="peter-panning (measured)",
+                )
+                ax.plot(
+                    x,
+                    measured["light_leak_rate"],
+                    "^",
+                    color=_hex("light_leak"),
+                    mfc="none",
+                    label="light leak (measured)",
+                )
             ax.axhline(record["max_rate"], color="grey", lw=0.8, ls=":")
             if entry["window"] is not None:
                 low, high = entry["window"]
-                ax.axvspan(low, high if high is not None else x[-1], color="#4daf4a",
-                           alpha=0.15, label="window")
+                ax.axvspan(
+                    low,
+                    high if high is not None else x[-1],
+                    color="#4daf4a",
+                    alpha=0.15,
+                    label="window",
+                )
             ax.set_xlabel(f"{kind} ({entry['unit']})")
             ax.set_ylabel("rate")
             ax.set_yscale("symlog", linthresh=1e-4)
@@ -60,8 +88,10 @@ def plot_record(record: dict, path: Path) -> None:
             ax.set_title(kind)
             ax.grid(True, alpha=0.3)
         axes[0].legend(fontsize=7)
-        fig.suptitle(f"{record['scene']} light {record['light']}: map {record['resolution']}, "
-                     f"cull {record['cull']}")
+        fig.suptitle(
+            f"{record['scene']} light {record['light']}: map {record['resolution']}, "
+            f"cull {record['cull']}"
+        )
         fig.tight_layout()
         fig.savefig(path)
     finally:

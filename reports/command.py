@@ -22,15 +22,26 @@ class Report(Command):
 
     @staticmethod
     def add_arguments(parser):
-        parser.add_argument("run_dir", type=Path, metavar="RUN_DIR",
-                            help="a run directory (or its results.json)")
-        parser.add_argument("-o", "--out", type=Path, default=None, metavar="PATH",
-                            help="the index .html file, or a folder for index.html "
-                                 "(default: RUN_DIR/report/index.html)")
-        parser.add_argument("--baseline", type=Path, default=None,
-                            metavar="RUN_DIR_OR_BASELINE",
-                            help="another run (directory or results.json) or a baseline "
-                                 "file to show differences against, case by case")
+        parser.add_argument(
+            "run_dir", type=Path, metavar="RUN_DIR", help="a run directory (or its results.json)"
+        )
+        parser.add_argument(
+            "-o",
+            "--out",
+            type=Path,
+            default=None,
+            metavar="PATH",
+            help="the index .html file, or a folder for index.html "
+            "(default: RUN_DIR/report/index.html)",
+        )
+        parser.add_argument(
+            "--baseline",
+            type=Path,
+            default=None,
+            metavar="RUN_DIR_OR_BASELINE",
+            help="another run (directory or results.json) or a baseline "
+            "file to show differences against, case by case",
+        )
 
     def run(self, args) -> int:
         from .html import build_report  # matplotlib and Jinja2 only when a report is built
@@ -40,8 +51,10 @@ class Report(Command):
             print(f"wrote {page}")
             return EXIT_OK
         summary = build_report(args.run_dir, args.out, baseline=args.baseline)
-        print(f"wrote {summary.index} ({summary.pages} pages, {summary.images} images, "
-              f"{summary.bytes / 1e6:.1f} MB) in {summary.seconds:.1f} s")
+        print(
+            f"wrote {summary.index} ({summary.pages} pages, {summary.images} images, "
+            f"{summary.bytes / 1e6:.1f} MB) in {summary.seconds:.1f} s"
+        )
         return EXIT_OK
 
 

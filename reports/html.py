@@ -26,14 +26,18 @@ from pathlib import Path
 
 import numpy as np
 
-from shadowproof.harness.scoring import catalogue
 from shadowproof.harness.compare import pareto
 from shadowproof.harness.records.images import read_image, write_png
+from shadowproof.harness.records.results import (
+    artifact_path,
+    load_run_or_baseline,
+    output_path,
+    read_results,
+)
+from shadowproof.harness.scoring import catalogue
 from shadowproof.harness.scoring.metrics import ERROR_CLASS_COLOURS
 from shadowproof.harness.scoring.reflection import REFLECTED_GEOMETRY_MISMATCH_COLOUR
 from shadowproof.harness.scoring.soft import ERROR_IMAGE_FULL_SCALE
-from shadowproof.harness.records.results import (artifact_path, load_run_or_baseline, output_path,
-                                        read_results)
 from shadowproof.scenes.errors import UserError
 
 TEMPLATE_DIR = Path(__file__).with_name("templates")
@@ -68,6 +72,7 @@ PLOT_DPI = 96
 #: Share of the error range left empty below zero and above the largest error.
 PLOT_MARGIN = 0.05
 
+
 class ReportError(UserError):
     """A report that cannot be built: a bad output path, or missing artifacts."""
 
@@ -100,6 +105,7 @@ def resolve_output(run_dir: Path, output: Path | None) -> Path:
 
 
 # --- formatting ---------------------------------------------------------------------------
+
 
 def format_metric(name: str, value) -> str:
     """A metric value for a table: shares of pixels (the catalogue's ``percent``) in percent,
@@ -144,8 +150,11 @@ def error_bucket(error, edges: tuple[float, ...]) -> str:
 def cell_error(metrics: dict, effect: catalogue.Effect) -> float | None:
     """The error that colours a case's cell: the largest error of its effect's colour-scale
     metrics (``1 - value`` where higher is better); None when it has none of them."""
-    errors = [pareto.error_of(name, metrics[name]) for name in effect.colour_scale.metrics
-              if _number(metrics.get(name)) is not None]
+    errors = [
+        pareto.error_of(name, metrics[name])
+        for name in effect.colour_scale.metrics
+        if _number(metrics.get(name)) is not None
+    ]
     return max(errors) if errors else None
 
 
@@ -159,8 +168,9 @@ def colour_legends(effects) -> list[dict]:
         edges = effect.colour_scale.edges
         classes = [(f"e{k}", "0" if edge == 0 else f"≤ {edge:g}") for k, edge in enumerate(edges)]
         classes.append((f"e{len(edges)}", f"> {edges[-1]:g}"))
-        legends.append({"effect": effect.name, "label": effect.colour_scale.label,
-                        "classes": classes})
+        legends.append(
+            {"effect": effect.name, "label": effect.colour_scale.label, "classes": classes}
+        )
     return legends
 
 
@@ -179,6 +189,7 @@ def _number(value):
 
 
 # --- images -------------------------------------------------------------------------------
+
 
 def visibility_png(exr: Path, png: Path, shown_where: Path | None = None) -> tuple[int, int]:
     """Write a greyscale PNG of a single-channel visibility EXR; return its (width, height).
@@ -210,13 +221,17 @@ class _Images:
         # Inside the run folder, no symlink, a regular file of bounded size (or ResultsError).
         return artifact_path(self.run_dir, relative)
 
-    def visibility(self, relative: str, name: str,
-                   shown_where: str | None = None) -> tuple[str, tuple[int, int]]:
+    def visibility(
+        self, relative: str, name: str, shown_where: str | None = None
+    ) -> tuple[str, tuple[int, int]]:
         source = self._source(relative)
         if source not in self.done:
             target = f"img/{name}.png"
-            size = visibility_png(source, output_path(self.out_dir, target),
-                                  self._source(shown_where) if shown_where else None)
+            size = visibility_png(
+                source,
+                output_path(self.out_dir, target),
+                self._source(shown_where) if shown_where else None,
+            )
             self.done[source] = (target, size)
             self.count += 1
         return self.done[source]
@@ -245,6 +260,7 @@ class _Images:
 
 # --- plots --------------------------------------------------------------------------------
 
+
 def _axis_label(metric: str) -> str:
     if catalogue.direction(metric) == catalogue.HIGHER:
         return f"error: 1 - {metric}"
@@ -252,17 +268,24 @@ def _axis_label(metric: str) -> str:
 
 
 #: Per-frame curves an animated case page plots, when its sequence has them.
-SEQUENCE_CURVES = ("agreement", "aliasing_rate", "acne_rate", "light_leak_rate",
-                   "peter_panning_rate", "cascade_seam_error_rate", "misregistration_rate")
+SEQUENCE_CURVES = (
+    "agreement",
+    "aliasing_rate",
+    "acne_rate",
+    "light_leak_rate",
+    "peter_panning_rate",
+    "cascade_seam_error_rate",
+    "misregistration_rate",
+)
 
 
 def plot_sequence(sequence: dict, path: Path) -> None:
     """Per-frame error rates of an animated case (1 − agreement and each class that is not
     0 throughout), one line each, against the frame number."""
+    import matplotlib
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
     from matplotlib.ticker import MaxNLocator
-    import matplotlib
 
     per_frame = sequence.get("metrics", {})
     with matplotlib.rc_context({"text.parse_math": False, "font.size": 8}):
@@ -277,8 +300,13 @@ def plot_sequence(sequence: dict, path: Path) -> None:
             if all(y in (None, 0.0) for y in ys):
                 continue
             label = "1 − agreement" if name == "agreement" else name
-            ax.plot(range(len(ys)), [np.nan if y is None else y for y in ys], marker=".",
-                    lw=1, label=label)
+            ax.plot(
+                range(len(ys)),
+                [np.nan if y is None else y for y in ys],
+                marker=".",
+                lw=1,
+                label=label,
+            )
         ax.xaxis.set_major_locator(MaxNLocator(integer=True))
         ax.set_xlabel("frame")
         ax.set_ylabel("share of scored pixels")
@@ -302,12 +330,13 @@ def plot_front(front: pareto.Front, path: Path, colours: dict[str, str]) -> dict
         Per case id, where its marker lies in the image, as percentages of the image's
         width and height from the top left (a case page rings its own case there).
     """
+    import matplotlib
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
-    import matplotlib
 
-    with matplotlib.rc_context({"text.parse_math": False, "font.size": 8,
-                                "svg.hashsalt": "shadowproof"}):
+    with matplotlib.rc_context(
+        {"text.parse_math": False, "font.size": 8, "svg.hashsalt": "shadowproof"}
+    ):
         fig = Figure(figsize=PLOT_SIZE_IN, dpi=PLOT_DPI)
         FigureCanvasAgg(fig)
         ax = fig.add_subplot()
@@ -315,19 +344,43 @@ def plot_front(front: pareto.Front, path: Path, colours: dict[str, str]) -> dict
             pts = [p for p in front.points if p.technique == technique]
             x = np.array([p.gpu_ms for p in pts])
             y = np.array([p.error for p in pts])
-            xerr = np.array([[p.gpu_ms - p.gpu_ms_min for p in pts],
-                             [p.gpu_ms_max - p.gpu_ms for p in pts]])
-            ax.errorbar(x, y, xerr=np.clip(xerr, 0, None), fmt="o", ms=5, capsize=2,
-                        color=colours.get(technique, "#444444"), label=technique, lw=0.8)
+            xerr = np.array(
+                [[p.gpu_ms - p.gpu_ms_min for p in pts], [p.gpu_ms_max - p.gpu_ms for p in pts]]
+            )
+            ax.errorbar(
+                x,
+                y,
+                xerr=np.clip(xerr, 0, None),
+                fmt="o",
+                ms=5,
+                capsize=2,
+                color=colours.get(technique, "#444444"),
+                label=technique,
+                lw=0.8,
+            )
         if front.front:
             fx = [p.gpu_ms for p in front.front]
             fy = [p.error for p in front.front]
-            ax.step(fx, fy, where="post", color="#222222", lw=1.0, ls="--",
-                    label="Pareto front", zorder=1)
+            ax.step(
+                fx,
+                fy,
+                where="post",
+                color="#222222",
+                lw=1.0,
+                ls="--",
+                label="Pareto front",
+                zorder=1,
+            )
             ax.plot(fx, fy, "o", ms=9, mfc="none", mec="#222222", mew=1.2, zorder=3)
             for p in front.front:
-                ax.annotate(p.label, (p.gpu_ms, p.error), textcoords="offset points",
-                            xytext=(5, 5), fontsize=7, color="#222222")
+                ax.annotate(
+                    p.label,
+                    (p.gpu_ms, p.error),
+                    textcoords="offset points",
+                    xytext=(5, 5),
+                    fontsize=7,
+                    color="#222222",
+                )
         ax.set_xlabel("technique GPU time, ms (median; bar: min to max)")
         ax.set_ylabel(_axis_label(front.metric))
         # Zero error is the best a configuration can do: keep it in view, with room for
@@ -347,8 +400,10 @@ def plot_front(front: pareto.Front, path: Path, colours: dict[str, str]) -> dict
         positions = {}
         for p in front.points:
             x, y = ax.transData.transform((p.gpu_ms, p.error))
-            positions[p.case_id] = (round(100.0 * x / width, 2),
-                                    round(100.0 * (1.0 - y / height), 2))
+            positions[p.case_id] = (
+                round(100.0 * x / width, 2),
+                round(100.0 * (1.0 - y / height), 2),
+            )
         return positions
 
 
@@ -378,12 +433,14 @@ def _figure(size=PLOT_SIZE_IN):
 def _plot_style():
     import matplotlib
 
-    return matplotlib.rc_context({"text.parse_math": False, "font.size": 8,
-                                  "svg.hashsalt": "shadowproof"})
+    return matplotlib.rc_context(
+        {"text.parse_math": False, "font.size": 8, "svg.hashsalt": "shadowproof"}
+    )
 
 
-def plot_error_histogram(reference_exr: Path, technique_exr: Path, error_png: Path,
-                         path: Path) -> None:
+def plot_error_histogram(
+    reference_exr: Path, technique_exr: Path, error_png: Path, path: Path
+) -> None:
     """Histogram of the signed soft-shadow error ``R - V`` over the scored pixels, bars in
     the error image's colours (blue too dark, red too bright), errors beyond the full scale
     in the end bins, pixel counts on a log axis."""
@@ -398,16 +455,25 @@ def plot_error_histogram(reference_exr: Path, technique_exr: Path, error_png: Pa
     with _plot_style():
         fig = _figure()
         ax = fig.add_subplot()
-        ax.bar(centres, counts, width=edges[1] - edges[0], edgecolor="#555555", linewidth=0.4,
-               color=signed(0.5 + centres / (2 * ERROR_IMAGE_FULL_SCALE)))
+        ax.bar(
+            centres,
+            counts,
+            width=edges[1] - edges[0],
+            edgecolor="#555555",
+            linewidth=0.4,
+            color=signed(0.5 + centres / (2 * ERROR_IMAGE_FULL_SCALE)),
+        )
         ax.set_yscale("log")
         ax.yaxis.set_major_formatter(FuncFormatter(lambda count, _: f"{count:g}"))
         ax.set_xlim(edges[0], edges[-1])
-        ax.set_xlabel(f"technique − reference visibility (end bins: beyond ±{ERROR_IMAGE_FULL_SCALE:g})")
+        ax.set_xlabel(
+            f"technique − reference visibility (end bins: beyond ±{ERROR_IMAGE_FULL_SCALE:g})"
+        )
         ax.set_ylabel("scored pixels")
         mae = float(np.abs(diff).mean()) if diff.size else float("nan")
-        ax.set_title(f"signed visibility error over {diff.size} scored pixels: mean |R − V| "
-                     f"{mae:.4g}")
+        ax.set_title(
+            f"signed visibility error over {diff.size} scored pixels: mean |R − V| {mae:.4g}"
+        )
         ax.grid(True, lw=0.3, alpha=0.6)
         fig.subplots_adjust(left=0.11, right=0.97, bottom=0.12, top=0.92)
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -425,8 +491,7 @@ def plot_standard_error(stderr_exr: Path, visibility_exr: Path, path: Path) -> N
         fig = _figure()
         ax = fig.add_subplot()
         ax.set_facecolor("black")
-        image = ax.imshow(shown, cmap="viridis", vmin=0.0, vmax=top or 1.0,
-                          interpolation="nearest")
+        image = ax.imshow(shown, cmap="viridis", vmin=0.0, vmax=top or 1.0, interpolation="nearest")
         ax.set_xticks([])
         ax.set_yticks([])
         fig.colorbar(image, ax=ax, label="standard error of the reference visibility")
@@ -441,9 +506,19 @@ def _varies(front: pareto.Front) -> bool:
 
 # --- the report ---------------------------------------------------------------------------
 
+
 def _technique_colours(cases) -> dict[str, str]:
-    palette = ("#1f77b4", "#ff7f0e", "#2ca02c", "#9467bd", "#8c564b", "#e377c2",
-               "#7f7f7f", "#bcbd22", "#17becf")
+    palette = (
+        "#1f77b4",
+        "#ff7f0e",
+        "#2ca02c",
+        "#9467bd",
+        "#8c564b",
+        "#e377c2",
+        "#7f7f7f",
+        "#bcbd22",
+        "#17becf",
+    )
     techniques = dict.fromkeys(c["technique"] for c in cases)
     return {t: palette[k % len(palette)] for k, t in enumerate(techniques)}
 
@@ -457,11 +532,18 @@ def _metric_rows(case: dict, base_case: dict | None) -> list[dict]:
         if _number(value) is not None and _number(base) is not None:
             delta = value - base
         direction = catalogue.direction(name)
-        rows.append({"name": name, "value": format_metric(name, value),
-                     "direction": {"higher": "higher is better",
-                                   "lower": "lower is better"}.get(direction, "count"),
-                     "baseline": format_metric(name, base) if base_case else None,
-                     "delta": format_delta(name, delta), "judge": _judge(name, delta)})
+        rows.append(
+            {
+                "name": name,
+                "value": format_metric(name, value),
+                "direction": {"higher": "higher is better", "lower": "lower is better"}.get(
+                    direction, "count"
+                ),
+                "baseline": format_metric(name, base) if base_case else None,
+                "delta": format_delta(name, delta),
+                "judge": _judge(name, delta),
+            }
+        )
     return rows
 
 
@@ -474,17 +556,31 @@ def _timing_rows(case: dict, base_case: dict | None) -> list[dict]:
         delta = ""
         if _number(value) is not None and _number(base_value) is not None and name != "repetitions":
             delta = f"{value - base_value:+.3f}"
-        rows.append({"name": name, "value": shown,
-                     "baseline": (f"{base_value:.3f}" if isinstance(base_value, float)
-                                  else ("–" if base_value is None else str(base_value)))
-                     if base_case else None,
-                     "delta": delta})
+        rows.append(
+            {
+                "name": name,
+                "value": shown,
+                "baseline": (
+                    f"{base_value:.3f}"
+                    if isinstance(base_value, float)
+                    else ("–" if base_value is None else str(base_value))
+                )
+                if base_case
+                else None,
+                "delta": delta,
+            }
+        )
     return rows
 
 
 #: Ray counters summed per scene in "what was simulated" (per light, counted once).
-SIMULATED_COUNTERS = ("primary_rays", "shadow_rays", "area_light_samples", "reflection_rays",
-                      "reflected_shadow_rays")
+SIMULATED_COUNTERS = (
+    "primary_rays",
+    "shadow_rays",
+    "area_light_samples",
+    "reflection_rays",
+    "reflected_shadow_rays",
+)
 
 
 def simulated(results: dict) -> list[dict]:
@@ -495,13 +591,26 @@ def simulated(results: dict) -> list[dict]:
     """
     rows = {}
     for name, info in results.get("scenes", {}).items():
-        rows[name] = {"scene": name, "effects": info.get("effects", []),
-                      "cache": info.get("reference_cache"), "cases": 0,
-                      "per_light": {}, "per_frame": {}}
+        rows[name] = {
+            "scene": name,
+            "effects": info.get("effects", []),
+            "cache": info.get("reference_cache"),
+            "cases": 0,
+            "per_light": {},
+            "per_frame": {},
+        }
     for case in results["cases"]:
-        row = rows.setdefault(case["scene"], {"scene": case["scene"], "effects": [],
-                                              "cache": None, "cases": 0, "per_light": {},
-                                              "per_frame": {}})
+        row = rows.setdefault(
+            case["scene"],
+            {
+                "scene": case["scene"],
+                "effects": [],
+                "cache": None,
+                "cases": 0,
+                "per_light": {},
+                "per_frame": {},
+            },
+        )
         row["cases"] += 1
         counters = case.get("counters", {})
         for key in SIMULATED_COUNTERS:
@@ -517,9 +626,15 @@ def simulated(results: dict) -> list[dict]:
         for slot in row["per_light"].values():
             for key, value in slot.items():
                 totals[key] = totals.get(key, 0) + value
-        out.append({"scene": row["scene"], "effects": row["effects"], "cache": row["cache"],
-                    "cases": row["cases"],
-                    "counters": {k: totals.get(k, 0) for k in SIMULATED_COUNTERS}})
+        out.append(
+            {
+                "scene": row["scene"],
+                "effects": row["effects"],
+                "cache": row["cache"],
+                "cases": row["cases"],
+                "counters": {k: totals.get(k, 0) for k in SIMULATED_COUNTERS},
+            }
+        )
     return out
 
 
@@ -544,8 +659,10 @@ def prepare_output(run_dir: Path, index: Path) -> Path:
     """
     out_dir = index.parent
     if out_dir.resolve() == run_dir.resolve():
-        raise ReportError(f"-o: {index}: the report must go into its own folder, not the run "
-                          f"directory itself; try -o {run_dir / 'report'}")
+        raise ReportError(
+            f"-o: {index}: the report must go into its own folder, not the run "
+            f"directory itself; try -o {run_dir / 'report'}"
+        )
     if out_dir.exists() and not out_dir.is_dir():
         raise ReportError(f"-o: {out_dir}: exists and is not a folder")
     for sub in ("cases", "img", "img/plots", "static", MARKER):
@@ -563,12 +680,13 @@ def prepare_output(run_dir: Path, index: Path) -> Path:
 def template_environment():
     """The Jinja2 environment of the templates: autoescaping on, undefined names an error."""
     jinja2 = _import_jinja()
-    return jinja2.Environment(loader=jinja2.FileSystemLoader(TEMPLATE_DIR),
-                              autoescape=jinja2.select_autoescape(["html", "j2"],
-                                                                  default_for_string=True,
-                                                                  default=True),
-                              undefined=jinja2.StrictUndefined, trim_blocks=True,
-                              lstrip_blocks=True)
+    return jinja2.Environment(
+        loader=jinja2.FileSystemLoader(TEMPLATE_DIR),
+        autoescape=jinja2.select_autoescape(["html", "j2"], default_for_string=True, default=True),
+        undefined=jinja2.StrictUndefined,
+        trim_blocks=True,
+        lstrip_blocks=True,
+    )
 
 
 def lead_metric(metrics: list[str]) -> str | None:
@@ -580,8 +698,9 @@ def lead_metric(metrics: list[str]) -> str | None:
     return metrics[0] if metrics else None
 
 
-def front_groups(results: dict, metrics: list[str], out_dir: Path,
-                 colours: dict[str, str]) -> tuple[dict, int]:
+def front_groups(
+    results: dict, metrics: list[str], out_dir: Path, colours: dict[str, str]
+) -> tuple[dict, int]:
     """The fronts of every error metric per (scene, light, effect), plotted where the
     metric tells configurations apart.
 
@@ -599,13 +718,26 @@ def front_groups(results: dict, metrics: list[str], out_dir: Path,
     for m_index, metric in enumerate(metrics):
         for front in pareto.pareto_fronts(results, metric):
             key = (front.scene, front.light, front.effect)
-            group = groups.setdefault(key, {"scene": front.scene, "light": front.light,
-                                            "effect": front.effect, "index": len(groups),
-                                            "by_metric": {}})
-            entry = {"metric": metric, "front": front, "plot": None, "positions": {},
-                     "constant": None if _varies(front) else (
-                         front.points[0].value if front.points else None),
-                     "axis": _axis_label(metric)}
+            group = groups.setdefault(
+                key,
+                {
+                    "scene": front.scene,
+                    "light": front.light,
+                    "effect": front.effect,
+                    "index": len(groups),
+                    "by_metric": {},
+                },
+            )
+            entry = {
+                "metric": metric,
+                "front": front,
+                "plot": None,
+                "positions": {},
+                "constant": None
+                if _varies(front)
+                else (front.points[0].value if front.points else None),
+                "axis": _axis_label(metric),
+            }
             if _varies(front):
                 target = f"img/plots/g{group['index']}-m{m_index}.png"
                 entry["positions"] = plot_front(front, out_dir / target, colours)
@@ -631,13 +763,19 @@ def baseline_image(base_case: dict, baseline: Path, target: Path) -> bool:
 
 
 #: The error image of a case, per effect: what its pixels mean, named in the page's legend.
-ERROR_IMAGE_TYPES = {catalogue.HARD: "error-classes", catalogue.SOFT: "signed-difference",
-                     catalogue.REFLECTIONS: "reflection-classes"}
+ERROR_IMAGE_TYPES = {
+    catalogue.HARD: "error-classes",
+    catalogue.SOFT: "signed-difference",
+    catalogue.REFLECTIONS: "reflection-classes",
+}
 
 
 #: The error image's button and caption, per type.
-ERROR_IMAGE_NAMES = {"error-classes": "Error classes", "signed-difference": "Signed error",
-                     "reflection-classes": "Reflection errors"}
+ERROR_IMAGE_NAMES = {
+    "error-classes": "Error classes",
+    "signed-difference": "Signed error",
+    "reflection-classes": "Reflection errors",
+}
 
 
 def _short(metric: str) -> str:
@@ -646,8 +784,17 @@ def _short(metric: str) -> str:
     return entry.column if entry is not None and entry.column else metric
 
 
-def case_view(n: int, case: dict, *, group_index: int, images: "_Images", varying: dict,
-              base_case: dict | None, base_png: str | None, description: str) -> dict:
+def case_view(
+    n: int,
+    case: dict,
+    *,
+    group_index: int,
+    images: "_Images",
+    varying: dict,
+    base_case: dict | None,
+    base_png: str | None,
+    description: str,
+) -> dict:
     """What the templates show of case number ``n``; its images converted into ``img/``.
 
     The case leads with its effect's primary metric, is coloured on its effect's scale and
@@ -665,38 +812,57 @@ def case_view(n: int, case: dict, *, group_index: int, images: "_Images", varyin
     # escapes (nothing to reflect): shown only where the reference's mirror ray hits, like
     # the reference's layer. A wrong reflected surface is the error image's orange.
     tech_png, _ = images.visibility(
-        arts[f"technique_{shown}"], f"c{n}-technique",
-        arts[f"reference_{shown}"] if shown != "visibility" else None)
+        arts[f"technique_{shown}"],
+        f"c{n}-technique",
+        arts[f"reference_{shown}"] if shown != "visibility" else None,
+    )
     err_png = images.copy(arts["error_classes"], f"c{n}-errors")
     extra = {}
     if effect.name == catalogue.SOFT:
         extra["histogram"] = images.derived(
             (arts["reference_visibility"], arts["technique_visibility"], arts["error_classes"]),
-            f"c{n}-histogram", plot_error_histogram)
+            f"c{n}-histogram",
+            plot_error_histogram,
+        )
         if "reference_stderr" in arts:  # runs before the artifact existed have none
             extra["stderr"] = images.derived(
                 (arts["reference_stderr"], arts["reference_visibility"]),
-                f"s{group_index}-stderr", plot_standard_error)
+                f"s{group_index}-stderr",
+                plot_standard_error,
+            )
     animation = animation_view(n, case, images)
     metrics = case["metrics"]
     primary = effect.primary_metric
     error = cell_error(metrics, effect)
     return {
-        "n": n, "id": case["id"], "scene": case["scene"], "light": case["light"],
-        "effect": key[2], "technique": case["technique"],
-        "label": pareto.config_label(case, varying), "params": case.get("params", {}),
+        "n": n,
+        "id": case["id"],
+        "scene": case["scene"],
+        "light": case["light"],
+        "effect": key[2],
+        "technique": case["technique"],
+        "label": pareto.config_label(case, varying),
+        "params": case.get("params", {}),
         "light_type": case.get("light_type", ""),
-        "href": f"cases/{n}.html", "key": key,
-        "primary": primary, "value": format_metric(primary, metrics.get(primary)),
+        "href": f"cases/{n}.html",
+        "key": key,
+        "primary": primary,
+        "value": format_metric(primary, metrics.get(primary)),
         "second": [(m, _short(m), format_metric(m, metrics.get(m))) for m in effect.cell_metrics],
         "plot_metric": effect.plotted_metric,
-        "error": error, "bucket": error_bucket(error, effect.colour_scale.edges),
+        "error": error,
+        "bucket": error_bucket(error, effect.colour_scale.edges),
         "error_image": ERROR_IMAGE_TYPES.get(effect.name, "error-classes"),
         "layers": "reflected visibility" if shown != "visibility" else "visibility",
         # An outside renderer's case (``shadowproof score``) has no GPU time.
         "gpu_ms": case["timing"].get("technique_gpu_ms"),
-        "images": {"reference": ref_png, "technique": tech_png, "errors": err_png,
-                   "baseline": base_png, **extra},
+        "images": {
+            "reference": ref_png,
+            "technique": tech_png,
+            "errors": err_png,
+            "baseline": base_png,
+            **extra,
+        },
         "size": size,
         "metric_rows": _metric_rows(case, base_case),
         "timing_rows": _timing_rows(case, base_case),
@@ -715,19 +881,28 @@ def animation_view(n: int, case: dict, images: "_Images") -> dict | None:
     frames = arts.get("frames")
     if not isinstance(frames, dict) or not frames.get("error_classes"):
         return None
-    errors = [images.copy(p, f"c{n}-frame{k:04d}-errors")
-              for k, p in enumerate(frames["error_classes"])]
-    cascades = [images.copy(p, f"c{n}-frame{k:04d}-cascades")
-                for k, p in enumerate(frames.get("cascade_index") or [])]
-    heat = images.copy(arts["flicker_heat"], f"c{n}-flicker-heat") if "flicker_heat" in arts \
-        else None
+    errors = [
+        images.copy(p, f"c{n}-frame{k:04d}-errors") for k, p in enumerate(frames["error_classes"])
+    ]
+    cascades = [
+        images.copy(p, f"c{n}-frame{k:04d}-cascades")
+        for k, p in enumerate(frames.get("cascade_index") or [])
+    ]
+    heat = (
+        images.copy(arts["flicker_heat"], f"c{n}-flicker-heat") if "flicker_heat" in arts else None
+    )
     curves = None
     if isinstance(case.get("sequence"), dict):
         curves = f"img/c{n}-frames.png"
         plot_sequence(case["sequence"], output_path(images.out_dir, curves))
         images.count += 1
-    return {"count": len(errors), "errors": errors, "cascades": cascades, "heat": heat,
-            "curves": curves}
+    return {
+        "count": len(errors),
+        "errors": errors,
+        "cascades": cascades,
+        "heat": heat,
+        "curves": curves,
+    }
 
 
 def overview_rows(records: list[dict], groups: dict, scenes_info: dict) -> tuple[list, list]:
@@ -739,14 +914,21 @@ def overview_rows(records: list[dict], groups: dict, scenes_info: dict) -> tuple
     rows = []
     for key, group in groups.items():
         cells = {r["label"]: r for r in records if r["key"] == key}
-        rows.append({"scene": group["scene"], "light": group["light"], "effect": key[2],
-                     "description": scenes_info.get(group["scene"], {}).get("description", ""),
-                     "cells": [cells.get(col) for col in columns]})
+        rows.append(
+            {
+                "scene": group["scene"],
+                "light": group["light"],
+                "effect": key[2],
+                "description": scenes_info.get(group["scene"], {}).get("description", ""),
+                "cells": [cells.get(col) for col in columns],
+            }
+        )
     return columns, rows
 
 
-def baseline_view(records: list[dict], cases: list[dict], base_results: dict, baseline,
-                  metric: str | None = None) -> dict:
+def baseline_view(
+    records: list[dict], cases: list[dict], base_results: dict, baseline, metric: str | None = None
+) -> dict:
     """Matched cases with the change of ``metric`` (default: each case's primary metric) and
     of the GPU time; cases only in one."""
     base_by_id = {c["id"]: c for c in base_results["cases"]}
@@ -762,23 +944,31 @@ def baseline_view(records: list[dict], cases: list[dict], base_results: dict, ba
         delta = now - then if _number(now) is not None and _number(then) is not None else None
         t_now = case["timing"].get("technique_gpu_ms")
         t_then = base_case.get("timing", {}).get("technique_gpu_ms")
-        matched.append({"record": r, "metric": metric_of_case,
-                        "now": format_metric(metric_of_case, now),
-                        "then": format_metric(metric_of_case, then),
-                        "delta": format_delta(metric_of_case, delta),
-                        "judge": _judge(metric_of_case, delta),
-                        "ms_now": t_now, "ms_then": t_then,
-                        "ms_ratio": (t_now / t_then) if _number(t_then) and _number(t_now)
-                        else None})
+        matched.append(
+            {
+                "record": r,
+                "metric": metric_of_case,
+                "now": format_metric(metric_of_case, now),
+                "then": format_metric(metric_of_case, then),
+                "delta": format_delta(metric_of_case, delta),
+                "judge": _judge(metric_of_case, delta),
+                "ms_now": t_now,
+                "ms_then": t_then,
+                "ms_ratio": (t_now / t_then) if _number(t_then) and _number(t_now) else None,
+            }
+        )
     ids = {c["id"] for c in cases}
-    return {"path": str(baseline), "created": base_results.get("created", ""),
-            "matched": matched, "only_run": only_run,
-            "only_baseline": [c["id"] for c in base_results["cases"] if c["id"] not in ids],
-            "environment": base_results.get("environment", {})}
+    return {
+        "path": str(baseline),
+        "created": base_results.get("created", ""),
+        "matched": matched,
+        "only_run": only_run,
+        "only_baseline": [c["id"] for c in base_results["cases"] if c["id"] not in ids],
+        "environment": base_results.get("environment", {}),
+    }
 
 
-def write_case_pages(env, out_dir: Path, records: list[dict], groups: dict,
-                     common: dict) -> int:
+def write_case_pages(env, out_dir: Path, records: list[dict], groups: dict, common: dict) -> int:
     """One page a case, its effect's plot (``plot_metric``) ringed at the case's marker;
     returns the pages written."""
     case_template = env.get_template("case.html.j2")
@@ -787,10 +977,15 @@ def write_case_pages(env, out_dir: Path, records: list[dict], groups: dict,
         plot = entry["plot"] if entry is not None else None
         ring = entry["positions"].get(r["id"]) if plot is not None else None
         html = case_template.render(
-            root="../", case=r, plot=plot, ring=ring, entry=entry,
+            root="../",
+            case=r,
+            plot=plot,
+            ring=ring,
+            entry=entry,
             previous=records[r["n"] - 1] if r["n"] > 0 else None,
             next=records[r["n"] + 1] if r["n"] + 1 < len(records) else None,
-            **common)
+            **common,
+        )
         (out_dir / r["href"]).write_text(html, encoding="utf-8")
     return len(records)
 
@@ -838,32 +1033,66 @@ def build_report(run_dir, output=None, baseline=None) -> ReportSummary:
     for n, case in enumerate(cases):
         base_case = base_by_id.get(case["id"])
         base_png = None
-        if base_case is not None and baseline_image(base_case, baseline,
-                                                    out_dir / f"img/c{n}-baseline.png"):
+        if base_case is not None and baseline_image(
+            base_case, baseline, out_dir / f"img/c{n}-baseline.png"
+        ):
             base_png = f"img/c{n}-baseline.png"
             images.count += 1
         key = (case["scene"], case["light"], case.get("effect", "hard_shadows"))
-        records.append(case_view(
-            n, case, group_index=groups[key]["index"], images=images, varying=varying, base_case=base_case, base_png=base_png,
-            description=scenes_info.get(case["scene"], {}).get("description", "")))
+        records.append(
+            case_view(
+                n,
+                case,
+                group_index=groups[key]["index"],
+                images=images,
+                varying=varying,
+                base_case=base_case,
+                base_png=base_png,
+                description=scenes_info.get(case["scene"], {}).get("description", ""),
+            )
+        )
     columns, overview = overview_rows(records, groups, scenes_info)
 
-    common = {"metric": metric, "results": results, "run_dir": str(run_dir),
-              "class_colours": ERROR_CLASS_COLOURS,
-              "baseline": (baseline_view(records, cases, base_results, baseline)
-                           if base_results is not None else None),
-              "legends": colour_legends(effects), "index_name": index.name,
-              "mismatch_colour": REFLECTED_GEOMETRY_MISMATCH_COLOUR,
-              "error_names": ERROR_IMAGE_NAMES,
-              "full_scale": ERROR_IMAGE_FULL_SCALE,
-              "scene_effects": {n: i.get("effects", []) for n, i in scenes_info.items()}}
-    index.write_text(env.get_template("index.html.j2").render(
-        root="", columns=columns, overview=overview, groups=list(groups.values()),
-        own_metrics={e: effect_of(e).plotted_metric for e in effects},
-        metrics=metrics, records=records, colours=colours, simulated=simulated(results),
-        counter_names=SIMULATED_COUNTERS, **common), encoding="utf-8")
+    common = {
+        "metric": metric,
+        "results": results,
+        "run_dir": str(run_dir),
+        "class_colours": ERROR_CLASS_COLOURS,
+        "baseline": (
+            baseline_view(records, cases, base_results, baseline)
+            if base_results is not None
+            else None
+        ),
+        "legends": colour_legends(effects),
+        "index_name": index.name,
+        "mismatch_colour": REFLECTED_GEOMETRY_MISMATCH_COLOUR,
+        "error_names": ERROR_IMAGE_NAMES,
+        "full_scale": ERROR_IMAGE_FULL_SCALE,
+        "scene_effects": {n: i.get("effects", []) for n, i in scenes_info.items()},
+    }
+    index.write_text(
+        env.get_template("index.html.j2").render(
+            root="",
+            columns=columns,
+            overview=overview,
+            groups=list(groups.values()),
+            own_metrics={e: effect_of(e).plotted_metric for e in effects},
+            metrics=metrics,
+            records=records,
+            colours=colours,
+            simulated=simulated(results),
+            counter_names=SIMULATED_COUNTERS,
+            **common,
+        ),
+        encoding="utf-8",
+    )
     pages = 1 + write_case_pages(env, out_dir, records, groups, common)
 
     total = sum(p.stat().st_size for p in out_dir.rglob("*") if p.is_file())
-    return ReportSummary(index=index, pages=pages, images=images.count + plots, bytes=total,
-                         seconds=time.perf_counter() - started)
+    return ReportSummary(
+        index=index,
+        pages=pages,
+        images=images.count + plots,
+        bytes=total,
+        seconds=time.perf_counter() - started,
+    )

@@ -16,8 +16,11 @@ def write_page(out: Path, template: str, page_name: str, **context) -> Path:
     static = out / "static"
     static.mkdir(parents=True, exist_ok=True)
     (static / "report.css").write_bytes((STATIC_DIR / "report.css").read_bytes())
-    env = jinja2.Environment(loader=jinja2.FileSystemLoader(TEMPLATE_DIR), autoescape=True,
-                             undefined=jinja2.StrictUndefined)
+    env = jinja2.Environment(
+        loader=jinja2.FileSystemLoader(TEMPLATE_DIR),
+        autoescape=True,
+        undefined=jinja2.StrictUndefined,
+    )
     page = out / page_name
     tmp = page.with_suffix(page.suffix + ".tmp")
     tmp.write_text(env.get_template(template).render(**context), encoding="utf-8")

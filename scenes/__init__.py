@@ -12,8 +12,16 @@ from .errors import SceneError, UserError
 from .loader import load_scene, parse_scene
 from .model import Scene
 
-__all__ = ["Scene", "SceneError", "UserError", "builtin_scene_names", "load_builtin",
-           "load_scene", "parse_scene", "resolve_scene"]
+__all__ = [
+    "Scene",
+    "SceneError",
+    "UserError",
+    "builtin_scene_names",
+    "load_builtin",
+    "load_scene",
+    "parse_scene",
+    "resolve_scene",
+]
 
 BUILTIN_DIR = Path(__file__).resolve().parent / "builtin"
 
@@ -36,8 +44,12 @@ def load_builtin(name: str) -> Scene:
     """
     names = builtin_scene_names()
     if name not in names:
-        raise SceneError(name, "", "not a scene file (.toml) and not a built-in scene; "
-                         f"built-in scenes: {', '.join(names) or 'none installed'}")
+        raise SceneError(
+            name,
+            "",
+            "not a scene file (.toml) and not a built-in scene; "
+            f"built-in scenes: {', '.join(names) or 'none installed'}",
+        )
     return load_scene(BUILTIN_DIR / f"{name}.toml", allow_outside=True)
 
 

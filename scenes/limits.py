@@ -33,7 +33,7 @@ MAX_SCALE_FACTOR = 1e9
 #: An object must span at least this share of its greatest distance from the camera: at
 #: 2^-20 (8 float32 ULPs of that distance) its float32 camera-relative triangles still
 #: have distinct corners; a smaller object collapses to a point or a line.
-MIN_OBJECT_SHARE = 2.0 ** -20
+MIN_OBJECT_SHARE = 2.0**-20
 #: Narrowest and widest fov_y, degrees. At 0.1 degrees the rays of neighbouring pixels in
 #: the tallest image (16384 rows) still differ by about 2 float32 ULPs; at 179.9 degrees
 #: tan(fov_y / 2) is about 1146, far from overflowing the projection.
@@ -43,17 +43,17 @@ MAX_FOV_Y = 179.9
 #: traces (float64 positions, normals and directions, per-light visibility, occluder
 #: distances) and a technique's float32 targets several more: 2^24 pixels (4096 x 4096)
 #: keep one frame near 4 GB; larger frames would not fit in a CI runner's memory.
-MAX_PIXELS = 2 ** 24
+MAX_PIXELS = 2**24
 #: Most triangles in one scene, all objects together. A 4096 x 4096 uv_sphere (33.5 M
 #: triangles) reached 10.4 GB, over 300 bytes a triangle, before it was killed (issue 12);
 #: 2^21 = 2,097,152 triangles keep a scene's geometry and its shadow-volume and Embree
 #: copies under about 1 GB per process.
-MAX_TRIANGLES = 2 ** 21
+MAX_TRIANGLES = 2**21
 #: Largest mesh file, bytes: an OBJ of MAX_TRIANGLES triangles is about 80 MB of text.
-MAX_MESH_FILE_BYTES = 128 * 2 ** 20
+MAX_MESH_FILE_BYTES = 128 * 2**20
 #: Largest scene file, bytes: hand-written scenes are a few kilobytes; 16 MiB holds
 #: thousands of objects and parses in a few seconds.
-MAX_SCENE_FILE_BYTES = 16 * 2 ** 20
+MAX_SCENE_FILE_BYTES = 16 * 2**20
 #: Most lights in a scene: each is one reference pass and one case per technique.
 MAX_LIGHTS = 64
 #: Most objects in a scene: each is its own mesh, buffers and draw ranges.
@@ -63,7 +63,7 @@ MAX_OBJECTS = 4096
 MAX_EDGE_TOLERANCE_PX = 2.0 * 16384
 #: Most area-light reference samples per pixel (reference.samples, --reference-samples):
 #: 16 times the default cap of 4096; at 2^16 a 640 x 480 frame is already 2e10 rays.
-MAX_REFERENCE_SAMPLES = 2 ** 16
+MAX_REFERENCE_SAMPLES = 2**16
 #: Most mirror rays per mirror pixel (reference.mirror_bounces).
 MAX_MIRROR_BOUNCES = 64
 #: Longest scene name: it names the folders of a run's case artefacts (cases/<name>/...),
@@ -92,14 +92,18 @@ def placed_object_problem(vertices: np.ndarray, eye: np.ndarray) -> str | None:
     with np.errstate(over="ignore", invalid="ignore"):
         largest = float(np.max(np.abs(vertices))) if len(vertices) else 0.0
     if not np.isfinite(largest) or largest > MAX_COORDINATE:
-        return (f"places a vertex at magnitude {largest:g}; every world coordinate must be "
-                f"within [-{MAX_COORDINATE:g}, {MAX_COORDINATE:g}] scene units")
+        return (
+            f"places a vertex at magnitude {largest:g}; every world coordinate must be "
+            f"within [-{MAX_COORDINATE:g}, {MAX_COORDINATE:g}] scene units"
+        )
     extent = robust_norm(vertices.max(axis=0) - vertices.min(axis=0))
     distance = float(np.max(np.linalg.norm(vertices - eye, axis=1)))
     if extent < MIN_LENGTH or extent < MIN_OBJECT_SHARE * distance:
-        return (f"makes the object {extent:g} units across at {distance:g} units from the "
-                f"camera; it must span at least {MIN_LENGTH:g} units and 2^-20 of its "
-                "camera distance, else its float32 triangles collapse")
+        return (
+            f"makes the object {extent:g} units across at {distance:g} units from the "
+            f"camera; it must span at least {MIN_LENGTH:g} units and 2^-20 of its "
+            "camera distance, else its float32 triangles collapse"
+        )
     return None
 
 
@@ -124,11 +128,19 @@ def require_scored_pixels(scene, hit: np.ndarray, receives: list) -> None:
     """
     where = scene.source_path or scene.name
     if not np.any(hit):
-        raise SceneError(where, "camera", f"every one of the {hit.size} primary rays misses "
-                         "the geometry, so no pixel can be scored; point camera.target at the "
-                         "objects (and check camera.far and any --translate / --scale)")
+        raise SceneError(
+            where,
+            "camera",
+            f"every one of the {hit.size} primary rays misses "
+            "the geometry, so no pixel can be scored; point camera.target at the "
+            "objects (and check camera.far and any --translate / --scale)",
+        )
     reached = [r for r in receives if r is not None]
     if reached and not any(np.any(hit & r) for r in reached):
-        raise SceneError(where, "lights", f"no light reaches any of the {int(hit.sum())} "
-                         "pixels the camera sees, so no pixel can be scored; aim the lights "
-                         "at what the camera sees")
+        raise SceneError(
+            where,
+            "lights",
+            f"no light reaches any of the {int(hit.sum())} "
+            "pixels the camera sees, so no pixel can be scored; aim the lights "
+            "at what the camera sees",
+        )

@@ -81,9 +81,11 @@ class Camera:
         t = np.tan(np.radians(self.fov_y) / 2.0)
         x = 2.0 * (np.arange(w, dtype=np.float64) + 0.5) / w - 1.0
         y = 1.0 - 2.0 * (np.arange(r0, r1, dtype=np.float64) + 0.5) / h
-        d = (f[None, None, :]
-             + (x[None, :, None] * t * self.aspect) * r[None, None, :]
-             + (y[:, None, None] * t) * u[None, None, :])
+        d = (
+            f[None, None, :]
+            + (x[None, :, None] * t * self.aspect) * r[None, None, :]
+            + (y[:, None, None] * t) * u[None, None, :]
+        )
         return d / np.linalg.norm(d, axis=-1, keepdims=True)
 
     def view_matrix(self) -> np.ndarray:
@@ -292,7 +294,8 @@ class Scene:
             raise IndexError(f"scene {self.name}: frame {k} of {self.animation.frames}")
         anim, cam = self.animation, self.camera
         camera = dataclasses.replace(
-            cam, **{name: channel.at(k) for name, channel in anim.camera.items()})
+            cam, **{name: channel.at(k) for name, channel in anim.camera.items()}
+        )
         lights = list(self.lights)
         for (index, name), channel in anim.lights.items():
             lights[index] = dataclasses.replace(lights[index], **{name: channel.at(k)})
@@ -352,8 +355,11 @@ class Scene:
         for light in self.lights:
             for k, val in sorted(vars(light).items()):
                 h.update(k.encode())
-                h.update(np.asarray(val, np.float64).tobytes() if isinstance(val, np.ndarray)
-                         else repr(val).encode())
+                h.update(
+                    np.asarray(val, np.float64).tobytes()
+                    if isinstance(val, np.ndarray)
+                    else repr(val).encode()
+                )
         for o in self.objects:
             h.update(o.name.encode())
             h.update(np.ascontiguousarray(o.vertices, np.float64).tobytes())

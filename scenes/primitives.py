@@ -73,8 +73,10 @@ class Parameter:
         if self.kind != "count":
             lengths = value if isinstance(value, tuple) else (value,)
             if not all(MIN_LENGTH <= x <= MAX_COORDINATE for x in lengths):
-                raise ValueError(f"got {value!r}; expected {len(lengths)} length(s) in "
-                                 f"[{MIN_LENGTH:g}, {MAX_COORDINATE:g}] scene units")
+                raise ValueError(
+                    f"got {value!r}; expected {len(lengths)} length(s) in "
+                    f"[{MIN_LENGTH:g}, {MAX_COORDINATE:g}] scene units"
+                )
         return value
 
     def _check_type(self, value):
@@ -82,8 +84,12 @@ class Parameter:
             return float(value)
         if self.kind == "count" and _is_int(value) and self.minimum <= value <= self.maximum:
             return int(value)
-        if (self.kind == "lengths" and isinstance(value, (list, tuple))
-                and len(value) == len(self.default) and all(_is_length(x) for x in value)):
+        if (
+            self.kind == "lengths"
+            and isinstance(value, (list, tuple))
+            and len(value) == len(self.default)
+            and all(_is_length(x) for x in value)
+        ):
             return tuple(float(x) for x in value)
         raise ValueError(f"got {value!r}; expected {self.expected}")
 
@@ -94,8 +100,12 @@ def _is_int(value) -> bool:
 
 def _is_length(value) -> bool:
     try:
-        return (isinstance(value, (int, float)) and not isinstance(value, bool)
-                and math.isfinite(value) and value > 0)
+        return (
+            isinstance(value, (int, float))
+            and not isinstance(value, bool)
+            and math.isfinite(value)
+            and value > 0
+        )
     except OverflowError:  # an integer too large for a float64
         return False
 
@@ -107,10 +117,15 @@ _SECTIONS = Parameter(32, "count", minimum=3)
 #: Every primitive and its parameters with defaults, exactly as scene-format.md lists them.
 PRIMITIVES: dict[str, dict[str, Parameter]] = {
     "box": {"extents": Parameter((1.0, 1.0, 1.0), "lengths")},
-    "sphere": {"radius": _LENGTH_1,
-               "subdivisions": Parameter(3, "count", maximum=MAX_SUBDIVISIONS)},
-    "uv_sphere": {"radius": _LENGTH_1, "segments": _SECTIONS,
-                  "rings": Parameter(16, "count", minimum=2)},
+    "sphere": {
+        "radius": _LENGTH_1,
+        "subdivisions": Parameter(3, "count", maximum=MAX_SUBDIVISIONS),
+    },
+    "uv_sphere": {
+        "radius": _LENGTH_1,
+        "segments": _SECTIONS,
+        "rings": Parameter(16, "count", minimum=2),
+    },
     "cylinder": {"radius": _LENGTH_HALF, "height": _LENGTH_1, "sections": _SECTIONS},
     "cone": {"radius": _LENGTH_HALF, "height": _LENGTH_1, "sections": _SECTIONS},
     "capsule": {"radius": _LENGTH_HALF, "height": _LENGTH_1},
@@ -180,14 +195,16 @@ def resolve_parameters(name: str, params: dict) -> dict:
         Naming the offending parameter and listing what is valid.
     """
     if not isinstance(name, str) or name not in PRIMITIVES:
-        raise ParameterError("primitive", f"unknown primitive {name!r}; "
-                             f"valid primitives: {', '.join(PRIMITIVES)}")
+        raise ParameterError(
+            "primitive", f"unknown primitive {name!r}; valid primitives: {', '.join(PRIMITIVES)}"
+        )
     table = PRIMITIVES[name]
     for key in params:
         if key not in table:
             valid = ", ".join(table) or "none"
-            raise ParameterError(key, f"unknown parameter for primitive {name!r}; "
-                                 f"valid parameters: {valid}")
+            raise ParameterError(
+                key, f"unknown parameter for primitive {name!r}; valid parameters: {valid}"
+            )
     values = {}
     for key, spec in table.items():
         try:
@@ -195,9 +212,12 @@ def resolve_parameters(name: str, params: dict) -> dict:
         except ValueError as exc:
             raise ParameterError(key, str(exc)) from None
     if name == "torus" and values["minor_radius"] >= values["major_radius"]:
-        raise ParameterError("minor_radius", f"got {values['minor_radius']!r}; expected a "
-                             f"number below major_radius ({values['major_radius']!r}), "
-                             "else the tube intersects itself")
+        raise ParameterError(
+            "minor_radius",
+            f"got {values['minor_radius']!r}; expected a "
+            f"number below major_radius ({values['major_radius']!r}), "
+            "else the tube intersects itself",
+        )
     return values
 
 
@@ -220,10 +240,13 @@ def _uv_sphere(radius, segments, rings):
     polar = np.pi * np.arange(1, rings) / rings  # the rings - 1 inner latitude circles
     azimuth = 2.0 * np.pi * np.arange(segments) / segments
     s, c = np.sin(polar)[:, None], np.cos(polar)[:, None]
-    circles = np.stack([s * np.cos(azimuth), s * np.sin(azimuth),
-                        np.broadcast_to(c, (rings - 1, segments))], axis=-1)
-    vertices = radius * np.concatenate([[[0.0, 0.0, 1.0]], circles.reshape(-1, 3),
-                                        [[0.0, 0.0, -1.0]]])
+    circles = np.stack(
+        [s * np.cos(azimuth), s * np.sin(azimuth), np.broadcast_to(c, (rings - 1, segments))],
+        axis=-1,
+    )
+    vertices = radius * np.concatenate(
+        [[[0.0, 0.0, 1.0]], circles.reshape(-1, 3), [[0.0, 0.0, -1.0]]]
+    )
     north, south = 0, len(vertices) - 1
     ring = np.arange(segments)
     nxt = (ring + 1) % segments
@@ -268,9 +291,12 @@ def _capsule(radius, height):
 
 
 def _torus(major_radius, minor_radius):
-    m = trimesh.creation.torus(major_radius=major_radius, minor_radius=minor_radius,
-                               major_sections=TORUS_MAJOR_SECTIONS,
-                               minor_sections=TORUS_MINOR_SECTIONS)
+    m = trimesh.creation.torus(
+        major_radius=major_radius,
+        minor_radius=minor_radius,
+        major_sections=TORUS_MAJOR_SECTIONS,
+        minor_sections=TORUS_MINOR_SECTIONS,
+    )
     return m.vertices, m.faces
 
 
@@ -282,6 +308,12 @@ def _plane(size):
 
 
 _BUILDERS = {
-    "box": _box, "sphere": _sphere, "uv_sphere": _uv_sphere, "cylinder": _cylinder,
-    "cone": _cone, "capsule": _capsule, "torus": _torus, "plane": _plane,
+    "box": _box,
+    "sphere": _sphere,
+    "uv_sphere": _uv_sphere,
+    "cylinder": _cylinder,
+    "cone": _cone,
+    "capsule": _capsule,
+    "torus": _torus,
+    "plane": _plane,
 }

@@ -30,8 +30,10 @@ def transformed(scene: Scene, offset=(0.0, 0.0, 0.0), scale: float = 1.0) -> Sce
     """
     offset = np.asarray(offset, np.float64)
     if scale <= 0 or not np.isfinite(scale) or not np.all(np.isfinite(offset)):
-        raise ValueError(f"a similarity transform needs a finite positive scale and a finite "
-                         f"offset, not scale={scale!r}, offset={offset.tolist()!r}")
+        raise ValueError(
+            f"a similarity transform needs a finite positive scale and a finite "
+            f"offset, not scale={scale!r}, offset={offset.tolist()!r}"
+        )
 
     def point(p):
         return None if p is None else scale * np.asarray(p, np.float64) + offset
@@ -42,19 +44,32 @@ def transformed(scene: Scene, offset=(0.0, 0.0, 0.0), scale: float = 1.0) -> Sce
     # Overflow becomes inf here and is refused with its key by _check_moved.
     with np.errstate(over="ignore", invalid="ignore"):
         cam = scene.camera
-        camera = dataclasses.replace(cam, position=point(cam.position), target=point(cam.target),
-                                     near=cam.near * scale, far=cam.far * scale)
-        lights = tuple(dataclasses.replace(
-            light, position=point(light.position),
-            u=None if light.u is None else light.u * scale,
-            v=None if light.v is None else light.v * scale,
-            radius=length(light.radius)) for light in scene.lights)
-        objects = tuple(dataclasses.replace(o, vertices=scale * o.vertices + offset)
-                        for o in scene.objects)
-        scoring = dataclasses.replace(scene.scoring,
-                                      contact_distance=length(scene.scoring.contact_distance))
-    moved = dataclasses.replace(scene, camera=camera, lights=lights, objects=objects,
-                                scoring=scoring)
+        camera = dataclasses.replace(
+            cam,
+            position=point(cam.position),
+            target=point(cam.target),
+            near=cam.near * scale,
+            far=cam.far * scale,
+        )
+        lights = tuple(
+            dataclasses.replace(
+                light,
+                position=point(light.position),
+                u=None if light.u is None else light.u * scale,
+                v=None if light.v is None else light.v * scale,
+                radius=length(light.radius),
+            )
+            for light in scene.lights
+        )
+        objects = tuple(
+            dataclasses.replace(o, vertices=scale * o.vertices + offset) for o in scene.objects
+        )
+        scoring = dataclasses.replace(
+            scene.scoring, contact_distance=length(scene.scoring.contact_distance)
+        )
+    moved = dataclasses.replace(
+        scene, camera=camera, lights=lights, objects=objects, scoring=scoring
+    )
     _check_moved(moved, scene, offset, scale)
     return moved
 
@@ -68,14 +83,25 @@ def _check_moved(moved: Scene, original: Scene, offset: np.ndarray, scale: float
 
     cam = moved.camera
     points = {"camera.position": cam.position, "camera.target": cam.target}
-    points.update({f"lights[{k}].position": light.position
-                   for k, light in enumerate(moved.lights) if light.position is not None})
+    points.update(
+        {
+            f"lights[{k}].position": light.position
+            for k, light in enumerate(moved.lights)
+            if light.position is not None
+        }
+    )
     for key, p in points.items():
         if not np.all(np.abs(p) <= limits.MAX_COORDINATE):
-            fail(key, f"becomes {p.tolist()}; every coordinate must be within "
-                 f"[-{limits.MAX_COORDINATE:g}, {limits.MAX_COORDINATE:g}]")
-    lengths = {"camera.near": cam.near, "camera.far": cam.far,
-               "camera.target": limits.robust_norm(cam.target - cam.position)}
+            fail(
+                key,
+                f"becomes {p.tolist()}; every coordinate must be within "
+                f"[-{limits.MAX_COORDINATE:g}, {limits.MAX_COORDINATE:g}]",
+            )
+    lengths = {
+        "camera.near": cam.near,
+        "camera.far": cam.far,
+        "camera.target": limits.robust_norm(cam.target - cam.position),
+    }
     if moved.scoring.contact_distance is not None:
         lengths["scoring.contact_distance"] = moved.scoring.contact_distance
     for k, light in enumerate(moved.lights):
@@ -85,8 +111,11 @@ def _check_moved(moved: Scene, original: Scene, offset: np.ndarray, scale: float
                 lengths[f"lights[{k}].{name}"] = limits.robust_norm(np.atleast_1d(value))
     for key, x in lengths.items():
         if not limits.MIN_LENGTH <= x <= limits.MAX_COORDINATE:
-            fail(key, f"a length becomes {x:g}; lengths must be within "
-                 f"[{limits.MIN_LENGTH:g}, {limits.MAX_COORDINATE:g}]")
+            fail(
+                key,
+                f"a length becomes {x:g}; lengths must be within "
+                f"[{limits.MIN_LENGTH:g}, {limits.MAX_COORDINATE:g}]",
+            )
     for k, o in enumerate(moved.objects):
         problem = limits.placed_object_problem(o.vertices, cam.position)
         if problem:

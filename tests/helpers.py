@@ -15,8 +15,9 @@ from shadowproof.scenes.model import Light, unit
 
 
 def with_resolution(scene, width, height):
-    return dataclasses.replace(scene, camera=dataclasses.replace(scene.camera,
-                                                                 resolution=(width, height)))
+    return dataclasses.replace(
+        scene, camera=dataclasses.replace(scene.camera, resolution=(width, height))
+    )
 
 
 def builtin(name, width=None, height=None):
@@ -38,9 +39,11 @@ class EmbreexCaster:
 
     @staticmethod
     def _rays(origins, directions, tfar):
-        return (np.ascontiguousarray(origins, np.float32),
-                np.ascontiguousarray(directions, np.float32),
-                np.ascontiguousarray(np.broadcast_to(tfar, (len(origins),)), np.float32))
+        return (
+            np.ascontiguousarray(origins, np.float32),
+            np.ascontiguousarray(directions, np.float32),
+            np.ascontiguousarray(np.broadcast_to(tfar, (len(origins),)), np.float32),
+        )
 
     def intersect(self, origins, directions, tfar) -> dict:
         """``primID`` (-1: missed), ``tfar``, ``u``, ``v`` per ray."""
@@ -80,13 +83,21 @@ def agreement(frame, result, light=0):
 
 LIGHT_DIRECTIONAL = 'type = "directional"\ndirection = [0.9, 0.35, -0.7]'
 LIGHT_POINT = 'type = "point"\nposition = [-1.2, -0.9, 2.2]'
-LIGHT_SPOT = ('type = "spot"\nposition = [-1.5, -1.0, 3.0]\ndirection = [0.4, 0.3, -1.0]\n'
-              'cone_half_angle = 35')
+LIGHT_SPOT = (
+    'type = "spot"\nposition = [-1.5, -1.0, 3.0]\ndirection = [0.4, 0.3, -1.0]\n'
+    "cone_half_angle = 35"
+)
 
 
-def cube_scene_toml(name: str, *, description: str = "a cube on a ground slab",
-                    resolution=(96, 72), lights=(LIGHT_DIRECTIONAL,), ground_size: float = 20.0,
-                    ground_name: str = "ground") -> str:
+def cube_scene_toml(
+    name: str,
+    *,
+    description: str = "a cube on a ground slab",
+    resolution=(96, 72),
+    lights=(LIGHT_DIRECTIONAL,),
+    ground_size: float = 20.0,
+    ground_name: str = "ground",
+) -> str:
     """A small scene file's text: a unit cube resting on a ground slab (the contact box)."""
     light_tables = "".join(f"[[lights]]\n{light}\n" for light in lights)
     return f'''name = "{name}"
@@ -108,17 +119,28 @@ transform = {{ translate = [0.0, 0.0, 0.5] }}
 
 
 #: The two-light cube scene of the CLI tests.
-SMALL_SCENE = cube_scene_toml("small_box", description="test", lights=(LIGHT_DIRECTIONAL, LIGHT_POINT))
+SMALL_SCENE = cube_scene_toml(
+    "small_box", description="test", lights=(LIGHT_DIRECTIONAL, LIGHT_POINT)
+)
 
 #: A cube on a slab lit by a directional and a spot light (the outside-renderer tests).
-OUTSIDE_SCENE = cube_scene_toml("outside_box", description="a cube on a slab; lit by a directional and a spot light",
-                        resolution=(128, 96), lights=(LIGHT_DIRECTIONAL, LIGHT_SPOT), ground_size=6.0)
+OUTSIDE_SCENE = cube_scene_toml(
+    "outside_box",
+    description="a cube on a slab; lit by a directional and a spot light",
+    resolution=(128, 96),
+    lights=(LIGHT_DIRECTIONAL, LIGHT_SPOT),
+    ground_size=6.0,
+)
 
 #: The contact cube's lights, one of each hard kind.
 CONTACT_LIGHTS = {
     "directional": Light("directional", direction=unit([0.9, 0.35, -0.7])),
-    "spot": Light("spot", position=np.array([-1.5, -1.2, 3.5]), direction=unit([0.5, 0.4, -1.0]),
-                  cone_half_angle=40.0),
+    "spot": Light(
+        "spot",
+        position=np.array([-1.5, -1.2, 3.5]),
+        direction=unit([0.5, 0.4, -1.0]),
+        cone_half_angle=40.0,
+    ),
     "point": Light("point", position=np.array([-1.2, -0.9, 2.2])),
 }
 
@@ -149,9 +171,11 @@ def assert_agreement(frame, result, minimum: float, out_dir, label: str, light: 
     error[scored & ~technique_lit & reference_lit] = (0.0, 0.0, 1.0)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    images = {"reference": np.nan_to_num(lv.visibility).astype(np.float32),
-              "technique": np.clip(np.nan_to_num(result.visibility), 0, 1).astype(np.float32),
-              "error": error}
+    images = {
+        "reference": np.nan_to_num(lv.visibility).astype(np.float32),
+        "technique": np.clip(np.nan_to_num(result.visibility), 0, 1).astype(np.float32),
+        "error": error,
+    }
     paths = []
     for kind, image in images.items():
         path = out_dir / f"{label}-{kind}.png"
@@ -159,5 +183,6 @@ def assert_agreement(frame, result, minimum: float, out_dir, label: str, light: 
             raise OSError(f"cannot write {path}")
         paths.append(str(path))
     print("failing image test wrote:", *paths, sep="\n  ")
-    raise AssertionError(f"{label}: agreement {share:.5f} below {minimum}; images: "
-                         + ", ".join(paths))
+    raise AssertionError(
+        f"{label}: agreement {share:.5f} below {minimum}; images: " + ", ".join(paths)
+    )

@@ -6,12 +6,11 @@ import re
 
 import numpy as np
 import pytest
+from scene_texts import write
 
 from shadowproof.harness import cli
 from shadowproof.scenes import SceneError, load_scene
 from shadowproof.scenes.model import slerp
-
-from scene_texts import write
 
 #: A still scene with a directional light (0), a point light (1) and a spot light (2).
 BASE = """\
@@ -124,8 +123,7 @@ def test_direction_slerps_and_holds_before_and_after_keyframes(tmp_path):
         angle = np.degrees(np.arctan2(np.linalg.norm(np.cross(first, d)), first @ d))
         assert angle == pytest.approx(15.0 * (k - 2), abs=1e-9)
     # Halfway: straight down, exactly between the two keys.
-    np.testing.assert_allclose(scene.frame(5).lights[0].direction, [0.0, 0.0, -1.0],
-                               atol=1e-15)
+    np.testing.assert_allclose(scene.frame(5).lights[0].direction, [0.0, 0.0, -1.0], atol=1e-15)
 
 
 def test_point_position_lerps_between_keys_and_holds_outside(tmp_path):
@@ -162,8 +160,7 @@ def test_each_frame_has_its_own_reference_key(tmp_path):
 def _keys(frames=11, camera="", lights=""):
     text = f"\n[animation]\nframes = {frames}\n"
     if camera is not None:
-        text += camera or ("\n[[animation.camera]]\nframe = 0\n"
-                           "position = [8.0, -10.0, 4.0]\n")
+        text += camera or ("\n[[animation.camera]]\nframe = 0\nposition = [8.0, -10.0, 4.0]\n")
     return BASE + text + lights
 
 
@@ -180,52 +177,120 @@ BAD_ANIMATION = [
     (BASE + "\n[animation]\nframes = 4\nfps = 30\n", "animation.fps", "unknown key"),
     (BASE + "\n[animation]\ncamera = []\n", "animation.frames", "missing required key"),
     (BASE + "\n[animation]\nframes = 4\n", "animation", "an animation without keyframes"),
-    (_keys(camera="\n[[animation.camera]]\nframe = 11\nposition = [1.0, 2.0, 3.0]\n"),
-     "animation.camera[0].frame", "expected a frame in 0..10"),
-    (_keys(camera="\n[[animation.camera]]\nframe = -1\nposition = [1.0, 2.0, 3.0]\n"),
-     "animation.camera[0].frame", "expected a frame in 0..10"),
-    (_keys(camera="\n[[animation.camera]]\nframe = 3\nposition = [1.0, 2.0, 3.0]\n"),
-     "animation.camera[0].frame", "expected one at frame 0"),
-    (_keys(camera="\n[[animation.camera]]\nframe = 0\nposition = [1.0, 2.0, 3.0]\n"
-                  "\n[[animation.camera]]\nframe = 0\ntarget = [1.0, 2.0, 3.0]\n"),
-     "animation.camera[1].frame", "the frame of animation.camera[0] too"),
-    (_keys(camera="\n[[animation.camera]]\nframe = 0\n"), "animation.camera[0]",
-     "expected position or target"),
-    (_keys(camera="\n[[animation.camera]]\nframe = 0\nup = [0.0, 1.0, 0.0]\n"),
-     "animation.camera[0].up", "unknown key"),
-    (_keys(camera="\n[[animation.camera]]\nframe = 0\nposition = [1.0, 2.0]\n"),
-     "animation.camera[0].position", "expected an array of 3 finite numbers"),
-    (_keys(camera="\n[[animation.camera]]\nframe = 0\n"
-                  "\n[[animation.camera]]\nframe = 10\nposition = [0.0, 0.0, 9.0]\n"
-                  "target = [0.0, 0.0, 0.5]\n"),
-     "animation.camera[0]", "expected position or target"),
-    (_keys(camera="\n[[animation.camera]]\nframe = 0\nposition = [0.0, 0.0, 4.0]\n"),
-     "animation.camera", "parallel to camera.up"),
-    (_keys(lights=_light_key(4, 0, direction="[0.0, 0.0, -1.0]")), "animation.lights[0].light",
-     "expected the index of a light in [[lights]], 0 to 3"),
-    (_keys(lights=_light_key(-1, 0, direction="[0.0, 0.0, -1.0]")),
-     "animation.lights[0].light", "0 to 3"),
-    (_keys(lights=_light_key(1, 0, direction="[0.0, 0.0, -1.0]")),
-     "animation.lights[0].direction", "light 1 is a point light; its keyframes animate position"),
-    (_keys(lights=_light_key(0, 0, position="[0.0, 0.0, 1.0]")),
-     "animation.lights[0].position", "light 0 is a directional light"),
-    (_keys(lights=_light_key(3, 0, position="[0.0, 0.0, 1.0]")),
-     "animation.lights[0].position", "area lights do not animate"),
+    (
+        _keys(camera="\n[[animation.camera]]\nframe = 11\nposition = [1.0, 2.0, 3.0]\n"),
+        "animation.camera[0].frame",
+        "expected a frame in 0..10",
+    ),
+    (
+        _keys(camera="\n[[animation.camera]]\nframe = -1\nposition = [1.0, 2.0, 3.0]\n"),
+        "animation.camera[0].frame",
+        "expected a frame in 0..10",
+    ),
+    (
+        _keys(camera="\n[[animation.camera]]\nframe = 3\nposition = [1.0, 2.0, 3.0]\n"),
+        "animation.camera[0].frame",
+        "expected one at frame 0",
+    ),
+    (
+        _keys(
+            camera="\n[[animation.camera]]\nframe = 0\nposition = [1.0, 2.0, 3.0]\n"
+            "\n[[animation.camera]]\nframe = 0\ntarget = [1.0, 2.0, 3.0]\n"
+        ),
+        "animation.camera[1].frame",
+        "the frame of animation.camera[0] too",
+    ),
+    (
+        _keys(camera="\n[[animation.camera]]\nframe = 0\n"),
+        "animation.camera[0]",
+        "expected position or target",
+    ),
+    (
+        _keys(camera="\n[[animation.camera]]\nframe = 0\nup = [0.0, 1.0, 0.0]\n"),
+        "animation.camera[0].up",
+        "unknown key",
+    ),
+    (
+        _keys(camera="\n[[animation.camera]]\nframe = 0\nposition = [1.0, 2.0]\n"),
+        "animation.camera[0].position",
+        "expected an array of 3 finite numbers",
+    ),
+    (
+        _keys(
+            camera="\n[[animation.camera]]\nframe = 0\n"
+            "\n[[animation.camera]]\nframe = 10\nposition = [0.0, 0.0, 9.0]\n"
+            "target = [0.0, 0.0, 0.5]\n"
+        ),
+        "animation.camera[0]",
+        "expected position or target",
+    ),
+    (
+        _keys(camera="\n[[animation.camera]]\nframe = 0\nposition = [0.0, 0.0, 4.0]\n"),
+        "animation.camera",
+        "parallel to camera.up",
+    ),
+    (
+        _keys(lights=_light_key(4, 0, direction="[0.0, 0.0, -1.0]")),
+        "animation.lights[0].light",
+        "expected the index of a light in [[lights]], 0 to 3",
+    ),
+    (
+        _keys(lights=_light_key(-1, 0, direction="[0.0, 0.0, -1.0]")),
+        "animation.lights[0].light",
+        "0 to 3",
+    ),
+    (
+        _keys(lights=_light_key(1, 0, direction="[0.0, 0.0, -1.0]")),
+        "animation.lights[0].direction",
+        "light 1 is a point light; its keyframes animate position",
+    ),
+    (
+        _keys(lights=_light_key(0, 0, position="[0.0, 0.0, 1.0]")),
+        "animation.lights[0].position",
+        "light 0 is a directional light",
+    ),
+    (
+        _keys(lights=_light_key(3, 0, position="[0.0, 0.0, 1.0]")),
+        "animation.lights[0].position",
+        "area lights do not animate",
+    ),
     (_keys(lights=_light_key(0, 0)), "animation.lights[0]", "expected direction for light 0"),
-    (_keys(lights=_light_key(0, 12, direction="[0.0, 0.0, -1.0]")),
-     "animation.lights[0].frame", "expected a frame in 0..10"),
-    (_keys(lights=_light_key(0, 3, direction="[0.0, 0.0, -1.0]")
-           + _light_key(0, 3, direction="[0.0, 1.0, -1.0]")),
-     "animation.lights[1].frame", "the frame of animation.lights[0] too"),
-    (_keys(lights=_light_key(0, 3, direction="[0.0, 0.0, -1.0]")
-           + _light_key(0, 7, direction="[0.0, 0.0, 1.0]")),
-     "animation.lights[1].direction", "opposite"),
-    (_keys(lights=_light_key(0, 3, direction="[0.0, 0.0, 0.0]")),
-     "animation.lights[0].direction", "non-zero"),
-    (_keys(lights=_light_key(0, 3, direction="[0.0, 0.0, -1.0]", colour="[1, 1, 1]")),
-     "animation.lights[0].colour", "unknown key"),
-    (BASE + "\n[animation]\nframes = 4\nlights = 3\n", "animation.lights",
-     "expected an array of tables"),
+    (
+        _keys(lights=_light_key(0, 12, direction="[0.0, 0.0, -1.0]")),
+        "animation.lights[0].frame",
+        "expected a frame in 0..10",
+    ),
+    (
+        _keys(
+            lights=_light_key(0, 3, direction="[0.0, 0.0, -1.0]")
+            + _light_key(0, 3, direction="[0.0, 1.0, -1.0]")
+        ),
+        "animation.lights[1].frame",
+        "the frame of animation.lights[0] too",
+    ),
+    (
+        _keys(
+            lights=_light_key(0, 3, direction="[0.0, 0.0, -1.0]")
+            + _light_key(0, 7, direction="[0.0, 0.0, 1.0]")
+        ),
+        "animation.lights[1].direction",
+        "opposite",
+    ),
+    (
+        _keys(lights=_light_key(0, 3, direction="[0.0, 0.0, 0.0]")),
+        "animation.lights[0].direction",
+        "non-zero",
+    ),
+    (
+        _keys(lights=_light_key(0, 3, direction="[0.0, 0.0, -1.0]", colour="[1, 1, 1]")),
+        "animation.lights[0].colour",
+        "unknown key",
+    ),
+    (
+        BASE + "\n[animation]\nframes = 4\nlights = 3\n",
+        "animation.lights",
+        "expected an array of tables",
+    ),
 ]
 
 
@@ -238,8 +303,13 @@ def test_bad_animation_is_one_error_naming_the_key(tmp_path, text, key, fragment
 
 
 def test_two_lights_may_key_the_same_frame(tmp_path):
-    scene = load(tmp_path, _keys(lights=_light_key(0, 3, direction="[0.0, 1.0, -1.0]")
-                                 + _light_key(2, 3, position="[1.0, 0.0, 6.0]")))
+    scene = load(
+        tmp_path,
+        _keys(
+            lights=_light_key(0, 3, direction="[0.0, 1.0, -1.0]")
+            + _light_key(2, 3, position="[1.0, 0.0, 6.0]")
+        ),
+    )
     np.testing.assert_array_equal(scene.frame(0).lights[2].position, [1.0, 0.0, 6.0])
     np.testing.assert_array_equal(scene.frame(0).lights[2].direction, [0.0, 0.0, -1.0])
 

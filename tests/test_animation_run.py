@@ -7,15 +7,15 @@ import json
 
 import numpy as np
 import pytest
+from scene_texts import CONTACT_BOX_LIGHT_AND_OBJECTS, write
 
 from shadowproof.harness import cli
 from shadowproof.harness.records.results import read_results
 from shadowproof.scenes import load_builtin
 
-from scene_texts import CONTACT_BOX_LIGHT_AND_OBJECTS, write
-
 #: scene-format.md's contact box, small, animated over three frames.
-SCENE = """\
+SCENE = (
+    """\
 name = "tiny_anim"
 [camera]
 position = [4.0, -5.0, 3.0]
@@ -24,12 +24,17 @@ up = [0.0, 0.0, 1.0]
 resolution = [48, 36]
 near = 0.5
 far = 100.0
-""" + CONTACT_BOX_LIGHT_AND_OBJECTS + """
+"""
+    + CONTACT_BOX_LIGHT_AND_OBJECTS
+    + """
 [animation]
 frames = 3
 """
+)
 
-MOVING = SCENE + """
+MOVING = (
+    SCENE
+    + """
 [[animation.camera]]
 frame = 0
 position = [4.0, -5.0, 3.0]
@@ -38,9 +43,12 @@ position = [4.0, -5.0, 3.0]
 frame = 2
 position = [3.0, -5.5, 3.0]
 """
+)
 
 #: Camera and light keyed but never moving: every frame is the same v1 scene.
-STILL = SCENE + """
+STILL = (
+    SCENE
+    + """
 [[animation.camera]]
 frame = 0
 position = [4.0, -5.0, 3.0]
@@ -50,13 +58,22 @@ light = 0
 frame = 2
 direction = [-0.4, 0.6, -1.0]
 """
+)
 
 
 def _run(tmp_path, text, *techniques, name="run"):
     path = write(tmp_path / "tiny_anim.toml", text)
     out = tmp_path / name
-    argv = ["run", str(path), "-o", str(out), "--repetitions", "1",
-            "--cache-dir", str(tmp_path / "cache")]
+    argv = [
+        "run",
+        str(path),
+        "-o",
+        str(out),
+        "--repetitions",
+        "1",
+        "--cache-dir",
+        str(tmp_path / "cache"),
+    ]
     for t in techniques:
         argv += ["-t", t]
     assert cli.main(argv) == 0
@@ -112,8 +129,18 @@ def test_shadow_volume_does_not_flicker_on_a_moving_camera(tmp_path, capsys):
 
 def test_moving_an_animated_scene_is_refused(tmp_path, capsys):
     path = write(tmp_path / "tiny_anim.toml", MOVING)
-    code = cli.main(["run", str(path), "-o", str(tmp_path / "out"), "--translate", "1,0,0",
-                     "--cache-dir", str(tmp_path / "cache")])
+    code = cli.main(
+        [
+            "run",
+            str(path),
+            "-o",
+            str(tmp_path / "out"),
+            "--translate",
+            "1,0,0",
+            "--cache-dir",
+            str(tmp_path / "cache"),
+        ]
+    )
     err = capsys.readouterr().err.strip().splitlines()
     errors = [line for line in err if line.startswith("shadowproof: error: ")]
     assert code == 2 and len(errors) == 1 and "Traceback" not in "\n".join(err)
@@ -129,15 +156,32 @@ def test_builtin_animated_scenes_load(name):
     directions = {tuple(scene.frame(k).lights[0].direction) for k in range(scene.frame_count)}
     # The sunset moves the light only; the fly-over and dolly move the camera only.
     assert (len(cameras), len(directions) > 1) == (
-        (1, True) if name == "anim_sunset" else (scene.frame_count, False))
+        (1, True) if name == "anim_sunset" else (scene.frame_count, False)
+    )
 
 
 def test_worker_processes_give_the_same_metrics(tmp_path, capsys):
     _, inline = _run(tmp_path, MOVING, "shadow_map:resolution=512", name="inline")
     path = tmp_path / "tiny_anim.toml"
     out = tmp_path / "jobs"
-    assert cli.main(["run", str(path), "-o", str(out), "--repetitions", "1", "--jobs", "2",
-                     "-t", "shadow_map:resolution=512", "--cache-dir",
-                     str(tmp_path / "cache")]) == 0
+    assert (
+        cli.main(
+            [
+                "run",
+                str(path),
+                "-o",
+                str(out),
+                "--repetitions",
+                "1",
+                "--jobs",
+                "2",
+                "-t",
+                "shadow_map:resolution=512",
+                "--cache-dir",
+                str(tmp_path / "cache"),
+            ]
+        )
+        == 0
+    )
     (a,), (b,) = inline["cases"], read_results(out)["cases"]
     assert a["metrics"] == b["metrics"] and a["sequence"] == b["sequence"]

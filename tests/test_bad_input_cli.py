@@ -7,11 +7,11 @@ import re
 
 import numpy as np
 import pytest
+from helpers import SMALL_SCENE
+from scene_texts import MALFORMED, MESH_FILES, TRIANGLE_OBJ, write
 
 from shadowproof.harness import cli
 from shadowproof.harness.records.images import write_exr
-from helpers import SMALL_SCENE
-from scene_texts import MALFORMED, MESH_FILES, TRIANGLE_OBJ, write
 
 
 def _one_line_error(capsys, argv):
@@ -45,8 +45,9 @@ def small_scene(tmp_path):
 
 
 def test_resolution_too_large_for_memory(capsys, tmp_path, small_scene):
-    small_scene.write_text(SMALL_SCENE.replace("resolution = [96, 72]",
-                                               "resolution = [20000, 20000]"))
+    small_scene.write_text(
+        SMALL_SCENE.replace("resolution = [96, 72]", "resolution = [20000, 20000]")
+    )
     line = _one_line_error(capsys, ["run", small_scene, "-o", tmp_path / "o"])
     assert "camera.resolution" in line and "20000" in line
 
@@ -54,18 +55,23 @@ def test_resolution_too_large_for_memory(capsys, tmp_path, small_scene):
 def test_external_image_of_the_wrong_size(capsys, tmp_path, small_scene):
     image = tmp_path / "mine.exr"
     write_exr(image, np.ones((10, 12), np.float32))
-    line = _one_line_error(capsys, ["score", "--scene", small_scene, "--visibility", image,
-                                    "-o", tmp_path / "o"])
+    line = _one_line_error(
+        capsys, ["score", "--scene", small_scene, "--visibility", image, "-o", tmp_path / "o"]
+    )
     assert str(image) in line and "12x10" in line and "96x72" in line
 
 
 @pytest.mark.parametrize("verb", ["report", "gate"])
-@pytest.mark.parametrize("content, message", [
-    ("{broken", "corrupted results"),
-    ('{"schema_version": 0, "cases": []}', "schema_version: 0 is not supported"),
-])
-def test_corrupted_or_old_results_given_to_report_and_gate(capsys, tmp_path, verb, content,
-                                                           message):
+@pytest.mark.parametrize(
+    "content, message",
+    [
+        ("{broken", "corrupted results"),
+        ('{"schema_version": 0, "cases": []}', "schema_version: 0 is not supported"),
+    ],
+)
+def test_corrupted_or_old_results_given_to_report_and_gate(
+    capsys, tmp_path, verb, content, message
+):
     run = tmp_path / "run"
     run.mkdir()
     (run / "results.json").write_text(content)

@@ -14,11 +14,10 @@ import re
 import shutil
 import subprocess
 import sys
-from pathlib import Path
-
-import pytest
 
 import make_bad_inputs
+import pytest
+
 from shadowproof.harness import cli
 from shadowproof.scenes import limits
 
@@ -79,16 +78,20 @@ def test_bad_scene_through_run(capsys, tmp_path, data, case_id):
     case = SCENES[case_id]
     path = data / case["file"]
     out = tmp_path / "out"
-    code, line = _one_line(capsys, ["run", path, "-o", out, "--cache-dir", tmp_path / "cache",
-                                    *RUN_ARGS])
+    code, line = _one_line(
+        capsys, ["run", path, "-o", out, "--cache-dir", tmp_path / "cache", *RUN_ARGS]
+    )
     if case["expect"] == "ok":
         assert code == 0, line
         results = json.loads((out / "results.json").read_text())
         assert results["cases"], results
         for record in results["cases"]:
             assert record["metrics"]["scored_pixels"] > 0
-            assert all(v is None or math.isfinite(v) for v in record["metrics"].values()
-                       if isinstance(v, float))
+            assert all(
+                v is None or math.isfinite(v)
+                for v in record["metrics"].values()
+                if isinstance(v, float)
+            )
         return
     assert code == 2, line
     assert line.startswith("shadowproof: error: "), line
@@ -101,8 +104,10 @@ def test_bad_scene_through_run(capsys, tmp_path, data, case_id):
 def test_bad_flag_through_run(capsys, tmp_path, data, case_id):
     case = FLAGS[case_id]
     out = tmp_path / "out"
-    argv = [a.replace("{scene}", str(data / "valid_small.toml")).replace("{out}", str(out))
-            for a in case["argv"]]
+    argv = [
+        a.replace("{scene}", str(data / "valid_small.toml")).replace("{out}", str(out))
+        for a in case["argv"]
+    ]
     code, line = _one_line(capsys, ["run", *argv, "--cache-dir", tmp_path / "cache"])
     assert code == 2, line
     assert line.startswith("shadowproof: error: ") and case["flag"] in line, line
@@ -110,14 +115,33 @@ def test_bad_flag_through_run(capsys, tmp_path, data, case_id):
     assert not out.exists()
 
 
-@pytest.mark.parametrize("case_id", ["hostile-random-bytes", "hostile-arrays-nested-5000",
-                                     "hostile-obj-vertex-1e308", "hostile-far-1e308"])
+@pytest.mark.parametrize(
+    "case_id",
+    [
+        "hostile-random-bytes",
+        "hostile-arrays-nested-5000",
+        "hostile-obj-vertex-1e308",
+        "hostile-far-1e308",
+    ],
+)
 def test_a_sample_in_a_fresh_process_has_no_traceback(tmp_path, data, case_id):
     """The in-process runs above catch SystemExit; a real process proves the exit code."""
     path = data / SCENES[case_id]["file"]
-    proc = subprocess.run([sys.executable, "-m", "shadowproof.harness.cli", "run", str(path),
-                           "-o", str(tmp_path / "out"), *RUN_ARGS],
-                          capture_output=True, text=True, timeout=120)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "shadowproof.harness.cli",
+            "run",
+            str(path),
+            "-o",
+            str(tmp_path / "out"),
+            *RUN_ARGS,
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode == 2, proc.stderr
     assert "Traceback" not in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
     assert proc.stderr.startswith(f"shadowproof: error: {path}: "), proc.stderr
@@ -125,13 +149,26 @@ def test_a_sample_in_a_fresh_process_has_no_traceback(tmp_path, data, case_id):
 
 
 def test_flag_sample_in_a_fresh_process(tmp_path, data):
-    proc = subprocess.run([sys.executable, "-m", "shadowproof.harness.cli", "run",
-                           str(data / "valid_small.toml"), "--jobs", "100000"],
-                          capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "shadowproof.harness.cli",
+            "run",
+            str(data / "valid_small.toml"),
+            "--jobs",
+            "100000",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=tmp_path,
+    )
     assert proc.returncode == 2, proc.stderr
     assert proc.stderr.strip().splitlines() == [
         f"shadowproof: error: run: argument --jobs: 100000 is more than {cli.MAX_JOBS}, the "
-        "CPUs of this machine (see `shadowproof run --help`)"]
+        "CPUs of this machine (see `shadowproof run --help`)"
+    ]
 
 
 def test_scene_file_over_the_size_bound(capsys, tmp_path):
@@ -141,8 +178,10 @@ def test_scene_file_over_the_size_bound(capsys, tmp_path):
         f.write(b" " * limits.MAX_SCENE_FILE_BYTES)
     code, line = _one_line(capsys, ["run", path, "-o", tmp_path / "out"])
     assert code == 2
-    assert line == (f"shadowproof: error: {path}: the file is larger than 16777216 bytes "
-                    "(16 MiB), the most a scene file may hold")
+    assert line == (
+        f"shadowproof: error: {path}: the file is larger than 16777216 bytes "
+        "(16 MiB), the most a scene file may hold"
+    )
 
 
 def test_mesh_file_over_the_size_bound_is_refused_unread(capsys, tmp_path):
@@ -154,8 +193,10 @@ def test_mesh_file_over_the_size_bound_is_refused_unread(capsys, tmp_path):
     path.write_text(make_bad_inputs.obj_scene("huge.obj"))
     code, line = _one_line(capsys, ["run", path, "-o", tmp_path / "out"])
     assert code == 2
-    assert f"{path}: objects[0].mesh.file: 'huge.obj' is {limits.MAX_MESH_FILE_BYTES + 1} " \
-           "bytes; a mesh file may be at most 134217728 bytes" in line
+    assert (
+        f"{path}: objects[0].mesh.file: 'huge.obj' is {limits.MAX_MESH_FILE_BYTES + 1} "
+        "bytes; a mesh file may be at most 134217728 bytes" in line
+    )
 
 
 def test_suite_file_of_invalid_utf8_is_a_scene_error(capsys, tmp_path):

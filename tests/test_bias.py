@@ -7,10 +7,10 @@ import json
 
 import numpy as np
 import pytest
-
 from helpers import builtin, reference_frame
-from shadowproof.harness.analysis import bias
+
 from shadowproof.harness import cli
+from shadowproof.harness.analysis import bias
 from shadowproof.harness.scoring.scorers import score_hard as score
 from shadowproof.raster import light_space
 from shadowproof.raster.gpu_scene import GPUScene
@@ -20,11 +20,17 @@ from shadowproof.raster.shadow_map import ShadowMap
 def _gaps(lit_thresholds, shadow_thresholds, lit_total=None, shadow_total=None):
     lit_t, shadow_t = np.asarray(lit_thresholds, float), np.asarray(shadow_thresholds, float)
     n = len(lit_t) + len(shadow_t)
-    return bias.Gaps(gap=np.concatenate([lit_t, shadow_t]), slope_term=np.ones(n),
-                     normal_term=np.ones(n), lit=np.r_[np.ones(len(lit_t), bool),
-                                                        np.zeros(len(shadow_t), bool)],
-                     contact=np.ones(n, bool), lit_total=lit_total or len(lit_t),
-                     shadow_total=shadow_total or len(shadow_t), edge_pixels=0, texel_world=1.0)
+    return bias.Gaps(
+        gap=np.concatenate([lit_t, shadow_t]),
+        slope_term=np.ones(n),
+        normal_term=np.ones(n),
+        lit=np.r_[np.ones(len(lit_t), bool), np.zeros(len(shadow_t), bool)],
+        contact=np.ones(n, bool),
+        lit_total=lit_total or len(lit_t),
+        shadow_total=shadow_total or len(shadow_t),
+        edge_pixels=0,
+        texel_world=1.0,
+    )
 
 
 def test_window_edges_are_single_pixel_thresholds():
@@ -86,12 +92,15 @@ def _measured(ctx, scene, frame, params, kind, values):
         gpu_scene.release()
 
 
-@pytest.mark.parametrize("name, cull, kind, rate", [
-    ("grazing_plane", "none", "depth_bias", "acne_rate"),
-    ("bias_plane_60", "none", "slope_bias", "acne_rate"),
-    ("contact_box", "back", "depth_bias", "peter_panning_rate"),
-    ("contact_box", "back", "depth_bias", "acne_rate"),
-])
+@pytest.mark.parametrize(
+    "name, cull, kind, rate",
+    [
+        ("grazing_plane", "none", "depth_bias", "acne_rate"),
+        ("bias_plane_60", "none", "slope_bias", "acne_rate"),
+        ("contact_box", "back", "depth_bias", "peter_panning_rate"),
+        ("contact_box", "back", "depth_bias", "acne_rate"),
+    ],
+)
 def test_predicted_curve_is_what_the_real_shadow_map_measures(ctx, name, cull, kind, rate):
     scene = builtin(name, 240, 180)
     frame = reference_frame(scene)
@@ -105,8 +114,9 @@ def test_predicted_curve_is_what_the_real_shadow_map_measures(ctx, name, cull, k
 
 def test_no_constant_bias_works_on_a_thin_caster_by_a_steep_wall_but_slope_bias_does():
     scene = builtin("bias_thin_caster", 320, 240)
-    record = bias.analyse(scene, reference_frame(scene), 0,
-                          ShadowMap.resolve_params({"resolution": 1024}))
+    record = bias.analyse(
+        scene, reference_frame(scene), 0, ShadowMap.resolve_params({"resolution": 1024})
+    )
     depth, slope = record["kinds"]["depth_bias"], record["kinds"]["slope_bias"]
     assert depth["window"] is None and depth["unsatisfiable_pixels"] > 0
     low, high = slope["window"]
@@ -115,7 +125,9 @@ def test_no_constant_bias_works_on_a_thin_caster_by_a_steep_wall_but_slope_bias_
 
 def test_bias_command_writes_the_window_and_its_page(tmp_path, capsys):
     out = tmp_path / "bias"
-    assert cli.main(["bias", "grazing_plane", "-t", "shadow_map:resolution=256", "-o", str(out)]) == 0
+    assert (
+        cli.main(["bias", "grazing_plane", "-t", "shadow_map:resolution=256", "-o", str(out)]) == 0
+    )
     printed = capsys.readouterr().out
     assert "grazing_plane light 0" in printed and "depth_bias" in printed
     doc = json.loads((out / "bias.json").read_text())
@@ -123,12 +135,15 @@ def test_bias_command_writes_the_window_and_its_page(tmp_path, capsys):
     assert (out / "bias.html").is_file() and (out / "bias" / "0.png").stat().st_size > 1000
 
 
-@pytest.mark.parametrize("argv, match", [
-    (["-t", "vsm"], "computed for shadow_map"),
-    (["-t", "shadow_map:resolution=256|512"], "one configuration"),
-    (["--max-rate", "2"], "--max-rate: 2.0: expected a share"),
-    (["--steps", "1"], "--steps: 1: expected 2 to 200"),
-])
+@pytest.mark.parametrize(
+    "argv, match",
+    [
+        (["-t", "vsm"], "computed for shadow_map"),
+        (["-t", "shadow_map:resolution=256|512"], "one configuration"),
+        (["--max-rate", "2"], "--max-rate: 2.0: expected a share"),
+        (["--steps", "1"], "--steps: 1: expected 2 to 200"),
+    ],
+)
 def test_bias_refuses_what_it_cannot_analyse(tmp_path, capsys, argv, match):
     assert cli.main(["bias", "grazing_plane", *argv, "-o", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err

@@ -16,10 +16,10 @@ import threading
 
 import numpy as np
 import pytest
+from helpers import SMALL_SCENE, builtin
 
 from shadowproof.harness import cli
 from shadowproof.reference import Reference, ReferenceCache, cache
-from helpers import SMALL_SCENE, builtin
 
 SIZE = (48, 36)
 #: Seconds a load may take before it counts as hung (a traced 48x36 frame takes far less).
@@ -92,8 +92,11 @@ def test_an_entry_of_another_resolution_is_corrupt(stored):
     scene, frame, store, path = stored
     arrays, meta = _entry(path)
     half = {k: v[::2] for k, v in arrays.items()}  # a consistent, smaller frame
-    meta.update(shapes=cache._shapes(half), digest=cache._digest(half),
-                primary_rays=half["primitive_id"].size)
+    meta.update(
+        shapes=cache._shapes(half),
+        digest=cache._digest(half),
+        primary_rays=half["primitive_id"].size,
+    )
     _write_entry(path, half, meta)
     assert Reference(store).frame(scene).cache["status"] == "corrupt"
 
@@ -125,9 +128,16 @@ def test_meta_that_is_not_a_json_object_is_corrupt(stored, meta):
     _assert_same_frame(frame, again)
 
 
-@pytest.mark.parametrize("field, value", [("lights", "hard"), ("lights", [None, "bogus"]),
-                                          ("shadow_rays", {"0": 1}), ("primary_rays", 7),
-                                          ("mirror", 5)])
+@pytest.mark.parametrize(
+    "field, value",
+    [
+        ("lights", "hard"),
+        ("lights", [None, "bogus"]),
+        ("shadow_rays", {"0": 1}),
+        ("primary_rays", 7),
+        ("mirror", 5),
+    ],
+)
 def test_meta_with_wrong_types_is_corrupt(stored, field, value):
     scene, frame, store, path = stored
     arrays, meta = _entry(path)
@@ -139,8 +149,9 @@ def test_meta_with_wrong_types_is_corrupt(stored, field, value):
 def _frame_within(reference, scene, timeout_s):
     """``reference.frame(scene)`` in a thread; fails the test if it does not return in time."""
     result = {}
-    worker = threading.Thread(target=lambda: result.update(frame=reference.frame(scene)),
-                              daemon=True)
+    worker = threading.Thread(
+        target=lambda: result.update(frame=reference.frame(scene)), daemon=True
+    )
     worker.start()
     worker.join(timeout_s)
     assert not worker.is_alive(), f"the reference did not return within {timeout_s} s"
@@ -189,8 +200,9 @@ def _no_space(fh, meta, arrays):
     raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
 
 
-def test_a_full_disk_warns_once_naming_the_folder_and_the_run_goes_on(tmp_path, monkeypatch,
-                                                                      caplog):
+def test_a_full_disk_warns_once_naming_the_folder_and_the_run_goes_on(
+    tmp_path, monkeypatch, caplog
+):
     monkeypatch.setattr(cache, "_write_npz", _no_space)
     store = ReferenceCache(tmp_path)
     scenes = [builtin("contact_box", *SIZE), builtin("fence", *SIZE)]
@@ -263,10 +275,26 @@ def test_the_cli_shows_a_full_disk_as_one_warning_line_and_exits_0(tmp_path):
     scene.write_text(SMALL_SCENE)
     folder = tmp_path / "cache"
     out = tmp_path / "out"
-    done = subprocess.run([sys.executable, "-c", FULL_DISK_RUN, "run", str(scene), "-o",
-                           str(out), "--cache-dir", str(folder), "-t", "shadow_map",
-                           "--repetitions", "1"],
-                          capture_output=True, text=True, timeout=600)
+    done = subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            FULL_DISK_RUN,
+            "run",
+            str(scene),
+            "-o",
+            str(out),
+            "--cache-dir",
+            str(folder),
+            "-t",
+            "shadow_map",
+            "--repetitions",
+            "1",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert done.returncode == 0, done.stderr
     warnings = [line for line in done.stderr.splitlines() if "could not write" in line]
     assert len(warnings) == 1, done.stderr

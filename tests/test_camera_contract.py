@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from helpers import builtin, reference_frame, render
 
 from shadowproof import scenes
-from helpers import builtin, reference_frame, render
 
 #: Share of covered pixels where raster and reference must see the same triangle; only
 #: silhouette pixels may differ (issue 2).
@@ -31,7 +31,7 @@ def test_projection_maps_a_pixel_ray_to_that_pixel_centre():
     cam = builtin("spot_light").camera
     dirs = cam.ray_directions()
     clip_from_eye = cam.projection_matrix() @ cam.view_matrix()
-    for (j, i) in [(0, 0), (479, 639), (123, 456)]:
+    for j, i in [(0, 0), (479, 639), (123, 456)]:
         p = np.append(dirs[j, i] * 7.3, 1.0)  # a point on the ray, camera-relative
         clip = clip_from_eye @ p
         ndc = clip[:3] / clip[3]
@@ -50,8 +50,10 @@ def test_raster_and_reference_see_the_same_primitive(ctx, name, camera_depth):
     result = render(ctx, scene, resolution=512, camera_depth=camera_depth)
     covered = frame.hit | (result.primitive_id >= 0)
     share = np.mean(result.primitive_id[covered] == frame.primitive_id[covered])
-    print(f"{name} {camera_depth}: primitive agreement {share:.5f} over {covered.sum()} "
-          "covered pixels")
+    print(
+        f"{name} {camera_depth}: primitive agreement {share:.5f} over {covered.sum()} "
+        "covered pixels"
+    )
     if camera_depth == "depth24" and "depth-range" in scene.tags:
         assert share < MIN_PRIMITIVE_AGREEMENT
     else:

@@ -9,10 +9,10 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
+from shadowproof.harness.cli import progress
+from shadowproof.harness.compare import gate, pareto
 from shadowproof.harness.run import animation
 from shadowproof.harness.scoring import catalogue, scorers, temporal
-from shadowproof.harness.compare import gate, pareto
-from shadowproof.harness.cli import progress
 from shadowproof.reports import html
 
 DOCS_METRICS = Path(__file__).resolve().parents[1] / "docs" / "metrics.md"
@@ -24,10 +24,13 @@ H, W = 6, 8
 def _light():
     visibility = np.ones((H, W), np.float32)
     visibility[:, :4] = 0.0
-    return SimpleNamespace(visibility=visibility, receives=np.ones((H, W), bool),
-                           occluder_distance=np.where(visibility == 0, 0.1, np.inf),
-                           stderr=np.full((H, W), 0.01, np.float32),
-                           samples=np.full((H, W), 64, np.int32))
+    return SimpleNamespace(
+        visibility=visibility,
+        receives=np.ones((H, W), bool),
+        occluder_distance=np.where(visibility == 0, 0.1, np.inf),
+        stderr=np.full((H, W), 0.01, np.float32),
+        samples=np.full((H, W), 64, np.int32),
+    )
 
 
 def _technique_visibility():
@@ -38,18 +41,28 @@ def _technique_visibility():
 
 def _case(effect):
     """Synthetic (scene, frame, light, result) a scorer of ``effect`` accepts."""
-    scene = SimpleNamespace(name="synthetic", contact_distance=0.5,
-                            scoring=SimpleNamespace(edge_tolerance_px=1.5))
+    scene = SimpleNamespace(
+        name="synthetic", contact_distance=0.5, scoring=SimpleNamespace(edge_tolerance_px=1.5)
+    )
     ids = np.arange(H * W, dtype=np.int32).reshape(H, W)
     light = _light()
-    frame = SimpleNamespace(hit=np.ones((H, W), bool), primitive_id=ids, lights=[light],
-                            mirror=SimpleNamespace(is_mirror=np.ones((H, W), bool),
-                                                   primitive_id=ids, light=lambda k: light))
-    result = SimpleNamespace(visibility=_technique_visibility(), primitive_id=ids,
-                             texel_footprint_px=None, reflected_primitive_id=ids,
-                             reflected_visibility=_technique_visibility(),
-                             reflected_texel_footprint_px=None,
-                             chart_id=np.where(np.arange(W) < 4, 0, 1) + np.zeros((H, 1), int))
+    frame = SimpleNamespace(
+        hit=np.ones((H, W), bool),
+        primitive_id=ids,
+        lights=[light],
+        mirror=SimpleNamespace(
+            is_mirror=np.ones((H, W), bool), primitive_id=ids, light=lambda k: light
+        ),
+    )
+    result = SimpleNamespace(
+        visibility=_technique_visibility(),
+        primitive_id=ids,
+        texel_footprint_px=None,
+        reflected_primitive_id=ids,
+        reflected_visibility=_technique_visibility(),
+        reflected_texel_footprint_px=None,
+        chart_id=np.where(np.arange(W) < 4, 0, 1) + np.zeros((H, 1), int),
+    )
     return scene, frame, 0, result
 
 
@@ -63,9 +76,11 @@ def test_every_key_a_scorer_returns_has_an_entry(effect):
     # The scorers do compute on the synthetic frame: one column of 6 is false light.
     primary = catalogue.EFFECTS[effect].primary_metric
     assert primary in values
-    expected = {"hard_shadows": ("agreement", 1 - 6 / 48),
-                "soft_shadows": ("visibility_mae", 6 / 48),
-                "planar_reflections": ("reflected_agreement", 1 - 6 / 48)}[effect]
+    expected = {
+        "hard_shadows": ("agreement", 1 - 6 / 48),
+        "soft_shadows": ("visibility_mae", 6 / 48),
+        "planar_reflections": ("reflected_agreement", 1 - 6 / 48),
+    }[effect]
     assert values[expected[0]] == pytest.approx(expected[1])
 
 
@@ -96,8 +111,11 @@ def test_entries_are_consistent():
         for name in effect.summary_columns:
             assert catalogue.METRICS[name].column, name
     primaries = {e.name: e.primary_metric for e in catalogue.EFFECTS.values()}
-    assert primaries == {"hard_shadows": "agreement", "soft_shadows": "visibility_mae",
-                         "planar_reflections": "reflected_geometry_mismatch_rate"}
+    assert primaries == {
+        "hard_shadows": "agreement",
+        "soft_shadows": "visibility_mae",
+        "planar_reflections": "reflected_geometry_mismatch_rate",
+    }
 
 
 def test_gate_pareto_summary_and_report_read_the_catalogue():
@@ -114,8 +132,7 @@ def test_gate_pareto_summary_and_report_read_the_catalogue():
     assert gate.DEFAULT_METRIC_TOLERANCES["geometry_mismatch"].absolute == 8.0
     assert pareto.metric_direction("geometry_mismatch") == "lower"
     assert progress.SUMMARY_COLUMNS["hard_shadows"][0] == ("agreement", "agree", True)
-    assert progress.SUMMARY_COLUMNS["soft_shadows"][-1] == ("reference_max_stderr", "ref-se",
-                                                            False)
+    assert progress.SUMMARY_COLUMNS["soft_shadows"][-1] == ("reference_max_stderr", "ref-se", False)
 
 
 def test_a_metric_missing_from_the_catalogue_is_not_gated():
@@ -127,7 +144,8 @@ def test_a_metric_missing_from_the_catalogue_is_not_gated():
 def test_docs_metrics_table_is_current():
     text = DOCS_METRICS.read_text(encoding="utf-8")
     assert catalogue.docs_with_table(text) == text, (
-        "docs/metrics.md is out of date: run `python docs/make_metrics_table.py`")
+        "docs/metrics.md is out of date: run `python docs/make_metrics_table.py`"
+    )
     for name in catalogue.METRICS:
         assert f"| `{name}` |" in text, name
 

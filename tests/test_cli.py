@@ -10,12 +10,11 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from helpers import SMALL_SCENE
 
 from shadowproof.harness import cli
 from shadowproof.harness.records.images import read_image
 from shadowproof.harness.scoring.metrics import ERROR_CLASS_COLOURS, HARD_SHADOW_METRIC_NAMES
-from helpers import SMALL_SCENE
-
 
 
 @pytest.fixture
@@ -33,8 +32,17 @@ def _run(capsys, *argv):
 
 def test_run_writes_results_and_artifacts(capsys, tmp_path, scene_file):
     out = tmp_path / "out"
-    code, stdout, _ = _run(capsys, "run", scene_file, "-o", out, "-t",
-                           "shadow_map:resolution=256|1024", "--repetitions", "2")
+    code, stdout, _ = _run(
+        capsys,
+        "run",
+        scene_file,
+        "-o",
+        out,
+        "-t",
+        "shadow_map:resolution=256|1024",
+        "--repetitions",
+        "2",
+    )
     assert code == 0
     assert "results.json" in stdout
     results = json.loads((out / "results.json").read_text())
@@ -64,30 +72,61 @@ def test_run_writes_results_and_artifacts(capsys, tmp_path, scene_file):
 
 
 def test_sweep_from_the_command_line_in_order(capsys, tmp_path, scene_file):
-    code, _, _ = _run(capsys, "run", scene_file, "-o", tmp_path / "o", "-t",
-                      "shadow_map:pcf=1|3,resolution=128", "--repetitions", "1")
+    code, _, _ = _run(
+        capsys,
+        "run",
+        scene_file,
+        "-o",
+        tmp_path / "o",
+        "-t",
+        "shadow_map:pcf=1|3,resolution=128",
+        "--repetitions",
+        "1",
+    )
     assert code == 0
     cases = json.loads((tmp_path / "o" / "results.json").read_text())["cases"]
     assert [c["params"]["pcf"] for c in cases if c["light"] == 0] == [1, 3]
 
 
 def test_second_run_reads_the_cache_and_no_cache_does_not(capsys, tmp_path, scene_file):
-    args = ["run", scene_file, "-t", "shadow_map:resolution=256", "--repetitions", "1",
-            "--cache-dir", tmp_path / "cache"]
+    args = [
+        "run",
+        scene_file,
+        "-t",
+        "shadow_map:resolution=256",
+        "--repetitions",
+        "1",
+        "--cache-dir",
+        tmp_path / "cache",
+    ]
     assert _run(capsys, *args, "-o", tmp_path / "a")[0] == 0
     assert _run(capsys, *args, "-o", tmp_path / "b")[0] == 0
     assert _run(capsys, *args, "-o", tmp_path / "c", "--no-cache")[0] == 0
-    status = {run: json.loads((tmp_path / run / "results.json").read_text())["scenes"]
-              ["small_box"]["reference_cache"] for run in "abc"}
+    status = {
+        run: json.loads((tmp_path / run / "results.json").read_text())["scenes"]["small_box"][
+            "reference_cache"
+        ]
+        for run in "abc"
+    }
     assert status == {"a": "miss", "b": "hit", "c": "off"}
-    same = [json.loads((tmp_path / run / "results.json").read_text())["cases"][0]["metrics"]
-            for run in "abc"]
+    same = [
+        json.loads((tmp_path / run / "results.json").read_text())["cases"][0]["metrics"]
+        for run in "abc"
+    ]
     assert same[0] == same[1] == same[2]
 
 
 def test_corrupted_cache_entry_is_detected_and_recomputed(capsys, tmp_path, scene_file):
-    args = ["run", scene_file, "-t", "shadow_map:resolution=256", "--repetitions", "1",
-            "--cache-dir", tmp_path / "cache"]
+    args = [
+        "run",
+        scene_file,
+        "-t",
+        "shadow_map:resolution=256",
+        "--repetitions",
+        "1",
+        "--cache-dir",
+        tmp_path / "cache",
+    ]
     assert _run(capsys, *args, "-o", tmp_path / "a")[0] == 0
     (entry,) = (tmp_path / "cache" / "reference").glob("*.npz")
     data = bytearray(entry.read_bytes())
@@ -102,15 +141,18 @@ def test_corrupted_cache_entry_is_detected_and_recomputed(capsys, tmp_path, scen
     assert again["scenes"]["small_box"]["reference_cache"] == "hit"
 
 
-@pytest.mark.parametrize("argv, message", [
-    (["run", "no_such_scene"], "no_such_scene"),
-    (["run", "contact_box", "-t", "shadow_map:resolution=abc"], "resolution"),
-    (["run", "contact_box", "-t", "shadow_map:pcf=2"], "odd"),
-    (["run", "contact_box", "-t", "shadow_map:bias=1"], "unknown parameter 'bias'"),
-    (["run", "contact_box", "-t", "shadow_mop"], "unknown technique 'shadow_mop'"),
-    (["run", "contact_box", "-t", "shadow_map:depth_format=depth16"], "depth24, depth32f"),
-    (["run", "contact_box", "--jobs", "0"], "--jobs"),
-])
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["run", "no_such_scene"], "no_such_scene"),
+        (["run", "contact_box", "-t", "shadow_map:resolution=abc"], "resolution"),
+        (["run", "contact_box", "-t", "shadow_map:pcf=2"], "odd"),
+        (["run", "contact_box", "-t", "shadow_map:bias=1"], "unknown parameter 'bias'"),
+        (["run", "contact_box", "-t", "shadow_mop"], "unknown technique 'shadow_mop'"),
+        (["run", "contact_box", "-t", "shadow_map:depth_format=depth16"], "depth24, depth32f"),
+        (["run", "contact_box", "--jobs", "0"], "--jobs"),
+    ],
+)
 def test_bad_usage_is_one_line_and_exit_2(capsys, tmp_path, argv, message):
     code, _, err = _run(capsys, *argv, "-o", tmp_path / "o")
     assert code == 2
@@ -132,8 +174,9 @@ def test_no_gl_context_exits_3_with_what_to_install(capsys, tmp_path, scene_file
     from shadowproof.raster.context import GLUnavailableError
 
     def no_gl():
-        raise GLUnavailableError("cannot create a headless OpenGL 3.3 context through EGL; "
-                                 "install an EGL driver")
+        raise GLUnavailableError(
+            "cannot create a headless OpenGL 3.3 context through EGL; install an EGL driver"
+        )
 
     monkeypatch.setattr("shadowproof.harness.run.runner.get_context", no_gl)
     code, _, err = _run(capsys, "run", scene_file, "-o", tmp_path / "o")
@@ -141,7 +184,8 @@ def test_no_gl_context_exits_3_with_what_to_install(capsys, tmp_path, scene_file
 
 
 def test_a_gl_timer_that_never_reads_right_is_kept_apart_and_the_run_completes(
-        capsys, tmp_path, scene_file, monkeypatch):
+    capsys, tmp_path, scene_file, monkeypatch
+):
     """A GL timer reading longer than the wall clock around it, every try (as llvmpipe's
     32-bit reading of a long pass was), never ends a run: exit 0, the case's metrics as
     ever, its GPU time null and marked unreliable with the reason, its wall clock kept, and
@@ -180,8 +224,12 @@ def test_scenes_and_techniques_list_what_exists(capsys):
 
 def test_console_script_runs_without_traceback(tmp_path):
     """The installed entry point itself, in a fresh process, on bad input."""
-    proc = subprocess.run([sys.executable, "-m", "shadowproof.harness.cli", "run", str(tmp_path / "x.toml")],
-                          capture_output=True, text=True, cwd=Path(__file__).parents[1])
+    proc = subprocess.run(
+        [sys.executable, "-m", "shadowproof.harness.cli", "run", str(tmp_path / "x.toml")],
+        capture_output=True,
+        text=True,
+        cwd=Path(__file__).parents[1],
+    )
     assert proc.returncode == 2
     assert proc.stderr.startswith("shadowproof: error: ") and "Traceback" not in proc.stderr
 
@@ -223,18 +271,24 @@ def test_each_case_reports_as_it_finishes(tmp_path, scene_file, monkeypatch):
 
     monkeypatch.setattr(runner, "run_case", traced)
     plan = make_plan([str(scene_file)], ["shadow_map:resolution=64"])
-    runner.run(plan, tmp_path / "o", repetitions=1,
-               progress=lambda kind, payload: events.append(kind) if kind == "case" else None)
+    runner.run(
+        plan,
+        tmp_path / "o",
+        repetitions=1,
+        progress=lambda kind, payload: events.append(kind) if kind == "case" else None,
+    )
     assert events == ["start", "case", "start", "case"]
 
 
 def test_effects_decide_what_is_traced(capsys, tmp_path):
     """A scene that lists no hard_shadows traces no shadow rays for its hard lights."""
     path = tmp_path / "listed.toml"
-    path.write_text(SMALL_SCENE.replace('description = "test"',
-                                        'description = "test"\neffects = []'))
-    from shadowproof.reference import Reference
+    path.write_text(
+        SMALL_SCENE.replace('description = "test"', 'description = "test"\neffects = []')
+    )
     from shadowproof import scenes
+    from shadowproof.reference import Reference
+
     frame = Reference(cache=None).frame(scenes.load_scene(path))
     assert frame.shadow_rays == 0 and all(lv is None for lv in frame.lights)
     assert frame.reflection_rays == 0
@@ -245,8 +299,18 @@ def test_the_report_verb_comes_through_its_entry_point():
     from shadowproof.reports.command import Report
 
     names = [c.name for c in cli.commands()]
-    assert names == ["run", "scenes", "techniques", "gate", "score", "export", "pareto",
-                     "scale", "bias", "report"]
+    assert names == [
+        "run",
+        "scenes",
+        "techniques",
+        "gate",
+        "score",
+        "export",
+        "pareto",
+        "scale",
+        "bias",
+        "report",
+    ]
     assert cli.commands()[-1] is Report
 
 
@@ -256,7 +320,8 @@ def test_a_verb_claimed_twice_is_an_error_naming_both(monkeypatch):
 
     fake = SimpleNamespace(name="gate", value="elsewhere:OtherGate", load=lambda: OtherGate)
     monkeypatch.setattr(cli.metadata, "entry_points", lambda group: [fake])
-    with pytest.raises(cli.CommandConflictError,
-                       match="'gate' is defined twice: by shadowproof.harness.cli and by "
-                             "elsewhere:OtherGate"):
+    with pytest.raises(
+        cli.CommandConflictError,
+        match="'gate' is defined twice: by shadowproof.harness.cli and by elsewhere:OtherGate",
+    ):
         cli.commands()

@@ -6,6 +6,7 @@ import dataclasses
 
 import numpy as np
 import pytest
+from helpers import agreement, builtin, reference_frame, render
 
 from shadowproof.harness.scoring.cascades import cascade_metrics, cascade_seams
 from shadowproof.harness.scoring.metrics import ErrorClass
@@ -14,27 +15,34 @@ from shadowproof.raster.csm import CascadedShadowMap, fit_cascades
 from shadowproof.raster.technique import TechniqueError
 from shadowproof.scenes.model import Camera, Light
 
-from helpers import agreement, builtin, reference_frame, render
-
-SUN = Light(type="directional", direction=np.array([0.3, 0.2, -1.0]) / np.linalg.norm([0.3, 0.2, -1.0]))
+SUN = Light(
+    type="directional", direction=np.array([0.3, 0.2, -1.0]) / np.linalg.norm([0.3, 0.2, -1.0])
+)
 BOUNDS = np.array([[-50.0, -50.0, -5.0], [50.0, 50.0, 5.0]])  # camera-relative
 
 
 def test_splits_of_each_scheme():
-    np.testing.assert_allclose(light_space.cascade_splits(1.0, 100.0, 2, "uniform"),
-                               [1.0, 50.5, 100.0])
-    np.testing.assert_allclose(light_space.cascade_splits(1.0, 100.0, 2, "log"),
-                               [1.0, 10.0, 100.0])
-    np.testing.assert_allclose(light_space.cascade_splits(1.0, 100.0, 2, "practical", 0.5),
-                               [1.0, 30.25, 100.0])
+    np.testing.assert_allclose(
+        light_space.cascade_splits(1.0, 100.0, 2, "uniform"), [1.0, 50.5, 100.0]
+    )
+    np.testing.assert_allclose(light_space.cascade_splits(1.0, 100.0, 2, "log"), [1.0, 10.0, 100.0])
+    np.testing.assert_allclose(
+        light_space.cascade_splits(1.0, 100.0, 2, "practical", 0.5), [1.0, 30.25, 100.0]
+    )
     with pytest.raises(ValueError, match="split scheme 'cubic'"):
         light_space.cascade_splits(1.0, 100.0, 2, "cubic")
 
 
 def _camera(x=0.0):
-    return Camera(position=np.array([x, 0.0, 3.0]), target=np.array([x + 10.0, 4.0, 0.0]),
-                  up=np.array([0.0, 0.0, 1.0]), fov_y=50.0, resolution=(64, 48), near=0.5,
-                  far=60.0)
+    return Camera(
+        position=np.array([x, 0.0, 3.0]),
+        target=np.array([x + 10.0, 4.0, 0.0]),
+        up=np.array([0.0, 0.0, 1.0]),
+        fov_y=50.0,
+        resolution=(64, 48),
+        near=0.5,
+        far=60.0,
+    )
 
 
 def _grid(projection, origin):
@@ -51,8 +59,10 @@ def test_sub_texel_camera_move_leaves_a_stabilised_texel_grid_unchanged(shift_te
     move = shift_texels * first.texel_world
     # Camera-relative corners do not change when the camera only translates.
     second = light_space.fit_view(SUN, corners, BOUNDS, _camera(move).position, 1024, True)
-    (texel_a, centre_a), (texel_b, centre_b) = (_grid(first, _camera().position),
-                                                _grid(second, _camera(move).position))
+    (texel_a, centre_a), (texel_b, centre_b) = (
+        _grid(first, _camera().position),
+        _grid(second, _camera(move).position),
+    )
     assert texel_a == texel_b
     # Whole texels of a grid fixed in the world, and the same texels for both cameras.
     np.testing.assert_allclose(centre_a, np.round(centre_a), atol=1e-6)
@@ -64,21 +74,29 @@ def test_an_unstabilised_fit_moves_its_texel_grid_with_the_camera():
     first = light_space.fit_view(SUN, corners, BOUNDS, _camera().position, 1024, False)
     move = 0.37 * first.texel_world
     second = light_space.fit_view(SUN, corners, BOUNDS, _camera(move).position, 1024, False)
-    (_, centre_a), (_, centre_b) = (_grid(first, _camera().position),
-                                    _grid(second, _camera(move).position))
+    (_, centre_a), (_, centre_b) = (
+        _grid(first, _camera().position),
+        _grid(second, _camera(move).position),
+    )
     shift = np.linalg.norm(centre_b - centre_a)
     assert 0.2 < shift < 0.5  # the grid slides by a fraction of a texel (0.37 along x)
 
 
 def test_stabilised_size_does_not_change_as_the_camera_turns():
     turned = dataclasses.replace(_camera(), target=np.array([4.0, 10.0, 0.0]))
-    sizes = [light_space.fit_view(SUN, light_space.frustum_slice_corners(c, 0.5, 20.0),
-                                  BOUNDS, c.position, 1024, True).texel_world
-             for c in (_camera(), turned)]
+    sizes = [
+        light_space.fit_view(
+            SUN, light_space.frustum_slice_corners(c, 0.5, 20.0), BOUNDS, c.position, 1024, True
+        ).texel_world
+        for c in (_camera(), turned)
+    ]
     assert sizes[0] == sizes[1]
-    loose = [light_space.fit_view(SUN, light_space.frustum_slice_corners(c, 0.5, 20.0),
-                                  BOUNDS, c.position, 1024, False).texel_world
-             for c in (_camera(), turned)]
+    loose = [
+        light_space.fit_view(
+            SUN, light_space.frustum_slice_corners(c, 0.5, 20.0), BOUNDS, c.position, 1024, False
+        ).texel_world
+        for c in (_camera(), turned)
+    ]
     assert loose[0] != loose[1]
 
 
@@ -111,6 +129,17 @@ def test_seams_and_per_cascade_error_rates_on_a_known_image():
     assert values["cascade_error_rate"][2] is None  # covers no pixel
 
 
+def test_cascade_rates_count_every_wrong_pixel_misregistration_included():
+    """docs/metrics.md: the cascade rates count every wrong pixel. A frame whose every
+    scored pixel is a displaced shadow reads 1.0 on the seam and in each cascade, not 0."""
+    index = np.zeros((6, 10), np.int8)
+    index[:, 5:] = 1
+    classes = np.full((6, 10), ErrorClass.MISREGISTRATION, np.uint8)
+    values = cascade_metrics(classes, index, 2)
+    assert values["cascade_seam_error_rate"] == 1.0 and values["cascade_seam_pixels"] == 24
+    assert values["cascade_error_rate"] == [1.0, 1.0]
+
+
 def test_csm_agrees_with_the_reference_and_records_its_cascades(ctx):
     scene = builtin("contact_box", 160, 120)
     scene = dataclasses.replace(scene, camera=dataclasses.replace(scene.camera, near=1.0))
@@ -135,7 +164,8 @@ def test_one_cascade_at_scene_fit_is_a_view_fitted_shadow_map(ctx):
     one = render(ctx, scene, "csm", cascades=1, resolution=256, stabilize=True)
     plain = render(ctx, scene, "shadow_map", resolution=256, fit="view", stabilize=True)
     assert one.diagnostics["cascade_texel_world"][0] == pytest.approx(
-        plain.diagnostics["texel_world"], rel=1e-12)
+        plain.diagnostics["texel_world"], rel=1e-12
+    )
     assert np.mean((one.visibility >= 0.5) == (plain.visibility >= 0.5)) > 0.999
 
 

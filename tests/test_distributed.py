@@ -12,15 +12,18 @@ import threading
 import time
 
 import pytest
-
 from helpers import LIGHT_DIRECTIONAL, LIGHT_POINT, cube_scene_toml
+
 from shadowproof.harness import cli
 from shadowproof.harness.run import distributed
 
-distributed_pkg = pytest.importorskip("distributed") if os.environ.get("CI") != "true" \
+distributed_pkg = (
+    pytest.importorskip("distributed")
+    if os.environ.get("CI") != "true"
     else __import__("distributed")
+)
 
-SOFT_SCENE = '''name = "dask_soft"
+SOFT_SCENE = """name = "dask_soft"
 description = "a box under a disk light (an area-light reference to split)"
 effects = ["soft_shadows"]
 [camera]
@@ -44,7 +47,7 @@ transform = { translate = [0.0, 0.0, -0.1] }
 name = "box"
 mesh = { primitive = "box", extents = [0.7, 0.7, 1.2] }
 transform = { translate = [0.0, 0.0, 0.6] }
-'''
+"""
 
 SWEEP = ["-t", "shadow_map:resolution=256|512,pcf=1|3", "-t", "pcss", "-t", "shadow_volume"]
 
@@ -54,22 +57,42 @@ def cluster():
     """A scheduler and two worker processes (each with its own GL context)."""
     from distributed import Client, LocalCluster
 
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                      dashboard_address=None, silence_logs=50) as c, Client(c) as client:
+    with (
+        LocalCluster(
+            n_workers=2,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=None,
+            silence_logs=50,
+        ) as c,
+        Client(c) as client,
+    ):
         yield c, client
 
 
 @pytest.fixture(scope="module")
 def suite(tmp_path_factory):
     root = tmp_path_factory.mktemp("dask")
-    (root / "hard.toml").write_text(cube_scene_toml("dask_hard", lights=(LIGHT_DIRECTIONAL, LIGHT_POINT)))
+    (root / "hard.toml").write_text(
+        cube_scene_toml("dask_hard", lights=(LIGHT_DIRECTIONAL, LIGHT_POINT))
+    )
     (root / "soft.toml").write_text(SOFT_SCENE)
     return root
 
 
 def _run(out, suite, *extra):
-    argv = ["run", str(suite / "hard.toml"), str(suite / "soft.toml"), *SWEEP,
-            "--repetitions", "1", "--no-cache", "-o", str(out), *extra]
+    argv = [
+        "run",
+        str(suite / "hard.toml"),
+        str(suite / "soft.toml"),
+        *SWEEP,
+        "--repetitions",
+        "1",
+        "--no-cache",
+        "-o",
+        str(out),
+        *extra,
+    ]
     assert cli.main(argv) == 0
     return json.loads((out / "results.json").read_text())
 
@@ -95,8 +118,9 @@ def test_cluster_results_are_bit_identical_and_use_both_workers(cluster, suite, 
     workers = {t["worker"] for t in stream}
     assert len(workers) == 2
     # the area light's reference: its bands ran on both workers
-    bands = [t for t in stream if str(t["key"]).startswith("reference-")
-             and "-rows-" in str(t["key"])]
+    bands = [
+        t for t in stream if str(t["key"]).startswith("reference-") and "-rows-" in str(t["key"])
+    ]
     soft_key = remote["cases"][-1]  # any case of the soft scene names it
     assert soft_key["scene"] == "dask_soft"
     by_frame = {}
@@ -137,37 +161,66 @@ def test_killing_a_worker_mid_run_gives_the_same_results(cluster, suite, local, 
 
 def test_an_unreachable_scheduler_is_exit_3_naming_it(suite, tmp_path, capsys, monkeypatch):
     monkeypatch.setattr(distributed, "CONNECT_TIMEOUT_S", 1)
-    code = cli.main(["run", str(suite / "hard.toml"), "--scheduler", "tcp://127.0.0.1:9",
-                     "-o", str(tmp_path / "o")])
+    code = cli.main(
+        [
+            "run",
+            str(suite / "hard.toml"),
+            "--scheduler",
+            "tcp://127.0.0.1:9",
+            "-o",
+            str(tmp_path / "o"),
+        ]
+    )
     err = capsys.readouterr().err
     assert code == 3
     assert err.count("\n") == 1 and "cannot reach the Dask scheduler at tcp://127.0.0.1:9" in err
     assert not (tmp_path / "o" / "results.json").exists()
 
 
-@pytest.mark.parametrize("value, match", [
-    ("local:0", "expected local:N with N from 1 to 64"),
-    ("local:x", "expected local:N"),
-    ("tcp://a b", "expected a scheduler address"),
-])
+@pytest.mark.parametrize(
+    "value, match",
+    [
+        ("local:0", "expected local:N with N from 1 to 64"),
+        ("local:x", "expected local:N"),
+        ("tcp://a b", "expected a scheduler address"),
+    ],
+)
 def test_a_bad_scheduler_value_is_exit_2(suite, tmp_path, capsys, value, match):
-    assert cli.main(["run", str(suite / "hard.toml"), "--scheduler", value,
-                     "-o", str(tmp_path / "o")]) == 2
+    assert (
+        cli.main(["run", str(suite / "hard.toml"), "--scheduler", value, "-o", str(tmp_path / "o")])
+        == 2
+    )
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and match in err
 
 
 def test_jobs_and_scheduler_together_are_refused(suite, tmp_path, capsys):
-    assert cli.main(["run", str(suite / "hard.toml"), "--scheduler", "local:2", "--jobs", "2",
-                     "-o", str(tmp_path / "o")]) == 2
+    assert (
+        cli.main(
+            [
+                "run",
+                str(suite / "hard.toml"),
+                "--scheduler",
+                "local:2",
+                "--jobs",
+                "2",
+                "-o",
+                str(tmp_path / "o"),
+            ]
+        )
+        == 2
+    )
     assert "give one or the other" in capsys.readouterr().err
 
 
 def test_a_local_run_does_not_import_dask(suite, tmp_path):
-    code = ("import sys; from shadowproof.harness import cli; "
-            f"rc = cli.main(['run', {str(suite / 'hard.toml')!r}, '-t', 'shadow_map:resolution=64', "
-            f"'--repetitions', '1', '--no-cache', '-o', {str(tmp_path / 'o')!r}]); "
-            "print(rc, 'distributed' in sys.modules, 'dask' in sys.modules)")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         check=True).stdout.split()[-3:]
+    code = (
+        "import sys; from shadowproof.harness import cli; "
+        f"rc = cli.main(['run', {str(suite / 'hard.toml')!r}, '-t', 'shadow_map:resolution=64', "
+        f"'--repetitions', '1', '--no-cache', '-o', {str(tmp_path / 'o')!r}]); "
+        "print(rc, 'distributed' in sys.modules, 'dask' in sys.modules)"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True
+    ).stdout.split()[-3:]
     assert out == ["0", "False", "False"]

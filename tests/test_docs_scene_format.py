@@ -10,18 +10,13 @@ from __future__ import annotations
 
 import itertools
 import re
+import tomllib
 from pathlib import Path
 
 import pytest
 
-try:
-    import tomllib
-except ModuleNotFoundError:  # Python 3.10
-    import tomli as tomllib
-
 from shadowproof import scenes
-from shadowproof.scenes import load_scene
-from shadowproof.scenes import loader
+from shadowproof.scenes import load_scene, loader
 from shadowproof.scenes.primitives import PRIMITIVES
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -32,17 +27,20 @@ SUITES = DOCS / "suites.md"
 #: What each example scene of scene-format.md must load as: light types (with names, None
 #: for none), object names and the number of frames.
 EXPECTED_SCENES = {
-    "my_first_scene": {"lights": [("directional", "sun")], "objects": ["floor", "box"],
-                       "frames": 1},
-    "my_sunset": {"lights": [("directional", None)], "objects": ["floor", "box"],
-                  "frames": 8},
+    "my_first_scene": {
+        "lights": [("directional", "sun")],
+        "objects": ["floor", "box"],
+        "frames": 1,
+    },
+    "my_sunset": {"lights": [("directional", None)], "objects": ["floor", "box"], "frames": 8},
 }
 
 
 def marked_blocks(path: Path, mark: str) -> list[str]:
     """The ```toml blocks that come right after a line ``<!-- example: MARK -->``."""
-    pattern = re.compile(r"^<!-- example: " + re.escape(mark) + r" -->\n```toml\n(.*?)^```",
-                         re.MULTILINE | re.DOTALL)
+    pattern = re.compile(
+        r"^<!-- example: " + re.escape(mark) + r" -->\n```toml\n(.*?)^```", re.MULTILINE | re.DOTALL
+    )
     return pattern.findall(path.read_text(encoding="utf-8"))
 
 
@@ -132,10 +130,19 @@ def heading_anchor(heading: str) -> str:
 
 def test_every_loader_key_and_primitive_is_documented():
     text = SCENE_FORMAT.read_text(encoding="utf-8")
-    keys = set(loader._TOP_KEYS + loader._CAMERA_KEYS + loader._OBJECT_KEYS
-               + loader._MATERIAL_KEYS + loader._TRANSFORM_KEYS + loader._SCORING_KEYS
-               + loader._REFERENCE_KEYS + loader._LIGHT_COMMON_KEYS + loader._ANIMATION_KEYS
-               + loader._CAMERA_KEYFRAME_KEYS + loader._LIGHT_KEYFRAME_KEYS)
+    keys = set(
+        loader._TOP_KEYS
+        + loader._CAMERA_KEYS
+        + loader._OBJECT_KEYS
+        + loader._MATERIAL_KEYS
+        + loader._TRANSFORM_KEYS
+        + loader._SCORING_KEYS
+        + loader._REFERENCE_KEYS
+        + loader._LIGHT_COMMON_KEYS
+        + loader._ANIMATION_KEYS
+        + loader._CAMERA_KEYFRAME_KEYS
+        + loader._LIGHT_KEYFRAME_KEYS
+    )
     keys |= {k for ks in loader._LIGHT_KEYS.values() for k in ks}
     keys |= {k for ks in loader._AREA_SHAPE_KEYS.values() for k in ks}
     keys |= set(loader._LIGHT_KEYS) | set(loader._AREA_SHAPE_KEYS)
@@ -144,9 +151,15 @@ def test_every_loader_key_and_primitive_is_documented():
         for param, spec in params.items():
             keys.add(param)
             default = spec.default
-            shown = (f"[{', '.join(f'{x:g}' for x in default)}]" if isinstance(default, tuple)
-                     else f"{default:g}")
+            shown = (
+                f"[{', '.join(f'{x:g}' for x in default)}]"
+                if isinstance(default, tuple)
+                else f"{default:g}"
+            )
             assert f"`{param} = {shown}`" in text, f"{name}.{param}: default {shown} not shown"
-    missing = sorted(k for k in keys  # `key` or `key = value`
-                     if not re.search(r"`" + re.escape(k) + r"( = [^`]*)?`", text))
+    missing = sorted(
+        k
+        for k in keys  # `key` or `key = value`
+        if not re.search(r"`" + re.escape(k) + r"( = [^`]*)?`", text)
+    )
     assert not missing, f"docs/scene-format.md does not document {missing}"

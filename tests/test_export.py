@@ -13,12 +13,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 import trimesh
+from helpers import OUTSIDE_SCENE
 
 from shadowproof import scenes
 from shadowproof.harness import cli
 from shadowproof.harness.interop.export import SPOT_HARD_EDGE_RAD, export_scene, world_view_matrix
 from shadowproof.raster import registry
-from helpers import OUTSIDE_SCENE
 
 SCENE = """
 name = "export_box"
@@ -100,8 +100,9 @@ def test_geometry_round_trips_in_soup_order(exported):
         np.testing.assert_allclose(world.reshape(-1, 3, 3), obj.vertices[obj.faces], atol=1e-5)
         first = node["extras"]["shadowproof_first_primitive"]
         span = slice(first, first + len(obj.faces))
-        np.testing.assert_allclose(world.reshape(-1, 3, 3) - soup.origin, soup.triangles[span],
-                                   atol=1e-4)
+        np.testing.assert_allclose(
+            world.reshape(-1, 3, 3) - soup.origin, soup.triangles[span], atol=1e-4
+        )
         normals = _accessor(doc, blob, prim["attributes"]["NORMAL"])
         np.testing.assert_allclose(normals[::3], soup.normals[span], atol=1e-6)
         assert node["extras"]["casts_shadows"] == obj.casts_shadows
@@ -120,9 +121,12 @@ def test_lights_are_khr_lights_punctual(exported):
     scene, _, doc, camera = exported
     assert "KHR_lights_punctual" in doc["extensionsUsed"]
     lights = doc["extensions"]["KHR_lights_punctual"]["lights"]
-    assert [l["type"] for l in lights] == ["directional", "point", "spot", "point"]
-    nodes = {n["extensions"]["KHR_lights_punctual"]["light"]: n for n in doc["nodes"]
-             if "extensions" in n}
+    assert [light["type"] for light in lights] == ["directional", "point", "spot", "point"]
+    nodes = {
+        n["extensions"]["KHR_lights_punctual"]["light"]: n
+        for n in doc["nodes"]
+        if "extensions" in n
+    }
     for k in (0, 2):  # glTF lights shine along their node's -Z (node matrices: scene axes)
         m = _node_matrix(nodes[k])
         np.testing.assert_allclose(-m[:3, 2], scene.lights[k].direction, atol=1e-12)
@@ -131,17 +135,26 @@ def test_lights_are_khr_lights_punctual(exported):
     # z = -0.2, cube up to z = 1), backed off against the light's direction by the radius,
     # half the bounds' diagonal sqrt(6**2 + 6**2 + 1.2**2) / 2.
     radius = math.sqrt(3.0**2 + 3.0**2 + 0.6**2)
-    np.testing.assert_allclose(_node_matrix(nodes[0])[:3, 3],
-                               np.array([1000.0, 0.0, 0.4]) - radius * scene.lights[0].direction,
-                               atol=1e-9)
+    np.testing.assert_allclose(
+        _node_matrix(nodes[0])[:3, 3],
+        np.array([1000.0, 0.0, 0.4]) - radius * scene.lights[0].direction,
+        atol=1e-9,
+    )
     np.testing.assert_allclose(_node_matrix(nodes[1])[:3, 3], scene.lights[1].position)
     np.testing.assert_allclose(_node_matrix(nodes[2])[:3, 3], scene.lights[2].position)
     spot = lights[2]["spot"]
     assert spot["outerConeAngle"] == pytest.approx(math.radians(35))
     assert spot["outerConeAngle"] - spot["innerConeAngle"] == pytest.approx(SPOT_HARD_EDGE_RAD)
     assert lights[3]["extras"]["shadowproof_area_light"]["shape"] == "rect"
-    assert [l["gltf_node"] for l in camera["lights"]] == [nodes[k]["name"] for k in range(4)]
-    assert [l["gltf_node"] for l in camera["lights"]] == ["light0", "light1", "light2", "light3"]
+    assert [light["gltf_node"] for light in camera["lights"]] == [
+        nodes[k]["name"] for k in range(4)
+    ]
+    assert [light["gltf_node"] for light in camera["lights"]] == [
+        "light0",
+        "light1",
+        "light2",
+        "light3",
+    ]
 
 
 def test_camera_matrices_sample_the_pixel_convention(exported):
@@ -163,11 +176,16 @@ def test_camera_matrices_sample_the_pixel_convention(exported):
         np.testing.assert_allclose(row, jj, atol=1e-6)
         assert np.all(np.abs(ndc[..., 2]) < 1)  # inside near and far
     node = next(n for n in doc["nodes"] if "camera" in n)
-    np.testing.assert_allclose(_node_matrix(node), np.linalg.inv(world_view_matrix(cam)),
-                               atol=1e-12)
+    np.testing.assert_allclose(
+        _node_matrix(node), np.linalg.inv(world_view_matrix(cam)), atol=1e-12
+    )
     perspective = doc["cameras"][0]["perspective"]
-    assert perspective == {"yfov": math.radians(50), "aspectRatio": 160 / 90,
-                           "znear": 0.1, "zfar": 100.0}
+    assert perspective == {
+        "yfov": math.radians(50),
+        "aspectRatio": 160 / 90,
+        "znear": 0.1,
+        "zfar": 100.0,
+    }
     assert "row 0 at the top" in camera["pixel_convention"]
 
 
@@ -175,8 +193,11 @@ def test_export_command(capsys, exported, tmp_path):
     scene, _, _, _ = exported
     assert cli.main(["export", "--scene", "contact_box", "-o", str(tmp_path / "x")]) == 0
     assert "camera.json" in capsys.readouterr().out
-    assert {p.name for p in (tmp_path / "x").iterdir()} == {"contact_box.gltf",
-                                                            "contact_box.bin", "camera.json"}
+    assert {p.name for p in (tmp_path / "x").iterdir()} == {
+        "contact_box.gltf",
+        "contact_box.bin",
+        "camera.json",
+    }
     assert cli.main(["export", "--scene", "no_such", "-o", str(tmp_path / "y")]) == 2
     assert "no_such" in capsys.readouterr().err
 
@@ -209,17 +230,41 @@ def round_trip(tmp_path):
 
 
 @pytest.mark.parametrize("light", [0, 1])
-def test_documented_outside_renderer_scores_through_the_score_route(capsys, tmp_path,
-                                                                    round_trip, light):
+def test_documented_outside_renderer_scores_through_the_score_route(
+    capsys, tmp_path, round_trip, light
+):
     """Only the exported files reach the outside renderer; the view and shadows must match."""
     scene_file, renderer = round_trip
     assert cli.main(["export", "--scene", str(scene_file), "-o", str(tmp_path / "exp")]) == 0
     vis = tmp_path / "visibility.exr"
-    subprocess.run([sys.executable, str(renderer), str(tmp_path / "exp" / "outside_box.gltf"),
-                    str(tmp_path / "exp" / "camera.json"), str(light), str(vis)], check=True)
+    subprocess.run(
+        [
+            sys.executable,
+            str(renderer),
+            str(tmp_path / "exp" / "outside_box.gltf"),
+            str(tmp_path / "exp" / "camera.json"),
+            str(light),
+            str(vis),
+        ],
+        check=True,
+    )
     out = tmp_path / "scored"
-    assert cli.main(["score", "--scene", str(scene_file), "--visibility", str(vis),
-                     "--light", str(light), "-o", str(out)]) == 0
+    assert (
+        cli.main(
+            [
+                "score",
+                "--scene",
+                str(scene_file),
+                "--visibility",
+                str(vis),
+                "--light",
+                str(light),
+                "-o",
+                str(out),
+            ]
+        )
+        == 0
+    )
     capsys.readouterr()
     (case,) = json.loads((out / "results.json").read_text())["cases"]
     assert case["metrics"]["agreement"] >= OUTSIDE_AGREEMENT
@@ -234,15 +279,29 @@ def test_documented_plugin_runs_as_a_technique(capsys, tmp_path, round_trip, mon
     (package / "__init__.py").write_text(_doc_block("# outside_raycaster/__init__.py"))
     (package / "outside_render.py").write_text(renderer.read_text())
     assert 'outside_raycaster = "outside_raycaster:OutsideRayCaster"' in _doc_block(
-        "# pyproject.toml")
+        "# pyproject.toml"
+    )
     monkeypatch.syspath_prepend(str(tmp_path))
     plugin = importlib.import_module("outside_raycaster")
     registry.techniques()  # built-ins and installed plugins first
     monkeypatch.setitem(registry._REGISTRY, "outside_raycaster", plugin.OutsideRayCaster)
     monkeypatch.delitem(sys.modules, "outside_raycaster")
     out = tmp_path / "run"
-    assert cli.main(["run", str(scene_file), "-t", "outside_raycaster", "--repetitions", "2",
-                     "-o", str(out)]) == 0
+    assert (
+        cli.main(
+            [
+                "run",
+                str(scene_file),
+                "-t",
+                "outside_raycaster",
+                "--repetitions",
+                "2",
+                "-o",
+                str(out),
+            ]
+        )
+        == 0
+    )
     capsys.readouterr()
     cases = json.loads((out / "results.json").read_text())["cases"]
     assert len(cases) == 2

@@ -6,17 +6,16 @@ import json
 
 import numpy as np
 import pytest
+from helpers import OUTSIDE_SCENE as SCENE
 from scipy import ndimage
 
 from shadowproof import scenes
 from shadowproof.harness import cli
 from shadowproof.harness.interop import external
 from shadowproof.harness.records.images import write_exr, write_png
-from shadowproof.harness.scoring.metrics import ErrorClass
 from shadowproof.harness.records.results import read_results
+from shadowproof.harness.scoring.metrics import ErrorClass
 from shadowproof.reference import Reference
-from helpers import OUTSIDE_SCENE as SCENE
-
 
 #: The "1.5 px of a shadow edge or an outline" of the issue: scene-format's default edge
 #: tolerance, the distance a one-pixel shift may move any edge (1 px) with slack.
@@ -33,8 +32,13 @@ def setup(tmp_path_factory):
     return root, path, scene, frame
 
 
-ERROR_CLASSES = (ErrorClass.ACNE, ErrorClass.PETER_PANNING, ErrorClass.LIGHT_LEAK,
-                 ErrorClass.ALIASING, ErrorClass.MISREGISTRATION)
+ERROR_CLASSES = (
+    ErrorClass.ACNE,
+    ErrorClass.PETER_PANNING,
+    ErrorClass.LIGHT_LEAK,
+    ErrorClass.ALIASING,
+    ErrorClass.MISREGISTRATION,
+)
 
 
 @pytest.mark.parametrize("light", [0, 1])
@@ -48,8 +52,14 @@ def test_reference_own_image_scores_zero_error(setup, light):
     assert values["geometry_mismatch"] == 0
     assert values["misregistration_pixels"] == 0  # a correct renderer is not misregistered
     assert values["shadow_offset_px"] < 0.05
-    for name in ("false_shadow_rate", "false_lit_rate", "acne_rate", "aliasing_rate",
-                 "light_leak_rate", "peter_panning_rate"):
+    for name in (
+        "false_shadow_rate",
+        "false_lit_rate",
+        "acne_rate",
+        "aliasing_rate",
+        "light_leak_rate",
+        "peter_panning_rate",
+    ):
         assert values[name] in (0.0, None)
     assert not np.isin(classes, ERROR_CLASSES).any()
 
@@ -140,8 +150,9 @@ def test_wrong_size_channels_values_and_light_are_clear_errors(capsys, setup, tm
     assert code == 2 and "visibility 3 is outside [0, 1]" in line
     good = tmp_path / "good.exr"
     write_exr(good, frame.lights[0].visibility)
-    code, line = _bad(capsys, "--scene", path, "--visibility", good, "--light", 5,
-                      "-o", tmp_path / "o")
+    code, line = _bad(
+        capsys, "--scene", path, "--visibility", good, "--light", 5, "-o", tmp_path / "o"
+    )
     assert code == 2 and "--light 5 does not exist" in line
     code, line = _bad(capsys, "--scene", path, "--visibility", tmp_path / "none.exr")
     assert code == 2 and "no such image file" in line
@@ -154,8 +165,24 @@ def test_a_folder_of_outside_images_gets_its_report_and_front(setup, tmp_path, c
     image = root / "for_report.exr"
     write_exr(image, frame.lights[0].visibility)
     out = tmp_path / "scored"
-    assert cli.main(["score", "--scene", str(path), "--visibility", str(image), "--light", "0",
-                     "--name", "mine", "-o", str(out)]) == 0
+    assert (
+        cli.main(
+            [
+                "score",
+                "--scene",
+                str(path),
+                "--visibility",
+                str(image),
+                "--light",
+                "0",
+                "--name",
+                "mine",
+                "-o",
+                str(out),
+            ]
+        )
+        == 0
+    )
     assert cli.main(["report", str(out)]) == 0
     page = (out / "report" / "cases" / "0.html").read_text()
     assert "an outside renderer" in page

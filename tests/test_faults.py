@@ -18,11 +18,11 @@ import time
 from pathlib import Path
 
 import pytest
+from helpers import SMALL_SCENE, cube_scene_toml
 
 from shadowproof.harness import cli
 from shadowproof.harness.records import images
 from shadowproof.harness.run import runner
-from helpers import SMALL_SCENE, cube_scene_toml
 
 SCRIPT = Path(sys.executable).parent / "shadowproof"
 #: Seconds a run of the fault scene may take; the test fails rather than hang past it.
@@ -34,8 +34,9 @@ CLEANUP_TIMEOUT_S = 30
 #: shadow-map resolutions over two lights, five repetitions each.
 SWEEP = ["-t", "shadow_map:resolution=64|96|128|192|256|384|512|768", "--repetitions", "5"]
 
-pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"),
-                                reason="reads processes from /proc")
+pytestmark = pytest.mark.skipif(
+    not sys.platform.startswith("linux"), reason="reads processes from /proc"
+)
 
 
 def _session(sid: int) -> list[int]:
@@ -89,8 +90,12 @@ def _gone(sid: int) -> bool:
 def env(tmp_path):
     scratch = tmp_path / "tmp"
     scratch.mkdir()
-    return {**os.environ, "TMPDIR": str(scratch), "SHADOWPROOF_CACHE": str(tmp_path / "cache"),
-            "LP_NUM_THREADS": "1"}
+    return {
+        **os.environ,
+        "TMPDIR": str(scratch),
+        "SHADOWPROOF_CACHE": str(tmp_path / "cache"),
+        "LP_NUM_THREADS": "1",
+    }
 
 
 @pytest.fixture
@@ -101,8 +106,14 @@ def scene(tmp_path):
 
 
 def _start(env, *argv):
-    return subprocess.Popen([str(SCRIPT), *map(str, argv)], env=env, start_new_session=True,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    return subprocess.Popen(
+        [str(SCRIPT), *map(str, argv)],
+        env=env,
+        start_new_session=True,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
 
 
 def _finish(process) -> tuple[int, str, str]:
@@ -164,8 +175,9 @@ def test_signal_of_the_run_stops_every_process(tmp_path, env, scene, how):
     143 or 130, one line, no traceback from the run or any worker, no process and no
     scratch folder left, the earlier results.json intact."""
     out = tmp_path / "out"
-    first = _start(env, "run", scene, "-o", out, "-t", "shadow_map:resolution=64",
-                   "--repetitions", "1")
+    first = _start(
+        env, "run", scene, "-o", out, "-t", "shadow_map:resolution=64", "--repetitions", "1"
+    )
     assert _finish(first)[0] == 0
     before = (out / "results.json").read_text()
     run = _start(env, "run", scene, "-o", out, "--jobs", "2", "--no-cache", *SWEEP)
@@ -178,16 +190,18 @@ def test_signal_of_the_run_stops_every_process(tmp_path, env, scene, how):
     code, _, err = _finish(run)
     assert code == (cli.EXIT_TERMINATED if how == "SIGTERM" else cli.EXIT_INTERRUPTED), err
     assert "Traceback" not in err
-    assert err.strip().splitlines()[-1].startswith(
-        "shadowproof: terminated" if how == "SIGTERM" else "shadowproof: interrupted")
+    assert (
+        err.strip()
+        .splitlines()[-1]
+        .startswith("shadowproof: terminated" if how == "SIGTERM" else "shadowproof: interrupted")
+    )
     assert (out / "results.json").read_text() == before
     assert _gone(run.pid)
     assert _no_scratch(env)
 
 
 @pytest.mark.parametrize("moment", ["reference", "cases"])
-def test_sigkill_of_the_run_leaves_no_process_and_no_scratch_folder(tmp_path, env, scene,
-                                                                      moment):
+def test_sigkill_of_the_run_leaves_no_process_and_no_scratch_folder(tmp_path, env, scene, moment):
     """``kill -9`` of the run while it traces the reference or runs its cases: its workers,
     the resource tracker and the reaper go, and the reaper removes the scratch folder."""
     out = tmp_path / "out"
@@ -211,10 +225,12 @@ def _mapped(pid: int, library: bytes) -> bool:
         return False
 
 
-@pytest.mark.parametrize("moment, library", [("imports", b"_multiarray_umath"),
-                                             ("main", b"moderngl")])
-def test_ctrl_c_while_the_command_starts_exits_130_without_traceback(tmp_path, env, scene,
-                                                                     moment, library):
+@pytest.mark.parametrize(
+    "moment, library", [("imports", b"_multiarray_umath"), ("main", b"moderngl")]
+)
+def test_ctrl_c_while_the_command_starts_exits_130_without_traceback(
+    tmp_path, env, scene, moment, library
+):
     """Ctrl-C while the console script imports its modules (numpy is loaded by the scene
     package, before ``main`` runs) or once ``run`` loads OpenGL: exit 130, no traceback."""
     run = _start(env, "run", scene, "-o", tmp_path / "out", *SWEEP)
@@ -231,21 +247,41 @@ def test_unexpected_error_is_exit_4_in_one_line(capsys, tmp_path, scene, monkeyp
         raise ZeroDivisionError("division by zero")
 
     monkeypatch.setattr(runner, "run_case", broken)
-    code = cli.main(["run", str(scene), "-o", str(tmp_path / "out"), "-t",
-                     "shadow_map:resolution=64", "--repetitions", "1"])
+    code = cli.main(
+        [
+            "run",
+            str(scene),
+            "-o",
+            str(tmp_path / "out"),
+            "-t",
+            "shadow_map:resolution=64",
+            "--repetitions",
+            "1",
+        ]
+    )
     err = capsys.readouterr().err
     assert code == cli.EXIT_INTERNAL
     assert err.strip().splitlines()[1:] == [  # after the progress line "reference small_box"
         "shadowproof: error: internal failure (ZeroDivisionError: division by zero); please "
-        "report it with the command line"]
+        "report it with the command line"
+    ]
 
 
 @pytest.mark.parametrize("error", [errno.ENOSPC, errno.EROFS, errno.EACCES])
 def test_full_or_read_only_output_is_one_line_and_keeps_the_old_results(
-        capsys, tmp_path, scene, monkeypatch, error):
+    capsys, tmp_path, scene, monkeypatch, error
+):
     out = tmp_path / "out"
-    args = ["run", str(scene), "-o", str(out), "-t", "shadow_map:resolution=64",
-            "--repetitions", "1"]
+    args = [
+        "run",
+        str(scene),
+        "-o",
+        str(out),
+        "-t",
+        "shadow_map:resolution=64",
+        "--repetitions",
+        "1",
+    ]
     assert cli.main(args) == 0
     before = (out / "results.json").read_text()
     capsys.readouterr()
@@ -279,6 +315,20 @@ def test_jobs_1_hands_the_traced_frame_to_its_cases(capsys, tmp_path, scene, mon
     monkeypatch.setattr(cache.ReferenceCache, "load", counted)
     other = tmp_path / "other.toml"
     other.write_text(cube_scene_toml("other_box", resolution=(64, 48)))
-    assert cli.main(["run", str(scene), str(other), "-o", str(tmp_path / "out"), "-t",
-                     "shadow_map:resolution=64|128", "--repetitions", "1"]) == 0
+    assert (
+        cli.main(
+            [
+                "run",
+                str(scene),
+                str(other),
+                "-o",
+                str(tmp_path / "out"),
+                "-t",
+                "shadow_map:resolution=64|128",
+                "--repetitions",
+                "1",
+            ]
+        )
+        == 0
+    )
     assert len(loads) == 2 and len(set(loads)) == 2  # one look-up per scene, by the run

@@ -6,11 +6,11 @@ import json
 import xml.etree.ElementTree as ET
 
 import pytest
+from helpers import cube_scene_toml
 
 from shadowproof.harness import cli
 from shadowproof.harness.compare import gate
 from shadowproof.harness.records import results
-from helpers import cube_scene_toml
 
 SMALL_SCENE = cube_scene_toml("gate_box", resolution=(128, 96))
 
@@ -47,7 +47,9 @@ def test_run_against_itself_passes(capsys, runs, tmp_path):
     cases = _testcases(junit)
     # One testcase for the case and one for its timing check (same environment, 3 reps).
     assert [tc.get("name") for tc in cases] == [
-        cases[0].get("name"), f"{cases[0].get('name')} [timing technique_gpu_ms]"]
+        cases[0].get("name"),
+        f"{cases[0].get('name')} [timing technique_gpu_ms]",
+    ]
     assert cases[0].get("name").startswith("gate_box/light0/shadow_map-")
     assert not ET.parse(junit).getroot().findall(".//failure")
 
@@ -63,9 +65,18 @@ def _no_timing(tmp_path):
 
 def test_zero_bias_is_a_regression_naming_case_and_metric(capsys, runs, tmp_path):
     junit = tmp_path / "bias.xml"
-    code, out, _ = _gate(capsys, runs / "nobias", "--baseline", runs / "base",
-                         "--match", "technique", "--junit", junit,
-                         "--tolerances", _no_timing(tmp_path))
+    code, out, _ = _gate(
+        capsys,
+        runs / "nobias",
+        "--baseline",
+        runs / "base",
+        "--match",
+        "technique",
+        "--junit",
+        junit,
+        "--tolerances",
+        _no_timing(tmp_path),
+    )
     assert code == cli.EXIT_REGRESSION
     assert "result: REGRESSION" in out
     acne_row = next(line for line in out.splitlines() if " acne_rate " in line)
@@ -109,8 +120,16 @@ def test_baseline_file_round_trip(capsys, runs, tmp_path):
     assert code == cli.EXIT_OK and "wrote baseline" in out
     data = json.loads(baseline.read_text())
     assert data["kind"] == results.BASELINE_KIND and data["schema_version"] == 1
-    assert set(data["cases"][0]) <= {"id", "scene", "light", "effect", "technique", "params",
-                                     "metrics", "timing"}
+    assert set(data["cases"][0]) <= {
+        "id",
+        "scene",
+        "light",
+        "effect",
+        "technique",
+        "params",
+        "metrics",
+        "timing",
+    }
     assert _gate(capsys, runs / "base", "--baseline", baseline)[0] == cli.EXIT_OK
     code, _, _ = _gate(capsys, runs / "nobias", "--baseline", baseline, "--match", "technique")
     assert code == cli.EXIT_REGRESSION
@@ -121,30 +140,51 @@ def test_baseline_file_round_trip(capsys, runs, tmp_path):
 
 def test_tolerances_file_can_loosen_a_metric_per_scene(capsys, runs, tmp_path):
     tolerances = tmp_path / "tol.toml"
-    names = ["acne_rate", "agreement", "aliasing_rate", "boundary_hausdorff_px",
-             "boundary_mean_px", "boundary_p95_px", "false_shadow_rate", "iou"]
-    tolerances.write_text("[timing]\nenabled = false\n" + "".join(
-        f"[scenes.gate_box.metrics.{n}]\ngate = false\n" for n in names))
-    code, out, _ = _gate(capsys, runs / "nobias", "--baseline", runs / "base",
-                         "--match", "technique", "--tolerances", tolerances)
+    names = [
+        "acne_rate",
+        "agreement",
+        "aliasing_rate",
+        "boundary_hausdorff_px",
+        "boundary_mean_px",
+        "boundary_p95_px",
+        "false_shadow_rate",
+        "iou",
+    ]
+    tolerances.write_text(
+        "[timing]\nenabled = false\n"
+        + "".join(f"[scenes.gate_box.metrics.{n}]\ngate = false\n" for n in names)
+    )
+    code, out, _ = _gate(
+        capsys,
+        runs / "nobias",
+        "--baseline",
+        runs / "base",
+        "--match",
+        "technique",
+        "--tolerances",
+        tolerances,
+    )
     assert code == cli.EXIT_OK, out
 
 
-@pytest.mark.parametrize("text, message", [
-    ("[metrics.acne_rate]\nabsolut = 0.1\n", "metrics.acne_rate.absolut: unknown key"),
-    ("[metrics.acne_rate]\nabsolute = -1\n", "metrics.acne_rate.absolute: -1 must be >= 0"),
-    ("[metrics.acne_rate]\ndirection = 'up'\n", "metrics.acne_rate.direction"),
-    ("[metrics.my_metric]\nabsolute = 0.1\n", "metrics.my_metric: 'my_metric' has no default"),
-    ("[timing]\nmin_repetitions = 1\n", "timing.min_repetitions: 1 must be an integer >= 2"),
-    ("[scene.gate_box]\n", "scene: unknown key"),
-    ("[metrics\n", "invalid TOML"),
-])
-def test_bad_tolerances_file_is_one_line_naming_file_and_key(capsys, runs, tmp_path, text,
-                                                            message):
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("[metrics.acne_rate]\nabsolut = 0.1\n", "metrics.acne_rate.absolut: unknown key"),
+        ("[metrics.acne_rate]\nabsolute = -1\n", "metrics.acne_rate.absolute: -1 must be >= 0"),
+        ("[metrics.acne_rate]\ndirection = 'up'\n", "metrics.acne_rate.direction"),
+        ("[metrics.my_metric]\nabsolute = 0.1\n", "metrics.my_metric: 'my_metric' has no default"),
+        ("[timing]\nmin_repetitions = 1\n", "timing.min_repetitions: 1 must be an integer >= 2"),
+        ("[scene.gate_box]\n", "scene: unknown key"),
+        ("[metrics\n", "invalid TOML"),
+    ],
+)
+def test_bad_tolerances_file_is_one_line_naming_file_and_key(capsys, runs, tmp_path, text, message):
     tolerances = tmp_path / "bad.toml"
     tolerances.write_text(text)
-    code, _, err = _gate(capsys, runs / "base", "--baseline", runs / "base",
-                         "--tolerances", tolerances)
+    code, _, err = _gate(
+        capsys, runs / "base", "--baseline", runs / "base", "--tolerances", tolerances
+    )
     assert code == cli.EXIT_USAGE
     (line,) = err.strip().splitlines()
     assert line.startswith(f"shadowproof: error: {tolerances}: ") and message in line
@@ -165,42 +205,66 @@ RATE = gate.DEFAULT_METRIC_TOLERANCES["acne_rate"]
 IOU = gate.DEFAULT_METRIC_TOLERANCES["iou"]
 
 
-@pytest.mark.parametrize("name, tol, old, new, verdict", [
-    ("acne_rate", RATE, 0.010, 0.012, "worse"),     # up by 0.002 > max(0.001, 5 % of 0.01)
-    ("acne_rate", RATE, 0.010, 0.0104, "same"),     # within tolerance
-    ("acne_rate", RATE, 0.010, 0.002, "better"),
-    ("acne_rate", RATE, 0.200, 0.209, "same"),      # relative: 5 % of 0.2 is 0.01
-    ("iou", IOU, 0.99, 0.98, "worse"),              # an overlap going down is worse
-    ("iou", IOU, 0.98, 0.99, "better"),
-    ("acne_rate", RATE, 0.01, None, "worse"),       # the denominator vanished
-    ("acne_rate", RATE, None, 0.01, "note"),
-    ("acne_rate", RATE, None, None, "same"),
-])
+@pytest.mark.parametrize(
+    "name, tol, old, new, verdict",
+    [
+        ("acne_rate", RATE, 0.010, 0.012, "worse"),  # up by 0.002 > max(0.001, 5 % of 0.01)
+        ("acne_rate", RATE, 0.010, 0.0104, "same"),  # within tolerance
+        ("acne_rate", RATE, 0.010, 0.002, "better"),
+        ("acne_rate", RATE, 0.200, 0.209, "same"),  # relative: 5 % of 0.2 is 0.01
+        ("iou", IOU, 0.99, 0.98, "worse"),  # an overlap going down is worse
+        ("iou", IOU, 0.98, 0.99, "better"),
+        ("acne_rate", RATE, 0.01, None, "worse"),  # the denominator vanished
+        ("acne_rate", RATE, None, 0.01, "note"),
+        ("acne_rate", RATE, None, None, "same"),
+    ],
+)
 def test_metric_directions_and_thresholds(name, tol, old, new, verdict):
     assert gate.compare_metric(name, old, new, tol).verdict == verdict
 
 
 def _timing(median, lo, hi, reps=5):
-    return {"technique_gpu_ms": median, "technique_gpu_ms_min": lo, "technique_gpu_ms_max": hi,
-            "repetitions": reps}
+    return {
+        "technique_gpu_ms": median,
+        "technique_gpu_ms_min": lo,
+        "technique_gpu_ms_max": hi,
+        "repetitions": reps,
+    }
 
 
-@pytest.mark.parametrize("old, new, verdict", [
-    (_timing(1.0, 0.9, 1.1), _timing(1.5, 1.2, 1.8), "worse"),   # slower, ranges apart
-    (_timing(1.0, 0.9, 1.6), _timing(1.5, 1.2, 1.8), "same"),    # median up 50 %, ranges overlap
-    (_timing(1.0, 0.9, 1.0), _timing(1.05, 1.01, 1.1), "same"),  # apart, but only 5 % slower
-    (_timing(1.5, 1.2, 1.8), _timing(1.0, 0.9, 1.1), "better"),
-    (_timing(1.0, 1.0, 1.0, 1), _timing(9.0, 9.0, 9.0, 1), "skipped"),  # one sample never gates
-    (_timing(1.0, 0.9, 1.1), {"technique_gpu_ms": 9.0}, "skipped"),
-])
+@pytest.mark.parametrize(
+    "old, new, verdict",
+    [
+        (_timing(1.0, 0.9, 1.1), _timing(1.5, 1.2, 1.8), "worse"),  # slower, ranges apart
+        (_timing(1.0, 0.9, 1.6), _timing(1.5, 1.2, 1.8), "same"),  # median up 50 %, ranges overlap
+        (_timing(1.0, 0.9, 1.0), _timing(1.05, 1.01, 1.1), "same"),  # apart, but only 5 % slower
+        (_timing(1.5, 1.2, 1.8), _timing(1.0, 0.9, 1.1), "better"),
+        (_timing(1.0, 1.0, 1.0, 1), _timing(9.0, 9.0, 9.0, 1), "skipped"),  # one sample never gates
+        (_timing(1.0, 0.9, 1.1), {"technique_gpu_ms": 9.0}, "skipped"),
+    ],
+)
 def test_timing_rule_needs_repetitions_a_threshold_and_disjoint_ranges(old, new, verdict):
-    assert gate.compare_timing("technique_gpu_ms", old, new, gate.TimingTolerance()).verdict == verdict
+    assert (
+        gate.compare_timing("technique_gpu_ms", old, new, gate.TimingTolerance()).verdict == verdict
+    )
 
 
 def _results(env, timing, acne=0.0):
-    return {"schema_version": 1, "environment": env, "cases": [
-        {"id": "s/light0/t-000000", "scene": "s", "light": 0, "technique": "t", "params": {},
-         "metrics": {"acne_rate": acne, "scored_pixels": 10}, "timing": timing}]}
+    return {
+        "schema_version": 1,
+        "environment": env,
+        "cases": [
+            {
+                "id": "s/light0/t-000000",
+                "scene": "s",
+                "light": 0,
+                "technique": "t",
+                "params": {},
+                "metrics": {"acne_rate": acne, "scored_pixels": 10},
+                "timing": timing,
+            }
+        ],
+    }
 
 
 def test_timing_is_gated_only_on_the_same_environment():
@@ -212,8 +276,9 @@ def test_timing_is_gated_only_on_the_same_environment():
     report = gate.compare(old, elsewhere)
     assert not report.regression and not report.timing_gated
     assert "environments differ (gl_renderer" in report.timing_note
-    assert not [tc for tc in gate.junit_xml(report).getroot().iter("testcase")
-                if "timing" in tc.get("name")]
+    assert not [
+        tc for tc in gate.junit_xml(report).getroot().iter("testcase") if "timing" in tc.get("name")
+    ]
     disabled = gate.parse_tolerances({"timing": {"enabled": False}})
     assert not gate.compare(old, slow, disabled).regression
 
@@ -266,11 +331,18 @@ def test_a_gpu_timing_marked_unreliable_is_not_judged_either_way(side):
     worse nor better: the gate says it could not judge it, and why."""
     old, new = _timing(1.0, 0.9, 1.1), _timing(9.0, 8.9, 9.1)  # would be "worse"
     marked = old if side == "old" else new
-    marked.update(gpu_timing_reliable=False, gpu_timing_note="1 of 5 repetitions read 6.7 ms "
-                                                             "for 1.3 ms")
+    marked.update(
+        gpu_timing_reliable=False, gpu_timing_note="1 of 5 repetitions read 6.7 ms for 1.3 ms"
+    )
     finding = gate.compare_timing("technique_gpu_ms", old, new, gate.TimingTolerance())
     assert finding.verdict == "skipped"
     assert "not reliable" in finding.detail and "6.7 ms" in finding.detail
-    assert gate.compare_timing("technique_cpu_ms", {**old, "technique_cpu_ms": 1.0},
-                               {**new, "technique_cpu_ms": 1.0},
-                               gate.TimingTolerance()).detail.find("not reliable") == -1
+    assert (
+        gate.compare_timing(
+            "technique_cpu_ms",
+            {**old, "technique_cpu_ms": 1.0},
+            {**new, "technique_cpu_ms": 1.0},
+            gate.TimingTolerance(),
+        ).detail.find("not reliable")
+        == -1
+    )

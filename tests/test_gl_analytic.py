@@ -32,8 +32,9 @@ void main() { colour = value; }
 def quad(x0, y0, x1, y1, z=0.0, clockwise=False) -> np.ndarray:
     """Two triangles covering NDC ``[x0, x1] x [y0, y1]`` at depth ``z``, counter-clockwise
     (front-facing) unless ``clockwise``."""
-    tris = np.array([(x0, y0, z), (x1, y0, z), (x1, y1, z),
-                     (x0, y0, z), (x1, y1, z), (x0, y1, z)], np.float32)
+    tris = np.array(
+        [(x0, y0, z), (x1, y0, z), (x1, y1, z), (x0, y0, z), (x1, y1, z), (x0, y1, z)], np.float32
+    )
     return tris.reshape(2, 3, 3)[:, ::-1].reshape(-1, 3).copy() if clockwise else tris
 
 
@@ -67,8 +68,11 @@ def test_the_depth_test_keeps_the_nearer_surface(ctx, gl_objects):
     fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
     ctx.enable(moderngl.DEPTH_TEST)
     ctx.disable(moderngl.CULL_FACE)
-    for value, vertices in ((1.0, quad(-1, -1, 1, 1, 0.0)), (2.0, quad(-1, -1, 0, 1, -0.5)),
-                            (3.0, quad(0, -1, 1, 1, 0.5))):
+    for value, vertices in (
+        (1.0, quad(-1, -1, 1, 1, 0.0)),
+        (2.0, quad(-1, -1, 0, 1, -0.5)),
+        (3.0, quad(0, -1, 1, 1, 0.5)),
+    ):
         prog["value"].value = value
         draw(ctx, prog, vertices, gl_objects)
     got = np.frombuffer(colour.read(), np.float32).reshape(4, 4)
@@ -83,21 +87,23 @@ def test_two_sided_stencil_counts_add_and_subtract_per_facing(ctx, gl_objects):
     gl_raw.respecify_depth24_stencil8(depth_stencil)
     fbo = ctx.framebuffer(depth_attachment=depth_stencil)
     gl_raw.attach_depth_stencil(fbo, depth_stencil)
-    prog = ctx.program(vertex_shader=QUAD_VERTEX,
-                       fragment_shader="#version 330 core\nvoid main() {}")
+    prog = ctx.program(
+        vertex_shader=QUAD_VERTEX, fragment_shader="#version 330 core\nvoid main() {}"
+    )
     gl_objects += [depth_stencil, fbo, prog]
     fbo.use()
     ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
     gl_raw.clear_stencil(0)
     gl_raw.enable_stencil(front=("keep", "keep", "incr_wrap"), back=("keep", "keep", "decr_wrap"))
-    draw(ctx, prog, np.concatenate([quad(-1, -1, 1, 1), quad(-1, -1, 0, 1),
-                                    quad(-1, 0, 1, 1, clockwise=True)]), gl_objects)
+    draw(
+        ctx,
+        prog,
+        np.concatenate([quad(-1, -1, 1, 1), quad(-1, -1, 0, 1), quad(-1, 0, 1, 1, clockwise=True)]),
+        gl_objects,
+    )
     gl_raw.disable_stencil()
     got = gl_raw.read_stencil(fbo, (4, 4))[::-1]  # read_stencil gives row 0 on top
-    expected = np.array([[2, 2, 1, 1],
-                         [2, 2, 1, 1],
-                         [1, 1, 0, 0],
-                         [1, 1, 0, 0]], np.uint8)
+    expected = np.array([[2, 2, 1, 1], [2, 2, 1, 1], [1, 1, 0, 0], [1, 1, 0, 0]], np.uint8)
     np.testing.assert_array_equal(got, expected)
 
 
@@ -138,10 +144,7 @@ def test_3x3_pcf_weights_are_the_share_of_lit_taps(ctx, gl_objects):
     prog["receiver_depth"].value = 0.5
     draw(ctx, prog, quad(-1, -1, 1, 1), gl_objects)
     got = np.frombuffer(colour.read(), np.float32).reshape(4, 4)
-    expected = np.array([[0, 3, 6, 9],
-                         [3, 5, 7, 9],
-                         [6, 7, 8, 9],
-                         [9, 9, 9, 9]], np.float32) / 9.0
+    expected = np.array([[0, 3, 6, 9], [3, 5, 7, 9], [6, 7, 8, 9], [9, 9, 9, 9]], np.float32) / 9.0
     np.testing.assert_allclose(got, expected, rtol=0, atol=1e-7)
 
 

@@ -9,20 +9,22 @@ import gc
 import moderngl
 import numpy as np
 import pytest
+from helpers import builtin, render
 
 from shadowproof.raster.context import per_context
 from shadowproof.raster.gpu_scene import GPUScene, samples_query
-from helpers import builtin, render
 
 #: One case of each technique and planar-reflection variant, at a tiny size.
-CASES = [("mirror_floor", "shadow_map", {"resolution": 64}),
-         ("soft_contact", "pcss", {"resolution": 64, "blocker_samples": 4, "filter_samples": 4}),
-         ("mirror_floor", "vsm", {"resolution": 64}),
-         ("mirror_floor", "shadow_volume", {}),
-         ("mirror_floor", "planar_reflection", {"shadow_resolution": 64}),
-         ("mirror_floor", "planar_reflection", {"method": "texture", "shadow_resolution": 64}),
-         ("mirror_floor", "planar_reflection", {"shadows": "shadow_volume"}),
-         ("mirror_floor", "planar_reflection", {"method": "texture", "shadows": "shadow_volume"})]
+CASES = [
+    ("mirror_floor", "shadow_map", {"resolution": 64}),
+    ("soft_contact", "pcss", {"resolution": 64, "blocker_samples": 4, "filter_samples": 4}),
+    ("mirror_floor", "vsm", {"resolution": 64}),
+    ("mirror_floor", "shadow_volume", {}),
+    ("mirror_floor", "planar_reflection", {"shadow_resolution": 64}),
+    ("mirror_floor", "planar_reflection", {"method": "texture", "shadow_resolution": 64}),
+    ("mirror_floor", "planar_reflection", {"shadows": "shadow_volume"}),
+    ("mirror_floor", "planar_reflection", {"method": "texture", "shadows": "shadow_volume"}),
+]
 SWEEP = 200
 
 
@@ -50,12 +52,15 @@ def gl_object_counts() -> dict:
     return {
         "buffer": scan(GL.glIsBuffer, one(GL.glGenBuffers), drop(GL.glDeleteBuffers)),
         "texture": scan(GL.glIsTexture, one(GL.glGenTextures), drop(GL.glDeleteTextures)),
-        "framebuffer": scan(GL.glIsFramebuffer, one(GL.glGenFramebuffers),
-                            drop(GL.glDeleteFramebuffers)),
-        "renderbuffer": scan(GL.glIsRenderbuffer, one(GL.glGenRenderbuffers),
-                             drop(GL.glDeleteRenderbuffers)),
-        "vertex_array": scan(GL.glIsVertexArray, one(GL.glGenVertexArrays),
-                             drop(GL.glDeleteVertexArrays)),
+        "framebuffer": scan(
+            GL.glIsFramebuffer, one(GL.glGenFramebuffers), drop(GL.glDeleteFramebuffers)
+        ),
+        "renderbuffer": scan(
+            GL.glIsRenderbuffer, one(GL.glGenRenderbuffers), drop(GL.glDeleteRenderbuffers)
+        ),
+        "vertex_array": scan(
+            GL.glIsVertexArray, one(GL.glGenVertexArrays), drop(GL.glDeleteVertexArrays)
+        ),
         "query": scan(GL.glIsQuery, one(GL.glGenQueries), drop(GL.glDeleteQueries)),
         "program": scan(GL.glIsProgram, GL.glCreateProgram, GL.glDeleteProgram),
     }

@@ -69,7 +69,8 @@ def _triangle_draw(ctx, size=256, fragment=None, steps=0):
     ``ctx``; ``draw(instances)`` draws it that many times over itself."""
     prog = ctx.program(
         vertex_shader="#version 330\nin vec2 p; void main() { gl_Position = vec4(p, 0, 1); }",
-        fragment_shader=fragment or "#version 330\nout vec4 c; void main() { c = vec4(1); }")
+        fragment_shader=fragment or "#version 330\nout vec4 c; void main() { c = vec4(1); }",
+    )
     if steps:
         prog["n"].value = steps
     vbo = ctx.buffer(np.array([-1, -1, 3, -1, -1, 3], "f4").tobytes())
@@ -155,8 +156,9 @@ def test_a_pass_longer_than_32_bits_of_nanoseconds_reads_its_true_length(fresh):
     instances = math.ceil(LONG_PASS_SHARE * U32_LIMIT_MS / one["technique_cpu_ms"])
     timing = gpu_scene.timed(fresh, lambda: draw(instances), 1)
     if timing["technique_cpu_ms"] < 1.02 * U32_LIMIT_MS:  # the machine got faster: once more
-        instances = math.ceil(instances * LONG_PASS_SHARE * U32_LIMIT_MS
-                              / timing["technique_cpu_ms"])
+        instances = math.ceil(
+            instances * LONG_PASS_SHARE * U32_LIMIT_MS / timing["technique_cpu_ms"]
+        )
         timing = gpu_scene.timed(fresh, lambda: draw(instances), 1)
     cpu_ms, gpu_ms = timing["technique_cpu_ms"], timing["technique_gpu_ms"]
     print(f"{instances} instances: GPU {gpu_ms} ms, wall clock {cpu_ms:.3f} ms")
@@ -263,8 +265,9 @@ def test_zero_repetitions_draw_once_untimed(monkeypatch):
     assert timing["repetitions"] == 0 and timing["gpu_timing_reliable"]
     assert all(timing[k] is None for k in timing if k.endswith("_ms") or "_ms_" in k)
     frame = []
-    timing = time_passes(_Context(), lambda: frame.append("shadow"),
-                         lambda: frame.append("camera"), 0)
+    timing = time_passes(
+        _Context(), lambda: frame.append("shadow"), lambda: frame.append("camera"), 0
+    )
     assert frame == ["shadow", "camera"]
     assert timing["shadow_pass_gpu_ms"] is timing["technique_gpu_ms"] is None
 

@@ -17,9 +17,7 @@ from shadowproof.harness.interop.export import export_scene
 
 #: Blender's glTF importer: glTF (x, y, z) -> Blender (x, -z, y) (io_scene_gltf2's
 #: ``convert_swizzle_location``), written here independently of the exporter's matrices.
-Z_UP_FROM_Y_UP = np.array([[1.0, 0.0, 0.0],
-                           [0.0, 0.0, -1.0],
-                           [0.0, 1.0, 0.0]])
+Z_UP_FROM_Y_UP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
 
 #: Float32 positions relative to an object's centre are off by at most half an ULP of
 #: their largest coordinate; this many float32 epsilons of the object's extent bounds it.
@@ -28,9 +26,13 @@ FLOAT32_OFFSET_EPS = 1.0
 
 def _quaternion_matrix(q) -> np.ndarray:
     x, y, z, w = q  # glTF order: x, y, z, w
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
 
 
 def _local_matrix(node) -> np.ndarray:
@@ -84,21 +86,27 @@ def test_importer_recovers_the_scene_world(tmp_path, name):
     world = gltf_global_matrices(doc)
     by_name = {doc["nodes"][i]["name"]: i for i in world}
     assert len(by_name) == len(doc["nodes"])  # every node reached, every name unique
-    assert all(n["name"].replace("_", "a").isalnum() and n["name"].isascii()
-               for n in doc["nodes"])
+    assert all(n["name"].replace("_", "a").isalnum() and n["name"].isascii() for n in doc["nodes"])
 
     for obj, record in zip(scene.objects, camera["objects"]):
         m = world[by_name[record["gltf_node"]]]
         centre = 0.5 * (obj.vertices.min(axis=0) + obj.vertices.max(axis=0))
         np.testing.assert_array_equal(_z_up_point(m), centre)
-        local = _positions(doc, blob, doc["meshes"][doc["nodes"][by_name[record["gltf_node"]]]
-                                                    ["mesh"]]["primitives"][0]["attributes"]
-                           ["POSITION"])
+        local = _positions(
+            doc,
+            blob,
+            doc["meshes"][doc["nodes"][by_name[record["gltf_node"]]]["mesh"]]["primitives"][0][
+                "attributes"
+            ]["POSITION"],
+        )
         recovered = (Z_UP_FROM_Y_UP @ (local @ m[:3, :3].T + m[:3, 3]).T).T
         extent = float(np.abs(obj.vertices - centre).max())
-        np.testing.assert_allclose(recovered.reshape(-1, 3, 3), obj.vertices[obj.faces],
-                                   rtol=0, atol=FLOAT32_OFFSET_EPS * np.finfo(np.float32).eps
-                                   * extent)
+        np.testing.assert_allclose(
+            recovered.reshape(-1, 3, 3),
+            obj.vertices[obj.faces],
+            rtol=0,
+            atol=FLOAT32_OFFSET_EPS * np.finfo(np.float32).eps * extent,
+        )
 
     cam = scene.camera
     f, r, u = cam.basis()
@@ -113,13 +121,18 @@ def test_importer_recovers_the_scene_world(tmp_path, name):
     for light, record in zip(scene.lights, camera["lights"]):
         m = world[by_name[record["gltf_node"]]]
         if light.type in ("directional", "spot"):
-            np.testing.assert_allclose(_z_up_axis(m, [0, 0, -1]), light.direction,
-                                       rtol=0, atol=1e-15)  # lights shine along -Z
+            np.testing.assert_allclose(
+                _z_up_axis(m, [0, 0, -1]), light.direction, rtol=0, atol=1e-15
+            )  # lights shine along -Z
             np.testing.assert_allclose(record["direction"], light.direction, rtol=0, atol=1e-15)
         if light.type == "directional":  # outside the scene's bounding sphere, facing it
             at = _z_up_point(m)
-            np.testing.assert_allclose(at, centre - radius * light.direction,
-                                       rtol=0, atol=1e-12 * (1 + radius + np.abs(centre).max()))
+            np.testing.assert_allclose(
+                at,
+                centre - radius * light.direction,
+                rtol=0,
+                atol=1e-12 * (1 + radius + np.abs(centre).max()),
+            )
             np.testing.assert_array_equal(at, record["node_position"])
         else:
             np.testing.assert_array_equal(_z_up_point(m), light.position)
@@ -145,16 +158,16 @@ def test_camera_relative_keeps_float32_engines_precise(tmp_path):
         world = gltf_global_matrices(doc)
         by_name = {doc["nodes"][i]["name"]: i for i in world}
         np.testing.assert_array_equal(
-            _z_up_point(world[by_name[camera["gltf_camera_node"]]]) + origin,
-            scene.camera.position)
-        np.testing.assert_array_equal(np.array(camera["position"]) + origin,
-                                      scene.camera.position)
+            _z_up_point(world[by_name[camera["gltf_camera_node"]]]) + origin, scene.camera.position
+        )
+        np.testing.assert_array_equal(np.array(camera["position"]) + origin, scene.camera.position)
         worst = 0.0
         for obj, record in zip(scene.objects, camera["objects"]):
             node = doc["nodes"][by_name[record["gltf_node"]]]
             m32 = world[by_name[record["gltf_node"]]].astype(np.float32)
-            local = _positions(doc, blob, doc["meshes"][node["mesh"]]["primitives"][0]
-                               ["attributes"]["POSITION"]).astype(np.float32)
+            local = _positions(
+                doc, blob, doc["meshes"][node["mesh"]]["primitives"][0]["attributes"]["POSITION"]
+            ).astype(np.float32)
             engine = local @ m32[:3, :3].T + m32[:3, 3]  # float32 all the way
             truth = (obj.vertices[obj.faces].reshape(-1, 3) - origin) @ Z_UP_FROM_Y_UP
             worst = max(worst, float(np.abs(engine - truth).max()))

@@ -26,8 +26,9 @@ EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "pyrender_score.py"
 
 #: pyrender's shadow map misses the reference at under 1 % of the pixels (0.35 % measured)
 #: and draws over 85 % of the reference's shadow (91.9 % measured).
-PYRENDER = ShadowTolerances(min_agreement=0.99, min_shadow_recall=0.85,
-                            max_geometry_mismatch=0, max_coverage_mismatch=500)
+PYRENDER = ShadowTolerances(
+    min_agreement=0.99, min_shadow_recall=0.85, max_geometry_mismatch=0, max_coverage_mismatch=500
+)
 #: The two routes (linear EXR ratio, gamma-encoded PNG pair) agree to this.
 SAME = 1e-6
 
@@ -37,8 +38,12 @@ def rendered(tmp_path_factory):
     root = tmp_path_factory.mktemp("pyrender")
     assert cli.main(["export", "--scene", "contact_box", "-o", str(root / "exp")]) == 0
     env = dict(os.environ, PYOPENGL_PLATFORM="egl")
-    subprocess.run([sys.executable, str(EXAMPLE), str(root / "exp"), "--light", "0",
-                    "-o", str(root / "r")], check=True, capture_output=True, env=env)
+    subprocess.run(
+        [sys.executable, str(EXAMPLE), str(root / "exp"), "--light", "0", "-o", str(root / "r")],
+        check=True,
+        capture_output=True,
+        env=env,
+    )
     return root
 
 
@@ -46,10 +51,21 @@ def rendered(tmp_path_factory):
 def test_pyrender_example_scores(rendered, capsys):
     r = rendered / "r"
     assert {p.name for p in r.iterdir()} == {
-        "on.png", "off.png", "on.exr", "off.exr", "visibility.exr"}
+        "on.png",
+        "off.png",
+        "on.exr",
+        "off.exr",
+        "visibility.exr",
+    }
     exr = assert_shadows("contact_box", visibility=r / "visibility.exr", tolerances=PYRENDER)
-    png = assert_shadows("contact_box", shadowed=r / "on.png", unshadowed=r / "off.png",
-                         transfer="gamma:2.2", coverage="alpha", tolerances=PYRENDER)
+    png = assert_shadows(
+        "contact_box",
+        shadowed=r / "on.png",
+        unshadowed=r / "off.png",
+        transfer="gamma:2.2",
+        coverage="alpha",
+        tolerances=PYRENDER,
+    )
     for name, value in exr.items():
         if name != "warnings" and not name.startswith("coverage"):
             assert png[name] == pytest.approx(value, abs=SAME), name
@@ -59,10 +75,28 @@ def test_pyrender_example_scores(rendered, capsys):
     assert any(w.startswith("misregistration: the shadow is displaced") for w in png["warnings"])
     assert png["reference_shadow_pixels"] > 0 and png["geometry_mismatch"] == 0
     # The same through the CLI, into a run that gates like any other.
-    assert cli.main(["score", "--export-dir", str(rendered / "exp"), "--shadowed",
-                     str(r / "on.png"), "--unshadowed", str(r / "off.png"), "--transfer",
-                     "gamma:2.2", "--coverage", "alpha", "--name", "pyrender",
-                     "-o", str(rendered / "scored")]) == 0
+    assert (
+        cli.main(
+            [
+                "score",
+                "--export-dir",
+                str(rendered / "exp"),
+                "--shadowed",
+                str(r / "on.png"),
+                "--unshadowed",
+                str(r / "off.png"),
+                "--transfer",
+                "gamma:2.2",
+                "--coverage",
+                "alpha",
+                "--name",
+                "pyrender",
+                "-o",
+                str(rendered / "scored"),
+            ]
+        )
+        == 0
+    )
     assert "misregistration" in capsys.readouterr().out
     (case,) = read_results(rendered / "scored")["cases"]
     assert case["id"] == "contact_box/light0/external-pyrender"
@@ -73,10 +107,17 @@ def test_pyrender_example_scores(rendered, capsys):
 def test_a_broken_bound_names_the_metric_and_writes_the_images(rendered, tmp_path):
     r = rendered / "r"
     strict = ShadowTolerances(min_agreement=0.9999, max_misregistration_rate=0.0)
-    with pytest.raises(ShadowAssertionError, match=r"agreement = 0\.99\d+, needs >= 0\.9999; "
-                       r"misregistration_rate = [0-9.e-]+, needs <= 0") as caught:
-        assert_shadows("contact_box", visibility=r / "visibility.exr", tolerances=strict,
-                       out_dir=tmp_path / "failed")
+    with pytest.raises(
+        ShadowAssertionError,
+        match=r"agreement = 0\.99\d+, needs >= 0\.9999; "
+        r"misregistration_rate = [0-9.e-]+, needs <= 0",
+    ) as caught:
+        assert_shadows(
+            "contact_box",
+            visibility=r / "visibility.exr",
+            tolerances=strict,
+            out_dir=tmp_path / "failed",
+        )
     for name in ("reference_visibility.exr", "technique_visibility.exr", "error_classes.png"):
         assert (tmp_path / "failed" / name).is_file()
         assert str(tmp_path / "failed" / name) in str(caught.value)
@@ -86,9 +127,9 @@ def test_a_broken_bound_names_the_metric_and_writes_the_images(rendered, tmp_pat
 def test_the_fixture_writes_into_tmp_path(shadowproof_shadows, tmp_path):
     """The pytest11 plugin's fixture, on an image that must fail: a blank (all lit) one."""
     import numpy as np
+    from helpers import OUTSIDE_SCENE
 
     from shadowproof.harness.records.images import write_exr
-    from helpers import OUTSIDE_SCENE
 
     scene = tmp_path / "outside_box.toml"
     scene.write_text(OUTSIDE_SCENE)

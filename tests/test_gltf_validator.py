@@ -31,27 +31,40 @@ def validate():
     """A function: glTF paths -> {path: the validator's report}."""
     validator = Path(os.environ.get("SHADOWPROOF_GLTF_VALIDATOR", DEFAULT_VALIDATOR))
     node = shutil.which("node")
-    missing = [what for what, ok in (("node on PATH", node is not None),
-                                     (f"gltf-validator at {validator}",
-                                      (validator / "package.json").is_file())) if not ok]
+    missing = [
+        what
+        for what, ok in (
+            ("node on PATH", node is not None),
+            (f"gltf-validator at {validator}", (validator / "package.json").is_file()),
+        )
+        if not ok
+    ]
     if missing:
-        message = (f"missing {' and '.join(missing)}: `npm install --prefix .ci/npm "
-                   "gltf-validator` or set SHADOWPROOF_GLTF_VALIDATOR to its package folder")
+        message = (
+            f"missing {' and '.join(missing)}: `npm install --prefix .ci/npm "
+            "gltf-validator` or set SHADOWPROOF_GLTF_VALIDATOR to its package folder"
+        )
         if os.environ.get("CI") == "true":
             pytest.fail(message)
         pytest.skip(message)
 
     def run(paths):
-        done = subprocess.run([node, str(SCRIPT), str(validator), *map(str, paths)],
-                              capture_output=True, text=True, check=True)
+        done = subprocess.run(
+            [node, str(SCRIPT), str(validator), *map(str, paths)],
+            capture_output=True,
+            text=True,
+            check=True,
+        )
         return {Path(k): v for k, v in json.loads(done.stdout)["reports"].items()}
 
     return run
 
 
 def _issues(report) -> list[str]:
-    return [f"{m['code']} at {m.get('pointer', '?')}: {m['message']}"
-            for m in report["issues"]["messages"]]
+    return [
+        f"{m['code']} at {m.get('pointer', '?')}: {m['message']}"
+        for m in report["issues"]["messages"]
+    ]
 
 
 def test_every_builtin_scene_validates(tmp_path, validate):
@@ -65,8 +78,12 @@ def test_every_builtin_scene_validates(tmp_path, validate):
     assert len(reports) == len(scenes.builtin_scene_names()) + 1
     for path, report in reports.items():
         issues = report["issues"]
-        assert (issues["numErrors"], issues["numWarnings"], issues["numInfos"],
-                issues["numHints"]) == (0, 0, 0, 0), (path, _issues(report))
+        assert (
+            issues["numErrors"],
+            issues["numWarnings"],
+            issues["numInfos"],
+            issues["numHints"],
+        ) == (0, 0, 0, 0), (path, _issues(report))
         # The buffer was read and checked, not only the JSON.
         (resource,) = report["info"]["resources"]
         assert resource["uri"] == path.with_suffix(".bin").name

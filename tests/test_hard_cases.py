@@ -7,23 +7,25 @@ import json
 
 import numpy as np
 import pytest
+from helpers import builtin, reference_frame, render
 from scipy import ndimage
 
-from shadowproof.harness.run.runner import score
-from shadowproof.harness.run.suite import load_suite, SUITE_DIR
+from shadowproof.harness.run.suite import SUITE_DIR, load_suite
+from shadowproof.harness.scoring.scorers import score_hard as score
 from shadowproof.reference import Reference, make_pool
 from shadowproof.scenes.transform import transformed
-from helpers import builtin, reference_frame, render
 
 HARD_SCENES, _ = load_suite(SUITE_DIR / "hard.toml")
 #: Share of pixels whose reference visibility must be bit-identical after a move or a
 #: uniform scale (issue 7); every other pixel must lie within 1 px of an edge.
 MIN_IDENTICAL = 0.999
 SIZE = (160, 120)
-MOVES = {"offset_1e4": dict(offset=(1e4, -1e4, 1e4)),
-         "offset_1e6": dict(offset=(1e6, -1e6, 5e5)),
-         "scale_1e-3": dict(scale=1e-3),
-         "scale_1e3": dict(scale=1e3)}
+MOVES = {
+    "offset_1e4": dict(offset=(1e4, -1e4, 1e4)),
+    "offset_1e6": dict(offset=(1e6, -1e6, 5e5)),
+    "scale_1e-3": dict(scale=1e-3),
+    "scale_1e3": dict(scale=1e3),
+}
 
 
 def _edges(frame, light=0):
@@ -81,16 +83,28 @@ def test_reference_is_deterministic_and_independent_of_process_count(name):
 
 
 @pytest.mark.parametrize("technique, params", [("shadow_map", {}), ("shadow_volume", {})])
-@pytest.mark.parametrize("name", ["hard_offset_1e4", "hard_scale_milli", "hard_sunk_cube",
-                                  "hard_single_sided_back", "hard_grazing_shadow"])
+@pytest.mark.parametrize(
+    "name",
+    [
+        "hard_offset_1e4",
+        "hard_scale_milli",
+        "hard_sunk_cube",
+        "hard_single_sided_back",
+        "hard_grazing_shadow",
+    ],
+)
 def test_techniques_score_the_same_far_from_the_origin(ctx, name, technique, params):
     """Camera-relative rendering: a million units away, the same errors (to 0.1 %)."""
     scene = builtin(name, *SIZE)
     far = transformed(scene, offset=(1e6, -1e6, 5e5))
-    near_metrics, _ = score(scene, reference_frame(scene), 0, render(ctx, scene, technique, **params))
+    near_metrics, _ = score(
+        scene, reference_frame(scene), 0, render(ctx, scene, technique, **params)
+    )
     far_metrics, _ = score(far, reference_frame(far), 0, render(ctx, far, technique, **params))
-    print(f"{name} {technique}: agreement {near_metrics['agreement']:.5f} at 0, "
-          f"{far_metrics['agreement']:.5f} at 1e6")
+    print(
+        f"{name} {technique}: agreement {near_metrics['agreement']:.5f} at 0, "
+        f"{far_metrics['agreement']:.5f} at 1e6"
+    )
     assert abs(near_metrics["agreement"] - far_metrics["agreement"]) <= 1e-3
 
 
@@ -99,8 +113,12 @@ def test_reversed_z_removes_depth_fighting_in_a_huge_depth_range(ctx):
     frame = reference_frame(scene)
     plain, _ = score(scene, frame, 0, render(ctx, scene, camera_depth="depth24"))
     reversed_z, _ = score(scene, frame, 0, render(ctx, scene, camera_depth="reversed_z"))
-    print("geometry_mismatch depth24", plain["geometry_mismatch"], "reversed_z",
-          reversed_z["geometry_mismatch"])
+    print(
+        "geometry_mismatch depth24",
+        plain["geometry_mismatch"],
+        "reversed_z",
+        reversed_z["geometry_mismatch"],
+    )
     assert plain["geometry_mismatch"] > 0.05 * plain["scored_pixels"]
     assert reversed_z["geometry_mismatch"] <= 0.001 * reversed_z["scored_pixels"]
 

@@ -12,9 +12,9 @@ import sys
 
 import numpy as np
 import pytest
+from helpers import SMALL_SCENE
 
 from shadowproof.harness.records.images import write_exr
-from helpers import SMALL_SCENE
 
 #: Modules a CPU-only command must not import.
 GL_MODULES = ("OpenGL", "moderngl")
@@ -36,8 +36,13 @@ print(json.dumps({{"code": code, "gl_modules": gl, "layers": layers}}))
 
 
 def _probe(argv, tmp_path) -> dict:
-    done = subprocess.run([sys.executable, "-c", PROBE, json.dumps([str(a) for a in argv])],
-                          capture_output=True, text=True, cwd=tmp_path, timeout=600)
+    done = subprocess.run(
+        [sys.executable, "-c", PROBE, json.dumps([str(a) for a in argv])],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        timeout=600,
+    )
     assert done.returncode == 0, done.stderr
     return json.loads(done.stdout.strip().splitlines()[-1])
 
@@ -50,8 +55,20 @@ def scored_run(tmp_path_factory):
     scene.write_text(SMALL_SCENE)
     image = root / "all_lit.exr"
     write_exr(image, np.ones((72, 96), np.float32))  # SMALL_SCENE's camera is 96 x 72
-    probe = _probe(["score", "--scene", scene, "--visibility", image, "--cache-dir",
-                    root / "cache", "-o", root / "scored"], root)
+    probe = _probe(
+        [
+            "score",
+            "--scene",
+            scene,
+            "--visibility",
+            image,
+            "--cache-dir",
+            root / "cache",
+            "-o",
+            root / "scored",
+        ],
+        root,
+    )
     return root, probe
 
 

@@ -7,17 +7,23 @@ import dataclasses
 
 import numpy as np
 import pytest
+from helpers import (
+    CONTACT_LIGHTS,
+    assert_agreement,
+    builtin,
+    cube_scene_toml,
+    reference_frame,
+    render,
+)
 
-from shadowproof.harness.scoring.metrics import ErrorClass
 from shadowproof.harness.run.oracle import ReferenceOracle
+from shadowproof.harness.scoring.metrics import ErrorClass
 from shadowproof.harness.scoring.scorers import score_hard
 from shadowproof.harness.scoring.seams import seam_band, seam_pixels, uv_seam_metrics
 from shadowproof.harness.scoring.soft import score_case as score_soft
 from shadowproof.raster import lightmap
 from shadowproof.raster.gpu_scene import GPUScene
 from shadowproof.raster.technique import TechniqueError
-from helpers import (CONTACT_LIGHTS, assert_agreement, builtin, cube_scene_toml, reference_frame,
-                     render)
 
 
 def _error(scene, frame, result) -> tuple[float, float | None]:
@@ -28,10 +34,25 @@ def _error(scene, frame, result) -> tuple[float, float | None]:
 
 # --- the atlas -----------------------------------------------------------------------------
 
+
 def test_welding_a_cube_soup_gives_eight_vertices_in_triangle_order():
     corners = np.array([[x, y, z] for x in (0, 1) for y in (0, 1) for z in (0, 1)], np.float32)
-    faces = np.array([[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],
-                      [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3]])
+    faces = np.array(
+        [
+            [0, 1, 3],
+            [0, 3, 2],
+            [4, 6, 7],
+            [4, 7, 5],
+            [0, 4, 5],
+            [0, 5, 1],
+            [2, 3, 7],
+            [2, 7, 6],
+            [0, 2, 6],
+            [0, 6, 4],
+            [1, 5, 7],
+            [1, 7, 3],
+        ]
+    )
     vertices, welded = lightmap.weld(corners[faces])
     assert vertices.shape == (8, 3)
     np.testing.assert_array_equal(vertices[welded], corners[faces])
@@ -70,13 +91,15 @@ def test_dilation_fills_one_ring_per_pass_with_the_neighbours_mean():
 
 # --- the oracle ----------------------------------------------------------------------------
 
+
 def test_the_oracle_sees_what_the_reference_sees_at_its_own_hit_points():
     scene = builtin("box_stack", 96, 72)
     frame = reference_frame(scene)
     hit = frame.hit
     points = frame.position[hit] - scene.camera_relative_soup().origin
-    visibility = ReferenceOracle(scene).hard(0, points, frame.normal[hit].astype(np.float64),
-                                             frame.primitive_id[hit])
+    visibility = ReferenceOracle(scene).hard(
+        0, points, frame.normal[hit].astype(np.float64), frame.primitive_id[hit]
+    )
     expected = frame.lights[0].visibility[hit]
     same = float(np.mean(visibility == expected))
     print(f"oracle against reference: {same:.6f} of {hit.sum()} points agree")
@@ -90,8 +113,9 @@ def test_the_oracle_area_estimate_agrees_with_the_soft_reference():
     lv = frame.lights[0]
     hit = frame.hit
     points = frame.position[hit] - scene.camera_relative_soup().origin
-    estimate = ReferenceOracle(scene).area(0, points, frame.normal[hit].astype(np.float64),
-                                           frame.primitive_id[hit], samples=64)
+    estimate = ReferenceOracle(scene).area(
+        0, points, frame.normal[hit].astype(np.float64), frame.primitive_id[hit], samples=64
+    )
     mae = float(np.mean(np.abs(estimate - lv.visibility[hit])))
     print(f"oracle area estimate, 64 samples: mean |error| {mae:.4f}")
     assert 0.0 <= estimate.min() and estimate.max() <= 1.0
@@ -100,12 +124,18 @@ def test_the_oracle_area_estimate_agrees_with_the_soft_reference():
 
 # --- the technique -------------------------------------------------------------------------
 
+
 @pytest.mark.parametrize("kind", list(CONTACT_LIGHTS))
 def test_lightmap_agrees_with_the_reference_for_every_light_type(ctx, kind, tmp_path):
     scene = dataclasses.replace(builtin("contact_box", 160, 120), lights=(CONTACT_LIGHTS[kind],))
     frame = reference_frame(scene)
-    share = assert_agreement(frame, render(ctx, scene, "lightmap", texels_per_unit=16.0), 0.99,
-                             tmp_path, f"lightmap-{kind}")
+    share = assert_agreement(
+        frame,
+        render(ctx, scene, "lightmap", texels_per_unit=16.0),
+        0.99,
+        tmp_path,
+        f"lightmap-{kind}",
+    )
     print(f"lightmap {kind}: agreement {share:.5f}")
 
 
@@ -116,9 +146,15 @@ def test_a_baked_area_light_is_a_soft_shadow(ctx):
     values, _ = score_soft(scene, frame, 0, result)
     hard = render(ctx, scene, "lightmap", texels_per_unit=16.0, bake="shadow_map")
     hard_values, _ = score_soft(scene, frame, 0, hard)
-    print("visibility_mae raytrace", values["visibility_mae"], "shadow_map (centre)",
-          hard_values["visibility_mae"], "penumbra_mae", values["penumbra_mae"],
-          hard_values["penumbra_mae"])
+    print(
+        "visibility_mae raytrace",
+        values["visibility_mae"],
+        "shadow_map (centre)",
+        hard_values["visibility_mae"],
+        "penumbra_mae",
+        values["penumbra_mae"],
+        hard_values["penumbra_mae"],
+    )
     fractional = np.count_nonzero((result.visibility > 0.05) & (result.visibility < 0.95))
     assert fractional > 100
     assert values["penumbra_mae"] < 0.5 * hard_values["penumbra_mae"]
@@ -128,8 +164,10 @@ def test_a_baked_area_light_is_a_soft_shadow(ctx):
 def test_error_falls_as_the_texel_density_rises(ctx, name):
     scene = builtin(name, 160, 120)
     frame = reference_frame(scene)
-    errors = [_error(scene, frame, render(ctx, scene, "lightmap", texels_per_unit=t))[0]
-              for t in (4.0, 8.0, 16.0, 32.0)]
+    errors = [
+        _error(scene, frame, render(ctx, scene, "lightmap", texels_per_unit=t))[0]
+        for t in (4.0, 8.0, 16.0, 32.0)
+    ]
     print(name, "1 - agreement at 4, 8, 16, 32 texels per unit:", errors)
     assert all(b < a for a, b in zip(errors, errors[1:]))
     assert errors[-1] < 0.3 * errors[0]
@@ -139,8 +177,9 @@ def test_bilinear_filtering_beats_nearest_at_the_same_density(ctx):
     scene = builtin("mesh_on_plane", 160, 120)
     frame = reference_frame(scene)
     for t in (8.0, 16.0):
-        nearest = _error(scene, frame, render(ctx, scene, "lightmap", texels_per_unit=t,
-                                              filter="nearest"))[0]
+        nearest = _error(
+            scene, frame, render(ctx, scene, "lightmap", texels_per_unit=t, filter="nearest")
+        )[0]
         bilinear = _error(scene, frame, render(ctx, scene, "lightmap", texels_per_unit=t))[0]
         print(f"texels_per_unit {t}: 1 - agreement nearest {nearest:.5f}, bilinear {bilinear:.5f}")
         assert bilinear < 0.8 * nearest
@@ -161,10 +200,16 @@ def test_supersampling_changes_the_bake(ctx):
     one = render(ctx, scene, "lightmap", texels_per_unit=8.0, supersample=1)
     four = render(ctx, scene, "lightmap", texels_per_unit=8.0, supersample=4)
     assert four.diagnostics["bake_points"] > 12 * one.diagnostics["bake_points"]
-    fractional = [np.count_nonzero((r.visibility > 0.05) & (r.visibility < 0.95))
-                  for r in (one, four)]
-    print("bake points", one.diagnostics["bake_points"], four.diagnostics["bake_points"],
-          "fractional pixels", fractional)
+    fractional = [
+        np.count_nonzero((r.visibility > 0.05) & (r.visibility < 0.95)) for r in (one, four)
+    ]
+    print(
+        "bake points",
+        one.diagnostics["bake_points"],
+        four.diagnostics["bake_points"],
+        "fractional pixels",
+        fractional,
+    )
     assert fractional[1] > fractional[0]
 
 
@@ -196,26 +241,33 @@ def test_raytrace_without_an_oracle_names_the_fix(ctx):
     scene = builtin("contact_box", 32, 24)
     bare = GPUScene(ctx, scene)
     try:
-        with pytest.raises(TechniqueError, match=r"bake: raytrace needs a visibility oracle.*"
-                                                 r"ReferenceOracle.*bake=shadow_map"):
+        with pytest.raises(
+            TechniqueError,
+            match=r"bake: raytrace needs a visibility oracle.*"
+            r"ReferenceOracle.*bake=shadow_map",
+        ):
             render(ctx, scene, "lightmap", gpu_scene=bare)
-        result = render(ctx, scene, "lightmap", gpu_scene=bare, bake="shadow_map",
-                        texels_per_unit=4.0)
+        result = render(
+            ctx, scene, "lightmap", gpu_scene=bare, bake="shadow_map", texels_per_unit=4.0
+        )
         assert result.visibility.shape == (24, 32)
     finally:
         bare.release()
 
 
-@pytest.mark.parametrize("params, message", [
-    ({"bake": "photon"}, "parameter bake: 'photon' is not one of raytrace, shadow_map"),
-    ({"filter": "trilinear"}, "parameter filter: 'trilinear' is not one of nearest, bilinear"),
-    ({"texels_per_unit": 0.0}, "parameter texels_per_unit: 0.0 is below the minimum 0.25"),
-    ({"texels_per_unit": 5000.0}, "parameter texels_per_unit: 5000.0 is above the maximum"),
-    ({"supersample": 0}, "parameter supersample: 0 is below the minimum 1"),
-    ({"padding": -1}, "parameter padding: -1 is below the minimum 0"),
-    ({"dilate": 65}, "parameter dilate: 65 is above the maximum 64"),
-    ({"area_samples": 0}, "parameter area_samples: 0 is below the minimum 1"),
-])
+@pytest.mark.parametrize(
+    "params, message",
+    [
+        ({"bake": "photon"}, "parameter bake: 'photon' is not one of raytrace, shadow_map"),
+        ({"filter": "trilinear"}, "parameter filter: 'trilinear' is not one of nearest, bilinear"),
+        ({"texels_per_unit": 0.0}, "parameter texels_per_unit: 0.0 is below the minimum 0.25"),
+        ({"texels_per_unit": 5000.0}, "parameter texels_per_unit: 5000.0 is above the maximum"),
+        ({"supersample": 0}, "parameter supersample: 0 is below the minimum 1"),
+        ({"padding": -1}, "parameter padding: -1 is below the minimum 0"),
+        ({"dilate": 65}, "parameter dilate: 65 is above the maximum 64"),
+        ({"area_samples": 0}, "parameter area_samples: 0 is below the minimum 1"),
+    ],
+)
 def test_bad_parameters_are_one_line_errors(params, message):
     with pytest.raises(TechniqueError, match=f"technique lightmap: {message}"):
         lightmap.Lightmap.resolve_params(params)
@@ -223,12 +275,16 @@ def test_bad_parameters_are_one_line_errors(params, message):
 
 def test_a_bake_beyond_the_point_budget_is_refused_before_unwrapping(ctx):
     scene = builtin("contact_box", 32, 24)
-    with pytest.raises(TechniqueError, match=r"texels_per_unit=1024, supersample=16: about .* "
-                                             r"bake points on this scene; at most 16777216"):
+    with pytest.raises(
+        TechniqueError,
+        match=r"texels_per_unit=1024, supersample=16: about .* "
+        r"bake points on this scene; at most 16777216",
+    ):
         render(ctx, scene, "lightmap", texels_per_unit=1024.0, supersample=16)
 
 
 # --- uv_seam_error_rate ----------------------------------------------------------------------
+
 
 def test_seam_pixels_are_those_beside_another_chart():
     chart = np.full((4, 6), -1)
@@ -239,22 +295,30 @@ def test_seam_pixels_are_those_beside_another_chart():
     expected[:, 2:4] = True  # the columns either side of the 0|1 border; -1 is no chart
     np.testing.assert_array_equal(seams, expected)
     band = seam_band(np.repeat(chart, 2, axis=1).repeat(2, axis=0))
-    assert band.sum() == 8 * 6  # columns 3..8 of 12: two pixels either side of the border
+    # The border lies between columns 5 and 6 of 12; centres within 2 px of it are those at
+    # 0.5 and 1.5 px: columns 4..7, the same band a cascade seam gets (partitions.py).
+    assert band.sum() == 8 * 4
+    np.testing.assert_array_equal(band.any(axis=0), [False] * 4 + [True] * 4 + [False] * 4)
 
 
 def test_the_seam_rate_counts_errors_in_the_band_over_scored_pixels_there():
     chart = np.zeros((8, 16), int)
-    chart[:, 8:] = 1  # a border between columns 7 and 8: the band is columns 5..10
+    chart[:, 8:] = 1  # a border between columns 7 and 8: the band is columns 6..9
     classes = np.full((8, 16), ErrorClass.CORRECT_LIT, np.uint8)
-    classes[:, 0] = ErrorClass.ACNE            # far from the seam: not counted
-    classes[0, 6] = ErrorClass.ALIASING        # in the band: an error
-    classes[1, 9] = ErrorClass.LIGHT_LEAK      # in the band: an error
-    classes[2, 7] = ErrorClass.NOT_SCORED      # in the band, not scored
+    classes[:, 0] = ErrorClass.ACNE  # far from the seam: not counted
+    classes[0, 6] = ErrorClass.ALIASING  # in the band: an error
+    classes[1, 9] = ErrorClass.LIGHT_LEAK  # in the band: an error
+    classes[2, 7] = ErrorClass.NOT_SCORED  # in the band, not scored
+    classes[3, 5] = ErrorClass.MISREGISTRATION  # 2.5 px from the border: outside the band
     values = uv_seam_metrics(chart, classes)
-    assert values["uv_seam_pixels"] == 6 * 8 - 1
-    assert values["uv_seam_error_rate"] == pytest.approx(2 / 47)
+    assert values["uv_seam_pixels"] == 4 * 8 - 1
+    assert values["uv_seam_error_rate"] == pytest.approx(2 / 31)
+    classes[3, 6] = ErrorClass.MISREGISTRATION  # in the band: a wrong pixel like any other
+    assert uv_seam_metrics(chart, classes)["uv_seam_error_rate"] == pytest.approx(3 / 31)
     assert uv_seam_metrics(np.zeros((4, 4), int), classes[:4, :4]) == {
-        "uv_seam_error_rate": None, "uv_seam_pixels": 0}
+        "uv_seam_error_rate": None,
+        "uv_seam_pixels": 0,
+    }
 
 
 def test_only_atlas_techniques_get_the_seam_metric(ctx):
@@ -270,13 +334,24 @@ def test_pareto_can_use_the_bake_time_as_cost():
     from shadowproof.harness.compare import pareto
 
     def case(id_, technique, agreement, timing):
-        return {"id": id_, "scene": "s", "light": 0, "effect": "hard_shadows",
-                "technique": technique, "params": {}, "metrics": {"agreement": agreement},
-                "timing": timing}
+        return {
+            "id": id_,
+            "scene": "s",
+            "light": 0,
+            "effect": "hard_shadows",
+            "technique": technique,
+            "params": {},
+            "metrics": {"agreement": agreement},
+            "timing": timing,
+        }
 
-    results = {"cases": [case("coarse", "lightmap", 0.99, {"technique_gpu_ms": 1.0, "bake_ms": 50.0}),
-                         case("fine", "lightmap", 0.999, {"technique_gpu_ms": 1.0, "bake_ms": 900.0}),
-                         case("map", "shadow_map", 0.998, {"technique_gpu_ms": 30.0})]}
+    results = {
+        "cases": [
+            case("coarse", "lightmap", 0.99, {"technique_gpu_ms": 1.0, "bake_ms": 50.0}),
+            case("fine", "lightmap", 0.999, {"technique_gpu_ms": 1.0, "bake_ms": 900.0}),
+            case("map", "shadow_map", 0.998, {"technique_gpu_ms": 30.0}),
+        ]
+    }
     per_frame = pareto.pareto_fronts(results)[0]
     assert [p.case_id for p in per_frame.front] == ["fine"]
     baked = pareto.pareto_fronts(results, time="bake_ms")[0]
@@ -287,7 +362,9 @@ def test_pareto_can_use_the_bake_time_as_cost():
 
 
 #: The contact cube (helpers.cube_scene_toml) under a sun that swings over three frames.
-MOVING_SUN = cube_scene_toml("lm_moving_sun") + """
+MOVING_SUN = (
+    cube_scene_toml("lm_moving_sun")
+    + """
 [animation]
 frames = 3
 [[animation.lights]]
@@ -299,6 +376,7 @@ light = 0
 frame = 2
 direction = [0.3, 0.9, -0.7]
 """
+)
 
 
 def test_a_light_map_baked_at_frame_0_misses_the_moving_light(tmp_path):
@@ -312,8 +390,23 @@ def test_a_light_map_baked_at_frame_0_misses_the_moving_light(tmp_path):
     scene = tmp_path / "moving.toml"
     scene.write_text(MOVING_SUN)
     out = tmp_path / "run"
-    assert cli.main(["run", str(scene), "-t", "lightmap", "-t", "shadow_volume",
-                     "--repetitions", "1", "-o", str(out)]) == 0
+    assert (
+        cli.main(
+            [
+                "run",
+                str(scene),
+                "-t",
+                "lightmap",
+                "-t",
+                "shadow_volume",
+                "--repetitions",
+                "1",
+                "-o",
+                str(out),
+            ]
+        )
+        == 0
+    )
     cases = {c["technique"]: c for c in json.loads((out / "results.json").read_text())["cases"]}
     baked, volumes = cases["lightmap"], cases["shadow_volume"]
     agreement = baked["sequence"]["metrics"]["agreement"]

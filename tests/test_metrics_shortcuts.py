@@ -14,7 +14,7 @@ import pytest
 from scipy import ndimage
 
 from shadowproof.harness.scoring import metrics
-from shadowproof.harness.scoring.metrics import HardShadowInputs, MAX_PIXELS_PER_TEXEL
+from shadowproof.harness.scoring.metrics import MAX_PIXELS_PER_TEXEL, HardShadowInputs
 
 SHAPE = (96, 128)
 
@@ -31,8 +31,9 @@ def _whole_image_pixels_per_texel(jacobian):
     inverse = np.full_like(jacobian, np.nan)
     ok = finite & (np.abs(det) > 0.0)
     inverse[ok] = np.linalg.inv(safe[ok])
-    inverse[np.abs(np.nan_to_num(inverse, nan=np.inf)).max(axis=(-2, -1))
-            > MAX_PIXELS_PER_TEXEL] = np.nan
+    inverse[
+        np.abs(np.nan_to_num(inverse, nan=np.inf)).max(axis=(-2, -1)) > MAX_PIXELS_PER_TEXEL
+    ] = np.nan
     return inverse
 
 
@@ -48,11 +49,10 @@ def _blob_masks(seed, shift=(0, 0), shape=SHAPE, blobs=3, stray=True):
     for _ in range(blobs):
         r, c = rng.integers(20, shape[0] - 20), rng.integers(20, shape[1] - 20)
         radius = rng.integers(6, 14)
-        reference |= (rows - r) ** 2 + (cols - c) ** 2 <= radius ** 2
-        technique |= ((rows - r - shift[0]) ** 2 + (cols - c - shift[1]) ** 2
-                      <= radius ** 2)
+        reference |= (rows - r) ** 2 + (cols - c) ** 2 <= radius**2
+        technique |= (rows - r - shift[0]) ** 2 + (cols - c - shift[1]) ** 2 <= radius**2
     if stray:
-        technique ^= (rng.random(shape) < 0.01)
+        technique ^= rng.random(shape) < 0.01
     return scored, reference.astype(np.float32), technique.astype(np.float32)
 
 
@@ -61,16 +61,21 @@ def _inputs(scored, reference, technique, coordinates=None):
     return HardShadowInputs(
         reference_visibility=np.where(reference > 0, 0.0, 1.0).astype(np.float32),
         technique_visibility=np.where(technique > 0, 0.0, 1.0).astype(np.float32),
-        scored=scored, geometry_match=np.ones(shape, bool),
-        occluder_distance=np.full(shape, 0.5, np.float32), edge_tolerance_px=1.5,
-        contact_distance=0.1, light_texel_coordinates=coordinates)
+        scored=scored,
+        geometry_match=np.ones(shape, bool),
+        occluder_distance=np.full(shape, 0.5, np.float32),
+        edge_tolerance_px=1.5,
+        contact_distance=0.1,
+        light_texel_coordinates=coordinates,
+    )
 
 
 @pytest.mark.parametrize("seed", range(4))
 def test_edge_distance_at_error_pixels_is_the_whole_images(seed):
     masks = metrics._validated_masks(_inputs(*_blob_masks(seed, shift=(2, -3))))
-    error = ((masks.reference_lit & masks.technique_shadowed)
-             | (masks.reference_shadowed & masks.technique_lit))
+    error = (masks.reference_lit & masks.technique_shadowed) | (
+        masks.reference_shadowed & masks.technique_lit
+    )
     assert np.count_nonzero(error) > 50
     edge = metrics._edge_distance(masks, error)
     to_shadowed = _whole_image_distance(masks.reference_shadowed)
@@ -83,8 +88,9 @@ def test_edge_distance_at_error_pixels_is_the_whole_images(seed):
 
 def test_edge_distance_without_the_other_class_is_infinite():
     scored = np.ones(SHAPE, bool)
-    masks = metrics._validated_masks(_inputs(scored, np.zeros(SHAPE, np.float32),
-                                             np.ones(SHAPE, np.float32)))
+    masks = metrics._validated_masks(
+        _inputs(scored, np.zeros(SHAPE, np.float32), np.ones(SHAPE, np.float32))
+    )
     edge = metrics._edge_distance(masks, masks.technique_shadowed)
     assert np.all(np.isinf(edge))
 
@@ -94,11 +100,17 @@ def test_boundary_distances_are_the_whole_images(seed):
     masks = metrics._validated_masks(_inputs(*_blob_masks(seed, shift=(1, 2))))
     reference_boundary = metrics._region_boundary(masks.reference_shadowed, masks.scored)
     technique_boundary = metrics._region_boundary(masks.technique_shadowed, masks.scored)
-    distances = np.concatenate([_whole_image_distance(technique_boundary)[reference_boundary],
-                                _whole_image_distance(reference_boundary)[technique_boundary]])
-    expected = (float(np.mean(distances)),
-                float(np.percentile(distances, metrics.BOUNDARY_PERCENTILE)),
-                float(np.max(distances)))
+    distances = np.concatenate(
+        [
+            _whole_image_distance(technique_boundary)[reference_boundary],
+            _whole_image_distance(reference_boundary)[technique_boundary],
+        ]
+    )
+    expected = (
+        float(np.mean(distances)),
+        float(np.percentile(distances, metrics.BOUNDARY_PERCENTILE)),
+        float(np.max(distances)),
+    )
     assert metrics._boundary_distances(masks) == expected
 
 
@@ -107,16 +119,18 @@ REGISTRATION_SHAPE = (200, 260)
 
 
 def _registration_inputs(seed, shift):
-    masks = metrics._validated_masks(_inputs(*_blob_masks(
-        seed, shift=shift, shape=REGISTRATION_SHAPE, blobs=1, stray=False)))
+    masks = metrics._validated_masks(
+        _inputs(*_blob_masks(seed, shift=shift, shape=REGISTRATION_SHAPE, blobs=1, stray=False))
+    )
     reference_boundary = metrics._region_boundary(masks.reference_shadowed, masks.scored)
     technique_boundary = metrics._region_boundary(masks.technique_shadowed, masks.scored)
-    band = masks.scored & (_whole_image_distance(reference_boundary | technique_boundary)
-                           <= metrics.MISREGISTRATION_SEARCH_PX)
+    band = masks.scored & (
+        _whole_image_distance(reference_boundary | technique_boundary)
+        <= metrics.MISREGISTRATION_SEARCH_PX
+    )
     rows, cols = np.nonzero(band)
     k = np.ascontiguousarray(np.broadcast_to(np.eye(2), (len(rows), 2, 2)))
-    _, (near_rows, near_cols) = ndimage.distance_transform_edt(~masks.scored,
-                                                               return_indices=True)
+    _, (near_rows, near_cols) = ndimage.distance_transform_edt(~masks.scored, return_indices=True)
     reference = masks.reference_shadowed.astype(np.float64)[near_rows, near_cols]
     technique = masks.technique_shadowed.astype(np.float64)[near_rows, near_cols]
     return reference, technique, rows, cols, k, band
@@ -128,11 +142,13 @@ def test_registration_on_the_bands_window_is_the_whole_images(seed, shift):
     whole = (slice(0, REGISTRATION_SHAPE[0]), slice(0, REGISTRATION_SHAPE[1]))
     window = metrics._bounding_window(band, metrics.REGISTRATION_WINDOW_MARGIN_PX)
     assert window != whole  # the test exercises a true window
-    on_window = metrics._register(reference[window], technique[window], rows, cols, k,
-                                  window, REGISTRATION_SHAPE)
+    on_window = metrics._register(
+        reference[window], technique[window], rows, cols, k, window, REGISTRATION_SHAPE
+    )
     assert on_window is not None
-    assert np.array_equal(on_window, metrics._register(reference, technique, rows, cols, k,
-                                                       whole, REGISTRATION_SHAPE))
+    assert np.array_equal(
+        on_window, metrics._register(reference, technique, rows, cols, k, whole, REGISTRATION_SHAPE)
+    )
 
 
 def test_registration_refuses_a_window_its_samples_leave():
@@ -141,8 +157,12 @@ def test_registration_refuses_a_window_its_samples_leave():
     reference, technique, rows, cols, k, band = _registration_inputs(1, (2, -1))
     tight = metrics._bounding_window(band, 3)
     assert tight[0].start > 0 or tight[1].start > 0
-    assert metrics._register(reference[tight], technique[tight], rows, cols, k, tight,
-                             REGISTRATION_SHAPE) is None
+    assert (
+        metrics._register(
+            reference[tight], technique[tight], rows, cols, k, tight, REGISTRATION_SHAPE
+        )
+        is None
+    )
 
 
 def _jacobians(rng, n):
@@ -150,12 +170,11 @@ def _jacobians(rng, n):
     that their inverse's largest entry lies within a few rounding units of the cap."""
     j = rng.normal(size=(n, 2, 2)) * rng.choice([1e-3, 0.1, 1.0, 30.0], size=(n, 1, 1))
     j[: n // 10, 1] = j[: n // 10, 0] * 2.0  # singular
-    j[n // 10: n // 5, 0, 0] = np.nan
+    j[n // 10 : n // 5, 0, 0] = np.nan
     near = slice(n // 5, n // 2)
     largest = np.abs(np.linalg.inv(j[near])).max(axis=(-2, -1))
     j[near] *= (largest / MAX_PIXELS_PER_TEXEL)[:, None, None]
-    j[near] *= (1.0 + rng.integers(-4, 5, size=len(largest)) * np.finfo(float).eps)[:, None,
-                                                                                     None]
+    j[near] *= (1.0 + rng.integers(-4, 5, size=len(largest)) * np.finfo(float).eps)[:, None, None]
     return j
 
 
@@ -197,12 +216,12 @@ def test_shadow_offset_and_shift_are_the_whole_images(seed, shift):
     inp = _inputs(*_blob_masks(seed, shift=shift), coordinates=_texel_coordinates())
     masks = metrics._validated_masks(inp)
     offset, shift_of = metrics._shadow_offset(masks, inp.light_texel_coordinates)
-    per_texel = _whole_image_pixels_per_texel(metrics._texel_jacobian(
-        inp.light_texel_coordinates))
+    per_texel = _whole_image_pixels_per_texel(metrics._texel_jacobian(inp.light_texel_coordinates))
     known = np.isfinite(per_texel).all(axis=(-2, -1)) & masks.scored
     _, (rows, cols) = ndimage.distance_transform_edt(~known, return_indices=True)
-    expected_field = np.einsum("hwij,j->hwi", per_texel[rows, cols],
-                               np.array([offset.du_texels, offset.dv_texels]))
+    expected_field = np.einsum(
+        "hwij,j->hwi", per_texel[rows, cols], np.array([offset.du_texels, offset.dv_texels])
+    )
     assert np.array_equal(shift_of(), expected_field)
     reference_boundary = metrics._region_boundary(masks.reference_shadowed, masks.scored)
     dx, dy = np.median(expected_field[reference_boundary], axis=0)
@@ -219,11 +238,13 @@ def _smooth_derivative_with_norm(tc, axis):
     backward[tuple(ahead)] = step
     f, b = np.linalg.norm(forward, axis=-1), np.linalg.norm(backward, axis=-1)
     with np.errstate(invalid="ignore"):
-        agree = ((f <= metrics.MAX_DERIVATIVE_RATIO * b)
-                 & (b <= metrics.MAX_DERIVATIVE_RATIO * f))
+        agree = (f <= metrics.MAX_DERIVATIVE_RATIO * b) & (b <= metrics.MAX_DERIVATIVE_RATIO * f)
         use_forward = ~agree & (np.nan_to_num(f, nan=np.inf) < np.nan_to_num(b, nan=np.inf))
-    return np.where(agree[..., None], 0.5 * (forward + backward),
-                    np.where(use_forward[..., None], forward, backward))
+    return np.where(
+        agree[..., None],
+        0.5 * (forward + backward),
+        np.where(use_forward[..., None], forward, backward),
+    )
 
 
 @pytest.mark.parametrize("axis", [0, 1])
@@ -231,5 +252,6 @@ def test_smooth_derivative_is_the_one_with_numpys_norm(axis):
     tc = _texel_coordinates()
     tc += np.random.default_rng(axis).normal(scale=0.3, size=tc.shape)
     tc[40:44, 20:30] = np.nan  # a miss
-    assert np.array_equal(metrics._smooth_derivative(tc, axis),
-                          _smooth_derivative_with_norm(tc, axis), equal_nan=True)
+    assert np.array_equal(
+        metrics._smooth_derivative(tc, axis), _smooth_derivative_with_norm(tc, axis), equal_nan=True
+    )

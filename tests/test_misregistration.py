@@ -12,10 +12,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from helpers import builtin, reference_frame, render
 
 from shadowproof.harness.scoring import scorers
 from shadowproof.harness.scoring.metrics import ErrorClass, HardShadowInputs, score_hard_shadows
-from helpers import builtin, reference_frame, render
 
 #: "The right offset within 0.1 texel" of the issue.
 OFFSET_TOLERANCE_TEXELS = 0.1
@@ -32,8 +32,9 @@ def convex_caster():
 
 def _score(ctx, convex_caster, texel_offset):
     scene, frame = convex_caster
-    result = render(ctx, scene, resolution=MAP_RESOLUTION, normal_offset=0.0,
-                    texel_offset=texel_offset)
+    result = render(
+        ctx, scene, resolution=MAP_RESOLUTION, normal_offset=0.0, texel_offset=texel_offset
+    )
     return scorers.score_hard(scene, frame, 0, result)
 
 
@@ -43,15 +44,20 @@ def test_shifted_lookup_is_misregistration_with_its_offset(ctx, convex_caster, t
     values, classes = _score(ctx, convex_caster, texel_offset)
     assert values["misregistration_pixels"] > 0.25 * values["error_pixels"]
     assert values["misregistration_pixels"] == np.count_nonzero(
-        classes == ErrorClass.MISREGISTRATION)
-    assert values["misregistration_rate"] == values["misregistration_pixels"] / values[
-        "scored_pixels"]
-    assert values["shadow_offset_du_texels"] == pytest.approx(-texel_offset,
-                                                              abs=OFFSET_TOLERANCE_TEXELS)
-    assert values["shadow_offset_dv_texels"] == pytest.approx(-texel_offset,
-                                                              abs=OFFSET_TOLERANCE_TEXELS)
-    assert values["shadow_offset_texels"] == pytest.approx(np.hypot(
-        values["shadow_offset_du_texels"], values["shadow_offset_dv_texels"]))
+        classes == ErrorClass.MISREGISTRATION
+    )
+    assert (
+        values["misregistration_rate"] == values["misregistration_pixels"] / values["scored_pixels"]
+    )
+    assert values["shadow_offset_du_texels"] == pytest.approx(
+        -texel_offset, abs=OFFSET_TOLERANCE_TEXELS
+    )
+    assert values["shadow_offset_dv_texels"] == pytest.approx(
+        -texel_offset, abs=OFFSET_TOLERANCE_TEXELS
+    )
+    assert values["shadow_offset_texels"] == pytest.approx(
+        np.hypot(values["shadow_offset_du_texels"], values["shadow_offset_dv_texels"])
+    )
     assert values["shadow_offset_px"] > 1.5  # beyond the edge tolerance
 
 
@@ -77,10 +83,15 @@ def test_texel_offset_zero_keeps_case_ids():
 def _inputs(reference, technique, **kw):
     reference = np.asarray(reference, np.float32)
     return HardShadowInputs(
-        reference_visibility=reference, technique_visibility=np.asarray(technique, np.float32),
-        scored=np.ones(reference.shape, bool), geometry_match=np.ones(reference.shape, bool),
+        reference_visibility=reference,
+        technique_visibility=np.asarray(technique, np.float32),
+        scored=np.ones(reference.shape, bool),
+        geometry_match=np.ones(reference.shape, bool),
         occluder_distance=np.where(reference == 0.0, 10.0, np.nan).astype(np.float32),
-        edge_tolerance_px=1.5, contact_distance=0.5, **kw)
+        edge_tolerance_px=1.5,
+        contact_distance=0.5,
+        **kw,
+    )
 
 
 def _disc(shape, centre, radius):
@@ -138,8 +149,13 @@ def test_shadow_cut_at_a_straight_line_is_diagnosed_as_cut_off():
     technique[8:32, 10:22] = 0.0
     values, classes = score_hard_shadows(_inputs(reference, technique))
     lost = (reference == 0.0) & (technique == 1.0)
-    assert values["cut_off_pixels"] == np.count_nonzero(
-        lost & np.isin(classes, [ErrorClass.PETER_PANNING, ErrorClass.LIGHT_LEAK])) > 0
+    assert (
+        values["cut_off_pixels"]
+        == np.count_nonzero(
+            lost & np.isin(classes, [ErrorClass.PETER_PANNING, ErrorClass.LIGHT_LEAK])
+        )
+        > 0
+    )
 
 
 def test_detached_contact_band_is_not_cut_off():
@@ -152,6 +168,7 @@ def test_detached_contact_band_is_not_cut_off():
     technique[8:32, 10:16] = 1.0
     inp = _inputs(reference, technique)
     from dataclasses import replace
+
     values, classes = score_hard_shadows(replace(inp, occluder_distance=occluder))
     assert values["peter_panning_pixels"] > 0
     assert values["cut_off_pixels"] == 0

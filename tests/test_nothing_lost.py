@@ -5,11 +5,11 @@ from __future__ import annotations
 import json
 
 import pytest
+from helpers import SMALL_SCENE
 
 from shadowproof.harness import cli
-from shadowproof.harness.run import runner
 from shadowproof.harness.records.results import ResultsError, read_results, write_results
-from helpers import SMALL_SCENE
+from shadowproof.harness.run import runner
 
 
 @pytest.fixture
@@ -20,10 +20,21 @@ def scene_file(tmp_path):
 
 
 def test_ctrl_c_leaves_the_old_results_intact_and_the_next_run_resumes(
-        capsys, tmp_path, scene_file, monkeypatch):
+    capsys, tmp_path, scene_file, monkeypatch
+):
     out, cache = tmp_path / "out", tmp_path / "cache"
-    args = ["run", str(scene_file), "-o", str(out), "--cache-dir", str(cache), "--repetitions",
-            "1", "-t", "shadow_map:resolution=128|256"]
+    args = [
+        "run",
+        str(scene_file),
+        "-o",
+        str(out),
+        "--cache-dir",
+        str(cache),
+        "--repetitions",
+        "1",
+        "-t",
+        "shadow_map:resolution=128|256",
+    ]
     assert cli.main(args) == 0
     before = (out / "results.json").read_text()
 
@@ -61,13 +72,16 @@ def test_write_results_is_atomic_when_serialising_fails(tmp_path):
     assert [p.name for p in tmp_path.iterdir()] == ["results.json"]
 
 
-@pytest.mark.parametrize("content, message", [
-    ("{not json", "corrupted results"),
-    ('{"cases": []}', "schema_version: missing"),
-    ('{"schema_version": 0, "cases": []}', "schema_version: 0 is not supported"),
-    ('{"schema_version": 1, "cases": 3}', "cases: expected a list"),
-    ("", "corrupted results"),
-])
+@pytest.mark.parametrize(
+    "content, message",
+    [
+        ("{not json", "corrupted results"),
+        ('{"cases": []}', "schema_version: missing"),
+        ('{"schema_version": 0, "cases": []}', "schema_version: 0 is not supported"),
+        ('{"schema_version": 1, "cases": 3}', "cases: expected a list"),
+        ("", "corrupted results"),
+    ],
+)
 def test_corrupted_or_old_results_are_clear_errors(tmp_path, content, message):
     (tmp_path / "results.json").write_text(content)
     with pytest.raises(ResultsError, match=message):

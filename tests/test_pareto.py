@@ -13,11 +13,21 @@ from shadowproof.harness.compare import pareto
 
 
 def _case(scene, technique, params, gpu_ms, light=0, spread=0.5, **metrics):
-    return {"id": f"{scene}/light{light}/{technique}-{'-'.join(map(str, params.values()))}",
-            "scene": scene, "light": light, "effect": "hard_shadows", "technique": technique,
-            "params": params, "metrics": {"scored_pixels": 1000, **metrics},
-            "timing": {"technique_gpu_ms": gpu_ms, "technique_gpu_ms_min": gpu_ms - spread,
-                       "technique_gpu_ms_max": gpu_ms + spread, "repetitions": 5}}
+    return {
+        "id": f"{scene}/light{light}/{technique}-{'-'.join(map(str, params.values()))}",
+        "scene": scene,
+        "light": light,
+        "effect": "hard_shadows",
+        "technique": technique,
+        "params": params,
+        "metrics": {"scored_pixels": 1000, **metrics},
+        "timing": {
+            "technique_gpu_ms": gpu_ms,
+            "technique_gpu_ms_min": gpu_ms - spread,
+            "technique_gpu_ms_max": gpu_ms + spread,
+            "repetitions": 5,
+        },
+    }
 
 
 def _results(*cases):
@@ -45,8 +55,11 @@ def _ids(points):
 
 def test_front_keeps_exactly_the_non_dominated_points_cheapest_first():
     (front,) = pareto.pareto_fronts(SWEEP, "agreement")
-    assert _ids(front.front) == ["shadow_map resolution=256", "shadow_map resolution=512",
-                                 "shadow_map resolution=1024"]
+    assert _ids(front.front) == [
+        "shadow_map resolution=256",
+        "shadow_map resolution=512",
+        "shadow_map resolution=1024",
+    ]
     assert [p.error for p in front.front] == pytest.approx([0.10, 0.05, 0.01])
     assert len(front.points) == 5 and front.skipped == ()
 
@@ -54,8 +67,11 @@ def test_front_keeps_exactly_the_non_dominated_points_cheapest_first():
 def test_lower_is_better_metric_uses_the_value_as_error():
     (front,) = pareto.pareto_fronts(SWEEP, "aliasing_rate")
     # 256 (0.02, 1 ms), 768 (0.01, 3 ms), volume (0.0, 5 ms); 512 and 1024 are dominated.
-    assert _ids(front.front) == ["shadow_map resolution=256", "shadow_map resolution=768",
-                                 "shadow_volume"]
+    assert _ids(front.front) == [
+        "shadow_map resolution=256",
+        "shadow_map resolution=768",
+        "shadow_volume",
+    ]
     assert [p.error for p in front.front] == [0.02, 0.01, 0.0]
 
 
@@ -64,9 +80,16 @@ def test_metric_directions():
     assert pareto.metric_direction("iou") == "higher"
     assert pareto.metric_direction("ssim") == "higher"
     assert pareto.metric_direction("reflected_iou") == "higher"
-    for name in ("acne_rate", "light_leak_rate", "boundary_hausdorff_px", "peter_panning_gap",
-                 "visibility_rmse", "reflected_aliasing_rate", "reflected_geometry_mismatch_rate",
-                 "geometry_mismatch"):  # pixels lost to a wrong primitive: fewer is better
+    for name in (
+        "acne_rate",
+        "light_leak_rate",
+        "boundary_hausdorff_px",
+        "peter_panning_gap",
+        "visibility_rmse",
+        "reflected_aliasing_rate",
+        "reflected_geometry_mismatch_rate",
+        "geometry_mismatch",
+    ):  # pixels lost to a wrong primitive: fewer is better
         assert pareto.metric_direction(name) == "lower", name
     for count in ("scored_pixels", "error_pixels", "reference_max_stderr"):
         assert pareto.metric_direction(count) is None, count
@@ -74,8 +97,10 @@ def test_metric_directions():
 
 
 def test_equal_points_are_both_on_the_front():
-    results = _results(_case("s", "shadow_map", {"pcf": 1}, 2.0, agreement=0.9),
-                       _case("s", "shadow_map", {"pcf": 3}, 2.0, agreement=0.9))
+    results = _results(
+        _case("s", "shadow_map", {"pcf": 1}, 2.0, agreement=0.9),
+        _case("s", "shadow_map", {"pcf": 3}, 2.0, agreement=0.9),
+    )
     (front,) = pareto.pareto_fronts(results, "agreement")
     assert len(front.front) == 2
 
@@ -89,8 +114,10 @@ def test_cheapest_meeting_a_bound():
 
 
 def test_cheapest_tie_on_time_goes_to_the_lower_error():
-    results = _results(_case("s", "a", {"k": 1}, 2.0, agreement=0.95),
-                       _case("s", "a", {"k": 2}, 2.0, agreement=0.99))
+    results = _results(
+        _case("s", "a", {"k": 1}, 2.0, agreement=0.95),
+        _case("s", "a", {"k": 2}, 2.0, agreement=0.99),
+    )
     (front,) = pareto.pareto_fronts(results, "agreement")
     assert pareto.cheapest_meeting(front.points, 0.1).label == "a k=2"
 
@@ -104,28 +131,40 @@ def test_fronts_are_per_scene_and_light():
         _case("two", "shadow_map", {"resolution": 256}, 1.0, light=1, agreement=0.5),
     )
     fronts = pareto.pareto_fronts(results, "agreement")
-    assert [(f.scene, f.light, len(f.front)) for f in fronts] == [("one", 0, 2), ("two", 0, 1),
-                                                                  ("two", 1, 1)]
+    assert [(f.scene, f.light, len(f.front)) for f in fronts] == [
+        ("one", 0, 2),
+        ("two", 0, 1),
+        ("two", 1, 1),
+    ]
 
 
 def test_null_metric_is_left_out_not_counted_as_zero():
-    results = _results(_case("s", "a", {"k": 1}, 1.0, light_leak_rate=None),
-                       _case("s", "a", {"k": 2}, 2.0, light_leak_rate=0.5))
+    results = _results(
+        _case("s", "a", {"k": 1}, 1.0, light_leak_rate=None),
+        _case("s", "a", {"k": 2}, 2.0, light_leak_rate=0.5),
+    )
     (front,) = pareto.pareto_fronts(results, "light_leak_rate")
     assert _ids(front.front) == ["a k=2"] and front.skipped == ("s/light0/a-1",)
 
 
 def test_labels_name_only_the_parameters_that_vary():
-    results = _results(_case("s", "shadow_map", {"resolution": 256, "pcf": 3}, 1.0, agreement=0.9),
-                       _case("s", "shadow_map", {"resolution": 512, "pcf": 3}, 2.0, agreement=0.9),
-                       _case("s", "shadow_volume", {"method": "zfail"}, 2.0, agreement=0.9))
+    results = _results(
+        _case("s", "shadow_map", {"resolution": 256, "pcf": 3}, 1.0, agreement=0.9),
+        _case("s", "shadow_map", {"resolution": 512, "pcf": 3}, 2.0, agreement=0.9),
+        _case("s", "shadow_volume", {"method": "zfail"}, 2.0, agreement=0.9),
+    )
     (front,) = pareto.pareto_fronts(results, "agreement")
-    assert {p.label for p in front.points} == {"shadow_map resolution=256",
-                                               "shadow_map resolution=512", "shadow_volume"}
+    assert {p.label for p in front.points} == {
+        "shadow_map resolution=256",
+        "shadow_map resolution=512",
+        "shadow_volume",
+    }
 
 
 def test_unknown_metric_and_bad_bound_are_user_errors():
-    with pytest.raises(pareto.ParetoError, match="'scored_pixels' is not an error metric.*agreement"):
+    with pytest.raises(
+        pareto.ParetoError, match="'scored_pixels' is not an error metric.*agreement"
+    ):
         pareto.pareto_fronts(SWEEP, "scored_pixels")
     with pytest.raises(pareto.ParetoError, match="--max-error: 'abc' is not a number"):
         pareto.check_bound("abc")
@@ -174,8 +213,14 @@ MIXED = _results(
     _case("h", "shadow_volume", {}, 1.0, agreement=1.0),
     _effect_case("s", "shadow_map", "soft_shadows", 1.0, visibility_mae=0.026, penumbra_mae=0.18),
     _effect_case("s", "pcss", "soft_shadows", 3.0, visibility_mae=0.006, penumbra_mae=0.036),
-    _effect_case("m", "planar_reflection", "planar_reflections", 2.0,
-                 reflected_geometry_mismatch_rate=2e-5, reflected_agreement=0.9998),
+    _effect_case(
+        "m",
+        "planar_reflection",
+        "planar_reflections",
+        2.0,
+        reflected_geometry_mismatch_rate=2e-5,
+        reflected_agreement=0.9998,
+    ),
 )
 
 
@@ -183,8 +228,10 @@ def test_each_effect_gets_the_front_of_its_primary_metric():
     fronts = pareto.effect_fronts(MIXED)
     assert list(fronts) == ["hard_shadows", "soft_shadows", "planar_reflections"]
     assert [[(f.scene, f.metric) for f in fs] for fs in fronts.values()] == [
-        [("h", "agreement")], [("s", "visibility_mae")],
-        [("m", "reflected_geometry_mismatch_rate")]]
+        [("h", "agreement")],
+        [("s", "visibility_mae")],
+        [("m", "reflected_geometry_mismatch_rate")],
+    ]
     (hard,) = fronts["hard_shadows"]
     assert _ids(hard.front) == ["shadow_volume"] and hard.skipped == ()
     (soft,) = fronts["soft_shadows"]
@@ -202,7 +249,10 @@ def test_pareto_command_prints_one_front_per_effect(tmp_path, capsys):
     out = capsys.readouterr().out
     blocks = out.split("\n\n== ")
     assert [b.splitlines()[0].strip("= ") for b in blocks] == [
-        "hard_shadows", "soft_shadows", "planar_reflections"]
+        "hard_shadows",
+        "soft_shadows",
+        "planar_reflections",
+    ]
     assert "Pareto fronts of visibility_mae (lower is better)" in blocks[1]
     assert "pcss: visibility_mae 0.006, 3.00 ms" in blocks[1]  # the cheapest with error <= 0.01
     assert "Pareto fronts of reflected_geometry_mismatch_rate" in blocks[2]
@@ -217,14 +267,15 @@ def test_a_case_whose_gpu_timing_is_unreliable_is_left_out_of_the_gpu_front():
     """Its GPU time cannot be judged: it is listed as skipped, never placed by a misread
     time; a front over another timing key (the wall clock) keeps it."""
     unreliable = _case("s", "a", {"k": 1}, 0.1, agreement=0.99)
-    unreliable["timing"].update(gpu_timing_reliable=False, gpu_timing_note="read 6.7 ms for "
-                                                                           "1.3 ms",
-                                technique_cpu_ms=1.3)
+    unreliable["timing"].update(
+        gpu_timing_reliable=False, gpu_timing_note="read 6.7 ms for 1.3 ms", technique_cpu_ms=1.3
+    )
     reliable = _case("s", "a", {"k": 2}, 2.0, agreement=0.90)
     reliable["timing"]["technique_cpu_ms"] = 2.5
     (front,) = pareto.pareto_fronts(_results(unreliable, reliable), "agreement")
     assert _ids(front.front) == ["a k=2"] and front.skipped == ("s/light0/a-1",)
-    (wall,) = pareto.pareto_fronts(_results(unreliable, reliable), "agreement",
-                                   time="technique_cpu_ms")
+    (wall,) = pareto.pareto_fronts(
+        _results(unreliable, reliable), "agreement", time="technique_cpu_ms"
+    )
     assert not wall.skipped and len(wall.points) == 2
     assert "no reliable GPU time" in pareto.format_fronts([front])

@@ -38,8 +38,10 @@ def test_every_technique_module_is_registered():
     assert len(defined) == 7  # shadow_map, pcss, shadow_volume, planar_reflection, vsm, csm,
     # lightmap
     missing = defined - registered
-    assert not missing, (f"Technique subclasses without an entry point in the "
-                         f"{registry.ENTRY_POINT_GROUP!r} group of pyproject.toml: {missing}")
+    assert not missing, (
+        f"Technique subclasses without an entry point in the "
+        f"{registry.ENTRY_POINT_GROUP!r} group of pyproject.toml: {missing}"
+    )
 
 
 def test_a_second_registration_of_a_name_names_both_sources():
@@ -48,7 +50,10 @@ def test_a_second_registration_of_a_name_names_both_sources():
     class Impostor(Technique):
         name = "shadow_map"
 
-    with pytest.raises(TechniqueError, match=r"technique 'shadow_map' is registered twice: by "
-                       r"shadowproof\.raster\.shadow_map:ShadowMap .* and by plugin-x:Impostor"):
+    with pytest.raises(
+        TechniqueError,
+        match=r"technique 'shadow_map' is registered twice: by "
+        r"shadowproof\.raster\.shadow_map:ShadowMap .* and by plugin-x:Impostor",
+    ):
         registry.register(Impostor, "plugin-x:Impostor")
     assert registry.get("shadow_map") is existing

@@ -13,17 +13,20 @@ import dataclasses
 
 import numpy as np
 import pytest
+from helpers import EmbreexCaster
 
 from shadowproof import scenes
 from shadowproof.reference import Reference, make_pool
 from shadowproof.reference.frame import hard_lights, trace_frame
 from shadowproof.reference.hard import trace_hard_light
 from shadowproof.reference.parallel import casters_for
-from shadowproof.reference.rays import (hard_shadow_rays, primary_rays, surface_points,
-                                         triangle_table)
+from shadowproof.reference.rays import (
+    hard_shadow_rays,
+    primary_rays,
+    surface_points,
+    triangle_table,
+)
 from shadowproof.scenes import parse_scene
-
-from helpers import EmbreexCaster
 
 
 def array_frame(scene):
@@ -39,12 +42,26 @@ def array_frame(scene):
     position[hit] = seen.points + soup.origin
     normal = np.full((n, 3), np.nan, np.float32)
     normal[hit] = seen.normals
-    lights = {k: trace_hard_light(scene.lights[k], seen.points, seen.normals, seen.magnitude,
-                                  hit, shadow, soup.origin, (cam.height, cam.width))
-              for k in hard_lights(scene)}
+    lights = {
+        k: trace_hard_light(
+            scene.lights[k],
+            seen.points,
+            seen.normals,
+            seen.magnitude,
+            hit,
+            shadow,
+            soup.origin,
+            (cam.height, cam.width),
+        )
+        for k in hard_lights(scene)
+    }
     prim = np.where(hit, hits.primitive, -1).astype(np.int32)
-    return prim.reshape(cam.height, cam.width), position.reshape(cam.height, cam.width, 3), \
-        normal.reshape(cam.height, cam.width, 3), lights
+    return (
+        prim.reshape(cam.height, cam.width),
+        position.reshape(cam.height, cam.width, 3),
+        normal.reshape(cam.height, cam.width, 3),
+        lights,
+    )
 
 
 def assert_same_bits(frame, expected):
@@ -56,13 +73,13 @@ def assert_same_bits(frame, expected):
     for k, lv in lights.items():
         got = frame.lights[k]
         for f in dataclasses.fields(lv):
-            np.testing.assert_array_equal(getattr(got, f.name), getattr(lv, f.name),
-                                          err_msg=f"light {k} {f.name}")
+            np.testing.assert_array_equal(
+                getattr(got, f.name), getattr(lv, f.name), err_msg=f"light {k} {f.name}"
+            )
 
 
 def hard_scenes():
-    names = [n for n in scenes.builtin_scene_names()
-             if hard_lights(scenes.load_builtin(n))]
+    names = [n for n in scenes.builtin_scene_names() if hard_lights(scenes.load_builtin(n))]
     assert len(names) >= 10
     return names
 
@@ -77,16 +94,30 @@ def test_kernel_frame_equals_the_array_code_on_every_builtin_scene(name):
 def _scene(lights, offset=0.0):
     data = {
         "name": "kernel_oracle",
-        "camera": {"position": [3.0 + offset, -4.0, 3.0], "target": [offset, 0.0, 0.3],
-                   "up": [0.0, 0.0, 1.0], "resolution": [160, 120], "fov_y": 45},
+        "camera": {
+            "position": [3.0 + offset, -4.0, 3.0],
+            "target": [offset, 0.0, 0.3],
+            "up": [0.0, 0.0, 1.0],
+            "resolution": [160, 120],
+            "fov_y": 45,
+        },
         "lights": lights,
         "objects": [
-            {"name": "ground", "mesh": {"primitive": "plane", "size": [8.0, 8.0]},
-             "transform": {"translate": [offset, 0.0, 0.0]}},
-            {"name": "ball", "mesh": {"primitive": "sphere", "radius": 0.5},
-             "transform": {"translate": [offset, 0.0, 0.8]}},
-            {"name": "box", "mesh": {"primitive": "box", "extents": [0.6, 0.6, 0.6]},
-             "transform": {"translate": [offset + 1.2, 0.5, 0.3]}},
+            {
+                "name": "ground",
+                "mesh": {"primitive": "plane", "size": [8.0, 8.0]},
+                "transform": {"translate": [offset, 0.0, 0.0]},
+            },
+            {
+                "name": "ball",
+                "mesh": {"primitive": "sphere", "radius": 0.5},
+                "transform": {"translate": [offset, 0.0, 0.8]},
+            },
+            {
+                "name": "box",
+                "mesh": {"primitive": "box", "extents": [0.6, 0.6, 0.6]},
+                "transform": {"translate": [offset + 1.2, 0.5, 0.3]},
+            },
         ],
     }
     return parse_scene(data, None, allow_outside=True)
@@ -94,12 +125,19 @@ def _scene(lights, offset=0.0):
 
 @pytest.mark.parametrize("offset", [0.0, 1e5])
 def test_kernel_frame_equals_the_array_code_for_spot_point_and_sun_far_from_the_origin(offset):
-    scene = _scene([
-        {"type": "spot", "position": [offset + 1.0, -1.0, 4.0], "direction": [-0.2, 0.2, -1.0],
-         "cone_half_angle": 30.0},
-        {"type": "point", "position": [offset - 2.0, 1.0, 3.0]},
-        {"type": "directional", "direction": [0.3, 0.4, -1.0]},
-    ], offset)
+    scene = _scene(
+        [
+            {
+                "type": "spot",
+                "position": [offset + 1.0, -1.0, 4.0],
+                "direction": [-0.2, 0.2, -1.0],
+                "cone_half_angle": 30.0,
+            },
+            {"type": "point", "position": [offset - 2.0, 1.0, 3.0]},
+            {"type": "directional", "direction": [0.3, 0.4, -1.0]},
+        ],
+        offset,
+    )
     soup, everything, shadow = casters_for(scene)
     frame = trace_frame(scene, everything, shadow, soup)
     expected = array_frame(scene)
@@ -111,8 +149,9 @@ def test_kernel_frame_equals_the_array_code_for_spot_point_and_sun_far_from_the_
 
 def test_threaded_bands_equal_the_whole_frame_traced_in_one_call():
     scene = _scene([{"type": "point", "position": [-2.0, 1.0, 3.0]}])
-    scene = dataclasses.replace(scene, camera=dataclasses.replace(scene.camera,
-                                                                  resolution=(256, 200)))
+    scene = dataclasses.replace(
+        scene, camera=dataclasses.replace(scene.camera, resolution=(256, 200))
+    )
     soup, everything, shadow = casters_for(scene)
     whole = trace_frame(scene, everything, shadow, soup)
     with make_pool(2) as pool:
@@ -121,8 +160,9 @@ def test_threaded_bands_equal_the_whole_frame_traced_in_one_call():
     for name in ("primitive_id", "position", "normal"):
         np.testing.assert_array_equal(getattr(banded, name), getattr(whole, name))
     for f in dataclasses.fields(whole.lights[0]):
-        np.testing.assert_array_equal(getattr(banded.lights[0], f.name),
-                                      getattr(whole.lights[0], f.name))
+        np.testing.assert_array_equal(
+            getattr(banded.lights[0], f.name), getattr(whole.lights[0], f.name)
+        )
 
 
 def assert_hits_equal(hits, expected):
@@ -148,8 +188,9 @@ def test_packet_queries_answer_as_embreex_single_ray_loop(name):
     single_all = EmbreexCaster(soup.triangles)
     hits = everything.intersect(origins, dirs, tfar)
     assert_hits_equal(hits, single_all.intersect(origins, dirs, tfar))
-    np.testing.assert_array_equal(everything.occluded(origins, dirs, tfar),
-                                  single_all.occluded(origins, dirs, tfar))
+    np.testing.assert_array_equal(
+        everything.occluded(origins, dirs, tfar), single_all.occluded(origins, dirs, tfar)
+    )
     hit = hits.hit
     assert 0.05 < hit.mean() <= 1.0
     seen = surface_points(triangle_table(soup), hits, hit, dirs[hit])
@@ -157,24 +198,31 @@ def test_packet_queries_answer_as_embreex_single_ray_loop(name):
         return
     single_shadow = EmbreexCaster(shadow.triangles)
     for k in hard_lights(scene):
-        _, o, d, t = hard_shadow_rays(scene.lights[k], seen.points, seen.normals,
-                                      seen.magnitude, soup.origin)
+        _, o, d, t = hard_shadow_rays(
+            scene.lights[k], seen.points, seen.normals, seen.magnitude, soup.origin
+        )
         blocked = shadow.occluded(o, d, t)
         np.testing.assert_array_equal(blocked, single_shadow.occluded(o, d, t))
         found = shadow.intersect(o, d, t)
         expected = single_shadow.intersect(o, d, t)
-        expected["primID"] = np.where(expected["primID"] >= 0,
-                                      shadow.soup_primitive(expected["primID"]), -1)
+        expected["primID"] = np.where(
+            expected["primID"] >= 0, shadow.soup_primitive(expected["primID"]), -1
+        )
         assert_hits_equal(found, expected)
 
 
 def test_a_scene_where_nothing_casts_shadows_is_lit_wherever_it_faces_the_light():
     """No shadow casters: no Embree scene for the shadow rays, and every receiving pixel is
     lit (the array code's answer), by hard and area lights alike."""
-    scene = _scene([{"type": "point", "position": [-2.0, 1.0, 3.0]},
-                    {"type": "directional", "direction": [0.3, 0.4, -1.0]}])
-    silent = dataclasses.replace(scene, objects=[dataclasses.replace(o, casts_shadows=False)
-                                                 for o in scene.objects])
+    scene = _scene(
+        [
+            {"type": "point", "position": [-2.0, 1.0, 3.0]},
+            {"type": "directional", "direction": [0.3, 0.4, -1.0]},
+        ]
+    )
+    silent = dataclasses.replace(
+        scene, objects=[dataclasses.replace(o, casts_shadows=False) for o in scene.objects]
+    )
     soup, everything, shadow = casters_for(silent)
     assert len(shadow.triangles) == 0
     frame = trace_frame(silent, everything, shadow, soup)
@@ -184,6 +232,9 @@ def test_a_scene_where_nothing_casts_shadows_is_lit_wherever_it_faces_the_light(
         np.testing.assert_array_equal(lv.visibility[lv.receives], 1.0)
         assert np.isnan(lv.occluder_distance).all() and (lv.occluder_primitive == -1).all()
     with make_pool(2) as pool:
-        banded = Reference(pool=pool).frame(dataclasses.replace(
-            silent, camera=dataclasses.replace(silent.camera, resolution=(256, 200))))
+        banded = Reference(pool=pool).frame(
+            dataclasses.replace(
+                silent, camera=dataclasses.replace(silent.camera, resolution=(256, 200))
+            )
+        )
     assert all((lv.visibility[lv.receives] == 1.0).all() for lv in banded.lights)

@@ -6,11 +6,11 @@ import dataclasses
 
 import numpy as np
 import pytest
+from helpers import builtin, reference_frame
 from scipy.spatial import ConvexHull
 
 from shadowproof.scenes import parse_scene
 from shadowproof.scenes.model import Light, unit
-from helpers import builtin, reference_frame
 
 #: Pixels this close (in pixels) to the projected hull's outline may go either way.
 OUTLINE_MARGIN_PX = 1.0
@@ -30,8 +30,9 @@ def _distance_to_polygon(px, polygon):
     """Distance from points (N, 2) to the closed polyline ``polygon`` (M, 2)."""
     a, b = polygon, np.roll(polygon, -1, axis=0)
     ab = b - a
-    t = np.clip(np.einsum("nmk,mk->nm", px[:, None] - a[None], ab) / np.einsum("mk,mk->m", ab, ab),
-                0, 1)
+    t = np.clip(
+        np.einsum("nmk,mk->nm", px[:, None] - a[None], ab) / np.einsum("mk,mk->m", ab, ab), 0, 1
+    )
     closest = a[None] + t[..., None] * ab[None]
     return np.linalg.norm(px[:, None] - closest, axis=2).min(axis=1)
 
@@ -69,13 +70,24 @@ def _lone_plane(elevation_deg, offset, scale=1.0):
     o = np.asarray(offset, float)
     data = {
         "name": "lone_plane",
-        "camera": {"position": list(o + scale * np.array([0.0, -6.0, 4.0])),
-                   "target": list(o), "up": [0.0, 0.0, 1.0], "resolution": [200, 150],
-                   "near": 0.05 * scale, "far": 1000.0 * scale},
-        "lights": [{"type": "directional",
-                    "direction": [np.cos(e) * 0.6, np.cos(e) * 0.8, -np.sin(e)]}],
-        "objects": [{"name": "plane", "mesh": {"primitive": "plane", "size": [12.0, 12.0]},
-                     "transform": {"scale": scale, "translate": list(o)}}],
+        "camera": {
+            "position": list(o + scale * np.array([0.0, -6.0, 4.0])),
+            "target": list(o),
+            "up": [0.0, 0.0, 1.0],
+            "resolution": [200, 150],
+            "near": 0.05 * scale,
+            "far": 1000.0 * scale,
+        },
+        "lights": [
+            {"type": "directional", "direction": [np.cos(e) * 0.6, np.cos(e) * 0.8, -np.sin(e)]}
+        ],
+        "objects": [
+            {
+                "name": "plane",
+                "mesh": {"primitive": "plane", "size": [12.0, 12.0]},
+                "transform": {"scale": scale, "translate": list(o)},
+            }
+        ],
     }
     return parse_scene(data, None)
 
@@ -101,12 +113,22 @@ def test_occluder_distance_is_the_hit_distance_to_the_caster():
     """A floating cube's shadow: t_occ is the distance along the ray to its bottom face."""
     data = {
         "name": "float_cube",
-        "camera": {"position": [6.0, -0.5, 5.0], "target": [0.0, 0.0, 0.0], "up": [0, 0, 1],
-                   "resolution": [160, 120], "fov_y": 30},
+        "camera": {
+            "position": [6.0, -0.5, 5.0],
+            "target": [0.0, 0.0, 0.0],
+            "up": [0, 0, 1],
+            "resolution": [160, 120],
+            "fov_y": 30,
+        },
         "lights": [{"type": "directional", "direction": [0.0, 0.0, -1.0]}],
-        "objects": [{"name": "ground", "mesh": {"primitive": "plane", "size": [10, 10]}},
-                    {"name": "cube", "mesh": {"primitive": "box"},
-                     "transform": {"translate": [0.0, 0.0, 3.0]}}],
+        "objects": [
+            {"name": "ground", "mesh": {"primitive": "plane", "size": [10, 10]}},
+            {
+                "name": "cube",
+                "mesh": {"primitive": "box"},
+                "transform": {"translate": [0.0, 0.0, 3.0]},
+            },
+        ],
     }
     scene = parse_scene(data, None)
     frame = reference_frame(scene)

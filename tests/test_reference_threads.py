@@ -7,10 +7,10 @@ import dataclasses
 
 import numpy as np
 import pytest
+from helpers import builtin, reference_frame
 
 from shadowproof.reference import Reference, make_pool
 from shadowproof.reference.parallel import PARALLEL_MIN_PIXELS, casters_for
-from helpers import builtin, reference_frame
 
 
 def _assert_identical(a, b):
@@ -38,8 +38,7 @@ def test_threads_trace_the_same_bits_as_one_thread(name):
     single = reference_frame(scene)
     _assert_identical(single, threaded)
     if single.mirror is not None:
-        assert np.array_equal(single.mirror.visibility, threaded.mirror.visibility,
-                              equal_nan=True)
+        assert np.array_equal(single.mirror.visibility, threaded.mirror.visibility, equal_nan=True)
 
 
 def test_make_pool_gives_threads_and_none_for_one_worker():
@@ -55,8 +54,9 @@ def test_make_pool_gives_threads_and_none_for_one_worker():
 def test_an_object_that_casts_no_shadow_is_seen_but_blocks_nothing():
     scene = builtin("contact_box", 96, 72)
     ground, cube = scene.objects
-    silent = dataclasses.replace(scene, objects=(ground, dataclasses.replace(
-        cube, casts_shadows=False)))
+    silent = dataclasses.replace(
+        scene, objects=(ground, dataclasses.replace(cube, casts_shadows=False))
+    )
     soup, everything, shadow = casters_for(silent)
     assert shadow is not everything and len(shadow.triangles) == len(ground.faces)
     _, all_cast, same = casters_for(scene)
@@ -66,5 +66,4 @@ def test_an_object_that_casts_no_shadow_is_seen_but_blocks_nothing():
     on_ground = reference_frame(silent).primitive_id < len(ground.faces)
     assert (shadowed.visibility[on_ground & shadowed.receives] == 0).sum() > 100
     assert (lit.visibility[on_ground & lit.receives] == 0).sum() == 0
-    assert np.array_equal(reference_frame(silent).primitive_id,
-                          reference_frame(scene).primitive_id)
+    assert np.array_equal(reference_frame(silent).primitive_id, reference_frame(scene).primitive_id)

@@ -12,19 +12,24 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import agreement, builtin, reference_frame, render
 
 from shadowproof import scenes
 from shadowproof.harness.run import runner
-from shadowproof.harness.scoring.reflection import score_reflections
 from shadowproof.harness.run.suite import make_plan
-from shadowproof.raster.planar_reflection import mirror_planes, oblique_projection, reflection_matrix
+from shadowproof.harness.scoring import scorers
+from shadowproof.harness.scoring.reflection import score_reflections
+from shadowproof.raster.planar_reflection import (
+    mirror_planes,
+    oblique_projection,
+    reflection_matrix,
+)
 from shadowproof.raster.technique import TechniqueError
 from shadowproof.reference import Reference, ReferenceCache
 from shadowproof.reference.frame import merge_bands, trace_frame
 from shadowproof.reference.parallel import casters_for
 from shadowproof.scenes.errors import SceneError
 from shadowproof.scenes.model import Material
-from helpers import agreement, builtin, reference_frame, render
 
 #: Issue 5: each method's reflected_geometry_mismatch_rate in every built-in mirror scene.
 MAX_MISMATCH = 0.01
@@ -33,8 +38,11 @@ MIN_SCENE_AGREEMENT = 0.998
 #: Test size of the camera (issue 5: small resolutions suffice).
 SIZE = (160, 120)
 
-MIRROR_SCENES = [name for name in scenes.builtin_scene_names()
-                 if "planar_reflections" in scenes.load_builtin(name).effects]
+MIRROR_SCENES = [
+    name
+    for name in scenes.builtin_scene_names()
+    if "planar_reflections" in scenes.load_builtin(name).effects
+]
 
 
 def _scene_file(tmp_path: Path, name: str) -> Path:
@@ -77,8 +85,9 @@ def test_bands_merge_into_the_whole_frame():
     scene = builtin("mirror_rotated", *SIZE)
     soup, everything, shadow = casters_for(scene)
     whole = trace_frame(scene, everything, shadow, soup)
-    bands = merge_bands([trace_frame(scene, everything, shadow, soup, rows=r)
-                         for r in ((0, 50), (50, SIZE[1]))])
+    bands = merge_bands(
+        [trace_frame(scene, everything, shadow, soup, rows=r) for r in ((0, 50), (50, SIZE[1]))]
+    )
     for name in ("is_mirror", "primitive_id", "visibility", "receives"):
         np.testing.assert_array_equal(getattr(bands.mirror, name), getattr(whole.mirror, name))
     assert bands.reflection_rays == whole.reflection_rays
@@ -102,9 +111,11 @@ def test_each_method_shows_what_the_mirror_rays_hit(ctx, name, method):
     frame = reference_frame(scene)
     result = render(ctx, scene, "planar_reflection", method=method)
     values, _, _ = score_reflections(scene, frame, 0, result)
-    print(f"{name} {method}: reflected_geometry_mismatch_rate "
-          f"{values['reflected_geometry_mismatch_rate']:.4%} of {values['reflection_pixels']}, "
-          f"reflected agreement {values['reflected_agreement']}")
+    print(
+        f"{name} {method}: reflected_geometry_mismatch_rate "
+        f"{values['reflected_geometry_mismatch_rate']:.4%} of {values['reflection_pixels']}, "
+        f"reflected agreement {values['reflected_agreement']}"
+    )
     assert values["reflection_pixels"] > 1000
     assert values["reflected_geometry_mismatch_rate"] <= MAX_MISMATCH
     assert result.diagnostics["reflection_passes"] == 1
@@ -124,24 +135,31 @@ def test_shadow_volumes_shadow_the_reflection_at_least_as_well_as_the_map(ctx, n
         result = render(ctx, scene, "planar_reflection", method=method, shadows=shadows)
         values, _, _ = score_reflections(scene, frame, 0, result)
         scored[shadows] = values, result
-        print(f"{name} {method} {shadows}: reflected agreement "
-              f"{values['reflected_agreement']:.5f}, mismatch "
-              f"{values['reflected_geometry_mismatch_rate']:.4%}, scene agreement "
-              f"{agreement(frame, result):.5f}")
+        print(
+            f"{name} {method} {shadows}: reflected agreement "
+            f"{values['reflected_agreement']:.5f}, mismatch "
+            f"{values['reflected_geometry_mismatch_rate']:.4%}, scene agreement "
+            f"{agreement(frame, result):.5f}"
+        )
     values, result = scored["shadow_volume"]
     assert values["reflected_geometry_mismatch_rate"] <= MAX_MISMATCH
     assert values["reflected_agreement"] >= scored["shadow_map"][0]["reflected_agreement"]
     assert agreement(frame, result) >= MIN_SCENE_AGREEMENT
     lv = frame.mirror.light(0)
-    in_shadow = (frame.mirror.is_mirror & lv.receives & (lv.visibility == 0)
-                 & (result.reflected_primitive_id == frame.mirror.primitive_id))
+    in_shadow = (
+        frame.mirror.is_mirror
+        & lv.receives
+        & (lv.visibility == 0)
+        & (result.reflected_primitive_id == frame.mirror.primitive_id)
+    )
     assert in_shadow.sum() > 20  # there are reflected shadows to agree on
     assert np.mean(result.reflected_visibility[in_shadow] < 0.5) >= 0.95
     assert result.diagnostics["shadows"] == "shadow_volume"
     assert result.diagnostics["clip_method"] == "user_clip_plane"
     assert result.texel_footprint_px is None and result.reflected_texel_footprint_px is None
-    np.testing.assert_array_equal(result.reflected_primitive_id,
-                                  scored["shadow_map"][1].reflected_primitive_id)
+    np.testing.assert_array_equal(
+        result.reflected_primitive_id, scored["shadow_map"][1].reflected_primitive_id
+    )
 
 
 def test_the_harness_reports_the_leak_without_clipping(tmp_path):
@@ -150,8 +168,12 @@ def test_the_harness_reports_the_leak_without_clipping(tmp_path):
     path = _scene_file(tmp_path, "mirror_floor")
     plan = make_plan([str(path)], ["planar_reflection:method=stencil|texture,clip=true|false"])
     results = runner.run(plan, tmp_path / "out", cache_dir=tmp_path / "cache", repetitions=1)
-    rates = {(c["params"]["method"], c["params"]["clip"]):
-             c["metrics"]["reflected_geometry_mismatch_rate"] for c in results["cases"]}
+    rates = {
+        (c["params"]["method"], c["params"]["clip"]): c["metrics"][
+            "reflected_geometry_mismatch_rate"
+        ]
+        for c in results["cases"]
+    }
     print(rates)
     assert len(rates) == 4
     for method in ("stencil", "texture"):
@@ -298,8 +320,12 @@ def test_mirror_bounces_are_configurable_and_two_mirrors_reflect_each_other(ctx,
         for shadows in ("shadow_map", "shadow_volume"):
             result = render(ctx, scene, "planar_reflection", method=method, shadows=shadows)
             values, _, _ = score_reflections(scene, frames[1], 0, result)
-            print(method, shadows, values["reflected_geometry_mismatch_rate"],
-                  values["reflected_agreement"])
+            print(
+                method,
+                shadows,
+                values["reflected_geometry_mismatch_rate"],
+                values["reflected_agreement"],
+            )
             assert result.diagnostics["reflection_passes"] == 2
             assert values["reflected_geometry_mismatch_rate"] <= MAX_MISMATCH
 
@@ -318,5 +344,5 @@ def test_a_scene_without_the_effect_traces_no_mirror_rays_even_with_a_mirror():
     hard_only = dataclasses.replace(scene, effects=("hard_shadows",))
     frame = reference_frame(hard_only)
     assert frame.mirror is None and frame.reflection_rays == 0
-    assert runner.case_effects(hard_only, hard_only.lights[0]) == ["hard_shadows"]
-    assert runner.case_effects(scene, scene.lights[0]) == ["hard_shadows", "planar_reflections"]
+    assert scorers.case_effects(hard_only, hard_only.lights[0]) == ["hard_shadows"]
+    assert scorers.case_effects(scene, scene.lights[0]) == ["hard_shadows", "planar_reflections"]

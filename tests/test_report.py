@@ -15,28 +15,34 @@ from contextlib import contextmanager, redirect_stdout
 from pathlib import Path
 
 import numpy as np
-
 import pytest
+from helpers import cube_scene_toml
 
-from shadowproof.harness.scoring import catalogue
 from shadowproof.harness import cli
 from shadowproof.harness.cli import progress
 from shadowproof.harness.records.images import write_exr
+from shadowproof.harness.scoring import catalogue
 from shadowproof.harness.scoring.soft import signed_difference_image
 from shadowproof.reports import html
 from shadowproof.reports.html import simulated
 from shadowproof.scenes import BUILTIN_DIR
-from helpers import cube_scene_toml
 
 CHROMIUM = Path("/usr/bin/chromium")
-CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu",
-                  "--disable-background-networking", "--disable-component-update",
-                  "--disable-sync", "--no-first-run"]
+CHROMIUM_FLAGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+]
 
 HOSTILE = "<script>alert('pwned')</script> & \\\"quoted\\\" <b>bold</b>"
 
-SCENE = cube_scene_toml("tiny_box", description=HOSTILE,
-                        ground_name="ground <img src=x onerror=alert(1)>")
+SCENE = cube_scene_toml(
+    "tiny_box", description=HOSTILE, ground_name="ground <img src=x onerror=alert(1)>"
+)
 
 
 def _run(*argv) -> int:
@@ -50,10 +56,34 @@ def runs(tmp_path_factory):
     scene = root / "tiny_box.toml"
     scene.write_text(SCENE)
     common = ["--repetitions", "2", "--cache-dir", root / "cache"]
-    assert _run("run", scene, "-t", "shadow_map:resolution=64", "-t", "shadow_volume",
-                "-o", root / "base", *common) == 0
-    assert _run("run", scene, "-t", "shadow_map:resolution=64|256", "-t", "shadow_volume",
-                "-o", root / "run", *common) == 0
+    assert (
+        _run(
+            "run",
+            scene,
+            "-t",
+            "shadow_map:resolution=64",
+            "-t",
+            "shadow_volume",
+            "-o",
+            root / "base",
+            *common,
+        )
+        == 0
+    )
+    assert (
+        _run(
+            "run",
+            scene,
+            "-t",
+            "shadow_map:resolution=64|256",
+            "-t",
+            "shadow_volume",
+            "-o",
+            root / "run",
+            *common,
+        )
+        == 0
+    )
     return root
 
 
@@ -112,7 +142,9 @@ def test_the_report_lists_what_was_simulated(report, runs):
     assert row["counters"]["reflection_rays"] == 0 and row["counters"]["area_light_samples"] == 0
     index = (report / "index.html").read_text()
     assert "What was simulated" in index and "<td>hard_shadows</td>" in index
-    assert "Effects this scene simulates: hard_shadows." in (report / "cases" / "0.html").read_text()
+    assert (
+        "Effects this scene simulates: hard_shadows." in (report / "cases" / "0.html").read_text()
+    )
 
 
 def test_baseline_differences_are_shown(report):
@@ -145,11 +177,18 @@ def test_bad_input_is_one_line_and_exit_2(runs, capsys, tmp_path):
 
 # ------------------------------------------------ the report's parts, each on its own data
 
+
 def _case(n, technique, agreement, gpu_ms, scene="s"):
-    return {"id": f"{scene}/light0/{technique}-{n}", "scene": scene, "light": 0,
-            "effect": "hard_shadows", "technique": technique, "params": {"n": n},
-            "metrics": {"agreement": agreement, "scored_pixels": 100},
-            "timing": {"technique_gpu_ms": gpu_ms}}
+    return {
+        "id": f"{scene}/light0/{technique}-{n}",
+        "scene": scene,
+        "light": 0,
+        "effect": "hard_shadows",
+        "technique": technique,
+        "params": {"n": n},
+        "metrics": {"agreement": agreement, "scored_pixels": 100},
+        "timing": {"technique_gpu_ms": gpu_ms},
+    }
 
 
 def test_lead_metric_is_agreement_else_the_first_error_metric():
@@ -159,9 +198,11 @@ def test_lead_metric_is_agreement_else_the_first_error_metric():
 
 
 def test_overview_rows_put_each_configuration_in_its_column():
-    records = [{"label": "a", "key": ("s", 0, "h"), "n": 0},
-               {"label": "b", "key": ("s", 0, "h"), "n": 1},
-               {"label": "b", "key": ("t", 0, "h"), "n": 2}]
+    records = [
+        {"label": "a", "key": ("s", 0, "h"), "n": 0},
+        {"label": "b", "key": ("s", 0, "h"), "n": 1},
+        {"label": "b", "key": ("t", 0, "h"), "n": 2},
+    ]
     groups = {("s", 0, "h"): {"scene": "s", "light": 0}, ("t", 0, "h"): {"scene": "t", "light": 0}}
     columns, rows = html.overview_rows(records, groups, {"t": {"description": "tee"}})
     assert columns == ["a", "b"]
@@ -171,8 +212,10 @@ def test_overview_rows_put_each_configuration_in_its_column():
 
 def test_baseline_view_pairs_cases_by_id_and_judges_the_change():
     run = [_case(0, "shadow_map", 0.99, 2.0), _case(1, "shadow_map", 0.98, 3.0)]
-    base = {"created": "then", "cases": [_case(0, "shadow_map", 0.995, 4.0),
-                                         _case(2, "shadow_volume", 1.0, 1.0)]}
+    base = {
+        "created": "then",
+        "cases": [_case(0, "shadow_map", 0.995, 4.0), _case(2, "shadow_volume", 1.0, 1.0)],
+    }
     records = [{"n": 0}, {"n": 1}]
     view = html.baseline_view(records, run, base, "base.json", "agreement")
     (matched,) = view["matched"]
@@ -184,16 +227,23 @@ def test_baseline_view_pairs_cases_by_id_and_judges_the_change():
 
 
 def test_front_groups_plot_only_metrics_that_vary(tmp_path):
-    results = {"cases": [_case(0, "shadow_map", 0.9, 1.0), _case(1, "shadow_volume", 1.0, 2.0),
-                         _case(2, "shadow_map", 0.9, 1.0, scene="flat"),
-                         _case(3, "shadow_volume", 0.9, 2.0, scene="flat")]}
+    results = {
+        "cases": [
+            _case(0, "shadow_map", 0.9, 1.0),
+            _case(1, "shadow_volume", 1.0, 2.0),
+            _case(2, "shadow_map", 0.9, 1.0, scene="flat"),
+            _case(3, "shadow_volume", 0.9, 2.0, scene="flat"),
+        ]
+    }
     groups, plots = html.front_groups(results, ["agreement"], tmp_path, {})
     assert plots == 1
     varied, flat = groups[("s", 0, "hard_shadows")], groups[("flat", 0, "hard_shadows")]
     assert varied["by_metric"]["agreement"]["plot"] == "img/plots/g0-m0.png"
     assert (tmp_path / "img/plots/g0-m0.png").is_file()
-    assert set(varied["by_metric"]["agreement"]["positions"]) == {"s/light0/shadow_map-0",
-                                                                  "s/light0/shadow_volume-1"}
+    assert set(varied["by_metric"]["agreement"]["positions"]) == {
+        "s/light0/shadow_map-0",
+        "s/light0/shadow_volume-1",
+    }
     assert flat["by_metric"]["agreement"]["plot"] is None
     assert flat["by_metric"]["agreement"]["constant"] == 0.9
 
@@ -205,14 +255,14 @@ def test_prepare_output_refuses_the_run_folder_and_a_file(tmp_path):
     with pytest.raises(html.ReportError, match="exists and is not a folder"):
         html.prepare_output(tmp_path, tmp_path / "taken" / "index.html")
     out = html.prepare_output(tmp_path, tmp_path / "report" / "index.html")
-    assert sorted(p.name for p in out.iterdir()) == sorted(
-        [html.MARKER, "cases", "img", "static"])
+    assert sorted(p.name for p in out.iterdir()) == sorted([html.MARKER, "cases", "img", "static"])
     assert {p.name for p in (out / "static").iterdir()} == {"report.css", "report.js"}
 
 
 def test_baseline_image_only_from_a_run_with_artifacts(tmp_path):
-    from shadowproof.harness.records.images import write_exr
     import numpy as np
+
+    from shadowproof.harness.records.images import write_exr
 
     write_exr(tmp_path / "v.exr", np.array([[0.0, 1.0]], np.float32))
     case = {"artifacts": {"technique_visibility": "v.exr"}}
@@ -226,13 +276,17 @@ def test_baseline_image_only_from_a_run_with_artifacts(tmp_path):
 @contextmanager
 def _chromium():
     if not CHROMIUM.is_file():
-        pytest.fail(f"{CHROMIUM} is missing: the report's browser test needs Debian's "
-                    "Chromium (apt-get install -y chromium; .ci/run installs it)")
+        pytest.fail(
+            f"{CHROMIUM} is missing: the report's browser test needs Debian's "
+            "Chromium (apt-get install -y chromium; .ci/run installs it)"
+        )
     try:
         from playwright.sync_api import sync_playwright
     except ImportError:
-        pytest.fail("the report's browser test needs Playwright: pip install '.[test]' "
-                    "(never `playwright install`: it drives /usr/bin/chromium)")
+        pytest.fail(
+            "the report's browser test needs Playwright: pip install '.[test]' "
+            "(never `playwright install`: it drives /usr/bin/chromium)"
+        )
     with sync_playwright() as p:
         browser = p.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_FLAGS)
         try:
@@ -244,8 +298,14 @@ def _chromium():
 def _open(browser, url):
     page = browser.new_page(viewport={"width": 1280, "height": 900})
     problems = []
-    page.on("console", lambda m: problems.append(f"console {m.type}: {m.text}")
-            if m.type in ("error", "warning") else None)
+    page.on(
+        "console",
+        lambda m: (
+            problems.append(f"console {m.type}: {m.text}")
+            if m.type in ("error", "warning")
+            else None
+        ),
+    )
     page.on("pageerror", lambda e: problems.append(f"page error: {e}"))
     page.on("requestfailed", lambda r: problems.append(f"request failed: {r.url}"))
     page.goto(url, wait_until="load")
@@ -253,14 +313,18 @@ def _open(browser, url):
 
 
 def _broken_images(page):
-    return page.evaluate("Array.from(document.images)"
-                         ".filter(i => !(i.complete && i.naturalWidth > 0)).map(i => i.src)")
+    return page.evaluate(
+        "Array.from(document.images)"
+        ".filter(i => !(i.complete && i.naturalWidth > 0)).map(i => i.src)"
+    )
 
 
 def _visible_layers(page):
-    return page.evaluate("Array.from(document.querySelectorAll('[data-layer]'))"
-                         ".filter(i => getComputedStyle(i).visibility === 'visible')"
-                         ".map(i => i.dataset.layer)")
+    return page.evaluate(
+        "Array.from(document.querySelectorAll('[data-layer]'))"
+        ".filter(i => getComputedStyle(i).visibility === 'visible')"
+        ".map(i => i.dataset.layer)"
+    )
 
 
 @pytest.mark.slow
@@ -270,7 +334,9 @@ def test_report_in_a_real_browser(report):
         assert page.evaluate("document.images.length") > 0
         assert _broken_images(page) == []
         # The metric switch shows one block at a time; a bound marks the cheapest row.
-        visible = "Array.from(document.querySelectorAll('.metric-block')).filter(b => !b.hidden).length"
+        visible = (
+            "Array.from(document.querySelectorAll('.metric-block')).filter(b => !b.hidden).length"
+        )
         assert page.evaluate(visible) == 1
         page.fill("#error-bound", "1")
         assert "Cheapest with error" in page.inner_text("[data-metric=own] [data-cheapest]")
@@ -305,8 +371,12 @@ def test_report_in_a_real_browser(report):
         page.focus("[data-zoom]")
         page.keyboard.press("ArrowRight")
         assert page.evaluate(width) == pytest.approx(192)
-        assert page.evaluate("getComputedStyle(document.querySelector('[data-layer=errors]'))"
-                             ".imageRendering") == "pixelated"
+        assert (
+            page.evaluate(
+                "getComputedStyle(document.querySelector('[data-layer=errors]')).imageRendering"
+            )
+            == "pixelated"
+        )
         assert problems == []
 
 
@@ -318,8 +388,9 @@ EFFECT_SCENES = {"soft_contact": (64, 48), "mirror_floor": (80, 60)}
 
 def _small_builtin(name: str, size, folder: Path) -> Path:
     text = (BUILTIN_DIR / f"{name}.toml").read_text()
-    text, replaced = re.subn(r"resolution = \[\d+, \d+\]", f"resolution = [{size[0]}, {size[1]}]",
-                             text)
+    text, replaced = re.subn(
+        r"resolution = \[\d+, \d+\]", f"resolution = [{size[0]}, {size[1]}]", text
+    )
     assert replaced == 1
     path = folder / f"{name}.toml"
     path.write_text(text)
@@ -334,16 +405,37 @@ def effects(tmp_path_factory):
     scenes = [_small_builtin(name, size, root) for name, size in EFFECT_SCENES.items()]
     printed = io.StringIO()
     with redirect_stdout(printed):
-        assert _run("run", *scenes, "--repetitions", "2", "--reference-samples", "256",
-                    "--cache-dir", root / "cache", "-o", root / "run", "--report") == 0
+        assert (
+            _run(
+                "run",
+                *scenes,
+                "--repetitions",
+                "2",
+                "--reference-samples",
+                "256",
+                "--cache-dir",
+                root / "cache",
+                "-o",
+                root / "run",
+                "--report",
+            )
+            == 0
+        )
     results = json.loads((root / "run" / "results.json").read_text())
-    return {"run": root / "run", "report": root / "run" / "report", "results": results,
-            "printed": printed.getvalue()}
+    return {
+        "run": root / "run",
+        "report": root / "run" / "report",
+        "results": results,
+        "printed": printed.getvalue(),
+    }
 
 
 def _case_number(results, effect, technique=None) -> int:
-    return next(n for n, c in enumerate(results["cases"]) if c["effect"] == effect
-                and technique in (None, c["technique"]))
+    return next(
+        n
+        for n, c in enumerate(results["cases"])
+        if c["effect"] == effect and technique in (None, c["technique"])
+    )
 
 
 def test_run_with_report_says_where_the_report_is(effects):
@@ -360,9 +452,11 @@ def test_run_lines_name_the_report_command_and_the_software_rasteriser(tmp_path)
     out = tmp_path / "run"
     assert progress.report_line(out, written=False) == (
         f"report: `shadowproof report {out}` writes {out / 'report' / 'index.html'} "
-        "(or run with --report)")
+        "(or run with --report)"
+    )
     assert progress.report_line(out, written=True, terminal=True) == (
-        f"report: {(out / 'report' / 'index.html').resolve().as_uri()}")
+        f"report: {(out / 'report' / 'index.html').resolve().as_uri()}"
+    )
     # The harness names the report's default index without importing the report.
     assert html.resolve_output(out, None) == out / progress.REPORT_INDEX
     gpu = {"environment": {"gl_renderer": "NVIDIA H100 80GB HBM3/PCIe/SSE2"}, "cases": [{}]}
@@ -391,16 +485,21 @@ def test_overview_colours_every_case_on_its_effects_scale(effects):
 def test_colour_scales_judge_by_the_effects_own_errors():
     soft = catalogue.EFFECTS["soft_shadows"]
     assert html.cell_error({"visibility_mae": 0.036, "agreement": 0.5}, soft) == 0.036
-    assert html.error_bucket(0.036, soft.colour_scale.edges) == "e5"   # <= 0.04
+    assert html.error_bucket(0.036, soft.colour_scale.edges) == "e5"  # <= 0.04
     assert html.error_bucket(0.18, soft.colour_scale.edges) == "e6"
     reflections = catalogue.EFFECTS["planar_reflections"]
     # The worse of a wrong reflected surface and a wrong shadow in the mirror colours it.
-    error = html.cell_error({"reflected_geometry_mismatch_rate": 1e-5,
-                             "reflected_agreement": 0.995}, reflections)
+    error = html.cell_error(
+        {"reflected_geometry_mismatch_rate": 1e-5, "reflected_agreement": 0.995}, reflections
+    )
     assert error == pytest.approx(0.005)
     assert html.error_bucket(error, reflections.colour_scale.edges) == "e5"
-    assert html.cell_error({"reflected_geometry_mismatch_rate": 0.0,
-                            "reflected_agreement": None}, reflections) == 0.0
+    assert (
+        html.cell_error(
+            {"reflected_geometry_mismatch_rate": 0.0, "reflected_agreement": None}, reflections
+        )
+        == 0.0
+    )
     assert html.cell_error({}, reflections) is None
     assert html.error_bucket(None, reflections.colour_scale.edges) == "na"
 
@@ -414,8 +513,9 @@ def test_scored_pixels_and_signed_error_read_back_from_the_error_image(tmp_path)
     html.write_png(tmp_path / "errors.png", image)
     write_exr(tmp_path / "v.exr", v)
     write_exr(tmp_path / "r.exr", r)
-    np.testing.assert_array_equal(html.scored_by_error_image(tmp_path / "errors.png"),
-                                  scored & np.isfinite(v))
+    np.testing.assert_array_equal(
+        html.scored_by_error_image(tmp_path / "errors.png"), scored & np.isfinite(v)
+    )
     diff = html.signed_error(tmp_path / "v.exr", tmp_path / "r.exr", tmp_path / "errors.png")
     np.testing.assert_allclose(sorted(diff), sorted([0.0, 0.4, -0.5, 0.0, -0.2, 0.0]), atol=1e-6)
 
@@ -452,13 +552,18 @@ def test_reflection_case_page_shows_the_reflected_layers_and_their_legend(effect
 @pytest.mark.slow
 def test_soft_and_reflection_pages_in_a_real_browser(effects):
     results = effects["results"]
-    expected = {"soft_shadows": ("signed-difference", 3), "planar_reflections":
-                ("reflection-classes", 0), "hard_shadows": ("error-classes", None)}
+    expected = {
+        "soft_shadows": ("signed-difference", 3),
+        "planar_reflections": ("reflection-classes", 0),
+        "hard_shadows": ("error-classes", None),
+    }
     with _chromium() as browser:
         page, problems = _open(browser, (effects["report"] / "index.html").as_uri())
         assert _broken_images(page) == []
-        coloured = page.evaluate("Array.from(document.querySelectorAll('td.cell[data-effect]'))"
-                                 ".filter(c => !c.classList.contains('na')).length")
+        coloured = page.evaluate(
+            "Array.from(document.querySelectorAll('td.cell[data-effect]'))"
+            ".filter(c => !c.classList.contains('na')).length"
+        )
         assert coloured == len(results["cases"])
         assert problems == []
         for effect, (image_type, plots) in expected.items():
@@ -466,10 +571,13 @@ def test_soft_and_reflection_pages_in_a_real_browser(effects):
             page, problems = _open(browser, (effects["report"] / "cases" / f"{n}.html").as_uri())
             assert page.evaluate("document.images.length") >= 4
             assert _broken_images(page) == []
-            legends = page.evaluate("Array.from(document.querySelectorAll('[data-legend]'))"
-                                    ".map(e => e.dataset.legend)")
-            types = page.evaluate("Array.from(new Set(Array.from(document.querySelectorAll("
-                                  "'[data-image-type]')).map(e => e.dataset.imageType)))")
+            legends = page.evaluate(
+                "Array.from(document.querySelectorAll('[data-legend]')).map(e => e.dataset.legend)"
+            )
+            types = page.evaluate(
+                "Array.from(new Set(Array.from(document.querySelectorAll("
+                "'[data-image-type]')).map(e => e.dataset.imageType)))"
+            )
             assert legends == [image_type] and types == [image_type]
             if plots is not None:
                 assert page.evaluate("document.querySelectorAll('img[data-plot]').length") == plots
@@ -479,7 +587,9 @@ def test_soft_and_reflection_pages_in_a_real_browser(effects):
 
 
 #: The contact cube (helpers.cube_scene_toml) with its camera moving over three frames.
-ANIMATED_SCENE = cube_scene_toml("anim_report", resolution=(64, 48)) + """
+ANIMATED_SCENE = (
+    cube_scene_toml("anim_report", resolution=(64, 48))
+    + """
 [animation]
 frames = 3
 [[animation.camera]]
@@ -489,6 +599,7 @@ position = [3.2, -3.6, 2.4]
 frame = 2
 position = [3.0, -3.8, 2.4]
 """
+)
 
 
 @pytest.mark.slow
@@ -498,11 +609,13 @@ def test_animated_case_page_has_a_frame_slider_heat_and_curves(tmp_path):
     scene = tmp_path / "anim_report.toml"
     scene.write_text(ANIMATED_SCENE)
     out = tmp_path / "run"
-    assert cli.main(["run", str(scene), "-t", "csm", "--repetitions", "1", "-o", str(out),
-                     "--report"]) == 0
+    assert (
+        cli.main(["run", str(scene), "-t", "csm", "--repetitions", "1", "-o", str(out), "--report"])
+        == 0
+    )
     page_path = out / "report" / "cases" / "0.html"
     html = page_path.read_text()
-    assert html.count("-errors.png") >= 1 and 'data-frame-slider' in html
+    assert html.count("-errors.png") >= 1 and "data-frame-slider" in html
     img = out / "report" / "img"
     assert len(list(img.glob("c0-frame*-errors.png"))) == 3
     assert len(list(img.glob("c0-frame*-cascades.png"))) == 3
@@ -511,9 +624,15 @@ def test_animated_case_page_has_a_frame_slider_heat_and_curves(tmp_path):
         page, problems = _open(browser, page_path.as_uri())
         assert _broken_images(page) == []
         page.locator("[data-frame-slider]").fill("2")
-        assert page.locator("img[data-frame=errors]").get_attribute("src").endswith(
-            "c0-frame0002-errors.png")
-        assert page.locator("img[data-frame=cascades]").get_attribute("src").endswith(
-            "c0-frame0002-cascades.png")
+        assert (
+            page.locator("img[data-frame=errors]")
+            .get_attribute("src")
+            .endswith("c0-frame0002-errors.png")
+        )
+        assert (
+            page.locator("img[data-frame=cascades]")
+            .get_attribute("src")
+            .endswith("c0-frame0002-cascades.png")
+        )
         assert page.locator("[data-frame-label]").text_content() == "frame 2 of 3"
         assert problems == []

@@ -18,10 +18,10 @@ import subprocess
 import sys
 from pathlib import Path
 
+import make_bad_results
 import numpy as np
 import pytest
 
-import make_bad_results
 from shadowproof.harness import cli
 from shadowproof.harness.records import images, results
 
@@ -35,8 +35,10 @@ CHILD_TIMEOUT_S = 120
 
 
 def _needs_child(case) -> bool:
-    return any(step["op"] in BOUNDED_OPS or step.get("to", "").startswith("/dev/")
-               for step in case["setup"])
+    return any(
+        step["op"] in BOUNDED_OPS or step.get("to", "").startswith("/dev/")
+        for step in case["setup"]
+    )
 
 
 def _write_images(run_dir: Path) -> None:
@@ -47,8 +49,9 @@ def _write_images(run_dir: Path) -> None:
     images.write_exr(run_dir / arts["reference_visibility"], (ramp > 0.3).astype(np.float32))
     images.write_exr(run_dir / arts["reference_position"], np.dstack([ramp] * 3))
     images.write_exr(run_dir / arts["technique_visibility"], (ramp > 0.35).astype(np.float32))
-    images.write_png(run_dir / arts["error_classes"],
-                     np.dstack([(ramp * 255).astype(np.uint8)] * 3))
+    images.write_png(
+        run_dir / arts["error_classes"], np.dstack([(ramp * 255).astype(np.uint8)] * 3)
+    )
 
 
 def _setup(run_dir: Path, steps) -> None:
@@ -81,10 +84,12 @@ def _folder(root: Path, cid: str) -> Path:
 
 
 def _argv(reader: str, run_dir: Path, good: Path, out: Path) -> list[str]:
-    return {"report": ["report", str(run_dir), "-o", str(out / "report")],
-            "gate_run": ["gate", str(run_dir), "--baseline", str(good)],
-            "gate_baseline": ["gate", str(good), "--baseline", str(run_dir)],
-            "pareto": ["pareto", str(run_dir)]}[reader]
+    return {
+        "report": ["report", str(run_dir), "-o", str(out / "report")],
+        "gate_run": ["gate", str(run_dir), "--baseline", str(good)],
+        "gate_baseline": ["gate", str(good), "--baseline", str(run_dir)],
+        "pareto": ["pareto", str(run_dir)],
+    }[reader]
 
 
 @pytest.fixture(scope="module")
@@ -132,15 +137,26 @@ def test_data_folder_is_what_the_generator_writes():
 
 def test_counts_of_bad_run_folders():
     """77 folders: one valid, 76 malformed or hostile; 4 readers each (score reads none)."""
-    outcomes = [(r, c["expect"][r]) for c in INDEX if c["id"] != "valid"
-                for r in make_bad_results.READERS]
+    outcomes = [
+        (r, c["expect"][r]) for c in INDEX if c["id"] != "valid" for r in make_bad_results.READERS
+    ]
     assert len(INDEX) == 77 and len(outcomes) == 76 * 4
     assert sum(1 for _, e in outcomes if e == "error") == 292
-    ok = sorted({c["id"] for c in INDEX for r in c["expect"]
-                 if c["expect"][r] == "ok" and c["id"] != "valid"})
+    ok = sorted(
+        {
+            c["id"]
+            for c in INDEX
+            for r in c["expect"]
+            if c["expect"][r] == "ok" and c["id"] != "valid"
+        }
+    )
     # Readers that open no image run correctly on a folder without (some of) its images.
-    assert ok == ["artifact-key-missing", "artifact-missing-file", "artifacts-missing",
-                  "baseline-file"]
+    assert ok == [
+        "artifact-key-missing",
+        "artifact-missing-file",
+        "artifacts-missing",
+        "baseline-file",
+    ]
     assert sum(map(_needs_child, INDEX)) == 6
 
 
@@ -163,8 +179,12 @@ def test_special_file_run_folder_in_a_child_process(tmp_path, good, cid):
     case = CASES[cid]
     run_dir = _folder(tmp_path, cid)
     argvs = [_argv(r, run_dir, good, tmp_path) for r in make_bad_results.READERS]
-    child = subprocess.run([sys.executable, "-c", _CHILD, json.dumps(argvs)],
-                           capture_output=True, text=True, timeout=CHILD_TIMEOUT_S)
+    child = subprocess.run(
+        [sys.executable, "-c", _CHILD, json.dumps(argvs)],
+        capture_output=True,
+        text=True,
+        timeout=CHILD_TIMEOUT_S,
+    )
     assert child.returncode == 0, child.stderr
     for reader, (code, out, err) in zip(make_bad_results.READERS, json.loads(child.stdout)):
         _check(reader, case["expect"][reader], case["fragment"], run_dir, code, out, err)
@@ -176,12 +196,17 @@ def test_report_never_copies_what_a_symlink_names(capsys, tmp_path, good):
     secret.write_text("root:$6$hash\n")
     secret.chmod(0o640)
     run_dir = _folder(tmp_path, "valid")
-    _setup(run_dir, [{"op": "symlink", "path": make_bad_results.ARTIFACTS["error_classes"],
-                      "to": str(secret)}])
+    _setup(
+        run_dir,
+        [{"op": "symlink", "path": make_bad_results.ARTIFACTS["error_classes"], "to": str(secret)}],
+    )
     code, _, err = _in_process(capsys, ["report", str(run_dir)])
     assert code == 2 and "error_classes.png: a symlink" in err
-    copies = [p for p in run_dir.rglob("*") if p.is_file() and not p.is_symlink()
-              and p.read_bytes() == secret.read_bytes()]
+    copies = [
+        p
+        for p in run_dir.rglob("*")
+        if p.is_file() and not p.is_symlink() and p.read_bytes() == secret.read_bytes()
+    ]
     assert copies == []
     assert not (run_dir / "report").exists()  # refused before the report folder was made
 
@@ -191,8 +216,12 @@ def test_artifact_path_stays_inside_the_run_folder(tmp_path):
     (run_dir / "cases").mkdir(parents=True)
     (run_dir / "cases" / "a.png").write_bytes(b"x")
     assert results.artifact_path(run_dir, "cases/a.png") == run_dir / "cases" / "a.png"
-    for bad, message in (("../x", "points outside"), ("/etc/passwd", "points outside"),
-                         ("cases/missing.png", "no such artifact"), ("", "is not a path")):
+    for bad, message in (
+        ("../x", "points outside"),
+        ("/etc/passwd", "points outside"),
+        ("cases/missing.png", "no such artifact"),
+        ("", "is not a path"),
+    ):
         with pytest.raises(results.ResultsError, match=message):
             results.artifact_path(run_dir, bad)
     assert results.artifact_path(run_dir, "cases/missing.png", missing_ok=True) is None
@@ -221,6 +250,7 @@ def test_gate_fails_a_metric_it_cannot_compare():
 
 
 # --------------------------------------------------------------------------- output folders
+
 
 def _scene(tmp_path) -> Path:
     from helpers import SMALL_SCENE

@@ -22,8 +22,11 @@ import pytest
 from shadowproof.harness import cli
 from shadowproof.harness.run.suite import builtin_suite_names
 
-distributed_pkg = pytest.importorskip("distributed") if os.environ.get("CI") != "true" \
+distributed_pkg = (
+    pytest.importorskip("distributed")
+    if os.environ.get("CI") != "true"
     else __import__("distributed")
+)
 
 #: The camera resolution every scene is run at: small enough for the whole matrix to run
 #: in minutes, large enough that every scene keeps scored pixels under every light.
@@ -42,8 +45,11 @@ def small_scenes(tmp_path_factory):
     width, height = SMALL_RESOLUTION
     for path in (package / "builtin").iterdir():
         if path.name.endswith(".toml"):
-            text, count = re.subn(r"(?m)^resolution = \[\d+, \d+\]",
-                                  f"resolution = [{width}, {height}]", path.read_text())
+            text, count = re.subn(
+                r"(?m)^resolution = \[\d+, \d+\]",
+                f"resolution = [{width}, {height}]",
+                path.read_text(),
+            )
             assert count == 1, path.name
             (root / "builtin" / path.name).write_text(text)
     (root / "suites").mkdir()
@@ -51,7 +57,7 @@ def small_scenes(tmp_path_factory):
         text = (package / "suites" / f"{name}.toml").read_text()
         scene_names = tomllib.loads(text)["scenes"]
         paths = ", ".join(f'"../builtin/{s}.toml"' for s in scene_names)
-        text = re.sub(r"(?m)^scenes = \[.*\]$", lambda m: f"scenes = [{paths}]", text)
+        text = re.sub(r"(?m)^scenes = \[.*\]$", f"scenes = [{paths}]", text)
         (root / "suites" / f"{name}.toml").write_text(text)
     return root
 
@@ -61,15 +67,29 @@ def scheduler():
     """A scheduler and two worker processes (each with its own GL context)."""
     from distributed import LocalCluster
 
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                      dashboard_address=None, silence_logs=50) as cluster:
+    with LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None, silence_logs=50
+    ) as cluster:
         yield cluster.scheduler_address
 
 
 def _run(suite: Path, out: Path, *where) -> dict:
-    assert cli.main(["run", str(suite), "--repetitions", "1", "--no-cache", "--allow-outside-paths",
-                     "-o", str(out),
-                     *where]) == 0
+    assert (
+        cli.main(
+            [
+                "run",
+                str(suite),
+                "--repetitions",
+                "1",
+                "--no-cache",
+                "--allow-outside-paths",
+                "-o",
+                str(out),
+                *where,
+            ]
+        )
+        == 0
+    )
     return json.loads((out / "results.json").read_text())
 
 
@@ -85,18 +105,22 @@ def _comparable(value):
 
 
 def _artifact_files(out: Path) -> list[str]:
-    return sorted(str(p.relative_to(out)) for p in out.rglob("*")
-                  if p.is_file() and p.name != "results.json")
+    return sorted(
+        str(p.relative_to(out)) for p in out.rglob("*") if p.is_file() and p.name != "results.json"
+    )
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("suite", builtin_suite_names())
-def test_every_runner_gives_the_same_cases_metrics_and_artifacts(small_scenes, scheduler,
-                                                                 tmp_path, suite):
+def test_every_runner_gives_the_same_cases_metrics_and_artifacts(
+    small_scenes, scheduler, tmp_path, suite
+):
     path = small_scenes / "suites" / f"{suite}.toml"
-    runs = {"--jobs 1": _run(path, tmp_path / "jobs1"),
-            "--jobs 2": _run(path, tmp_path / "jobs2", "--jobs", "2"),
-            "--scheduler": _run(path, tmp_path / "cluster", "--scheduler", scheduler)}
+    runs = {
+        "--jobs 1": _run(path, tmp_path / "jobs1"),
+        "--jobs 2": _run(path, tmp_path / "jobs2", "--jobs", "2"),
+        "--scheduler": _run(path, tmp_path / "cluster", "--scheduler", scheduler),
+    }
     local = runs["--jobs 1"]
     assert local["cases"], suite
     for where, results in runs.items():
@@ -108,5 +132,7 @@ def test_every_runner_gives_the_same_cases_metrics_and_artifacts(small_scenes, s
     assert _artifact_files(tmp_path / "cluster") == files
     if suite == "animated":  # every animated case scored as a sequence, on every runner
         for results in runs.values():
-            assert all(c["sequence"]["frames"] > 1 and "flicker_rate" in c["metrics"]
-                       for c in results["cases"])
+            assert all(
+                c["sequence"]["frames"] > 1 and "flicker_rate" in c["metrics"]
+                for c in results["cases"]
+            )

@@ -16,7 +16,7 @@ from shadowproof.reports.scaling import write_scaling_report
 def test_fit_recovers_a_known_exponent_from_noisy_repetitions():
     rng = np.random.default_rng(7)
     sizes = np.repeat([1e3, 4e3, 1.6e4, 6.4e4, 2.56e5], 3)
-    costs = 3.0 * sizes ** 1.7 * np.exp(rng.normal(0.0, 0.05, sizes.size))
+    costs = 3.0 * sizes**1.7 * np.exp(rng.normal(0.0, 0.05, sizes.size))
     growth = scaling.fit_growth(sizes, costs)
     assert growth.low < 1.7 < growth.high
     assert abs(growth.exponent - 1.7) < 0.03
@@ -42,12 +42,15 @@ def test_two_points_give_an_unbounded_interval():
     assert growth.interval == "-" and growth.to_json()["low"] is None
 
 
-@pytest.mark.parametrize("sizes, costs, match", [
-    ([1, 1, 1], [1, 2, 3], "two distinct sizes"),
-    ([1, 2], [1, 0], "positive and finite"),
-    ([1, 2], [1, float("nan")], "positive and finite"),
-    ([1, 2, 3], [1, 2], "differ in shape"),
-])
+@pytest.mark.parametrize(
+    "sizes, costs, match",
+    [
+        ([1, 1, 1], [1, 2, 3], "two distinct sizes"),
+        ([1, 2], [1, 0], "positive and finite"),
+        ([1, 2], [1, float("nan")], "positive and finite"),
+        ([1, 2, 3], [1, 2], "differ in shape"),
+    ],
+)
 def test_fit_refuses_what_has_no_power_law(sizes, costs, match):
     with pytest.raises(scaling.FitError, match=match):
         scaling.fit_growth(sizes, costs)
@@ -79,12 +82,17 @@ def test_volume_quads_grow_like_the_square_root_with_silhouettes_and_linearly_wi
     """Work counters, not time: the lecture's claim about silhouette extraction, measured on
     three small spheres."""
     family = dataclasses.replace(
-        scaling.FAMILIES["sphere"], sizes=(8, 16, 32), large_sizes=(),
-        measured=(scaling.SILHOUETTE_VOLUMES, scaling.TRIANGLE_VOLUMES))
+        scaling.FAMILIES["sphere"],
+        sizes=(8, 16, 32),
+        large_sizes=(),
+        measured=(scaling.SILHOUETTE_VOLUMES, scaling.TRIANGLE_VOLUMES),
+    )
     results = scaling.measure_family(family, repetitions=2, ctx=ctx)
     rows = {(r["measured"], r["cost"]): r["growth"] for r in scaling.growth_table(family, results)}
     assert 0.4 < rows[("shadow_volume, silhouettes", "volume_quads")].exponent < 0.6
-    assert rows[("shadow_volume, per triangle", "volume_quads")].exponent == pytest.approx(1.0, abs=0.02)
+    assert rows[("shadow_volume, per triangle", "volume_quads")].exponent == pytest.approx(
+        1.0, abs=0.02
+    )
     assert all(len(p.samples["gpu_ms"]) == 2 for p in results["shadow_volume, silhouettes"])
 
 
@@ -92,22 +100,42 @@ def _document():
     growth = scaling.Growth(0.5, 0.45, 0.55, 6)
     point = scaling.Point(16, 960.0, {"gpu_ms": [1.0, 1.1], "volume_quads": [48.0, 48.0]})
     point2 = scaling.Point(32, 3968.0, {"gpu_ms": [2.0, 2.1], "volume_quads": [96.0, 96.0]})
-    rows = [{"family": "sphere", "measured": "shadow_volume, silhouettes", "cost": "volume_quads",
-             "growth": growth, "tail": growth, "first": 48.0, "last": 96.0}]
-    doc = scaling.document({}, repetitions=2, large=False,
-                           environment={"gl_renderer": "llvmpipe", "cpu": "x86_64",
-                                        "software_rasteriser": True})
-    doc["families"] = [{"name": "sphere", "variable": "triangles",
-                        "measured": {"shadow_volume, silhouettes": [point.to_json(), point2.to_json()]}}]
-    doc["exponents"] = [{**r, "growth": r["growth"].to_json(), "tail": r["tail"].to_json()} for r in rows]
-    doc["verdicts"] = [{**v, "growth": v["growth"].to_json(), "between": None}
-                       for v in scaling.verdicts(rows)]
+    rows = [
+        {
+            "family": "sphere",
+            "measured": "shadow_volume, silhouettes",
+            "cost": "volume_quads",
+            "growth": growth,
+            "tail": growth,
+            "first": 48.0,
+            "last": 96.0,
+        }
+    ]
+    doc = scaling.document(
+        {},
+        repetitions=2,
+        large=False,
+        environment={"gl_renderer": "llvmpipe", "cpu": "x86_64", "software_rasteriser": True},
+    )
+    doc["families"] = [
+        {
+            "name": "sphere",
+            "variable": "triangles",
+            "measured": {"shadow_volume, silhouettes": [point.to_json(), point2.to_json()]},
+        }
+    ]
+    doc["exponents"] = [
+        {**r, "growth": r["growth"].to_json(), "tail": r["tail"].to_json()} for r in rows
+    ]
+    doc["verdicts"] = [
+        {**v, "growth": v["growth"].to_json(), "between": None} for v in scaling.verdicts(rows)
+    ]
     return doc
 
 
 def test_claims_get_a_verdict_from_the_measured_exponent():
     doc = _document()
-    verdict, = doc["verdicts"]
+    (verdict,) = doc["verdicts"]
     assert verdict["claim"].startswith("silhouette extraction")
     assert verdict["holds"] is True and verdict["expected"] == "0.4 to 0.6"
 

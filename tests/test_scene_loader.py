@@ -6,18 +6,31 @@ import re
 
 import numpy as np
 import pytest
+from scene_texts import (
+    AREA_LIGHT,
+    CAMERA,
+    LIGHT,
+    MALFORMED,
+    MESH_FILES,
+    OBJECT,
+    SPEC_EXAMPLE,
+    TRIANGLE_OBJ,
+    obj_scene,
+    scene_text,
+    write,
+)
 
 from shadowproof import scenes
-from shadowproof.scenes import SceneError, UserError, load_scene, parse_scene
+from shadowproof.scenes import SceneError, UserError, limits, load_scene, parse_scene
 from shadowproof.scenes.loader import MAX_RESOLUTION_SIDE
 from shadowproof.scenes.model import EFFECTS
-from shadowproof.scenes import limits
-from shadowproof.scenes.primitives import (PRIMITIVES, ParameterError, build_primitive,
-                                           primitive_triangle_count)
+from shadowproof.scenes.primitives import (
+    PRIMITIVES,
+    ParameterError,
+    build_primitive,
+    primitive_triangle_count,
+)
 from shadowproof.scenes.transform import transformed
-
-from scene_texts import (AREA_LIGHT, CAMERA, LIGHT, MALFORMED, MESH_FILES, OBJECT, SPEC_EXAMPLE,
-                         TRIANGLE_OBJ, obj_scene, scene_text, write)
 
 
 def signed_volume(vertices: np.ndarray, faces: np.ndarray) -> float:
@@ -27,8 +40,9 @@ def signed_volume(vertices: np.ndarray, faces: np.ndarray) -> float:
 
 
 def face_normals(vertices, faces):
-    n = np.cross(vertices[faces[:, 1]] - vertices[faces[:, 0]],
-                 vertices[faces[:, 2]] - vertices[faces[:, 0]])
+    n = np.cross(
+        vertices[faces[:, 1]] - vertices[faces[:, 0]], vertices[faces[:, 2]] - vertices[faces[:, 0]]
+    )
     return n / np.linalg.norm(n, axis=1, keepdims=True)
 
 
@@ -37,6 +51,7 @@ def load_text(tmp_path, text, **kwargs):
 
 
 # --- the spec example ------------------------------------------------------------------
+
 
 def test_spec_example_loads_with_its_values(tmp_path):
     path = write(tmp_path / "contact_box.toml", SPEC_EXAMPLE)
@@ -58,10 +73,12 @@ def test_spec_example_loads_with_its_values(tmp_path):
     assert (ground.name, cube.name) == ("ground", "cube")
     assert ground.source == "box" and ground.casts_shadows and not ground.material.mirror
     np.testing.assert_array_equal(ground.material.albedo, [0.8, 0.8, 0.8])
-    np.testing.assert_allclose([ground.vertices.min(0), ground.vertices.max(0)],
-                               [[-10, -10, -0.2], [10, 10, 0.0]])
-    np.testing.assert_allclose([cube.vertices.min(0), cube.vertices.max(0)],
-                               [[-0.5, -0.5, 0.0], [0.5, 0.5, 1.0]])
+    np.testing.assert_allclose(
+        [ground.vertices.min(0), ground.vertices.max(0)], [[-10, -10, -0.2], [10, 10, 0.0]]
+    )
+    np.testing.assert_allclose(
+        [cube.vertices.min(0), cube.vertices.max(0)], [[-0.5, -0.5, 0.0], [0.5, 0.5, 1.0]]
+    )
     assert cube.vertices.dtype == np.float64 and cube.faces.dtype == np.int64
     assert scene.scoring == scenes.model.Scoring() and scene.reference.seed == 0
 
@@ -73,8 +90,11 @@ def test_parse_scene_accepts_parsed_data_and_names_the_path(tmp_path):
     scene = parse_scene(data, tmp_path / "virtual.toml")
     assert scene.name == "contact_box"
     data["camera"]["fov"] = 45
-    with pytest.raises(SceneError, match=r"virtual\.toml: camera\.fov: unknown key "
-                                         r"\(did you mean 'fov_y'\?\)"):
+    with pytest.raises(
+        SceneError,
+        match=r"virtual\.toml: camera\.fov: unknown key "
+        r"\(did you mean 'fov_y'\?\)",
+    ):
         parse_scene(data, tmp_path / "virtual.toml")
 
 
@@ -87,16 +107,19 @@ def test_scene_error_is_a_user_error():
 CLOSED = [name for name in PRIMITIVES if name != "plane"]
 
 
-@pytest.mark.parametrize("name, low, high", [
-    ("box", [-0.5, -0.5, -0.5], [0.5, 0.5, 0.5]),
-    ("sphere", [-1, -1, -1], [1, 1, 1]),
-    ("uv_sphere", [-1, -1, -1], [1, 1, 1]),
-    ("cylinder", [-0.5, -0.5, -0.5], [0.5, 0.5, 0.5]),
-    ("cone", [-0.5, -0.5, 0.0], [0.5, 0.5, 1.0]),
-    ("capsule", [-0.5, -0.5, -1.0], [0.5, 0.5, 1.0]),  # height 1 between centres, + 2 r
-    ("torus", [-1.25, -1.25, -0.25], [1.25, 1.25, 0.25]),
-    ("plane", [-0.5, -0.5, 0.0], [0.5, 0.5, 0.0]),
-])
+@pytest.mark.parametrize(
+    "name, low, high",
+    [
+        ("box", [-0.5, -0.5, -0.5], [0.5, 0.5, 0.5]),
+        ("sphere", [-1, -1, -1], [1, 1, 1]),
+        ("uv_sphere", [-1, -1, -1], [1, 1, 1]),
+        ("cylinder", [-0.5, -0.5, -0.5], [0.5, 0.5, 0.5]),
+        ("cone", [-0.5, -0.5, 0.0], [0.5, 0.5, 1.0]),
+        ("capsule", [-0.5, -0.5, -1.0], [0.5, 0.5, 1.0]),  # height 1 between centres, + 2 r
+        ("torus", [-1.25, -1.25, -0.25], [1.25, 1.25, 0.25]),
+        ("plane", [-0.5, -0.5, 0.0], [0.5, 0.5, 0.0]),
+    ],
+)
 def test_primitive_default_bounds(name, low, high):
     vertices, faces = build_primitive(name, {})
     assert vertices.dtype == np.float64 and faces.dtype == np.int64
@@ -173,16 +196,19 @@ def test_plane_is_two_triangles_facing_plus_z():
     np.testing.assert_allclose([vertices.min(0), vertices.max(0)], [[-2, -1, 0], [2, 1, 0]])
 
 
-@pytest.mark.parametrize("name, params, parameter, match", [
-    ("teapot", {}, "primitive", "unknown primitive 'teapot'; valid primitives: box"),
-    ("box", {"extent": [1, 1, 1]}, "extent", "valid parameters: extents"),
-    ("box", {"extents": [1, 1]}, "extents", "expected an array of 3 finite numbers > 0"),
-    ("sphere", {"radius": 0}, "radius", "expected a finite number > 0"),
-    ("sphere", {"subdivisions": 8}, "subdivisions", r"expected an integer in \[0, 7\]"),
-    ("cylinder", {"sections": 2}, "sections", r"integer in \[3, 4096\]"),
-    ("cone", {"height": True}, "height", "got True"),
-    ("torus", {"minor_radius": 1.0}, "minor_radius", "below major_radius"),
-])
+@pytest.mark.parametrize(
+    "name, params, parameter, match",
+    [
+        ("teapot", {}, "primitive", "unknown primitive 'teapot'; valid primitives: box"),
+        ("box", {"extent": [1, 1, 1]}, "extent", "valid parameters: extents"),
+        ("box", {"extents": [1, 1]}, "extents", "expected an array of 3 finite numbers > 0"),
+        ("sphere", {"radius": 0}, "radius", "expected a finite number > 0"),
+        ("sphere", {"subdivisions": 8}, "subdivisions", r"expected an integer in \[0, 7\]"),
+        ("cylinder", {"sections": 2}, "sections", r"integer in \[3, 4096\]"),
+        ("cone", {"height": True}, "height", "got True"),
+        ("torus", {"minor_radius": 1.0}, "minor_radius", "below major_radius"),
+    ],
+)
 def test_build_primitive_rejects_bad_parameters(name, params, parameter, match):
     with pytest.raises(ParameterError, match=match) as info:
         build_primitive(name, params)
@@ -191,16 +217,21 @@ def test_build_primitive_rejects_bad_parameters(name, params, parameter, match):
 
 # --- transforms ------------------------------------------------------------------------
 
+
 def cube_scene(transform: str) -> str:
-    return scene_text(objects=f'[[objects]]\nname = "cube"\nmesh = {{ primitive = "box" }}\n'
-                              f'transform = {transform}\n')
+    return scene_text(
+        objects=f'[[objects]]\nname = "cube"\nmesh = {{ primitive = "box" }}\n'
+        f"transform = {transform}\n"
+    )
 
 
 def test_transform_scales_then_rotates_then_translates(tmp_path):
     """scale [2, 1, 1], then 90 deg about +Z, then +5 in z: worked by hand,
     local (x, y, z) -> (2x, y, z) -> (-y, 2x, z) -> (-y, 2x, z + 5)."""
-    scene = load_text(tmp_path, cube_scene(
-        "{ scale = [2, 1, 1], rotate = [[0, 0, 1, 90]], translate = [0, 0, 5] }"))
+    scene = load_text(
+        tmp_path,
+        cube_scene("{ scale = [2, 1, 1], rotate = [[0, 0, 1, 90]], translate = [0, 0, 5] }"),
+    )
     local, _ = build_primitive("box", {})
     expected = np.stack([-local[:, 1], 2 * local[:, 0], local[:, 2] + 5], axis=1)
     np.testing.assert_allclose(scene.objects[0].vertices, expected, atol=1e-12)
@@ -208,10 +239,14 @@ def test_transform_scales_then_rotates_then_translates(tmp_path):
 
 
 def test_matrix_form_equals_the_same_trs(tmp_path):
-    trs = load_text(tmp_path, cube_scene(
-        "{ scale = [2, 1, 1], rotate = [[0, 0, 1, 90]], translate = [0, 0, 5] }"))
-    matrix = load_text(tmp_path, cube_scene(
-        "{ matrix = [[0, -1, 0, 0], [2, 0, 0, 0], [0, 0, 1, 5], [0, 0, 0, 1]] }"))
+    trs = load_text(
+        tmp_path,
+        cube_scene("{ scale = [2, 1, 1], rotate = [[0, 0, 1, 90]], translate = [0, 0, 5] }"),
+    )
+    matrix = load_text(
+        tmp_path,
+        cube_scene("{ matrix = [[0, -1, 0, 0], [2, 0, 0, 0], [0, 0, 1, 5], [0, 0, 0, 1]] }"),
+    )
     np.testing.assert_allclose(matrix.objects[0].vertices, trs.objects[0].vertices, atol=1e-12)
     np.testing.assert_array_equal(matrix.objects[0].faces, trs.objects[0].faces)
 
@@ -225,8 +260,9 @@ def test_rotate_90_about_z_maps_x_to_y(tmp_path):
 def test_rotations_apply_in_listed_order(tmp_path):
     """+X about Z by 90 is +Y; +Y about X by 90 is +Z (the other order would leave +Y)."""
     write(tmp_path / "tri.obj", TRIANGLE_OBJ)
-    scene = load_text(tmp_path, obj_scene(
-        "tri.obj", "transform = { rotate = [[0, 0, 1, 90], [1, 0, 0, 90]] }"))
+    scene = load_text(
+        tmp_path, obj_scene("tri.obj", "transform = { rotate = [[0, 0, 1, 90], [1, 0, 0, 90]] }")
+    )
     np.testing.assert_allclose(scene.objects[0].vertices[0], [0, 0, 1], atol=1e-15)
 
 
@@ -235,11 +271,14 @@ def test_uniform_scale_number(tmp_path):
     np.testing.assert_allclose(scene.bounds(), [[-1.5] * 3, [1.5] * 3])
 
 
-@pytest.mark.parametrize("transform", [
-    "{ scale = [-1, 1, 1] }",
-    "{ scale = -2 }",
-    "{ matrix = [[1, 0, 0, 0], [0, -1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]] }",
-])
+@pytest.mark.parametrize(
+    "transform",
+    [
+        "{ scale = [-1, 1, 1] }",
+        "{ scale = -2 }",
+        "{ matrix = [[1, 0, 0, 0], [0, -1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]] }",
+    ],
+)
 def test_mirroring_transform_keeps_normals_outward(tmp_path, transform):
     scene = load_text(tmp_path, cube_scene(transform))
     cube = scene.objects[0]
@@ -300,9 +339,16 @@ def test_every_light_type_parses(tmp_path):
 
 
 def test_material_and_casts_shadows(tmp_path):
-    scene = load_text(tmp_path, scene_text(objects=OBJECT + (
-        'casts_shadows = false\n'
-        'material = { albedo = [0.1, 0.2, 0.3], mirror = true, reflectance = 0.5 }\n')))
+    scene = load_text(
+        tmp_path,
+        scene_text(
+            objects=OBJECT
+            + (
+                "casts_shadows = false\n"
+                "material = { albedo = [0.1, 0.2, 0.3], mirror = true, reflectance = 0.5 }\n"
+            )
+        ),
+    )
     ground = scene.objects[0]
     assert not ground.casts_shadows
     np.testing.assert_array_equal(ground.material.albedo, [0.1, 0.2, 0.3])
@@ -314,24 +360,28 @@ def test_mirror_reflectance_defaults_to_one(tmp_path):
     assert scene.objects[0].material.reflectance == 1.0
 
 
-
-
-@pytest.mark.parametrize("lights, material, effects", [
-    (LIGHT, "", ("hard_shadows",)),
-    (AREA_LIGHT, "", ("soft_shadows",)),
-    (AREA_LIGHT + LIGHT, "", ("hard_shadows", "soft_shadows")),
-    (AREA_LIGHT, "material = { mirror = true }\n", ("soft_shadows", "planar_reflections")),
-    (LIGHT, "material = { mirror = false }\n", ("hard_shadows",)),
-])
+@pytest.mark.parametrize(
+    "lights, material, effects",
+    [
+        (LIGHT, "", ("hard_shadows",)),
+        (AREA_LIGHT, "", ("soft_shadows",)),
+        (AREA_LIGHT + LIGHT, "", ("hard_shadows", "soft_shadows")),
+        (AREA_LIGHT, "material = { mirror = true }\n", ("soft_shadows", "planar_reflections")),
+        (LIGHT, "material = { mirror = false }\n", ("hard_shadows",)),
+    ],
+)
 def test_effects_are_inferred_when_omitted(tmp_path, lights, material, effects):
     scene = load_text(tmp_path, scene_text(lights=lights, objects=OBJECT + material))
     assert scene.effects == effects
 
 
-@pytest.mark.parametrize("listed, effects", [
-    ('["planar_reflections", "hard_shadows"]', ("hard_shadows", "planar_reflections")),
-    ("[]", ()),
-])
+@pytest.mark.parametrize(
+    "listed, effects",
+    [
+        ('["planar_reflections", "hard_shadows"]', ("hard_shadows", "planar_reflections")),
+        ("[]", ()),
+    ],
+)
 def test_listed_effects_are_kept_in_canonical_order(tmp_path, listed, effects):
     scene = load_text(tmp_path, scene_text(top=f"effects = {listed}\n", lights=AREA_LIGHT))
     assert scene.effects == effects
@@ -339,9 +389,16 @@ def test_listed_effects_are_kept_in_canonical_order(tmp_path, listed, effects):
 
 
 def test_scoring_and_reference_tables(tmp_path):
-    scene = load_text(tmp_path, scene_text(objects=OBJECT + (
-        "\n[scoring]\nedge_tolerance_px = 2\ncontact_distance = 0.1\n"
-        "\n[reference]\nsamples = 64\nseed = 7\ntarget_stderr = 0.02\n")))
+    scene = load_text(
+        tmp_path,
+        scene_text(
+            objects=OBJECT
+            + (
+                "\n[scoring]\nedge_tolerance_px = 2\ncontact_distance = 0.1\n"
+                "\n[reference]\nsamples = 64\nseed = 7\ntarget_stderr = 0.02\n"
+            )
+        ),
+    )
     assert scene.scoring.edge_tolerance_px == 2.0 and scene.scoring.contact_distance == 0.1
     assert scene.contact_distance == 0.1
     assert (scene.reference.samples, scene.reference.seed) == (64, 7)
@@ -355,6 +412,7 @@ def test_resolution_at_the_limit_is_accepted(tmp_path):
 
 # --- mesh files ------------------------------------------------------------------------
 
+
 def test_obj_quads_are_triangulated(tmp_path):
     write(tmp_path / "quad.obj", "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf 1 2 3 4\n")
     obj = load_text(tmp_path, obj_scene("quad.obj")).objects[0]
@@ -363,8 +421,10 @@ def test_obj_quads_are_triangulated(tmp_path):
 
 
 def test_degenerate_triangles_and_their_vertices_are_dropped(tmp_path):
-    write(tmp_path / "mixed.obj",
-          "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 5 5 5\nv 6 6 6\nf 1 2 3\nf 1 4 5\nf 2 2 3\n")
+    write(
+        tmp_path / "mixed.obj",
+        "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 5 5 5\nv 6 6 6\nf 1 2 3\nf 1 4 5\nf 2 2 3\n",
+    )
     obj = load_text(tmp_path, obj_scene("mixed.obj")).objects[0]
     np.testing.assert_array_equal(obj.faces, [[0, 1, 2]])
     np.testing.assert_array_equal(obj.vertices, [[0, 0, 0], [1, 0, 0], [0, 1, 0]])
@@ -405,11 +465,12 @@ def test_unreadable_mesh_file(tmp_path, monkeypatch):
         return real_open(file, *args, **kwargs)
 
     monkeypatch.setattr(scenes.loader, "open", open_refusing_meshes, raising=False)
-    with pytest.raises(SceneError, match=r"objects\[0\]\.mesh\.file: 'locked\.obj': cannot read "
-                                         r".*locked\.obj: Permission denied"):
+    with pytest.raises(
+        SceneError,
+        match=r"objects\[0\]\.mesh\.file: 'locked\.obj': cannot read "
+        r".*locked\.obj: Permission denied",
+    ):
         load_text(tmp_path, obj_scene("locked.obj"))
-
-
 
 
 @pytest.mark.parametrize("text, key, fragment", MALFORMED)
@@ -444,6 +505,7 @@ def test_missing_scene_file(tmp_path):
 
 # --- built-in scenes and resolve_scene -------------------------------------------------
 
+
 def test_builtin_scenes_are_listed_sorted_and_load(tmp_path, monkeypatch):
     write(tmp_path / "zeta.toml", scene_text(name="zeta"))
     write(tmp_path / "alpha.toml", scene_text(name="alpha"))
@@ -452,8 +514,11 @@ def test_builtin_scenes_are_listed_sorted_and_load(tmp_path, monkeypatch):
     assert scenes.builtin_scene_names() == ["alpha", "zeta"]
     assert scenes.load_builtin("zeta").name == "zeta"
     assert scenes.resolve_scene("alpha").name == "alpha"
-    with pytest.raises(SceneError, match=r"teapot: not a scene file \(\.toml\) and not a "
-                                         r"built-in scene; built-in scenes: alpha, zeta"):
+    with pytest.raises(
+        SceneError,
+        match=r"teapot: not a scene file \(\.toml\) and not a "
+        r"built-in scene; built-in scenes: alpha, zeta",
+    ):
         scenes.load_builtin("teapot")
 
 
@@ -479,10 +544,16 @@ def test_resolve_scene_passes_allow_outside(tmp_path):
 
 # --- limits: what a run can hold (issue 12, items 6-8) ---------------------------------
 
-@pytest.mark.parametrize("name, params", [
-    (name, params) for name in PRIMITIVES
-    for params in ({}, {"sections": 5}, {"segments": 7, "rings": 3}, {"subdivisions": 2})
-    if all(k in PRIMITIVES[name] for k in params)])
+
+@pytest.mark.parametrize(
+    "name, params",
+    [
+        (name, params)
+        for name in PRIMITIVES
+        for params in ({}, {"sections": 5}, {"segments": 7, "rings": 3}, {"subdivisions": 2})
+        if all(k in PRIMITIVES[name] for k in params)
+    ],
+)
 def test_predicted_triangle_count_is_the_built_count(name, params):
     """The loader refuses oversized primitives from this count, before building them."""
     _, faces = build_primitive(name, params)
@@ -495,9 +566,12 @@ def test_triangle_budget_spans_every_object(tmp_path, monkeypatch):
     scene = load_text(tmp_path, scene_text(objects=box.format(0) + box.format(1)))
     assert scene.triangle_count == 24
     three = box.format(0) + box.format(1) + box.format(2)
-    with pytest.raises(SceneError, match=r"objects\[2\]\.mesh: box with its defaults has 12 "
-                                         r"triangles; a scene may hold at most 24 triangles "
-                                         r".* the objects before it hold 24"):
+    with pytest.raises(
+        SceneError,
+        match=r"objects\[2\]\.mesh: box with its defaults has 12 "
+        r"triangles; a scene may hold at most 24 triangles "
+        r".* the objects before it hold 24",
+    ):
         load_text(tmp_path, scene_text(objects=three))
 
 
@@ -505,8 +579,11 @@ def test_mesh_file_triangles_count_against_the_budget(tmp_path, monkeypatch):
     monkeypatch.setattr(limits, "MAX_TRIANGLES", 3)
     write(tmp_path / "quads.obj", "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf 1 2 3 4\nf 1 3 4\n")
     text = scene_text(objects=OBJECT + '[[objects]]\nname = "q"\nmesh = { file = "quads.obj" }\n')
-    with pytest.raises(SceneError, match=r"objects\[1\]\.mesh\.file: 'quads\.obj' has 3 "
-                                         r"triangles; .* the objects before it hold 2"):
+    with pytest.raises(
+        SceneError,
+        match=r"objects\[1\]\.mesh\.file: 'quads\.obj' has 3 "
+        r"triangles; .* the objects before it hold 2",
+    ):
         load_text(tmp_path, text)
 
 
@@ -514,8 +591,11 @@ def test_mtllib_outside_is_accepted_only_when_allowed(tmp_path):
     write(tmp_path / "lib" / "grey.mtl", "newmtl grey\nKd 0.5 0.5 0.5\n")
     write(tmp_path / "scene" / "m.obj", "mtllib ../lib/grey.mtl\n" + TRIANGLE_OBJ)
     path = write(tmp_path / "scene" / "scene.toml", obj_scene("m.obj"))
-    with pytest.raises(SceneError, match=r"'m\.obj': mtllib '\.\./lib/grey\.mtl' resolves to "
-                                         r".*, outside the scene's folder"):
+    with pytest.raises(
+        SceneError,
+        match=r"'m\.obj': mtllib '\.\./lib/grey\.mtl' resolves to "
+        r".*, outside the scene's folder",
+    ):
         load_scene(path)
     assert len(load_scene(path, allow_outside=True).objects[0].faces) == 1
 
@@ -534,24 +614,36 @@ def test_transformed_refuses_a_scene_moved_beyond_float32(tmp_path):
     scene = load_text(tmp_path, scene_text())
     moved = transformed(scene, (1e6, 0.0, 0.0), 1e3)
     np.testing.assert_allclose(moved.camera.position, [1e6, -5e3, 1e3])
-    with pytest.raises(SceneError, match=r"scene\.toml: objects\[0\]: with --translate "
-                                         r"1e\+12,0,0 and --scale 1, the object's geometry "
-                                         r"places a vertex at magnitude 1e\+12"):
+    with pytest.raises(
+        SceneError,
+        match=r"scene\.toml: objects\[0\]: with --translate "
+        r"1e\+12,0,0 and --scale 1, the object's geometry "
+        r"places a vertex at magnitude 1e\+12",
+    ):
         transformed(scene, (1e12, 0.0, 0.0), 1.0)
-    with pytest.raises(SceneError, match=r"camera\.near: with --translate 0,0,0 and --scale "
-                                         r"1e-09, a length becomes 5e-11"):
+    with pytest.raises(
+        SceneError,
+        match=r"camera\.near: with --translate 0,0,0 and --scale "
+        r"1e-09, a length becomes 5e-11",
+    ):
         transformed(scene, (0.0, 0.0, 0.0), 1e-9)
 
 
 def test_require_scored_pixels(tmp_path):
     scene = load_text(tmp_path, scene_text())
     hit = np.zeros((3, 4), bool)
-    with pytest.raises(SceneError, match=r"scene\.toml: camera: every one of the 12 primary "
-                                         r"rays misses"):
+    with pytest.raises(
+        SceneError,
+        match=r"scene\.toml: camera: every one of the 12 primary "
+        r"rays misses",
+    ):
         limits.require_scored_pixels(scene, hit, [np.ones((3, 4), bool)])
     hit[1, 2] = True
-    with pytest.raises(SceneError, match=r"scene\.toml: lights: no light reaches any of the "
-                                         r"1 pixels"):
+    with pytest.raises(
+        SceneError,
+        match=r"scene\.toml: lights: no light reaches any of the "
+        r"1 pixels",
+    ):
         limits.require_scored_pixels(scene, hit, [~hit, None])
     limits.require_scored_pixels(scene, hit, [~hit, hit])  # one scored pixel is enough
     limits.require_scored_pixels(scene, hit, [None])  # reflections only: nothing to check

@@ -10,6 +10,7 @@ import json
 
 import numpy as np
 import pytest
+from helpers import LIGHT_DIRECTIONAL, LIGHT_SPOT, OUTSIDE_SCENE, cube_scene_toml
 from scipy import ndimage
 
 from shadowproof import scenes
@@ -18,7 +19,6 @@ from shadowproof.harness.interop.external import Transfer
 from shadowproof.harness.records.images import write_exr, write_png
 from shadowproof.harness.records.results import read_results
 from shadowproof.reference import Reference
-from helpers import LIGHT_DIRECTIONAL, LIGHT_SPOT, OUTSIDE_SCENE, cube_scene_toml
 
 #: Metrics of the two routes agree to this ("within 1e-6" of the issue).
 SAME = 1e-6
@@ -49,8 +49,14 @@ def _soft_visibility(frame, light=0):
 
 
 def _srgb_png(path, linear, alpha=None):
-    code = np.round(np.where(linear <= 0.0031308, 12.92 * linear,
-                             1.055 * np.power(np.maximum(linear, 0.0), 1 / 2.4) - 0.055) * 255)
+    code = np.round(
+        np.where(
+            linear <= 0.0031308,
+            12.92 * linear,
+            1.055 * np.power(np.maximum(linear, 0.0), 1 / 2.4) - 0.055,
+        )
+        * 255
+    )
     channels = [code] * 3 + ([np.round(alpha * 255)] if alpha is not None else [])
     rgb = np.stack(channels, axis=-1).astype(np.uint8)
     write_png(path, rgb)
@@ -82,18 +88,36 @@ def test_srgb_pair_gives_the_metrics_of_the_hand_linearised_ratio(capsys, setup,
     by_hand = tmp_path / "ratio.exr"
     decode = Transfer("srgb").decode
     from shadowproof.harness.records.images import read_image
+
     ratio = decode(read_image(on)[:, :, 0]) / decode(read_image(off)[:, :, 0])
     write_exr(by_hand, np.where(frame.hit, np.clip(ratio, 0, 1), np.nan).astype(np.float32))
     # PNGs without alpha say nothing of coverage; the hand ratio's NaN sky does: give the
     # pair the same coverage through a mask image.
     mask = tmp_path / "mask.png"
     write_png(mask, (frame.hit * 255).astype(np.uint8))
-    code, out, _ = _score(capsys, "--scene", path, "--export-dir", root / "exported",
-                          "--shadowed", on, "--unshadowed", off, "--transfer", "srgb",
-                          "--coverage", mask, "--name", "pair", "-o", tmp_path / "o")
+    code, out, _ = _score(
+        capsys,
+        "--scene",
+        path,
+        "--export-dir",
+        root / "exported",
+        "--shadowed",
+        on,
+        "--unshadowed",
+        off,
+        "--transfer",
+        "srgb",
+        "--coverage",
+        mask,
+        "--name",
+        "pair",
+        "-o",
+        tmp_path / "o",
+    )
     assert code == 0 and "shadow recall" in out
-    code, _, _ = _score(capsys, "--scene", path, "--visibility", by_hand, "--name", "hand",
-                        "-o", tmp_path / "o")
+    code, _, _ = _score(
+        capsys, "--scene", path, "--visibility", by_hand, "--name", "hand", "-o", tmp_path / "o"
+    )
     assert code == 0
     pair, hand = _case(tmp_path / "o", name="pair"), _case(tmp_path / "o", name="hand")
     assert pair["id"] == "outside_box/light0/external-pair"
@@ -102,9 +126,23 @@ def test_srgb_pair_gives_the_metrics_of_the_hand_linearised_ratio(capsys, setup,
         assert pair["metrics"][name] == pytest.approx(value, abs=SAME, nan_ok=False), name
     assert hand["metrics"]["error_pixels"] > 0  # the blur's edges: something to agree on
     # The trap of the issue: the same pair read without linearising lights more shadow.
-    code, _, _ = _score(capsys, "--scene", path, "--shadowed", on, "--unshadowed", off,
-                        "--transfer", "linear", "--coverage", mask, "--name", "raw",
-                        "-o", tmp_path / "o")
+    code, _, _ = _score(
+        capsys,
+        "--scene",
+        path,
+        "--shadowed",
+        on,
+        "--unshadowed",
+        off,
+        "--transfer",
+        "linear",
+        "--coverage",
+        mask,
+        "--name",
+        "raw",
+        "-o",
+        tmp_path / "o",
+    )
     raw = _case(tmp_path / "o", name="raw")
     assert raw["metrics"]["false_lit_rate"] > hand["metrics"]["false_lit_rate"]
 
@@ -117,10 +155,27 @@ def test_png_pair_defaults_to_srgb(capsys, setup, tmp_path):
     _srgb_png(off, shade)
     for transfer, name in ((None, "default"), ("srgb", "srgb")):
         extra = ["--transfer", transfer] if transfer else []
-        assert _score(capsys, "--scene", path, "--shadowed", on, "--unshadowed", off, *extra,
-                      "--name", name, "-o", tmp_path / "o")[0] == 0
-    assert (_case(tmp_path / "o", name="default")["metrics"]
-            == _case(tmp_path / "o", name="srgb")["metrics"])
+        assert (
+            _score(
+                capsys,
+                "--scene",
+                path,
+                "--shadowed",
+                on,
+                "--unshadowed",
+                off,
+                *extra,
+                "--name",
+                name,
+                "-o",
+                tmp_path / "o",
+            )[0]
+            == 0
+        )
+    assert (
+        _case(tmp_path / "o", name="default")["metrics"]
+        == _case(tmp_path / "o", name="srgb")["metrics"]
+    )
 
 
 def test_alpha_coverage_is_counted_both_ways(capsys, setup, tmp_path):
@@ -135,8 +190,19 @@ def test_alpha_coverage_is_counted_both_ways(capsys, setup, tmp_path):
     on, off = tmp_path / "on.png", tmp_path / "off.png"
     _srgb_png(on, shade * vis, alpha)
     _srgb_png(off, shade, alpha)
-    code, out, _ = _score(capsys, "--scene", path, "--shadowed", on, "--unshadowed", off,
-                          "--coverage", "alpha", "-o", tmp_path / "o")
+    code, out, _ = _score(
+        capsys,
+        "--scene",
+        path,
+        "--shadowed",
+        on,
+        "--unshadowed",
+        off,
+        "--coverage",
+        "alpha",
+        "-o",
+        tmp_path / "o",
+    )
     assert code == 0
     m = _case(tmp_path / "o")["metrics"]
     assert m["coverage_missing_pixels"] == 40 and m["coverage_extra_pixels"] == 30
@@ -149,11 +215,13 @@ def test_flipped_image_is_diagnosed(capsys, setup, tmp_path):
     for axis, how in ((0, "vertically"), (1, "horizontally")):
         image = tmp_path / f"flipped{axis}.exr"
         write_exr(image, np.flip(frame.lights[0].visibility, axis).copy())
-        code, out, _ = _score(capsys, "--scene", path, "--visibility", image,
-                              "-o", tmp_path / f"o{axis}")
+        code, out, _ = _score(
+            capsys, "--scene", path, "--visibility", image, "-o", tmp_path / f"o{axis}"
+        )
         assert code == 0
-        (warning,) = [w for w in _case(tmp_path / f"o{axis}")["diagnostics"]["warnings"]
-                      if "flipped" in w]
+        (warning,) = [
+            w for w in _case(tmp_path / f"o{axis}")["diagnostics"]["warnings"] if "flipped" in w
+        ]
         assert f"looks flipped {how}" in warning and f"warning: {warning}" in out
     # The right image gets no such warning.
     image = tmp_path / "right.exr"
@@ -166,8 +234,14 @@ def test_wrong_scene_image_is_refused(capsys, setup, tmp_path):
     """An image of another scene (the same cube on a slab 20 units wide, not 6): exit 2."""
     _, path, _, _ = setup
     other = tmp_path / "other.toml"
-    other.write_text(cube_scene_toml("outside_box", resolution=(128, 96),
-                                     lights=(LIGHT_DIRECTIONAL, LIGHT_SPOT), ground_size=20.0))
+    other.write_text(
+        cube_scene_toml(
+            "outside_box",
+            resolution=(128, 96),
+            lights=(LIGHT_DIRECTIONAL, LIGHT_SPOT),
+            ground_size=20.0,
+        )
+    )
     other_scene = scenes.resolve_scene(str(other))
     other_frame = Reference(cache=None, pool=None).frame(other_scene)
     image = tmp_path / "other.exr"
@@ -185,8 +259,9 @@ def test_shaded_colour_is_diagnosed(capsys, setup, tmp_path):
     write_exr(image, np.where(frame.hit, shaded, np.nan).astype(np.float32))
     code, out, _ = _score(capsys, "--scene", path, "--visibility", image, "-o", tmp_path / "o")
     assert code == 0
-    (warning,) = [w for w in _case(tmp_path / "o")["diagnostics"]["warnings"]
-                  if "shaded colour" in w]
+    (warning,) = [
+        w for w in _case(tmp_path / "o")["diagnostics"]["warnings"] if "shaded colour" in w
+    ]
     assert "looks like a shaded colour, not a visibility" in warning
 
 
@@ -196,8 +271,12 @@ def test_brighter_shadowed_picture_is_clipped_with_a_warning(capsys, setup, tmp_
     on, off = tmp_path / "on.exr", tmp_path / "off.exr"
     write_exr(on, np.where(frame.hit, 1.5 * shade, np.nan).astype(np.float32))
     write_exr(off, np.where(frame.hit, shade, np.nan).astype(np.float32))
-    assert _score(capsys, "--scene", path, "--shadowed", on, "--unshadowed", off,
-                  "-o", tmp_path / "o")[0] == 0
+    assert (
+        _score(
+            capsys, "--scene", path, "--shadowed", on, "--unshadowed", off, "-o", tmp_path / "o"
+        )[0]
+        == 0
+    )
     warnings = _case(tmp_path / "o")["diagnostics"]["warnings"]
     assert any("brighter than in" in w and "clipped to 1" in w for w in warnings)
 
@@ -209,10 +288,15 @@ def test_missing_shadow_warns_and_fails_the_default_gate(capsys, setup, tmp_path
     write_exr(right, frame.lights[0].visibility)
     lit = np.where(frame.hit, np.where(frame.lights[0].receives, 1.0, 0.0), np.nan)
     write_exr(none, lit.astype(np.float32))
-    assert _score(capsys, "--scene", path, "--visibility", right, "--name", "r",
-                  "-o", tmp_path / "base")[0] == 0
-    code, out, _ = _score(capsys, "--scene", path, "--visibility", none, "--name", "r",
-                          "-o", tmp_path / "run")
+    assert (
+        _score(
+            capsys, "--scene", path, "--visibility", right, "--name", "r", "-o", tmp_path / "base"
+        )[0]
+        == 0
+    )
+    code, out, _ = _score(
+        capsys, "--scene", path, "--visibility", none, "--name", "r", "-o", tmp_path / "run"
+    )
     assert code == 0
     m = _case(tmp_path / "run")["metrics"]
     assert m["shadow_recall"] == 0.0 and m["iou"] == 0.0 and m["agreement"] > 0.8
@@ -237,11 +321,16 @@ def test_names_add_cases_and_replace_is_explicit(capsys, setup, tmp_path):
     code, _, err = _score(capsys, "--scene", path, "--visibility", image, "--name", "a", "-o", out)
     assert code == 2 and "'outside_box/light0/external-a' exists" in err and "--replace" in err
     assert (out / "results.json").read_text() == before  # nothing lost
-    assert _score(capsys, "--scene", path, "--visibility", image, "--name", "a", "--replace",
-                  "-o", out)[0] == 0
+    assert (
+        _score(
+            capsys, "--scene", path, "--visibility", image, "--name", "a", "--replace", "-o", out
+        )[0]
+        == 0
+    )
     assert len(read_results(out)["cases"]) == 2
-    code, _, err = _score(capsys, "--scene", path, "--visibility", image, "--name", "a b",
-                          "-o", out)
+    code, _, err = _score(
+        capsys, "--scene", path, "--visibility", image, "--name", "a b", "-o", out
+    )
     assert code == 2 and "--name: 'a b'" in err
 
 
@@ -251,16 +340,43 @@ def test_several_lights_in_one_call(capsys, setup, tmp_path):
     for light in (0, 1):
         images.append(tmp_path / f"v{light}.exr")
         write_exr(images[-1], frame.lights[light].visibility)
-    code, out, _ = _score(capsys, "--scene", path, "--visibility", images[0], "--light", 0,
-                          "--visibility", images[1], "--light", 1, "--name", "both",
-                          "-o", tmp_path / "o")
+    code, out, _ = _score(
+        capsys,
+        "--scene",
+        path,
+        "--visibility",
+        images[0],
+        "--light",
+        0,
+        "--visibility",
+        images[1],
+        "--light",
+        1,
+        "--name",
+        "both",
+        "-o",
+        tmp_path / "o",
+    )
     assert code == 0
     cases = read_results(tmp_path / "o")["cases"]
-    assert [c["id"] for c in cases] == ["outside_box/light0/external-both",
-                                        "outside_box/light1/external-both"]
+    assert [c["id"] for c in cases] == [
+        "outside_box/light0/external-both",
+        "outside_box/light1/external-both",
+    ]
     assert all(c["metrics"]["error_pixels"] == 0 for c in cases)
-    code, _, err = _score(capsys, "--scene", path, "--visibility", images[0], "--light", 0,
-                          "--light", 1, "-o", tmp_path / "o2")
+    code, _, err = _score(
+        capsys,
+        "--scene",
+        path,
+        "--visibility",
+        images[0],
+        "--light",
+        0,
+        "--light",
+        1,
+        "-o",
+        tmp_path / "o2",
+    )
     assert code == 2 and "2 --light but 1 image(s)" in err
 
 
@@ -270,12 +386,22 @@ def test_export_dir_refuses_another_version_of_the_scene(capsys, setup, tmp_path
     write_exr(image, frame.lights[0].visibility)
     changed = tmp_path / "outside_box.toml"
     changed.write_text(OUTSIDE_SCENE.replace("[0.9, 0.35, -0.7]", "[0.8, 0.35, -0.7]"))
-    code, _, err = _score(capsys, "--scene", changed, "--export-dir", root / "exported",
-                          "--visibility", image, "-o", tmp_path / "o")
+    code, _, err = _score(
+        capsys,
+        "--scene",
+        changed,
+        "--export-dir",
+        root / "exported",
+        "--visibility",
+        image,
+        "-o",
+        tmp_path / "o",
+    )
     (line,) = err.strip().splitlines()
     assert code == 2 and "camera.json: content_hash:" in line and "re-export" in line
-    code, _, err = _score(capsys, "--export-dir", root / "exported", "--visibility", image,
-                          "-o", tmp_path / "o")
+    code, _, err = _score(
+        capsys, "--export-dir", root / "exported", "--visibility", image, "-o", tmp_path / "o"
+    )
     assert code == 2 and "not a built-in scene; pass its file with --scene" in err
     camera = json.loads((root / "exported" / "camera.json").read_text())
     assert camera["scene"] == "outside_box"
@@ -289,11 +415,28 @@ def test_edge_tolerance_and_texel_footprint(capsys, setup, tmp_path):
     shifted[:, 1:] = frame.lights[0].visibility[:, :-1]
     image = tmp_path / "shifted.exr"
     write_exr(image, shifted)
-    runs = {"default": [], "zero": ["--edge-tolerance-px", 0], "wide": ["--edge-tolerance-px",
-            0, "--texel-footprint-px", 4], "map": ["--shadow-map", "resolution=512"]}
+    runs = {
+        "default": [],
+        "zero": ["--edge-tolerance-px", 0],
+        "wide": ["--edge-tolerance-px", 0, "--texel-footprint-px", 4],
+        "map": ["--shadow-map", "resolution=512"],
+    }
     for name, extra in runs.items():
-        assert _score(capsys, "--scene", path, "--visibility", image, *extra, "--name", name,
-                      "-o", tmp_path / "o")[0] == 0
+        assert (
+            _score(
+                capsys,
+                "--scene",
+                path,
+                "--visibility",
+                image,
+                *extra,
+                "--name",
+                name,
+                "-o",
+                tmp_path / "o",
+            )[0]
+            == 0
+        )
     m = {name: _case(tmp_path / "o", name=name)["metrics"] for name in runs}
     # Errors at the cube's outline (sky shifted onto it) are no shadow edge's: not aliasing.
     assert 0 < m["default"]["aliasing_pixels"] < m["default"]["error_pixels"]
@@ -302,6 +445,15 @@ def test_edge_tolerance_and_texel_footprint(capsys, setup, tmp_path):
     assert m["wide"]["aliasing_pixels"] > m["default"]["aliasing_pixels"]
     assert m["map"]["shadow_offset_du_texels"] is not None
     assert m["default"]["shadow_offset_du_texels"] is None
-    code, _, err = _score(capsys, "--scene", path, "--visibility", image, "--shadow-map",
-                          "size=5", "-o", tmp_path / "o")
+    code, _, err = _score(
+        capsys,
+        "--scene",
+        path,
+        "--visibility",
+        image,
+        "--shadow-map",
+        "size=5",
+        "-o",
+        tmp_path / "o",
+    )
     assert code == 2 and "--shadow-map: 'size=5'" in err

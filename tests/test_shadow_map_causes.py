@@ -6,9 +6,9 @@ import dataclasses
 
 import numpy as np
 import pytest
-
-from shadowproof.harness.run.runner import score
 from helpers import CONTACT_LIGHTS, agreement, assert_agreement, builtin, reference_frame, render
+
+from shadowproof.harness.scoring.scorers import score_hard as score
 
 NO_BIAS = dict(depth_bias=0.0, slope_bias=0.0, normal_offset=0.0)
 
@@ -45,8 +45,16 @@ def test_large_depth_bias_detaches_the_shadow_and_the_gap_grows(ctx):
     gaps, rates = [], []
     biases = (0.05, 0.1, 0.2, 0.4)
     for bias in biases:
-        m, _, _ = _case(ctx, scene, frame, resolution=2048, depth_bias=bias, slope_bias=0.0,
-                        normal_offset=0.0, cull="front")
+        m, _, _ = _case(
+            ctx,
+            scene,
+            frame,
+            resolution=2048,
+            depth_bias=bias,
+            slope_bias=0.0,
+            normal_offset=0.0,
+            cull="front",
+        )
         gaps.append(m["peter_panning_gap"])
         rates.append(m["peter_panning_rate"])
         assert m["acne_rate"] == 0.0
@@ -85,7 +93,6 @@ def test_a_single_sided_caster_missed_by_the_map_is_a_light_leak(ctx):
     assert drawn["light_leak_rate"] < 0.002
 
 
-
 #: The tuned configuration: a fine map and the default slope-scaled and normal-offset bias.
 GOOD = dict(resolution=4096, pcf=1)
 
@@ -106,8 +113,9 @@ def test_depth32f_maps_work_for_every_light_type(ctx):
     scene = builtin("contact_box", 320, 240)
     for kind, light in CONTACT_LIGHTS.items():
         one = dataclasses.replace(scene, lights=(light,))
-        share = agreement(reference_frame(one), render(ctx, one, resolution=2048,
-                                                        depth_format="depth32f"))
+        share = agreement(
+            reference_frame(one), render(ctx, one, resolution=2048, depth_format="depth32f")
+        )
         assert share >= 0.99, kind
 
 
@@ -128,8 +136,10 @@ def test_wide_pcf_does_not_shadow_its_own_tilted_receiver(ctx):
     lit = frame.lights[0].receives
     plane = render(ctx, scene, pcf=9, pcf_receiver_plane=True).visibility[lit]
     flat = render(ctx, scene, pcf=9, pcf_receiver_plane=False).visibility[lit]
-    print(f"mean visibility of a lone plane under 9x9 PCF: receiver plane {plane.mean():.4f}, "
-          f"pixel depth {flat.mean():.4f}")
+    print(
+        f"mean visibility of a lone plane under 9x9 PCF: receiver plane {plane.mean():.4f}, "
+        f"pixel depth {flat.mean():.4f}"
+    )
     assert plane.mean() > 0.999
     assert flat.mean() < 0.98
 
@@ -140,10 +150,12 @@ def test_a_plane_lit_head_on_is_lit_everywhere(ctx, tmp_path):
     from shadowproof.scenes import load_scene
 
     path = tmp_path / "flat.toml"
-    path.write_text('name = "flat"\n[camera]\nposition = [0.0, -6.0, 4.0]\n'
-                    'target = [0.0, 0.0, 0.0]\nup = [0.0, 0.0, 1.0]\nresolution = [128, 96]\n'
-                    '[[lights]]\n'
-                    'type = "directional"\ndirection = [0.0, 0.0, -1.0]\n[[objects]]\n'
-                    'name = "plane"\nmesh = { primitive = "plane", size = [4.0, 4.0] }\n')
+    path.write_text(
+        'name = "flat"\n[camera]\nposition = [0.0, -6.0, 4.0]\n'
+        "target = [0.0, 0.0, 0.0]\nup = [0.0, 0.0, 1.0]\nresolution = [128, 96]\n"
+        "[[lights]]\n"
+        'type = "directional"\ndirection = [0.0, 0.0, -1.0]\n[[objects]]\n'
+        'name = "plane"\nmesh = { primitive = "plane", size = [4.0, 4.0] }\n'
+    )
     metrics, _, _ = _case(ctx, load_scene(path), **NO_BIAS)
     assert metrics["agreement"] == 1.0 and metrics["scored_pixels"] > 2000

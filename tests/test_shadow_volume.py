@@ -12,10 +12,9 @@ from pathlib import Path
 import moderngl
 import numpy as np
 import pytest
-
-from shadowproof import scenes
 import trimesh
 
+from shadowproof import scenes
 from shadowproof.raster import gl_raw, registry
 from shadowproof.raster.context import get_context, park
 from shadowproof.raster.gpu_scene import GPUScene
@@ -47,8 +46,12 @@ def _no_gl_error(ctx):
 
 
 def _object(name, mesh, offset=(0.0, 0.0, 0.0), casts_shadows=True):
-    return SceneObject(name, np.asarray(mesh.vertices, np.float64) + np.asarray(offset),
-                       np.asarray(mesh.faces, np.int64), casts_shadows=casts_shadows)
+    return SceneObject(
+        name,
+        np.asarray(mesh.vertices, np.float64) + np.asarray(offset),
+        np.asarray(mesh.faces, np.int64),
+        casts_shadows=casts_shadows,
+    )
 
 
 def _ground(size=20.0):
@@ -56,24 +59,31 @@ def _ground(size=20.0):
 
 
 def _camera(position, target):
-    return Camera(np.array(position, float), np.array(target, float), np.array([0, 0, 1.0]),
-                  45.0, RESOLUTION)
+    return Camera(
+        np.array(position, float), np.array(target, float), np.array([0, 0, 1.0]), 45.0, RESOLUTION
+    )
 
 
 LIGHTS = {  # from the -x side: the shadows fall towards +x, in view of the cameras below
     "directional": Light("directional", direction=unit([1.0, 0.3, -0.9])),
     "point": Light("point", position=np.array([-1.5, -0.5, 2.5])),
-    "spot": Light("spot", position=np.array([-2.0, -1.0, 4.0]), direction=unit([2.5, 1.0, -4.0]),
-                  cone_half_angle=35.0),
+    "spot": Light(
+        "spot",
+        position=np.array([-2.0, -1.0, 4.0]),
+        direction=unit([2.5, 1.0, -4.0]),
+        cone_half_angle=35.0,
+    ),
 }
+
 
 def _render(ctx, scene, spec: str, light_index: int = 0, repetitions: int = REPETITIONS):
     gpu_scene = GPUScene(ctx, scene)
     try:
         technique = registry.get("shadow_volume")()
         _, given = registry.parse_spec("shadow_volume:" + spec)
-        result = technique.render(ctx, gpu_scene, light_index, technique.resolve_params(given),
-                                  repetitions)
+        result = technique.render(
+            ctx, gpu_scene, light_index, technique.resolve_params(given), repetitions
+        )
         stencil = stencil_target(ctx, gpu_scene).read_stencil()
     finally:
         gpu_scene.release()
@@ -98,8 +108,12 @@ def _box_on_ground(light):
     # Close enough that the ground's volume passes behind the eye: for a point light its
     # dark cap has an edge at infinity crossing the eye plane (see clip_infinite_triangles).
     cam = _camera([2.5, -3.5, 2.5], [0.3, 0.3, 0.3])
-    return Scene("box_on_ground", cam, (light,),
-                 (_ground(), _object("box", trimesh.creation.box(), (0, 0, 0.5))))
+    return Scene(
+        "box_on_ground",
+        cam,
+        (light,),
+        (_ground(), _object("box", trimesh.creation.box(), (0, 0, 0.5))),
+    )
 
 
 @pytest.mark.parametrize("far", ["infinite", "clamp", "finite"])
@@ -129,8 +143,12 @@ def test_a_timed_render_times_each_pass_and_draws_what_the_untimed_one_draws(ctx
     result, _ = _render(ctx, scene, "method=zfail", repetitions=2)
     timing = result.timing
     assert timing["repetitions"] == 2 and isinstance(timing["gpu_timing_reliable"], bool)
-    for key in ("depth_pass_gpu_ms", "stencil_pass_gpu_ms", "lighting_pass_gpu_ms",
-                "technique_gpu_ms"):  # None only where the timer never read plausibly
+    for key in (
+        "depth_pass_gpu_ms",
+        "stencil_pass_gpu_ms",
+        "lighting_pass_gpu_ms",
+        "technique_gpu_ms",
+    ):  # None only where the timer never read plausibly
         assert (timing[key] is None and not timing["gpu_timing_reliable"]) or timing[key] >= 0.0
     assert timing["technique_cpu_ms"] >= 0.0 and timing["volume_build_cpu_ms"] >= 0.0
     assert np.array_equal(result.primitive_id, untimed.primitive_id)
@@ -158,15 +176,16 @@ def test_zpass_fails_with_the_eye_inside_a_shadow_volume_and_zfail_does_not(ctx)
 
 
 def test_silhouette_volumes_are_cheaper_with_the_same_pixels(ctx):
-    sphere = _object("sphere", trimesh.creation.icosphere(subdivisions=3, radius=0.8),
-                     (0, 0, 1.2))
+    sphere = _object("sphere", trimesh.creation.icosphere(subdivisions=3, radius=0.8), (0, 0, 1.2))
     cam = _camera([4.0, -5.0, 3.0], [0.0, 0.0, 0.4])
     scene = Scene("icosphere", cam, (LIGHTS["point"],), (_ground(), sphere))
     reference = Reference().frame(scene)
     outline, _ = _render(ctx, scene, "method=zfail,silhouette=true")
     per_triangle, _ = _render(ctx, scene, "method=zfail,silhouette=false")
-    sphere_quads = [next(o["volume_quads"] for o in r.diagnostics["objects"]
-                         if o["name"] == "sphere") for r in (outline, per_triangle)]
+    sphere_quads = [
+        next(o["volume_quads"] for o in r.diagnostics["objects"] if o["name"] == "sphere")
+        for r in (outline, per_triangle)
+    ]
     assert sphere_quads[0] <= 0.2 * sphere_quads[1], sphere_quads
     assert outline.diagnostics["volume_quads"] <= 0.2 * per_triangle.diagnostics["volume_quads"]
     drawn = outline.primitive_id >= 0
@@ -196,12 +215,23 @@ def test_open_and_non_manifold_casters_shadow_correctly(ctx, method, silhouette)
     """An open box lit through its opening (its floor's inside is lit, a face whose winding
     faces away), a sheet wound away from the light, and a non-manifold fin."""
     light = Light("point", position=np.array([-1.0, -0.5, 4.0]))
-    sheet = trimesh.Trimesh([[1.2, 0.8, 1.5], [2.2, 0.8, 1.5], [2.2, 1.8, 1.5], [1.2, 1.8, 1.5]],
-                            [[0, 2, 1], [0, 3, 2]], process=False)  # normal -z: away from light
+    sheet = trimesh.Trimesh(
+        [[1.2, 0.8, 1.5], [2.2, 0.8, 1.5], [2.2, 1.8, 1.5], [1.2, 1.8, 1.5]],
+        [[0, 2, 1], [0, 3, 2]],
+        process=False,
+    )  # normal -z: away from light
     cam = _camera([4.0, -5.0, 4.0], [0.5, 0.5, 0.3])
-    scene = Scene("open_casters", cam, (light,),
-                  (_ground(), _object("open_box", _open_box(), (0, 0, 0.7)),
-                   _object("sheet", sheet), _object("fin", _fin(), (-1.5, 1.0, 0.6))))
+    scene = Scene(
+        "open_casters",
+        cam,
+        (light,),
+        (
+            _ground(),
+            _object("open_box", _open_box(), (0, 0, 0.7)),
+            _object("sheet", sheet),
+            _object("fin", _fin(), (-1.5, 1.0, 0.6)),
+        ),
+    )
     reference = Reference().frame(scene)
     result, _ = _render(ctx, scene, f"method={method},silhouette={str(silhouette).lower()}")
     agreement, scored = _agreement(reference, result)
@@ -221,8 +251,9 @@ def test_open_and_non_manifold_casters_shadow_correctly(ctx, method, silhouette)
 def test_open_teapot_shadows_correctly(ctx):
     mesh = trimesh.load(TEAPOT, process=False, force="mesh")
     vertices = np.asarray(mesh.vertices)[:, [0, 2, 1]] * np.array([0.4, -0.4, 0.4])  # y-up to z-up
-    teapot = SceneObject("teapot", vertices + np.array([0, 0, 0.8]),
-                         np.asarray(mesh.faces, np.int64)[:, [0, 2, 1]])
+    teapot = SceneObject(
+        "teapot", vertices + np.array([0, 0, 0.8]), np.asarray(mesh.faces, np.int64)[:, [0, 2, 1]]
+    )
     cam = _camera([5.0, -6.0, 4.0], [0.0, 0.0, 0.5])
     scene = Scene("teapot", cam, (LIGHTS["spot"],), (_ground(), teapot))
     reference = Reference().frame(scene)
@@ -284,8 +315,9 @@ def test_per_triangle_volumes_of_a_triangle_are_three_quads_and_two_caps():
     tri = SceneObject("tri", np.array([[0, 0, 1.0], [1, 0, 1], [0, 1, 1]]), np.array([[0, 1, 2]]))
     cam = _camera([0.0, -3.0, 2.0], [0.0, 0.0, 0.0])
     scene = Scene("triangle", cam, (LIGHTS["point"],), (tri,))
-    volumes = build_volumes(scene.camera_relative_soup(), scene, LIGHTS["point"], "zfail",
-                            True, None)
+    volumes = build_volumes(
+        scene.camera_relative_soup(), scene, LIGHTS["point"], "zfail", True, None
+    )
     assert volumes.volume_quads == 3 and volumes.cap_triangles == 2
     assert volumes.vertices.shape == (3 * 2 + 2, 3, 4)
     assert np.all(volumes.vertices[:, :, 3] >= 0)
@@ -308,8 +340,9 @@ def test_stencil_counts_wrap_per_facing(ctx):
     gl_raw.respecify_depth24_stencil8(depth_stencil)
     fbo = ctx.framebuffer(depth_attachment=depth_stencil)
     gl_raw.attach_depth_stencil(fbo, depth_stencil)
-    prog = ctx.program(vertex_shader=QUAD_PROGRAM,
-                       fragment_shader="#version 330 core\nvoid main() {}")
+    prog = ctx.program(
+        vertex_shader=QUAD_PROGRAM, fragment_shader="#version 330 core\nvoid main() {}"
+    )
     ccw = np.array([-1, -1, 1, -1, 1, 1, -1, -1, 1, 1, -1, 1], np.float32)
     cw = ccw.reshape(-1, 3, 2)[:, ::-1].ravel()
     buffers = [ctx.buffer(v.tobytes()) for v in (ccw, cw)]
@@ -318,8 +351,9 @@ def test_stencil_counts_wrap_per_facing(ctx):
         fbo.use()
         ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
         gl_raw.clear_stencil(0)
-        gl_raw.enable_stencil(front=("keep", "keep", "incr_wrap"),
-                              back=("keep", "keep", "decr_wrap"))
+        gl_raw.enable_stencil(
+            front=("keep", "keep", "incr_wrap"), back=("keep", "keep", "decr_wrap")
+        )
         for vao in (vaos[0], vaos[0], vaos[1]):
             vao.render(moderngl.TRIANGLES)
         assert np.all(gl_raw.read_stencil(fbo, size) == 1)

@@ -4,10 +4,10 @@ fails where the eye (or the near plane) is inside a volume, open meshes stay cor
 from __future__ import annotations
 
 import pytest
+from helpers import agreement, assert_agreement, builtin, reference_frame, render
 
 from shadowproof import scenes
-from shadowproof.harness.run.runner import score
-from helpers import agreement, assert_agreement, builtin, reference_frame, render
+from shadowproof.harness.scoring.scorers import score_hard as score
 
 #: Agreement z-fail must reach on scenes whose casters are all closed (issue 3).
 ZFAIL_CLOSED_AGREEMENT = 0.998
@@ -25,8 +25,10 @@ def test_zfail_matches_the_reference_on_every_builtin_scene(ctx, name, tmp_path)
         result = render(ctx, scene, "shadow_volume", light=light, method="zfail")
         share = agreement(frame, result, light)
         d = result.diagnostics
-        print(f"{name} light{light}: zfail agreement {share:.5f} closed={d['closed']} "
-              f"strategy={d['strategy']}")
+        print(
+            f"{name} light{light}: zfail agreement {share:.5f} closed={d['closed']} "
+            f"strategy={d['strategy']}"
+        )
         if not d["closed"]:
             assert d["open_edges"] + d["non_manifold_edges"] > 0
         minimum = ZFAIL_CLOSED_AGREEMENT if d["closed"] else 1.0 - OPEN_MESH_MAX_ERROR
@@ -57,8 +59,10 @@ def test_near_plane_crossing_breaks_zpass_on_part_of_the_image(ctx):
 def test_finite_volumes_fail_past_the_far_plane_and_infinity_fixes_it(ctx):
     scene = builtin("sv_far_plane", 200, 150)
     frame = reference_frame(scene)
-    shares = {far: agreement(frame, render(ctx, scene, "shadow_volume", method="zfail", far=far))
-              for far in ("finite", "clamp", "infinite")}
+    shares = {
+        far: agreement(frame, render(ctx, scene, "shadow_volume", method="zfail", far=far))
+        for far in ("finite", "clamp", "infinite")
+    }
     print(shares)
     assert shares["finite"] < 0.9
     assert shares["clamp"] >= ZFAIL_CLOSED_AGREEMENT

@@ -15,17 +15,17 @@ from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import pytest
+from helpers import EmbreexCaster, builtin
 from numba import njit
 
-from shadowproof.reference import area, area_kernels, frame as frame_module
+from shadowproof.reference import area, area_kernels
+from shadowproof.reference import frame as frame_module
 from shadowproof.reference.area import SoftLightVisibility, SoftSettings
 from shadowproof.reference.frame import merge_bands, trace_frame
 from shadowproof.reference.parallel import casters_for, trace_parallel
-from shadowproof.reference.rays import (offset_origins, primary_rays, surface_points,
-                                        triangle_table)
+from shadowproof.reference.rays import offset_origins, primary_rays, surface_points, triangle_table
 from shadowproof.scenes import parse_scene
 from shadowproof.scenes.transform import transformed
-from helpers import EmbreexCaster, builtin
 
 SIZE = (64, 48)
 SOFT_SCENES = ("soft_contact", "soft_sphere_light", "soft_wide_penumbra")
@@ -34,24 +34,48 @@ RECORD_ARRAYS = ("visibility", "stderr", "samples", "receives")
 
 def _two_lights_scene(casts_shadows: bool = True):
     """A rect and a sphere light over a plane with a tilted box and a sphere above it."""
-    return parse_scene({
-        "name": "two_area_lights", "effects": ["soft_shadows"],
-        "camera": {"position": [0.5, -4.0, 3.0], "target": [0.0, 0.0, 0.3],
-                   "up": [0.0, 0.0, 1.0], "resolution": list(SIZE)},
-        "lights": [{"type": "area", "shape": "rect", "position": [0.6, 0.3, 2.2],
-                    "u": [1.2, 0.3, 0.0], "v": [-0.2, -0.9, 0.1]},
-                   {"type": "area", "shape": "sphere", "position": [-0.8, 0.5, 1.6],
-                    "radius": 0.35}],
-        "objects": [
-            {"name": "ground", "mesh": {"primitive": "plane", "size": [8.0, 8.0]},
-             "casts_shadows": casts_shadows},
-            {"name": "box", "mesh": {"primitive": "box", "extents": [0.6, 0.5, 0.8]},
-             "transform": {"rotate": [[0.0, 0.0, 1.0, 25.0]], "translate": [0.1, 0.2, 0.4]},
-             "casts_shadows": casts_shadows},
-            {"name": "ball", "mesh": {"primitive": "sphere", "radius": 0.3},
-             "transform": {"translate": [-0.5, -0.3, 0.9]}, "casts_shadows": casts_shadows},
-        ],
-    }, "two_area_lights.toml")
+    return parse_scene(
+        {
+            "name": "two_area_lights",
+            "effects": ["soft_shadows"],
+            "camera": {
+                "position": [0.5, -4.0, 3.0],
+                "target": [0.0, 0.0, 0.3],
+                "up": [0.0, 0.0, 1.0],
+                "resolution": list(SIZE),
+            },
+            "lights": [
+                {
+                    "type": "area",
+                    "shape": "rect",
+                    "position": [0.6, 0.3, 2.2],
+                    "u": [1.2, 0.3, 0.0],
+                    "v": [-0.2, -0.9, 0.1],
+                },
+                {"type": "area", "shape": "sphere", "position": [-0.8, 0.5, 1.6], "radius": 0.35},
+            ],
+            "objects": [
+                {
+                    "name": "ground",
+                    "mesh": {"primitive": "plane", "size": [8.0, 8.0]},
+                    "casts_shadows": casts_shadows,
+                },
+                {
+                    "name": "box",
+                    "mesh": {"primitive": "box", "extents": [0.6, 0.5, 0.8]},
+                    "transform": {"rotate": [[0.0, 0.0, 1.0, 25.0]], "translate": [0.1, 0.2, 0.4]},
+                    "casts_shadows": casts_shadows,
+                },
+                {
+                    "name": "ball",
+                    "mesh": {"primitive": "sphere", "radius": 0.3},
+                    "transform": {"translate": [-0.5, -0.3, 0.9]},
+                    "casts_shadows": casts_shadows,
+                },
+            ],
+        },
+        "two_area_lights.toml",
+    )
 
 
 def _scenes():
@@ -78,18 +102,21 @@ SETTINGS = {
 def _trace(scene, settings, oracle: bool, monkeypatch, rows=None):
     """``trace_frame`` of ``scene`` (whole, or merged from the row bands ``rows``), its
     area lights drawn by the numpy oracle or by the kernels."""
-    monkeypatch.setattr(frame_module, "trace_area_light",
-                        functools.partial(area.trace_area_light, oracle=oracle))
+    monkeypatch.setattr(
+        frame_module, "trace_area_light", functools.partial(area.trace_area_light, oracle=oracle)
+    )
     soup, everything, shadow = casters_for(scene)
     if rows is None:
         return trace_frame(scene, everything, shadow, soup, soft=settings)
-    return merge_bands([trace_frame(scene, everything, shadow, soup, rows=r, soft=settings)
-                        for r in rows])
+    return merge_bands(
+        [trace_frame(scene, everything, shadow, soup, rows=r, soft=settings) for r in rows]
+    )
 
 
 def _assert_same_soft_records(expected, actual):
-    records = [(e, a) for e, a in zip(expected.lights, actual.lights)
-               if isinstance(e, SoftLightVisibility)]
+    records = [
+        (e, a) for e, a in zip(expected.lights, actual.lights) if isinstance(e, SoftLightVisibility)
+    ]
     assert records
     for e, a in records:
         for name in RECORD_ARRAYS:
@@ -130,9 +157,22 @@ def test_nothing_casting_shadows_leaves_every_light_fully_visible(settings):
     soup, shadow, hit, seen = _surface(NO_CASTERS)
     assert len(shadow.triangles) == 0
     for k, light in enumerate(NO_CASTERS.lights):
-        records = [area.trace_area_light(light, k, seen.points, seen.normals, seen.magnitude,
-                                         hit, shadow, soup.origin, SIZE[::-1], settings,
-                                         oracle=oracle) for oracle in (True, False)]
+        records = [
+            area.trace_area_light(
+                light,
+                k,
+                seen.points,
+                seen.normals,
+                seen.magnitude,
+                hit,
+                shadow,
+                soup.origin,
+                SIZE[::-1],
+                settings,
+                oracle=oracle,
+            )
+            for oracle in (True, False)
+        ]
         for name in RECORD_ARRAYS:
             np.testing.assert_array_equal(getattr(records[1], name), getattr(records[0], name))
         assert records[1].shadow_rays == records[0].shadow_rays > 0
@@ -149,8 +189,7 @@ def test_row_bands_give_the_oracles_whole_frame(monkeypatch):
 
 
 @pytest.mark.parametrize("piece_samples", [16, 48, 1000])
-def test_rounds_cut_into_pieces_on_threads_give_the_oracles_numbers(piece_samples,
-                                                                    monkeypatch):
+def test_rounds_cut_into_pieces_on_threads_give_the_oracles_numbers(piece_samples, monkeypatch):
     """Rounds cut into pieces of (about) 16, 48 and 1000 samples, drawn by the sampling
     threads while two band threads do the same: the numbers of the oracle traced whole."""
     scene = SCENES["rect and sphere"]
@@ -193,13 +232,14 @@ def test_pieces_add_up_what_every_piece_returns():
 
 # --- the kernels' arithmetic against numpy's, one operation at a time -------------------
 
+
 @njit(cache=False)
 def _rows(a, b, out_einsum, out_blas):
     for i in range(a.shape[0]):
-        out_einsum[i] = area_kernels.einsum_dot3(a[i, 0], a[i, 1], a[i, 2],
-                                                 b[i, 0], b[i, 1], b[i, 2])
-        out_blas[i] = area_kernels.blas_dot3(a[i, 0], a[i, 1], a[i, 2], b[0, 0], b[0, 1],
-                                             b[0, 2])
+        out_einsum[i] = area_kernels.einsum_dot3(
+            a[i, 0], a[i, 1], a[i, 2], b[i, 0], b[i, 1], b[i, 2]
+        )
+        out_blas[i] = area_kernels.blas_dot3(a[i, 0], a[i, 1], a[i, 2], b[0, 0], b[0, 1], b[0, 2])
 
 
 @njit(cache=False)
@@ -261,15 +301,22 @@ def test_uniform_error_curve_from_the_kernels_is_the_oracles(name, monkeypatch):
     for k in range(len(scene.lights)):
         expected = area.uniform_error_curve(scene, frame, k, 256, seed=4, oracle=True)
         actual = area.uniform_error_curve(scene, frame, k, 256, seed=4)
-        for field in ("samples_per_pixel", "max_stderr", "shadow_rays", "area_light_samples",
-                      "visibility", "stderr", "receives"):
-            np.testing.assert_array_equal(getattr(actual, field), getattr(expected, field),
-                                          err_msg=field)
+        for field in (
+            "samples_per_pixel",
+            "max_stderr",
+            "shadow_rays",
+            "area_light_samples",
+            "visibility",
+            "stderr",
+            "receives",
+        ):
+            np.testing.assert_array_equal(
+                getattr(actual, field), getattr(expected, field), err_msg=field
+            )
         assert actual.shadow_rays[-1] > 0
 
 
-@pytest.mark.parametrize("name", ["soft_contact", "soft_contact moved by 1e6",
-                                  "rect and sphere"])
+@pytest.mark.parametrize("name", ["soft_contact", "soft_contact moved by 1e6", "rect and sphere"])
 def test_every_samples_packet_query_answers_as_single_ray_queries(name):
     """The kernels trace a block's 16 shadow rays as one Embree packet (rtcOccluded16);
     per sample, weight and visibility equal the numpy functions' with one any-hit query
@@ -280,23 +327,32 @@ def test_every_samples_packet_query_answers_as_single_ray_queries(name):
     checked = 0
     for k, light in enumerate(scene.lights):
         receives = area.receives_area_light(light, seen.points, seen.normals, soup.origin)
-        o = offset_origins(seen.points[receives], seen.normals[receives],
-                           seen.magnitude[receives])
+        o = offset_origins(seen.points[receives], seen.normals[receives], seen.magnitude[receives])
         normals = np.ascontiguousarray(seen.normals[receives])
         keys = area.pixel_keys(0, k, np.flatnonzero(hit)[receives])
         m, n = len(o), 128
         pixel, j = np.repeat(np.arange(m), n), np.tile(np.arange(n), m)
         u1, u2 = area.stratified_unit_square(keys[pixel], j)
-        d, distance, weight = area.sample_light(light, o[pixel], normals[pixel], soup.origin,
-                                                u1, u2)
+        d, distance, weight = area.sample_light(
+            light, o[pixel], normals[pixel], soup.origin, u1, u2
+        )
         live = weight > 0.0
         visible = np.zeros(len(pixel), bool)
-        visible[live] = ~single_ray.occluded(o[pixel][live], d[live],
-                                             distance[live] * (1.0 - area.LIGHT_END_SHARE))
+        visible[live] = ~single_ray.occluded(
+            o[pixel][live], d[live], distance[live] * (1.0 - area.LIGHT_END_SHARE)
+        )
         kernel_weight, kernel_visible = np.empty(m * n), np.empty(m * n, bool)
-        area._draw_round(area._kernel_light(light, shadow, soup.origin), area._Sums(m),
-                         np.arange(m), np.full(m, n), o, normals, keys, kernel_weight,
-                         kernel_visible)
+        area._draw_round(
+            area._kernel_light(light, shadow, soup.origin),
+            area._Sums(m),
+            np.arange(m),
+            np.full(m, n),
+            o,
+            normals,
+            keys,
+            kernel_weight,
+            kernel_visible,
+        )
         np.testing.assert_array_equal(kernel_weight, weight)
         np.testing.assert_array_equal(kernel_visible, visible)
         assert 0 < visible[live].sum() < live.sum()  # some rays blocked, some not

@@ -11,20 +11,24 @@ import re
 import numpy as np
 import pytest
 import trimesh
+from helpers import builtin, reference_frame, render
 
 from shadowproof.harness import cli
 from shadowproof.harness.run import runner
-from shadowproof.harness.scoring import soft
 from shadowproof.harness.run.suite import make_plan
+from shadowproof.harness.scoring import soft
 from shadowproof.reference import Reference, ReferenceCache, soft_settings
-from shadowproof.reference.area import (SoftSettings, receives_area_light, trace_area_light,
-                            uniform_error_curve)
+from shadowproof.reference.area import (
+    SoftSettings,
+    receives_area_light,
+    trace_area_light,
+    uniform_error_curve,
+)
 from shadowproof.reference.embree import RayCaster
 from shadowproof.reference.frame import merge_bands, trace_frame
 from shadowproof.reference.parallel import casters_for
 from shadowproof.scenes import parse_scene
 from shadowproof.scenes.model import Light, ReferenceSettings
-from helpers import builtin, reference_frame, render
 
 #: Small frames keep the suite fast on two cores.
 SIZE = (96, 72)
@@ -36,21 +40,38 @@ MIN_RAY_RATIO = 5.0
 
 def _scene(light: dict, objects=(), resolution=SIZE, **top):
     data = {
-        "name": "t", "effects": ["soft_shadows"],
-        "camera": {"position": [0.0, -4.0, 3.0], "target": [0.0, 0.0, 0.0],
-                   "up": [0.0, 0.0, 1.0], "resolution": list(resolution)},
+        "name": "t",
+        "effects": ["soft_shadows"],
+        "camera": {
+            "position": [0.0, -4.0, 3.0],
+            "target": [0.0, 0.0, 0.0],
+            "up": [0.0, 0.0, 1.0],
+            "resolution": list(resolution),
+        },
         "lights": [light],
-        "objects": [{"name": "ground", "mesh": {"primitive": "plane", "size": [8.0, 8.0]}},
-                    *objects],
+        "objects": [
+            {"name": "ground", "mesh": {"primitive": "plane", "size": [8.0, 8.0]}},
+            *objects,
+        ],
         **top,
     }
     return parse_scene(data, "test.toml")
 
 
-RECT = {"type": "area", "shape": "rect", "position": [0.3, 0.2, 2.0], "u": [1.5, 0.0, 0.0],
-        "v": [0.0, -1.0, 0.0]}
-DISK = {"type": "area", "shape": "disk", "position": [-0.5, 0.5, 1.5],
-        "normal": [0.3, -0.2, -1.0], "radius": 0.8}
+RECT = {
+    "type": "area",
+    "shape": "rect",
+    "position": [0.3, 0.2, 2.0],
+    "u": [1.5, 0.0, 0.0],
+    "v": [0.0, -1.0, 0.0],
+}
+DISK = {
+    "type": "area",
+    "shape": "disk",
+    "position": [-0.5, 0.5, 1.5],
+    "normal": [0.3, -0.2, -1.0],
+    "radius": 0.8,
+}
 SPHERE = {"type": "area", "shape": "sphere", "position": [0.2, 0.4, 1.2], "radius": 0.5}
 
 
@@ -71,13 +92,22 @@ def test_sphere_light_hidden_behind_a_larger_sphere_is_zero_and_visible_is_one()
     where the two cones are disjoint, V = 1 (cone half-angles asin(radius / distance))."""
     light_c, light_r = np.array([0.0, 0.0, 3.0]), 0.2
     occ_c, occ_r = np.array([0.0, 0.0, 1.5]), 0.6
-    scene = _scene({"type": "area", "shape": "sphere", "position": light_c.tolist(),
-                    "radius": light_r},
-                   [{"name": "ball", "mesh": {"primitive": "uv_sphere", "radius": occ_r,
-                                              "segments": 96, "rings": 48},
-                     "transform": {"translate": occ_c.tolist()}}],
-                   camera={"position": [0.0, -3.0, 5.0], "target": [0.0, 0.0, 0.0],
-                           "up": [0.0, 0.0, 1.0], "resolution": list(SIZE)})
+    scene = _scene(
+        {"type": "area", "shape": "sphere", "position": light_c.tolist(), "radius": light_r},
+        [
+            {
+                "name": "ball",
+                "mesh": {"primitive": "uv_sphere", "radius": occ_r, "segments": 96, "rings": 48},
+                "transform": {"translate": occ_c.tolist()},
+            }
+        ],
+        camera={
+            "position": [0.0, -3.0, 5.0],
+            "target": [0.0, 0.0, 0.0],
+            "up": [0.0, 0.0, 1.0],
+            "resolution": list(SIZE),
+        },
+    )
     frame = reference_frame(scene)
     lv = frame.lights[0]
     ground = frame.hit & (np.abs(frame.position[..., 2]) < 1e-6)
@@ -101,8 +131,9 @@ def test_disk_light_over_coaxial_disk_occluder_matches_the_form_factor():
     point-to-parallel-disk form factor F(rho) = rho^2 / (rho^2 + h^2) gives
     V = 1 - F(min(rho, a)) / F(a)."""
     a, b = 1.0, 0.3
-    light = Light(type="area", shape="disk", position=np.zeros(3), radius=a,
-                  normal=np.array([0.0, 0.0, -1.0]))
+    light = Light(
+        type="area", shape="disk", position=np.zeros(3), radius=a, normal=np.array([0.0, 0.0, -1.0])
+    )
     h_light, h_occ = np.array([2.0, 3.0, 1.5]), np.array([1.0, 1.0, 1.2])
     disk = trimesh.creation.cylinder(radius=b, height=1e-4, sections=512)
     n = len(h_light)
@@ -117,9 +148,18 @@ def test_disk_light_over_coaxial_disk_occluder_matches_the_form_factor():
     vis = []
     for k in range(n):
         tri = (disk.triangles + [0.0, 0.0, -h_light[k] + h_occ[k]]).astype(np.float32)
-        lv = trace_area_light(light, 0, points[k:k + 1], normals[k:k + 1], np.ones(1),
-                              np.ones(1, bool), RayCaster(tri), np.zeros(3), (1, 1),
-                              SoftSettings(target_stderr=0.002, max_samples=65536))
+        lv = trace_area_light(
+            light,
+            0,
+            points[k : k + 1],
+            normals[k : k + 1],
+            np.ones(1),
+            np.ones(1, bool),
+            RayCaster(tri),
+            np.zeros(3),
+            (1, 1),
+            SoftSettings(target_stderr=0.002, max_samples=65536),
+        )
         vis.append((float(lv.visibility[0, 0]), float(lv.stderr[0, 0])))
     for (v, s), e in zip(vis, expected):
         # The 512-gon's area is 1 - 2.5e-5 of the disk's: far below the sampling error.
@@ -127,27 +167,37 @@ def test_disk_light_over_coaxial_disk_occluder_matches_the_form_factor():
 
 
 def test_one_sided_emitter_lights_only_its_front():
-    light = Light(type="area", shape="rect", position=np.array([0.0, 0.0, 1.0]),
-                  u=np.array([0.0, 1.0, 0.0]), v=np.array([0.0, 0.0, 1.0]))  # emits towards +x
+    light = Light(
+        type="area",
+        shape="rect",
+        position=np.array([0.0, 0.0, 1.0]),
+        u=np.array([0.0, 1.0, 0.0]),
+        v=np.array([0.0, 0.0, 1.0]),
+    )  # emits towards +x
     points = np.array([[1.0, 0.0, 0.0], [-1.0, 0.0, 0.0], [1.0, 0.0, 3.0]])
     normals = np.tile([0.0, 0.0, 1.0], (3, 1))
-    assert receives_area_light(light, points, normals, np.zeros(3)).tolist() == [True, False,
-                                                                                 False]
+    assert receives_area_light(light, points, normals, np.zeros(3)).tolist() == [True, False, False]
 
 
 def test_reference_is_deterministic_and_independent_of_row_bands():
     scene = builtin("soft_contact", 48, 36)
     soup, everything, shadow = casters_for(scene)
     whole = trace_frame(scene, everything, shadow, soup)
-    bands = merge_bands([trace_frame(scene, everything, shadow, soup, rows=r)
-                         for r in ((0, 13), (13, 20), (20, 36))])
+    bands = merge_bands(
+        [
+            trace_frame(scene, everything, shadow, soup, rows=r)
+            for r in ((0, 13), (13, 20), (20, 36))
+        ]
+    )
     again = reference_frame(scene)
     other_seed = reference_frame(dataclasses.replace(scene, reference=ReferenceSettings(seed=7)))
     for name in ("visibility", "stderr", "samples", "receives"):
-        np.testing.assert_array_equal(getattr(whole.lights[0], name),
-                                      getattr(bands.lights[0], name))
-        np.testing.assert_array_equal(getattr(whole.lights[0], name),
-                                      getattr(again.lights[0], name))
+        np.testing.assert_array_equal(
+            getattr(whole.lights[0], name), getattr(bands.lights[0], name)
+        )
+        np.testing.assert_array_equal(
+            getattr(whole.lights[0], name), getattr(again.lights[0], name)
+        )
     assert whole.lights[0].shadow_rays == bands.lights[0].shadow_rays
     assert not np.array_equal(whole.lights[0].visibility, other_seed.lights[0].visibility)
 
@@ -181,8 +231,11 @@ def test_cache_round_trip_keeps_the_soft_record(tmp_path):
     a, b = first.lights[0], second.lights[0]
     for name in ("visibility", "stderr", "samples", "receives"):
         np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
-    assert (a.shadow_rays, a.area_light_samples, a.settings) == (b.shadow_rays,
-                                                                 b.area_light_samples, b.settings)
+    assert (a.shadow_rays, a.area_light_samples, a.settings) == (
+        b.shadow_rays,
+        b.area_light_samples,
+        b.settings,
+    )
     assert Reference(cache, samples=32).frame(scene).cache["status"] == "miss"  # own key
 
 
@@ -194,14 +247,17 @@ def test_hard_light_scene_casts_no_area_light_samples():
 
 # --- metrics -----------------------------------------------------------------------------
 
+
 def _inputs(v, r, s=None, n=None):
     shape = v.shape
     return soft.SoftShadowInputs(
         reference_visibility=v.astype(np.float32),
         reference_stderr=np.zeros(shape, np.float32) if s is None else s.astype(np.float32),
         reference_samples=np.full(shape, 16, np.int32) if n is None else n,
-        technique_visibility=r.astype(np.float32), scored=np.ones(shape, bool),
-        geometry_match=np.ones(shape, bool))
+        technique_visibility=r.astype(np.float32),
+        scored=np.ones(shape, bool),
+        geometry_match=np.ones(shape, bool),
+    )
 
 
 def test_sidak_critical_value():
@@ -239,19 +295,27 @@ def test_error_image_colours():
     r = np.array([[1.0, 0.0, 0.5, 0.0]])
     scored = np.array([[True, True, True, False]])
     image = soft.signed_difference_image(v, r, scored, np.zeros_like(scored))
-    assert image[0, 0].tolist() == [255, 0, 0]      # too bright: red
-    assert image[0, 1].tolist() == [0, 0, 255]      # too dark: blue
+    assert image[0, 0].tolist() == [255, 0, 0]  # too bright: red
+    assert image[0, 1].tolist() == [0, 0, 255]  # too dark: blue
     assert image[0, 2].tolist() == [255, 255, 255]  # equal: white
-    assert image[0, 3].tolist() == [0, 0, 0]        # missed
+    assert image[0, 3].tolist() == [0, 0, 0]  # missed
 
 
 # --- techniques --------------------------------------------------------------------------
 
+
 def _score(frame, result):
     lv = frame.lights[0]
-    values, _ = soft.score_soft_shadows(soft.SoftShadowInputs(
-        lv.visibility, lv.stderr, lv.samples, result.visibility, frame.hit & lv.receives,
-        result.primitive_id == frame.primitive_id))
+    values, _ = soft.score_soft_shadows(
+        soft.SoftShadowInputs(
+            lv.visibility,
+            lv.stderr,
+            lv.samples,
+            result.visibility,
+            frame.hit & lv.receives,
+            result.primitive_id == frame.primitive_id,
+        )
+    )
     return values
 
 
@@ -260,8 +324,10 @@ def test_pcss_beats_a_hard_shadow_map_on_the_wide_penumbra(ctx):
     frame = reference_frame(scene)
     hard = _score(frame, render(ctx, scene, "shadow_map", resolution=512))
     pcss = _score(frame, render(ctx, scene, "pcss", resolution=512))
-    print(f"penumbra_mae hard {hard['penumbra_mae']:.4f} pcss {pcss['penumbra_mae']:.4f}; "
-          f"ssim hard {hard['ssim']:.4f} pcss {pcss['ssim']:.4f}")
+    print(
+        f"penumbra_mae hard {hard['penumbra_mae']:.4f} pcss {pcss['penumbra_mae']:.4f}; "
+        f"ssim hard {hard['ssim']:.4f} pcss {pcss['ssim']:.4f}"
+    )
     assert pcss["penumbra_mae"] < 0.5 * hard["penumbra_mae"]
     assert pcss["ssim"] > hard["ssim"]
 
@@ -269,8 +335,15 @@ def test_pcss_beats_a_hard_shadow_map_on_the_wide_penumbra(ctx):
 def test_shadow_maps_leave_the_back_of_a_one_sided_emitter_dark(ctx):
     """A rect light standing upright and emitting towards +x: the ground at x < 0 receives
     nothing, in the reference and in both techniques."""
-    scene = _scene({"type": "area", "shape": "rect", "position": [0.0, 0.0, 1.0],
-                    "u": [0.0, 1.0, 0.0], "v": [0.0, 0.0, 1.0]})
+    scene = _scene(
+        {
+            "type": "area",
+            "shape": "rect",
+            "position": [0.0, 0.0, 1.0],
+            "u": [0.0, 1.0, 0.0],
+            "v": [0.0, 0.0, 1.0],
+        }
+    )
     frame = reference_frame(scene)
     behind = frame.hit & (frame.position[..., 0] < -0.05)
     assert behind.sum() > 500
@@ -289,14 +362,19 @@ def test_runner_counters_for_soft_and_hard_cases(tmp_path):
     soft_file.write_text(base.replace("resolution = [320, 240]", "resolution = [64, 48]"))
     hard = builtin("contact_box").source_path.read_text()
     hard_file.write_text(hard.replace("resolution = [640, 480]", "resolution = [64, 48]"))
-    plan = make_plan([str(soft_file), str(hard_file)],
-                     ["shadow_map:resolution=256", "pcss:resolution=256"])
-    results = runner.run(plan, tmp_path / "out", cache_dir=tmp_path / "cache", repetitions=1,
-                         reference_samples=512)
+    plan = make_plan(
+        [str(soft_file), str(hard_file)], ["shadow_map:resolution=256", "pcss:resolution=256"]
+    )
+    results = runner.run(
+        plan, tmp_path / "out", cache_dir=tmp_path / "cache", repetitions=1, reference_samples=512
+    )
     json.dumps(results, allow_nan=False)
     cases = {(c["scene"], c["technique"]): c for c in results["cases"]}
-    assert set(cases) == {("soft_contact", "shadow_map"), ("soft_contact", "pcss"),
-                          ("contact_box", "shadow_map")}
+    assert set(cases) == {
+        ("soft_contact", "shadow_map"),
+        ("soft_contact", "pcss"),
+        ("contact_box", "shadow_map"),
+    }
     soft_case = cases[("soft_contact", "pcss")]
     assert soft_case["effect"] == "soft_shadows"
     assert soft_case["counters"]["area_light_samples"] > 16 * 1000
@@ -307,12 +385,15 @@ def test_runner_counters_for_soft_and_hard_cases(tmp_path):
     assert "acne_rate" in hard_case["metrics"]
 
 
-@pytest.mark.parametrize("flag,value", [
-    ("--reference-samples", "0"),
-    ("--reference-samples", "-16"),
-    ("--reference-stderr", "1.5"),
-    ("--reference-stderr", "-0.01"),
-])
+@pytest.mark.parametrize(
+    "flag,value",
+    [
+        ("--reference-samples", "0"),
+        ("--reference-samples", "-16"),
+        ("--reference-stderr", "1.5"),
+        ("--reference-stderr", "-0.01"),
+    ],
+)
 def test_bad_reference_flags_exit_2(capsys, tmp_path, flag, value):
     """Bad reference settings are a user error: exit 2, one line naming the flag and the
     value, before any work (nothing is written). argparse bounds on the flag (exit through
@@ -330,6 +411,7 @@ def test_bad_reference_flags_exit_2(capsys, tmp_path, flag, value):
 
 
 # --- the proof: adaptive against uniform --------------------------------------------------
+
 
 @pytest.mark.slow
 def test_adaptive_reference_agrees_with_uniform_with_five_times_fewer_rays():
@@ -351,13 +433,18 @@ def test_adaptive_reference_agrees_with_uniform_with_five_times_fewer_rays():
     k = curve.needed(TARGET_STDERR)
     assert k is not None
     ratio = curve.shadow_rays[k] / lv.shadow_rays
-    print(f"MAD {mad:.5f}; adaptive {lv.shadow_rays} rays, uniform {curve.shadow_rays[k]} rays "
-          f"({curve.samples_per_pixel[k]} per pixel): ratio {ratio:.1f}")
+    print(
+        f"MAD {mad:.5f}; adaptive {lv.shadow_rays} rays, uniform {curve.shadow_rays[k]} rays "
+        f"({curve.samples_per_pixel[k]} per pixel): ratio {ratio:.1f}"
+    )
     assert mad <= MAX_MEAN_ABS_DIFFERENCE
     assert ratio >= MIN_RAY_RATIO
     # The z-test's calibration: a near-exact independent estimate passes almost everywhere.
-    values, _ = soft.score_soft_shadows(soft.SoftShadowInputs(
-        lv.visibility, lv.stderr, lv.samples, curve.visibility, scored, np.ones_like(scored)))
+    values, _ = soft.score_soft_shadows(
+        soft.SoftShadowInputs(
+            lv.visibility, lv.stderr, lv.samples, curve.visibility, scored, np.ones_like(scored)
+        )
+    )
     print(f"z_test_fail_rate of the uniform reference: {values['z_test_fail_rate']:.4f}")
     assert values["z_test_fail_rate"] <= 0.01
     assert math.isfinite(ratio)

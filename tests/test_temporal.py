@@ -11,8 +11,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from shadowproof.harness.scoring.temporal import (TemporalFrame, pair_pixels, summarise_sequence,
-                                          temporal_metrics)
+from shadowproof.harness.scoring.temporal import (
+    TemporalFrame,
+    pair_pixels,
+    summarise_sequence,
+    temporal_metrics,
+)
 from shadowproof.scenes.model import Camera
 
 SIDE = 8
@@ -20,8 +24,13 @@ PIXEL = 2.5  # world units per pixel at depth 10 (2 * 10 * tan(45 deg) / 8)
 
 
 def camera(x=0.0):
-    return Camera(position=np.array([x, 0.0, 10.0]), target=np.array([x, 0.0, 0.0]),
-                  up=np.array([0.0, 1.0, 0.0]), fov_y=90.0, resolution=(SIDE, SIDE))
+    return Camera(
+        position=np.array([x, 0.0, 10.0]),
+        target=np.array([x, 0.0, 0.0]),
+        up=np.array([0.0, 1.0, 0.0]),
+        fov_y=90.0,
+        resolution=(SIDE, SIDE),
+    )
 
 
 def frame(cam, reference_lit=None, technique_lit=None, tolerance=1.5):
@@ -32,10 +41,14 @@ def frame(cam, reference_lit=None, technique_lit=None, tolerance=1.5):
     primitive = ((cell[..., 0] + 100) * 1000 + cell[..., 1] + 100).astype(np.int32)
     full = np.ones((SIDE, SIDE), bool)
     return TemporalFrame(
-        camera=cam, position=position, primitive_id=primitive,
+        camera=cam,
+        position=position,
+        primitive_id=primitive,
         reference_lit=full.copy() if reference_lit is None else reference_lit,
         technique_lit=full.copy() if technique_lit is None else technique_lit,
-        scored=full, edge_tolerance_px=np.full((SIDE, SIDE), tolerance))
+        scored=full,
+        edge_tolerance_px=np.full((SIDE, SIDE), tolerance),
+    )
 
 
 def test_still_camera_pairs_every_pixel_with_itself():
@@ -99,7 +112,7 @@ def test_temporal_miss_counts_a_moving_reference_shadow_the_technique_keeps():
     refs = []
     for k in range(3):
         r = np.ones((SIDE, SIDE), bool)
-        r[:, :2 + k] = False
+        r[:, : 2 + k] = False
         refs.append(r)
     frames = [frame(camera(), r, refs[0].copy()) for r in refs]
     values, _ = temporal_metrics(frames)
@@ -125,9 +138,11 @@ def test_translated_camera_with_world_fixed_shadows_does_not_flicker():
 
 
 def test_sequence_summary_is_mean_and_max_skipping_nulls():
-    per_frame = [{"aliasing_rate": 0.1, "iou": None, "cascade_error_rate": [0.0, 0.2]},
-                 {"aliasing_rate": 0.3, "iou": None, "cascade_error_rate": [0.1, 0.4]},
-                 {"aliasing_rate": 0.2, "iou": None, "cascade_error_rate": [0.2]}]
+    per_frame = [
+        {"aliasing_rate": 0.1, "iou": None, "cascade_error_rate": [0.0, 0.2]},
+        {"aliasing_rate": 0.3, "iou": None, "cascade_error_rate": [0.1, 0.4]},
+        {"aliasing_rate": 0.2, "iou": None, "cascade_error_rate": [0.2]},
+    ]
     sequences, summary = summarise_sequence(per_frame)
     assert sequences["aliasing_rate"] == [0.1, 0.3, 0.2]
     assert summary["aliasing_rate"]["mean"] == pytest.approx(0.2)

@@ -35,9 +35,17 @@ CHROMIUM = Path("/usr/bin/chromium")
 
 #: CI installs three.js (.ci/run: `npm ci --prefix examples/threejs`) and Chromium, so there
 #: a missing one fails; elsewhere the example is skipped with the command that installs it.
-_MISSING = [what for what, there in (
-    ("three.js (npm ci --prefix examples/threejs)", (EXAMPLE / "node_modules" / "three").is_dir()),
-    (f"Chromium at {CHROMIUM}", CHROMIUM.exists())) if not there]
+_MISSING = [
+    what
+    for what, there in (
+        (
+            "three.js (npm ci --prefix examples/threejs)",
+            (EXAMPLE / "node_modules" / "three").is_dir(),
+        ),
+        (f"Chromium at {CHROMIUM}", CHROMIUM.exists()),
+    )
+    if not there
+]
 if _MISSING and os.environ.get("CI") == "true":
     raise RuntimeError(f"the three.js example test needs {', '.join(_MISSING)}")
 
@@ -48,19 +56,38 @@ pytestmark = [
 
 #: three.js with the export's bounds at bias 0: under 0.1 % of the pixels wrong (0.029 %
 #: measured), over 99 % of the reference's shadow drawn (99.77 % measured), no acne.
-THREEJS = ShadowTolerances(min_agreement=0.999, min_shadow_recall=0.99, max_geometry_mismatch=0,
-                           max_coverage_mismatch=50, max_misregistration_rate=0.0,
-                           max_rates={"acne_rate": 0.0})
+THREEJS = ShadowTolerances(
+    min_agreement=0.999,
+    min_shadow_recall=0.99,
+    max_geometry_mismatch=0,
+    max_coverage_mismatch=50,
+    max_misregistration_rate=0.0,
+    max_rates={"acne_rate": 0.0},
+)
 #: A small bias (-0.0005) on mesh_on_plane: 0.9985 agreement measured.
-BIASED = ShadowTolerances(min_agreement=0.998, min_shadow_recall=0.97,
-                          max_rates={"acne_rate": 1e-4})
+BIASED = ShadowTolerances(
+    min_agreement=0.998, min_shadow_recall=0.97, max_rates={"acne_rate": 1e-4}
+)
 #: three.js composes the camera's world matrix in float64 from the glTF's node matrices.
 SAME_MATRIX = 1e-12
 
 
 def drive(export: Path, out: Path, *extra: str) -> dict:
-    subprocess.run([sys.executable, str(EXAMPLE / "drive.py"), str(export), "--light", "0",
-                    "-o", str(out), *extra], check=True, capture_output=True, timeout=600)
+    subprocess.run(
+        [
+            sys.executable,
+            str(EXAMPLE / "drive.py"),
+            str(export),
+            "--light",
+            "0",
+            "-o",
+            str(out),
+            *extra,
+        ],
+        check=True,
+        capture_output=True,
+        timeout=600,
+    )
     return json.loads((out / "render.json").read_text())
 
 
@@ -75,9 +102,13 @@ def exported(tmp_path_factory):
 def test_threejs_contact_box_scores_and_sees_the_scene(exported, tmp_path):
     render = drive(exported / "contact_box", tmp_path)
     assert render["revision"] == "187"
-    metrics = assert_shadows("contact_box", shadowed=tmp_path / "on.exr",
-                             unshadowed=tmp_path / "off.exr", coverage="alpha",
-                             tolerances=THREEJS)
+    metrics = assert_shadows(
+        "contact_box",
+        shadowed=tmp_path / "on.exr",
+        unshadowed=tmp_path / "off.exr",
+        coverage="alpha",
+        tolerances=THREEJS,
+    )
     assert metrics["reference_shadow_pixels"] > 0 and metrics["shadow_offset_px"] < 0.5
     # three.js' default shadow camera holds the cube but not the ground; the export's all.
     defaults = render["defaults"]["caster_vertices_in_shadow_camera"]
@@ -95,10 +126,19 @@ def test_threejs_contact_box_scores_and_sees_the_scene(exported, tmp_path):
 
 def test_threejs_double_sided_ground_has_acne_until_biased(exported, tmp_path):
     drive(exported / "mesh_on_plane", tmp_path / "b0")
-    unbiased = assert_shadows("mesh_on_plane", shadowed=tmp_path / "b0" / "on.exr",
-                              unshadowed=tmp_path / "b0" / "off.exr", coverage="alpha",
-                              tolerances=ShadowTolerances(min_agreement=0.0))
+    unbiased = assert_shadows(
+        "mesh_on_plane",
+        shadowed=tmp_path / "b0" / "on.exr",
+        unshadowed=tmp_path / "b0" / "off.exr",
+        coverage="alpha",
+        tolerances=ShadowTolerances(min_agreement=0.0),
+    )
     assert unbiased["acne_rate"] > 0.3 and unbiased["agreement"] < 0.7
     drive(exported / "mesh_on_plane", tmp_path / "b1", "--bias=-0.0005")
-    assert_shadows("mesh_on_plane", shadowed=tmp_path / "b1" / "on.exr",
-                   unshadowed=tmp_path / "b1" / "off.exr", coverage="alpha", tolerances=BIASED)
+    assert_shadows(
+        "mesh_on_plane",
+        shadowed=tmp_path / "b1" / "on.exr",
+        unshadowed=tmp_path / "b1" / "off.exr",
+        coverage="alpha",
+        tolerances=BIASED,
+    )

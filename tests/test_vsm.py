@@ -6,18 +6,19 @@ import dataclasses
 
 import numpy as np
 import pytest
-
-from shadowproof.harness.run.runner import score
-from shadowproof.raster.technique import TechniqueError
 from helpers import CONTACT_LIGHTS, assert_agreement, builtin, reference_frame, render
+
+from shadowproof.harness.scoring.scorers import score_hard as score
+from shadowproof.raster.technique import TechniqueError
 
 
 @pytest.mark.parametrize("kind", list(CONTACT_LIGHTS))
 def test_vsm_agrees_with_the_reference_for_every_light_type(ctx, kind, tmp_path):
     scene = dataclasses.replace(builtin("contact_box", 240, 180), lights=(CONTACT_LIGHTS[kind],))
     frame = reference_frame(scene)
-    share = assert_agreement(frame, render(ctx, scene, "vsm", resolution=1024), 0.99,
-                             tmp_path, f"vsm-{kind}")
+    share = assert_agreement(
+        frame, render(ctx, scene, "vsm", resolution=1024), 0.99, tmp_path, f"vsm-{kind}"
+    )
     print(f"vsm {kind}: agreement {share:.5f}")
 
 

@@ -37,9 +37,16 @@ HERE = Path(__file__).resolve().parent
 
 #: Debian's Chromium, driven as it is installed; WebGL on the CPU through SwiftShader.
 CHROMIUM = "/usr/bin/chromium"
-CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--use-angle=swiftshader",
-                 "--enable-unsafe-swiftshader", "--disable-background-networking",
-                 "--disable-component-update", "--disable-sync", "--no-first-run"]
+CHROMIUM_ARGS = [
+    "--headless",
+    "--no-sandbox",
+    "--use-angle=swiftshader",
+    "--enable-unsafe-swiftshader",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+]
 
 #: three.js' own shadow defaults (DirectionalLightShadow and friends) except the map size,
 #: 512 by default: 2048 is the size the issue's figures use.
@@ -62,7 +69,7 @@ class ExportAndPageHandler(http.server.SimpleHTTPRequestHandler):
 
     def translate_path(self, path):
         if path.startswith(EXPORT_URL):
-            relative = path[len(EXPORT_URL):].split("?", 1)[0].split("#", 1)[0]
+            relative = path[len(EXPORT_URL) :].split("?", 1)[0].split("#", 1)[0]
             return str(self.export_dir / Path(relative).name)  # flat folder: no ../
         return super().translate_path(path)
 
@@ -76,9 +83,17 @@ def decode_picture(text: str, width: int, height: int) -> np.ndarray:
     return np.ascontiguousarray(pixels[::-1])  # WebGL reads the bottom row first
 
 
-def render(export_dir: Path, light_index: int, out: Path, *, map_size: int = DEFAULT_MAP_SIZE,
-           bias: float = 0.0, normal_bias: float = 0.0, shadow_type: str = "PCFShadowMap",
-           bounds: str = "export") -> dict:
+def render(
+    export_dir: Path,
+    light_index: int,
+    out: Path,
+    *,
+    map_size: int = DEFAULT_MAP_SIZE,
+    bias: float = 0.0,
+    normal_bias: float = 0.0,
+    shadow_type: str = "PCFShadowMap",
+    bounds: str = "export",
+) -> dict:
     """Render light ``light_index`` of ``export_dir`` and write on.exr, off.exr, render.json
     to ``out``; returns render.json's content."""
     from playwright.sync_api import sync_playwright  # optional: pip install playwright
@@ -100,9 +115,17 @@ def render(export_dir: Path, light_index: int, out: Path, *, map_size: int = DEF
                 page.set_default_timeout(RENDER_TIMEOUT_MS)
                 result = page.evaluate(
                     "options => window.renderShadowPair(options)",
-                    {"gltf": EXPORT_URL + camera["gltf"], "camera": camera, "light": light_index,
-                     "mapSize": map_size, "bias": bias, "normalBias": normal_bias,
-                     "shadowType": shadow_type, "bounds": bounds})
+                    {
+                        "gltf": EXPORT_URL + camera["gltf"],
+                        "camera": camera,
+                        "light": light_index,
+                        "mapSize": map_size,
+                        "bias": bias,
+                        "normalBias": normal_bias,
+                        "shadowType": shadow_type,
+                        "bounds": bounds,
+                    },
+                )
                 if errors:
                     raise RuntimeError(f"three.js page error: {errors[0]}")
             finally:
@@ -116,9 +139,14 @@ def render(export_dir: Path, light_index: int, out: Path, *, map_size: int = DEF
     for key in ("on", "off"):
         picture = decode_picture(result.pop(key), width, height)
         oiio.ImageBuf(picture).write(str(out / f"{key}.exr"), oiio.FLOAT)
-    result["settings"] = {"light": light_index, "map_size": map_size, "bias": bias,
-                          "normal_bias": normal_bias, "shadow_type": shadow_type,
-                          "bounds": bounds}
+    result["settings"] = {
+        "light": light_index,
+        "map_size": map_size,
+        "bias": bias,
+        "normal_bias": normal_bias,
+        "shadow_type": shadow_type,
+        "bounds": bounds,
+    }
     (out / "render.json").write_text(json.dumps(result, indent=2) + "\n")
     return result
 
@@ -131,23 +159,38 @@ def main(argv=None) -> int:
     parser.add_argument("--map-size", type=int, default=DEFAULT_MAP_SIZE)
     parser.add_argument("--bias", type=float, default=0.0, help="light.shadow.bias")
     parser.add_argument("--normal-bias", type=float, default=0.0, help="light.shadow.normalBias")
-    parser.add_argument("--shadow-type", default="PCFShadowMap",
-                        choices=["BasicShadowMap", "PCFShadowMap", "PCFSoftShadowMap",
-                                 "VSMShadowMap"])
-    parser.add_argument("--bounds", choices=["export", "default"], default="export",
-                        help="directional shadow camera: camera.json's shadow_bounds, or "
-                             "three.js' defaults")
+    parser.add_argument(
+        "--shadow-type",
+        default="PCFShadowMap",
+        choices=["BasicShadowMap", "PCFShadowMap", "PCFSoftShadowMap", "VSMShadowMap"],
+    )
+    parser.add_argument(
+        "--bounds",
+        choices=["export", "default"],
+        default="export",
+        help="directional shadow camera: camera.json's shadow_bounds, or three.js' defaults",
+    )
     args = parser.parse_args(argv)
-    result = render(args.export_dir, args.light, args.out, map_size=args.map_size,
-                    bias=args.bias, normal_bias=args.normal_bias, shadow_type=args.shadow_type,
-                    bounds=args.bounds)
+    result = render(
+        args.export_dir,
+        args.light,
+        args.out,
+        map_size=args.map_size,
+        bias=args.bias,
+        normal_bias=args.normal_bias,
+        shadow_type=args.shadow_type,
+        bounds=args.bounds,
+    )
     print(f"three.js r{result['revision']} on {result['renderer']}")
     for which in ("defaults", "used"):
         seen = result[which]["caster_vertices_in_shadow_camera"]
-        inside = ", ".join(f"{name} {count['inside']}/{count['total']}"
-                           for name, count in (seen or {}).items())
-        print(f"{which} shadow camera {result[which]['shadow_camera']}"
-              + (f"; caster vertices inside: {inside}" if seen else ""))
+        inside = ", ".join(
+            f"{name} {count['inside']}/{count['total']}" for name, count in (seen or {}).items()
+        )
+        print(
+            f"{which} shadow camera {result[which]['shadow_camera']}"
+            + (f"; caster vertices inside: {inside}" if seen else "")
+        )
     print(f"wrote {args.out / 'on.exr'}, {args.out / 'off.exr'}, {args.out / 'render.json'}")
     return 0
 

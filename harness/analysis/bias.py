@@ -51,8 +51,11 @@ CULL_STEP_RELATIVE = 1e-5
 
 #: The three bias kinds: (name, unit, what the per-pixel threshold is divided by).
 KINDS = ("depth_bias", "slope_bias", "normal_offset")
-UNITS = {"depth_bias": "scene units", "slope_bias": "texel slopes",
-         "normal_offset": "texels along the normal"}
+UNITS = {
+    "depth_bias": "scene units",
+    "slope_bias": "texel slopes",
+    "normal_offset": "texels along the normal",
+}
 
 
 class BiasAnalysisError(UserError):
@@ -134,9 +137,11 @@ def _first_drawn_hit(caster: RayCaster, origins, directions, front_of, cull: str
     for _ in range(MAX_CULL_STEPS):
         if not len(pending):
             break
-        hits = caster.intersect(origins[pending].astype(np.float32),
-                                directions[pending].astype(np.float32),
-                                np.full(len(pending), np.inf, np.float32))
+        hits = caster.intersect(
+            origins[pending].astype(np.float32),
+            directions[pending].astype(np.float32),
+            np.full(len(pending), np.inf, np.float32),
+        )
         hit = hits.hit
         t = np.asarray(hits.distance, np.float64)
         keep = hit.copy()
@@ -166,16 +171,19 @@ class LightSpace:
     def __init__(self, scene, frame, light_index: int, *, resolution: int, cull: str):
         light = scene.lights[light_index]
         if light.is_area or light.type not in ("directional", "spot", "point"):
-            raise BiasAnalysisError(f"bias: light {light_index} of {scene.name} is an "
-                                    f"{light.type} light; the window is for hard lights")
+            raise BiasAnalysisError(
+                f"bias: light {light_index} of {scene.name} is an "
+                f"{light.type} light; the window is for hard lights"
+            )
         self.light = light
         self.resolution, self.cull = resolution, cull
         lv = frame.lights[light_index]
         soup = scene.camera_relative_soup()
         tri = soup.triangles.reshape(-1, 3).astype(np.float64)
         bounds = np.stack([tri.min(axis=0), tri.max(axis=0)])
-        self.proj = proj = light_space.fit(light, soup.caster_triangles, bounds, soup.origin,
-                                           resolution)
+        self.proj = proj = light_space.fit(
+            light, soup.caster_triangles, bounds, soup.origin, resolution
+        )
         self.scored = scored = frame.hit & lv.receives
         vis = lv.visibility
         self.lit_all, self.shadow_all = scored & (vis == 1), scored & (vis == 0)
@@ -217,9 +225,14 @@ class LightSpace:
         centre_ndc = (index + 0.5) / self.resolution * 2.0 - 1.0
         inv_views = np.linalg.inv(proj.views)[faces]
         if proj.perspective:
-            d_view = np.stack([centre_ndc[:, 0] / proj.projection[0, 0],
-                               centre_ndc[:, 1] / proj.projection[1, 1],
-                               -np.ones(count)], axis=1)
+            d_view = np.stack(
+                [
+                    centre_ndc[:, 0] / proj.projection[0, 0],
+                    centre_ndc[:, 1] / proj.projection[1, 1],
+                    -np.ones(count),
+                ],
+                axis=1,
+            )
             origins = np.broadcast_to(self.light_position, (count, 3))
             dirs = np.einsum("nij,nj->ni", inv_views[:, :3, :3], d_view)
             depth_per_unit = 1.0 / np.linalg.norm(dirs, axis=1)
@@ -227,8 +240,10 @@ class LightSpace:
             start_depth = 0.0
         else:
             half = 1.0 / proj.projection[0, 0]
-            start = np.stack([centre_ndc[:, 0] * half, centre_ndc[:, 1] * half,
-                              np.full(count, -proj.near)], axis=1)
+            start = np.stack(
+                [centre_ndc[:, 0] * half, centre_ndc[:, 1] * half, np.full(count, -proj.near)],
+                axis=1,
+            )
             origins = np.einsum("nij,nj->ni", inv_views[:, :3, :], np.c_[start, np.ones(count)])
             dirs = np.broadcast_to(-inv_views[:, :3, 2], (count, 3))
             depth_per_unit, start_depth = np.ones(count), proj.near
@@ -236,8 +251,7 @@ class LightSpace:
         def front_of(primitive, directions):
             return np.einsum("ij,ij->i", self.caster_normals[primitive], directions) < 0.0
 
-        t = _first_drawn_hit(self.caster, origins, np.ascontiguousarray(dirs), front_of,
-                             self.cull)
+        t = _first_drawn_hit(self.caster, origins, np.ascontiguousarray(dirs), front_of, self.cull)
         return start_depth + t * depth_per_unit
 
     def gap(self, normal_offset_texels: float = 0.0) -> np.ndarray:
@@ -249,8 +263,15 @@ class LightSpace:
         return np.where(np.isnan(z_map), -np.inf, z - z_map)
 
 
-def gaps_for(scene, frame, light_index: int, *, resolution: int, cull: str = "none",
-             space: LightSpace | None = None) -> Gaps:
+def gaps_for(
+    scene,
+    frame,
+    light_index: int,
+    *,
+    resolution: int,
+    cull: str = "none",
+    space: LightSpace | None = None,
+) -> Gaps:
     """The per-pixel gaps of ``scene``'s light ``light_index`` for a ``shadow_map`` of
     ``resolution`` texels a side with ``cull`` faces culled.
 
@@ -277,10 +298,17 @@ def gaps_for(scene, frame, light_index: int, *, resolution: int, cull: str = "no
     contact = np.nan_to_num(space.occluder_distance, nan=np.inf) <= scene.contact_distance
     slope_term = receiver_slope(space.n_dot_l) * space.texel
     normal_term = space.texel / np.clip(space.n_dot_l, MIN_COS, 1.0)
-    return Gaps(gap=gap[away], slope_term=slope_term[away], normal_term=normal_term[away],
-                lit=space.lit[away], contact=contact[away], lit_total=int(space.lit_all.sum()),
-                shadow_total=int(space.shadow_all.sum()), edge_pixels=int((~away).sum()),
-                texel_world=float(space.proj.texel_world))
+    return Gaps(
+        gap=gap[away],
+        slope_term=slope_term[away],
+        normal_term=normal_term[away],
+        lit=space.lit[away],
+        contact=contact[away],
+        lit_total=int(space.lit_all.sum()),
+        shadow_total=int(space.shadow_all.sum()),
+        edge_pixels=int((~away).sum()),
+        texel_world=float(space.proj.texel_world),
+    )
 
 
 def _edge_distance(lit: np.ndarray, shadow: np.ndarray) -> np.ndarray:
@@ -351,7 +379,7 @@ class Window:
 def window(gaps: Gaps, kind: str, max_rate: float = DEFAULT_MAX_RATE) -> Window:
     """The window of ``kind`` values (all >= 0) keeping both rates <= ``max_rate``."""
     t = gaps.thresholds(kind)
-    lit_t = np.sort(t[gaps.lit])      # acne at values below each
+    lit_t = np.sort(t[gaps.lit])  # acne at values below each
     shadow_t = np.sort(t[~gaps.lit])  # shadow lost at values above each
     allowed_acne = int(math.floor(max_rate * gaps.lit_total + 1e-9))
     allowed_lost = int(math.floor(max_rate * gaps.shadow_total + 1e-9))
@@ -364,7 +392,7 @@ def window(gaps: Gaps, kind: str, max_rate: float = DEFAULT_MAX_RATE) -> Window:
     # Fewest wrong pixels over every value: evaluate at 0 and at each threshold.
     candidates = np.unique(np.concatenate([[0.0], t[np.isfinite(t) & (t >= 0)]]))
     acne = len(lit_t) - np.searchsorted(lit_t, candidates, side="right")  # t > b
-    lost = np.searchsorted(shadow_t, candidates, side="right")            # t <= b
+    lost = np.searchsorted(shadow_t, candidates, side="right")  # t <= b
     wrong = acne + lost
     best = int(np.argmin(wrong))
     if low > high:
@@ -381,9 +409,12 @@ def rates(gaps: Gaps, kind: str, values) -> dict:
     pp = np.array([np.count_nonzero(shadow & gaps.contact & (t <= b)) for b in values])
     leak = np.array([np.count_nonzero(shadow & ~gaps.contact & (t <= b)) for b in values])
     lt, st = max(gaps.lit_total, 1), max(gaps.shadow_total, 1)
-    return {"acne_rate": (acne / lt).tolist(), "peter_panning_rate": (pp / st).tolist(),
-            "light_leak_rate": (leak / st).tolist(),
-            "lost_shadow_rate": ((pp + leak) / st).tolist()}
+    return {
+        "acne_rate": (acne / lt).tolist(),
+        "peter_panning_rate": (pp / st).tolist(),
+        "light_leak_rate": (leak / st).tolist(),
+        "lost_shadow_rate": ((pp + leak) / st).tolist(),
+    }
 
 
 #: A sweep runs from 0 to this multiple of the farther window edge.
@@ -400,8 +431,16 @@ def sweep_values(w: Window, steps: int = 16) -> np.ndarray:
 
 # --- one scene light, predicted and measured ------------------------------------------
 
-def analyse(scene, frame, light_index: int, params: dict, *, max_rate: float = DEFAULT_MAX_RATE,
-            steps: int = 16) -> dict:
+
+def analyse(
+    scene,
+    frame,
+    light_index: int,
+    params: dict,
+    *,
+    max_rate: float = DEFAULT_MAX_RATE,
+    steps: int = 16,
+) -> dict:
     """The windows and predicted curves of one scene light, as a JSON-able record.
 
     ``params`` are resolved ``shadow_map`` parameters: ``resolution`` and ``cull`` fix the
@@ -411,10 +450,12 @@ def analyse(scene, frame, light_index: int, params: dict, *, max_rate: float = D
     its curve is traced afresh at each of the ``steps`` values and its window is known to
     one step.
     """
-    space = LightSpace(scene, frame, light_index, resolution=params["resolution"],
-                       cull=params["cull"])
-    gaps = gaps_for(scene, frame, light_index, resolution=params["resolution"],
-                    cull=params["cull"], space=space)
+    space = LightSpace(
+        scene, frame, light_index, resolution=params["resolution"], cull=params["cull"]
+    )
+    gaps = gaps_for(
+        scene, frame, light_index, resolution=params["resolution"], cull=params["cull"], space=space
+    )
     kinds = {}
     for kind in KINDS:
         w = window(gaps, kind, max_rate)
@@ -424,15 +465,29 @@ def analyse(scene, frame, light_index: int, params: dict, *, max_rate: float = D
             w = grid_window(kind, values, predicted, gaps, max_rate)
         else:
             predicted = rates(gaps, kind, values)
-        kinds[kind] = {"unit": UNITS[kind], "window": None if w.empty else [w.low, _finite(w.high)],
-                       "unsatisfiable_pixels": w.unsatisfiable, "best": w.best,
-                       "exact": kind != "normal_offset",
-                       "values": values.tolist(), "predicted": predicted}
-    return {"scene": scene.name, "light": light_index, "light_type": scene.lights[light_index].type,
-            "resolution": params["resolution"], "cull": params["cull"], "max_rate": max_rate,
-            "analysed_pixels": int(len(gaps.gap)), "edge_pixels": gaps.edge_pixels,
-            "lit_pixels": gaps.lit_total, "shadow_pixels": gaps.shadow_total,
-            "texel_world": gaps.texel_world, "kinds": kinds}
+        kinds[kind] = {
+            "unit": UNITS[kind],
+            "window": None if w.empty else [w.low, _finite(w.high)],
+            "unsatisfiable_pixels": w.unsatisfiable,
+            "best": w.best,
+            "exact": kind != "normal_offset",
+            "values": values.tolist(),
+            "predicted": predicted,
+        }
+    return {
+        "scene": scene.name,
+        "light": light_index,
+        "light_type": scene.lights[light_index].type,
+        "resolution": params["resolution"],
+        "cull": params["cull"],
+        "max_rate": max_rate,
+        "analysed_pixels": int(len(gaps.gap)),
+        "edge_pixels": gaps.edge_pixels,
+        "lit_pixels": gaps.lit_total,
+        "shadow_pixels": gaps.shadow_total,
+        "texel_world": gaps.texel_world,
+        "kinds": kinds,
+    }
 
 
 def _rates_from_gaps(gaps: Gaps, gap_at_value: np.ndarray) -> tuple[int, int, int]:
@@ -440,16 +495,17 @@ def _rates_from_gaps(gaps: Gaps, gap_at_value: np.ndarray) -> tuple[int, int, in
     is ``gap_at_value``: lit iff it is <= 0."""
     lit_by_map = gap_at_value <= 0.0
     shadow = ~gaps.lit
-    return (int(np.count_nonzero(gaps.lit & ~lit_by_map)),
-            int(np.count_nonzero(shadow & gaps.contact & lit_by_map)),
-            int(np.count_nonzero(shadow & ~gaps.contact & lit_by_map)))
+    return (
+        int(np.count_nonzero(gaps.lit & ~lit_by_map)),
+        int(np.count_nonzero(shadow & gaps.contact & lit_by_map)),
+        int(np.count_nonzero(shadow & ~gaps.contact & lit_by_map)),
+    )
 
 
 def traced_normal_offset_rates(space: LightSpace, gaps: Gaps, values) -> dict:
     """Predicted rates at each normal offset, tracing the moved lookups' texel rays."""
     lt, st = max(gaps.lit_total, 1), max(gaps.shadow_total, 1)
-    out = {"acne_rate": [], "peter_panning_rate": [], "light_leak_rate": [],
-           "lost_shadow_rate": []}
+    out = {"acne_rate": [], "peter_panning_rate": [], "light_leak_rate": [], "lost_shadow_rate": []}
     for k in values:
         acne, pp, leak = _rates_from_gaps(gaps, space.gap(float(k))[space.away])
         out["acne_rate"].append(acne / lt)
@@ -471,18 +527,29 @@ def grid_window(kind: str, values, predicted: dict, gaps: Gaps, max_rate: float)
     first_acne_ok = int(np.argmax(acne <= max_rate)) if (acne <= max_rate).any() else len(values)
     acne_edge = float(values[first_acne_ok]) if first_acne_ok < len(values) else math.inf
     lost_bad = np.nonzero(lost > max_rate)[0]
-    lost_edge = float(values[lost_bad[0] - 1]) if len(lost_bad) and lost_bad[0] > 0 else (
-        -math.inf if len(lost_bad) else math.inf)
+    lost_edge = (
+        float(values[lost_bad[0] - 1])
+        if len(lost_bad) and lost_bad[0] > 0
+        else (-math.inf if len(lost_bad) else math.inf)
+    )
     if not ok.any():
-        return Window(kind, None, None, int(round(wrong[best])), float(values[best]),
-                      acne_edge, lost_edge)
+        return Window(
+            kind, None, None, int(round(wrong[best])), float(values[best]), acne_edge, lost_edge
+        )
     first = int(np.argmax(ok))
     last = first
     while last + 1 < len(values) and ok[last + 1]:
         last += 1
     high = math.inf if last == len(values) - 1 and not len(lost_bad) else float(values[last])
-    return Window(kind, float(values[first]), high, int(round(wrong[best])), float(values[best]),
-                  acne_edge, lost_edge)
+    return Window(
+        kind,
+        float(values[first]),
+        high,
+        int(round(wrong[best])),
+        float(values[best]),
+        acne_edge,
+        lost_edge,
+    )
 
 
 def _finite(value: float):
@@ -494,8 +561,7 @@ def _finite(value: float):
 SWEEP_ZEROES = {"depth_bias": 0.0, "slope_bias": 0.0, "normal_offset": 0.0}
 
 
-def verify(ctx, gpu_scene, frame, light_index: int, params: dict, record: dict,
-           score) -> None:
+def verify(ctx, gpu_scene, frame, light_index: int, params: dict, record: dict, score) -> None:
     """Run the real ``shadow_map`` at each predicted value and add the measured rates.
 
     ``score(scene, frame, light, result) -> (metrics, classes)`` is the hard-shadow
@@ -509,8 +575,12 @@ def verify(ctx, gpu_scene, frame, light_index: int, params: dict, record: dict,
     technique = cls()
     max_rate = record["max_rate"]
     for kind, entry in record["kinds"].items():
-        measured = {"acne_rate": [], "peter_panning_rate": [], "light_leak_rate": [],
-                    "lost_shadow_rate": []}
+        measured = {
+            "acne_rate": [],
+            "peter_panning_rate": [],
+            "light_leak_rate": [],
+            "lost_shadow_rate": [],
+        }
         for value in entry["values"]:
             resolved = cls.resolve_params({**params, **SWEEP_ZEROES, "pcf": 1, kind: value})
             result = technique.render(ctx, gpu_scene, light_index, resolved, 1)
@@ -532,8 +602,11 @@ def _check(entry: dict, max_rate: float) -> dict:
     m = entry["measured"]
     ok_acne = [v for v, r in zip(values, m["acne_rate"]) if r <= max_rate]
     window = entry["window"]
-    out = {"step": step, "measured_acne_low": float(min(ok_acne)) if ok_acne else None,
-           "measured_lost_high": None}
+    out = {
+        "step": step,
+        "measured_acne_low": float(min(ok_acne)) if ok_acne else None,
+        "measured_lost_high": None,
+    }
     # The largest value of the first run of values that keep the shadow.
     for v, r in zip(values, m["lost_shadow_rate"]):
         if r > max_rate:
@@ -541,13 +614,20 @@ def _check(entry: dict, max_rate: float) -> dict:
         out["measured_lost_high"] = float(v)
     if window is not None:
         low, high = window
-        out["acne_within_one_step"] = (out["measured_acne_low"] is not None
-                                       and abs(out["measured_acne_low"] - low) <= step + 1e-12)
+        out["acne_within_one_step"] = (
+            out["measured_acne_low"] is not None
+            and abs(out["measured_acne_low"] - low) <= step + 1e-12
+        )
         if high is not None and high <= values[-1]:
-            out["lost_within_one_step"] = (out["measured_lost_high"] is not None
-                                           and abs(out["measured_lost_high"] - high) <= step + 1e-12)
+            out["lost_within_one_step"] = (
+                out["measured_lost_high"] is not None
+                and abs(out["measured_lost_high"] - high) <= step + 1e-12
+            )
     else:
-        both = [v for v, a, lo in zip(values, m["acne_rate"], m["lost_shadow_rate"])
-                if a <= max_rate and lo <= max_rate]
+        both = [
+            v
+            for v, a, lo in zip(values, m["acne_rate"], m["lost_shadow_rate"])
+            if a <= max_rate and lo <= max_rate
+        ]
         out["measured_window_empty"] = not both
     return out

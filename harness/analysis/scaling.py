@@ -61,9 +61,13 @@ class Growth:
     def to_json(self) -> dict:
         """JSON has no infinity: an unbounded interval is written as nulls."""
         finite = math.isfinite(self.low) and math.isfinite(self.high)
-        return {"exponent": self.exponent, "low": self.low if finite else None,
-                "high": self.high if finite else None, "points": self.points,
-                "interval": self.interval}
+        return {
+            "exponent": self.exponent,
+            "low": self.low if finite else None,
+            "high": self.high if finite else None,
+            "points": self.points,
+            "interval": self.interval,
+        }
 
 
 class FitError(ValueError):
@@ -159,8 +163,9 @@ def _sun_directions(count: int) -> list[tuple[float, float]]:
     return [(0.55 * math.cos(a), 0.55 * math.sin(a)) for a in angles]
 
 
-def _scene_text(name: str, *, width=640, height=480, lights=1, objects="", area_radius=None,
-                ground=12.0) -> str:
+def _scene_text(
+    name: str, *, width=640, height=480, lights=1, objects="", area_radius=None, ground=12.0
+) -> str:
     text = f'name = "{name}"\ndescription = "scaling family member"\n'
     text += _CAMERA.format(width=width, height=height)
     if area_radius is None:
@@ -175,13 +180,19 @@ def _parse(text: str) -> Scene:
     import tomllib
 
     # Relative mesh paths resolve against the built-in scenes' folder.
-    return scenes.parse_scene(tomllib.loads(text), scenes.BUILTIN_DIR / "scaling.toml",
-                              allow_outside=True)
+    return scenes.parse_scene(
+        tomllib.loads(text), scenes.BUILTIN_DIR / "scaling.toml", allow_outside=True
+    )
 
 
 def _sphere_scene(rings: int, **kwargs) -> Scene:
-    return _parse(_scene_text(f"scale_sphere_{rings}",
-                              objects=_SPHERE.format(segments=2 * rings, rings=rings), **kwargs))
+    return _parse(
+        _scene_text(
+            f"scale_sphere_{rings}",
+            objects=_SPHERE.format(segments=2 * rings, rings=rings),
+            **kwargs,
+        )
+    )
 
 
 def _field_scene(count: int) -> Scene:
@@ -192,8 +203,13 @@ def _field_scene(count: int) -> Scene:
     cows = ""
     for i in range(count):
         row, col = divmod(i, side)
-        cows += _COW.format(index=i, scale=scale, x=-3.0 + step * (col + 0.5),
-                            y=-3.0 + step * (row + 0.5), z=_COW_FOOT * scale)
+        cows += _COW.format(
+            index=i,
+            scale=scale,
+            x=-3.0 + step * (col + 0.5),
+            y=-3.0 + step * (row + 0.5),
+            z=_COW_FOOT * scale,
+        )
     return _parse(_scene_text(f"scale_field_{count}", objects=cows))
 
 
@@ -209,8 +225,7 @@ class Measured:
 REFERENCE = Measured("reference", None)
 SHADOW_MAP = Measured("shadow_map 2048", "shadow_map", {"resolution": 2048})
 SILHOUETTE_VOLUMES = Measured("shadow_volume, silhouettes", "shadow_volume", {})
-TRIANGLE_VOLUMES = Measured("shadow_volume, per triangle", "shadow_volume",
-                            {"silhouette": False})
+TRIANGLE_VOLUMES = Measured("shadow_volume, per triangle", "shadow_volume", {"silhouette": False})
 
 
 @dataclass(frozen=True)
@@ -253,35 +268,65 @@ def _triangles(_size, scene: Scene) -> float:
 
 FAMILIES = {
     "sphere": Family(
-        "sphere", "triangles (a UV sphere over a plane)", (16, 32, 64, 128, 256), (512,),
-        lambda rings: (_sphere_scene(rings), {}), _triangles,
-        (REFERENCE, SHADOW_MAP, SILHOUETTE_VOLUMES, TRIANGLE_VOLUMES), "geometry"),
+        "sphere",
+        "triangles (a UV sphere over a plane)",
+        (16, 32, 64, 128, 256),
+        (512,),
+        lambda rings: (_sphere_scene(rings), {}),
+        _triangles,
+        (REFERENCE, SHADOW_MAP, SILHOUETTE_VOLUMES, TRIANGLE_VOLUMES),
+        "geometry",
+    ),
     "field": Family(
-        "field", "triangles (a field of Spot the cow)", (1, 4, 16, 64), (170,),
-        lambda count: (_field_scene(count), {}), _triangles,
-        (REFERENCE, SHADOW_MAP, SILHOUETTE_VOLUMES), "geometry"),
+        "field",
+        "triangles (a field of Spot the cow)",
+        (1, 4, 16, 64),
+        (170,),
+        lambda count: (_field_scene(count), {}),
+        _triangles,
+        (REFERENCE, SHADOW_MAP, SILHOUETTE_VOLUMES),
+        "geometry",
+    ),
     "screen": Family(
-        "screen", "camera pixels", ((320, 240), (640, 480), (1280, 720), (1920, 1080)),
+        "screen",
+        "camera pixels",
+        ((320, 240), (640, 480), (1280, 720), (1920, 1080)),
         ((3840, 2160),),
         lambda wh: (_sphere_scene(32, width=wh[0], height=wh[1]), {}),
         lambda wh, _scene: float(wh[0] * wh[1]),
-        (REFERENCE, SHADOW_MAP, SILHOUETTE_VOLUMES), "resolution"),
+        (REFERENCE, SHADOW_MAP, SILHOUETTE_VOLUMES),
+        "resolution",
+    ),
     "map": Family(
-        "map", "shadow-map texels per side", (256, 512, 1024, 2048, 4096), (8192,),
+        "map",
+        "shadow-map texels per side",
+        (256, 512, 1024, 2048, 4096),
+        (8192,),
         lambda resolution: (_sphere_scene(32), {"resolution": resolution}),
         lambda resolution, _scene: float(resolution),
-        (Measured("shadow_map", "shadow_map", {}),), "params"),
+        (Measured("shadow_map", "shadow_map", {}),),
+        "params",
+    ),
     "lights": Family(
-        "lights", "lights", (1, 2, 4, 8, 16), (),
+        "lights",
+        "lights",
+        (1, 2, 4, 8, 16),
+        (),
         lambda count: (_sphere_scene(32, lights=count), {}),
         lambda count, _scene: float(count),
-        (REFERENCE, SHADOW_MAP, SILHOUETTE_VOLUMES), "lights"),
+        (REFERENCE, SHADOW_MAP, SILHOUETTE_VOLUMES),
+        "lights",
+    ),
     "area": Family(
-        "area", "area-light radius (the penumbra width grows with it)",
-        (0.05, 0.1, 0.2, 0.4, 0.8), (),
+        "area",
+        "area-light radius (the penumbra width grows with it)",
+        (0.05, 0.1, 0.2, 0.4, 0.8),
+        (),
         lambda radius: (_sphere_scene(32, width=160, height=120, area_radius=radius), {}),
         lambda radius, _scene: float(radius),
-        (REFERENCE,), "lights"),
+        (REFERENCE,),
+        "lights",
+    ),
 }
 
 
@@ -293,8 +338,14 @@ def signature(scene: Scene, params: dict) -> dict:
     cam = scene.camera
     soup = scene.camera_relative_soup()
     return {
-        "camera": (tuple(np.round(cam.position, 12)), tuple(np.round(cam.target, 12)),
-                   tuple(cam.up), cam.fov_y, cam.near, cam.far),
+        "camera": (
+            tuple(np.round(cam.position, 12)),
+            tuple(np.round(cam.target, 12)),
+            tuple(cam.up),
+            cam.fov_y,
+            cam.near,
+            cam.far,
+        ),
         "resolution": tuple(cam.resolution),
         "lights": tuple(repr(light) for light in scene.lights),
         "geometry": hashlib.sha256(np.ascontiguousarray(soup.triangles).tobytes()).hexdigest(),
@@ -303,6 +354,7 @@ def signature(scene: Scene, params: dict) -> dict:
 
 
 # --- measuring --------------------------------------------------------------------------
+
 
 @dataclass
 class Point:
@@ -338,8 +390,11 @@ def _reference_samples(scene: Scene, repetitions: int) -> dict:
 
 
 #: Work counters a technique reports in its diagnostics, by the name shown here.
-COUNTERS = {"volume_quads": "volume_quads", "stencil_fill": "stencil_fill_fragments",
-            "shadow_pass_fill": "fill_fragments_per_frame"}
+COUNTERS = {
+    "volume_quads": "volume_quads",
+    "stencil_fill": "stencil_fill_fragments",
+    "shadow_pass_fill": "fill_fragments_per_frame",
+}
 
 
 def _technique_samples(ctx, gpu_scene, what: Measured, params: dict, repetitions: int) -> dict:
@@ -354,8 +409,9 @@ def _technique_samples(ctx, gpu_scene, what: Measured, params: dict, repetitions
         for light in range(len(gpu_scene.scene.lights)):
             result = technique.render(ctx, gpu_scene, light, resolved, 1)
             gpu_ms = result.timing["technique_gpu_ms"]  # None: the GL timer read wrong
-            totals["gpu_ms"] = None if gpu_ms is None or totals["gpu_ms"] is None \
-                else totals["gpu_ms"] + gpu_ms
+            totals["gpu_ms"] = (
+                None if gpu_ms is None or totals["gpu_ms"] is None else totals["gpu_ms"] + gpu_ms
+            )
             totals["cpu_ms"] += result.timing["technique_cpu_ms"]
             for shown, key in COUNTERS.items():
                 if key in result.diagnostics:
@@ -366,9 +422,14 @@ def _technique_samples(ctx, gpu_scene, what: Measured, params: dict, repetitions
     return out
 
 
-def measure_family(family: Family, *, large: bool = False,
-                   repetitions: int = DEFAULT_REPETITIONS, ctx=None,
-                   progress: Callable[[str], None] | None = None) -> dict:
+def measure_family(
+    family: Family,
+    *,
+    large: bool = False,
+    repetitions: int = DEFAULT_REPETITIONS,
+    ctx=None,
+    progress: Callable[[str], None] | None = None,
+) -> dict:
     """Time every measured thing of ``family`` at each size.
 
     Returns
@@ -428,35 +489,73 @@ def growth_table(family: Family, results: dict) -> list[dict]:
                 growth = _fit_points(points, cost)
             except FitError:
                 continue  # a counter that is zero (e.g. no fill) has no exponent
-            tail = (_fit_points(points[-TAIL_SIZES:], cost)
-                    if len(points) > TAIL_SIZES else growth)
-            rows.append({"family": family.name, "measured": label, "cost": cost,
-                         "growth": growth, "tail": tail,
-                         "first": _median_or_none(points[0].samples.get(cost)),
-                         "last": _median_or_none(points[-1].samples.get(cost))})
+            tail = _fit_points(points[-TAIL_SIZES:], cost) if len(points) > TAIL_SIZES else growth
+            rows.append(
+                {
+                    "family": family.name,
+                    "measured": label,
+                    "cost": cost,
+                    "growth": growth,
+                    "tail": tail,
+                    "first": _median_or_none(points[0].samples.get(cost)),
+                    "last": _median_or_none(points[-1].samples.get(cost)),
+                }
+            )
     return rows
 
 
 #: The lecture's claims, and the exponent range each measurement would confirm it with.
 CLAIMS = [
-    {"claim": "Embree reference time is sub-linear in triangle count",
-     "family": "sphere", "measured": "reference", "cost": "cpu_ms", "below": 0.5},
-    {"claim": "silhouette extraction: volume quads grow like the square root of triangles",
-     "family": "sphere", "measured": "shadow_volume, silhouettes", "cost": "volume_quads",
-     "between": (0.4, 0.6)},
-    {"claim": "per-triangle shadow volumes: quads grow linearly with triangles",
-     "family": "sphere", "measured": "shadow_volume, per triangle", "cost": "volume_quads",
-     "between": (0.9, 1.1)},
-    {"claim": "shadow maps: constant cost regardless of complexity",
-     "family": "sphere", "measured": "shadow_map 2048", "cost": "gpu_ms", "below": 0.25},
-    {"claim": "shadow-map time grows with its texels (near 2 per side once fill dominates)",
-     "family": "map", "measured": "shadow_map", "cost": "gpu_ms", "tail": True,
-     "between": (1.5, 2.2)},
-    {"claim": "shadow-map fill grows as texels per side squared",
-     "family": "map", "measured": "shadow_map", "cost": "shadow_pass_fill",
-     "between": (1.9, 2.1)},
-    {"claim": "adaptive soft reference: rays per pixel grow with the penumbra width",
-     "family": "area", "measured": "reference", "cost": "rays_per_pixel", "between": (0.3, 1.5)},
+    {
+        "claim": "Embree reference time is sub-linear in triangle count",
+        "family": "sphere",
+        "measured": "reference",
+        "cost": "cpu_ms",
+        "below": 0.5,
+    },
+    {
+        "claim": "silhouette extraction: volume quads grow like the square root of triangles",
+        "family": "sphere",
+        "measured": "shadow_volume, silhouettes",
+        "cost": "volume_quads",
+        "between": (0.4, 0.6),
+    },
+    {
+        "claim": "per-triangle shadow volumes: quads grow linearly with triangles",
+        "family": "sphere",
+        "measured": "shadow_volume, per triangle",
+        "cost": "volume_quads",
+        "between": (0.9, 1.1),
+    },
+    {
+        "claim": "shadow maps: constant cost regardless of complexity",
+        "family": "sphere",
+        "measured": "shadow_map 2048",
+        "cost": "gpu_ms",
+        "below": 0.25,
+    },
+    {
+        "claim": "shadow-map time grows with its texels (near 2 per side once fill dominates)",
+        "family": "map",
+        "measured": "shadow_map",
+        "cost": "gpu_ms",
+        "tail": True,
+        "between": (1.5, 2.2),
+    },
+    {
+        "claim": "shadow-map fill grows as texels per side squared",
+        "family": "map",
+        "measured": "shadow_map",
+        "cost": "shadow_pass_fill",
+        "between": (1.9, 2.1),
+    },
+    {
+        "claim": "adaptive soft reference: rays per pixel grow with the penumbra width",
+        "family": "area",
+        "measured": "reference",
+        "cost": "rays_per_pixel",
+        "between": (0.3, 1.5),
+    },
 ]
 
 
@@ -476,8 +575,15 @@ def verdicts(rows: list[dict]) -> list[dict]:
             lo, hi = claim["between"]
             holds = lo <= growth.exponent <= hi
             expected = f"{lo} to {hi}"
-        out.append({**claim, "tail": bool(claim.get("tail")), "growth": growth,
-                    "expected": expected, "holds": bool(holds)})
+        out.append(
+            {
+                **claim,
+                "tail": bool(claim.get("tail")),
+                "growth": growth,
+                "expected": expected,
+                "holds": bool(holds),
+            }
+        )
     return out
 
 
@@ -488,13 +594,31 @@ def document(results_by_family: dict, *, repetitions: int, large: bool, environm
         family = FAMILIES[name]
         rows = growth_table(family, results)
         table += rows
-        families.append({"name": name, "variable": family.variable,
-                         "measured": {label: [p.to_json() for p in points]
-                                      for label, points in results.items()}})
-    return {"schema_version": 1, "kind": "scaling", "repetitions": repetitions, "large": large,
-            "environment": environment, "families": families,
-            "exponents": [{**r, "growth": r["growth"].to_json(), "tail": r["tail"].to_json()}
-                          for r in table],
-            "verdicts": [{**v, "growth": v["growth"].to_json(),
-                          "between": list(v["between"]) if "between" in v else None}
-                         for v in verdicts(table)]}
+        families.append(
+            {
+                "name": name,
+                "variable": family.variable,
+                "measured": {
+                    label: [p.to_json() for p in points] for label, points in results.items()
+                },
+            }
+        )
+    return {
+        "schema_version": 1,
+        "kind": "scaling",
+        "repetitions": repetitions,
+        "large": large,
+        "environment": environment,
+        "families": families,
+        "exponents": [
+            {**r, "growth": r["growth"].to_json(), "tail": r["tail"].to_json()} for r in table
+        ],
+        "verdicts": [
+            {
+                **v,
+                "growth": v["growth"].to_json(),
+                "between": list(v["between"]) if "between" in v else None,
+            }
+            for v in verdicts(table)
+        ],
+    }

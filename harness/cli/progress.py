@@ -11,9 +11,12 @@ from shadowproof.harness.scoring import catalogue
 #: Columns of the summary table per effect, from the catalogue: (metric, header, shown as
 #: a percentage).
 SUMMARY_COLUMNS = {
-    effect.name: tuple((name, catalogue.METRICS[name].column, catalogue.METRICS[name].percent)
-                       for name in effect.summary_columns)
-    for effect in catalogue.EFFECTS.values()}
+    effect.name: tuple(
+        (name, catalogue.METRICS[name].column, catalogue.METRICS[name].percent)
+        for name in effect.summary_columns
+    )
+    for effect in catalogue.EFFECTS.values()
+}
 SUMMARY_NOTES = {effect.name: effect.summary_note for effect in catalogue.EFFECTS.values()}
 
 
@@ -44,8 +47,9 @@ class RunProgress:
             print(f"dask dashboard: {payload}", file=self.stream, flush=True)
         elif kind == "scenes":
             if self.tty:
-                self.bar = tqdm(total=payload, unit="scene", desc="reference", file=self.stream,
-                                leave=False)
+                self.bar = tqdm(
+                    total=payload, unit="scene", desc="reference", file=self.stream, leave=False
+                )
         elif kind == "reference":
             if self.bar is not None:  # counts scenes whose tracing has started
                 self.bar.set_postfix_str(payload, refresh=False)
@@ -55,8 +59,9 @@ class RunProgress:
         elif kind == "plan":
             self.close()
             if self.tty:
-                self.bar = tqdm(total=payload, unit="case", desc="cases", file=self.stream,
-                                leave=False)
+                self.bar = tqdm(
+                    total=payload, unit="case", desc="cases", file=self.stream, leave=False
+                )
         elif kind == "case":
             m = payload["metrics"]
             if self.bar is not None:
@@ -64,11 +69,15 @@ class RunProgress:
                 self.bar.update(1)
             else:
                 name, header, percent = SUMMARY_COLUMNS.get(
-                    payload["effect"], SUMMARY_COLUMNS["hard_shadows"])[0]
+                    payload["effect"], SUMMARY_COLUMNS["hard_shadows"]
+                )[0]
                 unit = " %" if percent else ""
-                print(f"case {payload['id']}  {header} {_cell(m.get(name), percent).strip()}"
-                      f"{unit}  {_ms(payload['timing'].get('technique_gpu_ms'))} ms",
-                      file=self.stream, flush=True)
+                print(
+                    f"case {payload['id']}  {header} {_cell(m.get(name), percent).strip()}"
+                    f"{unit}  {_ms(payload['timing'].get('technique_gpu_ms'))} ms",
+                    file=self.stream,
+                    flush=True,
+                )
 
     def close(self) -> None:
         if self.bar is not None:
@@ -103,15 +112,20 @@ def summary_table(cases: list[dict]) -> str:
         rows_of = [(c, label) for c, label in zip(cases, labels) if c["effect"] == effect]
         if not rows_of:
             continue
-        head = (f"{'case':{width}s} {'scored':>8s} " + " ".join(f"{h:>7s}" for _, h, _ in columns)
-                + f" {'gpu ms':>8s}")
+        head = (
+            f"{'case':{width}s} {'scored':>8s} "
+            + " ".join(f"{h:>7s}" for _, h, _ in columns)
+            + f" {'gpu ms':>8s}"
+        )
         rows = [head, "-" * len(head)]
         for c, label in rows_of:
             m = c["metrics"]
             cells = " ".join(_cell(m.get(k), pct) for k, _, pct in columns)
             scored = m.get("scored_pixels", m.get("reflection_pixels", 0))
-            rows.append(f"{label:{width}s} {scored:8d} {cells} "
-                        f"{_ms(c['timing'].get('technique_gpu_ms')):>8s}")
+            rows.append(
+                f"{label:{width}s} {scored:8d} {cells} "
+                f"{_ms(c['timing'].get('technique_gpu_ms')):>8s}"
+            )
         rows.append(f"({effect}: {SUMMARY_NOTES[effect]})")
         blocks.append("\n".join(rows))
     return "\n\n".join(blocks)
@@ -124,16 +138,20 @@ def _ms(value) -> str:
 
 def unreliable_timing_note(cases: list[dict]) -> str | None:
     """One warning line for every case whose GPU timing could not be judged, or None."""
-    unreliable = [c["id"] for c in cases
-                  if (c.get("timing") or {}).get("gpu_timing_reliable") is False]
+    unreliable = [
+        c["id"] for c in cases if (c.get("timing") or {}).get("gpu_timing_reliable") is False
+    ]
     if not unreliable:
         return None
-    shown = ", ".join(unreliable[:3]) + (f" and {len(unreliable) - 3} more"
-                                         if len(unreliable) > 3 else "")
-    return (f"warning: the GL timer read implausibly (more than the wall clock) in "
-            f"{len(unreliable)} case(s) ({shown}); their GPU times are left out (the wall "
-            "clock is kept; see each case's timing.gpu_timing_note), and the gate and pareto "
-            "do not judge them")
+    shown = ", ".join(unreliable[:3]) + (
+        f" and {len(unreliable) - 3} more" if len(unreliable) > 3 else ""
+    )
+    return (
+        f"warning: the GL timer read implausibly (more than the wall clock) in "
+        f"{len(unreliable)} case(s) ({shown}); their GPU times are left out (the wall "
+        "clock is kept; see each case's timing.gpu_timing_note), and the gate and pareto "
+        "do not judge them"
+    )
 
 
 def software_renderer_note(environment: dict) -> str | None:
@@ -142,8 +160,10 @@ def software_renderer_note(environment: dict) -> str | None:
     renderer = str(environment.get("gl_renderer", ""))
     if not any(name in renderer.lower() for name in SOFTWARE_RENDERERS):
         return None
-    return (f"timings: GL ran on a software rasteriser ({renderer}) on the CPU, not on a GPU; "
-            "they rank techniques on this machine only, not as a GPU would")
+    return (
+        f"timings: GL ran on a software rasteriser ({renderer}) on the CPU, not on a GPU; "
+        "they rank techniques on this machine only, not as a GPU would"
+    )
 
 
 def closing_lines(results: dict, out: Path) -> list[str]:

@@ -36,10 +36,8 @@ from collections import defaultdict
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 
-from shadowproof.scenes.errors import UserError
-
 from shadowproof.harness.scoring import catalogue
-
+from shadowproof.scenes.errors import UserError
 
 #: Environment fields that must be equal for timings to be comparable: the same GL
 #: implementation on the same processor. Python, Embree and the OS do not time the technique.
@@ -70,15 +68,20 @@ class MetricTolerance:
 
 
 def _default_tolerance(metric: catalogue.Metric) -> MetricTolerance:
-    return MetricTolerance(metric.tolerance.absolute, metric.tolerance.relative,
-                           higher_is_better=metric.direction == catalogue.HIGHER)
+    return MetricTolerance(
+        metric.tolerance.absolute,
+        metric.tolerance.relative,
+        higher_is_better=metric.direction == catalogue.HIGHER,
+    )
 
 
 #: Default tolerances: the catalogue's, one per metric that has a direction (its
 #: ``reflected_`` variants take their base's, see :meth:`Tolerances.for_metric`).
 DEFAULT_METRIC_TOLERANCES: dict[str, MetricTolerance] = {
-    m.name: _default_tolerance(m) for m in catalogue.METRICS.values()
-    if m.tolerance is not None and m.base is None}
+    m.name: _default_tolerance(m)
+    for m in catalogue.METRICS.values()
+    if m.tolerance is not None and m.base is None
+}
 
 
 @dataclass(frozen=True)
@@ -125,7 +128,7 @@ class Tolerances:
 
 def _unprefixed(metric: str) -> str:
     prefix = catalogue.REFLECTED_PREFIX
-    return metric[len(prefix):] if metric.startswith(prefix) else metric
+    return metric[len(prefix) :] if metric.startswith(prefix) else metric
 
 
 # --------------------------------------------------------------------------- tolerance file
@@ -144,15 +147,19 @@ def _number(file, key, value, *, minimum=0.0) -> float:
 
 def _metric_override(file, key: str, name: str, table, base: MetricTolerance | None):
     if not isinstance(table, dict):
-        raise GateError(f"{file}: {key}: expected a table with absolute, relative, "
-                        "direction or gate")
+        raise GateError(
+            f"{file}: {key}: expected a table with absolute, relative, direction or gate"
+        )
     unknown = sorted(set(table) - _METRIC_KEYS)
     if unknown:
-        raise GateError(f"{file}: {key}.{unknown[0]}: unknown key; valid: "
-                        f"{', '.join(sorted(_METRIC_KEYS))}")
+        raise GateError(
+            f"{file}: {key}.{unknown[0]}: unknown key; valid: {', '.join(sorted(_METRIC_KEYS))}"
+        )
     if base is None and not {"absolute", "relative", "direction"} <= set(table):
-        raise GateError(f"{file}: {key}: {name!r} has no default tolerance; give absolute, "
-                        "relative and direction (lower_is_better or higher_is_better)")
+        raise GateError(
+            f"{file}: {key}: {name!r} has no default tolerance; give absolute, "
+            "relative and direction (lower_is_better or higher_is_better)"
+        )
     base = base or MetricTolerance(0.0, 0.0)
     changes = {}
     for k in ("absolute", "relative"):
@@ -160,8 +167,10 @@ def _metric_override(file, key: str, name: str, table, base: MetricTolerance | N
             changes[k] = _number(file, f"{key}.{k}", table[k])
     if "direction" in table:
         if table["direction"] not in _DIRECTIONS:
-            raise GateError(f"{file}: {key}.direction: {table['direction']!r} is not one of "
-                            f"{', '.join(_DIRECTIONS)}")
+            raise GateError(
+                f"{file}: {key}.direction: {table['direction']!r} is not one of "
+                f"{', '.join(_DIRECTIONS)}"
+            )
         changes["higher_is_better"] = _DIRECTIONS[table["direction"]]
     if "gate" in table:
         if not isinstance(table["gate"], bool):
@@ -176,21 +185,27 @@ def _timing_override(file, table) -> TimingTolerance:
     valid = {f.name for f in fields(TimingTolerance)}
     unknown = sorted(set(table) - valid)
     if unknown:
-        raise GateError(f"{file}: timing.{unknown[0]}: unknown key; valid: {', '.join(sorted(valid))}")
+        raise GateError(
+            f"{file}: timing.{unknown[0]}: unknown key; valid: {', '.join(sorted(valid))}"
+        )
     changes = {}
     if "relative" in table:
         changes["relative"] = _number(file, "timing.relative", table["relative"])
     if "min_repetitions" in table:
         n = table["min_repetitions"]
         if isinstance(n, bool) or not isinstance(n, int) or n < 2:
-            raise GateError(f"{file}: timing.min_repetitions: {n!r} must be an integer >= 2 "
-                            "(one sample never gates)")
+            raise GateError(
+                f"{file}: timing.min_repetitions: {n!r} must be an integer >= 2 "
+                "(one sample never gates)"
+            )
         changes["min_repetitions"] = n
     if "metrics" in table:
         names = table["metrics"]
         if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
-            raise GateError(f"{file}: timing.metrics: expected a list of timing names such as "
-                            "[\"technique_gpu_ms\", \"technique_cpu_ms\"]")
+            raise GateError(
+                f"{file}: timing.metrics: expected a list of timing names such as "
+                '["technique_gpu_ms", "technique_cpu_ms"]'
+            )
         changes["metrics"] = tuple(names)
     if "enabled" in table:
         if not isinstance(table["enabled"], bool):
@@ -219,8 +234,9 @@ def parse_tolerances(data: dict, file="<tolerances>") -> Tolerances:
         if extra:
             raise GateError(f"{file}: scenes.{scene}.{extra[0]}: unknown key; valid: metrics")
         per = {}
-        for name, table in _table(file, f"scenes.{scene}.metrics",
-                                  scene_table.get("metrics", {})).items():
+        for name, table in _table(
+            file, f"scenes.{scene}.metrics", scene_table.get("metrics", {})
+        ).items():
             base = metrics.get(name) or metrics.get(_unprefixed(name))
             per[name] = _metric_override(file, f"scenes.{scene}.metrics.{name}", name, table, base)
         scenes[scene] = per
@@ -249,6 +265,7 @@ def load_tolerances(path) -> Tolerances:
 
 
 # --------------------------------------------------------------------------- comparison
+
 
 @dataclass(frozen=True)
 class MetricFinding:
@@ -347,8 +364,7 @@ def compare_metric(name: str, old, new, tol: MetricTolerance) -> MetricFinding:
         return MetricFinding(name, None, None, None, "same")
     if new is None:
         verdict = "worse" if tol.gate else "note"
-        return MetricFinding(name, old, None, None, verdict,
-                             "now null: its denominator is empty")
+        return MetricFinding(name, old, None, None, verdict, "now null: its denominator is empty")
     if old is None:
         return MetricFinding(name, None, new, None, "note", "was null: its denominator was empty")
     threshold = tol.threshold(old)
@@ -369,23 +385,40 @@ def compare_timing(name: str, old: dict, new: dict, tol: TimingTolerance) -> Tim
     if "gpu" in name:
         for side, timing in (("baseline", old), ("run", new)):
             if timing.get("gpu_timing_reliable") is False:
-                return TimingFinding(name, old.get(name), new.get(name), "skipped",
-                                     f"cannot judge {name}: the {side}'s GPU timing is not "
-                                     f"reliable ({timing.get('gpu_timing_note') or 'implausible GL timer readings'})")
+                return TimingFinding(
+                    name,
+                    old.get(name),
+                    new.get(name),
+                    "skipped",
+                    f"cannot judge {name}: the {side}'s GPU timing is not "
+                    f"reliable ({timing.get('gpu_timing_note') or 'implausible GL timer readings'})",
+                )
     if not all(_is_number(t.get(k)) for t in (old, new) for k in keys):
-        return TimingFinding(name, old.get(name), new.get(name), "skipped",
-                             f"no median and range of {name} recorded in both runs")
+        return TimingFinding(
+            name,
+            old.get(name),
+            new.get(name),
+            "skipped",
+            f"no median and range of {name} recorded in both runs",
+        )
     reps = (old.get("repetitions"), new.get("repetitions"))
     if not all(_is_number(r) and r >= tol.min_repetitions for r in reps):
-        return TimingFinding(name, old[name], new[name], "skipped",
-                             f"repetitions {reps[0]} and {reps[1]}: timing is gated only with "
-                             f">= {tol.min_repetitions} on both sides")
+        return TimingFinding(
+            name,
+            old[name],
+            new[name],
+            "skipped",
+            f"repetitions {reps[0]} and {reps[1]}: timing is gated only with "
+            f">= {tol.min_repetitions} on both sides",
+        )
     o_med, n_med = old[name], new[name]
     ratio = n_med / o_med if o_med > 0 else math.inf
-    text = (f"median {o_med:.3f} -> {n_med:.3f} ms ({(ratio - 1) * 100:+.1f} %), range "
-            f"[{old[name + '_min']:.3f}, {old[name + '_max']:.3f}] -> "
-            f"[{new[name + '_min']:.3f}, {new[name + '_max']:.3f}] ms, "
-            f"{reps[0]}/{reps[1]} repetitions")
+    text = (
+        f"median {o_med:.3f} -> {n_med:.3f} ms ({(ratio - 1) * 100:+.1f} %), range "
+        f"[{old[name + '_min']:.3f}, {old[name + '_max']:.3f}] -> "
+        f"[{new[name + '_min']:.3f}, {new[name + '_max']:.3f}] ms, "
+        f"{reps[0]}/{reps[1]} repetitions"
+    )
     if n_med > o_med * (1 + tol.relative) and new[name + "_min"] > old[name + "_max"]:
         verdict = "worse"
     elif n_med < o_med * (1 - tol.relative) and new[name + "_max"] < old[name + "_min"]:
@@ -400,14 +433,24 @@ def environments_match(baseline: dict, run: dict) -> tuple[bool, str]:
     differ = [k for k in ENVIRONMENT_KEYS if not a.get(k) or a.get(k) != b.get(k)]
     if differ:
         k = differ[0]
-        return False, (f"timing not gated: environments differ ({k} {a.get(k)!r} vs "
-                       f"{b.get(k)!r}); timings compare only on the same machine")
+        return False, (
+            f"timing not gated: environments differ ({k} {a.get(k)!r} vs "
+            f"{b.get(k)!r}); timings compare only on the same machine"
+        )
     return True, "timing gated: same environment (" + ", ".join(
-        f"{k} {a[k]!r}" for k in ENVIRONMENT_KEYS) + ")"
+        f"{k} {a[k]!r}" for k in ENVIRONMENT_KEYS
+    ) + ")"
 
 
-def compare(baseline: dict, run: dict, tolerances: Tolerances | None = None, *,
-            match: str = "id", baseline_source: str = "", run_source: str = "") -> GateReport:
+def compare(
+    baseline: dict,
+    run: dict,
+    tolerances: Tolerances | None = None,
+    *,
+    match: str = "id",
+    baseline_source: str = "",
+    run_source: str = "",
+) -> GateReport:
     """Compare a run's cases with a baseline's.
 
     Parameters
@@ -429,8 +472,9 @@ def compare(baseline: dict, run: dict, tolerances: Tolerances | None = None, *,
     for key, old in old_cases.items():
         new = new_cases.get(key)
         if new is None:
-            report.cases.append(CaseComparison(old["id"], old["scene"], "missing",
-                                               baseline_id=old["id"]))
+            report.cases.append(
+                CaseComparison(old["id"], old["scene"], "missing", baseline_id=old["id"])
+            )
             continue
         report.cases.append(_compare_case(old, new, tol, timing_gated))
     for key, new in new_cases.items():
@@ -440,56 +484,90 @@ def compare(baseline: dict, run: dict, tolerances: Tolerances | None = None, *,
 
 
 def _compare_case(old: dict, new: dict, tol: Tolerances, timing_gated: bool) -> CaseComparison:
-    case = CaseComparison(new["id"], new["scene"], "compared", baseline_id=old["id"],
-                          run_id=new["id"])
+    case = CaseComparison(
+        new["id"], new["scene"], "compared", baseline_id=old["id"], run_id=new["id"]
+    )
     if old["id"] != new["id"]:
-        changed = {k: (old.get("params", {}).get(k), v)
-                   for k, v in (new.get("params") or {}).items()
-                   if (old.get("params") or {}).get(k) != v}
-        case.notes.append("paired with baseline case " + old["id"] + (
-            "; parameters changed: " + ", ".join(f"{k} {a!r} -> {b!r}"
-                                                 for k, (a, b) in changed.items())
-            if changed else ""))
+        changed = {
+            k: (old.get("params", {}).get(k), v)
+            for k, v in (new.get("params") or {}).items()
+            if (old.get("params") or {}).get(k) != v
+        }
+        case.notes.append(
+            "paired with baseline case "
+            + old["id"]
+            + (
+                "; parameters changed: "
+                + ", ".join(f"{k} {a!r} -> {b!r}" for k, (a, b) in changed.items())
+                if changed
+                else ""
+            )
+        )
     for name in sorted(set(old["metrics"]) | set(new["metrics"])):
         t = tol.for_metric(new["scene"], name)
         if t is None:
             continue
         if name not in new["metrics"]:
-            case.metrics.append(MetricFinding(name, old["metrics"][name], None, None,
-                                              "worse" if t.gate else "note",
-                                              "missing from the run"))
+            case.metrics.append(
+                MetricFinding(
+                    name,
+                    old["metrics"][name],
+                    None,
+                    None,
+                    "worse" if t.gate else "note",
+                    "missing from the run",
+                )
+            )
             continue
         if name not in old["metrics"]:
-            case.metrics.append(MetricFinding(name, None, new["metrics"][name], None, "note",
-                                              "new metric, no baseline"))
+            case.metrics.append(
+                MetricFinding(
+                    name, None, new["metrics"][name], None, "note", "new metric, no baseline"
+                )
+            )
             continue
         o, n = old["metrics"][name], new["metrics"][name]
         if isinstance(o, list) and isinstance(n, list) and len(o) == len(n):
             # One value a part (cascade_error_rate: per cascade): each part is judged, and
             # the case shows the worst part's finding.
-            parts = [compare_metric(f"{name}[{k}]", a, b, t) for k, (a, b) in enumerate(zip(o, n))
-                     if (a is None or _is_finite(a)) and (b is None or _is_finite(b))]
+            parts = [
+                compare_metric(f"{name}[{k}]", a, b, t)
+                for k, (a, b) in enumerate(zip(o, n))
+                if (a is None or _is_finite(a)) and (b is None or _is_finite(b))
+            ]
             if len(parts) == len(o):
                 rank = {"worse": 0, "better": 1, "note": 2, "same": 3}
-                case.metrics.append(min(parts, key=lambda f: rank[f.verdict]) if parts
-                                    else MetricFinding(name, None, None, None, "same"))
+                case.metrics.append(
+                    min(parts, key=lambda f: rank[f.verdict])
+                    if parts
+                    else MetricFinding(name, None, None, None, "same")
+                )
                 continue
         if not (o is None or _is_finite(o)) or not (n is None or _is_finite(n)):
             # Loaded files never get here (harness.records.results checks every metric); a dict
             # built in code might: what cannot be compared fails, it never passes.
-            case.metrics.append(MetricFinding(name, None, None, None, "worse",
-                                              f"not a finite number ({o!r} -> {n!r}); "
-                                              "cannot be compared"))
+            case.metrics.append(
+                MetricFinding(
+                    name,
+                    None,
+                    None,
+                    None,
+                    "worse",
+                    f"not a finite number ({o!r} -> {n!r}); cannot be compared",
+                )
+            )
             continue
         case.metrics.append(compare_metric(name, o, n, t))
     if timing_gated:
         for name in tol.timing.metrics:
-            case.timing.append(compare_timing(name, old.get("timing") or {},
-                                              new.get("timing") or {}, tol.timing))
+            case.timing.append(
+                compare_timing(name, old.get("timing") or {}, new.get("timing") or {}, tol.timing)
+            )
     return case
 
 
 # --------------------------------------------------------------------------- rendering
+
 
 def _fmt(value) -> str:
     if value is None:
@@ -510,9 +588,12 @@ def _count(n: int, noun: str) -> str:
 
 def format_table(report: GateReport, *, show_same: bool = False) -> str:
     """A readable fixed-width table: what got worse and better, missing and new cases."""
-    lines = [f"gate: {report.run_source or 'run'} against baseline "
-             f"{report.baseline_source or 'baseline'} (cases matched by {report.match})",
-             report.timing_note, ""]
+    lines = [
+        f"gate: {report.run_source or 'run'} against baseline "
+        f"{report.baseline_source or 'baseline'} (cases matched by {report.match})",
+        report.timing_note,
+        "",
+    ]
     rows = []
     for c in report.cases:
         if c.status == "missing":
@@ -526,21 +607,40 @@ def format_table(report: GateReport, *, show_same: bool = False) -> str:
                 continue
             mark = {"worse": "WORSE", "better": "better", "same": "", "note": "note"}[f.verdict]
             tol = "" if f.threshold is None else f"{f.threshold:.3g}"
-            rows.append((mark, c.label, f.metric, _fmt(f.baseline), _fmt(f.run),
-                         _fmt_change(f) or f.detail, tol))
+            rows.append(
+                (
+                    mark,
+                    c.label,
+                    f.metric,
+                    _fmt(f.baseline),
+                    _fmt(f.run),
+                    _fmt_change(f) or f.detail,
+                    tol,
+                )
+            )
         for t in c.timing:
             if t.verdict in ("same", "skipped") and not show_same:
                 continue
             mark = {"worse": "WORSE", "better": "better"}.get(t.verdict, "")
-            rows.append((mark, c.label, f"timing {t.metric}", _fmt(t.baseline_median),
-                         _fmt(t.run_median), t.detail, "rule"))
+            rows.append(
+                (
+                    mark,
+                    c.label,
+                    f"timing {t.metric}",
+                    _fmt(t.baseline_median),
+                    _fmt(t.run_median),
+                    t.detail,
+                    "rule",
+                )
+            )
     head = ("", "case", "metric", "baseline", "run", "change", "tolerance")
     if rows:
         widths = [max(len(r[i]) for r in rows + [head]) for i in range(len(head))]
         widths[5] = min(widths[5], 12)
         fmt = lambda r: "  ".join(  # noqa: E731
             r[i].ljust(widths[i]) if i in (0, 1, 2, 5) else r[i].rjust(widths[i])
-            for i in range(len(head))).rstrip()
+            for i in range(len(head))
+        ).rstrip()
         lines.append(fmt(head))
         lines.append("-" * len(fmt(head)))
         lines.extend(fmt(r) for r in rows)
@@ -548,18 +648,24 @@ def format_table(report: GateReport, *, show_same: bool = False) -> str:
         lines.append("no metric moved beyond its tolerance")
     for c in report.cases:
         lines.extend(f"note: {c.label}: {n}" for n in c.notes)
-        lines.extend(f"note: {c.label}: timing {t.metric} not gated: {t.detail}"
-                     for t in c.timing if t.verdict == "skipped")
+        lines.extend(
+            f"note: {c.label}: timing {t.metric} not gated: {t.detail}"
+            for t in c.timing
+            if t.verdict == "skipped"
+        )
     compared = [c for c in report.cases if c.status == "compared"]
     worse = sum(len(c.worse) for c in compared)
     better = sum(1 for c in compared for f in c.metrics if f.verdict == "better")
     slower = sum(1 for c in compared for t in c.timing if t.verdict == "worse")
     missing = sum(1 for c in report.cases if c.status == "missing")
     new = sum(1 for c in report.cases if c.status == "new")
-    lines += ["", f"{_count(len(compared), 'case')} compared: {_count(worse, 'metric')} worse, "
-              f"{better} better, {_count(slower, 'timing')} slower; "
-              f"{_count(missing, 'case')} missing, {new} new",
-              "result: REGRESSION" if report.regression else "result: no regression"]
+    lines += [
+        "",
+        f"{_count(len(compared), 'case')} compared: {_count(worse, 'metric')} worse, "
+        f"{better} better, {_count(slower, 'timing')} slower; "
+        f"{_count(missing, 'case')} missing, {new} new",
+        "result: REGRESSION" if report.regression else "result: no regression",
+    ]
     return "\n".join(lines)
 
 
@@ -577,9 +683,12 @@ def junit_xml(report: GateReport) -> ET.ElementTree:
         tc = testcase(c.label, classname)
         if c.status == "missing":
             counts["failures"] += 1
-            ET.SubElement(tc, "failure", type="missing_case",
-                          message=f"{c.label}: case is in the baseline but missing from the "
-                                  "run").text = f"baseline case {c.baseline_id} disappeared"
+            ET.SubElement(
+                tc,
+                "failure",
+                type="missing_case",
+                message=f"{c.label}: case is in the baseline but missing from the run",
+            ).text = f"baseline case {c.baseline_id} disappeared"
             continue
         if c.status == "new":
             counts["skipped"] += 1
@@ -590,23 +699,37 @@ def junit_xml(report: GateReport) -> ET.ElementTree:
             counts["failures"] += 1
             text = "\n".join(
                 f"{c.label}: {f.metric}: baseline {_fmt(f.baseline)}, run {_fmt(f.run)}"
-                + (f" (change {_fmt_change(f)}, tolerance {f.threshold:.3g})"
-                   if f.threshold is not None else f" ({f.detail})")
-                for f in worse)
-            ET.SubElement(tc, "failure", type="regression",
-                          message=f"{c.label}: worse: " + ", ".join(
-                              f"{f.metric} {_fmt(f.baseline)} -> {_fmt(f.run)}" for f in worse)
-                          ).text = text
-        notes = c.notes + [f"{f.metric}: {_fmt(f.baseline)} -> {_fmt(f.run)} {f.verdict}"
-                           for f in c.metrics if f.verdict in ("better", "note")]
+                + (
+                    f" (change {_fmt_change(f)}, tolerance {f.threshold:.3g})"
+                    if f.threshold is not None
+                    else f" ({f.detail})"
+                )
+                for f in worse
+            )
+            ET.SubElement(
+                tc,
+                "failure",
+                type="regression",
+                message=f"{c.label}: worse: "
+                + ", ".join(f"{f.metric} {_fmt(f.baseline)} -> {_fmt(f.run)}" for f in worse),
+            ).text = text
+        notes = c.notes + [
+            f"{f.metric}: {_fmt(f.baseline)} -> {_fmt(f.run)} {f.verdict}"
+            for f in c.metrics
+            if f.verdict in ("better", "note")
+        ]
         if notes:
             ET.SubElement(tc, "system-out").text = "\n".join(notes)
         for t in c.timing:
             tt = testcase(f"{c.label} [timing {t.metric}]", classname)
             if t.verdict == "worse":
                 counts["failures"] += 1
-                ET.SubElement(tt, "failure", type="timing_regression",
-                              message=f"{c.label}: {t.metric} slower: {t.detail}").text = t.detail
+                ET.SubElement(
+                    tt,
+                    "failure",
+                    type="timing_regression",
+                    message=f"{c.label}: {t.metric} slower: {t.detail}",
+                ).text = t.detail
             elif t.verdict == "skipped":
                 counts["skipped"] += 1
                 ET.SubElement(tt, "skipped", message=t.detail)
@@ -615,8 +738,12 @@ def junit_xml(report: GateReport) -> ET.ElementTree:
     for k, v in counts.items():
         suite.set(k, str(v))
     suite.set("errors", "0")
-    root = ET.Element("testsuites", name="shadowproof gate", tests=str(counts["tests"]),
-                      failures=str(counts["failures"]))
+    root = ET.Element(
+        "testsuites",
+        name="shadowproof gate",
+        tests=str(counts["tests"]),
+        failures=str(counts["failures"]),
+    )
     root.append(suite)
     ET.indent(root)
     return ET.ElementTree(root)

@@ -33,9 +33,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from shadowproof.scenes.errors import UserError
-
 from shadowproof.harness.scoring import catalogue
+from shadowproof.scenes.errors import UserError
 
 #: The first of the error metrics: the hard-shadow primary metric.
 DEFAULT_METRIC = catalogue.EFFECTS[catalogue.HARD].primary_metric
@@ -84,8 +83,10 @@ def check_metric(results: dict, metric: str) -> None:
     """Raise :class:`ParetoError` unless ``metric`` is an error metric the run reports."""
     available = error_metrics(results)
     if metric not in available:
-        raise ParetoError(f"--metric: {metric!r} is not an error metric of this run; "
-                          f"valid: {', '.join(available) or '(the run has no cases)'}")
+        raise ParetoError(
+            f"--metric: {metric!r} is not an error metric of this run; "
+            f"valid: {', '.join(available) or '(the run has no cases)'}"
+        )
 
 
 def varying_params(cases: list[dict]) -> dict[str, list[str]]:
@@ -95,8 +96,10 @@ def varying_params(cases: list[dict]) -> dict[str, list[str]]:
         per_key = values.setdefault(case["technique"], {})
         for key, value in case.get("params", {}).items():
             per_key.setdefault(key, set()).add(repr(value))
-    return {tech: [k for k, seen in per_key.items() if len(seen) > 1]
-            for tech, per_key in values.items()}
+    return {
+        tech: [k for k, seen in per_key.items() if len(seen) > 1]
+        for tech, per_key in values.items()
+    }
 
 
 def config_label(case: dict, varying: dict[str, list[str]]) -> str:
@@ -128,8 +131,11 @@ class Point:
     gpu_ms_max: float
 
     def dominates(self, other: "Point") -> bool:
-        return (self.error <= other.error and self.gpu_ms <= other.gpu_ms
-                and (self.error < other.error or self.gpu_ms < other.gpu_ms))
+        return (
+            self.error <= other.error
+            and self.gpu_ms <= other.gpu_ms
+            and (self.error < other.error or self.gpu_ms < other.gpu_ms)
+        )
 
 
 @dataclass(frozen=True)
@@ -176,11 +182,16 @@ def _point(case: dict, metric: str, varying, time: str = DEFAULT_TIME) -> Point 
     if "gpu" in time and timing.get("gpu_timing_reliable") is False:
         return None  # its GPU time cannot be judged: left out, listed as skipped
     median = float(timing[time])
-    return Point(case_id=case["id"], label=config_label(case, varying),
-                 technique=case["technique"], value=float(value),
-                 error=error_of(metric, float(value)), gpu_ms=median,
-                 gpu_ms_min=float(timing.get(f"{time}_min", median)),
-                 gpu_ms_max=float(timing.get(f"{time}_max", median)))
+    return Point(
+        case_id=case["id"],
+        label=config_label(case, varying),
+        technique=case["technique"],
+        value=float(value),
+        error=error_of(metric, float(value)),
+        gpu_ms=median,
+        gpu_ms_min=float(timing.get(f"{time}_min", median)),
+        gpu_ms_max=float(timing.get(f"{time}_max", median)),
+    )
 
 
 def case_effect(case: dict) -> str:
@@ -195,8 +206,9 @@ def primary_metric(effect: str) -> str:
     return known.primary_metric if known is not None else DEFAULT_METRIC
 
 
-def pareto_fronts(results: dict, metric: str = DEFAULT_METRIC,
-                  effect: str | None = None, time: str = DEFAULT_TIME) -> list[Front]:
+def pareto_fronts(
+    results: dict, metric: str = DEFAULT_METRIC, effect: str | None = None, time: str = DEFAULT_TIME
+) -> list[Front]:
     """The front of ``metric`` against the timing key ``time`` for every (scene, light,
     effect) of a run, in results order; only the groups of ``effect`` when it is given.
 
@@ -223,9 +235,18 @@ def pareto_fronts(results: dict, metric: str = DEFAULT_METRIC,
                 skipped.append(case["id"])
             else:
                 points.append(point)
-        fronts.append(Front(scene=scene, light=light, effect=effect, metric=metric,
-                            points=tuple(points), front=tuple(pareto_front(points)),
-                            skipped=tuple(skipped), time=time))
+        fronts.append(
+            Front(
+                scene=scene,
+                light=light,
+                effect=effect,
+                metric=metric,
+                points=tuple(points),
+                front=tuple(pareto_front(points)),
+                skipped=tuple(skipped),
+                time=time,
+            )
+        )
     return fronts
 
 
@@ -234,9 +255,11 @@ def effect_fronts(results: dict, time: str = DEFAULT_TIME) -> dict[str, list[Fro
     metric over its own cases: one set of fronts an effect."""
     effects = dict.fromkeys(case_effect(c) for c in results["cases"])
     ordered = [e for e in catalogue.EFFECTS if e in effects] + [
-        e for e in effects if e not in catalogue.EFFECTS]
-    return {effect: pareto_fronts(results, primary_metric(effect), effect, time)
-            for effect in ordered}
+        e for e in effects if e not in catalogue.EFFECTS
+    ]
+    return {
+        effect: pareto_fronts(results, primary_metric(effect), effect, time) for effect in ordered
+    }
 
 
 def check_bound(max_error) -> float:
@@ -246,8 +269,9 @@ def check_bound(max_error) -> float:
     except (TypeError, ValueError):
         raise ParetoError(f"--max-error: {max_error!r} is not a number") from None
     if not bound >= 0.0:  # also rejects NaN
-        raise ParetoError(f"--max-error: {max_error!r} must be a number >= 0 "
-                          "(errors are never negative)")
+        raise ParetoError(
+            f"--max-error: {max_error!r} must be a number >= 0 (errors are never negative)"
+        )
     return bound
 
 
@@ -262,12 +286,27 @@ def format_fronts(fronts: list[Front], max_error: float | None = None) -> str:
     metric = fronts[0].metric
     direction = metric_direction(metric)
     error_head = f"1-{metric}" if direction == "higher" else "error"
-    rows = [(f"{f.scene}/light{f.light}", p.label, f"{p.value:.6g}", _fmt(p.error),
-             f"{p.gpu_ms:.2f}", f"{p.gpu_ms_min:.2f}-{p.gpu_ms_max:.2f}")
-            for f in fronts for p in f.front]
+    rows = [
+        (
+            f"{f.scene}/light{f.light}",
+            p.label,
+            f"{p.value:.6g}",
+            _fmt(p.error),
+            f"{p.gpu_ms:.2f}",
+            f"{p.gpu_ms_min:.2f}-{p.gpu_ms_max:.2f}",
+        )
+        for f in fronts
+        for p in f.front
+    ]
     time = fronts[0].time
-    head = ("scene", "configuration", metric, error_head,
-            "gpu ms" if time == DEFAULT_TIME else time, "min-max")
+    head = (
+        "scene",
+        "configuration",
+        metric,
+        error_head,
+        "gpu ms" if time == DEFAULT_TIME else time,
+        "min-max",
+    )
     widths = [max(len(r[i]) for r in rows + [head]) for i in range(len(head))]
 
     def line(cells):
@@ -275,10 +314,16 @@ def format_fronts(fronts: list[Front], max_error: float | None = None) -> str:
         right = [f"{c:>{w}s}" for c, w in zip(cells[2:], widths[2:])]
         return " ".join(left + right)
 
-    against = ("technique GPU time (median of the timed repetitions)" if time == DEFAULT_TIME
-               else f"timing.{time}")
-    out = [f"Pareto fronts of {metric} ({direction} is better) against {against}", line(head),
-           "-" * len(line(head))]
+    against = (
+        "technique GPU time (median of the timed repetitions)"
+        if time == DEFAULT_TIME
+        else f"timing.{time}"
+    )
+    out = [
+        f"Pareto fronts of {metric} ({direction} is better) against {against}",
+        line(head),
+        "-" * len(line(head)),
+    ]
     previous = None
     for row in rows:
         cells = row if row[0] != previous else ("",) + row[1:]
@@ -288,11 +333,16 @@ def format_fronts(fronts: list[Front], max_error: float | None = None) -> str:
         if f.skipped:
             # No value of the metric, or no time (an outside renderer's case has no GPU time).
             timed = "GPU time" if time == DEFAULT_TIME else time
-            out.append(f"({f.scene}/light{f.light}: {len(f.skipped)} case(s) with no "
-                       f"{metric} or no reliable {timed} left out)")
+            out.append(
+                f"({f.scene}/light{f.light}: {len(f.skipped)} case(s) with no "
+                f"{metric} or no reliable {timed} left out)"
+            )
     if max_error is not None:
-        bound = (f"{metric} >= {_fmt(1.0 - max_error)}" if direction == "higher"
-                 else f"{metric} <= {_fmt(max_error)}")
+        bound = (
+            f"{metric} >= {_fmt(1.0 - max_error)}"
+            if direction == "higher"
+            else f"{metric} <= {_fmt(max_error)}"
+        )
         out.append("")
         out.append(f"cheapest configuration with error <= {_fmt(max_error)} ({bound}):")
         width = max(len(f"{f.scene}/light{f.light}") for f in fronts)
@@ -304,16 +354,19 @@ def format_fronts(fronts: list[Front], max_error: float | None = None) -> str:
                 why = f"the lowest error is {_fmt(lowest)}" if lowest is not None else "no values"
                 out.append(f"{name:{width}s}  none meets it ({why})")
             else:
-                out.append(f"{name:{width}s}  {best.label}: {metric} {best.value:.6g}, "
-                           f"{best.gpu_ms:.2f} ms  [{best.case_id}]")
+                out.append(
+                    f"{name:{width}s}  {best.label}: {metric} {best.value:.6g}, "
+                    f"{best.gpu_ms:.2f} ms  [{best.case_id}]"
+                )
     return "\n".join(out)
 
 
-def format_effect_fronts(by_effect: dict[str, list[Front]],
-                         max_error: float | None = None) -> str:
+def format_effect_fronts(by_effect: dict[str, list[Front]], max_error: float | None = None) -> str:
     """:func:`format_fronts` of each effect (:func:`effect_fronts`) under the effect's name;
     a bound applies to each effect's own error."""
     if not by_effect:
         return "(no cases)"
-    return "\n\n".join(f"== {effect} ==\n{format_fronts(fronts, max_error)}"
-                       for effect, fronts in by_effect.items())
+    return "\n\n".join(
+        f"== {effect} ==\n{format_fronts(fronts, max_error)}"
+        for effect, fronts in by_effect.items()
+    )

@@ -66,10 +66,9 @@ CAMERA_NODE = "shadowproof_camera"
 
 #: The root node's matrix, (4, 4): scene ``(x, y, z)`` to glTF ``(x, z, -y)``, a rotation
 #: by -90 degrees about +X. Its entries are 0 and +-1, so composing it is exact.
-GLTF_FROM_SCENE = np.array([[1.0, 0.0, 0.0, 0.0],
-                            [0.0, 0.0, 1.0, 0.0],
-                            [0.0, -1.0, 0.0, 0.0],
-                            [0.0, 0.0, 0.0, 1.0]])
+GLTF_FROM_SCENE = np.array(
+    [[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, -1.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]]
+)
 
 #: Its inverse: what a +Y-up to +Z-up importer (Blender's) applies to glTF world space.
 SCENE_FROM_GLTF = GLTF_FROM_SCENE.T.copy()
@@ -156,8 +155,12 @@ def winding_number(vertices: np.ndarray, faces: np.ndarray, point) -> float:
     a, b, c = (vertices[faces[:, k]] - np.asarray(point, np.float64) for k in range(3))
     la, lb, lc = (np.linalg.norm(v, axis=1) for v in (a, b, c))
     numerator = np.einsum("ij,ij->i", a, np.cross(b, c))
-    denominator = (la * lb * lc + np.einsum("ij,ij->i", a, b) * lc
-                   + np.einsum("ij,ij->i", b, c) * la + np.einsum("ij,ij->i", c, a) * lb)
+    denominator = (
+        la * lb * lc
+        + np.einsum("ij,ij->i", a, b) * lc
+        + np.einsum("ij,ij->i", b, c) * la
+        + np.einsum("ij,ij->i", c, a) * lb
+    )
     return float(np.sum(2.0 * np.arctan2(numerator, denominator)) / (4.0 * math.pi))
 
 
@@ -225,9 +228,15 @@ def light_record(scene: Scene, k: int, origin: np.ndarray, node_name: str) -> di
     """Light ``k``'s full parameters, in the exported frame (world less ``origin``)."""
     light = scene.lights[k]
     intensity, unit_name = gltf_intensity(scene, light)
-    record = {"index": k, "gltf_node": node_name, "name": light.name, "type": light.type,
-              "intensity": float(light.intensity), "gltf_intensity": intensity,
-              "gltf_intensity_unit": unit_name}
+    record = {
+        "index": k,
+        "gltf_node": node_name,
+        "name": light.name,
+        "type": light.type,
+        "intensity": float(light.intensity),
+        "gltf_intensity": intensity,
+        "gltf_intensity_unit": unit_name,
+    }
     centre, radius = bounding_sphere(scene)
     if light.type == "directional":
         direction = unit(light.direction)
@@ -258,38 +267,54 @@ def _light_entry(record: dict) -> tuple[dict, dict]:
     node = {"name": name, "extensions": {"KHR_lights_punctual": {"light": record["index"]}}}
     if record["type"] == "directional":
         entry["type"] = "directional"
-        node["matrix"] = _node_matrix(_frame_towards(record["direction"]),
-                                      record["node_position"])
+        node["matrix"] = _node_matrix(_frame_towards(record["direction"]), record["node_position"])
     elif record["type"] == "spot":
         outer = math.radians(record["cone_half_angle"])
         entry["type"] = "spot"
-        entry["spot"] = {"innerConeAngle": max(0.0, outer - SPOT_HARD_EDGE_RAD),
-                         "outerConeAngle": outer}
+        entry["spot"] = {
+            "innerConeAngle": max(0.0, outer - SPOT_HARD_EDGE_RAD),
+            "outerConeAngle": outer,
+        }
         node["matrix"] = _node_matrix(_frame_towards(record["direction"]), record["position"])
     else:  # point, or area: a point at its centre, the true shape in extras
         entry["type"] = "point"
         node["translation"] = record["position"]
         if record["type"] == "area":
-            shape = {key: record[key] for key in ("shape", "position", "u", "v", "normal",
-                                                  "radius") if key in record}
-            entry["extras"] = {"shadowproof_area_light": shape,
-                               "note": "an area light; glTF has no punctual equivalent, so it "
-                                       "is a point at the centre here and its shape is above"}
+            shape = {
+                key: record[key]
+                for key in ("shape", "position", "u", "v", "normal", "radius")
+                if key in record
+            }
+            entry["extras"] = {
+                "shadowproof_area_light": shape,
+                "note": "an area light; glTF has no punctual equivalent, so it "
+                "is a point at the centre here and its shape is above",
+            }
     return entry, node
 
 
-def object_record(scene: Scene, i: int, origin: np.ndarray, node_name: str,
-                  first_primitive: int) -> dict:
+def object_record(
+    scene: Scene, i: int, origin: np.ndarray, node_name: str, first_primitive: int
+) -> dict:
     """Object ``i``: where it is, and whether its material must be double-sided."""
     obj = scene.objects[i]
     closed = is_closed(obj.vertices, obj.faces)
-    camera_inside = closed and abs(winding_number(
-        obj.vertices, obj.faces, scene.camera.position)) > INSIDE_WINDING
+    camera_inside = (
+        closed
+        and abs(winding_number(obj.vertices, obj.faces, scene.camera.position)) > INSIDE_WINDING
+    )
     lo, hi = obj.vertices.min(axis=0), obj.vertices.max(axis=0)
-    return {"name": obj.name, "gltf_node": node_name, "closed": closed,
-            "camera_inside": camera_inside, "double_sided": not closed or camera_inside,
-            "casts_shadows": bool(obj.casts_shadows), "first_primitive": first_primitive,
-            "triangles": int(len(obj.faces)), "centre": _vec(0.5 * (lo + hi) - origin)}
+    return {
+        "name": obj.name,
+        "gltf_node": node_name,
+        "closed": closed,
+        "camera_inside": camera_inside,
+        "double_sided": not closed or camera_inside,
+        "casts_shadows": bool(obj.casts_shadows),
+        "first_primitive": first_primitive,
+        "triangles": int(len(obj.faces)),
+        "centre": _vec(0.5 * (lo + hi) - origin),
+    }
 
 
 def _frame_origin(scene: Scene, camera_relative: bool) -> np.ndarray:
@@ -303,8 +328,12 @@ def export_records(scene: Scene, camera_relative: bool = False) -> tuple[list, l
     origin = _frame_origin(scene, camera_relative)
     taken = {ROOT_NODE, CAMERA_NODE}
     light_names = _unique_names(
-        [f"light{k}" + (f"_{light.name}" if light.name else "")
-         for k, light in enumerate(scene.lights)], taken)
+        [
+            f"light{k}" + (f"_{light.name}" if light.name else "")
+            for k, light in enumerate(scene.lights)
+        ],
+        taken,
+    )
     object_names = _unique_names([o.name for o in scene.objects], taken)
     objects, first = [], 0
     for i, name in enumerate(object_names):
@@ -314,8 +343,7 @@ def export_records(scene: Scene, camera_relative: bool = False) -> tuple[list, l
     return objects, lights
 
 
-def scene_to_gltf(scene: Scene, bin_name: str, camera_relative: bool = False
-                  ) -> tuple[dict, bytes]:
+def scene_to_gltf(scene: Scene, bin_name: str, camera_relative: bool = False) -> tuple[dict, bytes]:
     """The glTF JSON document and its binary buffer for ``scene``."""
     origin = _frame_origin(scene, camera_relative)
     object_records, light_records = export_records(scene, camera_relative)
@@ -325,10 +353,15 @@ def scene_to_gltf(scene: Scene, bin_name: str, camera_relative: bool = False
     def add_accessor(array: np.ndarray, with_bounds: bool) -> int:
         nonlocal offset
         data = np.ascontiguousarray(array, "<f4")
-        views.append({"buffer": 0, "byteOffset": offset, "byteLength": data.nbytes,
-                      "target": _ARRAY_BUFFER})
-        accessor = {"bufferView": len(views) - 1, "componentType": _FLOAT,
-                    "count": int(len(data)), "type": "VEC3"}
+        views.append(
+            {"buffer": 0, "byteOffset": offset, "byteLength": data.nbytes, "target": _ARRAY_BUFFER}
+        )
+        accessor = {
+            "bufferView": len(views) - 1,
+            "componentType": _FLOAT,
+            "count": int(len(data)),
+            "type": "VEC3",
+        }
         if with_bounds:  # glTF requires min and max on POSITION
             accessor["min"] = [float(v) for v in data.min(axis=0)]
             accessor["max"] = [float(v) for v in data.max(axis=0)]
@@ -347,26 +380,47 @@ def scene_to_gltf(scene: Scene, bin_name: str, camera_relative: bool = False
         normals = np.repeat(normal, 3, axis=0)
         m = obj.material
         mirror = bool(m.mirror)
-        materials.append({
-            "name": record["gltf_node"],
-            "pbrMetallicRoughness": {
-                "baseColorFactor": [float(c) for c in m.albedo] + [1.0],
-                "metallicFactor": 1.0 if mirror else 0.0,
-                "roughnessFactor": 0.0 if mirror else 1.0},
-            "doubleSided": record["double_sided"],
-            "extras": {"mirror": mirror, "reflectance": float(m.reflectance)},
-        })
-        meshes.append({"name": record["gltf_node"], "primitives": [{
-            "attributes": {"POSITION": add_accessor(positions, True),
-                           "NORMAL": add_accessor(normals, False)},
-            "material": len(materials) - 1, "mode": 4}]})
-        nodes.append({"name": record["gltf_node"], "mesh": len(meshes) - 1,
-                      "translation": record["centre"],
-                      "extras": {"shadowproof_object": obj.name,
-                                 "casts_shadows": record["casts_shadows"],
-                                 "closed": record["closed"],
-                                 "shadowproof_first_primitive": record["first_primitive"],
-                                 "triangles": record["triangles"]}})
+        materials.append(
+            {
+                "name": record["gltf_node"],
+                "pbrMetallicRoughness": {
+                    "baseColorFactor": [float(c) for c in m.albedo] + [1.0],
+                    "metallicFactor": 1.0 if mirror else 0.0,
+                    "roughnessFactor": 0.0 if mirror else 1.0,
+                },
+                "doubleSided": record["double_sided"],
+                "extras": {"mirror": mirror, "reflectance": float(m.reflectance)},
+            }
+        )
+        meshes.append(
+            {
+                "name": record["gltf_node"],
+                "primitives": [
+                    {
+                        "attributes": {
+                            "POSITION": add_accessor(positions, True),
+                            "NORMAL": add_accessor(normals, False),
+                        },
+                        "material": len(materials) - 1,
+                        "mode": 4,
+                    }
+                ],
+            }
+        )
+        nodes.append(
+            {
+                "name": record["gltf_node"],
+                "mesh": len(meshes) - 1,
+                "translation": record["centre"],
+                "extras": {
+                    "shadowproof_object": obj.name,
+                    "casts_shadows": record["casts_shadows"],
+                    "closed": record["closed"],
+                    "shadowproof_first_primitive": record["first_primitive"],
+                    "triangles": record["triangles"],
+                },
+            }
+        )
 
     lights = []
     for record in light_records:
@@ -376,15 +430,33 @@ def scene_to_gltf(scene: Scene, bin_name: str, camera_relative: bool = False
 
     cam = scene.camera
     f, r, u = cam.basis()  # view to world: columns r, u, -f; the eye, subtracted in float64
-    nodes.append({"name": CAMERA_NODE, "camera": 0, "matrix": _node_matrix(
-        np.stack([r, u, -f], axis=1), np.asarray(cam.position, np.float64) - origin)})
-    nodes.append({"name": ROOT_NODE, "matrix": _column_major(GLTF_FROM_SCENE),
-                  "children": list(range(len(nodes)))})
+    nodes.append(
+        {
+            "name": CAMERA_NODE,
+            "camera": 0,
+            "matrix": _node_matrix(
+                np.stack([r, u, -f], axis=1), np.asarray(cam.position, np.float64) - origin
+            ),
+        }
+    )
+    nodes.append(
+        {
+            "name": ROOT_NODE,
+            "matrix": _column_major(GLTF_FROM_SCENE),
+            "children": list(range(len(nodes))),
+        }
+    )
     doc = {
-        "asset": {"version": "2.0", "generator": "shadowproof export",
-                  "extras": {"scene": scene.name, "description": scene.description,
-                             "content_hash": scene.content_hash(),
-                             "format_version": EXPORT_FORMAT_VERSION}},
+        "asset": {
+            "version": "2.0",
+            "generator": "shadowproof export",
+            "extras": {
+                "scene": scene.name,
+                "description": scene.description,
+                "content_hash": scene.content_hash(),
+                "format_version": EXPORT_FORMAT_VERSION,
+            },
+        },
         "extensionsUsed": ["KHR_lights_punctual"],
         "extensions": {"KHR_lights_punctual": {"lights": lights}},
         "scene": 0,
@@ -392,9 +464,18 @@ def scene_to_gltf(scene: Scene, bin_name: str, camera_relative: bool = False
         "nodes": nodes,
         "meshes": meshes,
         "materials": materials,
-        "cameras": [{"name": CAMERA_NODE, "type": "perspective", "perspective": {
-            "yfov": math.radians(cam.fov_y), "aspectRatio": cam.aspect,
-            "znear": float(cam.near), "zfar": float(cam.far)}}],
+        "cameras": [
+            {
+                "name": CAMERA_NODE,
+                "type": "perspective",
+                "perspective": {
+                    "yfov": math.radians(cam.fov_y),
+                    "aspectRatio": cam.aspect,
+                    "znear": float(cam.near),
+                    "zfar": float(cam.far),
+                },
+            }
+        ],
         "buffers": [{"uri": bin_name, "byteLength": offset}],
         "bufferViews": views,
         "accessors": accessors,
@@ -415,8 +496,8 @@ def camera_record(scene: Scene, gltf_name: str, camera_relative: bool = False) -
         "frame": "camera_relative" if camera_relative else "world",
         "origin": _vec(origin),
         "frame_note": "every position and matrix here is in the scene's +Z-up coordinates "
-                      "less origin (the world position of the camera with --camera-relative, "
-                      "else 0): the coordinates inside the glTF's root node",
+        "less origin (the world position of the camera with --camera-relative, "
+        "else 0): the coordinates inside the glTF's root node",
         "gltf_root_node": ROOT_NODE,
         "gltf_camera_node": CAMERA_NODE,
         "up_axis": "+Z (the glTF's root node turns it into glTF's +Y)",
@@ -433,14 +514,16 @@ def camera_record(scene: Scene, gltf_name: str, camera_relative: bool = False) -
         "view_matrix": world_view_matrix(cam, origin).tolist(),
         "projection_matrix": cam.projection_matrix().tolist(),
         "matrix_layout": "row-major m[row][column], float64, acting on column vectors: "
-                         "clip = projection_matrix @ view_matrix @ [x, y, z, 1]",
+        "clip = projection_matrix @ view_matrix @ [x, y, z, 1]",
         "pixel_convention": PIXEL_CONVENTION,
         "lights": lights,
         "objects": objects,
-        "visibility_image": (f"{cam.width}x{cam.height}, row 0 on top, visibility of one light "
-                             "in the first channel (1 lit, 0 shadowed; NaN where nothing is "
-                             "seen); score it with `shadowproof score --scene ... "
-                             "--visibility IMAGE --light K`"),
+        "visibility_image": (
+            f"{cam.width}x{cam.height}, row 0 on top, visibility of one light "
+            "in the first channel (1 lit, 0 shadowed; NaN where nothing is "
+            "seen); score it with `shadowproof score --scene ... "
+            "--visibility IMAGE --light K`"
+        ),
     }
 
 
@@ -454,8 +537,11 @@ def export_scene(scene: Scene, out_dir, camera_relative: bool = False) -> dict[s
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    paths = {"gltf": out / f"{scene.name}.gltf", "bin": out / f"{scene.name}.bin",
-             "camera": out / "camera.json"}
+    paths = {
+        "gltf": out / f"{scene.name}.gltf",
+        "bin": out / f"{scene.name}.bin",
+        "camera": out / "camera.json",
+    }
     doc, blob = scene_to_gltf(scene, paths["bin"].name, camera_relative)
     paths["bin"].write_bytes(blob)
     paths["gltf"].write_text(json.dumps(doc, indent=1, allow_nan=False) + "\n")

@@ -41,11 +41,7 @@ from pathlib import Path
 import numpy as np
 from scipy import ndimage
 
-from shadowproof.scenes.errors import UserError
-
 from shadowproof.harness.records import images
-from shadowproof.harness.scoring import metrics
-from shadowproof.harness.scoring.light_texels import light_texel_coordinates
 from shadowproof.harness.records.results import (
     ResultsError,
     TechniqueConfig,
@@ -58,7 +54,10 @@ from shadowproof.harness.records.results import (
     write_case_images,
     write_results,
 )
+from shadowproof.harness.scoring import metrics
+from shadowproof.harness.scoring.light_texels import light_texel_coordinates
 from shadowproof.harness.scoring.scorers import score_hard
+from shadowproof.scenes.errors import UserError
 
 #: The technique name of externally rendered cases in results.json.
 EXTERNAL_TECHNIQUE = "external"
@@ -72,10 +71,6 @@ VISIBILITY_RANGE_SLACK = 1e-3
 #: An 8-bit sRGB code 1 decodes to 3.0e-4, above it.
 UNLIT_VALUE = 1e-4
 
-#: Ratio pixels above ``1 + VISIBILITY_RANGE_SLACK`` are clipped to 1 and counted; beyond
-#: this many of them (share of the scored pixels) the pair is not one light's shadowed and
-#: unshadowed pictures, or its transfer curve is wrong, and ``score`` warns.
-RATIO_OVERSHOOT_SHARE = 0.01
 
 #: Alpha or mask values below this mean "no surface here".
 COVERAGE_THRESHOLD = 0.5
@@ -139,13 +134,15 @@ def parse_transfer(text: str) -> Transfer:
         return Transfer(text)
     if text.startswith("gamma:"):
         try:
-            g = float(text[len("gamma:"):])
+            g = float(text[len("gamma:") :])
         except ValueError:
             g = math.nan
         if math.isfinite(g) and 0.0 < g <= 10.0:
             return Transfer("gamma", g)
-    raise ExternalImageError(f"--transfer: {text!r} is not linear, srgb or gamma:G "
-                             "(G a number in (0, 10], e.g. gamma:2.2)")
+    raise ExternalImageError(
+        f"--transfer: {text!r} is not linear, srgb or gamma:G "
+        "(G a number in (0, 10], e.g. gamma:2.2)"
+    )
 
 
 @dataclass(frozen=True)
@@ -213,11 +210,13 @@ def _read(path, width: int, height: int) -> np.ndarray:
     if (w, h) != (width, height):
         raise ExternalImageError(
             f"{path}: size: the image is {w}x{h}, the scene's camera is {width}x{height}; "
-            "render at camera.json's resolution with its projection")
+            "render at camera.json's resolution with its projection"
+        )
     if not 1 <= channels <= 4:
         raise ExternalImageError(
             f"{path}: channels: the image has {channels}; expected 1 (grey), 2 (grey + alpha), "
-            "3 (RGB) or 4 (RGBA), the value in the first")
+            "3 (RGB) or 4 (RGBA), the value in the first"
+        )
     return pixels
 
 
@@ -232,9 +231,11 @@ def _is_integer_file(path) -> bool:
 def _alpha(path, pixels: np.ndarray) -> np.ndarray:
     channels = pixels.shape[2]
     if channels not in (2, 4):
-        raise ExternalImageError(f"{path}: --coverage alpha: the image has {channels} "
-                                 "channel(s) and no alpha; save grey + alpha or RGBA, or pass "
-                                 "a mask image with --coverage MASK")
+        raise ExternalImageError(
+            f"{path}: --coverage alpha: the image has {channels} "
+            "channel(s) and no alpha; save grey + alpha or RGBA, or pass "
+            "a mask image with --coverage MASK"
+        )
     return pixels[:, :, channels - 1]
 
 
@@ -280,10 +281,12 @@ def load_inputs(inputs: ScoreInputs, width: int, height: int):
         visibility[~(np.isfinite(shadowed) & np.isfinite(unshadowed))] = np.nan
         over = np.isfinite(visibility) & (visibility > 1.0 + VISIBILITY_RANGE_SLACK)
         if over.any():
-            notes.append(f"{inputs.shadowed}: {int(over.sum())} pixels are brighter than in "
-                         f"{inputs.unshadowed} (ratio up to {np.nanmax(visibility):.3g}), "
-                         "clipped to 1: render both with the same light and no ambient, and "
-                         "check --transfer")
+            notes.append(
+                f"{inputs.shadowed}: {int(over.sum())} pixels are brighter than in "
+                f"{inputs.unshadowed} (ratio up to {np.nanmax(visibility):.3g}), "
+                "clipped to 1: render both with the same light and no ambient, and "
+                "check --transfer"
+            )
         visibility = np.where(np.isfinite(visibility), np.clip(visibility, 0.0, 1.0), np.nan)
         alpha_source = (inputs.unshadowed, off)
     if inputs.coverage == "alpha":
@@ -295,8 +298,9 @@ def load_inputs(inputs: ScoreInputs, width: int, height: int):
     return visibility, notes
 
 
-def external_result(label, visibility: np.ndarray, frame, notes=(),
-                    coverage_given: bool = False) -> ExternalResult:
+def external_result(
+    label, visibility: np.ndarray, frame, notes=(), coverage_given: bool = False
+) -> ExternalResult:
     """Check values where the reference sees geometry and build the scorer's input.
     ``coverage_given``: an alpha or mask said where the surface is (even if everywhere)."""
     seen = np.isfinite(visibility)
@@ -309,7 +313,8 @@ def external_result(label, visibility: np.ndarray, frame, notes=(),
         raise ExternalImageError(
             f"{label}: pixel (column {col}, row {row}): visibility {bad:g} is outside [0, 1]; "
             "write 1 for lit, 0 for shadowed (not a shaded colour), or pass the picture "
-            "with and without shadows as --shadowed and --unshadowed")
+            "with and without shadows as --shadowed and --unshadowed"
+        )
     return ExternalResult(
         visibility=np.clip(np.where(seen, visibility, 0.0), 0.0, 1.0).astype(np.float32),
         primitive_id=np.where(seen, frame.primitive_id, -1).astype(np.int32),
@@ -320,6 +325,7 @@ def external_result(label, visibility: np.ndarray, frame, notes=(),
 
 
 # -- diagnostics -------------------------------------------------------------------------
+
 
 def _mismatches(visibility: np.ndarray, frame, lv) -> int:
     """Coverage mismatches plus scored pixels whose binarised value disagrees."""
@@ -339,17 +345,23 @@ def flip_diagnosis(label, visibility: np.ndarray, frame, light: int) -> str | No
     best = None
     for axis, how in ((0, "vertically"), (1, "horizontally")):
         flipped = _mismatches(np.flip(visibility, axis), frame, lv)
-        if (as_given - flipped >= max(FLIP_MIN_PIXELS, FLIP_GAIN * as_given)
-                and (best is None or flipped < best[1])):
+        if as_given - flipped >= max(FLIP_MIN_PIXELS, FLIP_GAIN * as_given) and (
+            best is None or flipped < best[1]
+        ):
             best = (how, flipped)
     if best is None:
         return None
     how, flipped = best
-    hint = (" (OpenGL reads framebuffers bottom row first: flip rows before saving)"
-            if how == "vertically" else "")
-    return (f"{label}: the image looks flipped {how}: flipped back, its {as_given} "
-            f"mismatching pixels become {flipped}; row 0 is the top row, column 0 the left"
-            f"{hint}")
+    hint = (
+        " (OpenGL reads framebuffers bottom row first: flip rows before saving)"
+        if how == "vertically"
+        else ""
+    )
+    return (
+        f"{label}: the image looks flipped {how}: flipped back, its {as_given} "
+        f"mismatching pixels become {flipped}; row 0 is the top row, column 0 the left"
+        f"{hint}"
+    )
 
 
 def wrong_scene_check(label, visibility: np.ndarray, frame, scene_name: str) -> None:
@@ -364,8 +376,11 @@ def wrong_scene_check(label, visibility: np.ndarray, frame, scene_name: str) -> 
         return  # the image says nothing about coverage
     outline = frame.hit & ~ndimage.binary_erosion(frame.hit, border_value=1)
     outline |= ~frame.hit & ndimage.binary_dilation(frame.hit)
-    far = ndimage.distance_transform_edt(~outline) > OUTLINE_REACH_PX if outline.any() else \
-        np.ones(seen.shape, bool)
+    far = (
+        ndimage.distance_transform_edt(~outline) > OUTLINE_REACH_PX
+        if outline.any()
+        else np.ones(seen.shape, bool)
+    )
     disagree = int(np.count_nonzero((seen != frame.hit) & far))
     surface = max(int(np.count_nonzero(frame.hit)), 1)
     if disagree > WRONG_SCENE_SHARE * surface:
@@ -373,7 +388,8 @@ def wrong_scene_check(label, visibility: np.ndarray, frame, scene_name: str) -> 
             f"{label}: coverage: {disagree} pixels ({100.0 * disagree / surface:.1f} % of the "
             f"reference's surface) disagree about where there is a surface, more than "
             f"{OUTLINE_REACH_PX:g} px from any outline: this is not an image of scene "
-            f"{scene_name!r} from its exported camera (re-export it, or pass the right --scene)")
+            f"{scene_name!r} from its exported camera (re-export it, or pass the right --scene)"
+        )
 
 
 def shaded_diagnosis(label, result: ExternalResult, scored: np.ndarray) -> str | None:
@@ -385,10 +401,12 @@ def shaded_diagnosis(label, result: ExternalResult, scored: np.ndarray) -> str |
     middle = int(np.count_nonzero((values >= SHADED_LOW) & (values <= SHADED_HIGH)))
     if middle <= SHADED_SHARE * n:
         return None
-    return (f"{label}: {100.0 * middle / n:.0f} % of the scored pixels have values between "
-            f"{SHADED_LOW:g} and {SHADED_HIGH:g}; a hard light's visibility is 0 or 1 but "
-            "near edges: this looks like a shaded colour, not a visibility (pass the picture "
-            "with and without shadows as --shadowed and --unshadowed)")
+    return (
+        f"{label}: {100.0 * middle / n:.0f} % of the scored pixels have values between "
+        f"{SHADED_LOW:g} and {SHADED_HIGH:g}; a hard light's visibility is 0 or 1 but "
+        "near edges: this looks like a shaded colour, not a visibility (pass the picture "
+        "with and without shadows as --shadowed and --unshadowed)"
+    )
 
 
 def metric_warnings(values: dict) -> list[str]:
@@ -396,38 +414,51 @@ def metric_warnings(values: dict) -> list[str]:
     out = []
     recall = values.get("shadow_recall")
     if recall is not None and recall < MIN_SHADOW_RECALL:
-        out.append(f"most of the reference's shadow is missing (shadow recall "
-                   f"{100.0 * recall:.1f} %, iou {values.get('iou') or 0.0:.3g}, at agreement "
-                   f"{values.get('agreement') or 0.0:.4f}): shadows absent or cut off by the "
-                   "shadow map's frustum")
+        out.append(
+            f"most of the reference's shadow is missing (shadow recall "
+            f"{100.0 * recall:.1f} %, iou {values.get('iou') or 0.0:.3g}, at agreement "
+            f"{values.get('agreement') or 0.0:.4f}): shadows absent or cut off by the "
+            "shadow map's frustum"
+        )
     if values.get("cut_off_pixels"):
-        out.append(f"{values['cut_off_pixels']} false-lit pixels end at a straight border and "
-                   "touch no occluder contact: a shadow cut off by the shadow map's frustum, "
-                   "not peter-panning (widen the light's shadow camera; lowering the bias "
-                   "will not help)")
+        out.append(
+            f"{values['cut_off_pixels']} false-lit pixels end at a straight border and "
+            "touch no occluder contact: a shadow cut off by the shadow map's frustum, "
+            "not peter-panning (widen the light's shadow camera; lowering the bias "
+            "will not help)"
+        )
     if values.get("misregistration_pixels"):
         texels = values.get("shadow_offset_texels")
-        in_texels = (f" = {texels:.2f} texels" if texels is not None else "")
+        in_texels = f" = {texels:.2f} texels" if texels is not None else ""
         if values.get("shadow_offset_du_texels") is not None:
-            in_texels += (f" (u {values['shadow_offset_du_texels']:+.2f}, "
-                          f"v {values['shadow_offset_dv_texels']:+.2f})")
-        out.append(f"misregistration: the shadow is displaced by "
-                   f"({values['shadow_offset_dx_px']:+.2f}, {values['shadow_offset_dy_px']:+.2f})"
-                   f" px{in_texels}; {values['misregistration_pixels']} error pixels are that "
-                   "displacement (a half-texel or texel-centre offset in the shadow lookup?)")
+            in_texels += (
+                f" (u {values['shadow_offset_du_texels']:+.2f}, "
+                f"v {values['shadow_offset_dv_texels']:+.2f})"
+            )
+        out.append(
+            f"misregistration: the shadow is displaced by "
+            f"({values['shadow_offset_dx_px']:+.2f}, {values['shadow_offset_dy_px']:+.2f})"
+            f" px{in_texels}; {values['misregistration_pixels']} error pixels are that "
+            "displacement (a half-texel or texel-centre offset in the shadow lookup?)"
+        )
     return out
 
 
 # -- scoring -----------------------------------------------------------------------------
 
+
 def check_light(scene, light: int) -> None:
     label = scene.source_path or scene.name
     if not 0 <= light < len(scene.lights):
-        raise ExternalImageError(f"{label}: lights: --light {light} does not exist; the scene "
-                                 f"has lights 0 to {len(scene.lights) - 1}")
+        raise ExternalImageError(
+            f"{label}: lights: --light {light} does not exist; the scene "
+            f"has lights 0 to {len(scene.lights) - 1}"
+        )
     if scene.lights[light].is_area:
-        raise ExternalImageError(f"{label}: lights[{light}]: an area light; `shadowproof score` "
-                                 "scores hard shadows (directional, point, spot lights) only")
+        raise ExternalImageError(
+            f"{label}: lights[{light}]: an area light; `shadowproof score` "
+            "scores hard shadows (directional, point, spot lights) only"
+        )
 
 
 def check_name(name: str) -> None:
@@ -445,9 +476,11 @@ def _footprint_inputs(scene, frame, light: int, footprint: Footprint):
         bad = frame.hit & ~(np.isfinite(image) & (image >= 0))
         if bad.any():
             row, col = np.argwhere(bad)[0]
-            raise ExternalImageError(f"{footprint.image}: pixel (column {col}, row {row}): "
-                                     f"footprint {image[row, col]:g} is not a size in pixels "
-                                     "(finite, >= 0)")
+            raise ExternalImageError(
+                f"{footprint.image}: pixel (column {col}, row {row}): "
+                f"footprint {image[row, col]:g} is not a size in pixels "
+                "(finite, >= 0)"
+            )
         return np.nan_to_num(image).astype(np.float32), None
     if footprint.projections is not None:
         coordinates = light_texel_coordinates(scene, frame, light, footprint.projections[light])
@@ -457,16 +490,25 @@ def _footprint_inputs(scene, frame, light: int, footprint: Footprint):
 
 def _footprint_record(footprint: Footprint) -> dict:
     if footprint.projections is not None:
-        return {"shadow_map_resolution": next(iter(footprint.projections.values()))["resolution"],
-                "fit": "scene"}
+        return {
+            "shadow_map_resolution": next(iter(footprint.projections.values()))["resolution"],
+            "fit": "scene",
+        }
     if footprint.image is not None:
         return {"image": str(Path(footprint.image).resolve())}
     return {} if footprint.pixels is None else {"pixels": footprint.pixels}
 
 
-def score_image(scene, frame, light: int, path=None, *, inputs: ScoreInputs | None = None,
-                edge_tolerance_px: float | None = None,
-                footprint: Footprint = Footprint()) -> tuple[dict, np.ndarray, ExternalResult]:
+def score_image(
+    scene,
+    frame,
+    light: int,
+    path=None,
+    *,
+    inputs: ScoreInputs | None = None,
+    edge_tolerance_px: float | None = None,
+    footprint: Footprint = Footprint(),
+) -> tuple[dict, np.ndarray, ExternalResult]:
     """Score an outside render as light ``light``'s visibility in ``scene``.
 
     Parameters
@@ -498,11 +540,13 @@ def score_image(scene, frame, light: int, path=None, *, inputs: ScoreInputs | No
         notes.append(flipped)
     else:
         wrong_scene_check(inputs.label, visibility, frame, scene.name)
-    result = external_result(inputs.label, visibility, frame, notes,
-                             coverage_given=inputs.coverage is not None)
+    result = external_result(
+        inputs.label, visibility, frame, notes, coverage_given=inputs.coverage is not None
+    )
     result.texel_footprint_px, coordinates = _footprint_inputs(scene, frame, light, footprint)
-    values, classes = score_hard(scene, frame, light, result,
-                                 edge_tolerance_px=edge_tolerance_px, light_texels=coordinates)
+    values, classes = score_hard(
+        scene, frame, light, result, edge_tolerance_px=edge_tolerance_px, light_texels=coordinates
+    )
     lv = frame.lights[light]
     shaded = shaded_diagnosis(inputs.label, result, frame.hit & lv.receives & result.covered)
     if shaded:
@@ -555,12 +599,21 @@ def check_cases(out, scene, lights: list[LightImages], name: str, replace: bool)
         if case in ids:
             raise ExternalImageError(
                 f"{Path(out) / 'results.json'}: cases: {case!r} exists; pass another --name "
-                "to add a case, or --replace to replace it")
+                "to add a case, or --replace to replace it"
+            )
 
 
-def score_external(scene, frame, lights: list[LightImages], out_dir, *, name: str,
-                   replace: bool = False, edge_tolerance_px: float | None = None,
-                   footprint: Footprint = Footprint()) -> tuple[dict, list[dict]]:
+def score_external(
+    scene,
+    frame,
+    lights: list[LightImages],
+    out_dir,
+    *,
+    name: str,
+    replace: bool = False,
+    edge_tolerance_px: float | None = None,
+    footprint: Footprint = Footprint(),
+) -> tuple[dict, list[dict]]:
     """Score outside renders of one or more lights and add them to ``out_dir/results.json``.
 
     Each case's id is ``<scene>/light<K>/external-<name>``. A results.json already in
@@ -580,37 +633,58 @@ def score_external(scene, frame, lights: list[LightImages], out_dir, *, name: st
     check_cases(out, scene, lights, name, replace)
     scored = []
     for item in lights:  # everything is checked before anything is written
-        values, classes, result = score_image(scene, frame, item.light, inputs=item.inputs,
-                                              edge_tolerance_px=edge_tolerance_px,
-                                              footprint=footprint)
+        values, classes, result = score_image(
+            scene,
+            frame,
+            item.light,
+            inputs=item.inputs,
+            edge_tolerance_px=edge_tolerance_px,
+            footprint=footprint,
+        )
         scored.append((item, values, classes, result))
     cases = []
     for item, values, classes, result in scored:
         config = TechniqueConfig(EXTERNAL_TECHNIQUE, {"name": name})
         artifacts = case_artifacts(scene.name, item.light, config)
         case_dir = Path(artifacts["technique_visibility"]).parent.with_name(
-            f"{EXTERNAL_TECHNIQUE}-{name}")
+            f"{EXTERNAL_TECHNIQUE}-{name}"
+        )
         artifacts["technique_visibility"] = str(case_dir / "technique_visibility.exr")
         artifacts["error_classes"] = str(case_dir / "error_classes.png")
         seen = result.primitive_id >= 0
-        write_case_images(out, frame, item.light, artifacts,
-                          np.where(seen, result.visibility, np.nan),
-                          metrics.error_class_image(classes))
+        write_case_images(
+            out,
+            frame,
+            item.light,
+            artifacts,
+            np.where(seen, result.visibility, np.nan),
+            metrics.error_class_image(classes),
+        )
         diagnostics = {
-            "images": {k: str(Path(v).resolve()) for k, v in (
-                ("visibility", item.inputs.visibility), ("shadowed", item.inputs.shadowed),
-                ("unshadowed", item.inputs.unshadowed)) if v is not None},
+            "images": {
+                k: str(Path(v).resolve())
+                for k, v in (
+                    ("visibility", item.inputs.visibility),
+                    ("shadowed", item.inputs.shadowed),
+                    ("unshadowed", item.inputs.unshadowed),
+                )
+                if v is not None
+            },
             "transfer": str(item.inputs.transfer) if item.inputs.transfer else "default",
             "coverage": item.inputs.coverage or "NaN pixels",
-            "edge_tolerance_px": (edge_tolerance_px if edge_tolerance_px is not None
-                                  else scene.scoring.edge_tolerance_px),
+            "edge_tolerance_px": (
+                edge_tolerance_px
+                if edge_tolerance_px is not None
+                else scene.scoring.edge_tolerance_px
+            ),
             "texel_footprint": _footprint_record(footprint),
             "geometry_match": "reference hit mask, less pixels the renderer saw nothing at "
-                              "(no primitive IDs from an outside renderer)",
+            "(no primitive IDs from an outside renderer)",
             "warnings": list(result.notes),
         }
-        case = case_record(scene, frame, item.light, config, "hard_shadows", values, {},
-                           diagnostics, artifacts)
+        case = case_record(
+            scene, frame, item.light, config, "hard_shadows", values, {}, diagnostics, artifacts
+        )
         case["id"] = external_case_id(scene.name, item.light, name)
         cases.append(case)
     existing = _existing(out)
@@ -628,6 +702,7 @@ def score_external(scene, frame, lights: list[LightImages], out_dir, *, name: st
 
 # -- exports -----------------------------------------------------------------------------
 
+
 def read_export(export_dir) -> dict:
     """camera.json of an export folder.
 
@@ -639,14 +714,17 @@ def read_export(export_dir) -> dict:
     try:
         camera = json.loads(path.read_text())
     except FileNotFoundError:
-        raise ExternalImageError(f"{path}: no such file; --export-dir names the folder "
-                                 "`shadowproof export -o` wrote") from None
+        raise ExternalImageError(
+            f"{path}: no such file; --export-dir names the folder `shadowproof export -o` wrote"
+        ) from None
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise ExternalImageError(f"{path}: cannot read camera.json: {exc}") from None
     for key in ("scene", "content_hash"):
         if not isinstance(camera, dict) or not isinstance(camera.get(key), str):
-            raise ExternalImageError(f"{path}: {key}: missing; this export predates format "
-                                     "version 2: re-export with `shadowproof export`")
+            raise ExternalImageError(
+                f"{path}: {key}: missing; this export predates format "
+                "version 2: re-export with `shadowproof export`"
+            )
     return camera
 
 
@@ -662,4 +740,5 @@ def check_export(export_dir, camera: dict, scene) -> None:
             f"{Path(export_dir) / 'camera.json'}: content_hash: the export is of scene "
             f"{camera['scene']!r} with hash {camera['content_hash'][:16]}, but scene "
             f"{scene.name!r} here hashes {scene.content_hash()[:16]}: the images are of "
-            "another version of the scene; re-export it and render again")
+            "another version of the scene; re-export it and render again"
+        )

@@ -22,10 +22,9 @@ from pathlib import Path
 
 import numpy as np
 
+from shadowproof.harness.records import images
 from shadowproof.scenes.errors import UserError
 from shadowproof.scenes.limits import MAX_PIXELS
-
-from shadowproof.harness.records import images
 
 SCHEMA_VERSION = 1
 
@@ -39,17 +38,16 @@ BASELINE_VERSION = 1
 DEFAULT_REPETITIONS = 3
 
 #: What a baseline keeps of each case: its identity, metrics and timing.
-BASELINE_CASE_KEYS = ("id", "scene", "light", "effect", "technique", "params", "metrics",
-                      "timing")
+BASELINE_CASE_KEYS = ("id", "scene", "light", "effect", "technique", "params", "metrics", "timing")
 
 
 #: Largest results.json or baseline file read: about 100,000 cases of some 2.5 kB each,
 #: far more than any suite holds; a bigger file is refused before it is read.
-MAX_RESULTS_BYTES = 256 * 2 ** 20
+MAX_RESULTS_BYTES = 256 * 2**20
 #: Largest artifact a reader opens: the biggest image a run writes (MAX_PIXELS pixels of
 #: four float32 channels, uncompressed) plus room for the file's header. A run folder
 #: naming a bigger file names something a run never wrote.
-MAX_ARTIFACT_BYTES = MAX_PIXELS * 4 * 4 + 2 ** 20
+MAX_ARTIFACT_BYTES = MAX_PIXELS * 4 * 4 + 2**20
 #: Longest artifact path accepted (Linux's PATH_MAX).
 MAX_ARTIFACT_PATH = 4096
 #: Artifacts every case of a run names (a reflection-only case names the reflected
@@ -81,6 +79,7 @@ class OutputPathError(UserError):
 
 # --------------------------------------------------------------------------- case identity
 
+
 @dataclass(frozen=True)
 class TechniqueConfig:
     """One technique with fully resolved parameters."""
@@ -103,6 +102,7 @@ def case_id(scene_name: str, light: int, config: TechniqueConfig) -> str:
 
 
 # --------------------------------------------------------------------------- case records
+
 
 def case_artifacts(scene_name: str, light: int, config: TechniqueConfig) -> dict:
     """Paths (relative to OUT) of a case's images: reference ones shared per scene and light."""
@@ -129,7 +129,8 @@ def reference_images(frame, light: int, artifacts: dict) -> dict:
         shared["reference_visibility"] = frame.lights[light].visibility
         if getattr(frame.lights[light], "stderr", None) is not None:  # area lights: how exact
             artifacts["reference_stderr"] = str(  # the truth is, beside the error image
-                Path(artifacts["reference_visibility"]).with_name("reference_stderr.exr"))
+                Path(artifacts["reference_visibility"]).with_name("reference_stderr.exr")
+            )
             shared["reference_stderr"] = frame.lights[light].stderr
     else:
         artifacts.pop("reference_visibility", None)
@@ -146,9 +147,16 @@ def write_reference_images(out: Path, frame, light: int, artifacts: dict) -> Non
         images.write_exr(output_path(out, artifacts[key]), image)
 
 
-def write_case_images(out: Path, frame, light: int, artifacts: dict,
-                      technique_visibility: np.ndarray, error_image: np.ndarray, *,
-                      reference: bool = True) -> None:
+def write_case_images(
+    out: Path,
+    frame,
+    light: int,
+    artifacts: dict,
+    technique_visibility: np.ndarray,
+    error_image: np.ndarray,
+    *,
+    reference: bool = True,
+) -> None:
     """Write a case's images; ``reference=False`` leaves out the shared reference images
     (a run writes them once per scene light, :func:`write_reference_images`)."""
     if reference:
@@ -159,8 +167,17 @@ def write_case_images(out: Path, frame, light: int, artifacts: dict,
     images.write_png(output_path(out, artifacts["error_classes"]), error_image)
 
 
-def case_record(scene, frame, light: int, config: TechniqueConfig, effect: str, values: dict,
-                timing: dict, diagnostics: dict, artifacts: dict) -> dict:
+def case_record(
+    scene,
+    frame,
+    light: int,
+    config: TechniqueConfig,
+    effect: str,
+    values: dict,
+    timing: dict,
+    diagnostics: dict,
+    artifacts: dict,
+) -> dict:
     """A case as results.json stores it (cli.md)."""
     lv = frame.lights[light]
     return {
@@ -175,12 +192,14 @@ def case_record(scene, frame, light: int, config: TechniqueConfig, effect: str, 
         "params": config.params,
         "metrics": values,
         "timing": {**timing, "reference_ms": frame.reference_ms},
-        "counters": {"primary_rays": frame.primary_rays,
-                     "shadow_rays": lv.shadow_rays if lv is not None else 0,
-                     "reflection_rays": frame.reflection_rays,
-                     "reflected_shadow_rays": frame.mirror.shadow_rays if frame.mirror else 0,
-                     "reflection_passes": int(diagnostics.get("reflection_passes", 0)),
-                     "area_light_samples": getattr(lv, "area_light_samples", 0) or 0},
+        "counters": {
+            "primary_rays": frame.primary_rays,
+            "shadow_rays": lv.shadow_rays if lv is not None else 0,
+            "reflection_rays": frame.reflection_rays,
+            "reflected_shadow_rays": frame.mirror.shadow_rays if frame.mirror else 0,
+            "reflection_passes": int(diagnostics.get("reflection_passes", 0)),
+            "area_light_samples": getattr(lv, "area_light_samples", 0) or 0,
+        },
         "diagnostics": {**diagnostics, "reference_cache": frame.cache.get("status")},
         "artifacts": artifacts,
     }
@@ -188,17 +207,23 @@ def case_record(scene, frame, light: int, config: TechniqueConfig, effect: str, 
 
 def scene_summary(scene, cache_status) -> dict:
     """A scene's entry in results.json's ``scenes``: what was simulated, from where."""
-    return {"file": str(scene.source_path) if scene.source_path else None,
-            "effects": list(scene.effects), "description": scene.description,
-            "reference_cache": cache_status}
+    return {
+        "file": str(scene.source_path) if scene.source_path else None,
+        "effects": list(scene.effects),
+        "description": scene.description,
+        "reference_cache": cache_status,
+    }
 
 
 def environment(gl_info: dict) -> dict:
     """results.json's ``environment``: ``gl_info`` (the GL renderer and version) and the rest."""
     info = dict(gl_info)
-    info.update(embree=f"embreex {metadata.version('embreex')}",
-                python=platform.python_version(), cpu=_cpu_name(),
-                platform=platform.platform())
+    info.update(
+        embree=f"embreex {metadata.version('embreex')}",
+        python=platform.python_version(),
+        cpu=_cpu_name(),
+        platform=platform.platform(),
+    )
     return info
 
 
@@ -229,6 +254,7 @@ def _now() -> str:
 
 
 # --------------------------------------------------------------------------- results.json
+
 
 def _write_atomically(path: Path, text: str, prefix: str) -> None:
     """Write ``text`` to ``path`` through a temporary file renamed into place.
@@ -291,11 +317,15 @@ def read_document(path) -> tuple[Path, dict]:
     try:
         info = os.fstat(fd)
         if not stat.S_ISREG(info.st_mode):
-            raise ResultsError(f"{path}: not a regular file ({_file_kind(info.st_mode)}); "
-                               "a results file is a plain file written by `shadowproof run`")
+            raise ResultsError(
+                f"{path}: not a regular file ({_file_kind(info.st_mode)}); "
+                "a results file is a plain file written by `shadowproof run`"
+            )
         if info.st_size > MAX_RESULTS_BYTES:
-            raise ResultsError(f"{path}: {info.st_size} bytes, more than the "
-                               f"{MAX_RESULTS_BYTES} bytes a results file may hold")
+            raise ResultsError(
+                f"{path}: {info.st_size} bytes, more than the "
+                f"{MAX_RESULTS_BYTES} bytes a results file may hold"
+            )
         with os.fdopen(os.dup(fd), "rb") as fh:
             raw = fh.read(MAX_RESULTS_BYTES + 1)
     except OSError as exc:
@@ -303,31 +333,45 @@ def read_document(path) -> tuple[Path, dict]:
     finally:
         os.close(fd)
     if len(raw) > MAX_RESULTS_BYTES:
-        raise ResultsError(f"{path}: more than the {MAX_RESULTS_BYTES} bytes a results file "
-                           "may hold")
+        raise ResultsError(
+            f"{path}: more than the {MAX_RESULTS_BYTES} bytes a results file may hold"
+        )
     try:
-        data = json.loads(raw.decode("utf-8"), parse_constant=_refuse_constant,
-                          object_pairs_hook=_object_without_duplicates)
+        data = json.loads(
+            raw.decode("utf-8"),
+            parse_constant=_refuse_constant,
+            object_pairs_hook=_object_without_duplicates,
+        )
     except UnicodeDecodeError as exc:
-        raise ResultsError(f"{path}: corrupted results (not UTF-8 at byte {exc.start}); "
-                           "re-run `shadowproof run`") from None
+        raise ResultsError(
+            f"{path}: corrupted results (not UTF-8 at byte {exc.start}); re-run `shadowproof run`"
+        ) from None
     except json.JSONDecodeError as exc:
-        raise ResultsError(f"{path}: corrupted results (invalid JSON at line {exc.lineno}, "
-                           f"column {exc.colno}); re-run `shadowproof run`") from None
+        raise ResultsError(
+            f"{path}: corrupted results (invalid JSON at line {exc.lineno}, "
+            f"column {exc.colno}); re-run `shadowproof run`"
+        ) from None
     except RecursionError:
         raise ResultsError(f"{path}: corrupted results (nested too deeply to parse)") from None
     except ValueError as exc:
         raise ResultsError(f"{path}: corrupted results ({exc})") from None
     if not isinstance(data, dict):
-        raise ResultsError(f"{path}: expected a JSON object, found {_json_type(data)}; this is "
-                           "not a shadowproof results file")
+        raise ResultsError(
+            f"{path}: expected a JSON object, found {_json_type(data)}; this is "
+            "not a shadowproof results file"
+        )
     return path, data
 
 
 def _file_kind(mode: int) -> str:
-    for test, name in ((stat.S_ISDIR, "a folder"), (stat.S_ISFIFO, "a FIFO"),
-                       (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"),
-                       (stat.S_ISSOCK, "a socket"), (stat.S_ISLNK, "a symlink")):
+    for test, name in (
+        (stat.S_ISDIR, "a folder"),
+        (stat.S_ISFIFO, "a FIFO"),
+        (stat.S_ISCHR, "a character device"),
+        (stat.S_ISBLK, "a block device"),
+        (stat.S_ISSOCK, "a socket"),
+        (stat.S_ISLNK, "a symlink"),
+    ):
         if test(mode):
             return name
     return "a special file"
@@ -336,13 +380,18 @@ def _file_kind(mode: int) -> str:
 def _json_type(value) -> str:
     if value is None:
         return "null"
-    return {bool: "a boolean", int: "a number", float: "a number", str: "a string",
-            list: "a list", dict: "an object"}.get(type(value), type(value).__name__)
+    return {
+        bool: "a boolean",
+        int: "a number",
+        float: "a number",
+        str: "a string",
+        list: "a list",
+        dict: "an object",
+    }.get(type(value), type(value).__name__)
 
 
 def _is_number(value) -> bool:
-    return (isinstance(value, (int, float)) and not isinstance(value, bool)
-            and math.isfinite(value))
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
 
 
 def flat_artifacts(artifacts: dict):
@@ -360,45 +409,69 @@ def flat_artifacts(artifacts: dict):
 def check_artifact_name(where: str, key: str, relative) -> None:
     """Refuse an artifact path that is not a plain relative path inside its run folder."""
     if not isinstance(relative, str) or not relative:
-        raise ResultsError(f"{where}: {key}: {relative!r} is not a path (a non-empty string "
-                           "relative to the run folder)")
+        raise ResultsError(
+            f"{where}: {key}: {relative!r} is not a path (a non-empty string "
+            "relative to the run folder)"
+        )
     if len(relative) > MAX_ARTIFACT_PATH or "\0" in relative:
         raise ResultsError(f"{where}: {key}: not a usable path (too long or a NUL byte)")
     parts = Path(relative).parts
     if Path(relative).is_absolute() or ".." in parts:
-        raise ResultsError(f"{where}: {key}: {relative!r} points outside the run folder; "
-                           "artifact paths are relative to it, without '..'")
+        raise ResultsError(
+            f"{where}: {key}: {relative!r} points outside the run folder; "
+            "artifact paths are relative to it, without '..'"
+        )
 
 
 def _check_case(where: str, k: int, case, *, artifacts_required: bool) -> None:
     at = f"cases[{k}]"
     if not isinstance(case, dict):
         raise ResultsError(f"{where}: {at}: expected an object, found {_json_type(case)}")
-    for key, kind, name in (("id", str, "a string"), ("scene", str, "a string"),
-                            ("technique", str, "a string"), ("metrics", dict, "an object")):
+    for key, kind, name in (
+        ("id", str, "a string"),
+        ("scene", str, "a string"),
+        ("technique", str, "a string"),
+        ("metrics", dict, "an object"),
+    ):
         if not isinstance(case.get(key), kind) or (kind is str and not case[key]):
-            found = ("missing" if key not in case else "an empty string" if case[key] == ""
-                     else _json_type(case[key]))
+            found = (
+                "missing"
+                if key not in case
+                else "an empty string"
+                if case[key] == ""
+                else _json_type(case[key])
+            )
             raise ResultsError(f"{where}: {at}.{key}: {found}; expected {name}")
     light = case.get("light")
     if isinstance(light, bool) or not isinstance(light, int) or light < 0:
         found = "missing" if "light" not in case else repr(light)
-        raise ResultsError(f"{where}: {at}.light: {found}; expected a light index (an "
-                           "integer, 0 or more)")
+        raise ResultsError(
+            f"{where}: {at}.light: {found}; expected a light index (an integer, 0 or more)"
+        )
     for key in ("effect", "light_type"):
         if key in case and not isinstance(case[key], str):
             raise ResultsError(f"{where}: {at}.{key}: {case[key]!r}; expected a string")
     for key in ("params", "counters", "diagnostics"):
         if key in case and not isinstance(case[key], dict):
-            raise ResultsError(f"{where}: {at}.{key}: {_json_type(case[key])}; expected an "
-                               "object")
+            raise ResultsError(f"{where}: {at}.{key}: {_json_type(case[key])}; expected an object")
     for name, value in case["metrics"].items():
         # A list is one value per part (cascade_error_rate: per cascade, metrics.md 1.1).
         parts = value if isinstance(value, list) else [value]
         if not all(v is None or _is_number(v) for v in parts):
-            raise ResultsError(f"{where}: {at}.metrics.{name}: {value!r} is not a number; a "
-                               "metric is a finite number, or null when it has no pixels (or "
-                               "a list of those, one a part)")
+            raise ResultsError(
+                f"{where}: {at}.metrics.{name}: {value!r} is not a number; a "
+                "metric is a finite number, or null when it has no pixels (or "
+                "a list of those, one a part)"
+            )
+    _check_timing(where, at, case)
+    if "artifacts" not in case and not artifacts_required:
+        return  # a baseline file's case, or a reader that opens no image
+    _check_artifacts(where, at, case, artifacts_required)
+
+
+def _check_timing(where: str, at: str, case: dict) -> None:
+    """A case's ``timing``: numbers of milliseconds (null where none could be read) and
+    the two flags of :data:`TIMING_FLAGS`."""
     if "timing" not in case:
         raise ResultsError(f"{where}: {at}.timing: missing; expected an object of timings")
     timing = case.get("timing", {})
@@ -407,31 +480,45 @@ def _check_case(where: str, k: int, case, *, artifacts_required: bool) -> None:
     for name, value in timing.items():
         if name in TIMING_FLAGS:
             if not isinstance(value, TIMING_FLAGS[name]):
-                raise ResultsError(f"{where}: {at}.timing.{name}: {value!r}; expected "
-                                   f"{TIMING_FLAG_WORDS[name]}")
+                raise ResultsError(
+                    f"{where}: {at}.timing.{name}: {value!r}; expected {TIMING_FLAG_WORDS[name]}"
+                )
         elif value is not None and not _is_number(value):
-            raise ResultsError(f"{where}: {at}.timing.{name}: {value!r} is not a number of "
-                               "milliseconds (or repetitions)")
-    if (case["technique"] != "external" and timing.get("gpu_timing_reliable") is not False
-            and timing.get("repetitions") != 0
-            and not _is_number(timing.get("technique_gpu_ms"))):
-        raise ResultsError(f"{where}: {at}.timing.technique_gpu_ms: missing; every rendered "
-                           "case records its GPU time, or says it is not reliable "
-                           "(gpu_timing_reliable: false)")
-    if "artifacts" not in case and not artifacts_required:
-        return  # a baseline file's case, or a reader that opens no image
+            raise ResultsError(
+                f"{where}: {at}.timing.{name}: {value!r} is not a number of "
+                "milliseconds (or repetitions)"
+            )
+    if (
+        case["technique"] != "external"
+        and timing.get("gpu_timing_reliable") is not False
+        and timing.get("repetitions") != 0
+        and not _is_number(timing.get("technique_gpu_ms"))
+    ):
+        raise ResultsError(
+            f"{where}: {at}.timing.technique_gpu_ms: missing; every rendered "
+            "case records its GPU time, or says it is not reliable "
+            "(gpu_timing_reliable: false)"
+        )
+
+
+def _check_artifacts(where: str, at: str, case: dict, artifacts_required: bool) -> None:
+    """A case's ``artifacts``: the images every case names, as paths inside its run."""
     artifacts = case.get("artifacts")
     if not isinstance(artifacts, dict):
         found = "missing" if "artifacts" not in case else _json_type(artifacts)
-        raise ResultsError(f"{where}: {at}.artifacts: {found}; expected an object of image "
-                           "paths (a baseline file keeps no artifacts: give the report a run "
-                           "folder)")
-    shown = ("reflected_visibility" if "reference_reflected_visibility" in artifacts
-             else "visibility")
+        raise ResultsError(
+            f"{where}: {at}.artifacts: {found}; expected an object of image "
+            "paths (a baseline file keeps no artifacts: give the report a run "
+            "folder)"
+        )
+    shown = (
+        "reflected_visibility" if "reference_reflected_visibility" in artifacts else "visibility"
+    )
     for key in (*REQUIRED_ARTIFACTS, f"reference_{shown}", f"technique_{shown}"):
         if key not in artifacts and artifacts_required:
-            raise ResultsError(f"{where}: {at}.artifacts.{key}: missing; expected the path of "
-                               "the case's image")
+            raise ResultsError(
+                f"{where}: {at}.artifacts.{key}: missing; expected the path of the case's image"
+            )
     for key, relative in flat_artifacts(artifacts):
         check_artifact_name(where, f"{at}.artifacts.{key}", relative)
 
@@ -448,16 +535,21 @@ def check_document(where, data: dict, *, artifacts: bool) -> None:
         Naming ``where``, the key and the bad value.
     """
     if "schema_version" not in data:
-        raise ResultsError(f"{where}: schema_version: missing; this is not a shadowproof "
-                           "results file")
+        raise ResultsError(
+            f"{where}: schema_version: missing; this is not a shadowproof results file"
+        )
     version = data["schema_version"]
     if type(version) is not int or version != SCHEMA_VERSION:
-        raise ResultsError(f"{where}: schema_version: {version!r} is not supported (this "
-                           f"shadowproof reads version {SCHEMA_VERSION}, an integer); re-run "
-                           "`shadowproof run` to regenerate it")
+        raise ResultsError(
+            f"{where}: schema_version: {version!r} is not supported (this "
+            f"shadowproof reads version {SCHEMA_VERSION}, an integer); re-run "
+            "`shadowproof run` to regenerate it"
+        )
     if "kind" in data and data["kind"] != BASELINE_KIND:
-        raise ResultsError(f"{where}: kind: {data['kind']!r} is not {BASELINE_KIND!r}; this "
-                           "is not a shadowproof results or baseline file")
+        raise ResultsError(
+            f"{where}: kind: {data['kind']!r} is not {BASELINE_KIND!r}; this "
+            "is not a shadowproof results or baseline file"
+        )
     for key in ("created", "shadowproof_version", "source", "source_created"):
         if data.get(key) is not None and not isinstance(data[key], str):
             raise ResultsError(f"{where}: {key}: {data[key]!r}; expected a string")
@@ -480,8 +572,10 @@ def check_document(where, data: dict, *, artifacts: bool) -> None:
     for k, case in enumerate(cases):
         _check_case(where, k, case, artifacts_required=artifacts)
         if case["id"] in seen:
-            raise ResultsError(f"{where}: cases[{k}].id: {case['id']!r} is also the id of "
-                               f"cases[{seen[case['id']]}]; every case id is unique")
+            raise ResultsError(
+                f"{where}: cases[{k}].id: {case['id']!r} is also the id of "
+                f"cases[{seen[case['id']]}]; every case id is unique"
+            )
         seen[case["id"]] = k
 
 
@@ -492,8 +586,10 @@ def read_results(path) -> dict:
     """
     where, data = read_document(path)
     if data.get("kind") == BASELINE_KIND:
-        raise ResultsError(f"{where}: kind: {BASELINE_KIND!r}: a baseline file, which keeps "
-                           "no images; give a run folder (its results.json) instead")
+        raise ResultsError(
+            f"{where}: kind: {BASELINE_KIND!r}: a baseline file, which keeps "
+            "no images; give a run folder (its results.json) instead"
+        )
     check_document(where, data, artifacts=True)
     check_artifact_files(where.parent, data)
     return data
@@ -510,8 +606,9 @@ def read_run_folder(path) -> tuple[Path, dict]:
     return folder, read_results(path)
 
 
-def artifact_path(run_dir, relative, *, max_bytes: int = MAX_ARTIFACT_BYTES,
-                  missing_ok: bool = False) -> Path | None:
+def artifact_path(
+    run_dir, relative, *, max_bytes: int = MAX_ARTIFACT_BYTES, missing_ok: bool = False
+) -> Path | None:
     """The file an artifact path of a run names, checked: inside ``run_dir``, no symlink on
     the way, a regular file of at most ``max_bytes``.
 
@@ -537,23 +634,31 @@ def artifact_path(run_dir, relative, *, max_bytes: int = MAX_ARTIFACT_BYTES,
         except (FileNotFoundError, NotADirectoryError):
             if missing_ok:
                 return None
-            raise ResultsError(f"{current}: no such artifact (named in {where}); the run "
-                               "folder is incomplete: re-run `shadowproof run`") from None
+            raise ResultsError(
+                f"{current}: no such artifact (named in {where}); the run "
+                "folder is incomplete: re-run `shadowproof run`"
+            ) from None
         except OSError as exc:
             raise ResultsError(f"{current}: cannot read artifact: {exc.strerror}") from None
         if stat.S_ISLNK(info.st_mode):
-            raise ResultsError(f"{current}: a symlink (named in {where}); a run's artifacts are "
-                               "plain files inside its folder, and symlinks are not followed")
+            raise ResultsError(
+                f"{current}: a symlink (named in {where}); a run's artifacts are "
+                "plain files inside its folder, and symlinks are not followed"
+            )
         last = n == len(parts) - 1
         if not last and not stat.S_ISDIR(info.st_mode):
-            raise ResultsError(f"{current}: not a folder (on the path of artifact {relative!r} "
-                               f"named in {where})")
+            raise ResultsError(
+                f"{current}: not a folder (on the path of artifact {relative!r} named in {where})"
+            )
     if not stat.S_ISREG(info.st_mode):
-        raise ResultsError(f"{current}: {_file_kind(info.st_mode)}, not an image file (named "
-                           f"in {where})")
+        raise ResultsError(
+            f"{current}: {_file_kind(info.st_mode)}, not an image file (named in {where})"
+        )
     if info.st_size > max_bytes:
-        raise ResultsError(f"{current}: {info.st_size} bytes, more than the {max_bytes} bytes "
-                           f"of the largest image a run writes (named in {where})")
+        raise ResultsError(
+            f"{current}: {info.st_size} bytes, more than the {max_bytes} bytes "
+            f"of the largest image a run writes (named in {where})"
+        )
     return current
 
 
@@ -585,13 +690,16 @@ def output_path(out_dir, relative) -> Path:
     for part in parts:
         current = current / part
         if current.is_symlink():
-            raise OutputPathError(f"{current}: a symlink inside the output folder {out_dir}; "
-                                  "shadowproof writes only into plain folders there (remove "
-                                  "the link or choose another -o)")
+            raise OutputPathError(
+                f"{current}: a symlink inside the output folder {out_dir}; "
+                "shadowproof writes only into plain folders there (remove "
+                "the link or choose another -o)"
+            )
     return current
 
 
 # --------------------------------------------------------------------------- baseline files
+
 
 def load_run_or_baseline(path) -> dict:
     """A run (directory or results.json) or a baseline file, checked against its schema."""
@@ -599,9 +707,11 @@ def load_run_or_baseline(path) -> dict:
     if data.get("kind") == BASELINE_KIND:
         version = data.get("baseline_version")
         if type(version) is not int or version != BASELINE_VERSION:
-            raise ResultsError(f"{where}: baseline_version: {version!r} is not supported (this "
-                               f"shadowproof reads {BASELINE_VERSION}); rewrite it with "
-                               "`shadowproof gate RUN_DIR --baseline FILE --update-baseline`")
+            raise ResultsError(
+                f"{where}: baseline_version: {version!r} is not supported (this "
+                f"shadowproof reads {BASELINE_VERSION}); rewrite it with "
+                "`shadowproof gate RUN_DIR --baseline FILE --update-baseline`"
+            )
     check_document(where, data, artifacts=False)
     check_artifact_files(where.parent, data)
     return data
@@ -618,8 +728,9 @@ def baseline_record(results: dict, source: str) -> dict:
         "source": source,
         "source_created": results.get("created"),
         "environment": results.get("environment", {}),
-        "cases": [{k: case[k] for k in BASELINE_CASE_KEYS if k in case}
-                  for case in results["cases"]],
+        "cases": [
+            {k: case[k] for k in BASELINE_CASE_KEYS if k in case} for case in results["cases"]
+        ],
     }
 
 
@@ -627,8 +738,10 @@ def write_baseline(path, record: dict) -> None:
     """Write a baseline file atomically: one line per case, so diffs read case by case."""
     head = {k: v for k, v in record.items() if k != "cases"}
     lines = [json.dumps(head, allow_nan=False, separators=(",", ":"))[:-1] + ',"cases":[']
-    cases = [json.dumps(c, allow_nan=False, separators=(",", ":"), sort_keys=True)
-             for c in record["cases"]]
+    cases = [
+        json.dumps(c, allow_nan=False, separators=(",", ":"), sort_keys=True)
+        for c in record["cases"]
+    ]
     lines.append(",\n".join(cases))
     lines.append("]}")
     _write_atomically(path, "\n".join(lines) + "\n", ".baseline-")

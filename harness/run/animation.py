@@ -23,27 +23,25 @@ from pathlib import Path
 import numpy as np
 
 from shadowproof import scenes
-from shadowproof.raster import registry
-from shadowproof.raster.context import get_context
-from shadowproof.raster.gpu_scene import GPUScene
-from shadowproof.reference import Reference, ReferenceCache
-from shadowproof.scenes.limits import require_scored_pixels
-
 from shadowproof.harness.records import images
-from shadowproof.harness.scoring import metrics
-from shadowproof.harness.run.oracle import ReferenceOracle
 from shadowproof.harness.records.results import (
-    case_artifacts,
     case_record,
     output_path,
 )
-from shadowproof.harness.scoring.scorers import SCORERS
+from shadowproof.harness.run.oracle import ReferenceOracle
+from shadowproof.harness.scoring import metrics
+from shadowproof.harness.scoring.scorers import SCORERS, edge_tolerance
 from shadowproof.harness.scoring.temporal import (
     LIT_THRESHOLD,
     TemporalAccumulator,
     TemporalFrame,
     summarise_sequence,
 )
+from shadowproof.raster import registry
+from shadowproof.raster.context import get_context
+from shadowproof.raster.gpu_scene import GPUScene
+from shadowproof.reference import Reference, ReferenceCache
+from shadowproof.scenes.limits import require_scored_pixels
 
 #: Metrics over the near half of the view: the scored pixels at or below the median view
 #: depth of the frame's scored pixels (where a single map's texels are largest on screen).
@@ -94,37 +92,45 @@ def near_half_metrics(scene, frame, light: int, result) -> dict:
     forward = scene.camera.basis()[0]
     depth = np.nan_to_num((frame.position - scene.camera.position) @ forward, nan=np.inf)
     near = scored & (depth <= np.median(depth[scored])) if scored.any() else scored
-    tolerance = np.full(lv.visibility.shape, scene.scoring.edge_tolerance_px, np.float32)
-    if result.texel_footprint_px is not None:
-        tolerance = np.maximum(tolerance, np.nan_to_num(result.texel_footprint_px))
-    values, _ = metrics.score_hard_shadows(metrics.HardShadowInputs(
-        reference_visibility=lv.visibility, technique_visibility=result.visibility,
-        scored=frame.hit & lv.receives & near, geometry_match=result.primitive_id ==
-        frame.primitive_id, occluder_distance=lv.occluder_distance,
-        edge_tolerance_px=tolerance, contact_distance=scene.contact_distance))
+    tolerance = edge_tolerance(scene, result, lv.visibility.shape)
+    values, _ = metrics.score_hard_shadows(
+        metrics.HardShadowInputs(
+            reference_visibility=lv.visibility,
+            technique_visibility=result.visibility,
+            scored=frame.hit & lv.receives & near,
+            geometry_match=result.primitive_id == frame.primitive_id,
+            occluder_distance=lv.occluder_distance,
+            edge_tolerance_px=tolerance,
+            contact_distance=scene.contact_distance,
+        )
+    )
     return {NEAR_PREFIX + name: values[name] for name in NEAR_HALF_METRICS}
 
 
 def temporal_frame(scene, frame, light: int, result) -> TemporalFrame:
     """What the temporal metrics read of one scored frame."""
     lv = frame.lights[light]
-    tolerance = np.full(lv.visibility.shape, scene.scoring.edge_tolerance_px)
-    if result.texel_footprint_px is not None:
-        tolerance = np.maximum(tolerance, np.nan_to_num(result.texel_footprint_px))
+    tolerance = edge_tolerance(scene, result, lv.visibility.shape, dtype=np.float64)
     return TemporalFrame(
-        camera=scene.camera, position=frame.position, primitive_id=frame.primitive_id,
+        camera=scene.camera,
+        position=frame.position,
+        primitive_id=frame.primitive_id,
         reference_lit=np.nan_to_num(lv.visibility) >= LIT_THRESHOLD,
         technique_lit=result.visibility >= LIT_THRESHOLD,
         scored=frame.hit & lv.receives & (result.primitive_id == frame.primitive_id),
-        edge_tolerance_px=tolerance)
+        edge_tolerance_px=tolerance,
+    )
 
 
 def _frame_mean(sequence: list, mean):
     """A per-frame metric's value for the case: its mean, rounded for a pixel count (an
     integer in every frame), so counts stay integers."""
     present = [v for v in sequence if v is not None]
-    if mean is not None and present and all(isinstance(v, int) and not isinstance(v, bool)
-                                            for v in present):
+    if (
+        mean is not None
+        and present
+        and all(isinstance(v, int) and not isinstance(v, bool) for v in present)
+    ):
         return int(round(mean))
     return mean
 
@@ -137,18 +143,22 @@ def _median_timing(timings: list[dict]) -> dict:
     for key in timings[0]:
         if key in ("repetitions", "gpu_timing_reliable", "gpu_timing_note"):
             continue
-        present = [t[key] for t in timings if isinstance(t.get(key), (int, float))
-                   and not isinstance(t.get(key), bool)]
+        present = [
+            t[key]
+            for t in timings
+            if isinstance(t.get(key), (int, float)) and not isinstance(t.get(key), bool)
+        ]
         out[key] = statistics.median(present) if present else None
-    unreliable = [(k, t) for k, t in enumerate(timings)
-                  if t.get("gpu_timing_reliable") is False]
+    unreliable = [(k, t) for k, t in enumerate(timings) if t.get("gpu_timing_reliable") is False]
     if "gpu_timing_reliable" in out or unreliable:
         out["gpu_timing_reliable"] = not unreliable
         out.pop("gpu_timing_note", None)
         if unreliable:
             k, first = unreliable[0]
-            out["gpu_timing_note"] = (f"{len(unreliable)} of {len(timings)} frames; frame "
-                                      f"{k}: {first.get('gpu_timing_note', '')}")
+            out["gpu_timing_note"] = (
+                f"{len(unreliable)} of {len(timings)} frames; frame "
+                f"{k}: {first.get('gpu_timing_note', '')}"
+            )
     return out
 
 
@@ -156,16 +166,29 @@ def flicker_heat_image(count: np.ndarray) -> np.ndarray:
     """How often each pixel flickered, as an (H, W, 3) uint8 image: black never, rising
     through red to yellow at :data:`FLICKER_HEAT_FULL` or more."""
     share = np.clip(count / FLICKER_HEAT_FULL, 0.0, 1.0)
-    rgb = np.stack([np.clip(2.0 * share, 0, 1), np.clip(2.0 * share - 1.0, 0, 1),
-                    np.zeros_like(share)], axis=-1)
+    rgb = np.stack(
+        [np.clip(2.0 * share, 0, 1), np.clip(2.0 * share - 1.0, 0, 1), np.zeros_like(share)],
+        axis=-1,
+    )
     return (255.0 * rgb + 0.5).astype(np.uint8)
 
 
 def cascade_index_image(index: np.ndarray) -> np.ndarray:
     """A cascade-index image as (H, W, 3) uint8: one colour per cascade, black none."""
-    palette = np.array([[27, 158, 119], [217, 95, 2], [117, 112, 179], [231, 41, 138],
-                        [102, 166, 30], [230, 171, 2], [166, 118, 29], [102, 102, 102],
-                        [0, 0, 0]], np.uint8)
+    palette = np.array(
+        [
+            [27, 158, 119],
+            [217, 95, 2],
+            [117, 112, 179],
+            [231, 41, 138],
+            [102, 166, 30],
+            [230, 171, 2],
+            [166, 118, 29],
+            [102, 102, 102],
+            [0, 0, 0],
+        ],
+        np.uint8,
+    )
     return palette[np.where(index >= 0, index, len(palette) - 1)]
 
 
@@ -202,8 +225,9 @@ class RenderedSequence:
     reference_ms: float
 
 
-def render_sequence(ctx, scene, frame_at, light: int, config, effect: str,
-                    repetitions: int) -> RenderedSequence:
+def render_sequence(
+    ctx, scene, frame_at, light: int, *, config, effect: str, repetitions: int
+) -> RenderedSequence:
     """Render the technique on every frame of the animated ``scene`` and score each frame.
 
     ``frame_at(k)`` gives frame ``k``'s reference frame (read from a cache, or handed over
@@ -219,8 +243,7 @@ def render_sequence(ctx, scene, frame_at, light: int, config, effect: str,
         still = scene.frame(k)
         frame = frame_at(k)
         reference_ms += frame.reference_ms
-        shown = (dataclasses.replace(still, lights=baked_lights) if technique.precomputed
-                 else still)
+        shown = dataclasses.replace(still, lights=baked_lights) if technique.precomputed else still
         gpu_scene = GPUScene(ctx, shown, oracle=ReferenceOracle(shown))
         try:
             result = technique.render(ctx, gpu_scene, light, config.params, repetitions)
@@ -238,12 +261,14 @@ def render_sequence(ctx, scene, frame_at, light: int, config, effect: str,
         if first is None:
             first = result
     temporal, heat = accumulator.result() if hard else (None, None)
-    return RenderedSequence(per_frame, error_images, cascade_images, timings, first,
-                            temporal, heat, reference_ms)
+    return RenderedSequence(
+        per_frame, error_images, cascade_images, timings, first, temporal, heat, reference_ms
+    )
 
 
-def write_sequence(out: Path, scene, frame0, light: int, config, effect: str,
-                   rendered: RenderedSequence) -> dict:
+def write_sequence(
+    out: Path, scene, frame0, light: int, *, config, effect: str, rendered: RenderedSequence
+) -> dict:
     """Write an animated case's images under ``out`` (frame 0's as the case's own, through
     the still cases' writer, then each frame's) and return its results.json record.
     ``frame0`` is frame 0's reference frame; the scene's reference images are
@@ -252,13 +277,14 @@ def write_sequence(out: Path, scene, frame0, light: int, config, effect: str,
 
     out = Path(out)
     still = scene.frame(0)
-    artifacts = write_technique_images(out, still, frame0, light, config, effect,
-                                       rendered.first)
+    artifacts = write_technique_images(out, still, frame0, light, config, effect, rendered.first)
     images.write_png(output_path(out, artifacts["error_classes"]), rendered.error_images[0])
     case_dir = Path(artifacts["technique_visibility"]).parent
     frame_images = {"error_classes": [], "cascade_index": []}
-    for kind, pictures in (("error_classes", rendered.error_images),
-                           ("cascade_index", rendered.cascade_images)):
+    for kind, pictures in (
+        ("error_classes", rendered.error_images),
+        ("cascade_index", rendered.cascade_images),
+    ):
         for k, picture in enumerate(pictures):
             path = case_dir / "frames" / f"{kind}_{k:04d}.png"
             images.write_png(output_path(out, path), picture)
@@ -274,12 +300,20 @@ def write_sequence(out: Path, scene, frame0, light: int, config, effect: str,
         images.write_exr(output_path(out, artifacts["flicker_count"]), heat.astype(np.float32))
     artifacts["frames"] = {k: v for k, v in frame_images.items() if v}
     diagnostics = {**rendered.first.diagnostics, "frames": scene.frame_count}
-    record = case_record(still, frame0, light, config, effect, values,
-                         _median_timing(rendered.timings), diagnostics, artifacts)
+    record = case_record(
+        still,
+        frame0,
+        light,
+        config,
+        effect,
+        values,
+        _median_timing(rendered.timings),
+        diagnostics,
+        artifacts,
+    )
     record["timing"]["reference_ms"] = rendered.reference_ms  # the whole sequence's
     record["scene_hash"] = _sequence_hash(scene)
-    record["sequence"] = {"frames": scene.frame_count, "metrics": sequences,
-                          "summary": summary}
+    record["sequence"] = {"frames": scene.frame_count, "metrics": sequences, "summary": summary}
     return record
 
 
@@ -287,16 +321,33 @@ def run_case(task) -> dict:
     """Render, score and write an animated case in this process (a
     :class:`runner.CaseTask`); its frames' references come from the run's cache."""
     scene = scenes.resolve_scene(task.scene_target, allow_outside=task.allow_outside)
-    reference = Reference(ReferenceCache(task.cache_dir), samples=task.reference_samples,
-                          target_stderr=task.reference_stderr)
+    reference = Reference(
+        ReferenceCache(task.cache_dir),
+        samples=task.reference_samples,
+        target_stderr=task.reference_stderr,
+    )
 
     def frame_at(k):
         return reference.frame(scene.frame(k))
 
-    rendered = render_sequence(get_context(), scene, frame_at, task.light, task.technique,
-                               task.effect, task.repetitions)
-    return write_sequence(Path(task.out_dir), scene, frame_at(0), task.light, task.technique,
-                          task.effect, rendered)
+    rendered = render_sequence(
+        get_context(),
+        scene,
+        frame_at,
+        task.light,
+        config=task.technique,
+        effect=task.effect,
+        repetitions=task.repetitions,
+    )
+    return write_sequence(
+        Path(task.out_dir),
+        scene,
+        frame_at(0),
+        task.light,
+        config=task.technique,
+        effect=task.effect,
+        rendered=rendered,
+    )
 
 
 def _sequence_hash(scene) -> str:

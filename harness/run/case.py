@@ -40,11 +40,13 @@ class RenderedCase:
     result: object
 
 
-def render_case(scene, frame, gpu_scene, light: int, config: TechniqueConfig, effect: str,
-                repetitions: int) -> RenderedCase:
+def render_case(
+    scene, frame, gpu_scene, light: int, config: TechniqueConfig, effect: str, repetitions: int
+) -> RenderedCase:
     """Render one technique configuration for one light and score it against ``frame``."""
-    return score_case(scene, frame, light, effect,
-                      render_technique(gpu_scene, light, config, repetitions))
+    return score_case(
+        scene, frame, light, effect, render_technique(gpu_scene, light, config, repetitions)
+    )
 
 
 def render_technique(gpu_scene, light: int, config: TechniqueConfig, repetitions: int):
@@ -62,8 +64,16 @@ def score_case(scene, frame, light: int, effect: str, result) -> RenderedCase:
     return RenderedCase(values, error_image, result)
 
 
-def score_and_write_case(out: Path, scene, frame, light: int, config: TechniqueConfig,
-                         effect: str, result, write_first=None) -> dict:
+def score_and_write_case(
+    out: Path,
+    scene,
+    frame,
+    light: int,
+    config: TechniqueConfig,
+    effect: str,
+    result,
+    write_first=None,
+) -> dict:
     """:func:`score_case` then :func:`write_case`, with the technique's own images (which
     do not depend on the score) written on a second thread while it is scored: the same
     files and record, in less time. ``write_first`` (a callable, optional) runs on that
@@ -100,30 +110,56 @@ def write_references(out_dir: Path, scene, frame, cases) -> None:
         write_reference_images(out_dir, frame, case.light, artifacts)
         if case.effect == "planar_reflections":
             light_dir = Path(artifacts["technique_visibility"]).parent.parent
-            images.write_exr(output_path(out_dir, light_dir / "reference_reflected_visibility.exr"),
-                             frame.mirror.light(case.light).visibility)
+            images.write_exr(
+                output_path(out_dir, light_dir / "reference_reflected_visibility.exr"),
+                frame.mirror.light(case.light).visibility,
+            )
 
 
-def write_case(out: Path, scene, frame, light: int, config: TechniqueConfig, effect: str,
-               rendered: RenderedCase) -> dict:
+def write_case(
+    out: Path,
+    scene,
+    frame,
+    light: int,
+    config: TechniqueConfig,
+    effect: str,
+    rendered: RenderedCase,
+) -> dict:
     """Write a rendered case's own images under ``out`` (its scene's reference images are
     :func:`write_references`'); return its results.json record."""
-    artifacts = write_technique_images(out, scene, frame, light, config, effect,
-                                       rendered.result)
+    artifacts = write_technique_images(out, scene, frame, light, config, effect, rendered.result)
     return write_scored_case(out, scene, frame, light, config, effect, rendered, artifacts)
 
 
-def write_scored_case(out: Path, scene, frame, light: int, config: TechniqueConfig,
-                      effect: str, rendered: RenderedCase, artifacts: dict) -> dict:
+def write_scored_case(
+    out: Path,
+    scene,
+    frame,
+    light: int,
+    config: TechniqueConfig,
+    effect: str,
+    rendered: RenderedCase,
+    artifacts: dict,
+) -> dict:
     """The second half of :func:`write_case`: the error image, then the record."""
     images.write_png(output_path(Path(out), artifacts["error_classes"]), rendered.error_image)
     result = rendered.result
-    return case_record(scene, frame, light, config, effect, rendered.values, result.timing,
-                       result.diagnostics, artifacts)
+    return case_record(
+        scene,
+        frame,
+        light,
+        config,
+        effect,
+        rendered.values,
+        result.timing,
+        result.diagnostics,
+        artifacts,
+    )
 
 
-def write_technique_images(out: Path, scene, frame, light: int, config: TechniqueConfig,
-                           effect: str, result) -> dict:
+def write_technique_images(
+    out: Path, scene, frame, light: int, config: TechniqueConfig, effect: str, result
+) -> dict:
     """The first half of :func:`write_case`: the technique's images (visibility, texel
     footprint, reflected visibility), which the score does not change. Returns the case's
     artifacts (paths relative to ``out``)."""
@@ -136,13 +172,16 @@ def write_technique_images(out: Path, scene, frame, light: int, config: Techniqu
     images.write_exr(output_path(out, artifacts["technique_visibility"]), technique_vis)
     if result.texel_footprint_px is not None:
         artifacts["texel_footprint"] = str(case_dir / "texel_footprint.exr")
-        images.write_exr(output_path(out, artifacts["texel_footprint"]),
-                         result.texel_footprint_px)
+        images.write_exr(output_path(out, artifacts["texel_footprint"]), result.texel_footprint_px)
     if effect == "planar_reflections":
         artifacts["reference_reflected_visibility"] = str(
-            light_dir / "reference_reflected_visibility.exr")
+            light_dir / "reference_reflected_visibility.exr"
+        )
         artifacts["technique_reflected_visibility"] = str(
-            case_dir / "technique_reflected_visibility.exr")
-        images.write_exr(output_path(out, artifacts["technique_reflected_visibility"]),
-                         result.reflected_visibility)
+            case_dir / "technique_reflected_visibility.exr"
+        )
+        images.write_exr(
+            output_path(out, artifacts["technique_reflected_visibility"]),
+            result.reflected_visibility,
+        )
     return artifacts

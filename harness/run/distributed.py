@@ -30,9 +30,8 @@ from pathlib import Path
 
 import numpy as np
 
-from shadowproof.scenes.errors import UserError
-
 from shadowproof.harness.records.results import DEFAULT_REPETITIONS
+from shadowproof.scenes.errors import UserError
 
 #: Environment variable naming the scheduler when ``--scheduler`` is not given.
 SCHEDULER_ENV = "SHADOWPROOF_SCHEDULER"
@@ -64,12 +63,14 @@ def parse_scheduler(text: str) -> tuple[str, int | str]:
     if text.startswith("local:") or text == "local":
         count = text.partition(":")[2] or "2"
         if not count.isdigit() or not 1 <= int(count) <= MAX_LOCAL_WORKERS:
-            raise SchedulerAddressError(f"--scheduler: {text!r}: expected local:N with N from 1 "
-                                        f"to {MAX_LOCAL_WORKERS}")
+            raise SchedulerAddressError(
+                f"--scheduler: {text!r}: expected local:N with N from 1 to {MAX_LOCAL_WORKERS}"
+            )
         return "local", int(count)
     if not text or any(c.isspace() for c in text):
-        raise SchedulerAddressError(f"--scheduler: {text!r}: expected a scheduler address "
-                                    "(tcp://HOST:PORT) or local:N")
+        raise SchedulerAddressError(
+            f"--scheduler: {text!r}: expected a scheduler address (tcp://HOST:PORT) or local:N"
+        )
     return "address", text
 
 
@@ -84,21 +85,27 @@ def connect(scheduler: str):
     try:
         from distributed import Client, LocalCluster
     except ImportError as exc:
-        raise SchedulerUnavailableError(f"--scheduler needs Dask's distributed ({exc}); "
-                                        f"{INSTALL_HINT}") from None
+        raise SchedulerUnavailableError(
+            f"--scheduler needs Dask's distributed ({exc}); {INSTALL_HINT}"
+        ) from None
     kind, value = parse_scheduler(scheduler)
     if kind == "local":
         # One thread a worker: a GL context belongs to one thread, and Embree's threads
         # come from the band tasks themselves.
-        cluster = LocalCluster(n_workers=value, threads_per_worker=1, processes=True,
-                               dashboard_address=":0" if _has_bokeh() else None,
-                               silence_logs=50)
+        cluster = LocalCluster(
+            n_workers=value,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=":0" if _has_bokeh() else None,
+            silence_logs=50,
+        )
         return Client(cluster), cluster
     try:
         return Client(value, timeout=CONNECT_TIMEOUT_S), None
     except (OSError, TimeoutError) as exc:
-        raise SchedulerUnavailableError(f"--scheduler: cannot reach the Dask scheduler at "
-                                        f"{value} ({type(exc).__name__}: {exc})") from None
+        raise SchedulerUnavailableError(
+            f"--scheduler: cannot reach the Dask scheduler at {value} ({type(exc).__name__}: {exc})"
+        ) from None
 
 
 def _has_bokeh() -> bool:
@@ -142,10 +149,9 @@ def merge_frame(bands: list):
 
 def _worker_gpu_scene(scene):
     """This worker's GL context (made once) and the GPU scene of ``scene`` (once a scene)."""
+    from shadowproof.harness.run.oracle import ReferenceOracle
     from shadowproof.raster.context import get_context
     from shadowproof.raster.gpu_scene import GPUScene
-
-    from shadowproof.harness.run.oracle import ReferenceOracle
 
     if "ctx" not in _worker_state:
         _worker_state["ctx"] = get_context()
@@ -162,12 +168,10 @@ def render_remote(scene, frame, light: int, config, effect: str, repetitions: in
     (:func:`harness.run.case.write_case`)."""
     from shadowproof.harness.run.case import render_case
 
-    return render_case(scene, frame, _worker_gpu_scene(scene), light, config, effect,
-                       repetitions)
+    return render_case(scene, frame, _worker_gpu_scene(scene), light, config, effect, repetitions)
 
 
-def render_sequence_remote(scene, frames: list, light: int, config, effect: str,
-                           repetitions: int):
+def render_sequence_remote(scene, frames: list, light: int, config, effect: str, repetitions: int):
     """An animated case's every frame rendered and scored on a worker, by the function a
     local run calls (:func:`harness.run.animation.render_sequence`); the client writes it
     (:func:`harness.run.animation.write_sequence`)."""
@@ -176,15 +180,21 @@ def render_sequence_remote(scene, frames: list, light: int, config, effect: str,
 
     if "ctx" not in _worker_state:
         _worker_state["ctx"] = get_context()
-    return render_sequence(_worker_state["ctx"], scene, frames.__getitem__, light, config,
-                           effect, repetitions)
+    return render_sequence(
+        _worker_state["ctx"],
+        scene,
+        frames.__getitem__,
+        light,
+        config=config,
+        effect=effect,
+        repetitions=repetitions,
+    )
 
 
 def worker_environment() -> dict:
     """The GL renderer and machine of a worker (results.json's ``environment``)."""
-    from shadowproof.raster.context import describe
-
     from shadowproof.harness.records.results import environment
+    from shadowproof.raster.context import describe
 
     if "ctx" not in _worker_state:
         from shadowproof.raster.context import get_context
@@ -194,6 +204,7 @@ def worker_environment() -> dict:
 
 
 # --- the client -------------------------------------------------------------------------
+
 
 def _frames_of(scene) -> list:
     """The still scenes whose references a case of ``scene`` reads: an animated scene's
@@ -208,9 +219,132 @@ def _bands(height: int, workers: int) -> list[tuple[int, int]]:
     return [(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:]) if b > a]
 
 
-def run_on_cluster(client, loaded: dict, tasks: list, out_dir: Path, cache, *,
-                   reference_samples=None, reference_stderr=None, progress=None):
+class _References:
+    """Every scene's reference frames as cluster futures: a frame the client's cache holds
+    is scattered, any other traced in bands of rows and merged; an animated scene has one
+    frame a keyframe step (:func:`_frames_of`)."""
+
+    def __init__(self, client, loaded: dict, cache, soft_overrides: tuple, progress):
+        from shadowproof.harness.run.animation import sequence_status
+        from shadowproof.reference.area import soft_settings
+        from shadowproof.reference.cache import cache_key
+
+        workers = max(1, len(client.scheduler_info().get("workers", {})))
+        self.cache, self.loaded = cache, loaded
+        self.scenes, self.frames, self.keys, self.statuses = {}, {}, {}, {}
+        for target, scene in loaded.items():
+            # On every worker: a frame's bands are spread by load, not drawn to one worker
+            # by where the scene's data lies (fast bands finish before work stealing
+            # moves them).
+            self.scenes[target] = client.scatter(scene, broadcast=True)
+            progress("reference", scene.name)
+            self.frames[target], self.keys[target], statuses = [], [], set()
+            for still in _frames_of(scene):
+                soft = soft_settings(still.reference, *soft_overrides)
+                key = cache_key(still, soft)
+                self.keys[target].append(key)
+                cached, status = (
+                    (None, "off")
+                    if cache is None
+                    else cache.load(key, (still.camera.width, still.camera.height))
+                )
+                statuses.add(status)
+                if cached is not None:
+                    cached.cache = {"status": status, "key": key}
+                    self.frames[target].append(client.scatter(cached))
+                    continue
+                on_cluster = self.scenes[target] if still is scene else client.scatter(still)
+                bands = [
+                    client.submit(
+                        trace_band,
+                        on_cluster,
+                        rows,
+                        soft,
+                        key=f"reference-{key[:16]}-rows-{rows[0]}-{rows[1]}",
+                        retries=TASK_RETRIES,
+                    )
+                    for rows in _bands(still.camera.height, workers)
+                ]
+                self.frames[target].append(
+                    client.submit(
+                        merge_frame, bands, key=f"reference-{key[:16]}", retries=TASK_RETRIES
+                    )
+                )
+            self.statuses[scene.name] = sequence_status(statuses)
+        self._first = {}
+
+    def futures(self) -> list:
+        return [f for futures in self.frames.values() for f in futures]
+
+    def first_frame(self, target: str, out_dir: Path, tasks: list):
+        """The client's copy of a scene's frame 0, once every frame of the scene is stored
+        in the cache and checked, and the scene's reference images are written."""
+        from shadowproof.harness.run.case import write_references
+        from shadowproof.scenes.limits import require_scored_pixels
+
+        if target not in self._first:
+            scene = self.loaded[target]
+            for k, (still, future) in enumerate(zip(_frames_of(scene), self.frames[target])):
+                frame = future.result()
+                if not getattr(frame, "cache", None):
+                    key = self.keys[target][k]
+                    frame.cache = {"status": self.statuses[scene.name], "key": key}
+                    if self.cache is not None:
+                        self.cache.store(key, frame)
+                require_scored_pixels(still, frame.hit, [lv and lv.receives for lv in frame.lights])
+                if k == 0:
+                    write_references(
+                        out_dir, still, frame, [t for t in tasks if t.scene_target == target]
+                    )
+                    self._first[target] = frame
+        return self._first[target]
+
+
+def _submit_case(client, references: _References, task):
+    """One case's render and score as a task that depends on its scene's frames only."""
+    scene = references.scenes[task.scene_target]
+    frames = references.frames[task.scene_target]
+    if task.animated:
+        return client.submit(
+            render_sequence_remote,
+            scene,
+            frames,
+            task.light,
+            task.technique,
+            task.effect,
+            task.repetitions,
+            pure=False,
+            retries=TASK_RETRIES,
+        )
+    return client.submit(
+        render_remote,
+        scene,
+        frames[0],
+        task.light,
+        task.technique,
+        task.effect,
+        task.repetitions,
+        pure=False,
+        retries=TASK_RETRIES,
+    )
+
+
+def run_on_cluster(
+    client,
+    loaded: dict,
+    tasks: list,
+    out_dir: Path,
+    cache,
+    *,
+    reference_samples=None,
+    reference_stderr=None,
+    progress=None,
+):
     """Trace every scene's reference and run every case on ``client``'s cluster.
+
+    Each case is rendered and scored on a worker by the code a local run calls, and
+    written here by the same writer (:func:`harness.run.case.write_case`, or
+    :func:`harness.run.animation.write_sequence` for an animated scene's case).
 
     Parameters
     ----------
@@ -225,87 +359,24 @@ def run_on_cluster(client, loaded: dict, tasks: list, out_dir: Path, cache, *,
     -------
     environment : dict
     statuses : dict
-        Scene name -> reference cache status (``hit``, ``miss``, ``corrupt``, ``off``).
+        Scene name -> reference cache status (``hit``, ``miss``, ``partial``, ``corrupt``,
+        ``off``).
     cases : list of dict
         The records, in ``tasks`` order.
     """
     from distributed import as_completed
 
-    from shadowproof.reference.area import soft_settings
-    from shadowproof.reference.cache import cache_key
-    from shadowproof.scenes.limits import require_scored_pixels
-
-    from shadowproof.harness.run.animation import sequence_status, write_sequence
-    from shadowproof.harness.run.case import write_case, write_references
+    from shadowproof.harness.run.animation import write_sequence
+    from shadowproof.harness.run.case import write_case
 
     progress = progress or (lambda kind, payload: None)
     if client.dashboard_link and _has_bokeh():
         progress("dashboard", client.dashboard_link)
-    workers = max(1, len(client.scheduler_info().get("workers", {})))
     env_future = client.submit(worker_environment, pure=False)
-    scene_futures, frame_futures, statuses, keys = {}, {}, {}, {}
     progress("scenes", len(loaded))
-    for target, scene in loaded.items():
-        # On every worker: a frame's bands are spread by load, not drawn to one worker
-        # by where the scene's data lies (fast bands finish before work stealing moves them).
-        scene_futures[target] = client.scatter(scene, broadcast=True)
-        progress("reference", scene.name)
-        frame_futures[target], keys[target], frame_statuses = [], [], set()
-        for still in _frames_of(scene):  # an animated scene: every frame's reference
-            soft = soft_settings(still.reference, reference_samples, reference_stderr)
-            key = cache_key(still, soft)
-            keys[target].append(key)
-            cached, status = (None, "off") if cache is None else cache.load(
-                key, (still.camera.width, still.camera.height))
-            frame_statuses.add(status)
-            if cached is not None:
-                cached.cache = {"status": status, "key": key}
-                frame_futures[target].append(client.scatter(cached))
-                continue
-            still_future = client.scatter(still) if still is not scene else scene_futures[target]
-            bands = [client.submit(trace_band, still_future, rows, soft,
-                                   key=f"reference-{key[:16]}-rows-{rows[0]}-{rows[1]}",
-                                   retries=TASK_RETRIES)
-                     for rows in _bands(still.camera.height, workers)]
-            frame_futures[target].append(client.submit(
-                merge_frame, bands, key=f"reference-{key[:16]}", retries=TASK_RETRIES))
-        statuses[scene.name] = sequence_status(frame_statuses)
-    case_futures = {}
-    for index, task in enumerate(tasks):
-        frames = frame_futures[task.scene_target]
-        if task.animated:
-            future = client.submit(render_sequence_remote, scene_futures[task.scene_target],
-                                   frames, task.light, task.technique, task.effect,
-                                   task.repetitions, pure=False, retries=TASK_RETRIES)
-        else:
-            future = client.submit(render_remote, scene_futures[task.scene_target],
-                                   frames[0], task.light, task.technique, task.effect,
-                                   task.repetitions, pure=False, retries=TASK_RETRIES)
-        case_futures[future] = index
+    references = _References(client, loaded, cache, (reference_samples, reference_stderr), progress)
+    case_futures = {_submit_case(client, references, task): i for i, task in enumerate(tasks)}
     progress("plan", len(tasks))
-
-    frames = {}
-
-    def local_frame(target):
-        """The client's copy of a scene's frame 0, every frame of it stored in the cache
-        and checked once."""
-        if target not in frames:
-            scene = loaded[target]
-            for k, (still, future) in enumerate(zip(_frames_of(scene),
-                                                    frame_futures[target])):
-                frame = future.result()
-                if not getattr(frame, "cache", None):
-                    frame.cache = {"status": statuses[scene.name], "key": keys[target][k]}
-                    if cache is not None:
-                        cache.store(keys[target][k], frame)
-                require_scored_pixels(still, frame.hit,
-                                      [lv and lv.receives for lv in frame.lights])
-                if k == 0:
-                    write_references(out_dir, still, frame,
-                                     [t for t in tasks if t.scene_target == target])
-                    frames[target] = frame
-        return frames[target]
-
     records: list = [None] * len(tasks)
     try:
         for future in as_completed(list(case_futures)):
@@ -313,38 +384,53 @@ def run_on_cluster(client, loaded: dict, tasks: list, out_dir: Path, cache, *,
             task = tasks[index]
             rendered = future.result()
             scene = loaded[task.scene_target]
-            frame = local_frame(task.scene_target)
+            frame = references.first_frame(task.scene_target, out_dir, tasks)
             write = write_sequence if task.animated else write_case
-            record = write(out_dir, scene, frame, task.light, task.technique, task.effect,
-                           rendered)
-            record["diagnostics"]["reference_cache"] = statuses[scene.name]
+            record = write(
+                out_dir,
+                scene,
+                frame,
+                task.light,
+                config=task.technique,
+                effect=task.effect,
+                rendered=rendered,
+            )
+            record["diagnostics"]["reference_cache"] = references.statuses[scene.name]
             records[index] = record
             progress("case", record)
         for target in loaded:  # scenes without cases still have their frames stored
-            local_frame(target)
+            references.first_frame(target, out_dir, tasks)
     except BaseException:
-        client.cancel(list(case_futures)
-                      + [f for futures in frame_futures.values() for f in futures])
+        client.cancel(list(case_futures) + references.futures())
         raise
-    return env_future.result(), statuses, records
+    return env_future.result(), references.statuses, records
 
 
-def run(plan, out_dir: Path, *, scheduler: str, cache_dir: Path | None = None,
-        use_cache: bool = True, allow_outside: bool = False,
-        repetitions: int = DEFAULT_REPETITIONS,
-        offset=(0.0, 0.0, 0.0), scale: float = 1.0, progress=None,
-        reference_samples: int | None = None, reference_stderr: float | None = None) -> dict:
+def run(
+    plan,
+    out_dir: Path,
+    *,
+    scheduler: str,
+    cache_dir: Path | None = None,
+    use_cache: bool = True,
+    allow_outside: bool = False,
+    repetitions: int = DEFAULT_REPETITIONS,
+    offset=(0.0, 0.0, 0.0),
+    scale: float = 1.0,
+    progress=None,
+    reference_samples: int | None = None,
+    reference_stderr: float | None = None,
+) -> dict:
     """:func:`harness.run.runner.run` on a Dask cluster: same arguments (``jobs`` aside), same
     results.json."""
-    from shadowproof.reference import ReferenceCache
-
-    from shadowproof.harness.run import runner
     from shadowproof.harness.records.results import (
         output_path,
         results_document,
         scene_summary,
         write_results,
     )
+    from shadowproof.harness.run import runner
+    from shadowproof.reference import ReferenceCache
 
     out_dir = Path(out_dir)
     loaded = runner.load_plan(plan, allow_outside, offset, scale)
@@ -352,23 +438,27 @@ def run(plan, out_dir: Path, *, scheduler: str, cache_dir: Path | None = None,
     if use_cache:
         cache = ReferenceCache(Path(cache_dir)) if cache_dir else ReferenceCache()
     # Workers never read a cache: the cache folder in each task is never opened there.
-    tasks = runner.plan_tasks(plan, loaded, out_dir, Path(os.devnull), allow_outside,
-                              repetitions, offset, scale)
+    tasks = runner.plan_tasks(
+        plan, loaded, out_dir, Path(os.devnull), allow_outside, repetitions, offset, scale
+    )
     client, cluster = connect(scheduler)
     try:
         env, statuses, cases = run_on_cluster(
-            client, loaded, tasks, out_dir, cache, reference_samples=reference_samples,
-            reference_stderr=reference_stderr, progress=progress)
+            client,
+            loaded,
+            tasks,
+            out_dir,
+            cache,
+            reference_samples=reference_samples,
+            reference_stderr=reference_stderr,
+            progress=progress,
+        )
     finally:
         client.close()
         if cluster is not None:
             cluster.close()
     results = results_document(
-        env, {s.name: scene_summary(s, statuses[s.name]) for s in loaded.values()}, cases)
+        env, {s.name: scene_summary(s, statuses[s.name]) for s in loaded.values()}, cases
+    )
     write_results(output_path(out_dir, "results.json"), results)
     return results
-
-
-def scheduler_from(flag: str | None) -> str | None:
-    """``--scheduler``, else ``$SHADOWPROOF_SCHEDULER``, else None (a local run)."""
-    return flag or os.environ.get(SCHEDULER_ENV) or None

@@ -30,8 +30,9 @@ class ReferenceOracle:
     def _geometry(self):
         if self._soup is None:
             self._soup = soup = self.scene.camera_relative_soup()
-            self._caster = RayCaster(soup.caster_triangles,
-                                     primitive_ids=np.flatnonzero(soup.casts_shadows))
+            self._caster = RayCaster(
+                soup.caster_triangles, primitive_ids=np.flatnonzero(soup.casts_shadows)
+            )
             self._table = triangle_table(soup)
         return self._soup, self._caster, self._table
 
@@ -57,14 +58,16 @@ class ReferenceOracle:
         points = np.asarray(points, np.float64)
         normals = np.asarray(normals, np.float64)
         light = self.scene.lights[light_index]
-        receives, o, d, tfar = hard_shadow_rays(light, points, normals,
-                                                self._magnitude(points, primitive), soup.origin)
+        receives, o, d, tfar = hard_shadow_rays(
+            light, points, normals, self._magnitude(points, primitive), soup.origin
+        )
         visibility = np.zeros(len(points), np.float32)
         visibility[np.flatnonzero(receives)] = np.where(caster.occluded(o, d, tfar), 0.0, 1.0)
         return visibility
 
-    def area(self, light_index: int, points, normals, primitive=None,
-             samples: int = 16) -> np.ndarray:
+    def area(
+        self, light_index: int, points, normals, primitive=None, samples: int = 16
+    ) -> np.ndarray:
         """(N,) float32 in [0, 1]: the area light's unoccluded share at each point, from
         ``samples`` stratified light samples (the reference's estimator, uniform count).
 
@@ -77,9 +80,22 @@ class ReferenceOracle:
         if n == 0:
             return np.zeros(0, np.float32)
         count = 16 * max(1, -(-int(samples) // 16))
-        settings = SoftSettings(target_stderr=0.0, initial_samples=count, max_samples=count,
-                                seed=int(self.scene.reference.seed))
-        traced = trace_area_light(self.scene.lights[light_index], light_index, points, normals,
-                                  self._magnitude(points, primitive), np.ones(n, bool), caster,
-                                  soup.origin, (1, n), settings)
+        settings = SoftSettings(
+            target_stderr=0.0,
+            initial_samples=count,
+            max_samples=count,
+            seed=int(self.scene.reference.seed),
+        )
+        traced = trace_area_light(
+            self.scene.lights[light_index],
+            light_index,
+            points,
+            normals,
+            self._magnitude(points, primitive),
+            np.ones(n, bool),
+            caster,
+            soup.origin,
+            (1, n),
+            settings,
+        )
         return traced.visibility.reshape(n).astype(np.float32)

@@ -1,10 +1,10 @@
 """Runs a plan: reference frames first (cached), then every case through an executor.
 
-A *case* is one scene, one light, one technique configuration, one effect. Cases go
-through a ``concurrent.futures.Executor``: in this process for ``--jobs 1`` (each scene's
-traced reference frame handed over, not read back from the cache), else in spawned worker
-processes, each with its own GL context; a distributed executor with the same interface
-can take the same tasks.
+A *case* is one scene, one light, one technique configuration, one effect. Cases run in
+this process for ``--jobs 1`` (each scene's traced reference frame handed over, not read
+back from the cache), else in spawned worker processes, each with its own GL context; the
+Dask runner (:mod:`harness.run.distributed`) runs the same render, score and write
+(:mod:`harness.run.case`, :mod:`harness.run.animation`) on a cluster.
 
 Faults (docs/reliability.md): a case worker that dies (``kill -9``, a crash in a driver)
 breaks its pool; the cases it was running are run again, each alone in a fresh process,
@@ -17,9 +17,11 @@ removed by a small reaper process when the run ends in any way, ``kill -9`` incl
 
 from __future__ import annotations
 
+import concurrent.futures.process
 import contextlib
 import dataclasses
 import functools
+import multiprocessing
 import os
 import shutil
 import signal
@@ -28,24 +30,21 @@ import sys
 import tempfile
 import threading
 import time
-import concurrent.futures.process
-from concurrent.futures import Executor, Future, ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from pathlib import Path
 
-import multiprocessing
-
 from shadowproof import scenes
-from shadowproof.raster import registry
-from shadowproof.raster.context import describe, get_context
-from shadowproof.raster.gpu_scene import GPUScene, TargetPool
-from shadowproof.scenes.errors import UserError
-from shadowproof.scenes.limits import require_scored_pixels
-from shadowproof.scenes.transform import transformed
-from shadowproof.reference import Reference, ReferenceCache, make_pool
-from shadowproof.reference.embree import require_embree
-
+from shadowproof.harness.records.results import (
+    DEFAULT_REPETITIONS,
+    TechniqueConfig,
+    output_path,
+    results_document,
+    scene_summary,
+    write_results,
+)
+from shadowproof.harness.records.results import environment as results_environment
 from shadowproof.harness.run import animation
 from shadowproof.harness.run.case import (
     render_technique,
@@ -53,36 +52,20 @@ from shadowproof.harness.run.case import (
     write_references,
 )
 from shadowproof.harness.run.oracle import ReferenceOracle
-from shadowproof.harness.records.results import (
-    DEFAULT_REPETITIONS,
-    output_path,
-    results_document,
-    scene_summary,
-    write_results,
-)
-from shadowproof.harness.records.results import environment as results_environment
-from shadowproof.harness.scoring.scorers import case_effects
-# Re-exported for callers that know them from here (tests, benchmarks, docs/make_figures.py).
-from shadowproof.harness.records.results import TechniqueConfig, case_id, params_hash  # noqa: F401
-from shadowproof.harness.scoring.scorers import case_effect, score_hard as score  # noqa: F401
 from shadowproof.harness.run.suite import Plan
+from shadowproof.harness.scoring.scorers import case_effects
+from shadowproof.raster import registry
+from shadowproof.raster.context import describe, get_context
+from shadowproof.raster.gpu_scene import GPUScene, TargetPool
+from shadowproof.reference import Reference, ReferenceCache, make_pool
+from shadowproof.reference.embree import require_embree
+from shadowproof.scenes.errors import UserError
+from shadowproof.scenes.limits import require_scored_pixels
+from shadowproof.scenes.transform import transformed
+
 
 class WorkerDiedError(RuntimeError):
     """A case's worker process died twice (exit code 4: an internal failure, not bad input)."""
-
-
-class InlineExecutor(Executor):
-    """An Executor that runs each task when it is submitted, in this process."""
-
-    def submit(self, fn, /, *args, **kwargs):
-        future = Future()
-        try:
-            future.set_result(fn(*args, **kwargs))
-        except BaseException as exc:  # handed to the caller through the future
-            if isinstance(exc, KeyboardInterrupt):
-                raise
-            future.set_exception(exc)
-        return future
 
 
 @dataclass(frozen=True)
@@ -136,14 +119,24 @@ def _scene_state(task: CaseTask):
             # Read only: the reference pass of `run` stored every frame; a frame it could
             # not store (a full disk) is traced again here, not written again by every
             # worker.
-            frame = Reference(ReferenceCache(task.cache_dir, read_only=True),
-                              samples=task.reference_samples,
-                              target_stderr=task.reference_stderr).frame(scene)
+            frame = Reference(
+                ReferenceCache(task.cache_dir, read_only=True),
+                samples=task.reference_samples,
+                target_stderr=task.reference_stderr,
+            ).frame(scene)
         if not _shared_targets:
             _shared_targets.append(TargetPool(get_context()))
-        _memo.update(target=(task.scene_target, task.cache_dir), scene=scene, frame=frame,
-                     gpu_scene=GPUScene(get_context(), scene, oracle=ReferenceOracle(scene),
-                                        shared_targets=_shared_targets[0]))
+        _memo.update(
+            target=(task.scene_target, task.cache_dir),
+            scene=scene,
+            frame=frame,
+            gpu_scene=GPUScene(
+                get_context(),
+                scene,
+                oracle=ReferenceOracle(scene),
+                shared_targets=_shared_targets[0],
+            ),
+        )
     return _memo["scene"], _memo["frame"], _memo["gpu_scene"]
 
 
@@ -165,9 +158,16 @@ def run_case(task: CaseTask) -> dict:
     result = render_technique(gpu_scene, task.light, task.technique, task.repetitions)
     # Timed passes done: its scoring and images (and, for a scene's first case in this
     # process, the scene's reference images) may use both CPUs.
-    return score_and_write_case(Path(task.out_dir), scene, frame, task.light, task.technique,
-                                task.effect, result,
-                                _reference_writes.pop((task.scene_target, task.cache_dir), None))
+    return score_and_write_case(
+        Path(task.out_dir),
+        scene,
+        frame,
+        task.light,
+        task.technique,
+        task.effect,
+        result,
+        _reference_writes.pop((task.scene_target, task.cache_dir), None),
+    )
 
 
 def environment() -> dict:
@@ -175,9 +175,16 @@ def environment() -> dict:
     return results_environment(describe(get_context()))
 
 
-def plan_tasks(plan: Plan, loaded: dict, out_dir: Path, cache_dir: Path,
-               allow_outside: bool, repetitions: int, offset=(0.0, 0.0, 0.0),
-               scale: float = 1.0) -> list[CaseTask]:
+def plan_tasks(
+    plan: Plan,
+    loaded: dict,
+    out_dir: Path,
+    cache_dir: Path,
+    allow_outside: bool,
+    repetitions: int,
+    offset=(0.0, 0.0, 0.0),
+    scale: float = 1.0,
+) -> list[CaseTask]:
     tasks = []
     for target in plan.scene_targets:
         scene = loaded[target]
@@ -185,10 +192,21 @@ def plan_tasks(plan: Plan, loaded: dict, out_dir: Path, cache_dir: Path,
             for effect in case_effects(scene, light):
                 for config in plan.techniques[target]:
                     if effect in registry.get(config.name).effects:
-                        tasks.append(CaseTask(target, allow_outside, k, config, str(out_dir),
-                                              str(cache_dir), repetitions, effect,
-                                              tuple(offset), float(scale),
-                                              animated=scene.animation is not None))
+                        tasks.append(
+                            CaseTask(
+                                target,
+                                allow_outside,
+                                k,
+                                config,
+                                str(out_dir),
+                                str(cache_dir),
+                                repetitions,
+                                effect,
+                                tuple(offset),
+                                float(scale),
+                                animated=scene.animation is not None,
+                            )
+                        )
     return tasks
 
 
@@ -289,8 +307,12 @@ def _run_batch(context, tasks, batch, workers, records, on_record) -> list[int] 
     may have been running (started, not finished).
     """
     started = context.SimpleQueue()
-    executor = ProcessPoolExecutor(max_workers=workers, mp_context=context,
-                                   initializer=_init_worker, initargs=(os.getpid(), started))
+    executor = ProcessPoolExecutor(
+        max_workers=workers,
+        mp_context=context,
+        initializer=_init_worker,
+        initargs=(os.getpid(), started),
+    )
     broken = finished = False
     futures = []
     try:
@@ -355,21 +377,23 @@ def run_in_processes(tasks: list[CaseTask], jobs: int, on_record) -> list[dict]:
             if not suspects:
                 unexplained += 1
                 if unexplained >= 2:
-                    raise WorkerDiedError("a case worker process died twice before it "
-                                          "started a case")
+                    raise WorkerDiedError(
+                        "a case worker process died twice before it started a case"
+                    )
             for i in suspects:
                 deaths[i] = deaths.get(i, 0) + 1
                 if deaths[i] >= 2:
-                    raise WorkerDiedError(f"case {_task_label(tasks[i])}: its worker process "
-                                          "died, and died again when the case was retried "
-                                          "in a fresh process")
+                    raise WorkerDiedError(
+                        f"case {_task_label(tasks[i])}: its worker process "
+                        "died, and died again when the case was retried "
+                        "in a fresh process"
+                    )
             break  # plan again: retried cases alone first
     return [records[i] for i in range(len(tasks))]
 
 
 def _task_label(task: CaseTask) -> str:
-    return (f"{task.scene_target} light {task.light} {task.technique.label} "
-            f"({task.effect})")
+    return f"{task.scene_target} light {task.light} {task.technique.label} ({task.effect})"
 
 
 # --------------------------------------------------------------------------- scratch folder
@@ -377,9 +401,9 @@ def _task_label(task: CaseTask) -> str:
 #: The reaper: waits until the run closes its end of a pipe (which the kernel also does when
 #: the run is killed) and removes the scratch folder. Its own session, so a Ctrl-C typed at
 #: the terminal does not reach it.
-_REAPER = ("import shutil, sys\n"
-           "sys.stdin.buffer.read()\n"
-           "shutil.rmtree(sys.argv[1], ignore_errors=True)\n")
+_REAPER = (
+    "import shutil, sys\nsys.stdin.buffer.read()\nshutil.rmtree(sys.argv[1], ignore_errors=True)\n"
+)
 
 
 @contextlib.contextmanager
@@ -387,9 +411,14 @@ def scratch_folder():
     """A temporary folder that does not outlive the run, however the run ends."""
     path = tempfile.mkdtemp(prefix="shadowproof-cache-")
     try:
-        reaper = subprocess.Popen([sys.executable, "-c", _REAPER, path], stdin=subprocess.PIPE,
-                                  stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                                  start_new_session=True, close_fds=True)
+        reaper = subprocess.Popen(
+            [sys.executable, "-c", _REAPER, path],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+            start_new_session=True,
+            close_fds=True,
+        )
     except BaseException:
         shutil.rmtree(path, ignore_errors=True)
         raise
@@ -407,8 +436,8 @@ def scratch_folder():
 
 # --------------------------------------------------------------------------- the run
 
-def load_plan(plan: Plan, allow_outside: bool, offset=(0.0, 0.0, 0.0),
-              scale: float = 1.0) -> dict:
+
+def load_plan(plan: Plan, allow_outside: bool, offset=(0.0, 0.0, 0.0), scale: float = 1.0) -> dict:
     """Every scene target of ``plan`` loaded (moved and scaled), before any work: a bad
     scene, or two scenes of one name, fails the run here."""
     moved = tuple(offset) != (0.0, 0.0, 0.0) or scale != 1.0
@@ -416,21 +445,82 @@ def load_plan(plan: Plan, allow_outside: bool, offset=(0.0, 0.0, 0.0),
     seen = {}
     for target, scene in loaded.items():
         if scene.name in seen:
-            raise UserError(f"{target}: name: {scene.name!r} is also the name of "
-                            f"{seen[scene.name]}; scenes in one run need distinct names "
-                            "(case ids and artifact folders are named after them)")
+            raise UserError(
+                f"{target}: name: {scene.name!r} is also the name of "
+                f"{seen[scene.name]}; scenes in one run need distinct names "
+                "(case ids and artifact folders are named after them)"
+            )
         seen[scene.name] = target
         if moved and scene.animation is not None:  # its keyframes would have to move too
-            raise UserError(f"{scene.source_path or scene.name}: animation: --translate and "
-                            "--scale move still scenes only; run the animated scene unmoved")
+            raise UserError(
+                f"{scene.source_path or scene.name}: animation: --translate and "
+                "--scale move still scenes only; run the animated scene unmoved"
+            )
     return loaded
 
 
-def run(plan: Plan, out_dir: Path, *, jobs: int = 1, cache_dir: Path | None = None,
-        use_cache: bool = True, allow_outside: bool = False,
-        repetitions: int = DEFAULT_REPETITIONS, offset=(0.0, 0.0, 0.0), scale: float = 1.0,
-        progress=None, reference_samples: int | None = None,
-        reference_stderr: float | None = None) -> dict:
+def trace_references(
+    loaded: dict,
+    tasks: list,
+    out_dir: Path,
+    cache_root: Path,
+    *,
+    jobs: int,
+    reference_samples=None,
+    reference_stderr=None,
+    progress,
+) -> dict:
+    """Trace (or read from the cache) every scene's reference, every frame of an animated
+    one, on this process's threads; return each scene's cache status by name.
+
+    A still scene's reference images are written before any worker starts, or (``jobs``
+    1) with its first case, which is handed the traced frame; an animated scene's are
+    frame 0's, written here.
+    """
+    cache = ReferenceCache(cache_root)
+    pool = make_pool()
+    try:
+        reference = Reference(
+            cache, pool, samples=reference_samples, target_stderr=reference_stderr
+        )
+        statuses = {}
+        for target, scene in loaded.items():
+            progress("reference", scene.name)
+            shown = [t for t in tasks if t.scene_target == target]
+            if scene.animation is not None:  # every frame's reference: run.animation
+                statuses[scene.name], first = animation.trace_references(reference, scene)
+                write_references(out_dir, scene.frame(0), first, shown)
+                continue
+            frame = reference.frame(scene)
+            require_scored_pixels(scene, frame.hit, [lv and lv.receives for lv in frame.lights])
+            statuses[scene.name] = frame.cache["status"]
+            write = functools.partial(write_references, out_dir, scene, frame, shown)
+            if jobs <= 1:  # with the scene's first case, while it is scored
+                _handed_over[(target, str(cache_root))] = frame
+                _reference_writes[(target, str(cache_root))] = write
+            else:  # before any worker starts
+                write()
+    finally:
+        if pool is not None:
+            pool.shutdown()
+    return statuses
+
+
+def run(
+    plan: Plan,
+    out_dir: Path,
+    *,
+    jobs: int = 1,
+    cache_dir: Path | None = None,
+    use_cache: bool = True,
+    allow_outside: bool = False,
+    repetitions: int = DEFAULT_REPETITIONS,
+    offset=(0.0, 0.0, 0.0),
+    scale: float = 1.0,
+    progress=None,
+    reference_samples: int | None = None,
+    reference_stderr: float | None = None,
+) -> dict:
     """Run every case of ``plan`` and write ``out_dir/results.json``.
 
     Parameters
@@ -461,39 +551,28 @@ def run(plan: Plan, out_dir: Path, *, jobs: int = 1, cache_dir: Path | None = No
         else:
             cache_root = ReferenceCache().directory.parent
         stack.callback(release_worker_state)
-        cache = ReferenceCache(cache_root)
-        tasks = plan_tasks(plan, loaded, out_dir, cache_root, allow_outside, repetitions,
-                           offset, scale)
-        tasks = [dataclasses.replace(t, reference_samples=reference_samples,
-                                     reference_stderr=reference_stderr) for t in tasks]
-        pool = make_pool()
-        try:
-            reference = Reference(cache, pool, samples=reference_samples,
-                                  target_stderr=reference_stderr)
-            statuses = {}
-            progress("scenes", len(loaded))
-            for target, scene in loaded.items():
-                progress("reference", scene.name)
-                if scene.animation is not None:  # every frame's reference: run.animation
-                    status, first = animation.trace_references(reference, scene)
-                    write_references(out_dir, scene.frame(0), first,
-                                     [t for t in tasks if t.scene_target == target])
-                else:
-                    frame = reference.frame(scene)
-                    require_scored_pixels(scene, frame.hit,
-                                          [lv and lv.receives for lv in frame.lights])
-                    status = frame.cache["status"]
-                    write = functools.partial(write_references, out_dir, scene, frame,
-                                              [t for t in tasks if t.scene_target == target])
-                    if jobs <= 1:  # with the scene's first case, while it is scored
-                        _handed_over[(target, str(cache_root))] = frame
-                        _reference_writes[(target, str(cache_root))] = write
-                    else:  # before any worker starts
-                        write()
-                statuses[scene.name] = status if use_cache else "off"
-        finally:
-            if pool is not None:
-                pool.shutdown()
+        tasks = plan_tasks(
+            plan, loaded, out_dir, cache_root, allow_outside, repetitions, offset, scale
+        )
+        tasks = [
+            dataclasses.replace(
+                t, reference_samples=reference_samples, reference_stderr=reference_stderr
+            )
+            for t in tasks
+        ]
+        progress("scenes", len(loaded))
+        statuses = trace_references(
+            loaded,
+            tasks,
+            out_dir,
+            cache_root,
+            jobs=jobs,
+            reference_samples=reference_samples,
+            reference_stderr=reference_stderr,
+            progress=progress,
+        )
+        if not use_cache:
+            statuses = dict.fromkeys(statuses, "off")
         progress("plan", len(tasks))
         cases = []
 
@@ -505,14 +584,14 @@ def run(plan: Plan, out_dir: Path, *, jobs: int = 1, cache_dir: Path | None = No
         if jobs <= 1:
             # One case at a time, so each reports as it finishes and a failure stops the
             # run at once.
-            executor = InlineExecutor()
             for task in tasks:
-                take(executor.submit(run_case, task).result())
+                take(run_case(task))
             for key in list(_reference_writes):  # a scene none of whose cases ran here
                 _reference_writes.pop(key)()
         else:
             cases[:] = run_in_processes(tasks, jobs, take)  # in task order
     results = results_document(
-        env, {s.name: scene_summary(s, statuses[s.name]) for s in loaded.values()}, cases)
+        env, {s.name: scene_summary(s, statuses[s.name]) for s in loaded.values()}, cases
+    )
     write_results(output_path(out_dir, "results.json"), results)
     return results

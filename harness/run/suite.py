@@ -3,19 +3,14 @@
 from __future__ import annotations
 
 import itertools
+import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-try:
-    import tomllib
-except ModuleNotFoundError:  # Python < 3.11
-    import tomli as tomllib
-
 from shadowproof import scenes
+from shadowproof.harness.records.results import TechniqueConfig
 from shadowproof.raster import registry
 from shadowproof.scenes.errors import UserError
-
-from shadowproof.harness.records.results import TechniqueConfig
 
 SUITE_DIR = Path(scenes.__file__).with_name("suites")
 DEFAULT_SUITE = "default"
@@ -47,9 +42,11 @@ def expand_sweep(name: str, params: dict) -> list[TechniqueConfig]:
 def default_techniques(scene) -> list[TechniqueConfig]:
     """Every registered technique that implements one of the scene's effects, with defaults
     (those not marked out of the default suite: ``Technique.default_suite``)."""
-    return [TechniqueConfig(name, cls.resolve_params({}))
-            for name, cls in registry.techniques().items()
-            if set(cls.effects) & set(scene.effects) and cls.default_suite]
+    return [
+        TechniqueConfig(name, cls.resolve_params({}))
+        for name, cls in registry.techniques().items()
+        if set(cls.effects) & set(scene.effects) and cls.default_suite
+    ]
 
 
 def builtin_suite_names() -> list[str]:
@@ -69,13 +66,14 @@ def load_suite(path: Path) -> tuple[list[str], list[TechniqueConfig] | None]:
         raise SuiteError(f"{path}: invalid TOML: {exc}") from None
     unknown = set(data) - {"name", "description", "scenes", "techniques"}
     if unknown:
-        raise SuiteError(f"{path}: {sorted(unknown)[0]}: unknown key; valid: name, description, "
-                         "scenes, techniques")
+        raise SuiteError(
+            f"{path}: {sorted(unknown)[0]}: unknown key; valid: name, description, "
+            "scenes, techniques"
+        )
     names = data.get("scenes")
     if not isinstance(names, list) or not names or not all(isinstance(s, str) for s in names):
         raise SuiteError(f"{path}: scenes: expected a non-empty array of scene names or paths")
-    targets = [str((Path(path).parent / s).resolve()) if s.endswith(".toml") else s
-               for s in names]
+    targets = [str((Path(path).parent / s).resolve()) if s.endswith(".toml") else s for s in names]
     if "techniques" not in data:
         return targets, None
     configs = []
@@ -105,8 +103,9 @@ def is_suite_file(path: Path) -> bool:
     return "scenes" in data and "camera" not in data
 
 
-def make_plan(targets: list[str], technique_specs: list[str], *,
-              allow_outside: bool = False) -> Plan:
+def make_plan(
+    targets: list[str], technique_specs: list[str], *, allow_outside: bool = False
+) -> Plan:
     """Turn the command line's targets and ``-t`` specs into a plan.
 
     A target is a built-in scene name, a built-in suite name, a scene ``.toml`` or a suite
@@ -126,8 +125,11 @@ def make_plan(targets: list[str], technique_specs: list[str], *,
         suite_path = None
         if target.endswith(".toml") and path.is_file() and is_suite_file(path):
             suite_path = path
-        elif not target.endswith(".toml") and target in builtin_suite_names() \
-                and target not in scenes.builtin_scene_names():
+        elif (
+            not target.endswith(".toml")
+            and target in builtin_suite_names()
+            and target not in scenes.builtin_scene_names()
+        ):
             suite_path = SUITE_DIR / f"{target}.toml"
         if suite_path is not None:
             scene_targets, configs = load_suite(suite_path)
@@ -139,8 +141,9 @@ def make_plan(targets: list[str], technique_specs: list[str], *,
                 plan.techniques[scene_target] = []
             chosen = cli_configs if cli_configs is not None else configs
             if chosen is None:
-                chosen = default_techniques(scenes.resolve_scene(
-                    scene_target, allow_outside=allow_outside))
+                chosen = default_techniques(
+                    scenes.resolve_scene(scene_target, allow_outside=allow_outside)
+                )
             for config in chosen:
                 if config not in plan.techniques[scene_target]:
                     plan.techniques[scene_target].append(config)

@@ -20,9 +20,12 @@ def projection_record(projection, resolution: int) -> dict:
     (4, 4), row-major for column vectors, camera-relative; ``tiles`` (F, 2) in tiles;
     ``resolution`` texels per face side. ``projection`` is any object with ``views``,
     ``projection`` and ``tiles`` (``raster.light_space.LightProjection``)."""
-    return {"views": np.asarray(projection.views, np.float64).tolist(),
-            "projection": np.asarray(projection.projection, np.float64).tolist(),
-            "tiles": [list(t) for t in projection.tiles], "resolution": int(resolution)}
+    return {
+        "views": np.asarray(projection.views, np.float64).tolist(),
+        "projection": np.asarray(projection.projection, np.float64).tolist(),
+        "tiles": [list(t) for t in projection.tiles],
+        "resolution": int(resolution),
+    }
 
 
 def light_texel_coordinates(scene, frame, light_index: int, record: dict) -> np.ndarray:

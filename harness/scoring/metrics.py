@@ -43,7 +43,6 @@ __all__ = [
     "MetricsInputError",
     "ShadowOffset",
     "error_class_image",
-    "estimate_shadow_offset",
     "texel_footprint_px",
     "score_hard_shadows",
 ]
@@ -325,8 +324,10 @@ def _bounding_window(mask: np.ndarray, margin: int = 0) -> tuple[slice, slice]:
     side and clipped to the image: (row slice, column slice)."""
     rows = np.flatnonzero(mask.any(axis=1))
     cols = np.flatnonzero(mask.any(axis=0))
-    return (slice(max(int(rows[0]) - margin, 0), min(int(rows[-1]) + margin + 1, mask.shape[0])),
-            slice(max(int(cols[0]) - margin, 0), min(int(cols[-1]) + margin + 1, mask.shape[1])))
+    return (
+        slice(max(int(rows[0]) - margin, 0), min(int(rows[-1]) + margin + 1, mask.shape[0])),
+        slice(max(int(cols[0]) - margin, 0), min(int(cols[-1]) + margin + 1, mask.shape[1])),
+    )
 
 
 def _distance_to_within(targets: np.ndarray, window: tuple[slice, slice]) -> np.ndarray:
@@ -349,8 +350,9 @@ def _inner_boundary(region: np.ndarray) -> np.ndarray:
     in ``region``, and it lies in the image (between ``p`` and ``q``).
     """
     outside = np.pad(~region, 1, constant_values=False)
-    return region & (outside[:-2, 1:-1] | outside[2:, 1:-1] | outside[1:-1, :-2]
-                     | outside[1:-1, 2:])
+    return region & (
+        outside[:-2, 1:-1] | outside[2:, 1:-1] | outside[1:-1, :-2] | outside[1:-1, 2:]
+    )
 
 
 def _nearest_distances(sites: np.ndarray, queries: np.ndarray) -> np.ndarray:
@@ -384,8 +386,10 @@ def _edge_distance(masks: _Masks, at: np.ndarray) -> np.ndarray:
         ``inf`` when the other class is empty; ``inf`` elsewhere (never read there).
     """
     edge = np.full(masks.scored.shape, np.inf)
-    for own, other in ((masks.reference_lit, masks.reference_shadowed),
-                       (masks.reference_shadowed, masks.reference_lit)):
+    for own, other in (
+        (masks.reference_lit, masks.reference_shadowed),
+        (masks.reference_shadowed, masks.reference_lit),
+    ):
         query = at & own
         if other.any() and query.any():
             edge[query] = _nearest_distances(_inner_boundary(other), query)
@@ -452,7 +456,7 @@ def _boundary_distances(masks: _Masks) -> tuple[float | None, float | None, floa
     )
 
 
-def _rate(numerator: int, denominator: int) -> float | None:
+def rate(numerator: int, denominator: int) -> float | None:
     """``numerator / denominator``, or None when the denominator is empty (spec: null)."""
     if denominator == 0:
         return None
@@ -491,9 +495,6 @@ def _json_safe(name: str, value: object) -> int | float | None:
 #: Boundary pixels paired farther apart than this (pixels) are different shadows, not one
 #: shadow displaced: they take no part in the estimate.
 MISREGISTRATION_SEARCH_PX = 8.0
-#: Pairings whose displacement along the boundary's normal misses the fitted offset by
-#: more than this (pixels) are left out of the next fit (a shadow's corners, stray pixels).
-MISREGISTRATION_TRIM_PX = 1.5
 
 #: Smoothing of both shadows for the registration, coarse to fine (pixels): the coarse
 #: pass reaches offsets of a few pixels, the fine one resolves a fraction of one.
@@ -504,9 +505,6 @@ REGISTRATION_CONVERGED = 1e-3
 #: Fewest boundary pixels per image for an estimate: below it a few stair steps would
 #: decide the offset.
 MIN_BOUNDARY_PIXELS = 16
-#: Smoothing of the reference's shadow before its gradient gives the boundary normals
-#: (pixels): wide enough to turn pixel stair steps into one direction.
-NORMAL_SMOOTHING_PX = 1.5
 #: Smallest offset (pixels) whose errors are called misregistration: the spec's default
 #: edge tolerance. A shadow displaced by less errs only within it, where version 1 already
 #: forgives the errors as aliasing (and where a binarised image cannot say which pixels a
@@ -561,8 +559,7 @@ class ShadowOffset:
 def _nearest_indices(known: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(row, column) of every pixel's nearest ``known`` pixel (its own where known), ties
     broken as ``distance_transform_edt`` breaks them: always on the whole image."""
-    rows, cols = ndimage.distance_transform_edt(~known, return_distances=False,
-                                                return_indices=True)
+    rows, cols = ndimage.distance_transform_edt(~known, return_distances=False, return_indices=True)
     return rows, cols
 
 
@@ -612,8 +609,11 @@ def _smooth_derivative(tc: np.ndarray, axis: int) -> np.ndarray:
     with np.errstate(invalid="ignore"):
         agree = (f <= MAX_DERIVATIVE_RATIO * b) & (b <= MAX_DERIVATIVE_RATIO * f)
         use_forward = ~agree & (np.nan_to_num(f, nan=np.inf) < np.nan_to_num(b, nan=np.inf))
-    return np.where(agree[..., None], 0.5 * (forward + backward),
-                    np.where(use_forward[..., None], forward, backward))
+    return np.where(
+        agree[..., None],
+        0.5 * (forward + backward),
+        np.where(use_forward[..., None], forward, backward),
+    )
 
 
 #: Largest screen step of one texel (pixels) taken as a surface's own: the shader's
@@ -665,8 +665,9 @@ def _known_texels(jacobian: np.ndarray, where: np.ndarray) -> np.ndarray:
     a, b, c, d = j[:, 0, 0], j[:, 0, 1], j[:, 1, 0], j[:, 1, 1]
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         det = np.abs(a * d - b * c)
-        largest = np.maximum(np.maximum(np.abs(a), np.abs(b)),
-                             np.maximum(np.abs(c), np.abs(d))) / det
+        largest = (
+            np.maximum(np.maximum(np.abs(a), np.abs(b)), np.maximum(np.abs(c), np.abs(d))) / det
+        )
         condition = (a * a + b * b + c * c + d * d) / det  # >= the 2-norm condition number
         room = MAX_PIXELS_PER_TEXEL * CLOSED_FORM_INVERSE_ROOM * (1.0 + condition)
         decided = np.isfinite(condition) & (np.abs(largest - MAX_PIXELS_PER_TEXEL) > room)
@@ -674,15 +675,17 @@ def _known_texels(jacobian: np.ndarray, where: np.ndarray) -> np.ndarray:
     undecided = np.zeros_like(use)
     undecided[use] = ~decided
     if undecided.any():
-        known[~decided] = np.isfinite(
-            _pixels_per_texel(jacobian, undecided)[undecided]).all(axis=(-2, -1))
+        known[~decided] = np.isfinite(_pixels_per_texel(jacobian, undecided)[undecided]).all(
+            axis=(-2, -1)
+        )
     out = np.zeros_like(use)
     out[use] = known
     return out
 
 
-def _filled_pixels_per_texel(jacobian: np.ndarray, nearest, rows: np.ndarray,
-                             cols: np.ndarray) -> np.ndarray:
+def _filled_pixels_per_texel(
+    jacobian: np.ndarray, nearest, rows: np.ndarray, cols: np.ndarray
+) -> np.ndarray:
     """:func:`_pixels_per_texel` filled from each pixel's nearest known pixel (rows and
     columns ``nearest``), at the pixels ``(rows, cols)``: (N, 2, 2).
 
@@ -694,8 +697,9 @@ def _filled_pixels_per_texel(jacobian: np.ndarray, nearest, rows: np.ndarray,
     """
     near_rows, near_cols = nearest
     width = jacobian.shape[1]
-    sources, which = np.unique(near_rows[rows, cols] * width + near_cols[rows, cols],
-                               return_inverse=True)
+    sources, which = np.unique(
+        near_rows[rows, cols] * width + near_cols[rows, cols], return_inverse=True
+    )
     inverse = _inverse_within_cap(jacobian.reshape(-1, 2, 2)[sources])
     if not np.isfinite(inverse).all():
         raise AssertionError("a texel called known has no finite inverse Jacobian")
@@ -721,8 +725,9 @@ def _inverse_within_cap(matrices: np.ndarray) -> np.ndarray:
         ok = np.abs(np.linalg.det(matrices)) > 0.0
         inverse[ok] = np.linalg.inv(matrices[ok])
     # Texels seen edge-on move without bound on screen: not the surface's own slope.
-    inverse[np.abs(np.nan_to_num(inverse, nan=np.inf)).max(axis=(-2, -1))
-            > MAX_PIXELS_PER_TEXEL] = np.nan
+    inverse[
+        np.abs(np.nan_to_num(inverse, nan=np.inf)).max(axis=(-2, -1)) > MAX_PIXELS_PER_TEXEL
+    ] = np.nan
     return inverse
 
 
@@ -734,21 +739,6 @@ def _solve(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     constrained = values > MIN_NORMAL_SPREAD * max(values.max(), np.finfo(float).tiny)
     inverse[constrained] = 1.0 / values[constrained]
     return vectors @ (inverse * (vectors.T @ (a.T @ b)))
-
-
-def estimate_shadow_offset(masks: _Masks, coordinates=None,
-                           footprint=None) -> tuple[ShadowOffset | None, np.ndarray | None]:
-    """The systematic displacement of the technique's shadow against the reference's:
-    :func:`_shadow_offset`, with its per-pixel shift computed.
-
-    Returns
-    -------
-    offset : ShadowOffset or None
-    shift : (H, W, 2) float64 or None
-        The offset per pixel in pixels ``(dx, dy)``.
-    """
-    offset, shift = _shadow_offset(masks, coordinates, footprint)
-    return offset, None if shift is None else shift()
 
 
 def _shadow_offset(masks: _Masks, coordinates=None, footprint=None):
@@ -773,8 +763,10 @@ def _shadow_offset(masks: _Masks, coordinates=None, footprint=None):
     """
     reference_boundary = _region_boundary(masks.reference_shadowed, masks.scored)
     technique_boundary = _region_boundary(masks.technique_shadowed, masks.scored)
-    if min(np.count_nonzero(reference_boundary),
-           np.count_nonzero(technique_boundary)) < MIN_BOUNDARY_PIXELS:
+    if (
+        min(np.count_nonzero(reference_boundary), np.count_nonzero(technique_boundary))
+        < MIN_BOUNDARY_PIXELS
+    ):
         return None, None
     shape = masks.scored.shape
     if coordinates is not None:
@@ -789,8 +781,9 @@ def _shadow_offset(masks: _Masks, coordinates=None, footprint=None):
     boundaries = reference_boundary | technique_boundary
     near = _bounding_window(boundaries, int(math.floor(MISREGISTRATION_SEARCH_PX)))
     band = np.zeros(shape, bool)
-    band[near] = masks.scored[near] & (_distance_to_within(boundaries, near)
-                                       <= MISREGISTRATION_SEARCH_PX)
+    band[near] = masks.scored[near] & (
+        _distance_to_within(boundaries, near) <= MISREGISTRATION_SEARCH_PX
+    )
     rows, cols = np.nonzero(band)
     if coordinates is not None:  # J^-1 filled from the nearest known pixel, at the band
         k = _filled_pixels_per_texel(jacobian, nearest, rows, cols)
@@ -808,8 +801,11 @@ def _shadow_offset(masks: _Masks, coordinates=None, footprint=None):
         if coordinates is None:
             return np.einsum("hwij,j->hwi", np.broadcast_to(np.eye(2), (*shape, 2, 2)), offset)
         every_row, every_col = np.indices(shape).reshape(2, -1)
-        return np.einsum("hwij,j->hwi", _filled_pixels_per_texel(
-            jacobian, nearest, every_row, every_col).reshape(*shape, 2, 2), offset)
+        return np.einsum(
+            "hwij,j->hwi",
+            _filled_pixels_per_texel(jacobian, nearest, every_row, every_col).reshape(*shape, 2, 2),
+            offset,
+        )
 
     if coordinates is not None:
         du, dv = float(offset[0]), float(offset[1])
@@ -818,13 +814,11 @@ def _shadow_offset(masks: _Masks, coordinates=None, footprint=None):
         at = _filled_pixels_per_texel(jacobian, nearest, *np.nonzero(reference_boundary))
         field = np.einsum("hwij,j->hwi", at[None], offset)[0]
         dx, dy = (float(v) for v in np.median(field, axis=0))
-        return ShadowOffset(dx, dy, du, dv, math.hypot(du, dv),
-                            int(np.count_nonzero(band))), shift
+        return ShadowOffset(dx, dy, du, dv, math.hypot(du, dv), int(np.count_nonzero(band))), shift
     dx, dy = float(offset[0]), float(offset[1])
     texels = None
     if footprint is not None:
-        footprint_at = np.broadcast_to(np.asarray(footprint, np.float64),
-                                       shape)[reference_boundary]
+        footprint_at = np.broadcast_to(np.asarray(footprint, np.float64), shape)[reference_boundary]
         footprint_at = footprint_at[np.isfinite(footprint_at) & (footprint_at > 0.0)]
         if len(footprint_at):
             texels = math.hypot(dx, dy) / float(np.median(footprint_at))
@@ -837,8 +831,11 @@ GAUSSIAN_TRUNCATE = 4.0
 #: Pixels the registration's window reaches beyond the band: the widest Gaussian's radius,
 #: one for the gradient, one for the bilinear sample's second pixel, and room for offsets
 #: of that many more pixels (a larger offset registers on the whole image).
-REGISTRATION_WINDOW_MARGIN_PX = (int(GAUSSIAN_TRUNCATE * max(REGISTRATION_SMOOTHING_PX) + 0.5)
-                                 + 2 + int(MISREGISTRATION_SEARCH_PX))
+REGISTRATION_WINDOW_MARGIN_PX = (
+    int(GAUSSIAN_TRUNCATE * max(REGISTRATION_SMOOTHING_PX) + 0.5)
+    + 2
+    + int(MISREGISTRATION_SEARCH_PX)
+)
 
 
 def _exact_span(window: slice, size: int, reach: int) -> tuple[float, float]:
@@ -854,13 +851,21 @@ def _shadow_fields(masks: _Masks, window: tuple[slice, slice]):
     """The reference's and the technique's shadow (1.0 shadowed, 0.0 lit) on ``window``,
     each unscored pixel filled from its nearest scored pixel (:func:`_shadow_field`)."""
     rows, cols = (index[window] for index in masks.nearest_scored)
-    return (masks.reference_shadowed[rows, cols].astype(np.float64),
-            masks.technique_shadowed[rows, cols].astype(np.float64))
+    return (
+        masks.reference_shadowed[rows, cols].astype(np.float64),
+        masks.technique_shadowed[rows, cols].astype(np.float64),
+    )
 
 
-def _register(reference: np.ndarray, technique: np.ndarray, rows: np.ndarray,
-              cols: np.ndarray, k: np.ndarray, window: tuple[slice, slice],
-              shape: tuple[int, int]):
+def _register(
+    reference: np.ndarray,
+    technique: np.ndarray,
+    rows: np.ndarray,
+    cols: np.ndarray,
+    k: np.ndarray,
+    window: tuple[slice, slice],
+    shape: tuple[int, int],
+):
     """Gauss-Newton registration of the smoothed ``technique`` shadow against the
     ``reference`` moved by the offset, at the band pixels ``(rows, cols)`` of an image of
     ``shape``, smoothing and sampling only ``window`` of it (``reference`` and
@@ -884,12 +889,15 @@ def _register(reference: np.ndarray, technique: np.ndarray, rows: np.ndarray,
         # Band pixels read the smoothed technique; samples read two pixels of the
         # smoothed reference and of its gradient (one more in).
         spans = [_exact_span(window[axis], shape[axis], reach + 1) for axis in (0, 1)]
-        if not all(_inside(at, *_exact_span(window[axis], shape[axis], reach))
-                   for axis, at in ((0, rows), (1, cols))):
+        if not all(
+            _inside(at, *_exact_span(window[axis], shape[axis], reach))
+            for axis, at in ((0, rows), (1, cols))
+        ):
             return None
         r_smooth = ndimage.gaussian_filter(reference, sigma, truncate=GAUSSIAN_TRUNCATE)
-        t_smooth = ndimage.gaussian_filter(technique, sigma,
-                                           truncate=GAUSSIAN_TRUNCATE)[local_rows, local_cols]
+        t_smooth = ndimage.gaussian_filter(technique, sigma, truncate=GAUSSIAN_TRUNCATE)[
+            local_rows, local_cols
+        ]
         g_row, g_col = np.gradient(r_smooth)
         for _ in range(REGISTRATION_STEPS):
             moved = k @ offset  # (N, 2): (dx, dy)
@@ -924,8 +932,9 @@ def _inside_pair(at: np.ndarray, low: float, high: float) -> bool:
     return bool(np.all((base >= low) & (base + 1.0 <= high)))
 
 
-def _misregistered(masks: _Masks, error: np.ndarray, offset: ShadowOffset | None,
-                   shift) -> np.ndarray:
+def _misregistered(
+    masks: _Masks, error: np.ndarray, offset: ShadowOffset | None, shift
+) -> np.ndarray:
     """Error pixels that the offset explains: the reference's shadow moved by it agrees with
     the technique there. Empty unless the offset is at least :data:`MIN_MISREGISTRATION_PX`
     long and removes at least :data:`MISREGISTRATION_ERROR_REDUCTION` of the errors."""
@@ -934,9 +943,15 @@ def _misregistered(masks: _Masks, error: np.ndarray, offset: ShadowOffset | None
         return none
     shift = shift()  # (H, W, 2): see _shadow_offset
     rows, cols = np.indices(masks.scored.shape, dtype=np.float64)
-    moved = ndimage.map_coordinates(_shadow_field(masks),
-                                    [rows - shift[..., 1], cols - shift[..., 0]],
-                                    order=1, mode="nearest") >= 0.5
+    moved = (
+        ndimage.map_coordinates(
+            _shadow_field(masks),
+            [rows - shift[..., 1], cols - shift[..., 0]],
+            order=1,
+            mode="nearest",
+        )
+        >= 0.5
+    )
     agrees = masks.scored & (moved == masks.technique_shadowed)
     remaining = np.count_nonzero(masks.scored & ~agrees)
     if remaining > (1.0 - MISREGISTRATION_ERROR_REDUCTION) * np.count_nonzero(error):
@@ -1026,8 +1041,9 @@ def score_hard_shadows(inp: HardShadowInputs) -> tuple[dict, np.ndarray]:
     # the work, runs on a second thread meanwhile (NumPy and SciPy release the GIL; each
     # side reads the masks and writes only its own arrays, so the numbers are the same).
     with concurrent.futures.ThreadPoolExecutor(1) as helper:
-        registration = helper.submit(_shadow_offset, masks, inp.light_texel_coordinates,
-                                     inp.texel_footprint_px)
+        registration = helper.submit(
+            _shadow_offset, masks, inp.light_texel_coordinates, inp.texel_footprint_px
+        )
         # binarise(R) != V, split by which way it is wrong.
         false_shadow = lit & masks.technique_shadowed
         false_lit = shadowed & masks.technique_lit
@@ -1075,18 +1091,18 @@ def score_hard_shadows(inp: HardShadowInputs) -> tuple[dict, np.ndarray]:
     raw = {
         "scored_pixels": n_scored,
         "geometry_mismatch": int(np.count_nonzero(masks.excluded_mismatch)),
-        "false_shadow_rate": _rate(int(np.count_nonzero(false_shadow)), n_lit),
-        "false_lit_rate": _rate(int(np.count_nonzero(false_lit)), n_shadowed),
-        "acne_rate": _rate(int(np.count_nonzero(acne)), n_lit),
-        "peter_panning_rate": _rate(n_peter_panning, n_shadowed),
-        "light_leak_rate": _rate(int(np.count_nonzero(light_leak)), n_shadowed),
-        "aliasing_rate": _rate(int(np.count_nonzero(aliasing)), n_scored),
+        "false_shadow_rate": rate(int(np.count_nonzero(false_shadow)), n_lit),
+        "false_lit_rate": rate(int(np.count_nonzero(false_lit)), n_shadowed),
+        "acne_rate": rate(int(np.count_nonzero(acne)), n_lit),
+        "peter_panning_rate": rate(n_peter_panning, n_shadowed),
+        "light_leak_rate": rate(int(np.count_nonzero(light_leak)), n_shadowed),
+        "aliasing_rate": rate(int(np.count_nonzero(aliasing)), n_scored),
         "peter_panning_gap": gap,
         "boundary_mean_px": boundary_mean,
         "boundary_p95_px": boundary_p95,
         "boundary_hausdorff_px": boundary_hausdorff,
-        "iou": _rate(intersection, union),
-        "agreement": _rate(n_scored - n_error, n_scored),
+        "iou": rate(intersection, union),
+        "agreement": rate(n_scored - n_error, n_scored),
         "error_pixels": n_error,
         "reference_lit_pixels": n_lit,
         "reference_shadow_pixels": n_shadowed,
@@ -1096,8 +1112,8 @@ def score_hard_shadows(inp: HardShadowInputs) -> tuple[dict, np.ndarray]:
         "light_leak_pixels": int(np.count_nonzero(light_leak)),
         "aliasing_pixels": int(np.count_nonzero(aliasing)),
         # Version 1.1.
-        "shadow_recall": _rate(intersection, n_shadowed),
-        "misregistration_rate": _rate(int(np.count_nonzero(misregistration)), n_scored),
+        "shadow_recall": rate(intersection, n_shadowed),
+        "misregistration_rate": rate(int(np.count_nonzero(misregistration)), n_scored),
         "misregistration_pixels": int(np.count_nonzero(misregistration)),
         "shadow_offset_px": None if offset is None else offset.px,
         "shadow_offset_dx_px": None if offset is None else offset.dx_px,

@@ -30,16 +30,23 @@ from shadowproof.harness.scoring.metrics import (
     score_hard_shadows,
 )
 
-__all__ = ["REFLECTED_GEOMETRY_MISMATCH_COLOUR", "REFLECTION_METRIC_NAMES",
-           "score_case", "score_reflections"]
+__all__ = [
+    "REFLECTED_GEOMETRY_MISMATCH_COLOUR",
+    "REFLECTION_METRIC_NAMES",
+    "score_case",
+    "score_reflections",
+]
 
 #: Error-image colour of reflection pixels whose reflected surface is wrong (orange: apart
 #: from every hard-shadow class colour of the spec).
 REFLECTED_GEOMETRY_MISMATCH_COLOUR = (255, 127, 0)
 
 #: Names this module adds beside the ``reflected_`` hard-shadow metrics.
-REFLECTION_METRIC_NAMES = ("reflection_pixels", "reflected_geometry_mismatch_pixels",
-                           "reflected_geometry_mismatch_rate")
+REFLECTION_METRIC_NAMES = (
+    "reflection_pixels",
+    "reflected_geometry_mismatch_pixels",
+    "reflected_geometry_mismatch_rate",
+)
 
 
 def score_reflections(scene, frame, light: int, result) -> tuple[dict, np.ndarray, np.ndarray]:
@@ -69,14 +76,19 @@ def score_reflections(scene, frame, light: int, result) -> tuple[dict, np.ndarra
     """
     mirror = frame.mirror
     if mirror is None:
-        raise MetricsInputError(f"scene {scene.name!r} does not simulate planar_reflections: "
-                                "its reference frame traced no mirror rays")
+        raise MetricsInputError(
+            f"scene {scene.name!r} does not simulate planar_reflections: "
+            "its reference frame traced no mirror rays"
+        )
     if result.reflected_primitive_id is None or result.reflected_visibility is None:
-        raise MetricsInputError("the technique reported no reflected_primitive_id / "
-                                "reflected_visibility: it does not draw planar reflections")
+        raise MetricsInputError(
+            "the technique reported no reflected_primitive_id / "
+            "reflected_visibility: it does not draw planar reflections"
+        )
     reflection = mirror.is_mirror
-    shows_same = ((result.primitive_id == frame.primitive_id)
-                  & (result.reflected_primitive_id == mirror.primitive_id))
+    shows_same = (result.primitive_id == frame.primitive_id) & (
+        result.reflected_primitive_id == mirror.primitive_id
+    )
     mismatch = reflection & ~shows_same
     n_reflection = int(np.count_nonzero(reflection))
     n_mismatch = int(np.count_nonzero(mismatch))
@@ -86,15 +98,17 @@ def score_reflections(scene, frame, light: int, result) -> tuple[dict, np.ndarra
     if result.reflected_texel_footprint_px is not None:
         tolerance = np.maximum(tolerance, np.nan_to_num(result.reflected_texel_footprint_px))
     scored = reflection & (mirror.primitive_id >= 0) & lv.receives
-    hard, classes = score_hard_shadows(HardShadowInputs(
-        reference_visibility=lv.visibility,
-        technique_visibility=np.where(scored & shows_same, result.reflected_visibility, 0.0),
-        scored=scored,
-        geometry_match=shows_same,
-        occluder_distance=lv.occluder_distance,
-        edge_tolerance_px=tolerance,
-        contact_distance=scene.contact_distance,
-    ))
+    hard, classes = score_hard_shadows(
+        HardShadowInputs(
+            reference_visibility=lv.visibility,
+            technique_visibility=np.where(scored & shows_same, result.reflected_visibility, 0.0),
+            scored=scored,
+            geometry_match=shows_same,
+            occluder_distance=lv.occluder_distance,
+            edge_tolerance_px=tolerance,
+            contact_distance=scene.contact_distance,
+        )
+    )
     values = {
         "reflection_pixels": n_reflection,
         "reflected_geometry_mismatch_pixels": n_mismatch,

@@ -10,13 +10,50 @@ from __future__ import annotations
 
 import numpy as np
 
-from shadowproof.harness.scoring import cascades
+from shadowproof.harness.scoring import cascades, metrics, reflection, seams, soft
 from shadowproof.harness.scoring import light_texels as light_texels_module
-from shadowproof.harness.scoring import metrics, reflection, seams, soft
 
 
-def score_hard(scene, frame, light: int, result, *, edge_tolerance_px: float | None = None,
-               light_texels: np.ndarray | None = None) -> tuple[dict, np.ndarray]:
+def edge_tolerance(
+    scene, result, shape, edge_tolerance_px: float | None = None, dtype=np.float32
+) -> np.ndarray:
+    """The edge tolerance of every pixel: ``max(scene tolerance, texel footprint)``.
+
+    The one rule every hard-shadow score uses (a still case, each frame of a sequence,
+    its near half and its temporal metrics).
+
+    Parameters
+    ----------
+    shape : tuple
+        The image's (H, W).
+    edge_tolerance_px : float, optional
+        Replaces the scene's ``scoring.edge_tolerance_px`` (``score --edge-tolerance-px``).
+    dtype : numpy dtype
+        Of the image (the temporal metrics compare in float64).
+
+    Returns
+    -------
+    (H, W) array of ``dtype``, pixels
+    """
+    if edge_tolerance_px is None:
+        edge_tolerance_px = scene.scoring.edge_tolerance_px
+    tolerance = np.full(shape, edge_tolerance_px, dtype)
+    if result.texel_footprint_px is not None:
+        # Never below the scene's tolerance: a sub-pixel texel would otherwise make the
+        # camera's own pixel-level sampling of an edge count as acne or peter-panning.
+        tolerance = np.maximum(tolerance, np.nan_to_num(result.texel_footprint_px))
+    return tolerance
+
+
+def score_hard(
+    scene,
+    frame,
+    light: int,
+    result,
+    *,
+    edge_tolerance_px: float | None = None,
+    light_texels: np.ndarray | None = None,
+) -> tuple[dict, np.ndarray]:
     """Hard-shadow metrics and the error-class map of a technique's result for one light.
 
     Parameters
@@ -37,29 +74,24 @@ def score_hard(scene, frame, light: int, result, *, edge_tolerance_px: float | N
         :class:`harness.scoring.metrics.ErrorClass` per pixel.
     """
     lv = frame.lights[light]
-    if edge_tolerance_px is None:
-        edge_tolerance_px = scene.scoring.edge_tolerance_px
-    tolerance = np.full(lv.visibility.shape, edge_tolerance_px, np.float32)
+    tolerance = edge_tolerance(scene, result, lv.visibility.shape, edge_tolerance_px)
     if light_texels is None:
         record = (getattr(result, "diagnostics", None) or {}).get("light_projection")
         if record is not None:
-            light_texels = light_texels_module.light_texel_coordinates(
-                scene, frame, light, record)
-    if result.texel_footprint_px is not None:
-        # Never below the scene's tolerance: a sub-pixel texel would otherwise make the
-        # camera's own pixel-level sampling of an edge count as acne or peter-panning.
-        tolerance = np.maximum(tolerance, np.nan_to_num(result.texel_footprint_px))
-    values, classes = metrics.score_hard_shadows(metrics.HardShadowInputs(
-        reference_visibility=lv.visibility,
-        technique_visibility=result.visibility,
-        scored=frame.hit & lv.receives,
-        geometry_match=result.primitive_id == frame.primitive_id,
-        occluder_distance=lv.occluder_distance,
-        edge_tolerance_px=tolerance,
-        contact_distance=scene.contact_distance,
-        light_texel_coordinates=light_texels,
-        texel_footprint_px=result.texel_footprint_px,
-    ))
+            light_texels = light_texels_module.light_texel_coordinates(scene, frame, light, record)
+    values, classes = metrics.score_hard_shadows(
+        metrics.HardShadowInputs(
+            reference_visibility=lv.visibility,
+            technique_visibility=result.visibility,
+            scored=frame.hit & lv.receives,
+            geometry_match=result.primitive_id == frame.primitive_id,
+            occluder_distance=lv.occluder_distance,
+            edge_tolerance_px=tolerance,
+            contact_distance=scene.contact_distance,
+            light_texel_coordinates=light_texels,
+            texel_footprint_px=result.texel_footprint_px,
+        )
+    )
     # Coverage both ways (version 1.1): where one side sees a surface and the other none.
     # An outside renderer says where it saw one (``covered``); a technique, by its IDs.
     # Null when the images say nothing about coverage (a PNG without alpha or mask).
@@ -69,11 +101,15 @@ def score_hard(scene, frame, light: int, result, *, edge_tolerance_px: float | N
     if getattr(result, "coverage_known", True):
         missing = int(np.count_nonzero(frame.hit & ~covered))
         extra = int(np.count_nonzero(~frame.hit & covered))
-        values.update(coverage_missing_pixels=missing, coverage_extra_pixels=extra,
-                      coverage_mismatch=missing + extra)
+        values.update(
+            coverage_missing_pixels=missing,
+            coverage_extra_pixels=extra,
+            coverage_mismatch=missing + extra,
+        )
     else:
-        values.update(coverage_missing_pixels=None, coverage_extra_pixels=None,
-                      coverage_mismatch=None)
+        values.update(
+            coverage_missing_pixels=None, coverage_extra_pixels=None, coverage_mismatch=None
+        )
     if getattr(result, "chart_id", None) is not None:  # an atlas technique (lightmap)
         values.update(seams.uv_seam_metrics(result.chart_id, classes))
     return values, classes
@@ -84,14 +120,18 @@ def score_hard_case(scene, frame, light: int, result) -> tuple[dict, np.ndarray]
     values, classes = score_hard(scene, frame, light, result)
     cascade_index = getattr(result, "cascade_index", None)
     if cascade_index is not None:  # a technique with cascades (csm): metrics.md 1.1
-        values.update(cascades.cascade_metrics(classes, cascade_index,
-                                               result.diagnostics["cascades"]))
+        values.update(
+            cascades.cascade_metrics(classes, cascade_index, result.diagnostics["cascades"])
+        )
     return values, metrics.error_class_image(classes)
 
 
 #: Effect -> ``scorer(scene, frame, light, result) -> (metrics, error image (H, W, 3) uint8)``.
-SCORERS = {"hard_shadows": score_hard_case, "soft_shadows": soft.score_case,
-           "planar_reflections": reflection.score_case}
+SCORERS = {
+    "hard_shadows": score_hard_case,
+    "soft_shadows": soft.score_case,
+    "planar_reflections": reflection.score_case,
+}
 
 
 def case_effect(scene, light) -> str | None:

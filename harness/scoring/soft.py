@@ -25,8 +25,14 @@ from skimage.metrics import structural_similarity
 
 from shadowproof.harness.scoring.metrics import MetricsInputError, _json_safe
 
-__all__ = ["SOFT_SHADOW_METRIC_NAMES", "SoftShadowInputs", "Z_TEST_ALPHA",
-           "score_soft_shadows", "signed_difference_image", "sidak_z"]
+__all__ = [
+    "SOFT_SHADOW_METRIC_NAMES",
+    "SoftShadowInputs",
+    "Z_TEST_ALPHA",
+    "score_soft_shadows",
+    "signed_difference_image",
+    "sidak_z",
+]
 
 #: Family-wise significance of the z-test over one image (spec: alpha = 0.01).
 Z_TEST_ALPHA = 0.01
@@ -36,9 +42,17 @@ VISIBILITY_QUANTUM = 1.0 / 255.0
 ERROR_IMAGE_FULL_SCALE = 0.5
 
 SOFT_SHADOW_METRIC_NAMES = (
-    "scored_pixels", "geometry_mismatch", "penumbra_pixels", "visibility_mae",
-    "visibility_rmse", "penumbra_mae", "z_test_fail_rate", "z_test_critical", "ssim",
-    "reference_max_stderr", "reference_mean_samples",
+    "scored_pixels",
+    "geometry_mismatch",
+    "penumbra_pixels",
+    "visibility_mae",
+    "visibility_rmse",
+    "penumbra_mae",
+    "z_test_fail_rate",
+    "z_test_critical",
+    "ssim",
+    "reference_max_stderr",
+    "reference_mean_samples",
 )
 
 
@@ -80,11 +94,18 @@ def sidak_z(pixels: int, alpha: float = Z_TEST_ALPHA) -> float:
 
 def _validated(inp: SoftShadowInputs):
     shape = inp.reference_visibility.shape
-    for name in ("reference_stderr", "reference_samples", "technique_visibility", "scored",
-                 "geometry_match"):
+    for name in (
+        "reference_stderr",
+        "reference_samples",
+        "technique_visibility",
+        "scored",
+        "geometry_match",
+    ):
         if getattr(inp, name).shape != shape:
-            raise MetricsInputError(f"{name} has shape {getattr(inp, name).shape}; "
-                                    f"expected {shape} like reference_visibility")
+            raise MetricsInputError(
+                f"{name} has shape {getattr(inp, name).shape}; "
+                f"expected {shape} like reference_visibility"
+            )
     scored = inp.scored.astype(bool) & np.isfinite(inp.reference_visibility)
     match = inp.geometry_match.astype(bool)
     s_mask = scored & match
@@ -171,9 +192,16 @@ def score_case(scene, frame, light: int, result) -> tuple[dict, np.ndarray]:
     lv = frame.lights[light]
     scored = frame.hit & lv.receives
     geometry_match = result.primitive_id == frame.primitive_id
-    values, z_fail = score_soft_shadows(SoftShadowInputs(
-        reference_visibility=lv.visibility, reference_stderr=lv.stderr,
-        reference_samples=lv.samples, technique_visibility=result.visibility,
-        scored=scored, geometry_match=geometry_match))
-    return values, signed_difference_image(lv.visibility, result.visibility,
-                                           scored & geometry_match, z_fail)
+    values, z_fail = score_soft_shadows(
+        SoftShadowInputs(
+            reference_visibility=lv.visibility,
+            reference_stderr=lv.stderr,
+            reference_samples=lv.samples,
+            technique_visibility=result.visibility,
+            scored=scored,
+            geometry_match=geometry_match,
+        )
+    )
+    return values, signed_difference_image(
+        lv.visibility, result.visibility, scored & geometry_match, z_fail
+    )

@@ -27,12 +27,20 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import ndimage
 
+from shadowproof.harness.scoring.metrics import rate
 from shadowproof.scenes.model import Camera
 
 #: Every key :func:`temporal_metrics` returns (catalogue entries in harness/scoring/catalogue.py).
-TEMPORAL_METRIC_NAMES = ("flicker_rate", "shimmer_rate", "temporal_miss_rate",
-                         "temporal_pairs", "boundary_pairs", "flicker_pairs", "shimmer_pairs",
-                         "temporal_miss_pairs")
+TEMPORAL_METRIC_NAMES = (
+    "flicker_rate",
+    "shimmer_rate",
+    "temporal_miss_rate",
+    "temporal_pairs",
+    "boundary_pairs",
+    "flicker_pairs",
+    "shimmer_pairs",
+    "temporal_miss_pairs",
+)
 #: Summaries of a per-frame metric sequence, suffixed to its name in ``sequence``.
 SEQUENCE_SUMMARIES = ("mean", "max")
 #: Binarisation threshold of visibilities (metrics.md: ``R`` binarised at 0.5).
@@ -72,8 +80,9 @@ class TemporalFrame:
     @property
     def near_boundary(self) -> np.ndarray:
         """Scored pixels within ``w`` of the other reference class, (H, W) bool."""
-        return self.scored & (boundary_distance(self.reference_lit, self.scored)
-                              <= self.edge_tolerance_px)
+        return self.scored & (
+            boundary_distance(self.reference_lit, self.scored) <= self.edge_tolerance_px
+        )
 
 
 def boundary_distance(reference_lit: np.ndarray, scored: np.ndarray) -> np.ndarray:
@@ -112,9 +121,15 @@ def project_to_pixels(camera: Camera, points: np.ndarray):
         y = (d @ u) / (depth * t)
         column_f = np.floor((x + 1.0) * 0.5 * camera.width)
         row_f = np.floor((1.0 - y) * 0.5 * camera.height)
-    inside = (np.isfinite(column_f) & np.isfinite(row_f) & (depth > 0.0)
-              & (column_f >= 0) & (column_f < camera.width)
-              & (row_f >= 0) & (row_f < camera.height))
+    inside = (
+        np.isfinite(column_f)
+        & np.isfinite(row_f)
+        & (depth > 0.0)
+        & (column_f >= 0)
+        & (column_f < camera.width)
+        & (row_f >= 0)
+        & (row_f < camera.height)
+    )
     column = np.where(inside, np.nan_to_num(column_f), -1).astype(np.int64)
     row = np.where(inside, np.nan_to_num(row_f), -1).astype(np.int64)
     return column, row, depth
@@ -150,10 +165,6 @@ def pair_pixels(previous: TemporalFrame, current: TemporalFrame) -> np.ndarray:
     return np.where(paired, index, -1)
 
 
-def _rate(numerator: int, denominator: int) -> float | None:
-    return numerator / denominator if denominator else None
-
-
 class TemporalAccumulator:
     """The temporal metrics of a sequence, one frame at a time (only the previous frame is
     kept, so a long sequence needs the memory of two frames)."""
@@ -174,10 +185,8 @@ class TemporalAccumulator:
             index = pair_pixels(previous, current)
             flat = np.where(index >= 0, index, 0)
             both = (index >= 0) & current.scored & previous.scored.reshape(-1)[flat]
-            reference_changes = (current.reference_lit
-                                 != previous.reference_lit.reshape(-1)[flat])
-            technique_changes = (current.technique_lit
-                                 != previous.technique_lit.reshape(-1)[flat])
+            reference_changes = current.reference_lit != previous.reference_lit.reshape(-1)[flat]
+            technique_changes = current.technique_lit != previous.technique_lit.reshape(-1)[flat]
             flicker = both & technique_changes & ~reference_changes
             boundary = both & (near | self._previous_near.reshape(-1)[flat])
             self.pairs += int(both.sum())
@@ -191,9 +200,9 @@ class TemporalAccumulator:
     def result(self) -> tuple[dict, np.ndarray]:
         """``(metrics, flicker_count)``, as :func:`temporal_metrics` returns them."""
         values = {
-            "flicker_rate": _rate(self.flickers, self.pairs),
-            "shimmer_rate": _rate(self.shimmers, self.boundary_pairs),
-            "temporal_miss_rate": _rate(self.misses, self.pairs),
+            "flicker_rate": rate(self.flickers, self.pairs),
+            "shimmer_rate": rate(self.shimmers, self.boundary_pairs),
+            "temporal_miss_rate": rate(self.misses, self.pairs),
             "temporal_pairs": self.pairs,
             "boundary_pairs": self.boundary_pairs,
             "flicker_pairs": self.flickers,
