@@ -19,6 +19,7 @@ import make_bad_inputs
 import pytest
 
 from shadowproof.harness import cli
+from shadowproof.harness.cli import arguments as cli_arguments
 from shadowproof.scenes import limits
 
 DATA = make_bad_inputs.FOLDER
@@ -166,7 +167,7 @@ def test_flag_sample_in_a_fresh_process(tmp_path, data):
     )
     assert proc.returncode == 2, proc.stderr
     assert proc.stderr.strip().splitlines() == [
-        f"shadowproof: error: run: argument --jobs: 100000 is more than {cli.MAX_JOBS}, the "
+        f"shadowproof: error: run: argument --jobs: 100000 is more than {cli_arguments.MAX_JOBS}, the "
         "CPUs of this machine (see `shadowproof run --help`)"
     ]
 

@@ -11,6 +11,7 @@ from helpers import builtin, reference_frame
 
 from shadowproof.harness import cli
 from shadowproof.harness.analysis import bias
+from shadowproof.harness.cli import bias as cli_bias
 from shadowproof.harness.scoring.scorers import score_hard as score
 from shadowproof.raster import light_space
 from shadowproof.raster.gpu_scene import GPUScene
@@ -152,4 +153,4 @@ def test_bias_refuses_what_it_cannot_analyse(tmp_path, capsys, argv, match):
 
 
 def test_the_bias_verb_default_rate_is_the_analysis_default():
-    assert cli.Bias.DEFAULT_MAX_RATE == bias.DEFAULT_MAX_RATE
+    assert cli_bias.Bias.DEFAULT_MAX_RATE == bias.DEFAULT_MAX_RATE

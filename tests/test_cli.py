@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from importlib import metadata
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -13,6 +14,7 @@ import pytest
 from helpers import SMALL_SCENE
 
 from shadowproof.harness import cli
+from shadowproof.harness.command import Command
 from shadowproof.harness.records.images import read_image
 from shadowproof.harness.scoring.metrics import ERROR_CLASS_COLOURS, HARD_SHADOW_METRIC_NAMES
 
@@ -315,13 +317,13 @@ def test_the_report_verb_comes_through_its_entry_point():
 
 
 def test_a_verb_claimed_twice_is_an_error_naming_both(monkeypatch):
-    class OtherGate(cli.Command):
+    class OtherGate(Command):
         name = "gate"
 
     fake = SimpleNamespace(name="gate", value="elsewhere:OtherGate", load=lambda: OtherGate)
-    monkeypatch.setattr(cli.metadata, "entry_points", lambda group: [fake])
+    monkeypatch.setattr(metadata, "entry_points", lambda group: [fake])
     with pytest.raises(
         cli.CommandConflictError,
-        match="'gate' is defined twice: by shadowproof.harness.cli and by elsewhere:OtherGate",
+        match="'gate' is defined twice: by shadowproof.harness.cli.gate and by elsewhere:OtherGate",
     ):
         cli.commands()

@@ -10,6 +10,7 @@ import pytest
 
 from shadowproof.harness import cli
 from shadowproof.harness.analysis import scaling
+from shadowproof.harness.cli import scale as cli_scale
 from shadowproof.reports.scaling import write_scaling_report
 
 
@@ -156,5 +157,5 @@ def test_scale_refuses_a_single_repetition(capsys):
 
 
 def test_the_scale_verb_lists_every_family_and_the_default_repetitions():
-    assert cli.Scale.FAMILIES == tuple(sorted(scaling.FAMILIES))
-    assert cli.Scale.DEFAULT_REPETITIONS == scaling.DEFAULT_REPETITIONS
+    assert cli_scale.Scale.FAMILIES == tuple(sorted(scaling.FAMILIES))
+    assert cli_scale.Scale.DEFAULT_REPETITIONS == scaling.DEFAULT_REPETITIONS

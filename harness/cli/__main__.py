@@ -2,6 +2,6 @@
 
 import sys
 
-from shadowproof.harness.cli import main
+from shadowproof.harness.cli.main import main
 
 sys.exit(main())

@@ -1,0 +1,163 @@
+"""``shadowproof run``: a plan's cases, traced, rendered, scored and written."""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+
+from shadowproof.harness.cli.arguments import (
+    MAX_JOBS,
+    MAX_REPETITIONS,
+    add_scene_arguments,
+    int_at_most,
+    run_report_verb,
+)
+from shadowproof.harness.command import (
+    EXIT_OK,
+    Command,
+    UsageError,
+)
+from shadowproof.harness.command import add_cache_argument as _add_cache_argument
+from shadowproof.harness.command import add_out_argument as _add_out_argument
+from shadowproof.harness.command import check_writable_dir as _check_writable_dir
+from shadowproof.harness.command import default_out as _default_out
+from shadowproof.scenes import limits
+
+
+class Run(Command):
+    name = "run"
+    help = "score techniques against the ray-traced reference; writes OUT/results.json"
+
+    @staticmethod
+    def add_arguments(parser):
+        from shadowproof.harness.records.results import DEFAULT_REPETITIONS
+
+        parser.add_argument(
+            "targets",
+            nargs="*",
+            metavar="TARGET",
+            help="built-in scene or suite name, scene .toml or suite .toml "
+            "(default: the built-in 'default' suite)",
+        )
+        parser.add_argument(
+            "-t",
+            "--technique",
+            action="append",
+            default=[],
+            metavar="TECHNIQUE[:key=value,...]",
+            help="technique and parameters; repeatable; a value list "
+            "a|b sweeps (default: the suite's, else every technique "
+            "for the scene's effects with default parameters)",
+        )
+        _add_out_argument(parser)
+        parser.add_argument(
+            "--jobs",
+            type=int_at_most(MAX_JOBS, "the CPUs of this machine"),
+            default=1,
+            help=f"cases run in parallel processes, at most the "
+            f"{MAX_JOBS} CPUs of this machine (default: 1)",
+        )
+        parser.add_argument(
+            "--no-cache",
+            action="store_true",
+            help="trace references afresh; neither read nor write the cache",
+        )
+        _add_cache_argument(parser)
+        parser.add_argument(
+            "--repetitions",
+            default=DEFAULT_REPETITIONS,
+            type=int_at_most(MAX_REPETITIONS, "the most a run times a case"),
+            help=f"timed repetitions per case, at most {MAX_REPETITIONS} "
+            f"(default: {DEFAULT_REPETITIONS})",
+        )
+        add_scene_arguments(parser, transforms=True)
+        parser.add_argument(
+            "--reference-samples",
+            default=None,
+            metavar="N",
+            type=int_at_most(
+                limits.MAX_REFERENCE_SAMPLES, "the most samples per pixel a run traces"
+            ),
+            help="area lights: cap of reference samples per pixel, at most "
+            f"{limits.MAX_REFERENCE_SAMPLES} (default: the scene's "
+            "reference.samples, else 4096)",
+        )
+        parser.add_argument(
+            "--reference-stderr",
+            type=float,
+            default=None,
+            metavar="E",
+            help="area lights: target standard error per pixel of the "
+            "adaptive reference (default: 0.01)",
+        )
+        parser.add_argument(
+            "--scheduler",
+            default=None,
+            metavar="ADDRESS|local:N",
+            help="run on a Dask cluster: a scheduler's address "
+            "(tcp://HOST:PORT), or local:N to start N local worker "
+            "processes (default: $SHADOWPROOF_SCHEDULER, else this "
+            "machine; needs `pip install 'shadowproof[dask]'`)",
+        )
+        parser.add_argument(
+            "--report",
+            action="store_true",
+            help="also write the HTML report, as `shadowproof report OUT` does, into OUT/report/",
+        )
+
+    def run(self, args) -> int:
+        from shadowproof.harness.cli import progress
+        from shadowproof.harness.run import runner
+        from shadowproof.harness.run.suite import make_plan
+
+        if args.jobs < 1:
+            raise UsageError(f"--jobs: {args.jobs} is not a positive number of processes")
+        if args.repetitions < 1:
+            raise UsageError(f"--repetitions: {args.repetitions} must be at least 1")
+        if not (args.scale > 0 and math.isfinite(args.scale)):
+            raise UsageError(f"--scale: {args.scale} is not a finite positive number")
+        if args.reference_samples is not None and args.reference_samples < 1:
+            raise UsageError(
+                f"--reference-samples: {args.reference_samples} is not a positive number of samples"
+            )
+        if args.reference_stderr is not None and not 0.0 <= args.reference_stderr < 1.0:
+            raise UsageError(f"--reference-stderr: {args.reference_stderr} is not in [0, 1)")
+        scheduler = args.scheduler or os.environ.get("SHADOWPROOF_SCHEDULER") or None
+        if scheduler is not None:
+            from shadowproof.harness.run import distributed
+
+            distributed.parse_scheduler(scheduler)  # a bad value fails before any work
+            if args.jobs != 1:
+                raise UsageError(
+                    f"--jobs {args.jobs} with --scheduler {scheduler}: the "
+                    "cluster's workers run the cases; give one or the other"
+                )
+        plan = make_plan(args.targets, args.technique, allow_outside=args.allow_outside_paths)
+        out = _default_out(args.out)
+        _check_writable_dir("-o/--out", out)
+        reporter = progress.RunProgress(sys.stderr)
+        options = dict(
+            cache_dir=args.cache_dir,
+            use_cache=not args.no_cache,
+            allow_outside=args.allow_outside_paths,
+            repetitions=args.repetitions,
+            offset=args.translate,
+            scale=args.scale,
+            progress=reporter,
+            reference_samples=args.reference_samples,
+            reference_stderr=args.reference_stderr,
+        )
+        try:
+            if scheduler is not None:
+                results = distributed.run(plan, out, scheduler=scheduler, **options)
+            else:
+                results = runner.run(plan, out, jobs=args.jobs, **options)
+        finally:
+            reporter.close()
+        print(progress.summary_table(results["cases"]) + "\n")
+        print("\n".join(progress.closing_lines(results, out)))
+        if args.report:
+            run_report_verb(out)
+        print(progress.report_line(out, written=args.report, terminal=sys.stdout.isatty()))
+        return EXIT_OK
