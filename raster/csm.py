@@ -30,6 +30,8 @@ from __future__ import annotations
 import moderngl
 import numpy as np
 
+from shadowproof.scenes.model import Effect
+
 from . import gl_raw, light_space
 from .gpu_scene import gl_matrix, samples_query
 from .light_depth import (
@@ -74,7 +76,7 @@ def fit_cascades(camera, light, bounds, origin, params: dict):
 
 class CascadedShadowMap(Technique):
     name = "csm"
-    effects = ("hard_shadows",)
+    effects = (Effect.HARD_SHADOWS,)
     default_suite = False  # directional lights only: named with -t csm or by a suite
     summary = (
         "Cascaded shadow maps for directional lights: the view split into 1-8 "

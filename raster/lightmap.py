@@ -39,6 +39,8 @@ import moderngl
 import numpy as np
 from scipy import ndimage
 
+from shadowproof.scenes.model import Effect
+
 from . import gl_raw
 from .gpu_scene import gl_matrix, timed
 from .light_depth import MAX_MAP_RESOLUTION, LightDepthMap, point_proxy
@@ -369,7 +371,7 @@ class Lightmap(Technique):
     # added to every run (the default suite keeps its cases and its time).
     default_suite = False
     precomputed = True  # baked once: an animated scene keeps frame 0's lights (temporal_miss_rate)
-    effects = ("hard_shadows", "soft_shadows")
+    effects = (Effect.HARD_SHADOWS, Effect.SOFT_SHADOWS)
     summary = (
         "Light maps: each light's visibility baked per texel of an xatlas atlas "
         "(ray traced or from a shadow map), sampled through UVs per frame"

@@ -28,6 +28,8 @@ import math
 
 import numpy as np
 
+from shadowproof.scenes.model import Effect
+
 from .gpu_scene import gl_matrix
 from .light_depth import (
     MAX_FLOAT32,
@@ -73,7 +75,7 @@ class PCSS(Technique):
     """
 
     name = "pcss"
-    effects = ("soft_shadows",)
+    effects = (Effect.SOFT_SHADOWS,)
     summary = (
         "Percentage-closer soft shadows: blocker search, penumbra estimate and "
         "variable PCF over a cube map from the area light's centre"

@@ -81,6 +81,8 @@ from typing import NamedTuple
 import moderngl
 import numpy as np
 
+from shadowproof.scenes.model import Effect
+
 from . import gl_raw
 from .gpu_scene import LIGHT_TYPE_CODES, add_pass_timings, gl_matrix, set_light_uniforms, timed
 from .light_depth import MAX_MAP_RESOLUTION
@@ -786,7 +788,7 @@ class _TextureMethod:
 
 class PlanarReflection(Technique):
     name = "planar_reflection"
-    effects = ("planar_reflections",)
+    effects = (Effect.PLANAR_REFLECTIONS,)
     summary = (
         "Planar mirrors: the scene mirrored about each mirror's plane, masked by the "
         "stencil (user clip plane) or rendered from the mirrored camera into a texture "

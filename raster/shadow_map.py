@@ -24,6 +24,8 @@ nothing.
 
 from __future__ import annotations
 
+from shadowproof.scenes.model import Effect
+
 from .gpu_scene import LIGHT_TYPE_CODES, gl_matrix, set_light_uniforms
 from .light_depth import (
     MAX_FLOAT32,
@@ -75,7 +77,7 @@ def prepare_shadow_map(
 
 class ShadowMap(Technique):
     name = "shadow_map"
-    effects = ("hard_shadows", "soft_shadows")
+    effects = (Effect.HARD_SHADOWS, Effect.SOFT_SHADOWS)
     summary = (
         "Shadow mapping: orthographic map for directional lights, perspective for "
         "spot lights, a cube map (3x2 atlas) for point lights and for area lights "

@@ -35,6 +35,8 @@ import time
 import moderngl
 import numpy as np
 
+from shadowproof.scenes.model import Effect
+
 from . import gl_raw
 from .gpu_scene import (
     LIGHT_TYPE_CODES,
@@ -228,7 +230,7 @@ def _diagnostics(params: dict, distance, volumes, fill: int, depth_passed: int) 
 
 class ShadowVolume(Technique):
     name = "shadow_volume"
-    effects = ("hard_shadows",)
+    effects = (Effect.HARD_SHADOWS,)
     summary = (
         "Stencil shadow volumes: z-pass or z-fail counting, silhouette or "
         "per-triangle volumes, extruded to infinity, depth-clamped or finite"

@@ -24,6 +24,8 @@ from __future__ import annotations
 import moderngl
 import numpy as np
 
+from shadowproof.scenes.model import Effect
+
 from .gpu_scene import LIGHT_TYPE_CODES, gl_matrix
 from .light_depth import (
     MAX_BLUR_WIDTH,
@@ -70,7 +72,7 @@ class _MomentTargets:
 
 class VarianceShadowMap(Technique):
     name = "vsm"
-    effects = ("hard_shadows", "soft_shadows")
+    effects = (Effect.HARD_SHADOWS, Effect.SOFT_SHADOWS)
     summary = (
         "Variance shadow maps: filtered depth moments and Chebyshev's bound "
         "(orthographic, perspective or cube map, like shadow_map)"

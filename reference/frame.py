@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from shadowproof.scenes.model import Scene, TriangleSoup
+from shadowproof.scenes.model import Effect, Scene, TriangleSoup
 
 from .area import SoftLightVisibility, SoftSettings, soft_settings, trace_area_light
 from .embree import RayCaster
@@ -130,7 +130,7 @@ class FrameArrays:
 def hard_lights(scene: Scene) -> list[int]:
     """Indices of the scene's lights the hard reference traces (none unless the scene
     simulates ``hard_shadows``)."""
-    if "hard_shadows" not in scene.effects:
+    if Effect.HARD_SHADOWS not in scene.effects:
         return []
     return [k for k, light in enumerate(scene.lights) if not light.is_area]
 
@@ -157,9 +157,9 @@ def trace_rows(
     area = [
         k
         for k, light in enumerate(scene.lights)
-        if light.is_area and "soft_shadows" in scene.effects
+        if light.is_area and Effect.SOFT_SHADOWS in scene.effects
     ]
-    mirrors = "planar_reflections" in scene.effects  # only what the scene calls for
+    mirrors = Effect.PLANAR_REFLECTIONS in scene.effects  # only what the scene calls for
     keep = h * w if (area or mirrors) else 0
     points, normals, directions = (np.empty((keep, 3)) for _ in range(3))
     magnitude = np.empty(keep)

@@ -39,6 +39,7 @@ from shadowproof.harness.scoring.metrics import ERROR_CLASS_COLOURS
 from shadowproof.harness.scoring.reflection import REFLECTED_GEOMETRY_MISMATCH_COLOUR
 from shadowproof.harness.scoring.soft import ERROR_IMAGE_FULL_SCALE
 from shadowproof.scenes.errors import UserError
+from shadowproof.scenes.model import Effect
 
 TEMPLATE_DIR = Path(__file__).with_name("templates")
 STATIC_DIR = Path(__file__).with_name("static")
@@ -1038,7 +1039,7 @@ def build_report(run_dir, output=None, baseline=None) -> ReportSummary:
         ):
             base_png = f"img/c{n}-baseline.png"
             images.count += 1
-        key = (case["scene"], case["light"], case.get("effect", "hard_shadows"))
+        key = (case["scene"], case["light"], case.get("effect", Effect.HARD_SHADOWS))
         records.append(
             case_view(
                 n,

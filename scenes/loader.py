@@ -25,6 +25,7 @@ from .model import (
     Animation,
     Camera,
     Channel,
+    Effect,
     Keyframe,
     Light,
     Material,
@@ -1070,9 +1071,9 @@ def _effects(src, value) -> tuple[str, ...]:
 def _inferred_effects(lights, objects) -> tuple[str, ...]:
     """Effects implied by the scene when ``effects`` is omitted (scene-format.md)."""
     present = {
-        "hard_shadows": any(not light.is_area for light in lights),
-        "soft_shadows": any(light.is_area for light in lights),
-        "planar_reflections": any(o.material.mirror for o in objects),
+        Effect.HARD_SHADOWS: any(not light.is_area for light in lights),
+        Effect.SOFT_SHADOWS: any(light.is_area for light in lights),
+        Effect.PLANAR_REFLECTIONS: any(o.material.mirror for o in objects),
     }
     return tuple(e for e in EFFECTS if present[e])
 

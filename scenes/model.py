@@ -9,6 +9,7 @@ that scenes far from the origin keep their precision.
 from __future__ import annotations
 
 import dataclasses
+import enum
 import hashlib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -20,7 +21,18 @@ CONTACT_DISTANCE_SHARE = 0.02
 #: Default edge tolerance ``w`` in pixels (metrics.md).
 EDGE_TOLERANCE_PX = 1.5
 
-EFFECTS = ("hard_shadows", "soft_shadows", "planar_reflections")
+
+class Effect(enum.StrEnum):
+    """What a scene simulates and a case scores (``effects`` in a scene file). Members are
+    the strings a scene file and results.json spell, and compare equal to them."""
+
+    HARD_SHADOWS = "hard_shadows"
+    SOFT_SHADOWS = "soft_shadows"
+    PLANAR_REFLECTIONS = "planar_reflections"
+
+
+#: Every effect, in the order scene files and reports list them.
+EFFECTS = tuple(e.value for e in Effect)
 HARD_LIGHT_TYPES = ("directional", "point", "spot")
 
 
@@ -272,7 +284,7 @@ class Scene:
     objects: tuple[SceneObject, ...]
     description: str = ""
     tags: tuple[str, ...] = ()
-    effects: tuple[str, ...] = ("hard_shadows",)
+    effects: tuple[str, ...] = (Effect.HARD_SHADOWS.value,)  # plain strings: the content hash
     scoring: Scoring = field(default_factory=Scoring)
     reference: ReferenceSettings = field(default_factory=ReferenceSettings)
     source_path: Path | None = None

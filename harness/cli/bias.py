@@ -14,6 +14,7 @@ from shadowproof.harness.command import add_cache_argument as _add_cache_argumen
 from shadowproof.harness.command import add_out_argument as _add_out_argument
 from shadowproof.harness.command import check_writable_dir as _check_writable_dir
 from shadowproof.harness.command import default_out as _default_out
+from shadowproof.scenes.model import Effect
 
 
 class Bias(Command):
@@ -104,7 +105,7 @@ class Bias(Command):
         ctx = None
         for scene in loaded:
             hard = [k for k, light in enumerate(scene.lights) if not light.is_area]
-            if not hard or "hard_shadows" not in scene.effects:
+            if not hard or Effect.HARD_SHADOWS not in scene.effects:
                 continue
             frame = reference.frame(scene)
             gpu_scene = None

@@ -7,6 +7,7 @@ from pathlib import Path
 from tqdm import tqdm
 
 from shadowproof.harness.scoring import catalogue
+from shadowproof.scenes.model import Effect
 
 #: Columns of the summary table per effect, from the catalogue: (metric, header, shown as
 #: a percentage).
@@ -69,7 +70,7 @@ class RunProgress:
                 self.bar.update(1)
             else:
                 name, header, percent = SUMMARY_COLUMNS.get(
-                    payload["effect"], SUMMARY_COLUMNS["hard_shadows"]
+                    payload["effect"], SUMMARY_COLUMNS[Effect.HARD_SHADOWS]
                 )[0]
                 unit = " %" if percent else ""
                 print(

@@ -58,6 +58,7 @@ from shadowproof.harness.scoring import metrics
 from shadowproof.harness.scoring.light_texels import light_texel_coordinates
 from shadowproof.harness.scoring.scorers import score_hard
 from shadowproof.scenes.errors import UserError
+from shadowproof.scenes.model import Effect
 
 #: The technique name of externally rendered cases in results.json.
 EXTERNAL_TECHNIQUE = "external"
@@ -683,7 +684,15 @@ def score_external(
             "warnings": list(result.notes),
         }
         case = case_record(
-            scene, frame, item.light, config, "hard_shadows", values, {}, diagnostics, artifacts
+            scene,
+            frame,
+            item.light,
+            config,
+            Effect.HARD_SHADOWS,
+            values,
+            {},
+            diagnostics,
+            artifacts,
         )
         case["id"] = external_case_id(scene.name, item.light, name)
         cases.append(case)

@@ -42,6 +42,7 @@ from shadowproof.raster.context import get_context
 from shadowproof.raster.gpu_scene import GPUScene
 from shadowproof.reference import Reference, ReferenceCache
 from shadowproof.scenes.limits import require_scored_pixels
+from shadowproof.scenes.model import Effect
 
 #: Metrics over the near half of the view: the scored pixels at or below the median view
 #: depth of the frame's scored pixels (where a single map's texels are largest on screen).
@@ -234,7 +235,7 @@ def render_sequence(
     by a cluster). The one function every runner calls for an animated case.
     """
     technique = registry.get(config.name)()
-    hard = effect == "hard_shadows"
+    hard = effect == Effect.HARD_SHADOWS
     accumulator = TemporalAccumulator() if hard else None
     per_frame, timings, error_images, cascade_images = [], [], [], []
     first, reference_ms = None, 0.0

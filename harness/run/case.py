@@ -20,6 +20,7 @@ from shadowproof.harness.records.results import (
     write_reference_images,
 )
 from shadowproof.harness.scoring.scorers import SCORERS
+from shadowproof.scenes.model import Effect
 
 
 @dataclass(eq=False)
@@ -108,7 +109,7 @@ def write_references(out_dir: Path, scene, frame, cases) -> None:
         done.add((case.light, case.effect))
         artifacts = case_artifacts(scene.name, case.light, case.technique)
         write_reference_images(out_dir, frame, case.light, artifacts)
-        if case.effect == "planar_reflections":
+        if case.effect == Effect.PLANAR_REFLECTIONS:
             light_dir = Path(artifacts["technique_visibility"]).parent.parent
             images.write_exr(
                 output_path(out_dir, light_dir / "reference_reflected_visibility.exr"),
@@ -173,7 +174,7 @@ def write_technique_images(
     if result.texel_footprint_px is not None:
         artifacts["texel_footprint"] = str(case_dir / "texel_footprint.exr")
         images.write_exr(output_path(out, artifacts["texel_footprint"]), result.texel_footprint_px)
-    if effect == "planar_reflections":
+    if effect == Effect.PLANAR_REFLECTIONS:
         artifacts["reference_reflected_visibility"] = str(
             light_dir / "reference_reflected_visibility.exr"
         )

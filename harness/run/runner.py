@@ -61,6 +61,7 @@ from shadowproof.reference import Reference, ReferenceCache, make_pool
 from shadowproof.reference.embree import require_embree
 from shadowproof.scenes.errors import UserError
 from shadowproof.scenes.limits import require_scored_pixels
+from shadowproof.scenes.model import Effect
 from shadowproof.scenes.transform import transformed
 
 
@@ -79,7 +80,7 @@ class CaseTask:
     out_dir: str
     cache_dir: str
     repetitions: int
-    effect: str = "hard_shadows"
+    effect: str = Effect.HARD_SHADOWS
     offset: tuple = (0.0, 0.0, 0.0)
     scale: float = 1.0
     reference_samples: int | None = None  # area-light overrides (see reference.area)

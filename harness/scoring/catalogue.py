@@ -18,7 +18,9 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass, replace
 
-HARD, SOFT, REFLECTIONS = "hard_shadows", "soft_shadows", "planar_reflections"
+from shadowproof.scenes.model import Effect
+
+HARD, SOFT, REFLECTIONS = Effect.HARD_SHADOWS, Effect.SOFT_SHADOWS, Effect.PLANAR_REFLECTIONS
 
 #: Directions: which way a metric is better. ``None`` is a count or a diagnostic: it says
 #: how big a case is or how exact the reference is, never how wrong the technique is, so

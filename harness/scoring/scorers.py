@@ -12,6 +12,7 @@ import numpy as np
 
 from shadowproof.harness.scoring import cascades, metrics, reflection, seams, soft
 from shadowproof.harness.scoring import light_texels as light_texels_module
+from shadowproof.scenes.model import Effect
 
 
 def edge_tolerance(
@@ -128,15 +129,15 @@ def score_hard_case(scene, frame, light: int, result) -> tuple[dict, np.ndarray]
 
 #: Effect -> ``scorer(scene, frame, light, result) -> (metrics, error image (H, W, 3) uint8)``.
 SCORERS = {
-    "hard_shadows": score_hard_case,
-    "soft_shadows": soft.score_case,
-    "planar_reflections": reflection.score_case,
+    Effect.HARD_SHADOWS: score_hard_case,
+    Effect.SOFT_SHADOWS: soft.score_case,
+    Effect.PLANAR_REFLECTIONS: reflection.score_case,
 }
 
 
 def case_effect(scene, light) -> str | None:
     """The effect a light's cases score, or None when the scene does not simulate it."""
-    effect = "soft_shadows" if light.is_area else "hard_shadows"
+    effect = Effect.SOFT_SHADOWS if light.is_area else Effect.HARD_SHADOWS
     return effect if effect in scene.effects and effect in SCORERS else None
 
 
@@ -145,6 +146,6 @@ def case_effects(scene, light) -> list[str]:
     that simulates ``planar_reflections``, the reflections (hard lights: the reference
     traces no area lights from reflected points)."""
     effects = [e for e in (case_effect(scene, light),) if e is not None]
-    if "planar_reflections" in scene.effects and not light.is_area:
-        effects.append("planar_reflections")
+    if Effect.PLANAR_REFLECTIONS in scene.effects and not light.is_area:
+        effects.append(Effect.PLANAR_REFLECTIONS)
     return effects
