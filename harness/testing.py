@@ -131,7 +131,7 @@ def assert_shadows(
     from shadowproof import scenes
     from shadowproof.harness.interop import external
     from shadowproof.harness.records import images
-    from shadowproof.harness.scoring import metrics
+    from shadowproof.harness.scoring import error_classes
     from shadowproof.reference import Reference, ReferenceCache
 
     if not hasattr(scene, "lights"):
@@ -164,7 +164,7 @@ def assert_shadows(
         }
         images.write_exr(written["reference"], frame.lights[light].visibility)
         images.write_exr(written["technique"], np.where(result.covered, result.visibility, np.nan))
-        images.write_png(written["error classes"], metrics.error_class_image(classes))
+        images.write_png(written["error classes"], error_classes.error_class_image(classes))
         lines += [f"  {what}: {path}" for what, path in written.items()]
     raise ShadowAssertionError("\n".join(lines), values)
 

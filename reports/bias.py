@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from shadowproof.harness.scoring.metrics import ERROR_CLASS_COLOURS
+from shadowproof.harness.scoring.error_classes import ERROR_CLASS_COLOURS
 
 from .html import PLOT_DPI
 from .pages import write_page

@@ -35,7 +35,7 @@ from shadowproof.harness.records.results import (
     read_results,
 )
 from shadowproof.harness.scoring import catalogue
-from shadowproof.harness.scoring.metrics import ERROR_CLASS_COLOURS
+from shadowproof.harness.scoring.error_classes import ERROR_CLASS_COLOURS
 from shadowproof.harness.scoring.reflection import REFLECTED_GEOMETRY_MISMATCH_COLOUR
 from shadowproof.harness.scoring.soft import ERROR_IMAGE_FULL_SCALE
 from shadowproof.scenes.errors import UserError

@@ -16,7 +16,8 @@ from helpers import SMALL_SCENE
 from shadowproof.harness import cli
 from shadowproof.harness.command import Command
 from shadowproof.harness.records.images import read_image
-from shadowproof.harness.scoring.metrics import ERROR_CLASS_COLOURS, HARD_SHADOW_METRIC_NAMES
+from shadowproof.harness.scoring.error_classes import ERROR_CLASS_COLOURS
+from shadowproof.harness.scoring.metrics import HARD_SHADOW_METRIC_NAMES
 
 
 @pytest.fixture

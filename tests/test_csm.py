@@ -9,7 +9,7 @@ import pytest
 from helpers import agreement, builtin, reference_frame, render
 
 from shadowproof.harness.scoring.cascades import cascade_metrics, cascade_seams
-from shadowproof.harness.scoring.metrics import ErrorClass
+from shadowproof.harness.scoring.error_classes import ErrorClass
 from shadowproof.raster import light_space
 from shadowproof.raster.csm import CascadedShadowMap, fit_cascades
 from shadowproof.raster.technique import TechniqueError

@@ -14,7 +14,7 @@ from shadowproof.harness import cli
 from shadowproof.harness.interop import external
 from shadowproof.harness.records.images import write_exr, write_png
 from shadowproof.harness.records.results import read_results
-from shadowproof.harness.scoring.metrics import ErrorClass
+from shadowproof.harness.scoring.error_classes import ErrorClass
 from shadowproof.reference import Reference
 
 #: The "1.5 px of a shadow edge or an outline" of the issue: scene-format's default edge

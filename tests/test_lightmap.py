@@ -17,7 +17,7 @@ from helpers import (
 )
 
 from shadowproof.harness.run.oracle import ReferenceOracle
-from shadowproof.harness.scoring.metrics import ErrorClass
+from shadowproof.harness.scoring.error_classes import ErrorClass
 from shadowproof.harness.scoring.scorers import score_hard
 from shadowproof.harness.scoring.seams import seam_band, seam_pixels, uv_seam_metrics
 from shadowproof.harness.scoring.soft import score_case as score_soft

@@ -12,15 +12,13 @@ import math
 import numpy as np
 import pytest
 
-from shadowproof.harness.scoring.metrics import (
+from shadowproof.harness.scoring.error_classes import (
     ERROR_CLASS_COLOURS,
-    HARD_SHADOW_METRIC_NAMES,
     ErrorClass,
-    HardShadowInputs,
-    MetricsInputError,
     error_class_image,
-    score_hard_shadows,
 )
+from shadowproof.harness.scoring.masks import HardShadowInputs, MetricsInputError
+from shadowproof.harness.scoring.metrics import HARD_SHADOW_METRIC_NAMES, score_hard_shadows
 
 # Scene-unit contact distance g used by the synthetic cases; any positive value would do.
 CONTACT = 0.5

@@ -13,8 +13,10 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
-from shadowproof.harness.scoring import metrics
-from shadowproof.harness.scoring.metrics import MAX_PIXELS_PER_TEXEL, HardShadowInputs
+from shadowproof.harness.scoring import masks as masking
+from shadowproof.harness.scoring import metrics, registration, texels
+from shadowproof.harness.scoring.masks import HardShadowInputs
+from shadowproof.harness.scoring.texels import MAX_PIXELS_PER_TEXEL
 
 SHAPE = (96, 128)
 
@@ -24,7 +26,7 @@ def _whole_image_distance(targets):
 
 
 def _whole_image_pixels_per_texel(jacobian):
-    """``metrics._pixels_per_texel`` before it was limited to the pixels it is asked for."""
+    """``texels._pixels_per_texel`` before it was limited to the pixels it is asked for."""
     finite = np.isfinite(jacobian).all(axis=(-2, -1))
     safe = np.where(finite[..., None, None], jacobian, np.eye(2))
     det = np.linalg.det(safe)
@@ -72,12 +74,12 @@ def _inputs(scored, reference, technique, coordinates=None):
 
 @pytest.mark.parametrize("seed", range(4))
 def test_edge_distance_at_error_pixels_is_the_whole_images(seed):
-    masks = metrics._validated_masks(_inputs(*_blob_masks(seed, shift=(2, -3))))
+    masks = masking._validated_masks(_inputs(*_blob_masks(seed, shift=(2, -3))))
     error = (masks.reference_lit & masks.technique_shadowed) | (
         masks.reference_shadowed & masks.technique_lit
     )
     assert np.count_nonzero(error) > 50
-    edge = metrics._edge_distance(masks, error)
+    edge = masking._edge_distance(masks, error)
     to_shadowed = _whole_image_distance(masks.reference_shadowed)
     to_lit = _whole_image_distance(masks.reference_lit)
     lit_errors, shadowed_errors = error & masks.reference_lit, error & masks.reference_shadowed
@@ -88,18 +90,18 @@ def test_edge_distance_at_error_pixels_is_the_whole_images(seed):
 
 def test_edge_distance_without_the_other_class_is_infinite():
     scored = np.ones(SHAPE, bool)
-    masks = metrics._validated_masks(
+    masks = masking._validated_masks(
         _inputs(scored, np.zeros(SHAPE, np.float32), np.ones(SHAPE, np.float32))
     )
-    edge = metrics._edge_distance(masks, masks.technique_shadowed)
+    edge = masking._edge_distance(masks, masks.technique_shadowed)
     assert np.all(np.isinf(edge))
 
 
 @pytest.mark.parametrize("seed", range(4))
 def test_boundary_distances_are_the_whole_images(seed):
-    masks = metrics._validated_masks(_inputs(*_blob_masks(seed, shift=(1, 2))))
-    reference_boundary = metrics._region_boundary(masks.reference_shadowed, masks.scored)
-    technique_boundary = metrics._region_boundary(masks.technique_shadowed, masks.scored)
+    masks = masking._validated_masks(_inputs(*_blob_masks(seed, shift=(1, 2))))
+    reference_boundary = masking._region_boundary(masks.reference_shadowed, masks.scored)
+    technique_boundary = masking._region_boundary(masks.technique_shadowed, masks.scored)
     distances = np.concatenate(
         [
             _whole_image_distance(technique_boundary)[reference_boundary],
@@ -119,14 +121,14 @@ REGISTRATION_SHAPE = (200, 260)
 
 
 def _registration_inputs(seed, shift):
-    masks = metrics._validated_masks(
+    masks = masking._validated_masks(
         _inputs(*_blob_masks(seed, shift=shift, shape=REGISTRATION_SHAPE, blobs=1, stray=False))
     )
-    reference_boundary = metrics._region_boundary(masks.reference_shadowed, masks.scored)
-    technique_boundary = metrics._region_boundary(masks.technique_shadowed, masks.scored)
+    reference_boundary = masking._region_boundary(masks.reference_shadowed, masks.scored)
+    technique_boundary = masking._region_boundary(masks.technique_shadowed, masks.scored)
     band = masks.scored & (
         _whole_image_distance(reference_boundary | technique_boundary)
-        <= metrics.MISREGISTRATION_SEARCH_PX
+        <= registration.REGISTRATION.search_px
     )
     rows, cols = np.nonzero(band)
     k = np.ascontiguousarray(np.broadcast_to(np.eye(2), (len(rows), 2, 2)))
@@ -140,14 +142,15 @@ def _registration_inputs(seed, shift):
 def test_registration_on_the_bands_window_is_the_whole_images(seed, shift):
     reference, technique, rows, cols, k, band = _registration_inputs(seed, shift)
     whole = (slice(0, REGISTRATION_SHAPE[0]), slice(0, REGISTRATION_SHAPE[1]))
-    window = metrics._bounding_window(band, metrics.REGISTRATION_WINDOW_MARGIN_PX)
+    window = masking._bounding_window(band, registration.REGISTRATION_WINDOW_MARGIN_PX)
     assert window != whole  # the test exercises a true window
-    on_window = metrics._register(
+    on_window = registration._register(
         reference[window], technique[window], rows, cols, k, window, REGISTRATION_SHAPE
     )
     assert on_window is not None
     assert np.array_equal(
-        on_window, metrics._register(reference, technique, rows, cols, k, whole, REGISTRATION_SHAPE)
+        on_window,
+        registration._register(reference, technique, rows, cols, k, whole, REGISTRATION_SHAPE),
     )
 
 
@@ -155,10 +158,10 @@ def test_registration_refuses_a_window_its_samples_leave():
     """A window too tight for the smoothing kernel: no offset (the caller then registers on
     the whole image), never one computed from the window's reflected border."""
     reference, technique, rows, cols, k, band = _registration_inputs(1, (2, -1))
-    tight = metrics._bounding_window(band, 3)
+    tight = masking._bounding_window(band, 3)
     assert tight[0].start > 0 or tight[1].start > 0
     assert (
-        metrics._register(
+        registration._register(
             reference[tight], technique[tight], rows, cols, k, tight, REGISTRATION_SHAPE
         )
         is None
@@ -184,7 +187,7 @@ def test_known_texels_are_lapacks(seed):
     jacobian = _jacobians(rng, 40_000).reshape(200, 200, 2, 2)
     where = rng.random((200, 200)) > 0.1
     expected = np.isfinite(_whole_image_pixels_per_texel(jacobian)).all(axis=(-2, -1)) & where
-    known = metrics._known_texels(jacobian, where)
+    known = texels._known_texels(jacobian, where)
     assert np.array_equal(known, expected)
     assert 0 < np.count_nonzero(known) < np.count_nonzero(where)
 
@@ -195,7 +198,7 @@ def test_pixels_per_texel_where_asked_are_the_whole_images(seed):
     jacobian = _jacobians(rng, 10_000).reshape(100, 100, 2, 2)
     where = rng.random((100, 100)) > 0.5
     whole = _whole_image_pixels_per_texel(jacobian)
-    asked = metrics._pixels_per_texel(jacobian, where)
+    asked = texels._pixels_per_texel(jacobian, where)
     assert np.array_equal(asked[where], whole[where], equal_nan=True)
     assert np.all(np.isnan(asked[~where]))
 
@@ -214,22 +217,22 @@ def test_shadow_offset_and_shift_are_the_whole_images(seed, shift):
     """The offset, and the per-pixel shift a misregistration check reads, with texel
     coordinates: the same as filling every pixel's inverse Jacobian from the whole image."""
     inp = _inputs(*_blob_masks(seed, shift=shift), coordinates=_texel_coordinates())
-    masks = metrics._validated_masks(inp)
-    offset, shift_of = metrics._shadow_offset(masks, inp.light_texel_coordinates)
-    per_texel = _whole_image_pixels_per_texel(metrics._texel_jacobian(inp.light_texel_coordinates))
+    masks = masking._validated_masks(inp)
+    offset, shift_of = registration._shadow_offset(masks, inp.light_texel_coordinates)
+    per_texel = _whole_image_pixels_per_texel(texels._texel_jacobian(inp.light_texel_coordinates))
     known = np.isfinite(per_texel).all(axis=(-2, -1)) & masks.scored
     _, (rows, cols) = ndimage.distance_transform_edt(~known, return_indices=True)
     expected_field = np.einsum(
         "hwij,j->hwi", per_texel[rows, cols], np.array([offset.du_texels, offset.dv_texels])
     )
     assert np.array_equal(shift_of(), expected_field)
-    reference_boundary = metrics._region_boundary(masks.reference_shadowed, masks.scored)
+    reference_boundary = masking._region_boundary(masks.reference_shadowed, masks.scored)
     dx, dy = np.median(expected_field[reference_boundary], axis=0)
     assert (offset.dx_px, offset.dy_px) == (float(dx), float(dy))
 
 
 def _smooth_derivative_with_norm(tc, axis):
-    """``metrics._smooth_derivative`` as it stood, lengths from ``numpy.linalg.norm``."""
+    """``texels._smooth_derivative`` as it stood, lengths from ``numpy.linalg.norm``."""
     forward, backward = np.full_like(tc, np.nan), np.full_like(tc, np.nan)
     ahead, behind = [slice(None)] * 3, [slice(None)] * 3
     ahead[axis], behind[axis] = slice(1, None), slice(None, -1)
@@ -238,7 +241,7 @@ def _smooth_derivative_with_norm(tc, axis):
     backward[tuple(ahead)] = step
     f, b = np.linalg.norm(forward, axis=-1), np.linalg.norm(backward, axis=-1)
     with np.errstate(invalid="ignore"):
-        agree = (f <= metrics.MAX_DERIVATIVE_RATIO * b) & (b <= metrics.MAX_DERIVATIVE_RATIO * f)
+        agree = (f <= texels.MAX_DERIVATIVE_RATIO * b) & (b <= texels.MAX_DERIVATIVE_RATIO * f)
         use_forward = ~agree & (np.nan_to_num(f, nan=np.inf) < np.nan_to_num(b, nan=np.inf))
     return np.where(
         agree[..., None],
@@ -253,5 +256,5 @@ def test_smooth_derivative_is_the_one_with_numpys_norm(axis):
     tc += np.random.default_rng(axis).normal(scale=0.3, size=tc.shape)
     tc[40:44, 20:30] = np.nan  # a miss
     assert np.array_equal(
-        metrics._smooth_derivative(tc, axis), _smooth_derivative_with_norm(tc, axis), equal_nan=True
+        texels._smooth_derivative(tc, axis), _smooth_derivative_with_norm(tc, axis), equal_nan=True
     )

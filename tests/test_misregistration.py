@@ -15,7 +15,9 @@ import pytest
 from helpers import builtin, reference_frame, render
 
 from shadowproof.harness.scoring import scorers
-from shadowproof.harness.scoring.metrics import ErrorClass, HardShadowInputs, score_hard_shadows
+from shadowproof.harness.scoring.error_classes import ErrorClass
+from shadowproof.harness.scoring.masks import HardShadowInputs
+from shadowproof.harness.scoring.metrics import score_hard_shadows
 
 #: "The right offset within 0.1 texel" of the issue.
 OFFSET_TOLERANCE_TEXELS = 0.1

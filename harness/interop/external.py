@@ -54,7 +54,7 @@ from shadowproof.harness.records.results import (
     write_case_images,
     write_results,
 )
-from shadowproof.harness.scoring import metrics
+from shadowproof.harness.scoring import error_classes, masks, texels
 from shadowproof.harness.scoring.light_texels import light_texel_coordinates
 from shadowproof.harness.scoring.scorers import score_hard
 from shadowproof.scenes.errors import UserError
@@ -333,7 +333,7 @@ def _mismatches(visibility: np.ndarray, frame, lv) -> int:
     seen = np.isfinite(visibility)
     coverage = int(np.count_nonzero(seen != frame.hit))
     scored = frame.hit & lv.receives & seen
-    lit = np.nan_to_num(visibility) >= metrics.BINARISE_THRESHOLD
+    lit = np.nan_to_num(visibility) >= masks.BINARISE_THRESHOLD
     disagree = int(np.count_nonzero(scored & (lit != (lv.visibility == 1.0))))
     return coverage + disagree
 
@@ -485,7 +485,7 @@ def _footprint_inputs(scene, frame, light: int, footprint: Footprint):
         return np.nan_to_num(image).astype(np.float32), None
     if footprint.projections is not None:
         coordinates = light_texel_coordinates(scene, frame, light, footprint.projections[light])
-        return metrics.texel_footprint_px(coordinates).astype(np.float32), coordinates
+        return texels.texel_footprint_px(coordinates).astype(np.float32), coordinates
     return None, None
 
 
@@ -522,7 +522,7 @@ def score_image(
     metrics : dict
         The hard-shadow metrics of metrics.md, plus the coverage counts.
     classes : (H, W) uint8
-        :class:`harness.scoring.metrics.ErrorClass` per pixel.
+        :class:`harness.scoring.error_classes.ErrorClass` per pixel.
     result : ExternalResult
         With ``notes``: every diagnostic line (flip, shaded colour, clipped ratio, missing
         shadow, misregistration).
@@ -659,7 +659,7 @@ def score_external(
             item.light,
             artifacts,
             np.where(seen, result.visibility, np.nan),
-            metrics.error_class_image(classes),
+            error_classes.error_class_image(classes),
         )
         diagnostics = {
             "images": {

@@ -29,7 +29,7 @@ from shadowproof.harness.records.results import (
     output_path,
 )
 from shadowproof.harness.run.oracle import ReferenceOracle
-from shadowproof.harness.scoring import metrics
+from shadowproof.harness.scoring import masks, metrics
 from shadowproof.harness.scoring.scorers import SCORERS, edge_tolerance
 from shadowproof.harness.scoring.temporal import (
     LIT_THRESHOLD,
@@ -95,7 +95,7 @@ def near_half_metrics(scene, frame, light: int, result) -> dict:
     near = scored & (depth <= np.median(depth[scored])) if scored.any() else scored
     tolerance = edge_tolerance(scene, result, lv.visibility.shape)
     values, _ = metrics.score_hard_shadows(
-        metrics.HardShadowInputs(
+        masks.HardShadowInputs(
             reference_visibility=lv.visibility,
             technique_visibility=result.visibility,
             scored=frame.hit & lv.receives & near,

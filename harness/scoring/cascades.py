@@ -39,7 +39,7 @@ def cascade_metrics(classes: np.ndarray, cascade_index: np.ndarray, count: int) 
     Parameters
     ----------
     classes : (H, W) uint8
-        :class:`~harness.scoring.metrics.ErrorClass` per pixel.
+        :class:`~harness.scoring.error_classes.ErrorClass` per pixel.
     cascade_index : (H, W) integer
         Cascade per pixel, -1 where nothing was drawn.
     count : int

@@ -14,7 +14,8 @@ from __future__ import annotations
 import numpy as np
 from scipy import ndimage
 
-from shadowproof.harness.scoring.metrics import ErrorClass, rate
+from shadowproof.harness.scoring.error_classes import ErrorClass
+from shadowproof.harness.scoring.metrics import rate
 
 #: Every class of a wrong pixel (``binarise(R) != V``, and a displaced shadow):
 #: metrics.md's error rates near a boundary count each of them.
@@ -78,7 +79,7 @@ def wrong_share(classes: np.ndarray, where: np.ndarray) -> tuple[float | None, i
     Parameters
     ----------
     classes : (H, W) uint8
-        :class:`~harness.scoring.metrics.ErrorClass` per pixel.
+        :class:`~harness.scoring.error_classes.ErrorClass` per pixel.
     where : (H, W) bool
     """
     scored = where & (classes != ErrorClass.NOT_SCORED)

@@ -22,13 +22,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from shadowproof.harness.scoring.metrics import (
-    HardShadowInputs,
-    MetricsInputError,
-    _json_safe,
-    error_class_image,
-    score_hard_shadows,
-)
+from shadowproof.harness.scoring.error_classes import error_class_image
+from shadowproof.harness.scoring.masks import HardShadowInputs, MetricsInputError
+from shadowproof.harness.scoring.metrics import _json_safe, score_hard_shadows
 
 __all__ = [
     "REFLECTED_GEOMETRY_MISMATCH_COLOUR",

@@ -10,7 +10,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from shadowproof.harness.scoring import cascades, metrics, reflection, seams, soft
+from shadowproof.harness.scoring import (
+    cascades,
+    error_classes,
+    masks,
+    metrics,
+    reflection,
+    seams,
+    soft,
+)
 from shadowproof.harness.scoring import light_texels as light_texels_module
 from shadowproof.scenes.model import Effect
 
@@ -72,7 +80,7 @@ def score_hard(
     metrics : dict
         The hard-shadow metrics of metrics.md.
     classes : (H, W) uint8
-        :class:`harness.scoring.metrics.ErrorClass` per pixel.
+        :class:`harness.scoring.error_classes.ErrorClass` per pixel.
     """
     lv = frame.lights[light]
     tolerance = edge_tolerance(scene, result, lv.visibility.shape, edge_tolerance_px)
@@ -81,7 +89,7 @@ def score_hard(
         if record is not None:
             light_texels = light_texels_module.light_texel_coordinates(scene, frame, light, record)
     values, classes = metrics.score_hard_shadows(
-        metrics.HardShadowInputs(
+        masks.HardShadowInputs(
             reference_visibility=lv.visibility,
             technique_visibility=result.visibility,
             scored=frame.hit & lv.receives,
@@ -124,7 +132,7 @@ def score_hard_case(scene, frame, light: int, result) -> tuple[dict, np.ndarray]
         values.update(
             cascades.cascade_metrics(classes, cascade_index, result.diagnostics["cascades"])
         )
-    return values, metrics.error_class_image(classes)
+    return values, error_classes.error_class_image(classes)
 
 
 #: Effect -> ``scorer(scene, frame, light, result) -> (metrics, error image (H, W, 3) uint8)``.

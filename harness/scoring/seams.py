@@ -39,7 +39,7 @@ def uv_seam_metrics(chart_id: np.ndarray, classes: np.ndarray) -> dict:
     ----------
     chart_id : (H, W) int
     classes : (H, W) uint8
-        :class:`harness.scoring.metrics.ErrorClass` per pixel.
+        :class:`harness.scoring.error_classes.ErrorClass` per pixel.
     """
     error_rate, n = wrong_share(classes, seam_band(np.asarray(chart_id)))
     return {"uv_seam_error_rate": error_rate, "uv_seam_pixels": n}

@@ -23,7 +23,8 @@ import numpy as np
 from scipy.special import ndtri
 from skimage.metrics import structural_similarity
 
-from shadowproof.harness.scoring.metrics import MetricsInputError, _json_safe
+from shadowproof.harness.scoring.masks import MetricsInputError
+from shadowproof.harness.scoring.metrics import _json_safe
 
 __all__ = [
     "SOFT_SHADOW_METRIC_NAMES",
