@@ -23,12 +23,12 @@ import json
 import logging
 import os
 import stat
-import tempfile
 import zipfile
 from pathlib import Path
 
 import numpy as np
 
+from shadowproof.scenes.files import replacing
 from shadowproof.scenes.model import Scene
 
 from .area import SoftLightVisibility, SoftSettings
@@ -167,19 +167,11 @@ class ReferenceCache:
             return
         arrays, meta = _entry_of(key, frame)
         path = self.path(key)
-        tmp = None
         try:
-            self.directory.mkdir(parents=True, exist_ok=True)
-            fd, tmp = tempfile.mkstemp(dir=self.directory, prefix=TEMPORARY_PREFIX, suffix=".tmp")
-            with os.fdopen(fd, "wb") as fh:
+            with replacing(path, prefix=TEMPORARY_PREFIX) as tmp, open(tmp, "wb") as fh:
                 _write_npz(fh, meta, arrays)
-            os.replace(tmp, path)
-            tmp = None
         except OSError as exc:
             self._warn_write_failed(path, exc)
-        finally:
-            if tmp is not None:
-                Path(tmp).unlink(missing_ok=True)
 
     def _warn_write_failed(self, path: Path, exc: OSError) -> None:
         folder = str(self.directory)

@@ -6,6 +6,7 @@ from pathlib import Path
 
 from tqdm import tqdm
 
+from shadowproof.harness.records.results import is_software_renderer
 from shadowproof.harness.scoring import catalogue
 from shadowproof.scenes.model import Effect
 
@@ -24,9 +25,6 @@ SUMMARY_NOTES = {effect.name: effect.summary_note for effect in catalogue.EFFECT
 #: Where ``shadowproof report RUN_DIR`` writes the index, under RUN_DIR (the default of
 #: ``reports.html.resolve_output``; the harness does not import the report).
 REPORT_INDEX = Path("report") / "index.html"
-
-#: Substrings of ``GL_RENDERER`` naming a rasteriser that runs on the CPU (Mesa's).
-SOFTWARE_RENDERERS = ("llvmpipe", "softpipe", "swrast")
 
 
 def _cell(value, percent: bool) -> str:
@@ -157,9 +155,10 @@ def unreliable_timing_note(cases: list[dict]) -> str | None:
 
 def software_renderer_note(environment: dict) -> str | None:
     """The summary's line saying that timings come from a software rasteriser, when the
-    run's ``gl_renderer`` is one (:data:`SOFTWARE_RENDERERS`); None on a GPU."""
+    run's ``gl_renderer`` is one (:func:`~harness.records.results.is_software_renderer`);
+    None on a GPU."""
     renderer = str(environment.get("gl_renderer", ""))
-    if not any(name in renderer.lower() for name in SOFTWARE_RENDERERS):
+    if not is_software_renderer(renderer):
         return None
     return (
         f"timings: GL ran on a software rasteriser ({renderer}) on the CPU, not on a GPU; "

@@ -52,10 +52,10 @@ class Scale(Command):
         _add_out_argument(parser)
 
     def run(self, args) -> int:
-        import platform
 
         from shadowproof.harness.analysis import scaling
-        from shadowproof.harness.records.results import write_results
+        from shadowproof.harness.records.results import environment as results_environment
+        from shadowproof.harness.records.results import is_software_renderer, write_results
         from shadowproof.raster.context import describe, get_context
 
         if not 2 <= args.repetitions <= 100:
@@ -66,8 +66,8 @@ class Scale(Command):
         out = _default_out(args.out)
         _check_writable_dir("-o", out)
         ctx = get_context()
-        environment = {**describe(ctx), "cpu": platform.processor() or platform.machine()}
-        environment["software_rasteriser"] = "llvmpipe" in environment["gl_renderer"].lower()
+        environment = results_environment(describe(ctx))
+        environment["software_rasteriser"] = is_software_renderer(environment["gl_renderer"])
         names = args.family or list(scaling.FAMILIES)
         measured = {}
         for name in names:

@@ -19,6 +19,91 @@ from shadowproof.harness.command import default_out as _default_out
 from shadowproof.scenes import limits
 
 
+def _add_image_arguments(group) -> None:
+    """``score``'s images: a visibility, or a shadowed/unshadowed pair, per light."""
+    group.add_argument(
+        "--visibility",
+        type=Path,
+        action="append",
+        metavar="IMAGE",
+        help="the light's visibility at camera resolution, row 0 on top, "
+        "first channel (EXR or PNG); once per --light",
+    )
+    group.add_argument(
+        "--shadowed",
+        type=Path,
+        action="append",
+        metavar="IMAGE",
+        help="the light alone, with shadows (no ambient); once per --light",
+    )
+    group.add_argument(
+        "--unshadowed",
+        type=Path,
+        action="append",
+        metavar="IMAGE",
+        help="the same without shadows: visibility = shadowed / unshadowed",
+    )
+    group.add_argument(
+        "--transfer",
+        metavar="linear|srgb|gamma:G",
+        help="encoding to undo (default: linear for float files and "
+        "--visibility; srgb for 8/16-bit --shadowed/--unshadowed)",
+    )
+    group.add_argument(
+        "--coverage",
+        metavar="alpha|IMAGE",
+        help="where the renderer saw a surface: the images' alpha, or a "
+        "mask image (< 0.5: none); default: NaN pixels are none",
+    )
+    group.add_argument(
+        "--light",
+        type=int,
+        action="append",
+        metavar="K",
+        help="index of the light each image shows (default 0); repeat "
+        "with one image (pair) per light",
+    )
+
+
+def _add_scoring_arguments(group) -> None:
+    """``score``'s case name and how its images are scored (tolerance, texels)."""
+    group.add_argument(
+        "--name",
+        metavar="NAME",
+        help="case name: the case id is <scene>/light<K>/external-NAME "
+        "(default: the image's file stem)",
+    )
+    group.add_argument(
+        "--replace", action="store_true", help="replace a case of the same id already in OUT"
+    )
+    group.add_argument(
+        "--edge-tolerance-px",
+        type=float,
+        metavar="X",
+        help="edge tolerance in pixels (default: the scene's)",
+    )
+    texels = group.add_mutually_exclusive_group()
+    texels.add_argument(
+        "--texel-footprint-px",
+        type=float,
+        metavar="X",
+        help="the renderer's shadow-map texel, in pixels",
+    )
+    texels.add_argument(
+        "--footprint",
+        type=Path,
+        metavar="IMAGE",
+        help="the texel footprint per pixel, in pixels (first channel)",
+    )
+    texels.add_argument(
+        "--shadow-map",
+        metavar="resolution=N[,fit=scene]",
+        help="the renderer's map is fitted as the built-in shadow_map fits "
+        "its own, at N texels a side: footprint and texel offsets "
+        "follow from it",
+    )
+
+
 class Score(Command):
     name = "score"
     help = "score images rendered elsewhere; adds cases to OUT/results.json"
@@ -38,83 +123,8 @@ class Score(Command):
             help="folder `shadowproof export` wrote: the scene is its "
             "camera.json's, and must match its content hash",
         )
-        parser.add_argument(
-            "--visibility",
-            type=Path,
-            action="append",
-            metavar="IMAGE",
-            help="the light's visibility at camera resolution, row 0 on top, "
-            "first channel (EXR or PNG); once per --light",
-        )
-        parser.add_argument(
-            "--shadowed",
-            type=Path,
-            action="append",
-            metavar="IMAGE",
-            help="the light alone, with shadows (no ambient); once per --light",
-        )
-        parser.add_argument(
-            "--unshadowed",
-            type=Path,
-            action="append",
-            metavar="IMAGE",
-            help="the same without shadows: visibility = shadowed / unshadowed",
-        )
-        parser.add_argument(
-            "--transfer",
-            metavar="linear|srgb|gamma:G",
-            help="encoding to undo (default: linear for float files and "
-            "--visibility; srgb for 8/16-bit --shadowed/--unshadowed)",
-        )
-        parser.add_argument(
-            "--coverage",
-            metavar="alpha|IMAGE",
-            help="where the renderer saw a surface: the images' alpha, or a "
-            "mask image (< 0.5: none); default: NaN pixels are none",
-        )
-        parser.add_argument(
-            "--light",
-            type=int,
-            action="append",
-            metavar="K",
-            help="index of the light each image shows (default 0); repeat "
-            "with one image (pair) per light",
-        )
-        parser.add_argument(
-            "--name",
-            metavar="NAME",
-            help="case name: the case id is <scene>/light<K>/external-NAME "
-            "(default: the image's file stem)",
-        )
-        parser.add_argument(
-            "--replace", action="store_true", help="replace a case of the same id already in OUT"
-        )
-        parser.add_argument(
-            "--edge-tolerance-px",
-            type=float,
-            metavar="X",
-            help="edge tolerance in pixels (default: the scene's)",
-        )
-        texels = parser.add_mutually_exclusive_group()
-        texels.add_argument(
-            "--texel-footprint-px",
-            type=float,
-            metavar="X",
-            help="the renderer's shadow-map texel, in pixels",
-        )
-        texels.add_argument(
-            "--footprint",
-            type=Path,
-            metavar="IMAGE",
-            help="the texel footprint per pixel, in pixels (first channel)",
-        )
-        texels.add_argument(
-            "--shadow-map",
-            metavar="resolution=N[,fit=scene]",
-            help="the renderer's map is fitted as the built-in shadow_map fits "
-            "its own, at N texels a side: footprint and texel offsets "
-            "follow from it",
-        )
+        _add_image_arguments(parser.add_argument_group("images (one or a pair per --light)"))
+        _add_scoring_arguments(parser.add_argument_group("scoring"))
         _add_out_argument(parser)
         _add_cache_argument(parser)
         add_scene_arguments(parser)

@@ -483,6 +483,52 @@ def compare(
     return report
 
 
+def _metric_finding(name: str, old: dict, new: dict, t) -> MetricFinding:
+    """One metric of a case (``new``) against its baseline case (``old``), by the tolerance
+    ``t``: missing, new, per part (a list), not comparable, or :func:`compare_metric`."""
+    if name not in new["metrics"]:
+        return MetricFinding(
+            name,
+            old["metrics"][name],
+            None,
+            None,
+            "worse" if t.gate else "note",
+            "missing from the run",
+        )
+    if name not in old["metrics"]:
+        return MetricFinding(
+            name, None, new["metrics"][name], None, "note", "new metric, no baseline"
+        )
+    o, n = old["metrics"][name], new["metrics"][name]
+    if isinstance(o, list) and isinstance(n, list) and len(o) == len(n):
+        # One value a part (cascade_error_rate: per cascade): each part is judged, and
+        # the case shows the worst part's finding.
+        parts = [
+            compare_metric(f"{name}[{k}]", a, b, t)
+            for k, (a, b) in enumerate(zip(o, n))
+            if (a is None or _is_finite(a)) and (b is None or _is_finite(b))
+        ]
+        if len(parts) == len(o):
+            rank = {"worse": 0, "better": 1, "note": 2, "same": 3}
+            return (
+                min(parts, key=lambda f: rank[f.verdict])
+                if parts
+                else MetricFinding(name, None, None, None, "same")
+            )
+    if not (o is None or _is_finite(o)) or not (n is None or _is_finite(n)):
+        # Loaded files never get here (harness.records.results checks every metric); a dict
+        # built in code might: what cannot be compared fails, it never passes.
+        return MetricFinding(
+            name,
+            None,
+            None,
+            None,
+            "worse",
+            f"not a finite number ({o!r} -> {n!r}); cannot be compared",
+        )
+    return compare_metric(name, o, n, t)
+
+
 def _compare_case(old: dict, new: dict, tol: Tolerances, timing_gated: bool) -> CaseComparison:
     case = CaseComparison(
         new["id"], new["scene"], "compared", baseline_id=old["id"], run_id=new["id"]
@@ -505,59 +551,8 @@ def _compare_case(old: dict, new: dict, tol: Tolerances, timing_gated: bool) -> 
         )
     for name in sorted(set(old["metrics"]) | set(new["metrics"])):
         t = tol.for_metric(new["scene"], name)
-        if t is None:
-            continue
-        if name not in new["metrics"]:
-            case.metrics.append(
-                MetricFinding(
-                    name,
-                    old["metrics"][name],
-                    None,
-                    None,
-                    "worse" if t.gate else "note",
-                    "missing from the run",
-                )
-            )
-            continue
-        if name not in old["metrics"]:
-            case.metrics.append(
-                MetricFinding(
-                    name, None, new["metrics"][name], None, "note", "new metric, no baseline"
-                )
-            )
-            continue
-        o, n = old["metrics"][name], new["metrics"][name]
-        if isinstance(o, list) and isinstance(n, list) and len(o) == len(n):
-            # One value a part (cascade_error_rate: per cascade): each part is judged, and
-            # the case shows the worst part's finding.
-            parts = [
-                compare_metric(f"{name}[{k}]", a, b, t)
-                for k, (a, b) in enumerate(zip(o, n))
-                if (a is None or _is_finite(a)) and (b is None or _is_finite(b))
-            ]
-            if len(parts) == len(o):
-                rank = {"worse": 0, "better": 1, "note": 2, "same": 3}
-                case.metrics.append(
-                    min(parts, key=lambda f: rank[f.verdict])
-                    if parts
-                    else MetricFinding(name, None, None, None, "same")
-                )
-                continue
-        if not (o is None or _is_finite(o)) or not (n is None or _is_finite(n)):
-            # Loaded files never get here (harness.records.results checks every metric); a dict
-            # built in code might: what cannot be compared fails, it never passes.
-            case.metrics.append(
-                MetricFinding(
-                    name,
-                    None,
-                    None,
-                    None,
-                    "worse",
-                    f"not a finite number ({o!r} -> {n!r}); cannot be compared",
-                )
-            )
-            continue
-        case.metrics.append(compare_metric(name, o, n, t))
+        if t is not None:
+            case.metrics.append(_metric_finding(name, old, new, t))
     if timing_gated:
         for name in tol.timing.metrics:
             case.timing.append(
@@ -586,14 +581,9 @@ def _count(n: int, noun: str) -> str:
     return f"{n} {noun}" + ("" if n == 1 else "s")
 
 
-def format_table(report: GateReport, *, show_same: bool = False) -> str:
-    """A readable fixed-width table: what got worse and better, missing and new cases."""
-    lines = [
-        f"gate: {report.run_source or 'run'} against baseline "
-        f"{report.baseline_source or 'baseline'} (cases matched by {report.match})",
-        report.timing_note,
-        "",
-    ]
+def _table_rows(report: GateReport, show_same: bool) -> list[tuple]:
+    """The rows of :func:`format_table`: one per case missing or new, per metric and per
+    timing check that moved (or every one, with ``show_same``)."""
     rows = []
     for c in report.cases:
         if c.status == "missing":
@@ -633,6 +623,18 @@ def format_table(report: GateReport, *, show_same: bool = False) -> str:
                     "rule",
                 )
             )
+    return rows
+
+
+def format_table(report: GateReport, *, show_same: bool = False) -> str:
+    """A readable fixed-width table: what got worse and better, missing and new cases."""
+    lines = [
+        f"gate: {report.run_source or 'run'} against baseline "
+        f"{report.baseline_source or 'baseline'} (cases matched by {report.match})",
+        report.timing_note,
+        "",
+    ]
+    rows = _table_rows(report, show_same)
     head = ("", "case", "metric", "baseline", "run", "change", "tolerance")
     if rows:
         widths = [max(len(r[i]) for r in rows + [head]) for i in range(len(head))]

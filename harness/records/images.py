@@ -2,40 +2,17 @@
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 import OpenImageIO as oiio
 
 from shadowproof.scenes.errors import UserError
+from shadowproof.scenes.files import replacing
 
 
 class ImageError(UserError):
     """An image file that cannot be read, or has the wrong size or channels."""
-
-
-def _umask() -> int:
-    """This process's umask, read without changing it where Linux says it (/proc)."""
-    try:
-        for line in Path("/proc/self/status").read_text().splitlines():
-            if line.startswith("Umask:"):
-                return int(line.split()[1], 8)
-    except (OSError, ValueError, IndexError):
-        pass
-    mask = os.umask(0o022)  # elsewhere: set and restore (not thread-safe, hence the above)
-    os.umask(mask)
-    return mask
-
-
-def new_file_mode() -> int:
-    """The permissions a new file gets from ``open``: 0666 less the umask.
-
-    Files are written to a ``mkstemp`` file (mode 0600) renamed into place; they are given
-    this mode first, as any other tool's output would have.
-    """
-    return 0o666 & ~_umask()
 
 
 #: PNG writing: zlib level 1 and no per-row filter. The class maps and masks written as PNG
@@ -46,13 +23,9 @@ PNG_ATTRIBUTES = {"png:compressionLevel": 1, "png:filter": 8}  # 8: PNG_FILTER_N
 
 def _write(path: Path, array: np.ndarray, fmt) -> None:
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    # A unique temporary name beside the target (keeping the extension, which tells
-    # OpenImageIO the format), renamed into place: concurrent writers never collide and a
-    # reader never sees half a file.
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}-", suffix=path.suffix)
-    os.close(fd)
-    try:
+    # The package's atomic writer, the extension kept (it tells OpenImageIO the format).
+    with replacing(path, suffix=path.suffix, prefix=f".{path.stem}-") as temporary:
+        tmp = str(temporary)
         pixels = np.ascontiguousarray(array)
         if pixels.ndim == 2:  # (H, W) is one channel: said so, as write_image takes a
             pixels = pixels[..., None]  # 2-D array for rows of interleaved channels
@@ -69,11 +42,6 @@ def _write(path: Path, array: np.ndarray, fmt) -> None:
         written = out.write_image(pixels)
         if not out.close() or not written:
             raise OSError(f"{path}: cannot write image: {out.geterror()}")
-        os.chmod(tmp, new_file_mode())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def write_exr(path, array: np.ndarray) -> None:

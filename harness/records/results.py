@@ -14,7 +14,6 @@ import math
 import os
 import platform
 import stat
-import tempfile
 from dataclasses import dataclass
 from datetime import datetime, timezone
 from importlib import metadata
@@ -24,6 +23,7 @@ import numpy as np
 
 from shadowproof.harness.records import images
 from shadowproof.scenes.errors import UserError
+from shadowproof.scenes.files import replacing
 from shadowproof.scenes.limits import MAX_PIXELS
 
 SCHEMA_VERSION = 1
@@ -215,8 +215,19 @@ def scene_summary(scene, cache_status) -> dict:
     }
 
 
+#: GL renderers that rasterise on the CPU (Mesa's): their timings rank techniques on that
+#: machine only, not as a GPU would.
+SOFTWARE_RENDERERS = ("llvmpipe", "softpipe", "swrast")
+
+
+def is_software_renderer(gl_renderer: str) -> bool:
+    """Whether ``gl_renderer`` (``GL_RENDERER``) is a software rasteriser."""
+    return any(name in str(gl_renderer).lower() for name in SOFTWARE_RENDERERS)
+
+
 def environment(gl_info: dict) -> dict:
-    """results.json's ``environment``: ``gl_info`` (the GL renderer and version) and the rest."""
+    """The ``environment`` of every file a verb writes (results.json, scaling.json):
+    ``gl_info`` (the GL renderer and version) and the machine. The one place it is made."""
     info = dict(gl_info)
     info.update(
         embree=f"embreex {metadata.version('embreex')}",
@@ -259,19 +270,11 @@ def _now() -> str:
 def _write_atomically(path: Path, text: str, prefix: str) -> None:
     """Write ``text`` to ``path`` through a temporary file renamed into place.
 
-    The file gets the permissions of any new file (0666 less the umask), not mkstemp's 0600.
+    The file gets the permissions of any new file (0666 less the umask), not mkstemp's 0600
+    (:func:`~shadowproof.scenes.files.replacing`).
     """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=prefix, suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as fh:
-            os.fchmod(fh.fileno(), images.new_file_mode())
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with replacing(path, prefix=prefix) as tmp:
+        tmp.write_text(text)
 
 
 def write_results(path: Path, results: dict) -> None:
@@ -696,6 +699,22 @@ def output_path(out_dir, relative) -> Path:
                 "the link or choose another -o)"
             )
     return current
+
+
+def write_output(out_dir, relative, data: bytes | str) -> Path:
+    """Write ``data`` (text as UTF-8) to ``out_dir / relative``: symlinks under ``out_dir``
+    refused (:func:`output_path`), the file replaced atomically (:func:`replacing`).
+    Returns the path written.
+
+    Raises
+    ------
+    OutputPathError
+        A symlink on the way, or a ``relative`` that leaves ``out_dir``.
+    """
+    path = output_path(out_dir, relative)
+    with replacing(path) as tmp:
+        tmp.write_bytes(data.encode("utf-8") if isinstance(data, str) else data)
+    return path
 
 
 # --------------------------------------------------------------------------- baseline files

@@ -507,6 +507,26 @@ def trace_references(
     return statuses
 
 
+def run_cases(tasks: list[CaseTask], jobs: int, statuses: dict, progress) -> list[dict]:
+    """Every case of ``tasks``: one at a time in this process (``jobs`` 1: each reports
+    as it finishes and a failure stops the run at once), else in worker processes; the
+    records in task order, each with its scene's reference cache status."""
+    cases = []
+
+    def take(record):
+        record["diagnostics"]["reference_cache"] = statuses[record["scene"]]
+        cases.append(record)
+        progress("case", record)
+
+    if jobs > 1:
+        return run_in_processes(tasks, jobs, take)  # in task order
+    for task in tasks:
+        take(run_case(task))
+    for key in list(_reference_writes):  # a scene none of whose cases ran here
+        _reference_writes.pop(key)()
+    return cases
+
+
 def run(
     plan: Plan,
     out_dir: Path,
@@ -575,22 +595,7 @@ def run(
         if not use_cache:
             statuses = dict.fromkeys(statuses, "off")
         progress("plan", len(tasks))
-        cases = []
-
-        def take(record):
-            record["diagnostics"]["reference_cache"] = statuses[record["scene"]]
-            cases.append(record)
-            progress("case", record)
-
-        if jobs <= 1:
-            # One case at a time, so each reports as it finishes and a failure stops the
-            # run at once.
-            for task in tasks:
-                take(run_case(task))
-            for key in list(_reference_writes):  # a scene none of whose cases ran here
-                _reference_writes.pop(key)()
-        else:
-            cases[:] = run_in_processes(tasks, jobs, take)  # in task order
+        cases = run_cases(tasks, jobs, statuses, progress)
     results = results_document(
         env, {s.name: scene_summary(s, statuses[s.name]) for s in loaded.values()}, cases
     )

@@ -111,31 +111,8 @@ def _validated_masks(inp: HardShadowInputs) -> _Masks:
         On a wrong shape or dtype, a scored pixel whose ``V`` is not 0 or 1, a scored
         pixel whose ``R`` or ``w`` is not finite, or a bad contact distance.
     """
-    reference = np.asarray(inp.reference_visibility)
-    if reference.ndim != 2:
-        raise MetricsInputError(
-            f"reference_visibility must be an (H, W) image, got shape {reference.shape}"
-        )
+    reference, fields = _checked_fields(inp)
     shape = reference.shape
-    fields = {
-        "technique_visibility": np.asarray(inp.technique_visibility),
-        "scored": np.asarray(inp.scored),
-        "geometry_match": np.asarray(inp.geometry_match),
-        "occluder_distance": np.asarray(inp.occluder_distance),
-    }
-    for name, array in fields.items():
-        if array.shape != shape:
-            raise MetricsInputError(
-                f"{name} has shape {array.shape}, but reference_visibility has {shape}; "
-                "all per-pixel inputs must be the same (H, W) image"
-            )
-    for name in ("scored", "geometry_match"):
-        if fields[name].dtype != np.bool_:
-            raise MetricsInputError(
-                f"{name} must be a bool mask, got dtype {fields[name].dtype}; "
-                "build it with a comparison or .astype(bool)"
-            )
-
     scored_by_caller = fields["scored"]
     geometry_match = fields["geometry_match"]
     reference_values = reference[scored_by_caller]
@@ -162,8 +139,56 @@ def _validated_masks(inp: HardShadowInputs) -> _Masks:
             "write a visibility in [0, 1] wherever it sees the reference's primitive"
         )
     technique_lit = scored & (technique >= BINARISE_THRESHOLD)
-    technique_shadowed = scored & ~technique_lit
+    return _Masks(
+        scored=scored,
+        excluded_mismatch=excluded_mismatch,
+        reference_lit=scored & (reference == REFERENCE_LIT),
+        reference_shadowed=scored & (reference == REFERENCE_SHADOWED),
+        technique_lit=technique_lit,
+        technique_shadowed=scored & ~technique_lit,
+        edge_tolerance=_checked_tolerance(inp, shape, scored),
+        occluder_distance=np.asarray(fields["occluder_distance"], dtype=np.float64),
+    )
 
+
+def _checked_fields(inp: HardShadowInputs) -> tuple[np.ndarray, dict]:
+    """The reference visibility and the other per-pixel inputs as arrays, their shapes
+    and mask dtypes checked, and the contact distance checked."""
+    reference = np.asarray(inp.reference_visibility)
+    if reference.ndim != 2:
+        raise MetricsInputError(
+            f"reference_visibility must be an (H, W) image, got shape {reference.shape}"
+        )
+    shape = reference.shape
+    fields = {
+        "technique_visibility": np.asarray(inp.technique_visibility),
+        "scored": np.asarray(inp.scored),
+        "geometry_match": np.asarray(inp.geometry_match),
+        "occluder_distance": np.asarray(inp.occluder_distance),
+    }
+    for name, array in fields.items():
+        if array.shape != shape:
+            raise MetricsInputError(
+                f"{name} has shape {array.shape}, but reference_visibility has {shape}; "
+                "all per-pixel inputs must be the same (H, W) image"
+            )
+    for name in ("scored", "geometry_match"):
+        if fields[name].dtype != np.bool_:
+            raise MetricsInputError(
+                f"{name} must be a bool mask, got dtype {fields[name].dtype}; "
+                "build it with a comparison or .astype(bool)"
+            )
+    contact = float(inp.contact_distance)
+    if not (math.isfinite(contact) and contact >= 0.0):
+        raise MetricsInputError(
+            f"contact_distance is {contact!r}; it must be a finite distance >= 0 in scene "
+            "units (scoring.contact_distance, default 2 % of the bounding-box diagonal)"
+        )
+    return reference, fields
+
+
+def _checked_tolerance(inp: HardShadowInputs, shape: tuple, scored: np.ndarray) -> np.ndarray:
+    """The edge tolerance as an (H, W) float64 image, finite and >= 0 where scored."""
     tolerance = np.asarray(inp.edge_tolerance_px, dtype=np.float64)
     if tolerance.ndim == 0:
         tolerance = np.full(shape, float(tolerance))
@@ -178,24 +203,7 @@ def _validated_masks(inp: HardShadowInputs) -> _Masks:
             "edge_tolerance_px must be finite and >= 0 at every scored pixel; where the "
             "technique reports no texel footprint, fill in scoring.edge_tolerance_px"
         )
-
-    contact = float(inp.contact_distance)
-    if not (math.isfinite(contact) and contact >= 0.0):
-        raise MetricsInputError(
-            f"contact_distance is {contact!r}; it must be a finite distance >= 0 in scene "
-            "units (scoring.contact_distance, default 2 % of the bounding-box diagonal)"
-        )
-
-    return _Masks(
-        scored=scored,
-        excluded_mismatch=excluded_mismatch,
-        reference_lit=scored & (reference == REFERENCE_LIT),
-        reference_shadowed=scored & (reference == REFERENCE_SHADOWED),
-        technique_lit=technique_lit,
-        technique_shadowed=technique_shadowed,
-        edge_tolerance=tolerance,
-        occluder_distance=np.asarray(fields["occluder_distance"], dtype=np.float64),
-    )
+    return tolerance
 
 
 def _distance_to(targets: np.ndarray) -> np.ndarray:

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import concurrent.futures
 import math
+from dataclasses import dataclass
 
 import numpy as np
 from scipy import ndimage
@@ -193,78 +194,45 @@ def _cut_off(masks: _Masks, lost: np.ndarray, contact_distance: float) -> np.nda
     return cut
 
 
-def score_hard_shadows(inp: HardShadowInputs) -> tuple[dict, np.ndarray]:
-    """Score one hard-shadow case against the reference (spec: metrics version 1).
+@dataclass(frozen=True)
+class _Classified:
+    """The pixel sets of one scored case, (H, W) bool each: ``binarise(R) != V`` split
+    by which way it is wrong, and by cause."""
 
-    Parameters
-    ----------
-    inp : HardShadowInputs
-        The case's per-pixel inputs, (H, W) each.
+    false_shadow: np.ndarray
+    false_lit: np.ndarray
+    error: np.ndarray
+    acne: np.ndarray
+    peter_panning: np.ndarray
+    light_leak: np.ndarray
+    aliasing: np.ndarray
+    misregistration: np.ndarray
+    cut_off: np.ndarray
 
-    Returns
-    -------
-    metrics : dict[str, int | float | None]
-        Every name of :data:`HARD_SHADOW_METRIC_NAMES` with the spec's meaning, plus:
-        ``agreement`` (share of ``S`` where ``binarise(R) == V``), ``error_pixels``,
-        ``reference_lit_pixels`` (``|L|``), ``reference_shadow_pixels`` (``|D|``),
-        ``technique_shadow_pixels`` (``|Dr|``) and ``acne_pixels``,
-        ``peter_panning_pixels``, ``light_leak_pixels``, ``aliasing_pixels``.
-        Rates with an empty denominator are None; no value is NaN or inf, so the dict
-        serialises with ``json.dumps(metrics, allow_nan=False)``. ``geometry_mismatch``
-        counts ``scored & ~geometry_match``: pixels the reference hits (``scored`` implies
-        rule 1) that would be scored but for the raster seeing another primitive; pixels
-        the reference misses are never counted, whatever the raster sees there.
-    classes : (H, W) uint8
-        :class:`ErrorClass` value per pixel, row 0 top. Pixels excluded by rule 2 are
-        ``NOT_SCORED``.
 
-    Raises
-    ------
-    MetricsInputError
-        If the inputs break the contract of :class:`HardShadowInputs`.
-    """
-    masks = _validated_masks(inp)
+def _class_map(masks: _Masks, c: _Classified) -> np.ndarray:
+    """The (H, W) uint8 :class:`ErrorClass` of every pixel, row 0 top."""
+    classes = np.full(masks.scored.shape, ErrorClass.NOT_SCORED, dtype=np.uint8)
+    classes[masks.reference_lit & ~c.error] = ErrorClass.CORRECT_LIT
+    classes[masks.reference_shadowed & ~c.error] = ErrorClass.CORRECT_SHADOW
+    classes[c.acne] = ErrorClass.ACNE
+    classes[c.peter_panning] = ErrorClass.PETER_PANNING
+    classes[c.light_leak] = ErrorClass.LIGHT_LEAK
+    classes[c.aliasing] = ErrorClass.ALIASING
+    classes[c.misregistration] = ErrorClass.MISREGISTRATION
+    return classes
+
+
+def _hard_shadow_values(masks: _Masks, c: _Classified, boundaries: tuple, offset) -> dict:
+    """Every metric of :func:`score_hard_shadows` from the classified pixel sets, before
+    :func:`_json_safe`."""
     scored = masks.scored
     lit, shadowed = masks.reference_lit, masks.reference_shadowed
-
-    # Version 1.1: errors a systematic displacement explains are misregistration; the old
-    # classes keep their definitions for the rest. The registration, the largest part of
-    # the work, runs on a second thread meanwhile (NumPy and SciPy release the GIL; each
-    # side reads the masks and writes only its own arrays, so the numbers are the same).
-    with concurrent.futures.ThreadPoolExecutor(1) as helper:
-        registration = helper.submit(
-            _shadow_offset, masks, inp.light_texel_coordinates, inp.texel_footprint_px
-        )
-        # binarise(R) != V, split by which way it is wrong.
-        false_shadow = lit & masks.technique_shadowed
-        false_lit = shadowed & masks.technique_lit
-        error = false_shadow | false_lit
-
-        near_edge = _edge_distance(masks, error) <= masks.edge_tolerance
-        occluder = masks.occluder_distance
-        # NaN/inf t_occ (no occluder recorded) is not a contact: such a pixel is a leak.
-        contact = np.isfinite(occluder) & (occluder <= inp.contact_distance)
-        boundary_mean, boundary_p95, boundary_hausdorff = _boundary_distances(masks)
-        offset, shift = registration.result()
-    misregistration = _misregistered(masks, error, offset, shift)
-    unexplained = error & ~misregistration
-
-    aliasing = unexplained & near_edge
-    acne = false_shadow & unexplained & ~near_edge
-    peter_panning = false_lit & unexplained & ~near_edge & contact
-    light_leak = false_lit & unexplained & ~near_edge & ~contact
-    # Version 1.1: a diagnosis only (those pixels keep their class).
-    cut_off = _cut_off(masks, peter_panning | light_leak, inp.contact_distance)
-
-    classes = np.full(scored.shape, ErrorClass.NOT_SCORED, dtype=np.uint8)
-    classes[lit & ~error] = ErrorClass.CORRECT_LIT
-    classes[shadowed & ~error] = ErrorClass.CORRECT_SHADOW
-    classes[acne] = ErrorClass.ACNE
-    classes[peter_panning] = ErrorClass.PETER_PANNING
-    classes[light_leak] = ErrorClass.LIGHT_LEAK
-    classes[aliasing] = ErrorClass.ALIASING
-    classes[misregistration] = ErrorClass.MISREGISTRATION
-
+    occluder = masks.occluder_distance
+    false_shadow, false_lit, error = c.false_shadow, c.false_lit, c.error
+    acne, peter_panning, light_leak = c.acne, c.peter_panning, c.light_leak
+    aliasing, misregistration, cut_off = c.aliasing, c.misregistration, c.cut_off
+    boundary_mean, boundary_p95, boundary_hausdorff = boundaries
     n_scored = int(np.count_nonzero(scored))
     n_lit = int(np.count_nonzero(lit))
     n_shadowed = int(np.count_nonzero(shadowed))
@@ -279,7 +247,7 @@ def score_hard_shadows(inp: HardShadowInputs) -> tuple[dict, np.ndarray]:
     intersection = int(np.count_nonzero(shadowed & masks.technique_shadowed))
     union = int(np.count_nonzero(shadowed | masks.technique_shadowed))
 
-    raw = {
+    return {
         "scored_pixels": n_scored,
         "geometry_mismatch": int(np.count_nonzero(masks.excluded_mismatch)),
         "false_shadow_rate": rate(int(np.count_nonzero(false_shadow)), n_lit),
@@ -314,5 +282,81 @@ def score_hard_shadows(inp: HardShadowInputs) -> tuple[dict, np.ndarray]:
         "shadow_offset_dv_texels": None if offset is None else offset.dv_texels,
         "cut_off_pixels": int(np.count_nonzero(cut_off)),
     }
+
+
+def score_hard_shadows(inp: HardShadowInputs) -> tuple[dict, np.ndarray]:
+    """Score one hard-shadow case against the reference (spec: metrics version 1).
+
+    Parameters
+    ----------
+    inp : HardShadowInputs
+        The case's per-pixel inputs, (H, W) each.
+
+    Returns
+    -------
+    metrics : dict[str, int | float | None]
+        Every name of :data:`HARD_SHADOW_METRIC_NAMES` with the spec's meaning, plus:
+        ``agreement`` (share of ``S`` where ``binarise(R) == V``), ``error_pixels``,
+        ``reference_lit_pixels`` (``|L|``), ``reference_shadow_pixels`` (``|D|``),
+        ``technique_shadow_pixels`` (``|Dr|``) and ``acne_pixels``,
+        ``peter_panning_pixels``, ``light_leak_pixels``, ``aliasing_pixels``.
+        Rates with an empty denominator are None; no value is NaN or inf, so the dict
+        serialises with ``json.dumps(metrics, allow_nan=False)``. ``geometry_mismatch``
+        counts ``scored & ~geometry_match``: pixels the reference hits (``scored`` implies
+        rule 1) that would be scored but for the raster seeing another primitive; pixels
+        the reference misses are never counted, whatever the raster sees there.
+    classes : (H, W) uint8
+        :class:`ErrorClass` value per pixel, row 0 top. Pixels excluded by rule 2 are
+        ``NOT_SCORED``.
+
+    Raises
+    ------
+    MetricsInputError
+        If the inputs break the contract of :class:`HardShadowInputs`.
+    """
+    masks = _validated_masks(inp)
+    lit, shadowed = masks.reference_lit, masks.reference_shadowed
+
+    # Version 1.1: errors a systematic displacement explains are misregistration; the old
+    # classes keep their definitions for the rest. The registration, the largest part of
+    # the work, runs on a second thread meanwhile (NumPy and SciPy release the GIL; each
+    # side reads the masks and writes only its own arrays, so the numbers are the same).
+    with concurrent.futures.ThreadPoolExecutor(1) as helper:
+        registration = helper.submit(
+            _shadow_offset, masks, inp.light_texel_coordinates, inp.texel_footprint_px
+        )
+        # binarise(R) != V, split by which way it is wrong.
+        false_shadow = lit & masks.technique_shadowed
+        false_lit = shadowed & masks.technique_lit
+        error = false_shadow | false_lit
+
+        near_edge = _edge_distance(masks, error) <= masks.edge_tolerance
+        occluder = masks.occluder_distance
+        # NaN/inf t_occ (no occluder recorded) is not a contact: such a pixel is a leak.
+        contact = np.isfinite(occluder) & (occluder <= inp.contact_distance)
+        boundary_mean, boundary_p95, boundary_hausdorff = _boundary_distances(masks)
+        offset, shift = registration.result()
+    misregistration = _misregistered(masks, error, offset, shift)
+    unexplained = error & ~misregistration
+
+    aliasing = unexplained & near_edge
+    acne = false_shadow & unexplained & ~near_edge
+    peter_panning = false_lit & unexplained & ~near_edge & contact
+    light_leak = false_lit & unexplained & ~near_edge & ~contact
+    # Version 1.1: a diagnosis only (those pixels keep their class).
+    cut_off = _cut_off(masks, peter_panning | light_leak, inp.contact_distance)
+
+    c = _Classified(
+        false_shadow,
+        false_lit,
+        error,
+        acne,
+        peter_panning,
+        light_leak,
+        aliasing,
+        misregistration,
+        cut_off,
+    )
+    raw = _hard_shadow_values(masks, c, (boundary_mean, boundary_p95, boundary_hausdorff), offset)
     metrics = {name: _json_safe(name, value) for name, value in raw.items()}
-    return metrics, classes
+    return metrics, _class_map(masks, c)

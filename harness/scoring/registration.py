@@ -204,13 +204,20 @@ def _shadow_offset(masks: _Masks, coordinates=None, footprint=None):
         dx, dy = (float(v) for v in np.median(field, axis=0))
         return ShadowOffset(dx, dy, du, dv, math.hypot(du, dv), int(np.count_nonzero(band))), shift
     dx, dy = float(offset[0]), float(offset[1])
-    texels = None
-    if footprint is not None:
-        footprint_at = np.broadcast_to(np.asarray(footprint, np.float64), shape)[reference_boundary]
-        footprint_at = footprint_at[np.isfinite(footprint_at) & (footprint_at > 0.0)]
-        if len(footprint_at):
-            texels = math.hypot(dx, dy) / float(np.median(footprint_at))
+    texels = _offset_in_texels(dx, dy, footprint, reference_boundary, shape)
     return ShadowOffset(dx, dy, None, None, texels, int(np.count_nonzero(band))), shift
+
+
+def _offset_in_texels(dx: float, dy: float, footprint, boundary: np.ndarray, shape) -> float | None:
+    """A pixel offset's length in texels: over the median texel footprint (pixels a texel
+    covers) on the reference boundary; None without a footprint there."""
+    if footprint is None:
+        return None
+    footprint_at = np.broadcast_to(np.asarray(footprint, np.float64), shape)[boundary]
+    footprint_at = footprint_at[np.isfinite(footprint_at) & (footprint_at > 0.0)]
+    if not len(footprint_at):
+        return None
+    return math.hypot(dx, dy) / float(np.median(footprint_at))
 
 
 #: Pixels the registration's window reaches beyond the band: the widest Gaussian's radius,
