@@ -97,3 +97,30 @@ def test_a_run_loads_gl_and_says_so_in_the_probe(tmp_path):
     """The probe sees GL when a command does load it (``techniques`` lists the registry)."""
     probe = _probe(["techniques"], tmp_path)
     assert probe["code"] == 0 and "moderngl" in probe["gl_modules"]
+
+
+FACADE_PROBE = """
+import json, sys
+import shadowproof.harness as harness
+import shadowproof.raster as raster
+loaded_before = sorted(m for m in sys.modules if m.split(".")[0] in {gl_modules!r})
+resolved = {{n: getattr(harness, n).__module__ for n in harness.__all__}}
+resolved.update({{n: getattr(raster, n).__module__ for n in raster.__all__}})
+print(json.dumps({{"before": loaded_before, "resolved": resolved}}))
+""".format(gl_modules=set(GL_MODULES))
+
+
+def test_the_package_facades_name_every_public_entry_point_and_load_nothing_first():
+    """``shadowproof.harness`` and ``shadowproof.raster`` list their public names in
+    ``__all__``; importing either loads no GL module until a name is used, and every name
+    resolves to the module that defines it."""
+    done = subprocess.run(
+        [sys.executable, "-c", FACADE_PROBE], capture_output=True, text=True, timeout=300
+    )
+    assert done.returncode == 0, done.stderr
+    probe = json.loads(done.stdout.strip().splitlines()[-1])
+    assert probe["before"] == []
+    assert probe["resolved"]["run_plan"] == "shadowproof.harness.run.runner"
+    assert probe["resolved"]["score_hard_shadows"] == "shadowproof.harness.scoring.metrics"
+    assert probe["resolved"]["Technique"] == "shadowproof.raster.technique"
+    assert all(module.startswith("shadowproof.") for module in probe["resolved"].values())
