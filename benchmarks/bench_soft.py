@@ -49,14 +49,13 @@ from shadowproof.raster import registry
 from shadowproof.raster.context import describe, get_context
 from shadowproof.raster.gpu_scene import GPUScene
 from shadowproof.reference import Reference, make_pool, rays
-from shadowproof.reference.area import (
+from shadowproof.reference.area import DEFAULT_MAX_SAMPLES, DEFAULT_TARGET_STDERR
+from shadowproof.reference.area_convergence import uniform_error_curve
+from shadowproof.reference.area_sampling import (
     BLOCK_SAMPLES,
-    DEFAULT_MAX_SAMPLES,
-    DEFAULT_TARGET_STDERR,
     _orthonormal_basis,
     _ratio_estimate,
     emitter_normal,
-    uniform_error_curve,
 )
 
 #: The equal-error comparison of issue 13: soft_contact at 640x480, target s = 0.01.

@@ -145,22 +145,86 @@ def trace_mirrors(
     on_mirror = is_mirror_tri[primitive[hit]]
     is_mirror = np.zeros(n_pixels, bool)
     is_mirror[np.flatnonzero(hit)[on_mirror]] = True
+    start = (points[on_mirror], normals[on_mirror], directions[on_mirror], magnitude[on_mirror])
+    landing = _trace_bounces(
+        caster_all,
+        table,
+        is_mirror_tri,
+        np.flatnonzero(is_mirror),
+        start,
+        n_pixels=n_pixels,
+        max_bounces=scene.reference.mirror_bounces,
+    )
+    visibility, receives, t_occ, shadow_rays = _reflected_lights(
+        scene, landing, caster_shadow, soup.origin
+    )
 
+    h, w = shape
+    lights = len(scene.lights)
+    world = landing.position + soup.origin
+    return MirrorReflection(
+        is_mirror=is_mirror.reshape(h, w),
+        primitive_id=landing.primitive.reshape(h, w),
+        position=world.reshape(h, w, 3),
+        normal=landing.normal.astype(np.float32).reshape(h, w, 3),
+        bounces=landing.bounces.reshape(h, w),
+        visibility=visibility.reshape(h, w, lights),
+        receives=receives.reshape(h, w, lights),
+        occluder_distance=t_occ.reshape(h, w, lights),
+        reflection_rays=int(landing.rays),
+        shadow_rays=int(shadow_rays),
+    )
+
+
+@dataclass(eq=False)
+class _Landings:
+    """Where each pixel's last mirror ray landed, per pixel of the band (camera-relative).
+
+    Attributes
+    ----------
+    primitive : (P,) int32
+        Triangle the last mirror ray hit; -1 where it missed or none was traced.
+    position, normal : (P, 3) float64
+        Camera-relative landing point and the unit geometric normal there, turned towards
+        the incoming ray; NaN where none.
+    magnitude : (P,) float64
+        Largest coordinate magnitude of the landing point (for the shadow-ray offset).
+    bounces : (P,) int8
+        Mirror rays traced for the pixel.
+    rays : int
+        Mirror rays traced, all pixels and bounces.
+    """
+
+    primitive: np.ndarray
+    position: np.ndarray
+    normal: np.ndarray
+    magnitude: np.ndarray
+    bounces: np.ndarray
+    rays: int = 0
+
+
+def _trace_bounces(
+    caster_all: RayCaster,
+    table: TriangleTable,
+    is_mirror_tri: np.ndarray,
+    pixel: np.ndarray,
+    start: tuple,
+    *,
+    n_pixels: int,
+    max_bounces: int,
+) -> _Landings:
+    """Mirror rays from the mirror pixels ``pixel`` (of ``n_pixels``), reflected again while
+    they land on a mirror, ``max_bounces`` rays at most per pixel. ``start`` holds the
+    pixels' primary hits: ``(points, normals, directions, magnitude)``."""
     refl_prim = np.full(n_pixels, -1, np.int32)
     refl_pos = np.full((n_pixels, 3), np.nan)
     refl_normal = np.full((n_pixels, 3), np.nan)
     bounces = np.zeros(n_pixels, np.int8)
     magnitude_out = np.zeros(n_pixels)
 
-    pixel = np.flatnonzero(is_mirror)
-    p, n, d, mag = (
-        points[on_mirror],
-        normals[on_mirror],
-        directions[on_mirror],
-        magnitude[on_mirror],
-    )
+    p, n, d, mag = start
     rays = 0
-    for bounce in range(scene.reference.mirror_bounces):
+    for bounce in range(max_bounces):
         if not len(pixel):
             break
         r = d - 2.0 * np.einsum("ij,ij->i", d, n)[:, None] * n
@@ -182,8 +246,15 @@ def trace_mirrors(
         magnitude_out[landed] = hmag
         again = is_mirror_tri[prim]
         pixel, p, n, d, mag = landed[again], hp[again], hn[again], r[got][again], hmag[again]
+    return _Landings(refl_prim, refl_pos, refl_normal, magnitude_out, bounces, rays)
 
-    reflected = refl_prim >= 0
+
+def _reflected_lights(scene: Scene, landing: _Landings, caster_shadow: RayCaster, origin):
+    """Shadow rays from the landing points to every hard light: ``(visibility, receives,
+    occluder_distance, shadow_rays)``, the arrays (P, L) (NaN, False and NaN for area
+    lights and where nothing was reflected)."""
+    n_pixels = len(landing.primitive)
+    reflected = landing.primitive >= 0
     lights = len(scene.lights)
     visibility = np.full((n_pixels, lights), np.nan, np.float32)
     receives = np.zeros((n_pixels, lights), bool)
@@ -194,12 +265,12 @@ def trace_mirrors(
             continue  # soft shadows in mirrors: not simulated (module docstring)
         lv = trace_hard_light(
             light,
-            refl_pos[reflected],
-            refl_normal[reflected],
-            magnitude_out[reflected],
+            landing.position[reflected],
+            landing.normal[reflected],
+            landing.magnitude[reflected],
             reflected,
             caster_shadow,
-            soup.origin,
+            origin,
             (n_pixels,),
         )
         visibility[:, k], receives[:, k], t_occ[:, k] = (
@@ -208,18 +279,4 @@ def trace_mirrors(
             lv.occluder_distance,
         )
         shadow_rays += lv.shadow_rays
-
-    h, w = shape
-    world = refl_pos + soup.origin
-    return MirrorReflection(
-        is_mirror=is_mirror.reshape(h, w),
-        primitive_id=refl_prim.reshape(h, w),
-        position=world.reshape(h, w, 3),
-        normal=refl_normal.astype(np.float32).reshape(h, w, 3),
-        bounces=bounces.reshape(h, w),
-        visibility=visibility.reshape(h, w, lights),
-        receives=receives.reshape(h, w, lights),
-        occluder_distance=t_occ.reshape(h, w, lights),
-        reflection_rays=int(rays),
-        shadow_rays=int(shadow_rays),
-    )
+    return visibility, receives, t_occ, shadow_rays

@@ -147,6 +147,24 @@ class Light:
 
 @dataclass(frozen=True, eq=False)
 class Material:
+    """The surface of a scene object (``material`` in a scene file).
+
+    No metric depends on ``albedo`` or ``reflectance``: shadowproof scores which surface a
+    pixel shows and whether it is lit, not colour. Both go into the glTF that
+    ``shadowproof export`` writes for other renderers.
+
+    Attributes
+    ----------
+    albedo : (3,) float64
+        The surface colour, RGB, each channel in [0, 1] (default 0.8 grey).
+    mirror : bool
+        A perfect flat mirror: the reference traces mirror rays from the pixels that see it
+        (:mod:`reference.mirror`), and a scene with a mirror simulates
+        ``planar_reflections`` unless its ``effects`` say otherwise.
+    reflectance : float
+        Share of the incoming light a mirror reflects, in [0, 1] (dimensionless).
+    """
+
     albedo: np.ndarray = field(default_factory=lambda: np.array([0.8, 0.8, 0.8]))
     mirror: bool = False
     reflectance: float = 1.0
@@ -166,12 +184,47 @@ class SceneObject:
 
 @dataclass(frozen=True)
 class Scoring:
+    """How a scene's cases are scored (``[scoring]`` in a scene file, metrics.md).
+
+    Attributes
+    ----------
+    edge_tolerance_px : float
+        The smallest edge tolerance ``w``, in pixels, in (0, 32768]: a wrong pixel within
+        ``w`` pixels of a true shadow edge counts as aliasing, not as acne or peter-panning
+        (a technique's texel footprint can widen it). Default ``EDGE_TOLERANCE_PX`` (1.5).
+    contact_distance : float or None
+        The contact distance ``g``, in scene units: false light whose occluder lies within
+        ``g`` of the lit point is peter-panning. None: ``CONTACT_DISTANCE_SHARE`` (2 %) of
+        the scene's bounding-box diagonal (:attr:`Scene.contact_distance` resolves it).
+    """
+
     edge_tolerance_px: float = EDGE_TOLERANCE_PX
     contact_distance: float | None = None  # None: CONTACT_DISTANCE_SHARE of the diagonal
 
 
 @dataclass(frozen=True)
 class ReferenceSettings:
+    """How the ray-traced reference is traced (``[reference]`` in a scene file).
+
+    Attributes
+    ----------
+    samples : int or None
+        Area lights only: the most light samples one pixel may get, 1 to 65536 (rounded up
+        to a multiple of 16 when sampled; ``--reference-samples`` overrides it). None: the
+        default cap, ``reference.area.DEFAULT_MAX_SAMPLES`` (4096).
+    seed : int
+        Area lights only: seeds the sample pattern, 0 to 2^63 - 1. The same seed gives the
+        same samples in every run, however the rays are batched or split across threads.
+    target_stderr : float or None
+        Area lights only: a pixel stops getting samples once the standard error of its
+        visibility (a share of the visibility range [0, 1], dimensionless) is below this,
+        in (0, 1) (``--reference-stderr`` overrides it). None: the default,
+        ``reference.area.DEFAULT_TARGET_STDERR`` (0.01).
+    mirror_bounces : int
+        Mirror rays traced per mirror pixel at most, 1 to 64: with 2 or more, a mirror seen
+        in a mirror is followed further (planar reflections).
+    """
+
     samples: int | None = None  # area lights only
     seed: int = 0
     target_stderr: float | None = None  # area lights: adaptive target; None: the default
@@ -278,6 +331,41 @@ class TriangleSoup:
 
 @dataclass(frozen=True, eq=False)
 class Scene:
+    """A loaded scene: the camera, the lights, the objects, and what to simulate and score
+    (scene-format.md).
+
+    Geometry is in world space, float64, in scene units, each object's transform applied.
+
+    Attributes
+    ----------
+    name : str
+        Identifier of lower-case letters, digits, ``_`` and ``-``, at most 100 characters:
+        the name of the run's output folder for the scene.
+    camera : Camera
+        The camera the reference traces and the techniques render from.
+    lights : tuple of Light
+        1 to 64 lights in file order; a light's index here is the one cases and keyframes
+        name.
+    objects : tuple of SceneObject
+        The triangle meshes in file order. Their triangles, concatenated in this order, are
+        the soup whose indices are the primitive IDs (:meth:`camera_relative_soup`).
+    description : str
+        One or two sentences: what the scene tests ("" when not given).
+    tags : tuple of str
+        Free labels, e.g. ``("contact", "peter-panning")``.
+    effects : tuple of str
+        What is simulated and scored, in ``EFFECTS`` order, as plain strings (the content
+        hash sees them so): ``hard_shadows``, ``soft_shadows``, ``planar_reflections``.
+    scoring : Scoring
+        The edge tolerance and contact distance of its scores.
+    reference : ReferenceSettings
+        How its reference is traced (area-light samples, seed, mirror bounces).
+    source_path : Path or None
+        The resolved scene file; None for a scene parsed from data without a file.
+    animation : Animation or None
+        The ``[animation]`` table (scene-format.md 1.1); None for a still scene.
+    """
+
     name: str
     camera: Camera
     lights: tuple[Light, ...]

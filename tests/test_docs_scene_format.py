@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 
 from shadowproof import scenes
-from shadowproof.scenes import load_scene, loader
+from shadowproof.scenes import load_scene, loader, object_transforms
 from shadowproof.scenes.primitives import PRIMITIVES
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -135,7 +135,7 @@ def test_every_loader_key_and_primitive_is_documented():
         + loader._CAMERA_KEYS
         + loader._OBJECT_KEYS
         + loader._MATERIAL_KEYS
-        + loader._TRANSFORM_KEYS
+        + object_transforms.TRANSFORM_KEYS
         + loader._SCORING_KEYS
         + loader._REFERENCE_KEYS
         + loader._LIGHT_COMMON_KEYS

@@ -19,7 +19,7 @@ from shadowproof.harness.run import runner
 from shadowproof.harness.run.suite import make_plan
 from shadowproof.harness.scoring import scorers
 from shadowproof.harness.scoring.reflection import score_reflections
-from shadowproof.raster.planar_reflection import (
+from shadowproof.raster.mirror_geometry import (
     mirror_planes,
     oblique_projection,
     reflection_matrix,

@@ -464,7 +464,7 @@ def test_unreadable_mesh_file(tmp_path, monkeypatch):
             raise PermissionError(13, "Permission denied", str(file))
         return real_open(file, *args, **kwargs)
 
-    monkeypatch.setattr(scenes.loader, "open", open_refusing_meshes, raising=False)
+    monkeypatch.setattr(scenes.mesh_files, "open", open_refusing_meshes, raising=False)
     with pytest.raises(
         SceneError,
         match=r"objects\[0\]\.mesh\.file: 'locked\.obj': cannot read "

@@ -18,7 +18,7 @@ import pytest
 from helpers import EmbreexCaster, builtin
 from numba import njit
 
-from shadowproof.reference import area, area_kernels
+from shadowproof.reference import area, area_convergence, area_kernels, area_rounds, area_sampling
 from shadowproof.reference import frame as frame_module
 from shadowproof.reference.area import SoftLightVisibility, SoftSettings
 from shadowproof.reference.frame import merge_bands, trace_frame
@@ -195,7 +195,7 @@ def test_rounds_cut_into_pieces_on_threads_give_the_oracles_numbers(piece_sample
     scene = SCENES["rect and sphere"]
     oracle = _trace(scene, SoftSettings(), True, monkeypatch)
     monkeypatch.setattr(frame_module, "trace_area_light", area.trace_area_light)
-    monkeypatch.setattr(area, "ROUND_PIECE_SAMPLES", piece_samples)
+    monkeypatch.setattr(area_rounds, "ROUND_PIECE_SAMPLES", piece_samples)
     monkeypatch.setattr("shadowproof.reference.parallel.PARALLEL_MIN_PIXELS", 1)
     with ThreadPoolExecutor(max_workers=2) as pool:
         threaded = trace_parallel(scene, pool, 2, SoftSettings())
@@ -213,7 +213,7 @@ def test_a_failing_piece_raises_in_the_thread_that_waits():
             raise ValueError("piece 3 failed")
         return piece
 
-    pieces = area._Pieces(list(range(8)), work)
+    pieces = area_rounds._Pieces(list(range(8)), work)
     with ThreadPoolExecutor(max_workers=2) as pool:
         for _ in range(2):
             pool.submit(pieces.take_all)
@@ -223,7 +223,7 @@ def test_a_failing_piece_raises_in_the_thread_that_waits():
 
 
 def test_pieces_add_up_what_every_piece_returns():
-    pieces = area._Pieces(list(range(100)), lambda piece: piece * piece)
+    pieces = area_rounds._Pieces(list(range(100)), lambda piece: piece * piece)
     with ThreadPoolExecutor(max_workers=3) as pool:
         for _ in range(3):
             pool.submit(pieces.take_all)
@@ -269,14 +269,14 @@ def test_dot_products_round_as_numpys_einsum_and_matmul():
 
 def test_samples_and_the_concentric_map_match_the_numpy_functions():
     rng = np.random.default_rng(5)
-    keys = area.pixel_keys(3, 1, rng.integers(0, 1 << 22, 100_000))
+    keys = area_sampling.pixel_keys(3, 1, rng.integers(0, 1 << 22, 100_000))
     j = rng.integers(0, 4096, len(keys))
     u1, u2, x, y = (np.empty(len(keys)) for _ in range(4))
     _samples(keys, j, u1, u2, x, y)
-    expected_u1, expected_u2 = area.stratified_unit_square(keys, j)
+    expected_u1, expected_u2 = area_sampling.stratified_unit_square(keys, j)
     np.testing.assert_array_equal(u1, expected_u1)
     np.testing.assert_array_equal(u2, expected_u2)
-    expected_x, expected_y = area._concentric_disk(u1, u2)
+    expected_x, expected_y = area_sampling._concentric_disk(u1, u2)
     np.testing.assert_array_equal(x, expected_x)
     np.testing.assert_array_equal(y, expected_y)
     # The map's centre and its diagonals, where its branches meet.
@@ -286,7 +286,7 @@ def test_samples_and_the_concentric_map_match_the_numpy_functions():
     for k, (p, q) in enumerate(zip(cu1.ravel(), cu2.ravel())):
         r, phi = area_kernels.concentric_polar(p, q)
         cx[k], cy[k] = r * np.cos(phi), r * np.sin(phi)
-    ex, ey = area._concentric_disk(cu1.ravel(), cu2.ravel())
+    ex, ey = area_sampling._concentric_disk(cu1.ravel(), cu2.ravel())
     np.testing.assert_array_equal(cx, ex)
     np.testing.assert_array_equal(cy, ey)
 
@@ -299,8 +299,8 @@ def test_uniform_error_curve_from_the_kernels_is_the_oracles(name, monkeypatch):
     scene = SCENES[name]
     frame = _trace(scene, SoftSettings(), False, monkeypatch)
     for k in range(len(scene.lights)):
-        expected = area.uniform_error_curve(scene, frame, k, 256, seed=4, oracle=True)
-        actual = area.uniform_error_curve(scene, frame, k, 256, seed=4)
+        expected = area_convergence.uniform_error_curve(scene, frame, k, 256, seed=4, oracle=True)
+        actual = area_convergence.uniform_error_curve(scene, frame, k, 256, seed=4)
         for field in (
             "samples_per_pixel",
             "max_stderr",
@@ -326,25 +326,25 @@ def test_every_samples_packet_query_answers_as_single_ray_queries(name):
     single_ray = EmbreexCaster(shadow.triangles)
     checked = 0
     for k, light in enumerate(scene.lights):
-        receives = area.receives_area_light(light, seen.points, seen.normals, soup.origin)
+        receives = area_sampling.receives_area_light(light, seen.points, seen.normals, soup.origin)
         o = offset_origins(seen.points[receives], seen.normals[receives], seen.magnitude[receives])
         normals = np.ascontiguousarray(seen.normals[receives])
-        keys = area.pixel_keys(0, k, np.flatnonzero(hit)[receives])
+        keys = area_sampling.pixel_keys(0, k, np.flatnonzero(hit)[receives])
         m, n = len(o), 128
         pixel, j = np.repeat(np.arange(m), n), np.tile(np.arange(n), m)
-        u1, u2 = area.stratified_unit_square(keys[pixel], j)
-        d, distance, weight = area.sample_light(
+        u1, u2 = area_sampling.stratified_unit_square(keys[pixel], j)
+        d, distance, weight = area_sampling.sample_light(
             light, o[pixel], normals[pixel], soup.origin, u1, u2
         )
         live = weight > 0.0
         visible = np.zeros(len(pixel), bool)
         visible[live] = ~single_ray.occluded(
-            o[pixel][live], d[live], distance[live] * (1.0 - area.LIGHT_END_SHARE)
+            o[pixel][live], d[live], distance[live] * (1.0 - area_sampling.LIGHT_END_SHARE)
         )
         kernel_weight, kernel_visible = np.empty(m * n), np.empty(m * n, bool)
-        area._draw_round(
-            area._kernel_light(light, shadow, soup.origin),
-            area._Sums(m),
+        area_rounds._draw_round(
+            area_rounds._kernel_light(light, shadow, soup.origin),
+            area_sampling._Sums(m),
             np.arange(m),
             np.full(m, n),
             o,

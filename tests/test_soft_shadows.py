@@ -18,12 +18,9 @@ from shadowproof.harness.run import runner
 from shadowproof.harness.run.suite import make_plan
 from shadowproof.harness.scoring import soft
 from shadowproof.reference import Reference, ReferenceCache, soft_settings
-from shadowproof.reference.area import (
-    SoftSettings,
-    receives_area_light,
-    trace_area_light,
-    uniform_error_curve,
-)
+from shadowproof.reference.area import SoftSettings, trace_area_light
+from shadowproof.reference.area_convergence import uniform_error_curve
+from shadowproof.reference.area_sampling import receives_area_light
 from shadowproof.reference.embree import RayCaster
 from shadowproof.reference.frame import merge_bands, trace_frame
 from shadowproof.reference.parallel import casters_for
