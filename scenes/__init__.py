@@ -6,11 +6,27 @@ command-line target (a ``.toml`` path or a built-in name) into a loaded scene.
 
 from __future__ import annotations
 
+import importlib
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from .errors import SceneError, UserError
-from .loader import load_scene, parse_scene
-from .model import Scene
+
+if TYPE_CHECKING:
+    from .model import Scene
+
+#: Names loaded on first use: the loader imports trimesh (and through it scipy), which a
+#: verb that reads no scene (``--help``, ``gate``, ``pareto``) never needs.
+_LAZY = {"load_scene": ".loader", "parse_scene": ".loader", "Scene": ".model"}
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        value = getattr(importlib.import_module(_LAZY[name], __name__), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
 
 __all__ = [
     "Scene",
@@ -50,6 +66,8 @@ def load_builtin(name: str) -> Scene:
             "not a scene file (.toml) and not a built-in scene; "
             f"built-in scenes: {', '.join(names) or 'none installed'}",
         )
+    from .loader import load_scene
+
     return load_scene(BUILTIN_DIR / f"{name}.toml", allow_outside=True)
 
 
@@ -68,6 +86,8 @@ def resolve_scene(target: str, *, allow_outside: bool = False) -> Scene:
     SceneError
         No such file, no such built-in scene, or the scene is malformed.
     """
+    from .loader import load_scene
+
     path = Path(target)
     if path.suffix == ".toml":
         if not path.is_file():

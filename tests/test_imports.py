@@ -124,3 +124,40 @@ def test_the_package_facades_name_every_public_entry_point_and_load_nothing_firs
     assert probe["resolved"]["score_hard_shadows"] == "shadowproof.harness.scoring.metrics"
     assert probe["resolved"]["Technique"] == "shadowproof.raster.technique"
     assert all(module.startswith("shadowproof.") for module in probe["resolved"].values())
+
+
+HELP_PROBE = """
+import json, sys
+from shadowproof.harness import cli
+try:
+    cli.main(["--help"])
+except SystemExit:
+    pass
+print(json.dumps(sorted({{m.split(".")[0] for m in sys.modules}} & {heavy!r})))
+"""
+#: What ``shadowproof --help`` must not import: each costs a start-up a user waits for
+#: (trimesh and scipy about 1 s together) and none is needed to print the verbs.
+HEAVY_MODULES = {
+    "trimesh",
+    "scipy",
+    "numba",
+    "moderngl",
+    "OpenGL",
+    "OpenImageIO",
+    "matplotlib",
+    "distributed",
+    "embreex",
+}
+
+
+def test_help_imports_no_heavy_library():
+    """``shadowproof --help`` starts without trimesh, scipy, numba, moderngl, OpenGL,
+    OpenImageIO, matplotlib, Dask or Embree: verbs import what they need when they run."""
+    done = subprocess.run(
+        [sys.executable, "-c", HELP_PROBE.format(heavy=HEAVY_MODULES)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert done.returncode == 0, done.stderr
+    assert json.loads(done.stdout.strip().splitlines()[-1]) == []

@@ -5,10 +5,17 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-import OpenImageIO as oiio
 
 from shadowproof.scenes.errors import UserError
 from shadowproof.scenes.files import replacing
+
+
+def _oiio():
+    """OpenImageIO, imported when an image is first read or written: a verb that touches
+    no image (``--help``, ``gate``) never loads it."""
+    import OpenImageIO
+
+    return OpenImageIO
 
 
 class ImageError(UserError):
@@ -30,14 +37,14 @@ def _write(path: Path, array: np.ndarray, fmt) -> None:
         if pixels.ndim == 2:  # (H, W) is one channel: said so, as write_image takes a
             pixels = pixels[..., None]  # 2-D array for rows of interleaved channels
         height, width, channels = pixels.shape
-        spec = oiio.ImageSpec(width, height, channels, fmt)
+        spec = _oiio().ImageSpec(width, height, channels, fmt)
         if path.suffix.lower() == ".png":
             for name, value in PNG_ATTRIBUTES.items():
                 spec.attribute(name, value)
         # An ImageOutput straight from the array: an ImageBuf would copy it first.
-        out = oiio.ImageOutput.create(tmp)
+        out = _oiio().ImageOutput.create(tmp)
         if out is None or not out.open(tmp, spec):
-            error = oiio.geterror() if out is None else out.geterror()
+            error = _oiio().geterror() if out is None else out.geterror()
             raise OSError(f"{path}: cannot write image: {error}")
         written = out.write_image(pixels)
         if not out.close() or not written:
@@ -46,12 +53,12 @@ def _write(path: Path, array: np.ndarray, fmt) -> None:
 
 def write_exr(path, array: np.ndarray) -> None:
     """Write a float32 EXR: ``array`` is (H, W) or (H, W, C); NaN is kept."""
-    _write(path, np.asarray(array, np.float32), oiio.FLOAT)
+    _write(path, np.asarray(array, np.float32), _oiio().FLOAT)
 
 
 def write_png(path, rgb: np.ndarray) -> None:
     """Write an 8-bit PNG from (H, W, 3) or (H, W) uint8."""
-    _write(path, np.asarray(rgb, np.uint8), oiio.UINT8)
+    _write(path, np.asarray(rgb, np.uint8), _oiio().UINT8)
 
 
 def read_image(path) -> np.ndarray:
@@ -67,10 +74,10 @@ def read_image(path) -> np.ndarray:
     path = Path(path)
     if not path.is_file():
         raise ImageError(f"{path}: no such image file")
-    buf = oiio.ImageBuf(str(path))
+    buf = _oiio().ImageBuf(str(path))
     if buf.has_error:
         raise ImageError(f"{path}: cannot read image: {buf.geterror().strip()}")
-    pixels = buf.get_pixels(oiio.FLOAT)
+    pixels = buf.get_pixels(_oiio().FLOAT)
     if pixels is None or buf.has_error:
         raise ImageError(f"{path}: cannot read image: {buf.geterror().strip()}")
     pixels = np.asarray(pixels, np.float32)
