@@ -4,6 +4,9 @@ only from ``bias.json``::
 
     <out>/bias.html
     <out>/bias/<n>.png      one figure a scene light (files named by number, never by name)
+
+The document is checked first (:func:`~shadowproof.reports.documents.check_bias`), and
+every file is written safely (:mod:`shadowproof.reports.pages`).
 """
 
 from __future__ import annotations
@@ -12,8 +15,8 @@ from pathlib import Path
 
 from shadowproof.harness.scoring.error_classes import ERROR_CLASS_COLOURS
 
-from .html import PLOT_DPI
-from .pages import write_page
+from .documents import check_bias
+from .pages import check_outputs, figure, plot_style, save_figure, write_page
 
 #: One figure a scene light: the three bias kinds side by side (inches).
 FIGURE_SIZE_IN = (13.0, 3.8)
@@ -24,15 +27,11 @@ def _hex(name: str) -> str:
     return f"#{r:02x}{g:02x}{b:02x}"
 
 
-def plot_record(record: dict, path: Path) -> None:
-    """Draw one scene light's curves into ``path`` (PNG)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(1, len(record["kinds"]), figsize=FIGURE_SIZE_IN, dpi=PLOT_DPI)
-    try:
+def plot_record(record: dict, out: Path, relative: str) -> Path:
+    """Draw one scene light's curves into ``out/relative`` (PNG); returns the file."""
+    with plot_style():
+        fig = figure(FIGURE_SIZE_IN)
+        axes = fig.subplots(1, len(record["kinds"]), squeeze=False)[0]
         for ax, (kind, entry) in zip(axes, record["kinds"].items()):
             x, pred = entry["values"], entry["predicted"]
             ax.plot(x, pred["acne_rate"], color=_hex("acne"), label="acne (predicted)")
@@ -93,15 +92,15 @@ def plot_record(record: dict, path: Path) -> None:
             f"cull {record['cull']}"
         )
         fig.tight_layout()
-        fig.savefig(path)
-    finally:
-        plt.close(fig)
+        return save_figure(fig, out, relative)
 
 
-def write_bias_report(document: dict, out: Path) -> Path:
-    """Write the plots and ``bias.html`` beside ``bias.json``; returns the page."""
-    images = out / "bias"
-    images.mkdir(parents=True, exist_ok=True)
-    for n, record in enumerate(document["lights"]):
-        plot_record(record, images / f"{n}.png")
+def write_bias_report(document: dict, out: Path, where=None) -> Path:
+    """Check ``document`` (named ``where`` in errors; default ``out/bias.json``), then write
+    the plots and ``bias.html`` beside it; returns the page."""
+    check_bias(where or Path(out) / "bias.json", document)
+    figures = [f"bias/{n}.png" for n in range(len(document["lights"]))]
+    check_outputs(out, ["bias.html", "bias", *figures])
+    for record, relative in zip(document["lights"], figures):
+        plot_record(record, out, relative)
     return write_page(out, "bias.html.j2", "bias.html", doc=document)

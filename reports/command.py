@@ -6,7 +6,7 @@ It writes a run's report, and the pages of the folders ``shadowproof scale`` and
 
 from __future__ import annotations
 
-import json
+import os
 from pathlib import Path
 
 from shadowproof.harness.command import EXIT_OK, Command
@@ -59,19 +59,25 @@ class Report(Command):
 
 
 def _analysis_page(folder: Path) -> Path | None:
-    """Write the page of a ``scale`` or ``bias`` folder; None for any other target."""
+    """Write the page of a ``scale`` or ``bias`` folder; None for any other target.
+
+    The document is read and checked (:mod:`shadowproof.reports.documents`) before any
+    figure is drawn: a fault in it is one line naming the file and key, exit code 2.
+    """
     folder = Path(folder)
-    if not folder.is_dir() or (folder / "results.json").exists():
+    if not folder.is_dir() or os.path.lexists(folder / "results.json"):
         return None
     for name, kind in ANALYSIS_DOCUMENTS.items():
         path = folder / name
-        if path.is_file():
-            document = json.loads(path.read_text(encoding="utf-8"))
+        if os.path.lexists(path):  # a FIFO or a broken link there is an error, not "no run"
+            from .documents import read_json
+
+            document = read_json(path)
             if kind == "scaling":
                 from .scaling import write_scaling_report
 
-                return write_scaling_report(document, folder)
+                return write_scaling_report(document, folder, where=path)
             from .bias import write_bias_report
 
-            return write_bias_report(document, folder)
+            return write_bias_report(document, folder, where=path)
     return None

@@ -14,12 +14,19 @@ never from live objects::
 
 Every text that comes from a scene file or a results file goes through Jinja2 with
 autoescaping on; file names in the folder are made from case numbers, never from names.
+The folder is written fresh beside its destination and moved into place when complete
+(:func:`prepare_output`, :func:`publish`), so nothing is ever written through what an
+earlier report folder holds, and a reader sees the old report or the new one.
 """
 
 from __future__ import annotations
 
+import errno
 import math
+import os
+import secrets
 import shutil
+import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -639,24 +646,65 @@ def simulated(results: dict) -> list[dict]:
     return out
 
 
-def _clear(out_dir: Path) -> None:
-    """Remove what an earlier report left in ``out_dir`` (only a folder we marked)."""
-    if not (out_dir / MARKER).is_file():
-        return
+#: A finished report moves into place by renaming its folder; another report finishing
+#: into the same folder at that instant makes a rename fail, and it is tried again.
+PUBLISH_ATTEMPTS = 5
+
+
+def report_folder(out_dir: Path) -> Path:
+    """The folder a report replaces: ``out_dir``, or where it points when it is a symlink
+    (the user named it: the link stays and points at the new report)."""
+    return out_dir.resolve() if out_dir.is_symlink() else out_dir
+
+
+def _within(path: Path, folder: Path) -> bool:
+    path, folder = path.resolve(), folder.resolve()
+    return path == folder or folder in path.parents
+
+
+def _refuse_links(out_dir: Path, index: Path) -> None:
+    """Refuse a symlink where the report writes in ``out_dir``: the index, the marker, and
+    anything under ``cases/``, ``img/`` and ``static/`` (the folder is replaced, not written
+    through, but a link there says the folder is not what an earlier report left)."""
+    for sub in ("cases", "img", "img/plots", "static", MARKER, index.name):
+        output_path(out_dir, sub)
     for sub in ("cases", "img", "static"):
-        shutil.rmtree(out_dir / sub, ignore_errors=True)
+        for root, dirs, files in os.walk(out_dir / sub):
+            for name in dirs + files:
+                output_path(out_dir, Path(root).relative_to(out_dir) / name)
 
 
-def prepare_output(run_dir: Path, index: Path) -> Path:
-    """Check where the report goes, clear an earlier report there and lay out the folder.
+def _fresh_folder(parent: Path, prefix: str) -> Path:
+    """A new, empty folder in ``parent`` with a unique name, of the permissions any new
+    folder gets (``mkdtemp`` would make it 0700)."""
+    while True:
+        path = parent / f"{prefix}{secrets.token_hex(6)}.tmp"
+        try:
+            path.mkdir()
+        except FileExistsError:
+            continue
+        return path
 
-    Returns the report folder (``index``'s parent), holding ``cases/``, ``img/plots/``,
-    ``static/`` (the stylesheet and the viewer's script) and the :data:`MARKER`.
+
+def prepare_output(run_dir: Path, index: Path, *, keep=()) -> Path:
+    """Check where the report goes and lay out a fresh folder to write it into.
+
+    The report is written into a new temporary folder beside its destination (``index``'s
+    parent) and moved into place when it is complete (:func:`publish`): a reader never
+    sees half a report, and a failure leaves the earlier one as it was. The destination
+    is replaced as a whole, so it must be new, empty, or a folder an earlier report wrote
+    (it holds the :data:`MARKER`).
+
+    Returns the fresh folder, holding ``cases/``, ``img/plots/``, ``static/`` (the
+    stylesheet and the viewer's script) and the :data:`MARKER`.
 
     Raises
     ------
     ReportError
-        When the folder is the run directory itself, or exists and is not a folder.
+        When the destination is the run directory itself, holds the run (or a folder in
+        ``keep``), is not a folder, or is a folder of other files.
+    OutputPathError
+        A symlink in the destination where the report writes.
     """
     out_dir = index.parent
     if out_dir.resolve() == run_dir.resolve():
@@ -664,18 +712,82 @@ def prepare_output(run_dir: Path, index: Path) -> Path:
             f"-o: {index}: the report must go into its own folder, not the run "
             f"directory itself; try -o {run_dir / 'report'}"
         )
-    if out_dir.exists() and not out_dir.is_dir():
+    if os.path.lexists(out_dir) and not out_dir.is_dir():
         raise ReportError(f"-o: {out_dir}: exists and is not a folder")
-    for sub in ("cases", "img", "img/plots", "static", MARKER):
-        output_path(out_dir, sub)  # a symlink there would send the report elsewhere
-    _clear(out_dir)
-    for sub in ("cases", "img/plots", "static"):
-        (out_dir / sub).mkdir(parents=True, exist_ok=True)
-    (out_dir / MARKER).write_text("written by `shadowproof report`; safe to delete\n")
-    for asset in STATIC_DIR.iterdir():
-        if asset.is_file():
-            shutil.copyfile(asset, out_dir / "static" / asset.name)
-    return out_dir
+    destination = report_folder(out_dir)
+    for folder in (run_dir, *keep):
+        if _within(Path(folder), destination):
+            raise ReportError(
+                f"-o: {out_dir}: holds {folder}; the report replaces its folder as a "
+                "whole, so it must not hold the run or the baseline"
+            )
+    if destination.is_dir():
+        _refuse_links(out_dir, index)
+        if any(destination.iterdir()) and not (destination / MARKER).is_file():
+            raise ReportError(
+                f"-o: {out_dir}: a folder of other files (no {MARKER} of an earlier "
+                "report in it); the report replaces its folder as a whole: choose a new "
+                "or empty folder"
+            )
+    destination.parent.mkdir(parents=True, exist_ok=True)
+    work = _fresh_folder(destination.parent, f".{destination.name}-")
+    try:
+        for sub in ("cases", "img/plots", "static"):
+            (work / sub).mkdir(parents=True)
+        (work / MARKER).write_text("written by `shadowproof report`; safe to delete\n")
+        for asset in STATIC_DIR.iterdir():
+            if asset.is_file():
+                shutil.copyfile(asset, work / "static" / asset.name)
+    except BaseException:
+        shutil.rmtree(work, ignore_errors=True)
+        raise
+    return work
+
+
+def publish(work: Path, destination: Path) -> None:
+    """Move the finished report in ``work`` to ``destination``, replacing what is there.
+
+    The earlier report is renamed aside, the new one renamed into place, the earlier one
+    removed: ``destination`` holds a whole report at every instant but the one between
+    the two renames. Should the second rename fail, the earlier report is put back.
+    """
+    for _ in range(PUBLISH_ATTEMPTS):
+        aside = None
+        if os.path.lexists(destination):
+            aside = Path(
+                tempfile.mkdtemp(dir=destination.parent, prefix=f".{destination.name}-old-")
+            )
+            try:
+                os.replace(destination, aside)  # a folder onto an empty one
+            except FileNotFoundError:  # another report moved it first
+                aside.rmdir()
+                aside = None
+        try:
+            os.rename(work, destination)
+        except OSError as exc:
+            if exc.errno in (errno.ENOTEMPTY, errno.EEXIST):
+                # Another report moved into place between the renames: this one replaces
+                # it on the next try (the report that finishes last stays).
+                if aside is not None:
+                    shutil.rmtree(aside, ignore_errors=True)
+                continue
+            if aside is not None:
+                os.replace(aside, destination)
+            raise
+        if aside is not None:
+            shutil.rmtree(aside, ignore_errors=True)
+        return
+    raise ReportError(f"{destination}: other reports kept moving into this folder; try again")
+
+
+def _identity(path: Path):
+    """What tells one version of a file from another: a new results.json is renamed
+    into place (a new inode), an edited one changes size or time. None: no such file."""
+    try:
+        info = os.stat(path)
+    except OSError:
+        return None
+    return (info.st_dev, info.st_ino, info.st_size, info.st_mtime_ns)
 
 
 def template_environment():
@@ -1004,21 +1116,50 @@ def build_report(run_dir, output=None, baseline=None) -> ReportSummary:
         Another run (directory or results.json) or a baseline file (``shadowproof gate
         --update-baseline``) to compare with, case by case (same id).
 
+    The report is written into a fresh folder beside its destination and moved into place
+    when it is complete (:func:`prepare_output`, :func:`publish`); whatever fails on the
+    way, the earlier report is left as it was and the fresh folder is removed. The run's
+    results.json must be the same file at the end as when it was read: else a run wrote
+    the folder meanwhile, and the images read may be of another run.
+
     Raises
     ------
-    ResultsError, ReportError
-        A missing or unreadable results file or artifact, or an output that would
-        overwrite the run itself.
+    ResultsError, ReportError, OutputPathError
+        A missing or unreadable results file or artifact, an output that would overwrite
+        the run itself or a folder of other files, a symlink where the report goes, or a
+        results.json that changed while the report was written.
     """
     started = time.perf_counter()
     env = template_environment()
     run_path = Path(run_dir)
+    results_file = run_path if run_path.is_file() else run_path / "results.json"
+    version = _identity(results_file)
     results = read_results(run_path)
-    run_dir = run_path.parent if run_path.is_file() else run_path
+    run_dir = results_file.parent
     base_results = load_run_or_baseline(baseline) if baseline is not None else None
     index = resolve_output(run_dir, output)
-    out_dir = prepare_output(run_dir, index)
+    if output is None:
+        output_path(run_dir, "report")  # the run's own report folder: a link is refused
+    keep = () if baseline is None else (Path(baseline),)
+    out_dir = prepare_output(run_dir, index, keep=keep)  # a fresh folder, moved in at the end
+    try:
+        summary = _write_report(env, results, run_dir, out_dir, index, baseline, base_results)
+        if _identity(results_file) != version:
+            raise ReportError(
+                f"{results_file}: changed while the report was written (a run or "
+                "`shadowproof score` wrote this folder meanwhile), so its images may be of "
+                f"another run; {index.parent} was left as it was: run `shadowproof report` "
+                "again once it is done"
+            )
+        publish(out_dir, report_folder(index.parent))
+    except BaseException:
+        shutil.rmtree(out_dir, ignore_errors=True)
+        raise
+    return ReportSummary(index=index, seconds=time.perf_counter() - started, **summary)
 
+
+def _write_report(env, results, run_dir, out_dir, index, baseline, base_results) -> dict:
+    """Write every page and image of the report into ``out_dir``; what was written."""
     cases = results["cases"]
     varying = pareto.varying_params(cases)
     colours = _technique_colours(cases)
@@ -1071,7 +1212,7 @@ def build_report(run_dir, output=None, baseline=None) -> ReportSummary:
         "full_scale": ERROR_IMAGE_FULL_SCALE,
         "scene_effects": {n: i.get("effects", []) for n, i in scenes_info.items()},
     }
-    index.write_text(
+    (out_dir / index.name).write_text(
         env.get_template("index.html.j2").render(
             root="",
             columns=columns,
@@ -1090,10 +1231,4 @@ def build_report(run_dir, output=None, baseline=None) -> ReportSummary:
     pages = 1 + write_case_pages(env, out_dir, records, groups, common)
 
     total = sum(p.stat().st_size for p in out_dir.rglob("*") if p.is_file())
-    return ReportSummary(
-        index=index,
-        pages=pages,
-        images=images.count + plots,
-        bytes=total,
-        seconds=time.perf_counter() - started,
-    )
+    return {"pages": pages, "images": images.count + plots, "bytes": total}

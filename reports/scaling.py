@@ -3,14 +3,17 @@ lecture's claims with their verdicts, rendered only from ``scaling.json``::
 
     <out>/scaling.html
     <out>/scaling/<family>.png      time (left) and work counters (right) against size
+
+A family's name names its figure, so the document is checked first
+(:func:`~shadowproof.reports.documents.check_scaling`: a plain file name, unique).
 """
 
 from __future__ import annotations
 
 from pathlib import Path
 
-from .html import PLOT_DPI
-from .pages import write_page
+from .documents import check_scaling
+from .pages import check_outputs, figure, plot_style, save_figure, write_page
 
 #: One figure a family: time on the left, work counters on the right (inches).
 FIGURE_SIZE_IN = (11.0, 4.2)
@@ -25,24 +28,30 @@ def _time_cost(label: str) -> str:
     return "cpu_ms" if label == "reference" else "gpu_ms"
 
 
-def plot_family(family: dict, path: Path) -> None:
-    """Draw one family's log-log plots into ``path`` (PNG)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+def _medians(points: list, cost: str) -> tuple[list, list]:
+    """Sizes and median costs of the points that have samples of ``cost`` (a size whose
+    every GPU reading was implausible has none)."""
     import numpy as np
 
-    fig, (left, right) = plt.subplots(1, 2, figsize=FIGURE_SIZE_IN, dpi=PLOT_DPI)
-    try:
+    pairs = [
+        (p["x"], float(np.median(p["samples"][cost]))) for p in points if p["samples"].get(cost)
+    ]
+    return [x for x, _ in pairs], [y for _, y in pairs]
+
+
+def plot_family(family: dict, out: Path, relative: str) -> Path:
+    """Draw one family's log-log plots into ``out/relative`` (PNG); returns the file."""
+    with plot_style():
+        fig = figure(FIGURE_SIZE_IN)
+        left, right = fig.subplots(1, 2)
         for label, points in family["measured"].items():
-            xs = [p["x"] for p in points]
             cost = _time_cost(label)
-            ys = [float(np.median(p["samples"][cost])) for p in points]
-            left.loglog(xs, ys, marker="o", label=f"{label} ({cost})")
+            xs, ys = _medians(points, cost)
+            if xs:
+                left.loglog(xs, ys, marker="o", label=f"{label} ({cost})")
             for work in WORK_COSTS:
-                values = [float(np.median(p["samples"].get(work, [0]))) for p in points]
-                if all(v > 0 for v in values) and len(set(values)) > 1:
+                xs, values = _medians(points, work)
+                if values and all(v > 0 for v in values) and len(set(values)) > 1:
                     right.loglog(xs, values, marker="s", label=f"{label}: {work}")
         left.set_xlabel(family["variable"])
         left.set_ylabel("time (ms, median)")
@@ -55,15 +64,15 @@ def plot_family(family: dict, path: Path) -> None:
             if ax.lines:
                 ax.legend(fontsize=7, loc="best")
         fig.tight_layout()
-        fig.savefig(path)
-    finally:
-        plt.close(fig)
+        return save_figure(fig, out, relative)
 
 
-def write_scaling_report(document: dict, out: Path) -> Path:
-    """Write the plots and ``scaling.html`` beside ``scaling.json``; returns the page."""
-    images = out / "scaling"
-    images.mkdir(parents=True, exist_ok=True)
-    for family in document["families"]:
-        plot_family(family, images / f"{family['name']}.png")
+def write_scaling_report(document: dict, out: Path, where=None) -> Path:
+    """Check ``document`` (named ``where`` in errors; default ``out/scaling.json``), then
+    write the plots and ``scaling.html`` beside it; returns the page."""
+    check_scaling(where or Path(out) / "scaling.json", document)
+    figures = [f"scaling/{family['name']}.png" for family in document["families"]]
+    check_outputs(out, ["scaling.html", "scaling", *figures])
+    for family, relative in zip(document["families"], figures):
+        plot_family(family, out, relative)
     return write_page(out, "scaling.html.j2", "scaling.html", doc=document)

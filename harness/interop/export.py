@@ -51,6 +51,7 @@ from pathlib import Path
 
 import numpy as np
 
+from shadowproof.harness.records.results import output_path, write_output
 from shadowproof.scenes.model import Scene, unit
 
 #: Version of the exported files (glTF ``asset.extras`` and camera.json). 1: scene axes
@@ -530,21 +531,28 @@ def camera_record(scene: Scene, gltf_name: str, camera_relative: bool = False) -
 def export_scene(scene: Scene, out_dir, camera_relative: bool = False) -> dict[str, Path]:
     """Write ``<scene>.gltf``, ``<scene>.bin`` and ``camera.json`` into ``out_dir``.
 
+    Each file goes through :func:`~shadowproof.harness.records.results.write_output`: a
+    symlink at any of them is refused before anything is written, and each is replaced
+    whole through a unique temporary file. ``out_dir`` itself may be a symlink (the user
+    named it). Scene names are ``[a-z0-9_-]+``, so the file names stay inside it.
+
     camera_relative : bool
         Subtract the camera position from every coordinate (in float64) so that engines
         that work in float32 keep their precision far from the origin; camera.json's
         ``origin`` says what was subtracted.
+
+    Raises
+    ------
+    OutputPathError
+        A symlink at a file the export writes.
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    paths = {
-        "gltf": out / f"{scene.name}.gltf",
-        "bin": out / f"{scene.name}.bin",
-        "camera": out / "camera.json",
-    }
-    doc, blob = scene_to_gltf(scene, paths["bin"].name, camera_relative)
-    paths["bin"].write_bytes(blob)
-    paths["gltf"].write_text(json.dumps(doc, indent=1, allow_nan=False) + "\n")
-    record = camera_record(scene, paths["gltf"].name, camera_relative)
-    paths["camera"].write_text(json.dumps(record, indent=1, allow_nan=False) + "\n")
+    names = {"gltf": f"{scene.name}.gltf", "bin": f"{scene.name}.bin", "camera": "camera.json"}
+    paths = {key: output_path(out, name) for key, name in names.items()}
+    doc, blob = scene_to_gltf(scene, names["bin"], camera_relative)
+    record = camera_record(scene, names["gltf"], camera_relative)
+    write_output(out, names["bin"], blob)
+    write_output(out, names["gltf"], json.dumps(doc, indent=1, allow_nan=False) + "\n")
+    write_output(out, names["camera"], json.dumps(record, indent=1, allow_nan=False) + "\n")
     return paths

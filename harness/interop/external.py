@@ -34,7 +34,9 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import re
+import stat
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -712,27 +714,83 @@ def score_external(
 # -- exports -----------------------------------------------------------------------------
 
 
-def read_export(export_dir) -> dict:
-    """camera.json of an export folder.
+#: Largest camera.json read: an export lists at most 4096 objects and 64 lights (the
+#: scene bounds) of a few hundred bytes each, some 2 MB; a bigger file is not an export.
+MAX_CAMERA_JSON_BYTES = 16 * 2**20
 
-    Raises
-    ------
-    ExternalImageError
-    """
-    path = Path(export_dir) / "camera.json"
+
+def _camera_json_bytes(path: Path) -> bytes:
+    """The bytes of ``path``: a regular file of at most :data:`MAX_CAMERA_JSON_BYTES`
+    (a FIFO or a device is refused from its ``stat``, never read)."""
     try:
-        camera = json.loads(path.read_text())
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | os.O_CLOEXEC)
     except FileNotFoundError:
         raise ExternalImageError(
             f"{path}: no such file; --export-dir names the folder `shadowproof export -o` wrote"
         ) from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+    except OSError as exc:
+        raise ExternalImageError(f"{path}: cannot read camera.json: {exc.strerror}") from None
+    try:
+        info = os.fstat(fd)
+        if not stat.S_ISREG(info.st_mode):
+            raise ExternalImageError(
+                f"{path}: not a regular file; --export-dir names the folder "
+                "`shadowproof export -o` wrote"
+            )
+        if info.st_size > MAX_CAMERA_JSON_BYTES:
+            raise ExternalImageError(
+                f"{path}: {info.st_size} bytes, more than the {MAX_CAMERA_JSON_BYTES} "
+                "bytes of any camera.json `shadowproof export` writes"
+            )
+        with os.fdopen(os.dup(fd), "rb") as fh:
+            raw = fh.read(MAX_CAMERA_JSON_BYTES + 1)
+    except OSError as exc:
+        raise ExternalImageError(f"{path}: cannot read camera.json: {exc.strerror}") from None
+    finally:
+        os.close(fd)
+    if len(raw) > MAX_CAMERA_JSON_BYTES:
+        raise ExternalImageError(
+            f"{path}: more than the {MAX_CAMERA_JSON_BYTES} bytes of any camera.json "
+            "`shadowproof export` writes"
+        )
+    return raw
+
+
+def read_export(export_dir) -> dict:
+    """camera.json of an export folder: a bounded regular file of UTF-8 JSON, an object
+    naming the scene and its content hash.
+
+    Raises
+    ------
+    ExternalImageError
+        Naming the file (and the key) and what is wrong.
+    """
+    path = Path(export_dir) / "camera.json"
+    raw = _camera_json_bytes(path)
+    try:
+        camera = json.loads(raw.decode("utf-8"))
+    except UnicodeDecodeError as exc:
+        raise ExternalImageError(
+            f"{path}: cannot read camera.json: not UTF-8 (at byte {exc.start})"
+        ) from None
+    except json.JSONDecodeError as exc:
         raise ExternalImageError(f"{path}: cannot read camera.json: {exc}") from None
+    except RecursionError:
+        raise ExternalImageError(
+            f"{path}: cannot read camera.json: nested too deeply to parse; re-export "
+            "with `shadowproof export`"
+        ) from None
+    if not isinstance(camera, dict):
+        raise ExternalImageError(f"{path}: not a JSON object; re-export with `shadowproof export`")
     for key in ("scene", "content_hash"):
-        if not isinstance(camera, dict) or not isinstance(camera.get(key), str):
+        if key not in camera:
             raise ExternalImageError(
                 f"{path}: {key}: missing; this export predates format "
                 "version 2: re-export with `shadowproof export`"
+            )
+        if not isinstance(camera[key], str):
+            raise ExternalImageError(
+                f"{path}: {key}: not a string; re-export with `shadowproof export`"
             )
     return camera
 
