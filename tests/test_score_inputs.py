@@ -300,7 +300,7 @@ def test_missing_shadow_warns_and_fails_the_default_gate(capsys, setup, tmp_path
     assert code == 0
     m = _case(tmp_path / "run")["metrics"]
     assert m["shadow_recall"] == 0.0 and m["iou"] == 0.0 and m["agreement"] > 0.8
-    assert "shadows absent or cut off by the shadow map's frustum" in out
+    assert "shadow missing: the picture draws 0.0 % of the reference's shadow" in out
     code = cli.main(["gate", str(tmp_path / "run"), "--baseline", str(tmp_path / "base")])
     gate_out = capsys.readouterr().out
     assert code == 1

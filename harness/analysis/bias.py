@@ -561,11 +561,14 @@ def _finite(value: float):
 SWEEP_ZEROES = {"depth_bias": 0.0, "slope_bias": 0.0, "normal_offset": 0.0}
 
 
-def verify(ctx, gpu_scene, frame, light_index: int, params: dict, record: dict, score) -> None:
+def verify(
+    ctx, gpu_scene, frame, light_index: int, params: dict, record: dict, score, progress=None
+) -> None:
     """Run the real ``shadow_map`` at each predicted value and add the measured rates.
 
     ``score(scene, frame, light, result) -> (metrics, classes)`` is the hard-shadow
-    scorer. Each kind's record gains ``measured`` (the rates at each value) and ``check``:
+    scorer; ``progress(text)``, when given, hears of each render (``depth_bias 3/16``).
+    Renders are untimed: a measured rate never depends on a timer reading. Each kind's record gains ``measured`` (the rates at each value) and ``check``:
     where the measured acne rate first falls to ``max_rate`` and where the measured lost
     shadow rate last stays at it, against the predicted window, in sweep steps.
     """
@@ -581,9 +584,11 @@ def verify(ctx, gpu_scene, frame, light_index: int, params: dict, record: dict, 
             "light_leak_rate": [],
             "lost_shadow_rate": [],
         }
-        for value in entry["values"]:
+        for i, value in enumerate(entry["values"]):
+            if progress is not None:
+                progress(f"{kind} {i + 1}/{len(entry['values'])}")
             resolved = cls.resolve_params({**params, **SWEEP_ZEROES, "pcf": 1, kind: value})
-            result = technique.render(ctx, gpu_scene, light_index, resolved, 1)
+            result = technique.render(ctx, gpu_scene, light_index, resolved, 0)
             metrics, _ = score(gpu_scene.scene, frame, light_index, result)
             pp = metrics["peter_panning_rate"] or 0.0
             leak = metrics["light_leak_rate"] or 0.0

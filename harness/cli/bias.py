@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import sys
+
 from shadowproof.harness.cli.arguments import (
     run_report_verb,
 )
@@ -107,9 +109,13 @@ class Bias(Command):
             hard = [k for k, light in enumerate(scene.lights) if not light.is_area]
             if not hard or Effect.HARD_SHADOWS not in scene.effects:
                 continue
+            print(f"bias: {scene.name}: reference", file=sys.stderr, flush=True)
             frame = reference.frame(scene)
             gpu_scene = None
             for k in hard:
+                print(
+                    f"bias: {scene.name} light {k}: predicted windows", file=sys.stderr, flush=True
+                )
                 record = bias.analyse(
                     scene, frame, k, params, max_rate=args.max_rate, steps=args.steps
                 )
@@ -120,7 +126,18 @@ class Bias(Command):
 
                     ctx = ctx or get_context()
                     gpu_scene = gpu_scene or GPUScene(ctx, scene)
-                    bias.verify(ctx, gpu_scene, frame, k, params, record, score)
+                    bias.verify(
+                        ctx,
+                        gpu_scene,
+                        frame,
+                        k,
+                        params,
+                        record,
+                        score,
+                        progress=lambda what, name=scene.name, k=k: print(
+                            f"bias: {name} light {k}: {what}", file=sys.stderr, flush=True
+                        ),
+                    )
                 records.append(record)
                 _print_bias_record(record)
             if gpu_scene is not None:

@@ -43,6 +43,7 @@ from pathlib import Path
 import numpy as np
 from scipy import ndimage
 
+from shadowproof.harness.interop import findings
 from shadowproof.harness.records import images
 from shadowproof.harness.records.results import (
     ResultsError,
@@ -58,7 +59,7 @@ from shadowproof.harness.records.results import (
 )
 from shadowproof.harness.scoring import error_classes, masks, texels
 from shadowproof.harness.scoring.light_texels import light_texel_coordinates
-from shadowproof.harness.scoring.scorers import score_hard
+from shadowproof.harness.scoring.scorers import edge_tolerance, score_hard
 from shadowproof.scenes.errors import UserError
 from shadowproof.scenes.model import Effect
 
@@ -98,8 +99,9 @@ WRONG_SCENE_SHARE = 0.05
 #: SHADED_SHARE of the scored pixels are a shaded colour, not a visibility.
 SHADED_LOW, SHADED_HIGH = 0.05, 0.95
 SHADED_SHARE = 0.2
-#: Shadow recall below this: most of the reference's shadow is missing.
-MIN_SHADOW_RECALL = 0.5
+#: Fewest cut-off pixels (false light ending at a straight border, touching no contact)
+#: for the frustum cut-off warning: a few dozen pixels are a bias's stair steps.
+MIN_CUT_OFF_PIXELS = 500
 
 
 class ExternalImageError(UserError):
@@ -204,6 +206,7 @@ class ExternalResult:
     texel_footprint_px: np.ndarray | None = None
     notes: list = field(default_factory=list)
     coverage_known: bool = True
+    findings: list = field(default_factory=list)
 
 
 def _read(path, width: int, height: int) -> np.ndarray:
@@ -254,6 +257,36 @@ def load_visibility(path, width: int, height: int) -> np.ndarray:
     return np.ascontiguousarray(_read(path, width, height)[:, :, 0], np.float32)
 
 
+@dataclass
+class Pictures:
+    """What :func:`load_inputs` read, for the diagnoses (:mod:`harness.interop.findings`).
+
+    Attributes
+    ----------
+    images : list of (label, (H, W, C) float32 pixels, integer file)
+        The pictures as read (8- and 16-bit files scaled to [0, 1]).
+    transfer : str
+        The transfer curve undone (given, or the default).
+    overshoot : tuple or None
+        ``(pixels, peak ratio)`` of a shadowed picture brighter than the unshadowed one.
+    """
+
+    images: list = field(default_factory=list)
+    transfer: str = "linear"
+    overshoot: tuple | None = None
+
+
+def ratio_visibility(on: np.ndarray, off: np.ndarray, transfer: Transfer) -> np.ndarray:
+    """Visibility as shadowed / unshadowed of two pictures' first channels, decoded by
+    ``transfer``; 0 where unlit in both, NaN where either is not finite (unclipped)."""
+    shadowed, unshadowed = transfer.decode(on[:, :, 0]), transfer.decode(off[:, :, 0])
+    lit = unshadowed > UNLIT_VALUE
+    with np.errstate(divide="ignore", invalid="ignore"):
+        visibility = np.where(lit, shadowed / np.where(lit, unshadowed, 1.0), 0.0)
+    visibility[~(np.isfinite(shadowed) & np.isfinite(unshadowed))] = np.nan
+    return visibility
+
+
 def load_inputs(inputs: ScoreInputs, width: int, height: int):
     """The linear visibility and coverage the inputs describe.
 
@@ -262,34 +295,33 @@ def load_inputs(inputs: ScoreInputs, width: int, height: int):
     visibility : (H, W) float64
         Linear; NaN where not covered. A ratio is clipped to [0, 1].
     notes : list of str
-        Warnings (ratio pixels above 1).
+        Warnings (none today: the diagnoses are findings, from ``pictures``).
+    pictures : Pictures
+        What was read, for :mod:`harness.interop.findings`.
     """
     notes = []
+    pictures = Pictures()
     if inputs.visibility is not None:
         pixels = _read(inputs.visibility, width, height)
         transfer = inputs.transfer or Transfer("linear")
         visibility = transfer.decode(pixels[:, :, 0])
         alpha_source = (inputs.visibility, pixels)
+        pictures.images = [(str(inputs.visibility), pixels, _is_integer_file(inputs.visibility))]
+        pictures.transfer = str(transfer)
     else:
         on = _read(inputs.shadowed, width, height)
         off = _read(inputs.unshadowed, width, height)
-        decoded = []
-        for path, pixels in ((inputs.shadowed, on), (inputs.unshadowed, off)):
-            transfer = inputs.transfer or Transfer("srgb" if _is_integer_file(path) else "linear")
-            decoded.append(transfer.decode(pixels[:, :, 0]))
-        shadowed, unshadowed = decoded
-        lit = unshadowed > UNLIT_VALUE
-        with np.errstate(divide="ignore", invalid="ignore"):
-            visibility = np.where(lit, shadowed / np.where(lit, unshadowed, 1.0), 0.0)
-        visibility[~(np.isfinite(shadowed) & np.isfinite(unshadowed))] = np.nan
+        integer = _is_integer_file(inputs.shadowed)
+        transfer = inputs.transfer or Transfer("srgb" if integer else "linear")
+        visibility = ratio_visibility(on, off, transfer)
+        pictures.images = [
+            (str(inputs.shadowed), on, integer),
+            (str(inputs.unshadowed), off, _is_integer_file(inputs.unshadowed)),
+        ]
+        pictures.transfer = str(transfer)
         over = np.isfinite(visibility) & (visibility > 1.0 + VISIBILITY_RANGE_SLACK)
         if over.any():
-            notes.append(
-                f"{inputs.shadowed}: {int(over.sum())} pixels are brighter than in "
-                f"{inputs.unshadowed} (ratio up to {np.nanmax(visibility):.3g}), "
-                "clipped to 1: render both with the same light and no ambient, and "
-                "check --transfer"
-            )
+            pictures.overshoot = (int(over.sum()), float(np.nanmax(visibility)))
         visibility = np.where(np.isfinite(visibility), np.clip(visibility, 0.0, 1.0), np.nan)
         alpha_source = (inputs.unshadowed, off)
     if inputs.coverage == "alpha":
@@ -298,7 +330,7 @@ def load_inputs(inputs: ScoreInputs, width: int, height: int):
     elif inputs.coverage is not None:
         mask = _read(inputs.coverage, width, height)[:, :, 0]
         visibility = np.where(np.nan_to_num(mask) >= COVERAGE_THRESHOLD, visibility, np.nan)
-    return visibility, notes
+    return visibility, notes, pictures
 
 
 def external_result(
@@ -412,37 +444,18 @@ def shaded_diagnosis(label, result: ExternalResult, scored: np.ndarray) -> str |
     )
 
 
-def metric_warnings(values: dict) -> list[str]:
-    """Warnings the metrics themselves raise: most of the shadow missing, misregistration."""
+def metric_warnings(values: dict, found=()) -> list[str]:
+    """Warnings the metrics themselves raise: a shadow cut off at a straight border (with
+    at least :data:`MIN_CUT_OFF_PIXELS` of its pixels, and no finding that explains the
+    lost shadow otherwise)."""
     out = []
-    recall = values.get("shadow_recall")
-    if recall is not None and recall < MIN_SHADOW_RECALL:
-        out.append(
-            f"most of the reference's shadow is missing (shadow recall "
-            f"{100.0 * recall:.1f} %, iou {values.get('iou') or 0.0:.3g}, at agreement "
-            f"{values.get('agreement') or 0.0:.4f}): shadows absent or cut off by the "
-            "shadow map's frustum"
-        )
-    if values.get("cut_off_pixels"):
+    explained = {f.code for f in found} & {"faint_shadow", "picture_moved", "all_dark"}
+    if (values.get("cut_off_pixels") or 0) >= MIN_CUT_OFF_PIXELS and not explained:
         out.append(
             f"{values['cut_off_pixels']} false-lit pixels end at a straight border and "
             "touch no occluder contact: a shadow cut off by the shadow map's frustum, "
             "not peter-panning (widen the light's shadow camera; lowering the bias "
             "will not help)"
-        )
-    if values.get("misregistration_pixels"):
-        texels = values.get("shadow_offset_texels")
-        in_texels = f" = {texels:.2f} texels" if texels is not None else ""
-        if values.get("shadow_offset_du_texels") is not None:
-            in_texels += (
-                f" (u {values['shadow_offset_du_texels']:+.2f}, "
-                f"v {values['shadow_offset_dv_texels']:+.2f})"
-            )
-        out.append(
-            f"misregistration: the shadow is displaced by "
-            f"({values['shadow_offset_dx_px']:+.2f}, {values['shadow_offset_dy_px']:+.2f})"
-            f" px{in_texels}; {values['misregistration_pixels']} error pixels are that "
-            "displacement (a half-texel or texel-centre offset in the shadow lookup?)"
         )
     return out
 
@@ -537,7 +550,7 @@ def score_image(
     if inputs is None:
         inputs = ScoreInputs(visibility=Path(path))
     check_light(scene, light)
-    visibility, notes = load_inputs(inputs, scene.camera.width, scene.camera.height)
+    visibility, notes, pictures = load_inputs(inputs, scene.camera.width, scene.camera.height)
     flipped = flip_diagnosis(inputs.label, visibility, frame, light)
     if flipped:
         notes.append(flipped)
@@ -554,8 +567,69 @@ def score_image(
     shaded = shaded_diagnosis(inputs.label, result, frame.hit & lv.receives & result.covered)
     if shaded:
         result.notes.append(shaded)
-    result.notes.extend(metric_warnings(values))
+    result.findings = diagnose(
+        inputs, pictures, scene, frame, light, result, values, edge_tolerance_px
+    )
+    result.notes.extend(metric_warnings(values, result.findings))
+    result.notes.extend(finding.line() for finding in result.findings)
     return values, classes, result
+
+
+def diagnose(inputs, pictures, scene, frame, light: int, result, values, edge_tolerance_px):
+    """Every finding of :mod:`harness.interop.findings` that the evidence supports."""
+    lv = frame.lights[light]
+    scored = frame.hit & lv.receives & result.covered
+    tolerance = edge_tolerance(scene, result, lv.visibility.shape, edge_tolerance_px)
+    found = []
+    if not result.coverage_known and not frame.hit.all():  # the view has sky to tell by
+        found.append(findings.coverage_unknown())
+    elif inputs.shadowed is None:  # a visibility: its coverage is all it shows of the view
+        found.append(findings.picture_moved(frame.hit, result.covered.astype(np.float64)))
+    if inputs.shadowed is not None:  # the unshadowed picture shows the geometry
+        off_linear = parse_transfer(pictures.transfer).decode(pictures.images[1][1][:, :, 0])
+        found.append(findings.picture_moved(frame.hit & lv.receives, off_linear))
+    for label, pixels, integer in pictures.images:
+        if integer:
+            found.append(findings.saturated_input(label, pixels, result.covered))
+    if inputs.shadowed is not None:
+        (on_label, on, _), (off_label, off, _) = pictures.images
+        found.append(findings.not_the_same_view(on[:, :, 0], off[:, :, 0]))
+        if pictures.overshoot is not None:
+            count, peak = pictures.overshoot
+            found.append(
+                findings.overshoot(on_label, count, int(np.count_nonzero(scored)), peak, off_label)
+            )
+        found.append(_transfer_finding(pictures, on, off, lv, scored))
+    faint = findings.faint_shadow(lv.visibility, result.visibility, scored, tolerance)
+    found += [
+        faint,
+        findings.dimmed_lit(lv.visibility, result.visibility, scored, tolerance),
+        findings.all_dark(result.visibility, lv.visibility, scored),
+        findings.shadow_missing(values, faint is not None),
+    ]
+    found.append(findings.misregistration(values))
+    return findings.explained(found)
+
+
+#: The transfer curves a pair of integer pictures is tried with (``transfer_mismatch``).
+CANDIDATE_TRANSFERS = ("linear", "srgb", "gamma:2.2")
+
+
+def _transfer_finding(pictures, on, off, lv, scored):
+    """``transfer_mismatch`` when another curve makes the ratio agree far better."""
+    if not scored.any():
+        return None
+    reference_lit = lv.visibility[scored] == 1.0
+    if reference_lit.all() or not reference_lit.any():
+        return None
+    agreements = {}
+    for text in dict.fromkeys((pictures.transfer, *CANDIDATE_TRANSFERS)):
+        ratio = np.nan_to_num(ratio_visibility(on, off, parse_transfer(text)))[scored]
+        lit = ratio >= masks.BINARISE_THRESHOLD
+        agreements[text] = 0.5 * float(np.mean(lit[reference_lit])) + 0.5 * float(
+            np.mean(~lit[~reference_lit])
+        )
+    return findings.transfer_mismatch(pictures.transfer, agreements)
 
 
 @dataclass(frozen=True)
@@ -684,6 +758,7 @@ def score_external(
             "geometry_match": "reference hit mask, less pixels the renderer saw nothing at "
             "(no primitive IDs from an outside renderer)",
             "warnings": list(result.notes),
+            "findings": [finding.record() for finding in result.findings],
         }
         case = case_record(
             scene,

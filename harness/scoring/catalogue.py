@@ -353,6 +353,23 @@ _HARD_SHADOW_METRICS = (
     ),
 )
 
+#: The umbra's visibility, from :func:`harness.scoring.scorers.score_hard` (the camera's
+#: own view, so with no ``reflected_`` variant).
+_UMBRA_METRICS = (
+    Metric(
+        "umbra_visibility_median",
+        _HS,
+        LOWER,
+        _VISIBILITY,
+        False,
+        DefaultTolerance(0.02, 0.0),
+        "median technique visibility over the reference's umbra (shadowed pixels beyond "
+        "the edge tolerance plus 2 px from any lit one; null under 200 of them): 0 is "
+        "right; a faint shadow (an exponential map's constant, ambient light) reads well "
+        "above it while its binarised classes call it lit",
+    ),
+)
+
 #: Coverage of the primary view (version 1.1), from :func:`harness.scoring.scorers.score_hard`: of
 #: the camera's own view only, so with no ``reflected_`` variant.
 _COVERAGE_METRICS = (
@@ -580,6 +597,7 @@ METRICS: dict[str, Metric] = {
     m.name: m
     for m in (
         *_HARD_SHADOW_METRICS,
+        *_UMBRA_METRICS,
         *_COVERAGE_METRICS,
         *_CASCADE_AND_TEMPORAL_METRICS,
         *_ATLAS_METRICS,

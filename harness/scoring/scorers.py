@@ -20,6 +20,7 @@ from shadowproof.harness.scoring import (
     soft,
 )
 from shadowproof.harness.scoring import light_texels as light_texels_module
+from shadowproof.harness.scoring.umbra import umbra_visibility_median
 from shadowproof.scenes.model import Effect
 
 
@@ -100,6 +101,14 @@ def score_hard(
             light_texel_coordinates=light_texels,
             texel_footprint_px=result.texel_footprint_px,
         )
+    )
+    # The technique's visibility itself where the reference is surely in shadow: a faint
+    # umbra (an exponential map's constant, ambient light) binarises as lit.
+    values["umbra_visibility_median"] = umbra_visibility_median(
+        lv.visibility,
+        result.visibility,
+        frame.hit & lv.receives & (result.primitive_id == frame.primitive_id),
+        tolerance,
     )
     # Coverage both ways (version 1.1): where one side sees a surface and the other none.
     # An outside renderer says where it saw one (``covered``); a technique, by its IDs.

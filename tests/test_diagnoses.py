@@ -1,0 +1,270 @@
+"""Diagnoses a real engine cannot fool: each fault of an outside render raises its own
+finding and no other, and right pictures raise none.
+
+The pictures are made here from the reference (and from the project's own shadow
+volumes), with the faults real engines were seen to have: a faint umbra (ambient light in
+the shadowed picture, an exponential map's low constant), clipped 8-bit pixels, an sRGB
+picture decoded as linear, a whole picture moved (camera or viewport), a shadowed picture
+of another view than the unshadowed one, a shadowed picture dark everywhere, lit surfaces
+dimmed (PCF self-shadowing), and pictures without coverage.
+"""
+
+from __future__ import annotations
+
+import tomllib
+
+import numpy as np
+import pytest
+from helpers import builtin, reference_frame, render
+
+from shadowproof.harness.interop import external, findings
+from shadowproof.harness.records.images import write_exr, write_png
+from shadowproof.scenes import BUILTIN_DIR, builtin_scene_names
+
+#: The matrix's scene and size: a box on a plane under a spot light, with an umbra of
+#: some thousands of pixels and lit ground around it.
+SCENE, WIDTH, HEIGHT = "contact_box", 240, 180
+#: The unshadowed picture's linear value on a lit surface (below 1: nothing clips).
+LIT_VALUE = 0.6
+
+
+def _srgb(linear: np.ndarray) -> np.ndarray:
+    """The sRGB encoding (IEC 61966-2-1) of linear values in [0, 1]."""
+    x = np.clip(linear, 0.0, 1.0)
+    return np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055)
+
+
+def _png(path, linear: np.ndarray, alpha: np.ndarray | None, encode=_srgb):
+    """An 8-bit grey (+ alpha) PNG of a linear picture, encoded by ``encode``."""
+    grey = np.round(255.0 * encode(np.nan_to_num(linear))).astype(np.uint8)
+    channels = [grey, grey, grey] + (
+        [np.where(alpha, 255, 0).astype(np.uint8)] if alpha is not None else []
+    )
+    write_png(path, np.stack(channels, axis=-1))
+    return path
+
+
+@pytest.fixture(scope="module")
+def case():
+    scene = builtin(SCENE, WIDTH, HEIGHT)
+    frame = reference_frame(scene)
+    lv = frame.lights[0]
+    unshadowed = np.where(frame.hit & lv.receives, LIT_VALUE, 0.0)
+    return scene, frame, np.nan_to_num(lv.visibility), unshadowed
+
+
+def _codes(scene, frame, inputs) -> set:
+    _, _, result = external.score_image(scene, frame, 0, inputs=inputs)
+    return {f.code for f in result.findings}, result
+
+
+def _pair(
+    tmp_path,
+    case,
+    visibility,
+    *,
+    shadowed=None,
+    unshadowed=None,
+    alpha=True,
+    transfer=None,
+    encode=_srgb,
+):
+    scene, frame, _, off = case
+    unshadowed = off if unshadowed is None else unshadowed
+    shadowed = unshadowed * visibility if shadowed is None else shadowed
+    mask = frame.hit if alpha else None
+    inputs = external.ScoreInputs(
+        shadowed=_png(tmp_path / "on.png", shadowed, mask, encode),
+        unshadowed=_png(tmp_path / "off.png", unshadowed, mask, encode),
+        transfer=None if transfer is None else external.parse_transfer(transfer),
+        coverage="alpha" if alpha else None,
+    )
+    return _codes(scene, frame, inputs)
+
+
+def _shift(image: np.ndarray, dx: int, dy: int, fill=0.0) -> np.ndarray:
+    out = np.full_like(image, fill)
+    h, w = image.shape[:2]
+    out[max(0, dy) : h + min(0, dy), max(0, dx) : w + min(0, dx)] = image[
+        max(0, -dy) : h + min(0, -dy), max(0, -dx) : w + min(0, -dx)
+    ]
+    return out
+
+
+def test_right_pictures_raise_no_finding(case, tmp_path):
+    scene, frame, visibility, _ = case
+    codes, _ = _pair(tmp_path, case, visibility)
+    assert codes == set()
+    write_exr(tmp_path / "v.exr", np.where(frame.hit, visibility, np.nan).astype(np.float32))
+    codes, _ = _codes(scene, frame, external.ScoreInputs(visibility=tmp_path / "v.exr"))
+    assert codes == set()
+
+
+def test_a_faint_umbra_is_a_faint_shadow_not_peter_panning(case, tmp_path):
+    """Ambient 0.45 in the shadowed picture: the umbra reads 0.45 (binarised: lit)."""
+    _, _, visibility, _ = case
+    codes, result = _pair(tmp_path, case, 0.45 + 0.55 * visibility)
+    assert codes == {"faint_shadow"}
+    (finding,) = result.findings
+    assert finding.evidence["umbra_visibility_median"] == pytest.approx(0.45, abs=0.01)
+    assert finding.evidence["umbra_pixels"] >= findings.MIN_UMBRA_PIXELS
+    assert "ESM exponent" in finding.knob
+
+
+def test_dimmed_lit_surfaces_are_named(case, tmp_path):
+    """PCF self-shadowing: lit surfaces read 0.93."""
+    _, _, visibility, _ = case
+    codes, result = _pair(tmp_path, case, 0.93 * visibility)
+    assert codes == {"dimmed_lit"}
+    assert result.findings[0].evidence["lit_visibility_median"] == pytest.approx(0.93, abs=0.01)
+
+
+def test_clipped_8_bit_pictures_are_saturated_input(case, tmp_path):
+    _, frame, visibility, off = case
+    bright = np.where(frame.hit, 1.0, 0.0)  # every lit pixel at 255
+    codes, result = _pair(tmp_path, case, visibility, unshadowed=bright)
+    assert codes == {"saturated_input"}
+    assert result.findings[0].evidence["saturated_share"] > findings.SATURATED_SHARE
+
+
+def test_an_srgb_picture_read_as_linear_names_the_transfer_that_fits(case, tmp_path):
+    """Shadowed with ambient 0.2, encoded sRGB, decoded as linear: the umbra reads 0.48 ->
+    above the threshold once noise is added; the srgb curve agrees far better."""
+    _, _, visibility, off = case
+    codes, result = _pair(tmp_path, case, 0.25 + 0.75 * visibility, transfer="linear")
+    assert "transfer_mismatch" in codes
+    (finding,) = [f for f in result.findings if f.code == "transfer_mismatch"]
+    assert finding.evidence["best_transfer"] in ("srgb", "gamma:2.2")
+    assert codes - {"transfer_mismatch"} <= {"faint_shadow"}  # decoded right it is faint
+
+
+def test_a_moved_picture_is_the_camera_not_the_shadow_lookup(case, tmp_path):
+    scene, frame, visibility, off = case
+    moved_off = _shift(off, 4, 0)
+    moved_vis = _shift(visibility, 4, 0, fill=1.0)
+    inputs = external.ScoreInputs(
+        shadowed=_png(tmp_path / "on.png", moved_off * moved_vis, _shift(frame.hit, 4, 0)),
+        unshadowed=_png(tmp_path / "off.png", moved_off, _shift(frame.hit, 4, 0)),
+        coverage="alpha",
+    )
+    codes, result = _codes(scene, frame, inputs)
+    assert "picture_moved" in codes and "misregistration" not in codes
+    (finding,) = [f for f in result.findings if f.code == "picture_moved"]
+    assert (finding.evidence["dx_px"], finding.evidence["dy_px"]) == (4, 0)
+
+
+def test_a_shadowed_picture_of_another_view_is_named(case, tmp_path):
+    _, _, visibility, off = case
+    shadowed = _shift(off * visibility, 0, 5)
+    codes, result = _pair(tmp_path, case, visibility, shadowed=shadowed)
+    assert "not_the_same_view" in codes
+    (finding,) = [f for f in result.findings if f.code == "not_the_same_view"]
+    assert (finding.evidence["dx_px"], finding.evidence["dy_px"]) == (0, 5)
+
+
+def test_a_picture_dark_everywhere_is_all_dark(case, tmp_path):
+    _, _, visibility, off = case
+    codes, _ = _pair(tmp_path, case, visibility, shadowed=np.zeros_like(off))
+    assert codes == {"all_dark"}
+
+
+def test_pictures_without_coverage_say_the_scene_check_could_not_run(case, tmp_path):
+    _, _, visibility, _ = case
+    codes, _ = _pair(tmp_path, case, visibility, alpha=False)
+    assert codes == {"coverage_unknown"}
+
+
+#: The findings shadow volumes raise on a built-in scene, each with the known behaviour that
+#: explains it: on ``hard_small_in_huge`` (a unit cube on a plane 1e5 wide) the volumes'
+#: float32 vertices misplace the cube's shadow by about 4.7 px at 160x120 (docs/hard_cases.md:
+#: 0.59 % error at 640x480): a real displacement, which misregistration names.
+EXPECTED_FINDINGS = {("hard_small_in_huge", 0): {"misregistration"}}
+
+
+def _still_hard_scenes() -> list[str]:
+    """The built-in scenes with a still hard-shadow case (read from their files)."""
+    names = []
+    for name in builtin_scene_names():
+        scene = tomllib.loads((BUILTIN_DIR / f"{name}.toml").read_text())
+        hard = "hard_shadows" in scene.get("effects", ["hard_shadows"])
+        if (
+            hard
+            and "animation" not in scene
+            and any(light.get("type") != "area" for light in scene.get("lights", []))
+        ):
+            names.append(name)
+    return names
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", _still_hard_scenes())
+def test_shadow_volume_renders_of_every_built_in_scene_raise_no_finding(ctx, name, tmp_path):
+    """No false alarms: the shadow volumes, scored as an EXR and as an sRGB PNG pair with
+    alpha, raise no finding on any built-in scene with a hard light, but those their known
+    behaviour explains (:data:`EXPECTED_FINDINGS`)."""
+    scene = builtin(name, 160, 120)
+    assert "hard_shadows" in scene.effects and scene.animation is None
+    frame = reference_frame(scene)
+    for k, light in enumerate(scene.lights):
+        if light.is_area or frame.lights[k] is None:
+            continue
+        result = render(ctx, scene, "shadow_volume", light=k)
+        seen = frame.hit & (result.primitive_id >= 0)
+        vis = np.where(seen, result.visibility, np.nan).astype(np.float32)
+        write_exr(tmp_path / f"v{k}.exr", vis)
+        expected = EXPECTED_FINDINGS.get((name, k), set())
+        codes, _ = _codes(scene, frame, external.ScoreInputs(visibility=tmp_path / f"v{k}.exr"))
+        assert codes == expected, (name, k, "exr")
+        off = np.where(seen & frame.lights[k].receives, LIT_VALUE, 0.0)
+        inputs = external.ScoreInputs(
+            shadowed=_png(tmp_path / f"on{k}.png", off * np.nan_to_num(vis), seen),
+            unshadowed=_png(tmp_path / f"off{k}.png", off, seen),
+            coverage="alpha",
+        )
+        _, _, scored = external.score_image(scene, frame, k, inputs=inputs)
+        assert {f.code for f in scored.findings} == expected, (name, k, "png")
+
+
+def test_a_finding_reaches_score_output_results_json_and_the_report(case, tmp_path, capsys):
+    """`score` prints the finding's line; results.json keeps its evidence, causes and
+    knob; the report's case page shows it."""
+    import json
+    import re
+
+    from shadowproof.harness import cli
+
+    scene, frame, visibility, off = case
+    text = (BUILTIN_DIR / f"{SCENE}.toml").read_text()
+    scene_file = tmp_path / f"{SCENE}.toml"
+    scene_file.write_text(
+        re.sub(r"(?m)^resolution = \[\d+, \d+\]", f"resolution = [{WIDTH}, {HEIGHT}]", text)
+    )
+    on = _png(tmp_path / "on.png", off * (0.45 + 0.55 * visibility), frame.hit)
+    off_png = _png(tmp_path / "off.png", off, frame.hit)
+    run = tmp_path / "run"
+    argv = [
+        "score",
+        "--scene",
+        str(scene_file),
+        "--shadowed",
+        str(on),
+        "--unshadowed",
+        str(off_png),
+        "--coverage",
+        "alpha",
+        "--allow-outside-paths",
+        "-o",
+        str(run),
+    ]
+    assert cli.main(argv) == 0
+    out = capsys.readouterr().out
+    assert "warning: faint shadow: inside the reference's umbra" in out
+    (record,) = json.loads((run / "results.json").read_text())["cases"]
+    (finding,) = record["diagnostics"]["findings"]
+    assert finding["code"] == "faint_shadow" and finding["knob"] and finding["causes"]
+    assert finding["evidence"]["umbra_visibility_median"] == pytest.approx(0.45, abs=0.01)
+    assert record["metrics"]["umbra_visibility_median"] == pytest.approx(0.45, abs=0.01)
+    assert cli.main(["report", str(run)]) == 0
+    page = (run / "report" / "cases" / "0.html").read_text()
+    assert 'data-finding="faint_shadow"' in page and "ESM exponent" in page
+    assert "umbra_visibility_median" in page
