@@ -28,6 +28,11 @@ and chart borders, texel-centre offsets.
 
 Timing: ``bake_ms`` is the one-off bake (steps 2-3 and the upload, CPU wall clock);
 ``unwrap_ms`` the atlas (step 1); ``technique_gpu_ms`` the per-frame camera pass only.
+``setup_ms`` is what a bake pays before it starts and a process pays once: the UV pass's
+targets and program (a software GL compiles a shader at its first draw) and the first
+query of the visibility (numba's import and the reference kernels' load, about a second
+in a fresh process, measured). Kept out of ``bake_ms``, it no longer makes a run's first
+light map look the dearest (``pareto --time bake_ms``).
 """
 
 from __future__ import annotations
@@ -212,8 +217,9 @@ class _UVTarget:
             obj.release()
 
 
-def texel_points(ctx, gpu_scene, uv_buffer, atlas: LightmapAtlas, supersample: int) -> TexelPoints:
-    """Rasterise the scene in UV space at ``supersample`` x the atlas's resolution."""
+def _uv_pass(ctx, gpu_scene, uv_buffer, atlas: LightmapAtlas, supersample: int):
+    """The UV-space pass's target and vertex array (made once per scene and size), bound
+    and ready to draw: ``(target, vao, size)``."""
     w, h = atlas.size
     size = (w * supersample, h * supersample)
     target = gpu_scene.target(("lightmap_uv", size), lambda: _UVTarget(ctx, size))
@@ -230,8 +236,25 @@ def texel_points(ctx, gpu_scene, uv_buffer, atlas: LightmapAtlas, supersample: i
     )
     target.fbo.use()
     target.fbo.viewport = (0, 0, *size)
-    target.fbo.clear(0.0, 0.0, 0.0, 0.0)
     ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
+    return target, vao, size
+
+
+def warm_uv_pass(ctx, gpu_scene, uv_buffer, atlas: LightmapAtlas, supersample: int) -> None:
+    """Make the UV pass's target and program, clear the target (a new texture's memory is
+    committed at its first write) and draw one triangle with them: the start-up
+    :func:`texel_points` would otherwise pay inside the bake (it clears again)."""
+    target, vao, _ = _uv_pass(ctx, gpu_scene, uv_buffer, atlas, supersample)
+    target.fbo.clear(0.0, 0.0, 0.0, 0.0)
+    vao.render(moderngl.TRIANGLES, vertices=3)
+    ctx.finish()
+
+
+def texel_points(ctx, gpu_scene, uv_buffer, atlas: LightmapAtlas, supersample: int) -> TexelPoints:
+    """Rasterise the scene in UV space at ``supersample`` x the atlas's resolution."""
+    w, _ = atlas.size
+    target, vao, size = _uv_pass(ctx, gpu_scene, uv_buffer, atlas, supersample)
+    target.fbo.clear(0.0, 0.0, 0.0, 0.0)
     vao.render(moderngl.TRIANGLES)
     prim = np.frombuffer(target.primitive.read(), np.uint32).astype(np.int64) - 1
     covered = np.flatnonzero(prim >= 0)
@@ -270,26 +293,8 @@ def shadow_map_visibility(
     stored = np.frombuffer(depth_map.texture.read(), np.float32).reshape(height, width)
     proj, res = depth_map.projection, depth_map.resolution
     origin = gpu_scene.soup.origin
-    proxy = point_proxy(light)
     p, n = samples.points, samples.normals
-    if proxy.type == "directional":
-        to_light = np.broadcast_to(-np.asarray(proxy.direction, np.float64), p.shape)
-        position = None
-    else:
-        position = np.asarray(proxy.position, np.float64) - origin
-        to_light = position - p
-        to_light = to_light / np.linalg.norm(to_light, axis=1, keepdims=True)
-    n_dot_l = np.einsum("ij,ij->i", n, to_light)
-    receives = n_dot_l > 0.0
-    if proxy.type == "spot":
-        receives &= -to_light @ np.asarray(proxy.direction, np.float64) >= np.cos(
-            np.radians(proxy.cone_half_angle)
-        )
-    if light.is_area and light.shape != "sphere":
-        from .light_depth import emitter_plane
-
-        plane = np.asarray(emitter_plane(light, origin))
-        receives &= p @ plane[:3] + plane[3] > 0.0
+    position, n_dot_l, receives = _facing_light(light, origin, p, n)
     face = _cube_face(p - position) if proj.faces == 6 else np.zeros(len(p), np.int64)
     views = np.asarray(proj.views)[face]  # (M, 4, 4)
 
@@ -311,6 +316,51 @@ def shadow_map_visibility(
     z_receiver = -lv[:, 2] - (defaults["depth_bias"] + defaults["slope_bias"] * slope * texel)
     lit = (window >= 1.0) | (z_receiver <= _linear_depth(window, proj))
     return np.where(receives & lit, 1.0, 0.0).astype(np.float32)
+
+
+def _facing_light(light, origin, p: np.ndarray, n: np.ndarray):
+    """Which points face ``light`` (its centre for an area light: in its cone, in front of
+    its emitter): ``(light position or None, n . l, receives)``."""
+    proxy = point_proxy(light)
+    if proxy.type == "directional":
+        to_light = np.broadcast_to(-np.asarray(proxy.direction, np.float64), p.shape)
+        position = None
+    else:
+        position = np.asarray(proxy.position, np.float64) - origin
+        to_light = position - p
+        to_light = to_light / np.linalg.norm(to_light, axis=1, keepdims=True)
+    n_dot_l = np.einsum("ij,ij->i", n, to_light)
+    receives = n_dot_l > 0.0
+    if proxy.type == "spot":
+        receives &= -to_light @ np.asarray(proxy.direction, np.float64) >= np.cos(
+            np.radians(proxy.cone_half_angle)
+        )
+    if light.is_area and light.shape != "sphere":
+        from .light_depth import emitter_plane
+
+        plane = np.asarray(emitter_plane(light, origin))
+        receives &= p @ plane[:3] + plane[3] > 0.0
+    return position, n_dot_l, receives
+
+
+#: Bake points the visibility's warm-up query traces: one packet of the reference's rays.
+WARM_UP_POINTS = 16
+
+
+def warm_oracle(gpu_scene, light_index: int, samples: TexelPoints, area_samples: int) -> None:
+    """Query the scene's oracle at a few bake points that face the light, and drop the
+    answer: its first query in a process loads numba and the reference's kernels (and
+    builds the Embree scene), which the bake's clock must not count."""
+    light = gpu_scene.scene.lights[light_index]
+    _, _, receives = _facing_light(light, gpu_scene.soup.origin, samples.points, samples.normals)
+    rows = np.flatnonzero(receives)[:WARM_UP_POINTS]
+    if len(rows) == 0:
+        return  # no point faces the light: the bake casts no ray either
+    args = (light_index, samples.points[rows], samples.normals[rows], samples.primitive[rows])
+    if light.is_area:
+        gpu_scene.oracle.area(*args, samples=area_samples)
+    else:
+        gpu_scene.oracle.hard(*args)
 
 
 #: ``lib/light_space.glsl``'s MAX_SLOPE: the steepest receiver slope the slope bias follows.
@@ -458,8 +508,24 @@ class Lightmap(Technique):
             lambda: ctx.buffer(np.ascontiguousarray(atlas.uv).tobytes()),
         )
 
+        # One-off start-up, timed apart (setup_ms): the UV pass's target and program, the
+        # light map's texture, and the visibility's first query (see the module docstring).
+        start = time.perf_counter()
+        warm_uv_pass(ctx, gpu_scene, uv_buffer, atlas, ss)
+        light_map = gpu_scene.target(
+            ("lightmap_texture", atlas.size), lambda: ctx.texture(atlas.size, 1, dtype="f4")
+        )
+        setup_s = time.perf_counter() - start
+
         start = time.perf_counter()
         samples = texel_points(ctx, gpu_scene, uv_buffer, atlas, ss)
+        bake_s = time.perf_counter() - start
+        if params["bake"] == "raytrace":
+            start = time.perf_counter()
+            warm_oracle(gpu_scene, light_index, samples, params["area_samples"])
+            setup_s += time.perf_counter() - start
+
+        start = time.perf_counter()
         if params["bake"] == "shadow_map":
             visible = shadow_map_visibility(
                 ctx, gpu_scene, light_index, samples, params["map_resolution"]
@@ -481,15 +547,12 @@ class Lightmap(Technique):
         covered = count > 0
         values = np.divide(total, count, out=np.zeros(w * h), where=covered)
         values, filled = dilate(values.reshape(h, w), covered.reshape(h, w), params["dilate"])
-        light_map = gpu_scene.target(
-            ("lightmap_texture", atlas.size), lambda: ctx.texture(atlas.size, 1, dtype="f4")
-        )
         light_map.write(np.ascontiguousarray(values, np.float32).tobytes())
         gl_filter = moderngl.LINEAR if params["filter"] == "bilinear" else moderngl.NEAREST
         light_map.filter = (gl_filter, gl_filter)
         light_map.repeat_x = light_map.repeat_y = False
         ctx.finish()
-        bake_ms = (time.perf_counter() - start) * 1e3
+        bake_ms = (bake_s + time.perf_counter() - start) * 1e3
 
         prog = gpu_scene.program("lightmap")
         prog["view_proj"].write(gl_matrix(gpu_scene.camera_view_proj()))
@@ -509,7 +572,7 @@ class Lightmap(Technique):
             target.draw(vao)
 
         timing = timed(ctx, camera_pass, repetitions)
-        timing.update(bake_ms=bake_ms, unwrap_ms=atlas.unwrap_ms)
+        timing.update(bake_ms=bake_ms, setup_ms=setup_s * 1e3, unwrap_ms=atlas.unwrap_ms)
         primitive, visibility, footprint = target.read()
         chart_id = np.where(primitive >= 0, atlas.chart[np.maximum(primitive, 0)], -1)
         diagnostics = {

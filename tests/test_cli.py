@@ -215,7 +215,8 @@ def test_a_gl_timer_that_never_reads_right_is_kept_apart_and_the_run_completes(
         assert timing["technique_gpu_ms"] is None and timing["technique_cpu_ms"] > 0.0
         assert case["metrics"]["agreement"] > 0.9
     warnings = [line for line in out.splitlines() if "GL timer read implausibly" in line]
-    assert len(warnings) == 1 and f"in {len(results['cases'])} case(s)" in warnings[0]
+    n = len(results["cases"])
+    assert n > 1 and len(warnings) == 1 and f"in {n} cases (" in warnings[0]
 
 
 def test_scenes_and_techniques_list_what_exists(capsys):

@@ -180,7 +180,7 @@ def test_signal_of_the_run_stops_every_process(tmp_path, env, scene, how):
     )
     assert _finish(first)[0] == 0
     before = (out / "results.json").read_text()
-    run = _start(env, "run", scene, "-o", out, "--jobs", "2", "--no-cache", *SWEEP)
+    run = _start(env, "run", scene, "-o", out, "--replace", "--jobs", "2", "--no-cache", *SWEEP)
     _wait_until(lambda: _children(run.pid))
     time.sleep(1.0)
     if how == "SIGTERM":
@@ -292,12 +292,13 @@ def test_full_or_read_only_output_is_one_line_and_keeps_the_old_results(
         raise OSError(error, os.strerror(error), str(path))
 
     monkeypatch.setattr(images, "write_png", failing)
-    assert cli.main(args) == cli.EXIT_USAGE
+    assert cli.main([*args, "--replace"]) == cli.EXIT_USAGE
     err = capsys.readouterr().err
     assert err.strip().splitlines()[-1] == f"shadowproof: error: {calls[0]}: {os.strerror(error)}"
     assert "Traceback" not in err
     assert (out / "results.json").read_text() == before
     assert not list(out.rglob(".*.tmp")) and not list(out.rglob(".results-*"))
+    assert not list(out.glob(".replaced-*"))  # --replace put the old run's images back
     monkeypatch.setattr(images, "write_png", real)
 
 

@@ -414,3 +414,51 @@ def test_a_light_map_baked_at_frame_0_misses_the_moving_light(tmp_path):
     assert baked["metrics"]["flicker_rate"] == 0.0  # a baked shadow never changes
     assert baked["metrics"]["temporal_miss_rate"] > 10 * volumes["metrics"]["temporal_miss_rate"]
     assert min(volumes["sequence"]["metrics"]["agreement"]) > 0.999
+
+
+def test_a_runs_first_bake_keeps_the_one_off_start_up_in_setup_ms(tmp_path):
+    """Issue 26: a run's first light-map case counted the process's start-up in bake_ms
+    (numba's import and the reference kernels' load at the oracle's first query: 864 ms
+    against 302 ms for a bake four times larger), so ``pareto --time bake_ms`` dropped the
+    cheapest configuration. Three bakes of the same work (the filter and one dilation pass
+    more do not change the points traced) in one fresh process with the reference cached:
+    the first bakes within a small factor of the warm ones, and the start-up is in its
+    setup_ms. Ratios within one run only, never absolute times."""
+    import json
+    import os
+    import subprocess
+    import sys
+
+    scene = tmp_path / "cube.toml"
+    scene.write_text(cube_scene_toml("lm_first_bake"))
+
+    def run(out, *techniques):
+        argv = [sys.executable, "-m", "shadowproof.harness.cli", "run", str(scene)]
+        for technique in techniques:
+            argv += ["-t", technique]
+        argv += ["--repetitions", "1", "-o", str(out)]
+        subprocess.run(argv, check=True, capture_output=True, env=os.environ)
+        return json.loads((out / "results.json").read_text())["cases"]
+
+    run(tmp_path / "traced", "shadow_volume")  # the reference is cached: nothing traces next
+    cases = run(
+        tmp_path / "baked",
+        "lightmap:texels_per_unit=8,filter=bilinear|nearest",
+        "lightmap:texels_per_unit=8,dilate=3",
+    )
+    assert [(c["params"]["filter"], c["params"]["dilate"]) for c in cases] == [
+        ("bilinear", 2),
+        ("nearest", 2),
+        ("bilinear", 3),
+    ]
+    assert {c["diagnostics"]["reference_cache"] for c in cases} == {"hit"}
+    first, *warm = (c["timing"] for c in cases)
+    warm_bake = sum(t["bake_ms"] for t in warm) / len(warm)
+    print(
+        "bake_ms", [round(t["bake_ms"], 1) for t in (first, *warm)],
+        "setup_ms", [round(t["setup_ms"], 1) for t in (first, *warm)],
+    )  # fmt: skip
+    assert first["bake_ms"] < 2.0 * warm_bake
+    assert all(isinstance(t["setup_ms"], float) and t["setup_ms"] >= 0.0 for t in warm)
+    # The start-up did not vanish: the first case's setup holds it.
+    assert first["setup_ms"] > max(t["setup_ms"] for t in warm)

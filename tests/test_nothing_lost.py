@@ -37,6 +37,8 @@ def test_ctrl_c_leaves_the_old_results_intact_and_the_next_run_resumes(
     ]
     assert cli.main(args) == 0
     before = (out / "results.json").read_text()
+    old_images = sorted(p.relative_to(out) for p in (out / "cases").rglob("*") if p.is_file())
+    args.append("--replace")  # the reruns below replace this run
 
     real_run_case, calls = runner.run_case, []
 
@@ -55,6 +57,11 @@ def test_ctrl_c_leaves_the_old_results_intact_and_the_next_run_resumes(
     assert "interrupted" in err and "Traceback" not in err
     assert (out / "results.json").read_text() == before  # untouched, not half-written
     assert not list(out.glob(".results-*"))
+    # --replace set the old run's images aside, and put them back when the run stopped.
+    assert sorted(p.relative_to(out) for p in (out / "cases").rglob("*") if p.is_file()) == (
+        old_images
+    )
+    assert not list(out.glob(".replaced-*"))
     assert list((cache / "reference").glob("*.npz"))  # the traced reference survived
 
     monkeypatch.setattr(runner, "run_case", real_run_case)

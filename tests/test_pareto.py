@@ -260,7 +260,7 @@ def test_pareto_command_prints_one_front_per_effect(tmp_path, capsys):
     # One metric for every case, as before: the other effects' groups say they lack it.
     assert cli.main(["pareto", str(tmp_path), "--metric", "agreement"]) == 0
     out = capsys.readouterr().out
-    assert "(s/light0: 2 case(s) with no agreement or no reliable GPU time left out)" in out
+    assert "(s/light0: 2 cases with no agreement or no reliable GPU time left out)" in out
 
 
 def test_a_case_whose_gpu_timing_is_unreliable_is_left_out_of_the_gpu_front():

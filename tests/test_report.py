@@ -460,7 +460,7 @@ def test_run_lines_name_the_report_command_and_the_software_rasteriser(tmp_path)
     # The harness names the report's default index without importing the report.
     assert html.resolve_output(out, None) == out / progress.REPORT_INDEX
     gpu = {"environment": {"gl_renderer": "NVIDIA H100 80GB HBM3/PCIe/SSE2"}, "cases": [{}]}
-    assert progress.closing_lines(gpu, out) == [f"wrote {out / 'results.json'} (1 cases)"]
+    assert progress.closing_lines(gpu, out) == [f"wrote {out / 'results.json'} (1 case)"]
     cpu = {"environment": {"gl_renderer": "llvmpipe (LLVM 15.0.6, 256 bits)"}, "cases": []}
     (note, wrote) = progress.closing_lines(cpu, out)
     assert "software rasteriser (llvmpipe (LLVM 15.0.6, 256 bits))" in note

@@ -298,7 +298,9 @@ def test_output_files_get_the_umask_permissions(capsys, tmp_path):
         modes = {p.suffix: stat.S_IMODE(p.stat().st_mode) for p in out.rglob("*") if p.is_file()}
         assert modes == {".json": 0o644, ".exr": 0o644, ".png": 0o644}
         os.umask(0o077)
-        code, _, _ = _in_process(capsys, ["run", str(_scene(tmp_path)), "-o", str(out), *RUN])
+        code, _, _ = _in_process(
+            capsys, ["run", str(_scene(tmp_path)), "-o", str(out), "--replace", *RUN]
+        )
         assert code == 0
         assert stat.S_IMODE((out / "results.json").stat().st_mode) == 0o600
     finally:
@@ -314,7 +316,7 @@ def test_edited_scene_rerun_into_the_same_folder_rewrites_its_reference(capsys, 
     scene.write_text(cube_scene_toml("box"))
     assert _in_process(capsys, ["run", str(scene), "-o", str(out), *RUN])[0] == 0
     scene.write_text(cube_scene_toml("box", lights=(LIGHT_POINT,)))  # same name, edited
-    assert _in_process(capsys, ["run", str(scene), "-o", str(out), *RUN])[0] == 0
+    assert _in_process(capsys, ["run", str(scene), "-o", str(out), "--replace", *RUN])[0] == 0
     fresh = tmp_path / "fresh"
     assert _in_process(capsys, ["run", str(scene), "-o", str(fresh), *RUN])[0] == 0
     case = json.loads((out / "results.json").read_text())["cases"][0]

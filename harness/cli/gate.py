@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+import shlex
 from pathlib import Path
 
 from shadowproof.harness.command import (
@@ -38,7 +40,7 @@ class Gate(Command):
             type=Path,
             default=None,
             metavar="FILE",
-            help="tolerances TOML; None: the built-in tolerances of docs/gating.md",
+            help="tolerances TOML (default: the built-in tolerances of docs/gating.md)",
         )
         parser.add_argument(
             "--junit",
@@ -68,6 +70,7 @@ class Gate(Command):
         )
 
     def run(self, args) -> int:
+        from shadowproof.harness.cli.progress import count
         from shadowproof.harness.compare import gate
         from shadowproof.harness.records import results
 
@@ -99,8 +102,15 @@ class Gate(Command):
                     )
                 )
             results.write_baseline(args.baseline, results.baseline_record(run, str(args.run_dir)))
-            print(f"\nwrote baseline {args.baseline} ({len(run['cases'])} cases)")
+            print(f"\nwrote baseline {args.baseline} ({count(len(run['cases']), 'case')})")
             return EXIT_OK
+        if not os.path.lexists(args.baseline):
+            raise UsageError(
+                f"{args.baseline}: no such results file; write this run as the baseline "
+                f"with `shadowproof gate {shlex.quote(str(args.run_dir))} --baseline "
+                f"{shlex.quote(str(args.baseline))} --update-baseline` (or give an earlier "
+                "run's folder as --baseline)"
+            )
         baseline = results.load_run_or_baseline(args.baseline)
         report = gate.compare(
             baseline,

@@ -107,6 +107,12 @@ def build_parser() -> argparse.ArgumentParser:
         prog="shadowproof",
         description="Score real-time shadow techniques per pixel against Embree ray-traced truth.",
     )
+    parser.add_argument(
+        "--version",
+        action="version",
+        version=f"shadowproof {metadata.version('shadowproof')}",
+        help="print the installed version (shadowproof X.Y.Z) and exit",
+    )
     sub = parser.add_subparsers(
         dest="command", metavar="COMMAND", required=True, parser_class=_Parser
     )

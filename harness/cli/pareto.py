@@ -22,7 +22,12 @@ class Pareto(Command):
         from shadowproof.harness.compare.pareto import DEFAULT_METRIC
 
         parser.add_argument(
-            "run_dir", type=Path, metavar="RUN_DIR", help="a run directory (or its results.json)"
+            "run_dirs",
+            type=Path,
+            nargs="+",
+            metavar="RUN_DIR",
+            help="run directories (or their results.json); the cases of several are "
+            "merged into one set of fronts (no case id may be in two)",
         )
         parser.add_argument(
             "--metric",
@@ -54,7 +59,9 @@ class Pareto(Command):
         from shadowproof.harness.compare import pareto
         from shadowproof.harness.records.results import load_run_or_baseline
 
-        results = load_run_or_baseline(args.run_dir)
+        results = pareto.merge_runs(
+            [(str(run_dir), load_run_or_baseline(run_dir)) for run_dir in args.run_dirs]
+        )
         bound = pareto.check_bound(args.max_error) if args.max_error is not None else None
         if args.metric is None:
             print(pareto.format_effect_fronts(pareto.effect_fronts(results, args.time), bound))

@@ -21,6 +21,61 @@ SUMMARY_COLUMNS = {
 }
 SUMMARY_NOTES = {effect.name: effect.summary_note for effect in catalogue.EFFECTS.values()}
 
+#: The pixel sets the summary's rates are shares of, by the symbol of its "% of" row
+#: (harness/scoring/metrics.py, reflection.py, soft.py compute each rate over one of them).
+RATE_SETS = {
+    "S": "scored pixels",
+    "L": "reference-lit pixels",
+    "D": "reference-shadowed pixels",
+    "D|Dr": "pixels either shadow covers",
+    "M": "mirror pixels",
+    "S'": "scored reflected points",
+    "L'": "reference-lit reflected points",
+    "D'": "reference-shadowed reflected points",
+}
+#: Per rate column: the symbol of the pixel set it is a share of, and the metric that
+#: counts the pixels it is made of (None: results.json keeps no count of them). A
+#: ``reflected_`` variant is the same share of the reflected points' sets
+#: (``reflected_<count>``).
+RATE_PIXELS = {
+    "agreement": ("S", "agreeing"),  # scored_pixels - error_pixels
+    "iou": ("D|Dr", None),
+    "shadow_recall": ("D", None),
+    "acne_rate": ("L", "acne_pixels"),
+    "peter_panning_rate": ("D", "peter_panning_pixels"),
+    "light_leak_rate": ("D", "light_leak_pixels"),
+    "aliasing_rate": ("S", "aliasing_pixels"),
+    "misregistration_rate": ("S", "misregistration_pixels"),
+    "z_test_fail_rate": ("S", None),
+    "reflected_geometry_mismatch_rate": ("M", "reflected_geometry_mismatch_pixels"),
+}
+
+
+def _rate_pixels(metric: str) -> tuple[str, str | None] | None:
+    """``(pixel set, count metric)`` of a rate column (:data:`RATE_PIXELS`), or None."""
+    if metric in RATE_PIXELS:
+        return RATE_PIXELS[metric]
+    prefix = catalogue.REFLECTED_PREFIX
+    base = metric[len(prefix) :] if metric.startswith(prefix) else None
+    if base in RATE_PIXELS:
+        where, count = RATE_PIXELS[base]
+        return f"{where}'", None if count is None else prefix + count
+    return None
+
+
+def _pixels_of(metrics: dict, rate: str) -> int | None:
+    """How many pixels the rate ``rate`` of a case counts, where results.json says."""
+    found = _rate_pixels(rate)
+    if found is None or found[1] is None:
+        return None
+    count = found[1]
+    if count.endswith("agreeing"):  # agreement: the scored pixels that are not errors
+        prefix = count[: -len("agreeing")]
+        scored, errors = metrics.get(prefix + "scored_pixels"), metrics.get(prefix + "error_pixels")
+        return None if scored is None or errors is None else scored - errors
+    value = metrics.get(count)
+    return value if isinstance(value, int) else None
+
 
 #: Where ``shadowproof report RUN_DIR`` writes the index, under RUN_DIR (the default of
 #: ``reports.html.resolve_output``; the harness does not import the report).
@@ -102,10 +157,17 @@ def case_label(case: dict, varying: dict[str, list[str]]) -> str:
 
 
 def summary_table(cases: list[dict]) -> str:
-    """Fixed-width tables, one per effect: a row a case, GPU time in ms."""
+    """Fixed-width tables, one per effect: a row a case, GPU time in ms.
+
+    A rate is a share of one of several pixel sets (:data:`RATE_SETS`): the row under the
+    header names each column's, and a case's second line counts the pixels behind each
+    rate, so that rates over different sets are not read as one scale (a leak rate of 0.70
+    % of the shadowed pixels may be 35 pixels, an aliasing rate of 0.54 % of the scored
+    ones 1,256).
+    """
     varying = varying_params(cases)
     labels = [case_label(c, varying) for c in cases]
-    width = max([len(label) for label in labels] + [4])
+    width = max([len(label) for label in labels] + [len("% of")])
     blocks = []
     for effect, columns in SUMMARY_COLUMNS.items():
         rows_of = [(c, label) for c, label in zip(cases, labels) if c["effect"] == effect]
@@ -116,7 +178,14 @@ def summary_table(cases: list[dict]) -> str:
             + " ".join(f"{h:>7s}" for _, h, _ in columns)
             + f" {'gpu ms':>8s}"
         )
-        rows = [head, "-" * len(head)]
+        rows = [head]
+        sets = [(_rate_pixels(k) or ("",))[0] if pct else "" for k, _, pct in columns]
+        counted = any(_rate_pixels(k) and _rate_pixels(k)[1] for k, _, pct in columns if pct)
+        if any(sets):
+            rows.append(
+                (f"{'% of':{width}s} {'':8s} " + " ".join(f"{w:>7s}" for w in sets)).rstrip()
+            )
+        rows.append("-" * len(head))
         for c, label in rows_of:
             m = c["metrics"]
             cells = " ".join(_cell(m.get(k), pct) for k, _, pct in columns)
@@ -125,9 +194,30 @@ def summary_table(cases: list[dict]) -> str:
                 f"{label:{width}s} {scored:8d} {cells} "
                 f"{_ms(c['timing'].get('technique_gpu_ms')):>8s}"
             )
+            if counted:
+                pixels = [_pixels_of(m, k) if pct else None for k, _, pct in columns]
+                rows.append(
+                    (
+                        f"{'  pixels':{width}s} {'':8s} "
+                        + " ".join("       " if n is None else f"{n:7d}" for n in pixels)
+                    ).rstrip()
+                )
         rows.append(f"({effect}: {SUMMARY_NOTES[effect]})")
+        used = [w for w in RATE_SETS if w in sets]
+        if used:
+            rows.append(
+                "(% of: "
+                + ", ".join(f"{w} {RATE_SETS[w]}" for w in used)
+                + ("; a case's second line: the pixels each rate counts" if counted else "")
+                + ")"
+            )
         blocks.append("\n".join(rows))
     return "\n\n".join(blocks)
+
+
+def count(n: int, noun: str) -> str:
+    """``1 case``, ``2 cases``: a count and its noun, singular for one."""
+    return f"{n} {noun}" + ("" if n == 1 else "s")
 
 
 def _ms(value) -> str:
@@ -147,7 +237,7 @@ def unreliable_timing_note(cases: list[dict]) -> str | None:
     )
     return (
         f"warning: the GL timer read implausibly (more than the wall clock) in "
-        f"{len(unreliable)} case(s) ({shown}); their GPU times are left out (the wall "
+        f"{count(len(unreliable), 'case')} ({shown}); their GPU times are left out (the wall "
         "clock is kept; see each case's timing.gpu_timing_note), and the gate and pareto "
         "do not judge them"
     )
@@ -174,7 +264,7 @@ def closing_lines(results: dict, out: Path) -> list[str]:
     lines = [note] if (note := software_renderer_note(results.get("environment", {}))) else []
     if (note := unreliable_timing_note(results["cases"])) is not None:
         lines.append(note)
-    lines.append(f"wrote {out / 'results.json'} ({len(results['cases'])} cases)")
+    lines.append(f"wrote {out / 'results.json'} ({count(len(results['cases']), 'case')})")
     return lines
 
 

@@ -2,9 +2,13 @@
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
+import shutil
 import sys
+import tempfile
+from pathlib import Path
 
 from shadowproof.harness.cli.arguments import (
     MAX_JOBS,
@@ -23,6 +27,58 @@ from shadowproof.harness.command import add_out_argument as _add_out_argument
 from shadowproof.harness.command import check_writable_dir as _check_writable_dir
 from shadowproof.harness.command import default_out as _default_out
 from shadowproof.scenes import limits
+
+#: The folders a run writes in its -o folder beside results.json, which ``--replace``
+#: removes: nothing else there is touched.
+RUN_FOLDERS = ("cases", "report")
+#: Prefix of the folder under -o that holds the replaced run's folders until the new run
+#: has written its results.json.
+SET_ASIDE_PREFIX = ".replaced-"
+
+
+def refuse_an_earlier_run(out: Path) -> None:
+    """Refuse an -o folder that holds a results.json (an earlier run's), unless --replace."""
+    results = out / "results.json"
+    if os.path.lexists(results):
+        raise UsageError(
+            f"-o/--out: {out} already holds a run ({results}); give --replace to "
+            "replace it (its cases/, report/ and results.json) or choose a fresh folder"
+        )
+
+
+@contextlib.contextmanager
+def replacing_run(out: Path):
+    """``--replace``: the earlier run's :data:`RUN_FOLDERS` go before the new run writes,
+    set aside under ``out`` and removed once the new run has written its results.json.
+    If the run stops (an error, Ctrl-C, SIGTERM) the folders it wrote go and the earlier
+    run's come back: its results.json, never touched, is intact with its images. A run
+    killed with ``kill -9`` leaves the set-aside folder, which the next ``--replace``
+    removes."""
+    for stale in out.glob(f"{SET_ASIDE_PREFIX}*"):
+        if stale.is_dir() and not stale.is_symlink():
+            shutil.rmtree(stale)
+    # Only plain folders: a symlink there is refused by the run's writes, never followed.
+    found = [out / n for n in RUN_FOLDERS if (out / n).is_dir() and not (out / n).is_symlink()]
+    if not found:
+        yield
+        return
+    aside = Path(tempfile.mkdtemp(prefix=SET_ASIDE_PREFIX, dir=out))
+    for path in found:
+        os.rename(path, aside / path.name)
+    try:
+        yield
+    except BaseException:
+        try:
+            for name in RUN_FOLDERS:
+                if (out / name).is_dir() and not (out / name).is_symlink():
+                    shutil.rmtree(out / name)  # the stopped run's own
+            for path in found:
+                os.rename(aside / path.name, path)
+            aside.rmdir()
+        except OSError:
+            pass  # the run's own error is the one to report; the set-aside folder stays
+        raise
+    shutil.rmtree(aside)
 
 
 class Run(Command):
@@ -105,6 +161,13 @@ class Run(Command):
             action="store_true",
             help="also write the HTML report, as `shadowproof report OUT` does, into OUT/report/",
         )
+        parser.add_argument(
+            "--replace",
+            action="store_true",
+            help="replace the run OUT already holds: its cases/ and report/ go first, its "
+            "results.json is overwritten when this run completes (without --replace, a "
+            "run into a folder with a results.json is refused)",
+        )
 
     def run(self, args) -> int:
         from shadowproof.harness.cli import progress
@@ -136,6 +199,8 @@ class Run(Command):
         plan = make_plan(args.targets, args.technique, allow_outside=args.allow_outside_paths)
         out = _default_out(args.out)
         _check_writable_dir("-o/--out", out)
+        if not args.replace:
+            refuse_an_earlier_run(out)
         reporter = progress.RunProgress(sys.stderr)
         options = dict(
             cache_dir=args.cache_dir,
@@ -148,11 +213,13 @@ class Run(Command):
             reference_samples=args.reference_samples,
             reference_stderr=args.reference_stderr,
         )
+        replaced = replacing_run(out) if args.replace and out.is_dir() else contextlib.nullcontext()
         try:
-            if scheduler is not None:
-                results = distributed.run(plan, out, scheduler=scheduler, **options)
-            else:
-                results = runner.run(plan, out, jobs=args.jobs, **options)
+            with replaced:
+                if scheduler is not None:
+                    results = distributed.run(plan, out, scheduler=scheduler, **options)
+                else:
+                    results = runner.run(plan, out, jobs=args.jobs, **options)
         finally:
             reporter.close()
         print(progress.summary_table(results["cases"]) + "\n")

@@ -30,6 +30,7 @@ Nothing here prints: :func:`format_table` and :func:`junit_xml` render a :class:
 from __future__ import annotations
 
 import math
+import shlex
 import tomllib
 import xml.etree.ElementTree as ET
 from collections import defaultdict
@@ -44,6 +45,8 @@ from shadowproof.scenes.errors import UserError
 ENVIRONMENT_KEYS = ("gl_renderer", "cpu")
 
 MATCH_MODES = ("id", "technique")
+#: What two cases share when a ``--match`` mode pairs them.
+MATCH_KEYS = {"id": "case id", "technique": "scene, light and technique"}
 
 
 class GateError(UserError):
@@ -480,7 +483,51 @@ def compare(
     for key, new in new_cases.items():
         if key not in old_cases:
             report.cases.append(CaseComparison(new["id"], new["scene"], "new", run_id=new["id"]))
+    hint = match_hint(baseline["cases"], run["cases"], report)
+    if hint is not None:
+        report.notes.append(hint)
     return report
+
+
+def match_hint(baseline_cases: list, run_cases: list, report: GateReport) -> str | None:
+    """When ``report``'s ``--match`` paired no case at all, the note that says which mode
+    would (a sweep run at other parameters has no case id of the baseline's, yet shares
+    its scenes, lights and techniques), or that none would and why; else None.
+
+    The verdict is not changed: the baseline's cases are still missing (exit 1).
+    """
+    if not baseline_cases or not run_cases or any(c.status == "compared" for c in report.cases):
+        return None
+    for mode in MATCH_MODES:
+        if mode == report.match:
+            continue
+        old, new = _index(baseline_cases, mode), _index(run_cases, mode)
+        paired = sum(1 for key in old if key in new)
+        if paired:
+            command = (
+                f"`shadowproof gate {shlex.quote(report.run_source)} --baseline "
+                f"{shlex.quote(report.baseline_source)} --match {mode}`"
+                if report.run_source and report.baseline_source
+                else f"`--match {mode}`"
+            )
+            return (
+                f"no case pairs by {MATCH_KEYS[report.match]}, but {paired} of the "
+                f"baseline's {_count(len(old), 'case')} share {MATCH_KEYS[mode]} with "
+                f"cases of the run (their parameters differ); to gate those, pair them "
+                f"with {command}"
+            )
+    lights = sorted(
+        {(c["scene"], c["light"]) for c in baseline_cases}
+        & {(c["scene"], c["light"]) for c in run_cases}
+    )
+    if not lights:
+        return None
+    shown = ", ".join(f"{scene}/light{light}" for scene, light in lights[:3])
+    return (
+        f"no case pairs by any --match mode ({', '.join(MATCH_MODES)}): the runs share "
+        f"{_count(len(lights), 'scene light')} ({shown}{', ...' if len(lights) > 3 else ''}) "
+        "but no technique on them"
+    )
 
 
 def _metric_finding(name: str, old: dict, new: dict, t) -> MetricFinding:
@@ -655,6 +702,7 @@ def format_table(report: GateReport, *, show_same: bool = False) -> str:
             for t in c.timing
             if t.verdict == "skipped"
         )
+    lines.extend(f"note: {n}" for n in report.notes)
     compared = [c for c in report.cases if c.status == "compared"]
     worse = sum(len(c.worse) for c in compared)
     better = sum(1 for c in compared for f in c.metrics if f.verdict == "better")
@@ -737,6 +785,8 @@ def junit_xml(report: GateReport) -> ET.ElementTree:
                 ET.SubElement(tt, "skipped", message=t.detail)
             else:
                 ET.SubElement(tt, "system-out").text = f"{t.verdict}: {t.detail}"
+    if report.notes:
+        ET.SubElement(suite, "system-out").text = "\n".join(report.notes)
     for k, v in counts.items():
         suite.set(k, str(v))
     suite.set("errors", "0")

@@ -52,6 +52,31 @@ class ParetoError(UserError):
     """An unknown metric, or a bound that is not a number an error can meet."""
 
 
+def merge_runs(runs: list[tuple[str, dict]]) -> dict:
+    """One results dict of the cases of several runs, ``(where, results)`` each, in the
+    order given: fronts then compare configurations run apart (a sweep split over
+    folders, or machines).
+
+    Raises
+    ------
+    ParetoError
+        If two runs hold a case of one id, naming both (the same case run twice: which
+        one to plot is not pareto's to choose).
+    """
+    seen: dict[str, str] = {}
+    cases = []
+    for where, results in runs:
+        for case in results["cases"]:
+            if case["id"] in seen:
+                raise ParetoError(
+                    f"case {case['id']!r} is in both {seen[case['id']]} and {where}; "
+                    "give runs of different cases (the same case twice has no one point)"
+                )
+            seen[case["id"]] = where
+            cases.append(case)
+    return {"cases": cases}
+
+
 def metric_direction(name: str) -> str | None:
     """``"higher"`` or ``"lower"`` (which is better) for an error metric, None for a count.
 
@@ -334,7 +359,8 @@ def format_fronts(fronts: list[Front], max_error: float | None = None) -> str:
             # No value of the metric, or no time (an outside renderer's case has no GPU time).
             timed = "GPU time" if time == DEFAULT_TIME else time
             out.append(
-                f"({f.scene}/light{f.light}: {len(f.skipped)} case(s) with no "
+                f"({f.scene}/light{f.light}: {len(f.skipped)} "
+                f"case{'' if len(f.skipped) == 1 else 's'} with no "
                 f"{metric} or no reliable {timed} left out)"
             )
     if max_error is not None:
