@@ -12,6 +12,25 @@ light's axis, so the same numbers mean the same thing for every light type):
 half-texel or one-texel bug (0, the default, is right) whose shadow scoring must call
 misregistration.
 
+Fault injection: ``ambient``, ``aspect_fault`` and ``light_offset`` reproduce real engines'
+faults with this technique's own render, so that the diagnoses can be tested without an
+outside engine. Each is off at its default and then stays out of the resolved parameters
+(``omit_default``), so the case ids and renders of every configuration without it are
+unchanged:
+
+- ``ambient`` ``a``: the visibility becomes ``a + (1 - a) * visibility`` on every drawn
+  pixel: a shadowed picture with ambient light, whose umbra is faint (reads ``a``);
+- ``aspect_fault``: the map is drawn with the light's projection at the window's aspect
+  ratio (its x axis squeezed by ``height / width``) and looked up at aspect 1: the engine
+  that builds its shadow camera from the window's aspect. A receiver at light-space ``x``
+  reads the occluders at ``x * width / height``: shadows shrink towards the map's centre
+  line along its x axis, leaving straight-edged false-lit and false-shadow regions;
+- ``light_offset`` ``s`` (scene units): the map is drawn from the light moved by ``s``
+  along the map's horizontal axis (the light view's x axis; a point light's first cube
+  face's), and looked up from the light where it is: a light placed wrongly, or a map
+  whose lookup matrix is not the one it was drawn with (a stale shadow matrix). A
+  directional light's shadows move by ``-s`` along that axis (``s / texel_world`` texels).
+
 ``pcf`` averages the binary test over a ``pcf x pcf`` block of texels (1 = none).
 ``cull`` selects which faces are drawn into the map: ``none``; ``front`` culls front faces
 (the "back faces only" acne fix, which misses single-sided casters facing the light);
@@ -23,6 +42,8 @@ nothing.
 """
 
 from __future__ import annotations
+
+import numpy as np
 
 from shadowproof.scenes.model import Effect
 
@@ -73,6 +94,37 @@ def prepare_shadow_map(
     if "texel_offset" in prog:  # techniques sharing the shader without it look up right
         prog["texel_offset"].value = params.get("texel_offset", 0.0)
     return depth_map
+
+
+def inject_map_faults(depth_map: LightDepthMap, gpu_scene, params: dict) -> dict:
+    """Apply ``aspect_fault`` and ``light_offset`` to the matrices ``depth_map`` is drawn
+    with (never to those it is looked up with); returns the faults injected (empty: the
+    map is drawn as it would be without them)."""
+    aspect_fault = params.get("aspect_fault", False)
+    offset = params.get("light_offset", 0.0)
+    if not aspect_fault and offset == 0.0:
+        return {}
+    proj, faults = depth_map.projection, {}
+    squeeze = np.eye(4)
+    if aspect_fault:
+        camera = gpu_scene.scene.camera
+        squeeze[0, 0] = camera.height / camera.width  # clip x of a projection at aspect w / h
+        faults["aspect_fault"] = camera.width / camera.height
+    move = np.eye(4)
+    if offset != 0.0:
+        right = proj.views[0][0, :3]  # the light view's x axis, world (camera-relative) frame
+        move[:3, 3] = -offset * right  # drawn from the light moved by offset * right
+        faults["light_offset"] = [float(v) for v in offset * right]
+    depth_map.face_view_proj = [squeeze @ proj.projection @ view @ move for view in proj.views]
+    return faults
+
+
+def add_ambient(visibility: np.ndarray, primitive: np.ndarray, ambient: float) -> np.ndarray:
+    """``ambient + (1 - ambient) * visibility`` where something was drawn."""
+    if ambient == 0.0:
+        return visibility
+    lit = np.float32(ambient) + np.float32(1.0 - ambient) * visibility
+    return np.where(primitive >= 0, lit, visibility).astype(np.float32)
 
 
 class ShadowMap(Technique):
@@ -153,6 +205,35 @@ class ShadowMap(Technique):
             omit_default=True,
         ),
         Param(
+            "ambient",
+            float,
+            0.0,
+            "fault injection: visibility becomes ambient + (1 - ambient) * visibility (a "
+            "shadowed picture with ambient light: a faint umbra); 0 is right",
+            minimum=0.0,
+            maximum=1.0,
+            omit_default=True,
+        ),
+        Param(
+            "aspect_fault",
+            bool,
+            False,
+            "fault injection: the map is drawn at the window's aspect ratio and looked up "
+            "at aspect 1 (straight-edged wrong regions); false is right",
+            omit_default=True,
+        ),
+        Param(
+            "light_offset",
+            float,
+            0.0,
+            "fault injection: the map is drawn from the light moved this many scene units "
+            "along the map's x axis, looked up from where it is (a light placed wrongly; "
+            "shadows displaced); 0 is right",
+            minimum=-MAX_FLOAT32,
+            maximum=MAX_FLOAT32,
+            omit_default=True,
+        ),
+        Param(
             "camera_depth",
             str,
             "depth24",
@@ -191,6 +272,7 @@ class ShadowMap(Technique):
         camera_prog = gpu_scene.program("shadow_map")
         target = gpu_scene.camera_target(params["camera_depth"])
         depth_map = prepare_shadow_map(gpu_scene, light_index, params, camera_prog)
+        faults = inject_map_faults(depth_map, gpu_scene, params)
 
         def camera_pass():
             depth_map.use(location=0)
@@ -199,6 +281,10 @@ class ShadowMap(Technique):
         total = time_passes(ctx, depth_map.render, camera_pass, repetitions)
         fill = depth_map.fill_fragments()  # shadow-pass fragments that passed the depth test
         primitive, visibility, footprint = target.read()
+        ambient = params.get("ambient", 0.0)
+        visibility = add_ambient(visibility, primitive, ambient)
+        if ambient != 0.0:
+            faults["ambient"] = ambient
         proj = depth_map.projection
         # The map's projection, for scoring its shadow's misregistration in texels
         # (shadowproof.harness.scoring.light_texels reads this record).
@@ -213,6 +299,8 @@ class ShadowMap(Technique):
             "fill_fragments_per_frame": fill,
             "light_projection": light_projection,
         }
+        if faults:  # only where a fault was injected: other cases' diagnostics are unchanged
+            diagnostics["injected_faults"] = faults
         return TechniqueResult(
             visibility=visibility,
             primitive_id=primitive,

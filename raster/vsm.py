@@ -182,7 +182,7 @@ class VarianceShadowMap(Technique):
                     prog,
                     gpu_scene.target(
                         ("vsm", "triangle", tuple(sorted(defines.items()))),
-                        lambda prog=prog: _FullScreenTriangle(ctx, prog),
+                        lambda prog=prog: FullScreenTriangle(ctx, prog),
                     ),
                 )
             )
@@ -234,7 +234,7 @@ class VarianceShadowMap(Technique):
         )
 
 
-class _FullScreenTriangle:
+class FullScreenTriangle:
     """One triangle covering the viewport, for the blur passes."""
 
     def __init__(self, ctx, program):

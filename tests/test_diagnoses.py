@@ -268,3 +268,21 @@ def test_a_finding_reaches_score_output_results_json_and_the_report(case, tmp_pa
     page = (run / "report" / "cases" / "0.html").read_text()
     assert 'data-finding="faint_shadow"' in page and "ESM exponent" in page
     assert "umbra_visibility_median" in page
+
+
+@pytest.mark.parametrize(
+    "technique, params",
+    [("esm", {"exponent": 5.0}), ("shadow_map", {"ambient": 0.4})],
+    ids=["esm-low-exponent", "shadow_map-ambient"],
+)
+def test_the_projects_own_faint_shadows_are_named(ctx, case, tmp_path, technique, params):
+    """The faults of two outside engines, reproduced with the project's techniques: an
+    exponential shadow map with a low constant and a shadowed picture with ambient light,
+    scored as an sRGB PNG pair, are a faint shadow (not peter-panning)."""
+    scene, frame, _, off = case
+    result = render(ctx, scene, technique, **params)
+    seen = frame.hit & (result.primitive_id >= 0)
+    codes, scored = _pair(tmp_path, case, np.where(seen, result.visibility, 1.0))
+    assert "faint_shadow" in codes and "misregistration" not in codes
+    (finding,) = [f for f in scored.findings if f.code == "faint_shadow"]
+    assert finding.evidence["umbra_visibility_median"] > 0.3

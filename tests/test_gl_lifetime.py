@@ -79,7 +79,7 @@ def test_a_sweep_of_200_cases_keeps_the_gl_object_count_flat(ctx):
         scene_name, technique, params = CASES[i % len(CASES)]
         gpu_scene = GPUScene(ctx, scenes[scene_name])
         try:
-            render(ctx, scenes[scene_name], technique, gpu_scene=gpu_scene, **params)
+            render(ctx, scenes[scene_name], technique, repetitions=1, gpu_scene=gpu_scene, **params)
         finally:
             gpu_scene.release()
         if (i + 1) % len(CASES) == 0:

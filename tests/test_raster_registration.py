@@ -35,8 +35,8 @@ def _technique_classes() -> set[tuple[str, str]]:
 def test_every_technique_module_is_registered():
     defined = _technique_classes()
     registered = {(cls.__module__, cls.__qualname__) for cls in registry.techniques().values()}
-    assert len(defined) == 7  # shadow_map, pcss, shadow_volume, planar_reflection, vsm, csm,
-    # lightmap
+    assert len(defined) == 8  # shadow_map, pcss, shadow_volume, planar_reflection, vsm, esm,
+    # csm, lightmap
     missing = defined - registered
     assert not missing, (
         f"Technique subclasses without an entry point in the "

@@ -52,6 +52,33 @@ uniform sampler2D shadow_map;   // window-space depth in [0, 1]; 1 = nothing dra
 uniform sampler2D moments;      // (E[z], E[z^2]) of the occluders' linear depth, filtered
 uniform float min_variance;     // variance floor, in squared texels at the receiver
 uniform float bleed_reduction;  // light-bleeding reduction threshold in [0, 1)
+#elif defined EXPONENTIAL_SHADOW_MAP
+uniform sampler2D esm_depths;   // occluders' depth normalised to [0, 1], log-space filtered
+uniform float exponent;         // c of exp(c * (d_occluder - d_receiver))
+
+// Exponential shadow map (Annen et al. 2008): the share exp(c * (d - z)) of the filtered
+// occluder depth d over the receiver's z, at most 1. The four texels around tc are
+// interpolated bilinearly in exp space, in logs relative to the largest weighted term,
+// so no exponential overflows.
+float esm_visibility(vec2 tc, ivec2 tile, float z) {
+    vec2 p = clamp(tc, vec2(0.5), vec2(float(resolution) - 0.5)) - 0.5;
+    ivec2 t0 = ivec2(floor(p));
+    ivec2 t1 = min(t0 + 1, ivec2(resolution - 1));
+    vec2 f = p - vec2(t0);
+    float w[4] = float[4]((1.0 - f.x) * (1.0 - f.y), f.x * (1.0 - f.y), (1.0 - f.x) * f.y, f.x * f.y);
+    float d[4] = float[4](
+        texelFetch(esm_depths, tile + t0, 0).r, texelFetch(esm_depths, tile + ivec2(t1.x, t0.y), 0).r,
+        texelFetch(esm_depths, tile + ivec2(t0.x, t1.y), 0).r, texelFetch(esm_depths, tile + t1, 0).r);
+    float a[4];
+    float top = -3.0e38;
+    for (int i = 0; i < 4; ++i) {
+        a[i] = w[i] > 0.0 ? log(w[i]) + exponent * (d[i] - z) : -3.0e38;
+        top = max(top, a[i]);
+    }
+    float sum = 0.0;
+    for (int i = 0; i < 4; ++i) sum += exp(a[i] - top);
+    return exp(min(top + log(sum), 0.0));
+}
 #endif
 
 layout(location = 0) out uint out_primitive;
@@ -102,6 +129,9 @@ void main() {
         // Light-bleeding reduction: shares below the threshold count as shadow.
         visibility = clamp((p_max - bleed_reduction) / (1.0 - bleed_reduction), 0.0, 1.0);
     }
+#elif defined EXPONENTIAL_SHADOW_MAP
+    float z_unit = (z_receiver - light_near) / (light_far - light_near);
+    float visibility = esm_visibility(tc, tile_origin[face], z_unit);
 #else
     // texel_offset 0 is the right lookup; 0.5 is the classic half-texel (texel-centre) bug.
     ivec2 centre = ivec2(floor(tc + vec2(texel_offset)));

@@ -1,0 +1,235 @@
+"""The ``esm`` technique: exponential shadow maps (Annen et al. 2008).
+
+The light's map stores the occluders' linear depth along the light's axis, normalised to
+``[0, 1]`` between the map's near and far planes, in an R32F atlas (the same projections
+and tiles as ``shadow_map``: orthographic, perspective or a cube map). Per pixel the lit
+share is
+
+    visibility = min(1, E[exp(c * d_occluder)] * exp(-c * d_receiver))
+
+with ``c`` the ``exponent``: 1 in front of the occluders, falling off exponentially behind
+them. ESM filters ``exp(c * d)`` like a colour: a separable box filter of ``blur`` texels
+inside each tile (as ``vsm``'s, one program per width), and a bilinear lookup. Both run in
+log space, relative to the largest term (``raster/shaders/esm_blur.glsl``), so nothing
+overflows whatever ``c``: the map keeps depths, never ``exp(c * d)`` itself (which leaves
+float32 beyond ``c`` of about 88).
+
+A high ``c`` (Annen's 80; Babylon.js's ``depthScale`` 50) is close to the binary test but
+for a thin light leak where occluder and receiver meet; a low one draws a **faint umbra**:
+at a receiver ``dz`` behind its occluder (normalised depth) the visibility is
+``exp(-c * dz)``, well above 0 when ``c * dz`` is small, the fault of an engine whose
+exponent does not match its depth range. The receiver's depth has the same
+``depth_bias``, ``slope_bias`` and ``normal_offset`` as ``shadow_map``; the camera pass is
+``shadow_map.glsl`` compiled with ``EXPONENTIAL_SHADOW_MAP``.
+
+Not in the default suite (``-t esm`` opts in), so that the default suite's cases stay those
+of its published results.
+"""
+
+from __future__ import annotations
+
+import moderngl
+
+from shadowproof.scenes.model import Effect
+
+from .gpu_scene import LIGHT_TYPE_CODES, gl_matrix
+from .light_depth import (
+    MAX_BLUR_WIDTH,
+    MAX_FLOAT32,
+    MAX_MAP_RESOLUTION,
+    MAX_TEXELS,
+    point_proxy,
+    time_passes,
+)
+from .shadow_map import ShadowMap, prepare_shadow_map
+from .technique import Param, Technique, TechniqueError, TechniqueResult
+from .vsm import FullScreenTriangle
+
+#: Texture unit of the filtered depths (unit 0: the unused depth map of the shared setup).
+DEPTHS_UNIT = 1
+#: Normalised depth of an empty texel: beyond the far plane, so nothing is behind it.
+EMPTY_DEPTH = 2.0
+#: Largest exponent: beyond it a float32 depth step (about 6e-8 below 1) already changes
+#: the visibility by several per cent, and the map is a binary test with noise.
+MAX_EXPONENT = 10000.0
+
+
+class _DepthTargets:
+    """Two R32F atlases (depths and blur scratch), with a depth buffer for the first."""
+
+    def __init__(self, ctx, size):
+        self.depths = ctx.texture(size, 1, dtype="f4")
+        self.scratch = ctx.texture(size, 1, dtype="f4")
+        for texture in (self.depths, self.scratch):
+            texture.filter = (moderngl.NEAREST, moderngl.NEAREST)  # filtered in log space
+            texture.repeat_x = texture.repeat_y = False
+        self.depth = ctx.depth_renderbuffer(size)
+        self.fbo = ctx.framebuffer([self.depths], self.depth)
+        self.scratch_fbo = ctx.framebuffer([self.scratch])
+        self.depths_fbo = ctx.framebuffer([self.depths])
+
+    def release(self):
+        for obj in (
+            self.fbo,
+            self.scratch_fbo,
+            self.depths_fbo,
+            self.depths,
+            self.scratch,
+            self.depth,
+        ):
+            obj.release()
+
+
+class ExponentialShadowMap(Technique):
+    name = "esm"
+    effects = (Effect.HARD_SHADOWS,)
+    default_suite = False  # reproduces engines' faults (a low exponent); -t esm opts in
+    summary = (
+        "Exponential shadow maps: filtered exp(c * depth), min(1, E[exp(c d)] exp(-c z)) "
+        "(orthographic, perspective or cube map, like shadow_map)"
+    )
+    params = (
+        Param(
+            "resolution",
+            int,
+            1024,
+            "texels per side (per cube face)",
+            minimum=16,
+            maximum=MAX_MAP_RESOLUTION,
+        ),
+        Param(
+            "exponent",
+            float,
+            80.0,
+            "the constant c of exp(c * (d_occluder - d_receiver)), depths normalised to "
+            "[0, 1] between the map's near and far planes: 40-80 is usual; a low c "
+            "draws a faint umbra (visibility well above 0 inside the shadow)",
+            minimum=0.0,
+            maximum=MAX_EXPONENT,
+        ),
+        Param(
+            "blur",
+            int,
+            5,
+            "odd box-filter width in texels over exp(c * depth) (1 = none)",
+            minimum=1,
+            odd=True,
+            maximum=MAX_BLUR_WIDTH,
+        ),
+        Param(
+            "depth_bias", float, 0.0, "constant bias, scene units", minimum=0.0, maximum=MAX_FLOAT32
+        ),
+        Param(
+            "slope_bias",
+            float,
+            0.5,
+            "scale of the receiver's depth slope across a texel",
+            minimum=0.0,
+            maximum=MAX_TEXELS,
+        ),
+        Param(
+            "normal_offset",
+            float,
+            0.5,
+            "lookup offset along the normal, texels",
+            minimum=0.0,
+            maximum=MAX_TEXELS,
+        ),
+        Param(
+            "camera_depth",
+            str,
+            "depth24",
+            "camera pass depth buffer",
+            choices=("depth24", "reversed_z"),
+        ),
+    )
+
+    def render(
+        self, ctx, gpu_scene, light_index: int, params: dict, repetitions: int
+    ) -> TechniqueResult:
+        light = point_proxy(gpu_scene.scene.lights[light_index])
+        if light.type not in LIGHT_TYPE_CODES:
+            raise TechniqueError(f"technique esm: light {light_index} is an {light.type} light")
+        camera_prog = gpu_scene.program("shadow_map", {"EXPONENTIAL_SHADOW_MAP": 1})
+        map_params = ShadowMap.resolve_params(
+            {
+                k: params[k]
+                for k in ("resolution", "depth_bias", "slope_bias", "normal_offset", "camera_depth")
+            }
+        )
+        depth_map = prepare_shadow_map(
+            gpu_scene, light_index, map_params, camera_prog, technique=self.name
+        )
+        exponent = params["exponent"]
+        camera_prog["esm_depths"].value = DEPTHS_UNIT
+        camera_prog["exponent"].value = exponent
+        targets = gpu_scene.shared_target(
+            ("esm", depth_map.size), lambda: _DepthTargets(ctx, depth_map.size)
+        )
+        depth_prog = gpu_scene.program("esm_depth")
+        blurs = []  # (program, its full-screen triangle), along x then along y
+        for axis in (0, 1):
+            defines = {
+                "BLUR_RADIUS": params["blur"] // 2,
+                "BLUR_TILE": params["resolution"],
+                "BLUR_AXIS": axis,
+            }
+            prog = gpu_scene.program("esm_blur", defines)
+            blurs.append(
+                (
+                    prog,
+                    gpu_scene.target(
+                        ("esm", "triangle", tuple(sorted(defines.items()))),
+                        lambda prog=prog: FullScreenTriangle(ctx, prog),
+                    ),
+                )
+            )
+        target = gpu_scene.camera_target(params["camera_depth"])
+        proj, res = depth_map.projection, params["resolution"]
+
+        def shadow_pass():
+            targets.fbo.use()
+            targets.fbo.clear(EMPTY_DEPTH, 0.0, 0.0, 0.0, depth=1.0)
+            ctx.enable(moderngl.DEPTH_TEST)
+            ctx.disable(moderngl.CULL_FACE)
+            vao = gpu_scene.vao(depth_prog, casters_only=True)
+            depth_prog["light_proj"].write(gl_matrix(proj.projection))
+            depth_prog["light_near"].value = proj.near
+            depth_prog["light_far"].value = proj.far
+            for (col, row), view in zip(proj.tiles, proj.views):
+                targets.fbo.viewport = (col * res, row * res, res, res)
+                depth_prog["light_view"].write(gl_matrix(view))
+                vao.render(moderngl.TRIANGLES, vertices=gpu_scene.caster_vertex_count)
+            if params["blur"] > 1:
+                ctx.disable(moderngl.DEPTH_TEST)
+                for source, fbo, (prog, corners) in zip(
+                    (targets.depths, targets.scratch),
+                    (targets.scratch_fbo, targets.depths_fbo),
+                    blurs,
+                ):
+                    fbo.use()
+                    fbo.viewport = (0, 0, *depth_map.size)
+                    source.use(location=0)
+                    prog["source"].value = 0
+                    prog["exponent"].value = exponent
+                    corners.render()
+
+        def camera_pass():
+            targets.depths.use(location=DEPTHS_UNIT)
+            target.draw(gpu_scene.vao(camera_prog))
+
+        total = time_passes(ctx, shadow_pass, camera_pass, repetitions)
+        primitive, visibility, footprint = target.read()
+        diagnostics = {
+            **depth_map.diagnostics(),
+            "depths_format": "r32f",
+            "blur_texels": params["blur"],
+            "exponent": exponent,
+        }
+        return TechniqueResult(
+            visibility=visibility,
+            primitive_id=primitive,
+            texel_footprint_px=footprint,
+            timing=total,
+            diagnostics=diagnostics,
+        )
