@@ -10,6 +10,7 @@ import os
 from pathlib import Path
 
 from shadowproof.harness.command import EXIT_OK, Command
+from shadowproof.harness.records.lock import refuse_if_written
 
 #: Folders written by ``shadowproof scale`` and ``shadowproof bias`` hold one of these
 #: documents instead of a run's results.json; their pages are written beside them.
@@ -46,6 +47,8 @@ class Report(Command):
     def run(self, args) -> int:
         from .html import build_report  # matplotlib and Jinja2 only when a report is built
 
+        folder = Path(args.run_dir)
+        refuse_if_written(folder if folder.is_dir() else folder.parent, "report")
         page = _analysis_page(args.run_dir)
         if page is not None:
             print(f"wrote {page}")

@@ -26,6 +26,7 @@ from shadowproof.harness.command import add_cache_argument as _add_cache_argumen
 from shadowproof.harness.command import add_out_argument as _add_out_argument
 from shadowproof.harness.command import check_writable_dir as _check_writable_dir
 from shadowproof.harness.command import default_out as _default_out
+from shadowproof.harness.records.lock import writing
 from shadowproof.scenes import limits
 
 #: The folders a run writes in its -o folder beside results.json, which ``--replace``
@@ -171,7 +172,6 @@ class Run(Command):
 
     def run(self, args) -> int:
         from shadowproof.harness.cli import progress
-        from shadowproof.harness.run import runner
         from shadowproof.harness.run.suite import make_plan
 
         if args.jobs < 1:
@@ -199,6 +199,21 @@ class Run(Command):
         plan = make_plan(args.targets, args.technique, allow_outside=args.allow_outside_paths)
         out = _default_out(args.out)
         _check_writable_dir("-o/--out", out)
+        with writing(out, "-o/--out"):  # one writer at a time (harness.records.lock)
+            results = self._run_locked(args, plan, out, scheduler)
+        print(progress.summary_table(results["cases"]) + "\n")
+        print("\n".join(progress.closing_lines(results, out)))
+        if args.report:
+            run_report_verb(out)
+        print(progress.report_line(out, written=args.report, terminal=sys.stdout.isatty()))
+        return EXIT_OK
+
+    @staticmethod
+    def _run_locked(args, plan, out, scheduler) -> dict:
+        """The run itself, while this process holds ``out``'s lock."""
+        from shadowproof.harness.cli import progress
+        from shadowproof.harness.run import runner
+
         if not args.replace:
             refuse_an_earlier_run(out)
         reporter = progress.RunProgress(sys.stderr)
@@ -217,14 +232,9 @@ class Run(Command):
         try:
             with replaced:
                 if scheduler is not None:
-                    results = distributed.run(plan, out, scheduler=scheduler, **options)
-                else:
-                    results = runner.run(plan, out, jobs=args.jobs, **options)
+                    from shadowproof.harness.run import distributed
+
+                    return distributed.run(plan, out, scheduler=scheduler, **options)
+                return runner.run(plan, out, jobs=args.jobs, **options)
         finally:
             reporter.close()
-        print(progress.summary_table(results["cases"]) + "\n")
-        print("\n".join(progress.closing_lines(results, out)))
-        if args.report:
-            run_report_verb(out)
-        print(progress.report_line(out, written=args.report, terminal=sys.stdout.isatty()))
-        return EXIT_OK

@@ -16,6 +16,7 @@ from shadowproof.harness.command import (
 from shadowproof.harness.command import add_cache_argument as _add_cache_argument
 from shadowproof.harness.command import add_out_argument as _add_out_argument
 from shadowproof.harness.command import default_out as _default_out
+from shadowproof.harness.records.lock import writing
 from shadowproof.scenes import limits
 
 
@@ -259,16 +260,17 @@ class Score(Command):
         frame = Reference(
             ReferenceCache(args.cache_dir) if args.cache_dir else ReferenceCache()
         ).frame(scene)
-        _, cases = external.score_external(
-            scene,
-            frame,
-            lights,
-            out,
-            name=name,
-            replace=args.replace,
-            edge_tolerance_px=args.edge_tolerance_px,
-            footprint=footprint,
-        )
+        with writing(out):  # one writer at a time (harness.records.lock)
+            _, cases = external.score_external(
+                scene,
+                frame,
+                lights,
+                out,
+                name=name,
+                replace=args.replace,
+                edge_tolerance_px=args.edge_tolerance_px,
+                footprint=footprint,
+            )
         for item, case in zip(lights, cases):
             m = case["metrics"]
             print(f"{case['id']}  ({item.inputs.label})")
