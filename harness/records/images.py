@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import stat
 from pathlib import Path
 
 import numpy as np
 
 from shadowproof.scenes.errors import UserError
 from shadowproof.scenes.files import replacing
+from shadowproof.scenes.limits import MAX_PIXELS
 
 
 def _oiio():
@@ -20,6 +22,45 @@ def _oiio():
 
 class ImageError(UserError):
     """An image file that cannot be read, or has the wrong size or channels."""
+
+
+#: Most channels an image read may have (RGBA, and room for a few more).
+MAX_CHANNELS = 16
+#: Largest image file read: MAX_PIXELS pixels of four float32 channels, uncompressed, and
+#: room for its header. A bigger file (a sparse file, a device) is refused unread.
+MAX_IMAGE_BYTES = MAX_PIXELS * 4 * 4 + 2**20
+#: What to do about a file the decoder refuses.
+READ_HINT = "write it again as a PNG or an OpenEXR file at the camera's resolution"
+
+
+def _check_image_file(path: Path) -> None:
+    """A regular file of at most :data:`MAX_IMAGE_BYTES`: never a FIFO (which would block),
+    a device (``/dev/zero``) or a huge sparse file.
+
+    Raises
+    ------
+    ImageError
+    """
+    try:
+        info = path.stat()
+    except FileNotFoundError:
+        raise ImageError(f"{path}: no such image file") from None
+    except OSError as exc:
+        raise ImageError(f"{path}: cannot read image: {exc.strerror or exc}") from None
+    if not stat.S_ISREG(info.st_mode):
+        raise ImageError(
+            f"{path}: not a regular file (a FIFO, device or folder); give an image file"
+        )
+    if info.st_size > MAX_IMAGE_BYTES:
+        raise ImageError(
+            f"{path}: {info.st_size} bytes, more than any image of at most {MAX_PIXELS} "
+            f"pixels ({MAX_IMAGE_BYTES} bytes); {READ_HINT}"
+        )
+
+
+def _decoder_words(buf) -> str:
+    """The decoder's own message on one line (OpenImageIO's may span several)."""
+    return " ".join(buf.geterror().split()) or "unknown decoder error"
 
 
 #: PNG writing: zlib level 1 and no per-row filter. The class maps and masks written as PNG
@@ -72,13 +113,20 @@ def read_image(path) -> np.ndarray:
         When the file is missing or unreadable.
     """
     path = Path(path)
-    if not path.is_file():
-        raise ImageError(f"{path}: no such image file")
-    buf = _oiio().ImageBuf(str(path))
+    _check_image_file(path)
+    oiio = _oiio()
+    buf = oiio.ImageBuf(str(path))
     if buf.has_error:
-        raise ImageError(f"{path}: cannot read image: {buf.geterror().strip()}")
-    pixels = buf.get_pixels(_oiio().FLOAT)
+        raise ImageError(f"{path}: cannot read image ({_decoder_words(buf)}); {READ_HINT}")
+    spec = buf.spec()  # the header's size, checked before any pixel is decoded
+    if spec.width * spec.height > MAX_PIXELS or spec.nchannels > MAX_CHANNELS:
+        raise ImageError(
+            f"{path}: size: the header declares {spec.width}x{spec.height} pixels of "
+            f"{spec.nchannels} channel(s); images hold at most {MAX_PIXELS} pixels "
+            f"(scenes/limits.py MAX_PIXELS) and {MAX_CHANNELS} channels"
+        )
+    pixels = buf.get_pixels(oiio.FLOAT)
     if pixels is None or buf.has_error:
-        raise ImageError(f"{path}: cannot read image: {buf.geterror().strip()}")
+        raise ImageError(f"{path}: cannot read image ({_decoder_words(buf)}); {READ_HINT}")
     pixels = np.asarray(pixels, np.float32)
     return pixels.reshape(pixels.shape[0], pixels.shape[1], -1)
