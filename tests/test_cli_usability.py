@@ -425,3 +425,28 @@ def test_pareto_refuses_a_case_in_two_runs_naming_both(capsys, runs, tmp_path):
         f"shadowproof: error: case {first!r} is in both {root / 'base'} and {again}; give "
         "runs of different cases (the same case twice has no one point)"
     ]
+
+
+def test_animated_cases_show_flicker_and_shimmer_in_the_summary():
+    """issue 26 item 7: an animated case's row has flicker and shimmer, as shares of the
+    frame pairs (and of the pairs near a shadow edge), with the pairs counted."""
+    animated = {
+        **FENCE_VSM,
+        "id": "anim_sunset/light0/vsm-6f46b9",
+        "metrics": {
+            **FENCE_VSM["metrics"],
+            "flicker_rate": 708 / 770000,
+            "flicker_pairs": 708,
+            "shimmer_rate": 708 / 14360,
+            "shimmer_pairs": 708,
+        },
+    }
+    lines = progress.summary_table([animated]).splitlines()
+    assert lines[0].split()[-4:] == ["flick", "shim", "gpu", "ms"]
+    assert lines[1].split()[-2:] == ["P", "Pe"]
+    row = lines[3].split()
+    assert row[-3:-1] == ["0.09", "4.93"]
+    assert lines[4].split()[-2:] == ["708", "708"]
+    assert "P pixel pairs of consecutive frames" in lines[-1]
+    # A still case's table has no such columns.
+    assert "flick" not in progress.summary_table([FENCE_VSM]).splitlines()[0]

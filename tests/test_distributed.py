@@ -49,6 +49,9 @@ mesh = { primitive = "box", extents = [0.7, 0.7, 1.2] }
 transform = { translate = [0.0, 0.0, 0.6] }
 """
 
+#: Clusters of worker processes and whole runs on them.
+pytestmark = pytest.mark.slow
+
 SWEEP = ["-t", "shadow_map:resolution=256|512,pcf=1|3", "-t", "pcss", "-t", "shadow_volume"]
 
 

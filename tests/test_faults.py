@@ -34,9 +34,10 @@ CLEANUP_TIMEOUT_S = 30
 #: shadow-map resolutions over two lights, five repetitions each.
 SWEEP = ["-t", "shadow_map:resolution=64|96|128|192|256|384|512|768", "--repetitions", "5"]
 
-pytestmark = pytest.mark.skipif(
-    not sys.platform.startswith("linux"), reason="reads processes from /proc"
-)
+pytestmark = [
+    pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads processes from /proc"),
+    pytest.mark.slow,  # whole runs in child processes, killed and signalled
+]
 
 
 def _session(sid: int) -> list[int]:

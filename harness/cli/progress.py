@@ -32,6 +32,8 @@ RATE_SETS = {
     "S'": "scored reflected points",
     "L'": "reference-lit reflected points",
     "D'": "reference-shadowed reflected points",
+    "P": "pixel pairs of consecutive frames",
+    "Pe": "of those, pairs near a reference shadow edge",
 }
 #: Per rate column: the symbol of the pixel set it is a share of, and the metric that
 #: counts the pixels it is made of (None: results.json keeps no count of them). A
@@ -48,7 +50,11 @@ RATE_PIXELS = {
     "misregistration_rate": ("S", "misregistration_pixels"),
     "z_test_fail_rate": ("S", None),
     "reflected_geometry_mismatch_rate": ("M", "reflected_geometry_mismatch_pixels"),
+    "flicker_rate": ("P", "flicker_pairs"),
+    "shimmer_rate": ("Pe", "shimmer_pairs"),
 }
+#: Columns an effect's table adds when any of its cases is animated (a sequence of frames).
+TEMPORAL_COLUMNS = (("flicker_rate", "flick", True), ("shimmer_rate", "shim", True))
 
 
 def _rate_pixels(metric: str) -> tuple[str, str | None] | None:
@@ -173,6 +179,8 @@ def summary_table(cases: list[dict]) -> str:
         rows_of = [(c, label) for c, label in zip(cases, labels) if c["effect"] == effect]
         if not rows_of:
             continue
+        if any("flicker_rate" in c["metrics"] for c, _ in rows_of):  # animated cases
+            columns = columns + TEMPORAL_COLUMNS
         head = (
             f"{'case':{width}s} {'scored':>8s} "
             + " ".join(f"{h:>7s}" for _, h, _ in columns)
