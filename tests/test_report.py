@@ -380,6 +380,42 @@ def test_report_in_a_real_browser(report):
         assert problems == []
 
 
+@pytest.mark.slow
+def test_the_zoom_viewer_keeps_its_layers_registered(report):
+    """issue 26 item 5: at every zoom and window size each layer covers exactly the base
+    layer's box (before, the stage was as wide as the viewport, so at 4x in a 1400 px window
+    the reference was 2560 px wide and the other layers 1350 px); the caption follows the
+    layer shown."""
+    boxes = (
+        "Array.from(document.querySelectorAll('[data-layer]')).map(i => {"
+        " const r = i.getBoundingClientRect();"
+        " return [i.dataset.layer, r.left, r.top, r.width, r.height]; })"
+    )
+    caption = (
+        "Array.from(document.querySelectorAll('[data-caption]'))"
+        ".filter(p => !p.hidden).map(p => p.dataset.caption)"
+    )
+    with _chromium() as browser:
+        for width in (1400, 1024):
+            page = browser.new_page(viewport={"width": width, "height": 900})
+            page.goto((report / "cases" / "1.html").as_uri(), wait_until="load")
+            for zoom in (1, 8, 16):  # 96 px wide: 16x overflows both windows
+                page.evaluate(
+                    "z => { const e = document.querySelector('[data-zoom]'); e.value = z;"
+                    " e.dispatchEvent(new Event('input')); }",
+                    str(zoom),
+                )
+                layers = page.evaluate(boxes)
+                base = [b for b in layers if b[0] == "reference"][0][1:]
+                assert base[2] == pytest.approx(96 * zoom) and base[3] == pytest.approx(72 * zoom)
+                for name, *box in layers:
+                    assert box == pytest.approx(base), (width, zoom, name)
+            assert page.evaluate(caption) == ["visibility"]
+            page.keyboard.press("3")
+            assert page.evaluate(caption) == ["errors"]
+            page.close()
+
+
 # --- every effect speaks (issue 17) ---------------------------------------------------------
 
 #: Small copies of a built-in soft-shadow scene and mirror scene (same geometry and lights).

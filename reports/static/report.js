@@ -113,6 +113,7 @@
     var pixel = root.querySelector("[data-pixel]");
     var width = Number(root.dataset.width), height = Number(root.dataset.height);
     var state = {shown: "reference", split: 50, zoom: 1};
+    var captions = root.querySelectorAll("[data-caption]");
 
     function render() {
       var splitting = state.shown === "split";
@@ -130,8 +131,15 @@
       buttons.forEach(function (b) {
         b.setAttribute("aria-pressed", String(b.dataset.show === state.shown));
       });
-      base.style.width = (width * state.zoom) + "px";
-      base.style.height = (height * state.zoom) + "px";
+      // The stage is sized with the base layer: the other layers fill the stage, so at any
+      // zoom and window size every layer covers exactly the base's box (a stage as wide as
+      // the viewport would squash them while the base overflows it).
+      base.style.width = stage.style.width = (width * state.zoom) + "px";
+      base.style.height = stage.style.height = (height * state.zoom) + "px";
+      captions.forEach(function (p) {
+        var layer = splitting ? top : state.shown;
+        p.hidden = p.dataset.caption !== (layer === "errors" ? "errors" : "visibility");
+      });
       if (zoomValue) zoomValue.textContent = state.zoom + "\u00d7";
       if (slider) slider.style.width = viewport.clientWidth + "px";
     }
