@@ -162,6 +162,82 @@ def test_killing_a_worker_mid_run_gives_the_same_results(cluster, suite, local, 
     client.wait_for_workers(2, timeout=60)  # the nanny restarted it
 
 
+class _Listener:
+    """A TCP server on 127.0.0.1 that accepts connections and then stays silent, or
+    answers each with ``reply`` (bytes that are not Dask's protocol)."""
+
+    def __init__(self, reply: bytes | None = None):
+        import socket
+
+        self.reply, self.conns = reply, []
+        self.sock = socket.socket()
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.listen(8)
+        self.sock.settimeout(0.2)
+        self.address = f"tcp://127.0.0.1:{self.sock.getsockname()[1]}"
+        self.stop = threading.Event()
+        self.thread = threading.Thread(target=self._serve, daemon=True)
+        self.thread.start()
+
+    def _serve(self):
+        import socket
+
+        while not self.stop.is_set():
+            try:
+                conn, _ = self.sock.accept()
+            except (socket.timeout, OSError):
+                continue
+            self.conns.append(conn)
+            if self.reply is not None:
+                try:
+                    conn.sendall(self.reply)
+                except OSError:
+                    pass
+
+    def close(self):
+        self.stop.set()
+        self.thread.join(timeout=5)
+        for conn in self.conns:
+            conn.close()
+        self.sock.close()
+
+
+@pytest.mark.parametrize(
+    "reply, words",
+    [
+        (None, "accepted the connection but did not answer as a Dask scheduler"),
+        (b"\xff" * 4096, "is not a Dask scheduler"),
+    ],
+    ids=["silent", "garbage"],
+)
+def test_an_address_that_is_no_scheduler_is_exit_3_naming_it(
+    suite, tmp_path, capsys, monkeypatch, reply, words
+):
+    """issue 28: a listening socket that never answers (no answer in 180 s before), or
+    one that answers garbage (an internal failure, exit 4, before): exit 3, one line naming
+    the address, within the connect timeout."""
+    monkeypatch.setattr(distributed, "CONNECT_TIMEOUT_S", 1)
+    monkeypatch.setattr(distributed, "CONNECT_GRACE_S", 1)
+    listener = _Listener(reply)
+    try:
+        code = cli.main(
+            [
+                "run",
+                str(suite / "hard.toml"),
+                "--scheduler",
+                listener.address,
+                "-o",
+                str(tmp_path / "o"),
+            ]
+        )
+    finally:
+        listener.close()
+    err = capsys.readouterr().err
+    (line,) = err.strip().splitlines()
+    assert code == 3 and listener.address in line and words in line, err
+    assert not (tmp_path / "o" / "results.json").exists()
+
+
 def test_an_unreachable_scheduler_is_exit_3_naming_it(suite, tmp_path, capsys, monkeypatch):
     monkeypatch.setattr(distributed, "CONNECT_TIMEOUT_S", 1)
     code = cli.main(

@@ -37,6 +37,8 @@ from shadowproof.scenes.errors import UserError
 SCHEDULER_ENV = "SHADOWPROOF_SCHEDULER"
 #: Seconds to wait for a scheduler before calling it unreachable.
 CONNECT_TIMEOUT_S = 10
+#: Seconds beyond that for Dask's own timeout to fire first (its message is the better one).
+CONNECT_GRACE_S = 5
 #: Bands of rows a reference frame is cut into, per worker: more than one, so that cheap
 #: bands (sky) do not leave a worker idle while another traces the expensive ones.
 BANDS_PER_WORKER = 4
@@ -100,11 +102,46 @@ def connect(scheduler: str):
             silence_logs=50,
         )
         return Client(cluster), cluster
+    return _client_within(Client, value, CONNECT_TIMEOUT_S), None
+
+
+def _client_within(client_class, address: str, seconds: float):
+    """A client of the scheduler at ``address``, or :class:`SchedulerUnavailableError`
+    when it does not answer within ``seconds`` (a listening socket that never speaks makes
+    Dask's own connect wait forever) or answers as no Dask scheduler would.
+
+    The connection is made on a daemon thread, so that a silent address cannot hold the
+    run: after ``seconds`` the run says which address did not answer.
+    """
+    import concurrent.futures
+    import threading
+
+    result: concurrent.futures.Future = concurrent.futures.Future()
+
+    def connect_now():
+        try:
+            result.set_result(client_class(address, timeout=seconds))
+        except BaseException as exc:  # handed to the caller
+            result.set_exception(exc)
+
+    threading.Thread(target=connect_now, name="dask-connect", daemon=True).start()
     try:
-        return Client(value, timeout=CONNECT_TIMEOUT_S), None
+        return result.result(timeout=seconds + CONNECT_GRACE_S)
+    except concurrent.futures.TimeoutError:
+        raise SchedulerUnavailableError(
+            f"--scheduler: the address {address} accepted the connection but did not answer "
+            f"as a Dask scheduler within {seconds + CONNECT_GRACE_S:g} s; check the "
+            "address and port (a Dask scheduler listens on 8786 by default)"
+        ) from None
     except (OSError, TimeoutError) as exc:
         raise SchedulerUnavailableError(
-            f"--scheduler: cannot reach the Dask scheduler at {value} ({type(exc).__name__}: {exc})"
+            f"--scheduler: cannot reach the Dask scheduler at {address} "
+            f"({type(exc).__name__}: {exc})"
+        ) from None
+    except Exception as exc:  # a server that answers, but not the Dask protocol
+        raise SchedulerUnavailableError(
+            f"--scheduler: {address} is not a Dask scheduler (it answered, but "
+            f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else 'no message'})"
         ) from None
 
 
