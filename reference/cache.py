@@ -11,18 +11,23 @@ traced again and the entry rewritten.
 
 Entries are written to a temporary file (``shadowproof-cache-*.tmp``, removed on any
 failure) and renamed into place, so an interrupted run never leaves a half-written entry
-behind. The cache is an optimisation: when an entry cannot be written (a full disk, a
+behind; the temporary file of a process killed while storing is removed by a later store
+once it is an hour old. The cache has a size bound (:data:`DEFAULT_MAX_BYTES`, or
+``$SHADOWPROOF_CACHE_MAX_GB``): after each store the least recently used entries (by the
+time they were last stored or read) are removed until it fits. The cache is an optimisation: when an entry cannot be written (a full disk, a
 read-only folder) the cache logs one warning per folder, naming the folder and the file,
 and the run goes on with the traced frame.
 """
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import logging
 import os
 import stat
+import time
 import zipfile
 from pathlib import Path
 
@@ -43,6 +48,15 @@ from .mirror import MirrorReflection
 REFERENCE_VERSION = 5
 #: Prefix of the temporary file an entry is written to before it is renamed into place.
 TEMPORARY_PREFIX = "shadowproof-cache-"
+#: The cache's size bound, in bytes (``$SHADOWPROOF_CACHE_MAX_GB`` overrides it): after an
+#: entry is stored, the least recently used entries are removed until the cache fits. A
+#: 640x480 frame of one light is about 20 MB, so the default holds hundreds of scenes.
+DEFAULT_MAX_BYTES = 20 * 2**30
+#: Environment variable that sets the bound, in gigabytes (a positive number).
+MAX_SIZE_ENV = "SHADOWPROOF_CACHE_MAX_GB"
+#: A temporary entry older than this (seconds) is a dead process's leftover: a store takes
+#: seconds; a process killed while storing leaves its temporary file behind.
+STALE_TEMPORARY_S = 3600
 
 _LIGHT_FIELDS = ("visibility", "receives", "occluder_distance", "occluder_primitive")
 _SOFT_FIELDS = ("visibility", "stderr", "samples", "receives")
@@ -85,6 +99,23 @@ class CorruptEntry(ValueError):
     """A cache entry that cannot be used (see the module docstring)."""
 
 
+def default_max_bytes() -> int:
+    """The cache's size bound: ``$SHADOWPROOF_CACHE_MAX_GB`` gigabytes, else
+    :data:`DEFAULT_MAX_BYTES`."""
+    text = os.environ.get(MAX_SIZE_ENV)
+    if not text:
+        return DEFAULT_MAX_BYTES
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not value > 0 or value == float("inf"):
+        from shadowproof.scenes.errors import UserError
+
+        raise UserError(f"${MAX_SIZE_ENV}: {text!r} is not a positive number of gigabytes")
+    return int(value * 2**30)
+
+
 def default_cache_dir() -> Path:
     env = os.environ.get("SHADOWPROOF_CACHE")
     if env:
@@ -120,9 +151,16 @@ class ReferenceCache:
         Never write entries (case workers read what the reference pass stored).
     """
 
-    def __init__(self, directory: Path | None = None, *, read_only: bool = False):
+    def __init__(
+        self,
+        directory: Path | None = None,
+        *,
+        read_only: bool = False,
+        max_bytes: int | None = None,
+    ):
         self.directory = Path(directory or default_cache_dir()) / "reference"
         self.read_only = read_only
+        self.max_bytes = max_bytes if max_bytes is not None else default_max_bytes()
 
     def path(self, key: str) -> Path:
         return self.directory / f"{key}.npz"
@@ -148,7 +186,10 @@ class ReferenceCache:
             return None, "corrupt"
         try:
             arrays, meta = _read_entry(path)
-            return _frame_from_entry(arrays, meta, key, resolution), "hit"
+            frame = _frame_from_entry(arrays, meta, key, resolution)
+            with contextlib.suppress(OSError):  # recently used: the last to be evicted
+                os.utime(path)
+            return frame, "hit"
         except (
             CorruptEntry,
             OSError,
@@ -172,6 +213,40 @@ class ReferenceCache:
                 _write_npz(fh, meta, arrays)
         except OSError as exc:
             self._warn_write_failed(path, exc)
+            return
+        self.tidy(keep=path)
+
+    def tidy(self, keep: Path | None = None) -> None:
+        """Remove dead processes' temporary files and, while the cache is larger than its
+        bound, its least recently used entries (never ``keep``, the one just stored)."""
+        try:
+            listing = list(os.scandir(self.directory))
+        except OSError:
+            return
+        now = time.time()
+        entries = []
+        for item in listing:
+            try:
+                info = item.stat(follow_symlinks=False)
+            except OSError:
+                continue
+            if not stat.S_ISREG(info.st_mode):
+                continue
+            if item.name.startswith(TEMPORARY_PREFIX):
+                if now - info.st_mtime > STALE_TEMPORARY_S:
+                    with contextlib.suppress(OSError):
+                        os.unlink(item.path)
+            elif item.name.endswith(".npz"):
+                entries.append((info.st_mtime, info.st_size, item.path))
+        total = sum(size for _, size, _ in entries)
+        for _, size, entry in sorted(entries):  # oldest use first
+            if total <= self.max_bytes:
+                break
+            if keep is not None and Path(entry) == Path(keep):
+                continue
+            with contextlib.suppress(OSError):
+                os.unlink(entry)
+                total -= size
 
     def _warn_write_failed(self, path: Path, exc: OSError) -> None:
         folder = str(self.directory)

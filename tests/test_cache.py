@@ -13,6 +13,7 @@ import stat
 import subprocess
 import sys
 import threading
+import time
 
 import numpy as np
 import pytest
@@ -20,6 +21,7 @@ from helpers import SMALL_SCENE, builtin
 
 from shadowproof.harness import cli
 from shadowproof.reference import Reference, ReferenceCache, cache
+from shadowproof.scenes.errors import UserError
 
 SIZE = (48, 36)
 #: Seconds a load may take before it counts as hung (a traced 48x36 frame takes far less).
@@ -317,3 +319,43 @@ def test_the_cli_runs_with_a_cache_that_cannot_be_written(capsys, tmp_path, monk
     a, b = (json.loads((tmp_path / r / "results.json").read_text()) for r in "ab")
     assert a["cases"][0]["metrics"] == b["cases"][0]["metrics"]
     assert _leftovers(tmp_path) == []
+
+
+# --- the size bound and leftovers (issue 28) ------------------------------------------------
+
+
+def test_the_cache_keeps_within_its_bound_evicting_the_least_recently_used(stored, tmp_path):
+    """Three entries in a cache bounded at two and a half: storing the third evicts the
+    one used longest ago; a read counts as a use."""
+    scene, frame, _, first = stored
+    size = first.stat().st_size
+    store = ReferenceCache(tmp_path / "bounded", max_bytes=int(2.5 * size))
+    keys = ["a" * 64, "b" * 64, "c" * 64]
+    for k, key in enumerate(keys[:2]):
+        store.store(key, frame)
+        os.utime(store.path(key), (1000.0 + k, 1000.0 + k))  # a used before b
+    assert store.load(keys[0], (scene.camera.width, scene.camera.height))[1] == "hit"
+    store.store(keys[2], frame)  # a was read last: b is the least recently used
+    present = sorted(p.stem for p in store.directory.glob("*.npz"))
+    assert present == [keys[0], keys[2]]
+    assert sum(p.stat().st_size for p in store.directory.glob("*.npz")) <= 2.5 * size
+
+
+def test_a_dead_processs_temporary_entry_is_removed_by_a_later_store(stored, tmp_path):
+    _, frame, store, _ = stored
+    old = store.directory / f"{cache.TEMPORARY_PREFIX}dead.tmp"
+    new = store.directory / f"{cache.TEMPORARY_PREFIX}writing.tmp"
+    for path in (old, new):
+        path.write_bytes(b"half an entry")
+    stale = time.time() - cache.STALE_TEMPORARY_S - 60
+    os.utime(old, (stale, stale))
+    store.store("d" * 64, frame)
+    assert not old.exists() and new.exists()  # another process may be writing that one
+
+
+@pytest.mark.parametrize("text", ["0", "-1", "lots", "inf"])
+def test_a_bad_cache_bound_is_one_line(monkeypatch, text):
+    monkeypatch.setenv(cache.MAX_SIZE_ENV, text)
+    with pytest.raises(UserError, match="is not a positive number of gigabytes") as info:
+        ReferenceCache()
+    assert f"${cache.MAX_SIZE_ENV}: {text!r} is not a positive number" in str(info.value)
