@@ -13,6 +13,8 @@ normal number, so no computation overflows, underflows to zero or turns into NaN
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 
 from .errors import SceneError
@@ -144,3 +146,57 @@ def require_scored_pixels(scene, hit: np.ndarray, receives: list) -> None:
             "pixels the camera sees, so no pixel can be scored; aim the lights "
             "at what the camera sees",
         )
+
+
+# --------------------------------------------------------------------------- memory
+
+#: Bytes a reference frame holds per pixel, whatever its lights: primitive id (4), hit
+#: position (24, float64), normal (12), plus the run's working copies while it is traced
+#: and scored (measured: 53 bytes a pixel for one light at 1920x1080, docs/reference.md).
+FRAME_BYTES_PER_PIXEL = 53
+#: ... and per pixel and light: visibility (4), receives (1), occluder distance (4) and
+#: primitive (4), with a technique's images of the same size beside them when it is scored.
+LIGHT_BYTES_PER_PIXEL = 13 + 12
+#: Share of the machine's physical memory one scene's frame may need: the rest is the
+#: interpreter, the GL driver, the techniques' targets and another process's room.
+MEMORY_SHARE = 0.5
+
+
+def physical_memory_bytes() -> int | None:
+    """This machine's physical memory, or None where the system does not say."""
+    try:
+        return os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+def frame_bytes(scene) -> int:
+    """About how many bytes a run needs to hold and score ``scene``'s reference frame."""
+    pixels = scene.camera.width * scene.camera.height
+    return pixels * (FRAME_BYTES_PER_PIXEL + LIGHT_BYTES_PER_PIXEL * len(scene.lights))
+
+
+def require_memory(scene, available: int | None = None) -> None:
+    """Refuse a scene whose frame would not fit the machine's memory with room to spare,
+    whatever the individual bounds allow (64 lights at 4096x4096 need about 15 GB).
+
+    Raises
+    ------
+    SceneError
+        Naming the product that is too large and what would fit.
+    """
+    available = physical_memory_bytes() if available is None else available
+    if available is None:
+        return
+    need, budget = frame_bytes(scene), int(MEMORY_SHARE * available)
+    if need <= budget:
+        return
+    w, h, n = scene.camera.width, scene.camera.height, len(scene.lights)
+    raise SceneError(
+        str(scene.source_path or scene.name),
+        "camera.resolution",
+        f"{w}x{h} pixels x {n} light(s) need about {need / 2**30:.1f} GB for the "
+        f"reference frame, more than the {budget / 2**30:.1f} GB ({MEMORY_SHARE:.0%} of this "
+        f"machine's {available / 2**30:.1f} GB) a run may use; lower the resolution or "
+        "split the lights over several scenes",
+    )

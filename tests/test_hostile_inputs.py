@@ -112,3 +112,38 @@ def test_a_corrupt_image_names_the_file_and_what_to_do(tmp_path):
     done = _score(tmp_path, image)
     _refused(done, image, "cannot read image")
     assert "write it again as a PNG or an OpenEXR file" in done.stderr
+
+
+def test_a_plan_too_large_for_this_machine_is_refused_before_any_work(
+    tmp_path, capsys, monkeypatch
+):
+    """64 lights at 4096x4096 are within every single bound but need about 15 GB: refused
+    (exit 2) naming the product, before anything is traced or written."""
+    from helpers import LIGHT_DIRECTIONAL, cube_scene_toml
+
+    from shadowproof.harness import cli
+    from shadowproof.scenes import limits
+
+    scene = tmp_path / "huge.toml"
+    scene.write_text(
+        cube_scene_toml("huge", resolution=(4096, 4096), lights=(LIGHT_DIRECTIONAL,) * 64)
+    )
+    out = tmp_path / "out"
+    monkeypatch.setattr(limits, "physical_memory_bytes", lambda: 24 * 2**30)  # CI's machine
+    assert cli.main(["run", str(scene), "-t", "shadow_map", "-o", str(out)]) == 2
+    (line,) = capsys.readouterr().err.strip().splitlines()
+    assert "camera.resolution: 4096x4096 pixels x 64 light(s) need about" in line
+    assert "GB for the reference frame" in line and not out.exists()
+
+
+def test_the_memory_bound_is_a_share_of_the_machine():
+    from helpers import builtin
+
+    from shadowproof.scenes import limits
+    from shadowproof.scenes.errors import SceneError
+
+    scene = builtin("contact_box")  # 640x480, one light: about 24 MB
+    need = limits.frame_bytes(scene)
+    limits.require_memory(scene, available=int(need / limits.MEMORY_SHARE) + 1)
+    with pytest.raises(SceneError, match="need about 0.0 GB for the reference frame"):
+        limits.require_memory(scene, available=need)

@@ -60,7 +60,7 @@ from shadowproof.raster.gpu_scene import GPUScene, TargetPool
 from shadowproof.reference import Reference, ReferenceCache, make_pool
 from shadowproof.reference.embree import require_embree
 from shadowproof.scenes.errors import UserError
-from shadowproof.scenes.limits import require_scored_pixels
+from shadowproof.scenes.limits import require_memory, require_scored_pixels
 from shadowproof.scenes.model import Effect
 from shadowproof.scenes.transform import transformed
 
@@ -452,6 +452,7 @@ def load_plan(plan: Plan, allow_outside: bool, offset=(0.0, 0.0, 0.0), scale: fl
                 "(case ids and artifact folders are named after them)"
             )
         seen[scene.name] = target
+        require_memory(scene)  # whatever the individual bounds allow
         if moved and scene.animation is not None:  # its keyframes would have to move too
             raise UserError(
                 f"{scene.source_path or scene.name}: animation: --translate and "
