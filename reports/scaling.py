@@ -1,5 +1,5 @@
 """The scaling page: log-log plots of cost against size, the exponent table and the
-lecture's claims with their verdicts, rendered only from ``scaling.json``::
+usual claims about shadow cost with their verdicts, rendered only from ``scaling.json``::
 
     <out>/scaling.html
     <out>/scaling/<family>.png      time (left) and work counters (right) against size

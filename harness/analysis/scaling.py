@@ -7,7 +7,7 @@ techniques already report (volume quads, stencil fill, shadow-pass fill, rays).
 :func:`fit_growth` fits ``log(cost) = a + k log(size)`` by least squares over every
 repetition and gives the growth exponent ``k`` with its 95 % confidence interval.
 
-The lecture's claims, and the exponent that would confirm each, are in
+The usual claims about shadow cost, and the exponent that would confirm each, are in
 :data:`CLAIMS`; ``docs/scaling.md`` shows the measured verdicts.
 """
 
@@ -504,7 +504,7 @@ def growth_table(family: Family, results: dict) -> list[dict]:
     return rows
 
 
-#: The lecture's claims, and the exponent range each measurement would confirm it with.
+#: The usual claims about shadow cost, and the exponent range each measurement would confirm it with.
 CLAIMS = [
     {
         "claim": "Embree reference time is sub-linear in triangle count",
