@@ -35,15 +35,13 @@ from shadowproof.scenes.model import Effect
 from .gpu_scene import LIGHT_TYPE_CODES, gl_matrix
 from .light_depth import (
     MAX_BLUR_WIDTH,
-    MAX_FLOAT32,
     MAX_MAP_RESOLUTION,
-    MAX_TEXELS,
     point_proxy,
     time_passes,
 )
 from .shadow_map import ShadowMap, prepare_shadow_map
 from .technique import Param, Technique, TechniqueError, TechniqueResult
-from .vsm import FullScreenTriangle
+from .vsm import FILTERED_LOOKUP_PARAMS, FullScreenTriangle
 
 #: Texture unit of the filtered depths (unit 0: the unused depth map of the shared setup).
 DEPTHS_UNIT = 1
@@ -116,32 +114,7 @@ class ExponentialShadowMap(Technique):
             odd=True,
             maximum=MAX_BLUR_WIDTH,
         ),
-        Param(
-            "depth_bias", float, 0.0, "constant bias, scene units", minimum=0.0, maximum=MAX_FLOAT32
-        ),
-        Param(
-            "slope_bias",
-            float,
-            0.5,
-            "scale of the receiver's depth slope across a texel",
-            minimum=0.0,
-            maximum=MAX_TEXELS,
-        ),
-        Param(
-            "normal_offset",
-            float,
-            0.5,
-            "lookup offset along the normal, texels",
-            minimum=0.0,
-            maximum=MAX_TEXELS,
-        ),
-        Param(
-            "camera_depth",
-            str,
-            "depth24",
-            "camera pass depth buffer",
-            choices=("depth24", "reversed_z"),
-        ),
+        *FILTERED_LOOKUP_PARAMS,
     )
 
     def render(

@@ -70,6 +70,36 @@ class _MomentTargets:
             obj.release()
 
 
+#: The lookup parameters the filtered maps share (``vsm``, ``esm``): biases and the camera
+#: pass's depth buffer, with the same defaults and bounds.
+FILTERED_LOOKUP_PARAMS = (
+    Param("depth_bias", float, 0.0, "constant bias, scene units", minimum=0.0, maximum=MAX_FLOAT32),
+    Param(
+        "slope_bias",
+        float,
+        0.5,
+        "scale of the receiver's depth slope across a texel",
+        minimum=0.0,
+        maximum=MAX_TEXELS,
+    ),
+    Param(
+        "normal_offset",
+        float,
+        0.5,
+        "lookup offset along the normal, texels",
+        minimum=0.0,
+        maximum=MAX_TEXELS,
+    ),
+    Param(
+        "camera_depth",
+        str,
+        "depth24",
+        "camera pass depth buffer",
+        choices=("depth24", "reversed_z"),
+    ),
+)
+
+
 class VarianceShadowMap(Technique):
     name = "vsm"
     effects = (Effect.HARD_SHADOWS, Effect.SOFT_SHADOWS)
@@ -113,32 +143,7 @@ class VarianceShadowMap(Technique):
             minimum=0.0,
             maximum=1.0,
         ),
-        Param(
-            "depth_bias", float, 0.0, "constant bias, scene units", minimum=0.0, maximum=MAX_FLOAT32
-        ),
-        Param(
-            "slope_bias",
-            float,
-            0.5,
-            "scale of the receiver's depth slope across a texel",
-            minimum=0.0,
-            maximum=MAX_TEXELS,
-        ),
-        Param(
-            "normal_offset",
-            float,
-            0.5,
-            "lookup offset along the normal, texels",
-            minimum=0.0,
-            maximum=MAX_TEXELS,
-        ),
-        Param(
-            "camera_depth",
-            str,
-            "depth24",
-            "camera pass depth buffer",
-            choices=("depth24", "reversed_z"),
-        ),
+        *FILTERED_LOOKUP_PARAMS,
     )
 
     def render(

@@ -14,14 +14,17 @@ names its figure (``scaling/<name>.png``), so it must be a plain file name
 
 from __future__ import annotations
 
-import json
 import math
-import os
 import re
-import stat
 from pathlib import Path
 
 from shadowproof.scenes.errors import UserError
+from shadowproof.scenes.files import (
+    BoundedReadError,
+    StrictJSONError,
+    parse_strict_json,
+    read_bounded,
+)
 
 #: Largest scaling.json or bias.json read. A bias record of 200 sweep steps (the bias
 #: verb's most) holds some 100 kB; :data:`MAX_BIAS_RECORDS` of them fit in 16 MB.
@@ -71,17 +74,28 @@ class AnalysisDocumentError(UserError):
 # --------------------------------------------------------------------------- reading
 
 
-def _refuse_constant(name: str):
-    raise ValueError(f"{name} is not a JSON number")
+def _unread(path: Path, exc: BoundedReadError) -> str:
+    """The one line for a document :func:`read_bounded` would not read."""
+    if exc.kind == "not_regular":
+        return f"{path}: not a regular file; the scale and bias verbs write plain files"
+    if exc.kind == "too_large":
+        size = f"{exc.detail} bytes, more than" if exc.detail is not None else "more than"
+        return f"{path}: {size} the {MAX_DOCUMENT_BYTES} bytes (MAX_DOCUMENT_BYTES) a page is drawn from"
+    if exc.kind == "missing":
+        return f"{path}: cannot read: No such file or directory"
+    return f"{path}: cannot read: {exc.detail}"
 
 
-def _object_without_duplicates(pairs):
-    table = {}
-    for key, value in pairs:
-        if key in table:
-            raise ValueError(f"key {key!r} appears twice in one object")
-        table[key] = value
-    return table
+def _not_json(path: Path, exc: StrictJSONError) -> str:
+    """The one line for a document :func:`parse_strict_json` refused."""
+    if exc.kind == "not_utf8":
+        return f"{path}: not UTF-8 (at byte {exc.detail})"
+    if exc.kind == "invalid":
+        line, column, message = exc.detail
+        return f"{path}: not JSON (at line {line}, column {column}: {message})"
+    if exc.kind == "too_deep":
+        return f"{path}: nested too deeply to parse"
+    return f"{path}: not plain JSON ({exc.detail})"  # NaN, Infinity, a duplicate key
 
 
 def read_json(path) -> dict:
@@ -94,47 +108,11 @@ def read_json(path) -> dict:
     """
     path = Path(path)
     try:
-        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | os.O_CLOEXEC)
-    except OSError as exc:
-        raise AnalysisDocumentError(f"{path}: cannot read: {exc.strerror or exc}") from None
-    try:
-        info = os.fstat(fd)
-        if not stat.S_ISREG(info.st_mode):
-            raise AnalysisDocumentError(
-                f"{path}: not a regular file; the scale and bias verbs write plain files"
-            )
-        if info.st_size > MAX_DOCUMENT_BYTES:
-            raise AnalysisDocumentError(
-                f"{path}: {info.st_size} bytes, more than the {MAX_DOCUMENT_BYTES} bytes "
-                "(MAX_DOCUMENT_BYTES) a page is drawn from"
-            )
-        with os.fdopen(os.dup(fd), "rb") as fh:
-            raw = fh.read(MAX_DOCUMENT_BYTES + 1)
-    except OSError as exc:
-        raise AnalysisDocumentError(f"{path}: cannot read: {exc.strerror or exc}") from None
-    finally:
-        os.close(fd)
-    if len(raw) > MAX_DOCUMENT_BYTES:
-        raise AnalysisDocumentError(
-            f"{path}: more than the {MAX_DOCUMENT_BYTES} bytes (MAX_DOCUMENT_BYTES) a page "
-            "is drawn from"
-        )
-    try:
-        data = json.loads(
-            raw.decode("utf-8"),
-            parse_constant=_refuse_constant,
-            object_pairs_hook=_object_without_duplicates,
-        )
-    except UnicodeDecodeError as exc:
-        raise AnalysisDocumentError(f"{path}: not UTF-8 (at byte {exc.start})") from None
-    except json.JSONDecodeError as exc:
-        raise AnalysisDocumentError(
-            f"{path}: not JSON (at line {exc.lineno}, column {exc.colno}: {exc.msg})"
-        ) from None
-    except RecursionError:
-        raise AnalysisDocumentError(f"{path}: nested too deeply to parse") from None
-    except ValueError as exc:  # NaN, Infinity, a duplicate key
-        raise AnalysisDocumentError(f"{path}: not plain JSON ({exc})") from None
+        data = parse_strict_json(read_bounded(path, MAX_DOCUMENT_BYTES))
+    except BoundedReadError as exc:
+        raise AnalysisDocumentError(_unread(path, exc)) from None
+    except StrictJSONError as exc:
+        raise AnalysisDocumentError(_not_json(path, exc)) from None
     if not isinstance(data, dict):
         raise AnalysisDocumentError(f"{path}: {_json_type(data)}; expected a JSON object")
     return data

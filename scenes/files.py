@@ -11,7 +11,9 @@ It lives in the lowest layer so that the reference, the harness and the reports 
 from __future__ import annotations
 
 import contextlib
+import json
 import os
+import stat
 import tempfile
 from pathlib import Path
 
@@ -74,3 +76,106 @@ def replacing(path, *, suffix: str = ".tmp", prefix: str | None = None):
             os.close(fd)
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+class BoundedReadError(OSError):
+    """A file :func:`read_bounded` would not read: ``kind`` is ``missing``, ``unreadable``
+    (``detail``: the system's words), ``not_regular`` (``detail``: what it is) or
+    ``too_large`` (``detail``: its size in bytes, or None when it grew while read)."""
+
+    def __init__(self, kind: str, detail=None):
+        super().__init__(kind)
+        self.kind, self.detail = kind, detail
+
+
+def _file_kind(mode: int) -> str:
+    for test, name in (
+        (stat.S_ISDIR, "a folder"),
+        (stat.S_ISFIFO, "a FIFO"),
+        (stat.S_ISCHR, "a character device"),
+        (stat.S_ISBLK, "a block device"),
+        (stat.S_ISSOCK, "a socket"),
+    ):
+        if test(mode):
+            return name
+    return "a special file"
+
+
+def read_bounded(path, max_bytes: int) -> bytes:
+    """The bytes of ``path``, a regular file of at most ``max_bytes``: a FIFO or a device
+    is refused from its ``stat`` (never read, so never waited on), a larger file unread.
+
+    Raises
+    ------
+    BoundedReadError
+    """
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | os.O_CLOEXEC)
+    except FileNotFoundError:
+        raise BoundedReadError("missing") from None
+    except OSError as exc:
+        raise BoundedReadError("unreadable", exc.strerror or str(exc)) from None
+    try:
+        info = os.fstat(fd)
+        if not stat.S_ISREG(info.st_mode):
+            raise BoundedReadError("not_regular", _file_kind(info.st_mode))
+        if info.st_size > max_bytes:
+            raise BoundedReadError("too_large", info.st_size)
+        with os.fdopen(os.dup(fd), "rb") as fh:
+            raw = fh.read(max_bytes + 1)
+    except BoundedReadError:
+        raise
+    except OSError as exc:
+        raise BoundedReadError("unreadable", exc.strerror or str(exc)) from None
+    finally:
+        os.close(fd)
+    if len(raw) > max_bytes:
+        raise BoundedReadError("too_large", None)
+    return raw
+
+
+class StrictJSONError(ValueError):
+    """Bytes :func:`parse_strict_json` refuses: ``kind`` is ``not_utf8`` (``detail``: the
+    byte), ``invalid`` (``detail``: ``(line, column, message)``), ``too_deep`` or
+    ``not_plain`` (``detail``: a NaN or Infinity literal, or a duplicate key)."""
+
+    def __init__(self, kind: str, detail=None):
+        super().__init__(kind)
+        self.kind, self.detail = kind, detail
+
+
+def _refuse_constant(name: str):
+    raise ValueError(f"{name} is not a JSON number")
+
+
+def _object_without_duplicates(pairs):
+    table = {}
+    for key, value in pairs:
+        if key in table:
+            raise ValueError(f"key {key!r} appears twice in one object")
+        table[key] = value
+    return table
+
+
+def parse_strict_json(raw: bytes):
+    """``raw`` as UTF-8 JSON, refusing NaN and Infinity literals, duplicate keys and
+    nesting deeper than Python's recursion limit.
+
+    Raises
+    ------
+    StrictJSONError
+    """
+    try:
+        return json.loads(
+            raw.decode("utf-8"),
+            parse_constant=_refuse_constant,
+            object_pairs_hook=_object_without_duplicates,
+        )
+    except UnicodeDecodeError as exc:
+        raise StrictJSONError("not_utf8", exc.start) from None
+    except json.JSONDecodeError as exc:
+        raise StrictJSONError("invalid", (exc.lineno, exc.colno, exc.msg)) from None
+    except RecursionError:
+        raise StrictJSONError("too_deep") from None
+    except ValueError as exc:
+        raise StrictJSONError("not_plain", str(exc)) from None

@@ -34,9 +34,7 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import re
-import stat
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -61,6 +59,7 @@ from shadowproof.harness.scoring import error_classes, masks, texels
 from shadowproof.harness.scoring.light_texels import light_texel_coordinates
 from shadowproof.harness.scoring.scorers import edge_tolerance, score_hard
 from shadowproof.scenes.errors import UserError
+from shadowproof.scenes.files import BoundedReadError, read_bounded
 from shadowproof.scenes.model import Effect
 
 #: The technique name of externally rendered cases in results.json.
@@ -798,37 +797,23 @@ def _camera_json_bytes(path: Path) -> bytes:
     """The bytes of ``path``: a regular file of at most :data:`MAX_CAMERA_JSON_BYTES`
     (a FIFO or a device is refused from its ``stat``, never read)."""
     try:
-        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | os.O_CLOEXEC)
-    except FileNotFoundError:
-        raise ExternalImageError(
-            f"{path}: no such file; --export-dir names the folder `shadowproof export -o` wrote"
-        ) from None
-    except OSError as exc:
-        raise ExternalImageError(f"{path}: cannot read camera.json: {exc.strerror}") from None
-    try:
-        info = os.fstat(fd)
-        if not stat.S_ISREG(info.st_mode):
-            raise ExternalImageError(
-                f"{path}: not a regular file; --export-dir names the folder "
-                "`shadowproof export -o` wrote"
+        return read_bounded(path, MAX_CAMERA_JSON_BYTES)
+    except BoundedReadError as exc:
+        if exc.kind == "missing":
+            message = "no such file; --export-dir names the folder `shadowproof export -o` wrote"
+        elif exc.kind == "not_regular":
+            message = (
+                "not a regular file; --export-dir names the folder `shadowproof export -o` wrote"
             )
-        if info.st_size > MAX_CAMERA_JSON_BYTES:
-            raise ExternalImageError(
-                f"{path}: {info.st_size} bytes, more than the {MAX_CAMERA_JSON_BYTES} "
-                "bytes of any camera.json `shadowproof export` writes"
+        elif exc.kind == "too_large":
+            size = f"{exc.detail} bytes, more than" if exc.detail is not None else "more than"
+            message = (
+                f"{size} the {MAX_CAMERA_JSON_BYTES} bytes of any camera.json "
+                "`shadowproof export` writes"
             )
-        with os.fdopen(os.dup(fd), "rb") as fh:
-            raw = fh.read(MAX_CAMERA_JSON_BYTES + 1)
-    except OSError as exc:
-        raise ExternalImageError(f"{path}: cannot read camera.json: {exc.strerror}") from None
-    finally:
-        os.close(fd)
-    if len(raw) > MAX_CAMERA_JSON_BYTES:
-        raise ExternalImageError(
-            f"{path}: more than the {MAX_CAMERA_JSON_BYTES} bytes of any camera.json "
-            "`shadowproof export` writes"
-        )
-    return raw
+        else:
+            message = f"cannot read camera.json: {exc.detail}"
+        raise ExternalImageError(f"{path}: {message}") from None
 
 
 def read_export(export_dir) -> dict:

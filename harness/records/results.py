@@ -23,7 +23,13 @@ import numpy as np
 
 from shadowproof.harness.records import images
 from shadowproof.scenes.errors import UserError
-from shadowproof.scenes.files import replacing
+from shadowproof.scenes.files import (
+    BoundedReadError,
+    StrictJSONError,
+    parse_strict_json,
+    read_bounded,
+    replacing,
+)
 from shadowproof.scenes.limits import MAX_PIXELS
 
 SCHEMA_VERSION = 1
@@ -282,17 +288,32 @@ def write_results(path: Path, results: dict) -> None:
     _write_atomically(path, json.dumps(results, indent=1, allow_nan=False) + "\n", ".results-")
 
 
-def _refuse_constant(name: str):
-    raise ValueError(f"{name} is not a JSON number (results hold finite numbers or null)")
+def _unread_results(path: Path, exc: BoundedReadError) -> str:
+    """The one line for a results file :func:`read_bounded` would not read."""
+    if exc.kind == "missing":
+        return f"{path}: no such results file (run `shadowproof run` first)"
+    if exc.kind == "not_regular":
+        return (
+            f"{path}: not a regular file ({exc.detail}); a results file is a plain file "
+            "written by `shadowproof run`"
+        )
+    if exc.kind == "too_large":
+        size = f"{exc.detail} bytes, more than" if exc.detail is not None else "more than"
+        return f"{path}: {size} the {MAX_RESULTS_BYTES} bytes a results file may hold"
+    return f"{path}: cannot read results: {exc.detail}"
 
 
-def _object_without_duplicates(pairs):
-    table = {}
-    for key, value in pairs:
-        if key in table:
-            raise ValueError(f"key {key!r} appears twice in one object")
-        table[key] = value
-    return table
+def _json_fault(path: Path, exc: StrictJSONError) -> str:
+    """The one line for a results file :func:`parse_strict_json` refused."""
+    rerun = "; re-run `shadowproof run`"
+    if exc.kind == "not_utf8":
+        return f"{path}: corrupted results (not UTF-8 at byte {exc.detail}){rerun}"
+    if exc.kind == "invalid":
+        line, column, _ = exc.detail
+        return f"{path}: corrupted results (invalid JSON at line {line}, column {column}){rerun}"
+    if exc.kind == "too_deep":
+        return f"{path}: corrupted results (nested too deeply to parse)"
+    return f"{path}: corrupted results ({exc.detail})"
 
 
 def read_document(path) -> tuple[Path, dict]:
@@ -312,52 +333,11 @@ def read_document(path) -> tuple[Path, dict]:
     if path.is_dir():
         path = path / "results.json"
     try:
-        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | os.O_CLOEXEC)
-    except FileNotFoundError:
-        raise ResultsError(f"{path}: no such results file (run `shadowproof run` first)") from None
-    except OSError as exc:
-        raise ResultsError(f"{path}: cannot read results: {exc.strerror or exc}") from None
-    try:
-        info = os.fstat(fd)
-        if not stat.S_ISREG(info.st_mode):
-            raise ResultsError(
-                f"{path}: not a regular file ({_file_kind(info.st_mode)}); "
-                "a results file is a plain file written by `shadowproof run`"
-            )
-        if info.st_size > MAX_RESULTS_BYTES:
-            raise ResultsError(
-                f"{path}: {info.st_size} bytes, more than the "
-                f"{MAX_RESULTS_BYTES} bytes a results file may hold"
-            )
-        with os.fdopen(os.dup(fd), "rb") as fh:
-            raw = fh.read(MAX_RESULTS_BYTES + 1)
-    except OSError as exc:
-        raise ResultsError(f"{path}: cannot read results: {exc.strerror or exc}") from None
-    finally:
-        os.close(fd)
-    if len(raw) > MAX_RESULTS_BYTES:
-        raise ResultsError(
-            f"{path}: more than the {MAX_RESULTS_BYTES} bytes a results file may hold"
-        )
-    try:
-        data = json.loads(
-            raw.decode("utf-8"),
-            parse_constant=_refuse_constant,
-            object_pairs_hook=_object_without_duplicates,
-        )
-    except UnicodeDecodeError as exc:
-        raise ResultsError(
-            f"{path}: corrupted results (not UTF-8 at byte {exc.start}); re-run `shadowproof run`"
-        ) from None
-    except json.JSONDecodeError as exc:
-        raise ResultsError(
-            f"{path}: corrupted results (invalid JSON at line {exc.lineno}, "
-            f"column {exc.colno}); re-run `shadowproof run`"
-        ) from None
-    except RecursionError:
-        raise ResultsError(f"{path}: corrupted results (nested too deeply to parse)") from None
-    except ValueError as exc:
-        raise ResultsError(f"{path}: corrupted results ({exc})") from None
+        data = parse_strict_json(read_bounded(path, MAX_RESULTS_BYTES))
+    except BoundedReadError as exc:
+        raise ResultsError(_unread_results(path, exc)) from None
+    except StrictJSONError as exc:
+        raise ResultsError(_json_fault(path, exc)) from None
     if not isinstance(data, dict):
         raise ResultsError(
             f"{path}: expected a JSON object, found {_json_type(data)}; this is "
