@@ -49,7 +49,7 @@ class Metric:
     Attributes
     ----------
     name : str
-        The key in results.json (fixed by ``shared/spec/metrics.md`` where it names it).
+        The key in results.json (fixed by the metrics contract, docs/metrics.md, where it names it).
     effects : tuple of str
         The effects whose scorer returns it.
     direction : ``"lower"``, ``"higher"`` or None

@@ -1,4 +1,4 @@
-"""Planar-reflection metrics: the contract of ``shared/spec/metrics.md``, version 1.
+"""Planar-reflection metrics: docs/metrics.md, version 1.
 
 Reflection pixels are those whose primary ray (reference) hits a mirror. At each, the
 reference knows the surface its mirror ray reaches (:mod:`reference.mirror`) and the

@@ -1,4 +1,4 @@
-"""Soft-shadow metrics (area lights): the contract of ``shared/spec/metrics.md``, version 1.
+"""Soft-shadow metrics (area lights): docs/metrics.md, version 1.
 
 Notation as in :mod:`harness.scoring.metrics`: ``V`` the reference visibility with standard
 error ``s``, ``R`` the technique's, ``S`` the scored pixels (primary hit, same primitive
