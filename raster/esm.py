@@ -39,9 +39,8 @@ from .light_depth import (
     point_proxy,
     time_passes,
 )
-from .shadow_map import ShadowMap, prepare_shadow_map
 from .technique import Param, Technique, TechniqueError, TechniqueResult
-from .vsm import FILTERED_LOOKUP_PARAMS, FullScreenTriangle
+from .vsm import FILTERED_LOOKUP_PARAMS, blur_programs, prepare_filtered_map, run_blurs
 
 #: Texture unit of the filtered depths (unit 0: the unused depth map of the shared setup).
 DEPTHS_UNIT = 1
@@ -124,14 +123,8 @@ class ExponentialShadowMap(Technique):
         if light.type not in LIGHT_TYPE_CODES:
             raise TechniqueError(f"technique esm: light {light_index} is an {light.type} light")
         camera_prog = gpu_scene.program("shadow_map", {"EXPONENTIAL_SHADOW_MAP": 1})
-        map_params = ShadowMap.resolve_params(
-            {
-                k: params[k]
-                for k in ("resolution", "depth_bias", "slope_bias", "normal_offset", "camera_depth")
-            }
-        )
-        depth_map = prepare_shadow_map(
-            gpu_scene, light_index, map_params, camera_prog, technique=self.name
+        depth_map = prepare_filtered_map(
+            gpu_scene, light_index, params, camera_prog, technique=self.name
         )
         exponent = params["exponent"]
         camera_prog["esm_depths"].value = DEPTHS_UNIT
@@ -140,23 +133,7 @@ class ExponentialShadowMap(Technique):
             ("esm", depth_map.size), lambda: _DepthTargets(ctx, depth_map.size)
         )
         depth_prog = gpu_scene.program("esm_depth")
-        blurs = []  # (program, its full-screen triangle), along x then along y
-        for axis in (0, 1):
-            defines = {
-                "BLUR_RADIUS": params["blur"] // 2,
-                "BLUR_TILE": params["resolution"],
-                "BLUR_AXIS": axis,
-            }
-            prog = gpu_scene.program("esm_blur", defines)
-            blurs.append(
-                (
-                    prog,
-                    gpu_scene.target(
-                        ("esm", "triangle", tuple(sorted(defines.items()))),
-                        lambda prog=prog: FullScreenTriangle(ctx, prog),
-                    ),
-                )
-            )
+        blurs = blur_programs(ctx, gpu_scene, "esm", params)
         target = gpu_scene.camera_target(params["camera_depth"])
         proj, res = depth_map.projection, params["resolution"]
 
@@ -174,18 +151,14 @@ class ExponentialShadowMap(Technique):
                 depth_prog["light_view"].write(gl_matrix(view))
                 vao.render(moderngl.TRIANGLES, vertices=gpu_scene.caster_vertex_count)
             if params["blur"] > 1:
-                ctx.disable(moderngl.DEPTH_TEST)
-                for source, fbo, (prog, corners) in zip(
+                run_blurs(
+                    ctx,
+                    blurs,
                     (targets.depths, targets.scratch),
                     (targets.scratch_fbo, targets.depths_fbo),
-                    blurs,
-                ):
-                    fbo.use()
-                    fbo.viewport = (0, 0, *depth_map.size)
-                    source.use(location=0)
-                    prog["source"].value = 0
-                    prog["exponent"].value = exponent
-                    corners.render()
+                    depth_map.size,
+                    uniforms={"exponent": exponent},
+                )
 
         def camera_pass():
             targets.depths.use(location=DEPTHS_UNIT)

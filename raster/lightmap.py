@@ -415,6 +415,55 @@ def dilate(
     return values, covered
 
 
+def _check_bake_target(atlas: LightmapAtlas, params: dict) -> None:
+    """Refuse a supersampled bake target larger than this GL's textures."""
+    w, h = atlas.size
+    ss = params["supersample"]
+    limit = gl_raw.max_texture_size()
+    if max(w, h) * ss > limit:
+        raise TechniqueError(
+            f"technique lightmap: parameters texels_per_unit="
+            f"{params['texels_per_unit']:g}, supersample={ss}: a "
+            f"{w * ss}x{h * ss} bake target exceeds this GL's "
+            f"{limit} texels per side"
+        )
+
+
+def _bake_visibility(ctx, gpu_scene, light_index: int, light, samples, params: dict):
+    """Each bake point's visibility of the light: a shadow map's, or the oracle's rays."""
+    if params["bake"] == "shadow_map":
+        return shadow_map_visibility(ctx, gpu_scene, light_index, samples, params["map_resolution"])
+    if light.is_area:
+        return gpu_scene.oracle.area(
+            light_index,
+            samples.points,
+            samples.normals,
+            samples.primitive,
+            samples=params["area_samples"],
+        )
+    return gpu_scene.oracle.hard(light_index, samples.points, samples.normals, samples.primitive)
+
+
+def _write_light_map(
+    light_map, samples, visible: np.ndarray, size: tuple[int, int], params: dict
+) -> tuple[np.ndarray, np.ndarray]:
+    """Average the bake points per texel, dilate, and upload into ``light_map``.
+
+    Returns the texels that held bake points and those that hold a value after dilation.
+    """
+    w, h = size
+    count = np.bincount(samples.texel, minlength=w * h)
+    total = np.bincount(samples.texel, weights=visible.astype(np.float64), minlength=w * h)
+    covered = count > 0
+    values = np.divide(total, count, out=np.zeros(w * h), where=covered)
+    values, filled = dilate(values.reshape(h, w), covered.reshape(h, w), params["dilate"])
+    light_map.write(np.ascontiguousarray(values, np.float32).tobytes())
+    gl_filter = moderngl.LINEAR if params["filter"] == "bilinear" else moderngl.NEAREST
+    light_map.filter = (gl_filter, gl_filter)
+    light_map.repeat_x = light_map.repeat_y = False
+    return covered, filled
+
+
 class Lightmap(Technique):
     name = "lightmap"
     # A one-off bake of seconds a scene light: named with -t lightmap or by a suite, not
@@ -495,14 +544,7 @@ class Lightmap(Technique):
         atlas = self._atlas(gpu_scene, params)
         w, h = atlas.size
         ss = params["supersample"]
-        limit = gl_raw.max_texture_size()
-        if max(w, h) * ss > limit:
-            raise TechniqueError(
-                f"technique lightmap: parameters texels_per_unit="
-                f"{params['texels_per_unit']:g}, supersample={ss}: a "
-                f"{w * ss}x{h * ss} bake target exceeds this GL's "
-                f"{limit} texels per side"
-            )
+        _check_bake_target(atlas, params)
         uv_buffer = gpu_scene.target(
             ("lightmap_uv_buffer", id(atlas)),
             lambda: ctx.buffer(np.ascontiguousarray(atlas.uv).tobytes()),
@@ -526,31 +568,8 @@ class Lightmap(Technique):
             setup_s += time.perf_counter() - start
 
         start = time.perf_counter()
-        if params["bake"] == "shadow_map":
-            visible = shadow_map_visibility(
-                ctx, gpu_scene, light_index, samples, params["map_resolution"]
-            )
-        elif light.is_area:
-            visible = gpu_scene.oracle.area(
-                light_index,
-                samples.points,
-                samples.normals,
-                samples.primitive,
-                samples=params["area_samples"],
-            )
-        else:
-            visible = gpu_scene.oracle.hard(
-                light_index, samples.points, samples.normals, samples.primitive
-            )
-        count = np.bincount(samples.texel, minlength=w * h)
-        total = np.bincount(samples.texel, weights=visible.astype(np.float64), minlength=w * h)
-        covered = count > 0
-        values = np.divide(total, count, out=np.zeros(w * h), where=covered)
-        values, filled = dilate(values.reshape(h, w), covered.reshape(h, w), params["dilate"])
-        light_map.write(np.ascontiguousarray(values, np.float32).tobytes())
-        gl_filter = moderngl.LINEAR if params["filter"] == "bilinear" else moderngl.NEAREST
-        light_map.filter = (gl_filter, gl_filter)
-        light_map.repeat_x = light_map.repeat_y = False
+        visible = _bake_visibility(ctx, gpu_scene, light_index, light, samples, params)
+        covered, filled = _write_light_map(light_map, samples, visible, atlas.size, params)
         ctx.finish()
         bake_ms = (bake_s + time.perf_counter() - start) * 1e3
 

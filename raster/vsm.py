@@ -100,6 +100,55 @@ FILTERED_LOOKUP_PARAMS = (
 )
 
 
+def prepare_filtered_map(gpu_scene, light_index: int, params: dict, camera_prog, *, technique):
+    """``prepare_shadow_map`` for a filtered map: ``shadow_map``'s parameters of ``params``."""
+    map_params = ShadowMap.resolve_params(
+        {
+            k: params[k]
+            for k in ("resolution", "depth_bias", "slope_bias", "normal_offset", "camera_depth")
+        }
+    )
+    return prepare_shadow_map(gpu_scene, light_index, map_params, camera_prog, technique=technique)
+
+
+def blur_programs(ctx, gpu_scene, name: str, params: dict) -> list:
+    """The ``<name>_blur`` programs, each with its full-screen triangle, along x then y."""
+    blurs = []  # (program, its full-screen triangle), along x then along y
+    for axis in (0, 1):
+        defines = {
+            "BLUR_RADIUS": params["blur"] // 2,
+            "BLUR_TILE": params["resolution"],
+            "BLUR_AXIS": axis,
+        }
+        prog = gpu_scene.program(f"{name}_blur", defines)
+        blurs.append(
+            (
+                prog,
+                gpu_scene.target(
+                    (name, "triangle", tuple(sorted(defines.items()))),
+                    lambda prog=prog: FullScreenTriangle(ctx, prog),
+                ),
+            )
+        )
+    return blurs
+
+
+def run_blurs(ctx, blurs: list, sources: tuple, fbos: tuple, size, *, uniforms=None) -> None:
+    """The separable blur: each of ``blurs`` reads its source and draws into its fbo.
+
+    ``uniforms`` (name to value) are set on each blur program after its ``source``.
+    """
+    ctx.disable(moderngl.DEPTH_TEST)
+    for source, fbo, (prog, corners) in zip(sources, fbos, blurs):
+        fbo.use()
+        fbo.viewport = (0, 0, *size)
+        source.use(location=0)
+        prog["source"].value = 0
+        for key, value in (uniforms or {}).items():
+            prog[key].value = value
+        corners.render()
+
+
 class VarianceShadowMap(Technique):
     name = "vsm"
     effects = (Effect.HARD_SHADOWS, Effect.SOFT_SHADOWS)
@@ -158,14 +207,8 @@ class VarianceShadowMap(Technique):
                 f"{params['bleed_reduction']} must be below 1"
             )
         camera_prog = gpu_scene.program("shadow_map", {"VARIANCE_SHADOW_MAP": 1})
-        map_params = ShadowMap.resolve_params(
-            {
-                k: params[k]
-                for k in ("resolution", "depth_bias", "slope_bias", "normal_offset", "camera_depth")
-            }
-        )
-        depth_map = prepare_shadow_map(
-            gpu_scene, light_index, map_params, camera_prog, technique=self.name
+        depth_map = prepare_filtered_map(
+            gpu_scene, light_index, params, camera_prog, technique=self.name
         )
         camera_prog["moments"].value = MOMENTS_UNIT
         camera_prog["min_variance"].value = params["min_variance"]
@@ -174,23 +217,7 @@ class VarianceShadowMap(Technique):
             ("vsm", depth_map.size), lambda: _MomentTargets(ctx, depth_map.size)
         )
         moments_prog = gpu_scene.program("vsm_moments")
-        blurs = []  # (program, its full-screen triangle), along x then along y
-        for axis in (0, 1):
-            defines = {
-                "BLUR_RADIUS": params["blur"] // 2,
-                "BLUR_TILE": params["resolution"],
-                "BLUR_AXIS": axis,
-            }
-            prog = gpu_scene.program("vsm_blur", defines)
-            blurs.append(
-                (
-                    prog,
-                    gpu_scene.target(
-                        ("vsm", "triangle", tuple(sorted(defines.items()))),
-                        lambda prog=prog: FullScreenTriangle(ctx, prog),
-                    ),
-                )
-            )
+        blurs = blur_programs(ctx, gpu_scene, "vsm", params)
         target = gpu_scene.camera_target(params["camera_depth"])
         proj, res = depth_map.projection, params["resolution"]
         empty = EMPTY_DEPTH_FARS * proj.far
@@ -207,17 +234,13 @@ class VarianceShadowMap(Technique):
                 moments_prog["light_view"].write(gl_matrix(view))
                 vao.render(moderngl.TRIANGLES, vertices=gpu_scene.caster_vertex_count)
             if params["blur"] > 1:
-                ctx.disable(moderngl.DEPTH_TEST)
-                for source, fbo, (prog, corners) in zip(
+                run_blurs(
+                    ctx,
+                    blurs,
                     (targets.moments, targets.scratch),
                     (targets.scratch_fbo, targets.moments_fbo),
-                    blurs,
-                ):
-                    fbo.use()
-                    fbo.viewport = (0, 0, *depth_map.size)
-                    source.use(location=0)
-                    prog["source"].value = 0
-                    corners.render()
+                    depth_map.size,
+                )
 
         def camera_pass():
             targets.moments.use(location=MOMENTS_UNIT)

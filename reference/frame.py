@@ -135,6 +135,19 @@ def hard_lights(scene: Scene) -> list[int]:
     return [k for k, light in enumerate(scene.lights) if not light.is_area]
 
 
+def _traced_effects(scene: Scene) -> tuple[list[int], list[int], bool]:
+    """The hard lights, the area lights and whether mirrors are traced: only what the
+    scene calls for."""
+    hard = hard_lights(scene)
+    area = [
+        k
+        for k, light in enumerate(scene.lights)
+        if light.is_area and Effect.SOFT_SHADOWS in scene.effects
+    ]
+    mirrors = Effect.PLANAR_REFLECTIONS in scene.effects
+    return hard, area, mirrors
+
+
 def trace_rows(
     scene: Scene,
     caster_all: RayCaster,
@@ -153,13 +166,7 @@ def trace_rows(
     cam = scene.camera
     r0, r1 = rows
     h, w = r1 - r0, cam.width
-    hard = hard_lights(scene)
-    area = [
-        k
-        for k, light in enumerate(scene.lights)
-        if light.is_area and Effect.SOFT_SHADOWS in scene.effects
-    ]
-    mirrors = Effect.PLANAR_REFLECTIONS in scene.effects  # only what the scene calls for
+    hard, area, mirrors = _traced_effects(scene)
     keep = h * w if (area or mirrors) else 0
     points, normals, directions = (np.empty((keep, 3)) for _ in range(3))
     magnitude = np.empty(keep)
@@ -202,40 +209,82 @@ def trace_rows(
         magnitude,
         directions,
     )
+    if not keep:
+        return rays, [None] * len(scene.lights), None
+    records, mirror = _trace_kept_points(
+        scene,
+        caster_all,
+        caster_shadow,
+        soup,
+        table,
+        out,
+        soft=soft,
+        area=area,
+        mirrors=mirrors,
+        kept=(points, normals, magnitude, directions),
+        shape=(h, w),
+        first_row=r0,
+    )
+    return rays, records, mirror
+
+
+def _trace_kept_points(
+    scene: Scene,
+    caster_all: RayCaster,
+    caster_shadow: RayCaster,
+    soup: TriangleSoup,
+    table,
+    out: FrameArrays,
+    *,
+    soft: SoftSettings,
+    area: list[int],
+    mirrors: bool,
+    kept: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    shape: tuple[int, int],
+    first_row: int,
+) -> tuple[list, object]:
+    """The band's records of the area lights ``area`` and of its mirrors, traced from
+    the hit points the band kernel kept.
+
+    ``kept`` is the points, normals, magnitudes and directions the kernel wrote for every
+    pixel of the band. Returns a record per scene light (None but for ``area``'s) and the
+    mirrors' record (None unless ``mirrors``).
+    """
+    points, normals, magnitude, directions = kept
+    h, w = shape
     records = [None] * len(scene.lights)
     mirror = None
-    if keep:
-        hit = out.primitive >= 0
-        points, normals, magnitude = points[hit], normals[hit], magnitude[hit]
-        for k in area:
-            records[k] = trace_area_light(
-                scene.lights[k],
-                k,
-                points,
-                normals,
-                magnitude,
-                hit,
-                caster_shadow,
-                soup.origin,
-                (h, w),
-                soft,
-                first_pixel=r0 * w,
-            )
-        if mirrors:
-            mirror = trace_mirrors(
-                scene,
-                caster_all,
-                caster_shadow,
-                soup,
-                table,
-                out.primitive,
-                points,
-                normals,
-                directions[hit],
-                magnitude,
-                (h, w),
-            )
-    return rays, records, mirror
+    hit = out.primitive >= 0
+    points, normals, magnitude = points[hit], normals[hit], magnitude[hit]
+    for k in area:
+        records[k] = trace_area_light(
+            scene.lights[k],
+            k,
+            points,
+            normals,
+            magnitude,
+            hit,
+            caster_shadow,
+            soup.origin,
+            (h, w),
+            soft,
+            first_pixel=first_row * w,
+        )
+    if mirrors:
+        mirror = trace_mirrors(
+            scene,
+            caster_all,
+            caster_shadow,
+            soup,
+            table,
+            out.primitive,
+            points,
+            normals,
+            directions[hit],
+            magnitude,
+            (h, w),
+        )
+    return records, mirror
 
 
 def assemble(

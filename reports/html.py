@@ -348,47 +348,9 @@ def plot_front(front: pareto.Front, path: Path, colours: dict[str, str]) -> dict
         fig = Figure(figsize=PLOT_SIZE_IN, dpi=PLOT_DPI)
         FigureCanvasAgg(fig)
         ax = fig.add_subplot()
-        for technique in dict.fromkeys(p.technique for p in front.points):
-            pts = [p for p in front.points if p.technique == technique]
-            x = np.array([p.gpu_ms for p in pts])
-            y = np.array([p.error for p in pts])
-            xerr = np.array(
-                [[p.gpu_ms - p.gpu_ms_min for p in pts], [p.gpu_ms_max - p.gpu_ms for p in pts]]
-            )
-            ax.errorbar(
-                x,
-                y,
-                xerr=np.clip(xerr, 0, None),
-                fmt="o",
-                ms=5,
-                capsize=2,
-                color=colours.get(technique, "#444444"),
-                label=technique,
-                lw=0.8,
-            )
+        _plot_techniques(ax, front, colours)
         if front.front:
-            fx = [p.gpu_ms for p in front.front]
-            fy = [p.error for p in front.front]
-            ax.step(
-                fx,
-                fy,
-                where="post",
-                color="#222222",
-                lw=1.0,
-                ls="--",
-                label="Pareto front",
-                zorder=1,
-            )
-            ax.plot(fx, fy, "o", ms=9, mfc="none", mec="#222222", mew=1.2, zorder=3)
-            for p in front.front:
-                ax.annotate(
-                    p.label,
-                    (p.gpu_ms, p.error),
-                    textcoords="offset points",
-                    xytext=(5, 5),
-                    fontsize=7,
-                    color="#222222",
-                )
+            _plot_staircase(ax, front)
         ax.set_xlabel("technique GPU time, ms (median; bar: min to max)")
         ax.set_ylabel(_axis_label(front.metric))
         # Zero error is the best a configuration can do: keep it in view, with room for
@@ -402,17 +364,70 @@ def plot_front(front: pareto.Front, path: Path, colours: dict[str, str]) -> dict
         fig.subplots_adjust(left=0.13, right=0.97, bottom=0.12, top=0.92)
         path.parent.mkdir(parents=True, exist_ok=True)
         fig.savefig(path, format="png")
-        # After drawing, the data transform is final: marker centres in display pixels
-        # (origin bottom left) become percentages from the top left.
-        width, height = fig.canvas.get_width_height()
-        positions = {}
-        for p in front.points:
-            x, y = ax.transData.transform((p.gpu_ms, p.error))
-            positions[p.case_id] = (
-                round(100.0 * x / width, 2),
-                round(100.0 * (1.0 - y / height), 2),
-            )
-        return positions
+        return _marker_positions(fig, ax, front)
+
+
+def _plot_techniques(ax, front: pareto.Front, colours: dict[str, str]) -> None:
+    """Each technique's points: the median marker, a bar from the fastest to the slowest."""
+    for technique in dict.fromkeys(p.technique for p in front.points):
+        pts = [p for p in front.points if p.technique == technique]
+        x = np.array([p.gpu_ms for p in pts])
+        y = np.array([p.error for p in pts])
+        xerr = np.array(
+            [[p.gpu_ms - p.gpu_ms_min for p in pts], [p.gpu_ms_max - p.gpu_ms for p in pts]]
+        )
+        ax.errorbar(
+            x,
+            y,
+            xerr=np.clip(xerr, 0, None),
+            fmt="o",
+            ms=5,
+            capsize=2,
+            color=colours.get(technique, "#444444"),
+            label=technique,
+            lw=0.8,
+        )
+
+
+def _plot_staircase(ax, front: pareto.Front) -> None:
+    """The Pareto front as a staircase, its points ringed and labelled."""
+    fx = [p.gpu_ms for p in front.front]
+    fy = [p.error for p in front.front]
+    ax.step(
+        fx,
+        fy,
+        where="post",
+        color="#222222",
+        lw=1.0,
+        ls="--",
+        label="Pareto front",
+        zorder=1,
+    )
+    ax.plot(fx, fy, "o", ms=9, mfc="none", mec="#222222", mew=1.2, zorder=3)
+    for p in front.front:
+        ax.annotate(
+            p.label,
+            (p.gpu_ms, p.error),
+            textcoords="offset points",
+            xytext=(5, 5),
+            fontsize=7,
+            color="#222222",
+        )
+
+
+def _marker_positions(fig, ax, front: pareto.Front) -> dict[str, tuple]:
+    """Per case id, its marker's place as percentages of the image from the top left."""
+    # After drawing, the data transform is final: marker centres in display pixels
+    # (origin bottom left) become percentages from the top left.
+    width, height = fig.canvas.get_width_height()
+    positions = {}
+    for p in front.points:
+        x, y = ax.transData.transform((p.gpu_ms, p.error))
+        positions[p.case_id] = (
+            round(100.0 * x / width, 2),
+            round(100.0 * (1.0 - y / height), 2),
+        )
+    return positions
 
 
 def scored_by_error_image(error_png: Path) -> np.ndarray:
@@ -897,6 +912,24 @@ def _short(metric: str) -> str:
     return entry.column if entry is not None and entry.column else metric
 
 
+def _soft_shadow_images(n: int, arts: dict, group_index: int, images: "_Images") -> dict:
+    """A soft-shadow case's histogram of its signed error and the reference's
+    standard-error image (where the run wrote one)."""
+    extra = {}
+    extra["histogram"] = images.derived(
+        (arts["reference_visibility"], arts["technique_visibility"], arts["error_classes"]),
+        f"c{n}-histogram",
+        plot_error_histogram,
+    )
+    if "reference_stderr" in arts:  # runs before the artifact existed have none
+        extra["stderr"] = images.derived(
+            (arts["reference_stderr"], arts["reference_visibility"]),
+            f"s{group_index}-stderr",
+            plot_standard_error,
+        )
+    return extra
+
+
 def case_view(
     n: int,
     case: dict,
@@ -930,19 +963,9 @@ def case_view(
         arts[f"reference_{shown}"] if shown != "visibility" else None,
     )
     err_png = images.copy(arts["error_classes"], f"c{n}-errors")
-    extra = {}
-    if effect.name == catalogue.SOFT:
-        extra["histogram"] = images.derived(
-            (arts["reference_visibility"], arts["technique_visibility"], arts["error_classes"]),
-            f"c{n}-histogram",
-            plot_error_histogram,
-        )
-        if "reference_stderr" in arts:  # runs before the artifact existed have none
-            extra["stderr"] = images.derived(
-                (arts["reference_stderr"], arts["reference_visibility"]),
-                f"s{group_index}-stderr",
-                plot_standard_error,
-            )
+    extra = (
+        _soft_shadow_images(n, arts, group_index, images) if effect.name == catalogue.SOFT else {}
+    )
     animation = animation_view(n, case, images)
     metrics = case["metrics"]
     primary = effect.primary_metric

@@ -78,22 +78,9 @@ class Bias(Command):
         from shadowproof.harness.analysis import bias
         from shadowproof.harness.records.results import write_results
         from shadowproof.harness.run.suite import make_plan
-        from shadowproof.raster import registry
         from shadowproof.reference import Reference, ReferenceCache
 
-        if not (0.0 <= args.max_rate < 1.0):
-            raise UsageError(f"--max-rate: {args.max_rate}: expected a share in [0, 1)")
-        if not 2 <= args.steps <= 200:
-            raise UsageError(f"--steps: {args.steps}: expected 2 to 200")
-        name, given = registry.parse_spec(args.technique)
-        if name != "shadow_map":
-            raise UsageError(
-                f"-t: {args.technique!r}: the bias window is computed for "
-                "shadow_map (e.g. -t shadow_map:resolution=1024,cull=back)"
-            )
-        if any(isinstance(v, list) for v in given.values()):
-            raise UsageError(f"-t: {args.technique!r}: give one configuration, not a sweep")
-        params = registry.get("shadow_map").resolve_params(given)
+        params = _shadow_map_params(args)
         out = _default_out(args.out)
         _check_writable_dir("-o", out)
         plan = make_plan(args.targets, [], allow_outside=args.allow_outside_paths)
@@ -157,6 +144,31 @@ class Bias(Command):
         print(f"wrote {out / 'bias.json'}")
         run_report_verb(out)
         return EXIT_OK
+
+
+def _shadow_map_params(args) -> dict:
+    """The one shadow_map configuration ``-t`` names, resolved; ``--max-rate`` and
+    ``--steps`` checked first.
+
+    Raises
+    ------
+    UsageError
+    """
+    from shadowproof.raster import registry
+
+    if not (0.0 <= args.max_rate < 1.0):
+        raise UsageError(f"--max-rate: {args.max_rate}: expected a share in [0, 1)")
+    if not 2 <= args.steps <= 200:
+        raise UsageError(f"--steps: {args.steps}: expected 2 to 200")
+    name, given = registry.parse_spec(args.technique)
+    if name != "shadow_map":
+        raise UsageError(
+            f"-t: {args.technique!r}: the bias window is computed for "
+            "shadow_map (e.g. -t shadow_map:resolution=1024,cull=back)"
+        )
+    if any(isinstance(v, list) for v in given.values()):
+        raise UsageError(f"-t: {args.technique!r}: give one configuration, not a sweep")
+    return registry.get("shadow_map").resolve_params(given)
 
 
 def _window_text(entry: dict) -> str:

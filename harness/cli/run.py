@@ -82,14 +82,85 @@ def replacing_run(out: Path):
     shutil.rmtree(aside)
 
 
+def _add_output_arguments(group) -> None:
+    """``run``'s output folder, its report, and replacing the run it holds."""
+    _add_out_argument(group)
+    group.add_argument(
+        "--report",
+        action="store_true",
+        help="also write the HTML report, as `shadowproof report OUT` does, into OUT/report/",
+    )
+    group.add_argument(
+        "--replace",
+        action="store_true",
+        help="replace the run OUT already holds: its cases/ and report/ go first, its "
+        "results.json is overwritten when this run completes (without --replace, a "
+        "run into a folder with a results.json is refused)",
+    )
+
+
+def _add_execution_arguments(group) -> None:
+    """Where ``run``'s cases run (processes or a cluster) and how often each is timed."""
+    from shadowproof.harness.records.results import DEFAULT_REPETITIONS
+
+    group.add_argument(
+        "--jobs",
+        type=int_at_most(MAX_JOBS, "the CPUs of this machine"),
+        default=1,
+        help=f"cases run in parallel processes, at most the "
+        f"{MAX_JOBS} CPUs of this machine (default: 1)",
+    )
+    group.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS|local:N",
+        help="run on a Dask cluster: a scheduler's address "
+        "(tcp://HOST:PORT), or local:N to start N local worker "
+        "processes (default: $SHADOWPROOF_SCHEDULER, else this "
+        "machine; needs `pip install 'shadowproof[dask]'`)",
+    )
+    group.add_argument(
+        "--repetitions",
+        default=DEFAULT_REPETITIONS,
+        type=int_at_most(MAX_REPETITIONS, "the most a run times a case"),
+        help=f"timed repetitions per case, at most {MAX_REPETITIONS} "
+        f"(default: {DEFAULT_REPETITIONS})",
+    )
+
+
+def _add_reference_arguments(group) -> None:
+    """``run``'s reference: its cache, and the area lights' samples and standard error."""
+    group.add_argument(
+        "--no-cache",
+        action="store_true",
+        help="trace references afresh; neither read nor write the cache",
+    )
+    _add_cache_argument(group)
+    group.add_argument(
+        "--reference-samples",
+        default=None,
+        metavar="N",
+        type=int_at_most(limits.MAX_REFERENCE_SAMPLES, "the most samples per pixel a run traces"),
+        help="area lights: cap of reference samples per pixel, at most "
+        f"{limits.MAX_REFERENCE_SAMPLES} (default: the scene's "
+        "reference.samples, else 4096)",
+    )
+    group.add_argument(
+        "--reference-stderr",
+        type=float,
+        default=None,
+        metavar="E",
+        help="area lights: target standard error per pixel of the "
+        "adaptive reference (default: 0.01)",
+    )
+
+
 class Run(Command):
     name = "run"
     help = "score techniques against the ray-traced reference; writes OUT/results.json"
 
     @staticmethod
     def add_arguments(parser):
-        from shadowproof.harness.records.results import DEFAULT_REPETITIONS
-
         parser.add_argument(
             "targets",
             nargs="*",
@@ -107,68 +178,10 @@ class Run(Command):
             "a|b sweeps (default: the suite's, else every technique "
             "for the scene's effects with default parameters)",
         )
-        _add_out_argument(parser)
-        parser.add_argument(
-            "--jobs",
-            type=int_at_most(MAX_JOBS, "the CPUs of this machine"),
-            default=1,
-            help=f"cases run in parallel processes, at most the "
-            f"{MAX_JOBS} CPUs of this machine (default: 1)",
-        )
-        parser.add_argument(
-            "--no-cache",
-            action="store_true",
-            help="trace references afresh; neither read nor write the cache",
-        )
-        _add_cache_argument(parser)
-        parser.add_argument(
-            "--repetitions",
-            default=DEFAULT_REPETITIONS,
-            type=int_at_most(MAX_REPETITIONS, "the most a run times a case"),
-            help=f"timed repetitions per case, at most {MAX_REPETITIONS} "
-            f"(default: {DEFAULT_REPETITIONS})",
-        )
         add_scene_arguments(parser, transforms=True)
-        parser.add_argument(
-            "--reference-samples",
-            default=None,
-            metavar="N",
-            type=int_at_most(
-                limits.MAX_REFERENCE_SAMPLES, "the most samples per pixel a run traces"
-            ),
-            help="area lights: cap of reference samples per pixel, at most "
-            f"{limits.MAX_REFERENCE_SAMPLES} (default: the scene's "
-            "reference.samples, else 4096)",
-        )
-        parser.add_argument(
-            "--reference-stderr",
-            type=float,
-            default=None,
-            metavar="E",
-            help="area lights: target standard error per pixel of the "
-            "adaptive reference (default: 0.01)",
-        )
-        parser.add_argument(
-            "--scheduler",
-            default=None,
-            metavar="ADDRESS|local:N",
-            help="run on a Dask cluster: a scheduler's address "
-            "(tcp://HOST:PORT), or local:N to start N local worker "
-            "processes (default: $SHADOWPROOF_SCHEDULER, else this "
-            "machine; needs `pip install 'shadowproof[dask]'`)",
-        )
-        parser.add_argument(
-            "--report",
-            action="store_true",
-            help="also write the HTML report, as `shadowproof report OUT` does, into OUT/report/",
-        )
-        parser.add_argument(
-            "--replace",
-            action="store_true",
-            help="replace the run OUT already holds: its cases/ and report/ go first, its "
-            "results.json is overwritten when this run completes (without --replace, a "
-            "run into a folder with a results.json is refused)",
-        )
+        _add_output_arguments(parser.add_argument_group("output"))
+        _add_execution_arguments(parser.add_argument_group("running the cases"))
+        _add_reference_arguments(parser.add_argument_group("reference"))
 
     def run(self, args) -> int:
         from shadowproof.harness.cli import progress

@@ -364,27 +364,32 @@ def format_fronts(fronts: list[Front], max_error: float | None = None) -> str:
                 f"{metric} or no reliable {timed} left out)"
             )
     if max_error is not None:
-        bound = (
-            f"{metric} >= {_fmt(1.0 - max_error)}"
-            if direction == "higher"
-            else f"{metric} <= {_fmt(max_error)}"
-        )
-        out.append("")
-        out.append(f"cheapest configuration with error <= {_fmt(max_error)} ({bound}):")
-        width = max(len(f"{f.scene}/light{f.light}") for f in fronts)
-        for f in fronts:
-            best = cheapest_meeting(f.points, max_error)
-            name = f"{f.scene}/light{f.light}"
-            if best is None:
-                lowest = min((p.error for p in f.points), default=None)
-                why = f"the lowest error is {_fmt(lowest)}" if lowest is not None else "no values"
-                out.append(f"{name:{width}s}  none meets it ({why})")
-            else:
-                out.append(
-                    f"{name:{width}s}  {best.label}: {metric} {best.value:.6g}, "
-                    f"{best.gpu_ms:.2f} ms  [{best.case_id}]"
-                )
+        out += _cheapest_lines(fronts, metric, direction, max_error)
     return "\n".join(out)
+
+
+def _cheapest_lines(fronts: list[Front], metric: str, direction: str, max_error: float) -> list:
+    """:func:`format_fronts`'s closing lines: per group, the cheapest point meeting the bound."""
+    bound = (
+        f"{metric} >= {_fmt(1.0 - max_error)}"
+        if direction == "higher"
+        else f"{metric} <= {_fmt(max_error)}"
+    )
+    out = ["", f"cheapest configuration with error <= {_fmt(max_error)} ({bound}):"]
+    width = max(len(f"{f.scene}/light{f.light}") for f in fronts)
+    for f in fronts:
+        best = cheapest_meeting(f.points, max_error)
+        name = f"{f.scene}/light{f.light}"
+        if best is None:
+            lowest = min((p.error for p in f.points), default=None)
+            why = f"the lowest error is {_fmt(lowest)}" if lowest is not None else "no values"
+            out.append(f"{name:{width}s}  none meets it ({why})")
+        else:
+            out.append(
+                f"{name:{width}s}  {best.label}: {metric} {best.value:.6g}, "
+                f"{best.gpu_ms:.2f} ms  [{best.case_id}]"
+            )
+    return out
 
 
 def format_effect_fronts(by_effect: dict[str, list[Front]], max_error: float | None = None) -> str:

@@ -344,21 +344,28 @@ def export_records(scene: Scene, camera_relative: bool = False) -> tuple[list, l
     return objects, lights
 
 
-def scene_to_gltf(scene: Scene, bin_name: str, camera_relative: bool = False) -> tuple[dict, bytes]:
-    """The glTF JSON document and its binary buffer for ``scene``."""
-    origin = _frame_origin(scene, camera_relative)
-    object_records, light_records = export_records(scene, camera_relative)
-    chunks, views, accessors, meshes, materials, nodes = [], [], [], [], [], []
-    offset = 0
+class _GltfBuffer:
+    """The binary buffer of a glTF export: its chunks, buffer views and accessors."""
 
-    def add_accessor(array: np.ndarray, with_bounds: bool) -> int:
-        nonlocal offset
+    def __init__(self) -> None:
+        self.chunks: list[bytes] = []
+        self.views: list[dict] = []
+        self.accessors: list[dict] = []
+        self.offset = 0
+
+    def add_accessor(self, array: np.ndarray, with_bounds: bool) -> int:
+        """Append ``array`` as float32 VEC3 data; the index of its accessor."""
         data = np.ascontiguousarray(array, "<f4")
-        views.append(
-            {"buffer": 0, "byteOffset": offset, "byteLength": data.nbytes, "target": _ARRAY_BUFFER}
+        self.views.append(
+            {
+                "buffer": 0,
+                "byteOffset": self.offset,
+                "byteLength": data.nbytes,
+                "target": _ARRAY_BUFFER,
+            }
         )
         accessor = {
-            "bufferView": len(views) - 1,
+            "bufferView": len(self.views) - 1,
             "componentType": _FLOAT,
             "count": int(len(data)),
             "type": "VEC3",
@@ -366,62 +373,125 @@ def scene_to_gltf(scene: Scene, bin_name: str, camera_relative: bool = False) ->
         if with_bounds:  # glTF requires min and max on POSITION
             accessor["min"] = [float(v) for v in data.min(axis=0)]
             accessor["max"] = [float(v) for v in data.max(axis=0)]
-        accessors.append(accessor)
-        chunks.append(data.tobytes())
-        offset += data.nbytes  # float32 data keeps every view 4-byte aligned
-        return len(accessors) - 1
+        self.accessors.append(accessor)
+        self.chunks.append(data.tobytes())
+        self.offset += data.nbytes  # float32 data keeps every view 4-byte aligned
+        return len(self.accessors) - 1
 
+
+def _object_geometry(obj) -> tuple[np.ndarray, np.ndarray]:
+    """An object's unindexed positions (relative to its centre) and flat normals."""
+    tri = obj.vertices[obj.faces]  # (T, 3, 3) float64, world space
+    centre = 0.5 * (obj.vertices.min(axis=0) + obj.vertices.max(axis=0))
+    normal = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    length = np.linalg.norm(normal, axis=1, keepdims=True)
+    normal = np.divide(normal, length, out=np.zeros_like(normal), where=length > 0)
+    positions = (tri - centre).reshape(-1, 3)  # float64 subtraction, then float32
+    normals = np.repeat(normal, 3, axis=0)
+    return positions, normals
+
+
+def _material_entry(obj, record: dict) -> dict:
+    """The glTF material of an object."""
+    m = obj.material
+    mirror = bool(m.mirror)
+    return {
+        "name": record["gltf_node"],
+        "pbrMetallicRoughness": {
+            "baseColorFactor": [float(c) for c in m.albedo] + [1.0],
+            "metallicFactor": 1.0 if mirror else 0.0,
+            "roughnessFactor": 0.0 if mirror else 1.0,
+        },
+        "doubleSided": record["double_sided"],
+        "extras": {"mirror": mirror, "reflectance": float(m.reflectance)},
+    }
+
+
+def _add_object(
+    obj, record: dict, buffer: _GltfBuffer, meshes: list, materials: list, nodes: list
+) -> None:
+    """Append an object's material, mesh (its data into ``buffer``) and node."""
+    positions, normals = _object_geometry(obj)
+    materials.append(_material_entry(obj, record))
+    meshes.append(
+        {
+            "name": record["gltf_node"],
+            "primitives": [
+                {
+                    "attributes": {
+                        "POSITION": buffer.add_accessor(positions, True),
+                        "NORMAL": buffer.add_accessor(normals, False),
+                    },
+                    "material": len(materials) - 1,
+                    "mode": 4,
+                }
+            ],
+        }
+    )
+    nodes.append(
+        {
+            "name": record["gltf_node"],
+            "mesh": len(meshes) - 1,
+            "translation": record["centre"],
+            "extras": {
+                "shadowproof_object": obj.name,
+                "casts_shadows": record["casts_shadows"],
+                "closed": record["closed"],
+                "shadowproof_first_primitive": record["first_primitive"],
+                "triangles": record["triangles"],
+            },
+        }
+    )
+
+
+def _camera_node(cam, origin: np.ndarray) -> dict:
+    """The node of the camera: the inverse of the world-to-view matrix."""
+    f, r, u = cam.basis()  # view to world: columns r, u, -f; the eye, subtracted in float64
+    return {
+        "name": CAMERA_NODE,
+        "camera": 0,
+        "matrix": _node_matrix(
+            np.stack([r, u, -f], axis=1), np.asarray(cam.position, np.float64) - origin
+        ),
+    }
+
+
+def _camera_entry(cam) -> dict:
+    """The glTF perspective camera."""
+    return {
+        "name": CAMERA_NODE,
+        "type": "perspective",
+        "perspective": {
+            "yfov": math.radians(cam.fov_y),
+            "aspectRatio": cam.aspect,
+            "znear": float(cam.near),
+            "zfar": float(cam.far),
+        },
+    }
+
+
+def _asset_entry(scene: Scene) -> dict:
+    """The glTF ``asset``, with the scene's name, description and hash in its extras."""
+    return {
+        "version": "2.0",
+        "generator": "shadowproof export",
+        "extras": {
+            "scene": scene.name,
+            "description": scene.description,
+            "content_hash": scene.content_hash(),
+            "format_version": EXPORT_FORMAT_VERSION,
+        },
+    }
+
+
+def scene_to_gltf(scene: Scene, bin_name: str, camera_relative: bool = False) -> tuple[dict, bytes]:
+    """The glTF JSON document and its binary buffer for ``scene``."""
+    origin = _frame_origin(scene, camera_relative)
+    object_records, light_records = export_records(scene, camera_relative)
+    buffer = _GltfBuffer()
+    meshes, materials, nodes = [], [], []
     for obj, record in zip(scene.objects, object_records):
-        tri = obj.vertices[obj.faces]  # (T, 3, 3) float64, world space
-        centre = 0.5 * (obj.vertices.min(axis=0) + obj.vertices.max(axis=0))
-        normal = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-        length = np.linalg.norm(normal, axis=1, keepdims=True)
-        normal = np.divide(normal, length, out=np.zeros_like(normal), where=length > 0)
-        positions = (tri - centre).reshape(-1, 3)  # float64 subtraction, then float32
-        normals = np.repeat(normal, 3, axis=0)
-        m = obj.material
-        mirror = bool(m.mirror)
-        materials.append(
-            {
-                "name": record["gltf_node"],
-                "pbrMetallicRoughness": {
-                    "baseColorFactor": [float(c) for c in m.albedo] + [1.0],
-                    "metallicFactor": 1.0 if mirror else 0.0,
-                    "roughnessFactor": 0.0 if mirror else 1.0,
-                },
-                "doubleSided": record["double_sided"],
-                "extras": {"mirror": mirror, "reflectance": float(m.reflectance)},
-            }
-        )
-        meshes.append(
-            {
-                "name": record["gltf_node"],
-                "primitives": [
-                    {
-                        "attributes": {
-                            "POSITION": add_accessor(positions, True),
-                            "NORMAL": add_accessor(normals, False),
-                        },
-                        "material": len(materials) - 1,
-                        "mode": 4,
-                    }
-                ],
-            }
-        )
-        nodes.append(
-            {
-                "name": record["gltf_node"],
-                "mesh": len(meshes) - 1,
-                "translation": record["centre"],
-                "extras": {
-                    "shadowproof_object": obj.name,
-                    "casts_shadows": record["casts_shadows"],
-                    "closed": record["closed"],
-                    "shadowproof_first_primitive": record["first_primitive"],
-                    "triangles": record["triangles"],
-                },
-            }
-        )
+        _add_object(obj, record, buffer, meshes, materials, nodes)
 
     lights = []
     for record in light_records:
@@ -430,16 +500,7 @@ def scene_to_gltf(scene: Scene, bin_name: str, camera_relative: bool = False) ->
         nodes.append(node)
 
     cam = scene.camera
-    f, r, u = cam.basis()  # view to world: columns r, u, -f; the eye, subtracted in float64
-    nodes.append(
-        {
-            "name": CAMERA_NODE,
-            "camera": 0,
-            "matrix": _node_matrix(
-                np.stack([r, u, -f], axis=1), np.asarray(cam.position, np.float64) - origin
-            ),
-        }
-    )
+    nodes.append(_camera_node(cam, origin))
     nodes.append(
         {
             "name": ROOT_NODE,
@@ -448,16 +509,7 @@ def scene_to_gltf(scene: Scene, bin_name: str, camera_relative: bool = False) ->
         }
     )
     doc = {
-        "asset": {
-            "version": "2.0",
-            "generator": "shadowproof export",
-            "extras": {
-                "scene": scene.name,
-                "description": scene.description,
-                "content_hash": scene.content_hash(),
-                "format_version": EXPORT_FORMAT_VERSION,
-            },
-        },
+        "asset": _asset_entry(scene),
         "extensionsUsed": ["KHR_lights_punctual"],
         "extensions": {"KHR_lights_punctual": {"lights": lights}},
         "scene": 0,
@@ -465,23 +517,12 @@ def scene_to_gltf(scene: Scene, bin_name: str, camera_relative: bool = False) ->
         "nodes": nodes,
         "meshes": meshes,
         "materials": materials,
-        "cameras": [
-            {
-                "name": CAMERA_NODE,
-                "type": "perspective",
-                "perspective": {
-                    "yfov": math.radians(cam.fov_y),
-                    "aspectRatio": cam.aspect,
-                    "znear": float(cam.near),
-                    "zfar": float(cam.far),
-                },
-            }
-        ],
-        "buffers": [{"uri": bin_name, "byteLength": offset}],
-        "bufferViews": views,
-        "accessors": accessors,
+        "cameras": [_camera_entry(cam)],
+        "buffers": [{"uri": bin_name, "byteLength": buffer.offset}],
+        "bufferViews": buffer.views,
+        "accessors": buffer.accessors,
     }
-    return doc, b"".join(chunks)
+    return doc, b"".join(buffer.chunks)
 
 
 def camera_record(scene: Scene, gltf_name: str, camera_relative: bool = False) -> dict:

@@ -721,12 +721,7 @@ def score_external(
     cases = []
     for item, values, classes, result in scored:
         config = TechniqueConfig(EXTERNAL_TECHNIQUE, {"name": name})
-        artifacts = case_artifacts(scene.name, item.light, config)
-        case_dir = Path(artifacts["technique_visibility"]).parent.with_name(
-            f"{EXTERNAL_TECHNIQUE}-{name}"
-        )
-        artifacts["technique_visibility"] = str(case_dir / "technique_visibility.exr")
-        artifacts["error_classes"] = str(case_dir / "error_classes.png")
+        artifacts = _external_artifacts(scene, item.light, config, name)
         seen = result.primitive_id >= 0
         write_case_images(
             out,
@@ -736,29 +731,9 @@ def score_external(
             np.where(seen, result.visibility, np.nan),
             error_classes.error_class_image(classes),
         )
-        diagnostics = {
-            "images": {
-                k: str(Path(v).resolve())
-                for k, v in (
-                    ("visibility", item.inputs.visibility),
-                    ("shadowed", item.inputs.shadowed),
-                    ("unshadowed", item.inputs.unshadowed),
-                )
-                if v is not None
-            },
-            "transfer": str(item.inputs.transfer) if item.inputs.transfer else "default",
-            "coverage": item.inputs.coverage or "NaN pixels",
-            "edge_tolerance_px": (
-                edge_tolerance_px
-                if edge_tolerance_px is not None
-                else scene.scoring.edge_tolerance_px
-            ),
-            "texel_footprint": _footprint_record(footprint),
-            "geometry_match": "reference hit mask, less pixels the renderer saw nothing at "
-            "(no primitive IDs from an outside renderer)",
-            "warnings": list(result.notes),
-            "findings": [finding.record() for finding in result.findings],
-        }
+        diagnostics = _external_diagnostics(
+            scene, item, result, edge_tolerance_px=edge_tolerance_px, footprint=footprint
+        )
         case = case_record(
             scene,
             frame,
@@ -772,6 +747,51 @@ def score_external(
         )
         case["id"] = external_case_id(scene.name, item.light, name)
         cases.append(case)
+    results = _merged_results(out, scene, frame, cases)
+    write_results(out / "results.json", results)
+    return results, cases
+
+
+def _external_artifacts(scene, light: int, config: TechniqueConfig, name: str) -> dict:
+    """A run's artifact paths for an external case, its own in ``external-<name>``."""
+    artifacts = case_artifacts(scene.name, light, config)
+    case_dir = Path(artifacts["technique_visibility"]).parent.with_name(
+        f"{EXTERNAL_TECHNIQUE}-{name}"
+    )
+    artifacts["technique_visibility"] = str(case_dir / "technique_visibility.exr")
+    artifacts["error_classes"] = str(case_dir / "error_classes.png")
+    return artifacts
+
+
+def _external_diagnostics(
+    scene, item: LightImages, result, *, edge_tolerance_px: float | None, footprint: Footprint
+) -> dict:
+    """The ``diagnostics`` of an external case: its inputs, how it was scored, findings."""
+    return {
+        "images": {
+            k: str(Path(v).resolve())
+            for k, v in (
+                ("visibility", item.inputs.visibility),
+                ("shadowed", item.inputs.shadowed),
+                ("unshadowed", item.inputs.unshadowed),
+            )
+            if v is not None
+        },
+        "transfer": str(item.inputs.transfer) if item.inputs.transfer else "default",
+        "coverage": item.inputs.coverage or "NaN pixels",
+        "edge_tolerance_px": (
+            edge_tolerance_px if edge_tolerance_px is not None else scene.scoring.edge_tolerance_px
+        ),
+        "texel_footprint": _footprint_record(footprint),
+        "geometry_match": "reference hit mask, less pixels the renderer saw nothing at "
+        "(no primitive IDs from an outside renderer)",
+        "warnings": list(result.notes),
+        "findings": [finding.record() for finding in result.findings],
+    }
+
+
+def _merged_results(out: Path, scene, frame, cases: list[dict]) -> dict:
+    """``out``'s results.json (or a new one) with ``cases`` added or replacing theirs."""
     existing = _existing(out)
     if existing is None:
         external_gl = {"gl_renderer": "external renderer", "gl_version": "external renderer"}
@@ -781,8 +801,7 @@ def score_external(
     added = {c["id"] for c in cases}
     results["cases"] = [c for c in results["cases"] if c.get("id") not in added] + cases
     results["scenes"][scene.name] = scene_summary(scene, frame.cache.get("status"))
-    write_results(out / "results.json", results)
-    return results, cases
+    return results
 
 
 # -- exports -----------------------------------------------------------------------------
