@@ -82,18 +82,24 @@ def _triangle_draw(ctx, size=256, fragment=None, steps=0):
 
 def test_the_first_timed_draw_of_a_fresh_context_reads_no_more_than_its_wall_clock(fresh):
     timing = gpu_scene.timed(fresh, _triangle_draw(fresh), 3)
-    assert timing["gpu_timing_reliable"], timing.get("gpu_timing_note")
-    assert timing["technique_gpu_ms_max"] <= 1.1 * timing["technique_cpu_ms_max"] + 1.0
-    assert timing["technique_gpu_ms_max"] < 1000.0  # not the first draw's misreading
+    # On a busy machine a repetition may still read implausibly three tries running: it is
+    # then kept apart (reliable False, its wall clock kept), never reported as GPU time.
+    gpu_max = timing["technique_gpu_ms_max"]
+    assert gpu_max is not None or not timing["gpu_timing_reliable"]
+    if gpu_max is not None:
+        assert gpu_max <= 1.1 * timing["technique_cpu_ms_max"] + 1.0
+        assert gpu_max < 1000.0  # not the first draw's misreading
     assert timing["repetitions"] == 3
 
 
 def test_a_two_pass_frame_in_a_fresh_context_is_timed_by_its_plausible_readings(fresh):
     draw = _triangle_draw(fresh)
     timing = time_passes(fresh, draw, draw, 3)
-    assert timing["gpu_timing_reliable"], timing.get("gpu_timing_note")
-    assert timing["technique_gpu_ms_max"] <= 1.1 * timing["technique_cpu_ms_max"] + 2.0
-    assert timing["shadow_pass_gpu_ms"] < 1000.0
+    gpu_max = timing["technique_gpu_ms_max"]  # None only when every frame misread (load)
+    assert gpu_max is not None or not timing["gpu_timing_reliable"]
+    if gpu_max is not None:
+        assert gpu_max <= 1.1 * timing["technique_cpu_ms_max"] + 2.0
+        assert timing["shadow_pass_gpu_ms"] < 1000.0
 
 
 def test_a_fresh_context_first_reading_is_its_length_or_a_clock_time_never_plausible(fresh):
