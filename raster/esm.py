@@ -40,7 +40,13 @@ from .light_depth import (
     time_passes,
 )
 from .technique import Param, Technique, TechniqueError, TechniqueResult
-from .vsm import FILTERED_LOOKUP_PARAMS, blur_programs, prepare_filtered_map, run_blurs
+from .vsm import (
+    FILTERED_LOOKUP_PARAMS,
+    FilteredMapTargets,
+    blur_programs,
+    prepare_filtered_map,
+    run_blurs,
+)
 
 #: Texture unit of the filtered depths (unit 0: the unused depth map of the shared setup).
 DEPTHS_UNIT = 1
@@ -49,32 +55,6 @@ EMPTY_DEPTH = 2.0
 #: Largest exponent: beyond it a float32 depth step (about 6e-8 below 1) already changes
 #: the visibility by several per cent, and the map is a binary test with noise.
 MAX_EXPONENT = 10000.0
-
-
-class _DepthTargets:
-    """Two R32F atlases (depths and blur scratch), with a depth buffer for the first."""
-
-    def __init__(self, ctx, size):
-        self.depths = ctx.texture(size, 1, dtype="f4")
-        self.scratch = ctx.texture(size, 1, dtype="f4")
-        for texture in (self.depths, self.scratch):
-            texture.filter = (moderngl.NEAREST, moderngl.NEAREST)  # filtered in log space
-            texture.repeat_x = texture.repeat_y = False
-        self.depth = ctx.depth_renderbuffer(size)
-        self.fbo = ctx.framebuffer([self.depths], self.depth)
-        self.scratch_fbo = ctx.framebuffer([self.scratch])
-        self.depths_fbo = ctx.framebuffer([self.depths])
-
-    def release(self):
-        for obj in (
-            self.fbo,
-            self.scratch_fbo,
-            self.depths_fbo,
-            self.depths,
-            self.scratch,
-            self.depth,
-        ):
-            obj.release()
 
 
 class ExponentialShadowMap(Technique):
@@ -130,7 +110,8 @@ class ExponentialShadowMap(Technique):
         camera_prog["esm_depths"].value = DEPTHS_UNIT
         camera_prog["exponent"].value = exponent
         targets = gpu_scene.shared_target(
-            ("esm", depth_map.size), lambda: _DepthTargets(ctx, depth_map.size)
+            ("esm", depth_map.size),
+            lambda: FilteredMapTargets(ctx, depth_map.size, 1, moderngl.NEAREST),  # log space
         )
         depth_prog = gpu_scene.program("esm_depth")
         blurs = blur_programs(ctx, gpu_scene, "esm", params)
@@ -154,14 +135,14 @@ class ExponentialShadowMap(Technique):
                 run_blurs(
                     ctx,
                     blurs,
-                    (targets.depths, targets.scratch),
-                    (targets.scratch_fbo, targets.depths_fbo),
+                    (targets.values, targets.scratch),
+                    (targets.scratch_fbo, targets.values_fbo),
                     depth_map.size,
                     uniforms={"exponent": exponent},
                 )
 
         def camera_pass():
-            targets.depths.use(location=DEPTHS_UNIT)
+            targets.values.use(location=DEPTHS_UNIT)
             target.draw(gpu_scene.vao(camera_prog))
 
         total = time_passes(ctx, shadow_pass, camera_pass, repetitions)

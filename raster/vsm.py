@@ -44,26 +44,36 @@ MOMENTS_UNIT = 1
 EMPTY_DEPTH_FARS = 2.0
 
 
-class _MomentTargets:
-    """Two RG32F atlases (moments and blur scratch), with a depth buffer for the first."""
+class FilteredMapTargets:
+    """Two float atlases of a filtered shadow map (its values and a blur scratch), with a
+    depth buffer for the first: ``vsm``'s RG32F moments, ``esm``'s R32F depths.
 
-    def __init__(self, ctx, size):
-        self.moments = ctx.texture(size, 2, dtype="f4")
-        self.scratch = ctx.texture(size, 2, dtype="f4")
-        for texture in (self.moments, self.scratch):
-            texture.filter = (moderngl.LINEAR, moderngl.LINEAR)
+    Parameters
+    ----------
+    components : int
+        Channels a texel holds (2: depth and depth squared; 1: a depth).
+    texture_filter : int
+        moderngl's filter of both atlases (``LINEAR`` for moments; ``NEAREST`` for depths
+        that are filtered in log space by the shader).
+    """
+
+    def __init__(self, ctx, size, components: int, texture_filter: int):
+        self.values = ctx.texture(size, components, dtype="f4")
+        self.scratch = ctx.texture(size, components, dtype="f4")
+        for texture in (self.values, self.scratch):
+            texture.filter = (texture_filter, texture_filter)
             texture.repeat_x = texture.repeat_y = False
         self.depth = ctx.depth_renderbuffer(size)
-        self.fbo = ctx.framebuffer([self.moments], self.depth)
+        self.fbo = ctx.framebuffer([self.values], self.depth)
         self.scratch_fbo = ctx.framebuffer([self.scratch])
-        self.moments_fbo = ctx.framebuffer([self.moments])
+        self.values_fbo = ctx.framebuffer([self.values])
 
     def release(self):
         for obj in (
             self.fbo,
             self.scratch_fbo,
-            self.moments_fbo,
-            self.moments,
+            self.values_fbo,
+            self.values,
             self.scratch,
             self.depth,
         ):
@@ -214,7 +224,8 @@ class VarianceShadowMap(Technique):
         camera_prog["min_variance"].value = params["min_variance"]
         camera_prog["bleed_reduction"].value = params["bleed_reduction"]
         targets = gpu_scene.shared_target(
-            ("vsm", depth_map.size), lambda: _MomentTargets(ctx, depth_map.size)
+            ("vsm", depth_map.size),
+            lambda: FilteredMapTargets(ctx, depth_map.size, 2, moderngl.LINEAR),
         )
         moments_prog = gpu_scene.program("vsm_moments")
         blurs = blur_programs(ctx, gpu_scene, "vsm", params)
@@ -237,13 +248,13 @@ class VarianceShadowMap(Technique):
                 run_blurs(
                     ctx,
                     blurs,
-                    (targets.moments, targets.scratch),
-                    (targets.scratch_fbo, targets.moments_fbo),
+                    (targets.values, targets.scratch),
+                    (targets.scratch_fbo, targets.values_fbo),
                     depth_map.size,
                 )
 
         def camera_pass():
-            targets.moments.use(location=MOMENTS_UNIT)
+            targets.values.use(location=MOMENTS_UNIT)
             target.draw(gpu_scene.vao(camera_prog))
 
         total = time_passes(ctx, shadow_pass, camera_pass, repetitions)
