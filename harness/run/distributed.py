@@ -460,12 +460,6 @@ def run(
 ) -> dict:
     """:func:`harness.run.runner.run` on a Dask cluster: same arguments (``jobs`` aside), same
     results.json."""
-    from shadowproof.harness.records.results import (
-        output_path,
-        results_document,
-        scene_summary,
-        write_results,
-    )
     from shadowproof.harness.run import runner
     from shadowproof.reference import ReferenceCache
 
@@ -494,8 +488,4 @@ def run(
         client.close()
         if cluster is not None:
             cluster.close()
-    results = results_document(
-        env, {s.name: scene_summary(s, statuses[s.name]) for s in loaded.values()}, cases
-    )
-    write_results(output_path(out_dir, "results.json"), results)
-    return results
+    return runner.write_run(out_dir, env, loaded, statuses, cases)

@@ -597,6 +597,12 @@ def run(
             statuses = dict.fromkeys(statuses, "off")
         progress("plan", len(tasks))
         cases = run_cases(tasks, jobs, statuses, progress)
+    return write_run(out_dir, env, loaded, statuses, cases)
+
+
+def write_run(out_dir: Path, env: dict, loaded: dict, statuses: dict, cases: list) -> dict:
+    """A finished run's results.json, written into ``out_dir`` (atomically, once every
+    case is done), whichever runner ran it. Returns the document."""
     results = results_document(
         env, {s.name: scene_summary(s, statuses[s.name]) for s in loaded.values()}, cases
     )
