@@ -16,6 +16,7 @@ import tomllib
 import numpy as np
 import pytest
 from helpers import builtin, reference_frame, render
+from scipy import ndimage
 
 from shadowproof.harness.interop import external, findings
 from shadowproof.harness.records.images import write_exr, write_png
@@ -286,3 +287,161 @@ def test_the_projects_own_faint_shadows_are_named(ctx, case, tmp_path, technique
     assert "faint_shadow" in codes and "misregistration" not in codes
     (finding,) = [f for f in scored.findings if f.code == "faint_shadow"]
     assert finding.evidence["umbra_visibility_median"] > 0.3
+
+
+def test_a_straight_edged_false_shadow_away_from_every_caster_is_a_projection_fault(case, tmp_path):
+    """An engine that reads its map with another projection than it drew it with shades a
+    straight-edged part of the ground: that is named, not left to the acne rate (which
+    would send the user to the bias)."""
+    scene, frame, visibility, _ = case
+    faulty = visibility.copy()
+    h, w = faulty.shape
+    faulty[: h // 2, : w // 4] = 0.0  # the far left of the ground, away from the box
+    codes, result = _pair(tmp_path, case, faulty)
+    assert codes == {"projection_fault"}
+    (finding,) = result.findings
+    assert finding.evidence["largest"]["corners"] <= findings.PROJECTION_MAX_CORNERS
+    assert finding.evidence["pixels"] >= findings.PROJECTION_MIN_PIXELS
+    assert "view-projection" in finding.knob
+
+
+def test_the_projects_own_aspect_fault_is_a_projection_fault(ctx, tmp_path):
+    """``shadow_map:aspect_fault`` (the map drawn at the window's aspect, read at 1) on
+    point_room: straight-edged false shadows on the walls, named a projection fault."""
+    scene = builtin("point_room", WIDTH, HEIGHT)
+    frame = reference_frame(scene)
+    result = render(ctx, scene, "shadow_map", aspect_fault=True)
+    seen = frame.hit & (result.primitive_id >= 0)
+    write_exr(tmp_path / "v.exr", np.where(seen, result.visibility, np.nan).astype(np.float32))
+    codes, scored = _codes(scene, frame, external.ScoreInputs(visibility=tmp_path / "v.exr"))
+    assert codes == {"projection_fault"}
+    (finding,) = scored.findings
+    assert finding.evidence["pixels"] > 1000
+
+
+@pytest.mark.parametrize(
+    "name, resolution", [("contact_box", 128), ("grazing_plane", 128), ("grazing_plane", 256)]
+)
+def test_a_zero_bias_acne_is_no_projection_fault(ctx, tmp_path, name, resolution):
+    """A low-resolution map with no bias at all draws acne in wide, straight-edged stripes:
+    many alike bands side by side, which is acne (the bias), not a projection fault."""
+    scene = builtin(name, WIDTH, HEIGHT)
+    frame = reference_frame(scene)
+    params = {"depth_bias": 0.0, "slope_bias": 0.0, "normal_offset": 0.0}
+    result = render(ctx, scene, "shadow_map", resolution=resolution, **params)
+    seen = frame.hit & (result.primitive_id >= 0)
+    write_exr(tmp_path / "v.exr", np.where(seen, result.visibility, np.nan).astype(np.float32))
+    values, _, scored = external.score_image(
+        scene, frame, 0, inputs=external.ScoreInputs(visibility=tmp_path / "v.exr")
+    )
+    assert values["acne_rate"] > 0.3  # the stripes are there
+    assert "projection_fault" not in {f.code for f in scored.findings}
+
+
+def test_a_shadow_cut_off_at_a_straight_line_away_from_its_contact_is_a_frustum_cut_off(
+    case, tmp_path
+):
+    """The far half of the box's shadow is lit, ending at a straight line: the shadow
+    map's frustum, named as such (no bias fixes it) and not also "shadow missing"."""
+    scene, frame, visibility, _ = case
+    shadow = frame.hit & frame.lights[0].receives & (visibility < 0.5)
+    cols = np.nonzero(shadow)[1]
+    cut = visibility.copy()
+    right = np.arange(cut.shape[1]) > (cols.min() + cols.max()) // 2
+    cut[:, right] = np.where(shadow[:, right], 1.0, cut[:, right])
+    write_exr(tmp_path / "v.exr", np.where(frame.hit, cut, np.nan).astype(np.float32))
+    codes, result = _codes(scene, frame, external.ScoreInputs(visibility=tmp_path / "v.exr"))
+    assert codes == {"frustum_cut_off"}
+    (finding,) = result.findings
+    assert finding.evidence["cut_off_pixels"] >= findings.MIN_CUT_OFF_PIXELS
+    assert "shadow_bounds" in finding.knob
+
+
+def test_pictures_of_a_room_scored_as_an_open_scene_are_refused(tmp_path):
+    """point_room's pictures (a surface everywhere, alpha 255 everywhere) scored as
+    spot_light (sky above the ground): the surface the image has where the reference sees
+    sky counts, so it is refused as another scene (exit 2 in the CLI)."""
+    room = builtin("point_room", WIDTH, HEIGHT)
+    room_frame = reference_frame(room)
+    scene = builtin("spot_light", WIDTH, HEIGHT)
+    frame = reference_frame(scene)
+    assert room_frame.hit.all() and not frame.hit.all()
+    lit = np.where(room_frame.lights[0].receives, LIT_VALUE, 0.0)
+    vis = np.nan_to_num(room_frame.lights[0].visibility)
+    inputs = external.ScoreInputs(
+        shadowed=_png(tmp_path / "on.png", lit * vis, room_frame.hit),
+        unshadowed=_png(tmp_path / "off.png", lit, room_frame.hit),
+        coverage="alpha",
+    )
+    with pytest.raises(external.ExternalImageError) as error:
+        external.score_image(scene, frame, 0, inputs=inputs)
+    sky = int(np.count_nonzero(~frame.hit))
+    assert "not an image of scene 'spot_light'" in str(error.value)
+    extra = int(str(error.value).split(" where the image has a surface")[0].split("(")[-1])
+    near = int(np.count_nonzero(~frame.hit & (ndimage.distance_transform_edt(~frame.hit) <= 4)))
+    assert sky - near <= extra <= sky  # the sky, less its band along the outline (3 px)
+    # Without coverage, the check cannot run, and the finding says so.
+    write_exr(tmp_path / "room.exr", vis.astype(np.float32))
+    codes, _ = _codes(scene, frame, external.ScoreInputs(visibility=tmp_path / "room.exr"))
+    assert "coverage_unknown" in codes
+
+
+#: The findings the other built-in techniques raise at their defaults on a built-in scene
+#: (160x120, scored as an EXR), each with the known behaviour that explains it; every
+#: other (scene, technique) raises none. ``None``: the technique refuses the scene.
+#:
+#: - ``hard_small_in_huge``: a unit cube on a ground 1e5 wide; a map fitted to the scene
+#:   has texels about 100 units wide, so the cube's shadow is lost (cascades resolve it).
+#: - ``hard_thin_wire``: a wire thinner than a texel; a filtered map (vsm, esm) averages it
+#:   away and a light map's texels are wider than its shadow.
+#: - ``hard_grazing_shadow`` with esm: the caster lies just above its receiver, so
+#:   ``exp(c * (d_occluder - d_receiver))`` stays near 1 and the shadow reads lit.
+#: - ``hard_depth_range`` with lightmap: near 0.001 and far 1e5 in a 24-bit camera depth
+#:   buffer: the ground under the 1 mm mat wins the depth test in places, and its baked
+#:   texels are in the mat's shadow (docs/hard_cases.md: 98,754 z-test-critical pixels).
+#: - ``hard_scale_milli`` with lightmap: 16 texels per unit on a millimetre scene, texels
+#:   wider than the caster.
+#: - lightmap refuses ``hard_scale_huge`` and ``hard_small_in_huge``: at 16 texels per
+#:   unit their ground needs about 1e13 bake points (a one-line TechniqueError).
+EXPECTED_TECHNIQUE_FINDINGS = {
+    ("hard_small_in_huge", "shadow_map"): {"shadow_missing"},
+    ("hard_small_in_huge", "vsm"): {"shadow_missing"},
+    ("hard_small_in_huge", "esm"): {"shadow_missing"},
+    ("hard_thin_wire", "vsm"): {"shadow_missing"},
+    ("hard_thin_wire", "esm"): {"shadow_missing"},
+    ("hard_thin_wire", "lightmap"): {"shadow_missing"},
+    ("hard_grazing_shadow", "esm"): {"shadow_missing"},
+    ("hard_depth_range", "lightmap"): {"acne"},
+    ("hard_scale_milli", "lightmap"): {"shadow_missing"},
+    ("hard_scale_huge", "lightmap"): None,
+    ("hard_small_in_huge", "lightmap"): None,
+}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", _still_hard_scenes())
+def test_the_other_techniques_raise_only_the_findings_their_behaviour_explains(ctx, name, tmp_path):
+    """No false alarms from shadow_map, vsm, esm, csm (directional lights) and lightmap at
+    their defaults: each (scene, technique) raises exactly the findings of
+    :data:`EXPECTED_TECHNIQUE_FINDINGS`, and most none."""
+    from shadowproof.raster.technique import TechniqueError
+
+    scene = builtin(name, 160, 120)
+    frame = reference_frame(scene)
+    for k, light in enumerate(scene.lights):
+        if light.is_area or frame.lights[k] is None:
+            continue
+        for technique in ("shadow_map", "vsm", "esm", "csm", "lightmap"):
+            if technique == "csm" and light.type != "directional":
+                continue
+            expected = EXPECTED_TECHNIQUE_FINDINGS.get((name, technique), set())
+            if expected is None:
+                with pytest.raises(TechniqueError, match="bake points"):
+                    render(ctx, scene, technique, light=k)
+                continue
+            result = render(ctx, scene, technique, light=k)
+            seen = frame.hit & (result.primitive_id >= 0)
+            path = tmp_path / f"{technique}{k}.exr"
+            write_exr(path, np.where(seen, result.visibility, np.nan).astype(np.float32))
+            codes, _ = _codes(scene, frame, external.ScoreInputs(visibility=path))
+            assert codes == expected, (name, k, technique)

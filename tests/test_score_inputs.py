@@ -457,3 +457,25 @@ def test_edge_tolerance_and_texel_footprint(capsys, setup, tmp_path):
         tmp_path / "o",
     )
     assert code == 2 and "--shadow-map: 'size=5'" in err
+
+
+def test_export_dir_of_another_scene_names_the_scene_to_pass(capsys, setup, tmp_path):
+    """An export of outside_box scored with --scene spot_light: not "another version,
+    re-export", but the scene the export is of."""
+    root, _, _, frame = setup
+    image = tmp_path / "v.exr"
+    write_exr(image, frame.lights[0].visibility)
+    code, _, err = _score(
+        capsys,
+        "--scene",
+        "spot_light",
+        "--export-dir",
+        root / "exported",
+        "--visibility",
+        image,
+        "-o",
+        tmp_path / "o",
+    )
+    (line,) = err.strip().splitlines()
+    assert code == 2 and "camera.json: scene: the export is of scene 'outside_box'" in line
+    assert "pass --scene outside_box" in line and "re-export" not in line

@@ -198,6 +198,21 @@ class Score(Command):
         }
 
     @staticmethod
+    def _with_bias_windows(scene, frame, footprint, edge_tolerance_px):
+        """``footprint`` with each light's map bias windows and rate curves
+        (harness.analysis.prescription), from which the acne and peter-panning findings
+        prescribe; traced once per light (one texel ray a pixel)."""
+        import dataclasses
+
+        from shadowproof.harness.analysis.prescription import map_bias
+
+        windows = {
+            light: map_bias(scene, frame, light, record, edge_tolerance_px=edge_tolerance_px)
+            for light, record in footprint.projections.items()
+        }
+        return dataclasses.replace(footprint, bias=windows)
+
+    @staticmethod
     def _footprint(args, external):
         for flag, value in (
             ("--edge-tolerance-px", args.edge_tolerance_px),
@@ -260,6 +275,8 @@ class Score(Command):
         frame = Reference(
             ReferenceCache(args.cache_dir) if args.cache_dir else ReferenceCache()
         ).frame(scene)
+        if footprint.projections is not None:
+            footprint = self._with_bias_windows(scene, frame, footprint, args.edge_tolerance_px)
         with writing(out):  # one writer at a time (harness.records.lock)
             _, cases = external.score_external(
                 scene,

@@ -41,7 +41,7 @@ from pathlib import Path
 import numpy as np
 from scipy import ndimage
 
-from shadowproof.harness.interop import findings
+from shadowproof.harness.interop import findings, prescriptions
 from shadowproof.harness.records import images
 from shadowproof.harness.records.results import (
     ResultsError,
@@ -98,9 +98,6 @@ WRONG_SCENE_SHARE = 0.05
 #: SHADED_SHARE of the scored pixels are a shaded colour, not a visibility.
 SHADED_LOW, SHADED_HIGH = 0.05, 0.95
 SHADED_SHARE = 0.2
-#: Fewest cut-off pixels (false light ending at a straight border, touching no contact)
-#: for the frustum cut-off warning: a few dozen pixels are a bias's stair steps.
-MIN_CUT_OFF_PIXELS = 500
 
 
 class ExternalImageError(UserError):
@@ -176,6 +173,10 @@ class Footprint:
     pixels: float | None = None
     image: Path | None = None
     projections: dict | None = None
+    #: Light index -> its map's bias windows and rate curves (``score --shadow-map``
+    #: builds a :class:`harness.analysis.prescription.MapBias` per light): the acne and
+    #: peter-panning findings prescribe the window (:mod:`harness.interop.prescriptions`).
+    bias: dict | None = None
 
 
 @dataclass(eq=False)
@@ -398,16 +399,20 @@ def flip_diagnosis(label, visibility: np.ndarray, frame, light: int) -> str | No
     )
 
 
-def wrong_scene_check(label, visibility: np.ndarray, frame, scene_name: str) -> None:
-    """Raise when the image's coverage disagrees with the reference's far from any outline.
+def wrong_scene_check(
+    label, visibility: np.ndarray, frame, scene_name: str, coverage_given: bool = False
+) -> None:
+    """Raise when the image's coverage disagrees with the reference's far from any outline,
+    counted both ways: a surface the image lacks, and one it has where the reference sees
+    nothing (with ``coverage_given``, an image covered everywhere says so).
 
     Raises
     ------
     ExternalImageError
     """
     seen = np.isfinite(visibility)
-    if seen.all():
-        return  # the image says nothing about coverage
+    if seen.all() and not coverage_given:
+        return  # the image says nothing about coverage (the coverage_unknown finding)
     outline = frame.hit & ~ndimage.binary_erosion(frame.hit, border_value=1)
     outline |= ~frame.hit & ndimage.binary_dilation(frame.hit)
     far = (
@@ -415,14 +420,18 @@ def wrong_scene_check(label, visibility: np.ndarray, frame, scene_name: str) -> 
         if outline.any()
         else np.ones(seen.shape, bool)
     )
-    disagree = int(np.count_nonzero((seen != frame.hit) & far))
+    extra = int(np.count_nonzero(seen & ~frame.hit & far))
+    missing = int(np.count_nonzero(~seen & frame.hit & far))
+    disagree = extra + missing
     surface = max(int(np.count_nonzero(frame.hit)), 1)
     if disagree > WRONG_SCENE_SHARE * surface:
         raise ExternalImageError(
             f"{label}: coverage: {disagree} pixels ({100.0 * disagree / surface:.1f} % of the "
             f"reference's surface) disagree about where there is a surface, more than "
-            f"{OUTLINE_REACH_PX:g} px from any outline: this is not an image of scene "
-            f"{scene_name!r} from its exported camera (re-export it, or pass the right --scene)"
+            f"{OUTLINE_REACH_PX:g} px from any outline ({extra} where the image has a surface "
+            f"and the reference sees none, {missing} the other way): this is not an image of "
+            f"scene {scene_name!r} from its exported camera (pass the right --scene, or "
+            "re-export it and render again)"
         )
 
 
@@ -441,22 +450,6 @@ def shaded_diagnosis(label, result: ExternalResult, scored: np.ndarray) -> str |
         "near edges: this looks like a shaded colour, not a visibility (pass the picture "
         "with and without shadows as --shadowed and --unshadowed)"
     )
-
-
-def metric_warnings(values: dict, found=()) -> list[str]:
-    """Warnings the metrics themselves raise: a shadow cut off at a straight border (with
-    at least :data:`MIN_CUT_OFF_PIXELS` of its pixels, and no finding that explains the
-    lost shadow otherwise)."""
-    out = []
-    explained = {f.code for f in found} & {"faint_shadow", "picture_moved", "all_dark"}
-    if (values.get("cut_off_pixels") or 0) >= MIN_CUT_OFF_PIXELS and not explained:
-        out.append(
-            f"{values['cut_off_pixels']} false-lit pixels end at a straight border and "
-            "touch no occluder contact: a shadow cut off by the shadow map's frustum, "
-            "not peter-panning (widen the light's shadow camera; lowering the bias "
-            "will not help)"
-        )
-    return out
 
 
 # -- scoring -----------------------------------------------------------------------------
@@ -554,7 +547,7 @@ def score_image(
     if flipped:
         notes.append(flipped)
     else:
-        wrong_scene_check(inputs.label, visibility, frame, scene.name)
+        wrong_scene_check(inputs.label, visibility, frame, scene.name, inputs.coverage is not None)
     result = external_result(
         inputs.label, visibility, frame, notes, coverage_given=inputs.coverage is not None
     )
@@ -567,15 +560,36 @@ def score_image(
     if shaded:
         result.notes.append(shaded)
     result.findings = diagnose(
-        inputs, pictures, scene, frame, light, result, values, edge_tolerance_px
+        inputs,
+        pictures,
+        scene,
+        frame,
+        light,
+        result,
+        values,
+        edge_tolerance_px,
+        classes,
+        map_bias=(footprint.bias or {}).get(light),
     )
-    result.notes.extend(metric_warnings(values, result.findings))
     result.notes.extend(finding.line() for finding in result.findings)
     return values, classes, result
 
 
-def diagnose(inputs, pictures, scene, frame, light: int, result, values, edge_tolerance_px):
-    """Every finding of :mod:`harness.interop.findings` that the evidence supports."""
+def diagnose(
+    inputs,
+    pictures,
+    scene,
+    frame,
+    light: int,
+    result,
+    values,
+    edge_tolerance_px,
+    classes,
+    map_bias=None,
+):
+    """Every finding of :mod:`harness.interop.findings` (and the bias findings of
+    :mod:`harness.interop.prescriptions`, with the window of ``map_bias`` when the
+    renderer's map is known) that the evidence supports."""
     lv = frame.lights[light]
     scored = frame.hit & lv.receives & result.covered
     tolerance = edge_tolerance(scene, result, lv.visibility.shape, edge_tolerance_px)
@@ -607,6 +621,9 @@ def diagnose(inputs, pictures, scene, frame, light: int, result, values, edge_to
         findings.shadow_missing(values, faint is not None),
     ]
     found.append(findings.misregistration(values))
+    found.append(findings.projection_fault(classes, lv.visibility, scored))
+    found.append(findings.frustum_cut_off(values))
+    found += prescriptions.bias_findings(values, map_bias)
     return findings.explained(found)
 
 
@@ -730,6 +747,7 @@ def score_external(
             artifacts,
             np.where(seen, result.visibility, np.nan),
             error_classes.error_class_image(classes),
+            scene_light=scene.lights[item.light],
         )
         diagnostics = _external_diagnostics(
             scene, item, result, edge_tolerance_px=edge_tolerance_px, footprint=footprint
@@ -881,10 +899,17 @@ def check_export(export_dir, camera: dict, scene) -> None:
     ------
     ExternalImageError
     """
-    if scene.content_hash() != camera["content_hash"]:
+    if scene.content_hash() == camera["content_hash"]:
+        return
+    if camera["scene"] != scene.name:  # another scene, not another version of this one
         raise ExternalImageError(
-            f"{Path(export_dir) / 'camera.json'}: content_hash: the export is of scene "
-            f"{camera['scene']!r} with hash {camera['content_hash'][:16]}, but scene "
-            f"{scene.name!r} here hashes {scene.content_hash()[:16]}: the images are of "
-            "another version of the scene; re-export it and render again"
+            f"{Path(export_dir) / 'camera.json'}: scene: the export is of scene "
+            f"{camera['scene']!r}, not {scene.name!r}: pass --scene {camera['scene']} (or "
+            f"export {scene.name!r} and render it)"
         )
+    raise ExternalImageError(
+        f"{Path(export_dir) / 'camera.json'}: content_hash: the export is of scene "
+        f"{camera['scene']!r} with hash {camera['content_hash'][:16]}, but scene "
+        f"{scene.name!r} here hashes {scene.content_hash()[:16]}: the images are of "
+        "another version of the scene; re-export it and render again"
+    )

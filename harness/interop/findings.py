@@ -14,6 +14,7 @@ says nothing (docs/external_renderers.md lists them). CPU only.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -413,14 +414,207 @@ def overshoot(label: str, count: int, scored: int, peak: float, other: str) -> F
     )
 
 
+#: Fewest cut-off pixels (false light ending at a straight border, touching no contact)
+#: for ``frustum_cut_off``: a few dozen pixels are a bias's stair steps.
+MIN_CUT_OFF_PIXELS = 500
+
+
+def frustum_cut_off(values: dict) -> Finding | None:
+    """False light that ends at a straight border and touches no caster's contact (the
+    metrics' ``cut_off_pixels``, at least :data:`MIN_CUT_OFF_PIXELS`): the shadow map's
+    frustum cuts the shadow off, which no bias fixes."""
+    pixels = values.get("cut_off_pixels") or 0
+    if pixels < MIN_CUT_OFF_PIXELS:
+        return None
+    return Finding(
+        "frustum_cut_off",
+        f"{pixels} false-lit pixels end at a straight border and touch no occluder "
+        "contact: a shadow cut off by the shadow map's frustum, not peter-panning",
+        {
+            "cut_off_pixels": pixels,
+            "peter_panning_rate": values.get("peter_panning_rate"),
+            "light_leak_rate": values.get("light_leak_rate"),
+        },
+        (
+            "casters outside the light's shadow camera (its bounds, near or far plane)",
+            "a cascade or fitted frustum that ends before the shadow does",
+        ),
+        "widen the light's shadow camera to every caster (camera.json's shadow_bounds); "
+        "lowering the bias will not help",
+    )
+
+
+#: A projection-fault region: a connected false-shadow (acne) region of at least
+#: :data:`PROJECTION_MIN_PIXELS` and :data:`PROJECTION_MIN_SHARE` of the scored pixels,
+#: solid (at least :data:`PROJECTION_MIN_THICKNESS_PX` from its border somewhere, and
+#: :data:`PROJECTION_MIN_SOLIDITY` of its convex hull), straight-edged (its outline
+#: simplifies, at :data:`PROJECTION_OUTLINE_TOLERANCE_PX`, to at most
+#: :data:`PROJECTION_MAX_CORNERS` corners), mostly more than :data:`PROJECTION_FAR_PX` from
+#: the reference's shadow (:data:`PROJECTION_FAR_SHARE` of its pixels), and alone: a bias's
+#: acne is stripes, so at most :data:`PROJECTION_MAX_RING_ACNE` of the scored pixels within
+#: :data:`PROJECTION_RING_THICKNESSES` times its thickness (and at least
+#: :data:`PROJECTION_RING_PX`) around it are acne too.
+PROJECTION_MIN_PIXELS = 200
+PROJECTION_MIN_SHARE = 2e-3
+PROJECTION_MIN_THICKNESS_PX = 4.0
+PROJECTION_MIN_SOLIDITY = 0.75
+PROJECTION_OUTLINE_TOLERANCE_PX = 1.5
+PROJECTION_MAX_CORNERS = 8
+PROJECTION_FAR_PX = 4.0
+PROJECTION_FAR_SHARE = 0.5
+PROJECTION_RING_PX = 6
+PROJECTION_RING_THICKNESSES = 2.5
+PROJECTION_MAX_RING_ACNE = 0.1
+
+
+def _corners(region: np.ndarray) -> int:
+    """Corners of ``region``'s outer outline simplified within
+    :data:`PROJECTION_OUTLINE_TOLERANCE_PX` (Douglas-Peucker)."""
+    from skimage import measure
+
+    contours = measure.find_contours(np.pad(region, 1).astype(np.float64), 0.5)
+    outline = max(contours, key=len)
+    return len(measure.approximate_polygon(outline, PROJECTION_OUTLINE_TOLERANCE_PX)) - 1
+
+
+def _projection_region(region, window_acne, window_scored, far) -> dict | None:
+    """The figures of one acne component if it has a projection fault's shape, else None."""
+    from skimage import measure
+
+    thickness = float(ndimage.distance_transform_edt(np.pad(region, 1)).max())
+    if thickness < PROJECTION_MIN_THICKNESS_PX:
+        return None
+    if float(np.mean(far[region])) < PROJECTION_FAR_SHARE:
+        return None
+    reach = max(PROJECTION_RING_PX, int(math.ceil(PROJECTION_RING_THICKNESSES * thickness)))
+    ring = ndimage.binary_dilation(region, iterations=reach) & ~region
+    ring &= window_scored
+    if ring.any() and float(np.mean(window_acne[ring])) > PROJECTION_MAX_RING_ACNE:
+        return None
+    solidity = float(measure.regionprops(region.astype(np.uint8))[0].solidity)
+    corners = _corners(region)
+    if solidity < PROJECTION_MIN_SOLIDITY or corners > PROJECTION_MAX_CORNERS:
+        return None
+    return {
+        "pixels": int(np.count_nonzero(region)),
+        "corners": corners,
+        "thickness_px": thickness,
+        "solidity": solidity,
+    }
+
+
+def projection_fault(classes, reference, scored) -> Finding | None:
+    """A large false-shadow region with straight borders, away from every shadow of the
+    reference: the map was drawn with another projection than it is read with (the
+    window's aspect, a stale matrix, the light placed elsewhere), not a bias's acne.
+
+    Parameters
+    ----------
+    classes : (H, W) uint8
+        The error classes (:class:`harness.scoring.error_classes.ErrorClass`).
+    reference : (H, W) float
+        The reference's visibility.
+    scored : (H, W) bool
+        The scored pixels.
+    """
+    from shadowproof.harness.scoring.error_classes import ErrorClass
+
+    acne = classes == ErrorClass.ACNE
+    floor = max(PROJECTION_MIN_PIXELS, PROJECTION_MIN_SHARE * np.count_nonzero(scored))
+    if np.count_nonzero(acne) < floor:
+        return None
+    shadow = scored & (np.nan_to_num(reference) < BINARISE_THRESHOLD)
+    far = (
+        ndimage.distance_transform_edt(~shadow) > PROJECTION_FAR_PX
+        if shadow.any()
+        else np.ones(acne.shape, bool)
+    )
+    labels, _ = ndimage.label(acne, structure=np.ones((3, 3), bool))
+    regions = []
+    for index, window in enumerate(ndimage.find_objects(labels), start=1):
+        if window is None or np.count_nonzero(labels[window] == index) < floor:
+            continue
+        pad = max(PROJECTION_RING_PX, max(s.stop - s.start for s in window)) + 1
+        rows, cols = (slice(max(0, s.start - pad), s.stop + pad) for s in window)
+        found = _projection_region(
+            labels[rows, cols] == index, acne[rows, cols], scored[rows, cols], far[rows, cols]
+        )
+        if found is not None:
+            regions.append(found)
+    if not regions:
+        return None
+    regions.sort(key=lambda r: -r["pixels"])
+    pixels = sum(r["pixels"] for r in regions)
+    share = pixels / max(int(np.count_nonzero(acne)), 1)
+    return Finding(
+        "projection_fault",
+        f"{len(regions)} solid false-shadow region(s) with straight borders ({pixels} px, "
+        f"{100.0 * share:.0f} % of the acne pixels; the largest {regions[0]['pixels']} px "
+        f"with {regions[0]['corners']} corners) lie away from every shadow of the "
+        "reference: the map is read with another projection than it was drawn with, "
+        "not acne (a bias will not remove it)",
+        {"regions": len(regions), "pixels": pixels, "acne_share": share, "largest": regions[0]},
+        (
+            "the shadow camera built with the window's aspect ratio instead of the map's",
+            "a lookup matrix that is not the one the map was drawn with (stale, or another "
+            "light's)",
+            "the light placed elsewhere when the map is drawn",
+        ),
+        "draw and look up the map with one light view-projection matrix (aspect 1 for a "
+        "square map), updated in the same frame",
+    )
+
+
 #: Findings that explain others: when the first is found, the ones it explains are not
 #: reported (a moved picture's errors are no displaced shadow; a wrong transfer curve
-#: makes a shadow look faint or missing; a dark picture is no dimmed or faint one).
+#: makes a shadow look faint or missing; a dark picture is no dimmed or faint one; acne and
+#: peter-panning, which blame the bias, are not reported when the picture itself is wrong
+#: or the shadow is faint or missing).
 EXPLAINS = {
-    "all_dark": {"dimmed_lit", "faint_shadow", "shadow_missing", "misregistration"},
-    "transfer_mismatch": {"faint_shadow", "shadow_missing", "dimmed_lit"},
-    "picture_moved": {"misregistration", "shadow_missing"},
-    "not_the_same_view": {"misregistration", "faint_shadow", "dimmed_lit", "shadow_missing"},
+    "projection_fault": {
+        "misregistration",
+        "shadow_missing",
+        "frustum_cut_off",
+        "acne",
+        "peter_panning",
+    },
+    "all_dark": {
+        "projection_fault",
+        "dimmed_lit",
+        "faint_shadow",
+        "shadow_missing",
+        "misregistration",
+        "frustum_cut_off",
+        "acne",
+        "peter_panning",
+    },
+    "transfer_mismatch": {
+        "faint_shadow",
+        "shadow_missing",
+        "dimmed_lit",
+        "acne",
+        "peter_panning",
+    },
+    "faint_shadow": {"frustum_cut_off", "peter_panning"},
+    "frustum_cut_off": {"shadow_missing"},
+    "picture_moved": {
+        "projection_fault",
+        "misregistration",
+        "shadow_missing",
+        "frustum_cut_off",
+        "acne",
+        "peter_panning",
+    },
+    "not_the_same_view": {
+        "projection_fault",
+        "misregistration",
+        "faint_shadow",
+        "dimmed_lit",
+        "shadow_missing",
+        "acne",
+        "peter_panning",
+    },
+    "shadow_missing": {"peter_panning"},
 }
 
 
