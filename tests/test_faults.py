@@ -106,11 +106,20 @@ def scene(tmp_path):
     return path
 
 
+def _as_in_a_terminal() -> None:
+    """The child's Ctrl-C as in a terminal's foreground job: a test run started in the
+    background of a non-interactive shell (``cmd &``, nohup, some CI runners) inherits
+    SIGINT ignored, and a Python started so keeps ignoring it, as POSIX job control
+    intends; the Ctrl-C tests would then test nothing but that."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _start(env, *argv):
     return subprocess.Popen(
         [str(SCRIPT), *map(str, argv)],
         env=env,
         start_new_session=True,
+        preexec_fn=_as_in_a_terminal,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
