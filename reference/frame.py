@@ -27,6 +27,7 @@ from .rays import offset_origins, triangle_table
 
 __all__ = [
     "FrameArrays",
+    "KeptPoints",
     "LightVisibility",
     "ReferenceFrame",
     "assemble",
@@ -127,6 +128,53 @@ class FrameArrays:
         )
 
 
+@dataclass(eq=False)
+class KeptPoints:
+    """What :func:`reference.kernels.trace_band` keeps of each pixel's hit, for the work
+    that starts from the surface points (area lights, mirrors, and the shadow rays of a
+    later frame that shares the camera: :mod:`reference.sequence`); row-major, flat over
+    pixels, written only where the primary ray hit.
+
+    Attributes
+    ----------
+    points : (n, 3) float64
+        Camera-relative surface point.
+    normals : (n, 3) float64
+        Unit geometric normal, turned to face the camera.
+    magnitude : (n,) float64
+        Largest coordinate magnitude of the point and its triangle (:mod:`reference.rays`).
+    directions : (n, 3) float64
+        Unit direction of the primary ray.
+    """
+
+    points: np.ndarray
+    normals: np.ndarray
+    magnitude: np.ndarray
+    directions: np.ndarray
+
+    @classmethod
+    def empty(cls, pixels: int) -> KeptPoints:
+        """Room for ``pixels`` pixels (0: keep nothing)."""
+        return cls(
+            np.empty((pixels, 3)), np.empty((pixels, 3)), np.empty(pixels), np.empty((pixels, 3))
+        )
+
+    def pixels(self, start: int, stop: int) -> KeptPoints:
+        """Views of pixels ``start:stop``."""
+        span = slice(start, stop)
+        return KeptPoints(
+            self.points[span], self.normals[span], self.magnitude[span], self.directions[span]
+        )
+
+
+def shadow_primitive_ids(caster_shadow: RayCaster) -> np.ndarray:
+    """The soup index of each of the shadow caster's triangles, as the kernels take it
+    (empty: the identity, when every triangle casts shadows)."""
+    if caster_shadow.primitive_ids is not None:
+        return caster_shadow.primitive_ids
+    return np.zeros(0, np.int64)
+
+
 def hard_lights(scene: Scene) -> list[int]:
     """Indices of the scene's lights the hard reference traces (none unless the scene
     simulates ``hard_shadows``)."""
@@ -135,7 +183,7 @@ def hard_lights(scene: Scene) -> list[int]:
     return [k for k, light in enumerate(scene.lights) if not light.is_area]
 
 
-def _traced_effects(scene: Scene) -> tuple[list[int], list[int], bool]:
+def traced_effects(scene: Scene) -> tuple[list[int], list[int], bool]:
     """The hard lights, the area lights and whether mirrors are traced: only what the
     scene calls for."""
     hard = hard_lights(scene)
@@ -157,27 +205,32 @@ def trace_rows(
     rows: tuple[int, int],
     out: FrameArrays,
     soft: SoftSettings,
+    kept: KeptPoints | None = None,
 ) -> tuple[np.ndarray, list, object]:
     """Trace image rows ``rows`` into ``out`` (arrays of exactly those pixels).
 
     Returns the shadow rays per hard light (:func:`hard_lights`), and the band's records of
     the scene's area lights (one per scene light, None for hard ones) and mirrors.
+    ``kept``, when given, receives the band's surface points (:class:`KeptPoints` of
+    exactly those pixels); otherwise they are kept only while area lights or mirrors need
+    them.
     """
     cam = scene.camera
     r0, r1 = rows
     h, w = r1 - r0, cam.width
-    hard, area, mirrors = _traced_effects(scene)
-    keep = h * w if (area or mirrors) else 0
-    points, normals, directions = (np.empty((keep, 3)) for _ in range(3))
-    magnitude = np.empty(keep)
+    hard, area, mirrors = traced_effects(scene)
+    if kept is None:
+        kept = KeptPoints.empty(h * w if (area or mirrors) else 0)
+    points, normals, magnitude, directions = (
+        kept.points,
+        kept.normals,
+        kept.magnitude,
+        kept.directions,
+    )
     from . import kernels  # numba: imported when a frame is first traced
 
     intersect_fn, intersect16_fn, occluded16_fn = kernels.addresses()
-    shadow_ids = (
-        caster_shadow.primitive_ids
-        if caster_shadow.primitive_ids is not None
-        else np.zeros(0, np.int64)
-    )
+    shadow_ids = shadow_primitive_ids(caster_shadow)
     rays = kernels.trace_band(
         intersect_fn,
         intersect16_fn,
@@ -209,7 +262,7 @@ def trace_rows(
         magnitude,
         directions,
     )
-    if not keep:
+    if not (area or mirrors):
         return rays, [None] * len(scene.lights), None
     records, mirror = _trace_kept_points(
         scene,

@@ -12,6 +12,11 @@ written per pixel: the same float64 operations in the same order (``dot3``'s
 temporary arrays, no GIL (threads trace bands side by side), and Embree is called directly
 (:mod:`reference.embree4`).
 
+A light's shadow rays from one row's hits are :func:`_light_row`, which
+:func:`trace_band` runs after the row's camera rays and :func:`shadow_band` runs alone,
+from hits an earlier frame kept (a frame whose camera and geometry equal an earlier one's
+traces only the lights that moved: :mod:`reference.sequence`), so both give the same bits.
+
 Lights are passed as rows of :data:`LIGHT_FIELDS` (:func:`light_rows`).
 """
 
@@ -149,6 +154,85 @@ def _shadow_row(light, prim, p, n, mag, receives, o, d, tfar):
         d[col, 0], d[col, 1], d[col, 2] = lx, ly, lz
 
 
+@njit(nogil=True, cache=True, error_model="numpy", inline="always")
+def _light_row(light, k, first, prim, p, n, mag, queries, scratch, shadow_out):
+    """Trace hard light ``k`` (its row ``light``) from one image row's hits and write its
+    pixels ``first:first + W`` of ``shadow_out``; returns the shadow rays cast.
+
+    ``prim``, ``p``, ``n`` and ``mag`` are the row's primitives, camera-relative points,
+    camera-facing normals and magnitudes (as :func:`_surface_row` makes them);
+    ``queries`` is ``(rtcIntersect1, rtcOccluded16, shadow scene, shadow_ids)``,
+    ``scratch`` the ray and packet buffers and row buffers :func:`trace_band` allocates
+    once, ``shadow_out`` the (L, n) visibility, receives, occluder distance and occluder
+    primitive arrays. Any-hit queries sixteen receiving pixels at a time, the closest
+    hit only for the blocked rays.
+    """
+    intersect_fn, occluded16_fn, scene_shadow, shadow_ids = queries
+    f, fu, address, pf, pu, packet, valid, valid_address = scratch[:8]
+    so, sd, stfar, lit, blocked, lanes = scratch[8:]
+    visibility, receives, occluder_distance, occluder_primitive = shadow_out
+    width = prim.shape[0]
+    rays = 0
+    _shadow_row(light, prim, p, n, mag, lit, so, sd, stfar)
+    # Any-hit queries sixteen receiving pixels at a time.
+    filled = 0
+    for col in range(width + 1):
+        if col < width and lit[col]:
+            lanes[filled] = col
+            set_lane(
+                pf,
+                pu,
+                filled,
+                np.float32(so[col, 0]),
+                np.float32(so[col, 1]),
+                np.float32(so[col, 2]),
+                np.float32(sd[col, 0]),
+                np.float32(sd[col, 1]),
+                np.float32(sd[col, 2]),
+                np.float32(stfar[col]),
+            )
+            filled += 1
+        if filled == LANES or (col == width and filled > 0):
+            for lane in range(LANES):
+                valid[lane] = -1 if lane < filled else 0
+            if scene_shadow != 0:  # no casters: nothing blocks (tfar stays)
+                call4(occluded16_fn, valid_address, scene_shadow, packet, 0)
+            for lane in range(filled):
+                blocked[lanes[lane]] = pf[RAY_TFAR * LANES + lane] < 0.0
+            filled = 0
+    for col in range(width):
+        i = first + col
+        receives[k, i] = lit[col]
+        occluder_distance[k, i] = np.nan
+        occluder_primitive[k, i] = -1
+        if not lit[col]:
+            visibility[k, i] = np.nan if prim[col] < 0 else 0.0
+            continue
+        rays += 1
+        visibility[k, i] = 1.0
+        if not blocked[col]:
+            continue
+        # The closest hit (t_occ, the occluder) only for the blocked rays.
+        set_ray(
+            f,
+            fu,
+            np.float32(so[col, 0]),
+            np.float32(so[col, 1]),
+            np.float32(so[col, 2]),
+            np.float32(sd[col, 0]),
+            np.float32(sd[col, 1]),
+            np.float32(sd[col, 2]),
+            np.float32(stfar[col]),
+        )
+        blocker = closest_hit(intersect_fn, scene_shadow, f, fu, address)
+        if blocker < 0:  # Embree's two queries disagree (a grazing ray): lit
+            continue
+        visibility[k, i] = 0.0
+        occluder_distance[k, i] = f[RAY_TFAR]
+        occluder_primitive[k, i] = shadow_ids[blocker] if shadow_ids.shape[0] else blocker
+    return rays
+
+
 @njit(nogil=True, cache=True, error_model="numpy")
 def trace_band(
     intersect_fn,
@@ -217,6 +301,10 @@ def trace_band(
     lit, blocked = np.empty(width, np.bool_), np.empty(width, np.bool_)
     lanes = np.empty(LANES, np.int64)
     rays = np.zeros(lights.shape[0], np.int64)
+    queries = (intersect_fn, occluded16_fn, scene_shadow, shadow_ids)
+    scratch = (f, fu, address, pf, pu, packet, valid, valid_address, so, sd, stfar, lit, blocked)
+    scratch = scratch + (lanes,)
+    shadow_out = (visibility, receives, occluder_distance, occluder_primitive)
     for row in range(r0, r1):
         first = (row - r0) * width
         _camera_rays(cam, xs, (1.0 - 2.0 * (row + 0.5) / height) * t, d, t_near, t_far)
@@ -260,63 +348,56 @@ def trace_band(
                     points[i, c], normals[i, c], directions[i, c] = p[col, c], n[col, c], d[col, c]
                 magnitude[i] = mag[col]
         for k in range(lights.shape[0]):
-            _shadow_row(lights[k], prim, p, n, mag, lit, so, sd, stfar)
-            # Any-hit queries sixteen receiving pixels at a time.
-            filled = 0
-            for col in range(width + 1):
-                if col < width and lit[col]:
-                    lanes[filled] = col
-                    set_lane(
-                        pf,
-                        pu,
-                        filled,
-                        np.float32(so[col, 0]),
-                        np.float32(so[col, 1]),
-                        np.float32(so[col, 2]),
-                        np.float32(sd[col, 0]),
-                        np.float32(sd[col, 1]),
-                        np.float32(sd[col, 2]),
-                        np.float32(stfar[col]),
-                    )
-                    filled += 1
-                if filled == LANES or (col == width and filled > 0):
-                    for lane in range(LANES):
-                        valid[lane] = -1 if lane < filled else 0
-                    if scene_shadow != 0:  # no casters: nothing blocks (tfar stays)
-                        call4(occluded16_fn, valid_address, scene_shadow, packet, 0)
-                    for lane in range(filled):
-                        blocked[lanes[lane]] = pf[RAY_TFAR * LANES + lane] < 0.0
-                    filled = 0
-            for col in range(width):
-                i = first + col
-                receives[k, i] = lit[col]
-                occluder_distance[k, i] = np.nan
-                occluder_primitive[k, i] = -1
-                if not lit[col]:
-                    visibility[k, i] = np.nan if prim[col] < 0 else 0.0
-                    continue
-                rays[k] += 1
-                visibility[k, i] = 1.0
-                if not blocked[col]:
-                    continue
-                # The closest hit (t_occ, the occluder) only for the blocked rays.
-                set_ray(
-                    f,
-                    fu,
-                    np.float32(so[col, 0]),
-                    np.float32(so[col, 1]),
-                    np.float32(so[col, 2]),
-                    np.float32(sd[col, 0]),
-                    np.float32(sd[col, 1]),
-                    np.float32(sd[col, 2]),
-                    np.float32(stfar[col]),
-                )
-                blocker = closest_hit(intersect_fn, scene_shadow, f, fu, address)
-                if blocker < 0:  # Embree's two queries disagree (a grazing ray): lit
-                    continue
-                visibility[k, i] = 0.0
-                occluder_distance[k, i] = f[RAY_TFAR]
-                occluder_primitive[k, i] = shadow_ids[blocker] if shadow_ids.shape[0] else blocker
+            rays[k] += _light_row(
+                lights[k], k, first, prim, p, n, mag, queries, scratch, shadow_out
+            )
+    return rays
+
+
+@njit(nogil=True, cache=True, error_model="numpy")
+def shadow_band(
+    intersect_fn,
+    occluded16_fn,
+    scene_shadow,
+    shadow_ids,
+    width,
+    primitive,
+    points,
+    normals,
+    magnitude,
+    lights,
+    visibility,
+    receives,
+    occluder_distance,
+    occluder_primitive,
+):
+    """Trace the hard ``lights`` alone from hits :func:`trace_band` kept; returns shadow
+    rays per light.
+
+    The band's pixels, rows of ``width``: ``primitive`` as :func:`trace_band` wrote it,
+    ``points``, ``normals`` and ``magnitude`` as it kept them (read only where
+    ``primitive`` >= 0); outputs as :func:`trace_band`'s per-light ones. The same shadow
+    rays row by row through the same code (:func:`_light_row`), so the same bits as
+    tracing the whole frame again: a frame whose camera and geometry equal an earlier
+    one's traces only the lights that moved (:mod:`reference.sequence`).
+    """
+    f, fu, address = ray_buffer()
+    pf, pu, packet, valid, valid_address = packet_buffer()
+    so, sd, stfar = np.empty((width, 3)), np.empty((width, 3)), np.empty(width)
+    lit, blocked = np.empty(width, np.bool_), np.empty(width, np.bool_)
+    lanes = np.empty(LANES, np.int64)
+    rays = np.zeros(lights.shape[0], np.int64)
+    queries = (intersect_fn, occluded16_fn, scene_shadow, shadow_ids)
+    scratch = (f, fu, address, pf, pu, packet, valid, valid_address, so, sd, stfar, lit, blocked)
+    scratch = scratch + (lanes,)
+    shadow_out = (visibility, receives, occluder_distance, occluder_primitive)
+    for first in range(0, primitive.shape[0], width):
+        span = slice(first, first + width)
+        prim, p, n, mag = primitive[span], points[span], normals[span], magnitude[span]
+        for k in range(lights.shape[0]):
+            rays[k] += _light_row(
+                lights[k], k, first, prim, p, n, mag, queries, scratch, shadow_out
+            )
     return rays
 
 
