@@ -7,7 +7,10 @@ symlink, which are never opened for reading), its meta is a JSON object, its key
 key asked for (another scene's entry copied under this name is refused), its arrays have
 exactly the promised names, dtypes and shapes, those shapes are the layout of a frame at
 the scene's resolution, and the digest matches. Anything else is ``corrupt``: the frame is
-traced again and the entry rewritten.
+traced again and the entry rewritten. The sizes are checked before anything is read: the
+meta first (at most :data:`MAX_META_BYTES`), then each member's size in the ZIP directory
+and its ``.npy`` header against the frame's layout, so an entry that would decompress
+beyond its arrays (a 5 MB entry of 4.9 GB, issue 28) is corrupt unread, with one warning.
 
 Entries are written to a temporary file (``shadowproof-cache-*.tmp``, removed on any
 failure) and renamed into place, so an interrupted run never leaves a half-written entry
@@ -25,14 +28,17 @@ import contextlib
 import hashlib
 import json
 import logging
+import math
 import os
 import stat
 import time
 import zipfile
+import zlib
 from pathlib import Path
 
 import numpy as np
 
+from shadowproof.scenes import limits
 from shadowproof.scenes.files import replacing
 from shadowproof.scenes.model import Scene
 
@@ -90,6 +96,13 @@ _MIRROR_LAYOUT = {
     "occluder_distance": ("float32", ("L",)),
 }
 
+#: Most bytes of an entry's meta as stored (a 0-d unicode array, 4 bytes a character):
+#: the meta of a frame of 64 soft lights is a few kilobytes of JSON.
+MAX_META_BYTES = 2**20
+#: Most bytes of one ``.npy`` member's header: numpy writes 128 (a multiple of 64) and
+#: refuses to parse one of more than 10000.
+MAX_NPY_HEADER_BYTES = 10_000
+
 log = logging.getLogger(__name__)
 #: Cache folders a write failure has already been reported for (once per folder and process).
 _warned_folders: set = set()
@@ -97,6 +110,12 @@ _warned_folders: set = set()
 
 class CorruptEntry(ValueError):
     """A cache entry that cannot be used (see the module docstring)."""
+
+
+class OversizedEntry(CorruptEntry):
+    """An entry member whose declared size is not that of the array the frame's layout
+    puts there (a decompression bomb, or a header promising a huge array): found from the
+    ZIP directory and the ``.npy`` header, before the member is read."""
 
 
 def default_max_bytes() -> int:
@@ -185,11 +204,19 @@ class ReferenceCache:
         if not stat.S_ISREG(mode):  # a FIFO would block the reader; never open one
             return None, "corrupt"
         try:
-            arrays, meta = _read_entry(path)
+            arrays, meta = _read_entry(path, key, resolution)
             frame = _frame_from_entry(arrays, meta, key, resolution)
             with contextlib.suppress(OSError):  # recently used: the last to be evicted
                 os.utime(path)
             return frame, "hit"
+        except OversizedEntry as exc:
+            log.warning(
+                "warning: reference cache %s: %s is corrupt (%s); its frame is traced again",
+                self.directory,
+                path,
+                exc,
+            )
+            return None, "corrupt"
         except (
             CorruptEntry,
             OSError,
@@ -198,7 +225,10 @@ class ReferenceCache:
             TypeError,
             IndexError,
             zipfile.BadZipFile,
+            zlib.error,
             EOFError,
+            NotImplementedError,  # a compression method zipfile lacks
+            RuntimeError,  # an encrypted member
         ):
             return None, "corrupt"
 
@@ -268,19 +298,129 @@ def _write_npz(fh, meta: dict, arrays: dict) -> None:
     np.savez(fh, meta=np.array(json.dumps(meta)), **arrays)
 
 
-def _read_entry(path: Path) -> tuple[dict, dict]:
+def _read_entry(
+    path: Path, key: str | None = None, resolution: tuple[int, int] | None = None
+) -> tuple[dict, dict]:
     """The arrays and meta of the regular file at ``path`` (read without following links
-    and without blocking, so nothing but a regular file is ever read)."""
+    and without blocking, so nothing but a regular file is ever read).
+
+    The meta is read first (bounded by :data:`MAX_META_BYTES`); from it and
+    ``resolution`` comes the layout of the frame the entry must hold, and every member's
+    size in the ZIP directory and its ``.npy`` header are checked against it before any
+    array is read: an entry that decompresses beyond its declared arrays is found
+    (:class:`OversizedEntry`) without allocating or inflating them.
+    """
     fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK)
     with os.fdopen(fd, "rb") as fh:
         if not stat.S_ISREG(os.fstat(fh.fileno()).st_mode):
             raise CorruptEntry(f"{path}: not a regular file")
-        with np.load(fh, allow_pickle=False) as data:
-            arrays = {k: data[k] for k in data.files if k != "meta"}
-            meta = json.loads(str(data["meta"]))
-    if not isinstance(meta, dict):
-        raise CorruptEntry(f"{path}: meta is a JSON {type(meta).__name__}, not an object")
+        with zipfile.ZipFile(fh) as archive:
+            members = {info.filename: info for info in archive.infolist()}
+            if "meta.npy" not in members:
+                raise CorruptEntry("no meta")
+            meta = _read_meta(archive, members["meta.npy"])
+            if key is not None and meta.get("key") != key:
+                raise CorruptEntry(f"stored under key {meta.get('key')!r}, not {key!r}")
+            layout = _declared_layout(meta, resolution)
+            if set(members) != {f"{name}.npy" for name in layout} | {"meta.npy"}:
+                raise CorruptEntry("members differ from the layout of a frame")
+            arrays = {
+                name: _read_member(archive, members[f"{name}.npy"], dtype, shape)
+                for name, (dtype, shape) in layout.items()
+            }
     return arrays, meta
+
+
+def _member_header(archive: zipfile.ZipFile, info: zipfile.ZipInfo, nbytes: int):
+    """The open member ``info`` positioned at its data, and its ``.npy`` header's
+    ``(shape, fortran_order, dtype)``, after checking the ZIP directory declares at most
+    ``nbytes`` of data for it."""
+    if info.file_size > nbytes + MAX_NPY_HEADER_BYTES:
+        raise OversizedEntry(
+            f"{info.filename} decompresses to {info.file_size} bytes; its array holds {nbytes}"
+        )
+    member = archive.open(info)
+    try:
+        version = np.lib.format.read_magic(member)
+        if version == (1, 0):
+            header = np.lib.format.read_array_header_1_0(member)
+        elif version == (2, 0):
+            header = np.lib.format.read_array_header_2_0(member)
+        else:
+            raise CorruptEntry(f"{info.filename}: .npy version {version}")
+    except BaseException:
+        member.close()
+        raise
+    return member, header
+
+
+def _read_into(member, array: np.ndarray, name: str) -> np.ndarray:
+    view, done = memoryview(array.reshape(-1).view(np.uint8)), 0
+    while done < len(view):
+        got = member.readinto(view[done:])
+        if not got:
+            raise CorruptEntry(f"{name}: {done} of {len(view)} bytes")
+        done += got
+    return array
+
+
+def _read_member(archive, info, dtype: str, shape: list) -> np.ndarray:
+    """The array of member ``info``, which must be ``dtype`` and ``shape`` (the frame's
+    layout): its header is checked before its data are read, into an array of that size."""
+    expected = np.dtype(dtype)
+    nbytes = math.prod(shape) * expected.itemsize
+    member, (declared, fortran, found) = _member_header(archive, info, nbytes)
+    with member:
+        if list(declared) != list(shape) or found != expected or fortran:
+            size = math.prod(declared) * found.itemsize
+            kind = OversizedEntry if size > nbytes else CorruptEntry
+            raise kind(
+                f"{info.filename} declares a {found} array of shape {list(declared)} "
+                f"({size} bytes); the frame's is {dtype} {shape} ({nbytes} bytes)"
+            )
+        return _read_into(member, np.empty(shape, expected), info.filename)
+
+
+def _read_meta(archive, info) -> dict:
+    """The entry's meta: a 0-d unicode array of at most :data:`MAX_META_BYTES`, JSON."""
+    member, (shape, _, dtype) = _member_header(archive, info, MAX_META_BYTES)
+    with member:
+        if shape != () or dtype.kind != "U" or dtype.itemsize > MAX_META_BYTES:
+            size = math.prod(shape) * dtype.itemsize
+            kind = OversizedEntry if size > MAX_META_BYTES else CorruptEntry
+            raise kind(
+                f"meta.npy declares a {dtype} array of shape {list(shape)} ({size} bytes); "
+                f"a meta is one string of at most {MAX_META_BYTES} bytes"
+            )
+        text = str(_read_into(member, np.empty((), dtype), "meta.npy"))
+    meta = json.loads(text)
+    if not isinstance(meta, dict):
+        raise CorruptEntry(f"meta is a JSON {type(meta).__name__}, not an object")
+    return meta
+
+
+def _declared_layout(meta: dict, resolution: tuple[int, int] | None) -> dict:
+    """The dtype and shape of every array the entry must hold: the layout of a frame at
+    ``resolution`` (else at the size the entry promises, at most MAX_PIXELS) with the
+    meta's lights (at most MAX_LIGHTS) and mirror."""
+    if resolution is not None:
+        width, height = resolution
+    else:
+        shapes = meta.get("shapes")
+        promised = shapes.get("primitive_id") if isinstance(shapes, dict) else None
+        promised = promised[1] if isinstance(promised, list) and len(promised) == 2 else None
+        if (
+            not isinstance(promised, list)
+            or len(promised) != 2
+            or not all(isinstance(n, int) and n > 0 for n in promised)
+        ):
+            raise CorruptEntry(f"primitive_id shape {promised!r} is not (H, W)")
+        height, width = promised
+    if width * height > limits.MAX_PIXELS:
+        raise OversizedEntry(f"{width}x{height} pixels; a frame holds at most {limits.MAX_PIXELS}")
+    if not isinstance(meta.get("lights"), list) or len(meta["lights"]) > limits.MAX_LIGHTS:
+        raise CorruptEntry("lights: not a list of at most MAX_LIGHTS kinds")
+    return {name: tuple(spec) for name, spec in _layout(meta, height, width).items()}
 
 
 def _shapes(arrays: dict) -> dict:

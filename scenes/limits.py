@@ -53,6 +53,11 @@ MAX_PIXELS = 2**24
 MAX_TRIANGLES = 2**21
 #: Largest mesh file, bytes: an OBJ of MAX_TRIANGLES triangles is about 80 MB of text.
 MAX_MESH_FILE_BYTES = 128 * 2**20
+#: Most bytes in a glTF mesh file's buffers, all together (and in its bufferViews, and its
+#: accessors decoded): MAX_TRIANGLES triangles with a position, a normal and a texture
+#: coordinate (32 bytes) at each of their 3 * MAX_TRIANGLES unshared corners, and 32-bit
+#: indices, are 226 MB.
+MAX_GLTF_BUFFER_BYTES = 256 * 2**20
 #: Largest scene file, bytes: hand-written scenes are a few kilobytes; 16 MiB holds
 #: thousands of objects and parses in a few seconds.
 MAX_SCENE_FILE_BYTES = 16 * 2**20

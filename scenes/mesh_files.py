@@ -4,7 +4,9 @@ local frame (scene-format.md).
 A mesh file's path resolves against the scene file's folder and must stay inside it
 (symlinks and an OBJ's ``mtllib`` included) unless the scene allows outside paths; its size
 and triangle count are checked before it is parsed, and its triangles are validated
-(finite, in range) with the degenerate ones dropped.
+(finite, in range) with the degenerate ones dropped. A glTF or GLB is checked in full
+first (:mod:`.gltf_files`: the files it names, its sizes, its node graph and its
+triangles after instancing) and read from what that check read.
 """
 
 from __future__ import annotations
@@ -14,7 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-from . import limits
+from . import gltf_files, limits
+from .errors import SceneError
 from .limits import MAX_COORDINATE
 from .primitives import ParameterError, build_primitive, primitive_triangle_count
 from .toml_readers import key_path, read_string, read_table, show
@@ -113,10 +116,15 @@ def _mesh_file(src, key, name: str, budget: int) -> tuple[np.ndarray, np.ndarray
         )
     if path.suffix.lower() == ".obj":
         _check_material_libraries(src, key, name, path, head)
-    import trimesh  # deferred: only scenes that name mesh files pay for the import
-
     try:
-        mesh = trimesh.load(path, force="mesh", process=False)
+        if path.suffix.lower() in GLTF_SUFFIXES:
+            mesh = _gltf_mesh(src, key, name, path, budget)
+        else:
+            import trimesh  # deferred: only scenes that name mesh files pay for the import
+
+            mesh = trimesh.load(path, force="mesh", process=False)
+    except SceneError:
+        raise
     except Exception as exc:  # noqa: BLE001 -- trimesh's parsers raise any type on bad input
         raise src.error(
             key, f"{name!r}: cannot read {path} as a mesh: {type(exc).__name__}: {exc}"
@@ -138,6 +146,35 @@ def _mesh_file(src, key, name: str, budget: int) -> tuple[np.ndarray, np.ndarray
         )
     vertices = np.asarray(mesh.vertices, np.float64)
     return _clean_mesh(src, key, name, vertices, np.asarray(faces, np.int64))
+
+
+#: Suffixes of glTF mesh files, checked by :mod:`.gltf_files` before trimesh reads them.
+GLTF_SUFFIXES = (".gltf", ".glb")
+
+
+def _gltf_mesh(src, key, name: str, path: Path, budget: int):
+    """A glTF's mesh, after its layout is checked (:func:`.gltf_files.read_layout`) and
+    its triangles after instancing are held to ``budget``, before any buffer is read."""
+    try:
+        layout = gltf_files.read_layout(path, folder=src.folder, allow_outside=src.allow_outside)
+    except gltf_files.GltfError as exc:
+        raise src.error(key, f"{name!r}: {exc}") from None
+    if layout.triangles > budget:
+        raise src.error(
+            key,
+            f"{name!r}: {path}: nodes: {layout.instancing}: {layout.triangles} triangles "
+            f"after instancing; {_over_budget(budget)}",
+        )
+    if layout.vertices > 3 * limits.MAX_TRIANGLES:
+        raise src.error(
+            key,
+            f"{name!r}: {path}: nodes: {layout.vertices} vertices after instancing; a mesh "
+            f"may have at most {3 * limits.MAX_TRIANGLES} (3 per triangle of MAX_TRIANGLES)",
+        )
+    try:
+        return gltf_files.load_mesh(layout)
+    except gltf_files.GltfError as exc:
+        raise src.error(key, f"{name!r}: {exc}") from None
 
 
 #: An OBJ statement naming a material library: ``mtllib a.mtl b.mtl``.

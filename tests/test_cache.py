@@ -359,3 +359,130 @@ def test_a_bad_cache_bound_is_one_line(monkeypatch, text):
     with pytest.raises(UserError, match="is not a positive number of gigabytes") as info:
         ReferenceCache()
     assert f"${cache.MAX_SIZE_ENV}: {text!r} is not a positive number" in str(info.value)
+
+
+# --- an entry that decompresses beyond its arrays (issue 28) --------------------------------
+
+#: The cap on a child's address space: the cache and numpy fit well within it; the bombs'
+#: 4.9 GB and 2 GB arrays do not.
+BOMB_MEMORY_CAP_BYTES = 2**30
+#: A bomb's whole run: tracing and rendering (numba, Embree, GL) map more address space.
+BOMB_RUN_MEMORY_CAP_BYTES = 2 * 2**30
+
+BOMB_LOAD = """
+import logging, resource, sys
+resource.setrlimit(resource.RLIMIT_AS, ({cap}, {cap}))
+logging.basicConfig(format="%(message)s")
+from shadowproof.reference import ReferenceCache
+frame, status = ReferenceCache(sys.argv[1]).load(sys.argv[2], (int(sys.argv[3]), int(sys.argv[4])))
+print(status, frame is None)
+"""
+
+#: (member replaced, its declared dtype and shape, what the warning says)
+BOMBS = {
+    "array": ("primitive_id", "<i4", (35000, 35000), "primitive_id.npy decompresses to 4900000128"),
+    "meta": ("meta", "<U536870911", (), "meta.npy decompresses to 2147483772"),
+    "header": ("position", "<f8", (35000, 35000, 3), "position.npy declares a float64 array of shape [35000, 35000, 3] (29400000000 bytes)"),
+}  # fmt: skip
+
+
+def _bomb(stored, kind: str):
+    import make_cache_bomb
+
+    scene, _, store, path = stored
+    member, dtype, shape, _ = BOMBS[kind]
+    arrays, meta = _entry(path)
+    make_cache_bomb.write_bomb_entry(
+        path, arrays, meta, member, shape, dtype, header_only=kind == "header"
+    )
+    assert path.stat().st_size < 6 * 2**20  # a few megabytes on disk
+    return scene, store, path
+
+
+@pytest.mark.parametrize("kind", sorted(BOMBS))
+def test_an_entry_that_decompresses_beyond_its_arrays_is_corrupt_unread(stored, kind):
+    """4.9 GB (or 2 GB) of deflated zeros in a 5 MB entry: found from the ZIP directory and
+    the member's header, before anything is allocated or inflated; one warning line names
+    the entry and the sizes. In a child capped at 1 GB, under a timeout."""
+    scene, store, path = _bomb(stored, kind)
+    done = subprocess.run(
+        [sys.executable, "-c", BOMB_LOAD.format(cap=BOMB_MEMORY_CAP_BYTES)]
+        + [
+            str(store.directory.parent),
+            path.stem,
+            str(scene.camera.width),
+            str(scene.camera.height),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=HANG_TIMEOUT_S,
+    )
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split() == ["corrupt", "True"]
+    (line,) = done.stderr.strip().splitlines()
+    assert line.startswith(f"warning: reference cache {store.directory}: {path} is corrupt (")
+    assert BOMBS[kind][3] in line and line.endswith("its frame is traced again")
+
+
+def test_a_bomb_entry_is_traced_again_and_rewritten(stored, caplog):
+    scene, store, path = _bomb(stored, "array")
+    with caplog.at_level(logging.WARNING, logger=cache.__name__):
+        again = Reference(store).frame(scene)
+    assert again.cache["status"] == "corrupt" and len(caplog.records) == 1
+    assert path.stat().st_size < 2**20  # the real entry again
+    assert Reference(store).frame(scene).cache["status"] == "hit"
+
+
+@pytest.mark.parametrize("member", ["light0_visibility", "normal"])
+def test_a_deflated_member_of_the_right_size_is_read(stored, member):
+    """Deflate itself is no fault: a member compressed to its own, right, size is a hit."""
+    import make_cache_bomb
+
+    scene, _, store, path = stored
+    arrays, meta = _entry(path)
+    arrays[member] = np.zeros_like(arrays[member])  # what the deflated member holds
+    meta["digest"] = cache._digest(arrays)
+    dtype, shape = arrays[member].dtype.str, arrays[member].shape
+    make_cache_bomb.write_bomb_entry(path, arrays, meta, member, shape, dtype)
+    frame, status = store.load(path.stem, (scene.camera.width, scene.camera.height))
+    assert status == "hit"
+    read = frame.normal if member == "normal" else frame.lights[0].visibility
+    np.testing.assert_array_equal(read, arrays[member])
+
+
+#: What the user runs, in a child whose address space is capped.
+BOMB_RUN = """
+import resource, sys
+resource.setrlimit(resource.RLIMIT_AS, ({cap}, {cap}))
+from shadowproof.harness import cli
+sys.exit(cli.main(sys.argv[1:]))
+"""
+
+
+@pytest.mark.slow
+def test_a_run_with_a_bomb_entry_warns_once_and_completes(tmp_path):
+    """Through the CLI in a child capped at 2 GB (before: `internal failure (MemoryError)`,
+    exit 4; uncapped, 4.8 GB and a minute): one warning line, the frame traced again."""
+    import make_cache_bomb
+
+    scene = tmp_path / "small_box.toml"
+    scene.write_text(SMALL_SCENE)
+    folder = tmp_path / "cache"
+    args = ["run", str(scene), "-t", "shadow_map", "--repetitions", "1", "--cache-dir", str(folder)]
+    assert cli.main(args + ["-o", str(tmp_path / "first")]) == 0
+    (path,) = (folder / "reference").glob("*.npz")
+    make_cache_bomb.write_bomb_entry(path, *_entry(path))
+    done = subprocess.run(
+        [sys.executable, "-c", BOMB_RUN.format(cap=BOMB_RUN_MEMORY_CAP_BYTES)]
+        + args
+        + ["-o", str(tmp_path / "second")],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert done.returncode == 0, done.stderr
+    warnings = [line for line in done.stderr.splitlines() if line.startswith("warning:")]
+    assert len(warnings) == 1 and "decompresses to 4900000128 bytes" in warnings[0], done.stderr
+    assert "Traceback" not in done.stderr
+    results = json.loads((tmp_path / "second" / "results.json").read_text())
+    assert results["scenes"]["small_box"]["reference_cache"] == "corrupt"

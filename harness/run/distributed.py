@@ -25,7 +25,10 @@ Only this module imports ``distributed`` (the optional extra ``shadowproof[dask]
 
 from __future__ import annotations
 
+import contextlib
 import os
+import signal
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -84,6 +87,8 @@ def connect(scheduler: str):
     SchedulerUnavailableError
         Dask is not installed, or nothing answers at the address.
     """
+    from multiprocessing import resource_tracker
+
     try:
         from distributed import Client, LocalCluster
     except ImportError as exc:
@@ -93,16 +98,38 @@ def connect(scheduler: str):
     kind, value = parse_scheduler(scheduler)
     if kind == "local":
         # One thread a worker: a GL context belongs to one thread, and Embree's threads
-        # come from the band tasks themselves.
-        cluster = LocalCluster(
-            n_workers=value,
-            threads_per_worker=1,
-            processes=True,
-            dashboard_address=":0" if _has_bokeh() else None,
-            silence_logs=50,
-        )
+        # come from the band tasks themselves. SIGINT blocked while the cluster starts:
+        # its event-loop thread inherits the mask, and so does every worker process that
+        # thread spawns (now, or to replace one that died), so a Ctrl-C typed at the
+        # terminal reaches this process alone, which stops the cluster (a worker
+        # interrupted by a second Ctrl-C as it shut down printed its traceback: issue 28).
+        # The resource tracker is started first: starting it unblocks SIGINT in the
+        # thread that does (multiprocessing.resource_tracker), which would be that one.
+        resource_tracker.ensure_running()
+        with _sigint_blocked():
+            cluster = LocalCluster(
+                n_workers=value,
+                threads_per_worker=1,
+                processes=True,
+                dashboard_address=":0" if _has_bokeh() else None,
+                silence_logs=50,
+            )
         return Client(cluster), cluster
     return _client_within(Client, value, CONNECT_TIMEOUT_S), None
+
+
+@contextlib.contextmanager
+def _sigint_blocked():
+    """SIGINT blocked in this thread for the duration (the main thread only; elsewhere a
+    no-op); a Ctrl-C meanwhile is delivered when the block ends."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
 def _client_within(client_class, address: str, seconds: float):
@@ -114,7 +141,6 @@ def _client_within(client_class, address: str, seconds: float):
     run: after ``seconds`` the run says which address did not answer.
     """
     import concurrent.futures
-    import threading
 
     result: concurrent.futures.Future = concurrent.futures.Future()
 

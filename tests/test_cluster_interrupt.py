@@ -1,0 +1,90 @@
+"""Ctrl-C twice during ``run --scheduler local:N`` (issue 28): exit 130, one line, and no
+traceback. Before, the terminal's SIGINT reached the Dask worker processes too; the second
+one interrupted them as they shut down and each printed its traceback (63 lines in the
+issue, 112 measured). The local cluster's worker processes now inherit a blocked SIGINT,
+so only the run itself sees a Ctrl-C, and it stops the cluster.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from helpers import SMALL_SCENE
+
+pytest.importorskip("distributed")
+
+#: A cluster run on the loaded CI machine takes tens of seconds; a hang takes forever.
+RUN_TIMEOUT_S = 300
+#: Seconds between the two Ctrl-Cs: a person's double press, inside the cluster's shutdown.
+SECOND_PRESS_S = 0.5
+
+pytestmark = pytest.mark.slow
+
+
+def _session(sid: int) -> list[int]:
+    """Processes of session ``sid`` still alive (zombies not counted: a container's init
+    may never reap an orphan)."""
+    pids = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if fields[0] != "Z" and int(fields[3]) == sid:  # state, ..., session
+            pids.append(int(entry.name))
+    return pids
+
+
+def _session_gone(sid: int, timeout_s: float = 60.0) -> bool:
+    deadline = time.monotonic() + timeout_s
+    while _session(sid):
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.2)
+    return True
+
+
+def _wait_for(path, text: str, run, timeout_s: float) -> None:
+    deadline = time.monotonic() + timeout_s
+    while text not in path.read_text():
+        assert run.poll() is None, path.read_text()
+        assert time.monotonic() < deadline, f"no {text!r} within {timeout_s} s"
+        time.sleep(0.1)
+
+
+def test_ctrl_c_twice_during_a_cluster_run_is_one_line_and_no_traceback(tmp_path):
+    scene = tmp_path / "small_box.toml"
+    scene.write_text(SMALL_SCENE)
+    err = tmp_path / "stderr.txt"
+    argv = [sys.executable, "-m", "shadowproof.harness.cli", "run", str(scene)]
+    argv += ["-t", "shadow_map", "--scheduler", "local:2", "--no-cache", "-o", str(tmp_path / "o")]
+    with open(err, "w") as sink:
+        run = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=sink, start_new_session=True)
+    try:
+        _wait_for(err, "reference small_box", run, RUN_TIMEOUT_S)  # the cluster is up
+        time.sleep(1.0)
+        os.killpg(run.pid, signal.SIGINT)  # as the terminal sends it: to the whole group
+        time.sleep(SECOND_PRESS_S)
+        os.killpg(run.pid, signal.SIGINT)
+        code = run.wait(timeout=RUN_TIMEOUT_S)
+    finally:
+        if run.poll() is None:
+            os.killpg(run.pid, signal.SIGKILL)
+    assert _session_gone(run.pid), f"outlived the run: {_session(run.pid)}"
+    text = err.read_text()
+    assert code == 130, text
+    assert "Traceback" not in text and "KeyboardInterrupt" not in text, text
+    assert (
+        [line for line in text.splitlines() if line.startswith("shadowproof:")]
+        == [line for line in text.splitlines() if line.startswith("shadowproof: interrupted;")]
+        != []
+    )
+    assert not (tmp_path / "o" / "results.json").exists()
