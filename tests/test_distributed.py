@@ -303,3 +303,114 @@ def test_a_local_run_does_not_import_dask(suite, tmp_path):
         [sys.executable, "-c", code], capture_output=True, text=True, check=True
     ).stdout.split()[-3:]
     assert out == ["0", "False", "False"]
+
+
+@pytest.fixture(scope="module")
+def no_workers():
+    """A scheduler whose every worker is gone (none was ever started)."""
+    from distributed import LocalCluster
+
+    with LocalCluster(  # dashboard on a free port: the other cluster's holds 8787
+        n_workers=0, processes=True, dashboard_address=":0", silence_logs=50
+    ) as cluster:
+        yield cluster.scheduler_address
+
+
+def test_a_cluster_without_workers_is_exit_3_naming_what_was_lost(
+    suite, tmp_path, capsys, monkeypatch, no_workers
+):
+    """issue 28: every worker killed (no answer in 610 s before, or an internal failure):
+    after no worker for ``NO_WORKERS_TIMEOUT_S``, exit 3 and one line naming the
+    scheduler and the cases left; the earlier results.json is kept."""
+    monkeypatch.setattr(distributed, "NO_WORKERS_TIMEOUT_S", 2.0)
+    monkeypatch.setattr(distributed, "WATCH_S", 0.5)
+    out = tmp_path / "o"
+    out.mkdir()
+    (out / "results.json").write_text('{"earlier": true}')
+    argv = ["run", str(suite / "hard.toml"), "--scheduler", no_workers, "-o", str(out)]
+    start = time.monotonic()
+    code = cli.main([*argv, "--replace"])
+    err = capsys.readouterr().err
+    last = err.strip().splitlines()[-1]
+    assert code == 3, err
+    assert no_workers in last and "no worker connected for 2 s before any case ran" in last
+    assert "Traceback" not in err and time.monotonic() - start < 60
+    assert (out / "results.json").read_text() == '{"earlier": true}'
+
+
+def test_a_killed_worker_that_used_up_its_retries_is_exit_3(
+    suite, tmp_path, capsys, monkeypatch, no_workers
+):
+    from distributed import KilledWorker
+
+    class Worker:
+        address = "tcp://127.0.0.1:4242"
+
+    def lost(*args, **kwargs):
+        raise KilledWorker("render_remote-1234", Worker(), 1)
+
+    monkeypatch.setattr(distributed, "run_on_cluster", lost)
+    argv = ["run", str(suite / "hard.toml"), "--scheduler", no_workers, "-o", str(tmp_path)]
+    code = cli.main(argv)
+    last = capsys.readouterr().err.strip().splitlines()[-1]
+    assert code == 3 and "the cluster lost the workers this run needed" in last
+    assert "KilledWorker" in last and no_workers in last
+
+
+def test_a_local_cluster_whose_worker_fails_to_start_is_started_again():
+    """issue 28: a worker killed while the local cluster starts (``Nanny failed to
+    start``, exit 4, 4 of 4 before): the cluster is started again; after
+    ``LOCAL_START_TRIES`` failures, exit 3 in one line."""
+    calls = []
+
+    def flaky(fail_times):
+        def start(**kwargs):
+            calls.append(kwargs["n_workers"])
+            if len(calls) <= fail_times:
+                raise RuntimeError("Nanny failed to start.\nmore lines")
+            return "cluster"
+
+        return start
+
+    assert distributed._start_local_cluster(flaky(2), 3) == "cluster" and calls == [3, 3, 3]
+    calls.clear()
+    with pytest.raises(distributed.SchedulerUnavailableError) as error:
+        distributed._start_local_cluster(flaky(distributed.LOCAL_START_TRIES), 2)
+    assert str(error.value) == (
+        f"--scheduler local:2: the local cluster did not start in "
+        f"{distributed.LOCAL_START_TRIES} tries (RuntimeError: Nanny failed to start.); "
+        "check free memory and processes, or run with --jobs"
+    )
+
+
+def test_cases_pending_with_no_worker_left_end_the_run_and_a_live_worker_keeps_it(
+    monkeypatch,
+):
+    """The wait for cases: while a worker is connected it waits as long as the cases take;
+    once none has been for ``NO_WORKERS_TIMEOUT_S`` (every worker killed mid-run, none
+    restarted), it raises ClusterLostError naming the cases left."""
+    monkeypatch.setattr(distributed, "NO_WORKERS_TIMEOUT_S", 0.3)
+    monkeypatch.setattr(distributed, "WATCH_S", 0.05)
+    polls = []
+
+    def wait(pending, timeout, return_when):
+        polls.append(len(pending))
+        if len(polls) == 20:  # a slow case finishes, with a worker connected throughout
+            return {"a"}, pending - {"a"}
+        time.sleep(timeout)
+        raise TimeoutError
+
+    monkeypatch.setattr(distributed_pkg, "wait", wait)
+
+    class Client:
+        workers = {"tcp://w": 1}
+
+        def nthreads(self):
+            return self.workers
+
+    client = Client()
+    done = distributed._completed(client, ["a", "b"])
+    assert next(done) == "a" and len(polls) == 20  # 19 timeouts with a worker: no error
+    client.workers = {}
+    with pytest.raises(distributed.ClusterLostError, match=r"for 0.3 s with 1 case\(s\) left"):
+        next(done)

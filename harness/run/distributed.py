@@ -29,6 +29,7 @@ import contextlib
 import os
 import signal
 import threading
+import time
 from pathlib import Path
 
 import numpy as np
@@ -50,12 +51,25 @@ BANDS_PER_WORKER = 4
 TASK_RETRIES = 1
 #: Most worker processes ``local:N`` starts.
 MAX_LOCAL_WORKERS = 64
+#: Tries to start a ``local:N`` cluster: a worker process killed while it starts (a busy
+#: or memory-short machine) makes Dask's Nanny fail; a fresh cluster usually starts.
+LOCAL_START_TRIES = 3
+#: Seconds a run waits with no worker connected before it calls the cluster lost (a
+#: nanny restarts a killed worker in seconds; a cluster whose every worker is gone would
+#: otherwise wait for ever).
+NO_WORKERS_TIMEOUT_S = 60.0
+#: Seconds between two looks at the cluster while cases are pending.
+WATCH_S = 2.0
 
 INSTALL_HINT = "install it with `pip install 'shadowproof[dask]'`"
 
 
 class SchedulerUnavailableError(RuntimeError):
     """The scheduler cannot be reached, or Dask is not installed (exit 3)."""
+
+
+class ClusterLostError(SchedulerUnavailableError):
+    """The cluster lost the workers a run needed before it finished (exit 3)."""
 
 
 class SchedulerAddressError(UserError):
@@ -107,15 +121,94 @@ def connect(scheduler: str):
         # thread that does (multiprocessing.resource_tracker), which would be that one.
         resource_tracker.ensure_running()
         with _sigint_blocked():
-            cluster = LocalCluster(
-                n_workers=value,
+            cluster = _start_local_cluster(LocalCluster, value)
+        return Client(cluster), cluster
+    return _client_within(Client, value, CONNECT_TIMEOUT_S), None
+
+
+def _start_local_cluster(cluster_class, workers: int):
+    """A ``local:N`` cluster of ``cluster_class``, started again (up to
+    :data:`LOCAL_START_TRIES` times) when a worker fails to start.
+
+    Raises
+    ------
+    SchedulerUnavailableError
+        No try started every worker.
+    """
+    for attempt in range(1, LOCAL_START_TRIES + 1):
+        try:
+            return cluster_class(
+                n_workers=workers,
                 threads_per_worker=1,
                 processes=True,
                 dashboard_address=":0" if _has_bokeh() else None,
                 silence_logs=50,
             )
-        return Client(cluster), cluster
-    return _client_within(Client, value, CONNECT_TIMEOUT_S), None
+        except Exception as exc:  # noqa: BLE001 -- Dask raises RuntimeError, TimeoutError, ...
+            if attempt == LOCAL_START_TRIES:
+                raise SchedulerUnavailableError(
+                    f"--scheduler local:{workers}: the local cluster did not start in "
+                    f"{LOCAL_START_TRIES} tries ({type(exc).__name__}: {_first_line(exc)}); "
+                    "check free memory and processes, or run with --jobs"
+                ) from None
+    raise AssertionError("unreachable")
+
+
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip()
+    return text.splitlines()[0] if text else "no message"
+
+
+def _lost_cluster_errors() -> tuple[type[BaseException], ...]:
+    """What a run raises when the workers that held its tasks (or their inputs) are gone:
+    every retry used up (``KilledWorker``), cancelled with lost dependencies, or no worker
+    for :data:`NO_WORKERS_TIMEOUT_S`."""
+    import concurrent.futures
+
+    from distributed import KilledWorker
+
+    return (ClusterLostError, KilledWorker, concurrent.futures.CancelledError)
+
+
+def _require_a_worker(client) -> None:
+    """Wait up to :data:`NO_WORKERS_TIMEOUT_S` for a worker (the scene is scattered to
+    every worker at once, which fails when there is none).
+
+    Raises
+    ------
+    ClusterLostError
+    """
+    try:
+        client.wait_for_workers(1, timeout=NO_WORKERS_TIMEOUT_S)
+    except TimeoutError:
+        raise ClusterLostError(
+            f"no worker connected for {NO_WORKERS_TIMEOUT_S:g} s before any case ran"
+        ) from None
+
+
+def _completed(client, futures):
+    """Yield ``futures`` as they complete, like ``distributed.as_completed``, but raise
+    :class:`ClusterLostError` when no worker has been connected for
+    :data:`NO_WORKERS_TIMEOUT_S` while some are pending."""
+    from distributed import wait
+
+    pending, idle_since = set(futures), None
+    while pending:
+        try:
+            done, pending = wait(pending, timeout=WATCH_S, return_when="FIRST_COMPLETED")
+        except TimeoutError:
+            if client.nthreads():
+                idle_since = None
+            elif idle_since is None:
+                idle_since = time.monotonic()
+            elif time.monotonic() - idle_since > NO_WORKERS_TIMEOUT_S:
+                raise ClusterLostError(
+                    f"no worker connected for {NO_WORKERS_TIMEOUT_S:g} s with "
+                    f"{len(pending)} case(s) left"
+                ) from None
+            continue
+        idle_since = None
+        yield from done
 
 
 @contextlib.contextmanager
@@ -427,14 +520,13 @@ def run_on_cluster(
     cases : list of dict
         The records, in ``tasks`` order.
     """
-    from distributed import as_completed
-
     from shadowproof.harness.run.animation import write_sequence
     from shadowproof.harness.run.case import write_case
 
     progress = progress or (lambda kind, payload: None)
     if client.dashboard_link and _has_bokeh():
         progress("dashboard", client.dashboard_link)
+    _require_a_worker(client)
     env_future = client.submit(worker_environment, pure=False)
     progress("scenes", len(loaded))
     references = _References(client, loaded, cache, (reference_samples, reference_stderr), progress)
@@ -442,7 +534,7 @@ def run_on_cluster(
     progress("plan", len(tasks))
     records: list = [None] * len(tasks)
     try:
-        for future in as_completed(list(case_futures)):
+        for future in _completed(client, list(case_futures)):
             index = case_futures[future]
             task = tasks[index]
             rendered = future.result()
@@ -510,6 +602,17 @@ def run(
             reference_stderr=reference_stderr,
             progress=progress,
         )
+    except _lost_cluster_errors() as exc:
+        detail = (
+            str(exc)
+            if isinstance(exc, ClusterLostError)
+            else (f"{type(exc).__name__}: {_first_line(exc)}")
+        )
+        raise ClusterLostError(
+            f"--scheduler {scheduler}: the cluster lost the workers this run needed before "
+            f"it finished ({detail}); nothing was written (an earlier results.json is "
+            "kept): restart the workers and run again"
+        ) from None
     finally:
         client.close()
         if cluster is not None:
