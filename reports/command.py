@@ -7,10 +7,12 @@ It writes a run's report, and the pages of the folders ``shadowproof scale`` and
 from __future__ import annotations
 
 import os
+import sys
 from pathlib import Path
 
 from shadowproof.harness.command import EXIT_OK, Command
 from shadowproof.harness.records.lock import refuse_if_written
+from shadowproof.reports.progress import StageProgress
 
 #: Folders written by ``shadowproof scale`` and ``shadowproof bias`` hold one of these
 #: documents instead of a run's results.json; their pages are written beside them.
@@ -53,7 +55,11 @@ class Report(Command):
         if page is not None:
             print(f"wrote {page}")
             return EXIT_OK
-        summary = build_report(args.run_dir, args.out, baseline=args.baseline)
+        shown = StageProgress(sys.stderr)  # a bar a stage on a terminal, else silent
+        try:
+            summary = build_report(args.run_dir, args.out, baseline=args.baseline, progress=shown)
+        finally:
+            shown.close()
         print(
             f"wrote {summary.index} ({summary.pages} pages, {summary.images} images, "
             f"{summary.bytes / 1e6:.1f} MB) in {summary.seconds:.1f} s"

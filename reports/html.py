@@ -48,19 +48,15 @@ from shadowproof.harness.scoring.soft import ERROR_IMAGE_FULL_SCALE
 from shadowproof.scenes.errors import UserError
 from shadowproof.scenes.model import Effect
 
+from . import where
+from .colour_bars import MISSED_GREY, ColourBars, visibility_grey
+from .front_plot import front_svg
+
 TEMPLATE_DIR = Path(__file__).with_name("templates")
 STATIC_DIR = Path(__file__).with_name("static")
 
 #: Written into every report folder; a folder holding it may be cleared and rebuilt.
 MARKER = ".shadowproof-report"
-
-#: Grey levels of visibility 0 and 1 in the visibility PNGs: the error-class image's
-#: correct-shadow and correct-lit greys, so that toggling between a visibility image and
-#: the error classes changes only the wrong pixels. Missed primary rays (NaN) are black,
-#: the error-class image's "not scored".
-SHADOW_GREY = ERROR_CLASS_COLOURS["correct_shadow"][0]
-LIT_GREY = ERROR_CLASS_COLOURS["correct_lit"][0]
-MISSED_GREY = 0
 
 #: Each case's overview colour is its effect's colour scale (``catalogue.EFFECTS``); an
 #: effect the catalogue does not know is coloured like hard shadows.
@@ -77,8 +73,6 @@ HISTOGRAM_BINS = 51
 #: Plot size in inches and resolution: 600 x 390 pixels, legible at half a page width.
 PLOT_SIZE_IN = (6.25, 4.0625)
 PLOT_DPI = 96
-#: Share of the error range left empty below zero and above the largest error.
-PLOT_MARGIN = 0.05
 
 
 class ReportError(UserError):
@@ -202,7 +196,7 @@ def _number(value):
 def visibility_png(exr: Path, png: Path, shown_where: Path | None = None) -> tuple[int, int]:
     """Write a greyscale PNG of a single-channel visibility EXR; return its (width, height).
 
-    Visibility 0 .. 1 maps linearly to :data:`SHADOW_GREY` .. :data:`LIT_GREY`; NaN (the
+    Visibility 0 .. 1 maps to greys by :func:`~reports.colour_bars.visibility_grey`; NaN (the
     primary ray missed) to :data:`MISSED_GREY`, and so do the pixels where the EXR
     ``shown_where`` is NaN, when it is given.
     """
@@ -210,8 +204,7 @@ def visibility_png(exr: Path, png: Path, shown_where: Path | None = None) -> tup
     missed = ~np.isfinite(pixels)
     if shown_where is not None:
         missed |= ~np.isfinite(read_image(shown_where)[..., 0])
-    v = np.clip(np.nan_to_num(pixels, nan=0.0), 0.0, 1.0)
-    grey = np.rint(SHADOW_GREY + v * (LIT_GREY - SHADOW_GREY)).astype(np.uint8)
+    grey = visibility_grey(np.nan_to_num(pixels, nan=0.0))
     grey[missed] = MISSED_GREY
     write_png(png, grey)
     return grey.shape[1], grey.shape[0]
@@ -224,21 +217,25 @@ class _Images:
         self.run_dir, self.out_dir = run_dir, out_dir
         self.done: dict[Path, tuple[str, tuple[int, int]]] = {}
         self.count = 0
+        # What the case pages' figures share (reports.where: each scene light's shaded
+        # view), and the colour bars, each written once.
+        self.memo: dict = {}
+        self.bars = ColourBars(out_dir)
 
-    def _source(self, relative: str) -> Path:
+    def source(self, relative: str) -> Path:
         # Inside the run folder, no symlink, a regular file of bounded size (or ResultsError).
         return artifact_path(self.run_dir, relative)
 
     def visibility(
         self, relative: str, name: str, shown_where: str | None = None
     ) -> tuple[str, tuple[int, int]]:
-        source = self._source(relative)
+        source = self.source(relative)
         if source not in self.done:
             target = f"img/{name}.png"
             size = visibility_png(
                 source,
                 output_path(self.out_dir, target),
-                self._source(shown_where) if shown_where else None,
+                self.source(shown_where) if shown_where else None,
             )
             self.done[source] = (target, size)
             self.count += 1
@@ -246,7 +243,7 @@ class _Images:
 
     def derived(self, sources: tuple[str, ...], name: str, make) -> str:
         """``img/<name>.png`` made by ``make(source paths, target path)``, once per sources."""
-        paths = tuple(self._source(relative) for relative in sources)
+        paths = tuple(self.source(relative) for relative in sources)
         if paths not in self.done:
             target = f"img/{name}.png"
             make(*paths, output_path(self.out_dir, target))
@@ -255,7 +252,7 @@ class _Images:
         return self.done[paths][0]
 
     def copy(self, relative: str, name: str) -> str:
-        source = self._source(relative)
+        source = self.source(relative)
         if source not in self.done:
             target = f"img/{name}.png"
             destination = output_path(self.out_dir, target)
@@ -327,7 +324,9 @@ def plot_sequence(sequence: dict, path: Path) -> None:
 
 
 def plot_front(front: pareto.Front, path: Path, colours: dict[str, str]) -> dict[str, tuple]:
-    """Plot error against GPU time for one group, the front drawn as a staircase.
+    """Plot error against GPU time for one group, the front drawn as a staircase, as an
+    SVG file at ``path`` (:func:`reports.front_plot.front_svg`, no matplotlib: a report
+    draws one a scene light and metric).
 
     Horizontal bars span the fastest to the slowest timed repetition; the median is the
     marker.
@@ -338,95 +337,9 @@ def plot_front(front: pareto.Front, path: Path, colours: dict[str, str]) -> dict
         Per case id, where its marker lies in the image, as percentages of the image's
         width and height from the top left (a case page rings its own case there).
     """
-    import matplotlib
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    with matplotlib.rc_context(
-        {"text.parse_math": False, "font.size": 8, "svg.hashsalt": "shadowproof"}
-    ):
-        fig = Figure(figsize=PLOT_SIZE_IN, dpi=PLOT_DPI)
-        FigureCanvasAgg(fig)
-        ax = fig.add_subplot()
-        _plot_techniques(ax, front, colours)
-        if front.front:
-            _plot_staircase(ax, front)
-        ax.set_xlabel("technique GPU time, ms (median; bar: min to max)")
-        ax.set_ylabel(_axis_label(front.metric))
-        # Zero error is the best a configuration can do: keep it in view, with room for
-        # the markers that sit on it.
-        top = max((p.error for p in front.points), default=1.0) or 1.0
-        ax.set_ylim(-PLOT_MARGIN * top, (1.0 + 2 * PLOT_MARGIN) * top)
-        ax.set_xlim(left=0)
-        ax.grid(True, lw=0.3, alpha=0.6)
-        ax.set_title(f"{front.scene} / light {front.light}: {front.metric}")
-        ax.legend(loc="best", fontsize=7)
-        fig.subplots_adjust(left=0.13, right=0.97, bottom=0.12, top=0.92)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(path, format="png")
-        return _marker_positions(fig, ax, front)
-
-
-def _plot_techniques(ax, front: pareto.Front, colours: dict[str, str]) -> None:
-    """Each technique's points: the median marker, a bar from the fastest to the slowest."""
-    for technique in dict.fromkeys(p.technique for p in front.points):
-        pts = [p for p in front.points if p.technique == technique]
-        x = np.array([p.gpu_ms for p in pts])
-        y = np.array([p.error for p in pts])
-        xerr = np.array(
-            [[p.gpu_ms - p.gpu_ms_min for p in pts], [p.gpu_ms_max - p.gpu_ms for p in pts]]
-        )
-        ax.errorbar(
-            x,
-            y,
-            xerr=np.clip(xerr, 0, None),
-            fmt="o",
-            ms=5,
-            capsize=2,
-            color=colours.get(technique, "#444444"),
-            label=technique,
-            lw=0.8,
-        )
-
-
-def _plot_staircase(ax, front: pareto.Front) -> None:
-    """The Pareto front as a staircase, its points ringed and labelled."""
-    fx = [p.gpu_ms for p in front.front]
-    fy = [p.error for p in front.front]
-    ax.step(
-        fx,
-        fy,
-        where="post",
-        color="#222222",
-        lw=1.0,
-        ls="--",
-        label="Pareto front",
-        zorder=1,
-    )
-    ax.plot(fx, fy, "o", ms=9, mfc="none", mec="#222222", mew=1.2, zorder=3)
-    for p in front.front:
-        ax.annotate(
-            p.label,
-            (p.gpu_ms, p.error),
-            textcoords="offset points",
-            xytext=(5, 5),
-            fontsize=7,
-            color="#222222",
-        )
-
-
-def _marker_positions(fig, ax, front: pareto.Front) -> dict[str, tuple]:
-    """Per case id, its marker's place as percentages of the image from the top left."""
-    # After drawing, the data transform is final: marker centres in display pixels
-    # (origin bottom left) become percentages from the top left.
-    width, height = fig.canvas.get_width_height()
-    positions = {}
-    for p in front.points:
-        x, y = ax.transData.transform((p.gpu_ms, p.error))
-        positions[p.case_id] = (
-            round(100.0 * x / width, 2),
-            round(100.0 * (1.0 - y / height), 2),
-        )
+    svg, positions = front_svg(front, colours, _axis_label(front.metric))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(svg, encoding="utf-8")
     return positions
 
 
@@ -827,10 +740,11 @@ def lead_metric(metrics: list[str]) -> str | None:
 
 
 def front_groups(
-    results: dict, metrics: list[str], out_dir: Path, colours: dict[str, str]
+    results: dict, metrics: list[str], out_dir: Path, colours: dict[str, str], progress=None
 ) -> tuple[dict, int]:
     """The fronts of every error metric per (scene, light, effect), plotted where the
-    metric tells configurations apart.
+    metric tells configurations apart (``progress``: as :func:`build_report`'s, a step a
+    metric).
 
     Returns
     -------
@@ -841,9 +755,12 @@ def front_groups(
     plots : int
         The number of plots written.
     """
+    progress = progress or (lambda kind, payload: None)
+    progress("stage", ("plots", len(metrics)))
     groups: dict[tuple, dict] = {}
     plots = 0
     for m_index, metric in enumerate(metrics):
+        progress("step", metric)
         for front in pareto.pareto_fronts(results, metric):
             key = (front.scene, front.light, front.effect)
             group = groups.setdefault(
@@ -867,7 +784,7 @@ def front_groups(
                 "axis": _axis_label(metric),
             }
             if _varies(front):
-                target = f"img/plots/g{group['index']}-m{m_index}.png"
+                target = f"img/plots/g{group['index']}-m{m_index}.svg"
                 entry["positions"] = plot_front(front, out_dir / target, colours)
                 entry["plot"] = target
                 plots += 1
@@ -940,8 +857,11 @@ def case_view(
     base_case: dict | None,
     base_png: str | None,
     description: str,
+    figures,
 ) -> dict:
-    """What the templates show of case number ``n``; its images converted into ``img/``.
+    """What the templates show of case number ``n``; its images converted into ``img/``
+    (``figures(n)``: its shaded view and worst regions, :func:`reports.where.case_figures`,
+    asked for after its own images, whose errors come first).
 
     The case leads with its effect's primary metric, is coloured on its effect's scale and
     shows its effect's error image and legend; a soft-shadow case adds the histogram of its
@@ -967,6 +887,9 @@ def case_view(
         _soft_shadow_images(n, arts, group_index, images) if effect.name == catalogue.SOFT else {}
     )
     animation = animation_view(n, case, images)
+    error_image = ERROR_IMAGE_TYPES.get(effect.name, "error-classes")
+    where_figures = figures(n)
+    images.count += where_figures["files"]
     metrics = case["metrics"]
     primary = effect.primary_metric
     error = cell_error(metrics, effect)
@@ -988,7 +911,9 @@ def case_view(
         "plot_metric": effect.plotted_metric,
         "error": error,
         "bucket": error_bucket(error, effect.colour_scale.edges),
-        "error_image": ERROR_IMAGE_TYPES.get(effect.name, "error-classes"),
+        "error_image": error_image,
+        "where": where_figures,
+        "bars": case_bars(case, images.bars, reflected=shown != "visibility"),
         "layers": "reflected visibility" if shown != "visibility" else "visibility",
         # An outside renderer's case (``shadowproof score``) has no GPU time.
         "gpu_ms": case["timing"].get("technique_gpu_ms"),
@@ -1008,6 +933,21 @@ def case_view(
         "description": description,
         "animation": animation,
     }
+
+
+def case_bars(case: dict, bars: ColourBars, *, reflected: bool) -> dict:
+    """The colour bars of a case page's continuous images, by what they explain: the
+    shaded view, the visibility layers, and for an animated case its flicker heat and
+    cascade index."""
+    arts = case["artifacts"]
+    out = {"shading": where.shading_bar(bars), "visibility": bars.visibility(reflected)}
+    if "flicker_heat" in arts:
+        out["flicker"] = bars.flicker()
+    frames = arts.get("frames")
+    if isinstance(frames, dict) and frames.get("cascade_index"):
+        count = case.get("diagnostics", {}).get("cascades")
+        out["cascades"] = bars.cascades(count if isinstance(count, int) else 1)
+    return out
 
 
 def animation_view(n: int, case: dict, images: "_Images") -> dict | None:
@@ -1126,7 +1066,7 @@ def write_case_pages(env, out_dir: Path, records: list[dict], groups: dict, comm
     return len(records)
 
 
-def build_report(run_dir, output=None, baseline=None) -> ReportSummary:
+def build_report(run_dir, output=None, baseline=None, progress=None) -> ReportSummary:
     """Write the HTML report of the run in ``run_dir``.
 
     Parameters
@@ -1138,6 +1078,11 @@ def build_report(run_dir, output=None, baseline=None) -> ReportSummary:
     baseline : path or None
         Another run (directory or results.json) or a baseline file (``shadowproof gate
         --update-baseline``) to compare with, case by case (same id).
+    progress : callable or None
+        Called as ``progress("stage", (name, steps))`` when a stage starts (``plots``: a
+        step an error metric; ``cases``: a step a case, its images and figures) and
+        ``progress("step", label)`` after each step (``reports.progress.StageProgress``
+        shows them).
 
     The report is written into a fresh folder beside its destination and moved into place
     when it is complete (:func:`prepare_output`, :func:`publish`); whatever fails on the
@@ -1166,7 +1111,9 @@ def build_report(run_dir, output=None, baseline=None) -> ReportSummary:
     keep = () if baseline is None else (Path(baseline),)
     out_dir = prepare_output(run_dir, index, keep=keep)  # a fresh folder, moved in at the end
     try:
-        summary = _write_report(env, results, run_dir, out_dir, index, baseline, base_results)
+        summary = _write_report(
+            env, results, run_dir, out_dir, index, baseline, base_results, progress
+        )
         if _identity(results_file) != version:
             raise ReportError(
                 f"{results_file}: changed while the report was written (a run or "
@@ -1181,20 +1128,38 @@ def build_report(run_dir, output=None, baseline=None) -> ReportSummary:
     return ReportSummary(index=index, seconds=time.perf_counter() - started, **summary)
 
 
-def _write_report(env, results, run_dir, out_dir, index, baseline, base_results) -> dict:
-    """Write every page and image of the report into ``out_dir``; what was written."""
+def _write_report(
+    env, results, run_dir, out_dir, index, baseline, base_results, progress=None
+) -> dict:
+    """Write every page and image of the report into ``out_dir``; what was written.
+
+    The case pages' shaded views and worst regions (:mod:`reports.where`) are drawn on a
+    second thread from the start, while the fronts are plotted.
+    """
+    images = _Images(run_dir, out_dir)
+    cases = results["cases"]
+    types = [ERROR_IMAGE_TYPES.get(effect_of(c.get("effect")).name, "error-classes") for c in cases]
+    with where.BackgroundFigures(cases, types, images) as figures:
+        pages = (env, results, run_dir, out_dir, index, baseline, base_results, images)
+        return _write_pages(*pages, figures, progress or (lambda kind, payload: None))
+
+
+def _write_pages(
+    env, results, run_dir, out_dir, index, baseline, base_results, images, figures, progress
+) -> dict:
+    """:func:`_write_report`'s pages and images, ``figures(n)`` case ``n``'s figures."""
     cases = results["cases"]
     varying = pareto.varying_params(cases)
     colours = _technique_colours(cases)
     base_by_id = {c["id"]: c for c in base_results["cases"]} if base_results else {}
     scenes_info = results.get("scenes", {})
-    images = _Images(run_dir, out_dir)
     metrics = pareto.error_metrics(results)
     metric = lead_metric(metrics)
-    groups, plots = front_groups(results, metrics, out_dir, colours)
+    groups, plots = front_groups(results, metrics, out_dir, colours, progress)
     effects = dict.fromkeys(pareto.case_effect(c) for c in cases)
 
     records = []
+    progress("stage", ("cases", len(cases)))
     for n, case in enumerate(cases):
         base_case = base_by_id.get(case["id"])
         base_png = None
@@ -1214,8 +1179,10 @@ def _write_report(env, results, run_dir, out_dir, index, baseline, base_results)
                 base_case=base_case,
                 base_png=base_png,
                 description=scenes_info.get(case["scene"], {}).get("description", ""),
+                figures=figures,
             )
         )
+        progress("step", case["id"])
     columns, overview = overview_rows(records, groups, scenes_info)
 
     common = {
@@ -1254,4 +1221,4 @@ def _write_report(env, results, run_dir, out_dir, index, baseline, base_results)
     pages = 1 + write_case_pages(env, out_dir, records, groups, common)
 
     total = sum(p.stat().st_size for p in out_dir.rglob("*") if p.is_file())
-    return {"pages": pages, "images": images.count + plots, "bytes": total}
+    return {"pages": pages, "images": images.count + images.bars.count + plots, "bytes": total}

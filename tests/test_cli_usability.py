@@ -184,6 +184,7 @@ def test_a_run_into_a_folder_holding_a_run_is_refused_and_replace_replaces_it(
     assert case["params"]["resolution"] == 128
     cases = out / "cases" / "usable_box" / "light0"
     assert sorted(p.name for p in cases.iterdir()) == [
+        "reference_shading.exr",
         "reference_visibility.exr",
         case["id"].rsplit("/", 1)[1],
     ]  # none of the old run's case folders is left beside the new one

@@ -13,6 +13,7 @@ import re
 from collections import Counter
 from contextlib import contextmanager, redirect_stdout
 from pathlib import Path
+from xml.etree import ElementTree
 
 import numpy as np
 import pytest
@@ -23,7 +24,7 @@ from shadowproof.harness.cli import progress
 from shadowproof.harness.records.images import write_exr
 from shadowproof.harness.scoring import catalogue
 from shadowproof.harness.scoring.soft import signed_difference_image
-from shadowproof.reports import html
+from shadowproof.reports import colour_bars, html
 from shadowproof.reports.html import simulated
 from shadowproof.scenes import BUILTIN_DIR
 
@@ -106,6 +107,20 @@ def test_report_command_writes_a_folder_and_says_where(runs, capsys):
     assert out.is_file() and (out.parent / "cases" / "0.html").is_file()
     assert (out.parent / "static" / "report.js").is_file()
     assert 'href="../my_report.html"' in (out.parent / "cases" / "0.html").read_text()
+
+
+def test_report_says_its_stages_and_steps_to_its_progress_callback(runs, capsys):
+    """Issue 26 item 9: the report's progress, a step a metric's plots and a step a case;
+    the ``report`` verb shows it on a terminal only (its stderr here is no terminal)."""
+    results = json.loads((runs / "base" / "results.json").read_text())
+    seen = []
+    html.build_report(runs / "base", runs / "progress", progress=lambda *event: seen.append(event))
+    metrics = html.pareto.error_metrics(results)
+    cases = seen.index(("stage", ("cases", 2)))
+    assert seen[:cases] == [("stage", ("plots", len(metrics)))] + [("step", m) for m in metrics]
+    assert seen[cases + 1 :] == [("step", c["id"]) for c in results["cases"]]
+    assert _run("report", runs / "base", "-o", runs / "progress") == 0
+    assert capsys.readouterr().err == ""
 
 
 def test_scene_text_is_escaped(report):
@@ -235,11 +250,19 @@ def test_front_groups_plot_only_metrics_that_vary(tmp_path):
             _case(3, "shadow_volume", 0.9, 2.0, scene="flat"),
         ]
     }
-    groups, plots = html.front_groups(results, ["agreement"], tmp_path, {})
+    seen = []
+    groups, plots = html.front_groups(
+        results, ["agreement"], tmp_path, {}, lambda kind, payload: seen.append((kind, payload))
+    )
     assert plots == 1
+    assert seen == [("stage", ("plots", 1)), ("step", "agreement")]
     varied, flat = groups[("s", 0, "hard_shadows")], groups[("flat", 0, "hard_shadows")]
-    assert varied["by_metric"]["agreement"]["plot"] == "img/plots/g0-m0.png"
-    assert (tmp_path / "img/plots/g0-m0.png").is_file()
+    assert varied["by_metric"]["agreement"]["plot"] == "img/plots/g0-m0.svg"
+    # The plot is an SVG document with a marker a configuration (tests/test_front_plot.py
+    # checks what it draws); the flat scene's is not written.
+    svg = ElementTree.parse(tmp_path / "img/plots/g0-m0.svg").getroot()
+    assert svg.tag == "{http://www.w3.org/2000/svg}svg" and svg.get("width") == "600"
+    assert sorted(tmp_path.joinpath("img/plots").iterdir()) == [tmp_path / "img/plots/g0-m0.svg"]
     assert set(varied["by_metric"]["agreement"]["positions"]) == {
         "s/light0/shadow_map-0",
         "s/light0/shadow_volume-1",
@@ -268,7 +291,7 @@ def test_baseline_image_only_from_a_run_with_artifacts(tmp_path):
     case = {"artifacts": {"technique_visibility": "v.exr"}}
     assert html.baseline_image(case, tmp_path, tmp_path / "out.png")
     grey = np.rint(html.read_image(tmp_path / "out.png")[0, :, 0] * 255).astype(int)
-    assert grey.tolist() == [html.SHADOW_GREY, html.LIT_GREY]
+    assert grey.tolist() == [colour_bars.SHADOW_GREY, colour_bars.LIT_GREY]
     assert not html.baseline_image({"metrics": {}}, tmp_path, tmp_path / "none.png")
     assert not (tmp_path / "none.png").exists()
 
@@ -333,6 +356,14 @@ def test_report_in_a_real_browser(report):
         page, problems = _open(browser, (report / "index.html").as_uri())
         assert page.evaluate("document.images.length") > 0
         assert _broken_images(page) == []
+        # The accuracy-against-time plots are SVG files (reports/front_plot.py) that load
+        # at their full size.
+        plots = (
+            "Array.from(document.querySelectorAll('figure.plot img'))"
+            ".map(i => [i.src, i.naturalWidth])"
+        )
+        drawn = page.evaluate(plots)
+        assert drawn and all(src.endswith(".svg") and w == 600 for src, w in drawn), drawn
         # The metric switch shows one block at a time; a bound marks the cheapest row.
         visible = (
             "Array.from(document.querySelectorAll('.metric-block')).filter(b => !b.hidden).length"

@@ -116,6 +116,12 @@ class RunProgress:
                 self.bar.update(1)
             else:
                 print(f"reference {payload}", file=self.stream, flush=True)
+        elif kind == "frame":  # (scene, frame number from 1, frames): an animated reference
+            name, k, frames = payload
+            if self.bar is not None:
+                self.bar.set_postfix_str(f"{name} frame {k}/{frames}")
+            else:
+                print(f"reference {name} frame {k}/{frames}", file=self.stream, flush=True)
         elif kind == "plan":
             self.close()
             if self.tty:

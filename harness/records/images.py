@@ -102,10 +102,12 @@ def write_png(path, rgb: np.ndarray) -> None:
     _write(path, np.asarray(rgb, np.uint8), _oiio().UINT8)
 
 
-def read_image(path) -> np.ndarray:
+def read_image(path, *, codes8: bool = False) -> np.ndarray:
     """Read any image OpenImageIO knows as float32, (H, W, C), row 0 on top.
 
-    8- and 16-bit files are scaled to [0, 1].
+    8- and 16-bit files are scaled to [0, 1]. With ``codes8`` the pixels are uint8 codes
+    0 .. 255 instead: an 8-bit file's exact values (a class map's colours), without the
+    float conversion.
 
     Raises
     ------
@@ -125,8 +127,8 @@ def read_image(path) -> np.ndarray:
             f"{spec.nchannels} channel(s); images hold at most {MAX_PIXELS} pixels "
             f"(scenes/limits.py MAX_PIXELS) and {MAX_CHANNELS} channels"
         )
-    pixels = buf.get_pixels(oiio.FLOAT)
+    pixels = buf.get_pixels(oiio.UINT8 if codes8 else oiio.FLOAT)
     if pixels is None or buf.has_error:
         raise ImageError(f"{path}: cannot read image ({_decoder_words(buf)}); {READ_HINT}")
-    pixels = np.asarray(pixels, np.float32)
+    pixels = np.asarray(pixels, np.uint8 if codes8 else np.float32)
     return pixels.reshape(pixels.shape[0], pixels.shape[1], -1)

@@ -123,14 +123,21 @@ def case_artifacts(scene_name: str, light: int, config: TechniqueConfig) -> dict
     }
 
 
-def reference_images(frame, light: int, artifacts: dict) -> dict:
+def reference_images(frame, light: int, artifacts: dict, scene_light=None) -> dict:
     """The reference images a case shows, by artifact key: shared by every case of its
     scene (position) or of its scene light (visibility).
 
     A light whose shadows the scene does not simulate (reflection cases only) has no
-    reference visibility: its key is dropped from ``artifacts``.
+    reference visibility: its key is dropped from ``artifacts``. With ``scene_light`` (the
+    scene's :class:`~shadowproof.scenes.model.Light` number ``light``) ``artifacts`` also
+    names the light's shading, which :func:`write_reference_images` makes (a case needs
+    only its name).
     """
     shared = {"reference_position": frame.position.astype(np.float32)}
+    if scene_light is not None:  # the report's shaded view of the scene (docs/reports.md)
+        artifacts["reference_shading"] = str(
+            Path(artifacts["reference_visibility"]).with_name("reference_shading.exr")
+        )
     if frame.lights[light] is not None:
         shared["reference_visibility"] = frame.lights[light].visibility
         if getattr(frame.lights[light], "stderr", None) is not None:  # area lights: how exact
@@ -143,14 +150,47 @@ def reference_images(frame, light: int, artifacts: dict) -> dict:
     return shared
 
 
-def write_reference_images(out: Path, frame, light: int, artifacts: dict) -> None:
-    """Write (or rewrite) the shared reference images of a case.
+def lambert_shading(frame, scene_light) -> np.ndarray:
+    """The cosine between each seen surface's normal and the direction to the light.
+
+    A picture of the scene's shape for the report's shaded view, from the reference's
+    traced normals and positions, no new rays; no metric reads it.
+
+    Parameters
+    ----------
+    frame : ReferenceFrame
+    scene_light : Light
+        The scene's light (an area light is taken at its centre).
+
+    Returns
+    -------
+    (H, W) float32
+        ``max(N . L, 0)`` with ``N`` the camera-facing unit normal and ``L`` the unit
+        direction to the light: 0 where the surface faces away, NaN where the primary ray
+        missed.
+    """
+    # The reference's own light directions (the shadow rays'), imported with the frame.
+    from shadowproof.reference.rays import dot3, light_directions
+
+    height, width = frame.primitive_id.shape
+    points = np.asarray(frame.position, np.float64).reshape(-1, 3)
+    to_light, _ = light_directions(scene_light, points, np.zeros(3))  # positions are world
+    cosine = dot3(np.asarray(frame.normal, np.float64).reshape(-1, 3), to_light)
+    return np.maximum(cosine, 0.0).astype(np.float32).reshape(height, width)
+
+
+def write_reference_images(out: Path, frame, light: int, artifacts: dict, scene_light=None) -> None:
+    """Write (or rewrite) the shared reference images of a case (with ``scene_light``,
+    its shading: :func:`reference_images`).
 
     Always written, never skipped because a file is there: a scene edited under the same
     name and run into the same folder must not keep the old scene's reference images.
     """
-    for key, image in reference_images(frame, light, artifacts).items():
+    for key, image in reference_images(frame, light, artifacts, scene_light).items():
         images.write_exr(output_path(out, artifacts[key]), image)
+    if scene_light is not None:
+        shading = lambert_shading(frame, scene_light)
+        images.write_exr(output_path(out, artifacts["reference_shading"]), shading)
 
 
 def write_case_images(
@@ -162,13 +202,14 @@ def write_case_images(
     error_image: np.ndarray,
     *,
     reference: bool = True,
+    scene_light=None,
 ) -> None:
     """Write a case's images; ``reference=False`` leaves out the shared reference images
     (a run writes them once per scene light, :func:`write_reference_images`)."""
     if reference:
-        write_reference_images(out, frame, light, artifacts)
+        write_reference_images(out, frame, light, artifacts, scene_light)
     else:
-        reference_images(frame, light, artifacts)  # only the artifact keys the case names
+        reference_images(frame, light, artifacts, scene_light)  # only the artifact keys
     images.write_exr(output_path(out, artifacts["technique_visibility"]), technique_visibility)
     images.write_png(output_path(out, artifacts["error_classes"]), error_image)
 

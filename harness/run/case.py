@@ -108,7 +108,7 @@ def write_references(out_dir: Path, scene, frame, cases) -> None:
             continue
         done.add((case.light, case.effect))
         artifacts = case_artifacts(scene.name, case.light, case.technique)
-        write_reference_images(out_dir, frame, case.light, artifacts)
+        write_reference_images(out_dir, frame, case.light, artifacts, scene.lights[case.light])
         if case.effect == Effect.PLANAR_REFLECTIONS:
             light_dir = Path(artifacts["technique_visibility"]).parent.parent
             images.write_exr(
@@ -168,7 +168,7 @@ def write_technique_images(
     artifacts = case_artifacts(scene.name, light, config)
     case_dir = Path(artifacts["technique_visibility"]).parent
     light_dir = Path(artifacts["reference_visibility"]).parent
-    reference_images(frame, light, artifacts)  # only the reference keys the case names
+    reference_images(frame, light, artifacts, scene.lights[light])  # only the keys it names
     technique_vis = np.where(frame.hit | (result.primitive_id >= 0), result.visibility, np.nan)
     images.write_exr(output_path(out, artifacts["technique_visibility"]), technique_vis)
     if result.texel_footprint_px is not None:

@@ -16,6 +16,19 @@ from shadowproof.harness.scoring.partitions import boundary_band, wrong_share
 
 #: Distance from a change of cascade index within which a pixel is on a seam (metrics.md).
 SEAM_DISTANCE_PX = 2.0
+#: The cascade-index image's colour of cascade 0, 1, ... (ColorBrewer Dark2, eight
+#: qualitative colours told apart side by side) and of a pixel that read no cascade.
+CASCADE_COLOURS = (
+    (27, 158, 119),
+    (217, 95, 2),
+    (117, 112, 179),
+    (231, 41, 138),
+    (102, 166, 30),
+    (230, 171, 2),
+    (166, 118, 29),
+    (102, 102, 102),
+)
+NO_CASCADE_COLOUR = (0, 0, 0)
 
 
 def cascade_seams(cascade_index: np.ndarray) -> np.ndarray:
@@ -59,3 +72,16 @@ def cascade_metrics(classes: np.ndarray, cascade_index: np.ndarray, count: int) 
         "cascade_seam_pixels": seam_pixels,
         "cascade_error_rate": per_cascade,
     }
+
+
+def cascade_index_image(index: np.ndarray) -> np.ndarray:
+    """A cascade-index image as (H, W, 3) uint8: cascade ``k`` in ``CASCADE_COLOURS[k]``,
+    :data:`NO_CASCADE_COLOUR` where no cascade was read (index -1).
+
+    Parameters
+    ----------
+    index : (H, W) integer
+        The cascade each pixel read (``TechniqueResult.cascade_index``), -1 none.
+    """
+    palette = np.array([*CASCADE_COLOURS, NO_CASCADE_COLOUR], np.uint8)
+    return palette[np.where(index >= 0, index, len(palette) - 1)]

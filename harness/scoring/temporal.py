@@ -45,6 +45,8 @@ TEMPORAL_METRIC_NAMES = (
 SEQUENCE_SUMMARIES = ("mean", "max")
 #: Binarisation threshold of visibilities (metrics.md: ``R`` binarised at 0.5).
 LIT_THRESHOLD = 0.5
+#: Largest flicker count the flicker-heat image shows at full brightness.
+FLICKER_HEAT_FULL = 8
 
 
 @dataclass(frozen=True, eq=False)
@@ -273,3 +275,21 @@ def _summary(values: list):
     if not present:
         return {"mean": None, "max": None}
     return {"mean": float(np.mean(present)), "max": float(np.max(present))}
+
+
+def flicker_heat_image(count: np.ndarray) -> np.ndarray:
+    """How often each pixel flickered, as an (H, W, 3) uint8 image: black never, rising
+    through red to yellow at :data:`FLICKER_HEAT_FULL` or more.
+
+    Parameters
+    ----------
+    count : (H, W) integer or float
+        Per pixel, the consecutive frame pairs whose classification flickered
+        (:class:`TemporalAccumulator`); any shape works, the colour is per element.
+    """
+    share = np.clip(count / FLICKER_HEAT_FULL, 0.0, 1.0)
+    rgb = np.stack(
+        [np.clip(2.0 * share, 0, 1), np.clip(2.0 * share - 1.0, 0, 1), np.zeros_like(share)],
+        axis=-1,
+    )
+    return (255.0 * rgb + 0.5).astype(np.uint8)

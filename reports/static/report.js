@@ -201,6 +201,17 @@
     render();
   }
 
+  /* case page: box the worst regions' cut-outs on the shaded view (percent of the image:
+     left top width height, from reports/where.py) */
+  document.querySelectorAll("[data-box]").forEach(function (box) {
+    var v = box.dataset.box.split(" ");
+    box.style.left = v[0] + "%";
+    box.style.top = v[1] + "%";
+    box.style.width = v[2] + "%";
+    box.style.height = v[3] + "%";
+    box.classList.add("placed");
+  });
+
   /* case page: ring this case's marker on the scene's plot (positions from the plot) */
   document.querySelectorAll("[data-ring]").forEach(function (ring) {
     ring.style.left = ring.dataset.x + "%";
