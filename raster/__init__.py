@@ -13,6 +13,7 @@ import importlib
 
 #: Public name -> the module that defines it.
 _EXPORTS = {
+    "Declaration": "shadowproof.raster.technique",
     "Technique": "shadowproof.raster.technique",
     "TechniqueResult": "shadowproof.raster.technique",
     "Param": "shadowproof.raster.technique",

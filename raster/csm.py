@@ -30,22 +30,11 @@ from __future__ import annotations
 import moderngl
 import numpy as np
 
-from shadowproof.scenes.model import Effect
-
-from . import gl_raw, light_space
+from . import declarations, gl_raw, light_space
+from .declarations import MAX_CASCADES
 from .gpu_scene import gl_matrix, samples_query
-from .light_depth import (
-    MAX_FLOAT32,
-    MAX_MAP_RESOLUTION,
-    MAX_PCF_WIDTH,
-    MAX_TEXELS,
-    DepthTarget,
-    time_passes,
-)
-from .technique import Param, Technique, TechniqueError, TechniqueResult
-
-#: Most cascades: the shader's uniform arrays hold eight (engines ship 2 to 4, rarely 8).
-MAX_CASCADES = 8
+from .light_depth import DepthTarget, time_passes
+from .technique import Technique, TechniqueError, TechniqueResult
 
 
 def fit_cascades(camera, light, bounds, origin, params: dict):
@@ -74,106 +63,8 @@ def fit_cascades(camera, light, bounds, origin, params: dict):
     return splits, projections
 
 
-class CascadedShadowMap(Technique):
-    name = "csm"
-    effects = (Effect.HARD_SHADOWS,)
+class CascadedShadowMap(Technique, declared=declarations.CSM):
     default_suite = False  # directional lights only: named with -t csm or by a suite
-    summary = (
-        "Cascaded shadow maps for directional lights: the view split into 1-8 "
-        "cascades, each with its own orthographic map (optionally stabilised)"
-    )
-    params = (
-        Param("cascades", int, 4, "number of cascades", minimum=1, maximum=MAX_CASCADES),
-        Param(
-            "resolution",
-            int,
-            1024,
-            "texels per side of each cascade's map",
-            minimum=16,
-            maximum=MAX_MAP_RESOLUTION,
-        ),
-        Param(
-            "split",
-            str,
-            "practical",
-            "split scheme of the view depth range",
-            choices=light_space.SPLIT_SCHEMES,
-        ),
-        Param(
-            "lambda",
-            float,
-            0.75,
-            "practical split: weight of the log scheme",
-            minimum=0.0,
-            maximum=1.0,
-        ),
-        Param(
-            "fit",
-            str,
-            "cascade",
-            "each map covers its interval's slice (cascade) or "
-            "everything from the near plane to the interval's end (scene)",
-            choices=("cascade", "scene"),
-        ),
-        Param(
-            "stabilize",
-            bool,
-            False,
-            "bounding-sphere fit and origin snapped to whole "
-            "texels: camera motion does not move texel edges",
-        ),
-        Param(
-            "selection",
-            str,
-            "interval",
-            "how a pixel picks its cascade",
-            choices=("interval", "map"),
-        ),
-        Param(
-            "blend",
-            float,
-            0.0,
-            "blend band, share of each cascade's interval faded into the next (0 = hard seams)",
-            minimum=0.0,
-            maximum=1.0,
-        ),
-        Param(
-            "depth_bias", float, 0.0, "constant bias, scene units", minimum=0.0, maximum=MAX_FLOAT32
-        ),
-        Param(
-            "slope_bias",
-            float,
-            1.5,
-            "scale of the receiver's depth slope across a texel of its cascade",
-            minimum=0.0,
-            maximum=MAX_TEXELS,
-        ),
-        Param(
-            "normal_offset",
-            float,
-            0.5,
-            "lookup offset along the normal, texels of the cascade",
-            minimum=0.0,
-            maximum=MAX_TEXELS,
-        ),
-        Param(
-            "pcf",
-            int,
-            1,
-            "odd PCF kernel width in texels; 1 = none",
-            minimum=1,
-            odd=True,
-            maximum=MAX_PCF_WIDTH,
-        ),
-        Param("pcf_receiver_plane", bool, True, "PCF taps compare at the receiver's plane"),
-        Param(
-            "depth_format",
-            str,
-            "depth24",
-            "depth format of the cascade maps",
-            choices=("depth24", "depth32f"),
-        ),
-    )
 
     def render(
         self, ctx, gpu_scene, light_index: int, params: dict, repetitions: int

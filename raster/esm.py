@@ -30,71 +30,20 @@ from __future__ import annotations
 
 import moderngl
 
-from shadowproof.scenes.model import Effect
-
+from . import declarations
 from .gpu_scene import LIGHT_TYPE_CODES, gl_matrix
-from .light_depth import (
-    MAX_BLUR_WIDTH,
-    MAX_MAP_RESOLUTION,
-    point_proxy,
-    time_passes,
-)
-from .technique import Param, Technique, TechniqueError, TechniqueResult
-from .vsm import (
-    FILTERED_LOOKUP_PARAMS,
-    FilteredMapTargets,
-    blur_programs,
-    prepare_filtered_map,
-    run_blurs,
-)
+from .light_depth import point_proxy, time_passes
+from .technique import Technique, TechniqueError, TechniqueResult
+from .vsm import FilteredMapTargets, blur_programs, prepare_filtered_map, run_blurs
 
 #: Texture unit of the filtered depths (unit 0: the unused depth map of the shared setup).
 DEPTHS_UNIT = 1
 #: Normalised depth of an empty texel: beyond the far plane, so nothing is behind it.
 EMPTY_DEPTH = 2.0
-#: Largest exponent: beyond it a float32 depth step (about 6e-8 below 1) already changes
-#: the visibility by several per cent, and the map is a binary test with noise.
-MAX_EXPONENT = 10000.0
 
 
-class ExponentialShadowMap(Technique):
-    name = "esm"
-    effects = (Effect.HARD_SHADOWS,)
+class ExponentialShadowMap(Technique, declared=declarations.ESM):
     default_suite = False  # reproduces engines' faults (a low exponent); -t esm opts in
-    summary = (
-        "Exponential shadow maps: filtered exp(c * depth), min(1, E[exp(c d)] exp(-c z)) "
-        "(orthographic, perspective or cube map, like shadow_map)"
-    )
-    params = (
-        Param(
-            "resolution",
-            int,
-            1024,
-            "texels per side (per cube face)",
-            minimum=16,
-            maximum=MAX_MAP_RESOLUTION,
-        ),
-        Param(
-            "exponent",
-            float,
-            80.0,
-            "the constant c of exp(c * (d_occluder - d_receiver)), depths normalised to "
-            "[0, 1] between the map's near and far planes: 40-80 is usual; a low c "
-            "draws a faint umbra (visibility well above 0 inside the shadow)",
-            minimum=0.0,
-            maximum=MAX_EXPONENT,
-        ),
-        Param(
-            "blur",
-            int,
-            5,
-            "odd box-filter width in texels over exp(c * depth) (1 = none)",
-            minimum=1,
-            odd=True,
-            maximum=MAX_BLUR_WIDTH,
-        ),
-        *FILTERED_LOOKUP_PARAMS,
-    )
 
     def render(
         self, ctx, gpu_scene, light_index: int, params: dict, repetitions: int

@@ -29,25 +29,6 @@ from .technique import TechniqueError
 #: Faces a light-view uniform array holds (a cube map's six).
 MAX_FACES = 6
 
-# Upper bounds of the family's parameters, checked when a run is planned (before any
-# reference is traced), independent of the GL that will render: the render still refuses a
-# map larger than this GL's GL_MAX_TEXTURE_SIZE (a point light's 3x2 atlas needs 3 sides).
-#: Map texels per side: 16384 is the GL_MAX_TEXTURE_SIZE that OpenGL 4.5 guarantees.
-MAX_MAP_RESOLUTION = 16384
-#: Texel radii and offsets (search and filter radii, normal offset, slope-bias scale): a
-#: whole map side; beyond that a kernel or an offset covers nothing more.
-MAX_TEXELS = float(MAX_MAP_RESOLUTION)
-#: Odd PCF kernel width: 63 x 63 = 3969 depth compares per pixel, already seconds per frame
-#: on llvmpipe; widths in the millions never finish.
-MAX_PCF_WIDTH = 63
-#: Taps of a sampled kernel (PCSS blocker search and filter), per pixel.
-MAX_KERNEL_SAMPLES = 1024
-#: Odd box-filter width over a map (VSM blur), texels per pass per texel.
-MAX_BLUR_WIDTH = 255
-#: Values that reach a shader as float32 uniforms (scene-unit biases, scales, variance
-#: floors): the largest finite float32; beyond it the shader sees infinity.
-MAX_FLOAT32 = float(np.finfo(np.float32).max)
-
 
 def point_proxy(light):
     """The light a depth map projects from: an area light's centre as a point light."""

@@ -16,6 +16,8 @@ import trimesh
 
 from shadowproof.scenes.model import Light, unit
 
+from .declarations import SPLIT_SCHEMES
+
 #: Extra border around the fitted orthographic box, as a share of its size: keeps casters
 #: on the bounding box from landing exactly on the map's edge.
 ORTHO_MARGIN = 0.01
@@ -198,8 +200,6 @@ def fit(
 
 # --- view-fitted maps and cascades (directional lights) ---------------------------------
 
-#: Split schemes of cascaded shadow maps.
-SPLIT_SCHEMES = ("uniform", "log", "practical")
 #: A stabilised cascade's bounding-sphere radius is rounded up to a multiple of this share
 #: of itself, so rounding noise in the slice's corners never changes the texel size.
 STABLE_RADIUS_QUANTUM = 1e-6

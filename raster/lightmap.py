@@ -44,24 +44,11 @@ import moderngl
 import numpy as np
 from scipy import ndimage
 
-from shadowproof.scenes.model import Effect
-
-from . import gl_raw
+from . import declarations, gl_raw
 from .gpu_scene import gl_matrix, timed
-from .light_depth import MAX_MAP_RESOLUTION, LightDepthMap, point_proxy
-from .technique import Param, Technique, TechniqueError, TechniqueResult
+from .light_depth import LightDepthMap, point_proxy
+from .technique import Technique, TechniqueError, TechniqueResult
 
-#: Densest atlas asked for, texels per scene unit: 1024 already gives a unit cube six
-#: million texels; the bake's point budget below is the real limit.
-MAX_TEXELS_PER_UNIT = 1024.0
-#: Widest gap between charts, texels (a whole small atlas).
-MAX_PADDING = 64
-#: Dilation passes: each fills one more ring of texels; 64 rings cover any padding.
-MAX_DILATE = 64
-#: Texel samples per side: 16 x 16 = 256 points a texel.
-MAX_SUPERSAMPLE = 16
-#: Light samples per bake point of an area light (the reference's own cap per pixel).
-MAX_AREA_SAMPLES = 4096
 #: Bake points (texels x supersample^2) one bake may trace: 2^24, about 600 MB of point,
 #: normal and triangle arrays; beyond it a bake takes minutes on a CPU.
 MAX_BAKE_POINTS = 1 << 24
@@ -464,71 +451,11 @@ def _write_light_map(
     return covered, filled
 
 
-class Lightmap(Technique):
-    name = "lightmap"
+class Lightmap(Technique, declared=declarations.LIGHTMAP):
     # A one-off bake of seconds a scene light: named with -t lightmap or by a suite, not
     # added to every run (the default suite keeps its cases and its time).
     default_suite = False
     precomputed = True  # baked once: an animated scene keeps frame 0's lights (temporal_miss_rate)
-    effects = (Effect.HARD_SHADOWS, Effect.SOFT_SHADOWS)
-    summary = (
-        "Light maps: each light's visibility baked per texel of an xatlas atlas "
-        "(ray traced or from a shadow map), sampled through UVs per frame"
-    )
-    params = (
-        Param(
-            "texels_per_unit",
-            float,
-            16.0,
-            "atlas texels per scene unit (16: a 20 x 20 ground bakes in well under a second)",
-            minimum=0.25,
-            maximum=MAX_TEXELS_PER_UNIT,
-        ),
-        Param(
-            "padding",
-            int,
-            2,
-            "empty texels between charts (2: bilinear taps and one "
-            "dilated ring stay inside a chart's own texels)",
-            minimum=0,
-            maximum=MAX_PADDING,
-        ),
-        Param(
-            "dilate",
-            int,
-            2,
-            "passes filling empty texels from filled neighbours (as many as the padding)",
-            minimum=0,
-            maximum=MAX_DILATE,
-        ),
-        Param(
-            "supersample", int, 2, "bake samples per texel side", minimum=1, maximum=MAX_SUPERSAMPLE
-        ),
-        Param(
-            "bake",
-            str,
-            "raytrace",
-            "visibility per sample: the reference's rays, or a shadow map",
-            choices=("raytrace", "shadow_map"),
-        ),
-        Param("filter", str, "bilinear", "camera-pass lookup", choices=("nearest", "bilinear")),
-        Param(
-            "area_samples",
-            int,
-            16,
-            "light samples per bake point of an area light (raytrace; one 4x4 stratified block)",
-            minimum=1,
-            maximum=MAX_AREA_SAMPLES,
-        ),
-        Param(
-            "map_resolution",
-            int,
-            2048,
-            "depth-map texels per side (bake=shadow_map)",
-            minimum=16,
-            maximum=MAX_MAP_RESOLUTION,
-        ),
-    )
 
     def render(
         self, ctx, gpu_scene, light_index: int, params: dict, repetitions: int

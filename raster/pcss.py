@@ -28,19 +28,10 @@ import math
 
 import numpy as np
 
-from shadowproof.scenes.model import Effect
-
+from . import declarations
 from .gpu_scene import gl_matrix
-from .light_depth import (
-    MAX_FLOAT32,
-    MAX_KERNEL_SAMPLES,
-    MAX_MAP_RESOLUTION,
-    MAX_TEXELS,
-    LightDepthMap,
-    emitter_plane,
-    time_passes,
-)
-from .technique import Param, Technique, TechniqueError, TechniqueResult
+from .light_depth import LightDepthMap, emitter_plane, time_passes
+from .technique import Technique, TechniqueError, TechniqueResult
 
 
 def equivalent_radius(light) -> float:
@@ -50,7 +41,7 @@ def equivalent_radius(light) -> float:
     return float(light.radius)
 
 
-class PCSS(Technique):
+class PCSS(Technique, declared=declarations.PCSS):
     """Percentage-closer soft shadows from a cube map at the area light's centre.
 
     Parameters (``-t pcss:key=value``)
@@ -73,90 +64,6 @@ class PCSS(Technique):
         As for ``shadow_map``.
     depth_format : str, default depth24
     """
-
-    name = "pcss"
-    effects = (Effect.SOFT_SHADOWS,)
-    summary = (
-        "Percentage-closer soft shadows: blocker search, penumbra estimate and "
-        "variable PCF over a cube map from the area light's centre"
-    )
-    params = (
-        Param(
-            "resolution",
-            int,
-            1024,
-            "texels per cube-face side",
-            minimum=16,
-            maximum=MAX_MAP_RESOLUTION,
-        ),
-        Param(
-            "light_size",
-            float,
-            1.0,
-            "scale of the light's equivalent disk radius",
-            minimum=0.0,
-            maximum=MAX_FLOAT32,
-        ),
-        Param(
-            "blocker_samples",
-            int,
-            32,
-            "taps of the blocker search",
-            minimum=1,
-            maximum=MAX_KERNEL_SAMPLES,
-        ),
-        Param(
-            "filter_samples",
-            int,
-            48,
-            "taps of the variable PCF",
-            minimum=1,
-            maximum=MAX_KERNEL_SAMPLES,
-        ),
-        Param(
-            "max_search_texels",
-            float,
-            256.0,
-            "cap of the blocker-search radius, texels",
-            minimum=0.0,
-            maximum=MAX_TEXELS,
-        ),
-        Param(
-            "min_filter_texels",
-            float,
-            1.0,
-            "smallest PCF radius, texels",
-            minimum=0.0,
-            maximum=MAX_TEXELS,
-        ),
-        Param(
-            "max_filter_texels",
-            float,
-            192.0,
-            "largest PCF radius, texels",
-            minimum=0.0,
-            maximum=MAX_TEXELS,
-        ),
-        Param("rotate", bool, False, "per-pixel kernel rotation (banding becomes noise)"),
-        Param(
-            "depth_bias", float, 0.0, "constant bias, scene units", minimum=0.0, maximum=MAX_FLOAT32
-        ),
-        Param(
-            "slope_bias",
-            float,
-            1.5,
-            "scale of the receiver's depth slope across a texel",
-            minimum=0.0,
-            maximum=MAX_TEXELS,
-        ),
-        Param(
-            "depth_format",
-            str,
-            "depth24",
-            "shadow-map depth format",
-            choices=("depth24", "depth32f"),
-        ),
-    )
 
     def render(
         self, ctx, gpu_scene, light_index: int, params: dict, repetitions: int

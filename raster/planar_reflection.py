@@ -77,10 +77,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from shadowproof.scenes.model import Effect
-
+from . import declarations
 from .gpu_scene import LIGHT_TYPE_CODES, add_pass_timings, timed
-from .light_depth import MAX_MAP_RESOLUTION
 from .mirror_geometry import (
     MirrorPlane,
     mirror_diagnostics,
@@ -92,55 +90,10 @@ from .reflection_methods import ReflectionMethod, _StencilMethod, _TextureMethod
 from .reflection_shading import ReflectionShading, _MapShading, _VolumeShading
 from .reflection_views import GL_CLIP_DISTANCE0, _ReflectionTarget, _Views
 from .stencil_volumes import infinite_projection
-from .technique import Param, Technique, TechniqueError, TechniqueResult
+from .technique import Technique, TechniqueError, TechniqueResult
 
 
-class PlanarReflection(Technique):
-    name = "planar_reflection"
-    effects = (Effect.PLANAR_REFLECTIONS,)
-    summary = (
-        "Planar mirrors: the scene mirrored about each mirror's plane, masked by the "
-        "stencil (user clip plane) or rendered from the mirrored camera into a texture "
-        "projected onto the mirror (oblique near plane); shadows from the shadow map or "
-        "from stencil shadow volumes counted in the mirrored view"
-    )
-    params = (
-        Param(
-            "method",
-            str,
-            "stencil",
-            "stencil: mirrored scene masked by the stencil; "
-            "texture: mirrored camera rendered to a texture projected onto the mirror",
-            choices=("stencil", "texture"),
-        ),
-        Param(
-            "clip",
-            bool,
-            True,
-            "clip away what lies behind the mirror (stencil: user clip "
-            "plane; texture: oblique near plane); false shows what that prevents",
-        ),
-        Param(
-            "shadows",
-            str,
-            "shadow_map",
-            "shadows in the scene and its reflection: "
-            "shadow_map (the shadow map, sampled by the mirrored passes), shadow_volume "
-            "(z-fail stencil shadow volumes, counted in the mirrored view too; method = "
-            "texture then clips with a user clip plane), none",
-            choices=("shadow_map", "shadow_volume", "none"),
-        ),
-        Param(
-            "shadow_resolution",
-            int,
-            2048,
-            "shadow-map texels per side (shadows = "
-            "shadow_map; the shadow_map technique's other defaults)",
-            minimum=16,
-            maximum=MAX_MAP_RESOLUTION,
-        ),
-    )
-
+class PlanarReflection(Technique, declared=declarations.PLANAR_REFLECTION):
     def render(
         self, ctx, gpu_scene, light_index: int, params: dict, repetitions: int
     ) -> TechniqueResult:

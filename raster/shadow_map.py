@@ -45,20 +45,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from shadowproof.scenes.model import Effect
-
+from . import declarations
 from .gpu_scene import LIGHT_TYPE_CODES, gl_matrix, set_light_uniforms
-from .light_depth import (
-    MAX_FLOAT32,
-    MAX_MAP_RESOLUTION,
-    MAX_PCF_WIDTH,
-    MAX_TEXELS,
-    LightDepthMap,
-    emitter_plane,
-    point_proxy,
-    time_passes,
-)
-from .technique import Param, Technique, TechniqueError, TechniqueResult
+from .light_depth import LightDepthMap, emitter_plane, point_proxy, time_passes
+from .technique import Technique, TechniqueError, TechniqueResult
 
 
 def prepare_shadow_map(
@@ -127,138 +117,7 @@ def add_ambient(visibility: np.ndarray, primitive: np.ndarray, ambient: float) -
     return np.where(primitive >= 0, lit, visibility).astype(np.float32)
 
 
-class ShadowMap(Technique):
-    name = "shadow_map"
-    effects = (Effect.HARD_SHADOWS, Effect.SOFT_SHADOWS)
-    summary = (
-        "Shadow mapping: orthographic map for directional lights, perspective for "
-        "spot lights, a cube map (3x2 atlas) for point lights and for area lights "
-        "(from their centre)"
-    )
-    params = (
-        Param(
-            "resolution",
-            int,
-            2048,
-            "texels per side (per cube face)",
-            minimum=16,
-            maximum=MAX_MAP_RESOLUTION,
-        ),
-        Param(
-            "depth_bias", float, 0.0, "constant bias, scene units", minimum=0.0, maximum=MAX_FLOAT32
-        ),
-        Param(
-            "slope_bias",
-            float,
-            1.5,
-            "scale of the receiver's depth slope across a texel",
-            minimum=0.0,
-            maximum=MAX_TEXELS,
-        ),
-        Param(
-            "normal_offset",
-            float,
-            0.5,
-            "lookup offset along the normal, texels",
-            minimum=0.0,
-            maximum=MAX_TEXELS,
-        ),
-        Param(
-            "pcf",
-            int,
-            1,
-            "odd PCF kernel width in texels; 1 = none",
-            minimum=1,
-            odd=True,
-            maximum=MAX_PCF_WIDTH,
-        ),
-        Param(
-            "pcf_receiver_plane",
-            bool,
-            True,
-            "PCF taps compare at the receiver's plane "
-            "(receiver-plane depth bias): wide kernels do not shadow tilted receivers",
-        ),
-        Param(
-            "depth_format",
-            str,
-            "depth24",
-            "shadow-map depth format",
-            choices=("depth24", "depth32f"),
-        ),
-        Param(
-            "cull",
-            str,
-            "none",
-            "faces culled when drawing the map",
-            choices=("none", "front", "back"),
-        ),
-        Param(
-            "texel_offset",
-            float,
-            0.0,
-            "texels added to both lookup coordinates: 0 is "
-            "right; 0.5 reproduces the half-texel (texel-centre) bug, to test that "
-            "scoring calls it misregistration",
-            minimum=-MAX_TEXELS,
-            maximum=MAX_TEXELS,
-            omit_default=True,
-        ),
-        Param(
-            "ambient",
-            float,
-            0.0,
-            "fault injection: visibility becomes ambient + (1 - ambient) * visibility (a "
-            "shadowed picture with ambient light: a faint umbra); 0 is right",
-            minimum=0.0,
-            maximum=1.0,
-            omit_default=True,
-        ),
-        Param(
-            "aspect_fault",
-            bool,
-            False,
-            "fault injection: the map is drawn at the window's aspect ratio and looked up "
-            "at aspect 1 (straight-edged wrong regions); false is right",
-            omit_default=True,
-        ),
-        Param(
-            "light_offset",
-            float,
-            0.0,
-            "fault injection: the map is drawn from the light moved this many scene units "
-            "along the map's x axis, looked up from where it is (a light placed wrongly; "
-            "shadows displaced); 0 is right",
-            minimum=-MAX_FLOAT32,
-            maximum=MAX_FLOAT32,
-            omit_default=True,
-        ),
-        Param(
-            "camera_depth",
-            str,
-            "depth24",
-            "camera pass depth buffer: 24-bit, or float32 reversed-Z for huge near/far ratios",
-            choices=("depth24", "reversed_z"),
-        ),
-        Param(
-            "fit",
-            str,
-            "scene",
-            "directional lights: the map covers the scene (stable "
-            "under camera motion) or the camera's view frustum",
-            choices=("scene", "view"),
-            omit_default=True,
-        ),
-        Param(
-            "stabilize",
-            bool,
-            False,
-            "fit=view: bounding-sphere fit, origin snapped to "
-            "whole texels (camera motion does not move texel edges)",
-            omit_default=True,
-        ),
-    )
-
+class ShadowMap(Technique, declared=declarations.SHADOW_MAP):
     def render(
         self, ctx, gpu_scene, light_index: int, params: dict, repetitions: int
     ) -> TechniqueResult:

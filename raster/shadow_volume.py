@@ -35,9 +35,7 @@ import time
 import moderngl
 import numpy as np
 
-from shadowproof.scenes.model import Effect
-
-from . import gl_raw
+from . import declarations, gl_raw
 from .gpu_scene import (
     LIGHT_TYPE_CODES,
     add_pass_timings,
@@ -55,7 +53,7 @@ from .stencil_volumes import (
     infinite_projection,
     light_unshadowed,
 )
-from .technique import Param, Technique, TechniqueError, TechniqueResult
+from .technique import Technique, TechniqueError, TechniqueResult
 
 #: far=finite: extrusion length in scene diagonals. Every receiver lies within one
 #: diagonal of every caster vertex, so 2 reaches past all of them with margin for a point
@@ -228,38 +226,7 @@ def _diagnostics(params: dict, distance, volumes, fill: int, depth_passed: int) 
     }
 
 
-class ShadowVolume(Technique):
-    name = "shadow_volume"
-    effects = (Effect.HARD_SHADOWS,)
-    summary = (
-        "Stencil shadow volumes: z-pass or z-fail counting, silhouette or "
-        "per-triangle volumes, extruded to infinity, depth-clamped or finite"
-    )
-    params = (
-        Param(
-            "method",
-            str,
-            "zfail",
-            "stencil counting: zpass (from the eye) or zfail "
-            "(Carmack's reverse, from infinity; capped volumes)",
-            choices=("zpass", "zfail"),
-        ),
-        Param(
-            "silhouette",
-            bool,
-            True,
-            "true: sides on silhouette edges; false: three quads per light-facing triangle",
-        ),
-        Param(
-            "far",
-            str,
-            "infinite",
-            "volume end: infinite (w = 0, infinite far plane), "
-            "clamp (depth clamp, finite extrusion past the far plane), finite",
-            choices=("infinite", "clamp", "finite"),
-        ),
-    )
-
+class ShadowVolume(Technique, declared=declarations.SHADOW_VOLUME):
     def render(
         self, ctx, gpu_scene, light_index: int, params: dict, repetitions: int
     ) -> TechniqueResult:

@@ -17,7 +17,14 @@ import numpy as np
 
 from shadowproof.scenes.errors import UserError
 
-__all__ = ["Param", "Technique", "TechniqueError", "TechniqueResult", "VisibilityOracle"]
+__all__ = [
+    "Declaration",
+    "Param",
+    "Technique",
+    "TechniqueError",
+    "TechniqueResult",
+    "VisibilityOracle",
+]
 
 
 class TechniqueError(UserError):
@@ -73,6 +80,29 @@ class Param:
         if self.odd and value % 2 != 1:
             raise TechniqueError(f"{where}: {value!r} must be an odd number (1, 3, 5, ...)")
         return value
+
+
+@dataclass(frozen=True)
+class Declaration:
+    """What a technique declares, apart from how it renders: what ``shadowproof
+    techniques`` lists and what a run is planned from.
+
+    Attributes
+    ----------
+    name : str
+        The name it is registered and named by (``-t name:key=value``).
+    effects : tuple of str
+        The :class:`~shadowproof.scenes.model.Effect` values it renders.
+    summary : str
+        One line on what it is.
+    params : tuple of Param
+        Its parameters, in the order they are listed.
+    """
+
+    name: str
+    effects: tuple[str, ...]
+    summary: str
+    params: tuple[Param, ...]
 
 
 def _parse_scalar(text: str, kind: type, where: str):
@@ -154,7 +184,13 @@ class VisibilityOracle(Protocol):
 
 
 class Technique:
-    """Base class: subclasses set ``name``, ``effects``, ``params`` and ``render``."""
+    """Base class: subclasses set ``name``, ``effects``, ``params`` and ``render``.
+
+    A subclass may instead take its name, effects, summary and parameters from a
+    :class:`Declaration`, ``class ShadowMap(Technique, declared=SHADOW_MAP)``: the built-in
+    techniques do (:mod:`.declarations`), so that they can be listed without importing the
+    GL code their modules hold.
+    """
 
     name: str = ""
     effects: tuple[str, ...] = ()
@@ -167,6 +203,17 @@ class Technique:
     #: is handed frame 0's lights on every frame, so that what a bake misses when the
     #: lights move shows in the temporal metrics.
     precomputed: bool = False
+
+    def __init_subclass__(cls, declared: Declaration | None = None, **kwargs):
+        super().__init_subclass__(**kwargs)
+        if declared is not None:
+            cls.name, cls.effects = declared.name, declared.effects
+            cls.summary, cls.params = declared.summary, declared.params
+
+    @classmethod
+    def declaration(cls) -> Declaration:
+        """What this technique declares (its name, effects, summary and parameters)."""
+        return Declaration(cls.name, tuple(cls.effects), cls.summary, tuple(cls.params))
 
     @classmethod
     def resolve_params(cls, given: dict) -> dict:

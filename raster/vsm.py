@@ -24,19 +24,11 @@ from __future__ import annotations
 import moderngl
 import numpy as np
 
-from shadowproof.scenes.model import Effect
-
+from . import declarations
 from .gpu_scene import LIGHT_TYPE_CODES, gl_matrix
-from .light_depth import (
-    MAX_BLUR_WIDTH,
-    MAX_FLOAT32,
-    MAX_MAP_RESOLUTION,
-    MAX_TEXELS,
-    point_proxy,
-    time_passes,
-)
+from .light_depth import point_proxy, time_passes
 from .shadow_map import ShadowMap, prepare_shadow_map
-from .technique import Param, Technique, TechniqueError, TechniqueResult
+from .technique import Technique, TechniqueError, TechniqueResult
 
 #: Texture units: the (unused) depth map of the shared setup, and the moments.
 MOMENTS_UNIT = 1
@@ -78,36 +70,6 @@ class FilteredMapTargets:
             self.depth,
         ):
             obj.release()
-
-
-#: The lookup parameters the filtered maps share (``vsm``, ``esm``): biases and the camera
-#: pass's depth buffer, with the same defaults and bounds.
-FILTERED_LOOKUP_PARAMS = (
-    Param("depth_bias", float, 0.0, "constant bias, scene units", minimum=0.0, maximum=MAX_FLOAT32),
-    Param(
-        "slope_bias",
-        float,
-        0.5,
-        "scale of the receiver's depth slope across a texel",
-        minimum=0.0,
-        maximum=MAX_TEXELS,
-    ),
-    Param(
-        "normal_offset",
-        float,
-        0.5,
-        "lookup offset along the normal, texels",
-        minimum=0.0,
-        maximum=MAX_TEXELS,
-    ),
-    Param(
-        "camera_depth",
-        str,
-        "depth24",
-        "camera pass depth buffer",
-        choices=("depth24", "reversed_z"),
-    ),
-)
 
 
 def prepare_filtered_map(gpu_scene, light_index: int, params: dict, camera_prog, *, technique):
@@ -159,52 +121,7 @@ def run_blurs(ctx, blurs: list, sources: tuple, fbos: tuple, size, *, uniforms=N
         corners.render()
 
 
-class VarianceShadowMap(Technique):
-    name = "vsm"
-    effects = (Effect.HARD_SHADOWS, Effect.SOFT_SHADOWS)
-    summary = (
-        "Variance shadow maps: filtered depth moments and Chebyshev's bound "
-        "(orthographic, perspective or cube map, like shadow_map)"
-    )
-    params = (
-        Param(
-            "resolution",
-            int,
-            1024,
-            "texels per side (per cube face)",
-            minimum=16,
-            maximum=MAX_MAP_RESOLUTION,
-        ),
-        Param(
-            "blur",
-            int,
-            5,
-            "odd box-filter width in texels over the moments",
-            minimum=1,
-            odd=True,
-            maximum=MAX_BLUR_WIDTH,
-        ),
-        Param(
-            "min_variance",
-            float,
-            0.01,
-            "variance floor, in squared texels at the receiver",
-            minimum=0.0,
-            maximum=MAX_FLOAT32,
-        ),
-        # maximum 1 refuses larger values at plan time; 1 itself is refused when rendering
-        # (the bound is exclusive, Param's inclusive).
-        Param(
-            "bleed_reduction",
-            float,
-            0.2,
-            "light-bleeding reduction threshold in [0, 1)",
-            minimum=0.0,
-            maximum=1.0,
-        ),
-        *FILTERED_LOOKUP_PARAMS,
-    )
-
+class VarianceShadowMap(Technique, declared=declarations.VSM):
     def render(
         self, ctx, gpu_scene, light_index: int, params: dict, repetitions: int
     ) -> TechniqueResult:

@@ -15,8 +15,9 @@ from .errors import SceneError, UserError
 if TYPE_CHECKING:
     from .model import Scene
 
-#: Names loaded on first use: the loader imports trimesh (and through it scipy), which a
-#: verb that reads no scene (``--help``, ``gate``, ``pareto``) never needs.
+#: Names loaded on first use: the loader imports numpy and the mesh readers, and building a
+#: scene's meshes imports trimesh (and through it scipy), which a verb that reads no scene
+#: (``--help``, ``gate``, ``pareto``) never needs.
 _LAZY = {"load_scene": ".loader", "parse_scene": ".loader", "Scene": ".model"}
 
 

@@ -8,6 +8,10 @@ whose normal is +Z.
 The table :data:`PRIMITIVES` lists every primitive with its parameters and defaults;
 the scene loader reads it to validate ``mesh`` tables, and :func:`build_primitive`
 checks the same table, so the two cannot drift apart.
+
+trimesh, which builds most of them, is imported by the builders alone: counting a
+primitive's triangles (:func:`primitive_triangle_count`, what ``shadowproof scenes`` lists)
+does not pull in trimesh and scipy (about a second).
 """
 
 from __future__ import annotations
@@ -16,7 +20,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-import trimesh
 
 from .limits import MAX_COORDINATE, MIN_LENGTH
 
@@ -222,11 +225,15 @@ def resolve_parameters(name: str, params: dict) -> dict:
 
 
 def _box(extents):
+    import trimesh  # deferred (module docstring)
+
     m = trimesh.creation.box(extents=extents)
     return m.vertices, m.faces
 
 
 def _sphere(radius, subdivisions):
+    import trimesh  # deferred (module docstring)
+
     m = trimesh.creation.icosphere(subdivisions=subdivisions, radius=radius)
     return m.vertices, m.faces
 
@@ -272,11 +279,15 @@ def _centred_on_z(vertices):
 
 
 def _cylinder(radius, height, sections):
+    import trimesh  # deferred (module docstring)
+
     m = trimesh.creation.cylinder(radius=radius, height=height, sections=sections)
     return _centred_on_z(m.vertices), m.faces
 
 
 def _cone(radius, height, sections):
+    import trimesh  # deferred (module docstring)
+
     m = trimesh.creation.cone(radius=radius, height=height, sections=sections)
     v = np.array(m.vertices, np.float64)
     v[:, 2] -= v[:, 2].min()  # base at z = 0, apex at z = height
@@ -286,11 +297,15 @@ def _cone(radius, height, sections):
 def _capsule(radius, height):
     """Capsule along Z: ``height`` is the distance between the hemisphere centres
     (trimesh's convention), so the total length is ``height + 2 * radius``."""
+    import trimesh  # deferred (module docstring)
+
     m = trimesh.creation.capsule(height=height, radius=radius, count=CAPSULE_COUNT)
     return _centred_on_z(m.vertices), m.faces
 
 
 def _torus(major_radius, minor_radius):
+    import trimesh  # deferred (module docstring)
+
     m = trimesh.creation.torus(
         major_radius=major_radius,
         minor_radius=minor_radius,

@@ -1,4 +1,5 @@
-"""CPU-only commands never load OpenGL: ``score --help``, a real ``score`` and a ``gate``.
+"""CPU-only commands never load OpenGL: ``score --help``, a real ``score`` and a ``gate``;
+``--help``, ``scenes`` and ``techniques`` load no heavy library at all (issue 27).
 
 Each command runs in a fresh interpreter (this test process has GL loaded by other
 tests), calls ``cli.main`` and then reports which GL modules ``sys.modules`` holds.
@@ -14,7 +15,12 @@ import numpy as np
 import pytest
 from helpers import SMALL_SCENE
 
+from shadowproof import scenes
+from shadowproof.harness.cli.listing import scene_lines, technique_lines
 from shadowproof.harness.records.images import write_exr
+from shadowproof.harness.run.suite import builtin_suite_names
+from shadowproof.raster import registry
+from shadowproof.scenes.catalog import SceneSummary
 
 #: Modules a CPU-only command must not import.
 GL_MODULES = ("OpenGL", "moderngl")
@@ -25,6 +31,7 @@ LAYERS = ("shadowproof.raster", "shadowproof.reference", "shadowproof.harness.ru
 PROBE = """
 import json, sys
 from shadowproof.harness import cli
+exec(sys.argv[2])  # before the command: the self-check imports a technique module here
 try:
     code = cli.main(json.loads(sys.argv[1]))
 except SystemExit as exc:  # --help
@@ -35,9 +42,9 @@ print(json.dumps({{"code": code, "gl_modules": gl, "layers": layers}}))
 """.format(gl_modules=set(GL_MODULES), layers=LAYERS)
 
 
-def _probe(argv, tmp_path) -> dict:
+def _probe(argv, tmp_path, before: str = "") -> dict:
     done = subprocess.run(
-        [sys.executable, "-c", PROBE, json.dumps([str(a) for a in argv])],
+        [sys.executable, "-c", PROBE, json.dumps([str(a) for a in argv]), before],
         capture_output=True,
         text=True,
         cwd=tmp_path,
@@ -93,9 +100,10 @@ def test_gate_loads_no_gl(scored_run):
     assert probe == {"code": 0, "gl_modules": [], "layers": []}
 
 
-def test_a_run_loads_gl_and_says_so_in_the_probe(tmp_path):
-    """The probe sees GL when a command does load it (``techniques`` lists the registry)."""
-    probe = _probe(["techniques"], tmp_path)
+def test_the_probe_sees_gl_where_it_is_loaded(tmp_path):
+    """The probe sees GL when it is loaded (a technique's module imports moderngl), so that
+    the tests above, which find none, do not pass by not looking."""
+    probe = _probe(["gate", "--help"], tmp_path, before="import shadowproof.raster.shadow_map")
     assert probe["code"] == 0 and "moderngl" in probe["gl_modules"]
 
 
@@ -161,3 +169,58 @@ def test_help_imports_no_heavy_library():
     )
     assert done.returncode == 0, done.stderr
     assert json.loads(done.stdout.strip().splitlines()[-1]) == []
+
+
+LISTING_PROBE = """
+import contextlib, io, json, sys
+from shadowproof.harness import cli
+out = io.StringIO()
+with contextlib.redirect_stdout(out):
+    code = cli.main([sys.argv[1]])
+heavy = sorted({{m.split(".")[0] for m in sys.modules}} & {heavy!r})
+print(json.dumps({{"code": code, "heavy": heavy, "out": out.getvalue()}}))
+"""
+
+
+def _listing(verb: str) -> dict:
+    """``shadowproof <verb>`` in a fresh interpreter: its exit code, what it printed and the
+    heavy libraries it imported."""
+    done = subprocess.run(
+        [sys.executable, "-c", LISTING_PROBE.format(heavy=HEAVY_MODULES), verb],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert done.returncode == 0, done.stderr
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+@pytest.mark.parametrize("verb", ["scenes", "techniques"])
+def test_the_listings_import_no_heavy_library(verb):
+    """``shadowproof scenes`` reads each scene's TOML (no mesh built, no trimesh or scipy);
+    ``shadowproof techniques`` reads the techniques' declarations (no GL)."""
+    probe = _listing(verb)
+    assert probe["code"] == 0 and probe["heavy"] == []
+
+
+def test_scenes_lists_what_the_loaded_scenes_hold():
+    """The listing, read from TOML, is the one the scenes give when loaded and built (what
+    ``scenes`` printed before it stopped loading them): triangles, lights, description."""
+    loaded = {name: scenes.load_builtin(name) for name in scenes.builtin_scene_names()}
+    summaries = {
+        name: SceneSummary(
+            light_types=tuple(light.type for light in scene.lights),
+            description=scene.description,
+            triangle_count=scene.triangle_count,
+        )
+        for name, scene in loaded.items()
+    }
+    expected = scene_lines(summaries) + ["", f"suites: {', '.join(builtin_suite_names())}"]
+    assert _listing("scenes")["out"].splitlines() == expected
+
+
+def test_techniques_lists_what_the_technique_classes_declare():
+    """The listing, read from the declarations, is the one the loaded technique classes give
+    (what ``techniques`` printed before it stopped importing them)."""
+    expected = technique_lines(registry.techniques())
+    assert _listing("techniques")["out"].splitlines() == expected

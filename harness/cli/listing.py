@@ -1,4 +1,9 @@
-"""``shadowproof scenes`` and ``shadowproof techniques``: what is built in."""
+"""``shadowproof scenes`` and ``shadowproof techniques``: what is built in.
+
+Both read declarations, not the things declared: a scene's TOML (no mesh is built, so no
+trimesh) and each technique's :class:`~shadowproof.raster.technique.Declaration` (no
+technique module is imported, so no GL): neither waits for libraries it does not use.
+"""
 
 from __future__ import annotations
 
@@ -15,16 +20,25 @@ class Scenes(Command):
     def run(self, args) -> int:
         from shadowproof import scenes
         from shadowproof.harness.run.suite import builtin_suite_names
+        from shadowproof.scenes.catalog import builtin_summary
 
-        rows = []
-        for name in scenes.builtin_scene_names():
-            scene = scenes.load_builtin(name)
-            lights = ", ".join(light.type for light in scene.lights)
-            rows.append((name, f"{scene.triangle_count:d} tris", f"[{lights}]", scene.description))
-        for line in columns(rows, right=(1,)):
+        summaries = {name: builtin_summary(name) for name in scenes.builtin_scene_names()}
+        for line in scene_lines(summaries):
             print(line)
         print(f"\nsuites: {', '.join(builtin_suite_names())}")
         return EXIT_OK
+
+
+def scene_lines(summaries: dict) -> list[str]:
+    """One aligned line per scene: name, triangles, light types, description.
+
+    ``summaries`` maps a scene's name to its :class:`~shadowproof.scenes.catalog.SceneSummary`.
+    """
+    rows = [
+        (name, f"{s.triangle_count:d} tris", f"[{', '.join(s.light_types)}]", s.description)
+        for name, s in summaries.items()
+    ]
+    return columns(rows, right=(1,))
 
 
 def columns(rows: list[tuple[str, ...]], right=(), gap: str = "  ") -> list[str]:
@@ -52,23 +66,34 @@ class Techniques(Command):
     def run(self, args) -> int:
         from shadowproof.raster import registry
 
-        techniques = registry.techniques()
-        # One width per column over every technique's parameters: the blocks align too.
-        params = [
-            (
-                p.name,
-                p.type.__name__,
-                f"default {p.default!s}",
-                p.doc + (f" one of {'|'.join(map(str, p.choices))}" if p.choices else ""),
-            )
-            for cls in techniques.values()
-            for p in cls.params
-        ]
-        lines = iter(columns(params, gap=" "))
-        for name, cls in techniques.items():
-            print(f"{name}  (effects: {', '.join(cls.effects)})")
-            if cls.summary:
-                print(f"    {cls.summary}")
-            for _ in cls.params:
-                print(f"    {next(lines)}")
+        for line in technique_lines(registry.declared()):
+            print(line)
         return EXIT_OK
+
+
+def technique_lines(techniques: dict) -> list[str]:
+    """Each technique's name and effects, its summary and one line per parameter.
+
+    ``techniques`` maps a name to what it declares: a
+    :class:`~shadowproof.raster.technique.Declaration`, or the Technique class itself (both
+    have ``effects``, ``summary`` and ``params``).
+    """
+    # One width per column over every technique's parameters: the blocks align too.
+    params = [
+        (
+            p.name,
+            p.type.__name__,
+            f"default {p.default!s}",
+            p.doc + (f" one of {'|'.join(map(str, p.choices))}" if p.choices else ""),
+        )
+        for declared in techniques.values()
+        for p in declared.params
+    ]
+    param_lines = iter(columns(params, gap=" "))
+    lines = []
+    for name, declared in techniques.items():
+        lines.append(f"{name}  (effects: {', '.join(declared.effects)})")
+        if declared.summary:
+            lines.append(f"    {declared.summary}")
+        lines += [f"    {next(param_lines)}" for _ in declared.params]
+    return lines
