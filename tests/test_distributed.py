@@ -65,7 +65,7 @@ def cluster():
             n_workers=2,
             threads_per_worker=1,
             processes=True,
-            dashboard_address=None,
+            dashboard_address=":0",
             silence_logs=50,
         ) as c,
         Client(c) as client,
@@ -310,7 +310,7 @@ def no_workers():
     """A scheduler whose every worker is gone (none was ever started)."""
     from distributed import LocalCluster
 
-    with LocalCluster(  # dashboard on a free port: the other cluster's holds 8787
+    with LocalCluster(
         n_workers=0, processes=True, dashboard_address=":0", silence_logs=50
     ) as cluster:
         yield cluster.scheduler_address
@@ -414,3 +414,20 @@ def test_cases_pending_with_no_worker_left_end_the_run_and_a_live_worker_keeps_i
     client.workers = {}
     with pytest.raises(distributed.ClusterLostError, match=r"for 0.3 s with 1 case\(s\) left"):
         next(done)
+
+
+def test_two_local_clusters_on_one_machine_both_start():
+    """Dask's HTTP server binds port 8787 even without a dashboard: two `--scheduler
+    local:N` runs at once (two CI jobs on one machine) clashed there ("Port 8787 is already
+    in use"). Each local cluster takes a free port."""
+    first = distributed.connect("local:1")
+    try:
+        second = distributed.connect("local:1")
+        try:
+            assert first[0].scheduler_info()["address"] != second[0].scheduler_info()["address"]
+        finally:
+            second[0].close()
+            second[1].close()
+    finally:
+        first[0].close()
+        first[1].close()

@@ -30,17 +30,19 @@ from shadowproof.harness.records.results import (
 )
 from shadowproof.harness.run.oracle import ReferenceOracle
 from shadowproof.harness.scoring import masks, metrics
+from shadowproof.harness.scoring.cascades import cascade_index_image
 from shadowproof.harness.scoring.scorers import SCORERS, edge_tolerance
 from shadowproof.harness.scoring.temporal import (
     LIT_THRESHOLD,
     TemporalAccumulator,
     TemporalFrame,
+    flicker_heat_image,
     summarise_sequence,
 )
 from shadowproof.raster import registry
 from shadowproof.raster.context import get_context
 from shadowproof.raster.gpu_scene import GPUScene
-from shadowproof.reference import Reference, ReferenceCache
+from shadowproof.reference import Reference, ReferenceCache, SequenceTracer
 from shadowproof.scenes.limits import require_scored_pixels
 from shadowproof.scenes.model import Effect
 
@@ -50,12 +52,16 @@ NEAR_HALF_METRICS = ("aliasing_rate", "boundary_mean_px")
 NEAR_PREFIX = "near_"
 #: Every key :func:`near_half_metrics` returns.
 NEAR_METRIC_NAMES = tuple(NEAR_PREFIX + name for name in NEAR_HALF_METRICS)
-#: Largest flicker count the flicker-heat image shows at full brightness.
-FLICKER_HEAT_FULL = 8
 
 
-def trace_references(reference: Reference, scene) -> tuple[str, object]:
-    """Trace (or load from the cache) the reference of every frame of ``scene``.
+def trace_references(reference: Reference, scene, progress=None) -> tuple[str, object]:
+    """Trace (or load from the cache) the reference of every frame of ``scene``;
+    ``progress("frame", (scene name, frame number from 1, frames))`` after each.
+
+    The frames not in the cache are traced in order by one
+    :class:`~reference.SequenceTracer`: a frame reuses the BVHs, triangle table and
+    primary hits it shares with the one before and traces only the shadow rays of the
+    lights that moved (bit-identical to tracing each frame alone).
 
     Returns
     -------
@@ -71,12 +77,13 @@ def trace_references(reference: Reference, scene) -> tuple[str, object]:
         A frame with no scored pixel (:func:`~scenes.limits.require_scored_pixels`).
     """
     statuses, first = set(), None
-    for k in range(scene.frame_count):
+    for k, frame in enumerate(reference.sequence(scene)):
         still = scene.frame(k)
-        frame = reference.frame(still)
         require_scored_pixels(still, frame.hit, [lv and lv.receives for lv in frame.lights])
         statuses.add(frame.cache["status"])
         first = frame if first is None else first
+        if progress is not None:
+            progress("frame", (scene.name, k + 1, scene.frame_count))
     return sequence_status(statuses), first
 
 
@@ -161,36 +168,6 @@ def _median_timing(timings: list[dict]) -> dict:
                 f"{k}: {first.get('gpu_timing_note', '')}"
             )
     return out
-
-
-def flicker_heat_image(count: np.ndarray) -> np.ndarray:
-    """How often each pixel flickered, as an (H, W, 3) uint8 image: black never, rising
-    through red to yellow at :data:`FLICKER_HEAT_FULL` or more."""
-    share = np.clip(count / FLICKER_HEAT_FULL, 0.0, 1.0)
-    rgb = np.stack(
-        [np.clip(2.0 * share, 0, 1), np.clip(2.0 * share - 1.0, 0, 1), np.zeros_like(share)],
-        axis=-1,
-    )
-    return (255.0 * rgb + 0.5).astype(np.uint8)
-
-
-def cascade_index_image(index: np.ndarray) -> np.ndarray:
-    """A cascade-index image as (H, W, 3) uint8: one colour per cascade, black none."""
-    palette = np.array(
-        [
-            [27, 158, 119],
-            [217, 95, 2],
-            [117, 112, 179],
-            [231, 41, 138],
-            [102, 166, 30],
-            [230, 171, 2],
-            [166, 118, 29],
-            [102, 102, 102],
-            [0, 0, 0],
-        ],
-        np.uint8,
-    )
-    return palette[np.where(index >= 0, index, len(palette) - 1)]
 
 
 @dataclass(eq=False)
@@ -328,8 +305,10 @@ def run_case(task) -> dict:
         target_stderr=task.reference_stderr,
     )
 
+    tracer = SequenceTracer()  # a frame the cache lacks is traced reusing the last one's
+
     def frame_at(k):
-        return reference.frame(scene.frame(k))
+        return reference.frame(scene.frame(k), tracer)
 
     rendered = render_sequence(
         get_context(),

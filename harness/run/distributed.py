@@ -141,7 +141,10 @@ def _start_local_cluster(cluster_class, workers: int):
                 n_workers=workers,
                 threads_per_worker=1,
                 processes=True,
-                dashboard_address=":0" if _has_bokeh() else None,
+                # A free port, never Dask's default 8787: its HTTP server (health,
+                # metrics) binds one even without a dashboard, and a second run on this
+                # machine would find 8787 taken.
+                dashboard_address=":0",
                 silence_logs=50,
             )
         except Exception as exc:  # noqa: BLE001 -- Dask raises RuntimeError, TimeoutError, ...

@@ -490,7 +490,7 @@ def trace_references(
             progress("reference", scene.name)
             shown = [t for t in tasks if t.scene_target == target]
             if scene.animation is not None:  # every frame's reference: run.animation
-                statuses[scene.name], first = animation.trace_references(reference, scene)
+                statuses[scene.name], first = animation.trace_references(reference, scene, progress)
                 write_references(out_dir, scene.frame(0), first, shown)
                 continue
             frame = reference.frame(scene)
@@ -552,8 +552,9 @@ def run(
         error (``--reference-samples``, ``--reference-stderr``; see ``reference.area``).
     progress : callable or None
         Called as ``progress(kind, payload)``: ``("scenes", n_scenes)``, ``("reference",
-        scene_name)`` before each scene's reference, ``("plan", n_cases)`` and ``("case",
-        record)`` after each case. Library code prints nothing itself.
+        scene_name)`` before each scene's reference, ``("frame", (scene_name, k,
+        frames))`` after each frame of an animated one, ``("plan", n_cases)`` and
+        ``("case", record)`` after each case. Library code prints nothing itself.
 
     Raises
     ------
