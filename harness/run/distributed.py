@@ -25,9 +25,7 @@ Only this module imports ``distributed`` (the optional extra ``shadowproof[dask]
 
 from __future__ import annotations
 
-import contextlib
 import os
-import signal
 import threading
 import time
 from pathlib import Path
@@ -35,6 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from shadowproof.harness.records.results import DEFAULT_REPETITIONS
+from shadowproof.harness.run.signals import sigint_blocked
 from shadowproof.scenes.errors import UserError
 
 #: Environment variable naming the scheduler when ``--scheduler`` is not given.
@@ -120,7 +119,7 @@ def connect(scheduler: str):
         # The resource tracker is started first: starting it unblocks SIGINT in the
         # thread that does (multiprocessing.resource_tracker), which would be that one.
         resource_tracker.ensure_running()
-        with _sigint_blocked():
+        with sigint_blocked():
             cluster = _start_local_cluster(LocalCluster, value)
         return Client(cluster), cluster
     return _client_within(Client, value, CONNECT_TIMEOUT_S), None
@@ -212,20 +211,6 @@ def _completed(client, futures):
             continue
         idle_since = None
         yield from done
-
-
-@contextlib.contextmanager
-def _sigint_blocked():
-    """SIGINT blocked in this thread for the duration (the main thread only; elsewhere a
-    no-op); a Ctrl-C meanwhile is delivered when the block ends."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
-    try:
-        yield
-    finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
 def _client_within(client_class, address: str, seconds: float):

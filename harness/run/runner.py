@@ -52,6 +52,7 @@ from shadowproof.harness.run.case import (
     write_references,
 )
 from shadowproof.harness.run.oracle import ReferenceOracle
+from shadowproof.harness.run.signals import sigint_blocked
 from shadowproof.harness.run.suite import Plan
 from shadowproof.harness.scoring.scorers import case_effects
 from shadowproof.raster import registry
@@ -255,21 +256,6 @@ def _run_case_in_worker(index: int, task: CaseTask) -> dict:
     return run_case(task)
 
 
-@contextlib.contextmanager
-def _sigint_blocked():
-    """Block SIGINT while workers are spawned: they inherit the mask, so a Ctrl-C typed
-    while they start never interrupts (and never prints a traceback from) one of them; a
-    Ctrl-C meanwhile reaches this process when the block ends."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
-    try:
-        yield
-    finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, old)
-
-
 #: A process pool's management thread raises when a worker is killed under it (spawning
 #: its replacement, reading a closed pipe); the pool's futures then fail with
 #: BrokenProcessPool, which the run turns into a retry or exit 4. The thread's own
@@ -318,7 +304,7 @@ def _run_batch(context, tasks, batch, workers, records, on_record) -> list[int] 
     futures = []
     try:
         try:
-            with _sigint_blocked():
+            with sigint_blocked():
                 for i in batch:
                     futures.append((i, executor.submit(_run_case_in_worker, i, tasks[i])))
         except BrokenProcessPool:  # a worker died while the cases were being handed out
