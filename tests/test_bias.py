@@ -10,7 +10,7 @@ import pytest
 from helpers import builtin, reference_frame
 
 from shadowproof.harness import cli
-from shadowproof.harness.analysis import bias
+from shadowproof.harness.analysis import bias, bias_sweep
 from shadowproof.harness.cli import bias as cli_bias
 from shadowproof.harness.scoring.scorers import score_hard as score
 from shadowproof.raster import light_space
@@ -85,7 +85,7 @@ def _measured(ctx, scene, frame, params, kind, values):
     try:
         out = []
         for v in values:
-            p = ShadowMap.resolve_params({**params, **bias.SWEEP_ZEROES, kind: float(v)})
+            p = ShadowMap.resolve_params({**params, **bias_sweep.SWEEP_ZEROES, kind: float(v)})
             metrics, _ = score(scene, frame, 0, ShadowMap().render(ctx, gpu_scene, 0, p, 1))
             out.append(metrics)
         return out
@@ -111,6 +111,72 @@ def test_predicted_curve_is_what_the_real_shadow_map_measures(ctx, name, cull, k
     measured = [m[rate] or 0.0 for m in _measured(ctx, scene, frame, params, kind, entry["values"])]
     np.testing.assert_allclose(measured, entry["predicted"][rate], atol=2e-3)
     assert max(measured) > 0.005  # the sweep crosses the edge: the check can fail
+
+
+def test_the_sweep_scorers_rates_are_score_hards(ctx):
+    """The verify sweep's rates (reference-side work done once, registration only where
+    an error lies beyond the edge tolerance) against the full scorer's, on a sweep that
+    meets every path: no error beyond the tolerance, errors the registration leaves
+    alone, errors it calls misregistration (the normal offset moves the shadow), and
+    renders whose masks repeat (every kind's 0)."""
+    scene = builtin("contact_box", 240, 180)
+    frame = reference_frame(scene)
+    params = ShadowMap.resolve_params({"resolution": 512, "cull": "back", "pcf": 1})
+    sweeps = {"depth_bias": [0.0, 0.05, 0.3, 0.6], "normal_offset": [0.0, 2.0, 6.0]}
+    scorer = bias_sweep.SweepScorer(scene, frame, 0)
+    gpu_scene = GPUScene(ctx, scene)
+    misregistered = []
+    try:
+        for kind, values in sweeps.items():
+            for v in values:
+                p = ShadowMap.resolve_params({**params, **bias_sweep.SWEEP_ZEROES, kind: v})
+                result = ShadowMap().render(ctx, gpu_scene, 0, p, 0)
+                metrics, _ = score(scene, frame, 0, result)
+                expected = tuple(metrics[name] for name in bias_sweep.MEASURED_RATES)
+                assert scorer.rates(result) == expected, (kind, v)
+                misregistered.append(metrics["misregistration_pixels"] > 0)
+    finally:
+        gpu_scene.release()
+    assert any(misregistered) and not all(misregistered)
+
+
+def test_normal_offset_rates_traced_once_a_texel_are_those_traced_per_value():
+    """Each texel traced once for every value (:func:`bias.traced_normal_offset_rates`)
+    against every pixel's texel traced afresh at each value, as the analysis did before."""
+    scene = builtin("spot_light", 240, 180)
+    frame = reference_frame(scene)
+    space = bias.LightSpace(scene, frame, 0, resolution=256, cull="none")
+    gaps = bias.gaps_for(scene, frame, 0, resolution=256, space=space)
+    values = [0.0, 0.5, 1.0, 3.0]
+    lt, st = max(gaps.lit_total, 1), max(gaps.shadow_total, 1)
+    per_value = []
+    for k in values:
+        points = space.p + space.n * (k * space.texel)[:, None]
+        z, tc, faces = space._project(points)
+        texels = space.texel_keys(tc, faces)
+        z_map = np.array([space.texel_depth(texels[i : i + 1])[0] for i in range(0, len(z), 97)])
+        np.testing.assert_array_equal(space.stored_depth(texels)[::97], z_map)
+        acne, pp, leak = bias._rates_from_gaps(gaps, space.gap(k)[space.away])
+        per_value.append((acne / lt, pp / st, leak / st))
+    traced = bias.traced_normal_offset_rates(space, gaps, values)
+    names = ("acne_rate", "peter_panning_rate", "light_leak_rate")
+    assert list(zip(*(traced[n] for n in names))) == per_value
+
+
+@pytest.mark.parametrize("kind", ["orthographic", "perspective", "other"])
+def test_clip_uv_is_the_matrix_products(kind):
+    """A shadow map's projection has one non-zero entry in clip x, y and w: the product
+    alone is the matrix product's bits; another projection gets the matrix product."""
+    rng = np.random.default_rng(7)
+    view_pos = np.c_[rng.normal(size=(1000, 2)), -rng.uniform(0.5, 20.0, 1000), np.ones(1000)]
+    projection = {
+        "orthographic": light_space.orthographic(3.7, 0.1, 25.0),
+        "perspective": light_space.perspective(71.0, 1.0, 0.1, 25.0),
+        "other": light_space.perspective(71.0, 1.0, 0.1, 25.0) + 0.01,
+    }[kind]
+    clip = view_pos @ projection.T
+    expected = (clip[:, :2] / clip[:, 3:4]) * 0.5 + 0.5
+    np.testing.assert_array_equal(bias._clip_uv(view_pos, projection), expected)
 
 
 def test_no_constant_bias_works_on_a_thin_caster_by_a_steep_wall_but_slope_bias_does():

@@ -161,6 +161,41 @@ def _first_drawn_hit(caster: RayCaster, origins, directions, front_of, cull: str
     return result
 
 
+#: :meth:`LightSpace.texel_keys` of a NaN texel coordinate: no texel, nothing stored.
+NO_TEXEL = -1
+
+
+def _clip_uv(view_pos: np.ndarray, projection: np.ndarray) -> np.ndarray:
+    """``clip.xy / clip.w * 0.5 + 0.5`` of ``clip = projection @ view_pos`` ((N, 4) each).
+
+    A shadow map's projection (``light_space.orthographic``, ``.perspective``) has one
+    non-zero entry in each of its rows x, y and w, so each of those clip coordinates is
+    one product plus exact zeros (for finite ``view_pos``): the same bits whatever order a
+    matrix product sums in. They are computed as that product, without the threads a
+    BLAS product starts for an (N, 4) matrix (which spin for most of its time on a busy
+    machine); a projection of another shape gets the matrix product.
+    """
+    rows = projection[[0, 1, 3]]
+    columns = [np.flatnonzero(row) for row in rows]
+    if any(len(c) != 1 for c in columns):
+        clip = view_pos @ projection.T
+        return (clip[:, :2] / clip[:, 3:4]) * 0.5 + 0.5
+    x, y, w = (view_pos[:, c[0]] * row[c[0]] for row, c in zip(rows, columns))
+    return (np.stack([x, y], axis=1) / w[:, None]) * 0.5 + 0.5
+
+
+def _sorted_unique(keys: np.ndarray) -> np.ndarray:
+    """``np.unique(keys)`` by a sort (numpy's hashed unique is several times slower on
+    millions of mostly distinct integers)."""
+    keys = np.sort(keys)
+    return keys[np.r_[True, keys[1:] != keys[:-1]]] if len(keys) else keys
+
+
+def _gap(z: np.ndarray, z_map: np.ndarray) -> np.ndarray:
+    """``z - z_map``, ``-inf`` where the map stores nothing (``z_map`` NaN)."""
+    return np.where(np.isnan(z_map), -np.inf, z - z_map)
+
+
 class LightSpace:
     """The analysed pixels of one scene light in the shadow map's projection, and the
     texel rays through it: everything :func:`gaps_for` and the normal-offset trace need.
@@ -213,16 +248,42 @@ class LightSpace:
         faces = self._faces(points)
         hom = np.concatenate([points, np.ones((len(points), 1))], axis=1)
         view_pos = np.einsum("nij,nj->ni", self.proj.views[faces], hom)
-        clip = view_pos @ self.proj.projection.T
-        uv = (clip[:, :2] / clip[:, 3:4]) * 0.5 + 0.5
+        uv = _clip_uv(view_pos, self.proj.projection)
         return -view_pos[:, 2], uv * self.resolution, faces
 
-    def stored_depth(self, texel_coords: np.ndarray, faces: np.ndarray) -> np.ndarray:
-        """The depth the map stores in the texel holding each texel coordinate: the first
-        drawn surface along the ray through the texel's centre; NaN where none."""
-        proj, count = self.proj, len(texel_coords)
-        index = np.clip(np.floor(texel_coords), 0, self.resolution - 1)
-        centre_ndc = (index + 0.5) / self.resolution * 2.0 - 1.0
+    def texel_keys(self, texel_coords: np.ndarray, faces: np.ndarray) -> np.ndarray:
+        """The texel holding each texel coordinate (clamped to the map), as one integer a
+        texel, ``(face * resolution + row) * resolution + column``; :data:`NO_TEXEL` where
+        a coordinate is NaN."""
+        res = self.resolution
+        finite = ~np.isnan(texel_coords).any(axis=1)
+        index = np.clip(np.floor(np.where(finite[:, None], texel_coords, 0.0)), 0, res - 1)
+        keys = (faces.astype(np.int64) * res + index[:, 1].astype(np.int64)) * res
+        return np.where(finite, keys + index[:, 0].astype(np.int64), NO_TEXEL)
+
+    def stored_depth(self, texels: np.ndarray) -> np.ndarray:
+        """The depth the map stores in each texel of ``texels`` (:meth:`texel_keys`): the
+        first drawn surface along the ray through the texel's centre; NaN where none.
+        Each texel is traced once however often it appears."""
+        unique, which = np.unique(texels, return_inverse=True)
+        return self.texel_depth(unique)[which.reshape(-1)]
+
+    def texel_depth(self, texels: np.ndarray) -> np.ndarray:
+        """:meth:`stored_depth` of each texel of ``texels``, one ray a texel. Every ray is
+        made and traced on its own (element-wise arithmetic, one Embree query a ray), so
+        a texel's depth is the same bits in whatever set of texels it is traced."""
+        drawn = texels != NO_TEXEL
+        if drawn.all():
+            return self._texel_ray_depth(texels)
+        depth = np.full(len(texels), np.nan)
+        depth[drawn] = self._texel_ray_depth(texels[drawn])
+        return depth
+
+    def _texel_ray_depth(self, texels: np.ndarray) -> np.ndarray:
+        proj, count, res = self.proj, len(texels), self.resolution
+        faces = texels // (res * res)
+        index = np.stack([texels % res, (texels // res) % res], axis=1).astype(np.float64)
+        centre_ndc = (index + 0.5) / res * 2.0 - 1.0
         inv_views = np.linalg.inv(proj.views)[faces]
         if proj.perspective:
             d_view = np.stack(
@@ -257,10 +318,17 @@ class LightSpace:
     def gap(self, normal_offset_texels: float = 0.0) -> np.ndarray:
         """``z(p') - z_map(c(p'))`` at each pixel's lookup point ``p' = p + k texel n``
         (the shader's normal offset); ``-inf`` where the map stores nothing there."""
-        points = self.p + self.n * (normal_offset_texels * self.texel)[:, None]
-        z, tc, faces = self._project(points)
-        z_map = self.stored_depth(tc, faces)
-        return np.where(np.isnan(z_map), -np.inf, z - z_map)
+        z, texels = self.lookup(normal_offset_texels)
+        return _gap(z, self.stored_depth(texels))
+
+    def lookup(self, normal_offset_texels: float, where: np.ndarray | None = None):
+        """Each pixel's lookup point's depth ``z(p')`` and texel (:meth:`texel_keys`), at
+        the analysed pixels ``where`` ((N,) bool; all by default): each pixel's on its own,
+        the same bits as on every pixel."""
+        at = slice(None) if where is None else where
+        offset = (normal_offset_texels * self.texel[at])[:, None]
+        z, tc, faces = self._project(self.p[at] + self.n[at] * offset)
+        return z, self.texel_keys(tc, faces)
 
 
 def gaps_for(
@@ -447,8 +515,8 @@ def analyse(
     projection; the analysis is that of ``pcf = 1`` (see docs/bias.md for wider kernels).
     Constant and slope-scaled bias are exact for every value (the window's edges are
     thresholds of single pixels). Normal offset also moves the lookup across the map, so
-    its curve is traced afresh at each of the ``steps`` values and its window is known to
-    one step.
+    its curve is traced at each of the ``steps`` values (each texel any of them looks up
+    once) and its window is known to one step.
     """
     space = LightSpace(
         scene, frame, light_index, resolution=params["resolution"], cull=params["cull"]
@@ -503,11 +571,29 @@ def _rates_from_gaps(gaps: Gaps, gap_at_value: np.ndarray) -> tuple[int, int, in
 
 
 def traced_normal_offset_rates(space: LightSpace, gaps: Gaps, values) -> dict:
-    """Predicted rates at each normal offset, tracing the moved lookups' texel rays."""
+    """Predicted rates at each normal offset, tracing the moved lookups' texel rays.
+
+    Neighbouring pixels and neighbouring offsets look up the same texels again and
+    again: each texel any value looks up is traced once, for all the values (a texel's
+    depth is the same bits in any set, :meth:`LightSpace.texel_depth`).
+    """
+    looks = {}
+    for k in map(float, values):
+        if k != 0.0 and k not in looks:  # the gaps hold the lookups at 0
+            z, texels = space.lookup(k, space.away)
+            looks[k] = (z, *np.unique(texels, return_inverse=True))
+    uniques = [unique for _, unique, _ in looks.values()]
+    traced = _sorted_unique(np.concatenate(uniques)) if uniques else np.zeros(0, np.int64)
+    depth = space.texel_depth(traced)
     lt, st = max(gaps.lit_total, 1), max(gaps.shadow_total, 1)
     out = {"acne_rate": [], "peter_panning_rate": [], "light_leak_rate": [], "lost_shadow_rate": []}
-    for k in values:
-        acne, pp, leak = _rates_from_gaps(gaps, space.gap(float(k))[space.away])
+    for k in map(float, values):
+        if k == 0.0:
+            gap = gaps.gap
+        else:
+            z, unique, which = looks[k]
+            gap = _gap(z, depth[np.searchsorted(traced, unique)][which.reshape(-1)])
+        acne, pp, leak = _rates_from_gaps(gaps, gap)
         out["acne_rate"].append(acne / lt)
         out["peter_panning_rate"].append(pp / st)
         out["light_leak_rate"].append(leak / st)
@@ -555,84 +641,3 @@ def grid_window(kind: str, values, predicted: dict, gaps: Gaps, max_rate: float)
 def _finite(value: float):
     """JSON has no infinity: an unbounded window edge is null."""
     return value if math.isfinite(value) else None
-
-
-#: ``shadow_map`` parameters a verification sweep of each kind sets (the others are 0).
-SWEEP_ZEROES = {"depth_bias": 0.0, "slope_bias": 0.0, "normal_offset": 0.0}
-
-
-def verify(
-    ctx, gpu_scene, frame, light_index: int, params: dict, record: dict, score, progress=None
-) -> None:
-    """Run the real ``shadow_map`` at each predicted value and add the measured rates.
-
-    ``score(scene, frame, light, result) -> (metrics, classes)`` is the hard-shadow
-    scorer; ``progress(text)``, when given, hears of each render (``depth_bias 3/16``).
-    Renders are untimed: a measured rate never depends on a timer reading. Each kind's record gains ``measured`` (the rates at each value) and ``check``:
-    where the measured acne rate first falls to ``max_rate`` and where the measured lost
-    shadow rate last stays at it, against the predicted window, in sweep steps.
-    """
-    from shadowproof.raster import registry
-
-    cls = registry.get("shadow_map")
-    technique = cls()
-    max_rate = record["max_rate"]
-    for kind, entry in record["kinds"].items():
-        measured = {
-            "acne_rate": [],
-            "peter_panning_rate": [],
-            "light_leak_rate": [],
-            "lost_shadow_rate": [],
-        }
-        for i, value in enumerate(entry["values"]):
-            if progress is not None:
-                progress(f"{kind} {i + 1}/{len(entry['values'])}")
-            resolved = cls.resolve_params({**params, **SWEEP_ZEROES, "pcf": 1, kind: value})
-            result = technique.render(ctx, gpu_scene, light_index, resolved, 0)
-            metrics, _ = score(gpu_scene.scene, frame, light_index, result)
-            pp = metrics["peter_panning_rate"] or 0.0
-            leak = metrics["light_leak_rate"] or 0.0
-            measured["acne_rate"].append(metrics["acne_rate"] or 0.0)
-            measured["peter_panning_rate"].append(pp)
-            measured["light_leak_rate"].append(leak)
-            measured["lost_shadow_rate"].append(pp + leak)
-        entry["measured"] = measured
-        entry["check"] = _check(entry, max_rate)
-
-
-def _check(entry: dict, max_rate: float) -> dict:
-    """The sweep's own window edges against the predicted ones, in steps of the sweep."""
-    values = np.asarray(entry["values"])
-    step = float(values[1] - values[0]) if len(values) > 1 else 0.0
-    m = entry["measured"]
-    ok_acne = [v for v, r in zip(values, m["acne_rate"]) if r <= max_rate]
-    window = entry["window"]
-    out = {
-        "step": step,
-        "measured_acne_low": float(min(ok_acne)) if ok_acne else None,
-        "measured_lost_high": None,
-    }
-    # The largest value of the first run of values that keep the shadow.
-    for v, r in zip(values, m["lost_shadow_rate"]):
-        if r > max_rate:
-            break
-        out["measured_lost_high"] = float(v)
-    if window is not None:
-        low, high = window
-        out["acne_within_one_step"] = (
-            out["measured_acne_low"] is not None
-            and abs(out["measured_acne_low"] - low) <= step + 1e-12
-        )
-        if high is not None and high <= values[-1]:
-            out["lost_within_one_step"] = (
-                out["measured_lost_high"] is not None
-                and abs(out["measured_lost_high"] - high) <= step + 1e-12
-            )
-    else:
-        both = [
-            v
-            for v, a, lo in zip(values, m["acne_rate"], m["lost_shadow_rate"])
-            if a <= max_rate and lo <= max_rate
-        ]
-        out["measured_window_empty"] = not both
-    return out

@@ -107,20 +107,19 @@ class Bias(Command):
                     scene, frame, k, params, max_rate=args.max_rate, steps=args.steps
                 )
                 if args.verify:
-                    from shadowproof.harness.scoring.scorers import score_hard as score
+                    from shadowproof.harness.analysis import bias_sweep
                     from shadowproof.raster.context import get_context
                     from shadowproof.raster.gpu_scene import GPUScene
 
                     ctx = ctx or get_context()
                     gpu_scene = gpu_scene or GPUScene(ctx, scene)
-                    bias.verify(
+                    bias_sweep.verify(
                         ctx,
                         gpu_scene,
                         frame,
                         k,
                         params,
                         record,
-                        score,
                         progress=lambda what, name=scene.name, k=k: print(
                             f"bias: {name} light {k}: {what}", file=sys.stderr, flush=True
                         ),
