@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import signal
 
 import numpy as np
 
@@ -186,3 +187,11 @@ def assert_agreement(frame, result, minimum: float, out_dir, label: str, light: 
     raise AssertionError(
         f"{label}: agreement {share:.5f} below {minimum}; images: " + ", ".join(paths)
     )
+
+
+def as_in_a_terminal() -> None:
+    """The child's Ctrl-C as in a terminal's foreground job: a test run started in the
+    background of a non-interactive shell (``cmd &``, nohup, some CI runners) inherits
+    SIGINT ignored, and a Python started so keeps ignoring it, as POSIX job control
+    intends; the Ctrl-C tests would then test nothing but that."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)

@@ -15,7 +15,7 @@ import time
 from pathlib import Path
 
 import pytest
-from helpers import SMALL_SCENE
+from helpers import SMALL_SCENE, as_in_a_terminal
 
 pytest.importorskip("distributed")
 
@@ -67,7 +67,13 @@ def test_ctrl_c_twice_during_a_cluster_run_is_one_line_and_no_traceback(tmp_path
     argv = [sys.executable, "-m", "shadowproof.harness.cli", "run", str(scene)]
     argv += ["-t", "shadow_map", "--scheduler", "local:2", "--no-cache", "-o", str(tmp_path / "o")]
     with open(err, "w") as sink:
-        run = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=sink, start_new_session=True)
+        run = subprocess.Popen(
+            argv,
+            stdout=subprocess.DEVNULL,
+            stderr=sink,
+            start_new_session=True,
+            preexec_fn=as_in_a_terminal,
+        )
     try:
         _wait_for(err, "reference small_box", run, RUN_TIMEOUT_S)  # the cluster is up
         time.sleep(1.0)

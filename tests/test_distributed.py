@@ -60,17 +60,14 @@ def cluster():
     """A scheduler and two worker processes (each with its own GL context)."""
     from distributed import Client, LocalCluster
 
-    with (
-        LocalCluster(
-            n_workers=2,
-            threads_per_worker=1,
-            processes=True,
-            dashboard_address=":0",
-            silence_logs=50,
-        ) as c,
-        Client(c) as client,
-    ):
-        yield c, client
+    c = LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0", silence_logs=50
+    )
+    try:
+        with Client(c) as client:
+            yield c, client
+    finally:  # a worker slow to exit under load is no failure of these tests
+        distributed.close_local_cluster(c)
 
 
 @pytest.fixture(scope="module")
@@ -310,10 +307,11 @@ def no_workers():
     """A scheduler whose every worker is gone (none was ever started)."""
     from distributed import LocalCluster
 
-    with LocalCluster(
-        n_workers=0, processes=True, dashboard_address=":0", silence_logs=50
-    ) as cluster:
+    cluster = LocalCluster(n_workers=0, processes=True, dashboard_address=":0", silence_logs=50)
+    try:
         yield cluster.scheduler_address
+    finally:
+        distributed.close_local_cluster(cluster)
 
 
 def test_a_cluster_without_workers_is_exit_3_naming_what_was_lost(
@@ -427,7 +425,7 @@ def test_two_local_clusters_on_one_machine_both_start():
             assert first[0].scheduler_info()["address"] != second[0].scheduler_info()["address"]
         finally:
             second[0].close()
-            second[1].close()
+            distributed.close_local_cluster(second[1])
     finally:
         first[0].close()
-        first[1].close()
+        distributed.close_local_cluster(first[1])

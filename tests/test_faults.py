@@ -18,7 +18,7 @@ import time
 from pathlib import Path
 
 import pytest
-from helpers import SMALL_SCENE, cube_scene_toml
+from helpers import SMALL_SCENE, as_in_a_terminal, cube_scene_toml
 
 from shadowproof.harness import cli
 from shadowproof.harness.records import images
@@ -106,20 +106,12 @@ def scene(tmp_path):
     return path
 
 
-def _as_in_a_terminal() -> None:
-    """The child's Ctrl-C as in a terminal's foreground job: a test run started in the
-    background of a non-interactive shell (``cmd &``, nohup, some CI runners) inherits
-    SIGINT ignored, and a Python started so keeps ignoring it, as POSIX job control
-    intends; the Ctrl-C tests would then test nothing but that."""
-    signal.signal(signal.SIGINT, signal.SIG_DFL)
-
-
 def _start(env, *argv):
     return subprocess.Popen(
         [str(SCRIPT), *map(str, argv)],
         env=env,
         start_new_session=True,
-        preexec_fn=_as_in_a_terminal,
+        preexec_fn=as_in_a_terminal,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,

@@ -67,10 +67,15 @@ def scheduler():
     """A scheduler and two worker processes (each with its own GL context)."""
     from distributed import LocalCluster
 
-    with LocalCluster(
+    from shadowproof.harness.run.distributed import close_local_cluster
+
+    cluster = LocalCluster(
         n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0", silence_logs=50
-    ) as cluster:
+    )
+    try:
         yield cluster.scheduler_address
+    finally:  # a worker slow to exit under load is no failure of these tests
+        close_local_cluster(cluster)
 
 
 def _run(suite: Path, out: Path, *where) -> dict:

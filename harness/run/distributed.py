@@ -25,6 +25,7 @@ Only this module imports ``distributed`` (the optional extra ``shadowproof[dask]
 
 from __future__ import annotations
 
+import contextlib
 import os
 import threading
 import time
@@ -604,5 +605,13 @@ def run(
     finally:
         client.close()
         if cluster is not None:
-            cluster.close()
+            close_local_cluster(cluster)
     return runner.write_run(out_dir, env, loaded, statuses, cases)
+
+
+def close_local_cluster(cluster) -> None:
+    """Close a ``local:N`` cluster. A worker process slow to exit on a busy machine (Dask's
+    nanny terminates it, waits 5 s, then raises TimeoutError) is not an error of the run,
+    whose results are complete: it exits on its own moments later."""
+    with contextlib.suppress(TimeoutError):
+        cluster.close()
