@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import signal
+from pathlib import Path
 
 import numpy as np
 
@@ -195,3 +196,19 @@ def as_in_a_terminal() -> None:
     SIGINT ignored, and a Python started so keeps ignoring it, as POSIX job control
     intends; the Ctrl-C tests would then test nothing but that."""
     signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+def session_processes(sid: int) -> list[int]:
+    """Processes of session ``sid`` still alive (zombies not counted: a container's init
+    may never reap an orphan)."""
+    pids = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if fields[0] != "Z" and int(fields[3]) == sid:  # state, ..., session
+            pids.append(int(entry.name))
+    return pids

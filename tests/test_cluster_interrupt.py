@@ -12,10 +12,9 @@ import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import pytest
-from helpers import SMALL_SCENE, as_in_a_terminal
+from helpers import SMALL_SCENE, as_in_a_terminal, session_processes
 
 pytest.importorskip("distributed")
 
@@ -27,25 +26,9 @@ SECOND_PRESS_S = 0.5
 pytestmark = pytest.mark.slow
 
 
-def _session(sid: int) -> list[int]:
-    """Processes of session ``sid`` still alive (zombies not counted: a container's init
-    may never reap an orphan)."""
-    pids = []
-    for entry in Path("/proc").iterdir():
-        if not entry.name.isdigit():
-            continue
-        try:
-            fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
-        except OSError:
-            continue
-        if fields[0] != "Z" and int(fields[3]) == sid:  # state, ..., session
-            pids.append(int(entry.name))
-    return pids
-
-
 def _session_gone(sid: int, timeout_s: float = 60.0) -> bool:
     deadline = time.monotonic() + timeout_s
-    while _session(sid):
+    while session_processes(sid):
         if time.monotonic() > deadline:
             return False
         time.sleep(0.2)
@@ -84,7 +67,7 @@ def test_ctrl_c_twice_during_a_cluster_run_is_one_line_and_no_traceback(tmp_path
     finally:
         if run.poll() is None:
             os.killpg(run.pid, signal.SIGKILL)
-    assert _session_gone(run.pid), f"outlived the run: {_session(run.pid)}"
+    assert _session_gone(run.pid), f"outlived the run: {session_processes(run.pid)}"
     text = err.read_text()
     assert code == 130, text
     assert "Traceback" not in text and "KeyboardInterrupt" not in text, text

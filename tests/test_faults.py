@@ -18,7 +18,7 @@ import time
 from pathlib import Path
 
 import pytest
-from helpers import SMALL_SCENE, as_in_a_terminal, cube_scene_toml
+from helpers import SMALL_SCENE, as_in_a_terminal, cube_scene_toml, session_processes
 
 from shadowproof.harness import cli
 from shadowproof.harness.records import images
@@ -38,21 +38,6 @@ pytestmark = [
     pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads processes from /proc"),
     pytest.mark.slow,  # whole runs in child processes, killed and signalled
 ]
-
-
-def _session(sid: int) -> list[int]:
-    """Processes of session ``sid`` still alive (zombies not counted)."""
-    pids = []
-    for entry in Path("/proc").iterdir():
-        if not entry.name.isdigit():
-            continue
-        try:
-            fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
-        except OSError:
-            continue
-        if fields[0] != "Z" and int(fields[3]) == sid:  # state, ..., session
-            pids.append(int(entry.name))
-    return pids
 
 
 def _children(pid: int) -> list[int]:
@@ -81,7 +66,7 @@ def _wait_until(predicate, timeout=RUN_TIMEOUT_S, poll=0.05):
 
 def _gone(sid: int) -> bool:
     try:
-        _wait_until(lambda: not _session(sid), CLEANUP_TIMEOUT_S)
+        _wait_until(lambda: not session_processes(sid), CLEANUP_TIMEOUT_S)
     except AssertionError:
         return False
     return True
@@ -216,7 +201,7 @@ def test_sigkill_of_the_run_leaves_no_process_and_no_scratch_folder(tmp_path, en
     os.kill(run.pid, signal.SIGKILL)
     run.communicate(timeout=RUN_TIMEOUT_S)
     assert run.returncode == -signal.SIGKILL
-    assert _gone(run.pid), _session(run.pid)
+    assert _gone(run.pid), session_processes(run.pid)
     assert _wait_until(lambda: _no_scratch(env), CLEANUP_TIMEOUT_S)
 
 
