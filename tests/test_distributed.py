@@ -159,6 +159,28 @@ def test_killing_a_worker_mid_run_gives_the_same_results(cluster, suite, local, 
     client.wait_for_workers(2, timeout=60)  # the nanny restarted it
 
 
+def test_what_the_cluster_holds_outlives_every_worker_holding_it(cluster):
+    """The scene and a cached frame are held by tasks, not scattered: scattered data dies
+    with the last worker holding it, and Dask's Active Memory Manager soon leaves a single
+    copy of a broadcast one, so a run lost its scene when that worker was killed (CI,
+    FuturesCancelledError). A held value is computed again on a worker that survives, or
+    on the one the nanny starts."""
+    import numpy as np
+
+    c, client = cluster
+    client.wait_for_workers(2, timeout=60)
+    value = np.arange(10_000)
+    held = distributed._hold(client, value, "scene", everywhere=True)
+    holders = set(client.who_has([held])[held.key])
+    assert len(holders) == 2  # copied to every worker, as a broadcast scatter was
+    pids = client.run(os.getpid)
+    for address in holders:
+        os.kill(pids[address], signal.SIGKILL)
+    total = client.submit(np.sum, held, pure=False).result(timeout=120)
+    assert total == value.sum()
+    client.wait_for_workers(2, timeout=60)  # the nannies restarted them
+
+
 class _Listener:
     """A TCP server on 127.0.0.1 that accepts connections and then stays silent, or
     answers each with ``reply`` (bytes that are not Dask's protocol)."""

@@ -4,9 +4,10 @@
 existing Dask scheduler; ``--scheduler local:N`` starts a ``LocalCluster`` of N worker
 processes. The task graph, per scene:
 
+- the scene is one task that holds it (:func:`_hold`), copied to every worker;
 - each band of image rows of the reference frame is one task (an area-light reference's
   expensive bands spread over the cluster); a merge task stacks them. A frame the client's
-  cache already holds is not traced: it is scattered to the cluster instead;
+  cache already holds is not traced: a task holds it instead;
 - each case is one task that depends on its scene's frame only, so it starts as soon as
   that frame is merged (no barrier between tracing and rendering);
 - a worker process makes its headless GL context once and its GPU scene once per scene
@@ -18,7 +19,10 @@ stores frames in its reference cache and writes every artifact and results.json 
 ``-o``, atomically, as a local run does. The scene itself travels with the tasks, so a
 scene file need not exist on the workers. Results are bit-identical to ``--jobs 1``: the
 same code scores the same pixels, and a frame traced in bands is bit-identical to one
-traced whole. A worker that dies has its tasks rerun elsewhere by the scheduler.
+traced whole. A worker that dies has its tasks rerun elsewhere by the scheduler, and
+whatever it held computed again: nothing is scattered, because scattered data dies with the
+last worker holding it (Dask's Active Memory Manager keeps a single copy of a broadcast
+object once few tasks wait on it) and every task waiting on it is cancelled.
 
 Only this module imports ``distributed`` (the optional extra ``shadowproof[dask]``).
 """
@@ -29,6 +33,8 @@ import contextlib
 import os
 import threading
 import time
+import uuid
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -174,7 +180,7 @@ def _lost_cluster_errors() -> tuple[type[BaseException], ...]:
 
 
 def _require_a_worker(client) -> None:
-    """Wait up to :data:`NO_WORKERS_TIMEOUT_S` for a worker (the scene is scattered to
+    """Wait up to :data:`NO_WORKERS_TIMEOUT_S` for a worker (the scene is copied to
     every worker at once, which fails when there is none).
 
     Raises
@@ -359,6 +365,25 @@ def _frames_of(scene) -> list:
     return [scene.frame(k) for k in range(scene.frame_count)]
 
 
+def _held(value):
+    """``value`` itself: see :func:`_hold`."""
+    return value
+
+
+def _hold(client, value, name: str, everywhere: bool = False):
+    """A future of ``value`` that the cluster can compute again: a task whose spec carries
+    the value, so that the scheduler reruns it elsewhere when the worker holding its result
+    dies (``client.scatter`` data is lost with that worker, and the tasks waiting on it are
+    cancelled). ``everywhere`` copies it to every worker now, as a broadcast would."""
+    with warnings.catch_warnings():
+        # A scene with large meshes is a large task; it is sent once, as a scatter was.
+        warnings.filterwarnings("ignore", message="Sending large graph")
+        future = client.submit(_held, value, key=f"{name}-{uuid.uuid4().hex}", pure=False)
+    if everywhere:
+        client.replicate([future])
+    return future
+
+
 def _bands(height: int, workers: int) -> list[tuple[int, int]]:
     edges = np.linspace(0, height, max(1, workers) * BANDS_PER_WORKER + 1).round().astype(int)
     return [(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:]) if b > a]
@@ -366,7 +391,7 @@ def _bands(height: int, workers: int) -> list[tuple[int, int]]:
 
 class _References:
     """Every scene's reference frames as cluster futures: a frame the client's cache holds
-    is scattered, any other traced in bands of rows and merged; an animated scene has one
+    is held by a task (:func:`_hold`), any other traced in bands of rows and merged; an animated scene has one
     frame a keyframe step (:func:`_frames_of`)."""
 
     def __init__(self, client, loaded: dict, cache, soft_overrides: tuple, progress):
@@ -381,7 +406,7 @@ class _References:
             # On every worker: a frame's bands are spread by load, not drawn to one worker
             # by where the scene's data lies (fast bands finish before work stealing
             # moves them).
-            self.scenes[target] = client.scatter(scene, broadcast=True)
+            self.scenes[target] = _hold(client, scene, "scene", everywhere=True)
             progress("reference", scene.name)
             self.frames[target], self.keys[target], statuses = [], [], set()
             for still in _frames_of(scene):
@@ -396,9 +421,13 @@ class _References:
                 statuses.add(status)
                 if cached is not None:
                     cached.cache = {"status": status, "key": key}
-                    self.frames[target].append(client.scatter(cached))
+                    self.frames[target].append(_hold(client, cached, f"cached-{key[:16]}"))
                     continue
-                on_cluster = self.scenes[target] if still is scene else client.scatter(still)
+                on_cluster = (
+                    self.scenes[target]
+                    if still is scene
+                    else _hold(client, still, f"frame-scene-{key[:16]}")
+                )
                 bands = [
                     client.submit(
                         trace_band,
