@@ -5,7 +5,9 @@ entries, the report's pages) goes through :func:`replacing`: a uniquely named te
 file beside the target, renamed onto it when complete and removed on any error, Ctrl-C
 included. Two writers of one file never collide, a reader sees the old file or the new
 one and never half of one, and a symlink at the target is replaced, not written through.
-It lives in the lowest layer so that the reference, the harness and the reports share it.
+A temporary file's name carries its writer's process id (``.NAME-pid1234-XXXXXXXX.ext``),
+so that one left by a writer killed mid-write (``kill -9`` leaves no chance to remove it)
+is removed by the next writer of the folder (:func:`remove_dead_temporaries`). It lives in the lowest layer so that the reference, the harness and the reports share it.
 """
 
 from __future__ import annotations
@@ -13,9 +15,13 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import re
 import stat
 import tempfile
 from pathlib import Path
+
+#: A temporary file of :func:`replacing`: ``PREFIX-pidN-`` then mkstemp's eight characters.
+_TEMPORARY = re.compile(r"-pid(\d+)-[a-z0-9_]{8}(\.[A-Za-z0-9]+)?$")
 
 
 def _umask() -> int:
@@ -53,7 +59,7 @@ def replacing(path, *, suffix: str = ".tmp", prefix: str | None = None):
         Kept at the end of the temporary name (writers that tell the format from it).
     prefix : str, optional
         The temporary name's start (default ``.NAME-``), for a folder whose leftovers of
-        dead processes are swept by name.
+        dead processes are swept by name; ``pidN-`` follows it.
 
     Yields
     ------
@@ -63,7 +69,9 @@ def replacing(path, *, suffix: str = ".tmp", prefix: str | None = None):
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(
-        dir=path.parent, prefix=prefix if prefix is not None else f".{path.name}-", suffix=suffix
+        dir=path.parent,
+        prefix=f"{prefix if prefix is not None else f'.{path.name}-'}pid{os.getpid()}-",
+        suffix=suffix,
     )
     try:
         os.fchmod(fd, new_file_mode())
@@ -76,6 +84,39 @@ def replacing(path, *, suffix: str = ".tmp", prefix: str | None = None):
             os.close(fd)
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's process
+        return True
+    return True
+
+
+def _written_by_a_dead_process(name: str) -> bool:
+    """Whether ``name`` is a temporary file of :func:`replacing` whose writer has ended."""
+    match = _TEMPORARY.search(name)
+    return match is not None and not _alive(int(match[1]))
+
+
+def remove_dead_temporaries(folder) -> int:
+    """Remove, under ``folder``, the hidden temporary files of :func:`replacing` whose
+    writer is no longer running (killed mid-write), and say how many. Symlinks are
+    neither followed nor removed; a live writer's file is left alone."""
+    removed = 0
+    for root, _, files in os.walk(folder):  # os.walk follows no symlinked folder
+        for name in files:
+            if not name.startswith(".") or not _written_by_a_dead_process(name):
+                continue
+            path = Path(root) / name
+            with contextlib.suppress(OSError):
+                if stat.S_ISREG(path.lstat().st_mode):
+                    path.unlink()
+                    removed += 1
+    return removed
 
 
 class BoundedReadError(OSError):

@@ -320,3 +320,37 @@ def test_jobs_1_hands_the_traced_frame_to_its_cases(capsys, tmp_path, scene, mon
         == 0
     )
     assert len(loads) == 2 and len(set(loads)) == 2  # one look-up per scene, by the run
+
+
+#: A run that dies (SIGKILL, nothing can run after it) once an image is written whole into
+#: its temporary file, just before the rename that puts it in place.
+DIES_MID_IMAGE_WRITE = """
+import os, signal, sys
+from shadowproof.harness import cli
+rename = os.replace
+def replace(source, target):
+    if str(target).endswith(".exr"):
+        os.kill(os.getpid(), signal.SIGKILL)
+    return rename(source, target)
+os.replace = replace
+sys.exit(cli.main(sys.argv[1:]))
+"""
+
+
+def test_a_run_killed_mid_image_write_leaves_a_temporary_the_next_run_removes(tmp_path, scene):
+    """Issue 28: a run killed mid image write left ``.NAME-XXXX.exr`` for good. The name
+    now carries its writer's process id, and the next writer of the folder (holding its
+    lock) removes every temporary of a process that has ended; a live one's stays."""
+    out = tmp_path / "out"
+    args = ["run", str(scene), "-o", str(out), "-t", "shadow_map:resolution=64"]
+    args += ["--repetitions", "1", "--jobs", "1"]
+    killed = subprocess.Popen([sys.executable, "-c", DIES_MID_IMAGE_WRITE, *args])
+    assert killed.wait(timeout=RUN_TIMEOUT_S) == -signal.SIGKILL
+    left = [p for p in out.rglob(".*") if f"-pid{killed.pid}-" in p.name]
+    assert len(left) == 1 and left[0].suffix == ".exr" and left[0].stat().st_size > 0
+    live = out / f".other-pid{os.getpid()}-abcdefgh.exr"  # a live writer's
+    live.write_bytes(b"")
+    assert cli.main(args) == 0  # no results.json: the folder holds no run to replace
+    assert not left[0].exists()
+    assert live.exists()
+    assert json.loads((out / "results.json").read_text())["cases"]

@@ -4,8 +4,9 @@ A ``run`` or ``score`` into ``OUT`` holds an exclusive lock on ``OUT/.shadowproo
 (``flock``) while it writes, with its process id in the file; a second writer of the same
 folder is refused with one line naming the holder (exit 2), and ``report`` refuses a
 folder being written. The kernel releases a lock when its process dies, however it dies,
-so the lock of a dead process (a file left by ``kill -9``) is simply taken over. The file
-is removed when its holder is done.
+so the lock of a dead process (a file left by ``kill -9``) is simply taken over, and the
+temporary files that process was writing are removed. The file is removed when its holder
+is done.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ import os
 from pathlib import Path
 
 from shadowproof.scenes.errors import UserError
-from shadowproof.scenes.files import new_file_mode
+from shadowproof.scenes.files import new_file_mode, remove_dead_temporaries
 
 #: The lock file's name in an output folder.
 LOCK_NAME = ".shadowproof.lock"
@@ -83,6 +84,7 @@ def writing(folder, flag: str = "-o"):
         os.close(fd)
     os.ftruncate(fd, 0)
     os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+    remove_dead_temporaries(folder)  # an earlier writer's, killed mid image write
     try:
         yield
     finally:
