@@ -18,6 +18,11 @@ EXIT_OK, EXIT_REGRESSION, EXIT_USAGE, EXIT_ENVIRONMENT, EXIT_INTERNAL = 0, 1, 2,
 #: Exit codes of a run stopped by Ctrl-C (SIGINT) or SIGTERM: 128 + the signal's number.
 EXIT_INTERRUPTED, EXIT_TERMINATED = 130, 143
 
+#: Timed repetitions per case unless a run asks for others: a case's ``timing`` holds their
+#: median and range. Three, the fewest the gate judges a timing on (``min_repetitions``):
+#: on llvmpipe five cost the default suite 28 % more CPU for the same metrics.
+DEFAULT_REPETITIONS = 3  # here, not in records: `run --help` needs no numpy
+
 #: Entry points naming a :class:`Command` subclass each (``pyproject.toml``).
 ENTRY_POINT_GROUP = "shadowproof.commands"
 

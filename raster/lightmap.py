@@ -1,6 +1,6 @@
 """The ``lightmap`` technique: shadows precomputed into a texture atlas, sampled per frame.
 
-The lecture's first way of getting shadows: bake each light's visibility once into
+The oldest way of getting shadows in real time: bake each light's visibility once into
 textures laid over the surfaces, then look it up at run time. The errors are the
 texture's: stair-stepped or blurred edges at low texel density, bleeding across UV seams
 and chart borders, texel-centre offsets.

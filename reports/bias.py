@@ -95,6 +95,22 @@ def plot_record(record: dict, out: Path, relative: str) -> Path:
         return save_figure(fig, out, relative)
 
 
+def window_note(entry: dict) -> str:
+    """What a sampled window (normal offset's, known to one step of its sweep) means, in
+    words for the page; empty for an exact window or an empty one."""
+    window = entry.get("window")
+    if entry.get("exact", True) or window is None or len(entry["values"]) < 2:
+        return ""
+    step, unit = entry["values"][1] - entry["values"][0], entry["unit"]
+    if window[1] is not None and window[0] == window[1]:
+        return (
+            f"a single value of the sweep: the window is narrower than its step of "
+            f"{step:.4g} {unit}, and lies within one step either side of it; sweep finer "
+            "(--steps) to see its width"
+        )
+    return f"sampled every {step:.4g} {unit}: each edge is known to one step"
+
+
 def write_bias_report(document: dict, out: Path, where=None) -> Path:
     """Check ``document`` (named ``where`` in errors; default ``out/bias.json``), then write
     the plots and ``bias.html`` beside it; returns the page."""
@@ -103,4 +119,4 @@ def write_bias_report(document: dict, out: Path, where=None) -> Path:
     check_outputs(out, ["bias.html", "bias", *figures])
     for record, relative in zip(document["lights"], figures):
         plot_record(record, out, relative)
-    return write_page(out, "bias.html.j2", "bias.html", doc=document)
+    return write_page(out, "bias.html.j2", "bias.html", doc=document, window_note=window_note)

@@ -14,10 +14,12 @@ normal number, so no computation overflows, underflows to zero or turns into NaN
 from __future__ import annotations
 
 import os
-
-import numpy as np
+from typing import TYPE_CHECKING
 
 from .errors import SceneError
+
+if TYPE_CHECKING:  # numpy is imported by the checks that use it: `--help` needs none
+    import numpy as np
 
 #: Largest magnitude of any coordinate, vector component or length, in scene units.
 #: Camera-relative positions then stay below ~2e12 and their squared sums below ~1.2e25,
@@ -80,6 +82,8 @@ MAX_NAME_LENGTH = 100
 
 def robust_norm(v: np.ndarray) -> float:
     """Euclidean length of ``v`` without overflow or underflow in the squares."""
+    import numpy as np
+
     scale = float(np.max(np.abs(v)))
     if scale == 0.0 or not np.isfinite(scale):
         return scale
@@ -96,6 +100,8 @@ def placed_object_problem(vertices: np.ndarray, eye: np.ndarray) -> str | None:
     eye : (3,) float64
         Camera position: geometry is rebased around it before float32.
     """
+    import numpy as np
+
     with np.errstate(over="ignore", invalid="ignore"):
         largest = float(np.max(np.abs(vertices))) if len(vertices) else 0.0
     if not np.isfinite(largest) or largest > MAX_COORDINATE:
@@ -133,6 +139,8 @@ def require_scored_pixels(scene, hit: np.ndarray, receives: list) -> None:
     SceneError
         Every primary ray misses, or no light reaches any pixel the camera sees.
     """
+    import numpy as np
+
     where = scene.source_path or scene.name
     if not np.any(hit):
         raise SceneError(

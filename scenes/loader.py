@@ -19,15 +19,14 @@ from pathlib import Path
 import numpy as np
 
 from . import limits
+from .effects import EFFECTS, Effect
 from .errors import SceneError
 from .limits import MAX_COORDINATE, MIN_LENGTH
 from .mesh_files import read_mesh
 from .model import (
-    EFFECTS,
     Animation,
     Camera,
     Channel,
-    Effect,
     Keyframe,
     Light,
     Material,

@@ -9,12 +9,13 @@ that scenes far from the origin keep their precision.
 from __future__ import annotations
 
 import dataclasses
-import enum
 import hashlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+from .effects import Effect
 
 #: Default contact distance ``g`` as a share of the scene's bounding-box diagonal (metrics.md).
 CONTACT_DISTANCE_SHARE = 0.02
@@ -22,17 +23,6 @@ CONTACT_DISTANCE_SHARE = 0.02
 EDGE_TOLERANCE_PX = 1.5
 
 
-class Effect(enum.StrEnum):
-    """What a scene simulates and a case scores (``effects`` in a scene file). Members are
-    the strings a scene file and results.json spell, and compare equal to them."""
-
-    HARD_SHADOWS = "hard_shadows"
-    SOFT_SHADOWS = "soft_shadows"
-    PLANAR_REFLECTIONS = "planar_reflections"
-
-
-#: Every effect, in the order scene files and reports list them.
-EFFECTS = tuple(e.value for e in Effect)
 HARD_LIGHT_TYPES = ("directional", "point", "spot")
 
 
@@ -354,7 +344,7 @@ class Scene:
     tags : tuple of str
         Free labels, e.g. ``("contact", "peter-panning")``.
     effects : tuple of str
-        What is simulated and scored, in ``EFFECTS`` order, as plain strings (the content
+        What is simulated and scored, in ``effects.EFFECTS`` order, as plain strings (the content
         hash sees them so): ``hard_shadows``, ``soft_shadows``, ``planar_reflections``.
     scoring : Scoring
         The edge tolerance and contact distance of its scores.

@@ -220,3 +220,31 @@ def test_bias_refuses_what_it_cannot_analyse(tmp_path, capsys, argv, match):
 
 def test_the_bias_verb_default_rate_is_the_analysis_default():
     assert cli_bias.Bias.DEFAULT_MAX_RATE == bias.DEFAULT_MAX_RATE
+
+
+def test_the_bias_page_says_what_a_one_value_normal_offset_window_means(tmp_path):
+    """Issue 26: the page showed ``0.9457 .. 0.9457`` without saying why. A sampled window
+    of a single value says it is narrower than the sweep's step; a wider one says its edges
+    are known to one step; an exact window says nothing."""
+    from shadowproof.reports import bias as bias_page
+
+    out = tmp_path / "bias"
+    assert (
+        cli.main(["bias", "grazing_plane", "-t", "shadow_map:resolution=256", "-o", str(out)]) == 0
+    )
+    doc = json.loads((out / "bias.json").read_text())
+    kinds = doc["lights"][0]["kinds"]
+    assert bias_page.window_note(kinds["depth_bias"]) == ""  # exact
+    offset = kinds["normal_offset"]
+    values = offset["values"]
+    step = values[1] - values[0]
+    offset["window"] = [values[5], values[5]]
+    note = bias_page.window_note(offset)
+    assert note.startswith("a single value of the sweep") and f"{step:.4g}" in note
+    offset["window"] = [values[3], values[6]]
+    assert bias_page.window_note(offset) == f"sampled every {step:.4g} {offset['unit']}: " + (
+        "each edge is known to one step"
+    )
+    offset["window"] = [values[5], values[5]]
+    page = bias_page.write_bias_report(doc, tmp_path / "again")
+    assert "narrower than its step" in page.read_text()

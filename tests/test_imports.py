@@ -160,9 +160,11 @@ HEAVY_MODULES = {
 
 def test_help_imports_no_heavy_library():
     """``shadowproof --help`` starts without trimesh, scipy, numba, moderngl, OpenGL,
-    OpenImageIO, matplotlib, Dask or Embree: verbs import what they need when they run."""
+    OpenImageIO, matplotlib, Dask or Embree, nor numpy (a third of what was left: the
+    scene model's Effect and a default's home pulled it in): verbs import what they need
+    when they run."""
     done = subprocess.run(
-        [sys.executable, "-c", HELP_PROBE.format(heavy=HEAVY_MODULES)],
+        [sys.executable, "-c", HELP_PROBE.format(heavy=HEAVY_MODULES | {"numpy"})],
         capture_output=True,
         text=True,
         timeout=300,

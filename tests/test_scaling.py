@@ -80,7 +80,7 @@ def test_geometry_families_span_a_thousand_to_a_million_triangles_with_large():
 
 
 def test_volume_quads_grow_like_the_square_root_with_silhouettes_and_linearly_without(ctx):
-    """Work counters, not time: the lecture's claim about silhouette extraction, measured on
+    """Work counters, not time: the usual claim about silhouette extraction, measured on
     three small spheres."""
     family = dataclasses.replace(
         scaling.FAMILIES["sphere"],

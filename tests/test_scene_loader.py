@@ -22,8 +22,8 @@ from scene_texts import (
 
 from shadowproof import scenes
 from shadowproof.scenes import SceneError, UserError, limits, load_scene, parse_scene
+from shadowproof.scenes.effects import EFFECTS
 from shadowproof.scenes.loader import MAX_RESOLUTION_SIDE
-from shadowproof.scenes.model import EFFECTS
 from shadowproof.scenes.primitives import (
     PRIMITIVES,
     ParameterError,

@@ -16,7 +16,6 @@ from shadowproof.harness.command import add_cache_argument as _add_cache_argumen
 from shadowproof.harness.command import add_out_argument as _add_out_argument
 from shadowproof.harness.command import check_writable_dir as _check_writable_dir
 from shadowproof.harness.command import default_out as _default_out
-from shadowproof.scenes.model import Effect
 
 
 class Bias(Command):
@@ -79,6 +78,7 @@ class Bias(Command):
         from shadowproof.harness.records.results import write_results
         from shadowproof.harness.run.suite import make_plan
         from shadowproof.reference import Reference, ReferenceCache
+        from shadowproof.scenes.model import Effect
 
         params = _shadow_map_params(args)
         out = _default_out(args.out)

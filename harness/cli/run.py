@@ -18,6 +18,7 @@ from shadowproof.harness.cli.arguments import (
     run_report_verb,
 )
 from shadowproof.harness.command import (
+    DEFAULT_REPETITIONS,
     EXIT_OK,
     Command,
     UsageError,
@@ -101,8 +102,6 @@ def _add_output_arguments(group) -> None:
 
 def _add_execution_arguments(group) -> None:
     """Where ``run``'s cases run (processes or a cluster) and how often each is timed."""
-    from shadowproof.harness.records.results import DEFAULT_REPETITIONS
-
     group.add_argument(
         "--jobs",
         type=int_at_most(MAX_JOBS, "the CPUs of this machine"),

@@ -38,11 +38,6 @@ SCHEMA_VERSION = 1
 BASELINE_KIND = "shadowproof-baseline"
 #: Version of the baseline file layout (its ``baseline_version``).
 BASELINE_VERSION = 1
-#: Timed repetitions per case unless a run asks for others: a case's ``timing`` holds their
-#: median and range. Three, the fewest the gate judges a timing on (``min_repetitions``):
-#: on llvmpipe five cost the default suite 28 % more CPU for the same metrics.
-DEFAULT_REPETITIONS = 3
-
 #: What a baseline keeps of each case: its identity, metrics and timing.
 BASELINE_CASE_KEYS = ("id", "scene", "light", "effect", "technique", "params", "metrics", "timing")
 

@@ -39,7 +39,7 @@ from pathlib import Path
 
 import numpy as np
 
-from shadowproof.harness.records.results import DEFAULT_REPETITIONS
+from shadowproof.harness.command import DEFAULT_REPETITIONS
 from shadowproof.harness.run.signals import sigint_blocked
 from shadowproof.scenes.errors import UserError
 

@@ -36,8 +36,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from shadowproof import scenes
+from shadowproof.harness.command import DEFAULT_REPETITIONS
 from shadowproof.harness.records.results import (
-    DEFAULT_REPETITIONS,
     TechniqueConfig,
     output_path,
     results_document,

@@ -18,7 +18,7 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass, replace
 
-from shadowproof.scenes.model import Effect
+from shadowproof.scenes.effects import Effect
 
 HARD, SOFT, REFLECTIONS = Effect.HARD_SHADOWS, Effect.SOFT_SHADOWS, Effect.PLANAR_REFLECTIONS
 
