@@ -159,6 +159,39 @@ def test_killing_a_worker_mid_run_gives_the_same_results(cluster, suite, local, 
     client.wait_for_workers(2, timeout=60)  # the nanny restarted it
 
 
+def test_an_animated_reference_is_traced_in_runs_of_frames_that_reuse_work(cluster, tmp_path):
+    """Issue 27: on a cluster each frame of an animated scene was traced whole, in bands,
+    though only the sun moves in anim_sunset. Its frames are cut into one run of
+    consecutive frames a worker, each traced by one task that reuses the BVHs and primary
+    hits (reference.sequence), and the run's metrics, every frame's included, equal a
+    local run's."""
+    import re
+    from importlib import resources
+
+    from distributed import get_task_stream
+
+    c, client = cluster
+    client.wait_for_workers(2, timeout=60)
+    text = (resources.files("shadowproof.scenes") / "builtin" / "anim_sunset.toml").read_text()
+    scene = tmp_path / "anim_sunset.toml"
+    scene.write_text(re.sub(r"(?m)^resolution = .*$", "resolution = [96, 72]", text))
+
+    def run(out, *extra):
+        argv = ["run", str(scene), "-t", "shadow_map:resolution=256", "--repetitions", "1"]
+        assert cli.main([*argv, "--no-cache", "-o", str(out), *extra]) == 0
+        cases = json.loads((out / "results.json").read_text())["cases"]
+        return [(k["id"], k["metrics"], k["sequence"]) for k in cases]
+
+    local = run(tmp_path / "local")
+    with get_task_stream(client) as recorded:
+        remote = run(tmp_path / "remote", "--scheduler", c.scheduler_address)
+    assert remote == local and len(local[0][2]["metrics"]["agreement"]) == 16
+    keys = [str(t["key"]) for t in recorded.data]
+    parts = [k for k in keys if k.startswith("reference-sequence-")]
+    assert len(parts) == 2  # 16 frames: one run of 8 a worker
+    assert not [k for k in keys if "-rows-" in k]  # no frame traced whole in bands
+
+
 def test_what_the_cluster_holds_outlives_every_worker_holding_it(cluster):
     """The scene and a cached frame are held by tasks, not scattered: scattered data dies
     with the last worker holding it, and Dask's Active Memory Manager soon leaves a single

@@ -8,6 +8,9 @@ processes. The task graph, per scene:
 - each band of image rows of the reference frame is one task (an area-light reference's
   expensive bands spread over the cluster); a merge task stacks them. A frame the client's
   cache already holds is not traced: a task holds it instead;
+- an animated scene's frames (no area light, no mirror) are one task per run of
+  consecutive frames, one run a worker, each frame reusing what it shares with the one
+  before it (:func:`trace_sequence_part`);
 - each case is one task that depends on its scene's frame only, so it starts as soon as
   that frame is merged (no barrier between tracing and rendering);
 - a worker process makes its headless GL context once and its GPU scene once per scene
@@ -298,6 +301,27 @@ def merge_frame(bands: list):
     return merge_bands(bands)
 
 
+def trace_sequence_part(scene, frames: list[int], soft) -> list:
+    """Frames ``frames`` (in order) of the animated ``scene``, traced one after another by
+    one :class:`~shadowproof.reference.sequence.SequenceTracer`: each reuses the BVHs,
+    primary hits and unchanged lights of the one before it, as a local run's do, and is
+    bit-identical to tracing it alone."""
+    from shadowproof.reference.sequence import SequenceTracer
+
+    tracer, traced = SequenceTracer(), []
+    stills = [scene.frame(k) for k in frames]
+    for j, still in enumerate(stills):
+        start = time.perf_counter()
+        frame = tracer.trace(still, None, 1, soft, stills[j + 1] if j + 1 < len(stills) else None)
+        frame.reference_ms = (time.perf_counter() - start) * 1e3
+        traced.append(frame)
+    return traced
+
+
+def _part_frame(frames: list, j: int):
+    return frames[j]
+
+
 def _worker_gpu_scene(scene):
     """This worker's GL context (made once) and the GPU scene of ``scene`` (once a scene)."""
     from shadowproof.harness.run.oracle import ReferenceOracle
@@ -391,13 +415,18 @@ def _bands(height: int, workers: int) -> list[tuple[int, int]]:
 
 class _References:
     """Every scene's reference frames as cluster futures: a frame the client's cache holds
-    is held by a task (:func:`_hold`), any other traced in bands of rows and merged; an animated scene has one
-    frame a keyframe step (:func:`_frames_of`)."""
+    is held by a task (:func:`_hold`); any other of a still scene is traced in bands of rows
+    and merged. An animated scene has one frame a keyframe step (:func:`_frames_of`): the
+    frames the cache lacks are cut into one run of consecutive frames a worker, each run
+    traced by one task that reuses what a frame shares with the one before it
+    (:func:`trace_sequence_part`); a sequence with area lights or mirrors, whose frames
+    share only their geometry, is traced frame by frame in bands instead."""
 
     def __init__(self, client, loaded: dict, cache, soft_overrides: tuple, progress):
         from shadowproof.harness.run.animation import sequence_status
         from shadowproof.reference.area import soft_settings
         from shadowproof.reference.cache import cache_key
+        from shadowproof.reference.frame import traced_effects
 
         workers = max(1, len(client.scheduler_info().get("workers", {})))
         self.cache, self.loaded = cache, loaded
@@ -409,6 +438,9 @@ class _References:
             self.scenes[target] = _hold(client, scene, "scene", everywhere=True)
             progress("reference", scene.name)
             self.frames[target], self.keys[target], statuses = [], [], set()
+            _, area, mirrors = traced_effects(scene)
+            in_parts = scene.animation is not None and not (area or mirrors)
+            missing = []  # (frame index, cache key) of the frames a sequence part traces
             for still in _frames_of(scene):
                 soft = soft_settings(still.reference, *soft_overrides)
                 key = cache_key(still, soft)
@@ -422,6 +454,10 @@ class _References:
                 if cached is not None:
                     cached.cache = {"status": status, "key": key}
                     self.frames[target].append(_hold(client, cached, f"cached-{key[:16]}"))
+                    continue
+                if in_parts:
+                    missing.append((len(self.frames[target]), key))
+                    self.frames[target].append(None)  # the part's frame, below
                     continue
                 on_cluster = (
                     self.scenes[target]
@@ -444,8 +480,30 @@ class _References:
                         merge_frame, bands, key=f"reference-{key[:16]}", retries=TASK_RETRIES
                     )
                 )
+            if missing:
+                soft = soft_settings(scene.reference, *soft_overrides)
+                self._submit_parts(client, target, soft, missing, workers)
             self.statuses[scene.name] = sequence_status(statuses)
         self._first = {}
+
+    def _submit_parts(self, client, target: str, soft, missing: list, workers: int) -> None:
+        """The frames ``missing`` of an animated scene, cut into at most ``workers`` runs of
+        consecutive frames, one task a run; each frame a future of its own."""
+        runs = np.array_split(np.arange(len(missing)), min(workers, len(missing)))
+        for run in runs:
+            indices = [missing[j][0] for j in run]
+            part = client.submit(
+                trace_sequence_part,
+                self.scenes[target],
+                indices,
+                soft,
+                key=f"reference-sequence-{uuid.uuid4().hex}",
+                retries=TASK_RETRIES,
+            )
+            for j, index in enumerate(indices):
+                self.frames[target][index] = client.submit(
+                    _part_frame, part, j, key=f"reference-{missing[run[0] + j][1][:16]}"
+                )
 
     def futures(self) -> list:
         return [f for futures in self.frames.values() for f in futures]
