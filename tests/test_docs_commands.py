@@ -2,8 +2,10 @@
 written: bash would not split it at a ``|`` (a technique sweep is quoted), and the CLI's
 own parser accepts its verb, flags and values.
 
-What the commands do is tested elsewhere (each verb's tests); this catches the commands
-the docs drifted away from: a renamed flag, a verb that moved, a sweep that bash pipes.
+What the commands do is tested elsewhere (each verb's tests; the README's first hour and
+its tour run as written in tests/test_first_hour.py and tests/test_tour.py); this catches
+the commands the docs drifted away from: a renamed flag, a verb that moved, a sweep that
+bash pipes.
 """
 
 from __future__ import annotations
