@@ -3,7 +3,11 @@
 from __future__ import annotations
 
 import dataclasses
+import re
+import shlex
 import signal
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -212,3 +216,40 @@ def session_processes(sid: int) -> list[int]:
         if fields[0] != "Z" and int(fields[3]) == sid:  # state, ..., session
             pids.append(int(entry.name))
     return pids
+
+
+#: The repository's root, whose README.md and docs/ the docs tests read.
+REPOSITORY = Path(__file__).resolve().parents[1]
+#: The console script of the interpreter running the tests (the project's venv).
+CONSOLE_SCRIPT = Path(sys.executable).with_name("shadowproof")
+
+
+def docs_block(page: str, marker: str, fence: str) -> str:
+    """The fenced block (```` ```sh ````, ```` ```toml ````; ``""`` for a plain one) right
+    after ``marker`` in ``page`` (a path from the repository's root)."""
+    rest = (REPOSITORY / page).read_text().split(marker, 1)[1]
+    match = re.search(rf"```{fence}\n(.*?)```", rest, re.S)
+    assert match, f"{page}: no ```{fence} block after {marker}"
+    return match.group(1)
+
+
+def run_docs_commands(block: str, cwd: Path, timeout: float = 900) -> list:
+    """Run each ``shadowproof`` line of ``block`` in ``cwd`` as a user types it (the
+    console script), and check its exit code: 1 where its comment says ``exit 1``, else 0.
+    Returns the completed processes."""
+    done = []
+    for line in block.splitlines():
+        command, _, comment = line.partition("#")
+        if not command.strip().startswith("shadowproof"):
+            continue
+        proc = subprocess.run(
+            [str(CONSOLE_SCRIPT), *shlex.split(command)[1:]],
+            cwd=cwd,
+            capture_output=True,
+            text=True,
+            timeout=timeout,
+        )
+        expected = 1 if "exit 1" in comment else 0
+        assert proc.returncode == expected, (line, proc.stdout[-2000:], proc.stderr[-2000:])
+        done.append(proc)
+    return done

@@ -6,57 +6,33 @@ from __future__ import annotations
 
 import re
 import shlex
-import subprocess
-import sys
-from pathlib import Path
 
 import pytest
+from helpers import docs_block, run_docs_commands
 
-ROOT = Path(__file__).resolve().parents[1]
-#: The console script of the interpreter running the tests (the project's venv).
-SCRIPT = Path(sys.executable).with_name("shadowproof")
-
-
-def _block(text: str, marker: str, fence: str) -> str:
-    """The fenced block right after ``marker``."""
-    rest = text.split(marker, 1)[1]
-    match = re.search(rf"```{fence}\n(.*?)```", rest, re.S)
-    assert match, marker
-    return match.group(1)
-
-
-def _steps() -> list[tuple[list[str], int]]:
-    """(argv, expected exit code) of each line of the first hour: 1 where its comment
-    says ``exit 1``."""
-    block = _block((ROOT / "README.md").read_text(), "<!-- first-hour: runs -->", "sh")
-    steps = []
-    for line in block.strip().splitlines():
-        command, _, comment = line.partition("#")
-        steps.append((shlex.split(command), 1 if "exit 1" in comment else 0))
-    return steps
+FIRST_HOUR = docs_block("README.md", "<!-- first-hour: runs -->", "sh")
 
 
 def test_the_first_hour_has_its_five_steps():
-    verbs = [argv[1] for argv, _ in _steps()]
-    assert verbs == ["run", "gate", "run", "gate", "report"]
-    assert [code for _, code in _steps()] == [0, 0, 0, 1, 0]
+    steps = [line.partition("#") for line in FIRST_HOUR.strip().splitlines()]
+    assert [shlex.split(command)[1] for command, _, _ in steps] == [
+        "run",
+        "gate",
+        "run",
+        "gate",
+        "report",
+    ]
+    assert ["exit 1" in comment for _, _, comment in steps] == [False, False, False, True, False]
 
 
 @pytest.mark.slow
 def test_the_readme_first_hour_runs_as_written(tmp_path):
-    scene = _block(
-        (ROOT / "docs" / "scene-format.md").read_text(), "<!-- example: loads -->", "toml"
-    )
+    scene = docs_block("docs/scene-format.md", "<!-- example: loads -->", "toml")
     (tmp_path / "my_first_scene.toml").write_text(scene)
-    for argv, expected in _steps():
-        assert argv[0] == "shadowproof"
-        proc = subprocess.run(
-            [str(SCRIPT), *argv[1:]], cwd=tmp_path, capture_output=True, text=True, timeout=900
-        )
-        assert proc.returncode == expected, (argv, proc.stdout[-2000:], proc.stderr[-2000:])
-        if argv[1] == "gate" and expected == 1:
-            assert "result: REGRESSION" in proc.stdout
-            assert re.search(r"WORSE .* peter_panning_rate", proc.stdout), proc.stdout
+    runs = run_docs_commands(FIRST_HOUR, tmp_path)
+    gate = runs[3]
+    assert "result: REGRESSION" in gate.stdout
+    assert re.search(r"WORSE .* peter_panning_rate", gate.stdout), gate.stdout
     assert (tmp_path / "baseline.json").is_file()
     page = (tmp_path / "after" / "report" / "index.html").read_text()
     assert "my_first_scene" in page

@@ -346,3 +346,25 @@ def test_a_gpu_timing_marked_unreliable_is_not_judged_either_way(side):
         ).detail.find("not reliable")
         == -1
     )
+
+
+def test_no_timing_gates_the_metrics_alone(capsys, tmp_path):
+    """A run timed on a busy machine is slower by the timing rule (6 of 42 timings of the
+    hard suite translated by 1e6, run beside other work, while every metric stayed): with
+    ``--no-timing`` the gate judges the metrics only, and says so; a worse metric still
+    fails it."""
+    env = {"gl_renderer": "llvmpipe", "cpu": "x"}
+    for name, doc in {
+        "base": _results(env, _timing(1.0, 0.9, 1.1)),
+        "slow": _results(env, _timing(2.0, 1.9, 2.1)),
+        "worse": _results(env, _timing(2.0, 1.9, 2.1), acne=0.5),
+    }.items():
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "results.json").write_text(json.dumps(doc))
+    base = ["--baseline", str(tmp_path / "base")]
+    assert cli.main(["gate", str(tmp_path / "slow"), *base]) == 1
+    capsys.readouterr()
+    assert cli.main(["gate", str(tmp_path / "slow"), *base, "--no-timing"]) == 0
+    out = capsys.readouterr().out
+    assert "timing not gated: disabled (--no-timing" in out and "result: no regression" in out
+    assert cli.main(["gate", str(tmp_path / "worse"), *base, "--no-timing"]) == 1

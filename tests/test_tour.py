@@ -11,22 +11,18 @@ a new line of the tour is run unless it is named there.
 
 from __future__ import annotations
 
-import re
 import shlex
 import shutil
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import CONSOLE_SCRIPT, docs_block
 
 from shadowproof.harness import cli
 from shadowproof.harness.records import images
 
-ROOT = Path(__file__).resolve().parents[1]
-#: The console script of the interpreter running the tests (the project's venv).
-SCRIPT = Path(sys.executable).with_name("shadowproof")
 #: Seconds one tour line may take here.
 LINE_TIMEOUT_S = 900
 
@@ -46,8 +42,7 @@ NOT_RUN = {
 
 def _tour() -> list[str]:
     """The tour's command lines, comments removed."""
-    text = (ROOT / "README.md").read_text().split("## A short tour", 1)[1]
-    block = re.search(r"```sh\n(.*?)```", text, re.S).group(1)
+    block = docs_block("README.md", "## A short tour", "sh")
     lines = [line.partition("  #")[0].strip() for line in block.splitlines()]
     return [line for line in lines if line.startswith("shadowproof")]
 
@@ -65,8 +60,7 @@ def _main(*argv: str) -> None:
 def made(tmp_path_factory) -> Path:
     """What the tour's lines read, made once: runs, a baseline, an export, images."""
     root = tmp_path_factory.mktemp("tour-inputs")
-    scene = (ROOT / "docs" / "scene-format.md").read_text().split("<!-- example: loads -->")[1]
-    scene = re.search(r"```toml\n(.*?)```", scene, re.S).group(1)
+    scene = docs_block("docs/scene-format.md", "<!-- example: loads -->", "toml")
     (root / "my_scene.toml").write_text(scene)
     quick = ["--repetitions", "1"]
     _main("run", "contact_box", "-t", "shadow_map:resolution=256", "-o", str(root / "out"), *quick)
@@ -111,7 +105,7 @@ def test_a_tour_line_runs_as_written(line, made, tmp_path):
             copy = shutil.copytree if source.is_dir() else shutil.copy2
             copy(source, tmp_path / word.rstrip("/"))
     done = subprocess.run(
-        [str(SCRIPT), *argv[1:]],
+        [str(CONSOLE_SCRIPT), *argv[1:]],
         cwd=tmp_path,
         capture_output=True,
         text=True,

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import shlex
 from pathlib import Path
@@ -57,6 +58,12 @@ class Gate(Command):
             "light and technique ignoring parameters",
         )
         parser.add_argument(
+            "--no-timing",
+            action="store_true",
+            help="gate metrics only: no timing check (as the tolerances' "
+            "[timing] enabled = false), for runs timed on a busy or shared machine",
+        )
+        parser.add_argument(
             "--update-baseline",
             action="store_true",
             help="write RUN_DIR as the baseline file named by --baseline "
@@ -75,6 +82,10 @@ class Gate(Command):
         from shadowproof.harness.records import results
 
         tolerances = gate.load_tolerances(args.tolerances) if args.tolerances else gate.Tolerances()
+        if args.no_timing:
+            tolerances = dataclasses.replace(
+                tolerances, timing=dataclasses.replace(tolerances.timing, enabled=False)
+            )
         run = results.load_run_or_baseline(args.run_dir)
         if args.update_baseline:
             if args.baseline.is_dir():

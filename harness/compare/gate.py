@@ -469,7 +469,7 @@ def compare(
     same_env, env_note = environments_match(baseline, run)
     timing_gated = same_env and tol.timing.enabled
     if not tol.timing.enabled:
-        env_note = "timing not gated: disabled by the tolerances file"
+        env_note = "timing not gated: disabled (--no-timing, or the tolerances file)"
     old_cases, new_cases = _index(baseline["cases"], match), _index(run["cases"], match)
     report = GateReport(run_source, baseline_source, match, [], timing_gated, env_note)
     for key, old in old_cases.items():
