@@ -2,7 +2,7 @@
 output the pages print: docs/gating.md's zero-bias regression (its ``small_box.toml``,
 three commands, the gate's table line for line but what depends on this machine), and
 docs/hard_cases.md's translation test (the ``hard`` suite a million units away gates
-clean against itself at the origin)."""
+clean against itself at the origin), and docs/bias.md's two ``bias`` commands."""
 
 from __future__ import annotations
 
@@ -38,3 +38,11 @@ def test_the_hard_suite_a_million_units_away_gates_clean(tmp_path):
     runs = run_docs_commands(docs_block("docs/hard_cases.md", "# Hard cases", "sh"), tmp_path)
     assert len(runs) == 3
     assert "0 metrics worse" in runs[-1].stdout and "result: no regression" in runs[-1].stdout
+
+
+def test_the_bias_page_commands_run_and_write_the_window(tmp_path):
+    runs = run_docs_commands(docs_block("docs/bias.md", "# The bias window", "sh"), tmp_path)
+    assert len(runs) == 2
+    assert "grazing_plane light 0" in runs[0].stdout and "contact_box light 0" in runs[0].stdout
+    assert "within one step" in runs[1].stdout or "not within" in runs[1].stdout
+    assert (tmp_path / "out" / "bias" / "bias.html").is_file()
