@@ -12,6 +12,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 from helpers import SMALL_SCENE, as_in_a_terminal, session_processes
@@ -77,3 +78,48 @@ def test_ctrl_c_twice_during_a_cluster_run_is_one_line_and_no_traceback(tmp_path
         != []
     )
     assert not (tmp_path / "o" / "results.json").exists()
+
+
+def _worker_process(sid: int) -> int | None:
+    """A multiprocessing child of session ``sid`` that is not the resource tracker: a
+    Dask worker (or its nanny's) process as it starts."""
+    for pid in session_processes(sid):
+        try:
+            cmdline = Path(f"/proc/{pid}/cmdline").read_bytes()
+        except OSError:
+            continue
+        if pid != sid and b"spawn_main" in cmdline and b"resource_tracker" not in cmdline:
+            return pid
+    return None
+
+
+def test_a_worker_killed_as_the_local_cluster_starts_leaves_no_process_behind(tmp_path):
+    """Issue 28: a worker killed while ``local:N`` starts (before: "Nanny failed to start",
+    exit 4; its processes outlived the run by 1-3 s). The first worker process is killed
+    within milliseconds of appearing; the run completes (the nanny restarts the worker,
+    or the cluster is started again), and not one of its processes is left when it exits."""
+    scene = tmp_path / "small_box.toml"
+    scene.write_text(SMALL_SCENE)
+    argv = [sys.executable, "-m", "shadowproof.harness.cli", "run", str(scene)]
+    argv += ["-t", "shadow_map:resolution=64", "--repetitions", "1", "--no-cache"]
+    argv += ["--scheduler", "local:2", "-o", str(tmp_path / "o")]
+    run = subprocess.Popen(
+        argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True
+    )
+    killed = None
+    try:
+        deadline = time.monotonic() + RUN_TIMEOUT_S
+        while killed is None and run.poll() is None and time.monotonic() < deadline:
+            killed = _worker_process(run.pid)
+            if killed is None:
+                time.sleep(0.005)
+        assert killed is not None, "no worker process appeared"
+        os.kill(killed, signal.SIGKILL)
+        _, err = run.communicate(timeout=RUN_TIMEOUT_S)
+    finally:
+        if run.poll() is None:
+            os.killpg(run.pid, signal.SIGKILL)
+    left = session_processes(run.pid)  # at once: not one second later
+    assert run.returncode == 0, err.decode()[-2000:]
+    assert left == [], f"outlived the run: {left}"
+    assert (tmp_path / "o" / "results.json").is_file()
