@@ -24,9 +24,7 @@ from __future__ import annotations
 import errno
 import math
 import os
-import secrets
 import shutil
-import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -46,6 +44,7 @@ from shadowproof.harness.scoring.error_classes import ERROR_CLASS_COLOURS
 from shadowproof.harness.scoring.reflection import REFLECTED_GEOMETRY_MISMATCH_COLOUR
 from shadowproof.harness.scoring.soft import ERROR_IMAGE_FULL_SCALE
 from shadowproof.scenes.errors import UserError
+from shadowproof.scenes.files import fresh_folder, remove_dead_temporary_folders
 from shadowproof.scenes.model import Effect
 
 from . import where
@@ -602,18 +601,6 @@ def _refuse_links(out_dir: Path, index: Path) -> None:
                 output_path(out_dir, Path(root).relative_to(out_dir) / name)
 
 
-def _fresh_folder(parent: Path, prefix: str) -> Path:
-    """A new, empty folder in ``parent`` with a unique name, of the permissions any new
-    folder gets (``mkdtemp`` would make it 0700)."""
-    while True:
-        path = parent / f"{prefix}{secrets.token_hex(6)}.tmp"
-        try:
-            path.mkdir()
-        except FileExistsError:
-            continue
-        return path
-
-
 def prepare_output(run_dir: Path, index: Path, *, keep=()) -> Path:
     """Check where the report goes and lay out a fresh folder to write it into.
 
@@ -658,7 +645,10 @@ def prepare_output(run_dir: Path, index: Path, *, keep=()) -> Path:
                 "or empty folder"
             )
     destination.parent.mkdir(parents=True, exist_ok=True)
-    work = _fresh_folder(destination.parent, f".{destination.name}-")
+    # An earlier report killed mid-write (kill -9) left its folder, or the earlier one set
+    # aside by publish; their writers have ended, so they go now.
+    remove_dead_temporary_folders(destination.parent, f".{destination.name}-")
+    work = fresh_folder(destination.parent, f".{destination.name}-")
     try:
         for sub in ("cases", "img/plots", "static"):
             (work / sub).mkdir(parents=True)
@@ -682,9 +672,7 @@ def publish(work: Path, destination: Path) -> None:
     for _ in range(PUBLISH_ATTEMPTS):
         aside = None
         if os.path.lexists(destination):
-            aside = Path(
-                tempfile.mkdtemp(dir=destination.parent, prefix=f".{destination.name}-old-")
-            )
+            aside = fresh_folder(destination.parent, f".{destination.name}-old-")
             try:
                 os.replace(destination, aside)  # a folder onto an empty one
             except FileNotFoundError:  # another report moved it first

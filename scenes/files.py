@@ -16,6 +16,8 @@ import contextlib
 import json
 import os
 import re
+import secrets
+import shutil
 import stat
 import tempfile
 from pathlib import Path
@@ -116,6 +118,42 @@ def remove_dead_temporaries(folder) -> int:
                 if stat.S_ISREG(path.lstat().st_mode):
                     path.unlink()
                     removed += 1
+    return removed
+
+
+#: A temporary folder of :func:`fresh_folder`: ``PREFIX-pidN-`` then twelve hex digits.
+_TEMPORARY_FOLDER = re.compile(r"-pid(\d+)-[0-9a-f]{12}\.tmp$")
+
+
+def fresh_folder(parent, prefix: str) -> Path:
+    """A new, empty folder ``PREFIXpidN-XXXXXXXXXXXX.tmp`` in ``parent`` (N: this process's
+    id, so that :func:`remove_dead_temporary_folders` knows its writer), of the
+    permissions any new folder gets (``mkdtemp`` would make it 0700)."""
+    while True:
+        path = Path(parent) / f"{prefix}pid{os.getpid()}-{secrets.token_hex(6)}.tmp"
+        try:
+            path.mkdir()
+        except FileExistsError:
+            continue
+        return path
+
+
+def remove_dead_temporary_folders(parent, prefix: str) -> int:
+    """Remove the folders of :func:`fresh_folder` in ``parent`` named with ``prefix`` whose
+    writer is no longer running (killed mid-write), and say how many. A symlink is
+    neither followed nor removed; a live writer's folder is left alone."""
+    removed = 0
+    try:
+        entries = list(os.scandir(parent))
+    except OSError:
+        return 0
+    for entry in entries:
+        match = _TEMPORARY_FOLDER.search(entry.name)
+        if not entry.name.startswith(prefix) or match is None or _alive(int(match[1])):
+            continue
+        if entry.is_dir(follow_symlinks=False):
+            shutil.rmtree(entry.path, ignore_errors=True)
+            removed += 1
     return removed
 
 

@@ -354,3 +354,42 @@ def test_a_run_killed_mid_image_write_leaves_a_temporary_the_next_run_removes(tm
     assert not left[0].exists()
     assert live.exists()
     assert json.loads((out / "results.json").read_text())["cases"]
+
+
+#: ``shadowproof report`` killed (SIGKILL) as it moves its finished folder into place: the
+#: earlier report is set aside already, the new one not yet renamed onto ``report/``.
+DIES_AS_THE_REPORT_MOVES_IN = """
+import os, signal, sys
+from shadowproof.harness import cli
+rename = os.rename
+def dying_rename(source, target):
+    if os.path.basename(source).startswith(".report-pid"):
+        os.kill(os.getpid(), signal.SIGKILL)
+    return rename(source, target)
+os.rename = dying_rename
+sys.exit(cli.main(sys.argv[1:]))
+"""
+
+
+def test_a_report_killed_as_it_moves_in_leaves_folders_the_next_report_removes(tmp_path, scene):
+    """A report is written into ``.report-pidN-XXXX.tmp`` and renamed into place, the
+    earlier one set aside as ``.report-old-pidN-XXXX.tmp``; ``kill -9`` between the two
+    renames left both for good. The next report into the folder removes those of ended
+    processes (a live writer's stays) and writes a whole report."""
+    out = tmp_path / "out"
+    run = ["run", str(scene), "-o", str(out), "-t", "shadow_map:resolution=64"]
+    assert cli.main([*run, "--repetitions", "1", "--jobs", "1"]) == 0
+    assert cli.main(["report", str(out)]) == 0  # the earlier report, set aside below
+    killed = subprocess.Popen(
+        [sys.executable, "-c", DIES_AS_THE_REPORT_MOVES_IN, "report", str(out)]
+    )
+    assert killed.wait(timeout=RUN_TIMEOUT_S) == -signal.SIGKILL
+    left = sorted(p.name.split("-pid")[0] for p in out.glob(f".*-pid{killed.pid}-*.tmp"))
+    assert left == [".report", ".report-old"]
+    assert not (out / "report").exists()  # the instant between the renames
+    live = out / f".report-pid{os.getpid()}-0123456789ab.tmp"  # a live writer's
+    live.mkdir()
+    assert cli.main(["report", str(out)]) == 0
+    assert not list(out.glob(f".*-pid{killed.pid}-*"))
+    assert live.is_dir()
+    assert (out / "report" / "index.html").is_file()
