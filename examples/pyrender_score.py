@@ -34,9 +34,9 @@ unshadowed pictures are summed (each pass's shadows are right wherever its cone 
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
+import sys
 from pathlib import Path
 
 os.environ.setdefault("PYOPENGL_PLATFORM", "egl")  # headless; must precede pyrender
@@ -45,6 +45,10 @@ import numpy as np  # noqa: E402
 import OpenImageIO as oiio  # noqa: E402
 import pyrender  # noqa: E402
 import trimesh  # noqa: E402
+
+from shadowproof.harness.interop.external import read_export  # noqa: E402
+from shadowproof.scenes.errors import UserError  # noqa: E402
+from shadowproof.scenes.gltf_files import GltfError, read_layout  # noqa: E402
 
 #: Half-angle of a spot cone that covers a whole cube face from its centre: the face's
 #: corner is atan(sqrt(2)) = 54.74 degrees off its axis; one degree more, so that cones of
@@ -79,7 +83,11 @@ def pose_towards(position, direction) -> np.ndarray:
 
 
 def load_meshes(gltf: Path) -> pyrender.Scene:
-    """The glTF's meshes, with flat normals and their materials, in glTF world space."""
+    """The glTF's meshes, with flat normals and their materials, in glTF world space. The
+    file is checked first as shadowproof checks a scene's mesh files (its buffers inside
+    the export folder, their sizes, the triangles after instancing), so that a damaged or
+    hostile export is one line, not whatever trimesh does with it."""
+    read_layout(gltf, folder=gltf.parent)
     loaded = trimesh.load(gltf, force="scene", process=False)
     scene = pyrender.Scene(ambient_light=np.zeros(3), bg_color=np.zeros(4))
     for node in loaded.graph.nodes_geometry:
@@ -127,9 +135,12 @@ def light_passes(light: dict, gltf_from_scene: np.ndarray):
 
 
 def render(export_dir: Path, light_index: int, out: Path) -> dict[str, Path]:
-    camera = json.loads((export_dir / "camera.json").read_text())
+    camera = read_export(export_dir)  # bounded, parsed strictly, one line if not an export
+    name = camera.get("gltf")
+    if not isinstance(name, str) or Path(name).name != name or not name.endswith(".gltf"):
+        raise GltfError(export_dir / "camera.json", "gltf", f"{name!r} is not a .gltf file name")
     gltf_from_scene = np.array(camera["gltf_from_scene"])
-    scene = load_meshes(export_dir / camera["gltf"])
+    scene = load_meshes(export_dir / name)
     w, h = camera["resolution"]
     view_to_scene = np.linalg.inv(np.array(camera["view_matrix"]))
     scene.add(
@@ -193,7 +204,12 @@ def main(argv=None) -> int:
     parser.add_argument("--light", type=int, default=0, metavar="K", help="light index")
     parser.add_argument("-o", "--out", type=Path, required=True, metavar="DIR")
     args = parser.parse_args(argv)
-    for path in render(args.export_dir, args.light, args.out).values():
+    try:
+        paths = render(args.export_dir, args.light, args.out)
+    except UserError as exc:  # the file, the key and what is wrong, as shadowproof says it
+        print(f"pyrender_score: error: {exc}", file=sys.stderr)
+        return 2
+    for path in paths.values():
         print(f"wrote {path}")
     return 0
 

@@ -138,3 +138,47 @@ def test_the_fixture_writes_into_tmp_path(shadowproof_shadows, tmp_path):
     with pytest.raises(ShadowAssertionError, match=r"shadow_recall = 0, needs >= 0\.9"):
         shadowproof_shadows(str(scene), visibility=blank)
     assert (tmp_path / "shadowproof" / "error_classes.png").is_file()
+
+
+def _example(export_dir, out):
+    env = dict(os.environ, PYOPENGL_PLATFORM="egl")
+    return subprocess.run(
+        [sys.executable, str(EXAMPLE), str(export_dir), "-o", str(out)],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=300,
+    )
+
+
+@pytest.mark.parametrize(
+    ("damage", "message"),
+    [
+        ("truncated_buffer", r"contact_box\.gltf: buffers\[0\]\.uri: .contact_box\.bin. holds 100 bytes"),
+        ("gltf_outside", r"camera\.json: gltf: '\.\./contact_box\.gltf' is not a \.gltf file name"),
+        ("camera_not_json", r"camera\.json: cannot read camera\.json"),
+    ],
+)
+def test_a_damaged_export_is_one_line_and_exit_2(tmp_path, damage, message):
+    """The example reads an export as shadowproof reads one: the glTF is checked before
+    trimesh reads it and camera.json is bounded and parsed strictly, so a damaged or
+    hostile export is one line naming the file and the key, exit 2, nothing rendered."""
+    import json
+    import re
+
+    exp = tmp_path / "exp"
+    assert cli.main(["export", "--scene", "contact_box", "-o", str(exp)]) == 0
+    if damage == "truncated_buffer":
+        blob = exp / "contact_box.bin"
+        blob.write_bytes(blob.read_bytes()[:100])
+    elif damage == "gltf_outside":
+        camera = json.loads((exp / "camera.json").read_text())
+        (exp / "camera.json").write_text(json.dumps(dict(camera, gltf="../contact_box.gltf")))
+    else:
+        (exp / "camera.json").write_text("{not json")
+    done = _example(exp, tmp_path / "r")
+    assert done.returncode == 2, done.stderr
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("pyrender_score: error: "), done.stderr
+    assert re.search(message, lines[0]), lines[0]
+    assert not (tmp_path / "r").exists()
