@@ -154,7 +154,10 @@ def _example(export_dir, out):
 @pytest.mark.parametrize(
     ("damage", "message"),
     [
-        ("truncated_buffer", r"contact_box\.gltf: buffers\[0\]\.uri: .contact_box\.bin. holds 100 bytes"),
+        (
+            "truncated_buffer",
+            r"contact_box\.gltf: buffers\[0\]\.uri: .contact_box\.bin. holds 100 bytes",
+        ),
         ("gltf_outside", r"camera\.json: gltf: '\.\./contact_box\.gltf' is not a \.gltf file name"),
         ("camera_not_json", r"camera\.json: cannot read camera\.json"),
     ],

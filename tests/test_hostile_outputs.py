@@ -37,8 +37,8 @@ def _in_process(capsys, argv) -> tuple[int, str, str]:
 
 def _leftovers(root: Path) -> list[Path]:
     """Temporary files and folders left under ``root``: every writer's names start with a
-    dot (``.NAME-pidN-XXXXXXXX.tmp``, ``.report-XXXX.tmp``, ``.report-old-XXXX``); the report's
-    marker is the one dotted name that stays."""
+    dot (``.NAME-pidN-XXXXXXXX.tmp``, ``.report-pidN-XXXX.tmp``,
+    ``.report-old-pidN-XXXX.tmp``); the report's marker is the one dotted name that stays."""
     return [
         p
         for p in root.rglob(".*")
