@@ -124,6 +124,24 @@ transform = {{ translate = [0.0, 0.0, 0.5] }}
 '''
 
 
+def moving_camera_cube_toml(name: str) -> str:
+    """The contact cube at 64x48 with its camera moving over three frames (the report's
+    animated case pages)."""
+    return (
+        cube_scene_toml(name, resolution=(64, 48))
+        + """
+[animation]
+frames = 3
+[[animation.camera]]
+frame = 0
+position = [3.2, -3.6, 2.4]
+[[animation.camera]]
+frame = 2
+position = [3.0, -3.8, 2.4]
+"""
+    )
+
+
 #: The two-light cube scene of the CLI tests.
 SMALL_SCENE = cube_scene_toml(
     "small_box", description="test", lights=(LIGHT_DIRECTIONAL, LIGHT_POINT)

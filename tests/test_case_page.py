@@ -17,7 +17,7 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
-from helpers import SMALL_SCENE, cube_scene_toml
+from helpers import SMALL_SCENE, moving_camera_cube_toml
 from scipy import ndimage
 
 from shadowproof.harness import cli
@@ -328,20 +328,7 @@ def test_case_page_regions_are_boxed_on_the_shaded_view_in_a_browser(hard_run):
         assert problems == []
 
 
-#: The contact cube with its camera moving over three frames (as test_report's).
-ANIMATED_SCENE = (
-    cube_scene_toml("anim_bars", resolution=(64, 48))
-    + """
-[animation]
-frames = 3
-[[animation.camera]]
-frame = 0
-position = [3.2, -3.6, 2.4]
-[[animation.camera]]
-frame = 2
-position = [3.0, -3.8, 2.4]
-"""
-)
+ANIMATED_SCENE = moving_camera_cube_toml("anim_bars")
 
 
 @pytest.mark.slow

@@ -17,7 +17,7 @@ from xml.etree import ElementTree
 
 import numpy as np
 import pytest
-from helpers import cube_scene_toml
+from helpers import cube_scene_toml, moving_camera_cube_toml
 
 from shadowproof.harness import cli
 from shadowproof.harness.cli import progress
@@ -653,20 +653,7 @@ def test_soft_and_reflection_pages_in_a_real_browser(effects):
             assert problems == []
 
 
-#: The contact cube (helpers.cube_scene_toml) with its camera moving over three frames.
-ANIMATED_SCENE = (
-    cube_scene_toml("anim_report", resolution=(64, 48))
-    + """
-[animation]
-frames = 3
-[[animation.camera]]
-frame = 0
-position = [3.2, -3.6, 2.4]
-[[animation.camera]]
-frame = 2
-position = [3.0, -3.8, 2.4]
-"""
-)
+ANIMATED_SCENE = moving_camera_cube_toml("anim_report")
 
 
 @pytest.mark.slow
