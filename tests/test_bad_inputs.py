@@ -206,3 +206,16 @@ def test_suite_file_of_invalid_utf8_is_a_scene_error(capsys, tmp_path):
     path.write_bytes(b'scenes = ["caf\xe9"]\n')
     code, line = _one_line(capsys, ["run", path, "-o", tmp_path / "out"])
     assert code == 2 and f"{path}: not a text file: byte 14 is not valid UTF-8" in line
+
+
+@pytest.mark.parametrize("techniques", ["[]", '"shadow_map"', "{}"])
+def test_a_suite_whose_techniques_are_not_a_non_empty_array_is_refused(
+    capsys, tmp_path, techniques
+):
+    """``techniques = []`` ran nothing and exited 0 with an empty results.json."""
+    path = tmp_path / "suite.toml"
+    path.write_text(f'scenes = ["contact_box"]\ntechniques = {techniques}\n')
+    code, line = _one_line(capsys, ["run", path, "-o", tmp_path / "out"])
+    assert code == 2
+    assert f"{path}: techniques: expected a non-empty array of tables" in line
+    assert not (tmp_path / "out").exists()

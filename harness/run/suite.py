@@ -76,8 +76,15 @@ def load_suite(path: Path) -> tuple[list[str], list[TechniqueConfig] | None]:
     targets = [str((Path(path).parent / s).resolve()) if s.endswith(".toml") else s for s in names]
     if "techniques" not in data:
         return targets, None
+    entries = data["techniques"]
+    if not isinstance(entries, list) or not entries:
+        # An empty list ran nothing and exited 0: a gate fed that run judged no case.
+        raise SuiteError(
+            f"{path}: techniques: expected a non-empty array of tables ([[techniques]]); "
+            "leave it out to run each scene's default techniques"
+        )
     configs = []
-    for k, entry in enumerate(data["techniques"]):
+    for k, entry in enumerate(entries):
         where = f"{path}: techniques[{k}]"
         if not isinstance(entry, dict) or not isinstance(entry.get("name"), str):
             raise SuiteError(f"{where}: expected a table with a technique name")
