@@ -484,3 +484,43 @@ def test_two_local_clusters_on_one_machine_both_start():
     finally:
         first[0].close()
         distributed.close_local_cluster(first[1])
+
+
+#: Run in a child process: start and close a local cluster, then print the process ids of
+#: this process's children still alive (zombies not counted), before it exits.
+CHILDREN_AFTER_CLOSE = """
+from pathlib import Path
+import os
+from shadowproof.harness.run import distributed
+client, cluster = distributed.connect("local:2")
+client.close()
+distributed.close_local_cluster(cluster)
+alive = []
+for entry in Path("/proc").iterdir():
+    try:
+        fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
+    except (OSError, IndexError):
+        continue
+    if fields[0] != "Z" and int(fields[1]) == os.getpid():
+        alive.append(entry.name + " " + (entry / "cmdline").read_bytes()[:80].decode("ascii", "replace"))
+print(repr(alive))
+"""
+
+
+def test_a_closed_local_cluster_leaves_no_process_of_its_own():
+    """Once ``close_local_cluster`` returns, the worker processes and the resource tracker
+    the cluster started have exited. The tracker used to exit only after the run itself, on
+    a busy machine visibly after it (a loaded run failed
+    test_a_worker_killed_as_the_local_cluster_starts_leaves_no_process_behind on it)."""
+    out = (
+        subprocess.run(
+            [sys.executable, "-c", CHILDREN_AFTER_CLOSE],
+            capture_output=True,
+            text=True,
+            timeout=300,
+            check=True,
+        )
+        .stdout.strip()
+        .splitlines()
+    )
+    assert out[-1] == "[]"

@@ -16,12 +16,14 @@ pytestmark = pytest.mark.slow  # whole runs through the console script
 
 def _machine_free(lines: list[str]) -> list[str]:
     """The gate's lines less what depends on this machine and its load: the environment
-    line, the columns' widths, and GPU times judged slower (two runs beside other work
+    line, the columns' widths (the spaces between cells and the rule under the header,
+    which a timing row widens), and GPU times judged slower (two runs beside other work
     can be, by the timing rule) with their count."""
     kept = [line for line in lines if not line.startswith("timing gated:")]
     kept = [line for line in kept if not re.match(r"\S+\s+\S+\s+timing ", line)]
     kept = [re.sub(r"\d+ timings? slower", "N timings slower", line) for line in kept]
-    return [" ".join(line.split()) for line in kept]  # a timing row widens the columns
+    kept = [re.sub(r"^-+$", "-", line.strip()) for line in kept]
+    return [" ".join(line.split()) for line in kept]
 
 
 def test_the_gating_example_runs_and_prints_its_table(tmp_path):

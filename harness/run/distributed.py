@@ -38,6 +38,7 @@ import threading
 import time
 import uuid
 import warnings
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -69,6 +70,9 @@ LOCAL_START_TRIES = 3
 NO_WORKERS_TIMEOUT_S = 60.0
 #: Seconds between two looks at the cluster while cases are pending.
 WATCH_S = 2.0
+#: Seconds a ``local:N`` worker process may still take to exit once its cluster is closed
+#: (Dask's nanny gives up after 5 s on a busy machine) before the run kills it.
+WORKER_EXIT_S = 10.0
 
 INSTALL_HINT = "install it with `pip install 'shadowproof[dask]'`"
 
@@ -128,9 +132,15 @@ def connect(scheduler: str):
         # interrupted by a second Ctrl-C as it shut down printed its traceback: issue 28).
         # The resource tracker is started first: starting it unblocks SIGINT in the
         # thread that does (multiprocessing.resource_tracker), which would be that one.
+        processes = LocalProcesses.before_start()
         resource_tracker.ensure_running()
         with sigint_blocked():
-            cluster = _start_local_cluster(LocalCluster, value)
+            try:
+                cluster = _start_local_cluster(LocalCluster, value)
+            except SchedulerUnavailableError:
+                processes.reap()
+                raise
+        _LOCAL_PROCESSES[id(cluster)] = processes
         return Client(cluster), cluster
     return _client_within(Client, value, CONNECT_TIMEOUT_S), None
 
@@ -697,8 +707,65 @@ def run(
 
 
 def close_local_cluster(cluster) -> None:
-    """Close a ``local:N`` cluster. A worker process slow to exit on a busy machine (Dask's
-    nanny terminates it, waits 5 s, then raises TimeoutError) is not an error of the run,
-    whose results are complete: it exits on its own moments later."""
+    """Close a ``local:N`` cluster; one that :func:`connect` started is closed only once
+    every process it started has exited (:meth:`LocalProcesses.reap`).
+
+    A worker process slow to exit on a busy machine (Dask's nanny terminates it, waits 5 s,
+    then raises TimeoutError) is not an error of the run, whose results are complete.
+    """
     with contextlib.suppress(TimeoutError):
         cluster.close()
+    processes = _LOCAL_PROCESSES.pop(id(cluster), None)
+    if processes is not None:
+        processes.reap()
+
+
+#: The processes each local cluster that :func:`connect` started added, by ``id(cluster)``.
+_LOCAL_PROCESSES: dict[int, LocalProcesses] = {}
+
+
+@dataclass
+class LocalProcesses:
+    """What starting a ``local:N`` cluster adds to this process: its worker processes (the
+    children that were not there before) and multiprocessing's resource tracker, when
+    none was running.
+
+    Both outlived the run unless waited for: a worker slow to exit, by 1-3 s; the tracker
+    exits once the last end of its pipe is closed, which was this process's own exit, and
+    on a busy machine it was still exiting when the run's parent looked (a loaded run of
+    ``test_a_worker_killed_as_the_local_cluster_starts_leaves_no_process_behind``).
+    """
+
+    children_before: set
+    tracker_running: bool
+
+    @classmethod
+    def before_start(cls) -> LocalProcesses:
+        import multiprocessing
+        from multiprocessing import resource_tracker
+
+        tracker = resource_tracker._resource_tracker
+        # ``_fd`` is set when this process has a tracker, its own or one a parent passed.
+        return cls(
+            set(multiprocessing.active_children()), getattr(tracker, "_fd", None) is not None
+        )
+
+    def reap(self) -> None:
+        """Wait for the cluster's worker processes to exit, killing any still alive after
+        :data:`WORKER_EXIT_S`; then stop the resource tracker if the cluster started it
+        (CPython's ``_stop`` closes this process's end of its pipe and waits for it)."""
+        import multiprocessing
+        from multiprocessing import resource_tracker
+
+        deadline = time.monotonic() + WORKER_EXIT_S
+        for child in set(multiprocessing.active_children()) - self.children_before:
+            # Dask's watcher thread may reap the child first: short joins, so that a child
+            # it reaped a moment ago is never taken for a live one and killed.
+            while child.is_alive() and time.monotonic() < deadline:
+                child.join(0.1)
+            if child.is_alive():
+                child.kill()
+                child.join()
+        tracker = resource_tracker._resource_tracker
+        if not self.tracker_running and getattr(tracker, "_pid", None) is not None:
+            tracker._stop()
