@@ -10,6 +10,7 @@ import subprocess
 import sys
 import threading
 import time
+from pathlib import Path
 
 import pytest
 from helpers import LIGHT_DIRECTIONAL, LIGHT_POINT, cube_scene_toml
@@ -486,24 +487,16 @@ def test_two_local_clusters_on_one_machine_both_start():
         distributed.close_local_cluster(first[1])
 
 
-#: Run in a child process: start and close a local cluster, then print the process ids of
-#: this process's children still alive (zombies not counted), before it exits.
+#: Run in a child process of its own session: start and close a local cluster, then print
+#: the other processes of that session still alive (its workers, its resource tracker).
 CHILDREN_AFTER_CLOSE = """
-from pathlib import Path
 import os
+from helpers import session_processes
 from shadowproof.harness.run import distributed
 client, cluster = distributed.connect("local:2")
 client.close()
 distributed.close_local_cluster(cluster)
-alive = []
-for entry in Path("/proc").iterdir():
-    try:
-        fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
-    except (OSError, IndexError):
-        continue
-    if fields[0] != "Z" and int(fields[1]) == os.getpid():
-        alive.append(entry.name + " " + (entry / "cmdline").read_bytes()[:80].decode("ascii", "replace"))
-print(repr(alive))
+print(repr([pid for pid in session_processes(os.getpid()) if pid != os.getpid()]))
 """
 
 
@@ -512,6 +505,7 @@ def test_a_closed_local_cluster_leaves_no_process_of_its_own():
     the cluster started have exited. The tracker used to exit only after the run itself, on
     a busy machine visibly after it (a loaded run failed
     test_a_worker_killed_as_the_local_cluster_starts_leaves_no_process_behind on it)."""
+    tests = str(Path(__file__).resolve().parent)
     out = (
         subprocess.run(
             [sys.executable, "-c", CHILDREN_AFTER_CLOSE],
@@ -519,6 +513,8 @@ def test_a_closed_local_cluster_leaves_no_process_of_its_own():
             text=True,
             timeout=300,
             check=True,
+            start_new_session=True,
+            env={**os.environ, "PYTHONPATH": tests},
         )
         .stdout.strip()
         .splitlines()
