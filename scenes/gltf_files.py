@@ -614,7 +614,8 @@ def read_layout(path, *, folder, allow_outside: bool = False) -> GltfLayout:
     path : path-like
         The mesh file, resolved.
     folder : path-like
-        The scene's folder: every file the glTF names must resolve inside it.
+        The scene's folder: every file the glTF names must resolve inside it. A relative
+        folder is taken from the working directory, as ``path`` is.
     allow_outside : bool
         Allow files outside ``folder`` (``--allow-outside-paths``).
 
@@ -622,7 +623,7 @@ def read_layout(path, *, folder, allow_outside: bool = False) -> GltfLayout:
     ------
     GltfError
     """
-    path, folder = Path(path), Path(folder)
+    path, folder = Path(path), Path(folder).resolve()  # files' paths are compared resolved
     raw = _read_document_file(path)
     glb = raw[:4] == _GLB_MAGIC or path.suffix.lower() == ".glb"
     text, bin_chunk = _glb_chunks(path, raw) if glb else (raw, None)

@@ -15,6 +15,7 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 import make_hostile_gltf as hostile
 import numpy as np
@@ -124,6 +125,27 @@ def test_the_checked_path_loads_what_trimesh_loads_by_itself(tmp_path):
     np.testing.assert_array_equal(checked.vertices, plain.vertices)
     np.testing.assert_array_equal(checked.faces, plain.faces)
     assert layout.triangles == len(plain.faces)
+
+
+def test_an_export_named_by_relative_paths_reads_and_one_outside_is_still_refused(
+    tmp_path, monkeypatch
+):
+    """``examples/pyrender_score.py exported/`` (external_renderers.md): the glTF and its
+    folder given relative to the working directory, as a user types them."""
+    from helpers import builtin
+
+    from shadowproof.harness.interop.export import export_scene
+
+    export_scene(builtin("contact_box"), tmp_path / "exported")
+    monkeypatch.chdir(tmp_path)
+    gltf = Path("exported", "contact_box.gltf")
+    layout = gltf_files.read_layout(gltf, folder=Path("exported"))
+    assert layout.triangles == len(gltf_files.load_mesh(layout).faces) > 0
+    (tmp_path / "inner").mkdir()
+    with pytest.raises(
+        gltf_files.GltfError, match=r"buffers\[0\]\.uri: .*outside the scene's folder"
+    ):
+        gltf_files.read_layout(gltf, folder=Path("inner"))
 
 
 def test_a_buffer_outside_is_read_only_when_allowed_and_never_a_device(tmp_path):
