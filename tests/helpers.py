@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import os
 import re
 import shlex
 import signal
@@ -270,4 +271,60 @@ def run_docs_commands(block: str, cwd: Path, timeout: float = 900) -> list:
         expected = 1 if "exit 1" in comment else 0
         assert proc.returncode == expected, (line, proc.stdout[-2000:], proc.stderr[-2000:])
         done.append(proc)
+    return done
+
+
+def page_shell_lines(page: str) -> list[tuple[int, str]]:
+    """Every line a user types from the shell blocks (```` ```sh ````, ```` ```bash ````) of
+    ``page``, in order, as (line number, line): comments and blank lines left out, a line
+    continued with ``\\`` joined to the next."""
+    lines, found, in_shell = (REPOSITORY / page).read_text().splitlines(), [], False
+    k = 0
+    while k < len(lines):
+        line, number = lines[k], k + 1
+        k += 1
+        if line.startswith("```"):
+            in_shell = line.strip() in ("```sh", "```bash")
+            continue
+        if not in_shell or not line.strip() or line.lstrip().startswith("#"):
+            continue
+        command = line.strip()
+        while command.endswith("\\") and k < len(lines):
+            command, k = command[:-1].rstrip() + " " + lines[k].strip(), k + 1
+        found.append((number, command))
+    return found
+
+
+def run_page(page: str, cwd: Path, not_run: dict[str, str], before=None, timeout: float = 900):
+    """Run the shell lines of ``page`` top to bottom in ``cwd``, through bash, as a user
+    types them from a checkout (``python`` and ``shadowproof`` are the test's interpreter
+    and console script; ``examples/`` is the repository's), and check each exit code: 1
+    where the line's comment says ``exit 1``, else 0.
+
+    A line that starts with a key of ``not_run`` is left out (the value says why); a line
+    that starts with a key of ``before`` (a callable taking ``cwd``) has it called first,
+    for what the page's prose has the user do there; what it returns (a dict, or None) is
+    set in the environment of the lines after it. Every key must match a line, so a
+    renamed line cannot quietly go unrun. Returns [(line, completed process)], in order."""
+    before = before or {}
+    env = {**os.environ, "PATH": f"{CONSOLE_SCRIPT.parent}{os.pathsep}{os.environ['PATH']}"}
+    if not (cwd / "examples").exists():
+        (cwd / "examples").symlink_to(REPOSITORY / "examples")
+    shell_lines = page_shell_lines(page)
+    for start in [*not_run, *before]:
+        assert any(line.startswith(start) for _, line in shell_lines), f"{page}: no line {start!r}"
+    done = []
+    for number, line in shell_lines:
+        if any(line.startswith(start) for start in not_run):
+            continue
+        for start, step in before.items():
+            if line.startswith(start):
+                env.update(step(cwd) or {})
+        proc = subprocess.run(
+            ["bash", "-c", line], cwd=cwd, env=env, capture_output=True, text=True, timeout=timeout
+        )
+        expected = 1 if "exit 1" in line.partition("  #")[2] else 0
+        where = f"{page}:{number}: {line}"
+        assert proc.returncode == expected, (where, proc.stdout[-2000:], proc.stderr[-2000:])
+        done.append((line, proc))
     return done
