@@ -7,7 +7,8 @@
   the visibility layers it shows the geometry: the fence's slats, the awning, the room
   around a mirror.
 - **The worst regions.** The error pixels of each kind form connected regions
-  (8-connected, :func:`scipy.ndimage.label`); the :data:`WORST_REGIONS` largest are cut
+  (8-connected, :func:`scipy.ndimage.label`); :data:`WORST_REGIONS` of them
+  (:func:`worst_regions`: the largest of each kind, then the largest left) are cut
   out of the shaded view with a margin (an SVG ``viewBox`` onto its PNG, so no file of
   their own), magnified (nearest neighbour) and captioned with
   their kind, their pixel count, what went wrong, the likely cause and the knob to turn,
@@ -45,7 +46,7 @@ from .colour_bars import BAR_SAMPLES, MISSED_GREY, ColourBar, ColourBars
 AMBIENT = 0.2
 DIRECT = 0.75
 SHADOW_LIGHT = 0.35
-#: How many of the largest connected error regions a case page cuts out.
+#: How many connected error regions a case page cuts out (:func:`worst_regions`).
 WORST_REGIONS = 4
 #: Pixels of context around a region's bounding box in its cut-out, and the smallest
 #: cut-out side (a one-pixel region still shows its surroundings).
@@ -267,6 +268,21 @@ def regions(kinds: np.ndarray, names: tuple[str, ...]) -> tuple[list[Region], di
     return out, totals
 
 
+def worst_regions(found: list[Region], count: int = WORST_REGIONS) -> list[Region]:
+    """The regions a case page cuts out, largest first: the largest region of each kind
+    (the largest kinds first, while ``count`` allows), then the largest of the rest.
+
+    Every kind of error gets its picture: on the fence under ``vsm`` 1,256 aliasing
+    pixels stand beside 35 of light leak, and the four largest regions alone would all
+    be aliasing. ``found`` is :func:`regions`' list, largest first."""
+    firsts = {}
+    for k, region in enumerate(found):
+        firsts.setdefault(region.kind, k)
+    picked = sorted(firsts.values())[:count]
+    rest = [k for k in range(len(found)) if k not in firsts.values()]
+    return [found[k] for k in sorted(picked + rest[: count - len(picked)])]
+
+
 def crop_box(box: tuple[int, int, int, int], shape: tuple[int, int]) -> tuple[int, int, int, int]:
     """The cut-out of a region's bounding ``box``: :data:`REGION_MARGIN_PX` around it, at
     least :data:`REGION_MIN_CROP_PX` a side, moved (not cut) to stay in the image of
@@ -375,7 +391,7 @@ def case_figures(n: int, case: dict, image_type: str, images) -> dict:
     found, totals = regions(kinds, names)
     shown = [
         _region_view(number, region, kinds.shape)
-        for number, region in enumerate(found[:WORST_REGIONS], start=1)
+        for number, region in enumerate(worst_regions(found), start=1)
     ]
     return {
         "files": 1,

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import re
+from collections import Counter
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -102,6 +103,29 @@ def test_regions_are_8_connected_and_ranked_by_pixel_count():
         "acne": {"pixels": 24, "regions": 3},
         "aliasing": {"pixels": 10, "regions": 1},
     }
+
+
+def test_every_kind_of_error_gets_a_cut_out_before_a_kind_gets_a_second():
+    kinds = np.zeros((40, 60), np.uint8)
+    for k in range(5):  # five aliasing regions of 12 pixels, far apart
+        kinds[2 + 7 * k : 5 + 7 * k, 2:6] = 2
+    kinds[30, 50:52] = 1  # light leak's only region: 2 pixels
+    found, _ = where.regions(kinds, ("light_leak", "aliasing"))
+    assert [r.kind for r in found[: where.WORST_REGIONS]] == ["aliasing"] * 4
+    shown = where.worst_regions(found)
+    assert [(r.kind, r.pixels) for r in shown] == [("aliasing", 12)] * 3 + [("light_leak", 2)]
+    assert shown[:3] == found[:3]  # the largest, in order
+    # More kinds than cut-outs: the kinds with the largest regions win.
+    assert [r.kind for r in where.worst_regions(found, count=1)] == ["aliasing"]
+
+
+def _worst(components: list[tuple[int, str]]) -> list[tuple[int, str]]:
+    """The cut-outs a page shows of ``components`` (largest first), as a sorted list: the
+    largest of each kind, then the largest left, :data:`where.WORST_REGIONS` in all."""
+    kinds = list(dict.fromkeys(kind for _, kind in components))[: where.WORST_REGIONS]
+    firsts = [next(c for c in components if c[1] == kind) for kind in kinds]
+    rest = sorted((Counter(components) - Counter(firsts)).elements(), key=lambda c: -c[0])
+    return sorted(firsts + rest[: where.WORST_REGIONS - len(firsts)])
 
 
 def test_a_cut_out_has_its_margin_and_stays_inside_the_image():
@@ -242,7 +266,11 @@ def test_worst_regions_are_the_error_images_largest_components(hard_run):
         page = _page(hard_run["report"], n)
         components = _components(hard_run["run"] / case["artifacts"]["error_classes"], names)
         shown = re.findall(r'data-region="(\w+)" data-pixels="(\d+)"', page)
-        assert [int(p) for _, p in shown] == [p for p, _ in components[: where.WORST_REGIONS]]
+        assert sorted((int(p), k) for k, p in shown) == _worst(components)
+        assert [int(p) for _, p in shown] == sorted((int(p) for _, p in shown), reverse=True)
+        if len(components) > len(shown):
+            heading = f"{len(shown)} of {len(components):,} connected error regions: the largest"
+            assert heading in page
         for number, (kind, pixels) in enumerate(shown, start=1):
             label = where.ERROR_KINDS[kind].label
             caption = re.search(rf'id="region-{number}".*?</figcaption>', page, re.DOTALL).group(0)
