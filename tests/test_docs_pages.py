@@ -1,12 +1,13 @@
-"""The shell blocks of docs/suites.md, scale-out.md, scaling.md and external_renderers.md
-run top to bottom as written, in one fresh folder per page, as a user reading the page
-types them: each line through bash, exit 0 (1 where its comment says so).
+"""The shell blocks of docs/suites.md, gating.md, scale-out.md, scaling.md and
+external_renderers.md run top to bottom as written, in one fresh folder per page, as a
+user reading the page types them: each line through bash, exit 0 (1 where its comment
+says so).
 
 What a page's prose has the user do between two lines (save the page's suite or script,
 install its plugin, keep last week's scores) is done by the step named for that line. The
 few lines left out are named, each with why; every other line of these pages runs, so a
 new line is run unless it is named here. (The README's lines run in tests/test_tour.py and
-tests/test_first_hour.py; gating.md's, hard_cases.md's and bias.md's in
+tests/test_first_hour.py; gating.md's worked example, hard_cases.md's and bias.md's in
 tests/test_docs_examples.py.)
 """
 
@@ -14,12 +15,13 @@ from __future__ import annotations
 
 import re
 import shutil
+import subprocess
 import tomllib
 from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import REPOSITORY, docs_block, run_page
+from helpers import CONSOLE_SCRIPT, REPOSITORY, docs_block, run_page
 
 from shadowproof.harness.records import images
 
@@ -29,6 +31,11 @@ pytestmark = pytest.mark.slow  # whole runs through the console script
 HAND_ONLY = "run by hand, not in CI"
 NOT_RUN = {
     "docs/suites.md": {},
+    "docs/gating.md": {
+        "shadowproof run small_box.toml": "tests/test_docs_examples.py runs the worked example "
+        "and checks its table line for line",
+        "shadowproof gate nobias": "as the line above",
+    },
     "docs/scale-out.md": {
         "pip install 'shadowproof[dask]'": "the tests' environment has the [test] extra, "
         "which holds distributed",
@@ -78,6 +85,22 @@ def test_the_suites_page_runs_as_written(tmp_path):
     several = _cases(tmp_path / "several")
     assert {case.split("/")[0] for case in several} >= {"contact_box", "hard_offset_1e6"}
     assert len(list((tmp_path / "shadowproof-out").glob("*/results.json"))) == 1
+
+
+def _main_and_pr(cwd: Path) -> None:
+    """The two runs CI gates: the main branch's, and a pull request's that changed nothing
+    the suite measures (its results.json, copied: two runs on a busy machine may differ in
+    GPU time)."""
+    run = [str(CONSOLE_SCRIPT), "run", "contact_box", "-t", "shadow_map:resolution=512"]
+    subprocess.run([*run, "-o", "out/main"], cwd=cwd, check=True, capture_output=True)
+    shutil.copytree(cwd / "out" / "main", cwd / "out" / "pr")
+
+
+def test_the_gating_page_runs_as_written(tmp_path):
+    done = _run_page("docs/gating.md", tmp_path, before={"shadowproof gate out/main": _main_and_pr})
+    assert [line.split()[2] for line, _ in done] == ["out/main", "out/pr"]
+    assert "result: no regression" in done[1][1].stdout
+    assert (tmp_path / "baseline.json").is_file() and (tmp_path / "gate.xml").is_file()
 
 
 def test_the_scale_out_page_runs_as_written(tmp_path):
