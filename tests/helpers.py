@@ -252,6 +252,15 @@ def docs_block(page: str, marker: str, fence: str) -> str:
     return match.group(1)
 
 
+def docs_block_starting(page: str, first_line: str) -> str:
+    """The fenced block (```` ```python ````, ```` ```toml ````, ```` ```sh ````) of ``page``
+    whose first line is ``first_line``: a file the page has the user save."""
+    text = (REPOSITORY / page).read_text()
+    blocks = re.findall(r"```(?:python|toml|sh)\n(.*?)```", text, re.S)
+    (block,) = [b for b in blocks if b.startswith(first_line)]
+    return block
+
+
 def run_docs_commands(block: str, cwd: Path, timeout: float = 900) -> list:
     """Run each ``shadowproof`` line of ``block`` in ``cwd`` as a user types it (the
     console script), and check its exit code: 1 where its comment says ``exit 1``, else 0.
@@ -274,17 +283,17 @@ def run_docs_commands(block: str, cwd: Path, timeout: float = 900) -> list:
     return done
 
 
-def page_shell_lines(page: str) -> list[tuple[int, str]]:
-    """Every line a user types from the shell blocks (```` ```sh ````, ```` ```bash ````) of
-    ``page``, in order, as (line number, line): comments and blank lines left out, a line
-    continued with ``\\`` joined to the next."""
+def page_shell_lines(page: str, fences=("sh", "bash")) -> list[tuple[int, str]]:
+    """Every line a user types from the shell blocks (```` ```sh ````, ```` ```bash ````:
+    ``fences``) of ``page``, in order, as (line number, line): comments and blank lines
+    left out, a line continued with ``\\`` joined to the next."""
     lines, found, in_shell = (REPOSITORY / page).read_text().splitlines(), [], False
     k = 0
     while k < len(lines):
         line, number = lines[k], k + 1
         k += 1
         if line.startswith("```"):
-            in_shell = line.strip() in ("```sh", "```bash")
+            in_shell = line.strip()[3:] in fences
             continue
         if not in_shell or not line.strip() or line.lstrip().startswith("#"):
             continue

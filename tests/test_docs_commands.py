@@ -12,32 +12,24 @@ from __future__ import annotations
 
 import re
 import shlex
-from pathlib import Path
 
 import pytest
+from helpers import REPOSITORY, page_shell_lines
 
 from shadowproof.harness.cli.main import build_parser
 
-ROOT = Path(__file__).resolve().parents[1]
-PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+PAGES = ["README.md", *sorted(f"docs/{page.name}" for page in (REPOSITORY / "docs").glob("*.md"))]
 #: Lines of a shell block that are commands of this tool.
 COMMAND = re.compile(r"^\s*(?:\.venv/bin/)?shadowproof\s")
 
 
 def _commands() -> list[tuple[str, int, str]]:
-    found = []
-    for page in PAGES:
-        in_shell, lines = False, page.read_text().splitlines()
-        for number, line in enumerate(lines, 1):
-            if line.startswith("```"):
-                in_shell = line.strip() in ("```sh", "```bash", "```console")
-                continue
-            if in_shell and COMMAND.match(line):
-                command, k = line.strip(), number
-                while command.endswith("\\") and k < len(lines):  # a continued line
-                    command, k = command[:-1] + " " + lines[k].strip(), k + 1
-                found.append((page.relative_to(ROOT).as_posix(), number, command))
-    return found
+    return [
+        (page, number, line)
+        for page in PAGES
+        for number, line in page_shell_lines(page, ("sh", "bash", "console"))
+        if COMMAND.match(line)
+    ]
 
 
 def _unquoted(line: str) -> str:

@@ -13,7 +13,7 @@ tests/test_docs_examples.py.)
 
 from __future__ import annotations
 
-import re
+import json
 import shutil
 import subprocess
 import tomllib
@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import CONSOLE_SCRIPT, REPOSITORY, docs_block, run_page
+from helpers import CONSOLE_SCRIPT, docs_block, docs_block_starting, run_page
 
 from shadowproof.harness.records import images
 
@@ -72,7 +72,7 @@ def _run_page(page: str, cwd: Path, before=None) -> list:
 
 
 def _cases(run: Path) -> list[str]:
-    return re.findall(r'"id": "([^"]+)"', (run / "results.json").read_text())
+    return [case["id"] for case in json.loads((run / "results.json").read_text())["cases"]]
 
 
 def test_the_suites_page_runs_as_written(tmp_path):
@@ -133,13 +133,13 @@ def test_the_scaling_page_runs_as_written(tmp_path):
     }
 
 
+#: The page whose outside renderer and plugin the steps below save and install.
+PAGE = "docs/external_renderers.md"
+
+
 def _outside_render(cwd: Path) -> None:
     """Section 2's script, saved as ``outside_render.py``."""
-    blocks = re.findall(
-        r"```python\n(.*?)```", (REPOSITORY / "docs/external_renderers.md").read_text(), re.S
-    )
-    (script,) = [b for b in blocks if b.startswith("# outside_render.py")]
-    (cwd / "outside_render.py").write_text(script)
+    (cwd / "outside_render.py").write_text(docs_block_starting(PAGE, "# outside_render.py"))
 
 
 def _engine_passes(cwd: Path) -> None:
@@ -163,11 +163,8 @@ def _install_plugin(cwd: Path) -> dict:
     """``pip install ./outside-raycaster``: the package of the page's pyproject.toml and
     ``__init__.py`` (with section 2's script beside it), installed as pip lays it out: the
     package and a dist-info whose entry points are the pyproject's, on ``PYTHONPATH``."""
-    text = (REPOSITORY / "docs/external_renderers.md").read_text()
-    blocks = re.findall(r"```(?:python|toml)\n(.*?)```", text, re.S)
-    (pyproject,) = [b for b in blocks if b.startswith("# pyproject.toml")]
-    (init,) = [b for b in blocks if b.startswith("# outside_raycaster/__init__.py")]
-    project = tomllib.loads(pyproject)["project"]
+    init = docs_block_starting(PAGE, "# outside_raycaster/__init__.py")
+    project = tomllib.loads(docs_block_starting(PAGE, "# pyproject.toml"))["project"]
     site = cwd / "site-packages"
     package = site / "outside_raycaster"
     package.mkdir(parents=True)
@@ -188,7 +185,7 @@ def _install_plugin(cwd: Path) -> dict:
 
 def test_the_external_renderers_page_runs_as_written(tmp_path):
     done = _run_page(
-        "docs/external_renderers.md",
+        PAGE,
         tmp_path,
         before={
             "shadowproof score --export-dir exported/ --shadowed rendered/on.exr": _engine_passes,

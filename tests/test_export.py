@@ -5,15 +5,13 @@ from __future__ import annotations
 import importlib
 import json
 import math
-import re
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 import trimesh
-from helpers import OUTSIDE_SCENE
+from helpers import OUTSIDE_SCENE, docs_block_starting
 
 from shadowproof import scenes
 from shadowproof.harness import cli
@@ -204,7 +202,7 @@ def test_export_command(capsys, exported, tmp_path):
 
 # ------------------------------------------------ the outside renderer of external_renderers.md
 
-DOC = Path(__file__).parents[1] / "docs" / "external_renderers.md"
+DOC = "docs/external_renderers.md"
 
 ROUND_TRIP_SCENE = OUTSIDE_SCENE  # the same two-light cube scene
 
@@ -215,9 +213,7 @@ OUTSIDE_AGREEMENT = 0.999
 
 def _doc_block(first_line: str) -> str:
     """The fenced code block of external_renderers.md whose first line is ``first_line``."""
-    blocks = re.findall(r"```(?:python|toml|sh)\n(.*?)```", DOC.read_text(), re.S)
-    (block,) = [b for b in blocks if b.startswith(first_line)]
-    return block
+    return docs_block_starting(DOC, first_line)
 
 
 @pytest.fixture

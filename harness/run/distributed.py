@@ -33,12 +33,14 @@ Only this module imports ``distributed`` (the optional extra ``shadowproof[dask]
 from __future__ import annotations
 
 import contextlib
+import multiprocessing
 import os
 import threading
 import time
 import uuid
 import warnings
 from dataclasses import dataclass
+from multiprocessing import resource_tracker
 from pathlib import Path
 
 import numpy as np
@@ -114,8 +116,6 @@ def connect(scheduler: str):
     SchedulerUnavailableError
         Dask is not installed, or nothing answers at the address.
     """
-    from multiprocessing import resource_tracker
-
     try:
         from distributed import Client, LocalCluster
     except ImportError as exc:
@@ -741,9 +741,6 @@ class LocalProcesses:
 
     @classmethod
     def before_start(cls) -> LocalProcesses:
-        import multiprocessing
-        from multiprocessing import resource_tracker
-
         tracker = resource_tracker._resource_tracker
         # ``_fd`` is set when this process has a tracker, its own or one a parent passed.
         return cls(
@@ -754,9 +751,6 @@ class LocalProcesses:
         """Wait for the cluster's worker processes to exit, killing any still alive after
         :data:`WORKER_EXIT_S`; then stop the resource tracker if the cluster started it
         (CPython's ``_stop`` closes this process's end of its pipe and waits for it)."""
-        import multiprocessing
-        from multiprocessing import resource_tracker
-
         deadline = time.monotonic() + WORKER_EXIT_S
         for child in set(multiprocessing.active_children()) - self.children_before:
             # Dask's watcher thread may reap the child first: short joins, so that a child
