@@ -46,6 +46,7 @@ from shadowproof.harness.scoring.soft import ERROR_IMAGE_FULL_SCALE
 from shadowproof.scenes.errors import UserError
 from shadowproof.scenes.files import fresh_folder, remove_dead_temporary_folders
 from shadowproof.scenes.model import Effect
+from shadowproof.scenes.spelling import figure_text, value_text
 
 from . import where
 from .colour_bars import MISSED_GREY, ColourBars, visibility_grey
@@ -220,6 +221,17 @@ class _Images:
         # view), and the colour bars, each written once.
         self.memo: dict = {}
         self.bars = ColourBars(out_dir)
+        self._targets: set[str] = set()
+
+    def _target(self, name: str) -> str:
+        """``img/<name>.png``, or with a number added where another source took that name
+        (an animated case's own reference images beside its scene's shared ones)."""
+        target, number = f"img/{name}.png", 1
+        while target in self._targets:
+            number += 1
+            target = f"img/{name}-{number}.png"
+        self._targets.add(target)
+        return target
 
     def source(self, relative: str) -> Path:
         # Inside the run folder, no symlink, a regular file of bounded size (or ResultsError).
@@ -230,7 +242,7 @@ class _Images:
     ) -> tuple[str, tuple[int, int]]:
         source = self.source(relative)
         if source not in self.done:
-            target = f"img/{name}.png"
+            target = self._target(name)
             size = visibility_png(
                 source,
                 output_path(self.out_dir, target),
@@ -244,7 +256,7 @@ class _Images:
         """``img/<name>.png`` made by ``make(source paths, target path)``, once per sources."""
         paths = tuple(self.source(relative) for relative in sources)
         if paths not in self.done:
-            target = f"img/{name}.png"
+            target = self._target(name)
             make(*paths, output_path(self.out_dir, target))
             self.done[paths] = (target, (0, 0))
             self.count += 1
@@ -253,7 +265,7 @@ class _Images:
     def copy(self, relative: str, name: str) -> str:
         source = self.source(relative)
         if source not in self.done:
-            target = f"img/{name}.png"
+            target = self._target(name)
             destination = output_path(self.out_dir, target)
             destination.parent.mkdir(parents=True, exist_ok=True)
             shutil.copyfile(source, destination)
@@ -458,6 +470,18 @@ def _technique_colours(cases) -> dict[str, str]:
     return {t: palette[k % len(palette)] for k, t in enumerate(techniques)}
 
 
+def _what_it_is(name: str, value) -> str:
+    """A metric row's kind: which way is better, else a count (a whole number) or a
+    diagnostic in its unit (``shadow_offset_px``, ``z_test_critical``): neither is gated."""
+    direction = catalogue.direction(name)
+    if direction is not None:
+        return f"{direction} is better"
+    if isinstance(value, int) and not isinstance(value, bool):
+        return "count"
+    entry = catalogue.get(name)
+    return f"diagnostic, {entry.unit}" if entry is not None else "diagnostic"
+
+
 def _metric_rows(case: dict, base_case: dict | None) -> list[dict]:
     rows = []
     base_metrics = base_case.get("metrics", {}) if base_case else {}
@@ -466,14 +490,11 @@ def _metric_rows(case: dict, base_case: dict | None) -> list[dict]:
         delta = None
         if _number(value) is not None and _number(base) is not None:
             delta = value - base
-        direction = catalogue.direction(name)
         rows.append(
             {
                 "name": name,
                 "value": format_metric(name, value),
-                "direction": {"higher": "higher is better", "lower": "lower is better"}.get(
-                    direction, "count"
-                ),
+                "direction": _what_it_is(name, value),
                 "baseline": format_metric(name, base) if base_case else None,
                 "delta": format_delta(name, delta),
                 "judge": _judge(name, delta),
@@ -709,13 +730,16 @@ def _identity(path: Path):
 def template_environment():
     """The Jinja2 environment of the templates: autoescaping on, undefined names an error."""
     jinja2 = _import_jinja()
-    return jinja2.Environment(
+    environment = jinja2.Environment(
         loader=jinja2.FileSystemLoader(TEMPLATE_DIR),
         autoescape=jinja2.select_autoescape(["html", "j2"], default_for_string=True, default=True),
         undefined=jinja2.StrictUndefined,
         trim_blocks=True,
         lstrip_blocks=True,
     )
+    # Values as users write them: a parameter as typed, a recorded figure to read.
+    environment.filters.update(typed=value_text, figure=figure_text)
+    return environment
 
 
 def lead_metric(metrics: list[str]) -> str | None:
@@ -875,6 +899,8 @@ def case_view(
         _soft_shadow_images(n, arts, group_index, images) if effect.name == catalogue.SOFT else {}
     )
     animation = animation_view(n, case, images)
+    if animation is not None and base_case is not None:
+        animation["baseline_shown"] = shown_frame_of(base_case)
     error_image = ERROR_IMAGE_TYPES.get(effect.name, "error-classes")
     where_figures = figures(n)
     images.count += where_figures["files"]
@@ -956,17 +982,42 @@ def animation_view(n: int, case: dict, images: "_Images") -> dict | None:
         images.copy(arts["flicker_heat"], f"c{n}-flicker-heat") if "flicker_heat" in arts else None
     )
     curves = None
-    if isinstance(case.get("sequence"), dict):
+    sequence = case.get("sequence")
+    if isinstance(sequence, dict):
         curves = f"img/c{n}-frames.png"
-        plot_sequence(case["sequence"], output_path(images.out_dir, curves))
+        plot_sequence(sequence, output_path(images.out_dir, curves))
         images.count += 1
+    shown = shown_frame_of(case) or 0
+    shown = shown if 0 <= shown < len(errors) else 0
     return {
         "count": len(errors),
+        "shown": shown,
+        "shown_count": _shown_count(sequence, shown),
+        "baseline_shown": None,  # the baseline case's, where there is one (case_view)
         "errors": errors,
         "cascades": cascades,
         "heat": heat,
         "curves": curves,
     }
+
+
+def shown_frame_of(case: dict) -> int | None:
+    """The frame an animated case's own images show (0 for a run that did not say: it
+    showed frame 0), None for a still case."""
+    sequence = case.get("sequence")
+    if not isinstance(sequence, dict):
+        return None
+    shown = sequence.get("shown_frame", 0)
+    return shown if isinstance(shown, int) else 0
+
+
+def _shown_count(sequence, shown: int):
+    """The shown frame's count of what picked it (its ``error_pixels``), None where the
+    sequence does not say."""
+    if not isinstance(sequence, dict) or sequence.get("shown_because") is None:
+        return None
+    values = sequence.get("metrics", {}).get(sequence["shown_because"])
+    return values[shown] if isinstance(values, list) and shown < len(values) else None
 
 
 def overview_rows(records: list[dict], groups: dict, scenes_info: dict) -> tuple[list, list]:
@@ -1151,8 +1202,11 @@ def _write_pages(
     for n, case in enumerate(cases):
         base_case = base_by_id.get(case["id"])
         base_png = None
-        if base_case is not None and baseline_image(
-            base_case, baseline, out_dir / f"img/c{n}-baseline.png"
+        # An animated baseline's layer is of its own shown frame: compared only on the same.
+        if (
+            base_case is not None
+            and shown_frame_of(base_case) == shown_frame_of(case)
+            and baseline_image(base_case, baseline, out_dir / f"img/c{n}-baseline.png")
         ):
             base_png = f"img/c{n}-baseline.png"
             images.count += 1

@@ -4,6 +4,10 @@ references cached per frame, and the temporal metrics end to end."""
 from __future__ import annotations
 
 import json
+import re
+import shutil
+from importlib import resources
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -185,3 +189,74 @@ def test_worker_processes_give_the_same_metrics(tmp_path, capsys):
     )
     (a,), (b,) = inline["cases"], read_results(out)["cases"]
     assert a["metrics"] == b["metrics"] and a["sequence"] == b["sequence"]
+
+
+def test_a_case_shows_its_worst_frame_and_that_frames_reference(tmp_path, capsys):
+    """Issue 26: an animated case's big picture and cut-outs were frame 0's wherever the
+    sequence was worst. The case's own images are now of the frame with the most error
+    pixels (the first of equals), its reference images that frame's too (anim_sunset: the
+    sun moves, so each frame's reference visibility and shading differ), written in the
+    case's folder; the scene's shared reference images stay frame 0's."""
+    from shadowproof.harness.records.images import read_image
+    from shadowproof.harness.records.results import lambert_shading
+    from shadowproof.reference import Reference, ReferenceCache
+    from shadowproof.scenes import load_scene
+
+    text = (resources.files("shadowproof.scenes") / "builtin" / "anim_sunset.toml").read_text()
+    path = write(
+        tmp_path / "anim_sunset.toml",
+        re.sub(r"(?m)^resolution = .*$", "resolution = [96, 72]", text),
+    )
+    out = tmp_path / "run"
+    argv = ["run", str(path), "-o", str(out), "--repetitions", "1"]
+    argv += ["--cache-dir", str(tmp_path / "cache"), "-t", "shadow_map:resolution=256|512"]
+    assert cli.main([*argv, "-t", "csm:resolution=256"]) == 0
+    results = read_results(out)
+    scene = load_scene(path)
+    reference = Reference(ReferenceCache(tmp_path / "cache"))
+    frame0 = reference.frame(scene.frame(0)).lights[0].visibility.astype(np.float32)
+    shown_frames = []
+    for case in results["cases"]:
+        counts = case["sequence"]["metrics"]["error_pixels"]
+        shown = case["sequence"]["shown_frame"]
+        assert shown == counts.index(max(counts))
+        assert case["sequence"]["shown_because"] == "error_pixels"
+        shown_frames.append(shown)
+        arts = case["artifacts"]
+        frames = arts["frames"]["error_classes"]
+        assert (out / arts["error_classes"]).read_bytes() == (out / frames[shown]).read_bytes()
+        frame, still = reference.frame(scene.frame(shown)), scene.frame(shown)
+        visibility = read_image(out / arts["reference_visibility"])[..., 0]
+        np.testing.assert_array_equal(visibility, frame.lights[0].visibility.astype(np.float32))
+        shading = read_image(out / arts["reference_shading"])[..., 0]
+        expected = lambert_shading(frame, still.lights[0]).astype(np.float32)
+        np.testing.assert_array_equal(shading, expected)
+        # The scene light's shared images, beside the case's folder, are frame 0's.
+        shared = Path(arts["technique_visibility"]).parent.parent / "reference_visibility.exr"
+        np.testing.assert_array_equal(read_image(out / shared)[..., 0], frame0)
+        assert (arts["reference_visibility"] == str(shared)) == (shown == 0)
+    assert any(shown_frames), "every case's worst frame is frame 0: the test shows nothing"
+
+    # A baseline whose first case shows another frame: that case gets no baseline layer.
+    base = tmp_path / "base"
+    shutil.copytree(out, base)
+    edited = json.loads((base / "results.json").read_text())
+    other = (shown_frames[0] + 1) % 16
+    edited["cases"][0]["sequence"]["shown_frame"] = other
+    (base / "results.json").write_text(json.dumps(edited))
+    assert cli.main(["report", str(out), "--baseline", str(base)]) == 0
+    for n, shown in enumerate(shown_frames):
+        page = (out / "report" / "cases" / f"{n}.html").read_text()
+        assert f'data-shown-frame="{shown}">frame {shown} of 16: the frame with the most' in page
+        assert f'value="{shown}" data-frame-slider' in page
+        left_out = f"the baseline's case shows frame {other}, so its layer is left out"
+        assert (left_out in page) == (n == 0)
+        assert ('data-layer="baseline"' in page) == (n != 0)
+        # Values as users write them (issue 26, item 8): parameters as typed, figures short.
+        facts = page[page.index("<dt>parameters</dt>") : page.index("<dt>agreement</dt>")]
+        assert "=True" not in facts and "=False" not in facts and "=0.0<" not in facts
+        table = page[page.index("Counters and diagnostics") :]
+        assert not re.search(r"\d\.\d{6,}", table)
+    csm = (out / "report" / "cases" / "2.html").read_text()
+    assert "<code>stabilize=false</code>" in csm
+    assert re.search(r"<code>cascade_splits</code></td><td[^>]*>\[0\.5, [\d.]{1,6}, ", csm)

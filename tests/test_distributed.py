@@ -12,10 +12,12 @@ import threading
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 from helpers import LIGHT_DIRECTIONAL, LIGHT_POINT, cube_scene_toml
 
 from shadowproof.harness import cli
+from shadowproof.harness.records.images import read_image
 from shadowproof.harness.run import distributed
 
 distributed_pkg = (
@@ -187,6 +189,15 @@ def test_an_animated_reference_is_traced_in_runs_of_frames_that_reuse_work(clust
     with get_task_stream(client) as recorded:
         remote = run(tmp_path / "remote", "--scheduler", c.scheduler_address)
     assert remote == local and len(local[0][2]["metrics"]["agreement"]) == 16
+    # The case's own pictures are of its worst frame, that frame's reference included
+    # (issue 26), written by the client from the cluster's frames as a local run writes them.
+    (case,) = json.loads((tmp_path / "remote" / "results.json").read_text())["cases"]
+    assert case["sequence"]["shown_frame"] != 0
+    for key in ("reference_visibility", "reference_shading", "technique_visibility"):
+        on_cluster, here = (
+            read_image(tmp_path / o / case["artifacts"][key]) for o in ("remote", "local")
+        )
+        np.testing.assert_array_equal(on_cluster, here)
     keys = [str(t["key"]) for t in recorded.data]
     parts = [k for k in keys if k.startswith("reference-sequence-")]
     assert len(parts) == 2  # 16 frames: one run of 8 a worker
@@ -199,7 +210,6 @@ def test_what_the_cluster_holds_outlives_every_worker_holding_it(cluster):
     copy of a broadcast one, so a run lost its scene when that worker was killed (CI,
     FuturesCancelledError). A held value is computed again on a worker that survives, or
     on the one the nanny starts."""
-    import numpy as np
 
     c, client = cluster
     client.wait_for_workers(2, timeout=60)

@@ -27,6 +27,7 @@ from shadowproof.harness.records import images
 from shadowproof.harness.records.results import (
     case_record,
     output_path,
+    write_reference_images,
 )
 from shadowproof.harness.run.oracle import ReferenceOracle
 from shadowproof.harness.scoring import masks, metrics
@@ -184,8 +185,10 @@ class RenderedSequence:
         technique without cascades).
     timings : list of dict
         Each frame's timing.
-    first : TechniqueResult
-        Frame 0's result: its images are the case's own, as for a still case.
+    shown : int
+        The frame the case's own images show (:func:`shown_frame`: its worst).
+    result : TechniqueResult
+        That frame's result: its images are the case's own, as a still case's are.
     temporal : dict or None
         The temporal metrics (hard shadows only).
     flicker_count : (H, W) int or None
@@ -197,7 +200,8 @@ class RenderedSequence:
     error_images: list
     cascade_images: list
     timings: list
-    first: object
+    shown: int
+    result: object
     temporal: dict | None
     flicker_count: np.ndarray | None
     reference_ms: float
@@ -215,7 +219,7 @@ def render_sequence(
     hard = effect == Effect.HARD_SHADOWS
     accumulator = TemporalAccumulator() if hard else None
     per_frame, timings, error_images, cascade_images = [], [], [], []
-    first, reference_ms = None, 0.0
+    worst, worst_result, reference_ms = 0, None, 0.0
     baked_lights = scene.frame(0).lights  # what a precomputed technique baked (frame 0)
     for k in range(scene.frame_count):
         still = scene.frame(k)
@@ -236,28 +240,59 @@ def render_sequence(
         error_images.append(error_image)
         if result.cascade_index is not None:
             cascade_images.append(cascade_index_image(result.cascade_index))
-        if first is None:
-            first = result
+        if worst_result is None or shown_frame(per_frame) == k:
+            worst, worst_result = k, result
     temporal, heat = accumulator.result() if hard else (None, None)
     return RenderedSequence(
-        per_frame, error_images, cascade_images, timings, first, temporal, heat, reference_ms
+        per_frame,
+        error_images,
+        cascade_images,
+        timings,
+        worst,
+        worst_result,
+        temporal,
+        heat,
+        reference_ms,
     )
 
 
+#: The per-frame count that picks the frame an animated case's own images show.
+SHOWN_FRAME_METRIC = "error_pixels"
+
+
+def shown_frame(per_frame: list[dict]) -> int:
+    """The frame an animated case's own images show: the one with the most
+    :data:`SHOWN_FRAME_METRIC` (the first of equals), where its effect counts them; else
+    frame 0. The report's big picture and cut-outs are then where the sequence is worst,
+    not wherever frame 0 happens to be."""
+    counts = [values.get(SHOWN_FRAME_METRIC) for values in per_frame]
+    counts = [c if isinstance(c, (int, float)) and c == c else -1 for c in counts]
+    return max(range(len(counts)), key=counts.__getitem__) if counts else 0
+
+
 def write_sequence(
-    out: Path, scene, frame0, light: int, *, config, effect: str, rendered: RenderedSequence
+    out: Path, scene, frame_at, light: int, *, config, effect: str, rendered: RenderedSequence
 ) -> dict:
-    """Write an animated case's images under ``out`` (frame 0's as the case's own, through
-    the still cases' writer, then each frame's) and return its results.json record.
-    ``frame0`` is frame 0's reference frame; the scene's reference images are
-    :func:`harness.run.case.write_references`'."""
+    """Write an animated case's images under ``out`` and return its results.json record.
+
+    The case's own images are those of its shown frame (:func:`shown_frame`), through the
+    still cases' writer; then each frame's error classes (and cascade indices).
+    ``frame_at(k)`` gives frame ``k``'s reference frame. The scene's reference images
+    (:func:`harness.run.case.write_references`') are frame 0's: where the shown frame is
+    another, the case writes that frame's reference images in its own folder and its
+    artifacts name them, so every picture of the case page is of one frame.
+    """
     from .case import write_technique_images
 
     out = Path(out)
-    still = scene.frame(0)
-    artifacts = write_technique_images(out, still, frame0, light, config, effect, rendered.first)
-    images.write_png(output_path(out, artifacts["error_classes"]), rendered.error_images[0])
+    shown = rendered.shown
+    still, frame = scene.frame(shown), frame_at(shown)
+    artifacts = write_technique_images(out, still, frame, light, config, effect, rendered.result)
+    images.write_png(output_path(out, artifacts["error_classes"]), rendered.error_images[shown])
     case_dir = Path(artifacts["technique_visibility"]).parent
+    if shown != 0:
+        folder = case_dir / f"frame_{shown:04d}"
+        own_reference_images(out, still, frame, light, artifacts, folder)
     frame_images = {"error_classes": [], "cascade_index": []}
     for kind, pictures in (
         ("error_classes", rendered.error_images),
@@ -277,10 +312,10 @@ def write_sequence(
         artifacts["flicker_count"] = str(case_dir / "flicker_count.exr")
         images.write_exr(output_path(out, artifacts["flicker_count"]), heat.astype(np.float32))
     artifacts["frames"] = {k: v for k, v in frame_images.items() if v}
-    diagnostics = {**rendered.first.diagnostics, "frames": scene.frame_count}
+    diagnostics = {**rendered.result.diagnostics, "frames": scene.frame_count}
     record = case_record(
         still,
-        frame0,
+        frame,
         light,
         config,
         effect,
@@ -291,8 +326,32 @@ def write_sequence(
     )
     record["timing"]["reference_ms"] = rendered.reference_ms  # the whole sequence's
     record["scene_hash"] = _sequence_hash(scene)
-    record["sequence"] = {"frames": scene.frame_count, "metrics": sequences, "summary": summary}
+    record["sequence"] = {
+        "frames": scene.frame_count,
+        "shown_frame": shown,
+        "shown_because": SHOWN_FRAME_METRIC,
+        "metrics": sequences,
+        "summary": summary,
+    }
     return record
+
+
+def own_reference_images(out: Path, still, frame, light: int, artifacts: dict, folder: Path):
+    """Point ``artifacts``' reference images at ``folder`` and write ``frame``'s there: a
+    case whose pictures are of another frame than the scene's shared reference images
+    (:func:`~harness.records.results.reference_images` names the shading and standard
+    error beside the visibility; a reflection case's reflected visibility is written too)."""
+    for key in ("reference_visibility", "reference_position"):
+        artifacts[key] = str(folder / f"{key}.exr")
+    write_reference_images(out, frame, light, artifacts, still.lights[light])
+    if "reference_reflected_visibility" in artifacts:
+        artifacts["reference_reflected_visibility"] = str(
+            folder / "reference_reflected_visibility.exr"
+        )
+        images.write_exr(
+            output_path(out, artifacts["reference_reflected_visibility"]),
+            frame.mirror.light(light).visibility,
+        )
 
 
 def run_case(task) -> dict:
@@ -322,7 +381,7 @@ def run_case(task) -> dict:
     return write_sequence(
         Path(task.out_dir),
         scene,
-        frame_at(0),
+        frame_at,
         task.light,
         config=task.technique,
         effect=task.effect,

@@ -518,6 +518,11 @@ class _References:
     def futures(self) -> list:
         return [f for futures in self.frames.values() for f in futures]
 
+    def frame_at(self, target: str):
+        """``frame_at(k)``: the client's copy of frame ``k`` of a scene whose frames
+        :meth:`first_frame` has stored."""
+        return lambda k: self.frames[target][k].result()
+
     def first_frame(self, target: str, out_dir: Path, tasks: list):
         """The client's copy of a scene's frame 0, once every frame of the scene is stored
         in the cache and checked, and the scene's reference images are written."""
@@ -626,7 +631,10 @@ def run_on_cluster(
             rendered = future.result()
             scene = loaded[task.scene_target]
             frame = references.first_frame(task.scene_target, out_dir, tasks)
-            write = write_sequence if task.animated else write_case
+            if task.animated:  # its own images are of the frame it shows (write_sequence)
+                write, frame = write_sequence, references.frame_at(task.scene_target)
+            else:
+                write = write_case
             record = write(
                 out_dir,
                 scene,
