@@ -111,7 +111,7 @@ def test_esm_is_listed_with_its_parameters_and_opted_into_by_name(capsys):
             break
         block.append(line.split())
     listed = {words[0]: words[1:4] for words in block[1:]}  # after the summary line
-    assert listed["exponent"] == ["float", "default", "80.0"]
+    assert listed["exponent"] == ["float", "default", "80"]  # as typed (issue 26)
     assert listed["blur"] == ["int", "default", "5"]
     assert listed["resolution"] == ["int", "default", "1024"]
     assert {"depth_bias", "slope_bias", "normal_offset", "camera_depth"} <= set(listed)

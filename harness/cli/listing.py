@@ -11,6 +11,7 @@ from shadowproof.harness.command import (
     EXIT_OK,
     Command,
 )
+from shadowproof.scenes.spelling import value_text
 
 
 class Scenes(Command):
@@ -83,7 +84,7 @@ def technique_lines(techniques: dict) -> list[str]:
         (
             p.name,
             p.type.__name__,
-            f"default {p.default!s}",
+            f"default {value_text(p.default)}",
             p.doc + (f" one of {'|'.join(map(str, p.choices))}" if p.choices else ""),
         )
         for declared in techniques.values()

@@ -9,6 +9,7 @@ from tqdm import tqdm
 from shadowproof.harness.records.results import is_software_renderer
 from shadowproof.harness.scoring import catalogue
 from shadowproof.scenes.model import Effect
+from shadowproof.scenes.spelling import value_text
 
 #: Columns of the summary table per effect, from the catalogue: (metric, header, shown as
 #: a percentage).
@@ -165,7 +166,7 @@ def case_label(case: dict, varying: dict[str, list[str]]) -> str:
     keys = varying.get(case["technique"], [])
     if not keys:
         return case["id"]
-    return f"{case['id']} " + ",".join(f"{k}={case['params'][k]}" for k in keys)
+    return f"{case['id']} " + ",".join(f"{k}={value_text(case['params'][k])}" for k in keys)
 
 
 def summary_table(cases: list[dict]) -> str:

@@ -35,6 +35,7 @@ from dataclasses import dataclass
 
 from shadowproof.harness.scoring import catalogue
 from shadowproof.scenes.errors import UserError
+from shadowproof.scenes.spelling import value_text
 
 #: The first of the error metrics: the hard-shadow primary metric.
 DEFAULT_METRIC = catalogue.EFFECTS[catalogue.HARD].primary_metric
@@ -135,7 +136,7 @@ def config_label(case: dict, varying: dict[str, list[str]]) -> str:
     """
     keys = varying.get(case["technique"], [])
     params = case.get("params", {})
-    settings = " ".join(f"{k}={params[k]}" for k in keys if k in params)
+    settings = " ".join(f"{k}={value_text(params[k])}" for k in keys if k in params)
     return f"{case['technique']} {settings}".strip()
 
 

@@ -31,6 +31,7 @@ from shadowproof.scenes.files import (
     replacing,
 )
 from shadowproof.scenes.limits import MAX_PIXELS
+from shadowproof.scenes.spelling import value_text
 
 SCHEMA_VERSION = 1
 
@@ -90,7 +91,7 @@ class TechniqueConfig:
 
     @property
     def label(self) -> str:
-        return f"{self.name}({', '.join(f'{k}={v}' for k, v in self.params.items())})"
+        return f"{self.name}({', '.join(f'{k}={value_text(v)}' for k, v in self.params.items())})"
 
 
 def params_hash(config: TechniqueConfig) -> str:
