@@ -28,6 +28,11 @@ rays, hit points, and the shadow rays cast in the same pass) and frames made fro
 hits (shadow rays alone); a frame from reused hits whose one light moved costs its shadow
 rays, so a whole frame is that and the rest, its primary work.
 
+Last, the sequence is stored in a fresh cache (a temporary folder) and the bytes its
+entries take are printed against its frames stored whole (frame 0's entry, which holds
+everything, times the frames): a frame whose primary hits are those of the entry before
+it is stored without them (``reference.cache``), and read back bit for bit.
+
 Each configuration is timed ``--repeats`` times, interleaved so that they share the
 machine's load, and the best is printed, wall and CPU (all threads) seconds. The numba
 kernels are compiled or loaded from their cache before any timing. It prints its
@@ -37,10 +42,12 @@ figures; it asserts nothing about them.
 from __future__ import annotations
 
 import argparse
+import tempfile
 import time
+from pathlib import Path
 
 from shadowproof import scenes
-from shadowproof.reference import Reference, SequenceTracer, make_pool
+from shadowproof.reference import Reference, ReferenceCache, SequenceTracer, make_pool
 from shadowproof.reference.embree import default_workers
 
 
@@ -74,6 +81,25 @@ def measure(scene, pool, repeats: int) -> dict:
                 best[name].update(ms=ms, work=work)
             best[name]["cpu_ms"] = min(best[name]["cpu_ms"], cpu)
     return best
+
+
+def cache_bytes(scene, pool) -> tuple[int, int, float]:
+    """(bytes of the sequence's cache entries, bytes of frame 0's entry times the frames,
+    ms to read every frame back), the frames read back checked bit for bit."""
+    with tempfile.TemporaryDirectory() as folder:
+        traced = list(Reference(ReferenceCache(Path(folder)), pool).sequence(scene))
+        store = ReferenceCache(Path(folder))
+        sizes = [store.path(f.cache["key"]).stat().st_size for f in traced]
+        start = time.perf_counter()
+        again = list(Reference(store, pool).sequence(scene))
+        read_ms = (time.perf_counter() - start) * 1e3
+        for a, b in zip(traced, again):
+            assert b.cache["status"] == "hit"
+            for name in ("primitive_id", "position", "normal"):
+                assert getattr(a, name).tobytes() == getattr(b, name).tobytes()
+            for la, lb in zip(a.lights, b.lights):
+                assert la.visibility.tobytes() == lb.visibility.tobytes()
+    return sum(sizes), sizes[0] * len(sizes), read_ms
 
 
 def main() -> None:
@@ -124,6 +150,12 @@ def main() -> None:
             f"{work.whole_ms / work.whole - shadow:.1f} ms primary work (camera rays, hits, "
             f"points) and {shadow:.1f} ms shadow rays"
         )
+    stored, whole, read_ms = cache_bytes(scene, pool)
+    print(
+        f"cache: {stored / 2**20:.1f} MiB for the {frames} frames, against "
+        f"{whole / 2**20:.1f} MiB stored whole ({stored / whole:.2f}x); read back in "
+        f"{read_ms:.0f} ms, bit for bit"
+    )
     if pool is not None:
         pool.shutdown()
 

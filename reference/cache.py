@@ -12,6 +12,15 @@ meta first (at most :data:`MAX_META_BYTES`), then each member's size in the ZIP 
 and its ``.npy`` header against the frame's layout, so an entry that would decompress
 beyond its arrays (a 5 MB entry of 4.9 GB, issue 28) is corrupt unread, with one warning.
 
+A frame of a sequence whose primary hits (``primitive_id``, ``position``, ``normal``) are
+bit for bit those of the entry stored before it (an animated scene whose camera holds still
+while its lights move) is stored without them: its meta's ``primary`` names the entry that
+holds them (``key``, always a whole entry) and their SHA-256 (``digest``, part of the
+entry's own digest too). Loading it reads that entry (once for a whole sequence: the
+cache keeps the last one's arrays) and checks both; where that entry is gone (evicted) the
+frame is a ``miss``, where it holds other arrays ``corrupt``. ``anim_sunset``'s 16 frames
+take 29 % of the bytes they took stored whole (19.1 MB, not 65.2).
+
 Entries are written to a temporary file (``shadowproof-cache-*.tmp``, removed on any
 failure) and renamed into place, so an interrupted run never leaves a half-written entry
 behind; the temporary file of a process killed while storing is removed by a later store
@@ -30,6 +39,7 @@ import json
 import logging
 import math
 import os
+import re
 import stat
 import time
 import zipfile
@@ -65,6 +75,10 @@ MAX_SIZE_ENV = "SHADOWPROOF_CACHE_MAX_GB"
 STALE_TEMPORARY_S = 3600
 
 _LIGHT_FIELDS = ("visibility", "receives", "occluder_distance", "occluder_primitive")
+#: A frame's primary hits: what the frames of a sequence whose camera holds still share.
+_PRIMARY_FIELDS = ("primitive_id", "position", "normal")
+#: A cache key: the hex SHA-256 :func:`cache_key` gives (and nothing that leaves the folder).
+_KEY = re.compile(r"[0-9a-f]{64}")
 _SOFT_FIELDS = ("visibility", "stderr", "samples", "receives")
 #: dtype and trailing shape (after (H, W)) of every array a frame is stored as; "L" stands
 #: for the number of scene lights.
@@ -112,6 +126,11 @@ class CorruptEntry(ValueError):
     """A cache entry that cannot be used (see the module docstring)."""
 
 
+class _PrimaryGone(LookupError):
+    """The entry holding a frame's primary hits is not in the cache (evicted): the frame
+    is a miss, not corrupt."""
+
+
 class OversizedEntry(CorruptEntry):
     """An entry member whose declared size is not that of the array the frame's layout
     puts there (a decompression bomb, or a header promising a huge array): found from the
@@ -151,8 +170,11 @@ def cache_key(scene: Scene, soft: SoftSettings | None = None) -> str:
     return h.hexdigest()
 
 
-def _digest(arrays: dict) -> str:
+def _digest(arrays: dict, primary: str | None = None) -> str:
+    """SHA-256 of ``arrays`` (and of the ``primary`` digest of the hits they leave out)."""
     h = hashlib.sha256()
+    if primary is not None:
+        h.update(f"primary {primary}".encode())
     for name in sorted(arrays):
         h.update(name.encode())
         h.update(np.ascontiguousarray(arrays[name]).tobytes())
@@ -180,6 +202,9 @@ class ReferenceCache:
         self.directory = Path(directory or default_cache_dir()) / "reference"
         self.read_only = read_only
         self.max_bytes = max_bytes if max_bytes is not None else default_max_bytes()
+        # The primary hits of the last whole entry stored or read: (its key, the arrays,
+        # their digest or None until a frame that shares them needs it).
+        self._primary: tuple[str, dict, str | None] | None = None
 
     def path(self, key: str) -> Path:
         return self.directory / f"{key}.npz"
@@ -205,10 +230,19 @@ class ReferenceCache:
             return None, "corrupt"
         try:
             arrays, meta = _read_entry(path, key, resolution)
-            frame = _frame_from_entry(arrays, meta, key, resolution)
+            if meta.get("primary") is None:
+                frame = _frame_from_entry(arrays, meta, key, resolution)
+                self._primary = (key, _shared_arrays(arrays), None)
+            else:
+                hits = self._shared_hits(meta["primary"], resolution)
+                frame = _frame_from_entry(arrays, meta, key, resolution, hits)
+                with contextlib.suppress(OSError):  # used with it: evicted no sooner
+                    os.utime(self.path(meta["primary"]["key"]))
             with contextlib.suppress(OSError):  # recently used: the last to be evicted
                 os.utime(path)
             return frame, "hit"
+        except _PrimaryGone:
+            return None, "miss"
         except OversizedEntry as exc:
             log.warning(
                 "warning: reference cache %s: %s is corrupt (%s); its frame is traced again",
@@ -233,10 +267,15 @@ class ReferenceCache:
             return None, "corrupt"
 
     def store(self, key: str, frame: ReferenceFrame) -> None:
-        """Write ``frame`` under ``key``; on a write error, warn (once per folder) and go on."""
+        """Write ``frame`` under ``key``; on a write error, warn (once per folder) and go on.
+
+        A frame whose primary hits are bit for bit those of the last whole entry stored or
+        read is stored without them, naming that entry (the module docstring)."""
         if self.read_only:
             return
-        arrays, meta = _entry_of(key, frame)
+        hits = {name: getattr(frame, name) for name in _PRIMARY_FIELDS}
+        shared = self._sharing(hits)
+        arrays, meta = _entry_of(key, frame, shared)
         path = self.path(key)
         try:
             with replacing(path, prefix=TEMPORARY_PREFIX) as tmp, open(tmp, "wb") as fh:
@@ -244,11 +283,71 @@ class ReferenceCache:
         except OSError as exc:
             self._warn_write_failed(path, exc)
             return
-        self.tidy(keep=path)
+        if shared is None:
+            self._primary = (key, hits, None)
+        keep = {path} if shared is None else {path, self.path(shared["key"])}
+        self.tidy(keep=keep)
 
-    def tidy(self, keep: Path | None = None) -> None:
+    def _sharing(self, hits: dict) -> dict | None:
+        """``{"key", "digest"}`` of the last whole entry when ``hits`` are its primary hits
+        bit for bit (and it is still there), else None."""
+        if self._primary is None:
+            return None
+        owner, theirs, digest = self._primary
+        if not all(_same_bits(hits[n], theirs[n]) for n in _PRIMARY_FIELDS):
+            return None
+        if not self.path(owner).is_file():  # evicted, or never written (a full disk)
+            return None
+        if digest is None:
+            digest = _digest(theirs)
+            self._primary = (owner, theirs, digest)
+        return {"key": owner, "digest": digest}
+
+    def _shared_hits(self, primary, resolution) -> dict:
+        """The primary hits a frame stored without them names (``primary``: its meta's
+        ``{"key", "digest"}``), read from that whole entry and checked against the digest.
+
+        Raises
+        ------
+        _PrimaryGone
+            That entry is not in the cache.
+        CorruptEntry
+            ``primary`` is not a key and a digest, that entry is not a whole, valid entry,
+            or its hits are not those of the digest.
+        """
+        if (
+            not isinstance(primary, dict)
+            or not isinstance(primary.get("key"), str)
+            or not _KEY.fullmatch(primary["key"])
+            or not isinstance(primary.get("digest"), str)
+        ):
+            raise CorruptEntry(f"primary: {primary!r} is not a key and a digest")
+        owner = primary["key"]
+        if self._primary is None or self._primary[0] != owner:
+            path = self.path(owner)
+            try:
+                mode = os.lstat(path).st_mode
+            except (FileNotFoundError, NotADirectoryError):
+                raise _PrimaryGone(owner) from None
+            if not stat.S_ISREG(mode):
+                raise CorruptEntry(f"the primary hits' entry {path} is not a regular file")
+            arrays, meta = _read_entry(path, owner, resolution)
+            if meta.get("primary") is not None:
+                raise CorruptEntry(f"the primary hits' entry {owner} holds none itself")
+            _frame_from_entry(arrays, meta, owner, resolution)  # a whole, valid entry
+            self._primary = (owner, _shared_arrays(arrays), None)
+        owner, hits, digest = self._primary
+        if digest is None:
+            digest = _digest(hits)
+            self._primary = (owner, hits, digest)
+        if digest != primary["digest"]:
+            raise CorruptEntry(f"the primary hits of entry {owner} are not those it names")
+        return hits
+
+    def tidy(self, keep=None) -> None:
         """Remove dead processes' temporary files and, while the cache is larger than its
-        bound, its least recently used entries (never ``keep``, the one just stored)."""
+        bound, its least recently used entries (never those in ``keep``, a path or a set
+        of paths: the one just stored and the entry holding its primary hits)."""
         try:
             listing = list(os.scandir(self.directory))
         except OSError:
@@ -269,10 +368,11 @@ class ReferenceCache:
             elif item.name.endswith(".npz"):
                 entries.append((info.st_mtime, info.st_size, item.path))
         total = sum(size for _, size, _ in entries)
+        kept = {Path(keep)} if isinstance(keep, (str, Path)) else {Path(k) for k in keep or ()}
         for _, size, entry in sorted(entries):  # oldest use first
             if total <= self.max_bytes:
                 break
-            if keep is not None and Path(entry) == Path(keep):
+            if Path(entry) in kept:
                 continue
             with contextlib.suppress(OSError):
                 os.unlink(entry)
@@ -420,20 +520,46 @@ def _declared_layout(meta: dict, resolution: tuple[int, int] | None) -> dict:
         raise OversizedEntry(f"{width}x{height} pixels; a frame holds at most {limits.MAX_PIXELS}")
     if not isinstance(meta.get("lights"), list) or len(meta["lights"]) > limits.MAX_LIGHTS:
         raise CorruptEntry("lights: not a list of at most MAX_LIGHTS kinds")
-    return {name: tuple(spec) for name, spec in _layout(meta, height, width).items()}
+    return {name: tuple(spec) for name, spec in _layout(meta, height, width, stored=True).items()}
 
 
 def _shapes(arrays: dict) -> dict:
     return {name: [str(a.dtype), list(a.shape)] for name, a in sorted(arrays.items())}
 
 
-def _entry_of(key: str, frame: ReferenceFrame) -> tuple[dict, dict]:
-    """The arrays and meta that store ``frame`` under ``key``."""
-    arrays = {
-        "primitive_id": frame.primitive_id,
-        "position": frame.position,
-        "normal": frame.normal,
-    }
+def _shared_arrays(arrays: dict) -> dict:
+    """An entry's primary hits, marked read-only: the frames stored without them share
+    them (as :mod:`reference.sequence` marks the hits its frames share)."""
+    hits = {name: arrays[name] for name in _PRIMARY_FIELDS}
+    for a in hits.values():
+        a.setflags(write=False)
+    return hits
+
+
+def _same_bits(a: np.ndarray, b: np.ndarray) -> bool:
+    """Whether two arrays hold the same dtype, shape and bytes (NaN positions included)."""
+    if a is b:
+        return True
+    if a.dtype != b.dtype or a.shape != b.shape:
+        return False
+    return np.array_equal(
+        np.ascontiguousarray(a).reshape(-1).view(np.uint8),
+        np.ascontiguousarray(b).reshape(-1).view(np.uint8),
+    )
+
+
+def _entry_of(key: str, frame: ReferenceFrame, shared: dict | None = None) -> tuple[dict, dict]:
+    """The arrays and meta that store ``frame`` under ``key``; with ``shared`` (the
+    ``{"key", "digest"}`` of the entry holding its primary hits) without them."""
+    arrays = (
+        {}
+        if shared is not None
+        else {
+            "primitive_id": frame.primitive_id,
+            "position": frame.position,
+            "normal": frame.normal,
+        }
+    )
     kinds, soft = [], {}
     for k, lv in enumerate(frame.lights):
         soft_record = isinstance(lv, SoftLightVisibility)
@@ -453,7 +579,8 @@ def _entry_of(key: str, frame: ReferenceFrame) -> tuple[dict, dict]:
         "mirror": None
         if mirror is None
         else {"reflection_rays": mirror.reflection_rays, "shadow_rays": mirror.shadow_rays},
-        "digest": _digest(arrays),
+        "digest": _digest(arrays, None if shared is None else shared["digest"]),
+        "primary": shared,
         "primary_rays": frame.primary_rays,
         "reference_ms": frame.reference_ms,
         "lights": kinds,
@@ -463,8 +590,9 @@ def _entry_of(key: str, frame: ReferenceFrame) -> tuple[dict, dict]:
     return arrays, meta
 
 
-def _layout(meta: dict, height: int, width: int) -> dict:
-    """The dtype and shape of every array a frame with ``meta``'s lights and mirror holds."""
+def _layout(meta: dict, height: int, width: int, *, stored: bool = False) -> dict:
+    """The dtype and shape of every array a frame with ``meta``'s lights and mirror holds
+    (``stored``: those its entry holds, without the primary hits where it names them)."""
     kinds = meta["lights"]
     if not isinstance(kinds, list) or any(k not in (None, "hard", "soft") for k in kinds):
         raise CorruptEntry(f"lights: {kinds!r} is not a list of null, 'hard' or 'soft'")
@@ -475,7 +603,7 @@ def _layout(meta: dict, height: int, width: int) -> dict:
             for name, (dtype, tail) in table.items()
         }
 
-    layout = shaped(_FRAME_LAYOUT)
+    layout = {} if stored and meta.get("primary") is not None else shaped(_FRAME_LAYOUT)
     for k, kind in enumerate(kinds):
         if kind is not None:
             layout.update(shaped(_SOFT_LAYOUT if kind == "soft" else _LIGHT_LAYOUT, f"light{k}_"))
@@ -485,23 +613,33 @@ def _layout(meta: dict, height: int, width: int) -> dict:
 
 
 def _frame_from_entry(
-    arrays: dict, meta: dict, key: str, resolution: tuple[int, int] | None
+    arrays: dict,
+    meta: dict,
+    key: str,
+    resolution: tuple[int, int] | None,
+    hits: dict | None = None,
 ) -> ReferenceFrame:
     """The frame an entry holds, after checking it is the entry of ``key`` (see the module
-    docstring); raises :class:`CorruptEntry` (or a ValueError, KeyError, TypeError) if not."""
+    docstring); raises :class:`CorruptEntry` (or a ValueError, KeyError, TypeError) if not.
+    ``hits``: the primary hits of an entry stored without them (checked by the caller)."""
     if meta.get("key") != key:
         raise CorruptEntry(f"stored under key {meta.get('key')!r}, not {key!r}")
-    shapes = _shapes(arrays)
-    if meta.get("shapes") != shapes:
+    if meta.get("shapes") != _shapes(arrays):
         raise CorruptEntry("arrays differ from the names, dtypes and shapes the entry promises")
+    primary = meta.get("primary")
+    if (primary is None) != (hits is None):
+        raise CorruptEntry("primary hits both held and named, or neither")
+    digest = _digest(arrays, None if primary is None else primary["digest"])
+    if hits is not None:
+        arrays = {**arrays, **hits}
     if "primitive_id" not in arrays or arrays["primitive_id"].ndim != 2:
         raise CorruptEntry("no (H, W) primitive_id")
     height, width = arrays["primitive_id"].shape
     if resolution is not None and (width, height) != tuple(resolution):
         raise CorruptEntry(f"{width}x{height} frame for a {resolution[0]}x{resolution[1]} camera")
-    if shapes != _layout(meta, height, width):
+    if _shapes(arrays) != _layout(meta, height, width):
         raise CorruptEntry("arrays are not the layout of a frame")
-    if meta.get("digest") != _digest(arrays):
+    if meta.get("digest") != digest:
         raise CorruptEntry("digest mismatch")
     primary_rays = int(meta["primary_rays"])
     if primary_rays != height * width:

@@ -4,6 +4,7 @@ warns once and lets the run go on (issue 12, items 2 and 11)."""
 
 from __future__ import annotations
 
+import dataclasses
 import errno
 import json
 import logging
@@ -325,17 +326,19 @@ def test_the_cli_runs_with_a_cache_that_cannot_be_written(capsys, tmp_path, monk
 
 
 def test_the_cache_keeps_within_its_bound_evicting_the_least_recently_used(stored, tmp_path):
-    """Three entries in a cache bounded at two and a half: storing the third evicts the
-    one used longest ago; a read counts as a use."""
-    scene, frame, _, first = stored
+    """Three whole entries in a cache bounded at two and a half: storing the third evicts
+    the one used longest ago; a read counts as a use. (Three frames of one size whose
+    positions differ: none shares another's primary hits, so each entry is whole.)"""
+    scene, traced, _, first = stored
     size = first.stat().st_size
     store = ReferenceCache(tmp_path / "bounded", max_bytes=int(2.5 * size))
     keys = ["a" * 64, "b" * 64, "c" * 64]
+    frames = [dataclasses.replace(traced, position=traced.position + k) for k in range(3)]
     for k, key in enumerate(keys[:2]):
-        store.store(key, frame)
+        store.store(key, frames[k])
         os.utime(store.path(key), (1000.0 + k, 1000.0 + k))  # a used before b
     assert store.load(keys[0], (scene.camera.width, scene.camera.height))[1] == "hit"
-    store.store(keys[2], frame)  # a was read last: b is the least recently used
+    store.store(keys[2], frames[2])  # a was read last: b is the least recently used
     present = sorted(p.stem for p in store.directory.glob("*.npz"))
     assert present == [keys[0], keys[2]]
     assert sum(p.stat().st_size for p in store.directory.glob("*.npz")) <= 2.5 * size
@@ -486,3 +489,102 @@ def test_a_run_with_a_bomb_entry_warns_once_and_completes(tmp_path):
     assert "Traceback" not in done.stderr
     results = json.loads((tmp_path / "second" / "results.json").read_text())
     assert results["scenes"]["small_box"]["reference_cache"] == "corrupt"
+
+
+# --- a sequence's shared primary hits, stored once (issue 27) --------------------------------
+
+
+@pytest.fixture
+def sunset(tmp_path):
+    """anim_sunset (the sun moves, the camera holds still) traced into a cache; returns
+    (scene, traced frames, cache folder)."""
+    scene = builtin("anim_sunset", *SIZE)
+    frames = list(Reference(ReferenceCache(tmp_path)).sequence(scene))
+    assert {f.cache["status"] for f in frames} == {"miss"}
+    return scene, frames, tmp_path
+
+
+def _primary_bytes(frame):
+    return sum(getattr(frame, n).nbytes for n in ("primitive_id", "position", "normal"))
+
+
+def test_a_sequence_stores_the_primary_hits_its_frames_share_once(sunset):
+    """Frame 0's entry is whole; the 15 after it hold their lights only and name it. The
+    cache's bytes are those of one whole frame and 15 without their primary hits, and
+    every frame read back is the traced one, bit for bit."""
+    scene, frames, folder = sunset
+    store = ReferenceCache(folder)
+    paths = [store.path(f.cache["key"]) for f in frames]
+    metas = [_entry(p)[1] for p in paths]
+    assert metas[0]["primary"] is None and "position" in _entry(paths[0])[0]
+    first_key = frames[0].cache["key"]
+    for arrays, meta in (_entry(p) for p in paths[1:]):
+        assert meta["primary"]["key"] == first_key
+        assert not {"primitive_id", "position", "normal"} & set(arrays)
+    whole = paths[0].stat().st_size
+    total = sum(p.stat().st_size for p in paths)
+    assert total <= whole + 15 * (whole - _primary_bytes(frames[0]) + 4096)
+    assert total < 0.35 * 16 * whole  # 29 % at 48x36 as at 320x240
+    again = list(Reference(ReferenceCache(folder)).sequence(scene))
+    assert {f.cache["status"] for f in again} == {"hit"}
+    for a, b in zip(frames, again):
+        _assert_same_frame(a, b)
+        for name in ("primitive_id", "position", "normal"):
+            assert getattr(a, name).tobytes() == getattr(b, name).tobytes()
+
+
+def test_a_frame_whose_primary_entry_is_gone_is_a_miss_and_traced_again(sunset):
+    scene, frames, folder = sunset
+    store = ReferenceCache(folder)
+    store.path(frames[0].cache["key"]).unlink()  # evicted
+    size = (scene.camera.width, scene.camera.height)
+    assert ReferenceCache(folder).load(frames[3].cache["key"], size) == (None, "miss")
+    again = list(Reference(ReferenceCache(folder)).sequence(scene))
+    assert [f.cache["status"] for f in again] == ["miss"] + ["hit"] * 15
+    for a, b in zip(frames, again):
+        _assert_same_frame(a, b)
+
+
+def _tampered_primary(folder, frames, primary):
+    """Frame 3's entry naming ``primary`` (its digest recomputed to match)."""
+    path = ReferenceCache(folder).path(frames[3].cache["key"])
+    arrays, meta = _entry(path)
+    meta["primary"] = primary
+    digest = primary.get("digest") if isinstance(primary, dict) else None
+    meta["digest"] = cache._digest(arrays, digest if isinstance(digest, str) else None)
+    _write_entry(path, arrays, meta)
+
+
+@pytest.mark.parametrize(
+    "how", ["other hits", "outside the folder", "a dependent", "not a table", "another key"]
+)
+def test_a_frame_naming_primary_hits_it_cannot_have_is_corrupt(sunset, how, tmp_path):
+    """The entry named holds other hits (a scene whose camera moved, stored under that
+    key with its own digest), lies outside the folder, holds none itself, or the name is
+    not a key and a digest: the frame is corrupt, traced again and rewritten whole."""
+    scene, frames, folder = sunset
+    store = ReferenceCache(folder)
+    digest = _entry(store.path(frames[1].cache["key"]))[1]["primary"]["digest"]  # frame 0's
+    if how == "other hits":  # frame 0's entry replaced by a consistent one of moved hits
+        arrays, meta = _entry(store.path(frames[0].cache["key"]))
+        arrays["position"] = arrays["position"] + 1.0
+        meta["digest"] = cache._digest(arrays)
+        _write_entry(store.path(frames[0].cache["key"]), arrays, meta)
+    elif how == "outside the folder":
+        _tampered_primary(folder, frames, {"key": "../../elsewhere", "digest": digest})
+    elif how == "a dependent":
+        _tampered_primary(folder, frames, {"key": frames[1].cache["key"], "digest": digest})
+    elif how == "not a table":
+        _tampered_primary(folder, frames, ["key", digest])
+    else:  # a key whose entry holds another scene's frame
+        other = Reference(ReferenceCache(tmp_path / "other")).frame(builtin("fence", *SIZE))
+        src = ReferenceCache(tmp_path / "other").path(other.cache["key"])
+        shutil.copyfile(src, store.path(other.cache["key"]))
+        _tampered_primary(folder, frames, {"key": other.cache["key"], "digest": digest})
+    size = (scene.camera.width, scene.camera.height)
+    frame, status = ReferenceCache(folder).load(frames[3].cache["key"], size)
+    assert (frame, status) == (None, "corrupt")
+    again = Reference(ReferenceCache(folder)).frame(scene.frame(3))
+    assert again.cache["status"] == "corrupt"
+    _assert_same_frame(frames[3], again)
+    assert Reference(ReferenceCache(folder)).frame(scene.frame(3)).cache["status"] == "hit"
