@@ -15,6 +15,7 @@ none of those errors, and needs no registration.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import math
 from dataclasses import dataclass
@@ -115,6 +116,14 @@ class _Geometry:
     shadow_field: np.ndarray
     texel_field: _TexelField | None = None
     boundary_pixels_per_texel: np.ndarray | None = None
+    _smoothed: dict = dataclasses.field(default_factory=dict)
+
+    def smoothed_reference(self, sigma: float):
+        """The reference's shadow field smoothed on the whole image and its gradient
+        (:func:`registration.smoothed_reference`), once per smoothing for every render."""
+        if sigma not in self._smoothed:
+            self._smoothed[sigma] = registration.smoothed_reference(self.shadow_field, sigma)
+        return self._smoothed[sigma]
 
     @classmethod
     def of(cls, masks) -> _Geometry:
@@ -266,7 +275,7 @@ class SweepScorer:
         )
         rows, cols = np.nonzero(band)
         k = tf.at(rows, cols)
-        offset = _register(masks, rows, cols, k, band, shape)
+        offset = _register(masks, rows, cols, k, band, shape, g.smoothed_reference)
         if g.boundary_pixels_per_texel is None:
             g.boundary_pixels_per_texel = tf.at(*np.nonzero(g.reference_boundary))
         du, dv = float(offset[0]), float(offset[1])
@@ -281,13 +290,17 @@ class SweepScorer:
         return registration.ShadowOffset(dx, dy, du, dv, math.hypot(du, dv), pairs), shift
 
 
-def _register(masks, rows, cols, k, band, shape) -> np.ndarray:
-    """The registration's offset on the band's window, or on the whole image where it
-    reaches beyond the window (as :func:`registration._shadow_offset` registers)."""
+def _register(masks, rows, cols, k, band, shape, smoothed_reference) -> np.ndarray:
+    """The whole image's registration (what :func:`registration._shadow_offset` finds on
+    the band's window, or on the whole image where the offset leaves it), with the
+    reference smoothed once for every render (``smoothed_reference(sigma)``) and the
+    technique on the band's window: no render registers twice."""
     window = scoring_masks._bounding_window(band, registration.REGISTRATION_WINDOW_MARGIN_PX)
-    fields = registration._shadow_fields(masks, window)
-    offset = registration._register(*fields, rows, cols, k, window, shape)
-    if offset is None:
+    technique = registration._technique_field(masks, window)
+    offset = registration._register(
+        None, technique, rows, cols, k, window, shape, smoothed_reference
+    )
+    if offset is None:  # the band outside the window's exact part: never, by its margin
         whole = (slice(0, shape[0]), slice(0, shape[1]))
         fields = registration._shadow_fields(masks, whole)
         offset = registration._register(*fields, rows, cols, k, whole, shape)

@@ -242,11 +242,24 @@ def _exact_span(window: slice, size: int, reach: int) -> tuple[float, float]:
 def _shadow_fields(masks: _Masks, window: tuple[slice, slice]):
     """The reference's and the technique's shadow (1.0 shadowed, 0.0 lit) on ``window``,
     each unscored pixel filled from its nearest scored pixel (:func:`_shadow_field`)."""
+    return _filled(masks.reference_shadowed, masks, window), _technique_field(masks, window)
+
+
+def _technique_field(masks: _Masks, window: tuple[slice, slice]) -> np.ndarray:
+    """The technique's half of :func:`_shadow_fields`."""
+    return _filled(masks.technique_shadowed, masks, window)
+
+
+def _filled(shadowed: np.ndarray, masks: _Masks, window: tuple[slice, slice]) -> np.ndarray:
     rows, cols = (index[window] for index in masks.nearest_scored)
-    return (
-        masks.reference_shadowed[rows, cols].astype(np.float64),
-        masks.technique_shadowed[rows, cols].astype(np.float64),
-    )
+    return shadowed[rows, cols].astype(np.float64)
+
+
+def smoothed_reference(field: np.ndarray, sigma: float):
+    """The reference's shadow field smoothed by ``sigma`` and its gradient ``(d/drow,
+    d/dcol)``, as :func:`_register` smooths it on the whole image."""
+    smooth = ndimage.gaussian_filter(field, sigma, truncate=REGISTRATION.gaussian_truncate)
+    return (smooth, *np.gradient(smooth))
 
 
 def _register(
@@ -257,6 +270,7 @@ def _register(
     k: np.ndarray,
     window: tuple[slice, slice],
     shape: tuple[int, int],
+    whole_reference=None,
 ):
     """Gauss-Newton registration of the smoothed ``technique`` shadow against the
     ``reference`` moved by the offset, at the band pixels ``(rows, cols)`` of an image of
@@ -268,6 +282,12 @@ def _register(
     image equal the whole image's, bit for bit; a bilinear sample reads two pixels per
     axis, at coordinates shifted by the window's whole-pixel origin (an exact subtraction).
 
+    ``whole_reference(sigma)``, when given, is the reference smoothed on the whole image
+    (:func:`smoothed_reference`; ``reference`` is then not read): the samples read it,
+    so they never leave it, and only the technique is smoothed on the window (a sweep of
+    renders against one reference smooths the reference once,
+    :mod:`harness.analysis.bias_sweep`). The offset is the whole image's registration.
+
     Returns
     -------
     (2,) float64 or None
@@ -275,30 +295,33 @@ def _register(
     """
     r0, c0 = window[0].start, window[1].start
     local_rows, local_cols = rows - r0, cols - c0
+    whole = [(-np.inf, np.inf)] * 2
     offset = np.zeros(2)
     for sigma in REGISTRATION.smoothing_px:
         reach = int(REGISTRATION.gaussian_truncate * float(sigma) + 0.5)
         # Band pixels read the smoothed technique; samples read two pixels of the
         # smoothed reference and of its gradient (one more in).
-        spans = [_exact_span(window[axis], shape[axis], reach + 1) for axis in (0, 1)]
         if not all(
             _inside(at, *_exact_span(window[axis], shape[axis], reach))
             for axis, at in ((0, rows), (1, cols))
         ):
             return None
-        r_smooth = ndimage.gaussian_filter(
-            reference, sigma, truncate=REGISTRATION.gaussian_truncate
-        )
+        if whole_reference is None:
+            spans = [_exact_span(window[axis], shape[axis], reach + 1) for axis in (0, 1)]
+            origin = (r0, c0)
+            r_smooth, g_row, g_col = smoothed_reference(reference, sigma)
+        else:
+            spans, origin = whole, (0, 0)
+            r_smooth, g_row, g_col = whole_reference(sigma)
         t_smooth = ndimage.gaussian_filter(
             technique, sigma, truncate=REGISTRATION.gaussian_truncate
         )[local_rows, local_cols]
-        g_row, g_col = np.gradient(r_smooth)
         for _ in range(REGISTRATION.steps):
             moved = k @ offset  # (N, 2): (dx, dy)
             where = [rows - moved[:, 1], cols - moved[:, 0]]
             if not all(_inside_pair(at, *spans[axis]) for axis, at in enumerate(where)):
                 return None
-            where = [where[0] - r0, where[1] - c0]
+            where = [where[0] - origin[0], where[1] - origin[1]]
             warped = ndimage.map_coordinates(r_smooth, where, order=1, mode="nearest")
             gx = ndimage.map_coordinates(g_col, where, order=1, mode="nearest")
             gy = ndimage.map_coordinates(g_row, where, order=1, mode="nearest")
