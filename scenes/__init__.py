@@ -48,6 +48,15 @@ def builtin_scene_names() -> list[str]:
     return sorted(p.stem for p in BUILTIN_DIR.glob("*.toml"))
 
 
+#: The built-in suites' folder (``harness.run.suite`` reads them).
+SUITE_DIR = Path(__file__).resolve().parent / "suites"
+
+
+def builtin_suite_names() -> list[str]:
+    """Names of the built-in suites (the stems of ``scenes/suites/*.toml``), sorted."""
+    return sorted(p.stem for p in SUITE_DIR.glob("*.toml"))
+
+
 def load_builtin(name: str) -> Scene:
     """Load the built-in scene ``name``.
 

@@ -18,8 +18,8 @@ from helpers import SMALL_SCENE
 from shadowproof import scenes
 from shadowproof.harness.cli.listing import scene_lines, technique_lines
 from shadowproof.harness.records.images import write_exr
-from shadowproof.harness.run.suite import builtin_suite_names
 from shadowproof.raster import registry
+from shadowproof.scenes import builtin_suite_names
 from shadowproof.scenes.catalog import SceneSummary
 
 #: Modules a CPU-only command must not import.

@@ -20,7 +20,7 @@ from pathlib import Path
 import pytest
 
 from shadowproof.harness import cli
-from shadowproof.harness.run.suite import builtin_suite_names
+from shadowproof.scenes import builtin_suite_names
 
 distributed_pkg = (
     pytest.importorskip("distributed")

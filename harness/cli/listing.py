@@ -20,13 +20,12 @@ class Scenes(Command):
 
     def run(self, args) -> int:
         from shadowproof import scenes
-        from shadowproof.harness.run.suite import builtin_suite_names
         from shadowproof.scenes.catalog import builtin_summary
 
         summaries = {name: builtin_summary(name) for name in scenes.builtin_scene_names()}
         for line in scene_lines(summaries):
             print(line)
-        print(f"\nsuites: {', '.join(builtin_suite_names())}")
+        print(f"\nsuites: {', '.join(scenes.builtin_suite_names())}")
         return EXIT_OK
 
 

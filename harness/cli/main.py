@@ -102,7 +102,13 @@ class _Parser(argparse.ArgumentParser):
         self.exit(EXIT_USAGE, f"shadowproof: error: {where}{message} (see `{self.prog} --help`)\n")
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(argv=None, *, every_verb: bool = True) -> argparse.ArgumentParser:
+    """The parser of every verb; with ``every_verb=False`` only the verb ``argv`` names
+    (its first word, when it is one) gets its arguments: the other verbs' are not needed
+    to parse it, and some import modules a listing never uses (``gate``'s match modes).
+    Top-level help lists every verb either way."""
+    words = sys.argv[1:] if argv is None else list(argv)
+    named = words[0] if words and not words[0].startswith("-") else None
     parser = _Parser(
         prog="shadowproof",
         description="Score real-time shadow techniques per pixel against Embree ray-traced truth.",
@@ -123,7 +129,8 @@ def build_parser() -> argparse.ArgumentParser:
             description=command.help,
             formatter_class=_HelpFormatter,
         )
-        command.add_arguments(p)
+        if every_verb or command.name == named:
+            command.add_arguments(p)
         p.set_defaults(command_class=command)
     return parser
 
@@ -175,7 +182,7 @@ def _main(argv) -> int:
     try:
         # Inside the handlers: a parser that fails while it is built (a plugin's verb that
         # cannot be imported, an interpreter that lacks a module) is one line too.
-        args = build_parser().parse_args(argv)
+        args = build_parser(argv, every_verb=False).parse_args(argv)
         return args.command_class().run(args)
     except UserError as exc:
         _fail(str(exc))

@@ -12,7 +12,7 @@ from shadowproof.harness.records.results import TechniqueConfig
 from shadowproof.raster import registry
 from shadowproof.scenes.errors import UserError
 
-SUITE_DIR = Path(scenes.__file__).with_name("suites")
+SUITE_DIR = scenes.SUITE_DIR
 DEFAULT_SUITE = "default"
 
 
@@ -47,10 +47,6 @@ def default_techniques(scene) -> list[TechniqueConfig]:
         for name, cls in registry.techniques().items()
         if set(cls.effects) & set(scene.effects) and cls.default_suite
     ]
-
-
-def builtin_suite_names() -> list[str]:
-    return sorted(p.stem for p in SUITE_DIR.glob("*.toml"))
 
 
 def load_suite(path: Path) -> tuple[list[str], list[TechniqueConfig] | None]:
@@ -134,7 +130,7 @@ def make_plan(
             suite_path = path
         elif (
             not target.endswith(".toml")
-            and target in builtin_suite_names()
+            and target in scenes.builtin_suite_names()
             and target not in scenes.builtin_scene_names()
         ):
             suite_path = SUITE_DIR / f"{target}.toml"
