@@ -13,6 +13,12 @@ in their place before the command is imported; every other module is the working
 tree's, so the difference is the bias verb's alone. Both use the same reference cache
 (the default one, filled first), so neither traces the reference.
 
+With ``--whole-tree`` the before is the whole package as it was at ``--before`` (issue
+27 was filed at 7a7ab09): the revision's five folders (``git archive``) under the
+``shadowproof`` name, with its own entry points (a ``.dist-info`` made from its
+``pyproject.toml``), run with ``python -S`` on the installed libraries but not the
+installed shadowproof: what the command cost a user then, against what it costs now.
+
 Each run prints its wall and CPU (user + system, every thread) seconds; the two
 versions run interleaved, ``--repeats`` times each, so that they share the machine's
 load, and the best of each is compared as a ratio (before / after). One untimed run of
@@ -27,6 +33,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import resource
 import subprocess
 import sys
@@ -77,16 +84,67 @@ def revision_modules(revision: str, folder: Path) -> list[tuple[str, str]]:
     return out
 
 
+#: The package's folders, as the wheel installs them under ``shadowproof``.
+PACKAGE_FOLDERS = ("harness", "raster", "reference", "reports", "scenes")
+
+
+def revision_tree(revision: str, folder: Path) -> dict:
+    """The whole package of ``revision`` importable from ``folder``: its folders under
+    ``shadowproof/``, a ``.dist-info`` with its entry points, and a copy of this
+    interpreter's site-packages without the installed shadowproof. Returns the child's
+    environment (``PYTHONPATH``), for ``python -S``."""
+    import tomllib
+
+    source, package, site = folder / "source", folder / "package", folder / "site"
+    source.mkdir(parents=True)
+    archive = subprocess.run(
+        ["git", "archive", revision, *PACKAGE_FOLDERS, "pyproject.toml"],
+        cwd=ROOT,
+        capture_output=True,
+        check=True,
+    ).stdout
+    subprocess.run(["tar", "-x", "-C", str(source)], input=archive, check=True)
+    (package / "shadowproof").mkdir(parents=True)
+    for name in PACKAGE_FOLDERS:
+        (package / "shadowproof" / name).symlink_to(source / name)
+    project = tomllib.loads((source / "pyproject.toml").read_text())["project"]
+    info = package / "shadowproof-0.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text(
+        f"Metadata-Version: 2.1\nName: shadowproof\nVersion: {project['version']}\n"
+    )
+    groups = project.get("entry-points", {})
+    (info / "entry_points.txt").write_text(
+        "".join(
+            f"[{group}]\n" + "".join(f"{k} = {v}\n" for k, v in eps.items()) + "\n"
+            for group, eps in groups.items()
+            if group != "pytest11"
+        )
+    )
+    site.mkdir()
+    installed = Path(next(p for p in sys.path if p.endswith("site-packages")))
+    for entry in installed.iterdir():
+        if not entry.name.startswith(("shadowproof", "__editable__")) and entry.suffix != ".pth":
+            (site / entry.name).symlink_to(entry)
+    return {**os.environ, "PYTHONPATH": f"{package}{os.pathsep}{site}"}
+
+
 def run(argv: list[str], out: Path, modules=None) -> tuple[float, float]:
-    """(wall s, CPU s) of one command in a fresh process, with ``modules`` in place."""
+    """(wall s, CPU s) of one command in a fresh process, with ``modules`` in place (a
+    list of module files, or a whole revision's environment from :func:`revision_tree`)."""
     args = [*argv, "-o", str(out)]
+    env = None
     if modules is None:
         command = [sys.executable, "-m", "shadowproof.harness.cli", *args]
+    elif isinstance(modules, dict):
+        env = modules
+        code = "import sys; from shadowproof.harness.cli import main; sys.exit(main(sys.argv[1:]))"
+        command = [sys.executable, "-S", "-P", "-c", code, *args]  # no site, no cwd
     else:
         command = [sys.executable, "-c", CHILD.format(modules=modules, args=args)]
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     wall = time.perf_counter()
-    done = subprocess.run(command, capture_output=True, text=True)
+    done = subprocess.run(command, capture_output=True, text=True, env=env)
     wall = time.perf_counter() - wall
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     if done.returncode != 0:
@@ -114,12 +172,20 @@ def main() -> None:
     parser.add_argument(
         "--repeats", type=int, default=3, help="timed runs of each (0: compare the outputs only)"
     )
+    parser.add_argument(
+        "--whole-tree",
+        action="store_true",
+        help="the before is the revision's whole package, not only the bias verb's modules",
+    )
     parser.add_argument("args", nargs="*", help="the bias command (default: issue 27's)")
     options = parser.parse_args()
     argv = options.args or DEFAULT_ARGS
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
-        modules = revision_modules(options.before, tmp)
+        if options.whole_tree:
+            modules = revision_tree(options.before, tmp / "tree")
+        else:
+            modules = revision_modules(options.before, tmp)
         outs = {"before": tmp / "before", "after": tmp / "after"}
         versions = {"before": modules, "after": None}
         for label, mods in versions.items():  # warm: reference cache, numba kernels
@@ -133,7 +199,8 @@ def main() -> None:
         print(f"command: shadowproof {' '.join(argv)}")
         if options.repeats:
             (bw, bc), (aw, ac) = best["before"], best["after"]
-            print(f"before ({options.before}): best wall {bw:.2f} s, cpu {bc:.2f} s")
+            what = "whole package" if options.whole_tree else "bias modules"
+            print(f"before ({options.before}, {what}): best wall {bw:.2f} s, cpu {bc:.2f} s")
             print(f"after (working tree): best wall {aw:.2f} s, cpu {ac:.2f} s")
             print(f"ratio before / after: wall {bw / aw:.2f}x, cpu {bc / ac:.2f}x")
         files = [(outs[k] / "bias.json").read_bytes() for k in ("before", "after")]

@@ -6,7 +6,7 @@ Each command runs ``--repeats`` times in a fresh process, as a user types it (th
 script next to this interpreter, output discarded), first with nothing of ours beside it,
 then while ``--burners`` CPU-bound busy loops keep the cores busy
 (``loaded_suite.start_burners``; 0 leaves that half out). It prints the median and the
-best wall seconds of each, and which heavy libraries each command imported (trimesh,
+best wall seconds of each, and which heavy libraries each command imported (numpy, trimesh,
 scipy, numba, moderngl, OpenGL, matplotlib): a listing reads declarations and TOML, not
 meshes or GL (issue 27: under 0.4 s). It prints its figures and asserts nothing.
 """
@@ -24,7 +24,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from loaded_suite import start_burners, stop_burners  # noqa: E402
 
 COMMANDS = (["--help"], ["scenes"], ["techniques"])
-HEAVY = ("trimesh", "scipy", "numba", "moderngl", "OpenGL", "matplotlib")
+HEAVY = ("numpy", "trimesh", "scipy", "numba", "moderngl", "OpenGL", "matplotlib")
 
 #: Runs the CLI in this process and prints which heavy libraries it imported.
 PROBE = """

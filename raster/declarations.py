@@ -10,9 +10,7 @@ declares on its class (:class:`~.technique.Technique`); it is listed by loading 
 
 from __future__ import annotations
 
-import numpy as np
-
-from shadowproof.scenes.model import Effect
+from shadowproof.scenes.effects import Effect
 
 from .technique import Declaration, Param
 
@@ -33,8 +31,9 @@ MAX_KERNEL_SAMPLES = 1024
 #: Odd box-filter width over a map (VSM blur), texels per pass per texel.
 MAX_BLUR_WIDTH = 255
 #: Values that reach a shader as float32 uniforms (scene-unit biases, scales, variance
-#: floors): the largest finite float32; beyond it the shader sees infinity.
-MAX_FLOAT32 = float(np.finfo(np.float32).max)
+#: floors): the largest finite float32 (``np.finfo(np.float32).max``, written out so that
+#: listing the techniques imports no numpy); beyond it the shader sees infinity.
+MAX_FLOAT32 = float.fromhex("0x1.fffffep+127")
 
 #: Most cascades: the shader's uniform arrays hold eight (engines ship 2 to 4, rarely 8).
 MAX_CASCADES = 8

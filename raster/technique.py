@@ -11,11 +11,12 @@ the entry-point group ``shadowproof.techniques``::
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Protocol
-
-import numpy as np
+from typing import TYPE_CHECKING, Protocol
 
 from shadowproof.scenes.errors import UserError
+
+if TYPE_CHECKING:  # numpy is imported where a value is checked: the listing needs none
+    import numpy as np
 
 __all__ = [
     "Declaration",
@@ -50,6 +51,8 @@ class Param:
 
     def coerce(self, technique: str, value):
         """``value`` (a CLI string or a TOML value) as this parameter's type, validated."""
+        import numpy as np
+
         where = f"technique {technique}: parameter {self.name}"
         if isinstance(value, str) and self.type is not str:
             value = _parse_scalar(value, self.type, where)

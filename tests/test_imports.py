@@ -186,9 +186,9 @@ print(json.dumps({{"code": code, "heavy": heavy, "out": out.getvalue()}}))
 
 def _listing(verb: str) -> dict:
     """``shadowproof <verb>`` in a fresh interpreter: its exit code, what it printed and the
-    heavy libraries it imported."""
+    heavy libraries it imported (numpy counted too)."""
     done = subprocess.run(
-        [sys.executable, "-c", LISTING_PROBE.format(heavy=HEAVY_MODULES), verb],
+        [sys.executable, "-c", LISTING_PROBE.format(heavy=HEAVY_MODULES | {"numpy"}), verb],
         capture_output=True,
         text=True,
         timeout=300,
@@ -200,9 +200,12 @@ def _listing(verb: str) -> dict:
 @pytest.mark.parametrize("verb", ["scenes", "techniques"])
 def test_the_listings_import_no_heavy_library(verb):
     """``shadowproof scenes`` reads each scene's TOML (no mesh built, no trimesh or scipy);
-    ``shadowproof techniques`` reads the techniques' declarations (no GL)."""
+    ``shadowproof techniques`` reads the techniques' declarations (no GL, and no numpy:
+    issue 27, a tenth of a second of its start-up). Counting an OBJ mesh's triangles, the
+    scene listing needs numpy (two built-in scenes name one)."""
     probe = _listing(verb)
-    assert probe["code"] == 0 and probe["heavy"] == []
+    assert probe["code"] == 0
+    assert probe["heavy"] == (["numpy"] if verb == "scenes" else [])
 
 
 def test_scenes_lists_what_the_loaded_scenes_hold():
