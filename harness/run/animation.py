@@ -186,7 +186,7 @@ class RenderedSequence:
     timings : list of dict
         Each frame's timing.
     shown : int
-        The frame the case's own images show (:func:`shown_frame`: its worst).
+        The frame the case's own images show (:data:`SHOWN_FRAME_METRIC`: its worst).
     result : TechniqueResult
         That frame's result: its images are the case's own, as a still case's are.
     temporal : dict or None
@@ -219,7 +219,7 @@ def render_sequence(
     hard = effect == Effect.HARD_SHADOWS
     accumulator = TemporalAccumulator() if hard else None
     per_frame, timings, error_images, cascade_images = [], [], [], []
-    worst, worst_result, reference_ms = 0, None, 0.0
+    worst, worst_count, worst_result, reference_ms = 0, None, None, 0.0
     baked_lights = scene.frame(0).lights  # what a precomputed technique baked (frame 0)
     for k in range(scene.frame_count):
         still = scene.frame(k)
@@ -240,8 +240,9 @@ def render_sequence(
         error_images.append(error_image)
         if result.cascade_index is not None:
             cascade_images.append(cascade_index_image(result.cascade_index))
-        if worst_result is None or shown_frame(per_frame) == k:
-            worst, worst_result = k, result
+        count = _shown_count(values)
+        if worst_result is None or count > worst_count:  # the first of equals stays
+            worst, worst_count, worst_result = k, count, result
     temporal, heat = accumulator.result() if hard else (None, None)
     return RenderedSequence(
         per_frame,
@@ -256,18 +257,18 @@ def render_sequence(
     )
 
 
-#: The per-frame count that picks the frame an animated case's own images show.
+#: The per-frame count that picks the frame an animated case's own images show: the frame
+#: with the most (the first of equals), where its effect counts them, else frame 0. The
+#: report's big picture and cut-outs are then where the sequence is worst, not wherever
+#: frame 0 happens to be.
 SHOWN_FRAME_METRIC = "error_pixels"
 
 
-def shown_frame(per_frame: list[dict]) -> int:
-    """The frame an animated case's own images show: the one with the most
-    :data:`SHOWN_FRAME_METRIC` (the first of equals), where its effect counts them; else
-    frame 0. The report's big picture and cut-outs are then where the sequence is worst,
-    not wherever frame 0 happens to be."""
-    counts = [values.get(SHOWN_FRAME_METRIC) for values in per_frame]
-    counts = [c if isinstance(c, (int, float)) and c == c else -1 for c in counts]
-    return max(range(len(counts)), key=counts.__getitem__) if counts else 0
+def _shown_count(values: dict) -> float:
+    """A frame's :data:`SHOWN_FRAME_METRIC`, -1 where its effect has none (or NaN)."""
+    count = values.get(SHOWN_FRAME_METRIC)
+    ok = isinstance(count, (int, float)) and not isinstance(count, bool) and count == count
+    return count if ok else -1
 
 
 def write_sequence(
@@ -275,7 +276,7 @@ def write_sequence(
 ) -> dict:
     """Write an animated case's images under ``out`` and return its results.json record.
 
-    The case's own images are those of its shown frame (:func:`shown_frame`), through the
+    The case's own images are those of its shown frame (its worst, ``rendered.shown``), through the
     still cases' writer; then each frame's error classes (and cascade indices).
     ``frame_at(k)`` gives frame ``k``'s reference frame. The scene's reference images
     (:func:`harness.run.case.write_references`') are frame 0's: where the shown frame is
