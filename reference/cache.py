@@ -13,7 +13,7 @@ and its ``.npy`` header against the frame's layout, so an entry that would decom
 beyond its arrays (a 5 MB entry of 4.9 GB, issue 28) is corrupt unread, with one warning.
 
 A frame of a sequence whose primary hits (``primitive_id``, ``position``, ``normal``) are
-bit for bit those of the entry stored before it (an animated scene whose camera holds still
+bit for bit those of the last whole entry stored or read before it (an animated scene whose camera holds still
 while its lights move) is stored without them: its meta's ``primary`` names the entry that
 holds them (``key``, always a whole entry) and their SHA-256 (``digest``, part of the
 entry's own digest too). Loading it reads that entry (once for a whole sequence: the
@@ -274,7 +274,7 @@ class ReferenceCache:
         if self.read_only:
             return
         hits = {name: getattr(frame, name) for name in _PRIMARY_FIELDS}
-        shared = self._sharing(hits)
+        shared = self._sharing(key, hits)
         arrays, meta = _entry_of(key, frame, shared)
         path = self.path(key)
         try:
@@ -288,10 +288,11 @@ class ReferenceCache:
         keep = {path} if shared is None else {path, self.path(shared["key"])}
         self.tidy(keep=keep)
 
-    def _sharing(self, hits: dict) -> dict | None:
+    def _sharing(self, key: str, hits: dict) -> dict | None:
         """``{"key", "digest"}`` of the last whole entry when ``hits`` are its primary hits
-        bit for bit (and it is still there), else None."""
-        if self._primary is None:
+        bit for bit (and it is still there), else None; never the entry ``key`` itself
+        (a frame stored again under its own key stays whole)."""
+        if self._primary is None or self._primary[0] == key:
             return None
         owner, theirs, digest = self._primary
         if not all(_same_bits(hits[n], theirs[n]) for n in _PRIMARY_FIELDS):
@@ -507,14 +508,16 @@ def _declared_layout(meta: dict, resolution: tuple[int, int] | None) -> dict:
         width, height = resolution
     else:
         shapes = meta.get("shapes")
-        promised = shapes.get("primitive_id") if isinstance(shapes, dict) else None
-        promised = promised[1] if isinstance(promised, list) and len(promised) == 2 else None
+        # An entry stored without its primary hits: its first array's (H, W) instead.
+        name = "primitive_id" if meta.get("primary") is None else min(shapes or {}, default="")
+        promised = shapes.get(name) if isinstance(shapes, dict) else None
+        promised = promised[1][:2] if isinstance(promised, list) and len(promised) == 2 else None
         if (
             not isinstance(promised, list)
             or len(promised) != 2
             or not all(isinstance(n, int) and n > 0 for n in promised)
         ):
-            raise CorruptEntry(f"primitive_id shape {promised!r} is not (H, W)")
+            raise CorruptEntry(f"{name} shape {promised!r} is not (H, W)")
         height, width = promised
     if width * height > limits.MAX_PIXELS:
         raise OversizedEntry(f"{width}x{height} pixels; a frame holds at most {limits.MAX_PIXELS}")

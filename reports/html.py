@@ -992,7 +992,7 @@ def animation_view(n: int, case: dict, images: "_Images") -> dict | None:
     return {
         "count": len(errors),
         "shown": shown,
-        "shown_count": _shown_count(sequence, shown),
+        "shown_reason": _shown_reason(sequence, shown),
         "baseline_shown": None,  # the baseline case's, where there is one (case_view)
         "errors": errors,
         "cascades": cascades,
@@ -1011,13 +1011,17 @@ def shown_frame_of(case: dict) -> int | None:
     return shown if isinstance(shown, int) else 0
 
 
-def _shown_count(sequence, shown: int):
-    """The shown frame's count of what picked it (its ``error_pixels``), None where the
-    sequence does not say."""
-    if not isinstance(sequence, dict) or sequence.get("shown_because") is None:
+def _shown_reason(sequence, shown: int) -> str | None:
+    """Why the page shows frame ``shown``: ``the frame with the most error pixels (44)``
+    (or the largest ``visibility_mae``, for soft shadows); None where the sequence does
+    not say (a run before it chose, which showed frame 0)."""
+    because = sequence.get("shown_because") if isinstance(sequence, dict) else None
+    values = sequence.get("metrics", {}).get(because) if because else None
+    if not isinstance(values, list) or not 0 <= shown < len(values) or values[shown] is None:
         return None
-    values = sequence.get("metrics", {}).get(sequence["shown_because"])
-    return values[shown] if isinstance(values, list) and shown < len(values) else None
+    if because.endswith("error_pixels"):
+        return f"the frame with the most error pixels ({values[shown]:,})"
+    return f"the frame with the largest {because} ({format_metric(because, values[shown])})"
 
 
 def overview_rows(records: list[dict], groups: dict, scenes_info: dict) -> tuple[list, list]:

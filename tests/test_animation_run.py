@@ -260,3 +260,53 @@ def test_a_case_shows_its_worst_frame_and_that_frames_reference(tmp_path, capsys
     csm = (out / "report" / "cases" / "2.html").read_text()
     assert "<code>stabilize=false</code>" in csm
     assert re.search(r"<code>cascade_splits</code></td><td[^>]*>\[0\.5, [\d.]{1,6}, ", csm)
+
+
+#: mirror_floor's sun turning over four frames (its mirror's reflected shadows move).
+MIRROR_ANIMATION = """
+[animation]
+frames = 4
+
+[[animation.lights]]
+light = 0
+frame = 0
+direction = [0.3, 0.9, -0.8]
+
+[[animation.lights]]
+light = 0
+frame = 3
+direction = [0.5, 0.9, -0.6]
+"""
+
+
+def test_a_mirror_case_shows_the_frame_with_the_most_reflected_error_pixels(tmp_path, capsys):
+    """A planar-reflection case picks its shown frame by ``reflected_error_pixels`` and
+    writes that frame's reflected reference visibility in its folder, beside the others."""
+    from shadowproof.harness.records.images import read_image
+    from shadowproof.reference import Reference, ReferenceCache
+    from shadowproof.scenes import load_scene
+
+    text = (resources.files("shadowproof.scenes") / "builtin" / "mirror_floor.toml").read_text()
+    text = re.sub(r"(?m)^resolution = .*$", "resolution = [96, 72]", text) + MIRROR_ANIMATION
+    path = write(tmp_path / "mirror_anim.toml", text)
+    out = tmp_path / "run"
+    argv = ["run", str(path), "-o", str(out), "--repetitions", "1"]
+    argv += ["-t", "planar_reflection:shadow_resolution=64"]  # coarse: its reflected shadows err
+    assert cli.main([*argv, "--cache-dir", str(tmp_path / "cache")]) == 0
+    (case,) = read_results(out)["cases"]
+    counts = case["sequence"]["metrics"]["reflected_error_pixels"]
+    shown = case["sequence"]["shown_frame"]
+    assert shown == counts.index(max(counts)) and shown != 0, counts
+    assert case["sequence"]["shown_because"] == "reflected_error_pixels"
+    scene = load_scene(path)
+    frame = Reference(ReferenceCache(tmp_path / "cache")).frame(scene.frame(shown))
+    arts = case["artifacts"]
+    assert Path(arts["reference_reflected_visibility"]).parent.name == f"frame_{shown:04d}"
+    reflected = read_image(out / arts["reference_reflected_visibility"])
+    np.testing.assert_array_equal(
+        reflected.reshape(frame.mirror.light(0).visibility.shape),
+        frame.mirror.light(0).visibility.astype(np.float32),
+    )
+    assert cli.main(["report", str(out)]) == 0
+    page = (out / "report" / "cases" / "0.html").read_text()
+    assert f"frame {shown} of 4: the frame with the most error pixels ({max(counts)})" in page

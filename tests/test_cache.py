@@ -588,3 +588,24 @@ def test_a_frame_naming_primary_hits_it_cannot_have_is_corrupt(sunset, how, tmp_
     assert again.cache["status"] == "corrupt"
     _assert_same_frame(frames[3], again)
     assert Reference(ReferenceCache(folder)).frame(scene.frame(3)).cache["status"] == "hit"
+
+
+def test_a_frame_stored_again_under_its_own_key_stays_whole(stored, tmp_path):
+    """Storing a frame under the key of the whole entry just stored (a sequence with two
+    identical frames, a retried store) must not make that entry name itself: it stays
+    whole, and a fresh process reads it."""
+    scene, frame, store, path = stored
+    store.store(frame.cache["key"], frame)
+    arrays, meta = _entry(path)
+    assert meta["primary"] is None and "position" in arrays
+    size = (scene.camera.width, scene.camera.height)
+    assert ReferenceCache(store.directory.parent).load(frame.cache["key"], size)[1] == "hit"
+
+
+def test_an_entry_stored_without_its_hits_reads_without_a_resolution(sunset):
+    """``cache._read_entry`` with no resolution takes a frame's size from its arrays: an
+    entry stored without its primary hits has no primitive_id to read it from."""
+    _, frames, folder = sunset
+    arrays, meta = cache._read_entry(ReferenceCache(folder).path(frames[2].cache["key"]))
+    assert meta["primary"]["key"] == frames[0].cache["key"]
+    assert arrays["light0_visibility"].shape == (SIZE[1], SIZE[0])

@@ -70,7 +70,7 @@ def trace_references(reference: Reference, scene, progress=None) -> tuple[str, o
         The cache status: ``hit`` when every frame came from the cache, ``miss`` when
         every frame was traced, else ``partial``.
     first : ReferenceFrame
-        Frame 0's reference (the case's own reference images are frame 0's).
+        Frame 0's reference (the scene's shared reference images are frame 0's).
 
     Raises
     ------
@@ -186,9 +186,11 @@ class RenderedSequence:
     timings : list of dict
         Each frame's timing.
     shown : int
-        The frame the case's own images show (:data:`SHOWN_FRAME_METRIC`: its worst).
+        The frame the case's own images show: its worst (:data:`SHOWN_BY`).
     result : TechniqueResult
         That frame's result: its images are the case's own, as a still case's are.
+    reference : ReferenceFrame
+        That frame's reference: its images are the case's too (:func:`write_sequence`).
     temporal : dict or None
         The temporal metrics (hard shadows only).
     flicker_count : (H, W) int or None
@@ -202,6 +204,7 @@ class RenderedSequence:
     timings: list
     shown: int
     result: object
+    reference: object
     temporal: dict | None
     flicker_count: np.ndarray | None
     reference_ms: float
@@ -219,7 +222,7 @@ def render_sequence(
     hard = effect == Effect.HARD_SHADOWS
     accumulator = TemporalAccumulator() if hard else None
     per_frame, timings, error_images, cascade_images = [], [], [], []
-    worst, worst_count, worst_result, reference_ms = 0, None, None, 0.0
+    worst, worst_count, worst_result, worst_frame, reference_ms = 0, None, None, None, 0.0
     baked_lights = scene.frame(0).lights  # what a precomputed technique baked (frame 0)
     for k in range(scene.frame_count):
         still = scene.frame(k)
@@ -240,9 +243,9 @@ def render_sequence(
         error_images.append(error_image)
         if result.cascade_index is not None:
             cascade_images.append(cascade_index_image(result.cascade_index))
-        count = _shown_count(values)
+        count = _shown_count(values, effect)
         if worst_result is None or count > worst_count:  # the first of equals stays
-            worst, worst_count, worst_result = k, count, result
+            worst, worst_count, worst_result, worst_frame = k, count, result, frame
     temporal, heat = accumulator.result() if hard else (None, None)
     return RenderedSequence(
         per_frame,
@@ -251,43 +254,49 @@ def render_sequence(
         timings,
         worst,
         worst_result,
+        worst_frame,
         temporal,
         heat,
         reference_ms,
     )
 
 
-#: The per-frame count that picks the frame an animated case's own images show: the frame
-#: with the most (the first of equals), where its effect counts them, else frame 0. The
-#: report's big picture and cut-outs are then where the sequence is worst, not wherever
-#: frame 0 happens to be.
-SHOWN_FRAME_METRIC = "error_pixels"
+#: The per-frame metric, by effect, that picks the frame an animated case's own images
+#: show: the frame with the largest (the first of equals). The report's big picture and
+#: cut-outs are then where the sequence is worst, not wherever frame 0 happens to be.
+#: Hard shadows and mirrors count their error pixels; soft shadows, which count none,
+#: take the mean visibility error.
+SHOWN_BY = {
+    Effect.HARD_SHADOWS: "error_pixels",
+    Effect.PLANAR_REFLECTIONS: "reflected_error_pixels",
+    Effect.SOFT_SHADOWS: "visibility_mae",
+}
 
 
-def _shown_count(values: dict) -> float:
-    """A frame's :data:`SHOWN_FRAME_METRIC`, -1 where its effect has none (or NaN)."""
-    count = values.get(SHOWN_FRAME_METRIC)
+def _shown_count(values: dict, effect: str) -> float:
+    """A frame's :data:`SHOWN_BY` metric, -1 where it has none (or NaN)."""
+    count = values.get(SHOWN_BY.get(effect))
     ok = isinstance(count, (int, float)) and not isinstance(count, bool) and count == count
     return count if ok else -1
 
 
 def write_sequence(
-    out: Path, scene, frame_at, light: int, *, config, effect: str, rendered: RenderedSequence
+    out: Path, scene, light: int, *, config, effect: str, rendered: RenderedSequence
 ) -> dict:
     """Write an animated case's images under ``out`` and return its results.json record.
 
-    The case's own images are those of its shown frame (its worst, ``rendered.shown``), through the
-    still cases' writer; then each frame's error classes (and cascade indices).
-    ``frame_at(k)`` gives frame ``k``'s reference frame. The scene's reference images
-    (:func:`harness.run.case.write_references`') are frame 0's: where the shown frame is
-    another, the case writes that frame's reference images in its own folder and its
-    artifacts name them, so every picture of the case page is of one frame.
+    The case's own images are those of its shown frame (its worst, ``rendered.shown``),
+    through the still cases' writer; then each frame's error classes (and cascade
+    indices). The scene's reference images (:func:`harness.run.case.write_references`')
+    are frame 0's: where the shown frame is another, the case writes that frame's
+    reference images (``rendered.reference``) in its own folder and its artifacts name
+    them, so every picture of the case page is of one frame.
     """
     from .case import write_technique_images
 
     out = Path(out)
     shown = rendered.shown
-    still, frame = scene.frame(shown), frame_at(shown)
+    still, frame = scene.frame(shown), rendered.reference
     artifacts = write_technique_images(out, still, frame, light, config, effect, rendered.result)
     images.write_png(output_path(out, artifacts["error_classes"]), rendered.error_images[shown])
     case_dir = Path(artifacts["technique_visibility"]).parent
@@ -330,7 +339,7 @@ def write_sequence(
     record["sequence"] = {
         "frames": scene.frame_count,
         "shown_frame": shown,
-        "shown_because": SHOWN_FRAME_METRIC,
+        "shown_because": SHOWN_BY.get(effect),
         "metrics": sequences,
         "summary": summary,
     }
@@ -382,7 +391,6 @@ def run_case(task) -> dict:
     return write_sequence(
         Path(task.out_dir),
         scene,
-        frame_at,
         task.light,
         config=task.technique,
         effect=task.effect,

@@ -518,11 +518,6 @@ class _References:
     def futures(self) -> list:
         return [f for futures in self.frames.values() for f in futures]
 
-    def frame_at(self, target: str):
-        """``frame_at(k)``: the client's copy of frame ``k`` of a scene whose frames
-        :meth:`first_frame` has stored."""
-        return lambda k: self.frames[target][k].result()
-
     def first_frame(self, target: str, out_dir: Path, tasks: list):
         """The client's copy of a scene's frame 0, once every frame of the scene is stored
         in the cache and checked, and the scene's reference images are written."""
@@ -631,19 +626,11 @@ def run_on_cluster(
             rendered = future.result()
             scene = loaded[task.scene_target]
             frame = references.first_frame(task.scene_target, out_dir, tasks)
-            if task.animated:  # its own images are of the frame it shows (write_sequence)
-                write, frame = write_sequence, references.frame_at(task.scene_target)
+            written = dict(config=task.technique, effect=task.effect, rendered=rendered)
+            if task.animated:  # the frame it shows comes with it (write_sequence)
+                record = write_sequence(out_dir, scene, task.light, **written)
             else:
-                write = write_case
-            record = write(
-                out_dir,
-                scene,
-                frame,
-                task.light,
-                config=task.technique,
-                effect=task.effect,
-                rendered=rendered,
-            )
+                record = write_case(out_dir, scene, frame, task.light, **written)
             record["diagnostics"]["reference_cache"] = references.statuses[scene.name]
             records[index] = record
             progress("case", record)
