@@ -13,9 +13,9 @@ and its ``.npy`` header against the frame's layout, so an entry that would decom
 beyond its arrays (a 5 MB entry of 4.9 GB, issue 28) is corrupt unread, with one warning.
 
 A frame of a sequence whose primary hits (``primitive_id``, ``position``, ``normal``) are
-bit for bit those of the last whole entry stored or read before it (an animated scene whose camera holds still
-while its lights move) is stored without them: its meta's ``primary`` names the entry that
-holds them (``key``, always a whole entry) and their SHA-256 (``digest``, part of the
+bit for bit those of the last whole entry stored or read before it (an animated scene whose
+camera holds still while its lights move) is stored without them: its meta's ``primary``
+names the entry that holds them (``key``, always a whole entry) and their SHA-256 (``digest``, part of the
 entry's own digest too). Loading it reads that entry (once for a whole sequence: the
 cache keeps the last one's arrays) and checks both; where that entry is gone (evicted) the
 frame is a ``miss``, where it holds other arrays ``corrupt``. ``anim_sunset``'s 16 frames
@@ -294,15 +294,20 @@ class ReferenceCache:
         (a frame stored again under its own key stays whole)."""
         if self._primary is None or self._primary[0] == key:
             return None
-        owner, theirs, digest = self._primary
+        owner, theirs, _ = self._primary
         if not all(_same_bits(hits[n], theirs[n]) for n in _PRIMARY_FIELDS):
             return None
         if not self.path(owner).is_file():  # evicted, or never written (a full disk)
             return None
+        return {"key": owner, "digest": self._primary_digest()}
+
+    def _primary_digest(self) -> str:
+        """The SHA-256 of the remembered entry's primary hits, computed once."""
+        owner, hits, digest = self._primary
         if digest is None:
-            digest = _digest(theirs)
-            self._primary = (owner, theirs, digest)
-        return {"key": owner, "digest": digest}
+            digest = _digest(hits)
+            self._primary = (owner, hits, digest)
+        return digest
 
     def _shared_hits(self, primary, resolution) -> dict:
         """The primary hits a frame stored without them names (``primary``: its meta's
@@ -325,30 +330,22 @@ class ReferenceCache:
             raise CorruptEntry(f"primary: {primary!r} is not a key and a digest")
         owner = primary["key"]
         if self._primary is None or self._primary[0] != owner:
-            path = self.path(owner)
-            try:
-                mode = os.lstat(path).st_mode
+            try:  # read without following a link, a regular file only (_read_entry)
+                arrays, meta = _read_entry(self.path(owner), owner, resolution)
             except (FileNotFoundError, NotADirectoryError):
                 raise _PrimaryGone(owner) from None
-            if not stat.S_ISREG(mode):
-                raise CorruptEntry(f"the primary hits' entry {path} is not a regular file")
-            arrays, meta = _read_entry(path, owner, resolution)
             if meta.get("primary") is not None:
                 raise CorruptEntry(f"the primary hits' entry {owner} holds none itself")
             _frame_from_entry(arrays, meta, owner, resolution)  # a whole, valid entry
             self._primary = (owner, _shared_arrays(arrays), None)
-        owner, hits, digest = self._primary
-        if digest is None:
-            digest = _digest(hits)
-            self._primary = (owner, hits, digest)
-        if digest != primary["digest"]:
+        if self._primary_digest() != primary["digest"]:
             raise CorruptEntry(f"the primary hits of entry {owner} are not those it names")
-        return hits
+        return self._primary[1]
 
-    def tidy(self, keep=None) -> None:
+    def tidy(self, keep: set[Path] = frozenset()) -> None:
         """Remove dead processes' temporary files and, while the cache is larger than its
-        bound, its least recently used entries (never those in ``keep``, a path or a set
-        of paths: the one just stored and the entry holding its primary hits)."""
+        bound, its least recently used entries (never those in ``keep``: the one just
+        stored and the entry holding its primary hits)."""
         try:
             listing = list(os.scandir(self.directory))
         except OSError:
@@ -369,11 +366,10 @@ class ReferenceCache:
             elif item.name.endswith(".npz"):
                 entries.append((info.st_mtime, info.st_size, item.path))
         total = sum(size for _, size, _ in entries)
-        kept = {Path(keep)} if isinstance(keep, (str, Path)) else {Path(k) for k in keep or ()}
         for _, size, entry in sorted(entries):  # oldest use first
             if total <= self.max_bytes:
                 break
-            if Path(entry) in kept:
+            if Path(entry) in keep:
                 continue
             with contextlib.suppress(OSError):
                 os.unlink(entry)
@@ -554,15 +550,7 @@ def _same_bits(a: np.ndarray, b: np.ndarray) -> bool:
 def _entry_of(key: str, frame: ReferenceFrame, shared: dict | None = None) -> tuple[dict, dict]:
     """The arrays and meta that store ``frame`` under ``key``; with ``shared`` (the
     ``{"key", "digest"}`` of the entry holding its primary hits) without them."""
-    arrays = (
-        {}
-        if shared is not None
-        else {
-            "primitive_id": frame.primitive_id,
-            "position": frame.position,
-            "normal": frame.normal,
-        }
-    )
+    arrays = {} if shared is not None else {n: getattr(frame, n) for n in _PRIMARY_FIELDS}
     kinds, soft = [], {}
     for k, lv in enumerate(frame.lights):
         soft_record = isinstance(lv, SoftLightVisibility)

@@ -898,9 +898,7 @@ def case_view(
     extra = (
         _soft_shadow_images(n, arts, group_index, images) if effect.name == catalogue.SOFT else {}
     )
-    animation = animation_view(n, case, images)
-    if animation is not None and base_case is not None:
-        animation["baseline_shown"] = shown_frame_of(base_case)
+    animation = animation_view(n, case, images, base_case)
     error_image = ERROR_IMAGE_TYPES.get(effect.name, "error-classes")
     where_figures = figures(n)
     images.count += where_figures["files"]
@@ -964,9 +962,10 @@ def case_bars(case: dict, bars: ColourBars, *, reflected: bool) -> dict:
     return out
 
 
-def animation_view(n: int, case: dict, images: "_Images") -> dict | None:
+def animation_view(n: int, case: dict, images: "_Images", base_case: dict | None) -> dict | None:
     """An animated case's frames (error classes, and cascade indices for ``csm``), its
-    flicker-heat image and per-frame curves; None for a still case."""
+    flicker-heat image and per-frame curves, the frame it shows and the one its baseline
+    case shows (None without one); None for a still case."""
     arts = case["artifacts"]
     frames = arts.get("frames")
     if not isinstance(frames, dict) or not frames.get("error_classes"):
@@ -993,7 +992,7 @@ def animation_view(n: int, case: dict, images: "_Images") -> dict | None:
         "count": len(errors),
         "shown": shown,
         "shown_reason": _shown_reason(sequence, shown),
-        "baseline_shown": None,  # the baseline case's, where there is one (case_view)
+        "baseline_shown": None if base_case is None else shown_frame_of(base_case),
         "errors": errors,
         "cascades": cascades,
         "heat": heat,
